@@ -1,0 +1,1 @@
+"""ecmp_viz.sim: the only place that imports mujoco."""

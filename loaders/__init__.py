@@ -1,0 +1,1 @@
+"""loaders: MCAP logs, ROS 2 bags and RL rollouts in; frames out."""

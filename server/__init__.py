@@ -1,0 +1,1 @@
+"""server: the viser web app (the only place that imports viser)."""
