@@ -1,0 +1,129 @@
+"""One analysis frame: the inputs of every eCMP set (paper sec. 4.1, 4.3)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ecmp_viz.errors import InvalidFrameError
+from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
+
+#: Gravitational acceleration [m/s²] (DESIGN.md conventions).
+GRAVITY = 9.81
+
+
+def _vec(field: str, value: object, optional: bool = False) -> np.ndarray | None:
+    if value is None:
+        if optional:
+            return None
+        raise InvalidFrameError(field, "is required")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidFrameError(field, f"not a numeric vector: {value!r}") from None
+    if arr.shape != (3,):
+        raise InvalidFrameError(field, f"expected 3 numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidFrameError(field, "contains NaN or infinity")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Frame:
+    """The state that defines the feasible eCMP sets of one instant.
+
+    Attributes:
+        mass: total mass m [kg].
+        com: CoM position x [m], world, shape (3,).
+        b: DCM time constant b = sqrt(Δz/g) [s].
+        e_z: height of the horizontal section, the vertical eCMP [m] (world z).
+        tau_c: torque about the CoM τ_c [N·m], world axes, shape (3,).
+        contacts: the active contacts.
+        dcm: measured DCM ξ [m] (optional).
+        dcm_desired: desired DCM ξ^d [m] (optional).
+        ecmp_desired: desired eCMP e^d [m] (optional; defaults to ξ^d − (0, 0, Δz),
+            the steady state of eq. 13, when the DCM state is given).
+    """
+
+    mass: float
+    com: np.ndarray
+    b: float
+    e_z: float
+    tau_c: np.ndarray
+    contacts: tuple[Contact, ...]
+    dcm: np.ndarray | None = None
+    dcm_desired: np.ndarray | None = None
+    ecmp_desired: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "b", "e_z"):
+            try:
+                v = float(getattr(self, name))
+            except (TypeError, ValueError):
+                raise InvalidFrameError(name, f"not a number: {getattr(self, name)!r}") from None
+            if not math.isfinite(v):
+                raise InvalidFrameError(name, "is NaN or infinite")
+            if name != "e_z" and v <= 0.0:
+                raise InvalidFrameError(name, f"must be > 0, got {v}")
+            object.__setattr__(self, name, v)
+        object.__setattr__(self, "com", _vec("com", self.com))
+        object.__setattr__(self, "tau_c", _vec("tau_c", self.tau_c))
+        for name in ("dcm", "dcm_desired", "ecmp_desired"):
+            object.__setattr__(self, name, _vec(name, getattr(self, name), optional=True))
+        contacts = tuple(self.contacts)
+        for i, c in enumerate(contacts):
+            if not isinstance(c, (SurfaceContact, PointContact)):
+                raise InvalidFrameError(f"contacts[{i}]", f"not a contact: {type(c).__name__}")
+        names = [c.name for c in contacts]
+        if len(set(names)) != len(names):
+            raise InvalidFrameError("contacts", f"duplicate contact names in {names}")
+        object.__setattr__(self, "contacts", contacts)
+        if (self.dcm is None) != (self.dcm_desired is None):
+            raise InvalidFrameError("dcm", "dcm and dcm_desired must be given together")
+
+    @classmethod
+    def from_delta_z(cls, mass: float, com: object, delta_z: float, **kw: object) -> Frame:
+        """Build a frame from Δz [m] instead of b (b = sqrt(Δz/g), sec. 2.3.1)."""
+        if not (isinstance(delta_z, (int, float)) and math.isfinite(delta_z) and delta_z > 0):
+            raise InvalidFrameError("delta_z", f"must be a number > 0, got {delta_z!r}")
+        return cls(mass=mass, com=com, b=math.sqrt(delta_z / GRAVITY), **kw)  # type: ignore[arg-type]
+
+    @property
+    def delta_z(self) -> float:
+        """Δz = g b² [m]."""
+        return GRAVITY * self.b * self.b
+
+    @property
+    def has_dcm(self) -> bool:
+        return self.dcm is not None
+
+    @property
+    def ecmp_desired_or_default(self) -> np.ndarray | None:
+        """e^d, or ξ^d − (0, 0, Δz) when only the desired DCM is given."""
+        if self.ecmp_desired is not None:
+            return self.ecmp_desired
+        if self.dcm_desired is None:
+            return None
+        return self.dcm_desired - np.array([0.0, 0.0, self.delta_z])
+
+    def replace(self, **changes: object) -> Frame:
+        """A copy with some fields changed (validated again)."""
+        fields = {
+            k: getattr(self, k)
+            for k in (
+                "mass",
+                "com",
+                "b",
+                "e_z",
+                "tau_c",
+                "contacts",
+                "dcm",
+                "dcm_desired",
+                "ecmp_desired",
+            )
+        }
+        fields.update(changes)
+        return Frame(**fields)  # type: ignore[arg-type]

@@ -1,0 +1,247 @@
+"""Exact projection of a polyhedron onto the horizontal eCMP plane (paper sec. 4.3).
+
+The feasible horizontal eCMP set is the image of ``{w : A w <= b, C w = d}``
+under the affine map ``e = e0 + E w`` (eq. 58). It is a convex polygon, and
+this module computes it exactly by *iterative expansion* of support points:
+
+1. Support points in a few directions give an inner polygon (their hull).
+2. For each unverified edge of the inner polygon, the support point in the
+   direction of the edge's outward normal is computed by an LP. If it lies no
+   more than ``tol`` beyond the edge, the edge is a true edge of the set (the
+   inner and outer approximations meet there); otherwise the point is added.
+3. Repeat until every edge is verified. The result is exact to ``tol``, with
+   about two LPs per vertex.
+
+Unbounded sets are clipped to a square of half-width ``box`` around
+``center`` (DESIGN.md: ±10 m around the CoM) by adding its four rows to the
+LP; the result is flagged unbounded when it touches the square.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import highspy
+import numpy as np
+from scipy.sparse import csc_matrix
+
+from ecmp_viz.errors import SolverError
+from ecmp_viz.geometry import polygon as poly
+
+#: Half-width of the clipping square for unbounded sets [m] (DESIGN.md contract 1).
+DEFAULT_BOX = 10.0
+#: Distance within which the inner and outer approximations must meet [m].
+DEFAULT_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class ProjectedPolygon:
+    """A projected set: CCW vertices (K, 2) [m] and whether the box clipped it."""
+
+    vertices: np.ndarray
+    unbounded: bool
+    lp_count: int = 0
+
+    @property
+    def is_empty(self) -> bool:
+        return len(self.vertices) == 0
+
+
+class SupportOracle:
+    """Support points of ``e0 + E·{w : A w <= b, C w = d, |E w + e0 - center| <= box}``.
+
+    Keeps one HiGHS model; each query only changes the objective, so the simplex
+    warm-starts from the previous basis.
+
+    Variables are scaled by ``scale`` (w = scale · u) so that forces [N] and eCMP
+    offsets [m] are of comparable size for the solver.
+    """
+
+    def __init__(
+        self,
+        A: np.ndarray,
+        b: np.ndarray,
+        C: np.ndarray,
+        d: np.ndarray,
+        E: np.ndarray,
+        e0: np.ndarray,
+        center: np.ndarray,
+        box: float = DEFAULT_BOX,
+    ) -> None:
+        n = E.shape[1]
+        self.n = n
+        self.E, self.e0 = E, e0
+        nE = float(np.abs(E).max()) if E.size else 1.0
+        self.scale = 1.0 / nE if nE > 0 else 1.0  # u = w / scale is in metres of eCMP
+        Es = E * self.scale
+        rows_ub = [A * self.scale, Es, -Es]
+        rhs_ub = [b, center + box - e0, -(center - box - e0)]
+        A_ub = np.vstack(rows_ub)
+        b_ub = np.concatenate(rhs_ub)
+        # Normalise inequality rows (solver tolerances are absolute).
+        norms = np.linalg.norm(A_ub, axis=1)
+        norms[norms == 0] = 1.0
+        A_ub, b_ub = A_ub / norms[:, None], b_ub / norms
+        A_eq = C * self.scale
+        en = np.linalg.norm(A_eq, axis=1)
+        en[en == 0] = 1.0
+        A_eq, d_eq = A_eq / en[:, None], d / en
+        M = np.vstack([A_ub, A_eq])
+        inf = highspy.kHighsInf
+        lower = np.concatenate([np.full(len(b_ub), -inf), d_eq])
+        upper = np.concatenate([b_ub, d_eq])
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("presolve", "off")
+        h.setOptionValue("simplex_strategy", 4)  # primal simplex: warm start stays feasible
+        lp = highspy.HighsLp()
+        lp.num_col_ = n
+        lp.num_row_ = M.shape[0]
+        lp.col_cost_ = np.zeros(n)
+        lp.col_lower_ = np.full(n, -inf)
+        lp.col_upper_ = np.full(n, inf)
+        lp.row_lower_ = lower
+        lp.row_upper_ = upper
+        S = csc_matrix(M)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = S.indptr
+        lp.a_matrix_.index_ = S.indices
+        lp.a_matrix_.value_ = S.data
+        lp.a_matrix_.num_col_ = n
+        lp.a_matrix_.num_row_ = M.shape[0]
+        lp.sense_ = highspy.ObjSense.kMaximize
+        h.passModel(lp)
+        self._h = h
+        self._idx = np.arange(n, dtype=np.int32)
+        self.count = 0
+
+    def __call__(self, direction: np.ndarray) -> np.ndarray | None:
+        """The support point in ``direction`` (2,), or None when the set is empty."""
+        c = (direction @ self.E) * self.scale
+        self._h.changeColsCost(self.n, self._idx, c)
+        self._h.run()
+        self.count += 1
+        status = self._h.getModelStatus()
+        if status == highspy.HighsModelStatus.kInfeasible:
+            return None
+        if status != highspy.HighsModelStatus.kOptimal:
+            # Retry once from scratch (a stale basis can stall the warm start).
+            self._h.clearSolver()
+            self._h.run()
+            status = self._h.getModelStatus()
+            if status == highspy.HighsModelStatus.kInfeasible:
+                return None
+            if status != highspy.HighsModelStatus.kOptimal:
+                raise SolverError(f"support LP failed: {self._h.modelStatusToString(status)}")
+        u = np.asarray(self._h.getSolution().col_value)
+        return self.e0 + self.E @ (u * self.scale)
+
+
+def expand_polygon(
+    support: Callable[[np.ndarray], np.ndarray | None],
+    tol: float = DEFAULT_TOL,
+    max_iter: int = 400,
+) -> np.ndarray:
+    """Exact convex polygon from a support-point oracle by iterative expansion.
+
+    Args:
+        support: maps a unit direction (2,) to a maximiser of direction·e over the
+            set, or None when the set is empty.
+        tol: an edge is accepted when the support value in its outward normal
+            exceeds the edge's own by at most ``tol`` [m].
+        max_iter: safety bound on LP calls.
+
+    Returns:
+        CCW vertices (K, 2); (0, 2) when empty; 1 or 2 rows when degenerate.
+    """
+    dirs = [np.array([np.cos(t), np.sin(t)]) for t in np.arange(4) * (np.pi / 2)]
+    pts = []
+    for u in dirs:
+        p = support(u)
+        if p is None:
+            return poly.empty()
+        pts.append(p)
+    hull = poly.convex_hull(np.array(pts), tol=1e-18)
+    verified: set[tuple[float, float, float, float]] = set()
+    calls = 4
+    while calls < max_iter:
+        if len(hull) == 1:
+            return hull
+        if len(hull) == 2:
+            # A segment (or points on a line): test both normals.
+            a, b = hull
+            e = b - a
+            normal = np.array([e[1], -e[0]]) / np.linalg.norm(e)
+            grown = False
+            for nrm in (normal, -normal):
+                p = support(nrm)
+                calls += 1
+                if p is not None and nrm @ (p - a) > tol:
+                    pts.append(p)
+                    grown = True
+            if not grown:
+                return hull
+            hull = poly.convex_hull(np.array(pts), tol=1e-18)
+            continue
+        new = False
+        k = len(hull)
+        for i in range(k):
+            a, b = hull[i], hull[(i + 1) % k]
+            key = (float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+            if key in verified:
+                continue
+            e = b - a
+            length = float(np.linalg.norm(e))
+            if length <= tol:
+                verified.add(key)
+                continue
+            normal = np.array([e[1], -e[0]]) / length  # outward for CCW
+            p = support(normal)
+            calls += 1
+            if p is None:
+                raise SolverError("support LP became infeasible during expansion")
+            if normal @ (p - a) > tol:
+                pts.append(p)
+                new = True
+            else:
+                verified.add(key)
+        if not new:
+            break
+        hull = poly.convex_hull(np.array(pts), tol=1e-18)
+    return _clean(hull, tol)
+
+
+def _clean(hull: np.ndarray, tol: float) -> np.ndarray:
+    """Drop vertices closer than ``tol`` to the line through their neighbours."""
+    if len(hull) < 4:
+        return hull
+    changed = True
+    h = hull
+    while changed and len(h) > 3:
+        changed = False
+        for i in range(len(h)):
+            a, p, b = h[i - 1], h[i], h[(i + 1) % len(h)]
+            if poly.point_segment_distance(p, a, b) <= tol:
+                h = np.delete(h, i, axis=0)
+                changed = True
+                break
+    return h
+
+
+def project(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    d: np.ndarray,
+    E: np.ndarray,
+    e0: np.ndarray,
+    center: np.ndarray,
+    box: float = DEFAULT_BOX,
+    tol: float = DEFAULT_TOL,
+) -> ProjectedPolygon:
+    """Exact horizontal section: the image of the polyhedron under e = e0 + E w."""
+    oracle = SupportOracle(A, b, C, d, E, e0, center, box)
+    verts = expand_polygon(oracle, tol=tol)
+    unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
+    return ProjectedPolygon(vertices=verts, unbounded=unbounded, lp_count=oracle.count)

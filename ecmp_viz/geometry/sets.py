@@ -1,0 +1,176 @@
+"""Feasible, per-constraint and recovering horizontal eCMP sets of a frame.
+
+Implements sec. 3.5 and 4.1/4.3 of the paper for any number of surface and
+point contacts: the set of each contact constraint alone (plus unilaterality
+and the point contacts' own limits), their intersection under the frame's
+constraint list (the *feasible* set), the DCM-error-convergence half-plane
+(eqs. 50, 57) and the *recovering* set = feasible ∩ half-plane.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.constraints import KINDS, normalize_kinds
+from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
+from ecmp_viz.geometry.wrench import build_wrench_polyhedron
+
+Method = Literal["exact", "qp"]
+
+
+@dataclass(frozen=True)
+class HalfPlane:
+    """{e : normal · (e − point) > 0} in the horizontal plane (eq. 57)."""
+
+    point: np.ndarray
+    normal: np.ndarray
+
+    def contains(self, e: np.ndarray, tol: float = 0.0) -> bool:
+        return float(self.normal @ (np.asarray(e) - self.point)) >= -tol
+
+
+@dataclass(frozen=True)
+class FrameSets:
+    """All horizontal eCMP sets of one frame (vertices CCW, metres, world).
+
+    Attributes:
+        polygons: "cop", "friction", "torsion_upper", "torsion_lower", "feasible"
+            → (K, 2) arrays ((0, 2) when empty); "recovering" → array or None when
+            the frame has no DCM state.
+        unbounded: per polygon, whether it was clipped by the ±box square.
+        dcm_halfplane: the convergence half-plane, or None (no DCM state, or Δξ = 0).
+        constraints: the kinds intersected into "feasible".
+        e_z, tau_c: the section height [m] and torque about the CoM [N·m].
+        lp_count: number of support LPs (exact) or QPs (qp) solved.
+    """
+
+    polygons: dict[str, np.ndarray | None]
+    unbounded: dict[str, bool]
+    dcm_halfplane: HalfPlane | None
+    constraints: tuple[str, ...]
+    e_z: float
+    tau_c: np.ndarray
+    lp_count: int = 0
+    method: str = "exact"
+    extra: dict[str, object] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, object]:
+        """DESIGN.md contract 1 output of ``ecmp-viz sets``."""
+        polys = {
+            k: (None if v is None else np.round(v, 12).tolist()) for k, v in self.polygons.items()
+        }
+        hp = None
+        if self.dcm_halfplane is not None:
+            hp = {
+                "point": self.dcm_halfplane.point.tolist(),
+                "normal": self.dcm_halfplane.normal.tolist(),
+            }
+        return {
+            "polygons": polys,
+            "unbounded": dict(self.unbounded),
+            "dcm_halfplane": hp,
+            "e_z": self.e_z,
+            "tau_c": self.tau_c.tolist(),
+        }
+
+
+def dcm_halfplane(frame: Frame) -> HalfPlane | None:
+    """The DCM-convergence half-plane of eq. (57), or None.
+
+    V̇ < 0 ⇔ e ∈ {e^d + Δξ + e' | Δξ · e' > 0} (eq. 50, SUPPLEMENT); in the
+    horizontal plane the boundary is the line through e^d_xy + Δξ_xy with normal
+    Δξ_xy. Returns None without a DCM state or when Δξ_xy = 0 (V̇ = 0 whatever e).
+    """
+    if frame.dcm is None or frame.dcm_desired is None:
+        return None
+    e_d = frame.ecmp_desired_or_default
+    assert e_d is not None
+    dxi = (frame.dcm - frame.dcm_desired)[:2]
+    nrm = float(np.linalg.norm(dxi))
+    if nrm < 1e-12:
+        return None
+    return HalfPlane(point=e_d[:2] + dxi, normal=dxi / nrm)
+
+
+def recovering_set(feasible: np.ndarray, halfplane: HalfPlane | None) -> np.ndarray:
+    """feasible ∩ half-plane (sec. 3.5); the feasible set itself when Δξ = 0."""
+    if halfplane is None:
+        return feasible.copy()
+    return poly.clip_halfplane(
+        feasible, halfplane.normal, float(halfplane.normal @ halfplane.point)
+    )
+
+
+def project_kinds(
+    frame: Frame, kinds: Iterable[str], box: float = DEFAULT_BOX, tol: float = DEFAULT_TOL
+) -> ProjectedPolygon:
+    """Exact horizontal eCMP set of the frame under the given constraint kinds."""
+    P = build_wrench_polyhedron(frame, kinds)
+    if not frame.contacts:
+        return ProjectedPolygon(vertices=poly.empty(), unbounded=False)
+    return project(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
+
+
+def compute_sets(
+    frame: Frame,
+    constraints: Iterable[str] | None = None,
+    method: Method = "exact",
+    directions: int = 72,
+    box: float = DEFAULT_BOX,
+) -> FrameSets:
+    """Every horizontal eCMP set of a frame at its (e_z, τ_c).
+
+    Args:
+        frame: the frame.
+        constraints: kinds intersected into "feasible" (default: all four).
+        method: "exact" (support-LP expansion, exact to 1e-9 m) or "qp" (the
+            paper's QP, eq. 61, sampled over ``directions`` directions; the polygon
+            is the hull of the boundary points found, an inner approximation).
+        directions: number of directions for the QP method.
+        box: half-width of the clipping square for unbounded sets [m].
+
+    Returns:
+        A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
+    """
+    kinds = normalize_kinds(constraints)
+    if method == "exact":
+        solve = lambda ks: project_kinds(frame, ks, box=box)  # noqa: E731
+    elif method == "qp":
+        from ecmp_viz.geometry.qp import qp_polygon
+
+        solve = lambda ks: qp_polygon(frame, ks, directions=directions, box=box)  # noqa: E731
+    else:
+        raise ValueError(f"unknown method {method!r}; valid: exact, qp")
+    polygons: dict[str, np.ndarray | None] = {}
+    unbounded: dict[str, bool] = {}
+    count = 0
+    for k in KINDS:
+        r = solve((k,))
+        polygons[k], unbounded[k] = r.vertices, r.unbounded
+        count += r.lp_count
+    r = solve(kinds)
+    polygons["feasible"], unbounded["feasible"] = r.vertices, r.unbounded
+    count += r.lp_count
+    hp = dcm_halfplane(frame)
+    if frame.has_dcm:
+        polygons["recovering"] = recovering_set(polygons["feasible"], hp)  # type: ignore[arg-type]
+        unbounded["recovering"] = unbounded["feasible"]
+    else:
+        polygons["recovering"] = None
+        unbounded["recovering"] = False
+    return FrameSets(
+        polygons=polygons,
+        unbounded=unbounded,
+        dcm_halfplane=hp,
+        constraints=kinds,
+        e_z=frame.e_z,
+        tau_c=frame.tau_c.copy(),
+        lp_count=count,
+        method=method,
+    )
