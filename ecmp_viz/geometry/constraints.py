@@ -13,6 +13,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
 
 #: The four constraint kinds whose eCMP sets the paper draws (figs. 9-10).
@@ -20,7 +21,7 @@ KINDS: tuple[str, ...] = ("cop", "friction", "torsion_upper", "torsion_lower")
 _ALIASES = {"torsion": ("torsion_upper", "torsion_lower")}
 
 
-class UnknownConstraintError(ValueError):
+class UnknownConstraintError(EcmpVizError, ValueError):
     """A constraint kind that is not one of :data:`KINDS` (or ``torsion``)."""
 
 

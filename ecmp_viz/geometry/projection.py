@@ -19,6 +19,9 @@ LP; the result is flagged unbounded when it touches the square.
 
 from __future__ import annotations
 
+import functools
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,6 +36,28 @@ from ecmp_viz.geometry import polygon as poly
 DEFAULT_BOX = 10.0
 #: Distance within which the inner and outer approximations must meet [m].
 DEFAULT_TOL = 1e-9
+
+
+@functools.cache
+def _silence_highs_banner() -> None:
+    """HiGHS prints a banner to fd 1 on its first construction; keep stdout clean."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def new_highs() -> highspy.Highs:
+    """A silent HiGHS instance."""
+    _silence_highs_banner()
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    return h
 
 
 @dataclass(frozen=True)
@@ -91,8 +116,7 @@ class SupportOracle:
         inf = highspy.kHighsInf
         lower = np.concatenate([np.full(len(b_ub), -inf), d_eq])
         upper = np.concatenate([b_ub, d_eq])
-        h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
+        h = new_highs()
         h.setOptionValue("presolve", "off")
         h.setOptionValue("simplex_strategy", 4)  # primal simplex: warm start stays feasible
         lp = highspy.HighsLp()

@@ -1,0 +1,136 @@
+"""The ``ecmp-viz`` command line (DESIGN.md contract 1).
+
+Errors on every command: exit code 2 and one line on stderr naming the field,
+file or frame that is wrong; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from ecmp_viz.errors import EcmpVizError
+
+
+class CliError(Exception):
+    """A usage error reported as one stderr line with exit code 2."""
+
+
+def _cmd_sets(args: argparse.Namespace) -> int:
+    from ecmp_viz.geometry.sets import compute_sets
+    from ecmp_viz.scenario import load_scenarios
+
+    if args.directions < 3:
+        raise CliError(f"--directions: must be >= 3, got {args.directions}")
+    scenarios, is_list = load_scenarios(args.scenario)
+    out = [
+        compute_sets(
+            s.frame, constraints=s.constraints, method=args.method, directions=args.directions
+        ).to_json()
+        for s in scenarios
+    ]
+    json.dump(out if is_list else out[0], sys.stdout)
+    sys.stdout.write("\n")
+    return 0
+
+
+def _cmd_recover(args: argparse.Namespace) -> int:
+    try:
+        from ecmp_viz.control.recovery import recover_scenario
+    except ImportError:
+        raise CliError("recover: the push-recovery law is not available in this build") from None
+    from ecmp_viz.scenario import load_scenarios
+
+    scenarios, is_list = load_scenarios(args.scenario)
+    out = [recover_scenario(s, source=args.scenario) for s in scenarios]
+    json.dump(out if is_list else out[0], sys.stdout)
+    sys.stdout.write("\n")
+    return 0
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    try:
+        from server.app import serve
+    except ImportError as exc:
+        raise CliError(f"serve: the viewer cannot start ({exc})") from None
+    return int(serve(log=args.log, host=args.host, port=args.port) or 0)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    try:
+        from ecmp_viz.sim.cli import simulate_command
+    except ImportError as exc:
+        raise CliError(f"simulate: the simulation is not available ({exc})") from None
+    return int(simulate_command(args) or 0)
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    try:
+        from ecmp_viz.analysis.cli import analyze_command
+    except ImportError as exc:
+        raise CliError(f"analyze: the analysis is not available ({exc})") from None
+    return int(analyze_command(args) or 0)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise CliError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="ecmp-viz", description="Feasible eCMP sets and push recovery (3D-DCM).")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+
+    s = sub.add_parser("serve", help="serve the viewer (default: the bundled demo)")
+    s.add_argument("log", nargs="?", default=None, help="an MCAP log to play")
+    s.add_argument("--host", default="127.0.0.1")
+    s.add_argument("--port", type=int, default=8080)
+    s.set_defaults(func=_cmd_serve)
+
+    s = sub.add_parser("sets", help="print the eCMP sets of a scenario as JSON")
+    s.add_argument("scenario", help="scenario JSON (one object or a list)")
+    s.add_argument("--method", choices=("exact", "qp"), default="exact")
+    s.add_argument("--directions", type=int, default=72, help="directions for --method qp")
+    s.set_defaults(func=_cmd_sets)
+
+    s = sub.add_parser("recover", help="run the push-recovery law on one frame")
+    s.add_argument("scenario")
+    s.set_defaults(func=_cmd_recover)
+
+    s = sub.add_parser("simulate", help="simulate a paper scenario and log it to MCAP")
+    s.add_argument("name")
+    s.add_argument("--strategies", default="all")
+    s.add_argument("--push", default=None, help="F_N,DIR_DEG,DUR_S,START_S")
+    s.add_argument("--duration", type=float, default=None)
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=_cmd_simulate)
+
+    s = sub.add_parser("analyze", help="analyse an MCAP log")
+    s.add_argument("log", nargs="+")
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=_cmd_analyze)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ecmp-viz`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:
+        argv = ["serve"]
+    try:
+        args = build_parser().parse_args(argv)
+        if getattr(args, "func", None) is None:
+            raise CliError("missing command; see ecmp-viz --help")
+        return int(args.func(args))
+    except (CliError, EcmpVizError) as exc:
+        msg = " ".join(str(exc).split())
+        print(f"ecmp-viz: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
