@@ -1,0 +1,552 @@
+"""The ankle QP (paper eqs. 64–65): the ankle eCMP towards the nominal eCMP.
+
+Decision variables, all contact wrenches ``w`` stacked as in
+:mod:`ecmp_viz.geometry.wrench` (``[f, τ]`` per surface contact, ``f`` per
+point contact, world axes at each contact position). The QP of eq. (64)::
+
+    min  Q1 ‖e_nom − e‖² + Q2 (e_z_cmd − x_z + k Σ f_z)²
+         + Q3 ‖τ_c_cmd − Σ (f_i × (x − x_i) + τ_i)‖²
+         + Q4 (d · (e^d − e))² + Q_r Σ (‖f_i‖² + ‖τ_i‖²)
+    s.t. contact constraints (2)–(7) of every contact,
+    with e = x_xy − k Σ f_xy (eq. 65), k = b²/m, d = a × ẑ, a = Δξ/‖Δξ‖.
+
+Numerics (the weights Q2, Q3 ≫ Q1 ≫ Q_r make a dense Hessian in ``w``
+ill-conditioned): the hot path solves it in *scaled* variables
+``u = k w`` (metres: an eCMP displacement per unit), with the e_z and τ_c
+tasks as explicit residual variables ``r`` and equality constraints
+``Z u + r_z = x_z − e_z_cmd``, ``G_τ u + r_τ = k τ_c_cmd``. The Hessian is
+then block-diagonal (``u`` block: Q1/Q4/Q_r, ``r`` block: Q2/Q3), which a
+dual active-set solver handles reliably. The weights of
+:class:`AnkleQpWeights` are the ones in scaled units; in the paper's
+physical units the same problem has ``Q3_phys = Q3 k²`` [1/(N·m)²] and
+``Q_r,phys = Q_r k²``; :func:`solve_reference` (cvxpy + Clarabel, physical
+units, the readable reference) uses exactly those.
+
+Solver: DAQP (dual active-set, warm-started from the previous active set):
+one :class:`AnkleQp` per contact configuration builds the constant rows
+(contact inequalities, the e_xy selection) once; per tick only the CoM
+dependent τ_c rows, the right-hand sides, the gradient and the 2×2 block of
+the direction task are refreshed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import daqp
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.geometry.constraints import contact_inequalities
+from ecmp_viz.geometry.contacts import Contact, SurfaceContact
+
+FloatArray = NDArray[np.float64]
+Status = Literal["solved", "inaccurate", "failed"]
+
+_INF = 1e30
+_EQ = 5  # DAQP sense flag of an equality row
+
+
+class AnkleQpError(EcmpVizError, ValueError):
+    """Bad input to the ankle QP (shape, non-finite value, no contact)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        super().__init__(f"{field!r}: {message}")
+
+
+@dataclass(frozen=True)
+class AnkleQpWeights:
+    """Task weights of eq. (64), in the scaled units of this module.
+
+    Attributes:
+        ecmp: Q1 on ‖e_nom − e‖² [1/m²].
+        vertical: Q2 on the e_z residual [1/m²].
+        torque: Q3 on the scaled τ_c residual ‖k (τ_c_cmd − τ_c)‖² [1/m²·…].
+        orthogonal: Q4 on (d · (e^d − e))² [1/m²].
+        regularization: Q_r on ‖k w‖².
+    """
+
+    ecmp: float = 1.0
+    vertical: float = 1e4
+    torque: float = 1e4
+    orthogonal: float = 1e2
+    regularization: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name in ("ecmp", "vertical", "torque", "orthogonal", "regularization"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v <= 0.0:
+                raise AnkleQpError(name, f"weight must be finite and > 0, got {v!r}")
+            object.__setattr__(self, name, v)
+
+
+@dataclass(frozen=True)
+class AnkleQpResult:
+    """Outcome of one ankle QP solve.
+
+    Attributes:
+        e_ankle_xy: the ankle eCMP (eq. 65) [m], shape (2,).
+        wrench: the stacked contact wrenches w [N, N·m].
+        status: "solved", "inaccurate" (solved, but a constraint is violated
+            by more than the tolerance) or "failed" (no solution; ``e_ankle_xy``
+            and ``wrench`` are NaN).
+        e_z_residual_m: realised minus commanded vertical eCMP [m].
+        tau_c_residual_nm: realised minus commanded torque about the CoM [N·m], (3,).
+        max_violation: largest violation of the contact inequalities (N or N·m).
+        iterations: solver iterations.
+        solve_time_s: solver wall time [s].
+        solver: "daqp" or "clarabel".
+        mode: "hard" (e_z, τ_c met exactly) or "residual" (weighted tasks).
+    """
+
+    e_ankle_xy: FloatArray
+    wrench: FloatArray
+    status: Status
+    e_z_residual_m: float
+    tau_c_residual_nm: FloatArray
+    max_violation: float
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    solver: str = "daqp"
+    mode: str = "hard"
+
+    @property
+    def ok(self) -> bool:
+        """True unless the solve failed."""
+        return self.status != "failed"
+
+
+def _skew(r: FloatArray) -> FloatArray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def orthogonal_direction(delta_dcm_xy: ArrayLike, eps_m: float = 1e-9) -> FloatArray | None:
+    """d_xy = (a × ẑ)_xy with a = Δξ/‖Δξ‖ (below eq. 63); None when ‖Δξ‖ ≤ eps."""
+    dxi = np.asarray(delta_dcm_xy, float)[:2]
+    n = float(np.hypot(dxi[0], dxi[1]))
+    if n <= eps_m:
+        return None
+    return np.array([dxi[1], -dxi[0]]) / n
+
+
+def _check_vec(name: str, v: ArrayLike, size: int) -> FloatArray:
+    a = np.asarray(v, float).reshape(-1)
+    if a.size != size or not np.all(np.isfinite(a)):
+        raise AnkleQpError(name, f"must be {size} finite numbers, got {np.asarray(v)!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    com: FloatArray
+    k: float
+    e_nom: FloatArray
+    e_des: FloatArray
+    d: FloatArray | None
+    e_z_cmd: float
+    tau_c_cmd: FloatArray
+
+
+def _inputs(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm):
+    com = _check_vec("com_m", com_m, 3)
+    b_s, mass_kg = float(b_s), float(mass_kg)
+    if not (math.isfinite(b_s) and b_s > 0 and math.isfinite(mass_kg) and mass_kg > 0):
+        raise AnkleQpError("b_s", f"b and mass must be > 0, got b={b_s}, m={mass_kg}")
+    d = None if direction_xy is None else _check_vec("direction_xy", direction_xy, 2)
+    e_z = float(e_z_cmd_m)
+    if not math.isfinite(e_z):
+        raise AnkleQpError("e_z_cmd_m", "must be finite")
+    return _Inputs(
+        com,
+        b_s * b_s / mass_kg,
+        _check_vec("e_nom_xy", e_nom_xy, 2),
+        _check_vec("e_desired_xy", e_desired_xy, 2),
+        d,
+        e_z,
+        _check_vec("tau_c_cmd_nm", tau_c_cmd_nm, 3),
+    )
+
+
+def contact_key(contacts: tuple[Contact, ...], kinds: tuple[str, ...] | None = None) -> bytes:
+    """A hashable key of a contact configuration (for caching :class:`AnkleQp`)."""
+    parts: list[bytes] = [repr(kinds).encode()]
+    for c in contacts:
+        parts.append(repr((type(c).__name__, c.name)).encode())
+        parts.append(np.asarray(c.position, float).tobytes())
+        parts.append(np.asarray(c.R_world_contact, float).tobytes())
+        if isinstance(c, SurfaceContact):
+            vals = (c.half_length_x, c.half_length_y, c.mu, c.f_min, c.cop_bounds)
+        else:
+            vals = (c.f_n_min, c.f_n_max, c.mu, c.f_t_max)
+        parts.append(repr(vals).encode())
+    return b"|".join(parts)
+
+
+class AnkleQp:
+    """Hot-path ankle QP for one contact configuration (eqs. 64–65).
+
+    Build once per contact set; call :meth:`solve` every tick. Not
+    thread-safe (it keeps the solver workspaces and their warm starts).
+
+    Two layouts share the per-tick data: ``"hard"`` (the e_z and τ_c tasks
+    as equality constraints, i.e. Q2, Q3 → ∞; used first) and
+    ``"residual"`` (explicit residual variables weighted by Q2, Q3; used
+    when the hard problem is infeasible, e.g. a commanded τ_c the contacts
+    cannot produce). The result's ``mode`` says which one answered.
+
+    Args:
+        contacts: the active contacts.
+        kinds: contact constraint kinds (None = all), see
+            :func:`ecmp_viz.geometry.constraints.contact_inequalities`.
+        weights: task weights.
+        violation_tol: tolerance on the contact inequalities (in the
+            constraint's own units, N or N·m) above which the result is
+            "inaccurate".
+        equalities: "hard" (hard first, residual on infeasibility) or
+            "residual" (always the residual layout, the paper's weighting).
+    """
+
+    def __init__(
+        self,
+        contacts: tuple[Contact, ...],
+        kinds: tuple[str, ...] | None = None,
+        weights: AnkleQpWeights | None = None,
+        violation_tol: float = 1e-3,
+        equalities: Literal["hard", "residual"] = "hard",
+    ) -> None:
+        contacts = tuple(contacts)
+        if not contacts:
+            raise AnkleQpError("contacts", "the ankle QP needs at least one contact")
+        if equalities not in ("hard", "residual"):
+            raise AnkleQpError("equalities", f"must be hard|residual, got {equalities!r}")
+        self.contacts = contacts
+        self.kinds = kinds
+        self.weights = weights or AnkleQpWeights()
+        self.violation_tol = float(violation_tol)
+        self.equalities = equalities
+        blocks, rhs, slices = [], [], []
+        start = 0
+        for c in contacts:
+            A_i, b_i = contact_inequalities(c, kinds)
+            blocks.append(A_i)
+            rhs.append(b_i)
+            slices.append(slice(start, start + c.wrench_dim))
+            start += c.wrench_dim
+        self.slices = tuple(slices)
+        n = start
+        self.n = n
+        m = sum(a.shape[0] for a in blocks)
+        self.m = m
+        self.A_ineq = np.zeros((m, n))
+        row = 0
+        for A_i, s in zip(blocks, slices, strict=True):
+            self.A_ineq[row : row + A_i.shape[0], s] = A_i
+            row += A_i.shape[0]
+        self.b_ineq = np.concatenate(rhs)
+        # S: e_xy = x_xy − S u ; Z: e_z = x_z − Z u ; force columns / torque columns.
+        self.S = np.zeros((2, n))
+        self.Z = np.zeros(n)
+        fcols: list[int] = []
+        for s in slices:
+            self.S[0, s.start] = 1.0
+            self.S[1, s.start + 1] = 1.0
+            self.Z[s.start + 2] = 1.0
+            fcols.extend(range(s.start, s.start + 3))
+        self._fcols = np.array(fcols)
+        self._positions = np.array([c.position for c in contacts])
+        # equality block [Z; G_τ(x)] on u (G_τ's force columns change with x).
+        self._Ceq = np.zeros((4, n))
+        self._Ceq[0] = self.Z
+        for c, s in zip(contacts, slices, strict=True):
+            if c.wrench_dim == 6:
+                self._Ceq[1:4, s.start + 3 : s.start + 6] = np.eye(3)
+        self._StS = [np.outer(self.S[i], self.S[j]) for i in range(2) for j in range(2)]
+        w = self.weights
+        self._Hu = np.zeros((n, n))
+        self._fu = np.zeros(n)
+        # hard layout: y = u
+        self._hard = _Layout(
+            H=np.zeros((n, n)),
+            f=np.zeros(n),
+            A=np.vstack([self.A_ineq, self._Ceq]),
+            bu=np.zeros(m + 4),
+            bl=np.full(m + 4, -_INF),
+            sense=np.r_[np.zeros(m, np.int32), np.full(4, _EQ, np.int32)],
+        )
+        # residual layout: y = [u, r_z, r_τ]
+        A_soft = np.zeros((m + 4, n + 4))
+        A_soft[:m, :n] = self.A_ineq
+        A_soft[m:, :n] = self._Ceq
+        A_soft[m:, n:] = np.eye(4)
+        H_soft = np.zeros((n + 4, n + 4))
+        H_soft[n, n] = 2.0 * w.vertical
+        H_soft[n + 1 :, n + 1 :] = 2.0 * w.torque * np.eye(3)
+        self._soft = _Layout(
+            H=H_soft,
+            f=np.zeros(n + 4),
+            A=A_soft,
+            bu=np.zeros(m + 4),
+            bl=np.full(m + 4, -_INF),
+            sense=np.r_[np.zeros(m, np.int32), np.full(4, _EQ, np.int32)],
+        )
+        self.solves = 0
+        self.failures = 0
+        self.residual_solves = 0
+
+    # -- per-tick data ------------------------------------------------------
+    def _fill_common(self, p: _Inputs) -> tuple[FloatArray, FloatArray]:
+        w = self.weights
+        # cost(u) = Q1 ‖e_nom − x + S u‖² + Q4 (d·(e_d − x + S u))² + Q_r ‖u‖²
+        m11, m12, m22 = w.ecmp, 0.0, w.ecmp
+        g = w.ecmp * (p.e_nom - p.com[:2])
+        if p.d is not None:
+            d0, d1 = p.d
+            q4 = w.orthogonal
+            m11 += q4 * d0 * d0
+            m12 += q4 * d0 * d1
+            m22 += q4 * d1 * d1
+            g = g + q4 * float(p.d @ (p.e_des - p.com[:2])) * p.d
+        s = self._StS
+        Hu = self._Hu
+        np.multiply(s[0], 2.0 * m11, out=Hu)
+        Hu += (2.0 * m12) * (s[1] + s[2])
+        Hu += (2.0 * m22) * s[3]
+        Hu.flat[:: self.n + 1] += 2.0 * w.regularization
+        fu = 2.0 * (self.S.T @ g)
+        # τ_c rows: Σ −[x − x_i]× u_f + u_τ = k τ_c_cmd
+        C = self._Ceq
+        for i, sl in enumerate(self.slices):
+            r = p.com - self._positions[i]
+            j = sl.start
+            C[1, j : j + 3] = (0.0, r[2], -r[1])
+            C[2, j : j + 3] = (-r[2], 0.0, r[0])
+            C[3, j : j + 3] = (r[1], -r[0], 0.0)
+        rhs = np.empty(4)
+        rhs[0] = p.com[2] - p.e_z_cmd
+        rhs[1:] = p.k * p.tau_c_cmd
+        return fu, rhs
+
+    def _solve_layout(self, lay: _Layout, soft: bool, fu, rhs, p: _Inputs):
+        n, m = self.n, self.m
+        if soft:
+            lay.H[:n, :n] = self._Hu
+            lay.f[:n] = fu
+            lay.A[m:, :n] = self._Ceq
+        else:
+            lay.H[:] = self._Hu
+            lay.f[:] = fu
+            lay.A[m:] = self._Ceq
+        lay.bu[:m] = p.k * self.b_ineq
+        lay.bu[m:] = rhs
+        lay.bl[m:] = rhs
+        try:
+            if lay.model is None:
+                lay.model = daqp.Model()
+                flag = lay.model.setup(lay.H, lay.f, lay.A, lay.bu, lay.bl, lay.sense)
+                flag = flag[0] if isinstance(flag, tuple) else flag
+                if flag < 0:
+                    lay.model = None
+                    return None, flag, 0
+            else:
+                lay.model.update(H=lay.H, f=lay.f, A=lay.A, bupper=lay.bu, blower=lay.bl)
+            y, _fval, exitflag, info = lay.model.solve()
+        except Exception:  # noqa: BLE001 - a numerical failure must not crash the loop
+            lay.model = None
+            return None, -100, 0
+        iters = int(info.get("iterations", 0))
+        if exitflag < 0 or not np.all(np.isfinite(y)):
+            lay.model = None  # rebuild (and forget the warm start) next time
+            return None, exitflag, iters
+        return np.asarray(y[:n], float), exitflag, iters
+
+    def solve(
+        self,
+        com_m: ArrayLike,
+        b_s: float,
+        mass_kg: float,
+        e_nom_xy: ArrayLike,
+        e_desired_xy: ArrayLike,
+        direction_xy: ArrayLike | None,
+        e_z_cmd_m: float,
+        tau_c_cmd_nm: ArrayLike,
+    ) -> AnkleQpResult:
+        """Solve eq. (64) for this tick.
+
+        Args:
+            com_m: CoM x (3,) [m].
+            b_s: DCM time constant [s].
+            mass_kg: total mass [kg].
+            e_nom_xy: nominal eCMP (eq. 63) [m].
+            e_desired_xy: desired eCMP e^d [m].
+            direction_xy: d of the orthogonal task (see
+                :func:`orthogonal_direction`), or None to drop the task.
+            e_z_cmd_m: commanded vertical eCMP [m].
+            tau_c_cmd_nm: commanded torque about the CoM (3,) [N·m].
+
+        Returns:
+            An :class:`AnkleQpResult`; a failed solve has status "failed"
+            (never raises for numerical failure).
+
+        Raises:
+            AnkleQpError: malformed input.
+        """
+        p = _inputs(
+            com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm
+        )
+        t0 = time.perf_counter()
+        fu, rhs = self._fill_common(p)
+        u, iters, mode = None, 0, "hard"
+        if self.equalities == "hard":
+            u, _flag, iters = self._solve_layout(self._hard, False, fu, rhs, p)
+        if u is None:
+            mode = "residual"
+            self.residual_solves += 1
+            u, _flag, it2 = self._solve_layout(self._soft, True, fu, rhs, p)
+            iters += it2
+        dt = time.perf_counter() - t0
+        self.solves += 1
+        if u is None:
+            self.failures += 1
+            return _failed(self.n, dt, iters)
+        return self._result(u, p, dt, iters, "daqp", mode)
+
+    def _result(
+        self, u: FloatArray, p: _Inputs, dt: float, iters: int, solver: str, mode: str
+    ) -> AnkleQpResult:
+        """Residuals of a scaled solution u = k w (uses the current τ_c rows)."""
+        wrench = u / p.k
+        e = p.com[:2] - self.S @ u
+        ceq = self._Ceq @ u
+        e_z = p.com[2] - ceq[0]
+        tau = ceq[1:] / p.k
+        viol = float(max(0.0, np.max(self.A_ineq @ wrench - self.b_ineq)))
+        status: Status = "solved" if viol <= self.violation_tol else "inaccurate"
+        return AnkleQpResult(
+            e_ankle_xy=e,
+            wrench=wrench,
+            status=status,
+            e_z_residual_m=float(e_z - p.e_z_cmd),
+            tau_c_residual_nm=tau - p.tau_c_cmd,
+            max_violation=viol,
+            iterations=iters,
+            solve_time_s=dt,
+            solver=solver,
+            mode=mode,
+        )
+
+
+@dataclass
+class _Layout:
+    """Mutable DAQP data of one layout (private, owned by one AnkleQp)."""
+
+    H: FloatArray
+    f: FloatArray
+    A: FloatArray
+    bu: FloatArray
+    bl: FloatArray
+    sense: NDArray[np.int32]
+    model: daqp.Model | None = None
+
+
+def _failed(n: int, dt: float, iters: int) -> AnkleQpResult:
+    nan2 = np.full(2, np.nan)
+    return AnkleQpResult(
+        nan2, np.full(n, np.nan), "failed", math.nan, np.full(3, np.nan), math.inf, iters, dt
+    )
+
+
+def solve_reference(
+    contacts: tuple[Contact, ...],
+    com_m: ArrayLike,
+    b_s: float,
+    mass_kg: float,
+    e_nom_xy: ArrayLike,
+    e_desired_xy: ArrayLike,
+    direction_xy: ArrayLike | None,
+    e_z_cmd_m: float,
+    tau_c_cmd_nm: ArrayLike,
+    kinds: tuple[str, ...] | None = None,
+    weights: AnkleQpWeights | None = None,
+    equalities: Literal["hard", "residual"] = "hard",
+) -> AnkleQpResult:
+    """Readable cvxpy + Clarabel formulation of eq. (64), physical units.
+
+    Written term by term as in the paper (the cross products by hand), with
+    the weights of :class:`AnkleQpWeights` converted to physical units
+    (module docstring). ``equalities="hard"`` makes the e_z and τ_c tasks
+    constraints (Q2, Q3 → ∞), ``"residual"`` keeps them as the paper's
+    weighted terms. Slow (milliseconds); for tests and benchmarks.
+    """
+    import cvxpy as cp
+
+    w = weights or AnkleQpWeights()
+    p = _inputs(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm)
+    k = p.k
+    x = p.com
+    forces, torques, cons = [], [], []
+    for c in contacts:
+        f = cp.Variable(3)
+        forces.append(f)
+        A_i, b_i = contact_inequalities(c, kinds)
+        if c.wrench_dim == 6:
+            tq = cp.Variable(3)
+            torques.append(tq)
+            cons.append(A_i[:, :3] @ f + A_i[:, 3:] @ tq <= b_i)
+        else:
+            torques.append(None)
+            cons.append(A_i @ f <= b_i)
+    f_sum = sum(forces)
+    e_ankle = x[:2] - k * f_sum[:2]  # eq. (65)
+    tau_c = 0
+    for c, f, tq in zip(contacts, forces, torques, strict=True):
+        r = x - c.position  # x_ic
+        cross = cp.hstack(
+            [f[1] * r[2] - f[2] * r[1], f[2] * r[0] - f[0] * r[2], f[0] * r[1] - f[1] * r[0]]
+        )
+        tau_c = tau_c + cross + (tq if tq is not None else 0)
+    cost = w.ecmp * cp.sum_squares(p.e_nom - e_ankle)
+    ez_task = p.e_z_cmd - x[2] + k * f_sum[2]
+    tau_task = p.tau_c_cmd - tau_c
+    if equalities == "hard":
+        cons += [ez_task == 0, tau_task == 0]
+    else:
+        cost += w.vertical * cp.square(ez_task)
+        cost += (w.torque * k * k) * cp.sum_squares(tau_task)
+    if p.d is not None:
+        cost += w.orthogonal * cp.square(p.d @ (p.e_des - e_ankle))
+    reg = sum(cp.sum_squares(f) for f in forces) + sum(
+        cp.sum_squares(t) for t in torques if t is not None
+    )
+    cost += (w.regularization * k * k) * reg
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    t0 = time.perf_counter()
+    try:
+        prob.solve(
+            solver=cp.CLARABEL,
+            tol_gap_abs=1e-12,
+            tol_gap_rel=1e-12,
+            tol_feas=1e-12,
+            max_iter=500,
+        )
+    except cp.SolverError:
+        return _failed(sum(c.wrench_dim for c in contacts), time.perf_counter() - t0, 0)
+    dt = time.perf_counter() - t0
+    if prob.status not in ("optimal", "optimal_inaccurate"):
+        return _failed(sum(c.wrench_dim for c in contacts), dt, 0)
+    parts = []
+    for f, tq in zip(forces, torques, strict=True):
+        parts.append(f.value)
+        if tq is not None:
+            parts.append(tq.value)
+    wrench = np.concatenate(parts)
+    helper = AnkleQp(contacts, kinds, w)
+    helper._fill_common(p)
+    res = helper._result(wrench * k, p, dt, 0, "clarabel", equalities)
+    if prob.status == "optimal_inaccurate" and res.status == "solved":
+        res = AnkleQpResult(**{**res.__dict__, "status": "inaccurate"})
+    return res
