@@ -1,0 +1,147 @@
+"""MuJoCo <-> pinocchio state conversion and measured contact wrenches.
+
+SIM-NOTES pitfalls handled here, once:
+- quaternions: MuJoCo ``qpos[3:7]`` is w, x, y, z; pinocchio ``q[3:7]`` is x, y, z, w;
+- free-joint velocity: MuJoCo ``qvel[0:3]`` is the world-frame linear velocity
+  of the base origin, ``qvel[3:6]`` the body-frame angular velocity;
+  pinocchio's are both body-frame (``v_lin = Rᵀ qvel[0:3]``);
+- joint order differs between the two models: map by name;
+- actuator order is XML order: map through ``actuator_trnid``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ecmp_viz.model.robot import RobotModel
+
+
+class StateMap:
+    """Index maps between a MuJoCo model containing the robot and a :class:`RobotModel`.
+
+    Attributes:
+        qpos_joint: MuJoCo qpos index of each pinocchio joint (pinocchio order).
+        dof_joint: MuJoCo dof index of each pinocchio joint.
+        ctrl_of_joint: for each actuator (XML order), the pinocchio joint index
+            (0-based among actuated joints).
+    """
+
+    def __init__(self, m: mujoco.MjModel, robot: RobotModel, root: str = "root") -> None:
+        jid = m.joint(root).id
+        self.root_qpos = int(m.jnt_qposadr[jid])
+        self.root_dof = int(m.jnt_dofadr[jid])
+        self.base_body = int(m.jnt_bodyid[jid])
+        self.qpos_joint = np.array([m.jnt_qposadr[m.joint(n).id] for n in robot.joint_names])
+        self.dof_joint = np.array([m.jnt_dofadr[m.joint(n).id] for n in robot.joint_names])
+        index = {n: i for i, n in enumerate(robot.joint_names)}
+        ctrl = []
+        for a in range(m.nu):
+            jname = m.joint(int(m.actuator_trnid[a, 0])).name
+            ctrl.append(index[jname])
+        self.ctrl_of_joint = np.array(ctrl)
+        self.nq, self.nv = robot.nq, robot.nv
+
+    def to_pinocchio(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) in pinocchio conventions from MuJoCo qpos/qvel."""
+        r, rd = self.root_qpos, self.root_dof
+        q = np.empty(self.nq)
+        q[:3] = d.qpos[r : r + 3]
+        w, x, y, z = d.qpos[r + 3 : r + 7]
+        q[3:7] = (x, y, z, w)
+        q[7:] = d.qpos[self.qpos_joint]
+        R = _quat_to_R(w, x, y, z)
+        v = np.empty(self.nv)
+        v[:3] = R.T @ d.qvel[rd : rd + 3]
+        v[3:6] = d.qvel[rd + 3 : rd + 6]
+        v[6:] = d.qvel[self.dof_joint]
+        return q, v
+
+    def to_mujoco(self, q: np.ndarray, v: np.ndarray, d: mujoco.MjData) -> None:
+        """Write pinocchio (q, v) into MuJoCo qpos/qvel (other bodies untouched)."""
+        r, rd = self.root_qpos, self.root_dof
+        x, y, z, w = q[3:7]
+        d.qpos[r : r + 3] = q[:3]
+        d.qpos[r + 3 : r + 7] = (w, x, y, z)
+        d.qpos[self.qpos_joint] = q[7:]
+        d.qvel[rd : rd + 3] = _quat_to_R(w, x, y, z) @ v[:3]
+        d.qvel[rd + 3 : rd + 6] = v[3:6]
+        d.qvel[self.dof_joint] = v[6:]
+
+    def set_torques(self, tau: np.ndarray, d: mujoco.MjData) -> None:
+        """Write joint torques (pinocchio joint order) [N·m] to ``d.ctrl``."""
+        d.ctrl[:] = tau[self.ctrl_of_joint]
+
+
+def _quat_to_R(w: float, x: float, y: float, z: float) -> np.ndarray:
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class ContactReading:
+    """Contact wrenches measured from MuJoCo in one step.
+
+    Attributes:
+        wrenches: {site name: (f [N], τ [N·m]) stacked (6,)}: the world's wrench on
+            the robot link of that site, at the site origin, world axes.
+        other_contacts: names of robot bodies other than the end effectors that
+            touch anything (a fall or a collision).
+    """
+
+    wrenches: dict[str, np.ndarray]
+    other_contacts: tuple[str, ...]
+
+
+class ContactMeter:
+    """Sums MuJoCo contact forces per end effector (body) into wrenches at a site."""
+
+    def __init__(self, m: mujoco.MjModel, sites: dict[str, str]) -> None:
+        """Args: sites maps a site name (e.g. ``left_sole``) to the robot body it sits on."""
+        self.m = m
+        self.sites = dict(sites)
+        self.site_id = {s: m.site(s).id for s in sites}
+        self.body_site = {m.body(b).id: s for s, b in sites.items()}
+        root = m.body("pelvis").id
+        self.robot_bodies = {i for i in range(m.nbody) if _is_descendant(m, i, root)}
+        self._f6 = np.zeros(6)
+
+    def read(self, d: mujoco.MjData) -> ContactReading:
+        """Measured wrenches and unexpected contacts of the current step."""
+        m = self.m
+        out = {s: np.zeros(6) for s in self.sites}
+        other: set[str] = set()
+        for i in range(d.ncon):
+            c = d.contact[i]
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            r1, r2 = b1 in self.robot_bodies, b2 in self.robot_bodies
+            if r1 == r2:
+                continue
+            body, sign = (b1, -1.0) if r1 else (b2, 1.0)
+            # mj_contactForce: force of geom1 on geom2 in the contact frame (rows of frame)
+            mujoco.mj_contactForce(m, d, i, self._f6)
+            frame = c.frame.reshape(3, 3)
+            f_world = sign * (frame.T @ self._f6[:3])
+            site = self.body_site.get(body)
+            if site is None:
+                other.add(m.body(body).name)
+                continue
+            p = d.site_xpos[self.site_id[site]]
+            out[site][:3] += f_world
+            out[site][3:] += np.cross(c.pos - p, f_world)
+        return ContactReading(out, tuple(sorted(other)))
+
+
+def _is_descendant(m: mujoco.MjModel, body: int, root: int) -> bool:
+    while body > 0:
+        if body == root:
+            return True
+        body = int(m.body_parentid[body])
+    return False

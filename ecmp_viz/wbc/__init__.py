@@ -1,0 +1,19 @@
+"""ecmp_viz.wbc: whole-body control (inverse-dynamics QP, daqp), free of mujoco."""
+
+from ecmp_viz.wbc.qp import (
+    ContactTask,
+    Strategies,
+    WbcCommand,
+    WbcGains,
+    WbcResult,
+    WholeBodyController,
+)
+
+__all__ = [
+    "ContactTask",
+    "Strategies",
+    "WbcCommand",
+    "WbcGains",
+    "WbcResult",
+    "WholeBodyController",
+]
