@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import daqp
@@ -474,13 +474,17 @@ def solve_reference(
     weights: AnkleQpWeights | None = None,
     equalities: Literal["hard", "residual"] = "hard",
 ) -> AnkleQpResult:
-    """Readable cvxpy + Clarabel formulation of eq. (64), physical units.
+    """Readable cvxpy + Clarabel formulation of eq. (64); tests and benchmarks only.
 
-    Written term by term as in the paper (the cross products by hand), with
-    the weights of :class:`AnkleQpWeights` converted to physical units
-    (module docstring). ``equalities="hard"`` makes the e_z and τ_c tasks
-    constraints (Q2, Q3 → ∞), ``"residual"`` keeps them as the paper's
-    weighted terms. Slow (milliseconds); for tests and benchmarks.
+    Written term by term as in the paper (cross products by hand, constraints
+    per contact from :func:`contact_inequalities`), independently of the
+    hot path's matrices. For Clarabel's sake each contact's wrench is a
+    variable in eCMP units, ``u_i = k w_i`` with ``k = b²/m`` (then
+    ``e = x_xy − Σ u_i,xy`` exactly as eq. (65), and the weights are those of
+    :class:`AnkleQpWeights`); written in Newtons the same problem carries
+    weights of ~1e-12 and Clarabel reports inaccurate solutions.
+    ``equalities="hard"`` makes the e_z and τ_c tasks constraints (Q2, Q3 →
+    ∞), ``"residual"`` keeps them as the paper's weighted terms.
     """
     import cvxpy as cp
 
@@ -490,63 +494,58 @@ def solve_reference(
     x = p.com
     forces, torques, cons = [], [], []
     for c in contacts:
-        f = cp.Variable(3)
-        forces.append(f)
+        u_f = cp.Variable(3)  # k f_i
+        forces.append(u_f)
         A_i, b_i = contact_inequalities(c, kinds)
         if c.wrench_dim == 6:
-            tq = cp.Variable(3)
-            torques.append(tq)
-            cons.append(A_i[:, :3] @ f + A_i[:, 3:] @ tq <= b_i)
+            u_t = cp.Variable(3)  # k τ_i
+            torques.append(u_t)
+            cons.append(A_i[:, :3] @ u_f + A_i[:, 3:] @ u_t <= k * b_i)
         else:
             torques.append(None)
-            cons.append(A_i @ f <= b_i)
-    f_sum = sum(forces)
-    e_ankle = x[:2] - k * f_sum[:2]  # eq. (65)
-    tau_c = 0
+            cons.append(A_i @ u_f <= k * b_i)
+    u_sum = sum(forces)
+    e_ankle = x[:2] - u_sum[:2]  # eq. (65): x_xy − (b²/m) Σ f_xy
+    k_tau_c = 0  # k Σ (f_i × x_ic + τ_i), eq. (59)
     for c, f, tq in zip(contacts, forces, torques, strict=True):
         r = x - c.position  # x_ic
         cross = cp.hstack(
             [f[1] * r[2] - f[2] * r[1], f[2] * r[0] - f[0] * r[2], f[0] * r[1] - f[1] * r[0]]
         )
-        tau_c = tau_c + cross + (tq if tq is not None else 0)
+        k_tau_c = k_tau_c + cross + (tq if tq is not None else 0)
     cost = w.ecmp * cp.sum_squares(p.e_nom - e_ankle)
-    ez_task = p.e_z_cmd - x[2] + k * f_sum[2]
-    tau_task = p.tau_c_cmd - tau_c
+    ez_task = p.e_z_cmd - x[2] + u_sum[2]
+    tau_task = k * p.tau_c_cmd - k_tau_c
     if equalities == "hard":
         cons += [ez_task == 0, tau_task == 0]
     else:
         cost += w.vertical * cp.square(ez_task)
-        cost += (w.torque * k * k) * cp.sum_squares(tau_task)
+        cost += w.torque * cp.sum_squares(tau_task)
     if p.d is not None:
         cost += w.orthogonal * cp.square(p.d @ (p.e_des - e_ankle))
-    reg = sum(cp.sum_squares(f) for f in forces) + sum(
-        cp.sum_squares(t) for t in torques if t is not None
-    )
-    cost += (w.regularization * k * k) * reg
+    reg = sum(cp.sum_squares(f) for f in forces)
+    reg = reg + sum(cp.sum_squares(t) for t in torques if t is not None)
+    cost += w.regularization * reg
     prob = cp.Problem(cp.Minimize(cost), cons)
+    n = sum(c.wrench_dim for c in contacts)
     t0 = time.perf_counter()
     try:
         prob.solve(
-            solver=cp.CLARABEL,
-            tol_gap_abs=1e-12,
-            tol_gap_rel=1e-12,
-            tol_feas=1e-12,
-            max_iter=500,
+            solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500
         )
     except cp.SolverError:
-        return _failed(sum(c.wrench_dim for c in contacts), time.perf_counter() - t0, 0)
+        return _failed(n, time.perf_counter() - t0, 0)
     dt = time.perf_counter() - t0
     if prob.status not in ("optimal", "optimal_inaccurate"):
-        return _failed(sum(c.wrench_dim for c in contacts), dt, 0)
+        return _failed(n, dt, 0)
     parts = []
     for f, tq in zip(forces, torques, strict=True):
         parts.append(f.value)
         if tq is not None:
             parts.append(tq.value)
-    wrench = np.concatenate(parts)
     helper = AnkleQp(contacts, kinds, w)
     helper._fill_common(p)
-    res = helper._result(wrench * k, p, dt, 0, "clarabel", equalities)
+    res = helper._result(np.concatenate(parts), p, dt, 0, "clarabel", equalities)
     if prob.status == "optimal_inaccurate" and res.status == "solved":
-        res = AnkleQpResult(**{**res.__dict__, "status": "inaccurate"})
+        res = replace(res, status="inaccurate")
     return res
