@@ -1,0 +1,432 @@
+"""Fast exact projection by the shadow-vertex (parametric) simplex (paper sec. 4.3).
+
+Same problem as :func:`ecmp_viz.geometry.projection.project`: the image of
+``{w : A w <= b, C w = d}`` under ``e = e0 + E w`` (eq. 58), clipped to the square
+``|e - center|_inf <= box``. Instead of one LP per support query, one dense
+simplex tableau is rotated once around the polygon:
+
+1. *Reduction.* The equalities are eliminated (``w = w_p + N y``, N an orthonormal
+   null-space basis of C; an inconsistent ``C w = d`` gives the empty set), the box
+   is added as four rows, and the lineality space of the rows (directions that no
+   row constrains, which the box rows' presence forces into ker E) is quotiented
+   out, so ``P = {x : G x <= h}`` is pointed and ``e = m0 + M x``.
+2. *Phase 1 (dual simplex).* The box rows give a dual-feasible basis for the
+   objective ``Mᵀ a(θ0)`` at once; the dual simplex then finds an optimal vertex,
+   or a Farkas certificate of emptiness.
+3. *Rotation.* At a basis B the duals ``λ(θ) = G_B^{-T} Mᵀ a(θ)`` are linear in
+   ``a(θ) = (cos θ, sin θ)``, so the angle at which the first one turns negative is
+   ``atan2(λ_i, -λ_i')``. That row leaves, a ratio test along the edge picks the one
+   that enters; one full turn visits every polygon vertex with one pivot per edge
+   plus degenerate pivots. Ties (primal degeneracy at the apex-like vertices of
+   the force cones, dual degeneracy at edges that project to a point) are broken
+   by Bland's rule on the problem at ``θ + ε``, which cannot cycle.
+4. Every polygon vertex is recomputed from its basis by one fresh solve and
+   checked for primal feasibility; any inconsistency raises
+   :class:`ShadowVertexError` (``project_auto`` then falls back to the reference).
+
+The tableau ``T = G G_B^{-1}`` (m × k) and ``Λ = G_B^{-T} Mᵀ`` (k × 2) get a rank-1
+update per pivot and are refactored every ``_REFACTOR`` pivots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import qr as _qr_pivoted
+
+from ecmp_viz.errors import SolverError
+from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
+
+#: Pivots between refactorisations of the basis inverse.
+_REFACTOR = 24
+#: Primal feasibility tolerance on unit-norm rows, in scaled units (≈ metres of eCMP).
+_TOL_FEAS = 1e-9
+#: Smallest tableau entry taken as a pivot.
+_TOL_PIV = 1e-11
+#: Angles below this [rad] count as "now" (the vertex in between is lost by < box·angle).
+_TOL_ANG = 1e-11
+_TWO_PI = 2.0 * np.pi
+#: Starting direction of the rotation [rad] (generic: not an axis, not a diagonal).
+_THETA0 = 0.3141592653589793 * 0.7
+
+
+class ShadowVertexError(SolverError):
+    """The shadow-vertex method hit an internal inconsistency (use the reference)."""
+
+
+@dataclass(frozen=True)
+class FastProjectedPolygon(ProjectedPolygon):
+    """A :class:`ProjectedPolygon` that also says how it was computed.
+
+    Attributes:
+        method: "shadow" (this module) or "reference" (the HiGHS expansion).
+        pivots: simplex pivots of the shadow-vertex method (phase 1 + rotation).
+        fallback_reason: why :func:`project_auto` fell back, or None.
+    """
+
+    method: str = "shadow"
+    pivots: int = 0
+    fallback_reason: str | None = None
+
+    @property
+    def fell_back(self) -> bool:
+        return self.fallback_reason is not None
+
+
+@dataclass(frozen=True)
+class _Reduced:
+    """``P = {x : G x <= h}`` (unit rows, box rows included) and ``e = m0 + M x``."""
+
+    G: np.ndarray
+    h: np.ndarray
+    M: np.ndarray
+    m0: np.ndarray
+    box_rows: np.ndarray  # indices into G of (+Mx, +My, -Mx, -My); -1 when dropped
+
+
+class _Empty(Exception):
+    """The polyhedron is empty (raised inside the reduction and phase 1)."""
+
+
+def _reduce(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    d: np.ndarray,
+    E: np.ndarray,
+    e0: np.ndarray,
+    center: np.ndarray,
+    box: float,
+) -> _Reduced:
+    n = E.shape[1]
+    nE = float(np.abs(E).max()) if E.size else 0.0
+    scale = 1.0 / nE if nE > 0.0 else 1.0  # w = scale · u, u in metres of eCMP
+    Es = E * scale
+    if C.shape[0]:
+        Cs = C * scale
+        U, S, Vt = np.linalg.svd(Cs, full_matrices=True)
+        r = int(np.count_nonzero(S > 1e-11 * S[0])) if S.size and S[0] > 0 else 0
+        u_p = Vt[:r].T @ ((U[:, :r].T @ d) / S[:r])
+        if np.linalg.norm(Cs @ u_p - d) > 1e-9 * (1.0 + np.linalg.norm(d)):
+            raise _Empty
+        N = Vt[r:].T
+    else:
+        u_p = np.zeros(n)
+        N = np.eye(n)
+    As = A * scale
+    M = Es @ N
+    m0 = e0 + Es @ u_p
+    G = np.vstack([M, -M, As @ N])
+    h = np.concatenate([center + box - m0, -(center - box - m0), b - As @ u_p])
+    ref = np.concatenate([np.linalg.norm(Es, axis=1)] * 2 + [np.linalg.norm(As, axis=1)])
+    ref[ref == 0.0] = 1.0
+    norms = np.linalg.norm(G, axis=1)
+    zero = norms <= 1e-10 * ref
+    if np.any(h[zero] / ref[zero] < -_TOL_FEAS):
+        raise _Empty
+    keep = ~zero
+    idx = np.full(len(G), -1)
+    idx[keep] = np.arange(int(keep.sum()))
+    G = G[keep] / norms[keep, None]
+    h = h[keep] / norms[keep]
+    if G.shape[0] and G.shape[1]:
+        # Quotient out the lineality space: x = Vt[:k] y spans the row space of G.
+        _, S, Vt = np.linalg.svd(G, full_matrices=False)
+        k = int(np.count_nonzero(S > 1e-10 * S[0])) if S[0] > 0 else 0
+        G = G @ Vt[:k].T
+        M = M @ Vt[:k].T
+    else:
+        G = np.zeros((G.shape[0], 0))
+        M = np.zeros((2, 0))
+    return _Reduced(G=G, h=h, M=M, m0=m0, box_rows=idx[:4])
+
+
+class _Tableau:
+    """Dense simplex data of basis B (k row indices) for {x : G x <= h}."""
+
+    def __init__(self, G: np.ndarray, h: np.ndarray, M: np.ndarray, basis: np.ndarray) -> None:
+        self.G, self.h, self.M = G, h, M
+        self.m, self.k = G.shape
+        self.B = np.array(basis, dtype=np.intp)
+        self.inB = np.zeros(self.m, dtype=bool)
+        self.inB[self.B] = True
+        self.pivots = 0
+        self._since = 0
+        self.refactor()
+
+    def refactor(self) -> None:
+        GB = self.G[self.B]
+        if np.linalg.cond(GB) > 1e12:
+            raise ShadowVertexError("basis matrix is singular")
+        Binv = np.linalg.inv(GB)
+        T = self.G @ Binv
+        T[self.B] = np.eye(self.k)
+        self.T = T
+        self.Lam = (self.M @ Binv).T.copy()  # k × 2
+        z = Binv @ self.h[self.B]
+        s = self.h - self.G @ z
+        s[self.B] = 0.0
+        self.s = s
+        self._since = 0
+
+    def pivot(self, p: int, q: int, t: float) -> None:
+        """Row q enters at basis position p; the vertex moves t along -G_B^{-1} e_p."""
+        T = self.T
+        col = T[:, p].copy()
+        u = T[q]
+        up = u[p]
+        v = u / up
+        v[p] = 1.0 - 1.0 / up
+        T -= np.outer(col, v)
+        T[q] = 0.0
+        T[q, p] = 1.0
+        self.Lam -= np.outer(v, self.Lam[p])
+        self.s += t * col
+        self.s[q] = 0.0
+        self.inB[self.B[p]] = False
+        self.inB[q] = True
+        self.B[p] = q
+        self.pivots += 1
+        self._since += 1
+        if self._since >= _REFACTOR:
+            self.refactor()
+
+
+def _initial_basis(R: _Reduced, a: np.ndarray) -> np.ndarray:
+    """A basis dual-feasible for max (Mᵀa)·x: box rows carrying Mᵀa, completed by QR."""
+    G, M = R.G, R.M
+    k = G.shape[1]
+    px, py = R.box_rows[0], R.box_rows[1]
+    chosen: list[int] = []
+    cand = [(i, a[j]) for j, i in enumerate((px, py)) if i >= 0]
+    if len(cand) == 2 and np.linalg.matrix_rank(G[[px, py]], tol=1e-9) == 2:
+        chosen = [px, py]  # a has positive components: both multipliers >= 0
+    elif cand:
+        # Parallel (or single) box rows: Mᵀa = α g for the first row's unit g.
+        i = cand[0][0]
+        c = M.T @ a
+        alpha = float(G[i] @ c)
+        if abs(alpha) > 1e-12 * max(1.0, float(np.linalg.norm(c))):
+            j = i if alpha > 0 else _neg_row(R, i)
+            chosen = [j]
+    need = k - len(chosen)
+    if need == 0:
+        return np.array(chosen, dtype=np.intp)
+    mask = np.ones(G.shape[0], dtype=bool)
+    mask[chosen] = False
+    for i in R.box_rows:  # box rows are parallel to chosen ones or needed later
+        if i >= 0 and len(chosen):
+            mask[i] = False
+    rest = np.flatnonzero(mask)
+    if len(rest) < need:
+        rest = np.flatnonzero(np.isin(np.arange(G.shape[0]), chosen, invert=True))
+    Rm = G[rest]
+    if chosen:
+        Q, _ = np.linalg.qr(G[chosen].T)
+        Rm = Rm - (Rm @ Q) @ Q.T
+    Rf, piv = _qr_pivoted(Rm.T, pivoting=True, mode="r")
+    if len(piv) < need or abs(Rf[need - 1, need - 1]) < 1e-9:
+        raise ShadowVertexError("cannot complete a starting basis")
+    return np.array(chosen + list(rest[piv[:need]]), dtype=np.intp)
+
+
+def _neg_row(R: _Reduced, i: int) -> int:
+    """Index of the opposite box row of box row i."""
+    pos = int(np.flatnonzero(R.box_rows == i)[0])
+    j = int(R.box_rows[(pos + 2) % 4])
+    if j < 0:
+        raise ShadowVertexError("missing opposite box row")
+    return j
+
+
+def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
+    """Dual simplex to an optimal vertex for direction a; raises _Empty if infeasible."""
+    for it in range(max_iter):
+        s = tab.s
+        if it < max_iter // 2:
+            q = int(np.argmin(s))
+            if s[q] >= -_TOL_FEAS:
+                return
+        else:  # Bland's rule: cannot cycle
+            viol = np.flatnonzero(s < -_TOL_FEAS)
+            if not len(viol):
+                return
+            q = int(viol[0])
+        Tq = tab.T[q]
+        cand = Tq > 1e-9
+        if not cand.any():
+            raise _Empty  # Farkas: g_q = Σ T_ql g_Bl with T_ql <= 0
+        lam = np.maximum(tab.Lam @ a, 0.0)
+        ratios = np.full(tab.k, np.inf)
+        ratios[cand] = lam[cand] / Tq[cand]
+        rmin = ratios.min()
+        ties = np.flatnonzero(ratios <= rmin + 1e-12 * (1.0 + rmin))
+        p = int(ties[np.argmin(tab.B[ties])])
+        tab.pivot(p, q, -s[q] / Tq[p])
+    raise ShadowVertexError("phase 1 did not converge")
+
+
+def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> list[np.ndarray]:
+    """One full turn of the objective; the bases of the polygon vertices, CCW."""
+    theta = theta0
+    end = theta0 + _TWO_PI
+    records: list[np.ndarray] = []
+    while True:
+        if tab.pivots > max_pivots:
+            raise ShadowVertexError("pivot cap reached")
+        ca, sa = np.cos(theta), np.sin(theta)
+        L = tab.Lam
+        lam = L @ np.array([ca, sa])
+        dlam = L @ np.array([-sa, ca])
+        rho = np.hypot(lam, dlam)
+        live = rho > 1e-11 * max(1.0, float(rho.max()))
+        if not live.any():  # the objective is 0 on P: a point
+            records.append(tab.B.copy())
+            return records
+        if np.any(lam[live] < -1e-7 * rho[live]):
+            tab.refactor()
+            continue
+        delta = np.full(tab.k, np.inf)
+        delta[live] = np.arctan2(np.maximum(lam[live], 0.0), -dlam[live])
+        dmin = float(delta.min())
+        if dmin <= _TOL_ANG:
+            ties = np.flatnonzero(delta <= _TOL_ANG)
+        else:
+            records.append(tab.B.copy())
+            if theta + dmin >= end:
+                return records
+            theta += dmin
+            ties = np.flatnonzero(delta <= dmin + _TOL_ANG)
+        p = int(ties[np.argmin(tab.B[ties])])
+        col = tab.T[:, p]
+        cand = (~tab.inB) & (col < -_TOL_PIV)
+        if not cand.any():
+            raise ShadowVertexError("unbounded edge")
+        idx = np.flatnonzero(cand)
+        ratios = np.maximum(tab.s[idx], 0.0) / -col[idx]
+        tmin = float(ratios.min())
+        q = int(idx[np.flatnonzero(ratios <= tmin + 1e-12 * (1.0 + tmin))[0]])
+        tab.pivot(p, q, tmin)
+
+
+def _clean(verts: np.ndarray, tol: float) -> np.ndarray:
+    """Drop vertices within ``tol`` of the segment of their neighbours (down to a point)."""
+    h = verts
+    changed = True
+    while changed and len(h) >= 3:
+        changed = False
+        for i in range(len(h)):
+            a, p, b = h[i - 1], h[i], h[(i + 1) % len(h)]
+            if poly.point_segment_distance(p, a, b) <= tol:
+                h = np.delete(h, i, axis=0)
+                changed = True
+                break
+    if len(h) == 2 and np.linalg.norm(h[1] - h[0]) <= tol:
+        h = h[:1]
+    return h
+
+
+def _shadow(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    d: np.ndarray,
+    E: np.ndarray,
+    e0: np.ndarray,
+    center: np.ndarray,
+    box: float,
+    tol: float,
+) -> tuple[np.ndarray, int]:
+    """Polygon vertices (CCW) and the pivot count; raises ShadowVertexError."""
+    try:
+        R = _reduce(A, b, C, d, E, e0, center, box)
+    except _Empty:
+        return poly.empty(), 0
+    G, h, M = R.G, R.h, R.M
+    m, k = G.shape
+    if k == 0:  # a single point x = 0 (no free direction left)
+        if m and np.min(h) < -_TOL_FEAS:
+            return poly.empty(), 0
+        return R.m0[None, :].copy(), 0
+    a0 = np.array([np.cos(_THETA0), np.sin(_THETA0)])
+    tab = _Tableau(G, h, M, _initial_basis(R, a0))
+    try:
+        _phase1(tab, a0, max_iter=20 * (m + k))
+    except _Empty:
+        return poly.empty(), tab.pivots
+    bases = _rotate(tab, _THETA0, max_pivots=tab.pivots + 40 * m + 200)
+    Bs = np.array(bases)
+    GB = G[Bs]  # (V, k, k)
+    z = np.linalg.solve(GB, h[Bs][..., None])[..., 0]  # (V, k)
+    viol = float((z @ G.T - h).max())
+    if viol > 1e-7:
+        raise ShadowVertexError(f"vertex violates a row by {viol:.2e}")
+    pts = R.m0 + z @ M.T
+    hull = poly.convex_hull(pts, tol=1e-18)
+    return _clean(hull, tol), tab.pivots
+
+
+def project_fast(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    d: np.ndarray,
+    E: np.ndarray,
+    e0: np.ndarray,
+    center: np.ndarray,
+    box: float = DEFAULT_BOX,
+    tol: float = DEFAULT_TOL,
+) -> FastProjectedPolygon:
+    """Exact horizontal section by the shadow-vertex simplex (same contract as ``project``).
+
+    Raises:
+        ShadowVertexError: on an internal numerical inconsistency (rare; see
+            :func:`project_auto`).
+    """
+    center = np.asarray(center, dtype=float)
+    verts, pivots = _shadow(
+        np.asarray(A, float),
+        np.asarray(b, float),
+        np.asarray(C, float),
+        np.asarray(d, float),
+        np.asarray(E, float),
+        np.asarray(e0, float),
+        center,
+        float(box),
+        float(tol),
+    )
+    unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
+    return FastProjectedPolygon(
+        vertices=verts, unbounded=unbounded, lp_count=0, method="shadow", pivots=pivots
+    )
+
+
+def project_auto(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    d: np.ndarray,
+    E: np.ndarray,
+    e0: np.ndarray,
+    center: np.ndarray,
+    box: float = DEFAULT_BOX,
+    tol: float = DEFAULT_TOL,
+) -> FastProjectedPolygon:
+    """:func:`project_fast`, or the reference ``project`` when it fails internally.
+
+    The result's ``method`` / ``fallback_reason`` say which one answered.
+    """
+    try:
+        return project_fast(A, b, C, d, E, e0, center, box=box, tol=tol)
+    except (ShadowVertexError, np.linalg.LinAlgError) as exc:
+        r = project(A, b, C, d, E, e0, center, box=box, tol=tol)
+        return FastProjectedPolygon(
+            vertices=r.vertices,
+            unbounded=r.unbounded,
+            lp_count=r.lp_count,
+            method="reference",
+            pivots=0,
+            fallback_reason=f"{type(exc).__name__}: {exc}",
+        )
