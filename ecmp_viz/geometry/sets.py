@@ -19,6 +19,7 @@ from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS, normalize_kinds
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
+from ecmp_viz.geometry.shadow import project_auto
 from ecmp_viz.geometry.wrench import build_wrench_polyhedron
 
 Method = Literal["exact", "qp"]
@@ -107,14 +108,34 @@ def recovering_set(feasible: np.ndarray, halfplane: HalfPlane | None) -> np.ndar
     )
 
 
+Backend = Literal["auto", "reference"]
+
+
 def project_kinds(
-    frame: Frame, kinds: Iterable[str], box: float = DEFAULT_BOX, tol: float = DEFAULT_TOL
+    frame: Frame,
+    kinds: Iterable[str] | None,
+    box: float = DEFAULT_BOX,
+    tol: float = DEFAULT_TOL,
+    backend: Backend = "auto",
 ) -> ProjectedPolygon:
-    """Exact horizontal eCMP set of the frame under the given constraint kinds."""
+    """Exact horizontal eCMP set of the frame under the given constraint kinds.
+
+    Args:
+        frame: the frame.
+        kinds: constraint kinds (None: all four).
+        box: half-width of the clipping square [m].
+        tol: exactness tolerance [m].
+        backend: "auto" = the shadow-vertex simplex (falling back to the reference
+            on an internal failure); "reference" = support-LP expansion with HiGHS.
+    """
     P = build_wrench_polyhedron(frame, kinds)
     if not frame.contacts:
         return ProjectedPolygon(vertices=poly.empty(), unbounded=False)
-    return project(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
+    if backend == "reference":
+        return project(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
+    if backend != "auto":
+        raise ValueError(f"unknown backend {backend!r}; valid: auto, reference")
+    return project_auto(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
 
 
 def compute_sets(
@@ -123,6 +144,7 @@ def compute_sets(
     method: Method = "exact",
     directions: int = 72,
     box: float = DEFAULT_BOX,
+    backend: Backend = "auto",
 ) -> FrameSets:
     """Every horizontal eCMP set of a frame at its (e_z, τ_c).
 
@@ -134,13 +156,14 @@ def compute_sets(
             is the hull of the boundary points found, an inner approximation).
         directions: number of directions for the QP method.
         box: half-width of the clipping square for unbounded sets [m].
+        backend: exact-method backend (see :func:`project_kinds`).
 
     Returns:
         A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
     """
     kinds = normalize_kinds(constraints)
     if method == "exact":
-        solve = lambda ks: project_kinds(frame, ks, box=box)  # noqa: E731
+        solve = lambda ks: project_kinds(frame, ks, box=box, backend=backend)  # noqa: E731
     elif method == "qp":
         from ecmp_viz.geometry.qp import qp_polygon
 
