@@ -101,42 +101,46 @@ class ContactReading:
 
 
 class ContactMeter:
-    """Sums MuJoCo contact forces per end effector (body) into wrenches at a site."""
+    """Measured end-effector wrenches from MuJoCo's ``cfrc_ext`` (contacts + equalities).
+
+    ``mj_rnePostConstraint`` gives each body's external spatial force about its
+    subtree root's CoM (torque first, world axes); it is shifted here to the
+    end-effector site. Non end-effector robot bodies in contact are reported.
+    """
 
     def __init__(self, m: mujoco.MjModel, sites: dict[str, str]) -> None:
         """Args: sites maps a site name (e.g. ``left_sole``) to the robot body it sits on."""
         self.m = m
         self.sites = dict(sites)
         self.site_id = {s: m.site(s).id for s in sites}
-        self.body_site = {m.body(b).id: s for s, b in sites.items()}
+        self.site_body = {s: m.body(b).id for s, b in sites.items()}
         root = m.body("pelvis").id
-        self.robot_bodies = {i for i in range(m.nbody) if _is_descendant(m, i, root)}
-        self._f6 = np.zeros(6)
+        robot = np.array([_is_descendant(m, i, root) for i in range(m.nbody)])
+        allowed = np.zeros(m.nbody, dtype=bool)
+        allowed[list(self.site_body.values())] = True
+        self._robot_geom = robot[m.geom_bodyid]
+        self._bad_geom = (robot & ~allowed)[m.geom_bodyid]
 
     def read(self, d: mujoco.MjData) -> ContactReading:
-        """Measured wrenches and unexpected contacts of the current step."""
+        """Measured wrenches and unexpected contacts of the last step (call after mj_step)."""
         m = self.m
-        out = {s: np.zeros(6) for s in self.sites}
-        other: set[str] = set()
-        for i in range(d.ncon):
-            c = d.contact[i]
-            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-            r1, r2 = b1 in self.robot_bodies, b2 in self.robot_bodies
-            if r1 == r2:
-                continue
-            body, sign = (b1, -1.0) if r1 else (b2, 1.0)
-            # mj_contactForce: force of geom1 on geom2 in the contact frame (rows of frame)
-            mujoco.mj_contactForce(m, d, i, self._f6)
-            frame = c.frame.reshape(3, 3)
-            f_world = sign * (frame.T @ self._f6[:3])
-            site = self.body_site.get(body)
-            if site is None:
-                other.add(m.body(body).name)
-                continue
-            p = d.site_xpos[self.site_id[site]]
-            out[site][:3] += f_world
-            out[site][3:] += np.cross(c.pos - p, f_world)
-        return ContactReading(out, tuple(sorted(other)))
+        mujoco.mj_rnePostConstraint(m, d)
+        out = {}
+        for s, b in self.site_body.items():
+            tc, f = d.cfrc_ext[b, :3], d.cfrc_ext[b, 3:]
+            r = d.subtree_com[m.body_rootid[b]] - d.site_xpos[self.site_id[s]]
+            tau = tc + np.array(
+                [r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]]
+            )
+            out[s] = np.concatenate([f, tau])
+        other: tuple[str, ...] = ()
+        if d.ncon:
+            geoms = d.contact.geom[: d.ncon]
+            bad = self._bad_geom[geoms] & ~self._robot_geom[geoms[:, ::-1]]
+            if bad.any():
+                bodies = {int(m.geom_bodyid[g]) for g in geoms[bad]}
+                other = tuple(sorted(m.body(i).name for i in bodies))
+        return ContactReading(out, other)
 
 
 def _is_descendant(m: mujoco.MjModel, body: int, root: int) -> bool:

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
-import pinocchio as pin
 
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
@@ -127,6 +126,10 @@ RECORD_FIELDS = (
     "qp_wrench_left_sole",
     "qp_wrench_right_sole",
     "other_contacts",
+    "left_sole_pos",
+    "right_sole_pos",
+    "left_sole_tilt",
+    "right_sole_tilt",
 )
 
 
@@ -158,6 +161,7 @@ class Simulation:
         self.push_body = self.m.body(config.push.body).id if config.push is not None else -1
         self.push_site = self.m.site("pelvis_push").id
         self._init_state()
+        self._make_contacts()
 
     # --------------------------------------------------------------- setup
     def _init_state(self) -> None:
@@ -195,59 +199,56 @@ class Simulation:
         self.sole_init = {s: robot.frame_pose(q, s) for s in SOLES}
 
     # --------------------------------------------------------------- tick
-    def estimate(self, q: np.ndarray, v: np.ndarray) -> dict:
-        """Model-based state estimate: CoM, CoM velocity, DCM, angular momentum, sole poses."""
-        model, data = self.robot.model, self.robot.data
-        pin.centerOfMass(model, data, q, v, False)
-        com, vcom = data.com[0].copy(), data.vcom[0].copy()
-        h = np.asarray(pin.computeCentroidalMomentum(model, data, q, v)).copy()
-        pin.updateFramePlacements(model, data)
-        soles = {}
+    def _make_contacts(self) -> None:
+        cfg = self.config
+        self.contact_tasks = []
         for s in SOLES:
-            oMf = data.oMf[self.robot.frame_id(s)]
-            soles[s] = (oMf.translation.copy(), oMf.rotation.copy())
-        R_base = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+            c = SurfaceContact(
+                s,
+                np.zeros(3),
+                np.eye(3),
+                FOOT_LENGTH_M / 2,
+                FOOT_WIDTH_M / 2,
+                cfg.mu,
+                cop_bounds=(-cfg.cop_half_x, cfg.cop_half_x, -cfg.cop_half_y, cfg.cop_half_y),
+            )
+            self.contact_tasks.append(ContactTask(s, c))
+        if cfg.hand_contact:
+            hand = PointContact(
+                "right_hand", BAR_CONTACT_POINT, np.array([0.0, 1.0, 0.0]), -5.0, 35.0, None, 35.0
+            )
+            self.contact_tasks.append(ContactTask("right_hand", hand, in_frame=False))
+
+    def estimate(self, q: np.ndarray, v: np.ndarray) -> dict:
+        """Model-based state estimate: CoM, CoM velocity, DCM, angular momentum, sole poses.
+
+        Runs the whole-body controller's dynamics update (shared, computed once).
+        """
+        wbc = self.wbc
+        wbc.update(q, v)
+        com, vcom = wbc.com, wbc.com_velocity
+        soles = {s: wbc.frame_pose(s) for s in SOLES}
+        R_base = wbc.data.oMi[1].rotation.copy()
         return {
             "com": com,
             "com_vel": vcom,
             "dcm": com + self.b * vcom,
-            "l_c": h[3:],
+            "l_c": wbc.momentum[3:],
             "soles": soles,
             "R_base": R_base,
             "omega_world": R_base @ v[3:6],
         }
 
     def contacts(self, est: dict) -> list[ContactTask]:
-        """Contact tasks from the measured sole poses (and the hand on the bar)."""
-        cfg = self.config
+        """Contact tasks (frame-attached feet, world-fixed hand on the bar)."""
+        return self.contact_tasks
+
+    def world_contacts(self, est: dict) -> list:
+        """The active contacts placed in the world (for the recovery law's ankle QP)."""
         out = []
-        for s in SOLES:
-            p, R = est["soles"][s]
-            c = SurfaceContact(
-                s,
-                p,
-                R,
-                FOOT_LENGTH_M / 2,
-                FOOT_WIDTH_M / 2,
-                cfg.mu,
-                cop_bounds=(-cfg.cop_half_x, cfg.cop_half_x, -cfg.cop_half_y, cfg.cop_half_y),
-            )
-            out.append(ContactTask(s, c))
-        if cfg.hand_contact:
-            out.append(
-                ContactTask(
-                    "right_hand",
-                    PointContact(
-                        "right_hand",
-                        BAR_CONTACT_POINT,
-                        np.array([0.0, 1.0, 0.0]),
-                        -5.0,
-                        35.0,
-                        None,
-                        35.0,
-                    ),
-                )
-            )
+        for c in self.contact_tasks:
+            p, R = est["soles"].get(c.frame, (None, None))
+            out.append(c.world_contact(p, R) if c.in_frame else c.contact)
         return out
 
     def _command(self, est: dict) -> BalanceOutput:
@@ -282,8 +283,8 @@ class Simulation:
             contacts = self.contacts(est)
             bal = self._command(est)
             t1 = time.perf_counter()
-            res = self.wbc.step(
-                q, v, WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref), contacts, cfg.strategies
+            res = self.wbc.solve(
+                WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref), contacts, cfg.strategies
             )
             self.smap.set_torques(res.tau, d)
             f_push = push.force(t) if push is not None else np.zeros(3)
@@ -377,6 +378,11 @@ class _Recorder:
         for s in SOLES:
             a[f"qp_wrench_{s}"][k] = res.wrenches.get(s, np.zeros(6))
         a["other_contacts"][k] = len(reading.other_contacts)
+        for s in SOLES:
+            p, R = est["soles"][s]
+            R0 = sim.sole_init[s][1]
+            a[f"{s}_pos"][k] = p
+            a[f"{s}_tilt"][k] = np.arccos(np.clip(R[:, 2] @ R0[:, 2], -1.0, 1.0))
         self.touched.update(reading.other_contacts)
 
     def finish(self) -> dict:

@@ -74,19 +74,37 @@ class ContactTask:
 
     Attributes:
         frame: robot frame whose origin is the contact position (e.g. ``left_sole``).
-        contact: geometry (position, orientation, limits) at this tick.
+        contact: constraint geometry. With ``in_frame=True`` (default) it is given
+            in the frame's own coordinates (position at the origin) and moves with
+            the measured frame pose; with ``in_frame=False`` it is fixed in the
+            world (e.g. the hand's point contact on the bar).
         kinds: constraint kinds for surface contacts (None = all: CoP, friction,
             torsion); unilaterality is always included.
+        in_frame: see ``contact``.
     """
 
     frame: str
     contact: SurfaceContact | PointContact
     kinds: tuple[str, ...] | None = None
+    in_frame: bool = True
+
+    def __post_init__(self) -> None:
+        if self.in_frame and np.linalg.norm(self.contact.position) > 1e-12:
+            raise WbcInputError(
+                f"contact {self.contact.name!r}: a frame-attached contact must sit at the "
+                "frame origin (position 0 in frame coordinates)"
+            )
 
     @property
     def dim(self) -> int:
         """Wrench dimension: 6 (surface) or 3 (point)."""
         return 3 if isinstance(self.contact, PointContact) else 6
+
+    def world_contact(self, p_world_frame: np.ndarray, R_world_frame: np.ndarray):
+        """The contact in the world for a frame pose (for the ankle QP / logging)."""
+        if not self.in_frame:
+            return self.contact
+        return self.contact.transformed(R_world_frame, p_world_frame)
 
 
 @dataclass(frozen=True)
@@ -172,10 +190,6 @@ class WbcResult:
         return self.status == 1
 
 
-def _skew(r: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-
-
 class WholeBodyController:
     """The inverse-dynamics QP. One instance per robot; ``step`` once per tick."""
 
@@ -188,7 +202,50 @@ class WholeBodyController:
         self.tau_max = np.array(self.model.effortLimit[6:], dtype=float)
         if self.tau_max.shape != (n,):
             raise WbcInputError("effort limits missing from the model")
-        self._last_x: np.ndarray | None = None
+        self._zero_nv = np.zeros(robot.nv)
+        self._tril = np.tril_indices(robot.nv, -1)
+        self._row_cache: dict = {}
+        self.com = np.zeros(3)
+        self.com_velocity = np.zeros(3)
+        self.momentum = np.zeros(6)
+
+    def update(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Compute the dynamics terms of this tick (call before :meth:`solve`).
+
+        After it, :attr:`com`, :attr:`com_velocity`, :attr:`momentum` and
+        :meth:`frame_pose` describe the measured state.
+        """
+        model, data = self.model, self.data
+        pin.computeAllTerms(model, data, q, v)  # M, nle, J, com, vcom, Ag, hg
+        M = data.M.copy()
+        M[self._tril] = M.T[self._tril]  # pinocchio fills the upper triangle only
+        self._M = M
+        self._h = data.nle.copy()
+        self.com = data.com[0].copy()
+        self.com_velocity = data.vcom[0].copy()
+        self.momentum = data.hg.vector.copy()
+        pin.forwardKinematics(model, data, q, v, self._zero_nv)
+        pin.updateFramePlacements(model, data)
+        self._q, self._v = q, v
+
+    def frame_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(p_world_frame, R_world_frame) at the last :meth:`update`."""
+        oMf = self.data.oMf[self.robot.frame_id(name)]
+        return oMf.translation.copy(), oMf.rotation.copy()
+
+    def _rows(self, c: ContactTask, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = (id(c.contact), c.kinds)
+        hit = self._row_cache.get(key)
+        if hit is None or hit[0] is not c.contact:
+            A_l, b = contact_inequalities(c.contact, c.kinds)
+            hit = (c.contact, A_l, b)
+            self._row_cache[key] = hit
+        _, A_l, b = hit
+        if not c.in_frame:
+            return A_l, b
+        if c.dim == 3:
+            return A_l @ R.T, b
+        return np.hstack([A_l[:, :3] @ R.T, A_l[:, 3:] @ R.T]), b
 
     def step(
         self,
@@ -198,10 +255,19 @@ class WholeBodyController:
         contacts: Sequence[ContactTask],
         strategies: Strategies = Strategies(),
     ) -> WbcResult:
-        """Solve one tick.
+        """:meth:`update` then :meth:`solve`."""
+        self.update(q, v)
+        return self.solve(command, contacts, strategies)
+
+    def solve(
+        self,
+        command: WbcCommand,
+        contacts: Sequence[ContactTask],
+        strategies: Strategies = Strategies(),
+    ) -> WbcResult:
+        """Solve one tick at the state of the last :meth:`update`.
 
         Args:
-            q, v: measured state (pinocchio conventions, see :mod:`ecmp_viz.model.robot`).
             command: commanded CoM force / torque and posture reference.
             contacts: active contacts (at least one).
             strategies: hip / height switches.
@@ -213,19 +279,14 @@ class WholeBodyController:
         t0 = time.perf_counter()
         g = self.gains
         model, data = self.model, self.data
+        q, v = self._q, self._v
         nv = model.nv
         nj = nv - 6
         if not contacts:
             raise WbcInputError("at least one contact is required")
         f_cmd = np.asarray(command.f_cmd, float).reshape(3)
         tau_c_cmd = np.asarray(command.tau_c_cmd, float).reshape(3)
-
-        pin.computeAllTerms(model, data, q, v)  # M, nle, joint Jacobians, com
-        M = np.triu(data.M) + np.triu(data.M, 1).T
-        h = data.nle.copy()
-        com = data.com[0].copy()
-        pin.forwardKinematics(model, data, q, v, np.zeros(nv))
-        pin.updateFramePlacements(model, data)
+        M, h, com = self._M, self._h, self.com
 
         dims = [c.dim for c in contacts]
         nw = int(sum(dims))
@@ -243,67 +304,69 @@ class WholeBodyController:
             Jc[offs : offs + d] = J[:d]
             bias[offs : offs + d] = acc.vector[:d] + g.kd_contact * (J[:d] @ v)
             x_i = data.oMf[fid].translation
-            S_f[:, offs : offs + 3] = np.eye(3)
-            S_t[:, offs : offs + 3] = -_skew(com - x_i)
+            r = com - x_i
+            S_f[0, offs], S_f[1, offs + 1], S_f[2, offs + 2] = 1.0, 1.0, 1.0
+            # f × r = −[r]× f  (eq. 59)
+            S_t[:, offs : offs + 3] = ((0.0, r[2], -r[1]), (-r[2], 0.0, r[0]), (r[1], -r[0], 0.0))
             if d == 6:
-                S_t[:, offs + 3 : offs + 6] = np.eye(3)
-            A_i, b_i = contact_inequalities(c.contact, c.kinds)
-            blk = np.zeros((A_i.shape[0], nx))
-            blk[:, nv + offs : nv + offs + d] = A_i
-            ineq_A.append(blk)
+                S_t[0, offs + 3], S_t[1, offs + 4], S_t[2, offs + 5] = 1.0, 1.0, 1.0
+            A_i, b_i = self._rows(c, data.oMf[fid].rotation)
+            ineq_A.append((slice(nv + offs, nv + offs + d), A_i))
             ineq_b.append(b_i)
             offs += d
 
-        # ---- cost: Σ W (A x - r)²
-        H = np.zeros((nx, nx))
-        f_lin = np.zeros(nx)
-
-        def add(A_rows: np.ndarray, r: np.ndarray, w: np.ndarray | float, cols: slice) -> None:
-            Aw = A_rows * (np.broadcast_to(w, r.shape)[:, None])
-            H[cols, cols] += A_rows.T @ Aw
-            f_lin[cols] -= Aw.T @ r
-
+        # ---- cost ½ Σ_j w_j ‖A_j x − r_j‖², written out block by block
         ws = slice(nv, nx)
         w_tau = g.w_torque * (1.0 if strategies.hip else g.strict_factor)
         w_fz = g.w_force_z * (1.0 if strategies.height else g.strict_factor)
-        add(S_f, f_cmd, np.array([g.w_force_xy, g.w_force_xy, w_fz]), ws)
-        add(S_t, tau_c_cmd, w_tau, ws)
-        # posture: joints and base angular acceleration (eq. 102)
-        v_ref = np.zeros(nv) if command.v_ref is None else command.v_ref
-        dq = pin.difference(model, command.q_ref, q)  # q ⊖ q_ref, tangent at q_ref
+        W_f = np.array([g.w_force_xy, g.w_force_xy, w_fz])
+        H = np.zeros((nx, nx))
+        f_lin = np.zeros(nx)
+        # 1-2. CoM force (eq. 94, 99) and torque about the CoM (eq. 59, 95)
+        H[ws, ws] = (S_f.T * W_f) @ S_f + w_tau * (S_t.T @ S_t) + g.w_wrench * np.eye(nw)
+        f_lin[ws] = -(S_f.T @ (W_f * f_cmd)) - w_tau * (S_t.T @ tau_c_cmd)
+        # 3. posture: joints and base angular acceleration (eq. 102)
+        v_ref = self._zero_nv if command.v_ref is None else command.v_ref
+        dq = pin.difference(model, command.q_ref, q)  # q ⊖ q_ref
         a_ref = -g.kp_joint * dq[6:] - g.kd_joint * (v[6:] - v_ref[6:])
-        Sel = np.zeros((nj, nv))
-        Sel[:, 6:] = np.eye(nj)
-        add(Sel, a_ref, g.w_posture, slice(0, nv))
         a_base_ref = -g.kp_base * dq[3:6] - g.kd_base * (v[3:6] - v_ref[3:6])
-        Sb = np.zeros((3, nv))
-        Sb[:, 3:6] = np.eye(3)
-        add(Sb, a_base_ref, g.w_base, slice(0, nv))
-        H[ws, ws] += g.w_wrench * np.eye(nw)
-        H[:nv, :nv] += g.w_acc * np.eye(nv)
+        diag = np.full(nv, g.w_acc)
+        diag[3:6] += g.w_base
+        diag[6:] += g.w_posture
+        H[np.arange(nv), np.arange(nv)] = diag
+        f_lin[3:6] = -g.w_base * a_base_ref
+        f_lin[6:nv] = -g.w_posture * a_ref
 
-        # ---- constraints
-        eq_A = np.zeros((6 + nw, nx))
-        eq_b = np.zeros(6 + nw)
-        eq_A[:6, :nv] = M[:6]
-        eq_A[:6, nv:] = -Jc[:, :6].T
-        eq_b[:6] = -h[:6]
-        eq_A[6:, :nv] = Jc
-        eq_b[6:] = -bias
-        tq_A = np.hstack([M[6:], -Jc[:, 6:].T])
-        A = np.vstack([eq_A, tq_A, *ineq_A])
+        # ---- constraints: dynamics + contact equalities, torque limits, contact rows
         n_in = int(sum(b.shape[0] for b in ineq_b))
-        bu = np.concatenate([eq_b, self.tau_max - h[6:], *ineq_b])
-        bl = np.concatenate([eq_b, -self.tau_max - h[6:], np.full(n_in, -1e30)])
+        n_eq = 6 + nw
+        A = np.zeros((n_eq + nj + n_in, nx))
+        bu = np.empty(A.shape[0])
+        bl = np.empty(A.shape[0])
+        A[:6, :nv] = M[:6]
+        A[:6, nv:] = -Jc[:, :6].T
+        bu[:6] = -h[:6]
+        A[6:n_eq, :nv] = Jc
+        bu[6:n_eq] = -bias
+        bl[:n_eq] = bu[:n_eq]
+        A[n_eq : n_eq + nj, :nv] = M[6:]
+        A[n_eq : n_eq + nj, nv:] = -Jc[:, 6:].T
+        bu[n_eq : n_eq + nj] = self.tau_max - h[6:]
+        bl[n_eq : n_eq + nj] = -self.tau_max - h[6:]
+        r0 = n_eq + nj
+        for blk, b_i in zip(ineq_A, ineq_b, strict=True):
+            A[r0 : r0 + blk[1].shape[0], blk[0]] = blk[1]
+            bu[r0 : r0 + b_i.shape[0]] = b_i
+            r0 += b_i.shape[0]
+        bl[n_eq + nj :] = -1e30
         sense = np.zeros(A.shape[0], dtype=np.int32)
-        sense[: 6 + nw] = 5
+        sense[:n_eq] = 5
         t1 = time.perf_counter()
         x, _, status, _ = daqp.solve(H, f_lin, A, bu, bl, sense)
         t2 = time.perf_counter()
 
         if status != 1:
             tau = np.clip(h[6:], -self.tau_max, self.tau_max)
-            self._last_x = None
             zero = {c.frame: np.zeros(d) for c, d in zip(contacts, dims, strict=True)}
             return WbcResult(
                 tau,

@@ -1,0 +1,82 @@
+"""Outcome of a simulated run: the issue's definition of "recovered".
+
+Recovered means: no robot body but the feet (and the grasping hand) touches
+anything, the soles slip < 5 mm and tilt < 2°, and the horizontal DCM error is
+back under 1 cm within 3 s after the push ends (or by the end of the run).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """Summary of a run.
+
+    Attributes:
+        recovered: all criteria below hold.
+        fell: a body other than the end effectors touched the world.
+        max_slip_m: largest horizontal sole displacement from its start [m].
+        max_tilt_rad: largest sole tilt from its start [rad].
+        max_dcm_error_m: largest horizontal |ξ − ξ^d| [m].
+        final_dcm_error_m: horizontal |ξ − ξ^d| at the end [m].
+        settle_time_s: time after the push end when the DCM error stayed < 1 cm
+            (None if never) [s].
+        qp_failures: ticks where the whole-body QP did not solve.
+    """
+
+    recovered: bool
+    fell: bool
+    max_slip_m: float
+    max_tilt_rad: float
+    max_dcm_error_m: float
+    final_dcm_error_m: float
+    settle_time_s: float | None
+    qp_failures: int
+
+
+def outcome(
+    record: dict,
+    slip_m: float = 0.005,
+    tilt_deg: float = 2.0,
+    dcm_tol_m: float = 0.01,
+    settle_s: float = 3.0,
+) -> Outcome:
+    """Evaluate a record of :meth:`ecmp_viz.sim.runner.Simulation.run`."""
+    t = record["time_ns"] * 1e-9
+    err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
+    slip = max(
+        float(np.max(np.linalg.norm(record[f"{s}_pos"][:, :2] - record[f"{s}_pos"][0, :2], axis=1)))
+        for s in ("left_sole", "right_sole")
+    )
+    tilt = max(float(np.max(record[f"{s}_tilt"])) for s in ("left_sole", "right_sole"))
+    fell = bool(np.any(record["other_contacts"] > 0))
+    push = record["meta"].get("push")
+    t_end_push = (push["start_s"] + push["duration_s"]) if push else 0.0
+    outside = np.nonzero(err >= dcm_tol_m)[0]
+    if outside.size == 0:
+        settle: float | None = 0.0
+    elif outside[-1] == len(err) - 1:
+        settle = None
+    else:
+        settle = max(0.0, float(t[outside[-1] + 1] - t_end_push))
+    ok = (
+        not fell
+        and slip < slip_m
+        and tilt < np.radians(tilt_deg)
+        and settle is not None
+        and settle <= settle_s
+    )
+    return Outcome(
+        ok,
+        fell,
+        slip,
+        tilt,
+        float(err.max()),
+        float(err[-1]),
+        settle,
+        int(np.sum(record["qp_status"] != 1)),
+    )
