@@ -1,0 +1,145 @@
+"""Ankle QP (eqs. 64-65): the DAQP hot path against the cvxpy + Clarabel reference
+and against the exact feasible polygon of the set engine."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ecmp_viz.control.ankle_qp import (
+    AnkleQp,
+    AnkleQpError,
+    AnkleQpWeights,
+    orthogonal_direction,
+    solve_reference,
+)
+from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
+from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.geometry.sets import project_kinds
+
+MASS = 79.2
+B = math.sqrt(0.9 / 9.81)
+HX, HY = 0.095, 0.0475
+
+
+def _foot(name, pos, rpy=(0.0, 0.0, 0.0), mu=0.4):
+    return SurfaceContact(name, pos, rotation_from_rpy(*rpy), HX, HY, mu)
+
+
+CONFIGS = {
+    "single": (_foot("right", [0.0, -0.1, 0.0]),),
+    "double": (_foot("left", [0.0, 0.1, 0.0]), _foot("right", [0.0, -0.1, 0.0], (0, 0, 0.2))),
+    "tilted": (
+        _foot("left", [0.05, 0.12, 0.06], (0.25, -0.1, 0.0)),
+        _foot("right", [-0.05, -0.1, 0.0], (0.0, 0.15, -0.1), mu=0.6),
+    ),
+    "hand": (
+        _foot("left", [0.0, 0.1, 0.0]),
+        _foot("right", [0.0, -0.1, 0.0]),
+        PointContact("right_hand", [0.3, -0.6, 1.1], [0.0, 1.0, 0.0], -5.0, 35.0, None, 35.0),
+    ),
+}
+
+
+def _com(contacts):
+    c = np.mean([ct.position for ct in contacts if isinstance(ct, SurfaceContact)], axis=0)
+    return c + np.array([0.0, 0.0, 0.9])
+
+
+def _cases(name, n, seed):
+    rng = np.random.default_rng(seed)
+    contacts = CONFIGS[name]
+    com0 = _com(contacts)
+    for _ in range(n):
+        com = com0 + rng.normal(0, [0.01, 0.01, 0.01])
+        e_d = com[:2] + rng.normal(0, 0.005, 2)
+        ang = rng.uniform(0, 2 * np.pi)
+        mag = rng.uniform(0.0, 0.35)
+        dxi = 0.45 * mag * np.array([np.cos(ang), np.sin(ang)])
+        e_nom = e_d + (1 + 4 * B) * dxi
+        tau = rng.normal(0, [2.0, 2.0, 0.5])
+        e_z = rng.uniform(-0.08, 0.04) + min(ct.position[2] for ct in contacts)
+        yield contacts, com, e_d, dxi, e_nom, tau, e_z
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_hot_path_matches_cvxpy_reference(name):
+    qp = AnkleQp(CONFIGS[name])
+    compared = 0
+    for contacts, com, e_d, dxi, e_nom, tau, e_z in _cases(
+        name, 25, seed=list(CONFIGS).index(name) + 100
+    ):
+        d = orthogonal_direction(dxi)
+        hot = qp.solve(com, B, MASS, e_nom, e_d, d, e_z, tau)
+        ref = solve_reference(contacts, com, B, MASS, e_nom, e_d, d, e_z, tau)
+        assert hot.ok
+        if not ref.ok:  # hard e_z/τ_c infeasible: the hot path must have used residuals
+            assert hot.mode == "residual"
+            continue
+        assert hot.mode == "hard"
+        assert np.abs(hot.e_ankle_xy - ref.e_ankle_xy).max() < 1e-6
+        assert abs(hot.e_z_residual_m) < 1e-9
+        assert np.abs(hot.tau_c_residual_nm).max() < 1e-6
+        assert hot.max_violation < 1e-6
+        compared += 1
+    assert compared >= 15
+
+
+@pytest.mark.parametrize("name", ["double", "hand"])
+def test_residual_layout_matches_reference_weighting(name):
+    """The residual form (the paper's Q2/Q3 weighting) against the cvxpy penalty form."""
+    w = AnkleQpWeights()
+    qp = AnkleQp(CONFIGS[name], weights=w, equalities="residual")
+    for contacts, com, e_d, dxi, e_nom, tau, e_z in _cases(name, 10, seed=7):
+        d = orthogonal_direction(dxi)
+        hot = qp.solve(com, B, MASS, e_nom, e_d, d, e_z, tau)
+        ref = solve_reference(
+            contacts, com, B, MASS, e_nom, e_d, d, e_z, tau, weights=w, equalities="residual"
+        )
+        assert hot.ok and ref.ok and hot.mode == "residual"
+        assert np.abs(hot.e_ankle_xy - ref.e_ankle_xy).max() < 1e-6
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_ankle_ecmp_lies_in_exact_feasible_polygon(name):
+    qp = AnkleQp(CONFIGS[name])
+    checked = 0
+    for contacts, com, e_d, dxi, e_nom, tau, e_z in _cases(name, 12, seed=11):
+        frame = Frame(MASS, com, B, e_z, tau, contacts)
+        pg = project_kinds(frame, ("cop", "friction", "torsion_upper", "torsion_lower")).vertices
+        res = qp.solve(com, B, MASS, e_nom, e_d, orthogonal_direction(dxi), e_z, tau)
+        if len(pg) < 3:
+            assert res.mode == "residual"  # nothing is feasible at this (e_z, τ_c)
+            continue
+        sd = poly.signed_distance(res.e_ankle_xy, pg)
+        assert sd <= 1e-6, f"e_ankle {sd} m outside the feasible polygon"
+        if poly.signed_distance(e_nom, pg) > 1e-4:  # saturated: on the boundary
+            assert sd >= -1e-6
+        checked += 1
+    assert checked >= 6
+
+
+def test_infeasible_torque_falls_back_to_residual_layout():
+    contacts = CONFIGS["double"]
+    qp = AnkleQp(contacts)
+    com = _com(contacts)
+    res = qp.solve(com, B, MASS, [0.0, 0.0], [0.0, 0.0], None, 0.0, [0.0, 0.0, 5e3])
+    assert res.ok and res.mode == "residual"
+    assert abs(res.tau_c_residual_nm[2]) > 100.0  # the torque cannot be produced
+    assert res.max_violation < 1e-6
+    assert qp.residual_solves == 1 and qp.failures == 0
+
+
+def test_bad_input_raises_typed_error():
+    qp = AnkleQp(CONFIGS["single"])
+    with pytest.raises(AnkleQpError):
+        qp.solve([0, 0], B, MASS, [0, 0], [0, 0], None, 0.0, [0, 0, 0])
+    with pytest.raises(AnkleQpError):
+        qp.solve([0, 0, 0.9], B, MASS, [np.nan, 0], [0, 0], None, 0.0, [0, 0, 0])
+    with pytest.raises(AnkleQpError):
+        AnkleQp(())
+    with pytest.raises(AnkleQpError):
+        AnkleQpWeights(ecmp=0.0)
