@@ -1,0 +1,329 @@
+"""Low-level MCAP layout: where the chunks are, from the summary or a linear scan.
+
+The official ``mcap`` reader trusts the summary and reads short records
+without noticing; a crashed writer leaves neither summary nor footer and
+possibly a half-written chunk. This module finds every *complete* chunk and
+its message index with bounded reads (record headers and index blocks only;
+chunk bodies are skipped with ``seek``), so opening a long log is fast and a
+truncated one is recovered up to its last complete chunk.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, ChunkIndex, Schema
+
+from loaders.errors import EmptyLogError, LogFormatError, NotMcapError
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_DATA_END = 0x06, 0x07, 0x08, 0x0F
+_FOOTER_LEN = 1 + 8 + 20
+_HDR = struct.Struct("<BQ")
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, len(compression)
+
+
+@dataclass(frozen=True)
+class ChunkInfo:
+    """One complete chunk record.
+
+    Attributes:
+        offset: file offset of the chunk record (its opcode byte).
+        start_ns, end_ns: first and last message log time in the chunk [ns].
+        compression: ``""``, ``"zstd"`` or ``"lz4"``.
+        data_offset: file offset of the (compressed) records.
+        data_size: their size in bytes.
+        uncompressed_size: size after decompression.
+        uncompressed_crc: CRC32 of the decompressed records (0: not set).
+        mi_offset: file offset of the message index block after the chunk (-1: none).
+        mi_length: its length in bytes.
+    """
+
+    offset: int
+    start_ns: int
+    end_ns: int
+    compression: str
+    data_offset: int
+    data_size: int
+    uncompressed_size: int
+    uncompressed_crc: int
+    mi_offset: int = -1
+    mi_length: int = 0
+
+
+@dataclass
+class McapLayout:
+    """What :func:`scan_layout` found.
+
+    Attributes:
+        channels, schemas: by id (from the summary, or from chunks read so far).
+        chunks: complete chunks, in file order.
+        from_summary: the summary section was present and used.
+        truncated: the data section ends before its DataEnd record.
+        lost_bytes: bytes after the last complete record (0 when not truncated).
+    """
+
+    channels: dict[int, Channel] = field(default_factory=dict)
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    chunks: list[ChunkInfo] = field(default_factory=list)
+    from_summary: bool = False
+    truncated: bool = False
+    lost_bytes: int = 0
+
+
+def _read_exact(f: BinaryIO, offset: int, n: int) -> bytes:
+    f.seek(offset)
+    b = f.read(n)
+    if len(b) != n:
+        raise EOFError
+    return b
+
+
+def check_magic(path: str | Path, f: BinaryIO, size: int) -> None:
+    """Raise a typed error unless the file starts with the MCAP magic."""
+    if size == 0:
+        raise EmptyLogError(path)
+    head = _read_exact(f, 0, min(size, 8))
+    if head != MAGIC[: len(head)]:
+        raise NotMcapError(path, head)
+    if size < 8 + _HDR.size:
+        raise LogFormatError(path, f"truncated: only {size} bytes, no complete MCAP record")
+
+
+def scan_layout(path: str | Path, f: BinaryIO) -> McapLayout:
+    """Find channels, schemas and complete chunks of an MCAP file.
+
+    Uses the summary when the footer is intact, else scans the data section
+    record by record (seeking over chunk bodies).
+
+    Raises:
+        EmptyLogError, NotMcapError, LogFormatError: as named.
+    """
+    f.seek(0, io.SEEK_END)
+    size = f.tell()
+    check_magic(path, f, size)
+    layout = _from_summary(f, size)
+    if layout is not None:
+        return layout
+    return _linear_scan(f, size)
+
+
+def _from_summary(f: BinaryIO, size: int) -> McapLayout | None:
+    if size < 8 + _FOOTER_LEN + 8:
+        return None
+    try:
+        tail = _read_exact(f, size - 8 - _FOOTER_LEN, _FOOTER_LEN + 8)
+    except EOFError:
+        return None
+    op, length = _HDR.unpack_from(tail)
+    if tail[-8:] != MAGIC or op != OP_FOOTER or length != 20:
+        return None
+    summary_start, _offsets_start, summary_crc = struct.unpack_from("<QQI", tail, 9)
+    footer_pos = size - 8 - _FOOTER_LEN
+    if summary_start == 0 or not 8 <= summary_start < footer_pos:
+        return None
+    try:
+        data = _read_exact(f, summary_start, footer_pos - summary_start)
+    except EOFError:
+        return None
+    if summary_crc:
+        crc = zlib.crc32(tail[: 1 + 8 + 16], zlib.crc32(data))
+        if crc != summary_crc:
+            return None
+    layout = McapLayout(from_summary=True)
+    indexes: list[ChunkIndex] = []
+    pos = 0
+    try:
+        while pos < len(data):
+            op, length = _HDR.unpack_from(data, pos)
+            body = data[pos + 9 : pos + 9 + length]
+            if len(body) != length:
+                return None
+            rs = ReadDataStream(io.BytesIO(body))
+            if op == OP_SCHEMA:
+                s = Schema.read(rs)
+                layout.schemas[s.id] = s
+            elif op == OP_CHANNEL:
+                c = Channel.read(rs)
+                layout.channels[c.id] = c
+            elif op == OP_CHUNK_INDEX:
+                indexes.append(ChunkIndex.read(rs))
+            pos += 9 + length
+    except (struct.error, UnicodeDecodeError, EOFError, ValueError):
+        return None
+    if not indexes:
+        return None
+    for ci in sorted(indexes, key=lambda c: c.chunk_start_offset):
+        data_offset = ci.chunk_start_offset + 9 + _CHUNK_HEAD.size + len(ci.compression) + 8
+        offs = list(ci.message_index_offsets.values())
+        layout.chunks.append(
+            ChunkInfo(
+                offset=ci.chunk_start_offset,
+                start_ns=ci.message_start_time,
+                end_ns=ci.message_end_time,
+                compression=ci.compression,
+                data_offset=data_offset,
+                data_size=ci.compressed_size,
+                uncompressed_size=ci.uncompressed_size,
+                uncompressed_crc=0,
+                mi_offset=min(offs) if offs else -1,
+                mi_length=ci.message_index_length if offs else 0,
+            )
+        )
+    return layout
+
+
+def _linear_scan(f: BinaryIO, size: int) -> McapLayout:
+    layout = McapLayout()
+    pos = 8
+    pending: ChunkInfo | None = None  # chunk whose message index block is being read
+    mi_start = -1
+    data_end = False
+    while True:
+        if pos + 9 > size:
+            break
+        op, length = _HDR.unpack(_read_exact(f, pos, 9))
+        end = pos + 9 + length
+        if end > size:
+            break
+        if op != OP_MESSAGE_INDEX and pending is not None:
+            layout.chunks.append(_with_mi(pending, mi_start, pos))
+            pending = None
+        if op == OP_CHUNK:
+            head = _read_exact(f, pos + 9, min(length, _CHUNK_HEAD.size + 4 + 64 + 8))
+            start, stop, usize, crc, clen = _CHUNK_HEAD.unpack_from(head)
+            comp = head[_CHUNK_HEAD.size : _CHUNK_HEAD.size + clen].decode("utf-8", "replace")
+            (dlen,) = struct.unpack_from("<Q", head, _CHUNK_HEAD.size + clen)
+            doff = pos + 9 + _CHUNK_HEAD.size + clen + 8
+            if doff + dlen > end:
+                raise LogFormatError(getattr(f, "name", "<stream>"), f"corrupt chunk at {pos}")
+            pending = ChunkInfo(pos, start, stop, comp, doff, dlen, usize, crc)
+            mi_start = end
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            rs = ReadDataStream(io.BytesIO(_read_exact(f, pos + 9, length)))
+            if op == OP_SCHEMA:
+                s = Schema.read(rs)
+                layout.schemas[s.id] = s
+            else:
+                c = Channel.read(rs)
+                layout.channels[c.id] = c
+        elif op in (OP_DATA_END, OP_FOOTER):
+            data_end = True
+            pos = end
+            break
+        pos = end
+    if pending is not None:
+        # the file ends inside (or right after) this chunk's message index: it may
+        # be incomplete, so the reader indexes the chunk from its records instead
+        layout.chunks.append(pending)
+    layout.truncated = not data_end
+    layout.lost_bytes = size - pos if not data_end else 0
+    return layout
+
+
+def _with_mi(c: ChunkInfo, start: int, stop: int) -> ChunkInfo:
+    if stop <= start:
+        return c
+    return ChunkInfo(
+        c.offset,
+        c.start_ns,
+        c.end_ns,
+        c.compression,
+        c.data_offset,
+        c.data_size,
+        c.uncompressed_size,
+        c.uncompressed_crc,
+        start,
+        stop - start,
+    )
+
+
+def read_message_index(f: BinaryIO, c: ChunkInfo) -> dict[int, np.ndarray]:
+    """Log times [ns] (uint64, file order) of each channel's messages in a chunk.
+
+    Returns an empty dict when the chunk has no (complete) message index.
+    """
+    if c.mi_offset < 0:
+        return {}
+    block = _read_exact(f, c.mi_offset, c.mi_length)
+    out: dict[int, np.ndarray] = {}
+    pos = 0
+    while pos + 9 <= len(block):
+        op, length = _HDR.unpack_from(block, pos)
+        if op == OP_MESSAGE_INDEX and length >= 6:
+            ch, n = struct.unpack_from("<HI", block, pos + 9)
+            pairs = np.frombuffer(block, dtype="<u8", count=n // 8, offset=pos + 15)
+            out[ch] = pairs[0::2]
+        pos += 9 + length
+    return out
+
+
+def read_chunk(f: BinaryIO, c: ChunkInfo, path: str | Path) -> bytes:
+    """Decompressed records of a chunk.
+
+    Raises:
+        LogFormatError: unknown compression, or data that does not decompress.
+    """
+    raw = _read_exact(f, c.data_offset, c.data_size)
+    try:
+        if c.compression == "zstd":
+            import zstandard
+
+            data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=c.uncompressed_size)
+        elif c.compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.decompress(raw)
+        elif c.compression == "":
+            data = raw
+        else:
+            raise LogFormatError(
+                path, f"chunk at {c.offset}: unknown compression {c.compression!r}"
+            )
+    except LogFormatError:
+        raise
+    except Exception as e:  # noqa: BLE001 - any codec error means a corrupt chunk
+        raise LogFormatError(path, f"chunk at {c.offset}: cannot decompress: {e}") from None
+    if c.uncompressed_crc and zlib.crc32(data) != c.uncompressed_crc:
+        raise LogFormatError(path, f"chunk at {c.offset}: CRC mismatch")
+    return data
+
+
+def iter_chunk_records(data: bytes) -> Iterator[tuple[int, int, int]]:
+    """``(opcode, body_offset, body_length)`` of each record in decompressed chunk data."""
+    pos = 0
+    n = len(data)
+    unpack = _HDR.unpack_from
+    while pos + 9 <= n:
+        op, length = unpack(data, pos)
+        if pos + 9 + length > n:
+            return
+        yield op, pos + 9, length
+        pos += 9 + length
+
+
+def parse_channel_or_schema(data: bytes, op: int, off: int, length: int) -> Channel | Schema:
+    """Parse a Channel or Schema record body found in a chunk."""
+    rs = ReadDataStream(io.BytesIO(data[off : off + length]))
+    return Channel.read(rs) if op == OP_CHANNEL else Schema.read(rs)
+
+
+_MSG = struct.Struct("<HIQ")  # channel id, sequence, log time
+
+
+def message_head(data: bytes, off: int) -> tuple[int, int]:
+    """``(channel_id, log_time_ns)`` of a Message record body."""
+    ch, _seq, t = _MSG.unpack_from(data, off)
+    return ch, t
+
+
+MESSAGE_DATA_OFFSET = 22  # channel 2 + sequence 4 + log time 8 + publish time 8
