@@ -1,0 +1,143 @@
+"""GUI panels of the scenario explorer: scenario select, what-if sliders, layers, numbers.
+
+The panel only turns GUI events into calls of the callbacks it is given; the
+state lives in :class:`server.app.App`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+
+import viser
+
+from ecmp_viz.geometry.frame import Frame
+from server import colors
+from server.scene import LAYERS
+from server.whatif import E_Z_RANGE, MU_RANGE, TAU_RANGE, Overrides, frame_mu
+
+
+def _legend_html() -> str:
+    rows = []
+    items = [(colors.SET_COLORS[k], v) for k, v in colors.SET_LABELS.items()] + [
+        (colors.CONVERGENCE, "DCM-convergence boundary"),
+        (colors.COM, "CoM"),
+        (colors.DCM, "DCM (ringed: desired)"),
+        (colors.ECMP, "eCMP: ringed desired, small nominal e_nom"),
+    ]
+    for rgb, label in items:
+        rows.append(
+            f'<div style="display:flex;align-items:center;gap:6px;font-size:12px">'
+            f'<span style="display:inline-block;width:14px;height:4px;'
+            f'background:{colors.hex_color(rgb)}"></span>{label}</div>'
+        )
+    return '<div style="padding:2px 0 6px 0">' + "".join(rows) + "</div>"
+
+
+class ExplorerPanel:
+    """Scenario dropdown, what-if sliders, layer toggles and the numbers panel.
+
+    Args:
+        gui: the server's GUI API (shared by every browser tab).
+        scenario_names: dropdown options.
+        on_scenario: called with the selected scenario name.
+        on_overrides: called with the slider values as :class:`Overrides`.
+        on_reset: called when "reset to scenario" is clicked.
+        on_layer: called with (layer, visible).
+    """
+
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        scenario_names: Sequence[str],
+        on_scenario: Callable[[str], None],
+        on_overrides: Callable[[Overrides], None],
+        on_reset: Callable[[], None],
+        on_layer: Callable[[str, bool], None],
+    ) -> None:
+        self._quiet = False
+        self._touched: set[str] = set()
+        self._on_overrides = on_overrides
+        with gui.add_folder("Scenario"):
+            self.scenario = gui.add_dropdown(
+                "scenario", list(scenario_names), initial_value=scenario_names[0]
+            )
+            self.description = gui.add_markdown("")
+        with gui.add_folder("What-if (paper fig. 10)"):
+            self.e_z = gui.add_slider(
+                "e_z [m]",
+                E_Z_RANGE[0],
+                E_Z_RANGE[1],
+                0.01,
+                0.0,
+                hint="height of the horizontal section = vertical eCMP",
+            )
+            self.tau = [
+                gui.add_slider(f"τ_c {a} [N·m]", TAU_RANGE[0], TAU_RANGE[1], 0.5, 0.0)
+                for a in "xyz"
+            ]
+            self.mu = gui.add_slider("μ", MU_RANGE[0], MU_RANGE[1], 0.01, 0.4)
+            self.reset = gui.add_button("reset to scenario", icon=viser.Icon.REFRESH)
+        with gui.add_folder("Numbers"):
+            self.numbers = gui.add_markdown("")
+        with gui.add_folder("Layers", expand_by_default=False):
+            gui.add_html(_legend_html())
+            self.layers = {k: gui.add_checkbox(label, True) for k, label in LAYERS.items()}
+
+        self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))
+        self.e_z.on_update(lambda _: self._emit("e_z"))
+        for s in self.tau:
+            s.on_update(lambda _: self._emit("tau_c"))
+        self.mu.on_update(lambda _: self._emit("mu"))
+        self.reset.on_click(lambda _: on_reset())
+        for k, cb in self.layers.items():
+            cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))
+
+    @contextmanager
+    def quiet(self) -> Iterator[None]:
+        """Set widget values without firing the callbacks."""
+        old, self._quiet = self._quiet, True
+        try:
+            yield
+        finally:
+            self._quiet = old
+
+    def values(self) -> Overrides:
+        """The values of the sliders moved since the last reset, as overrides."""
+        t = self._touched
+        return Overrides(
+            e_z=float(self.e_z.value) if "e_z" in t else None,
+            tau_c=tuple(float(s.value) for s in self.tau) if "tau_c" in t else None,  # type: ignore[arg-type]
+            mu=float(self.mu.value) if "mu" in t and not self.mu.disabled else None,
+        )
+
+    def show_frame_values(self, frame: Frame, keep_overrides: bool = False) -> None:
+        """Move the sliders to the frame's own values without firing callbacks.
+
+        Args:
+            frame: the logged / scenario frame.
+            keep_overrides: leave the sliders the user moved (during playback);
+                otherwise forget every override (reset, new scenario).
+        """
+        if not keep_overrides:
+            self._touched.clear()
+        t = self._touched
+        with self.quiet():
+            if "e_z" not in t:
+                self.e_z.value = _clip(frame.e_z, E_Z_RANGE)
+            if "tau_c" not in t:
+                for s, v in zip(self.tau, frame.tau_c):
+                    s.value = _clip(float(v), TAU_RANGE)
+            mu = frame_mu(frame)
+            self.mu.disabled = mu is None
+            if mu is not None and "mu" not in t:
+                self.mu.value = _clip(mu, MU_RANGE)
+
+    def _emit(self, field: str) -> None:
+        if not self._quiet:
+            self._touched.add(field)
+            self._on_overrides(self.values())
+
+
+def _clip(x: float, rng: tuple[float, float]) -> float:
+    return float(min(max(x, rng[0]), rng[1]))

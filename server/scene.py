@@ -1,0 +1,321 @@
+"""The 3D scene of one frame: contacts, CoM/DCM/eCMP points and the eCMP sets.
+
+:class:`FrameView` owns a subtree of the viser scene (``/ecmp``) and redraws it
+from a :class:`~ecmp_viz.geometry.frame.Frame` and its
+:class:`~ecmp_viz.geometry.sets.FrameSets`. Handles are created once and
+updated in place where the array shapes allow it, so a frame change sends
+only what changed. Other layers (the robot, 3D cones, traces) live in their
+own subtrees and are drawn by their own classes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import viser
+
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
+from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.geometry.sets import FrameSets
+from server import colors, shapes
+
+#: Layers that can be toggled, in GUI order, with their labels.
+LAYERS: dict[str, str] = {
+    **colors.SET_LABELS,
+    "convergence": "DCM-convergence line",
+    "points": "CoM / DCM / eCMP",
+    "contacts": "contacts",
+    "section": "section plane at e_z",
+}
+SET_NAMES: tuple[str, ...] = tuple(colors.SET_LABELS)
+
+_LINE_PX = 3.0
+_FEASIBLE_PX = 4.5
+_POINT_R = 0.02
+_RING_R = 0.04
+#: Small lifts [m] so coincident boundaries stack predictably: the thick black
+#: feasible loop lies under the thinner per-constraint loops and shows as a rim.
+_LIFT = {
+    "feasible": 0.0005,
+    "friction": 0.001,
+    "torsion_lower": 0.0012,
+    "torsion_upper": 0.0014,
+    "cop": 0.0016,
+    "recovering": 0.0018,
+}
+
+
+@dataclass
+class DrawnState:
+    """What the scene currently shows (for tests and the text panel).
+
+    Attributes:
+        segments: per layer, the (N, 2, 3) segments drawn [m].
+        fill: the recovering set's fan vertices (K, 3) [m].
+        points: named 3D points drawn [m].
+        e_z: section height [m].
+    """
+
+    segments: dict[str, np.ndarray] = field(default_factory=dict)
+    fill: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    points: dict[str, np.ndarray] = field(default_factory=dict)
+    e_z: float = 0.0
+
+
+class FrameView:
+    """Draws one frame's contacts, points and sets under ``root`` in a viser scene.
+
+    Args:
+        scene: the server's (or a client's) scene API.
+        root: scene-tree prefix of everything this view adds.
+    """
+
+    def __init__(self, scene: viser.SceneApi, root: str = "/ecmp") -> None:
+        self._scene = scene
+        self._root = root
+        self.visible: dict[str, bool] = {k: True for k in LAYERS}
+        self.state = DrawnState()
+        self._lines: dict[str, viser.LineSegmentsHandle] = {}
+        self._fill: viser.MeshHandle | None = None
+        self._spheres: dict[str, viser.IcosphereHandle] = {}
+        self._contact_sig: tuple[object, ...] | None = None
+        self._contact_nodes: list[viser.SceneNodeHandle] = []
+        self._section: viser.MeshHandle | None = None
+        self._layer_of: dict[str, str] = {}
+
+    # ----------------------------------------------------------------- public
+    def set_visible(self, layer: str, on: bool) -> None:
+        """Show or hide a layer (one of :data:`LAYERS`)."""
+        if layer not in LAYERS:
+            raise KeyError(f"unknown layer {layer!r}; valid: {', '.join(LAYERS)}")
+        self.visible[layer] = bool(on)
+        for key, h in self._lines.items():
+            if self._layer_of[key] == layer:
+                h.visible = on and len(self.state.segments.get(key, ())) > 0
+        if layer == "recovering" and self._fill is not None:
+            self._fill.visible = on and len(self.state.fill) > 0
+        if layer == "points":
+            for name, h in self._spheres.items():
+                h.visible = on and name in self.state.points
+        if layer == "contacts":
+            for h in self._contact_nodes:
+                h.visible = on
+        if layer == "section" and self._section is not None:
+            self._section.visible = on and abs(self.state.e_z) > 1e-3
+
+    def draw(self, frame: Frame, sets: FrameSets, e_nom: np.ndarray | None = None) -> None:
+        """Redraw everything for a frame and its sets.
+
+        Args:
+            frame: the frame (after what-if overrides).
+            sets: its sets at ``frame.e_z`` / ``frame.tau_c``.
+            e_nom: nominal eCMP (2,) [m] to mark on the section plane, or None.
+        """
+        z = float(sets.e_z)
+        center = frame.com[:2]
+        self.state.e_z = z
+        self._draw_contacts(frame)
+        self._draw_sets(sets, z, center)
+        self._draw_points(frame, z, e_nom)
+        self._draw_section(center, z)
+
+    # ------------------------------------------------------------ internals
+    def _lines_set(self, key: str, layer: str, segs: np.ndarray, rgb: colors.RGB, px: float):
+        self._layer_of[key] = layer
+        self.state.segments[key] = segs
+        vis = self.visible[layer] and len(segs) > 0
+        pts = segs if len(segs) else np.zeros((1, 2, 3), np.float32)
+        h = self._lines.get(key)
+        if h is None or h.points.shape != pts.shape:
+            self._lines[key] = self._scene.add_line_segments(
+                f"{self._root}/{key}",
+                pts,
+                colors=rgb,
+                thickness=px,
+                thickness_units="screen",
+                visible=vis,
+            )
+        else:
+            h.points = pts
+            h.visible = vis
+
+    def _draw_sets(self, sets: FrameSets, z: float, center: np.ndarray) -> None:
+        for k in SET_NAMES:
+            v = sets.polygons.get(k)
+            if v is None or len(v) == 0:
+                segs = np.zeros((0, 2, 3), np.float32)
+                clipped = shapes.ClippedPolygon(np.zeros((0, 2)), np.zeros(0, bool))
+            else:
+                clipped = shapes.clip_to_square(v, center)
+                segs = shapes.loop_segments(clipped.vertices, z + _LIFT[k], clipped.drawn)
+            px = _FEASIBLE_PX if k == "feasible" else _LINE_PX
+            self._lines_set(f"sets/{k}", k, segs, colors.SET_COLORS[k], px)
+            if k == "recovering":
+                self._draw_fill(clipped.vertices, z)
+        hp = sets.dcm_halfplane
+        segs = (
+            np.zeros((0, 2, 3), np.float32)
+            if hp is None
+            else shapes.line_through(hp.point, hp.normal, z, half_length=0.5)
+        )
+        self._lines_set("sets/convergence", "convergence", segs, colors.CONVERGENCE, _LINE_PX)
+
+    def _draw_fill(self, vertices: np.ndarray, z: float) -> None:
+        verts, faces = shapes.fan_mesh(vertices, z + 1e-3)
+        self.state.fill = verts
+        vis = self.visible["recovering"] and len(faces) > 0
+        if len(faces) == 0:
+            verts = np.zeros((3, 3), np.float32)
+            faces = np.array([[0, 1, 2]], np.uint32)
+        h = self._fill
+        if h is None or h.vertices.shape != verts.shape:
+            self._fill = self._scene.add_mesh_simple(
+                f"{self._root}/sets/recovering_fill",
+                verts,
+                faces,
+                color=colors.SET_COLORS["recovering"],
+                opacity=0.35,
+                side="double",
+                cast_shadow=False,
+                receive_shadow=False,
+                visible=vis,
+            )
+        else:
+            h.vertices = verts
+            h.faces = faces
+            h.visible = vis
+
+    def _sphere(self, name: str, p: np.ndarray | None, rgb: colors.RGB, r: float = _POINT_R):
+        if p is None:
+            self.state.points.pop(name, None)
+            if name in self._spheres:
+                self._spheres[name].visible = False
+            return
+        p = np.asarray(p, dtype=float)
+        self.state.points[name] = p
+        vis = self.visible["points"]
+        h = self._spheres.get(name)
+        if h is None:
+            self._spheres[name] = self._scene.add_icosphere(
+                f"{self._root}/points/{name}",
+                radius=r,
+                color=rgb,
+                subdivisions=2,
+                position=p,
+                cast_shadow=False,
+                visible=vis,
+            )
+        else:
+            h.position = p
+            h.visible = vis
+
+    def _draw_points(self, frame: Frame, z: float, e_nom: np.ndarray | None) -> None:
+        self._sphere("com", frame.com, colors.COM, r=0.026)
+        self._sphere("dcm", frame.dcm, colors.DCM)
+        self._sphere("dcm_desired", frame.dcm_desired, colors.DCM)
+        e_d = frame.ecmp_desired_or_default
+        e_d3 = None if e_d is None else np.array([e_d[0], e_d[1], z])
+        self._sphere("ecmp_desired", e_d3, colors.ECMP)
+        en3 = None if e_nom is None else np.array([e_nom[0], e_nom[1], z])
+        self._sphere("ecmp_nominal", en3, colors.ECMP, r=0.016)
+        rings = [p for p in (frame.dcm_desired, e_d3) if p is not None]
+        segs = (
+            np.concatenate([shapes.ring_segments(p, _RING_R) for p in rings])
+            if rings
+            else np.zeros((0, 2, 3), np.float32)
+        )
+        self._lines_set("points/desired_rings", "points", segs, colors.DESIRED_RING, 2.5)
+
+    def _draw_contacts(self, frame: Frame) -> None:
+        sig = tuple(
+            (c.name, c.position.tobytes(), c.R_world_contact.tobytes(), getattr(c, "cop_bounds", 0))
+            for c in frame.contacts
+        )
+        if sig == self._contact_sig:
+            return
+        self._contact_sig = sig
+        for h in self._contact_nodes:
+            h.remove()
+        self._contact_nodes = []
+        vis = self.visible["contacts"]
+        add = self._contact_nodes.append
+        for c in frame.contacts:
+            base = f"{self._root}/contacts/{c.name}"
+            if isinstance(c, SurfaceContact):
+                n = c.normal
+                add(
+                    self._scene.add_box(
+                        f"{base}/sole",
+                        color=colors.CONTACT_FILL,
+                        dimensions=(2 * c.half_length_x, 2 * c.half_length_y, 0.006),
+                        wxyz=shapes.rotation_to_wxyz(c.R_world_contact),
+                        position=c.position - 0.0035 * n,
+                        opacity=0.9,
+                        visible=vis,
+                    )
+                )
+                add(self._loop3(f"{base}/edge", c.corners_world + 1e-3 * n, colors.CONTACT_EDGE, 2))
+                if c.cop_bounds is not None:
+                    add(
+                        self._loop3(
+                            f"{base}/cop_box", c.cop_corners_world + 2e-3 * n, colors.BLUE, 1.5
+                        )
+                    )
+            elif isinstance(c, PointContact):
+                add(
+                    self._scene.add_icosphere(
+                        f"{base}/point",
+                        radius=0.025,
+                        color=colors.CONTACT_EDGE,
+                        position=c.position,
+                        cast_shadow=False,
+                        visible=vis,
+                    )
+                )
+                tip = c.position + 0.2 * c.normal
+                add(
+                    self._scene.add_arrows(
+                        f"{base}/normal",
+                        np.array([[c.position, tip]], dtype=np.float32),
+                        colors=colors.CONTACT_EDGE,
+                        shaft_radius=0.006,
+                        head_radius=0.016,
+                        head_length=0.04,
+                        visible=vis,
+                    )
+                )
+
+    def _loop3(self, name: str, corners: np.ndarray, rgb: colors.RGB, px: float):
+        p = np.asarray(corners, dtype=np.float32)
+        segs = np.stack([p, np.roll(p, -1, axis=0)], axis=1)
+        return self._scene.add_line_segments(
+            name,
+            segs,
+            colors=rgb,
+            thickness=px,
+            thickness_units="screen",
+            visible=self.visible["contacts"],
+        )
+
+    def _draw_section(self, center: np.ndarray, z: float) -> None:
+        w = shapes.VIEW_HALF_WIDTH
+        pos = np.array([center[0], center[1], z])
+        if self._section is None:
+            sq = np.array([[-w, -w, 0], [w, -w, 0], [w, w, 0], [-w, w, 0]], np.float32)
+            self._section = self._scene.add_mesh_simple(
+                f"{self._root}/section",
+                sq,
+                np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+                color=(120, 150, 200),
+                opacity=0.08,
+                side="double",
+                cast_shadow=False,
+                receive_shadow=False,
+                position=pos,
+                visible=self.visible["section"],
+            )
+        else:
+            self._section.position = pos
+        # At e_z = 0 the plane coincides with the floor: only show it when it tells something.
+        self._section.visible = self.visible["section"] and abs(z) > 1e-3
