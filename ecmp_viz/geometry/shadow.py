@@ -48,6 +48,10 @@ _TOL_PIV = 1e-11
 #: Angles below this [rad] count as "now" (the vertex in between is lost by < box·angle).
 _TOL_ANG = 1e-11
 _TWO_PI = 2.0 * np.pi
+#: Duals whose crossing lies this far [rad] in the past are rounding of a zero.
+_WRAP = 1e-9
+#: Rows of Λ below this norm are identically zero duals (never leave the basis).
+_TOL_RHO = 1e-10
 #: Starting direction of the rotation [rad] (generic: not an axis, not a diagonal).
 _THETA0 = 0.3141592653589793 * 0.7
 
@@ -144,97 +148,95 @@ def _reduce(
 
 
 class _Tableau:
-    """Dense simplex data of basis B (k row indices) for {x : G x <= h}."""
+    """Dense simplex data of a basis B (k row indices) of {x : G x <= h}.
+
+    ``W`` ((k+1) × (m+2)) stacks ``[Tᵀ | Λ]`` (T = G G_B^{-1}, Λ = G_B^{-T} Mᵀ) over
+    the slack row ``[s | *]`` (s = h - G x_B), so a pivot is one rank-1 update.
+    ``W`` is only ever updated in place: views of it stay valid.
+    """
 
     def __init__(self, G: np.ndarray, h: np.ndarray, M: np.ndarray, basis: np.ndarray) -> None:
-        self.G, self.h, self.M = G, h, M
+        self.G, self.h = G, h
         self.m, self.k = G.shape
+        self.GM = np.hstack([G.T, M.T])  # k × (m+2)
         self.B = np.array(basis, dtype=np.intp)
-        self.inB = np.zeros(self.m, dtype=bool)
-        self.inB[self.B] = True
+        self.W = np.empty((self.k + 1, self.m + 2))
+        self._v = np.empty(self.k + 1)
+        self._eye = np.eye(self.k)
         self.pivots = 0
-        self._since = 0
+        self.since = 0
         self.refactor()
 
     def refactor(self) -> None:
-        GB = self.G[self.B]
-        if np.linalg.cond(GB) > 1e12:
-            raise ShadowVertexError("basis matrix is singular")
-        Binv = np.linalg.inv(GB)
-        T = self.G @ Binv
-        T[self.B] = np.eye(self.k)
-        self.T = T
-        self.Lam = (self.M @ Binv).T.copy()  # k × 2
-        z = Binv @ self.h[self.B]
-        s = self.h - self.G @ z
-        s[self.B] = 0.0
-        self.s = s
-        self._since = 0
+        B, k, m = self.B, self.k, self.m
+        GB = self.G[B]
+        try:
+            Binv = np.linalg.inv(GB)
+        except np.linalg.LinAlgError:
+            raise ShadowVertexError("basis matrix is singular") from None
+        if np.abs(Binv).max() > 1e10:
+            raise ShadowVertexError("basis matrix is ill-conditioned")
+        W = self.W
+        np.matmul(Binv.T, self.GM, out=W[:k])
+        W[:k, B] = self._eye
+        z = Binv @ self.h[B]
+        W[k, :m] = self.h - self.G @ z
+        W[k, B] = 0.0
+        W[k, m:] = 0.0
+        self.since = 0
 
     def pivot(self, p: int, q: int, t: float) -> None:
         """Row q enters at basis position p; the vertex moves t along -G_B^{-1} e_p."""
-        T = self.T
-        col = T[:, p].copy()
-        u = T[q]
-        up = u[p]
-        v = u / up
+        W, k, v = self.W, self.k, self._v
+        up = W[p, q]
+        np.divide(W[:k, q], up, out=v[:k])
         v[p] = 1.0 - 1.0 / up
-        T -= np.outer(col, v)
-        T[q] = 0.0
-        T[q, p] = 1.0
-        self.Lam -= np.outer(v, self.Lam[p])
-        self.s += t * col
-        self.s[q] = 0.0
-        self.inB[self.B[p]] = False
-        self.inB[q] = True
+        v[k] = -t
+        W -= v[:, None] * W[p]
+        W[:, q] = 0.0
+        W[p, q] = 1.0
         self.B[p] = q
         self.pivots += 1
-        self._since += 1
-        if self._since >= _REFACTOR:
+        self.since += 1
+        if self.since >= _REFACTOR:
             self.refactor()
 
 
 def _initial_basis(R: _Reduced, a: np.ndarray) -> np.ndarray:
     """A basis dual-feasible for max (Mᵀa)·x: box rows carrying Mᵀa, completed by QR."""
     G, M = R.G, R.M
-    k = G.shape[1]
-    px, py = R.box_rows[0], R.box_rows[1]
+    m, k = G.shape
+    px, py = int(R.box_rows[0]), int(R.box_rows[1])
     chosen: list[int] = []
-    cand = [(i, a[j]) for j, i in enumerate((px, py)) if i >= 0]
-    if len(cand) == 2 and np.linalg.matrix_rank(G[[px, py]], tol=1e-9) == 2:
+    if px >= 0 and py >= 0 and abs(float(G[px] @ G[py])) < 1.0 - 1e-12:
         chosen = [px, py]  # a has positive components: both multipliers >= 0
-    elif cand:
-        # Parallel (or single) box rows: Mᵀa = α g for the first row's unit g.
-        i = cand[0][0]
+    elif px >= 0 or py >= 0:
+        # Parallel (or single) box rows: Mᵀa = α g for the unit row g.
+        i = px if px >= 0 else py
         c = M.T @ a
         alpha = float(G[i] @ c)
         if abs(alpha) > 1e-12 * max(1.0, float(np.linalg.norm(c))):
-            j = i if alpha > 0 else _neg_row(R, i)
-            chosen = [j]
+            chosen = [i if alpha > 0 else _neg_row(R, i)]
     need = k - len(chosen)
     if need == 0:
         return np.array(chosen, dtype=np.intp)
-    mask = np.ones(G.shape[0], dtype=bool)
-    mask[chosen] = False
-    for i in R.box_rows:  # box rows are parallel to chosen ones or needed later
-        if i >= 0 and len(chosen):
-            mask[i] = False
-    rest = np.flatnonzero(mask)
-    if len(rest) < need:
-        rest = np.flatnonzero(np.isin(np.arange(G.shape[0]), chosen, invert=True))
+    mask = np.ones(m, dtype=bool)
+    if chosen:  # the other box rows are parallel to the chosen ones
+        mask[R.box_rows[R.box_rows >= 0]] = False
+    rest = mask.nonzero()[0]
     Rm = G[rest]
     if chosen:
         Q, _ = np.linalg.qr(G[chosen].T)
         Rm = Rm - (Rm @ Q) @ Q.T
-    Rf, piv = _qr_pivoted(Rm.T, pivoting=True, mode="r")
-    if len(piv) < need or abs(Rf[need - 1, need - 1]) < 1e-9:
+    Rf, piv = _qr_pivoted(Rm.T, pivoting=True, mode="r", check_finite=False)
+    if len(piv) < need or Rf.shape[0] < need or abs(Rf[need - 1, need - 1]) < 1e-9:
         raise ShadowVertexError("cannot complete a starting basis")
-    return np.array(chosen + list(rest[piv[:need]]), dtype=np.intp)
+    return np.concatenate([np.array(chosen, dtype=np.intp), rest[piv[:need]]])
 
 
 def _neg_row(R: _Reduced, i: int) -> int:
     """Index of the opposite box row of box row i."""
-    pos = int(np.flatnonzero(R.box_rows == i)[0])
+    pos = int((R.box_rows == i).nonzero()[0][0])
     j = int(R.box_rows[(pos + 2) % 4])
     if j < 0:
         raise ShadowVertexError("missing opposite box row")
@@ -243,86 +245,112 @@ def _neg_row(R: _Reduced, i: int) -> int:
 
 def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
     """Dual simplex to an optimal vertex for direction a; raises _Empty if infeasible."""
+    k, m = tab.k, tab.m
+    W, B = tab.W, tab.B
+    s = W[k, :m]
+    L = W[:k, m:]
     for it in range(max_iter):
-        s = tab.s
         if it < max_iter // 2:
-            q = int(np.argmin(s))
+            q = int(s.argmin())
             if s[q] >= -_TOL_FEAS:
                 return
         else:  # Bland's rule: cannot cycle
-            viol = np.flatnonzero(s < -_TOL_FEAS)
+            viol = (s < -_TOL_FEAS).nonzero()[0]
             if not len(viol):
                 return
             q = int(viol[0])
-        Tq = tab.T[q]
-        cand = Tq > 1e-9
-        if not cand.any():
+        Tq = W[:k, q]
+        cand = (Tq > 1e-9).nonzero()[0]
+        if not len(cand):
             raise _Empty  # Farkas: g_q = Σ T_ql g_Bl with T_ql <= 0
-        lam = np.maximum(tab.Lam @ a, 0.0)
-        ratios = np.full(tab.k, np.inf)
-        ratios[cand] = lam[cand] / Tq[cand]
-        rmin = ratios.min()
-        ties = np.flatnonzero(ratios <= rmin + 1e-12 * (1.0 + rmin))
-        p = int(ties[np.argmin(tab.B[ties])])
+        lam = L[cand] @ a
+        np.maximum(lam, 0.0, out=lam)
+        ratios = lam / Tq[cand]
+        j = int(ratios.argmin())
+        rmin = ratios[j]
+        ties = (ratios <= rmin + 1e-12 * (1.0 + rmin)).nonzero()[0]
+        if len(ties) > 1:
+            j = int(ties[B[cand[ties]].argmin()])
+        p = int(cand[j])
         tab.pivot(p, q, -s[q] / Tq[p])
     raise ShadowVertexError("phase 1 did not converge")
 
 
-def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> list[np.ndarray]:
+def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> list[list[int]]:
     """One full turn of the objective; the bases of the polygon vertices, CCW."""
+    k, m = tab.k, tab.m
+    W, B = tab.W, tab.B
+    L0, L1 = W[:k, m], W[:k, m + 1]  # Λ: λ(θ) = L0 cos θ + L1 sin θ
+    s = W[k, :m]
     theta = theta0
     end = theta0 + _TWO_PI
-    records: list[np.ndarray] = []
+    records: list[list[int]] = []
     while True:
         if tab.pivots > max_pivots:
             raise ShadowVertexError("pivot cap reached")
-        ca, sa = np.cos(theta), np.sin(theta)
-        L = tab.Lam
-        lam = L @ np.array([ca, sa])
-        dlam = L @ np.array([-sa, ca])
-        rho = np.hypot(lam, dlam)
-        live = rho > 1e-11 * max(1.0, float(rho.max()))
-        if not live.any():  # the objective is 0 on P: a point
-            records.append(tab.B.copy())
+        # λ_i turns negative at ψ_i = atan2(Λ_i) + π/2; Δ_i = ψ_i - θ in [0, π] while
+        # λ_i >= 0 (values just below 2π are rounding of a zero dual: wrapped to ~0).
+        delta = np.arctan2(L0, -L1)
+        delta -= theta - _WRAP
+        np.remainder(delta, _TWO_PI, out=delta)
+        delta -= _WRAP
+        delta[np.hypot(L0, L1) <= _TOL_RHO] = np.inf  # identically zero duals
+        if tab.since == 0 and np.any(delta[np.isfinite(delta)] > np.pi + 1e-6):
+            raise ShadowVertexError("lost dual feasibility")
+        p = int(delta.argmin())
+        dmin = delta[p]
+        if dmin == np.inf:  # the objective vanishes on P: its image is a point
+            records.append(B.tolist())
             return records
-        if np.any(lam[live] < -1e-7 * rho[live]):
-            tab.refactor()
-            continue
-        delta = np.full(tab.k, np.inf)
-        delta[live] = np.arctan2(np.maximum(lam[live], 0.0), -dlam[live])
-        dmin = float(delta.min())
-        if dmin <= _TOL_ANG:
-            ties = np.flatnonzero(delta <= _TOL_ANG)
+        if dmin <= _TOL_ANG:  # degenerate pivot at θ: Bland's rule on P at θ + ε
+            ties = (delta <= _TOL_ANG).nonzero()[0]
+            if len(ties) > 1:
+                p = int(ties[B[ties].argmin()])
         else:
-            records.append(tab.B.copy())
+            records.append(B.tolist())
             if theta + dmin >= end:
                 return records
             theta += dmin
-            ties = np.flatnonzero(delta <= dmin + _TOL_ANG)
-        p = int(ties[np.argmin(tab.B[ties])])
-        col = tab.T[:, p]
-        cand = (~tab.inB) & (col < -_TOL_PIV)
-        if not cand.any():
+        col = W[p, :m]  # slack change per unit step along the edge
+        idx = (col < -_TOL_PIV).nonzero()[0]
+        if not len(idx):
             raise ShadowVertexError("unbounded edge")
-        idx = np.flatnonzero(cand)
-        ratios = np.maximum(tab.s[idx], 0.0) / -col[idx]
-        tmin = float(ratios.min())
-        q = int(idx[np.flatnonzero(ratios <= tmin + 1e-12 * (1.0 + tmin))[0]])
-        tab.pivot(p, q, tmin)
+        r = s[idx] / col[idx]  # -(step to the row), <= 0
+        j = int(r.argmax())
+        rmax = r[j]
+        ties = (r >= rmax - 1e-12 * (1.0 - rmax)).nonzero()[0]
+        tab.pivot(p, int(idx[ties[0]]), max(-rmax, 0.0))
 
 
-def _clean(verts: np.ndarray, tol: float) -> np.ndarray:
-    """Drop vertices within ``tol`` of the segment of their neighbours (down to a point)."""
-    h = verts
-    changed = True
-    while changed and len(h) >= 3:
-        changed = False
-        for i in range(len(h)):
-            a, p, b = h[i - 1], h[i], h[(i + 1) % len(h)]
-            if poly.point_segment_distance(p, a, b) <= tol:
-                h = np.delete(h, i, axis=0)
-                changed = True
-                break
+def _ccw_clean(pts: np.ndarray, tol: float) -> np.ndarray:
+    """Vertices of the CCW vertex walk ``pts`` without repeats and collinear points.
+
+    Raises:
+        ShadowVertexError: when the walk turns clockwise (it cannot, exactly).
+    """
+    d = pts - np.roll(pts, 1, axis=0)
+    keep = np.hypot(d[:, 0], d[:, 1]) > tol
+    if keep.sum() <= 1:
+        return pts[:1].copy()
+    h = pts[keep]
+    while len(h) >= 3:
+        a = np.roll(h, 1, axis=0)
+        b = np.roll(h, -1, axis=0)
+        ab = b - a
+        ap = h - a
+        nab = np.hypot(ab[:, 0], ab[:, 1])
+        turn = (ab[:, 1] * ap[:, 0] - ab[:, 0] * ap[:, 1]) / np.maximum(nab, 1e-300)
+        # turn > 0: p lies right of a→b, i.e. a convex (CCW) corner
+        if turn.min() < -1e-7:
+            raise ShadowVertexError("vertex walk is not convex")
+        flat = turn <= tol
+        if not flat.any():
+            break
+        if flat.all():  # all on a line: keep the two extreme points
+            u = ab[int(nab.argmax())]
+            t = h @ u
+            return np.array([h[int(t.argmin())], h[int(t.argmax())]])
+        h = h[~flat]
     if len(h) == 2 and np.linalg.norm(h[1] - h[0]) <= tol:
         h = h[:1]
     return h
@@ -364,8 +392,7 @@ def _shadow(
     if viol > 1e-7:
         raise ShadowVertexError(f"vertex violates a row by {viol:.2e}")
     pts = R.m0 + z @ M.T
-    hull = poly.convex_hull(pts, tol=1e-18)
-    return _clean(hull, tol), tab.pivots
+    return _ccw_clean(pts, tol), tab.pivots
 
 
 def project_fast(
