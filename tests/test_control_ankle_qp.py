@@ -109,7 +109,9 @@ def test_ankle_ecmp_lies_in_exact_feasible_polygon(name):
     checked = 0
     for contacts, com, e_d, dxi, e_nom, tau, e_z in _cases(name, 12, seed=11):
         frame = Frame(MASS, com, B, e_z, tau, contacts)
-        pg = project_kinds(frame, ("cop", "friction", "torsion_upper", "torsion_lower")).vertices
+        pg = project_kinds(
+            frame, ("cop", "friction", "torsion_upper", "torsion_lower"), backend="reference"
+        ).vertices
         res = qp.solve(com, B, MASS, e_nom, e_d, orthogonal_direction(dxi), e_z, tau)
         if len(pg) < 3:
             assert res.mode == "residual"  # nothing is feasible at this (e_z, τ_c)

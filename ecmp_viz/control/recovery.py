@@ -310,8 +310,8 @@ class RecoveryLaw:
             dcm_desired_m: reference DCM ξ^d (3,) [m].
             ecmp_desired_m: reference eCMP e^d (3,) [m].
             tau_c_cmd_nm: commanded torque about the CoM τ_c_cmd (3,) [N·m].
-            e_z_cmd_m: commanded vertical eCMP; None = e_z_nom of eq. (22)
-                (``e^d_z + (1 + b k_nom) Δξ_z``).
+            e_z_cmd_m: commanded vertical eCMP, which is also e_z_nom; None =
+                eq. (22)'s z row, ``e^d_z + (1 + b k_nom) Δξ_z``.
             fallback_polygon: (K, 2) polygon used if the ankle QP fails
                 (default: the contacts' support polygon).
 
@@ -328,8 +328,11 @@ class RecoveryLaw:
         e_d = _vec3("ecmp_desired_m", ecmp_desired_m)
         tau = _vec3("tau_c_cmd_nm", tau_c_cmd_nm)
         dxi = xi - xi_d
-        e_z_nom = float(e_d[2] + (1.0 + b_s * g.k_nom_per_s) * dxi[2])  # eq. (22), z row
-        e_z_cmd = e_z_nom if e_z_cmd_m is None else float(e_z_cmd_m)
+        if e_z_cmd_m is None:  # eq. (22), z row
+            e_z_cmd = float(e_d[2] + (1.0 + b_s * g.k_nom_per_s) * dxi[2])
+        else:
+            e_z_cmd = float(e_z_cmd_m)
+        e_z_nom = e_z_cmd  # e_z_cmd = e_z_nom (sec. 5.1)
         e_nom_xy = nominal_ecmp_xy(e_d[:2], dxi[:2], b_s, g.k_nom_per_s)
         direction = orthogonal_direction(dxi[:2], g.small_error_m)
         res = self.ankle_qp.solve(com, b_s, mass_kg, e_nom_xy, e_d[:2], direction, e_z_cmd, tau)
