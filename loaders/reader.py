@@ -51,8 +51,13 @@ _CACHE_CHUNKS = 2
 
 
 def _loads(b: bytes) -> Any:
-    # NaN/Infinity literals (written by other tools) become None like our nulls
-    return json.loads(b, parse_constant=lambda _s: None)
+    # NaN/Infinity literals (written by other tools) become None like our nulls;
+    # numbers are floats ("-0" keeps its sign: %.17g writes integral floats bare)
+    return json.loads(b, parse_constant=_none, parse_int=float)
+
+
+def _none(_s: str) -> None:
+    return None
 
 
 class LogReader:
@@ -105,10 +110,10 @@ class LogReader:
                     break
         self._check_channels()
         self._read_meta()
-        tick_ids = [self._topic_ids[t] for t in self.meta.tick_topics if t != TOPIC_STATE]
-        if any(t not in self._topic_ids for t in self.meta.tick_topics):
-            missing = [t for t in self.meta.tick_topics if t not in self._topic_ids]
+        missing = [t for t in self.meta.tick_topics if t not in self._topic_ids]
+        if missing:
             raise MissingChannelsError(self.path, missing, sorted(self._topic_ids))
+        tick_ids = [self._topic_ids[t] for t in self.meta.tick_topics if t != TOPIC_STATE]
         state_id = self._topic_ids[TOPIC_STATE]
         times: list[np.ndarray] = []
         counts = np.zeros(len(self._chunks), dtype=np.int64)
@@ -219,7 +224,7 @@ class LogReader:
             for t_ch in self._decoded(ci).values():
                 if mid in t_ch:
                     try:
-                        d = _loads(t_ch[mid])
+                        d = json.loads(t_ch[mid])
                     except ValueError as e:
                         raise LogFormatError(self.path, f"{TOPIC_META}: bad JSON: {e}") from None
                     self.meta = LogMeta.from_json(d, self.path)
