@@ -102,6 +102,8 @@ class AnkleQpResult:
         solve_time_s: solver wall time [s].
         solver: "daqp" or "clarabel".
         mode: "hard" (e_z, τ_c met exactly) or "residual" (weighted tasks).
+        nominal_feasible: e_nom itself was verified feasible and returned
+            (see ``AnkleQp(snap_m=...)``).
     """
 
     e_ankle_xy: FloatArray
@@ -114,6 +116,7 @@ class AnkleQpResult:
     solve_time_s: float = 0.0
     solver: str = "daqp"
     mode: str = "hard"
+    nominal_feasible: bool = False
 
     @property
     def ok(self) -> bool:
@@ -209,6 +212,12 @@ class AnkleQp:
             "inaccurate".
         equalities: "hard" (hard first, residual on infeasibility) or
             "residual" (always the residual layout, the paper's weighting).
+        snap_m: when e_ankle lands within this distance of e_nom (and the
+            e_z/τ_c tasks are met exactly), test whether e_nom itself is
+            feasible (an equality-constrained QP) and return it if so: the
+            regularisation Q_r otherwise biases e_ankle off a feasible e_nom
+            by up to ~1e-4 m, which would blur the nominal phase of eq. (74).
+            0 disables the test (pure eq. 64).
     """
 
     def __init__(
@@ -218,6 +227,7 @@ class AnkleQp:
         weights: AnkleQpWeights | None = None,
         violation_tol: float = 1e-3,
         equalities: Literal["hard", "residual"] = "hard",
+        snap_m: float = 1e-3,
     ) -> None:
         contacts = tuple(contacts)
         if not contacts:
@@ -229,6 +239,7 @@ class AnkleQp:
         self.weights = weights or AnkleQpWeights()
         self.violation_tol = float(violation_tol)
         self.equalities = equalities
+        self.snap_m = float(snap_m)
         blocks, rhs, slices = [], [], []
         start = 0
         for c in contacts:
@@ -294,9 +305,19 @@ class AnkleQp:
             bl=np.full(m + 4, -_INF),
             sense=np.r_[np.zeros(m, np.int32), np.full(4, _EQ, np.int32)],
         )
+        # nominal check: min Q_r ‖u‖² s.t. contacts, e_z, τ_c and e_xy = e_nom (all hard)
+        self._check = _Layout(
+            H=2.0 * w.regularization * np.eye(n),
+            f=np.zeros(n),
+            A=np.vstack([self.A_ineq, self._Ceq, self.S]),
+            bu=np.zeros(m + 6),
+            bl=np.full(m + 6, -_INF),
+            sense=np.r_[np.zeros(m, np.int32), np.full(6, _EQ, np.int32)],
+        )
         self.solves = 0
         self.failures = 0
         self.residual_solves = 0
+        self.nominal_checks = 0
 
     # -- per-tick data ------------------------------------------------------
     def _fill_common(self, p: _Inputs) -> tuple[FloatArray, FloatArray]:
@@ -333,7 +354,14 @@ class AnkleQp:
 
     def _solve_layout(self, lay: _Layout, soft: bool, fu, rhs, p: _Inputs):
         n, m = self.n, self.m
-        if soft:
+        if lay is self._check:
+            lay.A[m : m + 4] = self._Ceq
+            lay.bu[:m] = p.k * self.b_ineq
+            lay.bu[m : m + 4] = rhs
+            lay.bl[m : m + 4] = rhs
+            lay.bu[m + 4 :] = p.com[:2] - p.e_nom
+            lay.bl[m + 4 :] = lay.bu[m + 4 :]
+        elif soft:
             lay.H[:n, :n] = self._Hu
             lay.f[:n] = fu
             lay.A[m:, :n] = self._Ceq
@@ -341,9 +369,10 @@ class AnkleQp:
             lay.H[:] = self._Hu
             lay.f[:] = fu
             lay.A[m:] = self._Ceq
-        lay.bu[:m] = p.k * self.b_ineq
-        lay.bu[m:] = rhs
-        lay.bl[m:] = rhs
+        if lay is not self._check:
+            lay.bu[:m] = p.k * self.b_ineq
+            lay.bu[m:] = rhs
+            lay.bl[m:] = rhs
         try:
             if lay.model is None:
                 lay.model = daqp.Model()
@@ -408,12 +437,24 @@ class AnkleQp:
             self.residual_solves += 1
             u, _flag, it2 = self._solve_layout(self._soft, True, fu, rhs, p)
             iters += it2
+        snapped = False
+        if u is not None and mode == "hard" and self.snap_m > 0.0:
+            gap = p.e_nom - (p.com[:2] - self.S @ u)
+            if 0.0 < float(np.hypot(gap[0], gap[1])) <= self.snap_m:
+                self.nominal_checks += 1
+                u_nom, _flag, it3 = self._solve_layout(self._check, False, fu, rhs, p)
+                iters += it3
+                if u_nom is not None:
+                    u, snapped = u_nom, True
         dt = time.perf_counter() - t0
         self.solves += 1
         if u is None:
             self.failures += 1
             return _failed(self.n, dt, iters)
-        return self._result(u, p, dt, iters, "daqp", mode)
+        res = self._result(u, p, dt, iters, "daqp", mode)
+        if snapped:
+            res = replace(res, e_ankle_xy=p.e_nom.copy(), nominal_feasible=True)
+        return res
 
     def _result(
         self, u: FloatArray, p: _Inputs, dt: float, iters: int, solver: str, mode: str
@@ -473,6 +514,7 @@ def solve_reference(
     kinds: tuple[str, ...] | None = None,
     weights: AnkleQpWeights | None = None,
     equalities: Literal["hard", "residual"] = "hard",
+    snap_m: float = 1e-3,
 ) -> AnkleQpResult:
     """Readable cvxpy + Clarabel formulation of eq. (64); tests and benchmarks only.
 
@@ -484,7 +526,9 @@ def solve_reference(
     :class:`AnkleQpWeights`); written in Newtons the same problem carries
     weights of ~1e-12 and Clarabel reports inaccurate solutions.
     ``equalities="hard"`` makes the e_z and τ_c tasks constraints (Q2, Q3 →
-    ∞), ``"residual"`` keeps them as the paper's weighted terms.
+    ∞), ``"residual"`` keeps them as the paper's weighted terms. ``snap_m``
+    as in :class:`AnkleQp` (the feasibility of e_nom itself is tested with
+    the constraint ``e = e_nom``).
     """
     import cvxpy as cp
 
@@ -526,26 +570,46 @@ def solve_reference(
     reg = sum(cp.sum_squares(f) for f in forces)
     reg = reg + sum(cp.sum_squares(t) for t in torques if t is not None)
     cost += w.regularization * reg
-    prob = cp.Problem(cp.Minimize(cost), cons)
     n = sum(c.wrench_dim for c in contacts)
     t0 = time.perf_counter()
-    try:
-        prob.solve(
-            solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500
-        )
-    except cp.SolverError:
+
+    def _solve(objective, constraints):
+        prob = cp.Problem(cp.Minimize(objective), constraints)
+        try:
+            prob.solve(
+                solver=cp.CLARABEL,
+                tol_gap_abs=1e-12,
+                tol_gap_rel=1e-12,
+                tol_feas=1e-12,
+                max_iter=500,
+            )
+        except cp.SolverError:
+            return None
+        if prob.status not in ("optimal", "optimal_inaccurate"):
+            return None
+        parts = []
+        for f, tq in zip(forces, torques, strict=True):
+            parts.append(f.value)
+            if tq is not None:
+                parts.append(tq.value)
+        return np.concatenate(parts), prob.status
+
+    sol = _solve(cost, cons)
+    if sol is None:
         return _failed(n, time.perf_counter() - t0, 0)
+    u, status = sol
+    snapped = False
+    gap = float(np.linalg.norm(p.e_nom - (x[:2] - sum(f.value for f in forces)[:2])))
+    if equalities == "hard" and 0.0 < gap <= snap_m:
+        sol2 = _solve(w.regularization * reg, cons + [e_ankle == p.e_nom])
+        if sol2 is not None:
+            (u, status), snapped = sol2, True
     dt = time.perf_counter() - t0
-    if prob.status not in ("optimal", "optimal_inaccurate"):
-        return _failed(n, dt, 0)
-    parts = []
-    for f, tq in zip(forces, torques, strict=True):
-        parts.append(f.value)
-        if tq is not None:
-            parts.append(tq.value)
     helper = AnkleQp(contacts, kinds, w)
     helper._fill_common(p)
-    res = helper._result(np.concatenate(parts), p, dt, 0, "clarabel", equalities)
-    if prob.status == "optimal_inaccurate" and res.status == "solved":
+    res = helper._result(u, p, dt, 0, "clarabel", equalities)
+    if snapped:
+        res = replace(res, e_ankle_xy=p.e_nom.copy(), nominal_feasible=True)
+    if status == "optimal_inaccurate" and res.status == "solved":
         res = replace(res, status="inaccurate")
     return res

@@ -63,14 +63,15 @@ class RecoveryGains:
         k_hhv_per_s: k_ξ,hhv of eq. (68) [1/s] (paper: 1 balancing, 0.1 walking).
         hhv_enabled: hip/height-variation strategies on (False: e_cmd stays at e_ankle).
         nominal_tol_m: |e_ankle − e_nom| below which the ankle QP "reaches" e_nom
-            (the regularisation biases e_ankle by ~Q_r/Q1·0.1 m ≈ 1e-7 m).
+            (V̇_ankle = V̇_nom of eq. 74). The ankle QP returns e_nom exactly when
+            it is feasible (``AnkleQp(snap_m=...)``), so this only absorbs rounding.
         small_error_m: |Δξ_xy| below which Δξ is treated as zero.
     """
 
     k_nom_per_s: float = 4.0
     k_hhv_per_s: float = 1.0
     hhv_enabled: bool = True
-    nominal_tol_m: float = 1e-5
+    nominal_tol_m: float = 1e-9
     small_error_m: float = 1e-9
 
     def __post_init__(self) -> None:
