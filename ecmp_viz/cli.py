@@ -68,7 +68,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     try:
-        from ecmp_viz.analysis.cli import analyze_command
+        from loaders.analyze import analyze_command
     except ImportError as exc:
         raise CliError(f"analyze: the analysis is not available ({exc})") from None
     return int(analyze_command(args) or 0)
@@ -110,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("analyze", help="analyse an MCAP log")
     s.add_argument("log", nargs="+")
     s.add_argument("--out", required=True)
+    s.add_argument(
+        "--rate",
+        type=float,
+        default=100.0,
+        help="rate of the set computations [Hz]; 0 = every frame",
+    )
     s.set_defaults(func=_cmd_analyze)
     return p
 

@@ -1,1 +1,1 @@
-"""ecmp_viz.analysis"""
+"""ecmp_viz.analysis: per-frame sets, limiting constraint and strategy phase of logged frames."""

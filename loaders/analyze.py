@@ -1,0 +1,392 @@
+"""``ecmp-viz analyze``: a log in; summary.json, analysis.mcap and report.html out.
+
+Streams the log (one chunk in memory at a time): cheap per-tick series for
+every frame (bounded: at most MAX_SERIES samples), and the exact sets of the
+frames at ``rate_hz`` computed in worker processes that each open the log
+themselves and receive only frame indices (nothing from the log crosses a
+process boundary as a pickle of untrusted data; results are our own objects).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings as _warnings
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from ecmp_viz.analysis.frame_analysis import (
+    ControllerInfo,
+    FrameAnalysis,
+    FrameInput,
+    analyze_frame,
+)
+from ecmp_viz.analysis.report import render_report
+from ecmp_viz.analysis.summary import Series, summarize
+from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.scenario import scenario_from_dict
+from loaders.errors import LoaderError, LogFormatError, LogWarning
+from loaders.frames import Frame as LogFrame
+from loaders.reader import LogReader
+from loaders.schema import LogMeta
+
+ANALYSIS_TOPIC = "/ecmp/analysis"
+ANALYSIS_SCHEMA = "ecmp_viz.Analysis"
+ANALYSIS_VERSION = "ecmp_viz_analysis/1.0"
+#: Longest per-tick series kept in memory (a 1-hour 1 kHz log is decimated).
+MAX_SERIES = 200_000
+#: Default rate of the set computations [Hz].
+DEFAULT_RATE_HZ = 100.0
+
+
+class AnalysisError(LoaderError, ValueError):
+    """A log cannot be analysed (names the file and what is wrong)."""
+
+
+def frame_input(
+    lf: LogFrame, meta: LogMeta, source: str, prev_active: set[str] | None
+) -> FrameInput:
+    """The analysis input of one logged frame.
+
+    Raises:
+        ScenarioError: the frame's contact/centroidal data do not form a valid frame
+            (the message names the file and frame).
+    """
+    d = lf.scenario_dict(meta)
+    if "dcm_desired" not in d:
+        d.pop("dcm", None)  # a DCM error needs a desired DCM
+    sc = scenario_from_dict(d, f"{source}: frame {lf.index}")
+    active = [c for c in lf.contacts if c.active]
+    wrenches = tuple(
+        None if c.wrench_N_Nm is None else np.asarray(c.wrench_N_Nm, float) for c in active
+    )
+    ctl = None
+    if lf.controller is not None:
+        c = lf.controller
+        ctl = ControllerInfo(
+            e_nom_xy=c.ecmp_nominal_xy_m,
+            e_cmd_xy=c.ecmp_cmd_xy_m,
+            e_z_cmd=c.e_z_cmd_m,
+            tau_c_cmd=c.tau_c_cmd_Nm,
+            phase=c.phase,
+            k_nom=meta.gains.get("k_nom"),
+        )
+    names = {c.name for c in active}
+    new_contact = prev_active is not None and bool(names - prev_active)
+    return FrameInput(
+        t_ns=lf.log_time_ns,
+        frame=sc.frame,
+        wrenches=wrenches,
+        com_acc=lf.centroidal.com_acceleration_mps2,
+        controller=ctl,
+        new_contact=new_contact,
+    )
+
+
+@dataclass(frozen=True)
+class _Task:
+    path: str
+    indices: tuple[int, ...]
+
+
+def _run_task(task: _Task) -> tuple[list[FrameAnalysis], list[str]]:
+    """Worker: analyse the given frames of one log (opens the log itself)."""
+    out, errors = [], []
+    with _warnings.catch_warnings():
+        _warnings.simplefilter("ignore", LogWarning)
+        with LogReader(task.path) as log:
+            for i in task.indices:
+                lf = log.frame(i)
+                if not lf.is_finite:
+                    continue
+                prev = None
+                if i > 0:
+                    prev = {c.name for c in log.frame(i - 1).contacts if c.active}
+                try:
+                    out.append(analyze_frame(frame_input(lf, log.meta, task.path, prev)))
+                except EcmpVizError as exc:
+                    errors.append(" ".join(str(exc).split()))
+    return out, errors
+
+
+def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
+    """Per-tick series (every ``stride``-th frame) and the indices of finite frames."""
+    meta = log.meta
+    b2m = (meta.delta_z_m / meta.gravity_mps2) / meta.mass_kg
+    rows: dict[str, list[Any]] = {
+        k: []
+        for k in (
+            "t",
+            "com",
+            "vel",
+            "err",
+            "ez",
+            "tau",
+            "push",
+            "fc",
+            "phase",
+            "e_cmd",
+            "e_nom",
+            "e_ankle",
+            "e_real",
+            "vnom",
+            "vankle",
+            "vhhv",
+            "vcmd",
+        )
+    }
+    finite, skipped = [], 0
+    has_ctl = has_push = False
+    have_wrench = True
+    for lf in log.iter_frames():
+        if not lf.is_finite:
+            skipped += 1
+            continue
+        finite.append(lf.index)
+        if lf.index % stride:
+            continue
+        ce = lf.centroidal
+        x = ce.com_m
+        f = np.zeros(3)
+        tau = np.zeros(3)
+        ok = True
+        for c in lf.contacts:
+            if not c.active:
+                continue
+            if c.wrench_N_Nm is None:
+                ok = False
+                break
+            w = np.asarray(c.wrench_N_Nm, float)
+            f += w[:3]
+            tau += np.cross(w[:3], x - c.position_m) + w[3:6]
+        have_wrench &= ok
+        e_real = x - b2m * f if ok else np.full(3, np.nan)
+        ctl = lf.controller
+        rows["t"].append(lf.log_time_ns)
+        rows["com"].append(x)
+        rows["vel"].append(ce.com_velocity_mps)
+        rows["ez"].append(e_real[2])
+        rows["tau"].append(tau if ok else ce.tau_c_Nm)
+        rows["fc"].append(f if ok else np.full(3, np.nan))
+        rows["e_real"].append(e_real[:2])
+        if ctl is not None:
+            has_ctl = True
+            rows["err"].append(float(np.linalg.norm((ce.dcm_m - ctl.dcm_desired_m)[:2])))
+            rows["phase"].append(ctl.phase)
+            rows["e_cmd"].append(ctl.ecmp_cmd_xy_m)
+            rows["e_nom"].append(ctl.ecmp_nominal_xy_m)
+            rows["e_ankle"].append(ctl.ecmp_ankle_xy_m)
+            for k in ("nom", "ankle", "hhv", "cmd"):
+                rows["v" + k].append(float(ctl.vdot.get(k, math.nan)))
+        else:
+            rows["err"].append(math.nan)
+        d = lf.disturbance
+        if d is not None:
+            has_push = True
+        rows["push"].append(np.zeros(3) if d is None else d.force_N)
+    arr = lambda k, w: np.array(rows[k], float).reshape(-1, w)  # noqa: E731
+    s = Series(
+        t_ns=np.array(rows["t"], np.int64),
+        com=arr("com", 3),
+        com_vel=arr("vel", 3),
+        dcm_error=np.array(rows["err"], float),
+        e_z=np.array(rows["ez"], float),
+        tau_c=arr("tau", 3),
+        mass=meta.mass_kg,
+        push_force=arr("push", 3) if has_push else None,
+        contact_force=arr("fc", 3) if have_wrench else None,
+        phase=rows["phase"] if has_ctl else None,
+        b=math.sqrt(meta.delta_z_m / meta.gravity_mps2),
+    )
+    s.ecmp["e_real"] = arr("e_real", 2)
+    if has_ctl:
+        for k in ("e_cmd", "e_nom", "e_ankle"):
+            s.ecmp[k] = arr(k, 2)
+        s.vdot = {f"V̇_{k}": np.array(rows["v" + k]) for k in ("nom", "ankle", "hhv", "cmd")}
+    return s, finite, skipped
+
+
+def _poly(p: np.ndarray | None) -> list[list[float]] | None:
+    return None if p is None else np.round(np.asarray(p), 9).tolist()
+
+
+def analysis_record(r: FrameAnalysis) -> dict[str, Any]:
+    """One /ecmp/analysis message."""
+    vec = lambda v: None if v is None else [float(x) for x in v]  # noqa: E731
+    return {
+        "t_ns": r.t_ns,
+        "per_kind": {k: _poly(v) for k, v in r.per_kind.items()},
+        "feasible": _poly(r.feasible),
+        "ankle": _poly(r.ankle),
+        "recovering": _poly(r.recovering),
+        "e_real": vec(r.e_real),
+        "tau_real": vec(r.tau_real),
+        "probe": vec(r.probe),
+        "in_feasible": r.in_feasible,
+        "feasible_distance": r.feasible_distance
+        if r.feasible_distance is None or math.isfinite(r.feasible_distance)
+        else None,
+        "limiting": r.limiting,
+        "limiting_distance": r.limiting_distance,
+        "phase": r.phase,
+        "dcm_error": r.dcm_error,
+    }
+
+
+def write_analysis_mcap(
+    path: Path, results: Sequence[FrameAnalysis], summary: dict[str, Any], source: str
+) -> None:
+    """analysis.mcap: one JSON message per analysed frame on /ecmp/analysis."""
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(profile="", library="ecmp_viz")
+        schema = {"title": ANALYSIS_SCHEMA, "type": "object"}
+        sid = w.register_schema(ANALYSIS_SCHEMA, "jsonschema", json.dumps(schema).encode())
+        cid = w.register_channel(ANALYSIS_TOPIC, "json", sid, {"version": ANALYSIS_VERSION})
+        w.add_metadata(
+            "ecmp_viz_analysis",
+            {"version": ANALYSIS_VERSION, "source": source, "summary": json.dumps(summary)},
+        )
+        for i, r in enumerate(results):
+            w.add_message(
+                cid,
+                log_time=r.t_ns,
+                publish_time=r.t_ns,
+                sequence=i,
+                data=json.dumps(analysis_record(r)).encode(),
+            )
+        w.finish()
+
+
+def read_analysis_mcap(path: str | Path) -> list[dict[str, Any]]:
+    """The per-frame records of an analysis.mcap (for the viewer)."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            out = []
+            for _s, ch, msg in make_reader(f).iter_messages(topics=[ANALYSIS_TOPIC]):
+                if ch.metadata.get("version", "").split("/")[-1].split(".")[0] != "1":
+                    raise LogFormatError(p, f"unsupported analysis version {ch.metadata}")
+                out.append(json.loads(msg.data))
+            return out
+    except FileNotFoundError:
+        raise AnalysisError(p, "no such file") from None
+    except (json.JSONDecodeError, Exception) as exc:
+        if isinstance(exc, LoaderError):
+            raise
+        raise LogFormatError(p, f"not an analysis log ({type(exc).__name__}: {exc})") from None
+
+
+def _key_instants(results: Sequence[FrameAnalysis], summary: dict[str, Any], t0_ns: int):
+    if not results:
+        return []
+    ts = np.array([(r.t_ns - t0_ns) * 1e-9 for r in results])
+    picks = [("start", 0)]
+    for p in summary.get("pushes", [])[:2]:
+        picks.append((f"push end t={p['t_end_s']:.2f}s", int(np.argmin(np.abs(ts - p["t_end_s"])))))
+    errs = [(-1.0 if r.dcm_error is None else r.dcm_error) for r in results]
+    k = int(np.argmax(errs))
+    picks.append((f"max DCM error t={ts[k]:.2f}s", k))
+    picks.append(("end", len(results) - 1))
+    seen, out = set(), []
+    for title, i in picks:
+        if i not in seen:
+            seen.add(i)
+            out.append((title, results[i]))
+    return out
+
+
+def analyze_log(
+    path: str | Path, out_dir: str | Path, rate_hz: float | None = DEFAULT_RATE_HZ, workers: int = 2
+) -> dict[str, Any]:
+    """Analyse one log; write summary.json, analysis.mcap and report.html into out_dir.
+
+    Args:
+        path: the log.
+        out_dir: output folder (created).
+        rate_hz: rate of the set computations (None: every frame).
+        workers: processes for the set computations (1: in this process).
+
+    Returns:
+        The summary dict.
+    """
+    src = str(path)
+    with _warnings.catch_warnings(record=True) as caught:
+        _warnings.simplefilter("always", LogWarning)
+        log = LogReader(path)
+    warn = [str(w.message) for w in caught if issubclass(w.category, LogWarning)]
+    with log:
+        n = len(log)
+        if n == 0:
+            raise AnalysisError(path, "the log has no complete frame")
+        stride = max(1, math.ceil(n / MAX_SERIES))
+        series, finite, skipped = _series(log, stride)
+        t = log.times_ns
+        dt = float(np.median(np.diff(t))) * 1e-9 if n > 1 else 1e-3
+    if skipped:
+        warn.append(f"{skipped} frame(s) with NaN values skipped")
+    step = 1 if rate_hz is None else max(1, round(1.0 / (rate_hz * dt)))
+    picked = tuple(finite[::step])
+    frame_dt = step * dt
+    chunks = [picked[i : i + 50] for i in range(0, len(picked), 50)]
+    tasks = [_Task(src, c) for c in chunks]
+    results: list[FrameAnalysis] = []
+    errors: list[str] = []
+    if workers > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            for res, errs in ex.map(_run_task, tasks):
+                results.extend(res)
+                errors.extend(errs)
+    else:
+        for task in tasks:
+            res, errs = _run_task(task)
+            results.extend(res)
+            errors.extend(errs)
+    if errors:
+        warn.append(f"{len(errors)} frame(s) could not be analysed, first: {errors[0]}")
+    summary = summarize(series, results, frame_dt, warnings=warn, skipped_frames=skipped)
+    summary["set_rate_hz"] = 1.0 / frame_dt
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    write_analysis_mcap(out / "analysis.mcap", results, summary, src)
+    snaps = [(title, r, None) for title, r in _key_instants(results, summary, int(t[0]))]
+    (out / "report.html").write_text(render_report(summary, series, snaps, src), encoding="utf-8")
+    return summary
+
+
+def analyze_command(args: Any) -> int:
+    """CLI glue (``ecmp-viz analyze LOG... --out DIR``)."""
+    logs: Iterable[str] = args.log
+    rate = getattr(args, "rate", DEFAULT_RATE_HZ)
+    logs = list(logs)
+    if len(logs) != 1:
+        raise AnalysisError(logs[0], "analysing several logs at once is not supported yet")
+    p = Path(logs[0])
+    if not p.exists():
+        raise AnalysisError(p, "no such file")
+    summary = analyze_log(p, args.out, rate_hz=None if rate == 0 else rate)
+    for w in summary["warnings"]:
+        print(f"ecmp-viz: warning: {w}", file=__import__("sys").stderr)
+    print(
+        json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "frames",
+                    "duration_s",
+                    "fell",
+                    "max_dcm_error_m",
+                    "time_outside_feasible_s",
+                )
+            }
+        )
+    )
+    return 0
