@@ -33,7 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import qr as _qr_pivoted
+from scipy.linalg.lapack import dgetrf as _getrf
 
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
@@ -123,67 +123,99 @@ def _reduce(
     M = Es @ N
     m0 = e0 + Es @ u_p
     G = np.vstack([M, -M, As @ N])
-    h = np.concatenate([center + box - m0, -(center - box - m0), b - As @ u_p])
-    ref = np.concatenate([np.linalg.norm(Es, axis=1)] * 2 + [np.linalg.norm(As, axis=1)])
-    ref[ref == 0.0] = 1.0
-    norms = np.linalg.norm(G, axis=1)
+    h = np.concatenate([center + box - m0, m0 - center + box, b - As @ u_p])
+    norms = np.sqrt(np.einsum("ij,ij->i", G, G))
+    ref = np.sqrt(np.einsum("ij,ij->i", Es, Es))
+    ref = np.concatenate([ref, ref, np.sqrt(np.einsum("ij,ij->i", As, As))])
     zero = norms <= 1e-10 * ref
-    if np.any(h[zero] / ref[zero] < -_TOL_FEAS):
-        raise _Empty
-    keep = ~zero
-    idx = np.full(len(G), -1)
-    idx[keep] = np.arange(int(keep.sum()))
-    G = G[keep] / norms[keep, None]
-    h = h[keep] / norms[keep]
+    idx = np.arange(len(G))
+    if zero.any():  # rows constant on {C w = d}: 0 <= h, or the set is empty
+        if np.any(h[zero] < -_TOL_FEAS * np.maximum(ref[zero], 1e-300)):
+            raise _Empty
+        keep = ~zero
+        idx = np.full(len(G), -1)
+        idx[keep] = np.arange(int(keep.sum()))
+        G, h, norms = G[keep], h[keep], norms[keep]
+    G = G / norms[:, None]
+    h = h / norms
     if G.shape[0] and G.shape[1]:
-        # Quotient out the lineality space: x = Vt[:k] y spans the row space of G.
-        _, S, Vt = np.linalg.svd(G, full_matrices=False)
-        k = int(np.count_nonzero(S > 1e-10 * S[0])) if S[0] > 0 else 0
-        G = G @ Vt[:k].T
-        M = M @ Vt[:k].T
+        if not _full_column_rank(G):
+            # Quotient out the lineality space: x = Vt[:k] y spans the row space of G.
+            _, S, Vt = np.linalg.svd(G, full_matrices=False)
+            k = int(np.count_nonzero(S > 1e-10 * S[0])) if S[0] > 0 else 0
+            G = G @ Vt[:k].T
+            M = M @ Vt[:k].T
     else:
         G = np.zeros((G.shape[0], 0))
         M = np.zeros((2, 0))
     return _Reduced(G=G, h=h, M=M, m0=m0, box_rows=idx[:4])
 
 
+def _full_column_rank(G: np.ndarray) -> bool:
+    """Cheap test (Cholesky of GᵀG) that G has no null direction.
+
+    An exactly rank-deficient G (a lineality space) makes a Cholesky pivot vanish
+    up to rounding (~1e-8 relative) or fail; when in doubt the caller uses the SVD.
+    """
+    try:
+        L = np.linalg.cholesky(G.T @ G)
+    except np.linalg.LinAlgError:
+        return False
+    dg = np.diagonal(L)
+    return bool(dg.min() > 1e-5 * dg.max())
+
+
 class _Tableau:
     """Dense simplex data of a basis B (k row indices) of {x : G x <= h}.
 
-    ``W`` ((k+1) × (m+2)) stacks ``[Tᵀ | Λ]`` (T = G G_B^{-1}, Λ = G_B^{-T} Mᵀ) over
-    the slack row ``[s | *]`` (s = h - G x_B), so a pivot is one rank-1 update.
-    ``W`` is only ever updated in place: views of it stay valid.
+    ``W`` ((k+1) × (m+2)) stacks ``[Tᵀ | Λ₀ | -Λ₁]`` (T = G G_B^{-1},
+    Λ = G_B^{-T} Mᵀ) over ``[s | -P₀ | P₁]`` (slacks s = h - G x_B and the image
+    P = M x_B of the vertex), so one rank-1 update pivots all of it. ``W`` is only
+    updated in place: views of it stay valid.
     """
 
     def __init__(self, G: np.ndarray, h: np.ndarray, M: np.ndarray, basis: np.ndarray) -> None:
-        self.G, self.h = G, h
+        self.G, self.h, self.M = G, h, M
         self.m, self.k = G.shape
-        self.GM = np.hstack([G.T, M.T])  # k × (m+2)
+        self.GM = np.hstack([G.T, M[0][:, None], -M[1][:, None]])  # k × (m+2)
         self.B = np.array(basis, dtype=np.intp)
         self.W = np.empty((self.k + 1, self.m + 2))
         self._v = np.empty(self.k + 1)
         self._eye = np.eye(self.k)
         self.pivots = 0
         self.since = 0
+        self.feasible = False  # set once phase 1 is done: refactors then check s >= 0
         self.refactor()
+
+    def point(self) -> np.ndarray:
+        """P = M x_B (without the offset m0)."""
+        return np.array([-self.W[self.k, self.m], self.W[self.k, self.m + 1]])
 
     def refactor(self) -> None:
         B, k, m = self.B, self.k, self.m
-        GB = self.G[B]
         try:
-            Binv = np.linalg.inv(GB)
+            Binv = np.linalg.inv(self.G[B])
         except np.linalg.LinAlgError:
             raise ShadowVertexError("basis matrix is singular") from None
         if np.abs(Binv).max() > 1e10:
             raise ShadowVertexError("basis matrix is ill-conditioned")
         W = self.W
+        if self.feasible:
+            old = self.point()
         np.matmul(Binv.T, self.GM, out=W[:k])
         W[:k, B] = self._eye
         z = Binv @ self.h[B]
         W[k, :m] = self.h - self.G @ z
         W[k, B] = 0.0
-        W[k, m:] = 0.0
+        P = self.M @ z
+        W[k, m] = -P[0]
+        W[k, m + 1] = P[1]
         self.since = 0
+        if self.feasible:
+            if W[k, :m].min() < -1e-7:
+                raise ShadowVertexError("vertex lost primal feasibility")
+            if np.abs(P - old).max() > 1e-8:
+                raise ShadowVertexError("vertex drifted between refactorisations")
 
     def pivot(self, p: int, q: int, t: float) -> None:
         """Row q enters at basis position p; the vertex moves t along -G_B^{-1} e_p."""
@@ -202,8 +234,20 @@ class _Tableau:
             self.refactor()
 
 
+def _independent_rows(X: np.ndarray, r: int) -> np.ndarray:
+    """r rows of X (full column rank r) forming a nonsingular block (LU, partial pivoting)."""
+    lu, piv, info = _getrf(X)
+    if info < 0 or np.abs(np.diagonal(lu)[:r]).min() < 1e-9:
+        raise ShadowVertexError("cannot complete a starting basis")
+    perm = list(range(X.shape[0]))
+    for i in range(r):
+        j = int(piv[i])
+        perm[i], perm[j] = perm[j], perm[i]
+    return np.array(perm[:r], dtype=np.intp)
+
+
 def _initial_basis(R: _Reduced, a: np.ndarray) -> np.ndarray:
-    """A basis dual-feasible for max (Mᵀa)·x: box rows carrying Mᵀa, completed by QR."""
+    """A basis dual-feasible for max (Mᵀa)·x: box rows carrying Mᵀa, completed by LU."""
     G, M = R.G, R.M
     m, k = G.shape
     px, py = int(R.box_rows[0]), int(R.box_rows[1])
@@ -217,21 +261,29 @@ def _initial_basis(R: _Reduced, a: np.ndarray) -> np.ndarray:
         alpha = float(G[i] @ c)
         if abs(alpha) > 1e-12 * max(1.0, float(np.linalg.norm(c))):
             chosen = [i if alpha > 0 else _neg_row(R, i)]
-    need = k - len(chosen)
-    if need == 0:
+    nc = len(chosen)
+    if nc == k:
         return np.array(chosen, dtype=np.intp)
     mask = np.ones(m, dtype=bool)
-    if chosen:  # the other box rows are parallel to the chosen ones
+    if nc:  # the other box rows are parallel to the chosen ones
         mask[R.box_rows[R.box_rows >= 0]] = False
     rest = mask.nonzero()[0]
-    Rm = G[rest]
-    if chosen:
-        Q, _ = np.linalg.qr(G[chosen].T)
-        Rm = Rm - (Rm @ Q) @ Q.T
-    Rf, piv = _qr_pivoted(Rm.T, pivoting=True, mode="r", check_finite=False)
-    if len(piv) < need or Rf.shape[0] < need or abs(Rf[need - 1, need - 1]) < 1e-9:
-        raise ShadowVertexError("cannot complete a starting basis")
-    return np.concatenate([np.array(chosen, dtype=np.intp), rest[piv[:need]]])
+    X = G[rest]
+    if nc:
+        # Schur complement: eliminate nc pivot columns J of the chosen rows.
+        Gc = G[chosen]
+        J = _independent_rows(Gc.T.copy(), nc)
+        inK = np.ones(k, dtype=bool)
+        inK[J] = False
+        GJ = Gc[:, J]
+        if nc == 1:
+            X = X[:, inK] - X[:, J] @ (Gc[:, inK] / GJ[0, 0])
+        else:
+            det = GJ[0, 0] * GJ[1, 1] - GJ[0, 1] * GJ[1, 0]
+            inv = np.array([[GJ[1, 1], -GJ[0, 1]], [-GJ[1, 0], GJ[0, 0]]]) / det
+            X = X[:, inK] - X[:, J] @ (inv @ Gc[:, inK])
+    sel = _independent_rows(np.ascontiguousarray(X), k - nc)
+    return np.concatenate([np.array(chosen, dtype=np.intp), rest[sel]])
 
 
 def _neg_row(R: _Reduced, i: int) -> int:
@@ -248,7 +300,8 @@ def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
     k, m = tab.k, tab.m
     W, B = tab.W, tab.B
     s = W[k, :m]
-    L = W[:k, m:]
+    L = W[:k, m:]  # (Λ₀, -Λ₁)
+    a_neg = np.array([a[0], -a[1]])
     for it in range(max_iter):
         if it < max_iter // 2:
             q = int(s.argmin())
@@ -263,7 +316,7 @@ def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
         cand = (Tq > 1e-9).nonzero()[0]
         if not len(cand):
             raise _Empty  # Farkas: g_q = Σ T_ql g_Bl with T_ql <= 0
-        lam = L[cand] @ a
+        lam = L[cand] @ a_neg
         np.maximum(lam, 0.0, out=lam)
         ratios = lam / Tq[cand]
         j = int(ratios.argmin())
@@ -276,50 +329,57 @@ def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
     raise ShadowVertexError("phase 1 did not converge")
 
 
-def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> list[list[int]]:
-    """One full turn of the objective; the bases of the polygon vertices, CCW."""
+def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> np.ndarray:
+    """One full turn of the objective from θ0; the images M x of the vertices, CCW."""
     k, m = tab.k, tab.m
     W, B = tab.W, tab.B
-    L0, L1 = W[:k, m], W[:k, m + 1]  # Λ: λ(θ) = L0 cos θ + L1 sin θ
+    L0, nL1 = W[:k, m], W[:k, m + 1]  # λ(θ) = Λ₀ cos θ + Λ₁ sin θ
     s = W[k, :m]
+    P = W[k, m:]  # (-P₀, P₁)
     theta = theta0
     end = theta0 + _TWO_PI
-    records: list[list[int]] = []
+    records: list[np.ndarray] = []
+    r = np.empty(m)
+    tab.feasible = True
     while True:
         if tab.pivots > max_pivots:
             raise ShadowVertexError("pivot cap reached")
-        # λ_i turns negative at ψ_i = atan2(Λ_i) + π/2; Δ_i = ψ_i - θ in [0, π] while
-        # λ_i >= 0 (values just below 2π are rounding of a zero dual: wrapped to ~0).
-        delta = np.arctan2(L0, -L1)
+        # λ_i turns negative at ψ_i = atan2(Λ₀, -Λ₁) (= its phase + π/2); Δ_i = ψ_i - θ
+        # lies in [0, π] while λ_i >= 0; just below 2π is a rounded zero: wrapped to ~0.
+        delta = np.arctan2(L0, nL1)
         delta -= theta - _WRAP
         np.remainder(delta, _TWO_PI, out=delta)
         delta -= _WRAP
-        delta[np.hypot(L0, L1) <= _TOL_RHO] = np.inf  # identically zero duals
+        delta[np.hypot(L0, nL1) <= _TOL_RHO] = np.inf  # identically zero duals
         if tab.since == 0 and np.any(delta[np.isfinite(delta)] > np.pi + 1e-6):
             raise ShadowVertexError("lost dual feasibility")
         p = int(delta.argmin())
         dmin = delta[p]
         if dmin == np.inf:  # the objective vanishes on P: its image is a point
-            records.append(B.tolist())
-            return records
+            records.append(P.copy())
+            break
         if dmin <= _TOL_ANG:  # degenerate pivot at θ: Bland's rule on P at θ + ε
             ties = (delta <= _TOL_ANG).nonzero()[0]
             if len(ties) > 1:
                 p = int(ties[B[ties].argmin()])
         else:
-            records.append(B.tolist())
+            records.append(P.copy())  # optimal on [θ, θ + Δ]: a polygon vertex
             if theta + dmin >= end:
-                return records
+                break
             theta += dmin
         col = W[p, :m]  # slack change per unit step along the edge
-        idx = (col < -_TOL_PIV).nonzero()[0]
-        if not len(idx):
+        r.fill(-np.inf)
+        np.divide(s, col, out=r, where=col < -_TOL_PIV)  # -(step to the row), <= 0
+        q = int(r.argmax())
+        rmax = r[q]
+        if rmax == -np.inf:
             raise ShadowVertexError("unbounded edge")
-        r = s[idx] / col[idx]  # -(step to the row), <= 0
-        j = int(r.argmax())
-        rmax = r[j]
-        ties = (r >= rmax - 1e-12 * (1.0 - rmax)).nonzero()[0]
-        tab.pivot(p, int(idx[ties[0]]), max(-rmax, 0.0))
+        q = int((r >= rmax - 1e-12 * (1.0 - rmax)).argmax())  # Bland: first of the ties
+        tab.pivot(p, q, max(-rmax, 0.0))
+    tab.refactor()  # checks the last vertex: feasible and not drifted
+    pts = np.array(records)
+    pts[:, 0] = -pts[:, 0]
+    return pts
 
 
 def _ccw_clean(pts: np.ndarray, tol: float) -> np.ndarray:
@@ -328,27 +388,26 @@ def _ccw_clean(pts: np.ndarray, tol: float) -> np.ndarray:
     Raises:
         ShadowVertexError: when the walk turns clockwise (it cannot, exactly).
     """
-    d = pts - np.roll(pts, 1, axis=0)
+    d = pts - pts[np.arange(-1, len(pts) - 1)]
     keep = np.hypot(d[:, 0], d[:, 1]) > tol
     if keep.sum() <= 1:
         return pts[:1].copy()
     h = pts[keep]
     while len(h) >= 3:
-        a = np.roll(h, 1, axis=0)
-        b = np.roll(h, -1, axis=0)
-        ab = b - a
+        i = np.arange(len(h))
+        a = h[i - 1]
+        ab = h[(i + 1) % len(h)] - a
         ap = h - a
         nab = np.hypot(ab[:, 0], ab[:, 1])
+        # > 0: p lies right of a→b, i.e. a convex (CCW) corner; its distance to a→b
         turn = (ab[:, 1] * ap[:, 0] - ab[:, 0] * ap[:, 1]) / np.maximum(nab, 1e-300)
-        # turn > 0: p lies right of a→b, i.e. a convex (CCW) corner
         if turn.min() < -1e-7:
             raise ShadowVertexError("vertex walk is not convex")
         flat = turn <= tol
         if not flat.any():
             break
         if flat.all():  # all on a line: keep the two extreme points
-            u = ab[int(nab.argmax())]
-            t = h @ u
+            t = h @ ab[int(nab.argmax())]
             return np.array([h[int(t.argmin())], h[int(t.argmax())]])
         h = h[~flat]
     if len(h) == 2 and np.linalg.norm(h[1] - h[0]) <= tol:
@@ -384,14 +443,7 @@ def _shadow(
         _phase1(tab, a0, max_iter=20 * (m + k))
     except _Empty:
         return poly.empty(), tab.pivots
-    bases = _rotate(tab, _THETA0, max_pivots=tab.pivots + 40 * m + 200)
-    Bs = np.array(bases)
-    GB = G[Bs]  # (V, k, k)
-    z = np.linalg.solve(GB, h[Bs][..., None])[..., 0]  # (V, k)
-    viol = float((z @ G.T - h).max())
-    if viol > 1e-7:
-        raise ShadowVertexError(f"vertex violates a row by {viol:.2e}")
-    pts = R.m0 + z @ M.T
+    pts = R.m0 + _rotate(tab, _THETA0, max_pivots=tab.pivots + 40 * m + 200)
     return _ccw_clean(pts, tol), tab.pivots
 
 
