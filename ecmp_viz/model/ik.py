@@ -39,7 +39,7 @@ def stance_ik(
     iters: int = 200,
     tol: float = 1e-9,
     damping: float = 1e-6,
-    posture_weight: float = 1e-3,
+    posture_weight: float = 1e-6,
 ) -> np.ndarray:
     """Solve for q. Raises :class:`IkError` if the task residual stays above 1e-6.
 

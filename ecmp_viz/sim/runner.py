@@ -20,11 +20,20 @@ from ecmp_viz.model.ik import FrameTarget, stance_ik
 from ecmp_viz.model.robot import GRAVITY, RobotModel
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
-from ecmp_viz.sim.world import BAR_CONTACT_POINT, Push, WorldConfig, build_world, sole_targets
+from ecmp_viz.sim.world import (
+    BAR_CONTACT_POINT,
+    Push,
+    WorldConfig,
+    apply_push,
+    build_world,
+    sole_targets,
+)
 from ecmp_viz.wbc.balance import BalanceOutput, DcmBalance
 from ecmp_viz.wbc.qp import ContactTask, Strategies, WbcCommand, WbcGains, WholeBodyController
 
 SOLES = ("left_sole", "right_sole")
+#: Static foot penetration with the SIM-NOTES contact settings (~0.02 mm) [m].
+INITIAL_PENETRATION_M = 2e-5
 
 
 class ScenarioNotFoundError(EcmpVizError, KeyError):
@@ -158,8 +167,6 @@ class Simulation:
         self.wbc = WholeBodyController(self.robot, gains)
         self.dcm_law = DcmBalance(k_dcm=config.k_dcm)
         self.balance = balance
-        self.push_body = self.m.body(config.push.body).id if config.push is not None else -1
-        self.push_site = self.m.site("pelvis_push").id
         self._init_state()
         self._make_contacts()
 
@@ -189,7 +196,9 @@ class Simulation:
         )
         self.q_ref = q.copy()
         self.ground_z = float(ground)
-        self.smap.to_mujoco(q, np.zeros(robot.nv), self.d)
+        q_sim = q.copy()
+        q_sim[2] -= INITIAL_PENETRATION_M  # start at the contacts' static penetration
+        self.smap.to_mujoco(q_sim, np.zeros(robot.nv), self.d)
         if cfg.hand_contact:
             self.d.eq_active[self.m.equality("right_hand_grasp").id] = 1
         mujoco.mj_forward(self.m, self.d)
@@ -217,7 +226,9 @@ class Simulation:
             hand = PointContact(
                 "right_hand", BAR_CONTACT_POINT, np.array([0.0, 1.0, 0.0]), -5.0, 35.0, None, 35.0
             )
-            self.contact_tasks.append(ContactTask("right_hand", hand, in_frame=False))
+            self.contact_tasks.append(
+                ContactTask("right_hand", hand, in_frame=False, regularization=1e3)
+            )
 
     def estimate(self, q: np.ndarray, v: np.ndarray) -> dict:
         """Model-based state estimate: CoM, CoM velocity, DCM, angular momentum, sole poses.
@@ -287,14 +298,7 @@ class Simulation:
                 WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref), contacts, cfg.strategies
             )
             self.smap.set_torques(res.tau, d)
-            f_push = push.force(t) if push is not None else np.zeros(3)
-            d.xfrc_applied[:] = 0.0
-            if push is not None and np.any(f_push):
-                b = self.push_body
-                d.xfrc_applied[b, :3] = f_push
-                if push.body == "pelvis":
-                    r = d.site_xpos[self.push_site] - d.xipos[b]
-                    d.xfrc_applied[b, 3:] = np.cross(r, f_push)
+            f_push = apply_push(m, d, push, t)
             t2 = time.perf_counter()
             mujoco.mj_step(m, d)
             t3 = time.perf_counter()

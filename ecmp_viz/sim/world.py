@@ -163,21 +163,23 @@ def build_spec(config: WorldConfig) -> mujoco.MjSpec:
 
     if config.bar:
         axis = BAR_CONTACT_POINT - np.array([0.0, BAR_RADIUS_M, 0.0])
-        world_geom(
+        bar = world_geom(
             wb,
             name="bar",
             type=mujoco.mjtGeom.mjGEOM_CYLINDER,
             size=[BAR_RADIUS_M, 1.0, 0],
             pos=[axis[0], axis[1], 1.0],
             rgba=[0.8, 0.8, 0.85, 1],
-            friction=[1.0, 0.005, 0.0001],
         )
+        bar.conaffinity = 0  # the grasp is the connect equality below, not a collision
         eq = spec.add_equality()
         eq.name = "right_hand_grasp"
         eq.type = mujoco.mjtEq.mjEQ_CONNECT
         eq.objtype = mujoco.mjtObj.mjOBJ_SITE
         eq.name1, eq.name2 = "right_hand", "bar_grasp"
         eq.active = False
+        eq.solref = [0.005, 1.0]
+        eq.solimp = [0.99, 0.99, 0.001, 0.5, 2.0]
         site = wb.add_site(name="bar_grasp", pos=list(BAR_CONTACT_POINT))
         site.size = [0.015, 0, 0]
     return spec
@@ -249,3 +251,26 @@ class Push:
     def force(self, t: float) -> np.ndarray:
         """f(t) in the world [N], shape (3,)."""
         return self.magnitude(t) * self.direction
+
+
+def apply_push(
+    m: mujoco.MjModel, d: mujoco.MjData, push: Push | None, t: float, site: str = "pelvis_push"
+) -> np.ndarray:
+    """Write the push force of time t into ``d.xfrc_applied`` and return it [N].
+
+    Pelvis pushes act at ``site`` (the torque of the offset to the body CoM is
+    added); roller-board pushes act at the board's CoM. Clears all other
+    applied forces.
+    """
+    d.xfrc_applied[:] = 0.0
+    if push is None:
+        return np.zeros(3)
+    f = push.force(t)
+    if not f.any():
+        return f
+    b = m.body(push.body).id
+    d.xfrc_applied[b, :3] = f
+    if push.body == "pelvis":
+        r = d.site_xpos[m.site(site).id] - d.xipos[b]
+        d.xfrc_applied[b, 3:] = np.cross(r, f)
+    return f

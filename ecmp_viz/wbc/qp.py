@@ -81,12 +81,15 @@ class ContactTask:
         kinds: constraint kinds for surface contacts (None = all: CoP, friction,
             torsion); unilaterality is always included.
         in_frame: see ``contact``.
+        regularization: multiplier of the wrench regularisation weight (eq. 100)
+            for this contact (larger: the QP uses this contact less).
     """
 
     frame: str
     contact: SurfaceContact | PointContact
     kinds: tuple[str, ...] | None = None
     in_frame: bool = True
+    regularization: float = 1.0
 
     def __post_init__(self) -> None:
         if self.in_frame and np.linalg.norm(self.contact.position) > 1e-12:
@@ -125,14 +128,14 @@ class WbcGains:
         kd_contact: contact velocity damping [1/s].
     """
 
-    w_force_xy: float = 1.0
+    w_force_xy: float = 10.0
     w_force_z: float = 1e-2
     w_torque: float = 3e-2
     w_posture: float = 1e-3
     w_base: float = 1e-2
     w_wrench: float = 1e-7
     w_acc: float = 1e-7
-    strict_factor: float = 1e3
+    strict_factor: float = 1e6
     kp_joint: float = 100.0
     kd_joint: float = 20.0
     kp_base: float = 100.0
@@ -290,6 +293,7 @@ class WholeBodyController:
 
         dims = [c.dim for c in contacts]
         nw = int(sum(dims))
+        reg = np.concatenate([np.full(c.dim, c.regularization) for c in contacts])
         nx = nv + nw
         Jc = np.zeros((nw, nv))
         bias = np.zeros(nw)
@@ -323,7 +327,7 @@ class WholeBodyController:
         H = np.zeros((nx, nx))
         f_lin = np.zeros(nx)
         # 1-2. CoM force (eq. 94, 99) and torque about the CoM (eq. 59, 95)
-        H[ws, ws] = (S_f.T * W_f) @ S_f + w_tau * (S_t.T @ S_t) + g.w_wrench * np.eye(nw)
+        H[ws, ws] = (S_f.T * W_f) @ S_f + w_tau * (S_t.T @ S_t) + g.w_wrench * np.diag(reg)
         f_lin[ws] = -(S_f.T @ (W_f * f_cmd)) - w_tau * (S_t.T @ tau_c_cmd)
         # 3. posture: joints and base angular acceleration (eq. 102)
         v_ref = self._zero_nv if command.v_ref is None else command.v_ref
