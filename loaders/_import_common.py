@@ -1,0 +1,244 @@
+"""What every importer shares: kinematics -> centroidal quantities -> our log.
+
+Given base poses and joint angles over time (any robot), the robot model
+supplies CoM, CoM velocity and angular momentum; τ_c = dL/dt and the CoM
+acceleration come from central differences; the DCM is ξ = x + b ẋ with
+b = sqrt(Δz / g) (paper eq. 14). Contacts are the feet: sole rectangles from
+the URDF's collision boxes (or given sizes), active from the measured force,
+or from sole height and speed when there is no force.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from loaders._rot import quat_from_matrix
+from loaders._robot import RobotModel, base_rotation, urdf_foot_boxes
+from loaders.errors import MappingError
+from loaders.schema import ContactSpec, LogMeta
+from loaders.writer import LogWriter
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class Foot:
+    """One foot of an imported robot.
+
+    Attributes:
+        name: contact name in the log (e.g. ``"left_foot"``).
+        frame_id: pinocchio frame the sole is attached to.
+        p_frame_sole: sole centre in that frame [m].
+        R_frame_sole: sole orientation in that frame (z = contact normal).
+        half_length_x_m, half_length_y_m: rectangle half sizes [m].
+        mu: friction coefficient.
+    """
+
+    name: str
+    frame_id: int
+    p_frame_sole: np.ndarray
+    R_frame_sole: np.ndarray
+    half_length_x_m: float
+    half_length_y_m: float
+    mu: float
+
+
+def make_feet(
+    robot: RobotModel,
+    feet: Mapping[str, Mapping[str, Any]],
+    source: str | Path,
+    field: str = "feet",
+) -> list[Foot]:
+    """Build the feet from ``{name: {"frame": link, "half_length_x_m"?, ...}}``.
+
+    Without sizes, the largest collision box of the link (URDF) gives the sole.
+
+    Raises:
+        MappingError: unknown frame, or no size and no collision box.
+    """
+    boxes = urdf_foot_boxes(robot.path) if robot.format == "urdf" else {}
+    out = []
+    for name, spec in feet.items():
+        frame = spec.get("frame")
+        if not isinstance(frame, str):
+            raise MappingError(source, f"{field}.{name}.frame", "missing (a link or frame name)")
+        fid = robot.frame_id(frame, f"{field}.{name}.frame")
+        hx, hy = spec.get("half_length_x_m"), spec.get("half_length_y_m")
+        p = np.asarray(spec.get("offset_m", (0.0, 0.0, 0.0)), dtype=float)
+        R = np.eye(3)
+        if hx is None or hy is None:
+            box = boxes.get(frame)
+            if box is None:
+                raise MappingError(
+                    source,
+                    f"{field}.{name}",
+                    f"no half_length_x_m/half_length_y_m and link {frame!r} has no collision box",
+                    sorted(boxes),
+                )
+            hx, hy, p, R = (
+                box.half_length_x_m,
+                box.half_length_y_m,
+                box.p_link_sole,
+                box.R_link_sole,
+            )
+        out.append(Foot(name, fid, p, R, float(hx), float(hy), float(spec.get("mu", 0.7))))
+    return out
+
+
+def _diff(x: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    return np.gradient(x, t_s, axis=0) if len(t_s) > 1 else np.zeros_like(x)
+
+
+def angular_velocity_world(q_wxyz: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """World-frame angular velocity from a quaternion trajectory (w first)."""
+    q = np.asarray(q_wxyz, dtype=float).copy()
+    q[1:][np.sum(q[1:] * q[:-1], axis=1) < 0] *= -1  # same hemisphere
+    dq = _diff(q, t_s)
+    w, v = q[:, :1], q[:, 1:]
+    dw, dv = dq[:, :1], dq[:, 1:]
+    # ω = 2 vec(q̇ ⊗ q*) = 2 (w dv − dw v + v × dv)   (world frame, q = (w, v))
+    return 2 * (w * dv - dw * v + np.cross(v, dv))
+
+
+def write_imported_log(
+    out: str | Path,
+    robot: RobotModel,
+    feet: Sequence[Foot],
+    times_ns: np.ndarray,
+    p_base: np.ndarray,
+    q_base_wxyz: np.ndarray,
+    qj: np.ndarray,
+    *,
+    v_base_world: np.ndarray | None = None,
+    w_base_world: np.ndarray | None = None,
+    dqj: np.ndarray | None = None,
+    wrenches: Mapping[str, np.ndarray] | None = None,
+    push_force_N: np.ndarray | None = None,
+    push_point_m: np.ndarray | None = None,
+    delta_z_m: float | None = None,
+    force_threshold_N: float | None = None,
+    height_threshold_m: float = 0.01,
+    speed_threshold_mps: float = 0.1,
+    source: str = "import",
+    tags: Mapping[str, Any] | None = None,
+    embed_model: bool = True,
+) -> Path:
+    """Compute centroidal quantities and contacts, and write our log format.
+
+    Args:
+        times_ns: (T,) strictly increasing tick times [ns].
+        p_base, q_base_wxyz: (T, 3), (T, 4) floating base pose, world.
+        qj, dqj: (T, n) joints in ``robot.joint_names`` order (dqj by differences if None).
+        v_base_world, w_base_world: (T, 3) base velocities, world (differences if None).
+        wrenches: foot name -> (T, 6) world wrench about the sole centre (or (T, 3) force).
+        push_force_N, push_point_m: (T, 3) external push, if known.
+        delta_z_m: DCM Δz [m]; default the mean CoM height above the soles at t0.
+        force_threshold_N: a foot is active above this normal force (default 5 % of mg).
+
+    Returns:
+        the output path.
+    """
+    T = len(times_ns)
+    t_s = (np.asarray(times_ns, dtype=np.int64) - int(times_ns[0])) * 1e-9
+    dqj = _diff(qj, t_s) if dqj is None else dqj
+    v_base_world = _diff(p_base, t_s) if v_base_world is None else v_base_world
+    w_base_world = (
+        angular_velocity_world(q_base_wxyz, t_s) if w_base_world is None else w_base_world
+    )
+    com = np.zeros((T, 3))
+    vcom = np.zeros((T, 3))
+    L = np.zeros((T, 3))
+    sole_p = np.zeros((T, len(feet), 3))
+    sole_R = np.zeros((T, len(feet), 3, 3))
+    for k in range(T):
+        R = base_rotation(q_base_wxyz[k])
+        q = robot.configuration(p_base[k], q_base_wxyz[k], qj[k])
+        v = robot.velocity(R, v_base_world[k], w_base_world[k], dqj[k])
+        com[k], vcom[k], L[k] = robot.centroidal(q, v)
+        for j, f in enumerate(feet):
+            p, Rf = robot.frame_pose(f.frame_id)
+            sole_p[k, j] = p + Rf @ f.p_frame_sole
+            sole_R[k, j] = Rf @ f.R_frame_sole
+    tau_c = _diff(L, t_s)
+    acc = _diff(vcom, t_s)
+    if delta_z_m is None:
+        delta_z_m = float(com[0, 2] - sole_p[0, :, 2].mean()) if feet else float(com[0, 2])
+    b = math.sqrt(delta_z_m / G)
+    dcm = com + b * vcom
+    weight = robot.mass_kg * G
+    f_thr = 0.05 * weight if force_threshold_N is None else force_threshold_N
+    sole_v = _diff(sole_p, t_s) if T > 1 else np.zeros_like(sole_p)
+    ground = sole_p[..., 2].min()
+    meta = LogMeta(
+        robot_name=robot.path.stem,
+        joint_names=robot.joint_names,
+        mass_kg=robot.mass_kg,
+        delta_z_m=delta_z_m,
+        model_format=robot.format,
+        model_path=str(robot.path),
+        model_xml=robot.path.read_text() if embed_model else None,
+        contacts=tuple(
+            ContactSpec(f.name, "surface", None, f.half_length_x_m, f.half_length_y_m, f.mu)
+            for f in feet
+        ),
+        tags=dict(tags or {}),
+        source=source,
+        rate_hz=float(1.0 / np.median(np.diff(t_s))) if T > 1 else None,
+    )
+    with LogWriter(out, meta, start_time_ns=int(times_ns[0])) as w:
+        for k in range(T):
+            contacts = []
+            for j, f in enumerate(feet):
+                wr = None if wrenches is None or f.name not in wrenches else wrenches[f.name][k]
+                if wr is not None and len(wr) == 3:
+                    wr = np.concatenate([wr, np.zeros(3)])
+                if wr is not None:
+                    active = float(wr[:3] @ sole_R[k, j][:, 2]) > f_thr
+                else:
+                    active = (
+                        sole_p[k, j, 2] - ground < height_threshold_m
+                        and float(np.linalg.norm(sole_v[k, j])) < speed_threshold_mps
+                    )
+                contacts.append(
+                    {
+                        "name": f.name,
+                        "active": bool(active),
+                        "position_m": sole_p[k, j],
+                        "quat_wxyz": quat_from_matrix(sole_R[k, j]),
+                        "wrench_N_Nm": wr,
+                    }
+                )
+            dist = None
+            if push_force_N is not None and np.linalg.norm(push_force_N[k]) > 0:
+                dist = {
+                    "force_N": push_force_N[k],
+                    "point_m": com[k] if push_point_m is None else push_point_m[k],
+                }
+            w.write_tick(
+                int(times_ns[k]),
+                state={
+                    "base_position_m": p_base[k],
+                    "base_quat_wxyz": q_base_wxyz[k],
+                    "base_linear_velocity_mps": v_base_world[k],
+                    "base_angular_velocity_radps": w_base_world[k],
+                    "joint_positions": qj[k],
+                    "joint_velocities": dqj[k],
+                },
+                centroidal={
+                    "com_m": com[k],
+                    "com_velocity_mps": vcom[k],
+                    "dcm_m": dcm[k],
+                    "tau_c_Nm": tau_c[k],
+                    "angular_momentum_Nms": L[k],
+                    "com_acceleration_mps2": acc[k],
+                },
+                contacts=contacts,
+                disturbance=dist,
+            )
+    return Path(out)

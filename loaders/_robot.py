@@ -1,0 +1,178 @@
+"""Robot model for the importers (pinocchio): CoM, centroidal momentum, frames, feet.
+
+Importers only have joint angles and a base pose; the robot model supplies the
+CoM, its velocity and the angular momentum about it, and the foot rectangles
+(from the URDF's collision boxes).
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from loaders._rot import matrix_from_quat
+from loaders.errors import MappingError
+
+
+@dataclass(frozen=True)
+class FootBox:
+    """A foot sole rectangle: the bottom face of a collision box of a link.
+
+    Attributes:
+        link: the link (pinocchio frame) the box is attached to.
+        p_link_sole: bottom-face centre in the link frame [m].
+        R_link_sole: box orientation in the link frame.
+        half_length_x_m, half_length_y_m: half sizes of the rectangle [m].
+    """
+
+    link: str
+    p_link_sole: np.ndarray
+    R_link_sole: np.ndarray
+    half_length_x_m: float
+    half_length_y_m: float
+
+
+def _rpy(rpy: Sequence[float]) -> np.ndarray:
+    return pin.rpy.rpyToMatrix(*[float(x) for x in rpy])
+
+
+def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
+    """Largest-footprint collision box of each link of a URDF, as a sole rectangle."""
+    root = ET.parse(urdf_path).getroot()
+    out: dict[str, FootBox] = {}
+    for link in root.iter("link"):
+        best = None
+        for col in link.findall("collision"):
+            box = col.find("geometry/box")
+            if box is None:
+                continue
+            sx, sy, sz = (float(v) for v in box.get("size", "0 0 0").split())
+            org = col.find("origin")
+            xyz = [
+                float(v) for v in (org.get("xyz", "0 0 0") if org is not None else "0 0 0").split()
+            ]
+            rpy = [
+                float(v) for v in (org.get("rpy", "0 0 0") if org is not None else "0 0 0").split()
+            ]
+            R = _rpy(rpy)
+            p = np.array(xyz) + R @ np.array([0.0, 0.0, -sz / 2])
+            if best is None or sx * sy > best[0]:
+                best = (sx * sy, FootBox(link.get("name"), p, R, sx / 2, sy / 2))
+        if best is not None:
+            out[link.get("name")] = best[1]
+    return out
+
+
+class RobotModel:
+    """A floating-base robot model (pinocchio), joints addressed by name.
+
+    Args:
+        path: URDF or MJCF (``.xml``) file.
+        source: file to name in errors (the mapping file, usually).
+    """
+
+    def __init__(self, path: str | Path, source: str | Path | None = None) -> None:
+        self.path = Path(path)
+        src = source or self.path
+        if not self.path.is_file():
+            raise MappingError(src, "robot model", f"file not found: {self.path}")
+        try:
+            if self.path.suffix.lower() == ".urdf":
+                self.model = pin.buildModelFromUrdf(str(self.path), pin.JointModelFreeFlyer())
+                self.format = "urdf"
+            else:
+                self.model = pin.buildModelFromMJCF(str(self.path))
+                self.format = "mjcf"
+        except Exception as e:  # noqa: BLE001 - pinocchio raises plain errors
+            raise MappingError(src, "robot model", f"cannot load {self.path}: {e}") from None
+        if self.model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise MappingError(src, "robot model", "the model has no floating base")
+        self.data = self.model.createData()
+        m = self.model
+        self.joint_names: tuple[str, ...] = tuple(m.names[j] for j in range(2, m.njoints))
+        self._idx_q = [m.joints[j].idx_q for j in range(2, m.njoints)]
+        self._nq = [m.joints[j].nq for j in range(2, m.njoints)]
+        self._idx_v = [m.joints[j].idx_v for j in range(2, m.njoints)]
+        self.mass_kg = float(pin.computeTotalMass(m))
+        self.frame_names = tuple(f.name for f in m.frames)
+        self._src = src
+
+    def frame_id(self, name: str, field: str) -> int:
+        """Pinocchio frame id; unknown names raise MappingError listing valid ones."""
+        if not self.model.existFrame(name):
+            raise MappingError(
+                self._src,
+                field,
+                f"no frame {name!r} in {self.path.name}",
+                sorted(set(self.frame_names) - {"universe"}),
+            )
+        return self.model.getFrameId(name)
+
+    def joint_order(self, names: Sequence[str], field: str) -> np.ndarray:
+        """Index into ``names`` of each model joint; unknown or missing names raise."""
+        pos = {n: i for i, n in enumerate(names)}
+        unknown = [n for n in names if n not in self.joint_names]
+        if unknown:
+            raise MappingError(self._src, field, f"unknown joint(s) {unknown}", self.joint_names)
+        missing = [n for n in self.joint_names if n not in pos]
+        if missing:
+            raise MappingError(
+                self._src, field, f"joint(s) {missing} of the model have no data", self.joint_names
+            )
+        return np.array([pos[n] for n in self.joint_names])
+
+    def configuration(
+        self, p_base: np.ndarray, q_base_wxyz: np.ndarray, qj: np.ndarray
+    ) -> np.ndarray:
+        """Pinocchio q from a base pose (quaternion w first) and joints in model order."""
+        q = pin.neutral(self.model)
+        q[0:3] = p_base
+        w, x, y, z = np.asarray(q_base_wxyz, dtype=float) / np.linalg.norm(q_base_wxyz)
+        q[3:7] = (x, y, z, w)  # pinocchio stores x, y, z, w
+        for k, (iq, nq) in enumerate(zip(self._idx_q, self._nq)):
+            if nq == 1:
+                q[iq] = qj[k]
+            else:  # continuous joint: (cos, sin)
+                q[iq : iq + 2] = (math.cos(qj[k]), math.sin(qj[k]))
+        return q
+
+    def velocity(
+        self,
+        R_world_base: np.ndarray,
+        v_base_world: np.ndarray,
+        w_base_world: np.ndarray,
+        dqj: np.ndarray,
+    ) -> np.ndarray:
+        """Pinocchio v (free-flyer part in the base frame) from world-frame base velocities."""
+        v = np.zeros(self.model.nv)
+        v[0:3] = R_world_base.T @ v_base_world
+        v[3:6] = R_world_base.T @ w_base_world
+        for k, iv in enumerate(self._idx_v):
+            v[iv] = dqj[k]
+        return v
+
+    def centroidal(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(CoM [m], CoM velocity [m/s], angular momentum about the CoM [N·m·s]), world.
+
+        Also updates the frame placements used by :meth:`frame_pose`.
+        """
+        pin.computeCentroidalMomentum(self.model, self.data, q, v)
+        pin.updateFramePlacements(self.model, self.data)
+        hg = self.data.hg
+        return self.data.com[0].copy(), hg.linear / self.mass_kg, hg.angular.copy()
+
+    def frame_pose(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
+        """(position, rotation) of a frame after :meth:`centroidal` (world)."""
+        M = self.data.oMf[fid]
+        return M.translation.copy(), M.rotation.copy()
+
+
+def base_rotation(q_wxyz: np.ndarray) -> np.ndarray:
+    """R_world_base of a w-first quaternion."""
+    return matrix_from_quat(q_wxyz)

@@ -1,0 +1,218 @@
+"""RL rollout importer: a pushed Talos (example-robot-data) rollout made in MuJoCo here.
+
+The test (not loaders/) uses MuJoCo to *generate* the data from the packaged
+URDF; the importer itself uses pinocchio only.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loaders.errors import MappingError, RolloutError
+from loaders.reader import LogReader
+from loaders.rollout import import_rollout
+
+mujoco = pytest.importorskip("mujoco")
+
+TALOS = (
+    Path(sys.prefix)
+    / "lib"
+    / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    / "site-packages/cmeel.prefix/share/example-robot-data/robots/talos_data/robots"
+    / "talos_reduced_box.urdf"
+)
+FEET = {"left_foot": {"frame": "leg_left_6_link"}, "right_foot": {"frame": "leg_right_6_link"}}
+DT = 0.002
+T = 300
+PUSH = slice(100, 150)
+
+
+def _mujoco_model():
+    txt = TALOS.read_text()
+    txt = re.sub(r"<!--.*?-->", "", txt, flags=re.S)
+    txt = re.sub(r"<visual>.*?</visual>", "", txt, flags=re.S)
+    txt = re.sub(r"<collision>(?:(?!</collision>).)*<mesh.*?</collision>", "", txt, flags=re.S)
+    txt = re.sub(r"<(gazebo|transmission).*?</\1>", "", txt, flags=re.S)
+    txt = txt.replace(
+        "</robot>", '<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco></robot>'
+    )
+    spec = mujoco.MjSpec.from_string(txt)
+    spec.worldbody.first_body().add_freejoint()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1])
+    for j in spec.joints:
+        if j.type != mujoco.mjtJoint.mjJNT_FREE:
+            spec.add_actuator(
+                trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                target=j.name,
+                gainprm=[800] + [0] * 9,
+                biasprm=[0, -800, -40] + [0] * 7,
+                biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+            )
+    m = spec.compile()
+    m.opt.timestep = DT
+    return m
+
+
+@pytest.fixture(scope="module")
+def rollout(tmp_path_factory):
+    if not TALOS.is_file():
+        pytest.skip("example-robot-data Talos URDF not installed")
+    m = _mujoco_model()
+    d = mujoco.MjData(m)
+    feet = [m.body("leg_left_6_link").id, m.body("leg_right_6_link").id]
+    base = m.body("base_link").id
+    d.qpos[2] = 1.2
+    mujoco.mj_forward(m, d)
+    zmin = min(
+        d.geom_xpos[g][2] - m.geom_size[g][2] for g in range(m.ngeom) if m.geom_bodyid[g] in feet
+    )
+    d.qpos[2] -= zmin - 0.0005
+    mujoco.mj_forward(m, d)
+    qpos, qvel, forces, com, push = [], [], [], [], []
+    for k in range(T):
+        f_push = np.array([120.0, 0.0, 0.0]) if PUSH.start <= k < PUSH.stop else np.zeros(3)
+        d.xfrc_applied[base, :3] = f_push
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)  # kinematics and contact forces of the recorded qpos
+        f = np.zeros((2, 3))
+        for c in range(d.ncon):
+            con = d.contact[c]
+            fl = np.zeros(6)
+            mujoco.mj_contactForce(m, d, c, fl)
+            fw = con.frame.reshape(3, 3).T @ fl[:3]
+            for j, b in enumerate(feet):
+                f[j] += fw * (
+                    int(m.geom_bodyid[con.geom2] == b) - int(m.geom_bodyid[con.geom1] == b)
+                )
+        qpos.append(d.qpos.copy())
+        qvel.append(d.qvel.copy())
+        forces.append(f)
+        com.append(d.subtree_com[base].copy())
+        push.append(f_push)
+    p = tmp_path_factory.mktemp("rollout") / "talos_push.npz"
+    arrays = dict(
+        qpos=np.array(qpos),
+        qvel=np.array(qvel),
+        time_s=DT * np.arange(1, T + 1),
+        joint_names=np.array([m.joint(i).name for i in range(1, m.njnt)]),
+        contact_forces=np.array(forces),
+        contact_names=np.array(["left_foot", "right_foot"]),
+        push_force_N=np.array(push),
+        policy=np.array("pd-stand"),
+        seed=np.array(7),
+    )
+    np.savez(p, **arrays)
+    return p, arrays, np.array(com), float(np.sum(m.body_mass))
+
+
+def test_pushed_talos_rollout_imports(rollout, tmp_path):
+    src, arrays, com_mj, mass_mj = rollout
+    out = import_rollout(src, TALOS, tmp_path / "talos.mcap", feet=FEET)
+    with LogReader(out) as r:
+        assert r.warnings == [] and len(r) == T
+        meta = r.meta
+        assert meta.source == "rollout" and meta.tags["policy"] == "pd-stand"
+        assert meta.tags["seed"] == 7
+        assert meta.mass_kg == pytest.approx(mass_mj, rel=1e-9)
+        assert meta.model_format == "urdf" and "<robot" in meta.model_xml
+        spec = {c.name: c for c in meta.contacts}
+        assert spec["left_foot"].half_length_x_m == pytest.approx(0.105)
+        assert spec["left_foot"].half_length_y_m == pytest.approx(0.065)
+        frames = list(r)
+    com = np.array([f.centroidal.com_m for f in frames])
+    np.testing.assert_allclose(com, com_mj, atol=1e-6)  # pinocchio CoM == MuJoCo CoM
+    # the feet stand flat on the floor and carry the weight
+    f0 = frames[50]
+    assert all(c.active for c in f0.contacts)
+    assert f0.contacts[0].position_m[2] == pytest.approx(0.0, abs=2e-3)
+    total_fz = sum(c.wrench_N_Nm[2] for c in f0.contacts)
+    assert total_fz == pytest.approx(mass_mj * 9.81, rel=0.02)
+    # the push is logged and moves the DCM forward (+x)
+    pushed = [f.index for f in frames if f.disturbance is not None]
+    assert pushed == list(range(PUSH.start, PUSH.stop))
+    dcm_x = np.array([f.centroidal.dcm_m[0] for f in frames])
+    assert dcm_x[PUSH.stop] - dcm_x[PUSH.start - 1] > 0.01
+    # momentum balance: m * d(vcom)/dt ≈ contact forces + push + gravity
+    k = 120
+    acc = frames[k].centroidal.com_acceleration_mps2
+    f_ext = (
+        sum(c.wrench_N_Nm[:3] for c in frames[k].contacts) + [120.0, 0, 0] + [0, 0, -mass_mj * 9.81]
+    )
+    np.testing.assert_allclose(mass_mj * acc, f_ext, atol=30.0)
+    d = frames[50].scenario_dict(meta)
+    assert [c["name"] for c in d["contacts"]] == ["left_foot", "right_foot"]
+
+
+def test_contacts_from_height_and_speed_without_forces(rollout, tmp_path):
+    src, arrays, _com, _m = rollout
+    a = {k: v for k, v in arrays.items() if k not in ("contact_forces", "contact_names")}
+    p = tmp_path / "noforce.npz"
+    np.savez(p, **a)
+    with LogReader(import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)) as r:
+        f = r.frame(10)
+        assert [c.active for c in f.contacts] == [True, True]
+        assert f.contacts[0].wrench_N_Nm is None
+
+
+def test_rollout_from_mcap(rollout, tmp_path):
+    from mcap.writer import Writer
+
+    src, arrays, _com, _m = rollout
+    p = tmp_path / "rollout.mcap"
+    with open(p, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        info = w.register_channel("/rollout/info", "json", 0)
+        step = w.register_channel("/rollout/step", "json", 0)
+        w.add_message(
+            info, 0, json.dumps({"joint_names": arrays["joint_names"].tolist()}).encode(), 0
+        )
+        for k in range(0, T, 10):
+            row = {"qpos": arrays["qpos"][k].tolist(), "qvel": arrays["qvel"][k].tolist()}
+            t = int(round(arrays["time_s"][k] * 1e9))
+            w.add_message(step, t, json.dumps(row).encode(), t)
+        w.finish()
+    with LogReader(import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)) as r:
+        assert len(r) == T // 10
+        np.testing.assert_allclose(r.frame(3).state.base_position_m, arrays["qpos"][30, :3])
+
+
+def test_unknown_joint_name_lists_valid_ones(rollout, tmp_path):
+    src, arrays, _com, _m = rollout
+    a = dict(arrays)
+    names = a["joint_names"].copy()
+    names[0] = "knee_of_a_cat"
+    a["joint_names"] = names
+    p = tmp_path / "bad.npz"
+    np.savez(p, **a)
+    with pytest.raises(MappingError) as e:
+        import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)
+    assert "knee_of_a_cat" in str(e.value) and "leg_left_1_joint" in e.value.valid
+
+
+def test_unknown_foot_frame_lists_valid_ones(rollout, tmp_path):
+    src, _a, _c, _m = rollout
+    with pytest.raises(MappingError) as e:
+        import_rollout(src, TALOS, tmp_path / "o.mcap", feet={"left_foot": {"frame": "left_hoof"}})
+    assert e.value.field == "feet.left_foot.frame" and "leg_left_6_link" in e.value.valid
+
+
+def test_pickled_or_malformed_rollouts_are_refused(tmp_path):
+    p = tmp_path / "pickled.npz"
+    np.savez(p, qpos=np.array([{"evil": 1}], dtype=object))
+    with pytest.raises(RolloutError, match="pickle"):
+        import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)
+    p2 = tmp_path / "short.npz"
+    np.savez(p2, qpos=np.zeros((5, 3)), dt_s=0.01)
+    with pytest.raises(RolloutError, match="qpos"):
+        import_rollout(p2, TALOS, tmp_path / "o.mcap", feet=FEET)
+    p3 = tmp_path / "junk.npz"
+    p3.write_bytes(b"not a zip")
+    with pytest.raises(RolloutError, match="npz"):
+        import_rollout(p3, TALOS, tmp_path / "o.mcap", feet=FEET)
