@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from loaders._rot import quat_from_matrix
 from loaders._robot import RobotModel, base_rotation, urdf_foot_boxes
+from loaders._rot import quat_from_matrix
 from loaders.errors import MappingError
 from loaders.schema import ContactSpec, LogMeta
 from loaders.writer import LogWriter
