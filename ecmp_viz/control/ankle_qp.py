@@ -139,7 +139,7 @@ def orthogonal_direction(delta_dcm_xy: ArrayLike, eps_m: float = 1e-9) -> FloatA
 
 def _check_vec(name: str, v: ArrayLike, size: int) -> FloatArray:
     a = np.asarray(v, float).reshape(-1)
-    if a.size != size or not np.all(np.isfinite(a)):
+    if a.size != size or not math.isfinite(float(a.sum())):  # NaN/inf propagate into the sum
         raise AnkleQpError(name, f"must be {size} finite numbers, got {np.asarray(v)!r}")
     return a
 
@@ -276,10 +276,16 @@ class AnkleQp:
         for c, s in zip(contacts, slices, strict=True):
             if c.wrench_dim == 6:
                 self._Ceq[1:4, s.start + 3 : s.start + 6] = np.eye(3)
-        self._StS = [np.outer(self.S[i], self.S[j]) for i in range(2) for j in range(2)]
         w = self.weights
-        self._Hu = np.zeros((n, n))
-        self._fu = np.zeros(n)
+        self._fx = np.array([sl.start for sl in slices])
+        self._fy, self._fz = self._fx + 1, self._fx + 2
+        fxy = np.concatenate([self._fx, self._fy])
+        axis = np.r_[np.zeros(len(slices), int), np.ones(len(slices), int)]
+        self._ix, self._iy = np.meshgrid(fxy, fxy, indexing="ij")
+        self._ax, self._ay = np.meshgrid(axis, axis, indexing="ij")
+        self._M = np.zeros((2, 2))
+        self._reg_xy = 2.0 * w.regularization * np.eye(len(fxy))
+        self._Hu = 2.0 * w.regularization * np.eye(n)
         # hard layout: y = u
         self._hard = _Layout(
             H=np.zeros((n, n)),
@@ -323,30 +329,28 @@ class AnkleQp:
     def _fill_common(self, p: _Inputs) -> tuple[FloatArray, FloatArray]:
         w = self.weights
         # cost(u) = Q1 ‖e_nom − x + S u‖² + Q4 (d·(e_d − x + S u))² + Q_r ‖u‖²
-        m11, m12, m22 = w.ecmp, 0.0, w.ecmp
+        M = self._M
+        M[0, 0] = M[1, 1] = w.ecmp
+        M[0, 1] = M[1, 0] = 0.0
         g = w.ecmp * (p.e_nom - p.com[:2])
         if p.d is not None:
-            d0, d1 = p.d
-            q4 = w.orthogonal
-            m11 += q4 * d0 * d0
-            m12 += q4 * d0 * d1
-            m22 += q4 * d1 * d1
-            g = g + q4 * float(p.d @ (p.e_des - p.com[:2])) * p.d
-        s = self._StS
+            M += w.orthogonal * np.outer(p.d, p.d)
+            g = g + (w.orthogonal * float(p.d @ (p.e_des - p.com[:2]))) * p.d
+        # S is a column selection: Sᵀ M S only touches the (f_x, f_y) entries
         Hu = self._Hu
-        np.multiply(s[0], 2.0 * m11, out=Hu)
-        Hu += (2.0 * m12) * (s[1] + s[2])
-        Hu += (2.0 * m22) * s[3]
-        Hu.flat[:: self.n + 1] += 2.0 * w.regularization
-        fu = 2.0 * (self.S.T @ g)
+        Hu[self._ix, self._iy] = 2.0 * M[self._ax, self._ay] + self._reg_xy
+        fu = np.zeros(self.n)
+        fu[self._fx] = 2.0 * g[0]
+        fu[self._fy] = 2.0 * g[1]
         # τ_c rows: Σ −[x − x_i]× u_f + u_τ = k τ_c_cmd
+        r = p.com - self._positions  # (p, 3)
         C = self._Ceq
-        for i, sl in enumerate(self.slices):
-            r = p.com - self._positions[i]
-            j = sl.start
-            C[1, j : j + 3] = (0.0, r[2], -r[1])
-            C[2, j : j + 3] = (-r[2], 0.0, r[0])
-            C[3, j : j + 3] = (r[1], -r[0], 0.0)
+        C[1, self._fy] = r[:, 2]
+        C[1, self._fz] = -r[:, 1]
+        C[2, self._fx] = -r[:, 2]
+        C[2, self._fz] = r[:, 0]
+        C[3, self._fx] = r[:, 1]
+        C[3, self._fy] = -r[:, 0]
         rhs = np.empty(4)
         rhs[0] = p.com[2] - p.e_z_cmd
         rhs[1:] = p.k * p.tau_c_cmd
