@@ -56,6 +56,7 @@ def main() -> None:
     qp = rec["qp_time_s"]
     print(f"scenario {args.scenario}: {args.seconds:.1f} s simulated in {wall:.2f} s wall")
     print(f"real-time factor (simulated / wall): {args.seconds / wall:.2f}")
+    print(f"real-time factor from the median tick (load-robust): {1e-3 / np.median(total):.2f}")
     print(
         f"median tick: {np.median(total) * 1e6:.0f} us   (p99 {np.percentile(total, 99) * 1e6:.0f} us)"
     )

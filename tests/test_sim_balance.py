@@ -50,3 +50,15 @@ def test_hip_strategy_extends_the_recoverable_push():
     )
     assert all_on.recovered, all_on
     assert not ankle.recovered and ankle.final_dcm_error_m > 0.15  # diverging
+
+
+def test_balance_push_default_needs_hip_and_height():
+    """Experiment #1 (wedge, 32.7 N·s frontal push): all strategies recover, ankle does not."""
+    cfg = scenario("balance-push")
+    assert cfg.push is not None and cfg.push.impulse_Ns == pytest.approx(32.7, abs=0.1)
+    rec = Simulation(cfg).run(2.6)
+    out = outcome(rec)
+    assert not out.fell and out.max_slip_m < 5e-3 and out.max_tilt_rad < np.radians(2.0)
+    assert out.final_dcm_error_m < 0.01, out
+    ankle = Simulation(scenario("balance-push", strategies=Strategies.parse("ankle"))).run(1.6)
+    assert outcome(ankle).final_dcm_error_m > 0.15

@@ -1,8 +1,17 @@
 """Scenario runner: physics + estimator + balance law + whole-body QP, one record per tick.
 
 The record is a dict of numpy arrays with a leading axis of ticks (see
-:data:`RECORD_FIELDS`) plus a ``meta`` dict; the MCAP writer of ``loaders/``
-consumes it. Nothing here locks to the wall clock.
+:data:`RECORD_FIELDS`) plus ``meta`` and ``touched_bodies``; the MCAP writer of
+``loaders/`` consumes it. Nothing here locks to the wall clock.
+
+Plugging in the push-recovery law: pass ``balance=fn`` to :class:`Simulation`,
+``fn(sim, est) -> BalanceOutput``. ``est`` holds ``com``, ``com_vel``, ``dcm``
+(with ``sim.b``), ``l_c``, ``soles`` {frame: (p, R)}, ``R_base``,
+``omega_world``; ``sim.world_contacts(est)`` gives the contacts in the world
+(geometry dataclasses, for the ankle QP), ``sim.com_desired`` /
+``sim.delta_z`` the reference, ``sim.config.strategies`` the hip/height
+switches. Use :func:`ecmp_viz.wbc.balance.com_force_command` (eq. 94) and
+:func:`ecmp_viz.wbc.balance.base_torque_command` (eq. 97) for f_cmd and τ_c_cmd.
 """
 
 from __future__ import annotations
