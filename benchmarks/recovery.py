@@ -19,7 +19,8 @@ import warnings
 
 import numpy as np
 
-from ecmp_viz.control.ankle_qp import AnkleQp, orthogonal_direction, solve_reference
+from ecmp_viz.control.ankle_qp import AnkleQp, orthogonal_direction
+from ecmp_viz.control.ankle_qp_reference import solve_reference
 from ecmp_viz.control.recovery import RecoveryGains, RecoveryLaw, nominal_ecmp_xy
 from ecmp_viz.geometry.contacts import SurfaceContact, rotation_from_rpy
 

@@ -13,8 +13,8 @@ from ecmp_viz.control.ankle_qp import (
     AnkleQpError,
     AnkleQpWeights,
     orthogonal_direction,
-    solve_reference,
 )
+from ecmp_viz.control.ankle_qp_reference import solve_reference
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
 from ecmp_viz.geometry.frame import Frame
