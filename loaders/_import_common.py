@@ -91,6 +91,10 @@ def make_feet(
     return out
 
 
+def _as6(w: np.ndarray) -> np.ndarray:
+    return w if w.shape[1] == 6 else np.concatenate([w, np.zeros((len(w), 3))], axis=1)
+
+
 def _diff(x: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     return np.gradient(x, t_s, axis=0) if len(t_s) > 1 else np.zeros_like(x)
 
@@ -119,6 +123,7 @@ def write_imported_log(
     w_base_world: np.ndarray | None = None,
     dqj: np.ndarray | None = None,
     wrenches: Mapping[str, np.ndarray] | None = None,
+    wrench_frames: Mapping[str, int] | None = None,
     push_force_N: np.ndarray | None = None,
     push_point_m: np.ndarray | None = None,
     delta_z_m: float | None = None,
@@ -137,6 +142,8 @@ def write_imported_log(
         qj, dqj: (T, n) joints in ``robot.joint_names`` order (dqj by differences if None).
         v_base_world, w_base_world: (T, 3) base velocities, world (differences if None).
         wrenches: foot name -> (T, 6) world wrench about the sole centre (or (T, 3) force).
+        wrench_frames: foot name -> pinocchio frame id: that foot's wrench is given in
+            this frame (coordinates and reference point) instead; it is transformed.
         push_force_N, push_point_m: (T, 3) external push, if known.
         delta_z_m: DCM Δz [m]; default the mean CoM height above the soles at t0.
         force_threshold_N: a foot is active above this normal force (default 5 % of mg).
@@ -156,6 +163,11 @@ def write_imported_log(
     L = np.zeros((T, 3))
     sole_p = np.zeros((T, len(feet), 3))
     sole_R = np.zeros((T, len(feet), 3, 3))
+    wrench_frames = dict(wrench_frames or {})
+    world_wrenches = {k: np.array(v, dtype=float) for k, v in (wrenches or {}).items()}
+    for k_ in wrench_frames:
+        if k_ in world_wrenches:
+            world_wrenches[k_] = _as6(world_wrenches[k_])
     for k in range(T):
         R = base_rotation(q_base_wxyz[k])
         q = robot.configuration(p_base[k], q_base_wxyz[k], qj[k])
@@ -165,6 +177,12 @@ def write_imported_log(
             p, Rf = robot.frame_pose(f.frame_id)
             sole_p[k, j] = p + Rf @ f.p_frame_sole
             sole_R[k, j] = Rf @ f.R_frame_sole
+            if f.name in wrench_frames and f.name in world_wrenches:
+                ps, Rs = robot.frame_pose(wrench_frames[f.name])
+                wr = world_wrenches[f.name][k]
+                fw = Rs @ wr[:3]
+                tw = Rs @ wr[3:6] + np.cross(ps - sole_p[k, j], fw)
+                world_wrenches[f.name][k] = np.concatenate([fw, tw])
     tau_c = _diff(L, t_s)
     acc = _diff(vcom, t_s)
     if delta_z_m is None:
@@ -195,7 +213,7 @@ def write_imported_log(
         for k in range(T):
             contacts = []
             for j, f in enumerate(feet):
-                wr = None if wrenches is None or f.name not in wrenches else wrenches[f.name][k]
+                wr = world_wrenches[f.name][k] if f.name in world_wrenches else None
                 if wr is not None and len(wr) == 3:
                     wr = np.concatenate([wr, np.zeros(3)])
                 if wr is not None:
