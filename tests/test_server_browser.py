@@ -1,0 +1,260 @@
+"""The viewer in a real headless browser (Chromium via Playwright, sync API).
+
+One app on a free 127.0.0.1 port and one browser for the whole module; the
+tests drive the real page (the e_z slider is dragged with the mouse, the
+scenario picked from the dropdown) and check both the pixels and the server's
+state. Screenshots land in pytest's tmp dir; set ECMP_VIZ_SHOTS=DIR to keep them.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import shutil
+import socket
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+PIL_Image = pytest.importorskip("PIL.Image")
+sync_api = pytest.importorskip("playwright.sync_api")
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+VIEWPORT = {"width": 1000, "height": 620}
+FRICTION_RED = (220, 30, 30)
+
+if not os.path.exists(CHROMIUM):
+    pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _until(cond: Callable[[], object], timeout: float = 15.0, what: str = "condition") -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _pixels(png: bytes) -> np.ndarray:
+    return np.asarray(PIL_Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def _near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> np.ndarray:
+    return np.all(np.abs(img - np.array(rgb)) <= tol, axis=-1)
+
+
+@pytest.fixture(scope="module")
+def app():
+    from server.app import start
+
+    a = start(host="127.0.0.1", port=_free_port())
+    assert a.wait_idle(timeout=30)
+    yield a
+    a.stop()
+
+
+@pytest.fixture(scope="module")
+def context():
+    profile = tempfile.mkdtemp(prefix="ecmp-viz-chromium-")
+    with sync_api.sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(
+            profile,
+            executable_path=CHROMIUM,
+            args=CHROMIUM_ARGS,
+            headless=True,
+            viewport=VIEWPORT,
+        )
+        requests: list[str] = []
+        ctx.on("request", lambda r: requests.append(r.url))
+        ctx.requests = requests  # type: ignore[attr-defined]
+        yield ctx
+        ctx.close()
+    shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory) -> Path:
+    d = os.environ.get("ECMP_VIZ_SHOTS")
+    out = Path(d) if d else tmp_path_factory.mktemp("shots")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _open(ctx, app) -> object:
+    page = ctx.new_page()
+    page.goto(app.url)
+    page.wait_for_selector("canvas", timeout=30_000)
+    page.get_by_text("Connected").first.wait_for(timeout=30_000)
+    return page
+
+
+def _settle(page) -> None:
+    """Close viser's 'software WebGL' toast and give the renderer a few frames."""
+    for b in page.locator(".mantine-Notification-closeButton").all():
+        try:
+            b.click(timeout=2000)
+        except Exception:  # noqa: BLE001 - the toast may close by itself
+            pass
+    page.wait_for_timeout(1500)
+
+
+@pytest.fixture(scope="module")
+def page(context, app) -> Iterator[object]:
+    pg = _open(context, app)
+    _settle(pg)
+    yield pg
+    pg.close()
+
+
+def _canvas_shot(page) -> np.ndarray:
+    return _pixels(page.locator("canvas").first.screenshot())
+
+
+def _select_scenario(page, app, name: str) -> None:
+    """Pick a scenario in the page's dropdown (the real widget) and wait for the server."""
+    combo = page.get_by_label("scenario", exact=True)
+    if combo.evaluate("e => e.tagName") == "SELECT":
+        combo.select_option(name)
+    else:  # a Mantine combobox
+        combo.click()
+        page.get_by_role("option", name=name, exact=True).click()
+    _until(lambda: app.current is not None and app.current.name == name, what=f"scenario {name}")
+    assert app.wait_idle()
+
+
+def _drag_slider(page, index: int, fraction: float) -> None:
+    """Drag the index-th slider's thumb to a fraction of its track with the mouse."""
+    root = page.locator(".mantine-Slider-root").nth(index)
+    box = root.bounding_box()
+    assert box is not None
+    y = box["y"] + box["height"] / 2
+    now = float(root.locator("[role=slider]").get_attribute("aria-valuenow"))
+    lo = float(root.locator("[role=slider]").get_attribute("aria-valuemin"))
+    hi = float(root.locator("[role=slider]").get_attribute("aria-valuemax"))
+    x0 = box["x"] + box["width"] * (now - lo) / (hi - lo)
+    page.mouse.move(x0, y)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] * fraction, y, steps=12)
+    page.mouse.up()
+
+
+def test_page_renders_the_scene(page, app, shots):
+    img = _canvas_shot(page)
+    PIL_Image.fromarray(img.astype(np.uint8)).save(shots / "explorer_default.png")
+    assert img.std() > 10.0, "the WebGL canvas looks blank"
+    # The paper's colours are on screen: friction red and the recovering purple fill.
+    assert _near(img, FRICTION_RED).sum() > 200
+    assert app.current.name == "double_support"
+
+
+def test_only_local_requests(page, context, app):
+    port = str(app.server.get_port())
+    bad = [
+        u
+        for u in context.requests
+        if not (u.startswith(("blob:", "data:")) or f"127.0.0.1:{port}" in u)
+    ]
+    assert not bad, f"the page fetched from outside the server: {bad[:5]}"
+
+
+def test_dragging_e_z_moves_the_friction_polygon(page, app, shots):
+    _select_scenario(page, app, "single_support")
+    page.wait_for_timeout(800)
+    before_img = _canvas_shot(page)
+    before = app.view.state.segments["sets/friction"].copy()
+    x_z = app.current.frame.com[2]
+    mu_t = 0.4 / math.sqrt(2.0)
+    assert np.ptp(before[..., 0]) == pytest.approx(2 * mu_t * x_z, abs=1e-5)
+
+    _drag_slider(page, 0, fraction=(-0.30 + 0.5) / 0.8)  # e_z slider: -0.5 ... 0.3
+    _until(lambda: abs(app.current.frame.e_z + 0.30) < 0.015, what="e_z near -0.30")
+    assert app.wait_idle()
+    e_z = app.current.frame.e_z
+    assert app.current.overrides.e_z == pytest.approx(e_z)
+    after = app.view.state.segments["sets/friction"]
+    # eq. (53): the single-support friction section is a square of edge 2 μ~ (x_z − e_z).
+    assert np.ptp(after[..., 0]) == pytest.approx(2 * mu_t * (x_z - e_z), abs=1e-5)
+    assert np.ptp(after[..., 1]) == pytest.approx(2 * mu_t * (x_z - e_z), abs=1e-5)
+    assert np.allclose(after[..., 2], e_z, atol=3e-3)
+    page.wait_for_timeout(800)
+    after_img = _canvas_shot(page)
+    PIL_Image.fromarray(after_img.astype(np.uint8)).save(shots / "explorer_ez.png")
+    assert np.abs(after_img - before_img).mean() > 0.5, "the picture did not change"
+    # The slider in the page and the numbers panel show the new value.
+    assert page.get_by_text(f"e_z = {e_z:+.3f} m").count() >= 1
+
+    page.get_by_role("button", name="reset to scenario").click()
+    _until(lambda: app.current.frame.e_z == 0.0 and not app.current.overrides.active, what="reset")
+
+
+def _new_client(app, before: set[int]) -> int:
+    ids: list[int] = []
+
+    def check() -> bool:
+        ids[:] = sorted(set(app.server.get_clients()) - before)
+        return bool(ids)
+
+    _until(check, what="a new client")
+    return ids[0]
+
+
+def test_two_tabs_share_the_state(context, page, app):
+    before = set(app.server.get_clients())
+    second = _open(context, app)
+    try:
+        cid = _new_client(app, before)
+        _select_scenario(second, app, "roller_board")
+        # The first tab's dropdown follows (GUI state is shared by every client).
+        _until(
+            lambda: page.get_by_label("scenario", exact=True).input_value() == "roller_board",
+            what="first tab shows roller_board",
+        )
+        assert second.locator("canvas").first.screenshot()
+    finally:
+        second.close()
+    _until(lambda: cid not in app.server.get_clients(), what="second tab gone")
+
+
+def test_client_disconnect_leaves_server_healthy(context, page, app):
+    from server.whatif import Overrides
+
+    before = set(app.server.get_clients())
+    extra = _open(context, app)
+    cid = _new_client(app, before)
+    extra.close()
+    _until(lambda: cid not in app.server.get_clients(), what="client gone")
+    v = app.current.version
+    assert app.wait_idle(app.set_overrides(Overrides(mu=0.2)))
+    assert app.current.version > v and app._worker.last_error is None
+    assert app.current.frame.contacts[0].mu == 0.2
+    # The remaining tab still gets updates: its numbers panel shows the new μ.
+    page.get_by_text("μ = 0.20").first.wait_for(timeout=10_000)
+    before = set(app.server.get_clients())
+    again = _open(context, app)
+    try:
+        _new_client(app, before)
+    finally:
+        again.close()
+    app.wait_idle(app.reset_overrides())
