@@ -19,6 +19,7 @@ import json
 import multiprocessing as mp
 import os
 import struct
+import weakref
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -314,6 +315,9 @@ class BackgroundLogWriter:
         )
         self._proc.start()
         child.close()
+        # if finish() is never called, closing our end at exit lets the child see EOF,
+        # finish the file and exit (multiprocessing joins it at interpreter exit)
+        self._finalizer = weakref.finalize(self, self._conn.close)
         self._expect_ready("start")
 
     write_record = LogWriter.write_record

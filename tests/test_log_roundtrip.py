@@ -236,3 +236,25 @@ def test_meta_is_first_and_chunked_alone(tmp_path):
     topics = {summary.channels[c].topic for c in first.message_index_offsets}
     assert topics == {TOPIC_META}
     assert TOPIC_CONTROLLER in {c.topic for c in summary.channels.values()}
+
+
+FORGETFUL = """
+import sys
+from loaders.synthetic import synthetic_meta, synthetic_tick
+from loaders.writer import open_log
+w = open_log(sys.argv[1], synthetic_meta(), background=True, max_ticks_per_chunk=100)
+for i in range(250):
+    w.write_tick(i, **synthetic_tick(i))
+# no finish(): the process exits normally
+"""
+
+
+def test_background_writer_finishes_the_file_when_the_caller_forgets(tmp_path):
+    import subprocess
+    import sys
+
+    p = tmp_path / "bg.mcap"
+    r = subprocess.run([sys.executable, "-c", FORGETFUL, str(p)], capture_output=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    with LogReader(p) as log:
+        assert len(log) == 250 and not log.truncated and log.warnings == []
