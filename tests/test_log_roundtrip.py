@@ -125,9 +125,12 @@ def test_messages_follow_their_json_schema_and_mcap_reads_it(tmp_path):
         summary = reader.get_summary()
         assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
         assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+        validators = {}
         for schema, channel, msg in reader.iter_messages():
             d = json.loads(msg.data, parse_constant=lambda s: pytest.fail(s))
-            jsonschema.validate(d, json.loads(schema.data))
+            if schema.id not in validators:
+                validators[schema.id] = jsonschema.Draft202012Validator(json.loads(schema.data))
+            validators[schema.id].validate(d)
             seen.add(channel.topic)
     assert seen == set(JSON_SCHEMAS)
     for s in JSON_SCHEMAS.values():
