@@ -148,3 +148,30 @@ def test_console_script_runs_as_a_process():
     )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["polygons"]["cop"]
+
+
+def test_recover_contract_and_analytic_values(tmp_path, capsys):
+    d = json.loads((SCENARIOS / "double_support.json").read_text())
+    b = np.sqrt(d["delta_z"] / 9.81)
+    for dxi, phase in ((0.01, "nominal"), (0.05, "ankle_saturated"), (0.15, "hip_height")):
+        d["dcm"] = [dxi, 0.0, 0.9]
+        f = tmp_path / "s.json"
+        f.write_text(json.dumps(d))
+        rc, out, err = run(["recover", str(f)], capsys)
+        assert rc == 0, err
+        r = json.loads(out)
+        assert set(r) == {"e_nom", "e_ankle", "e_cmd", "vdot", "phase"}
+        # eq. 63 and V̇_nom = −k_nom |Δξ|², V̇_hhv = −k_hhv |Δξ|² (eq. 68)
+        np.testing.assert_allclose(r["e_nom"], [(1 + b * d["k_nom"]) * dxi, 0.0], atol=1e-12)
+        assert r["vdot"]["nom"] == pytest.approx(-d["k_nom"] * dxi**2)
+        assert r["vdot"]["hhv"] == pytest.approx(-d["k_hhv"] * dxi**2)
+        assert r["phase"] == phase
+        assert r["vdot"]["cmd"] < 0
+        if phase == "nominal":
+            np.testing.assert_allclose(r["e_cmd"], r["e_nom"], atol=1e-9)
+        else:  # the ankle eCMP is on the feet's hull edge x = 0.095 (flat, τ_c = 0)
+            assert r["e_ankle"][0] == pytest.approx(0.095, abs=1e-6)
+    d.pop("k_nom")
+    f.write_text(json.dumps(d))
+    rc, _, err = run(["recover", str(f)], capsys)
+    assert rc == 2 and "k_nom" in err
