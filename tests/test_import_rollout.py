@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import re
-import sys
+import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +21,8 @@ from loaders.rollout import import_rollout
 mujoco = pytest.importorskip("mujoco")
 
 TALOS = (
-    Path(sys.prefix)
-    / "lib"
-    / f"python{sys.version_info.major}.{sys.version_info.minor}"
-    / "site-packages/cmeel.prefix/share/example-robot-data/robots/talos_data/robots"
+    Path(sysconfig.get_paths()["purelib"])
+    / "cmeel.prefix/share/example-robot-data/robots/talos_data/robots"
     / "talos_reduced_box.urdf"
 )
 FEET = {"left_foot": {"frame": "leg_left_6_link"}, "right_foot": {"frame": "leg_right_6_link"}}

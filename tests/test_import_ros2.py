@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import sys
+import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -15,10 +15,8 @@ from loaders.reader import LogReader
 from loaders.ros2 import import_ros2_bag
 
 TALOS = (
-    Path(sys.prefix)
-    / "lib"
-    / f"python{sys.version_info.major}.{sys.version_info.minor}"
-    / "site-packages/cmeel.prefix/share/example-robot-data/robots/talos_data/robots"
+    Path(sysconfig.get_paths()["purelib"])
+    / "cmeel.prefix/share/example-robot-data/robots/talos_data/robots"
     / "talos_reduced_box.urdf"
 )
 pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
