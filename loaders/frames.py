@@ -246,6 +246,11 @@ class Frame:
             "dcm": self.centroidal.dcm_m.tolist(),
             "contacts": [c.scenario_dict() for c in self.contacts if c.active],
         }
+        specs = {c.name: c for c in meta.contacts}
+        for c in d["contacts"]:
+            spec = specs.get(c["name"])
+            if c["type"] == "surface" and spec is not None and spec.cop_bounds_m is not None:
+                c["cop_bounds"] = list(spec.cop_bounds_m)
         if ctl is not None:
             d["dcm_desired"] = ctl.dcm_desired_m.tolist()
             d["ecmp_desired"] = ctl.ecmp_desired_m.tolist()

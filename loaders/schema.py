@@ -22,7 +22,7 @@ from typing import Any
 from loaders.errors import LogFormatError, SchemaVersionError
 
 SCHEMA_MAJOR = 1
-SCHEMA_MINOR = 0
+SCHEMA_MINOR = 1
 SCHEMA_VERSION = f"ecmp_viz/{SCHEMA_MAJOR}.{SCHEMA_MINOR}"
 #: Key of the channel metadata entry that carries the schema version.
 CHANNEL_VERSION_KEY = "ecmp_viz_schema"
@@ -268,6 +268,8 @@ class ContactSpec:
         f_n_min_N: point: minimum normal force [N].
         f_n_max_N: point: maximum normal force [N].
         f_t_max_N: point: maximum tangential force per axis [N].
+        cop_bounds_m: surface: reduced CoP area (x_min, x_max, y_min, y_max) [m] in the
+            contact frame, or None for the whole rectangle (schema 1.1).
     """
 
     name: str
@@ -280,9 +282,15 @@ class ContactSpec:
     f_n_min_N: float | None = None
     f_n_max_N: float | None = None
     f_t_max_N: float | None = 35.0
+    cop_bounds_m: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         where = f"contact spec {self.name!r}"
+        if self.cop_bounds_m is not None:
+            cb = tuple(float(v) for v in self.cop_bounds_m)
+            if len(cb) != 4 or not all(math.isfinite(v) for v in cb):
+                raise ValueError(f"{where}: cop_bounds_m must be 4 finite numbers")
+            object.__setattr__(self, "cop_bounds_m", cb)
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"{where}: name must be a non-empty string")
         if self.type not in CONTACT_TYPES:
@@ -297,7 +305,10 @@ class ContactSpec:
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready dict (keys as the attributes)."""
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        if d["cop_bounds_m"] is not None:
+            d["cop_bounds_m"] = list(d["cop_bounds_m"])
+        return d
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> ContactSpec:

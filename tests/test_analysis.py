@@ -192,3 +192,23 @@ def test_analyze_truncated_log_keeps_the_frames_before_the_cut(tmp_path, capsys)
     s = json.loads(out)
     assert 0 < s["frames"] < 1500
     assert "warning" in err and "cut.mcap" in err
+
+
+def test_reduced_cop_bounds_survive_the_log(tmp_path):
+    """Schema 1.1: a foot's reduced CoP area (exp. #2) reaches the analysed frame."""
+    import dataclasses
+
+    from loaders.reader import LogReader
+    from ecmp_viz.scenario import frame_from_dict
+
+    meta = synthetic_meta()
+    cb = (-0.05, 0.05, -0.0475, 0.0475)
+    feet = tuple(dataclasses.replace(c, cop_bounds_m=cb) if c.type == "surface" else c for c in meta.contacts)
+    meta = dataclasses.replace(meta, contacts=feet)
+    with LogWriter(tmp_path / "rb.mcap", meta) as w:
+        for i in range(3):
+            w.write_tick(i * 1_000_000, **synthetic_tick(i))
+    with LogReader(tmp_path / "rb.mcap") as log:
+        fr = frame_from_dict(log.scenario_dict(1))
+    surf = [c for c in fr.contacts if c.kind == "surface"]
+    assert surf and all(c.cop_box == cb for c in surf)
