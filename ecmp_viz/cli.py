@@ -74,6 +74,36 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return int(analyze_command(args) or 0)
 
 
+def _cmd_import_ros2(args: argparse.Namespace) -> int:
+    from loaders.ros2 import import_ros2_bag
+
+    out = import_ros2_bag(args.bag, args.mapping, args.out)
+    print(json.dumps({"out": str(out)}))
+    return 0
+
+
+def _cmd_import_rollout(args: argparse.Namespace) -> int:
+    from loaders.rollout import import_rollout
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    try:
+        with open(args.feet, "rb") as fh:
+            feet = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise CliError(f"--feet: {args.feet}: cannot read ({exc})") from None
+    feet = feet.get("feet", feet)
+    if not isinstance(feet, dict) or not feet:
+        raise CliError(
+            f"--feet: {args.feet}: expected a [feet] table of contact name = {{frame = ...}}"
+        )
+    out = import_rollout(args.rollout, args.model, args.out, feet=feet, delta_z_m=args.delta_z)
+    print(json.dumps({"out": str(out)}))
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         raise CliError(message)
@@ -117,6 +147,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="rate of the set computations [Hz]; 0 = every frame",
     )
     s.set_defaults(func=_cmd_analyze)
+
+    s = sub.add_parser("import-ros2", help="convert a ROS 2 bag (MCAP, CDR) into an ecmp-viz log")
+    s.add_argument("bag")
+    s.add_argument("--mapping", required=True, help="TOML naming topics, URDF and feet")
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=_cmd_import_ros2)
+
+    s = sub.add_parser("import-rollout", help="convert an RL rollout (qpos/qvel .npz or MCAP)")
+    s.add_argument("rollout")
+    s.add_argument("--model", required=True, help="the robot's URDF or MJCF")
+    s.add_argument("--feet", required=True, help="TOML: [feet] name = {frame = 'link', ...}")
+    s.add_argument("--delta-z", type=float, default=None, dest="delta_z")
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=_cmd_import_rollout)
     return p
 
 

@@ -214,3 +214,43 @@ def test_pickled_or_malformed_rollouts_are_refused(tmp_path):
     p3.write_bytes(b"not a zip")
     with pytest.raises(RolloutError, match="npz"):
         import_rollout(p3, TALOS, tmp_path / "o.mcap", feet=FEET)
+
+
+def test_cli_import_then_analyze_the_talos_rollout(rollout, tmp_path, capsys):
+    """The RL-policy workflow: `ecmp-viz import-rollout`, then `ecmp-viz analyze`."""
+    import json
+
+    from ecmp_viz import cli
+
+    src, arrays, _com, _mass = rollout
+    feet = tmp_path / "feet.toml"
+    feet.write_text(
+        '[feet]\nleft_foot = {frame = "leg_left_6_link"}\nright_foot = {frame = "leg_right_6_link"}\n'
+    )
+    out = tmp_path / "talos.mcap"
+    rc = cli.main(
+        ["import-rollout", str(src), "--model", str(TALOS), "--feet", str(feet), "--out", str(out)]
+    )
+    assert rc == 0, capsys.readouterr().err
+    capsys.readouterr()
+    rc = cli.main(["analyze", str(out), "--out", str(tmp_path / "res"), "--rate", "50"])
+    assert rc == 0, capsys.readouterr().err
+    s = json.loads((tmp_path / "res" / "summary.json").read_text())
+    assert s["frames"] == T and not s["fell"]
+    # The push (120 N along +x for 0.1 s) is found, with its impulse and direction.
+    (p,) = s["pushes"]
+    assert p["impulse_Ns"] == pytest.approx(120.0 * 50 * DT, rel=0.1)
+    assert abs(p["direction_deg"]) < 10.0
+    rc = cli.main(
+        [
+            "import-rollout",
+            str(src),
+            "--model",
+            str(TALOS),
+            "--feet",
+            str(tmp_path / "nope.toml"),
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 2 and "--feet" in capsys.readouterr().err
