@@ -12,6 +12,7 @@ computations and the scene always ends at the newest value.
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 from collections import OrderedDict
@@ -19,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import viser
 
 from ecmp_viz.geometry.frame import Frame
@@ -26,6 +28,9 @@ from ecmp_viz.geometry.sets import FrameSets, compute_sets
 from ecmp_viz.scenario import Scenario, load_scenarios
 from server import colors
 from server.panels import ExplorerPanel
+from server.playback import PlaybackFrame, sweep_frames
+from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
+from server.robot import TORO_URDF, RobotView
 from server.scene import FrameView
 from server.whatif import (
     Overrides,
@@ -42,8 +47,8 @@ _log = logging.getLogger(__name__)
 #: The bundled scenarios shown by the explorer.
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "assets" / "scenarios"
 #: Initial camera: front-right, above, looking at the feet and the CoM [m].
-CAMERA_POSITION = (1.3, -1.6, 1.35)
-CAMERA_LOOK_AT = (0.05, -0.05, 0.35)
+CAMERA_POSITION = (2.0, -2.35, 1.75)
+CAMERA_LOOK_AT = (0.0, 0.0, 0.72)
 CAMERA_FOV_RAD = 0.75
 _CACHE_SIZE = 256
 
@@ -61,6 +66,7 @@ class Rendered:
         version: increases with every redraw.
         compute_s: time spent computing sets (0 when cached) [s].
         draw_s: time spent updating the scene and panels [s].
+        index: playback frame index (None in explorer mode).
     """
 
     name: str
@@ -71,6 +77,7 @@ class Rendered:
     version: int
     compute_s: float
     draw_s: float
+    index: int | None = None
 
 
 def bundled_scenarios(directory: Path = SCENARIO_DIR) -> dict[str, Scenario]:
@@ -84,14 +91,19 @@ def bundled_scenarios(directory: Path = SCENARIO_DIR) -> dict[str, Scenario]:
 
 
 class App:
-    """The viewer: scene, explorer panel and render worker around one viser server.
+    """The viewer: scene, explorer and playback panels and a render worker on one viser server.
+
+    Two modes: the *explorer* shows one scenario of the dropdown; a *playback*
+    (:meth:`load_playback`) plays a frame sequence. The what-if sliders work in
+    both, overriding the shown frame's values.
 
     Args:
         host: interface to bind (127.0.0.1 by default: never all interfaces
             unless asked).
-        port: TCP port (0 is not supported by viser; pick a free one).
+        port: TCP port (pick a free one).
         scenarios: scenarios for the explorer dropdown (default: the bundled ones).
-        verbose: let viser print its banner.
+        robot: show the TORO-like URDF when ``assets/toro/toro.urdf`` exists.
+        verbose: let viser log its own messages.
     """
 
     def __init__(
@@ -99,6 +111,7 @@ class App:
         host: str = "127.0.0.1",
         port: int = 8080,
         scenarios: dict[str, Scenario] | None = None,
+        robot: bool = True,
         verbose: bool = False,
     ) -> None:
         self.scenarios = dict(scenarios) if scenarios is not None else bundled_scenarios()
@@ -108,6 +121,8 @@ class App:
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         scene = self.server.scene
         scene.set_up_direction("+z")
+        # Shadows of the robot and the markers would darken the sets on the floor.
+        scene.configure_default_lights(cast_shadow=False)
         scene.add_grid(
             "/floor",
             width=4.0,
@@ -121,9 +136,18 @@ class App:
         self.server.initial_camera.look_at = CAMERA_LOOK_AT
         self.server.initial_camera.fov = CAMERA_FOV_RAD
         self.view = FrameView(scene)
+        self.traces = TraceView(scene)
+        self.robot: RobotView | None = None
+        if robot and TORO_URDF.exists():
+            try:
+                self.robot = RobotView(self.server)
+            except Exception:  # noqa: BLE001 - the viewer works without the robot
+                _log.exception("cannot load %s; continuing without the robot", TORO_URDF)
         self._lock = threading.Lock()
         self._name = next(iter(self.scenarios))
         self._overrides = Overrides()
+        self._session: PlaybackSession | None = None
+        self.playback_panel: PlaybackPanel | None = None
         self._cache: OrderedDict[tuple[object, ...], FrameSets] = OrderedDict()
         self._version = 0
         self.current: Rendered | None = None
@@ -134,8 +158,10 @@ class App:
             on_overrides=self.set_overrides,
             on_reset=self.reset_overrides,
             on_layer=self.set_layer,
+            on_sweep=lambda: self.play_sweep(),
         )
         self._worker = LatestWorker(self._render)
+        self._driver = PlaybackDriver(lambda: self._session, self._worker.request)
         self.select_scenario(self._name)
 
     # ------------------------------------------------------------- control
@@ -146,13 +172,19 @@ class App:
 
     @property
     def scenario(self) -> Scenario:
-        """The scenario shown (before overrides)."""
+        """The explorer's scenario (before overrides)."""
         return self.scenarios[self._name]
 
+    @property
+    def session(self) -> PlaybackSession | None:
+        """The loaded playback, or None in explorer mode."""
+        return self._session
+
     def select_scenario(self, name: str) -> int:
-        """Show a scenario with its own values (overrides reset); returns a ticket."""
+        """Explorer mode: show a scenario with its own values (overrides reset)."""
         if name not in self.scenarios:
             raise KeyError(f"unknown scenario {name!r}; valid: {', '.join(self.scenarios)}")
+        self.close_playback(redraw=False)
         with self._lock:
             self._name = name
             self._overrides = Overrides()
@@ -161,7 +193,56 @@ class App:
             self.panel.scenario.value = name
         self.panel.show_frame_values(s.frame)
         self.panel.description.content = _description(s)
+        if self.robot is not None:
+            feet = [c.position[:2] for c in s.frame.contacts if c.kind == "surface"]
+            self.robot.stand_between(np.mean(feet, axis=0) if feet else s.frame.com[:2])
         return self._worker.request()
+
+    def load_playback(
+        self, frames: Sequence[PlaybackFrame], name: str, prefetch: bool = True
+    ) -> PlaybackSession:
+        """Playback mode: play a frame sequence (sets cached per frame index).
+
+        Args:
+            frames: the sequence (times non-decreasing).
+            name: shown in the panel title.
+            prefetch: compute the sets of every frame in a background thread.
+        """
+        self.close_playback(redraw=False)
+        session = PlaybackSession.create(name, frames)
+        with self._lock:
+            self._overrides = Overrides()
+        self.playback_panel = PlaybackPanel(self.server.gui, session, self._worker.request)
+        self.traces.draw(session.frames)
+        self.panel.show_frame_values(session.frames[0].scenario.frame)
+        if prefetch:
+            session.cache.prefetch()
+        with self._lock:
+            self._session = session
+        self._worker.request()
+        return session
+
+    def play_sweep(self) -> PlaybackSession:
+        """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""
+        s = self.scenario
+        session = self.load_playback(sweep_frames(s), name=f"{self._name} e_z sweep")
+        session.clock.playing = True
+        return session
+
+    def close_playback(self, redraw: bool = True) -> None:
+        """Back to explorer mode."""
+        with self._lock:
+            session, self._session = self._session, None
+        if session is None:
+            return
+        session.clock.playing = False
+        session.cache.stop()
+        if self.playback_panel is not None:
+            self.playback_panel.remove()
+            self.playback_panel = None
+        self.traces.clear()
+        if redraw:
+            self._worker.request()
 
     def set_overrides(self, overrides: Overrides) -> int:
         """Override e_z / τ_c / μ of the shown frame and recompute every set."""
@@ -170,49 +251,78 @@ class App:
         return self._worker.request()
 
     def reset_overrides(self) -> int:
-        """Back to the scenario's own values."""
-        return self.select_scenario(self._name)
+        """Back to the scenario's (or the logged frame's) own values."""
+        session = self._session
+        if session is None:
+            return self.select_scenario(self._name)
+        with self._lock:
+            self._overrides = Overrides()
+        self.panel.show_frame_values(session.frames[session.clock.index].scenario.frame)
+        return self._worker.request()
 
     def set_layer(self, layer: str, visible: bool) -> None:
-        """Show or hide one layer of the scene."""
+        """Show or hide one layer of the scene ("robot" included)."""
+        if layer == "robot":
+            if self.robot is not None:
+                self.robot.set_visible(visible)
+            return
         self.view.set_visible(layer, visible)
+
+    def request_redraw(self) -> int:
+        """Ask the worker to redraw the current state; returns a ticket for :meth:`wait_idle`."""
+        return self._worker.request()
 
     def wait_idle(self, ticket: int | None = None, timeout: float = 10.0) -> bool:
         """Block until the redraw for ``ticket`` (default: the latest request) is done."""
         return self._worker.wait(ticket, timeout)
 
     def stop(self) -> None:
-        """Stop the render worker and the server."""
+        """Stop playback, the render worker and the server."""
+        self.close_playback(redraw=False)
+        self._driver.stop()
         self._worker.stop()
         self.server.stop()
 
     # -------------------------------------------------------------- render
     def sets_for(
-        self, name: str, scenario: Scenario, overrides: Overrides
+        self, key: object, scenario: Scenario, overrides: Overrides
     ) -> tuple[Frame, FrameSets, float]:
-        """The (overridden) frame and its sets, from the cache when computed before."""
+        """The (overridden) frame and its sets, from the LRU cache when computed before."""
         frame = apply_overrides(scenario.frame, overrides)
-        key = (name, overrides)
+        k = (key, overrides)
         with self._lock:
-            sets = self._cache.get(key)
+            sets = self._cache.get(k)
             if sets is not None:
-                self._cache.move_to_end(key)
+                self._cache.move_to_end(k)
                 return frame, sets, 0.0
         t0 = time.perf_counter()
         sets = compute_sets(frame, constraints=scenario.constraints)
         dt = time.perf_counter() - t0
         with self._lock:
-            self._cache[key] = sets
+            self._cache[k] = sets
             while len(self._cache) > _CACHE_SIZE:
                 self._cache.popitem(last=False)
         return frame, sets, dt
 
     def _render(self) -> None:
         with self._lock:
-            name, overrides = self._name, self._overrides
-        scenario = self.scenarios[name]
-        frame, sets, compute_s = self.sets_for(name, scenario, overrides)
-        self.draw(name, scenario, frame, sets, overrides, compute_s)
+            name, overrides, session = self._name, self._overrides, self._session
+        if session is None:
+            scenario = self.scenarios[name]
+            frame, sets, compute_s = self.sets_for(name, scenario, overrides)
+            self.draw(name, scenario, frame, sets, overrides, compute_s)
+            return
+        i = session.clock.index
+        pf = session.frames[i]
+        if overrides.active:
+            frame, sets, compute_s = self.sets_for((id(session), i), pf.scenario, overrides)
+        else:
+            frame = pf.scenario.frame
+            sets, compute_s = session.cache.get(i)
+        self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
+        self.draw(session.name, pf.scenario, frame, sets, overrides, compute_s, pf, i)
+        if self.playback_panel is not None and self.playback_panel.session is session:
+            self.playback_panel.show(i)
 
     def draw(
         self,
@@ -222,13 +332,25 @@ class App:
         sets: FrameSets,
         overrides: Overrides,
         compute_s: float = 0.0,
+        playback_frame: PlaybackFrame | None = None,
+        index: int | None = None,
     ) -> Rendered:
         """Update the scene and the numbers panel for a frame and its sets."""
         t0 = time.perf_counter()
         summary = summarize(frame, sets, scenario.k_nom)
         e_nom = nominal_ecmp(frame, scenario.k_nom)
+        pf = playback_frame
         with self.server.atomic():
-            self.view.draw(frame, sets, e_nom)
+            self.view.draw(
+                frame,
+                sets,
+                e_nom,
+                markers=None if pf is None else pf.markers,
+                push=None if pf is None else pf.push,
+            )
+            if self.robot is not None and pf is not None and pf.base_position is not None:
+                wxyz = pf.base_wxyz if pf.base_wxyz is not None else np.array([1.0, 0, 0, 0])
+                self.robot.pose(pf.base_position, wxyz, pf.joints)
         self.panel.numbers.content = summary_markdown(name, frame, summary, colors.SET_LABELS)
         self._version += 1
         r = Rendered(
@@ -240,6 +362,7 @@ class App:
             version=self._version,
             compute_s=compute_s,
             draw_s=time.perf_counter() - t0,
+            index=index,
         )
         self.current = r
         return r
@@ -258,10 +381,11 @@ def start(
     host: str = "127.0.0.1",
     port: int = 8080,
     scenarios: dict[str, Scenario] | None = None,
+    robot: bool = True,
     verbose: bool = False,
 ) -> App:
-    """Start the viewer without blocking; call ``app.stop()`` when done."""
-    return App(host=host, port=port, scenarios=scenarios, verbose=verbose)
+    """Start the viewer without blocking; call ``app.stop()`` when done (see :class:`App`)."""
+    return App(host=host, port=port, scenarios=scenarios, robot=robot, verbose=verbose)
 
 
 def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
@@ -275,9 +399,22 @@ def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 80
     Returns:
         0 after Ctrl-C.
     """
-    app = start(host=host, port=port, verbose=False)
+    frames = None
     if log is not None:
-        _log.warning("log playback is not wired yet; showing the scenario explorer")
+        from server.sources import frames_from_log
+
+        try:
+            loaded = frames_from_log(log)
+        except Exception as exc:  # noqa: BLE001 - one line on stderr, exit code 2
+            msg = " ".join(str(exc).split())
+            print(f"ecmp-viz: error: {log}: {msg}", file=sys.stderr)
+            return 2
+        frames = loaded
+    app = start(host=host, port=port, verbose=False)
+    if frames is not None:
+        app.load_playback(frames.frames, name=frames.name)
+        if frames.skipped:
+            _log.warning("%s: skipped %d frame(s) (non-finite)", log, len(frames.skipped))
     print(f"ecmp-viz: serving on {app.url} (Ctrl-C to stop)", flush=True)
     try:
         while True:

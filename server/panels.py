@@ -44,6 +44,7 @@ class ExplorerPanel:
         on_overrides: called with the slider values as :class:`Overrides`.
         on_reset: called when "reset to scenario" is clicked.
         on_layer: called with (layer, visible).
+        on_sweep: called when "play an e_z sweep" is clicked.
     """
 
     def __init__(
@@ -54,6 +55,7 @@ class ExplorerPanel:
         on_overrides: Callable[[Overrides], None],
         on_reset: Callable[[], None],
         on_layer: Callable[[str, bool], None],
+        on_sweep: Callable[[], object] | None = None,
     ) -> None:
         self._quiet = False
         self._touched: set[str] = set()
@@ -78,11 +80,19 @@ class ExplorerPanel:
             ]
             self.mu = gui.add_slider("μ", MU_RANGE[0], MU_RANGE[1], 0.01, 0.4)
             self.reset = gui.add_button("reset to scenario", icon=viser.Icon.REFRESH)
+            self.sweep = gui.add_button(
+                "play an e_z sweep",
+                icon=viser.Icon.PLAYER_PLAY,
+                hint="the scenario's sets from e_z = 0.3 m down to -0.5 m",
+            )
         with gui.add_folder("Numbers"):
             self.numbers = gui.add_markdown("")
         with gui.add_folder("Layers", expand_by_default=False):
             gui.add_html(_legend_html())
-            self.layers = {k: gui.add_checkbox(label, True) for k, label in LAYERS.items()}
+            self.layers = {
+                k: gui.add_checkbox(label, True)
+                for k, label in {**LAYERS, "robot": "robot"}.items()
+            }
 
         self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))
         self.e_z.on_update(lambda _: self._emit("e_z"))
@@ -90,6 +100,8 @@ class ExplorerPanel:
             s.on_update(lambda _: self._emit("tau_c"))
         self.mu.on_update(lambda _: self._emit("mu"))
         self.reset.on_click(lambda _: on_reset())
+        if on_sweep is not None:
+            self.sweep.on_click(lambda _: on_sweep())
         for k, cb in self.layers.items():
             cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))
 

@@ -27,11 +27,20 @@ LAYERS: dict[str, str] = {
     "points": "CoM / DCM / eCMP",
     "contacts": "contacts",
     "section": "section plane at e_z",
+    "push": "push (arrow ∝ force)",
 }
+#: Logged eCMP markers drawn on the section plane: name -> (colour, radius [m]).
+MARKERS: dict[str, tuple[colors.RGB, float]] = {
+    "ecmp_cmd": (colors.ECMP, 0.02),
+    "ecmp_ankle": (colors.GREY, 0.016),
+    "ecmp_nominal": (colors.ECMP, 0.016),
+}
+#: Push arrow length per newton [m/N] (100 N -> 0.4 m).
+PUSH_M_PER_N = 0.004
 SET_NAMES: tuple[str, ...] = tuple(colors.SET_LABELS)
 
-_LINE_PX = 3.0
-_FEASIBLE_PX = 4.5
+_LINE_PX = 3.5
+_FEASIBLE_PX = 5.5
 _POINT_R = 0.02
 _RING_R = 0.04
 #: Small lifts [m] so coincident boundaries stack predictably: the thick black
@@ -83,6 +92,7 @@ class FrameView:
         self._contact_nodes: list[viser.SceneNodeHandle] = []
         self._section: viser.MeshHandle | None = None
         self._layer_of: dict[str, str] = {}
+        self._push: viser.ArrowsHandle | None = None
 
     # ----------------------------------------------------------------- public
     def set_visible(self, layer: str, on: bool) -> None:
@@ -101,24 +111,66 @@ class FrameView:
         if layer == "contacts":
             for h in self._contact_nodes:
                 h.visible = on
+        if layer == "push" and self._push is not None:
+            self._push.visible = on and len(self.state.segments.get("push", ())) > 0
         if layer == "section" and self._section is not None:
             self._section.visible = on and abs(self.state.e_z) > 1e-3
 
-    def draw(self, frame: Frame, sets: FrameSets, e_nom: np.ndarray | None = None) -> None:
+    def draw(
+        self,
+        frame: Frame,
+        sets: FrameSets,
+        e_nom: np.ndarray | None = None,
+        markers: dict[str, np.ndarray] | None = None,
+        push: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         """Redraw everything for a frame and its sets.
 
         Args:
             frame: the frame (after what-if overrides).
             sets: its sets at ``frame.e_z`` / ``frame.tau_c``.
             e_nom: nominal eCMP (2,) [m] to mark on the section plane, or None.
+            markers: logged points by name (see :data:`MARKERS`), (3,) [m]; their
+                horizontal position is drawn on the section plane.
+            push: (application point [m], force [N]) of an external push, or None.
         """
         z = float(sets.e_z)
         center = frame.com[:2]
         self.state.e_z = z
         self._draw_contacts(frame)
         self._draw_sets(sets, z, center)
+        markers = markers or {}
+        if "ecmp_nominal" in markers:
+            e_nom = None  # the logged one is drawn instead
         self._draw_points(frame, z, e_nom)
+        for name, (rgb, r) in MARKERS.items():
+            p = markers.get(name)
+            self._sphere(name, None if p is None else np.array([p[0], p[1], z]), rgb, r)
+        self._draw_push(push)
         self._draw_section(center, z)
+
+    def _draw_push(self, push: tuple[np.ndarray, np.ndarray] | None) -> None:
+        if push is None:
+            segs = np.zeros((0, 2, 3), np.float32)
+        else:
+            point, force = (np.asarray(v, dtype=float) for v in push)
+            segs = np.array([[point - PUSH_M_PER_N * force, point]], dtype=np.float32)
+        self.state.segments["push"] = segs
+        vis = self.visible["push"] and len(segs) > 0
+        pts = segs if len(segs) else np.zeros((1, 2, 3), np.float32)
+        if self._push is None:
+            self._push = self._scene.add_arrows(
+                f"{self._root}/push",
+                pts,
+                colors=(230, 90, 0),
+                shaft_radius=0.012,
+                head_radius=0.03,
+                head_length=0.07,
+                visible=vis,
+            )
+        else:
+            self._push.points = pts
+            self._push.visible = vis
 
     # ------------------------------------------------------------ internals
     def _lines_set(self, key: str, layer: str, segs: np.ndarray, rgb: colors.RGB, px: float):

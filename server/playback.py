@@ -1,0 +1,240 @@
+"""Playback model: a sequence of frames, a clock over their times, a per-frame sets cache.
+
+Pure Python/numpy (no viser): :mod:`server.playback_gui` puts controls on it.
+A sequence comes from a log (:func:`server.sources.frames_from_log`), from the
+analysis results, or from a sweep of one scenario (:func:`sweep_frames`).
+Logged sets (``PlaybackFrame.sets``) are used as they are; missing ones are
+computed once per frame index and cached, so scrubbing back and forth never
+recomputes.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ecmp_viz.geometry.sets import FrameSets, compute_sets
+from ecmp_viz.scenario import Scenario
+
+#: Playback speed range (× real time).
+SPEED_RANGE = (0.1, 2.0)
+
+
+@dataclass(frozen=True)
+class PlaybackFrame:
+    """One instant of a sequence.
+
+    Attributes:
+        t_s: time since the start of the sequence [s].
+        scenario: the frame (+ constraint list and gains) at that instant.
+        phase: strategy phase ("nominal", "ankle_saturated", "hip_height", ...; "" unknown).
+        sets: precomputed sets (e.g. from the analysis), or None to compute them.
+        base_position: robot base position [m] (None: no robot pose logged).
+        base_wxyz: robot base orientation, quaternion **wxyz**.
+        joints: joint positions [rad] by joint name.
+        markers: extra named 3D points [m] (e.g. "ecmp_cmd", "ecmp_ankle").
+        push: (point [m], force [N]) of an external push, or None.
+    """
+
+    t_s: float
+    scenario: Scenario
+    phase: str = ""
+    sets: FrameSets | None = None
+    base_position: np.ndarray | None = None
+    base_wxyz: np.ndarray | None = None
+    joints: dict[str, float] | None = None
+    markers: dict[str, np.ndarray] = field(default_factory=dict)
+    push: tuple[np.ndarray, np.ndarray] | None = None
+
+
+class Clock:
+    """Frame index over sorted frame times: play/pause, speed, loop, step, seek.
+
+    Advancing is driven by :meth:`tick` with the elapsed wall time, so the
+    caller owns the thread (and tests can tick deterministically).
+
+    Args:
+        times_s: frame times [s], non-decreasing, at least one.
+    """
+
+    def __init__(self, times_s: Sequence[float]) -> None:
+        t = np.asarray(times_s, dtype=float)
+        if t.ndim != 1 or len(t) == 0:
+            raise ValueError("a playback needs at least one frame time")
+        if np.any(np.diff(t) < 0):
+            raise ValueError("frame times must be non-decreasing")
+        self.times = t
+        self.index = 0
+        self.t = float(t[0])
+        self.playing = False
+        self.loop = True
+        self._speed = 1.0
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @property
+    def speed(self) -> float:
+        """Playback speed (× real time), clamped to :data:`SPEED_RANGE`."""
+        return self._speed
+
+    @speed.setter
+    def speed(self, v: float) -> None:
+        self._speed = float(min(max(v, SPEED_RANGE[0]), SPEED_RANGE[1]))
+
+    @property
+    def duration(self) -> float:
+        """Last minus first frame time [s]."""
+        return float(self.times[-1] - self.times[0])
+
+    def seek_index(self, i: int) -> int:
+        """Jump to frame ``i`` (clamped); returns the new index."""
+        self.index = int(min(max(i, 0), len(self.times) - 1))
+        self.t = float(self.times[self.index])
+        return self.index
+
+    def seek_time(self, t: float) -> int:
+        """Jump to the last frame at or before time ``t`` [s]."""
+        i = int(np.searchsorted(self.times, t, side="right")) - 1
+        self.seek_index(max(i, 0))
+        self.t = float(min(max(t, self.times[0]), self.times[-1]))
+        return self.index
+
+    def step(self, n: int = 1) -> int:
+        """Move ``n`` frames (pauses playback); wraps when looping."""
+        self.playing = False
+        i = self.index + n
+        if self.loop:
+            i %= len(self.times)
+        return self.seek_index(i)
+
+    def tick(self, wall_dt: float) -> bool:
+        """Advance by ``wall_dt`` seconds of wall time × speed; True if the index changed."""
+        if not self.playing or len(self.times) < 2:
+            return False
+        old = self.index
+        t = self.t + wall_dt * self._speed
+        t0, t1 = float(self.times[0]), float(self.times[-1])
+        if t > t1:
+            if self.loop:
+                span = max(t1 - t0, 1e-9)
+                t = t0 + (t - t0) % span
+            else:
+                t, self.playing = t1, False
+        self.seek_time(t)
+        self.t = t
+        return self.index != old
+
+
+class SetsCache:
+    """Sets of every frame of a sequence, computed at most once per index.
+
+    Args:
+        frames: the sequence.
+        compute: ``(scenario) -> FrameSets``; default :func:`compute_sets` with the
+            scenario's constraint list.
+    """
+
+    def __init__(
+        self,
+        frames: Sequence[PlaybackFrame],
+        compute: Callable[[Scenario], FrameSets] | None = None,
+    ) -> None:
+        self._frames = frames
+        self._compute = compute or (lambda s: compute_sets(s.frame, constraints=s.constraints))
+        self._sets: dict[int, FrameSets] = {}
+        self._lock = threading.Lock()
+        self.computed = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __len__(self) -> int:
+        return len(self._sets)
+
+    def get(self, i: int) -> tuple[FrameSets, float]:
+        """The sets of frame ``i`` and the seconds spent computing them now (0 if cached)."""
+        f = self._frames[i]
+        if f.sets is not None:
+            return f.sets, 0.0
+        with self._lock:
+            s = self._sets.get(i)
+        if s is not None:
+            return s, 0.0
+        t0 = time.perf_counter()
+        s = self._compute(f.scenario)
+        dt = time.perf_counter() - t0
+        with self._lock:
+            if i not in self._sets:
+                self._sets[i] = s
+                self.computed += 1
+        return s, dt
+
+    def prefetch(self, order: Sequence[int] | None = None) -> None:
+        """Compute every missing frame's sets in a background thread (idempotent)."""
+        if self._thread is not None:
+            return
+        idx = list(range(len(self._frames))) if order is None else list(order)
+
+        def run() -> None:
+            for i in idx:
+                if self._stop.is_set():
+                    return
+                self.get(i)
+
+        self._thread = threading.Thread(target=run, name="ecmp-prefetch", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop prefetching."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+
+
+def sweep_frames(
+    scenario: Scenario,
+    e_z: Sequence[float] | None = None,
+    duration_s: float = 4.0,
+) -> list[PlaybackFrame]:
+    """A sequence that lowers the section height e_z of one scenario (paper fig. 10).
+
+    Not a log: the same frame at different e_z, for exploring how every set
+    changes with the vertical eCMP (phase is "sweep").
+
+    Args:
+        scenario: the frame to sweep.
+        e_z: the heights [m]; default 0.3 m down to -0.5 m in 41 steps.
+        duration_s: time the sweep takes at 1× [s].
+    """
+    values = np.linspace(0.3, -0.5, 41) if e_z is None else np.asarray(e_z, dtype=float)
+    ts = np.linspace(0.0, duration_s, len(values))
+    out = []
+    for t, z in zip(ts, values):
+        f = scenario.frame.replace(e_z=float(z))
+        s = Scenario(
+            frame=f,
+            constraints=scenario.constraints,
+            name=scenario.name,
+            k_nom=scenario.k_nom,
+            k_hhv=scenario.k_hhv,
+            k_step=scenario.k_step,
+        )
+        out.append(PlaybackFrame(t_s=float(t), scenario=s, phase="sweep"))
+    return out
+
+
+def phase_segments(frames: Sequence[PlaybackFrame]) -> list[tuple[str, float, float]]:
+    """Consecutive runs of the same phase as (phase, t_start, t_end) [s]."""
+    segs: list[tuple[str, float, float]] = []
+    for f in frames:
+        if segs and segs[-1][0] == f.phase:
+            segs[-1] = (f.phase, segs[-1][1], f.t_s)
+        else:
+            if segs:
+                segs[-1] = (segs[-1][0], segs[-1][1], f.t_s)
+            segs.append((f.phase, f.t_s, f.t_s))
+    return segs

@@ -1,0 +1,324 @@
+"""Playback controls, phase timeline, uPlot plots and CoM/DCM/eCMP traces.
+
+:class:`PlaybackSession` binds a frame sequence to a :class:`~server.playback.Clock`
+and a :class:`~server.playback.SetsCache`; :class:`PlaybackPanel` is its GUI
+(play/pause, speed 0.1×–2×, scrubber with the frame time, step, loop, phase
+timeline, plots) and :class:`TraceView` draws the trajectories once per
+sequence. A driver thread ticks the clock while playing and asks the app to
+redraw (the app's render worker drops frames it cannot keep up with).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+from viser import uplot
+
+from server import colors
+from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
+from server.whatif import nominal_ecmp
+
+#: Colours of the phase timeline (unknown phases are grey).
+PHASE_COLORS: dict[str, colors.RGB] = {
+    "nominal": (90, 170, 90),
+    "ankle_saturated": (240, 170, 40),
+    "hip_height": (130, 40, 190),
+    "step_adjusting": (30, 120, 220),
+    "step_saturated": (20, 60, 150),
+    "flight": (200, 40, 40),
+    "sweep": (150, 170, 200),
+}
+_TICK_HZ = 60.0
+_PLOT_HZ = 4.0
+
+
+@dataclass
+class PlaybackSession:
+    """A loaded sequence with its clock and sets cache."""
+
+    name: str
+    frames: list[PlaybackFrame]
+    clock: Clock
+    cache: SetsCache
+
+    @classmethod
+    def create(cls, name: str, frames: Sequence[PlaybackFrame]) -> PlaybackSession:
+        fs = list(frames)
+        return cls(name=name, frames=fs, clock=Clock([f.t_s for f in fs]), cache=SetsCache(fs))
+
+
+def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
+    """A horizontal bar of the phases with a cursor at time ``t``."""
+    t0, t1 = frames[0].t_s, frames[-1].t_s
+    span = max(t1 - t0, 1e-9)
+    parts = []
+    for phase, a, b in phase_segments(frames):
+        w = 100.0 * max(b - a, 0.0) / span
+        c = colors.hex_color(PHASE_COLORS.get(phase, colors.GREY))
+        parts.append(
+            f'<div title="{phase} {a:.2f}-{b:.2f} s" '
+            f'style="position:absolute;left:{100.0 * (a - t0) / span:.3f}%;width:{w:.3f}%;'
+            f'min-width:1px;top:0;bottom:0;background:{c}"></div>'
+        )
+    x = 100.0 * (t - t0) / span
+    parts.append(
+        f'<div style="position:absolute;left:{x:.3f}%;top:-3px;bottom:-3px;width:2px;'
+        'background:#000"></div>'
+    )
+    names = sorted({f.phase for f in frames})
+    legend = " ".join(
+        f'<span style="color:{colors.hex_color(PHASE_COLORS.get(p, colors.GREY))}">■</span>'
+        f"{p or 'unknown'}"
+        for p in names
+    )
+    return (
+        '<div style="position:relative;height:12px;margin:4px 0 2px 0;background:#eee">'
+        + "".join(parts)
+        + f'</div><div style="font-size:11px">{legend}</div>'
+    )
+
+
+def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
+    t = np.array([f.t_s for f in frames])
+    dxi = np.full(len(frames), np.nan)
+    ez = np.array([f.scenario.frame.e_z for f in frames])
+    tau = np.array([f.scenario.frame.tau_c for f in frames])
+    for i, f in enumerate(frames):
+        fr = f.scenario.frame
+        if fr.dcm is not None and fr.dcm_desired is not None:
+            dxi[i] = float(np.linalg.norm((fr.dcm - fr.dcm_desired)[:2]))
+    return {
+        "t": t,
+        "dxi": dxi,
+        "e_z": ez,
+        "tau_x": tau[:, 0],
+        "tau_y": tau[:, 1],
+        "tau_z": tau[:, 2],
+    }
+
+
+class PlaybackPanel:
+    """The playback GUI of one session (removed with :meth:`remove`).
+
+    Args:
+        gui: the server's GUI API.
+        session: the loaded sequence.
+        on_seek: called after the clock moved (scrubber, step); redraws.
+    """
+
+    def __init__(
+        self, gui: viser.GuiApi, session: PlaybackSession, on_seek: Callable[[], None]
+    ) -> None:
+        self.session = session
+        self._on_seek = on_seek
+        self._quiet = False
+        clock = session.clock
+        n = len(clock)
+        self.folder = gui.add_folder(f"Playback: {session.name}", order=0)
+        with self.folder:
+            self.status = gui.add_markdown("")
+            self.timeline = gui.add_html(_timeline_html(session.frames, clock.t))
+            self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
+            self.play = gui.add_button("play", icon=viser.Icon.PLAYER_PLAY)
+            self.steps = gui.add_button_group("step", ("|◀", "◀ 1", "1 ▶", "▶|"))
+            self.speed = gui.add_slider("speed ×", SPEED_RANGE[0], SPEED_RANGE[1], 0.1, 1.0)
+            self.loop = gui.add_checkbox("loop", True)
+            self.plots = self._add_plots(gui)
+        self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value)))
+        self.play.on_click(lambda _: self.toggle())
+        self.steps.on_click(lambda _: self._step(self.steps.value))
+        self.speed.on_update(lambda _: setattr(clock, "speed", float(self.speed.value)))
+        self.loop.on_update(lambda _: setattr(clock, "loop", bool(self.loop.value)))
+        self._last_plot = 0.0
+
+    # --------------------------------------------------------------- control
+    def toggle(self) -> None:
+        """Play / pause."""
+        c = self.session.clock
+        if not c.playing and c.index == len(c) - 1 and not c.loop:
+            c.seek_index(0)
+        c.playing = not c.playing
+        self._show_play_state()
+
+    def _show_play_state(self) -> None:
+        playing = self.session.clock.playing
+        self.play.label = "pause" if playing else "play"
+        self.play.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+
+    def _seek(self, i: int) -> None:
+        self.session.clock.seek_index(i)
+        self._on_seek()
+
+    def _step(self, which: str) -> None:
+        c = self.session.clock
+        if which == "|◀":
+            c.playing = False
+            c.seek_index(0)
+        elif which == "▶|":
+            c.playing = False
+            c.seek_index(len(c) - 1)
+        else:
+            c.step(-1 if which.startswith("◀") else 1)
+        self._show_play_state()
+        self._on_seek()
+
+    # ---------------------------------------------------------------- redraw
+    def show(self, i: int, force_plots: bool = False) -> None:
+        """Reflect frame ``i`` in the widgets (no callbacks fire)."""
+        f = self.session.frames[i]
+        c = self.session.clock
+        self._quiet = True
+        try:
+            self.scrubber.value = i
+        finally:
+            self._quiet = False
+        self.status.content = (
+            f"t = **{f.t_s:.3f} s** / {self.session.frames[-1].t_s:.3f} s · "
+            f"frame {i + 1}/{len(c)} · phase: **{f.phase or '—'}**"
+        )
+        self._show_play_state()
+        now = time.monotonic()
+        if force_plots or now - self._last_plot >= 1.0 / _PLOT_HZ or not c.playing:
+            self._last_plot = now
+            self.timeline.content = _timeline_html(self.session.frames, f.t_s)
+            self._move_plot_cursor(i)
+
+    def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
+        s = _series_of(self.session.frames)
+        self._series = s
+        sync = uplot.Cursor(sync=uplot.Cursor_Sync(key="ecmp-playback"))
+        # uPlot cannot take NaN (it breaks the scale) and the server cannot move a
+        # client's cursor: the playback time is a spike 0 -> 1 -> 0 at the current
+        # sample on its own fixed [0, 1] scale, which reads as a vertical line.
+        now = uplot.Series(label="now", stroke="#000", width=1.0, scale="now")
+        scales = {"x": uplot.Scale(time=False), "now": uplot.Scale(range=(0.0, 1.0))}
+        specs = [
+            ("|Δξ| [m]", [("dxi", "|Δξ|", colors.DCM)]),
+            ("e_z [m]", [("e_z", "e_z", colors.ECMP)]),
+            (
+                "τ_c [N·m]",
+                [
+                    ("tau_x", "x", colors.RED),
+                    ("tau_y", "y", colors.GREEN),
+                    ("tau_z", "z", colors.BLUE),
+                ],
+            ),
+        ]
+        if not np.isfinite(s["dxi"]).any():
+            specs = specs[1:]  # no DCM state in this sequence
+        out = []
+        for title, lines in specs:
+            data = (
+                s["t"],
+                *(np.nan_to_num(s[k], nan=0.0) for k, _, _ in lines),
+                self._now_column(0),
+            )
+            series = (
+                uplot.Series(label="t [s]"),
+                *(
+                    uplot.Series(label=lab, stroke=colors.hex_color(c), width=1.5)
+                    for _, lab, c in lines
+                ),
+                now,
+            )
+            out.append(
+                gui.add_uplot(data, series, title=title, cursor=sync, scales=scales, aspect=2.4)
+            )
+        return out
+
+    def _now_column(self, i: int) -> np.ndarray:
+        col = np.zeros(len(self._series["t"]))
+        col[i] = 1.0
+        return col
+
+    def _move_plot_cursor(self, i: int) -> None:
+        for h in self.plots:
+            d = list(h.data)
+            d[-1] = self._now_column(i)
+            h.data = tuple(d)
+
+    def remove(self) -> None:
+        """Remove the panel from the GUI."""
+        self.folder.remove()
+
+
+class TraceView:
+    """CoM (blue), DCM (red) and eCMP (purple) trajectories of a sequence, drawn once."""
+
+    def __init__(self, scene: viser.SceneApi, root: str = "/traces") -> None:
+        self._scene = scene
+        self._root = root
+        self._handles: list[viser.SceneNodeHandle] = []
+
+    def draw(self, frames: Sequence[PlaybackFrame]) -> None:
+        """Replace the traces by those of ``frames``."""
+        self.clear()
+        com = np.array([f.scenario.frame.com for f in frames])
+        dcm = [f.scenario.frame.dcm for f in frames]
+        ecmp = []
+        for f in frames:
+            p = f.markers.get("ecmp_cmd")
+            if p is None:
+                e = nominal_ecmp(f.scenario.frame, f.scenario.k_nom)
+                p = None if e is None else np.array([e[0], e[1], f.scenario.frame.e_z])
+            ecmp.append(p)
+        self._polyline("com", com, colors.COM)
+        if all(d is not None for d in dcm):
+            self._polyline("dcm", np.array(dcm), colors.DCM)
+        if all(e is not None for e in ecmp):
+            self._polyline("ecmp", np.array(ecmp), colors.ECMP)
+
+    def _polyline(self, name: str, pts: np.ndarray, rgb: colors.RGB) -> None:
+        if len(pts) < 2 or np.ptp(pts, axis=0).max() < 1e-6:
+            return
+        segs = np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32)
+        self._handles.append(
+            self._scene.add_line_segments(
+                f"{self._root}/{name}", segs, colors=rgb, thickness=1.5, thickness_units="screen"
+            )
+        )
+
+    def clear(self) -> None:
+        """Remove every trace."""
+        for h in self._handles:
+            h.remove()
+        self._handles = []
+
+
+class PlaybackDriver:
+    """Ticks a session's clock at up to 60 Hz while playing and calls ``on_frame``.
+
+    Args:
+        get_session: returns the current session (None when nothing is loaded).
+        on_frame: called (in this driver's thread) when the frame index changed.
+    """
+
+    def __init__(
+        self,
+        get_session: Callable[[], PlaybackSession | None],
+        on_frame: Callable[[], None],
+    ) -> None:
+        self._get = get_session
+        self._on_frame = on_frame
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="ecmp-playback", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        last = time.monotonic()
+        while not self._stop.wait(1.0 / _TICK_HZ):
+            now = time.monotonic()
+            dt, last = now - last, now
+            s = self._get()
+            if s is not None and s.clock.tick(dt):
+                self._on_frame()
+
+    def stop(self) -> None:
+        """Stop the thread."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)

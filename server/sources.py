@@ -1,0 +1,120 @@
+"""Where playback sequences come from: ecmp_viz MCAP logs (via :mod:`loaders`).
+
+A log ticks at up to 1 kHz; the viewer plays a subsampled sequence
+(``rate_hz``, default 50 Hz), which keeps the per-frame sets cheap to cache.
+Frames that hold NaN/inf are skipped (their indices are reported).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ecmp_viz.scenario import scenario_from_dict
+from server.playback import PlaybackFrame
+
+#: Default playback rate of a log [Hz].
+DEFAULT_RATE_HZ = 50.0
+
+
+@dataclass(frozen=True)
+class LoadedLog:
+    """A log turned into a playback sequence.
+
+    Attributes:
+        name: file name.
+        frames: the subsampled frames.
+        log_indices: index of each playback frame in the log.
+        skipped: log indices dropped for non-finite values or bad scenarios.
+        warnings: the reader's warnings (truncation, ...).
+        model_path: the robot model named by the log's metadata, if any.
+    """
+
+    name: str
+    frames: list[PlaybackFrame]
+    log_indices: list[int]
+    skipped: list[int]
+    warnings: list[str]
+    model_path: str | None
+
+
+def frames_from_log(path: str | Path, rate_hz: float = DEFAULT_RATE_HZ) -> LoadedLog:
+    """Read an ecmp_viz MCAP log into playback frames.
+
+    Args:
+        path: the ``.mcap`` file.
+        rate_hz: playback rate; every log frame when it is at or above the log's rate.
+
+    Raises:
+        loaders.errors.LogError subclasses: the file is not a readable log.
+        ValueError: no usable frame.
+    """
+    from loaders.reader import LogReader  # only when a log is opened
+
+    frames: list[PlaybackFrame] = []
+    kept: list[int] = []
+    skipped: list[int] = []
+    with LogReader(path) as log:
+        meta = log.meta
+        times = log.times_ns
+        t0 = int(times[0]) if len(times) else 0
+        if rate_hz > 0 and len(times) > 1:
+            grid = np.arange(t0, int(times[-1]) + 1, int(1e9 / rate_hz))
+            picks = np.unique(np.searchsorted(times, grid, side="left").clip(0, len(times) - 1))
+        else:
+            picks = np.arange(len(times))
+        for i in picks:
+            f = log.frame(int(i))
+            if not f.is_finite:
+                skipped.append(f.index)
+                continue
+            try:
+                sc = scenario_from_dict(
+                    f.scenario_dict(meta), source=str(path), where=f"[{f.index}]"
+                )
+            except Exception:  # noqa: BLE001 - a bad frame is skipped, not fatal
+                skipped.append(f.index)
+                continue
+            markers: dict[str, np.ndarray] = {}
+            phase = ""
+            ctl = f.controller
+            if ctl is not None:
+                phase = ctl.phase
+                z = float(ctl.e_z_cmd_m)
+                for key, xy in (
+                    ("ecmp_nominal", ctl.ecmp_nominal_xy_m),
+                    ("ecmp_ankle", ctl.ecmp_ankle_xy_m),
+                    ("ecmp_cmd", ctl.ecmp_cmd_xy_m),
+                ):
+                    markers[key] = np.array([xy[0], xy[1], z])
+            push = None
+            if f.disturbance is not None and np.linalg.norm(f.disturbance.force_N) > 0:
+                push = (f.disturbance.point_m, f.disturbance.force_N)
+            st = f.state
+            joints = dict(zip(meta.joint_names, (float(q) for q in st.joint_positions)))
+            frames.append(
+                PlaybackFrame(
+                    t_s=(f.log_time_ns - t0) * 1e-9,
+                    scenario=sc,
+                    phase=phase,
+                    base_position=st.base_position_m,
+                    base_wxyz=st.base_quat_wxyz,
+                    joints=joints,
+                    markers=markers,
+                    push=push,
+                )
+            )
+            kept.append(f.index)
+        warns = list(log.warnings)
+    if not frames:
+        raise ValueError(f"{path}: no usable frame")
+    return LoadedLog(
+        name=Path(path).name,
+        frames=frames,
+        log_indices=kept,
+        skipped=skipped,
+        warnings=warns,
+        model_path=meta.model_path,
+    )

@@ -1,0 +1,133 @@
+"""Playback model (no browser): clock, per-frame sets cache, sweeps, app playback mode."""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+
+from server.app import bundled_scenarios
+from server.playback import Clock, PlaybackFrame, SetsCache, phase_segments, sweep_frames
+
+
+def test_clock_plays_at_speed_and_loops():
+    c = Clock(np.arange(11) * 0.1)  # 0 .. 1 s
+    assert not c.tick(0.5)  # paused
+    c.playing = True
+    assert c.tick(0.25) and c.index == 2
+    c.speed = 2.0
+    c.tick(0.2)
+    assert c.index == 6
+    c.speed = 50.0
+    assert c.speed == 2.0  # clamped to 2x
+    c.speed = 0.0
+    assert c.speed == 0.1
+    c.speed = 1.0
+    c.tick(0.6)  # 1.25 s: past the end, wraps to 0.25 s
+    assert c.playing and c.index == 2
+    c.loop = False
+    c.tick(5.0)
+    assert c.index == 10 and not c.playing
+
+
+def test_clock_step_and_seek():
+    c = Clock([0.0, 0.1, 0.2, 0.4])
+    c.playing = True
+    assert c.step(1) == 1 and not c.playing
+    assert c.step(-2) == 3  # loops backwards
+    c.loop = False
+    assert c.step(5) == 3
+    assert c.seek_time(0.3) == 2
+    assert c.seek_time(-1.0) == 0
+    with pytest.raises(ValueError):
+        Clock([0.2, 0.1])
+
+
+def test_cache_computes_each_frame_once():
+    s = bundled_scenarios()["single_support"]
+    frames = sweep_frames(s, e_z=[0.0, -0.1, -0.2])
+    calls = []
+
+    def compute(sc):
+        calls.append(sc.frame.e_z)
+        from ecmp_viz.geometry.sets import compute_sets
+
+        return compute_sets(sc.frame, constraints=sc.constraints)
+
+    cache = SetsCache(frames, compute)
+    a, dt = cache.get(1)
+    b, dt2 = cache.get(1)
+    assert a is b and dt > 0 and dt2 == 0.0 and calls == [-0.1]
+    cache.prefetch()
+    cache.stop()
+    cache.get(0), cache.get(2)
+    assert sorted(calls) == [-0.2, -0.1, 0.0]
+    logged = PlaybackFrame(t_s=0.0, scenario=s, sets=a)
+    assert SetsCache([logged], compute).get(0) == (a, 0.0)
+
+
+def test_phase_segments():
+    s = bundled_scenarios()["single_support"]
+    fs = [PlaybackFrame(t, s, p) for t, p in [(0, "a"), (1, "a"), (2, "b"), (3, "a")]]
+    assert phase_segments(fs) == [("a", 0, 2), ("b", 2, 3), ("a", 3, 3)]
+
+
+def _free_port() -> int:
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        return int(sk.getsockname()[1])
+
+
+def test_app_playback_uses_cached_sets_and_overrides():
+    from server.app import start
+    from server.whatif import Overrides
+
+    app = start(port=_free_port(), robot=False)
+    try:
+        sc = app.scenarios["single_support"]
+        session = app.load_playback(sweep_frames(sc, e_z=[0.1, 0.0, -0.1, -0.2]), "sweep")
+        session.cache.stop()
+        for i in (3, 1, 3):
+            session.clock.seek_index(i)
+            assert app.wait_idle(app.request_redraw())
+            assert (
+                app.current.index == i
+                and app.current.frame.e_z == sc.frame.replace(e_z=[0.1, 0.0, -0.1, -0.2][i]).e_z
+            )
+        computed = session.cache.computed
+        session.clock.seek_index(1)
+        app.wait_idle(app.request_redraw())
+        assert session.cache.computed == computed and app.current.compute_s == 0.0
+        # What-if on top of the frame, then back to the logged values.
+        app.wait_idle(app.set_overrides(Overrides(e_z=-0.3)))
+        assert app.current.frame.e_z == -0.3 and app.current.index == 1
+        app.wait_idle(app.reset_overrides())
+        assert app.current.frame.e_z == 0.0
+        assert app.playback_panel is not None and app.playback_panel.scrubber.value == 1
+        app.wait_idle(app.select_scenario("double_support"))
+        assert app.session is None and app.playback_panel is None
+        assert app._worker.last_error is None
+    finally:
+        app.stop()
+
+
+def test_frames_from_a_log_subsampled(tmp_path):
+    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from loaders.writer import LogWriter
+    from server.sources import frames_from_log
+
+    path = tmp_path / "run.mcap"
+    with LogWriter(path, synthetic_meta()) as w:
+        for i in range(400):  # 0.4 s at 1 kHz, push during ticks 200-299
+            w.write_tick(i * 1_000_000, **synthetic_tick(i))
+    log = frames_from_log(path, rate_hz=50.0)
+    assert len(log.frames) == 20 and log.log_indices[:3] == [0, 20, 40]
+    ts = [f.t_s for f in log.frames]
+    assert ts[0] == 0.0 and np.allclose(np.diff(ts), 0.02)
+    f = log.frames[12]  # t = 0.24 s: pushed
+    assert f.push is not None and f.phase
+    assert {"ecmp_cmd", "ecmp_ankle", "ecmp_nominal"} <= set(f.markers)
+    assert f.joints and f.base_wxyz.shape == (4,)
+    assert log.frames[0].push is None
+    SetsCache(log.frames).get(12)  # the logged frame is a valid contract-2 scenario
