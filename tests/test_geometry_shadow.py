@@ -81,6 +81,22 @@ def random_frame(rng: np.random.Generator, support: str, with_hand: bool) -> Fra
     )
 
 
+def stress_frames(seed: int, n: int):
+    """Frames of every support kind, some with huge τ_c or e_z, with 5 kind sets each.
+
+    Yields (index, frame, kind sets); the sequence only depends on ``seed``.
+    """
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        frame = random_frame(rng, SUPPORTS[i % 4], bool((i // 4) % 2))
+        if i % 7 == 0:
+            frame = frame.replace(tau_c=rng.uniform(-100.0, 100.0, 3))
+        if i % 11 == 0:
+            frame = frame.replace(e_z=float(rng.uniform(-1.5, 1.2)))
+        picks = rng.choice(len(ALL_SUBSETS), 4, replace=False)
+        yield i, frame, [ALL_SUBSETS[j] for j in picks] + [KINDS]
+
+
 def both(frame: Frame, kinds: tuple[str, ...]):
     P = build_wrench_polyhedron(frame, kinds)
     args = (P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
@@ -218,3 +234,16 @@ def test_project_auto_uses_fast_path() -> None:
     P = build_wrench_polyhedron(frame, KINDS)
     r = project_auto(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
     assert r.method == "shadow" and not r.fell_back
+
+
+@pytest.mark.parametrize(
+    "seed, index, kinds",
+    [
+        (1, 242, ("cop", "torsion_upper")),  # a noise-level pivot once corrupted the tableau
+        (2, 298, ("cop",)),  # a lineality space that a Cholesky rank test missed
+    ],
+)
+def test_regressions_from_stress_runs(seed: int, index: int, kinds: tuple[str, ...]) -> None:
+    for i, frame, _ in stress_frames(seed, index + 1):
+        if i == index:
+            assert not assert_agree(frame, kinds).is_empty

@@ -33,6 +33,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgeqrf as _geqrf
+from scipy.linalg.lapack import dgesdd as _gesdd
 from scipy.linalg.lapack import dgetrf as _getrf
 
 from ecmp_viz.errors import SolverError
@@ -43,8 +45,12 @@ from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPoly
 _REFACTOR = 24
 #: Primal feasibility tolerance on unit-norm rows, in scaled units (≈ metres of eCMP).
 _TOL_FEAS = 1e-9
-#: Smallest tableau entry taken as a pivot.
-_TOL_PIV = 1e-11
+#: Smallest tableau entry taken as a pivot (tableau rounding is ~1e-11).
+_TOL_PIV = 1e-9
+#: Among tied rows, pivots smaller than this times the largest tied one are skipped.
+_REL_PIV = 1e-3
+#: Largest multiplier of a rank-1 update before the pivot counts as unstable.
+_MAX_GROWTH = 1e8
 #: Angles below this [rad] count as "now" (the vertex in between is lost by < box·angle).
 _TOL_ANG = 1e-11
 _TWO_PI = 2.0 * np.pi
@@ -110,7 +116,9 @@ def _reduce(
     Es = E * scale
     if C.shape[0]:
         Cs = C * scale
-        U, S, Vt = np.linalg.svd(Cs, full_matrices=True)
+        U, S, Vt, info = _gesdd(Cs, full_matrices=1)
+        if info:
+            raise ShadowVertexError("SVD of the equalities failed")
         r = int(np.count_nonzero(S > 1e-11 * S[0])) if S.size and S[0] > 0 else 0
         u_p = Vt[:r].T @ ((U[:, :r].T @ d) / S[:r])
         if np.linalg.norm(Cs @ u_p - d) > 1e-9 * (1.0 + np.linalg.norm(d)):
@@ -141,7 +149,9 @@ def _reduce(
     if G.shape[0] and G.shape[1]:
         if not _full_column_rank(G):
             # Quotient out the lineality space: x = Vt[:k] y spans the row space of G.
-            _, S, Vt = np.linalg.svd(G, full_matrices=False)
+            _, S, Vt, info = _gesdd(G, full_matrices=0)
+            if info:
+                raise ShadowVertexError("SVD of the rows failed")
             k = int(np.count_nonzero(S > 1e-10 * S[0])) if S[0] > 0 else 0
             G = G @ Vt[:k].T
             M = M @ Vt[:k].T
@@ -152,17 +162,17 @@ def _reduce(
 
 
 def _full_column_rank(G: np.ndarray) -> bool:
-    """Cheap test (Cholesky of GᵀG) that G has no null direction.
+    """Cheap test (Householder QR) that G (m >= k) has no null direction.
 
-    An exactly rank-deficient G (a lineality space) makes a Cholesky pivot vanish
-    up to rounding (~1e-8 relative) or fail; when in doubt the caller uses the SVD.
+    An exactly rank-deficient G (a lineality space) leaves a diagonal entry of R at
+    rounding level; a false "full rank" only makes the basis completion fail later
+    (a fallback), never a wrong polygon.
     """
-    try:
-        L = np.linalg.cholesky(G.T @ G)
-    except np.linalg.LinAlgError:
+    if G.shape[0] < G.shape[1]:
         return False
-    dg = np.diagonal(L)
-    return bool(dg.min() > 1e-5 * dg.max())
+    qr, _, _, info = _geqrf(G)
+    dg = np.abs(np.diagonal(qr))
+    return bool(info == 0 and dg.min() > 1e-9 * dg.max())
 
 
 class _Tableau:
@@ -223,6 +233,8 @@ class _Tableau:
         up = W[p, q]
         np.divide(W[:k, q], up, out=v[:k])
         v[p] = 1.0 - 1.0 / up
+        if abs(up) < _TOL_PIV or v[:k].max() > _MAX_GROWTH or v[:k].min() < -_MAX_GROWTH:
+            raise ShadowVertexError(f"unstable pivot ({up:.1e})")
         v[k] = -t
         W -= v[:, None] * W[p]
         W[:, q] = 0.0
@@ -323,6 +335,8 @@ def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
         rmin = ratios[j]
         ties = (ratios <= rmin + 1e-12 * (1.0 + rmin)).nonzero()[0]
         if len(ties) > 1:
+            tq = Tq[cand[ties]]
+            ties = ties[tq >= _REL_PIV * tq.max()]
             j = int(ties[B[cand[ties]].argmin()])
         p = int(cand[j])
         tab.pivot(p, q, -s[q] / Tq[p])
@@ -374,7 +388,10 @@ def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> np.ndarray:
         rmax = r[q]
         if rmax == -np.inf:
             raise ShadowVertexError("unbounded edge")
-        q = int((r >= rmax - 1e-12 * (1.0 - rmax)).argmax())  # Bland: first of the ties
+        # Bland's rule (first index) among the ties whose pivot is not tiny next to the
+        # largest tied one (a tiny pivot is rounding noise of an edge inside a face).
+        ct = np.where(r >= rmax - 1e-12 * (1.0 - rmax), col, 0.0)
+        q = int((ct <= _REL_PIV * ct.min()).argmax())
         tab.pivot(p, q, max(-rmax, 0.0))
     tab.refactor()  # checks the last vertex: feasible and not drifted
     pts = np.array(records)
