@@ -212,7 +212,9 @@ class App:
         session = PlaybackSession.create(name, frames)
         with self._lock:
             self._overrides = Overrides()
-        self.playback_panel = PlaybackPanel(self.server.gui, session, self._worker.request)
+        self.playback_panel = PlaybackPanel(
+            self.server.gui, session, self._worker.request, on_close=self.close_playback
+        )
         self.traces.draw(session.frames)
         self.panel.show_frame_values(session.frames[0].scenario.frame)
         if prefetch:
@@ -242,7 +244,7 @@ class App:
             self.playback_panel = None
         self.traces.clear()
         if redraw:
-            self._worker.request()
+            self.select_scenario(self._name)
 
     def set_overrides(self, overrides: Overrides) -> int:
         """Override e_z / τ_c / μ of the shown frame and recompute every set."""

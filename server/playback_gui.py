@@ -109,10 +109,15 @@ class PlaybackPanel:
         gui: the server's GUI API.
         session: the loaded sequence.
         on_seek: called after the clock moved (scrubber, step); redraws.
+        on_close: called by the "close playback" button.
     """
 
     def __init__(
-        self, gui: viser.GuiApi, session: PlaybackSession, on_seek: Callable[[], None]
+        self,
+        gui: viser.GuiApi,
+        session: PlaybackSession,
+        on_seek: Callable[[], None],
+        on_close: Callable[[], None] | None = None,
     ) -> None:
         self.session = session
         self._on_seek = on_seek
@@ -129,12 +134,15 @@ class PlaybackPanel:
             self.speed = gui.add_slider("speed ×", SPEED_RANGE[0], SPEED_RANGE[1], 0.1, 1.0)
             self.loop = gui.add_checkbox("loop", True)
             self.plots = self._add_plots(gui)
+            self.close = gui.add_button("close playback", icon=viser.Icon.X, color="gray")
         self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value)))
         self.play.on_click(lambda _: self.toggle())
         self.steps.on_click(lambda _: self._step(self.steps.value))
         self.speed.on_update(lambda _: setattr(clock, "speed", float(self.speed.value)))
         self.loop.on_update(lambda _: setattr(clock, "loop", bool(self.loop.value)))
         self._last_plot = 0.0
+        if on_close is not None:
+            self.close.on_click(lambda _: on_close())
 
     # --------------------------------------------------------------- control
     def toggle(self) -> None:

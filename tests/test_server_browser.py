@@ -209,6 +209,33 @@ def test_dragging_e_z_moves_the_friction_polygon(page, app, shots):
     _until(lambda: app.current.frame.e_z == 0.0 and not app.current.overrides.active, what="reset")
 
 
+def test_play_advances_frames(page, app, shots):
+    _select_scenario(page, app, "double_support")
+    page.get_by_role("button", name="play an e_z sweep").click()
+    _until(lambda: app.session is not None, what="sweep loaded")
+    session = app.session
+    _until(lambda: session.clock.index >= 3, timeout=20, what="playback advancing")
+    _until(lambda: (app.current.index or 0) >= 3, what="scene follows the clock")
+    page.get_by_role("button", name="pause").click()
+    _until(lambda: not session.clock.playing, what="paused")
+    assert app.wait_idle()
+    i = session.clock.index
+    page.get_by_role("button", name="1 ▶").click()
+    _until(lambda: app.current.index == (i + 1) % len(session.frames), what="stepped")
+    # e_z of the shown frame follows the sweep; the panel shows its time.
+    assert app.current.frame.e_z == pytest.approx(
+        session.frames[app.current.index].scenario.frame.e_z
+    )
+    page.get_by_text(f"frame {app.current.index + 1}/{len(session.frames)}").first.wait_for(
+        timeout=10_000
+    )
+    page.wait_for_timeout(500)
+    PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "playback_sweep.png")
+    page.get_by_role("button", name="close playback").click()
+    _until(lambda: app.session is None and app.current.name == "double_support", what="closed")
+    assert app.current.index is None
+
+
 def _new_client(app, before: set[int]) -> int:
     ids: list[int] = []
 
