@@ -247,3 +247,35 @@ def test_regressions_from_stress_runs(seed: int, index: int, kinds: tuple[str, .
     for i, frame, _ in stress_frames(seed, index + 1):
         if i == index:
             assert not assert_agree(frame, kinds).is_empty
+
+
+def test_no_variables() -> None:
+    z = np.zeros
+    e0 = np.array([0.1, 0.2])
+    r = project_fast(z((0, 0)), z(0), z((4, 0)), z(4), z((2, 0)), e0, z(2))
+    np.testing.assert_array_equal(r.vertices, [e0])
+    assert project_fast(z((0, 0)), z(0), z((4, 0)), np.ones(4), z((2, 0)), e0, z(2)).is_empty
+
+
+def test_project_auto_falls_back_on_internal_failure(monkeypatch: pytest.MonkeyPatch) -> None:
+    from ecmp_viz.geometry import shadow
+
+    def broken(*args, **kwargs):
+        raise shadow.ShadowVertexError("injected")
+
+    frame = Frame.from_delta_z(
+        mass=70.0,
+        com=[0.0, 0.0, 0.9],
+        delta_z=0.9,
+        e_z=0.0,
+        tau_c=[0, 0, 0],
+        contacts=(flat_foot("l", 0.1), flat_foot("r", -0.1)),
+    )
+    P = build_wrench_polyhedron(frame, KINDS)
+    args = (P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
+    assert len(project_auto(*args).vertices) >= 3
+    monkeypatch.setattr(shadow, "_rotate", broken)
+    r = project_auto(*args)
+    assert r.fell_back and r.method == "reference" and "injected" in r.fallback_reason
+    assert r.lp_count > 0
+    assert poly.hausdorff(r.vertices, project(*args).vertices) == 0.0

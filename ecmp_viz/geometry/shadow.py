@@ -114,6 +114,15 @@ def _reduce(
     nE = float(np.abs(E).max()) if E.size else 0.0
     scale = 1.0 / nE if nE > 0.0 else 1.0  # w = scale · u, u in metres of eCMP
     Es = E * scale
+    if n == 0:  # no variable: the set is {e0} if 0 satisfies every row
+        if np.any(np.abs(d) > 1e-9) or np.any(b < -_TOL_FEAS):
+            raise _Empty
+        if np.abs(e0 - center).max() > box:
+            raise _Empty
+        z0 = np.zeros((0, 0))
+        return _Reduced(
+            G=z0, h=np.zeros(0), M=np.zeros((2, 0)), m0=e0.copy(), box_rows=-np.ones(4, int)
+        )
     if C.shape[0]:
         Cs = C * scale
         U, S, Vt, info = _gesdd(Cs, full_matrices=1)
