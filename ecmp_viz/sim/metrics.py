@@ -1,7 +1,8 @@
 """Outcome of a simulated run: the issue's definition of "recovered".
 
 Recovered means: no robot body but the feet (and the grasping hand) touches
-anything, the soles slip < 5 mm and tilt < 2°, and the horizontal DCM error is
+anything, the soles slip < 5 mm (relative to their support: the floor, the
+wedge or the roller board) and tilt < 2°, and the horizontal DCM error is
 back under 1 cm within 3 s after the push ends (or by the end of the run).
 """
 
@@ -19,7 +20,8 @@ class Outcome:
     Attributes:
         recovered: all criteria below hold.
         fell: a body other than the end effectors touched the world.
-        max_slip_m: largest horizontal sole displacement from its start [m].
+        max_slip_m: largest horizontal sole displacement from its start, relative to
+            what the sole stands on (the roller board's frame, else the world) [m].
         max_tilt_rad: largest sole tilt from its start [rad].
         max_dcm_error_m: largest horizontal |ξ − ξ^d| [m].
         final_dcm_error_m: horizontal |ξ − ξ^d| at the end [m].
@@ -48,10 +50,10 @@ def outcome(
     """Evaluate a record of :meth:`ecmp_viz.sim.runner.Simulation.run`."""
     t = record["time_ns"] * 1e-9
     err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
-    slip = max(
-        float(np.max(np.linalg.norm(record[f"{s}_pos"][:, :2] - record[f"{s}_pos"][0, :2], axis=1)))
-        for s in ("left_sole", "right_sole")
-    )
+    slip = 0.0
+    for s in ("left_sole", "right_sole"):
+        p = record.get(f"{s}_rel", record[f"{s}_pos"])  # relative to what the foot stands on
+        slip = max(slip, float(np.max(np.linalg.norm(p[:, :2] - p[0, :2], axis=1))))
     tilt = max(float(np.max(record[f"{s}_tilt"])) for s in ("left_sole", "right_sole"))
     fell = bool(np.any(record["other_contacts"] > 0))
     push = record["meta"].get("push")

@@ -1,17 +1,29 @@
 """Scenario runner: physics + estimator + balance law + whole-body QP, one record per tick.
 
-The record is a dict of numpy arrays with a leading axis of ticks (see
-:data:`RECORD_FIELDS`) plus ``meta`` and ``touched_bodies``; the MCAP writer of
-``loaders/`` consumes it. Nothing here locks to the wall clock.
+Per 1 ms tick (nothing here locks to the wall clock):
 
-Plugging in the push-recovery law: pass ``balance=fn`` to :class:`Simulation`,
+1. estimator: (q, v) from MuJoCo, CoM, CoM velocity, DCM ξ = x + b ẋ (eq. 12),
+   centroidal angular momentum, sole poses from the model (pinocchio);
+2. balance law: by default the paper's push-recovery law (eqs. 63–74,
+   :class:`ecmp_viz.sim.balance_law.RecoveryBalance`) → e_cmd, e_z_cmd,
+   τ_c_cmd (eqs. 95–97 simplified), f_cmd (eq. 94); ``balance_law="standin"``
+   selects the constant-gain DCM law of eq. (22) (:class:`DcmBalance`);
+3. whole-body QP (:class:`ecmp_viz.wbc.qp.WholeBodyController`) → torques;
+4. MuJoCo step, measured contact wrenches, one row of the record.
+
+The record is a dict of numpy arrays with a leading axis of ticks (see
+:data:`ecmp_viz.sim.record.RECORD_FIELDS`) plus ``meta`` and
+``touched_bodies``; :mod:`ecmp_viz.sim.log` turns it into an MCAP log.
+
+Plugging in another law: pass ``balance=fn`` to :class:`Simulation`,
 ``fn(sim, est) -> BalanceOutput``. ``est`` holds ``com``, ``com_vel``, ``dcm``
 (with ``sim.b``), ``l_c``, ``soles`` {frame: (p, R)}, ``R_base``,
-``omega_world``; ``sim.world_contacts(est)`` gives the contacts in the world
-(geometry dataclasses, for the ankle QP), ``sim.com_desired`` /
-``sim.delta_z`` the reference, ``sim.config.strategies`` the hip/height
-switches. Use :func:`ecmp_viz.wbc.balance.com_force_command` (eq. 94) and
-:func:`ecmp_viz.wbc.balance.base_torque_command` (eq. 97) for f_cmd and τ_c_cmd.
+``omega_world``; ``sim.world_contacts(est)`` gives the contacts in the world,
+``sim.dcm_desired`` / ``sim.ecmp_desired`` / ``sim.R_base_ref`` the reference,
+``sim.config.strategies`` the switches.
+
+On the roller board the reference (ξ^d, e^d) moves with the board and the
+feet are held still relative to it (``WbcCommand.contact_motion``).
 """
 
 from __future__ import annotations
@@ -28,7 +40,9 @@ from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.model.ik import FrameTarget, stance_ik
 from ecmp_viz.model.robot import GRAVITY, RobotModel
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
+from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
+from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, Recorder
 from ecmp_viz.sim.world import (
     BAR_CONTACT_POINT,
     Push,
@@ -40,7 +54,12 @@ from ecmp_viz.sim.world import (
 from ecmp_viz.wbc.balance import BalanceOutput, DcmBalance
 from ecmp_viz.wbc.qp import ContactTask, Strategies, WbcCommand, WbcGains, WholeBodyController
 
-SOLES = ("left_sole", "right_sole")
+__all__ = ["RECORD_FIELDS", "SCENARIOS", "ScenarioConfig", "Simulation", "scenario"]
+#: Hand contact normal on the bar: from the bar to the robot (−x), so that a
+#: positive normal force is the hand pushing on the bar (≤ 35 N), a negative one
+#: pulling (≥ −5 N) (paper exp. #4).
+HAND_NORMAL = np.array([-1.0, 0.0, 0.0])
+BALANCE_LAWS = ("recovery", "standin")
 #: Static foot penetration with the SIM-NOTES contact settings (~0.02 mm) [m].
 INITIAL_PENETRATION_M = 2e-5
 
@@ -53,6 +72,10 @@ class ScenarioNotFoundError(EcmpVizError, KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+class ScenarioConfigError(EcmpVizError, ValueError):
+    """A scenario field (duration, balance law, ...) is out of range."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +92,8 @@ class ScenarioConfig:
         cop_half_x, cop_half_y: CoP box the controller allows [m] (paper
             exp. #2: ±0.05 m in x).
         hand_contact: use the right hand on the bar (experiment #4).
+        balance_law: "recovery" (the paper's law, eqs. 63–74) or "standin" (eq. 22).
+        k_nom, k_hhv: k_ξ,nom and k_ξ,hhv of the recovery law [1/s] (paper: 4, 1).
         k_dcm: DCM gain of the stand-in balance law [1/s].
     """
 
@@ -81,7 +106,18 @@ class ScenarioConfig:
     cop_half_x: float = 0.9 * FOOT_LENGTH_M / 2
     cop_half_y: float = 0.9 * FOOT_WIDTH_M / 2
     hand_contact: bool = False
+    balance_law: str = "recovery"
+    k_nom: float = 4.0
+    k_hhv: float = 1.0
     k_dcm: float = 4.0
+
+    def __post_init__(self) -> None:
+        if self.balance_law not in BALANCE_LAWS:
+            raise ScenarioConfigError(
+                f"field 'balance_law': {self.balance_law!r} not in {BALANCE_LAWS}"
+            )
+        if not (self.duration_s > 0 and np.isfinite(self.duration_s)):
+            raise ScenarioConfigError(f"--duration: must be > 0 s, got {self.duration_s!r}")
 
 
 SCENARIOS: dict[str, ScenarioConfig] = {
@@ -114,48 +150,12 @@ def scenario(name: str, **overrides) -> ScenarioConfig:
     return replace(SCENARIOS[name], **overrides)
 
 
-#: Per-tick record fields: name -> shape of one tick (nq/nv/nj filled at run time).
-RECORD_FIELDS = (
-    "time_ns",
-    "base_pos",
-    "base_quat_wxyz",
-    "q",
-    "v",
-    "com",
-    "com_vel",
-    "dcm",
-    "dcm_desired",
-    "ecmp_desired",
-    "e_cmd",
-    "e_nom",
-    "e_realized",
-    "f_cmd",
-    "f_realized",
-    "tau_c_cmd",
-    "tau_c_realized",
-    "l_c",
-    "push_force",
-    "tau",
-    "qp_status",
-    "qp_time_s",
-    "wrench_left_sole",
-    "wrench_right_sole",
-    "wrench_right_hand",
-    "qp_wrench_left_sole",
-    "qp_wrench_right_sole",
-    "other_contacts",
-    "left_sole_pos",
-    "right_sole_pos",
-    "left_sole_tilt",
-    "right_sole_tilt",
-)
-
-
 class Simulation:
     """One scenario instance: build world and controllers, then :meth:`run`.
 
     A custom balance law may be given as ``balance(sim, est) -> BalanceOutput``
-    (``est`` is the dict of :meth:`estimate`); default: :class:`DcmBalance`.
+    (``est`` is the dict of :meth:`estimate`); default: the recovery law
+    (``config.balance_law == "recovery"``) or :class:`DcmBalance` ("standin").
     """
 
     def __init__(
@@ -175,7 +175,14 @@ class Simulation:
         self.meter = ContactMeter(self.m, sites)
         self.wbc = WholeBodyController(self.robot, gains)
         self.dcm_law = DcmBalance(k_dcm=config.k_dcm)
+        if balance is None and config.balance_law == "recovery":
+            balance = RecoveryBalance(
+                RecoveryBalanceGains(k_nom_per_s=config.k_nom, k_hhv_per_s=config.k_hhv),
+                hhv_enabled=config.strategies.hhv,
+            )
         self.balance = balance
+        self.R_base_ref = np.eye(3)
+        self._board = self.m.body("roller_board").id if config.world.roller_board else None
         self._init_state()
         self._make_contacts()
 
@@ -215,6 +222,43 @@ class Simulation:
         self.delta_z = float(self.com_desired[2] - self.ground_z)
         self.b = float(np.sqrt(self.delta_z / GRAVITY))
         self.sole_init = {s: robot.frame_pose(q, s) for s in SOLES}
+        self.dcm_desired = self.com_desired.copy()
+        self.ecmp_desired = self.com_desired - np.array([0.0, 0.0, self.delta_z])
+        self.support_init = self._support_pose()
+
+    def _support_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(p, R) of what the feet stand on: the board's frame, or the world."""
+        if self._board is None:
+            return np.zeros(3), np.eye(3)
+        d = self.d
+        return d.xpos[self._board].copy(), d.xmat[self._board].reshape(3, 3).copy()
+
+    def _support_motion(self, est: dict) -> dict | None:
+        """Board-relative contacts: desired sole velocity/acceleration = the board's.
+
+        Also moves the rest reference with the board: ξ^d = ξ^d_0 + Δp_board,xy,
+        e^d = ξ^d − Δz ẑ (a rest point; the DCM is the world-frame one, so a
+        sliding board shows as a DCM error b·v_board until friction stops it).
+        """
+        if self._board is None:
+            return None
+        m, d, j = self.m, self.d, self.m.body("roller_board").jntadr[0]
+        dof = int(m.jnt_dofadr[j])
+        p_b, R_b = est["support"]
+        v_b = d.qvel[dof : dof + 3].copy()
+        w_b = R_b @ d.qvel[dof + 3 : dof + 6]
+        zero = np.zeros(6)
+        out = {}
+        for s in SOLES:
+            r = est["soles"][s][0] - p_b
+            # velocity of the board point under the sole; no acceleration feed-forward:
+            # the board's acceleration depends on the feet's own forces (a 5 kg board),
+            # feeding it back makes an algebraic loop; friction carries the feet instead
+            out[s] = (np.r_[v_b + np.cross(w_b, r), w_b], zero)
+        shift = p_b - self.support_init[0]
+        self.dcm_desired = self.com_desired + np.array([shift[0], shift[1], 0.0])
+        self.ecmp_desired = self.dcm_desired - np.array([0.0, 0.0, self.delta_z])
+        return out
 
     # --------------------------------------------------------------- tick
     def _make_contacts(self) -> None:
@@ -233,7 +277,7 @@ class Simulation:
             self.contact_tasks.append(ContactTask(s, c))
         if cfg.hand_contact:
             hand = PointContact(
-                "right_hand", BAR_CONTACT_POINT, np.array([0.0, 1.0, 0.0]), -5.0, 35.0, None, 35.0
+                "right_hand", BAR_CONTACT_POINT, HAND_NORMAL, -5.0, 35.0, None, 35.0
             )
             self.contact_tasks.append(
                 ContactTask("right_hand", hand, in_frame=False, regularization=1e3)
@@ -249,7 +293,7 @@ class Simulation:
         com, vcom = wbc.com, wbc.com_velocity
         soles = {s: wbc.frame_pose(s) for s in SOLES}
         R_base = wbc.data.oMi[1].rotation.copy()
-        return {
+        est = {
             "com": com,
             "com_vel": vcom,
             "dcm": com + self.b * vcom,
@@ -257,7 +301,11 @@ class Simulation:
             "soles": soles,
             "R_base": R_base,
             "omega_world": R_base @ v[3:6],
+            "support": self._support_pose(),
         }
+        if self.config.hand_contact:
+            est["right_hand"] = wbc.frame_pose("right_hand")[0]
+        return est
 
     def contacts(self, est: dict) -> list[ContactTask]:
         """Contact tasks (frame-attached feet, world-fixed hand on the bar)."""
@@ -274,51 +322,93 @@ class Simulation:
     def _command(self, est: dict) -> BalanceOutput:
         if self.balance is not None:
             return self.balance(self, est)
-        e_d = self.com_desired - np.array([0.0, 0.0, self.delta_z])
-        return self.dcm_law.command(
+        out = self.dcm_law.command(
             est["com"],
             est["dcm"],
-            self.com_desired,
-            e_d,
+            self.dcm_desired,
+            self.ecmp_desired,
             self.b,
             self.robot.mass,
             est["R_base"],
             est["omega_world"],
-            np.eye(3),
+            self.R_base_ref,
             est["l_c"],
         )
+        dxi = (est["dcm"] - self.dcm_desired)[:2]
+        de = (out.e_cmd - self.ecmp_desired)[:2]
+        k = self.config.k_dcm
+        vd = (
+            -k * dxi @ dxi,
+            (dxi @ dxi - dxi @ de) / self.b,
+            np.nan,
+            (dxi @ dxi - dxi @ de) / self.b,
+        )
+        out.internals.update(vdot=vd, e_ankle_xy=out.e_cmd[:2])
+        return out
 
-    def run(self, duration_s: float | None = None) -> dict:
-        """Simulate and return the per-tick record (dict of arrays + ``meta``)."""
+    def run(self, duration_s: float | None = None, tick_hook=None) -> dict:  # noqa: ANN001
+        """Simulate and return the per-tick record (dict of arrays + ``meta``).
+
+        Args:
+            duration_s: simulated time [s] (default: the scenario's).
+            tick_hook: optional ``fn(recorder, k)`` called after each tick's row is
+                written (e.g. a live log writer); its time is in ``timing_s["log"]``.
+        """
         cfg, m, d, robot = self.config, self.m, self.d, self.robot
         n = int(round((cfg.duration_s if duration_s is None else duration_s) / m.opt.timestep))
-        rec = _Recorder(n, robot)
+        rec = Recorder(n, robot)
         push = cfg.push
-        timing = np.zeros((n, 4))  # estimate, wbc, physics, record
+        push_site = m.site("pelvis_push").id
+        timing = np.zeros((n, 5))  # estimate, balance, wbc, physics, record (+log)
         for k in range(n):
             t = d.time
             t0 = time.perf_counter()
             q, v = self.smap.to_pinocchio(d)
             est = self.estimate(q, v)
+            motion = self._support_motion(est)
             contacts = self.contacts(est)
-            bal = self._command(est)
             t1 = time.perf_counter()
+            bal = self._command(est)
+            t2 = time.perf_counter()
             res = self.wbc.solve(
-                WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref), contacts, cfg.strategies
+                WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref, contact_motion=motion),
+                contacts,
+                cfg.strategies,
             )
             self.smap.set_torques(res.tau, d)
             f_push = apply_push(m, d, push, t)
-            t2 = time.perf_counter()
-            mujoco.mj_step(m, d)
+            if push is not None and push.body == "roller_board":
+                p_push = d.xipos[m.body("roller_board").id].copy()
+            else:
+                p_push = d.site_xpos[push_site].copy()
             t3 = time.perf_counter()
+            mujoco.mj_step(m, d)
+            t4 = time.perf_counter()
             reading = self.meter.read(d)
-            rec.put(k, t, q, v, est, bal, res, f_push, reading, self)
-            timing[k] = (t1 - t0, t2 - t1, t3 - t2, time.perf_counter() - t3)
-        out = rec.finish()
-        out["meta"] = {
+            rec.put(k, t, q, v, est, bal, res, (f_push, p_push), reading, self)
+            if tick_hook is not None:
+                tick_hook(rec, k)
+            timing[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, time.perf_counter() - t4)
+        out = rec.finish(push_on_robot=push is None or push.body != "roller_board")
+        out["meta"] = self._meta(push, timing)
+        return out
+
+    def _meta(self, push: Push | None, timing: np.ndarray) -> dict:
+        cfg, robot = self.config, self.robot
+        return {
             "scenario": cfg.name,
             "joint_names": list(robot.joint_names),
-            "strategies": {"hip": cfg.strategies.hip, "height": cfg.strategies.height},
+            "strategies": {
+                "hip": cfg.strategies.hip,
+                "height": cfg.strategies.height,
+                "step": cfg.strategies.step,
+            },
+            "balance_law": "custom"
+            if self.balance is not None and not isinstance(self.balance, RecoveryBalance)
+            else cfg.balance_law,
+            "gains": {"k_nom": cfg.k_nom, "k_hhv": cfg.k_hhv}
+            if cfg.balance_law == "recovery"
+            else {"k_nom": cfg.k_dcm},
             "push": None
             if push is None
             else {
@@ -333,72 +423,18 @@ class Simulation:
             "mass_kg": robot.mass,
             "b_s": self.b,
             "delta_z_m": self.delta_z,
-            "timestep_s": m.opt.timestep,
+            "timestep_s": self.m.opt.timestep,
             "mu": cfg.mu,
+            "cop_half_x_m": cfg.cop_half_x,
+            "cop_half_y_m": cfg.cop_half_y,
+            "hand_contact": cfg.hand_contact,
+            "roller_board": cfg.world.roller_board,
             "sole_init": {s: (p.tolist(), R.tolist()) for s, (p, R) in self.sole_init.items()},
             "timing_s": {
                 "estimate": timing[:, 0],
-                "wbc": timing[:, 1],
-                "physics": timing[:, 2],
-                "record": timing[:, 3],
+                "balance": timing[:, 1],
+                "wbc": timing[:, 2],
+                "physics": timing[:, 3],
+                "record": timing[:, 4],
             },
         }
-        return out
-
-
-class _Recorder:
-    def __init__(self, n: int, robot: RobotModel) -> None:
-        nq, nv, nj = robot.nq, robot.nv, robot.nv - 6
-        shapes = {
-            "time_ns": (),
-            "base_pos": (3,),
-            "base_quat_wxyz": (4,),
-            "q": (nq,),
-            "v": (nv,),
-            "tau": (nj,),
-            "qp_status": (),
-            "qp_time_s": (),
-            "other_contacts": (),
-            "wrench_left_sole": (6,),
-            "wrench_right_sole": (6,),
-            "wrench_right_hand": (6,),
-            "qp_wrench_left_sole": (6,),
-            "qp_wrench_right_sole": (6,),
-        }
-        self.a = {}
-        for name in RECORD_FIELDS:
-            dtype = np.int64 if name in ("time_ns", "qp_status", "other_contacts") else float
-            self.a[name] = np.zeros((n, *shapes.get(name, (3,))), dtype=dtype)
-        self.touched: set[str] = set()
-
-    def put(self, k, t, q, v, est, bal, res, f_push, reading, sim) -> None:  # noqa: ANN001
-        a = self.a
-        a["time_ns"][k] = int(round(t * 1e9))
-        a["base_pos"][k] = q[:3]
-        a["base_quat_wxyz"][k] = (q[6], q[3], q[4], q[5])
-        a["q"][k], a["v"][k] = q, v
-        a["com"][k], a["com_vel"][k], a["dcm"][k] = est["com"], est["com_vel"], est["dcm"]
-        a["dcm_desired"][k] = sim.com_desired
-        a["ecmp_desired"][k] = sim.com_desired - np.array([0.0, 0.0, sim.delta_z])
-        a["e_cmd"][k], a["f_cmd"][k], a["tau_c_cmd"][k] = bal.e_cmd, bal.f_cmd, bal.tau_c_cmd
-        a["e_nom"][k] = bal.internals.get("e_nom", bal.e_cmd)
-        a["f_realized"][k], a["tau_c_realized"][k] = res.f_realized, res.tau_c_realized
-        a["e_realized"][k] = est["com"] - (sim.b**2 / sim.robot.mass) * res.f_realized
-        a["l_c"][k], a["push_force"][k], a["tau"][k] = est["l_c"], f_push, res.tau
-        a["qp_status"][k], a["qp_time_s"][k] = res.status, res.solve_time_s
-        for s, w in reading.wrenches.items():
-            a[f"wrench_{s}"][k] = w
-        for s in SOLES:
-            a[f"qp_wrench_{s}"][k] = res.wrenches.get(s, np.zeros(6))
-        a["other_contacts"][k] = len(reading.other_contacts)
-        for s in SOLES:
-            p, R = est["soles"][s]
-            R0 = sim.sole_init[s][1]
-            a[f"{s}_pos"][k] = p
-            a[f"{s}_tilt"][k] = np.arccos(np.clip(R[:, 2] @ R0[:, 2], -1.0, 1.0))
-        self.touched.update(reading.other_contacts)
-
-    def finish(self) -> dict:
-        out = dict(self.a)
-        out["touched_bodies"] = sorted(self.touched)
-        return out

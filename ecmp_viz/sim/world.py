@@ -162,7 +162,8 @@ def build_spec(config: WorldConfig) -> mujoco.MjSpec:
         top.contype = 0
 
     if config.bar:
-        axis = BAR_CONTACT_POINT - np.array([0.0, BAR_RADIUS_M, 0.0])
+        # the hand holds the bar on its side facing the robot (contact normal −x)
+        axis = BAR_CONTACT_POINT + np.array([BAR_RADIUS_M, 0.0, 0.0])
         bar = world_geom(
             wb,
             name="bar",

@@ -4,7 +4,8 @@ Per 1 ms tick, with pinocchio dynamics and daqp:
 
     min_{a, w}  Σ_j ½ ‖W_j (A_j [a; w] − r_j)‖²                       (cf. eq. 98)
     s.t.  M_b a + h_b = J_bᵀ w            floating-base rows of eq. (85)
-          J_i a + J̇_i v = −k_c J_i v      contacts keep still (damped)
+          J_i a + J̇_i v = −k_c J_i v      contacts keep still (damped; relative to
+                                           a moving support: WbcCommand.contact_motion)
           −τ_max ≤ M_q a + h_q − J_qᵀ w ≤ τ_max            (eq. 107, limits)
           A_i w_i ≤ b_i                    contact constraints (2)-(7), hand limits
 
@@ -27,7 +28,7 @@ surface contact, f for a point contact), the convention of
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import daqp
@@ -51,21 +52,38 @@ class Strategies:
     Attributes:
         hip: allow a torque about the CoM different from τ_c_cmd (angular momentum).
         height: allow a vertical CoM force different from f_cmd,z (height variation).
+        step: the step strategy was asked for (eqs. 75–78). Standing scenarios
+            do not step yet (issue 5); the flag is carried into the log.
     """
 
     hip: bool = True
     height: bool = True
+    step: bool = False
+
+    @property
+    def hhv(self) -> bool:
+        """The hip/height branch of the recovery law (eq. 74) is on."""
+        return self.hip or self.height
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The enabled strategies, ankle first (for logs)."""
+        flags = (("hip", self.hip), ("height", self.height), ("step", self.step))
+        return ("ankle", *(n for n, on in flags if on))
 
     @classmethod
     def parse(cls, text: str) -> Strategies:
         """From the CLI comma list: ankle, hip, height, step, hhv (= hip,height), all."""
-        names = {s.strip() for s in text.split(",") if s.strip()}
-        valid = {"ankle", "hip", "height", "step", "hhv", "all"}
-        if not names <= valid:
-            raise WbcInputError(f"--strategies: unknown {sorted(names - valid)}; valid {valid}")
+        names = {s.strip() for s in str(text).split(",") if s.strip()}
+        valid = ("ankle", "hip", "height", "step", "hhv", "all")
+        if not names or not names <= set(valid):
+            bad = sorted(names - set(valid)) or [text]
+            raise WbcInputError(f"--strategies: unknown {bad}; valid: {', '.join(valid)}")
         if "hhv" in names or "all" in names:
             names |= {"hip", "height"}
-        return cls(hip="hip" in names, height="height" in names)
+        if "all" in names:
+            names.add("step")
+        return cls(hip="hip" in names, height="height" in names, step="step" in names)
 
 
 @dataclass(frozen=True)
@@ -153,12 +171,19 @@ class WbcCommand:
         q_ref: reference configuration (pinocchio layout) for the posture task;
             its base orientation is the base-orientation reference.
         v_ref: reference velocity (default zero).
+        contact_motion: {frame: (v_des, a_des)} for contacts that stand on a moving
+            support (the roller board): the contact frame's desired velocity and
+            acceleration (world-aligned, at the frame origin; 6 = [linear, angular]
+            for a surface contact, 3 for a point). The contact row becomes
+            ``J a + J̇ v = a_des − k_c (J v − v_des)`` (board-relative contact).
+            Frames not listed keep still in the world (v_des = a_des = 0).
     """
 
     f_cmd: np.ndarray
     tau_c_cmd: np.ndarray
     q_ref: np.ndarray
     v_ref: np.ndarray | None = None
+    contact_motion: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None
 
 
 @dataclass(frozen=True)
@@ -307,6 +332,12 @@ class WholeBodyController:
             acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             Jc[offs : offs + d] = J[:d]
             bias[offs : offs + d] = acc.vector[:d] + g.kd_contact * (J[:d] @ v)
+            motion = None if command.contact_motion is None else command.contact_motion.get(c.frame)
+            if motion is not None:  # the support moves: track its velocity/acceleration
+                v_des, a_des = motion
+                bias[offs : offs + d] -= (
+                    np.asarray(a_des, float)[:d] + g.kd_contact * np.asarray(v_des, float)[:d]
+                )
             x_i = data.oMf[fid].translation
             r = com - x_i
             S_f[0, offs], S_f[1, offs + 1], S_f[2, offs + 2] = 1.0, 1.0, 1.0

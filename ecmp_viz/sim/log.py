@@ -1,0 +1,243 @@
+"""Simulation record → ecmp_viz MCAP log (``loaders/SCHEMA.md``), after or during a run.
+
+One log frame per tick (or every ``stride``-th tick):
+
+- ``state``: base pose, base velocities (world), joints;
+- ``centroidal``: CoM, CoM velocity, DCM, angular momentum about the CoM, and
+  the measured τ_c = l̇_c and CoM acceleration from Newton–Euler with the
+  measured end-effector wrenches and the push (see :mod:`ecmp_viz.sim.record`);
+- ``contacts``: soles (surface) and the hand on the bar (point) with their
+  measured wrenches (world axes, about the contact position), active when the
+  measured normal force exceeds :data:`ACTIVE_FORCE_N` (the grasp: always);
+  geometry and limits from the meta record: the controller's μ, the foot
+  rectangle, the hand's push ≤ 35 N / pull ≤ 5 N;
+- ``controller``: ξ^d, e^d, e_nom (63), e_ankle (64), e_cmd (74), e_z_cmd,
+  τ_c_cmd, the four V̇, the phase;
+- ``disturbance``: the push force and point at ticks where it acts.
+
+Schema gap: a contact's reduced CoP area (``SurfaceContact.cop_bounds``, the
+roller board's ±0.05 m) has no field in ``ecmp_viz/1.0``; it is written as the
+meta tags ``cop_half_x_m`` / ``cop_half_y_m`` (symmetric box about the sole
+centre), and the contact records carry the full foot rectangle.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ecmp_viz.model.robot import GRAVITY
+from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
+from ecmp_viz.sim.record import END_EFFECTORS, SOLES
+from ecmp_viz.sim.world import BAR_CONTACT_POINT
+from loaders.schema import (
+    TOPIC_CENTROIDAL,
+    TOPIC_CONTACTS,
+    TOPIC_CONTROLLER,
+    TOPIC_STATE,
+    ContactSpec,
+    LogMeta,
+)
+from loaders.writer import BackgroundLogWriter, LogWriter
+
+#: Measured normal force above which a sole counts as in contact [N].
+ACTIVE_FORCE_N = 1.0
+PHASE_NAMES = ("nominal", "ankle_saturated", "hip_height")
+_HAND_NORMAL = np.array([-1.0, 0.0, 0.0])
+
+
+def log_meta(record: dict, stride: int = 1) -> LogMeta:
+    """The log's metadata record for a simulation record (``record["meta"]``)."""
+    meta = record["meta"]
+    specs = [
+        ContactSpec(s, "surface", s, FOOT_LENGTH_M / 2, FOOT_WIDTH_M / 2, meta["mu"], 0.0)
+        for s in SOLES
+    ]
+    if meta.get("hand_contact"):
+        specs.append(
+            ContactSpec(
+                "right_hand", "point", "right_hand", None, None, None, 0.0, -5.0, 35.0, 35.0
+            )
+        )
+    push = meta.get("push") or {}
+    strategies = meta["strategies"]
+    tags = {
+        "scenario": meta["scenario"],
+        "strategies": ",".join(["ankle", *(k for k in ("hip", "height", "step") if strategies[k])]),
+        "balance_law": meta.get("balance_law", "recovery"),
+        "cop_half_x_m": float(meta["cop_half_x_m"]),
+        "cop_half_y_m": float(meta["cop_half_y_m"]),
+        "roller_board": bool(meta.get("roller_board", False)),
+        "stride_ticks": int(stride),
+    }
+    for k in ("peak_N", "direction_deg", "duration_s", "start_s", "impulse_Ns"):
+        if k in push:
+            tags[f"push_{k}"] = float(push[k])
+    if push:
+        tags["push_body"] = push["body"]
+    return LogMeta(
+        robot_name="toro_like",
+        joint_names=tuple(meta["joint_names"]),
+        mass_kg=float(meta["mass_kg"]),
+        delta_z_m=float(meta["delta_z_m"]),
+        gravity_mps2=GRAVITY,
+        model_format="urdf",
+        model_path="toro/toro.urdf",
+        gains={k: float(v) for k, v in meta["gains"].items()},
+        contacts=tuple(specs),
+        tags=tags,
+        tick_topics=(TOPIC_STATE, TOPIC_CENTROIDAL, TOPIC_CONTACTS, TOPIC_CONTROLLER),
+        rate_hz=1.0 / (meta["timestep_s"] * stride),
+        source="ecmp_viz.sim",
+    )
+
+
+def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -> dict:
+    """The :meth:`loaders.writer.LogWriter.write_record` mapping of tick k.
+
+    ``a`` holds the recorder's arrays (raw fields suffice: the Newton–Euler
+    quantities are computed here for this row, so the live logger can use it).
+    """
+    q, v = a["q"][k], a["v"][k]
+    quat = a["base_quat_wxyz"][k]
+    R = _quat_R(quat)
+    com = a["com"][k]
+    f_push, p_push = a["push_force"][k], a["push_point"][k]
+    f_sum = np.zeros(3)
+    tau_c = np.zeros(3)
+    contacts = []
+    for e in END_EFFECTORS if hand else SOLES:
+        w = a[f"wrench_{e}"][k]
+        p = a[f"{e}_pos"][k] if e != "right_hand" else a["right_hand_pos"][k]
+        f_sum += w[:3]
+        tau_c += np.cross(p - com, w[:3]) + w[3:]
+        if e == "right_hand":
+            contacts.append(
+                {
+                    "name": e,
+                    "active": True,
+                    "position_m": BAR_CONTACT_POINT,
+                    "normal": _HAND_NORMAL,
+                    "wrench_N_Nm": _shift(w, p, BAR_CONTACT_POINT),
+                }
+            )
+        else:
+            Rs = a[f"{e}_R"][k]
+            contacts.append(
+                {
+                    "name": e,
+                    "active": bool(w[:3] @ Rs[:, 2] > ACTIVE_FORCE_N),
+                    "position_m": p,
+                    "rotation": Rs,
+                    "wrench_N_Nm": w,
+                }
+            )
+    pushing = bool(np.any(f_push))
+    if push_on_robot and pushing:
+        f_sum += f_push
+        tau_c += np.cross(p_push - com, f_push)
+    acc = f_sum / mass + np.array([0.0, 0.0, -GRAVITY])
+    vd = a["vdot"][k]
+    e_cmd = a["e_cmd"][k]
+    rec = {
+        "log_time_ns": int(a["time_ns"][k]),
+        "state": {
+            "base_position_m": q[:3],
+            "base_quat_wxyz": quat,
+            "base_linear_velocity_mps": R @ v[:3],
+            "base_angular_velocity_radps": R @ v[3:6],
+            "joint_positions": q[7:],
+            "joint_velocities": v[6:],
+        },
+        "centroidal": {
+            "com_m": com,
+            "com_velocity_mps": a["com_vel"][k],
+            "dcm_m": a["dcm"][k],
+            "tau_c_Nm": tau_c,
+            "angular_momentum_Nms": a["l_c"][k],
+            "com_acceleration_mps2": acc,
+        },
+        "contacts": contacts,
+        "controller": {
+            "dcm_desired_m": a["dcm_desired"][k],
+            "ecmp_desired_m": a["ecmp_desired"][k],
+            "ecmp_nominal_xy_m": a["e_nom"][k][:2],
+            "ecmp_ankle_xy_m": a["e_ankle_xy"][k],
+            "ecmp_cmd_xy_m": e_cmd[:2],
+            "e_z_cmd_m": float(e_cmd[2]),
+            "tau_c_cmd_Nm": a["tau_c_cmd"][k],
+            "vdot": {"nom": vd[0], "ankle": vd[1], "hhv": vd[2], "cmd": vd[3]},
+            "phase": PHASE_NAMES[int(a["phase"][k])],
+            "step": None,
+        },
+        "disturbance": None,
+    }
+    if pushing:
+        body = "pelvis" if push_on_robot else "roller_board"
+        rec["disturbance"] = {"force_N": f_push, "point_m": p_push, "body": body}
+    return rec
+
+
+def write_log(record: dict, path: str | Path, stride: int = 1, background: bool = False) -> int:
+    """Write a finished record as an MCAP log; returns the number of frames written.
+
+    Args:
+        record: :meth:`ecmp_viz.sim.runner.Simulation.run` output.
+        path: output file (overwritten).
+        stride: write every ``stride``-th tick (demo logs: 10 → 100 Hz).
+        background: encode in a child process (:class:`BackgroundLogWriter`).
+    """
+    stride = max(1, int(stride))
+    meta = record["meta"]
+    push = meta.get("push")
+    on_robot = push is None or push["body"] != "roller_board"
+    hand = bool(meta.get("hand_contact"))
+    cls = BackgroundLogWriter if background else LogWriter
+    n = len(record["time_ns"])
+    with cls(path, log_meta(record, stride)) as w:
+        for k in range(0, n, stride):
+            w.write_record(tick_record(record, k, meta["mass_kg"], on_robot, hand))
+    return len(range(0, n, stride))
+
+
+class LiveLog:
+    """A ``tick_hook`` for :meth:`Simulation.run` that streams each tick to a log.
+
+    The meta record needs the run's metadata, so the writer opens on the first
+    tick (from ``sim``); encoding runs in a child process (BackgroundLogWriter)
+    so the tick pays only packing.
+    """
+
+    def __init__(self, sim, path: str | Path, stride: int = 1) -> None:  # noqa: ANN001
+        self.sim, self.path, self.stride = sim, Path(path), max(1, int(stride))
+        cfg = sim.config
+        meta = sim._meta(cfg.push, np.zeros((1, 5)))
+        self._on_robot = cfg.push is None or cfg.push.body != "roller_board"
+        self._hand = cfg.hand_contact
+        self._mass = sim.robot.mass
+        self.writer = BackgroundLogWriter(self.path, log_meta({"meta": meta}, self.stride))
+
+    def __call__(self, rec, k: int) -> None:  # noqa: ANN001 - Recorder
+        if k % self.stride == 0:
+            self.writer.write_record(tick_record(rec.a, k, self._mass, self._on_robot, self._hand))
+
+    def finish(self) -> None:
+        """Close the log (summary and footer)."""
+        self.writer.finish()
+
+
+def _quat_R(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _shift(w: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
+    """The wrench w (about p_from) about p_to: τ' = τ + (p_from − p_to) × f."""
+    return np.r_[w[:3], w[3:] + np.cross(p_from - p_to, w[:3])]

@@ -1,0 +1,149 @@
+"""The per-tick record of a simulation run: preallocated numpy arrays, one row per tick.
+
+:class:`Recorder` fills one row per tick (cheap: array slot writes) and
+:meth:`Recorder.finish` adds the vectorised, derived quantities:
+
+- the measured rate of change of the centroidal momentum from Newton–Euler
+  for the whole robot, with the measured end-effector wrenches w_i (world
+  axes, about the end-effector point x_i) and the push f_p at p_p:
+
+      m (ẍ − g) = Σ f_i + f_p,    τ_c = l̇_c = Σ ((x_i − x) × f_i + τ_i) + (p_p − x) × f_p
+
+  (eq. 59 with the external push added; pushes on the roller board do not act
+  on the robot);
+- the sole positions relative to what they stand on (the board frame on the
+  roller board, the world otherwise), for the slip criterion.
+
+Wrenches are those of the robot's end effectors only: once another body
+touches the world (a fall) τ_c and ẍ miss that contact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ecmp_viz.model.robot import GRAVITY, RobotModel
+
+SOLES = ("left_sole", "right_sole")
+END_EFFECTORS = ("left_sole", "right_sole", "right_hand")
+PHASE_CODES = {"nominal": 0, "ankle_saturated": 1, "hip_height": 2}
+
+#: Per-tick record fields: name -> shape of one tick (nq/nv/nj filled at run time).
+_SHAPES: dict[str, tuple[int, ...]] = {
+    "time_ns": (),
+    "base_pos": (3,),
+    "base_quat_wxyz": (4,),
+    "q": (-1,),
+    "v": (-2,),
+    "com": (3,),
+    "com_vel": (3,),
+    "dcm": (3,),
+    "dcm_desired": (3,),
+    "ecmp_desired": (3,),
+    "e_cmd": (3,),
+    "e_nom": (3,),
+    "e_ankle_xy": (2,),
+    "vdot": (4,),
+    "phase": (),
+    "fallback": (),
+    "e_realized": (3,),
+    "f_cmd": (3,),
+    "f_realized": (3,),
+    "tau_c_cmd": (3,),
+    "tau_c_realized": (3,),
+    "l_c": (3,),
+    "push_force": (3,),
+    "push_point": (3,),
+    "tau": (-3,),
+    "qp_status": (),
+    "qp_time_s": (),
+    "wrench_left_sole": (6,),
+    "wrench_right_sole": (6,),
+    "wrench_right_hand": (6,),
+    "qp_wrench_left_sole": (6,),
+    "qp_wrench_right_sole": (6,),
+    "other_contacts": (),
+    "left_sole_pos": (3,),
+    "right_sole_pos": (3,),
+    "right_hand_pos": (3,),
+    "left_sole_R": (3, 3),
+    "right_sole_R": (3, 3),
+    "left_sole_tilt": (),
+    "right_sole_tilt": (),
+    "support_pos": (3,),
+    "support_R": (3, 3),
+}
+RECORD_FIELDS = tuple(_SHAPES)
+#: Derived in :meth:`Recorder.finish`.
+DERIVED_FIELDS = ("tau_c_measured", "com_acc", "left_sole_rel", "right_sole_rel")
+_INT_FIELDS = ("time_ns", "qp_status", "other_contacts", "phase", "fallback")
+
+
+class Recorder:
+    """Preallocated per-tick arrays for ``n`` ticks."""
+
+    def __init__(self, n: int, robot: RobotModel) -> None:
+        sizes = {-1: robot.nq, -2: robot.nv, -3: robot.nv - 6}
+        self.a: dict[str, np.ndarray] = {}
+        for name, shape in _SHAPES.items():
+            shp = tuple(sizes.get(s, s) for s in shape)
+            dtype = np.int64 if name in _INT_FIELDS else float
+            self.a[name] = np.zeros((n, *shp), dtype=dtype)
+        self.touched: set[str] = set()
+        self.mass = robot.mass
+
+    def put(self, k, t, q, v, est, bal, res, push, reading, sim) -> None:  # noqa: ANN001
+        """Fill row k (see :meth:`ecmp_viz.sim.runner.Simulation.run`)."""
+        a = self.a
+        a["time_ns"][k] = int(round(t * 1e9))
+        a["base_pos"][k] = q[:3]
+        a["base_quat_wxyz"][k] = (q[6], q[3], q[4], q[5])
+        a["q"][k], a["v"][k] = q, v
+        a["com"][k], a["com_vel"][k], a["dcm"][k] = est["com"], est["com_vel"], est["dcm"]
+        a["dcm_desired"][k], a["ecmp_desired"][k] = sim.dcm_desired, sim.ecmp_desired
+        a["e_cmd"][k], a["f_cmd"][k], a["tau_c_cmd"][k] = bal.e_cmd, bal.f_cmd, bal.tau_c_cmd
+        info = bal.internals
+        a["e_nom"][k] = info.get("e_nom", bal.e_cmd)
+        a["e_ankle_xy"][k] = info.get("e_ankle_xy", bal.e_cmd[:2])
+        a["vdot"][k] = info.get("vdot", (np.nan,) * 4)
+        a["phase"][k] = PHASE_CODES.get(info.get("phase", "nominal"), 0)
+        a["fallback"][k] = bool(info.get("fallback", False))
+        a["f_realized"][k], a["tau_c_realized"][k] = res.f_realized, res.tau_c_realized
+        a["e_realized"][k] = est["com"] - (sim.b**2 / self.mass) * res.f_realized
+        a["l_c"][k], a["tau"][k] = est["l_c"], res.tau
+        a["push_force"][k], a["push_point"][k] = push
+        a["qp_status"][k], a["qp_time_s"][k] = res.status, res.solve_time_s
+        for s, w in reading.wrenches.items():
+            a[f"wrench_{s}"][k] = w
+        for s in SOLES:
+            a[f"qp_wrench_{s}"][k] = res.wrenches.get(s, np.zeros(6))
+            p, R = est["soles"][s]
+            R0 = sim.sole_init[s][1]
+            a[f"{s}_pos"][k], a[f"{s}_R"][k] = p, R
+            a[f"{s}_tilt"][k] = np.arccos(np.clip(R[:, 2] @ R0[:, 2], -1.0, 1.0))
+        if "right_hand" in est:
+            a["right_hand_pos"][k] = est["right_hand"]
+        a["support_pos"][k], a["support_R"][k] = est["support"]
+        a["other_contacts"][k] = len(reading.other_contacts)
+        self.touched.update(reading.other_contacts)
+
+    def finish(self, push_on_robot: bool) -> dict:
+        """The record: the arrays, the derived fields and ``touched_bodies``."""
+        out = dict(self.a)
+        com = out["com"]
+        f_sum = np.zeros_like(com)
+        tau = np.zeros_like(com)
+        for e in END_EFFECTORS:
+            w = out[f"wrench_{e}"]
+            f_sum += w[:, :3]
+            tau += np.cross(out[f"{e}_pos"] - com, w[:, :3]) + w[:, 3:]
+        if push_on_robot:
+            f_sum += out["push_force"]
+            tau += np.cross(out["push_point"] - com, out["push_force"])
+        out["com_acc"] = f_sum / self.mass + np.array([0.0, 0.0, -GRAVITY])
+        out["tau_c_measured"] = tau
+        Rs, ps = out["support_R"], out["support_pos"]
+        for s in SOLES:
+            out[f"{s}_rel"] = np.einsum("nji,nj->ni", Rs, out[f"{s}_pos"] - ps)
+        out["touched_bodies"] = sorted(self.touched)
+        return out
