@@ -238,13 +238,16 @@ class _Tableau:
 
     def pivot(self, p: int, q: int, t: float) -> None:
         """Row q enters at basis position p; the vertex moves t along -G_B^{-1} e_p."""
-        W, k, v = self.W, self.k, self._v
+        W, v = self.W, self._v
         up = W[p, q]
-        np.divide(W[:k, q], up, out=v[:k])
+        if -_TOL_PIV < up < _TOL_PIV:
+            raise ShadowVertexError(f"pivot too small ({up:.1e})")
+        np.divide(W[:, q], up, out=v)
         v[p] = 1.0 - 1.0 / up
-        if abs(up) < _TOL_PIV or v[:k].max() > _MAX_GROWTH or v[:k].min() < -_MAX_GROWTH:
+        v[-1] = 0.0
+        if np.abs(v).max() > _MAX_GROWTH:
             raise ShadowVertexError(f"unstable pivot ({up:.1e})")
-        v[k] = -t
+        v[-1] = -t
         W -= v[:, None] * W[p]
         W[:, q] = 0.0
         W[p, q] = 1.0
@@ -323,16 +326,25 @@ def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
     s = W[k, :m]
     L = W[:k, m:]  # (Λ₀, -Λ₁)
     a_neg = np.array([a[0], -a[1]])
+    T = W[:k, :m]
+    viol = np.empty(m)
     for it in range(max_iter):
         if it < max_iter // 2:
+            # Dual steepest edge (approx.): the largest violation per norm of the row's
+            # coordinates in the basis, ||T_q||.
             q = int(s.argmin())
             if s[q] >= -_TOL_FEAS:
                 return
+            wq = np.einsum("ij,ij->j", T, T)
+            np.minimum(s, 0.0, out=viol)
+            viol *= viol
+            viol /= wq + 1.0
+            q = int(viol.argmax())
         else:  # Bland's rule: cannot cycle
-            viol = (s < -_TOL_FEAS).nonzero()[0]
-            if not len(viol):
+            bad = (s < -_TOL_FEAS).nonzero()[0]
+            if not len(bad):
                 return
-            q = int(viol[0])
+            q = int(bad[0])
         Tq = W[:k, q]
         cand = (Tq > 1e-9).nonzero()[0]
         if not len(cand):
@@ -363,17 +375,21 @@ def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> np.ndarray:
     end = theta0 + _TWO_PI
     records: list[np.ndarray] = []
     r = np.empty(m)
+    delta = np.empty(k)
+    rho = np.empty(k)
+    below = np.empty(m, dtype=bool)
     tab.feasible = True
     while True:
         if tab.pivots > max_pivots:
             raise ShadowVertexError("pivot cap reached")
         # λ_i turns negative at ψ_i = atan2(Λ₀, -Λ₁) (= its phase + π/2); Δ_i = ψ_i - θ
         # lies in [0, π] while λ_i >= 0; just below 2π is a rounded zero: wrapped to ~0.
-        delta = np.arctan2(L0, nL1)
+        np.arctan2(L0, nL1, out=delta)
         delta -= theta - _WRAP
         np.remainder(delta, _TWO_PI, out=delta)
         delta -= _WRAP
-        delta[np.hypot(L0, nL1) <= _TOL_RHO] = np.inf  # identically zero duals
+        np.hypot(L0, nL1, out=rho)
+        delta[rho <= _TOL_RHO] = np.inf  # identically zero duals
         if tab.since == 0 and np.any(delta[np.isfinite(delta)] > np.pi + 1e-6):
             raise ShadowVertexError("lost dual feasibility")
         p = int(delta.argmin())
@@ -392,7 +408,8 @@ def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> np.ndarray:
             theta += dmin
         col = W[p, :m]  # slack change per unit step along the edge
         r.fill(-np.inf)
-        np.divide(s, col, out=r, where=col < -_TOL_PIV)  # -(step to the row), <= 0
+        np.less(col, -_TOL_PIV, out=below)
+        np.divide(s, col, out=r, where=below)  # -(step to the row), <= 0
         q = int(r.argmax())
         rmax = r[q]
         if rmax == -np.inf:
