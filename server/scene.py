@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import viser
 
-from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets
 from server import colors, shapes
+from server.contacts_view import ContactsView
 
 #: Layers that can be toggled, in GUI order, with their labels.
 LAYERS: dict[str, str] = {
@@ -72,6 +72,15 @@ class DrawnState:
     e_z: float = 0.0
 
 
+def _pad(segs: np.ndarray, cap: int) -> np.ndarray:
+    """(cap, 2, 3) float32: ``segs`` then zero-length segments at their first point."""
+    out = np.zeros((cap, 2, 3), np.float32)
+    out[: len(segs)] = segs
+    if len(segs):
+        out[len(segs) :] = segs[0, 0]
+    return out
+
+
 class FrameView:
     """Draws one frame's contacts, points and sets under ``root`` in a viser scene.
 
@@ -88,8 +97,7 @@ class FrameView:
         self._lines: dict[str, viser.LineSegmentsHandle] = {}
         self._fill: viser.MeshHandle | None = None
         self._spheres: dict[str, viser.IcosphereHandle] = {}
-        self._contact_sig: tuple[object, ...] | None = None
-        self._contact_nodes: list[viser.SceneNodeHandle] = []
+        self._contacts = ContactsView(scene, f"{root}/contacts")
         self._section: viser.MeshHandle | None = None
         self._layer_of: dict[str, str] = {}
         self._push: viser.ArrowsHandle | None = None
@@ -109,8 +117,7 @@ class FrameView:
             for name, h in self._spheres.items():
                 h.visible = on and name in self.state.points
         if layer == "contacts":
-            for h in self._contact_nodes:
-                h.visible = on
+            self._contacts.set_visible(on)
         if layer == "push" and self._push is not None:
             self._push.visible = on and len(self.state.segments.get("push", ())) > 0
         if layer == "section" and self._section is not None:
@@ -137,7 +144,7 @@ class FrameView:
         z = float(sets.e_z)
         center = frame.com[:2]
         self.state.e_z = z
-        self._draw_contacts(frame)
+        self._contacts.draw(frame.contacts)
         self._draw_sets(sets, z, center)
         markers = markers or {}
         if "ecmp_nominal" in markers:
@@ -174,22 +181,29 @@ class FrameView:
 
     # ------------------------------------------------------------ internals
     def _lines_set(self, key: str, layer: str, segs: np.ndarray, rgb: colors.RGB, px: float):
+        """Show ``segs`` under ``key``, reusing the node while the count fits its capacity.
+
+        Unused slots are zero-length segments at the first point (they draw
+        nothing), so vertex-count changes between frames only send new points;
+        the node is re-created only when it must grow (capacity doubles).
+        """
         self._layer_of[key] = layer
         self.state.segments[key] = segs
         vis = self.visible[layer] and len(segs) > 0
-        pts = segs if len(segs) else np.zeros((1, 2, 3), np.float32)
         h = self._lines.get(key)
-        if h is None or h.points.shape != pts.shape:
+        cap = 0 if h is None else h.points.shape[0]
+        if h is None or len(segs) > cap:
+            cap = max(8, 1 << max(len(segs) - 1, 0).bit_length())
             self._lines[key] = self._scene.add_line_segments(
                 f"{self._root}/{key}",
-                pts,
+                _pad(segs, cap),
                 colors=rgb,
                 thickness=px,
                 thickness_units="screen",
                 visible=vis,
             )
         else:
-            h.points = pts
+            h.points = _pad(segs, cap)
             h.visible = vis
 
     def _draw_sets(self, sets: FrameSets, z: float, center: np.ndarray) -> None:
@@ -217,15 +231,22 @@ class FrameView:
         verts, faces = shapes.fan_mesh(vertices, z + 1e-3)
         self.state.fill = verts
         vis = self.visible["recovering"] and len(faces) > 0
-        if len(faces) == 0:
-            verts = np.zeros((3, 3), np.float32)
-            faces = np.array([[0, 1, 2]], np.uint32)
         h = self._fill
-        if h is None or h.vertices.shape != verts.shape:
+        cap = 0 if h is None else h.vertices.shape[0]
+        if h is None or len(verts) > cap:
+            cap = max(16, 1 << max(len(verts) - 1, 0).bit_length())
+        # Padding: extra vertices at the origin of the fan, degenerate faces (0, 0, 0).
+        pv = np.zeros((cap, 3), np.float32)
+        pv[: len(verts)] = verts
+        if len(verts):
+            pv[len(verts) :] = verts[0]
+        pf = np.zeros((cap - 2, 3), np.uint32)
+        pf[: len(faces)] = faces
+        if h is None or h.vertices.shape[0] != cap:
             self._fill = self._scene.add_mesh_simple(
                 f"{self._root}/sets/recovering_fill",
-                verts,
-                faces,
+                pv,
+                pf,
                 color=colors.SET_COLORS["recovering"],
                 opacity=0.35,
                 side="double",
@@ -234,8 +255,8 @@ class FrameView:
                 visible=vis,
             )
         else:
-            h.vertices = verts
-            h.faces = faces
+            h.vertices = pv
+            h.faces = pf
             h.visible = vis
 
     def _sphere(self, name: str, p: np.ndarray | None, rgb: colors.RGB, r: float = _POINT_R):
@@ -278,77 +299,6 @@ class FrameView:
             else np.zeros((0, 2, 3), np.float32)
         )
         self._lines_set("points/desired_rings", "points", segs, colors.DESIRED_RING, 2.5)
-
-    def _draw_contacts(self, frame: Frame) -> None:
-        sig = tuple(
-            (c.name, c.position.tobytes(), c.R_world_contact.tobytes(), getattr(c, "cop_bounds", 0))
-            for c in frame.contacts
-        )
-        if sig == self._contact_sig:
-            return
-        self._contact_sig = sig
-        for h in self._contact_nodes:
-            h.remove()
-        self._contact_nodes = []
-        vis = self.visible["contacts"]
-        add = self._contact_nodes.append
-        for c in frame.contacts:
-            base = f"{self._root}/contacts/{c.name}"
-            if isinstance(c, SurfaceContact):
-                n = c.normal
-                add(
-                    self._scene.add_box(
-                        f"{base}/sole",
-                        color=colors.CONTACT_FILL,
-                        dimensions=(2 * c.half_length_x, 2 * c.half_length_y, 0.006),
-                        wxyz=shapes.rotation_to_wxyz(c.R_world_contact),
-                        position=c.position - 0.0035 * n,
-                        opacity=0.9,
-                        visible=vis,
-                    )
-                )
-                add(self._loop3(f"{base}/edge", c.corners_world + 1e-3 * n, colors.CONTACT_EDGE, 2))
-                if c.cop_bounds is not None:
-                    add(
-                        self._loop3(
-                            f"{base}/cop_box", c.cop_corners_world + 2e-3 * n, colors.BLUE, 1.5
-                        )
-                    )
-            elif isinstance(c, PointContact):
-                add(
-                    self._scene.add_icosphere(
-                        f"{base}/point",
-                        radius=0.025,
-                        color=colors.CONTACT_EDGE,
-                        position=c.position,
-                        cast_shadow=False,
-                        visible=vis,
-                    )
-                )
-                tip = c.position + 0.2 * c.normal
-                add(
-                    self._scene.add_arrows(
-                        f"{base}/normal",
-                        np.array([[c.position, tip]], dtype=np.float32),
-                        colors=colors.CONTACT_EDGE,
-                        shaft_radius=0.006,
-                        head_radius=0.016,
-                        head_length=0.04,
-                        visible=vis,
-                    )
-                )
-
-    def _loop3(self, name: str, corners: np.ndarray, rgb: colors.RGB, px: float):
-        p = np.asarray(corners, dtype=np.float32)
-        segs = np.stack([p, np.roll(p, -1, axis=0)], axis=1)
-        return self._scene.add_line_segments(
-            name,
-            segs,
-            colors=rgb,
-            thickness=px,
-            thickness_units="screen",
-            visible=self.visible["contacts"],
-        )
 
     def _draw_section(self, center: np.ndarray, z: float) -> None:
         w = shapes.VIEW_HALF_WIDTH

@@ -1,0 +1,185 @@
+"""Viewer benchmark (server side): frame change and what-if slider change to updated scene.
+
+Issue 7's speed targets: frame change → scene update ≤ 30 ms p95 during
+playback with the sets shown (cached, not recomputed), and slider change →
+updated sets ≤ 100 ms p95. Measured through the app's real path: a request
+to the render worker, which computes or fetches the sets, updates every
+scene handle inside ``server.atomic()`` and the panels, until the worker
+reports the redraw done. Wall times with ``time.perf_counter``.
+
+Sequence: the five bundled scenarios, each swept in e_z from 0.3 to -0.5 m
+(41 frames each, 205 frames, contact sets switching between scenarios).
+
+* **playback, cached**: every frame's sets prefetched; step through all
+  frames (in a shuffled order, twice) and time each redraw.
+* **baseline, recompute**: the same frames with the sets recomputed at every
+  frame change (what a viewer without the cache does), same process.
+* **slider**: e_z overrides with values never seen before (no cache hit),
+  each a full recomputation of every set plus the redraw; the bare
+  ``compute_sets`` time of the same frames is the ratio's baseline.
+
+``--browser`` connects a headless Chromium (/usr/bin/chromium) so the
+messages are also serialised and sent to a client while measuring.
+
+Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import random
+import socket
+import sys
+import tempfile
+import time
+from contextlib import ExitStack
+
+import numpy as np
+
+from ecmp_viz.geometry.sets import compute_sets
+from server.app import App
+from server.playback import SetsCache, sweep_frames
+from server.whatif import Overrides, apply_overrides
+
+
+class _NoCache(SetsCache):
+    """Recompute on every request (the baseline)."""
+
+    def get(self, i: int):  # type: ignore[override]
+        f = self._frames[i]
+        t0 = time.perf_counter()
+        s = self._compute(f.scenario)
+        return s, time.perf_counter() - t0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _stats(xs: list[float]) -> dict[str, float]:
+    a = np.asarray(xs) * 1e3
+    return {
+        "n": int(a.size),
+        "p50_ms": round(float(np.percentile(a, 50)), 3),
+        "p95_ms": round(float(np.percentile(a, 95)), 3),
+        "max_ms": round(float(a.max()), 3),
+    }
+
+
+def _time_frames(app: App, order: list[int]) -> list[float]:
+    session = app.session
+    assert session is not None
+    out = []
+    for i in order:
+        session.clock.seek_index(i)
+        t0 = time.perf_counter()
+        ticket = app.request_redraw()
+        if not app.wait_idle(ticket, timeout=30):
+            raise RuntimeError("redraw timed out")
+        out.append(time.perf_counter() - t0)
+        if app.current is None or app.current.index != i:
+            raise RuntimeError(f"frame {i} was not drawn")
+    return out
+
+
+def _connect_browser(stack: ExitStack, url: str) -> None:
+    from playwright.sync_api import sync_playwright
+
+    p = stack.enter_context(sync_playwright())
+    ctx = p.chromium.launch_persistent_context(
+        tempfile.mkdtemp(prefix="ecmp-bench-"),
+        executable_path="/usr/bin/chromium",
+        args=[
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+        ],
+        headless=True,
+        viewport={"width": 1000, "height": 620},
+    )
+    stack.callback(ctx.close)
+    page = ctx.new_page()
+    page.goto(url)
+    page.wait_for_selector("canvas", timeout=30_000)
+    page.get_by_text("Connected").first.wait_for(timeout=30_000)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=2, help="passes over the frames")
+    ap.add_argument("--slider", type=int, default=80, help="slider changes to time")
+    ap.add_argument("--browser", action="store_true", help="connect a headless Chromium")
+    args = ap.parse_args(argv)
+
+    rng = random.Random(0)
+    with ExitStack() as stack:
+        app = App(port=_free_port(), robot=True)
+        stack.callback(app.stop)
+        app.wait_idle(timeout=30)
+        if args.browser:
+            _connect_browser(stack, app.url)
+        swept = [f for s in app.scenarios.values() for f in sweep_frames(s)]
+        # One time axis over the concatenation.
+        frames = [dataclasses.replace(f, t_s=k * 0.1) for k, f in enumerate(swept)]
+        order = [i for _ in range(args.repeat) for i in rng.sample(range(len(frames)), len(frames))]
+
+        # Cached playback.
+        session = app.load_playback(frames, "bench", prefetch=False)
+        for i in range(len(frames)):
+            session.cache.get(i)
+        cached = _time_frames(app, order)
+
+        # Baseline: recompute at every frame change.
+        session = app.load_playback(frames, "bench-baseline", prefetch=False)
+        session.cache = _NoCache(session.frames)
+        baseline = _time_frames(app, order)
+
+        # Slider: unseen e_z values on the explorer's scenarios.
+        app.close_playback()
+        slider, bare = [], []
+        names = list(app.scenarios)
+        for k in range(args.slider):
+            name = names[k % len(names)]
+            if app.current is None or app.current.name != name:
+                app.wait_idle(app.select_scenario(name))
+            e_z = round(rng.uniform(-0.5, 0.3), 6)
+            t0 = time.perf_counter()
+            app.wait_idle(app.set_overrides(Overrides(e_z=e_z)), timeout=30)
+            slider.append(time.perf_counter() - t0)
+            if app.current.frame.e_z != e_z:
+                raise RuntimeError("slider value not drawn")
+            sc = app.scenarios[name]
+            f = apply_overrides(sc.frame, Overrides(e_z=e_z))
+            t0 = time.perf_counter()
+            compute_sets(f, constraints=sc.constraints)
+            bare.append(time.perf_counter() - t0)
+
+    c, b, s, r = _stats(cached), _stats(baseline), _stats(slider), _stats(bare)
+    out = {
+        "frames": len(frames),
+        "browser_connected": bool(args.browser),
+        "playback_cached": c,
+        "playback_recompute_baseline": b,
+        "playback_speedup_p95": round(b["p95_ms"] / c["p95_ms"], 2),
+        "slider_to_updated_sets": s,
+        "compute_sets_only": r,
+        "slider_overhead_ratio_p95": round(s["p95_ms"] / r["p95_ms"], 2),
+        "targets": {"frame_change_p95_ms": 30.0, "slider_p95_ms": 100.0},
+        "meets_targets": c["p95_ms"] <= 30.0 and s["p95_ms"] <= 100.0,
+    }
+    json.dump(out, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
