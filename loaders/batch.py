@@ -349,7 +349,8 @@ def _run_local(jobs: list[LogJob], workers: int, prog: Progress) -> dict[int, di
             rows[i] = run_job(job)
             prog.update(rows[i])
         return rows
-    with ProcessPoolExecutor(max_workers=workers) as ex:
+    ex = ProcessPoolExecutor(max_workers=workers)
+    try:
         futs = {ex.submit(run_job, job): i for i, job in enumerate(jobs)}
         for fut in as_completed(futs):
             i = futs[fut]
@@ -358,7 +359,19 @@ def _run_local(jobs: list[LogJob], workers: int, prog: Progress) -> dict[int, di
             except Exception as exc:  # the worker process died (BrokenProcessPool, ...)
                 rows[i] = _crash_row(jobs[i], exc)
             prog.update(rows[i])
+    except BaseException:  # Ctrl-C: do not wait for the queued logs
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown()
     return rows
+
+
+def _cores() -> int:
+    """CPUs this process may use (affinity), else os.cpu_count()."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _crash_row(job: LogJob, exc: BaseException) -> dict[str, Any]:
@@ -395,12 +408,14 @@ def _run_ray(
             kw.update(include_dashboard=False, num_cpus=workers)
         ray.init(**kw)
         started = True
+    pending: dict[Any, int] = {}
     try:
         task = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES, retry_exceptions=False)(run_job)
         cpus = int(ray.cluster_resources().get("CPU", 1))
-        cap = workers if workers else max(1, RAY_IN_FLIGHT_PER_CPU * cpus)
+        # workers: the CPUs of a runtime we start here, else a limit on tasks in flight
+        own_runtime = started and address is None
+        cap = workers if workers and not own_runtime else max(1, RAY_IN_FLIGHT_PER_CPU * cpus)
         rows: dict[int, dict[str, Any]] = {}
-        pending: dict[Any, int] = {}
         queue = list(enumerate(jobs))[::-1]
         while queue or pending:
             while queue and len(pending) < cap:
@@ -415,6 +430,10 @@ def _run_ray(
                     rows[i] = _crash_row(jobs[i], exc)
                 prog.update(rows[i])
         return rows
+    except BaseException:  # Ctrl-C: cancel what was submitted
+        for ref in pending:
+            ray.cancel(ref)
+        raise
     finally:
         if started:
             ray.shutdown()
@@ -440,10 +459,11 @@ def analyze_many(
         paths_or_dirs: log files and/or directories (their ``*.mcap``, sorted).
         out_dir: output folder (created).
         executor: ``"local"`` (process pool) or ``"ray"``.
-        ray_address: Ray cluster address (None: the runtime initialised in this
-            process, else a new local one).
-        workers: local: processes (default: all cores; 1: in this process); ray:
-            CPUs of a new local runtime / tasks in flight.
+        ray_address: Ray cluster address (None: the runtime already initialised in
+            this process, else a new local one; ignored when one is initialised).
+        workers: local: processes (default: all usable cores; 1: in this process);
+            ray: the CPUs of a local runtime started here, else the most tasks in
+            flight on the cluster (default: RAY_IN_FLIGHT_PER_CPU per cluster CPU).
         rate_hz: rate of the set computations (None: every frame).
         progress: draw a progress bar with an ETA on ``stream`` (default stderr).
         resume: skip logs whose results are complete from a previous run.
@@ -474,7 +494,7 @@ def analyze_many(
             prog.update(prev, computed=False)
     sub = [jobs[i] for i in todo]
     if executor == "local":
-        n = workers or os.cpu_count() or 1
+        n = workers or _cores()
         got = _run_local(sub, min(n, max(1, len(sub))), prog)
     else:
         got = _run_ray(sub, workers, ray_address, prog) if sub else {}
