@@ -279,3 +279,46 @@ def test_project_auto_falls_back_on_internal_failure(monkeypatch: pytest.MonkeyP
     assert r.fell_back and r.method == "reference" and "injected" in r.fallback_reason
     assert r.lp_count > 0
     assert poly.hausdorff(r.vertices, project(*args).vertices) == 0.0
+
+
+def _agree_generic(A, b, C, d, E, e0) -> bool:
+    args = (A, b, C, d, E, e0, np.zeros(2))
+    fast, ref = project_fast(*args), project(*args)
+    assert fast.is_empty == ref.is_empty
+    if not ref.is_empty:
+        assert poly.hausdorff(fast.vertices, ref.vertices) < HAUSDORFF_TOL
+        assert fast.unbounded == ref.unbounded
+    return not ref.is_empty
+
+
+def test_generic_random_polyhedra() -> None:
+    # Not from contact frames: random (often unbounded or empty) polyhedra, integer
+    # data on every third case (parallel rows, dual degeneracy), maps of any scale.
+    rng = np.random.default_rng(0)
+    nonempty = 0
+    for t in range(150):
+        n = int(rng.integers(2, 9))
+        m = int(rng.integers(0, 25))
+        q = min(int(rng.integers(0, 3)), n - 1)
+        A = rng.normal(size=(m, n))
+        if t % 3 == 0:
+            A = np.round(A)
+        b = rng.uniform(-0.5, 2.0, m)
+        C, d = rng.normal(size=(q, n)), 0.3 * rng.normal(size=q)
+        E = rng.normal(size=(2, n)) * rng.choice([1e-3, 1.0, 10.0])
+        nonempty += _agree_generic(A, b, C, d, E, rng.normal(size=2))
+    assert nonempty > 60
+
+
+@pytest.mark.parametrize("n", [3, 5, 7])
+def test_primal_degenerate_cross_polytope_and_cube(n: int) -> None:
+    # |x|_1 <= 1 has 2^(n-1) active rows at each vertex (Bland's rule must not cycle).
+    rng = np.random.default_rng(n)
+    signs = np.array(list(itertools.product([-1.0, 1.0], repeat=n)))
+    none = (np.zeros((0, n)), np.zeros(0))
+    for A, b in [
+        (signs, np.ones(len(signs))),
+        (np.vstack([np.eye(n), -np.eye(n)]), np.ones(2 * n)),
+    ]:
+        for E in (rng.integers(-2, 3, size=(2, n)).astype(float), rng.normal(size=(2, n))):
+            assert _agree_generic(A, b, *none, E, np.zeros(2))

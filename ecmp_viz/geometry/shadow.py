@@ -19,13 +19,18 @@ simplex tableau is rotated once around the polygon:
    that enters; one full turn visits every polygon vertex with one pivot per edge
    plus degenerate pivots. Ties (primal degeneracy at the apex-like vertices of
    the force cones, dual degeneracy at edges that project to a point) are broken
-   by Bland's rule on the problem at ``θ + ε``, which cannot cycle.
-4. Every polygon vertex is recomputed from its basis by one fresh solve and
-   checked for primal feasibility; any inconsistency raises
+   by Bland's rule on the problem at ``θ + ε`` (no cycling in exact arithmetic;
+   a pivot cap guards the rest).
+4. The image ``P = M x`` of the vertex rides along in the tableau. Every
+   refactorisation (each ``_REFACTOR`` pivots and after the last one) recomputes
+   it and the slacks from the basis and checks primal feasibility and drift; the
+   vertex walk must turn counter-clockwise; pivots below a tolerance or with a
+   large growth are refused. Any such inconsistency raises
    :class:`ShadowVertexError` (``project_auto`` then falls back to the reference).
 
-The tableau ``T = G G_B^{-1}`` (m × k) and ``Λ = G_B^{-T} Mᵀ`` (k × 2) get a rank-1
-update per pivot and are refactored every ``_REFACTOR`` pivots.
+The tableau ``T = G G_B^{-1}`` (m × k) and ``Λ = G_B^{-T} Mᵀ`` (k × 2) get one
+rank-1 update per pivot (numpy only, no compiled code). Vertices closer than
+``tol`` to the segment of their neighbours are dropped, as in ``project``.
 """
 
 from __future__ import annotations
@@ -542,7 +547,7 @@ def project_auto(
     """
     try:
         return project_fast(A, b, C, d, E, e0, center, box=box, tol=tol)
-    except (ShadowVertexError, np.linalg.LinAlgError) as exc:
+    except Exception as exc:  # any internal failure: the reference decides
         r = project(A, b, C, d, E, e0, center, box=box, tol=tol)
         return FastProjectedPolygon(
             vertices=r.vertices,
