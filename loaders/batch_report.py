@@ -256,8 +256,11 @@ def render_index(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
     """index.html: counts, histograms, seconds per limiting constraint and phase, tables."""
     ok = [r for r in rows if r.get("status") == "ok"]
     fell = sum(1 for r in ok if r.get("fell") is True)
+    norec = sum(1 for r in ok if r.get("pushes") and r.get("recovery_time_s") is None)
+    notes = {"recovery_time_s": f" ({norec} pushed logs did not recover)" if norec else ""}
     figs = "".join(
-        f"<figure>{histogram_svg(_numbers(ok, c), t, u)}<figcaption>{_e(t)}</figcaption></figure>"
+        f"<figure>{histogram_svg(_numbers(ok, c), t, u)}"
+        f"<figcaption>{_e(t)}{notes.get(c, '')}</figcaption></figure>"
         for c, t, u in HISTOGRAMS
     )
     cols = sorted({k for r in ok for k in r})
