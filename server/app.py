@@ -194,8 +194,13 @@ class App:
         self.panel.show_frame_values(s.frame)
         self.panel.description.content = _description(s)
         if self.robot is not None:
-            feet = [c.position[:2] for c in s.frame.contacts if c.kind == "surface"]
-            self.robot.stand_between(np.mean(feet, axis=0) if feet else s.frame.com[:2])
+            feet = [c for c in s.frame.contacts if c.kind == "surface"]
+            if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
+                side = "left" if feet[0].name.startswith("left") else "right"
+                self.robot.stand_between(feet[0].position[:2], soles=(f"{side}_sole",))
+            else:
+                mid = np.mean([c.position[:2] for c in feet], axis=0) if feet else s.frame.com[:2]
+                self.robot.stand_between(mid)
         return self._worker.request()
 
     def load_playback(
@@ -247,9 +252,13 @@ class App:
             self.select_scenario(self._name)
 
     def set_overrides(self, overrides: Overrides) -> int:
-        """Override e_z / τ_c / μ of the shown frame and recompute every set."""
+        """Override e_z / τ_c / μ of the shown frame and recompute every set.
+
+        The sliders follow (without firing their callbacks again).
+        """
         with self._lock:
             self._overrides = overrides
+        self.panel.show_overrides(overrides)
         return self._worker.request()
 
     def reset_overrides(self) -> int:

@@ -145,6 +145,20 @@ class ExplorerPanel:
             if mu is not None and "mu" not in t:
                 self.mu.value = _clip(mu, MU_RANGE)
 
+    def show_overrides(self, ov: Overrides) -> None:
+        """Move the sliders to overrides set from code (no callbacks); they count as moved."""
+        with self.quiet():
+            if ov.e_z is not None:
+                self._touched.add("e_z")
+                self.e_z.value = _clip(ov.e_z, E_Z_RANGE)
+            if ov.tau_c is not None:
+                self._touched.add("tau_c")
+                for s, v in zip(self.tau, ov.tau_c):
+                    s.value = _clip(float(v), TAU_RANGE)
+            if ov.mu is not None and not self.mu.disabled:
+                self._touched.add("mu")
+                self.mu.value = _clip(ov.mu, MU_RANGE)
+
     def _emit(self, field: str) -> None:
         if not self._quiet:
             self._touched.add(field)

@@ -91,9 +91,14 @@ class RobotView:
         self.base.wxyz = np.asarray(base_wxyz, dtype=float)
 
     def stand_between(
-        self, feet_xy: np.ndarray, soles: tuple[str, str] = ("left_sole", "right_sole")
+        self, feet_xy: np.ndarray, soles: tuple[str, ...] = ("left_sole", "right_sole")
     ) -> None:
-        """Standing posture, base placed so the soles' midpoint is over ``feet_xy`` on z = 0."""
+        """Standing posture, base placed so the soles' midpoint is over ``feet_xy`` on z = 0.
+
+        Args:
+            feet_xy: where the soles' midpoint goes [m], (2,).
+            soles: the sole links to centre (one for single support).
+        """
         self.viser_urdf.update_cfg(self._standing)
         self.q = self._standing.copy()
         base = self.urdf.base_link

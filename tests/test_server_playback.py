@@ -102,6 +102,7 @@ def test_app_playback_uses_cached_sets_and_overrides():
         # What-if on top of the frame, then back to the logged values.
         app.wait_idle(app.set_overrides(Overrides(e_z=-0.3)))
         assert app.current.frame.e_z == -0.3 and app.current.index == 1
+        assert app.panel.e_z.value == -0.3  # the slider follows an override set from code
         app.wait_idle(app.reset_overrides())
         assert app.current.frame.e_z == 0.0
         assert app.playback_panel is not None and app.playback_panel.scrubber.value == 1

@@ -1,0 +1,87 @@
+"""Regenerate the README screenshots of the viewer in this directory.
+
+Starts the app on a free 127.0.0.1 port, opens it in headless Chromium
+(/usr/bin/chromium, no network) and saves one PNG per view. viser's
+"software WebGL" toast is hidden with a style rule; nothing else is staged.
+
+Run: ``python docs/img/screenshots.py``.
+"""
+
+from __future__ import annotations
+
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from playwright.sync_api import sync_playwright
+
+from server.app import start
+from server.whatif import Overrides
+
+OUT = Path(__file__).resolve().parent
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def main() -> int:
+    app = start(port=_free_port())
+    try:
+        with sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(
+                tempfile.mkdtemp(prefix="ecmp-shots-"),
+                executable_path="/usr/bin/chromium",
+                args=ARGS,
+                headless=True,
+                viewport={"width": 1400, "height": 850},
+            )
+            page = ctx.new_page()
+            page.goto(app.url)
+            page.wait_for_selector("canvas", timeout=30_000)
+            page.get_by_text("Connected").first.wait_for(timeout=30_000)
+            page.add_style_tag(content=".mantine-Notifications-root{display:none !important}")
+
+            def shot(name: str) -> None:
+                app.wait_idle()
+                time.sleep(2.0)
+                page.screenshot(path=str(OUT / name))
+                print(OUT / name)
+
+            shot("explorer.png")
+            app.select_scenario("uneven_terrain")
+            shot("explorer_uneven_terrain.png")
+            app.select_scenario("multi_contact")
+            shot("explorer_multi_contact.png")
+            app.select_scenario("single_support")
+            app.set_overrides(Overrides(e_z=-0.3, tau_c=(0.0, 0.0, 8.0)))
+            shot("explorer_whatif.png")
+            app.select_scenario("double_support")
+            s = app.play_sweep()
+            time.sleep(1.0)
+            s.clock.playing = False
+            s.clock.seek_index(28)
+            app.request_redraw()
+            shot("playback_sweep.png")
+            ctx.close()
+    finally:
+        app.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
