@@ -11,6 +11,8 @@ computations and the scene always ends at the newest value.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import sys
 import threading
@@ -117,7 +119,11 @@ class App:
         self.scenarios = dict(scenarios) if scenarios is not None else bundled_scenarios()
         if not self.scenarios:
             raise ValueError("no scenarios to show")
-        self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+        if verbose:
+            self.server = viser.ViserServer(host=host, port=port, verbose=True)
+        else:  # viser prints its banner whatever `verbose` says; serve() prints one line
+            with contextlib.redirect_stdout(io.StringIO()):
+                self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         scene = self.server.scene
         scene.set_up_direction("+z")
@@ -421,19 +427,21 @@ def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 80
             print(f"ecmp-viz: error: {log}: {msg}", file=sys.stderr)
             return 2
         frames = loaded
-    app = start(host=host, port=port, verbose=False)
-    if frames is not None:
-        app.load_playback(frames.frames, name=frames.name)
-        if frames.skipped:
-            _log.warning("%s: skipped %d frame(s) (non-finite)", log, len(frames.skipped))
-    print(f"ecmp-viz: serving on {app.url} (Ctrl-C to stop)", flush=True)
+    app: App | None = None
     try:
+        app = start(host=host, port=port, verbose=False)
+        if frames is not None:
+            app.load_playback(frames.frames, name=frames.name)
+            if frames.skipped:
+                _log.warning("%s: skipped %d frame(s) (non-finite)", log, len(frames.skipped))
+        print(f"ecmp-viz: serving on {app.url} (Ctrl-C to stop)", flush=True)
         while True:
             time.sleep(3600.0)
     except KeyboardInterrupt:
         pass
     finally:
-        app.stop()
+        if app is not None:
+            app.stop()
     return 0
 
 

@@ -1,0 +1,82 @@
+"""``ecmp-viz serve`` as a user runs it: a subprocess that serves until Ctrl-C."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _serve(*args: str) -> tuple[subprocess.Popen, int]:
+    port = _free_port()
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen(
+        [sys.executable, "-m", "ecmp_viz.cli", "serve", *args, "--port", str(port)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    return p, port
+
+
+def _wait_http(port: int, p: subprocess.Popen, timeout: float = 60.0) -> str:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if p.poll() is not None:
+            raise AssertionError(f"server exited early: {p.communicate()}")
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as r:
+                return r.read().decode("utf-8", "replace")
+        except OSError:
+            time.sleep(0.2)
+    raise AssertionError("server did not answer")
+
+
+@pytest.mark.parametrize("with_log", [False, True])
+def test_serve_blocks_until_ctrl_c_and_exits_0(tmp_path, with_log):
+    args: list[str] = []
+    if with_log:
+        from loaders.synthetic import synthetic_meta, synthetic_tick
+        from loaders.writer import LogWriter
+
+        path = tmp_path / "run.mcap"
+        with LogWriter(path, synthetic_meta()) as w:
+            for i in range(100):
+                w.write_tick(i * 1_000_000, **synthetic_tick(i))
+        args = [str(path)]
+    p, port = _serve(*args)
+    try:
+        html = _wait_http(port, p)
+        assert "<html" in html.lower()
+        first = p.stdout.readline()  # printed once the app is fully up
+        assert first.startswith(f"ecmp-viz: serving on http://127.0.0.1:{port}"), first
+        assert p.poll() is None  # still serving
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+
+
+def test_serve_bad_log_is_one_line_and_exit_2(tmp_path):
+    bad = tmp_path / "nope.mcap"
+    bad.write_bytes(b"not an mcap file")
+    p, _ = _serve(str(bad))
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("ecmp-viz: error:") and "nope.mcap" in lines[0]
