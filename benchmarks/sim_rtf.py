@@ -1,9 +1,17 @@
-"""Real-time factor of the simulation stack on one core.
+"""Real-time factor of the full simulation stack on one core.
 
-Runs the ``stand`` scenario with a push (physics + estimator + stand-in balance
-law + whole-body QP + per-tick record, the logging placeholder) and prints the
-median tick time, its split, the real-time factor, and the ratio to a physics-
-only baseline measured in the same process.
+Full stack per 1 ms tick: MuJoCo physics + estimator (pinocchio) + the paper's
+push-recovery law (eqs. 63–74, with the ankle QP) + the whole-body QP + the
+per-tick record + logging. Logging is measured both ways:
+
+- ``live``: each tick is packed and sent to a BackgroundLogWriter child process
+  during the run (its cost is in the tick, column ``record``);
+- ``after``: the record is written to MCAP after the run (LogWriter in this
+  process); its cost per tick is reported separately.
+
+Prints the median tick and its split, the real-time factor from the median
+tick (robust to load from other processes) and from the wall clock, and the
+physics-only baseline of the same world.
 
     python benchmarks/sim_rtf.py [--seconds 3] [--scenario balance-push]
 """
@@ -17,13 +25,33 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ecmp_viz.sim.log import LiveLog, write_log  # noqa: E402
 from ecmp_viz.sim.runner import Simulation, scenario  # noqa: E402
-from ecmp_viz.sim.world import Push  # noqa: E402
+
+
+def _report(label: str, rec: dict, wall: float, seconds: float) -> float:
+    timing = rec["meta"]["timing_s"]
+    total = sum(timing.values())
+    med = float(np.median(total))
+    print(f"[{label}] {seconds:.1f} s simulated in {wall:.2f} s wall")
+    print(f"  real-time factor: wall {seconds / wall:.2f}, from the median tick {1e-3 / med:.2f}")
+    print(f"  median tick {med * 1e6:.0f} us (p99 {np.percentile(total, 99) * 1e6:.0f} us)")
+    for name, t in timing.items():
+        share = np.sum(t) / np.sum(total)
+        print(f"    {name:9s} median {np.median(t) * 1e6:6.0f} us   share {share:5.1%}")
+    qp = rec["qp_time_s"]
+    print(
+        f"    whole-body daqp median {np.median(qp) * 1e6:.0f} us, p99 "
+        f"{np.percentile(qp, 99) * 1e6:.0f} us, failures {int(np.sum(rec['qp_status'] != 1))}"
+    )
+    return med
 
 
 def main() -> None:
@@ -34,10 +62,9 @@ def main() -> None:
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-
-    # baseline: physics only, same world, zero torques
-    base = Simulation(scenario(args.scenario, push=None))
     n = int(args.seconds * 1000)
+
+    base = Simulation(scenario(args.scenario, push=None))
     ticks = np.empty(n)
     for k in range(n):
         t0 = time.perf_counter()
@@ -45,33 +72,37 @@ def main() -> None:
         ticks[k] = time.perf_counter() - t0
     physics_only = float(np.median(ticks))
 
-    sim = Simulation(scenario(args.scenario))
-    if sim.config.push is None:
-        sim = Simulation(scenario(args.scenario, push=Push(150.0, 180.0, 0.2, 0.5)))
-    t0 = time.perf_counter()
-    rec = sim.run(args.seconds)
-    wall = time.perf_counter() - t0
-    timing = rec["meta"]["timing_s"]
-    total = sum(timing.values())
-    qp = rec["qp_time_s"]
-    print(f"scenario {args.scenario}: {args.seconds:.1f} s simulated in {wall:.2f} s wall")
-    print(f"real-time factor (simulated / wall): {args.seconds / wall:.2f}")
-    print(f"real-time factor from the median tick (load-robust): {1e-3 / np.median(total):.2f}")
-    print(
-        f"median tick: {np.median(total) * 1e6:.0f} us   (p99 {np.percentile(total, 99) * 1e6:.0f} us)"
-    )
-    for name, t in timing.items():
-        share = np.sum(t) / np.sum(total)
-        print(f"  {name:9s} median {np.median(t) * 1e6:6.0f} us   share {share:5.1%}")
-    print(
-        f"  of which daqp: median {np.median(qp) * 1e6:.0f} us, p99 {np.percentile(qp, 99) * 1e6:.0f} us,"
-        f" failures {int(np.sum(rec['qp_status'] != 1))}"
-    )
+    with tempfile.TemporaryDirectory() as tmp:
+        # 1. logging after the run
+        sim = Simulation(scenario(args.scenario))
+        t0 = time.perf_counter()
+        rec = sim.run(args.seconds)
+        wall = time.perf_counter() - t0
+        med_after = _report("no log in the loop", rec, wall, args.seconds)
+        t0 = time.perf_counter()
+        frames = write_log(rec, Path(tmp) / "after.mcap")
+        w_after = time.perf_counter() - t0
+        size = (Path(tmp) / "after.mcap").stat().st_size
+        print(
+            f"  write after the run: {w_after:.2f} s for {frames} frames = "
+            f"{w_after / frames * 1e6:.0f} us/frame, {size / frames:.0f} B/frame"
+        )
+        rtf_after = args.seconds / (med_after * n + w_after)
+        print(f"  full stack incl. writing after: RTF {rtf_after:.2f} (median tick + write/frame)")
+
+        # 2. live logging through the background writer
+        sim = Simulation(scenario(args.scenario))
+        live = LiveLog(sim, Path(tmp) / "live.mcap")
+        t0 = time.perf_counter()
+        rec = sim.run(args.seconds, tick_hook=live)
+        live.finish()
+        wall = time.perf_counter() - t0
+        med_live = _report("live BackgroundLogWriter", rec, wall, args.seconds)
+        print(f"  full stack with live logging: RTF from the median tick {1e-3 / med_live:.2f}")
     print(
         f"physics-only baseline: median {physics_only * 1e6:.0f} us/step;"
-        f" full tick / baseline = {np.median(total) / physics_only:.1f}x"
+        f" full tick / baseline = {med_after / physics_only:.1f}x"
     )
-    print("not included: the push-recovery law (ecmp_viz.control) and the MCAP writer")
 
 
 if __name__ == "__main__":

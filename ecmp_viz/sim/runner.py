@@ -125,19 +125,25 @@ SCENARIOS: dict[str, ScenarioConfig] = {
     "balance-push": ScenarioConfig(
         "balance-push", WorldConfig(wedge_deg=12.0), Push(102.7, 180.0, 0.5, 0.6), 4.0
     ),
+    # exp. #2: a 40 kg board (its floor friction, μ = 0.09, holds ~106 N, more than the
+    # robot's feet may apply under the controller's μ = 0.09) jerked in −x under the feet.
+    # Known gap: ankle,hip recovers this push as well as all strategies do (the hip
+    # strategy saturates before the height strategy is needed; see the issue-4 note)
     "roller-board": ScenarioConfig(
         "roller-board",
-        WorldConfig(roller_board=True),
-        Push(400.0, 180.0, 0.15, 1.0, body="roller_board"),
-        4.0,
+        WorldConfig(roller_board=True, board_mass_kg=40.0),
+        Push(480.0, 180.0, 0.1, 0.5, body="roller_board"),
+        3.5,
         mu=0.09,
         cop_half_x=0.05,
     ),
+    # exp. #4: the paper's 34.7 N·s (82.6 N over 0.66 s) is recovered by the feet and the
+    # hand alone here; a shorter, harder push of 35.9 N·s needs the hip strategy
     "multi-contact": ScenarioConfig(
         "multi-contact",
         WorldConfig(bar=True),
-        Push(82.6, 180.0, 0.66, 0.3),
-        4.0,
+        Push(188.0, 180.0, 0.3, 0.3),
+        3.0,
         hand_contact=True,
     ),
 }
