@@ -129,3 +129,17 @@ def test_normalize_kinds():
     assert normalize_kinds(None) == ("cop", "friction", "torsion_upper", "torsion_lower")
     with pytest.raises(ValueError, match="unknown constraint 'slip'"):
         normalize_kinds(["slip"])
+
+
+def test_restricted_polyhedron_rows_equal_the_per_kind_rows(hand_contact):
+    """Row labels: restricting the full polyhedron gives exactly each kind's own rows."""
+    from scipy.linalg import block_diag
+
+    from ecmp_viz.geometry.wrench import build_wrench_polyhedron
+
+    full = build_wrench_polyhedron(hand_contact, None)
+    for kinds in (["cop"], ["friction"], ["torsion_upper"], ["torsion_lower"], ["cop", "torsion"]):
+        P = full.restricted(kinds)
+        rows = [contact_inequalities(c, kinds) for c in hand_contact.contacts]
+        np.testing.assert_array_equal(P.A, block_diag(*[a for a, _ in rows]))
+        np.testing.assert_array_equal(P.b, np.concatenate([b for _, b in rows]))

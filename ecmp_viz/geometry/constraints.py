@@ -103,6 +103,20 @@ def _point_rows_local(c: PointContact) -> tuple[np.ndarray, np.ndarray]:
     return np.array(rows), np.array(rhs)
 
 
+def labelled_inequalities(contact: Contact) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """All rows of one contact with the kind of each row.
+
+    Returns:
+        (A, b, labels): labels[i] is one of :data:`KINDS`, or ``"always"`` for
+        unilaterality and a point contact's own limits.
+    """
+    A, b = contact_inequalities(contact, KINDS)
+    if isinstance(contact, PointContact):
+        return A, b, ("always",) * len(b)
+    labels = ("always",) + tuple(k for k in KINDS for _ in range(4))
+    return A, b, labels
+
+
 def contact_inequalities(
     contact: Contact, kinds: Iterable[str] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:

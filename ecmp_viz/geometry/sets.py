@@ -20,7 +20,7 @@ from ecmp_viz.geometry.constraints import KINDS, normalize_kinds
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
 from ecmp_viz.geometry.shadow import project_auto
-from ecmp_viz.geometry.wrench import build_wrench_polyhedron
+from ecmp_viz.geometry.wrench import WrenchPolyhedron, build_wrench_polyhedron
 
 Method = Literal["exact", "qp"]
 
@@ -129,6 +129,17 @@ def project_kinds(
             on an internal failure); "reference" = support-LP expansion with HiGHS.
     """
     P = build_wrench_polyhedron(frame, kinds)
+    return project_polyhedron(frame, P, box=box, tol=tol, backend=backend)
+
+
+def project_polyhedron(
+    frame: Frame,
+    P: WrenchPolyhedron,
+    box: float = DEFAULT_BOX,
+    tol: float = DEFAULT_TOL,
+    backend: Backend = "auto",
+) -> ProjectedPolygon:
+    """Exact horizontal eCMP set of an already built (possibly restricted) polyhedron."""
     if not frame.contacts:
         return ProjectedPolygon(vertices=poly.empty(), unbounded=False)
     if backend == "reference":
@@ -163,7 +174,10 @@ def compute_sets(
     """
     kinds = normalize_kinds(constraints)
     if method == "exact":
-        solve = lambda ks: project_kinds(frame, ks, box=box, backend=backend)  # noqa: E731
+        full = build_wrench_polyhedron(frame, None)
+        solve = lambda ks: project_polyhedron(  # noqa: E731
+            frame, full.restricted(ks), box=box, backend=backend
+        )
     elif method == "qp":
         from ecmp_viz.geometry.qp import qp_polygon
 

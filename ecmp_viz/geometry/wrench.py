@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ecmp_viz.geometry.constraints import contact_inequalities
+from ecmp_viz.geometry.constraints import labelled_inequalities, normalize_kinds
 from ecmp_viz.geometry.frame import Frame
 
 
@@ -37,6 +37,7 @@ class WrenchPolyhedron:
         C, d: the four equalities (e_z row first, then τ_c), (4 × n, 4).
         E, e0: horizontal eCMP map, (2 × n), (2,).
         slices: per contact, its slice into w.
+        labels: per row of A, its constraint kind (or "always").
     """
 
     A: np.ndarray
@@ -46,10 +47,26 @@ class WrenchPolyhedron:
     E: np.ndarray
     e0: np.ndarray
     slices: tuple[slice, ...]
+    labels: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
         return self.E.shape[1]
+
+    def restricted(self, kinds: Iterable[str] | None) -> WrenchPolyhedron:
+        """The same polyhedron with only the rows of ``kinds`` (and the "always" rows)."""
+        keep_kinds = set(normalize_kinds(kinds)) | {"always"}
+        keep = np.array([lab in keep_kinds for lab in self.labels], dtype=bool)
+        return WrenchPolyhedron(
+            A=self.A[keep],
+            b=self.b[keep],
+            C=self.C,
+            d=self.d,
+            E=self.E,
+            e0=self.e0,
+            slices=self.slices,
+            labels=tuple(lab for lab, k in zip(self.labels, keep) if k),
+        )
 
 
 def com_wrench_matrix(frame: Frame) -> np.ndarray:
@@ -71,15 +88,17 @@ def build_wrench_polyhedron(frame: Frame, kinds: Iterable[str] | None = None) ->
 
     Args:
         frame: the frame.
-        kinds: constraint kinds (see :func:`~ecmp_viz.geometry.constraints.normalize_kinds`).
+        kinds: constraint kinds (see :func:`~ecmp_viz.geometry.constraints.normalize_kinds`);
+            None = all. :meth:`WrenchPolyhedron.restricted` selects kinds later without
+            rebuilding.
     """
-    kinds = tuple(kinds) if kinds is not None else None
-    blocks, rhs, slices = [], [], []
+    blocks, rhs, slices, labels = [], [], [], []
     start = 0
     for c in frame.contacts:
-        A_i, b_i = contact_inequalities(c, kinds)
+        A_i, b_i, lab_i = labelled_inequalities(c)
         blocks.append(A_i)
         rhs.append(b_i)
+        labels.extend(lab_i)
         slices.append(slice(start, start + c.wrench_dim))
         start += c.wrench_dim
     n = start
@@ -95,4 +114,7 @@ def build_wrench_polyhedron(frame: Frame, kinds: Iterable[str] | None = None) ->
     d = np.concatenate([[(frame.com[2] - frame.e_z) / k], frame.tau_c])
     E = -k * G[0:2]
     e0 = frame.com[:2].copy()
-    return WrenchPolyhedron(A=A, b=b, C=C, d=d, E=E, e0=e0, slices=tuple(slices))
+    full = WrenchPolyhedron(
+        A=A, b=b, C=C, d=d, E=E, e0=e0, slices=tuple(slices), labels=tuple(labels)
+    )
+    return full if kinds is None else full.restricted(kinds)
