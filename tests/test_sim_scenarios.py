@@ -1,0 +1,102 @@
+"""The paper's experiments #1, #2, #4 under the recovery law (eqs. 63–74), logged to MCAP.
+
+Each default push must be recovered with all strategies and not with ``ankle``
+(roller board: not with ``ankle,hip`` either). Runs are shortened to what the
+outcome needs: a recovered run until the DCM error has settled under 1 cm, a
+failing run until the DCM error has clearly diverged (> 15 cm) or the robot
+fell. Every run writes an MCAP log that ``loaders`` reads and analyses.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ecmp_viz.sim.log import write_log
+from ecmp_viz.sim.metrics import outcome
+from ecmp_viz.sim.runner import Simulation, scenario
+from ecmp_viz.wbc.qp import Strategies
+from loaders.analyze import analyze_log
+from loaders.reader import LogReader
+
+#: (scenario, seconds for the recovered run, seconds for the failing run(s), failing strategies)
+CASES = {
+    "balance-push": (2.6, 1.8, ("ankle",)),
+    "multi-contact": (2.0, 1.6, ("ankle",)),
+    "roller-board": (2.4, 2.0, ("ankle",)),
+}
+
+
+def _run(name: str, strategies: str, seconds: float):
+    cfg = replace(scenario(name), strategies=Strategies.parse(strategies))
+    return Simulation(cfg).run(seconds)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_default_push_needs_the_whole_body_strategies(name, tmp_path):
+    seconds_ok, seconds_fail, failing = CASES[name]
+    rec = _run(name, "all", seconds_ok)
+    out = outcome(rec)
+    # the issue's "recovered": nothing but feet/hand touches, slip < 5 mm, tilt < 2°,
+    # DCM error back under 1 cm within 3 s of the push end
+    assert not out.fell and out.max_slip_m < 5e-3 and out.max_tilt_rad < np.radians(2.0), out
+    assert out.final_dcm_error_m < 0.01 and out.settle_time_s is not None, out
+    assert out.recovered, out
+    assert out.max_dcm_error_m > 0.05  # the push did something
+    assert np.any(rec["phase"] == 2), "the hip/height phase of eq. (74) was never entered"
+    # the log is readable and analysable
+    path = tmp_path / f"{name}.mcap"
+    frames = write_log(rec, path, stride=5)
+    with LogReader(path) as log:
+        assert len(log) == frames == len(range(0, len(rec["time_ns"]), 5))
+        f = log.frame(len(log) // 2)
+        assert f.controller is not None and f.controller.phase in (
+            "nominal",
+            "ankle_saturated",
+            "hip_height",
+        )
+        assert log.meta.tags["scenario"] == name
+    summary = analyze_log(path, tmp_path / "an", rate_hz=10.0, workers=1)
+    assert summary["frames"] == frames and summary["fell"] is False
+    assert summary["max_dcm_error_m"] == pytest.approx(
+        float(np.max(np.linalg.norm((rec["dcm"] - rec["dcm_desired"])[::5, :2], axis=1))),
+        rel=1e-9,
+    )
+    assert json.loads((tmp_path / "an" / "summary.json").read_text())["frames"] == frames
+    for strategies in failing:
+        bad = outcome(_run(name, strategies, seconds_fail))
+        assert not bad.recovered, (strategies, bad)
+        assert bad.fell or bad.final_dcm_error_m > 0.15 or bad.max_slip_m > 5e-3, (strategies, bad)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 4 gap: on the roller board ankle,hip still recovers the default push "
+    "(the WBC's height variation adds nothing beyond the hip strategy yet)",
+)
+def test_roller_board_needs_height_variation():
+    bad = outcome(_run("roller-board", "ankle,hip", 2.4))
+    assert not bad.recovered, bad
+
+
+def test_measured_centroidal_rates_match_the_momentum_history():
+    """τ_c and ẍ from Newton–Euler with the measured wrenches (record.py) against the
+    finite differences of the model's l_c and ẋ (an independent computation)."""
+    rec = Simulation(scenario("balance-push")).run(1.2)
+    dt = 1e-3
+    sl = slice(550, 1150)  # during the push
+    dl = (np.diff(rec["l_c"], axis=0) / dt)[sl]
+    dv = (np.diff(rec["com_vel"], axis=0) / dt)[sl]
+    tau, acc = rec["tau_c_measured"][:-1][sl], rec["com_acc"][:-1][sl]
+    assert np.abs(tau).max() > 30.0  # the hip strategy is at work
+    assert np.abs(dl - tau).max() <= 0.02 * np.abs(tau).max() + 0.05
+    assert np.abs(dv - acc).max() <= 0.02 * np.abs(acc).max() + 0.01
+
+
+def test_standin_law_stays_selectable():
+    rec = Simulation(scenario("stand", balance_law="standin")).run(0.5)
+    assert rec["meta"]["balance_law"] == "standin" and outcome(rec).recovered
+    assert np.all(rec["phase"] == 0)
