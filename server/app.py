@@ -34,6 +34,7 @@ from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
 from server.robot import TORO_URDF, RobotView
 from server.scene import FrameView
+from server.volume_view import VolumeView
 from server.whatif import (
     Overrides,
     SetSummary,
@@ -143,6 +144,7 @@ class App:
         self.server.initial_camera.fov = CAMERA_FOV_RAD
         self.view = FrameView(scene)
         self.traces = TraceView(scene)
+        self.volume = VolumeView(scene)
         self.robot: RobotView | None = None
         if robot and TORO_URDF.exists():
             try:
@@ -278,10 +280,17 @@ class App:
         return self._worker.request()
 
     def set_layer(self, layer: str, visible: bool) -> None:
-        """Show or hide one layer of the scene ("robot" included)."""
+        """Show or hide one layer of the scene ("robot" and "volume" included)."""
+        cb = self.panel.layers.get(layer)
+        if cb is not None:
+            cb.value = visible  # no-op when the call came from the checkbox itself
         if layer == "robot":
             if self.robot is not None:
                 self.robot.set_visible(visible)
+            return
+        if layer == "volume":
+            self.volume.set_visible(visible)
+            self._worker.request()
             return
         self.view.set_visible(layer, visible)
 
@@ -327,7 +336,7 @@ class App:
         if session is None:
             scenario = self.scenarios[name]
             frame, sets, compute_s = self.sets_for(name, scenario, overrides)
-            self.draw(name, scenario, frame, sets, overrides, compute_s)
+            self.draw(name, scenario, frame, sets, overrides, compute_s, key=(name, overrides))
             return
         i = session.clock.index
         pf = session.frames[i]
@@ -337,7 +346,8 @@ class App:
             frame = pf.scenario.frame
             sets, compute_s = session.cache.get(i)
         self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
-        self.draw(session.name, pf.scenario, frame, sets, overrides, compute_s, pf, i)
+        key = (id(session), i, overrides)
+        self.draw(session.name, pf.scenario, frame, sets, overrides, compute_s, pf, i, key)
         if self.playback_panel is not None and self.playback_panel.session is session:
             self.playback_panel.show(i)
 
@@ -351,8 +361,13 @@ class App:
         compute_s: float = 0.0,
         playback_frame: PlaybackFrame | None = None,
         index: int | None = None,
+        key: object = None,
     ) -> Rendered:
-        """Update the scene and the numbers panel for a frame and its sets."""
+        """Update the scene and the numbers panel for a frame and its sets.
+
+        ``key`` identifies the frame and overrides for the 3D-volume cache
+        (None: not cached).
+        """
         t0 = time.perf_counter()
         summary = summarize(frame, sets, scenario.k_nom)
         e_nom = nominal_ecmp(frame, scenario.k_nom)
@@ -368,6 +383,12 @@ class App:
             if self.robot is not None and pf is not None and pf.base_position is not None:
                 wxyz = pf.base_wxyz if pf.base_wxyz is not None else np.array([1.0, 0, 0, 0])
                 self.robot.pose(pf.base_position, wxyz, pf.joints)
+            self.volume.draw(
+                key if key is not None else object(),
+                frame,
+                sets.constraints,
+                bounded=not sets.unbounded.get("feasible", False),
+            )
         self.panel.numbers.content = summary_markdown(name, frame, summary, colors.SET_LABELS)
         self._version += 1
         r = Rendered(

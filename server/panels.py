@@ -89,9 +89,10 @@ class ExplorerPanel:
             self.numbers = gui.add_markdown("")
         with gui.add_folder("Layers", expand_by_default=False):
             gui.add_html(_legend_html())
+            extra = {"robot": "robot", "volume": "3D feasible volume (slower)"}
             self.layers = {
-                k: gui.add_checkbox(label, True)
-                for k, label in {**LAYERS, "robot": "robot"}.items()
+                k: gui.add_checkbox(label, k != "volume")
+                for k, label in {**LAYERS, **extra}.items()
             }
 
         self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))

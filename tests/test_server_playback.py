@@ -132,3 +132,26 @@ def test_frames_from_a_log_subsampled(tmp_path):
     assert f.joints and f.base_wxyz.shape == (4,)
     assert log.frames[0].push is None
     SetsCache(log.frames).get(12)  # the logged frame is a valid contract-2 scenario
+
+
+def test_volume_layer_is_computed_once_and_only_when_on():
+    from server.app import start
+
+    app = start(port=_free_port(), robot=False)
+    try:
+        app.wait_idle()
+        assert app.volume.shown_key is None  # off by default
+        app.set_layer("volume", True)
+        assert app.panel.layers["volume"].value is True
+        assert app.wait_idle(app.request_redraw())
+        key = app.volume.shown_key
+        assert key is not None
+        v, f = app.volume.mesh(key, app.current.frame, app.current.sets.constraints)
+        com_z = app.current.frame.com[2]
+        assert v[:, 2].max() <= com_z and v[:, 2].min() >= -0.5 - 1e-6 and len(f) > 0
+        app.wait_idle(app.select_scenario("uneven_terrain"))  # bounded feasible set
+        assert app.volume.shown_key is not None and app.volume.shown_key != key
+        app.set_layer("volume", False)
+        assert app._worker.last_error is None
+    finally:
+        app.stop()

@@ -63,6 +63,9 @@ def main() -> int:
                 print(OUT / name)
 
             shot("explorer.png")
+            app.set_layer("volume", True)
+            shot("explorer_volume.png")
+            app.set_layer("volume", False)
             app.select_scenario("uneven_terrain")
             shot("explorer_uneven_terrain.png")
             app.select_scenario("multi_contact")
