@@ -11,6 +11,9 @@ analysed frames each) measures:
   per-task overhead from a batch of empty tasks;
 * a rerun on complete results (the resume check only).
 
+Local and Ray batches alternate over ``--rounds`` rounds (medians reported),
+each Ray round starting and stopping its own runtime.
+
 The machine's 1-minute load average is recorded around each batch: on a
 shared machine other processes' load changes the figures (a load above the
 core count slows every executor alike, but not equally over time).
@@ -19,7 +22,8 @@ Sizing: a cluster of C cores analyses about ``60 * C / per_task_s`` logs per
 minute at these log sizes (the task is one log, single-threaded); the
 benchmark prints that line for this machine's per-task cost.
 
-Run: ``python benchmarks/batch.py [--logs 100] [--ticks 1000] [--rate 50] [--quick] [--no-ray]``.
+Run: ``python benchmarks/batch.py [--logs 100] [--ticks 1000] [--rate 50] [--rounds 3]
+[--quick] [--no-ray]``.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from loaders.batch import LogJob, analyze_many, run_job
 from loaders.synthetic import synthetic_meta, synthetic_tick
@@ -63,7 +68,7 @@ def per_task_cost(paths: list[Path], out: Path, rate: float, n: int) -> dict[str
     return {"median_s": statistics.median(ts), "min_s": min(ts), "max_s": max(ts), "n": len(ts)}
 
 
-def timed_batch(paths: list[Path], out: Path, rate: float, **kw) -> dict[str, float]:
+def timed_batch(paths: list[Path], out: Path, rate: float, **kw: Any) -> dict[str, Any]:
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     res = analyze_many(paths, out, rate_hz=rate, progress=False, **kw)
@@ -82,7 +87,8 @@ def _noop(i: int) -> int:
     return i
 
 
-def bench_ray(paths: list[Path], out: Path, rate: float, cpus: int) -> dict[str, object]:
+def bench_ray(paths: list[Path], out: Path, rate: float, cpus: int) -> dict[str, Any]:
+    """One Ray round: start a local runtime, time empty tasks, then the batch; shut down."""
     import ray
 
     t0 = time.perf_counter()
@@ -98,12 +104,16 @@ def bench_ray(paths: list[Path], out: Path, rate: float, cpus: int) -> dict[str,
         batch = timed_batch(paths, out, rate, executor="ray")
     finally:
         ray.shutdown()
-    return {
-        "startup_s": startup,
-        "empty_task_ms": per_empty * 1e3,
-        "empty_tasks_per_s_on_cpus": 1.0 / per_empty,
-        **batch,
-    }
+    return {"startup_s": startup, "empty_task_ms": per_empty * 1e3, **batch}
+
+
+def _median_run(runs: list[dict[str, Any]], n: int) -> dict[str, Any]:
+    wall = statistics.median(r["wall_s"] for r in runs)
+    out = {"median_wall_s": wall, "logs_per_min": 60.0 * n / wall, "runs": runs}
+    for k in ("startup_s", "empty_task_ms"):
+        if k in runs[0]:
+            out[f"median_{k}"] = statistics.median(r[k] for r in runs)
+    return out
 
 
 def main() -> None:
@@ -112,18 +122,26 @@ def main() -> None:
     ap.add_argument("--ticks", type=int, default=1000, help="ticks per log (1 kHz)")
     ap.add_argument("--rate", type=float, default=50.0, help="set computations [Hz]")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--quick", action="store_true", help="12 logs of 300 ticks (smoke run)")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating local/Ray rounds")
+    ap.add_argument("--quick", action="store_true", help="12 logs of 300 ticks, 1 round")
     ap.add_argument("--no-ray", action="store_true")
     a = ap.parse_args()
     if a.quick:
-        a.logs, a.ticks = 12, 300
-    res: dict[str, object] = {
+        a.logs, a.ticks, a.rounds = 12, 300, 1
+    res: dict[str, Any] = {
         "logs": a.logs,
         "ticks_per_log": a.ticks,
         "set_rate_hz": a.rate,
         "cores": os.cpu_count(),
         "workers": a.workers,
+        "rounds": a.rounds,
     }
+    use_ray = not a.no_ray
+    if use_ray:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            res["ray"], use_ray = "ray not installed", False
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         (d / "logs").mkdir()
@@ -133,23 +151,27 @@ def main() -> None:
         task = per_task_cost(paths, d / "serial", a.rate, min(5, a.logs - 1))
         res["per_task"] = task
         print(f"per-task cost (1 core, in process): {task['median_s']:.3f} s/log", file=sys.stderr)
-        res["local"] = timed_batch(paths, d / "local", a.rate, workers=a.workers)
-        print(f"local: {res['local']['logs_per_min']:.1f} logs/min", file=sys.stderr)
-        res["resume"] = timed_batch(paths, d / "local", a.rate, workers=a.workers)
-        if not a.no_ray:
-            try:
-                import ray  # noqa: F401
-            except ImportError:
-                res["ray"] = "ray not installed"
-            else:
-                res["ray"] = bench_ray(paths, d / "ray", a.rate, a.workers)
-                r = res["ray"]
-                res["ray_overhead_s_per_log"] = (r["wall_s"] - res["local"]["wall_s"]) / a.logs
-    ideal = 60.0 * a.workers / task["median_s"]
-    res["ideal_logs_per_min"] = ideal
+        local, rays = [], []
+        # Alternate the executors so that a drifting machine load hits both alike.
+        for k in range(a.rounds):
+            local.append(timed_batch(paths, d / f"local{k}", a.rate, workers=a.workers))
+            print(f"round {k}: local {local[-1]['logs_per_min']:.1f} logs/min", file=sys.stderr)
+            if use_ray:
+                rays.append(bench_ray(paths, d / f"ray{k}", a.rate, a.workers))
+                print(f"round {k}: ray {rays[-1]['logs_per_min']:.1f} logs/min", file=sys.stderr)
+        res["local"] = _median_run(local, a.logs)
+        res["resume"] = timed_batch(paths, d / "local0", a.rate, workers=a.workers)
+        if use_ray:
+            res["ray"] = _median_run(rays, a.logs)
+            res["ray_overhead_s_per_log"] = (
+                res["ray"]["median_wall_s"] - res["local"]["median_wall_s"]
+            ) / a.logs
+    per_core = 60.0 / task["median_s"]
+    res["ideal_logs_per_min"] = per_core * a.workers
     res["sizing"] = (
-        f"about {60.0 / task['median_s']:.1f} logs/min per core at {a.ticks} ticks and "
-        f"{a.rate:g} Hz sets; C cores: ~{60.0 / task['median_s']:.1f} * C logs/min"
+        f"about {per_core:.1f} logs/min per core at {a.ticks} ticks and {a.rate:g} Hz sets "
+        f"(one log = one single-threaded task): C cores ~ {per_core:.1f} * C logs/min, "
+        "plus the Ray start-up once"
     )
     print(json.dumps(res, indent=1))
 
