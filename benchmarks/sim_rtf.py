@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ecmp_viz.sim.log import LiveLog, write_log  # noqa: E402
+from loaders.sim_log import LiveLog, write_log  # noqa: E402
 from ecmp_viz.sim.runner import Simulation, scenario  # noqa: E402
 
 

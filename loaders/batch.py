@@ -202,7 +202,7 @@ def _one_line(exc: BaseException) -> str:
     return msg if isinstance(exc, EcmpVizError) else f"{type(exc).__name__}: {msg}"
 
 
-def _phase_seconds(phases: Sequence[dict[str, Any]], duration_s: float) -> dict[str, float]:
+def _phase_seconds(phases: Sequence[dict[str, Any]]) -> dict[str, float]:
     """Seconds per phase: a run lasts until the next run starts (the last one: its t_end)."""
     out: dict[str, float] = {}
     for i, p in enumerate(phases):
@@ -231,7 +231,7 @@ def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
     lim = summary.get("limiting_constraint") or {}
     for k in (*KINDS, *sorted(set(lim) - set(KINDS))):
         row[f"limiting_{k}_s"] = float(lim.get(k, 0.0))
-    for k, v in sorted(_phase_seconds(summary.get("phases") or [], row["duration_s"] or 0).items()):
+    for k, v in sorted(_phase_seconds(summary.get("phases") or []).items()):
         row[f"phase_{k}_s"] = v
     return row
 

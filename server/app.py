@@ -19,7 +19,6 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,17 +26,17 @@ import viser
 
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets, compute_sets
-from ecmp_viz.scenario import Scenario, load_scenarios
+from ecmp_viz.scenario import Scenario
 from server import colors
-from server.panels import ExplorerPanel
+from server.panels import NO_LOG, ExplorerPanel
 from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
+from server.records import Rendered, bundled_scenarios, describe
 from server.robot import TORO_URDF, RobotView
 from server.scene import FrameView
 from server.volume_view import VolumeView
 from server.whatif import (
     Overrides,
-    SetSummary,
     apply_overrides,
     nominal_ecmp,
     summarize,
@@ -47,50 +46,14 @@ from server.worker import LatestWorker
 
 _log = logging.getLogger(__name__)
 
-#: The bundled scenarios shown by the explorer.
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "assets" / "scenarios"
+#: The bundled demo logs (``python -m loaders.demo``); the first is shown by default.
+DEMO_DIR = Path(__file__).resolve().parent.parent / "assets" / "demo"
+DEMO_LOG = DEMO_DIR / "balance-push.mcap"
 #: Initial camera: front-right, above, looking at the feet and the CoM [m].
 CAMERA_POSITION = (2.0, -2.35, 1.75)
 CAMERA_LOOK_AT = (0.0, 0.0, 0.72)
 CAMERA_FOV_RAD = 0.75
 _CACHE_SIZE = 256
-
-
-@dataclass(frozen=True)
-class Rendered:
-    """What the scene shows after the latest redraw.
-
-    Attributes:
-        name: scenario (or playback frame) name.
-        frame: the frame after what-if overrides.
-        sets: its sets.
-        summary: the numbers of the text panel.
-        overrides: the active overrides.
-        version: increases with every redraw.
-        compute_s: time spent computing sets (0 when cached) [s].
-        draw_s: time spent updating the scene and panels [s].
-        index: playback frame index (None in explorer mode).
-    """
-
-    name: str
-    frame: Frame
-    sets: FrameSets
-    summary: SetSummary
-    overrides: Overrides
-    version: int
-    compute_s: float
-    draw_s: float
-    index: int | None = None
-
-
-def bundled_scenarios(directory: Path = SCENARIO_DIR) -> dict[str, Scenario]:
-    """Every scenario of ``directory/*.json`` by name (file stem when unnamed)."""
-    out: dict[str, Scenario] = {}
-    for path in sorted(directory.glob("*.json")):
-        for i, s in enumerate(load_scenarios(path)[0]):
-            name = s.name or (path.stem if i == 0 else f"{path.stem}[{i}]")
-            out[name] = s
-    return out
 
 
 class App:
@@ -106,6 +69,8 @@ class App:
         port: TCP port (pick a free one).
         scenarios: scenarios for the explorer dropdown (default: the bundled ones).
         robot: show the TORO-like URDF when ``assets/toro/toro.urdf`` exists.
+        log_dir: directory whose ``*.mcap`` files the "log" dropdown offers (only
+            those names: the browser cannot open arbitrary paths); None: none.
         verbose: let viser log its own messages.
     """
 
@@ -115,8 +80,15 @@ class App:
         port: int = 8080,
         scenarios: dict[str, Scenario] | None = None,
         robot: bool = True,
+        log_dir: Path | None = DEMO_DIR,
         verbose: bool = False,
     ) -> None:
+        self.log_dir = log_dir
+        self.log_names = (
+            sorted(p.name for p in log_dir.glob("*.mcap"))
+            if log_dir is not None and log_dir.is_dir()
+            else []
+        )
         self.scenarios = dict(scenarios) if scenarios is not None else bundled_scenarios()
         if not self.scenarios:
             raise ValueError("no scenarios to show")
@@ -167,6 +139,8 @@ class App:
             on_reset=self.reset_overrides,
             on_layer=self.set_layer,
             on_sweep=lambda: self.play_sweep(),
+            log_names=self.log_names,
+            on_log=self.open_log,
         )
         self._worker = LatestWorker(self._render)
         self._driver = PlaybackDriver(lambda: self._session, self._worker.request)
@@ -200,7 +174,7 @@ class App:
         with self.panel.quiet():
             self.panel.scenario.value = name
         self.panel.show_frame_values(s.frame)
-        self.panel.description.content = _description(s)
+        self.panel.description.content = describe(s)
         if self.robot is not None:
             feet = [c for c in s.frame.contacts if c.kind == "surface"]
             if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
@@ -237,6 +211,19 @@ class App:
         self._worker.request()
         return session
 
+    def open_log(self, name: str) -> PlaybackSession:
+        """Play ``name``, a file of :attr:`log_dir` (other names are refused)."""
+        if name not in self.log_names or self.log_dir is None:
+            raise KeyError(f"unknown log {name!r}; valid: {', '.join(self.log_names)}")
+        from server.sources import frames_from_log
+
+        loaded = frames_from_log(self.log_dir / name)
+        session = self.load_playback(loaded.frames, name=loaded.name)
+        if self.panel.log is not None:
+            with self.panel.quiet():
+                self.panel.log.value = name
+        return session
+
     def play_sweep(self) -> PlaybackSession:
         """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""
         s = self.scenario
@@ -256,6 +243,9 @@ class App:
             self.playback_panel.remove()
             self.playback_panel = None
         self.traces.clear()
+        if self.panel.log is not None:
+            with self.panel.quiet():
+                self.panel.log.value = NO_LOG
         if redraw:
             self.select_scenario(self._name)
 
@@ -406,55 +396,57 @@ class App:
         return r
 
 
-def _description(s: Scenario) -> str:
-    n_surface = sum(1 for c in s.frame.contacts if c.kind == "surface")
-    n_point = len(s.frame.contacts) - n_surface
-    parts = [f"{n_surface} surface contact(s)"] + (
-        [f"{n_point} point contact(s)"] if n_point else []
-    )
-    return f"{', '.join(parts)}; constraints: {', '.join(s.constraints)}."
-
-
 def start(
     host: str = "127.0.0.1",
     port: int = 8080,
     scenarios: dict[str, Scenario] | None = None,
     robot: bool = True,
+    log_dir: Path | None = DEMO_DIR,
     verbose: bool = False,
 ) -> App:
     """Start the viewer without blocking; call ``app.stop()`` when done (see :class:`App`)."""
-    return App(host=host, port=port, scenarios=scenarios, robot=robot, verbose=verbose)
+    return App(
+        host=host, port=port, scenarios=scenarios, robot=robot, log_dir=log_dir, verbose=verbose
+    )
 
 
 def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
     """Serve the viewer until Ctrl-C (``ecmp-viz serve``).
 
     Args:
-        log: an MCAP log to play; ``None`` shows the scenario explorer.
+        log: an MCAP log to play (its directory feeds the "log" dropdown);
+            ``None`` plays the bundled demo (``assets/demo``) when it exists, else
+            shows the scenario explorer.
         host: interface to bind.
         port: TCP port.
 
     Returns:
-        0 after Ctrl-C.
+        0 after Ctrl-C; 2 (one line on stderr) when the log cannot be read.
     """
-    frames = None
-    if log is not None:
-        from server.sources import frames_from_log
+    from server.sources import frames_from_log
 
+    loaded = None
+    if log is not None:
         try:
             loaded = frames_from_log(log)
         except Exception as exc:  # noqa: BLE001 - one line on stderr, exit code 2
             msg = " ".join(str(exc).split())
             print(f"ecmp-viz: error: {log}: {msg}", file=sys.stderr)
             return 2
-        frames = loaded
     app: App | None = None
     try:
-        app = start(host=host, port=port, verbose=False)
-        if frames is not None:
-            app.load_playback(frames.frames, name=frames.name)
-            if frames.skipped:
-                _log.warning("%s: skipped %d frame(s) (non-finite)", log, len(frames.skipped))
+        log_dir = Path(log).resolve().parent if log is not None else DEMO_DIR
+        app = start(host=host, port=port, log_dir=log_dir)
+        if loaded is not None:
+            app.load_playback(loaded.frames, name=loaded.name)
+            if app.panel.log is not None and loaded.name in app.log_names:
+                with app.panel.quiet():
+                    app.panel.log.value = loaded.name
+        elif DEMO_LOG.name in app.log_names:
+            try:
+                app.open_log(DEMO_LOG.name)
+            except Exception:  # noqa: BLE001 - the explorer still works
+                _log.exception("cannot play the demo log %s", DEMO_LOG)
         print(f"ecmp-viz: serving on {app.url} (Ctrl-C to stop)", flush=True)
         while True:
             time.sleep(3600.0)

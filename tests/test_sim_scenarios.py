@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ecmp_viz.sim.log import write_log
+from loaders.sim_log import write_log
 from ecmp_viz.sim.metrics import outcome
 from ecmp_viz.sim.runner import Simulation, scenario
 from ecmp_viz.wbc.qp import Strategies

@@ -18,6 +18,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -77,8 +78,14 @@ def build_config(args: Any):  # noqa: ANN201 - ScenarioConfig (lazy mujoco impor
     return cfg
 
 
-def simulate_command(args: Any) -> int:
-    """Run, log and report one simulation (``ecmp-viz simulate``); returns 0."""
+def simulate_command(args: Any, write_log: Callable[..., int]) -> int:
+    """Run, log and report one simulation (``ecmp-viz simulate``); returns 0.
+
+    Args:
+        args: the parsed options (name, strategies, push, duration, out).
+        write_log: ``write_log(record, path) -> frames`` (``loaders.sim_log.write_log``;
+            passed in so that ``ecmp_viz`` does not import the log format).
+    """
     out = getattr(args, "out", None)
     if not out:
         raise SimulateOptionError("--out: a log path is required")
@@ -89,7 +96,6 @@ def simulate_command(args: Any) -> int:
         raise SimulateOptionError(f"--out {out!r}: folder {str(path.parent)!r} does not exist")
     cfg = build_config(args)
 
-    from ecmp_viz.sim.log import write_log
     from ecmp_viz.sim.metrics import outcome
     from ecmp_viz.sim.runner import Simulation
 

@@ -15,10 +15,10 @@ One log frame per tick (or every ``stride``-th tick):
   τ_c_cmd, the four V̇, the phase;
 - ``disturbance``: the push force and point at ticks where it acts.
 
-Schema gap: a contact's reduced CoP area (``SurfaceContact.cop_bounds``, the
-roller board's ±0.05 m) has no field in ``ecmp_viz/1.0``; it is written as the
-meta tags ``cop_half_x_m`` / ``cop_half_y_m`` (symmetric box about the sole
-centre), and the contact records carry the full foot rectangle.
+A foot's reduced CoP area (``SurfaceContact.cop_bounds``, the roller board's
+±0.05 m) goes into the contact specs (``cop_bounds_m``, schema 1.1), so the
+analysis sees the same constraint the controller used; the meta tags
+``cop_half_x_m`` / ``cop_half_y_m`` repeat it for people reading the tags.
 """
 
 from __future__ import annotations
@@ -50,8 +50,19 @@ _HAND_NORMAL = np.array([-1.0, 0.0, 0.0])
 def log_meta(record: dict, stride: int = 1) -> LogMeta:
     """The log's metadata record for a simulation record (``record["meta"]``)."""
     meta = record["meta"]
+    hx, hy = float(meta["cop_half_x_m"]), float(meta["cop_half_y_m"])
+    reduced = hx < FOOT_LENGTH_M / 2 - 1e-12 or hy < FOOT_WIDTH_M / 2 - 1e-12
     specs = [
-        ContactSpec(s, "surface", s, FOOT_LENGTH_M / 2, FOOT_WIDTH_M / 2, meta["mu"], 0.0)
+        ContactSpec(
+            s,
+            "surface",
+            s,
+            FOOT_LENGTH_M / 2,
+            FOOT_WIDTH_M / 2,
+            meta["mu"],
+            0.0,
+            cop_bounds_m=(-hx, hx, -hy, hy) if reduced else None,
+        )
         for s in SOLES
     ]
     if meta.get("hand_contact"):

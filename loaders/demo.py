@@ -1,4 +1,4 @@
-"""Regenerate the bundled demo logs: ``python -m ecmp_viz.sim.demo [--out assets/demo]``.
+"""Regenerate the bundled demo logs: ``python -m loaders.demo [--out assets/demo]``.
 
 Runs the paper's experiments #1, #2 and #4 (``balance-push``, ``roller-board``,
 ``multi-contact``) with their default pushes, once with all strategies
@@ -22,14 +22,14 @@ from dataclasses import replace
 from pathlib import Path
 
 from ecmp_viz.sim.cli import summary
-from ecmp_viz.sim.log import write_log
 from ecmp_viz.sim.metrics import outcome
 from ecmp_viz.sim.runner import Simulation, scenario
 from ecmp_viz.wbc.qp import Strategies
+from loaders.sim_log import write_log
 
 DEMO_SCENARIOS = ("balance-push", "roller-board", "multi-contact")
 #: Default output folder: assets/demo of the checkout.
-DEFAULT_OUT = Path(__file__).resolve().parents[2] / "assets" / "demo"
+DEFAULT_OUT = Path(__file__).resolve().parents[1] / "assets" / "demo"
 
 
 def make_demo(out_dir: Path, stride: int = 10, names=DEMO_SCENARIOS) -> list[dict]:  # noqa: ANN001
