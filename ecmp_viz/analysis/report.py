@@ -161,6 +161,66 @@ def sets_snapshot(r: FrameAnalysis, title: str, com_xy: np.ndarray | None, size:
     return "".join(out)
 
 
+def summary_table(summary: Mapping[str, object]) -> str:
+    """The key numbers as an HTML table (the full JSON follows, collapsed)."""
+
+    def fmt(v: object) -> str:
+        if v is None:
+            return "—"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return html.escape(str(v))
+
+    rows = [
+        ("frames (analysed)", f"{summary.get('frames')} ({summary.get('analysed_frames')})"),
+        ("duration [s]", fmt(summary.get("duration_s"))),
+        ("fell", fmt(summary.get("fell"))),
+        (
+            "max / final DCM error [m]",
+            f"{fmt(summary.get('max_dcm_error_m'))} / {fmt(summary.get('final_dcm_error_m'))}",
+        ),
+        ("recovery time after the last push [s]", fmt(summary.get("recovery_time_s"))),
+        (
+            "min e_z [m] · max |τ_c| [N·m]",
+            f"{fmt(summary.get('min_e_z_m'))} · {fmt(summary.get('max_tau_c_Nm'))}",
+        ),
+        ("time outside the feasible set [s]", fmt(summary.get("time_outside_feasible_s"))),
+    ]
+    lim = summary.get("limiting_constraint") or {}
+    rows.append(
+        (
+            "limiting constraint [s]",
+            ", ".join(
+                f"{k} {v:.2f}"
+                for k, v in lim.items()
+                if v  # type: ignore[union-attr]
+            )
+            or "none excluded the nominal eCMP",
+        )
+    )
+    for p in summary.get("pushes", []) or []:  # type: ignore[union-attr]
+        rows.append(
+            (
+                "push",
+                f"{p['t_start_s']:.2f}–{p['t_end_s']:.2f} s, peak {p['peak_N']:.1f} N, "
+                f"{p['impulse_Ns']:.1f} N·s at {p['direction_deg']:.0f}° ({p['source']})",
+            )
+        )
+    for w in summary.get("warnings", []) or []:  # type: ignore[union-attr]
+        rows.append(("warning", html.escape(str(w))))
+    body = "".join(
+        f"<tr><th style='text-align:left;padding-right:12px'>{k}</th><td>{v}</td></tr>"
+        for k, v in rows
+    )
+    return (
+        f"<table>{body}</table><details><summary>summary.json</summary><pre>"
+        + html.escape(json.dumps(summary, indent=1))
+        + "</pre></details>"
+    )
+
+
 def render_report(
     summary: Mapping[str, object],
     series: Series,
@@ -183,7 +243,7 @@ def render_report(
     tau = {"τ_c x": series.tau_c[:, 0], "τ_c y": series.tau_c[:, 1], "τ_c z": series.tau_c[:, 2]}
     body = [
         f"<h1>ecmp-viz analysis</h1><p>{html.escape(source)}</p>",
-        "<h2>Summary</h2><pre>" + html.escape(json.dumps(summary, indent=1)[:6000]) + "</pre>",
+        "<h2>Summary</h2>" + summary_table(summary),
         "<h2>Strategy phases</h2>"
         + phase_timeline(summary.get("phases", []), float(summary.get("duration_s", 0.0))),  # type: ignore[arg-type]
         "<h2>eCMP</h2>" + line_plot("eCMP components", t, ecmp, "m"),
