@@ -21,7 +21,10 @@ Sequence: the five bundled scenarios, each swept in e_z from 0.3 to -0.5 m
 ``--browser`` connects a headless Chromium (/usr/bin/chromium) so the
 messages are also serialised and sent to a client while measuring.
 
-Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser]``.
+``--log PATH`` plays a log instead (e.g. ``assets/demo/balance-push.mcap``:
+robot posed per frame, logged markers, push arrow, at 50 Hz).
+
+Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``.
 """
 
 from __future__ import annotations
@@ -118,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="passes over the frames")
     ap.add_argument("--slider", type=int, default=80, help="slider changes to time")
     ap.add_argument("--browser", action="store_true", help="connect a headless Chromium")
+    ap.add_argument("--log", default=None, help="play this MCAP log instead of the e_z sweeps")
     args = ap.parse_args(argv)
 
     rng = random.Random(0)
@@ -127,9 +131,14 @@ def main(argv: list[str] | None = None) -> int:
         app.wait_idle(timeout=30)
         if args.browser:
             _connect_browser(stack, app.url)
-        swept = [f for s in app.scenarios.values() for f in sweep_frames(s)]
-        # One time axis over the concatenation.
-        frames = [dataclasses.replace(f, t_s=k * 0.1) for k, f in enumerate(swept)]
+        if args.log:
+            from server.sources import frames_from_log
+
+            frames = frames_from_log(args.log).frames
+        else:
+            swept = [f for s in app.scenarios.values() for f in sweep_frames(s)]
+            # One time axis over the concatenation.
+            frames = [dataclasses.replace(f, t_s=k * 0.1) for k, f in enumerate(swept)]
         order = [i for _ in range(args.repeat) for i in rng.sample(range(len(frames)), len(frames))]
 
         # Cached playback.
@@ -165,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
 
     c, b, s, r = _stats(cached), _stats(baseline), _stats(slider), _stats(bare)
     out = {
+        "sequence": args.log or "e_z sweeps of the bundled scenarios",
         "frames": len(frames),
         "browser_connected": bool(args.browser),
         "playback_cached": c,

@@ -16,6 +16,9 @@ from server import colors
 from server.scene import LAYERS
 from server.whatif import E_Z_RANGE, MU_RANGE, TAU_RANGE, Overrides, frame_mu
 
+#: The "log" dropdown's entry for "no log loaded".
+NO_LOG = "(none)"
+
 
 def _legend_html() -> str:
     rows = []
@@ -45,6 +48,8 @@ class ExplorerPanel:
         on_reset: called when "reset to scenario" is clicked.
         on_layer: called with (layer, visible).
         on_sweep: called when "play an e_z sweep" is clicked.
+        log_names: logs offered in the "log" dropdown (file names of the served directory).
+        on_log: called with the selected log's file name.
     """
 
     def __init__(
@@ -56,6 +61,8 @@ class ExplorerPanel:
         on_reset: Callable[[], None],
         on_layer: Callable[[str, bool], None],
         on_sweep: Callable[[], object] | None = None,
+        log_names: Sequence[str] = (),
+        on_log: Callable[[str], object] | None = None,
     ) -> None:
         self._quiet = False
         self._touched: set[str] = set()
@@ -65,6 +72,14 @@ class ExplorerPanel:
                 "scenario", list(scenario_names), initial_value=scenario_names[0]
             )
             self.description = gui.add_markdown("")
+            self.log: viser.GuiDropdownHandle | None = None
+            if log_names:
+                self.log = gui.add_dropdown(
+                    "log",
+                    [NO_LOG, *log_names],
+                    initial_value=NO_LOG,
+                    hint="play a log of the served directory",
+                )
         with gui.add_folder("What-if (paper fig. 10)"):
             self.e_z = gui.add_slider(
                 "e_z [m]",
@@ -103,6 +118,9 @@ class ExplorerPanel:
         self.reset.on_click(lambda _: on_reset())
         if on_sweep is not None:
             self.sweep.on_click(lambda _: on_sweep())
+        if self.log is not None and on_log is not None:
+            log = self.log
+            log.on_update(lambda _: self._quiet or log.value == NO_LOG or on_log(log.value))
         for k, cb in self.layers.items():
             cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))
 

@@ -23,6 +23,20 @@ TORO_URDF = Path(__file__).resolve().parent.parent / "assets" / "toro" / "toro.u
 GHOST_RGBA = (0.72, 0.74, 0.80, 0.45)
 
 
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix about a unit axis (Rodrigues)."""
+    x, y, z = axis
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    return np.array(
+        [
+            [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+            [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
+        ]
+    )
+
+
 def standing_posture() -> dict[str, float]:
     """The model's nominal bent-knee posture by joint name [rad] (empty if unavailable)."""
     try:
@@ -58,6 +72,45 @@ class RobotView:
         self._index = {n: i for i, n in enumerate(self.joint_names)}
         self._standing = self._cfg(standing_posture())
         self.q = self._standing.copy()
+        self.viser_urdf.update_cfg(self.q)  # also places the fixed joints, once
+        self._fast = self._fast_joints()
+
+    def _fast_joints(self) -> list[tuple[int, np.ndarray, np.ndarray, viser.FrameHandle]] | None:
+        """(q index, origin, axis, frame) of each actuated revolute joint, for :meth:`_apply`.
+
+        ViserUrdf.update_cfg recomputes every joint (fixed ones included) through
+        the URDF scene graph; a joint's frame is T_parent_child = origin · R(axis, q),
+        which is cheap to write directly. Relies on ViserUrdf's joint/frame lists
+        (viser 1.x); None (fall back to update_cfg) if they are not there.
+        """
+        joints = getattr(self.viser_urdf, "_joint_map_values", None)
+        frames = getattr(self.viser_urdf, "_joint_frames", None)
+        if not joints or not frames or len(joints) != len(frames):
+            return None
+        out = []
+        for j, fr in zip(joints, frames):
+            if j.type == "fixed":
+                continue
+            if (
+                j.type not in ("revolute", "continuous")
+                or j.mimic is not None
+                or j.name not in self._index
+            ):
+                return None
+            origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=float)
+            axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=float)
+            out.append((self._index[j.name], origin, axis / np.linalg.norm(axis), fr))
+        return out
+
+    def _apply(self, q: np.ndarray) -> None:
+        """Write the joint frames for configuration ``q``."""
+        if self._fast is None:
+            self.viser_urdf.update_cfg(q)
+            return
+        for i, origin, axis, fr in self._fast:
+            T = origin[:3, :3] @ _axis_angle(axis, float(q[i]))
+            fr.wxyz = rotation_to_wxyz(T)
+            fr.position = origin[:3, 3]
 
     def _cfg(self, joints: Mapping[str, float]) -> np.ndarray:
         q = np.zeros(len(self.joint_names))
@@ -85,7 +138,7 @@ class RobotView:
                 if i is not None:
                     q[i] = float(v)
         if not np.array_equal(q, self.q):
-            self.viser_urdf.update_cfg(q)
+            self._apply(q)
             self.q = q
         self.base.position = np.asarray(base_position, dtype=float)
         self.base.wxyz = np.asarray(base_wxyz, dtype=float)

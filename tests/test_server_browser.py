@@ -132,14 +132,19 @@ def _canvas_shot(page) -> np.ndarray:
     return _pixels(page.locator("canvas").first.screenshot())
 
 
-def _select_scenario(page, app, name: str) -> None:
-    """Pick a scenario in the page's dropdown (the real widget) and wait for the server."""
-    combo = page.get_by_label("scenario", exact=True)
+def _pick(page, label: str, value: str) -> None:
+    """Choose ``value`` in the dropdown labelled ``label`` (native select or combobox)."""
+    combo = page.get_by_label(label, exact=True)
     if combo.evaluate("e => e.tagName") == "SELECT":
-        combo.select_option(name)
+        combo.select_option(value)
     else:  # a Mantine combobox
         combo.click()
-        page.get_by_role("option", name=name, exact=True).click()
+        page.get_by_role("option", name=value, exact=True).click()
+
+
+def _select_scenario(page, app, name: str) -> None:
+    """Pick a scenario in the page's dropdown (the real widget) and wait for the server."""
+    _pick(page, "scenario", name)
     _until(lambda: app.current is not None and app.current.name == name, what=f"scenario {name}")
     assert app.wait_idle()
 
@@ -234,6 +239,25 @@ def test_play_advances_frames(page, app, shots):
     page.get_by_role("button", name="close playback").click()
     _until(lambda: app.session is None and app.current.name == "double_support", what="closed")
     assert app.current.index is None
+
+
+def test_demo_log_plays_with_the_robot(page, app, shots):
+    if "balance-push.mcap" not in app.log_names:
+        pytest.skip("no demo log in assets/demo")
+    _pick(page, "log", "balance-push.mcap")
+    _until(lambda: app.session is not None and app.session.name == "balance-push.mcap", 30)
+    session = app.session
+    page.get_by_role("button", name="▶|").click()
+    _until(lambda: app.current.index == len(session.frames) - 1, what="last frame")
+    assert app.robot is not None
+    q_end = app.robot.q.copy()
+    page.get_by_role("button", name="|◀").click()
+    _until(lambda: app.current.index == 0, what="first frame")
+    assert not np.array_equal(app.robot.q, q_end)  # the robot is posed from the log
+    page.wait_for_timeout(500)
+    PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "playback_log.png")
+    page.get_by_role("button", name="close playback").click()
+    _until(lambda: app.session is None, what="closed")
 
 
 def _new_client(app, before: set[int]) -> int:

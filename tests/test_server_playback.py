@@ -155,3 +155,55 @@ def test_volume_layer_is_computed_once_and_only_when_on():
         assert app._worker.last_error is None
     finally:
         app.stop()
+
+
+def test_log_dropdown_offers_only_the_served_directory(tmp_path):
+    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from loaders.writer import LogWriter
+    from server.app import start
+
+    with LogWriter(tmp_path / "a.mcap", synthetic_meta()) as w:
+        for i in range(60):
+            w.write_tick(i * 1_000_000, **synthetic_tick(i))
+    (tmp_path / "notes.txt").write_text("not a log")
+    app = start(port=_free_port(), robot=False, log_dir=tmp_path)
+    try:
+        assert app.log_names == ["a.mcap"]
+        assert app.panel.log is not None and "a.mcap" in app.panel.log.options
+        for bad in ("../a.mcap", str(tmp_path / "a.mcap"), "notes.txt"):
+            with pytest.raises(KeyError):
+                app.open_log(bad)
+        app.panel.log.value = "a.mcap"  # as if picked in the browser
+        assert app.session is not None and app.session.name == "a.mcap"
+        assert app.wait_idle(app.request_redraw())
+        assert app.current.index == 0 and app._worker.last_error is None
+        app.close_playback()
+        assert app.panel.log.value == "(none)" and app.session is None
+    finally:
+        app.stop()
+
+
+def test_robot_fast_joint_update_matches_viser_urdf():
+    import contextlib
+    import io
+
+    import viser
+
+    from server.robot import TORO_URDF, RobotView
+
+    if not TORO_URDF.exists():
+        pytest.skip("no TORO URDF")
+    with contextlib.redirect_stdout(io.StringIO()):
+        srv = viser.ViserServer(host="127.0.0.1", port=_free_port())
+    try:
+        fast = RobotView(srv, root="/fast")
+        ref = RobotView(srv, root="/ref")
+        assert fast._fast is not None and len(fast._fast) == 25
+        q = np.random.default_rng(3).uniform(-1.0, 1.0, len(fast.joint_names))
+        fast._apply(q)
+        ref.viser_urdf.update_cfg(q)
+        for a, b in zip(fast.viser_urdf._joint_frames, ref.viser_urdf._joint_frames):
+            assert np.allclose(a.position, b.position, atol=1e-9)
+            assert min(np.abs(a.wxyz - b.wxyz).max(), np.abs(a.wxyz + b.wxyz).max()) < 1e-9
+    finally:
+        srv.stop()

@@ -80,6 +80,11 @@ def main() -> int:
             s.clock.seek_index(28)
             app.request_redraw()
             shot("playback_sweep.png")
+            if "balance-push.mcap" in app.log_names:
+                s = app.open_log("balance-push.mcap")
+                s.clock.seek_time(1.3)  # during the push: hip / height strategy
+                app.request_redraw()
+                shot("playback_balance_push.png")
             ctx.close()
     finally:
         app.stop()
