@@ -138,8 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True)
     s.set_defaults(func=_cmd_simulate)
 
-    s = sub.add_parser("analyze", help="analyse an MCAP log")
-    s.add_argument("log", nargs="+")
+    s = sub.add_parser("analyze", help="analyse MCAP logs (one, several, or directories)")
+    s.add_argument("log", nargs="+", help="log files and/or directories of *.mcap")
     s.add_argument("--out", required=True)
     s.add_argument(
         "--rate",
@@ -147,6 +147,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=100.0,
         help="rate of the set computations [Hz]; 0 = every frame",
     )
+    s.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default="local",
+        help="several logs: a local process pool, or a Ray cluster",
+    )
+    s.add_argument("--ray-address", dest="ray_address", default=None)
+    s.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     s.set_defaults(func=_cmd_analyze)
 
     s = sub.add_parser("import-ros2", help="convert a ROS 2 bag (MCAP, CDR) into an ecmp-viz log")

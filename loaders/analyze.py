@@ -355,10 +355,12 @@ def analyze_log(
     summary["set_rate_hz"] = 1.0 / frame_dt
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
     write_analysis_mcap(out / "analysis.mcap", results, summary, src)
     snaps = [(title, r, None) for title, r in _key_instants(results, summary, int(t[0]))]
     (out / "report.html").write_text(render_report(summary, series, snaps, src), encoding="utf-8")
+    tmp = out / "summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=1))
+    tmp.replace(out / "summary.json")  # written last and atomically: marks a complete result
     return summary
 
 
@@ -367,8 +369,10 @@ def analyze_command(args: Any) -> int:
     logs: Iterable[str] = args.log
     rate = getattr(args, "rate", DEFAULT_RATE_HZ)
     logs = list(logs)
-    if len(logs) != 1:
-        raise AnalysisError(logs[0], "analysing several logs at once is not supported yet")
+    if len(logs) > 1 or Path(logs[0]).is_dir() or getattr(args, "executor", "local") == "ray":
+        from loaders.batch import batch_command  # imports this module: keep it lazy
+
+        return batch_command(args)
     p = Path(logs[0])
     if not p.exists():
         raise AnalysisError(p, "no such file")

@@ -203,7 +203,9 @@ def test_reduced_cop_bounds_survive_the_log(tmp_path):
 
     meta = synthetic_meta()
     cb = (-0.05, 0.05, -0.0475, 0.0475)
-    feet = tuple(dataclasses.replace(c, cop_bounds_m=cb) if c.type == "surface" else c for c in meta.contacts)
+    feet = tuple(
+        dataclasses.replace(c, cop_bounds_m=cb) if c.type == "surface" else c for c in meta.contacts
+    )
     meta = dataclasses.replace(meta, contacts=feet)
     with LogWriter(tmp_path / "rb.mcap", meta) as w:
         for i in range(3):
@@ -212,3 +214,21 @@ def test_reduced_cop_bounds_survive_the_log(tmp_path):
         fr = frame_from_dict(log.scenario_dict(1))
     surf = [c for c in fr.contacts if c.kind == "surface"]
     assert surf and all(c.cop_box == cb for c in surf)
+
+
+def test_analyze_cli_on_a_directory_runs_the_batch(tmp_path, capsys):
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for k in range(2):
+        _synthetic_log(logs / f"run{k}.mcap", n=300)
+    (logs / "broken.mcap").write_bytes(b"\x89MCAP0\r\n garbage")
+    rc = cli.main(
+        ["analyze", str(logs), "--out", str(tmp_path / "res"), "--rate", "20", "--workers", "1"]
+    )
+    assert rc == 0
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "res" / "summary.csv").open()))
+    assert sorted(r["status"] for r in rows) == ["error", "ok", "ok"]
+    assert (tmp_path / "res" / "index.html").exists()
+    assert json.loads((tmp_path / "res" / "run0" / "summary.json").read_text())["frames"] == 300
