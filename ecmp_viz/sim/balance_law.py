@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ecmp_viz.control.ankle_qp import orthogonal_direction
 from ecmp_viz.control.recovery import RecoveryGains, RecoveryLaw
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.wbc.balance import BalanceOutput, base_torque_command, com_force_command
@@ -64,6 +65,12 @@ class RecoveryBalance:
     Attributes:
         rebuilds: how many times the ankle QP was (re)built.
         fallbacks: ticks where the ankle QP failed and the safe command was used.
+        boundary_direction_xy: when set (the step strategy, sec. 5.2.1), each tick
+            also solves the ankle QP towards a far point e^d + 1 m · a along this
+            direction a, which gives the boundary point of the feasible ankle set
+            on that ray: Δe_ankle of eqs. (66), (77) is that boundary point minus
+            e^d ("the boundary point on the feasible eCMP set"), whatever e_nom is.
+            Reported as ``internals["e_ankle_boundary_xy"]``.
     """
 
     def __init__(self, gains: RecoveryBalanceGains | None = None, hhv_enabled: bool = True):
@@ -76,6 +83,7 @@ class RecoveryBalance:
         self._built: tuple[tuple[str, ...], np.ndarray, np.ndarray] | None = None
         self.rebuilds = 0
         self.fallbacks = 0
+        self.boundary_direction_xy: np.ndarray | None = None
 
     def _law_for(self, contacts: tuple[Contact, ...]) -> RecoveryLaw:
         names = tuple(c.name for c in contacts)
@@ -117,15 +125,26 @@ class RecoveryBalance:
         if cmd.fallback:
             self.fallbacks += 1
         f = com_force_command(est["com"], cmd.e_cmd, sim.robot.mass, sim.b)
-        return BalanceOutput(
-            cmd.e_cmd,
-            f,
-            tau_c,
-            {
-                "e_nom": cmd.e_nom,
-                "e_ankle_xy": cmd.e_ankle_xy,
-                "vdot": (cmd.vdot_nom, cmd.vdot_ankle, cmd.vdot_hhv, cmd.vdot_cmd),
-                "phase": cmd.phase,
-                "fallback": cmd.fallback,
-            },
-        )
+        internals = {
+            "e_nom": cmd.e_nom,
+            "e_ankle_xy": cmd.e_ankle_xy,
+            "vdot": (cmd.vdot_nom, cmd.vdot_ankle, cmd.vdot_hhv, cmd.vdot_cmd),
+            "phase": cmd.phase,
+            "fallback": cmd.fallback,
+        }
+        a = self.boundary_direction_xy
+        if a is not None and float(np.linalg.norm(a)) > 1e-9:
+            a = np.asarray(a, float) / float(np.linalg.norm(a))
+            e_d = np.asarray(sim.ecmp_desired, float)[:2]
+            res = law.ankle_qp.solve(
+                est["com"],
+                sim.b,
+                sim.robot.mass,
+                e_d + a,
+                e_d,
+                orthogonal_direction(a),
+                float(cmd.e_cmd[2]),
+                tau_c,
+            )
+            internals["e_ankle_boundary_xy"] = res.e_ankle_xy if res.ok else cmd.e_ankle_xy
+        return BalanceOutput(cmd.e_cmd, f, tau_c, internals)

@@ -72,11 +72,31 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "right_sole_tilt": (),
     "support_pos": (3,),
     "support_R": (3, 3),
+    # walking (standing scenarios: both feet in contact, the rest zero)
+    "in_contact": (2,),
+    "swing_ref": (3,),
+    "touchdown_xy": (2,),
+    "step_phase": (),
+    "step_delta_e1_xy": (2,),
+    "step_delta_e2_xy": (2,),
+    "step_delta_pt_xy": (2,),
+    "step_delta_e_ankle_xy": (2,),
 }
 RECORD_FIELDS = tuple(_SHAPES)
 #: Derived in :meth:`Recorder.finish`.
 DERIVED_FIELDS = ("tau_c_measured", "com_acc", "left_sole_rel", "right_sole_rel")
-_INT_FIELDS = ("time_ns", "qp_status", "other_contacts", "phase", "fallback")
+_INT_FIELDS = (
+    "time_ns",
+    "qp_status",
+    "other_contacts",
+    "phase",
+    "fallback",
+    "in_contact",
+    "step_phase",
+)
+#: Step-strategy phase codes of ``step_phase`` (eqs. 75–78).
+STEP_PHASE_CODES = {"none": 0, "step_adjusting": 1, "step_saturated": 2}
+_STEP_KEYS = ("delta_e1_xy", "delta_e2_xy", "delta_pt_xy", "delta_e_ankle_xy")
 
 
 class Recorder:
@@ -126,6 +146,20 @@ class Recorder:
         a["support_pos"][k], a["support_R"][k] = est["support"]
         a["other_contacts"][k] = len(reading.other_contacts)
         self.touched.update(reading.other_contacts)
+        walk = est.get("walk")
+        if walk is None:
+            a["in_contact"][k] = (1, 1)
+        else:
+            a["in_contact"][k] = walk["in_contact"]
+            a["swing_ref"][k] = walk["swing_ref"]
+            a["touchdown_xy"][k] = walk["touchdown_xy"]
+            a["step_phase"][k] = STEP_PHASE_CODES[walk["step_phase"]]
+            for key in _STEP_KEYS:
+                a[f"step_{key}"][k] = walk[key]
+
+    def truncate(self, n: int) -> None:
+        """Keep the first n ticks (a run stopped early)."""
+        self.a = {name: arr[:n] for name, arr in self.a.items()}
 
     def finish(self, push_on_robot: bool) -> dict:
         """The record: the arrays, the derived fields and ``touched_bodies``."""

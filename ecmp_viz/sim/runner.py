@@ -42,6 +42,7 @@ from ecmp_viz.model.robot import GRAVITY, RobotModel
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
+from ecmp_viz.sim.gait import WalkConfig
 from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, Recorder
 from ecmp_viz.sim.world import (
     BAR_CONTACT_POINT,
@@ -95,6 +96,8 @@ class ScenarioConfig:
         balance_law: "recovery" (the paper's law, eqs. 63–74) or "standin" (eq. 22).
         k_nom, k_hhv: k_ξ,nom and k_ξ,hhv of the recovery law [1/s] (paper: 4, 1).
         k_dcm: DCM gain of the stand-in balance law [1/s].
+        walk: walking / stepping parameters (None: the robot stands;
+            :class:`ecmp_viz.sim.walking.WalkingSimulation` runs scenarios with it).
     """
 
     name: str
@@ -110,6 +113,7 @@ class ScenarioConfig:
     k_nom: float = 4.0
     k_hhv: float = 1.0
     k_dcm: float = 4.0
+    walk: WalkConfig | None = None
 
     def __post_init__(self) -> None:
         if self.balance_law not in BALANCE_LAWS:
@@ -145,6 +149,14 @@ SCENARIOS: dict[str, ScenarioConfig] = {
         Push(188.0, 180.0, 0.3, 0.3),
         3.0,
         hand_contact=True,
+    ),
+    # Simulation #1's gait: walking in place, T_SS 0.7 s, T_DS 0.2 s, k_hhv 0.1 (walking)
+    "walk-in-place": ScenarioConfig(
+        "walk-in-place",
+        duration_s=6.0,
+        strategies=Strategies(step=True),
+        k_hhv=0.1,
+        walk=WalkConfig("in_place", n_steps=6),
     ),
 }
 
@@ -189,6 +201,8 @@ class Simulation:
         self.balance = balance
         self.R_base_ref = np.eye(3)
         self._board = self.m.body("roller_board").id if config.world.roller_board else None
+        self.last_reading = None
+        self.last_balance: BalanceOutput | None = None
         self._init_state()
         self._make_contacts()
 
@@ -352,13 +366,23 @@ class Simulation:
         out.internals.update(vdot=vd, e_ankle_xy=out.e_cmd[:2])
         return out
 
-    def run(self, duration_s: float | None = None, tick_hook=None) -> dict:  # noqa: ANN001
+    def _before_balance(self, est: dict, t: float) -> None:
+        """Hook after the estimate, before the balance law (walking: gait, references)."""
+
+    def _wbc_command(self, bal: BalanceOutput, motion: dict | None, est: dict) -> WbcCommand:
+        """The whole-body QP's command of this tick (walking adds the swing-foot task)."""
+        return WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref, contact_motion=motion)
+
+    def run(self, duration_s: float | None = None, tick_hook=None, stop=None) -> dict:  # noqa: ANN001
         """Simulate and return the per-tick record (dict of arrays + ``meta``).
 
         Args:
-            duration_s: simulated time [s] (default: the scenario's).
+            duration_s: simulated time [s] (default: the scenario's), from the
+                current simulation time.
             tick_hook: optional ``fn(recorder, k)`` called after each tick's row is
                 written (e.g. a live log writer); its time is in ``timing_s["log"]``.
+            stop: optional ``fn(recorder, k) -> bool``; True ends the run after
+                tick k (the record then holds k + 1 ticks), e.g. once the robot fell.
         """
         cfg, m, d, robot = self.config, self.m, self.d, self.robot
         n = int(round((cfg.duration_s if duration_s is None else duration_s) / m.opt.timestep))
@@ -372,15 +396,12 @@ class Simulation:
             q, v = self.smap.to_pinocchio(d)
             est = self.estimate(q, v)
             motion = self._support_motion(est)
+            self._before_balance(est, t)
             contacts = self.contacts(est)
             t1 = time.perf_counter()
             bal = self._command(est)
             t2 = time.perf_counter()
-            res = self.wbc.solve(
-                WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref, contact_motion=motion),
-                contacts,
-                cfg.strategies,
-            )
+            res = self.wbc.solve(self._wbc_command(bal, motion, est), contacts, cfg.strategies)
             self.smap.set_torques(res.tau, d)
             f_push = apply_push(m, d, push, t)
             if push is not None and push.body == "roller_board":
@@ -391,10 +412,16 @@ class Simulation:
             mujoco.mj_step(m, d)
             t4 = time.perf_counter()
             reading = self.meter.read(d)
+            self.last_reading = reading
+            self.last_balance = bal
             rec.put(k, t, q, v, est, bal, res, (f_push, p_push), reading, self)
             if tick_hook is not None:
                 tick_hook(rec, k)
             timing[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, time.perf_counter() - t4)
+            if stop is not None and stop(rec, k):
+                rec.truncate(k + 1)
+                timing = timing[: k + 1]
+                break
         out = rec.finish(push_on_robot=push is None or push.body != "roller_board")
         out["meta"] = self._meta(push, timing)
         return out

@@ -2,6 +2,7 @@
 
 from ecmp_viz.wbc.qp import (
     ContactTask,
+    FrameTask,
     Strategies,
     WbcCommand,
     WbcGains,
@@ -11,6 +12,7 @@ from ecmp_viz.wbc.qp import (
 
 __all__ = [
     "ContactTask",
+    "FrameTask",
     "Strategies",
     "WbcCommand",
     "WbcGains",

@@ -16,6 +16,10 @@ Tasks, by weight (paper C.6: Q_c,1:2 > Q_c,3 > Q_c,4:6, Q_l > Q_x > Q_w):
        strategy when relaxed)
     3. posture: joint and base-orientation reference accelerations (eq. 102)
     4. contact-wrench regularisation (eq. 100 with w^d = 0).
+Frame tasks (:class:`FrameTask`, e.g. the swing foot while walking) add
+``½ ‖W (J_f a + J̇_f v − a_des)‖²`` to the cost; a foot is a contact (wrench
+variables, "keeps still" rows) or a frame task, never both: contact switching
+(double ↔ single support) is the caller choosing the contact list per tick.
 Switching the hip (height) strategy off raises the torque (vertical force) task
 above the horizontal one, so the QP then sacrifices the commanded horizontal
 force instead of generating angular momentum (height change).
@@ -162,6 +166,22 @@ class WbcGains:
 
 
 @dataclass(frozen=True)
+class FrameTask:
+    """Track a frame's spatial acceleration: ``J a + J̇ v = a_des`` (weighted, soft).
+
+    Attributes:
+        frame: robot frame (e.g. ``left_sole`` while it swings).
+        a_des: desired classical acceleration (6,) [linear m/s², angular rad/s²],
+            world-aligned at the frame origin (a PD on the trajectory is the caller's).
+        weight: weight per row [s⁴/m²] (scalar or (6,)).
+    """
+
+    frame: str
+    a_des: np.ndarray
+    weight: float | np.ndarray = 1.0
+
+
+@dataclass(frozen=True)
 class WbcCommand:
     """What the balance/recovery layer asks of the whole-body controller.
 
@@ -177,6 +197,8 @@ class WbcCommand:
             for a surface contact, 3 for a point). The contact row becomes
             ``J a + J̇ v = a_des − k_c (J v − v_des)`` (board-relative contact).
             Frames not listed keep still in the world (v_des = a_des = 0).
+        frame_tasks: soft acceleration tasks of frames that are not contacts
+            (the swing foot), see :class:`FrameTask`.
     """
 
     f_cmd: np.ndarray
@@ -184,6 +206,7 @@ class WbcCommand:
     q_ref: np.ndarray
     v_ref: np.ndarray | None = None
     contact_motion: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None
+    frame_tasks: tuple[FrameTask, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -260,6 +283,13 @@ class WholeBodyController:
         """(p_world_frame, R_world_frame) at the last :meth:`update`."""
         oMf = self.data.oMf[self.robot.frame_id(name)]
         return oMf.translation.copy(), oMf.rotation.copy()
+
+    def frame_velocity(self, name: str) -> np.ndarray:
+        """Spatial velocity (6,) [linear, angular] of a frame, world-aligned, at the last update."""
+        fid = self.robot.frame_id(name)
+        return pin.getFrameVelocity(
+            self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED
+        ).vector.copy()
 
     def _rows(self, c: ContactTask, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = (id(c.contact), c.kinds)
@@ -371,6 +401,17 @@ class WholeBodyController:
         H[np.arange(nv), np.arange(nv)] = diag
         f_lin[3:6] = -g.w_base * a_base_ref
         f_lin[6:nv] = -g.w_posture * a_ref
+        # frame tasks (swing foot): ½ ‖W (J a + J̇ v − a_des)‖²
+        active = {c.frame for c in contacts}
+        for ft in command.frame_tasks:
+            if ft.frame in active:
+                raise WbcInputError(f"frame task {ft.frame!r}: the frame is also a contact")
+            fid = self.robot.frame_id(ft.frame)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            jdv = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            W = np.broadcast_to(np.asarray(ft.weight, float), (6,))
+            H[:nv, :nv] += J.T @ (W[:, None] * J)
+            f_lin[:nv] += J.T @ (W * (jdv.vector - np.asarray(ft.a_des, float).reshape(6)))
 
         # ---- constraints: dynamics + contact equalities, torque limits, contact rows
         n_in = int(sum(b.shape[0] for b in ineq_b))

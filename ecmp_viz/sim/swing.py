@@ -1,0 +1,150 @@
+"""Swing-foot trajectories that can be retargeted mid-swing (paper sec. 5.2.1).
+
+The paper recomputes the swing-leg reference at every tick from the touchdown
+target p_T that the step strategy (eq. 78) moves. Here:
+
+- horizontally, a quintic from the *current reference state* (p, ṗ, p̈) to
+  (p_T, 0, 0) at the touchdown time t_1, so a retarget keeps the reference C²
+  continuous;
+- vertically, z(s) = z_0 + (z_T − δ − z_0) β(s) + h · 64 s³ (1 − s)³ with
+  s = (t − t_0)/(t_1 − t_0), β(s) = 10 s³ − 15 s⁴ + 6 s⁵: zero velocity and
+  acceleration at lift-off and touchdown, apex clearance h at mid-swing (the
+  bump is 1 at s = ½), ending δ below the ground so that the foot meets it
+  (the controller switches to contact on the measured force).
+
+The sole stays level (R = I) during the swing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ecmp_viz.errors import EcmpVizError
+
+FloatArray = NDArray[np.float64]
+
+
+class SwingError(EcmpVizError, ValueError):
+    """Bad swing timing or geometry."""
+
+
+def quintic_coefficients(
+    p0: ArrayLike,
+    v0: ArrayLike,
+    a0: ArrayLike,
+    p1: ArrayLike,
+    v1: ArrayLike,
+    a1: ArrayLike,
+    T: float,
+) -> FloatArray:
+    """Coefficients c (6, d) of p(τ) = Σ c_i τ^i meeting (p, v, a) at τ = 0 and τ = T.
+
+    Closed form of the 3×3 end-condition system (standard minimum-jerk boundary
+    solution); ``tests/test_sim_walk_swing.py`` checks it against a linear solve.
+    """
+    if not (math.isfinite(T) and T > 0.0):
+        raise SwingError(f"quintic: duration must be > 0, got {T!r}")
+    p0, v0, a0 = (np.atleast_1d(np.asarray(x, float)) for x in (p0, v0, a0))
+    p1, v1, a1 = (np.atleast_1d(np.asarray(x, float)) for x in (p1, v1, a1))
+    c0, c1, c2 = p0, v0, 0.5 * a0
+    h = p1 - (c0 + c1 * T + c2 * T * T)
+    dv = v1 - (c1 + 2.0 * c2 * T)
+    da = a1 - 2.0 * c2
+    c3 = (10.0 * h - 4.0 * dv * T + 0.5 * da * T * T) / T**3
+    c4 = (-15.0 * h + 7.0 * dv * T - da * T * T) / T**4
+    c5 = (6.0 * h - 3.0 * dv * T + 0.5 * da * T * T) / T**5
+    return np.array([c0, c1, c2, c3, c4, c5])
+
+
+def _poly(c: FloatArray, tau: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    pw = np.array([1.0, tau, tau**2, tau**3, tau**4, tau**5])
+    dpw = np.array([0.0, 1.0, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])
+    ddpw = np.array([0.0, 0.0, 2.0, 6 * tau, 12 * tau**2, 20 * tau**3])
+    return pw @ c, dpw @ c, ddpw @ c
+
+
+@dataclass(frozen=True)
+class SwingTrajectory:
+    """One swing from lift-off (t_0, p_0) to touchdown (t_1, target).
+
+    Attributes:
+        t0_s, t1_s: lift-off and touchdown times [s].
+        start_m: sole position at lift-off (3,) [m].
+        target_m: touchdown target (3,) [m] (z = ground height there).
+        height_m: apex clearance h [m].
+        land_depth_m: δ, how far below the target the reference ends [m].
+        ta_s: start time of the horizontal quintic (t_0, or the last retarget).
+        coef_xy: (6, 2) horizontal quintic coefficients in τ = t − ta.
+    """
+
+    t0_s: float
+    t1_s: float
+    start_m: FloatArray
+    target_m: FloatArray
+    height_m: float
+    land_depth_m: float
+    ta_s: float
+    coef_xy: FloatArray
+
+    @classmethod
+    def plan(
+        cls,
+        t0_s: float,
+        t1_s: float,
+        start_m: ArrayLike,
+        target_m: ArrayLike,
+        height_m: float = 0.06,
+        land_depth_m: float = 0.004,
+    ) -> SwingTrajectory:
+        """A swing at rest at both ends."""
+        if not t1_s > t0_s:
+            raise SwingError(f"swing: touchdown {t1_s} must follow lift-off {t0_s}")
+        p0 = np.array(start_m, float).reshape(3)
+        pt = np.array(target_m, float).reshape(3)
+        z = np.zeros(2)
+        c = quintic_coefficients(p0[:2], z, z, pt[:2], z, z, t1_s - t0_s)
+        return cls(float(t0_s), float(t1_s), p0, pt, float(height_m), float(land_depth_m), t0_s, c)
+
+    def sample(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(p, ṗ, p̈) of the sole reference at ``t_s`` (held at the ends) [m, m/s, m/s²]."""
+        t = min(max(float(t_s), self.t0_s), self.t1_s)
+        pxy, vxy, axy = _poly(self.coef_xy, t - self.ta_s)
+        T = self.t1_s - self.t0_s
+        s = (t - self.t0_s) / T
+        z0, dz = self.start_m[2], self.target_m[2] - self.land_depth_m - self.start_m[2]
+        beta = (10 * s**3 - 15 * s**4 + 6 * s**5, (30 * s**2 - 60 * s**3 + 30 * s**4) / T)
+        dbeta2 = (60 * s - 180 * s**2 + 120 * s**3) / T**2
+        bump = 64.0 * self.height_m
+        u = s * (1 - s)
+        zb = bump * u**3
+        zb_d = bump * 3 * u**2 * (1 - 2 * s) / T
+        zb_dd = bump * (6 * u * (1 - 2 * s) ** 2 - 6 * u**2) / T**2
+        p = np.array([pxy[0], pxy[1], z0 + dz * beta[0] + zb])
+        v = np.array([vxy[0], vxy[1], dz * beta[1] + zb_d])
+        a = np.array([axy[0], axy[1], dz * dbeta2 + zb_dd])
+        if t_s >= self.t1_s or t_s <= self.t0_s:
+            v[:], a[:] = 0.0, 0.0
+        return p, v, a
+
+    def retarget(self, t_s: float, target_xy: ArrayLike, min_time_s: float = 0.03):
+        """The swing with a new horizontal target, continuous at ``t_s`` (C² in x, y).
+
+        Returns ``self`` when less than ``min_time_s`` of the swing remains (the
+        foot can no longer follow; eq. 78's swing-speed bound is 0 there anyway).
+        """
+        t = float(t_s)
+        if self.t1_s - t < min_time_s:
+            return self
+        p, v, a = _poly(self.coef_xy, max(t, self.t0_s) - self.ta_s)
+        z = np.zeros(2)
+        pt = self.target_m.copy()
+        pt[:2] = np.asarray(target_xy, float)[:2]
+        ta = max(t, self.t0_s)
+        c = quintic_coefficients(p, v, a, pt[:2], z, z, self.t1_s - ta)
+        return SwingTrajectory(
+            self.t0_s, self.t1_s, self.start_m, pt, self.height_m, self.land_depth_m, ta, c
+        )

@@ -1,0 +1,345 @@
+"""Walking and stepping under the recovery law: gait, contact switching, step strategy.
+
+:class:`WalkingSimulation` runs the same tick as :class:`~ecmp_viz.sim.runner.Simulation`
+(estimator → recovery law eqs. 63–74 → whole-body QP → MuJoCo) and adds, per tick,
+before the balance law:
+
+1. the gait phase from the footstep plan's DCM reference (eq. 19,
+   :mod:`ecmp_viz.sim.gait`): double support = both soles are contacts;
+   single support = the stance sole is the only contact and the swing sole a
+   :class:`~ecmp_viz.wbc.qp.FrameTask` tracking a :class:`~ecmp_viz.sim.swing.SwingTrajectory`.
+   Lift-off at the start of single support; touchdown when the measured normal
+   force on the swing sole exceeds :data:`TOUCHDOWN_FORCE_N` (from 0.15 s
+   before the planned time), at the latest 0.15 s after it. The recovery law's
+   ankle QP is rebuilt on the new contact set at every switch
+   (:meth:`ecmp_viz.control.recovery.RecoveryLaw.with_contacts`);
+2. with the step strategy on, in single support: eqs. (75)–(78)
+   (:func:`ecmp_viz.control.step.adjust_step`) on the *nominal* reference with the
+   last tick's Δe_ankle (eq. 66), the clipped touchdown p_T, the DCM reference with
+   e_2 moved (what the law tracks) and the swing trajectory retargeted to p_T;
+3. at touchdown the landed sole becomes the footstep and every later footstep
+   moves by the same offset (walking resumes around the new foothold);
+4. while standing (mode "stand", or once a plan has ended) the step-in-place
+   trigger of sec. 5.2.2, ``V̇_ankle > V̇_step = −k_step Δξ·Δξ``, starts a
+   two-footstep plan (weight transfer, one step in place, back to double support).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ecmp_viz.control.planner import DcmReference
+from ecmp_viz.control.step import StepAdjustment, adjust_step, step_in_place_triggered
+from ecmp_viz.sim.gait import (
+    SIDES,
+    Footstep,
+    GaitPhase,
+    footsteps,
+    other,
+    phase_at,
+    reference_for,
+)
+from ecmp_viz.sim.runner import ScenarioConfig, Simulation
+from ecmp_viz.sim.swing import SwingTrajectory
+from ecmp_viz.wbc.balance import BalanceOutput
+from ecmp_viz.wbc.qp import ContactTask, FrameTask, WbcCommand
+
+#: Measured normal force on the swing sole that counts as touchdown [N].
+TOUCHDOWN_FORCE_N = 30.0
+#: Touchdown is detected from this long before the planned time [s] ...
+TOUCHDOWN_EARLY_S = 0.15
+#: ... and forced this long after it [s].
+TOUCHDOWN_LATE_S = 0.15
+#: |Δξ| below which the step-in-place trigger stays off [m].
+TRIGGER_MIN_ERROR_M = 0.01
+
+
+@dataclass
+class WalkState:
+    """The walking controller's state (plain data: copyable for snapshots).
+
+    Attributes:
+        steps: the footsteps (positions updated at touchdowns).
+        nominal: DCM reference of the plan (None: standing without a plan).
+        in_contact: which soles are contacts.
+        swing: current swing trajectory (None in double support).
+        swing_side, swing_step: the swinging foot and the footstep it lands on.
+        lifted_step: stance footstep whose swing has started (no second lift-off).
+        touchdowns: (time, side, landed xy, planned xy) of each touchdown.
+        adjustment: the last step-strategy result (None when not adjusting).
+        triggers: times at which a step in place was triggered.
+    """
+
+    steps: list[Footstep]
+    nominal: DcmReference | None
+    in_contact: dict[str, bool] = field(default_factory=lambda: {s: True for s in SIDES})
+    swing: SwingTrajectory | None = None
+    swing_side: str | None = None
+    swing_step: int | None = None
+    lifted_step: int | None = None
+    touchdowns: list[tuple[float, str, tuple[float, float], tuple[float, float]]] = field(
+        default_factory=list
+    )
+    adjustment: StepAdjustment | None = None
+    triggers: list[float] = field(default_factory=list)
+
+
+class WalkingSimulation(Simulation):
+    """A scenario with ``config.walk`` set: see the module docstring."""
+
+    def __init__(self, config: ScenarioConfig, balance=None, gains=None) -> None:  # noqa: ANN001
+        if config.walk is None:
+            raise ValueError("WalkingSimulation needs a scenario with a walk config")
+        super().__init__(config, balance, gains)
+        self.walk = config.walk
+        self.feet0 = {s: self.sole_init[f"{s}_sole"][0].copy() for s in SIDES}
+        for s in SIDES:
+            self.feet0[s][2] = self.ground_z
+        if self.walk.mode == "stand":
+            self.state = WalkState([], None)
+        else:
+            steps = footsteps(self.walk, self.feet0)
+            w = self.walk
+            ref = reference_for(
+                steps, self.feet0, self.delta_z, w.t_ss_s, w.t_ds_s, w.t_hold_s, w.t_final_s
+            )
+            self.state = WalkState(steps, ref)
+        self._task_of = {c.frame: c for c in self.contact_tasks}
+        self._info = self._walk_info()
+
+    def _feet_now(self) -> dict[str, np.ndarray]:
+        return {s: self._sole_xyz(s) for s in SIDES}
+
+    def _sole_xyz(self, side: str) -> np.ndarray:
+        p = self.wbc.frame_pose(f"{side}_sole")[0].copy()
+        p[2] = self.ground_z
+        return p
+
+    # ------------------------------------------------------------ snapshots
+    def snapshot(self) -> dict:
+        """The physics and controller state, to resume from with :meth:`restore`."""
+        d = self.d
+        return {
+            "time": d.time,
+            "qpos": d.qpos.copy(),
+            "qvel": d.qvel.copy(),
+            "act": d.act.copy(),
+            "qacc_warmstart": d.qacc_warmstart.copy(),
+            "ctrl": d.ctrl.copy(),
+            "state": copy.deepcopy(self.state),
+            "desired": (self.dcm_desired.copy(), self.ecmp_desired.copy()),
+            "last_balance": self.last_balance,
+            "last_reading": self.last_reading,
+        }
+
+    def restore(self, snap: dict) -> None:
+        """Resume from a :meth:`snapshot` of a simulation of the same scenario."""
+        import mujoco
+
+        d = self.d
+        d.time = snap["time"]
+        d.qpos[:], d.qvel[:], d.act[:] = snap["qpos"], snap["qvel"], snap["act"]
+        d.qacc_warmstart[:], d.ctrl[:] = snap["qacc_warmstart"], snap["ctrl"]
+        mujoco.mj_forward(self.m, d)
+        self.state = copy.deepcopy(snap["state"])
+        self.dcm_desired, self.ecmp_desired = (a.copy() for a in snap["desired"])
+        self.last_balance, self.last_reading = snap["last_balance"], snap["last_reading"]
+
+    # ------------------------------------------------------------ the tick
+    def contacts(self, est: dict) -> list[ContactTask]:
+        """Contact tasks of the soles in contact (contact switching)."""
+        st = self.state
+        return [c for c in self.contact_tasks if st.in_contact[c.frame.split("_")[0]]]
+
+    def world_contacts(self, est: dict) -> list:
+        """The active soles in the world (the recovery law rebuilds on a change)."""
+        return [c.world_contact(*est["soles"][c.frame]) for c in self.contacts(est)]
+
+    def _before_balance(self, est: dict, t: float) -> None:
+        st, w = self.state, self.walk
+        de_ankle = self._delta_e_ankle()
+        st.adjustment = None
+        ph = phase_at(st.nominal, st.steps, t) if st.nominal is not None else None
+        if st.swing is None and (ph is None or self._plan_done(ph)):
+            if w.mode == "stand" or ph is not None:
+                self._maybe_trigger(est, t)
+                ph = phase_at(st.nominal, st.steps, t) if st.nominal is not None else None
+        if ph is None:
+            self._info = est["walk"] = self._walk_info()
+            return
+        if ph.kind == "single" and st.swing is None and st.lifted_step != ph.step:
+            self._lift_off(est, t, ph)
+        ref = st.nominal
+        direction = None
+        if st.swing is not None:
+            if self._touched_down(t):
+                self._touchdown(est, t)
+                ref = st.nominal
+            elif self.config.strategies.step and ph.kind == "single":
+                ref = self._adjust(est, t, ph, de_ankle)
+                direction = st.adjustment.delta_dcm_xy
+        self._set_boundary_direction(direction)
+        self.dcm_desired = ref.dcm(t)
+        self.ecmp_desired = ref.ecmp(t)
+        self._info = est["walk"] = self._walk_info()
+
+    def _plan_done(self, ph: GaitPhase) -> bool:
+        return ph.kind == "hold" and ph.segment == len(self.state.nominal.plan.segments) - 1
+
+    def _delta_e_ankle(self) -> np.ndarray:
+        """Δe_ankle of eqs. (66), (77) from the last tick: the boundary point of the
+        feasible ankle set along the nominal DCM error, minus e^d (see
+        :class:`~ecmp_viz.sim.balance_law.RecoveryBalance`); e_ankle − e^d if absent."""
+        bal = self.last_balance
+        if bal is None:
+            return np.zeros(2)
+        e = bal.internals.get("e_ankle_boundary_xy", bal.internals.get("e_ankle_xy"))
+        if e is None:
+            e = bal.e_cmd[:2]
+        return np.asarray(e, float) - self.ecmp_desired[:2]
+
+    def _set_boundary_direction(self, direction_xy: np.ndarray | None) -> None:
+        if hasattr(self.balance, "boundary_direction_xy"):
+            self.balance.boundary_direction_xy = direction_xy
+
+    def _maybe_trigger(self, est: dict, t: float) -> None:
+        """Sec. 5.2.2: a step in place when V̇_ankle > −k_step Δξ·Δξ (step strategy on)."""
+        w, bal = self.walk, self.last_balance
+        if not self.config.strategies.step or bal is None or "vdot" not in bal.internals:
+            return
+        dxi = (est["dcm"] - self.dcm_desired)[:2]
+        if float(np.linalg.norm(dxi)) < TRIGGER_MIN_ERROR_M:
+            return
+        if not step_in_place_triggered(dxi, bal.internals["vdot"][1], w.k_step_per_s):
+            return
+        swing = "left" if dxi[1] >= 0.0 else "right"
+        stance = other(swing)
+        feet = self._feet_now()
+        steps = [Footstep(stance, feet[stance]), Footstep(swing, feet[swing])]
+        st = self.state
+        st.steps = steps
+        st.lifted_step = None
+        st.nominal = reference_for(
+            steps,
+            feet,
+            self.delta_z,
+            w.trigger_t_ss_s,
+            w.trigger_t_ds_s,
+            1e-3,
+            w.t_final_s,
+            t,
+            initial_ecmp=self.ecmp_desired.copy(),
+        )
+        st.triggers.append(float(t))
+
+    def _lift_off(self, est: dict, t: float, ph: GaitPhase) -> None:
+        st = self.state
+        side = other(ph.stance)
+        start = est["soles"][f"{side}_sole"][0]
+        target = st.steps[ph.step + 1].position
+        st.swing = SwingTrajectory.plan(t, ph.t_end_s, start, target, self.walk.swing_height_m)
+        st.in_contact[side] = False
+        st.swing_side, st.swing_step, st.lifted_step = side, ph.step + 1, ph.step
+
+    def _touched_down(self, t: float) -> bool:
+        sw = self.state.swing
+        if t >= sw.t1_s + TOUCHDOWN_LATE_S:
+            return True
+        if t < sw.t1_s - TOUCHDOWN_EARLY_S or self.last_reading is None:
+            return False
+        f = self.last_reading.wrenches[f"{self.state.swing_side}_sole"]
+        return float(f[2]) > TOUCHDOWN_FORCE_N
+
+    def _touchdown(self, est: dict, t: float) -> None:
+        """Contact on; the landed sole is the footstep, later footsteps move with it."""
+        st = self.state
+        side, i = st.swing_side, st.swing_step
+        landed = est["soles"][f"{side}_sole"][0]
+        planned = st.steps[i].position
+        offset = np.array([landed[0] - planned[0], landed[1] - planned[1], 0.0])
+        for j in range(i, len(st.steps)):
+            st.steps[j] = Footstep(st.steps[j].side, st.steps[j].position + offset)
+        wps = np.array(st.nominal.plan.waypoints_m)
+        wps[i + 1 :] += offset  # waypoint 0 is the initial midpoint, i + 1 footstep i
+        st.nominal = st.nominal.with_waypoints(wps)
+        st.touchdowns.append((float(t), side, tuple(landed[:2]), tuple(planned[:2])))
+        st.in_contact[side] = True
+        st.swing = st.swing_side = st.swing_step = None
+
+    def _adjust(self, est: dict, t: float, ph: GaitPhase, de_ankle: np.ndarray) -> DcmReference:
+        """Eqs. (75)–(78) on the nominal plan; retargets the swing to the clipped p_T."""
+        st = self.state
+        stance_xy = est["soles"][f"{ph.stance}_sole"][0][:2]
+        swing_xy = st.swing.sample(t)[0][:2]
+        side = 1 if st.swing_side == "left" else -1
+        adj = adjust_step(
+            st.nominal, t, est["dcm"], de_ankle, stance_xy, side, self.walk.limits, swing_xy
+        )
+        st.adjustment = adj
+        if float(np.linalg.norm(adj.touchdown_xy - st.swing.target_m[:2])) > 1e-5:
+            st.swing = st.swing.retarget(t, adj.touchdown_xy)
+        return adj.reference
+
+    def _wbc_command(self, bal: BalanceOutput, motion: dict | None, est: dict) -> WbcCommand:
+        """Adds the swing-foot task: PD on the swing trajectory, sole kept level."""
+        st, w = self.state, self.walk
+        if st.swing is None:
+            return super()._wbc_command(bal, motion, est)
+        frame = f"{st.swing_side}_sole"
+        p_ref, v_ref, a_ref = st.swing.sample(self.d.time)
+        p, R = est["soles"][frame]
+        vel = self.wbc.frame_velocity(frame)
+        a_lin = a_ref + w.swing_kp * (p_ref - p) + w.swing_kd * (v_ref - vel[:3])
+        a_ang = -w.swing_kp * pin.log3(R) - w.swing_kd * vel[3:]
+        task = FrameTask(frame, np.r_[a_lin, a_ang], w.swing_weight)
+        return WbcCommand(
+            bal.f_cmd, bal.tau_c_cmd, self.q_ref, contact_motion=motion, frame_tasks=(task,)
+        )
+
+    def estimate(self, q: np.ndarray, v: np.ndarray) -> dict:
+        est = super().estimate(q, v)
+        est["walk"] = self._info
+        return est
+
+    def _walk_info(self) -> dict:
+        st = self.state
+        adj = st.adjustment
+        z2 = np.zeros(2)
+        info = {
+            "in_contact": (int(st.in_contact["left"]), int(st.in_contact["right"])),
+            "swing_ref": np.zeros(3) if st.swing is None else st.swing.sample(self.d.time)[0],
+            "touchdown_xy": z2 if st.swing is None else st.swing.target_m[:2].copy(),
+            "step_phase": "none" if adj is None else adj.phase,
+            "delta_e1_xy": z2 if adj is None else adj.delta_e1_xy,
+            "delta_e2_xy": z2 if adj is None else adj.delta_e2_xy,
+            "delta_pt_xy": z2 if adj is None else adj.delta_touchdown_xy,
+            "delta_e_ankle_xy": z2 if adj is None else self._delta_e_ankle(),
+        }
+        return info
+
+    def _meta(self, push, timing):  # noqa: ANN001, ANN202
+        meta = super()._meta(push, timing)
+        w, st = self.walk, self.state
+        meta["walk"] = {
+            "mode": w.mode,
+            "t_ss_s": w.t_ss_s,
+            "t_ds_s": w.t_ds_s,
+            "step_length_m": w.step_length_m,
+            "touchdowns": [
+                {"t_s": t, "side": s, "landed_xy": list(a), "planned_xy": list(b)}
+                for t, s, a, b in st.touchdowns
+            ],
+            "triggers_s": list(st.triggers),
+        }
+        return meta
+
+
+def simulation_for(config: ScenarioConfig, **kw) -> Simulation:  # noqa: ANN003
+    """:class:`WalkingSimulation` when the scenario walks or steps, else :class:`Simulation`."""
+    if config.walk is not None:
+        return WalkingSimulation(config, **kw)
+    return Simulation(config, **kw)
