@@ -198,8 +198,8 @@ def test_reduced_cop_bounds_survive_the_log(tmp_path):
     """Schema 1.1: a foot's reduced CoP area (exp. #2) reaches the analysed frame."""
     import dataclasses
 
-    from loaders.reader import LogReader
     from ecmp_viz.scenario import frame_from_dict
+    from loaders.reader import LogReader
 
     meta = synthetic_meta()
     cb = (-0.05, 0.05, -0.0475, 0.0475)
