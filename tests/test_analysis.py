@@ -232,3 +232,17 @@ def test_analyze_cli_on_a_directory_runs_the_batch(tmp_path, capsys):
     assert sorted(r["status"] for r in rows) == ["error", "ok", "ok"]
     assert (tmp_path / "res" / "index.html").exists()
     assert json.loads((tmp_path / "res" / "run0" / "summary.json").read_text())["frames"] == 300
+
+
+def test_nan_frames_are_skipped_and_counted(tmp_path):
+    ticks = [synthetic_tick(i) for i in range(400)]
+    bad = {50, 51, 300}
+    for i in bad:
+        ticks[i]["centroidal"] = dict(ticks[i]["centroidal"], com_m=[float("nan"), 0.0, 0.9])
+    with LogWriter(tmp_path / "nan.mcap", synthetic_meta()) as w:
+        for i, tk in enumerate(ticks):
+            w.write_tick(i * 1_000_000, **tk)
+    s = analyze_log(tmp_path / "nan.mcap", tmp_path / "out", rate_hz=None, workers=1)
+    assert s["skipped_frames"] == len(bad)
+    assert s["analysed_frames"] == 400 - len(bad)
+    assert any("3 frame(s) with NaN" in w for w in s["warnings"])
