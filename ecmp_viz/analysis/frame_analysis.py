@@ -185,6 +185,10 @@ def _infer_phase(inp: FrameInput, e_real, tau_real, feasible: np.ndarray) -> str
     return "nominal"
 
 
+def _poly(p: np.ndarray | None) -> np.ndarray:
+    return np.zeros((0, 2)) if p is None else p
+
+
 def analyze_frame(inp: FrameInput, constraints: tuple[str, ...] | None = None) -> FrameAnalysis:
     """Analyse one frame (see the module docstring).
 
@@ -198,12 +202,14 @@ def analyze_frame(inp: FrameInput, constraints: tuple[str, ...] | None = None) -
     tau_mod = tau_real if tau_real is not None else fr.tau_c
     mod_frame = fr.replace(e_z=e_z_mod, tau_c=tau_mod)
     ctl = inp.controller
-    has_cmd = ctl is not None and ctl.e_z_cmd is not None and ctl.tau_c_cmd is not None
-    if has_cmd:
-        assert ctl is not None
-        ref_frame = fr.replace(e_z=float(ctl.e_z_cmd), tau_c=np.asarray(ctl.tau_c_cmd, float))
+    e_z_cmd = None if ctl is None else ctl.e_z_cmd
+    tau_cmd = None if ctl is None else ctl.tau_c_cmd
+    ankle: np.ndarray | None
+    recovering: np.ndarray | None
+    if e_z_cmd is not None and tau_cmd is not None:
+        ref_frame = fr.replace(e_z=float(e_z_cmd), tau_c=np.asarray(tau_cmd, float))
         ref = compute_sets(ref_frame, constraints=constraints)
-        ankle = ref.polygons["feasible"]
+        ankle = _poly(ref.polygons["feasible"])
         feasible = project_kinds(mod_frame, constraints).vertices
         recovering = None
         if ref.dcm_halfplane is not None or fr.has_dcm:
@@ -211,9 +217,9 @@ def analyze_frame(inp: FrameInput, constraints: tuple[str, ...] | None = None) -
     else:
         ref = compute_sets(mod_frame, constraints=constraints)
         ankle = None
-        feasible = ref.polygons["feasible"]
+        feasible = _poly(ref.polygons["feasible"])
         recovering = ref.polygons.get("recovering")
-    per_kind = {k: ref.polygons[k] for k in KINDS}
+    per_kind = {k: _poly(ref.polygons[k]) for k in KINDS}
     in_feasible = dist = None
     if e_real is not None and fr.contacts:
         dist = float(poly.signed_distance(e_real[:2], feasible)) if len(feasible) else float("inf")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import html
 import json
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -161,7 +162,7 @@ def sets_snapshot(r: FrameAnalysis, title: str, com_xy: np.ndarray | None, size:
     return "".join(out)
 
 
-def summary_table(summary: Mapping[str, object]) -> str:
+def summary_table(summary: Mapping[str, Any]) -> str:
     """The key numbers as an HTML table (the full JSON follows, collapsed)."""
 
     def fmt(v: object) -> str:
@@ -222,7 +223,7 @@ def summary_table(summary: Mapping[str, object]) -> str:
 
 
 def render_report(
-    summary: Mapping[str, object],
+    summary: Mapping[str, Any],
     series: Series,
     snapshots: Sequence[tuple[str, FrameAnalysis, np.ndarray | None]],
     source: str,

@@ -115,7 +115,8 @@ def boundary_points(
         qp.problem.solve(solver=cp.CLARABEL, **_CLARABEL_OPTS)
         if qp.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             return None
-        if np.abs(qp.r.value).max() > RESIDUAL_TOL:
+        r_val = qp.r.value
+        if r_val is None or np.abs(r_val).max() > RESIDUAL_TOL:
             return None  # the e_z / τ_c equalities cannot be met: the set is empty
         pts.append(np.asarray(qp.e_c.value, dtype=float).copy())
     return np.array(pts)

@@ -92,7 +92,10 @@ def build_wrench_polyhedron(frame: Frame, kinds: Iterable[str] | None = None) ->
             None = all. :meth:`WrenchPolyhedron.restricted` selects kinds later without
             rebuilding.
     """
-    blocks, rhs, slices, labels = [], [], [], []
+    blocks: list[np.ndarray] = []
+    rhs: list[np.ndarray] = []
+    slices: list[slice] = []
+    labels: list[str] = []
     start = 0
     for c in frame.contacts:
         A_i, b_i, lab_i = labelled_inequalities(c)
