@@ -147,6 +147,22 @@ def bench_iter_memory(path: Path) -> dict[str, float]:
     }
 
 
+def bench_analysis(path: Path, tmp: Path) -> dict[str, float]:
+    """Analysis frames/s (sets at every frame) on one and on two processes, same log."""
+    import time
+
+    from loaders.analyze import analyze_log
+
+    out = {}
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        s = analyze_log(path, tmp / f"an{workers}", rate_hz=None, workers=workers)
+        dt = time.perf_counter() - t0
+        out[f"frames_per_s_{workers}_proc"] = s["analysed_frames"] / dt
+    out["speedup_2_vs_1"] = out["frames_per_s_2_proc"] / out["frames_per_s_1_proc"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (smoke run)")
@@ -160,6 +176,8 @@ def main() -> None:
         n_w = 2000 if args.quick else 10000
         res = {"writer": bench_writer(tmp, ticks, n_w)}
         res["read"] = bench_read(tmp / "w.mcap")
+        write_long(tmp / "an.mcap", 400 if args.quick else 2000, 1000.0, ticks)
+        res["analysis"] = bench_analysis(tmp / "an.mcap", tmp)
         n10 = 20_000 if args.quick else 600_000
         res["ten_minute_write_s"] = write_long(tmp / "ten.mcap", n10, 1000.0, ticks)
         res["ten_minute_open_jump"] = bench_open_jump(tmp / "ten.mcap")
