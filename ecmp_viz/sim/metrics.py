@@ -82,3 +82,82 @@ def outcome(
         settle,
         int(np.sum(record["qp_status"] != 1)),
     )
+
+
+def _contact_slip(record: dict, settle_s: float) -> float:
+    """Largest horizontal sole displacement within a contact interval [m].
+
+    Each interval of ``in_contact`` is measured from ``settle_s`` after its
+    touchdown (the impact) to its lift-off; an interval open at the start of
+    the record is measured from its first tick.
+    """
+    t = record["time_ns"] * 1e-9
+    slip = 0.0
+    for col, s in enumerate(("left_sole", "right_sole")):
+        on = record["in_contact"][:, col].astype(bool)
+        p = record.get(f"{s}_rel", record[f"{s}_pos"])[:, :2]
+        k = 0
+        n = len(on)
+        while k < n:
+            if not on[k]:
+                k += 1
+                continue
+            j = k
+            while j < n and on[j]:
+                j += 1
+            k0 = k
+            if k > 0:  # a touchdown inside the record: skip the impact
+                k0 = int(np.searchsorted(t, t[k] + settle_s))
+            if k0 < j:
+                slip = max(slip, float(np.max(np.linalg.norm(p[k0:j] - p[k0], axis=1))))
+            k = j
+    return slip
+
+
+def walk_outcome(
+    record: dict,
+    check_from_s: float | None = None,
+    dcm_tol_m: float = 0.02,
+    slip_m: float = 0.005,
+    settle_after_touchdown_s: float = 0.03,
+) -> Outcome:
+    """Outcome of a walking / stepping run (issue 5, Simulation #1's criterion).
+
+    Recovered: no robot body but the feet touches anything, no sole slips more
+    than ``slip_m`` within a contact interval (feet move on purpose between
+    them; :func:`_contact_slip`), and the horizontal DCM error w.r.t. the
+    (replanned) reference stays under ``dcm_tol_m`` from ``check_from_s`` to the
+    end of the run (default: the last 0.3 s), i.e. walking resumed on its plan.
+    ``max_tilt_rad`` is the largest sole tilt while in contact (reported only).
+    """
+    t = record["time_ns"] * 1e-9
+    err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
+    fell = bool(np.any(record["other_contacts"] > 0))
+    slip = _contact_slip(record, settle_after_touchdown_s)
+    tilt = 0.0
+    for col, s in enumerate(("left_sole", "right_sole")):
+        on = record["in_contact"][:, col].astype(bool)
+        if on.any():
+            tilt = max(tilt, float(np.max(record[f"{s}_tilt"][on])))
+    t_check = (t[-1] - 0.3) if check_from_s is None else float(check_from_s)
+    window = t >= t_check - 1e-9
+    ok_end = bool(window.any()) and float(err[window].max()) < dcm_tol_m
+    push = record["meta"].get("push")
+    t_end_push = (push["start_s"] + push["duration_s"]) if push else float(t[0])
+    outside = np.nonzero(err >= dcm_tol_m)[0]
+    if outside.size == 0:
+        settle: float | None = 0.0
+    elif outside[-1] == len(err) - 1:
+        settle = None
+    else:
+        settle = max(0.0, float(t[outside[-1] + 1] - t_end_push))
+    return Outcome(
+        (not fell) and slip < slip_m and ok_end,
+        fell,
+        slip,
+        tilt,
+        float(err.max()),
+        float(err[-1]),
+        settle,
+        int(np.sum(record["qp_status"] != 1)),
+    )
