@@ -42,6 +42,7 @@ from ecmp_viz.model.robot import GRAVITY, RobotModel
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
+from ecmp_viz.control.step import StepLimits
 from ecmp_viz.sim.gait import WalkConfig
 from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, Recorder
 from ecmp_viz.sim.world import (
@@ -157,6 +158,31 @@ SCENARIOS: dict[str, ScenarioConfig] = {
         strategies=Strategies(step=True),
         k_hhv=0.1,
         walk=WalkConfig("in_place", n_steps=6),
+    ),
+    # exp. #3: walking forward (step 0.15 m, T_SS 0.9 s, T_DS 0.3 s), pushed from the front
+    # (100 N peak, 32.3 N·s) early in the swing of the right foot (footstep 3, left stance)
+    "walk-push": ScenarioConfig(
+        "walk-push",
+        push=Push(100.0, 180.0, 0.507, 4.8),
+        duration_s=8.0,
+        strategies=Strategies(step=True),
+        k_hhv=0.1,
+        walk=WalkConfig(
+            "straight",
+            n_steps=8,
+            step_length_m=0.15,
+            t_ss_s=0.9,
+            t_ds_s=0.3,
+            limits=StepLimits(reach_x_m=0.25),
+        ),
+    ),
+    # sec. 5.2.2: standing, a push the ankle cannot absorb triggers a step in place
+    "stand-step": ScenarioConfig(
+        "stand-step",
+        push=Push(550.0, 180.0, 0.1, 0.5),
+        duration_s=4.0,
+        strategies=Strategies(step=True),
+        walk=WalkConfig("stand", n_steps=0),
     ),
 }
 

@@ -27,7 +27,7 @@ before the balance law:
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -54,6 +54,10 @@ TOUCHDOWN_FORCE_N = 30.0
 TOUCHDOWN_EARLY_S = 0.15
 #: ... and forced this long after it [s].
 TOUCHDOWN_LATE_S = 0.15
+#: Touchdown shifts below this are reported as phase "none" (they still apply) [m].
+STEP_DEADBAND_M = 1e-3
+#: The touchdown target is frozen this long before the planned touchdown [s].
+STEP_FREEZE_S = 0.05
 #: |Δξ| below which the step-in-place trigger stays off [m].
 TRIGGER_MIN_ERROR_M = 0.01
 
@@ -70,7 +74,9 @@ class WalkState:
         swing_side, swing_step: the swinging foot and the footstep it lands on.
         lifted_step: stance footstep whose swing has started (no second lift-off).
         touchdowns: (time, side, landed xy, planned xy) of each touchdown.
-        adjustment: the last step-strategy result (None when not adjusting).
+        adjustment: this tick's step-strategy result (None when not adjusting).
+        frozen: the last computed adjustment of this swing (kept near touchdown).
+        delta_e_ankle: the Δe_ankle the last adjustment used (eq. 77).
         triggers: times at which a step in place was triggered.
     """
 
@@ -85,6 +91,8 @@ class WalkState:
         default_factory=list
     )
     adjustment: StepAdjustment | None = None
+    frozen: StepAdjustment | None = None
+    delta_e_ankle: np.ndarray = field(default_factory=lambda: np.zeros(2))
     triggers: list[float] = field(default_factory=list)
 
 
@@ -161,7 +169,6 @@ class WalkingSimulation(Simulation):
 
     def _before_balance(self, est: dict, t: float) -> None:
         st, w = self.state, self.walk
-        de_ankle = self._delta_e_ankle()
         st.adjustment = None
         ph = phase_at(st.nominal, st.steps, t) if st.nominal is not None else None
         if st.swing is None and (ph is None or self._plan_done(ph)):
@@ -180,7 +187,7 @@ class WalkingSimulation(Simulation):
                 self._touchdown(est, t)
                 ref = st.nominal
             elif self.config.strategies.step and ph.kind == "single":
-                ref = self._adjust(est, t, ph, de_ankle)
+                ref = self._adjust(est, t, ph)
                 direction = st.adjustment.delta_dcm_xy
         self._set_boundary_direction(direction)
         self.dcm_desired = ref.dcm(t)
@@ -190,17 +197,28 @@ class WalkingSimulation(Simulation):
     def _plan_done(self, ph: GaitPhase) -> bool:
         return ph.kind == "hold" and ph.segment == len(self.state.nominal.plan.segments) - 1
 
-    def _delta_e_ankle(self) -> np.ndarray:
-        """Δe_ankle of eqs. (66), (77) from the last tick: the boundary point of the
-        feasible ankle set along the nominal DCM error, minus e^d (see
-        :class:`~ecmp_viz.sim.balance_law.RecoveryBalance`); e_ankle − e^d if absent."""
+    def _delta_e_ankle(self, dxi: np.ndarray | None = None) -> np.ndarray:
+        """Δe_ankle of eqs. (66), (77): the boundary point of the feasible ankle set
+        along the nominal DCM error Δξ, minus e^d.
+
+        The boundary comes from the last tick's extra ankle-QP solve
+        (:class:`~ecmp_viz.sim.balance_law.RecoveryBalance` ``boundary_direction_xy``);
+        its distance is applied along the *current* Δξ so that, per axis, Δe_ankle has
+        the sign of Δξ (a noisy, flipping Δξ near zero cannot read as "the ankle pushes
+        the wrong way"). Without it (first tick): e_ankle − e^d of the last tick.
+        """
         bal = self.last_balance
         if bal is None:
             return np.zeros(2)
-        e = bal.internals.get("e_ankle_boundary_xy", bal.internals.get("e_ankle_xy"))
-        if e is None:
-            e = bal.e_cmd[:2]
-        return np.asarray(e, float) - self.ecmp_desired[:2]
+        e_b = bal.internals.get("e_ankle_boundary_xy")
+        a = getattr(self.balance, "boundary_direction_xy", None)
+        if e_b is None or a is None or dxi is None or float(np.linalg.norm(a)) < 1e-9:
+            e = bal.internals.get("e_ankle_xy", bal.e_cmd[:2])
+            return np.asarray(e, float) - self.ecmp_desired[:2]
+        a = np.asarray(a, float) / float(np.linalg.norm(a))
+        reach = max(float((np.asarray(e_b, float) - self.ecmp_desired[:2]) @ a), 0.0)
+        n = float(np.linalg.norm(dxi))
+        return np.zeros(2) if n < 1e-12 else reach * np.asarray(dxi, float) / n
 
     def _set_boundary_direction(self, direction_xy: np.ndarray | None) -> None:
         if hasattr(self.balance, "boundary_direction_xy"):
@@ -268,18 +286,33 @@ class WalkingSimulation(Simulation):
         st.nominal = st.nominal.with_waypoints(wps)
         st.touchdowns.append((float(t), side, tuple(landed[:2]), tuple(planned[:2])))
         st.in_contact[side] = True
-        st.swing = st.swing_side = st.swing_step = None
+        st.swing = st.swing_side = st.swing_step = st.frozen = None
 
-    def _adjust(self, est: dict, t: float, ph: GaitPhase, de_ankle: np.ndarray) -> DcmReference:
-        """Eqs. (75)–(78) on the nominal plan; retargets the swing to the clipped p_T."""
+    def _adjust(self, est: dict, t: float, ph: GaitPhase) -> DcmReference:
+        """Eqs. (75)–(78) on the nominal plan; retargets the swing to the clipped p_T.
+
+        In the last :data:`STEP_FREEZE_S` of the swing the foot can no longer
+        follow a new target: the last adjustment is kept (its touchdown and reference).
+        """
         st = self.state
+        if st.swing.t1_s - t < STEP_FREEZE_S and st.frozen is not None:
+            st.adjustment = st.frozen
+            p = np.array(st.nominal.plan.waypoints_m[st.swing_step + 1])
+            p[:2] = st.swing.target_m[:2]
+            return st.nominal.with_waypoint(st.swing_step + 1, p)
         stance_xy = est["soles"][f"{ph.stance}_sole"][0][:2]
         swing_xy = st.swing.sample(t)[0][:2]
         side = 1 if st.swing_side == "left" else -1
+        dxi = (est["dcm"] - st.nominal.dcm(t))[:2]
+        de_ankle = self._delta_e_ankle(dxi)
         adj = adjust_step(
             st.nominal, t, est["dcm"], de_ankle, stance_xy, side, self.walk.limits, swing_xy
         )
-        st.adjustment = adj
+        shift = float(np.max(np.abs(adj.delta_touchdown_xy)))
+        if not any(adj.saturated) and shift < STEP_DEADBAND_M:
+            adj = replace(adj, phase="none")  # a sub-millimetre retarget is not a step adjustment
+        st.adjustment = st.frozen = adj
+        st.delta_e_ankle = de_ankle
         if float(np.linalg.norm(adj.touchdown_xy - st.swing.target_m[:2])) > 1e-5:
             st.swing = st.swing.retarget(t, adj.touchdown_xy)
         return adj.reference
@@ -317,7 +350,7 @@ class WalkingSimulation(Simulation):
             "delta_e1_xy": z2 if adj is None else adj.delta_e1_xy,
             "delta_e2_xy": z2 if adj is None else adj.delta_e2_xy,
             "delta_pt_xy": z2 if adj is None else adj.delta_touchdown_xy,
-            "delta_e_ankle_xy": z2 if adj is None else self._delta_e_ankle(),
+            "delta_e_ankle_xy": z2 if adj is None else st.delta_e_ankle,
         }
         return info
 
