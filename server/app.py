@@ -14,7 +14,9 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import os
 import sys
+import tempfile
 import threading
 import time
 from collections import OrderedDict
@@ -28,6 +30,8 @@ from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets, compute_sets
 from ecmp_viz.scenario import Scenario
 from server import colors
+from server.analysis_source import load_any
+from server.live_gui import LiveMode, snapshot_frame
 from server.panels import NO_LOG, ExplorerPanel
 from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
@@ -54,6 +58,8 @@ CAMERA_POSITION = (2.0, -2.35, 1.75)
 CAMERA_LOOK_AT = (0.0, 0.0, 0.72)
 CAMERA_FOV_RAD = 0.75
 _CACHE_SIZE = 256
+#: Rate of the set computations of the live session [Hz] (the robot moves at 30 Hz).
+LIVE_SETS_HZ = 10.0
 
 
 class App:
@@ -72,6 +78,8 @@ class App:
         log_dir: directory whose ``*.mcap`` files the "log" dropdown offers (only
             those names: the browser cannot open arbitrary paths); None: none.
         verbose: let viser log its own messages.
+        out_dir: where live recordings and screenshots are saved (default: a
+            per-process folder in the system temp directory).
     """
 
     def __init__(
@@ -82,8 +90,14 @@ class App:
         robot: bool = True,
         log_dir: Path | None = DEMO_DIR,
         verbose: bool = False,
+        out_dir: Path | None = None,
     ) -> None:
         self.log_dir = log_dir
+        self.out_dir = (
+            Path(out_dir)
+            if out_dir is not None
+            else Path(tempfile.gettempdir()) / f"ecmp-viz-{os.getpid()}"
+        )
         self.log_names = (
             sorted(p.name for p in log_dir.glob("*.mcap"))
             if log_dir is not None and log_dir.is_dir()
@@ -144,6 +158,16 @@ class App:
         )
         self._worker = LatestWorker(self._render)
         self._driver = PlaybackDriver(lambda: self._session, self._worker.request)
+        self.live = LiveMode(
+            self.server.gui,
+            self._worker.request,
+            enter=self._enter_live,
+            play_log=self.play_file,
+            play_analysis=self.play_file,
+            record_dir=self.out_dir / "recordings",
+            leave=lambda: self.select_scenario(self._name),
+        )
+        self._live_sets: tuple[float, Overrides, FrameSets, int] | None = None
         self.select_scenario(self._name)
 
     # ------------------------------------------------------------- control
@@ -166,6 +190,7 @@ class App:
         """Explorer mode: show a scenario with its own values (overrides reset)."""
         if name not in self.scenarios:
             raise KeyError(f"unknown scenario {name!r}; valid: {', '.join(self.scenarios)}")
+        self.live.stop()
         self.close_playback(redraw=False)
         with self._lock:
             self._name = name
@@ -195,6 +220,7 @@ class App:
             name: shown in the panel title.
             prefetch: compute the sets of every frame in a background thread.
         """
+        self.live.stop()
         self.close_playback(redraw=False)
         session = PlaybackSession.create(name, frames)
         with self._lock:
@@ -215,14 +241,28 @@ class App:
         """Play ``name``, a file of :attr:`log_dir` (other names are refused)."""
         if name not in self.log_names or self.log_dir is None:
             raise KeyError(f"unknown log {name!r}; valid: {', '.join(self.log_names)}")
-        from server.sources import frames_from_log
-
-        loaded = frames_from_log(self.log_dir / name)
-        session = self.load_playback(loaded.frames, name=loaded.name)
+        session = self.play_file(self.log_dir / name)
         if self.panel.log is not None:
             with self.panel.quiet():
                 self.panel.log.value = name
         return session
+
+    def play_file(self, path: Path, analysis: Path | None = None) -> PlaybackSession:
+        """Play a log, an analysis file (with its log) or a log with its analysis next to it.
+
+        Args:
+            path: a log or ``analysis.mcap`` (see :func:`load_any`).
+            analysis: the analysis of ``path`` (default: looked for next to it).
+        """
+        loaded = load_any(path, analysis)
+        return self.load_playback(loaded.frames, name=loaded.name)
+
+    def _enter_live(self) -> None:
+        """Leave playback for the live session (overrides reset)."""
+        self.close_playback(redraw=False)
+        with self._lock:
+            self._overrides = Overrides()
+            self._live_sets = None
 
     def play_sweep(self) -> PlaybackSession:
         """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""
@@ -293,7 +333,8 @@ class App:
         return self._worker.wait(ticket, timeout)
 
     def stop(self) -> None:
-        """Stop playback, the render worker and the server."""
+        """Stop the live session, playback, the render worker and the server."""
+        self.live.stop()
         self.close_playback(redraw=False)
         self._driver.stop()
         self._worker.stop()
@@ -323,6 +364,10 @@ class App:
     def _render(self) -> None:
         with self._lock:
             name, overrides, session = self._name, self._overrides, self._session
+        snap = self.live.snapshot
+        if snap is not None and self.live.running:
+            self._render_live(snap, overrides)
+            return
         if session is None:
             scenario = self.scenarios[name]
             frame, sets, compute_s = self.sets_for(name, scenario, overrides)
@@ -341,6 +386,42 @@ class App:
         if self.playback_panel is not None and self.playback_panel.session is session:
             self.playback_panel.show(i)
 
+    def _render_live(self, snap, overrides: Overrides) -> None:  # noqa: ANN001 - LiveSnapshot
+        """Draw a live snapshot; its sets are recomputed at most LIVE_SETS_HZ times a second."""
+        pf = snapshot_frame(snap)
+        frame = apply_overrides(pf.scenario.frame, overrides)
+        now = time.monotonic()
+        cached = self._live_sets
+        compute_s = 0.0
+        if (
+            cached is None
+            or cached[1] != overrides
+            or now - cached[0] >= 1.0 / LIVE_SETS_HZ
+            or snap.fallen
+        ):
+            t0 = time.perf_counter()
+            try:
+                sets = compute_sets(frame, constraints=pf.scenario.constraints)
+            except Exception:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
+                if cached is None:
+                    raise
+                sets = cached[2]
+            compute_s = time.perf_counter() - t0
+            cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
+            self._live_sets = cached
+        self.live.show_status(snap)
+        self.draw(
+            f"live: {snap.scenario}",
+            pf.scenario,
+            frame,
+            cached[2],
+            overrides,
+            compute_s,
+            pf,
+            key=("live", cached[3], overrides),
+            numbers=compute_s > 0.0,
+        )
+
     def draw(
         self,
         name: str,
@@ -352,11 +433,12 @@ class App:
         playback_frame: PlaybackFrame | None = None,
         index: int | None = None,
         key: object = None,
+        numbers: bool = True,
     ) -> Rendered:
         """Update the scene and the numbers panel for a frame and its sets.
 
         ``key`` identifies the frame and overrides for the 3D-volume cache
-        (None: not cached).
+        (None: not cached); ``numbers=False`` leaves the numbers panel as it is.
         """
         t0 = time.perf_counter()
         summary = summarize(frame, sets, scenario.k_nom)
@@ -379,7 +461,8 @@ class App:
                 sets.constraints,
                 bounded=not sets.unbounded.get("feasible", False),
             )
-        self.panel.numbers.content = summary_markdown(name, frame, summary, colors.SET_LABELS)
+        if numbers:
+            self.panel.numbers.content = summary_markdown(name, frame, summary, colors.SET_LABELS)
         self._version += 1
         r = Rendered(
             name=name,
@@ -423,12 +506,10 @@ def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 80
     Returns:
         0 after Ctrl-C; 2 (one line on stderr) when the log cannot be read.
     """
-    from server.sources import frames_from_log
-
     loaded = None
     if log is not None:
         try:
-            loaded = frames_from_log(log)
+            loaded = load_any(Path(log))
         except Exception as exc:  # noqa: BLE001 - one line on stderr, exit code 2
             msg = " ".join(str(exc).split())
             print(f"ecmp-viz: error: {log}: {msg}", file=sys.stderr)
@@ -439,9 +520,9 @@ def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 80
         app = start(host=host, port=port, log_dir=log_dir)
         if loaded is not None:
             app.load_playback(loaded.frames, name=loaded.name)
-            if app.panel.log is not None and loaded.name in app.log_names:
+            if app.panel.log is not None and Path(log).name in app.log_names:
                 with app.panel.quiet():
-                    app.panel.log.value = loaded.name
+                    app.panel.log.value = Path(log).name
         elif DEMO_LOG.name in app.log_names:
             try:
                 app.open_log(DEMO_LOG.name)

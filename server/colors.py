@@ -37,6 +37,7 @@ SET_LABELS: dict[str, str] = {
     "torsion_upper": "rotational friction (upper)",
     "torsion_lower": "rotational friction (lower)",
     "feasible": "feasible (all constraints)",
+    "ankle": "ankle set (commanded e_z, τ_c; dashed)",
     "recovering": "recovering (filled)",
 }
 
@@ -47,6 +48,12 @@ ECMP: RGB = PURPLE
 CONVERGENCE: RGB = GREEN
 #: Ring drawn around desired values ("desired values circled in black").
 DESIRED_RING: RGB = BLACK
+
+#: Realised eCMP (from the measured wrenches): a darker purple than the commanded one.
+ECMP_REAL: RGB = (70, 0, 110)
+#: Touchdown markers: planned (nominal) and adjusted by the step strategy.
+TOUCHDOWN_PLANNED: RGB = (40, 40, 40)
+TOUCHDOWN_ADJUSTED: RGB = (0, 120, 200)
 
 CONTACT_FILL: RGB = (175, 175, 170)
 CONTACT_EDGE: RGB = (70, 70, 70)

@@ -38,6 +38,8 @@ class PlaybackFrame:
         joints: joint positions [rad] by joint name.
         markers: extra named 3D points [m] (e.g. "ecmp_cmd", "ecmp_ankle").
         push: (point [m], force [N]) of an external push, or None.
+        info: extra per-frame facts for the status line (e.g. the analysis's
+            "limiting", "limiting_distance", "in_feasible").
     """
 
     t_s: float
@@ -49,6 +51,7 @@ class PlaybackFrame:
     joints: dict[str, float] | None = None
     markers: dict[str, np.ndarray] = field(default_factory=dict)
     push: tuple[np.ndarray, np.ndarray] | None = None
+    info: dict[str, object] = field(default_factory=dict)
 
 
 class Clock:

@@ -83,6 +83,28 @@ def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
     )
 
 
+def _info_text(info: dict[str, object]) -> str:
+    """The analysis facts of a frame for the status line ('' when there are none)."""
+    lim = info.get("limiting")
+    if not lim:
+        return ""
+    d = info.get("limiting_distance")
+    where = ""
+    if isinstance(d, (int, float)):
+        where = f" ({'excludes e_nom by' if d > 0 else 'e_nom inside by'} {abs(d) * 100:.1f} cm)"
+    inside = info.get("in_feasible")
+    real = (
+        ""
+        if inside is None
+        else (
+            " · e_real in the modulated set"
+            if inside
+            else " · e_real **outside** the modulated set"
+        )
+    )
+    return f"  \nanalysis: limiting **{lim}**{where}{real}"
+
+
 def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
     t = np.array([f.t_s for f in frames])
     dxi = np.full(len(frames), np.nan)
@@ -187,7 +209,7 @@ class PlaybackPanel:
             self._quiet = False
         self.status.content = (
             f"t = **{f.t_s:.3f} s** / {self.session.frames[-1].t_s:.3f} s · "
-            f"frame {i + 1}/{len(c)} · phase: **{f.phase or '—'}**"
+            f"frame {i + 1}/{len(c)} · phase: **{f.phase or '—'}**" + _info_text(f.info)
         )
         self._show_play_state()
         now = time.monotonic()

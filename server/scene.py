@@ -28,12 +28,19 @@ LAYERS: dict[str, str] = {
     "contacts": "contacts",
     "section": "section plane at e_z",
     "push": "push (arrow ∝ force)",
+    "touchdown": "touchdown (planned black, adjusted blue)",
 }
 #: Logged eCMP markers drawn on the section plane: name -> (colour, radius [m]).
 MARKERS: dict[str, tuple[colors.RGB, float]] = {
     "ecmp_cmd": (colors.ECMP, 0.02),
     "ecmp_ankle": (colors.GREY, 0.016),
     "ecmp_nominal": (colors.ECMP, 0.016),
+    "ecmp_real": (colors.ECMP_REAL, 0.013),
+}
+#: Touchdown markers (drawn at their own height): name -> (colour, ring radii [m]).
+TOUCHDOWNS: dict[str, tuple[colors.RGB, tuple[float, ...]]] = {
+    "touchdown_planned": (colors.TOUCHDOWN_PLANNED, (0.06,)),
+    "touchdown_adjusted": (colors.TOUCHDOWN_ADJUSTED, (0.06, 0.04)),
 }
 #: Push arrow length per newton [m/N] (100 N -> 0.4 m).
 PUSH_M_PER_N = 0.004
@@ -47,6 +54,7 @@ _RING_R = 0.04
 #: feasible loop lies under the thinner per-constraint loops and shows as a rim.
 _LIFT = {
     "feasible": 0.0005,
+    "ankle": 0.0008,
     "friction": 0.001,
     "torsion_lower": 0.0012,
     "torsion_upper": 0.0014,
@@ -154,7 +162,18 @@ class FrameView:
             p = markers.get(name)
             self._sphere(name, None if p is None else np.array([p[0], p[1], z]), rgb, r)
         self._draw_push(push)
+        self._draw_touchdowns(markers)
         self._draw_section(center, z)
+
+    def _draw_touchdowns(self, markers: dict[str, np.ndarray]) -> None:
+        for name, (rgb, radii) in TOUCHDOWNS.items():
+            p = markers.get(name)
+            if p is None:
+                segs = np.zeros((0, 2, 3), np.float32)
+            else:
+                q = np.array([p[0], p[1], p[2] + 0.003])
+                segs = np.concatenate([shapes.ring_segments(q, r) for r in radii])
+            self._lines_set(f"touchdown/{name}", "touchdown", segs, rgb, 3.0)
 
     def _draw_push(self, push: tuple[np.ndarray, np.ndarray] | None) -> None:
         if push is None:
@@ -215,6 +234,8 @@ class FrameView:
             else:
                 clipped = shapes.clip_to_square(v, center)
                 segs = shapes.loop_segments(clipped.vertices, z + _LIFT[k], clipped.drawn)
+                if k == "ankle":
+                    segs = shapes.dashed(segs)
             px = _FEASIBLE_PX if k == "feasible" else _LINE_PX
             self._lines_set(f"sets/{k}", k, segs, colors.SET_COLORS[k], px)
             if k == "recovering":

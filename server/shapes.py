@@ -88,6 +88,34 @@ def loop_segments(vertices: np.ndarray, z: float, drawn: np.ndarray | None = Non
     return seg.astype(np.float32)
 
 
+def dashed(segments: np.ndarray, dash: float = 0.02, gap: float = 0.014) -> np.ndarray:
+    """Split line segments (N, 2, 3) into dashes of ``dash`` metres with ``gap`` between.
+
+    The pattern runs continuously along consecutive segments (a polygon loop
+    stays evenly dashed across its corners).
+    """
+    segs = np.asarray(segments, dtype=float).reshape(-1, 2, 3)
+    out: list[np.ndarray] = []
+    period = dash + gap
+    phase = 0.0  # distance along the pattern at the start of the current segment
+    for a, b in segs:
+        d = b - a
+        length = float(np.linalg.norm(d))
+        if length < 1e-12:
+            continue
+        u = d / length
+        s = -(phase % period)
+        while s < length:
+            s0, s1 = max(s, 0.0), min(s + dash, length)
+            if s1 > s0:
+                out.append(np.stack([a + s0 * u, a + s1 * u]))
+            s += period
+        phase += length
+    if not out:
+        return np.zeros((0, 2, 3), np.float32)
+    return np.asarray(out, dtype=np.float32)
+
+
 def fan_mesh(vertices: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
     """A flat triangle fan of a convex CCW polygon at height ``z``.
 

@@ -7,7 +7,8 @@ Frames that hold NaN/inf are skipped (their indices are reported).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,7 @@ class LoadedLog:
         skipped: log indices dropped for non-finite values or bad scenarios.
         warnings: the reader's warnings (truncation, ...).
         model_path: the robot model named by the log's metadata, if any.
+        times_ns: every frame time of the log [ns] (index with ``log_indices``).
     """
 
     name: str
@@ -38,14 +40,44 @@ class LoadedLog:
     skipped: list[int]
     warnings: list[str]
     model_path: str | None
+    times_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
-def frames_from_log(path: str | Path, rate_hz: float = DEFAULT_RATE_HZ) -> LoadedLog:
+def touchdown_markers(step: object) -> dict[str, np.ndarray]:
+    """Planned / adjusted touchdown points of a controller's ``step`` entry (floor height).
+
+    Reads ``planned_m`` (or ``nominal_m``) and ``target_m`` (or ``adjusted_m``),
+    2 or 3 numbers each; anything else gives no marker.
+    """
+    out: dict[str, np.ndarray] = {}
+    if not isinstance(step, dict) or step.get("active") is False:
+        return out
+    for name, keys in (
+        ("planned", ("planned_m", "nominal_m")),
+        ("adjusted", ("target_m", "adjusted_m")),
+    ):
+        for k in keys:
+            v = step.get(k)
+            try:
+                a = np.asarray(v, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                continue
+            if a.size in (2, 3) and np.all(np.isfinite(a)):
+                out[f"touchdown_{name}"] = np.array([a[0], a[1], a[2] if a.size == 3 else 0.0])
+                break
+    return out
+
+
+def frames_from_log(
+    path: str | Path, rate_hz: float = DEFAULT_RATE_HZ, times_ns: Sequence[int] | None = None
+) -> LoadedLog:
     """Read an ecmp_viz MCAP log into playback frames.
 
     Args:
         path: the ``.mcap`` file.
         rate_hz: playback rate; every log frame when it is at or above the log's rate.
+        times_ns: play exactly the log frames at these times [ns] instead (e.g. the
+            instants of an analysis); times not in the log are ignored.
 
     Raises:
         loaders.errors.LogError subclasses: the file is not a readable log.
@@ -60,7 +92,11 @@ def frames_from_log(path: str | Path, rate_hz: float = DEFAULT_RATE_HZ) -> Loade
         meta = log.meta
         times = log.times_ns
         t0 = int(times[0]) if len(times) else 0
-        if rate_hz > 0 and len(times) > 1:
+        if times_ns is not None:
+            want = np.asarray(list(times_ns), dtype=np.int64)
+            i = np.searchsorted(times, want).clip(0, max(len(times) - 1, 0))
+            picks = np.unique(i[times[i] == want]) if len(times) else np.zeros(0, int)
+        elif rate_hz > 0 and len(times) > 1:
             grid = np.arange(t0, int(times[-1]) + 1, int(1e9 / rate_hz))
             picks = np.unique(np.searchsorted(times, grid, side="left").clip(0, len(times) - 1))
         else:
@@ -89,6 +125,7 @@ def frames_from_log(path: str | Path, rate_hz: float = DEFAULT_RATE_HZ) -> Loade
                     ("ecmp_cmd", ctl.ecmp_cmd_xy_m),
                 ):
                     markers[key] = np.array([xy[0], xy[1], z])
+                markers.update(touchdown_markers(ctl.step))
             push = None
             if f.disturbance is not None and np.linalg.norm(f.disturbance.force_N) > 0:
                 push = (f.disturbance.point_m, f.disturbance.force_N)
@@ -117,4 +154,5 @@ def frames_from_log(path: str | Path, rate_hz: float = DEFAULT_RATE_HZ) -> Loade
         skipped=skipped,
         warnings=warns,
         model_path=meta.model_path,
+        times_ns=np.asarray(times),
     )

@@ -1,0 +1,198 @@
+"""The live session's runner in a child process (same interface as ``LiveRunner``).
+
+The simulation is CPU-bound Python; in the server's process it shares the
+interpreter lock with viser and the render worker, so with a browser connected
+it cannot use a second core. :class:`ProcessLiveRunner` runs a
+:class:`~ecmp_viz.sim.live.LiveRunner` in a child process instead
+(``python -m server.live_process R W``, two inherited pipe descriptors; not
+``multiprocessing`` spawning, which would re-run the parent's main script)
+and forwards commands (by name, plain-data arguments, pickled over the pipes:
+only this server's own child talks on them) and snapshots (≤ 30 Hz). The
+child exits when told to, or when the pipe closes (the server died).
+
+No viser here: the child imports only ``ecmp_viz.sim.live``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import queue
+import subprocess
+import sys
+import threading
+from collections.abc import Callable
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+from ecmp_viz.sim.live import LiveRunner, LiveSession, LiveSnapshot, LiveStats
+from ecmp_viz.wbc.qp import Strategies
+
+_START_TIMEOUT_S = 120.0
+
+
+def _child(inbox: Connection, conn: Connection) -> None:
+    """Child process: run a LiveRunner, answer commands, send snapshots."""
+    name, strategies, speed = inbox.recv()
+    lock = threading.Lock()
+    holder: dict[str, LiveRunner] = {}
+
+    def send(msg: tuple) -> None:
+        with lock:
+            conn.send(msg)
+
+    def on_snapshot(snap: LiveSnapshot) -> None:
+        r = holder.get("runner")
+        stats = LiveStats() if r is None else r.stats
+        send(("snap", snap, stats, False if r is None else r.paused))
+
+    try:
+        session = LiveSession(name, strategies)
+    except Exception as exc:  # noqa: BLE001 - reported to the parent
+        send(("failed", exc))
+        return
+    send(("ready", session.snapshot))
+    runner = LiveRunner(session, on_snapshot=on_snapshot, speed=speed)
+    holder["runner"] = runner
+    try:
+        while True:
+            try:
+                msg = inbox.recv()
+            except (EOFError, OSError):
+                break
+            if msg[0] == "stop":
+                break
+            _kind, ident, method, args = msg
+            try:
+                send(("result", ident, True, runner.call(method, *args)))
+            except Exception as exc:  # noqa: BLE001 - handed back to the caller
+                send(("result", ident, False, exc))
+    finally:
+        runner.stop()
+
+
+class ProcessLiveRunner:
+    """A live session in a child process, driven like :class:`LiveRunner`.
+
+    Args:
+        name: scenario.
+        strategies: enabled strategies.
+        on_snapshot: called (in a reader thread of this process) with each snapshot.
+        speed: simulated seconds per wall second.
+
+    Raises:
+        RuntimeError: the child could not build the session (its error in the message).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        strategies: Strategies,
+        on_snapshot: Callable[[LiveSnapshot], None] | None = None,
+        speed: float = 1.0,
+    ) -> None:
+        to_r, to_w = os.pipe()
+        from_r, from_w = os.pipe()
+        root = str(Path(__file__).resolve().parent.parent)
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "server.live_process", str(to_r), str(from_w)],
+            pass_fds=(to_r, from_w),
+            env=env,
+            cwd=root,
+        )
+        os.close(to_r)
+        os.close(from_w)
+        self._out = Connection(to_w, readable=False)
+        self._conn = Connection(from_r, writable=False)
+        self._out.send((name, strategies, float(speed)))
+        self._on_snapshot = on_snapshot
+        self._send_lock = threading.Lock()
+        self._pending: dict[int, queue.Queue] = {}
+        self._ids = itertools.count()
+        self.stats = LiveStats()
+        self.paused = False
+        self.last_error: BaseException | None = None
+        if not self._conn.poll(_START_TIMEOUT_S):
+            self.stop()
+            raise RuntimeError("the live simulation process did not start")
+        msg = self._conn.recv()
+        if msg[0] != "ready":
+            self.stop()
+            raise RuntimeError(f"the live simulation could not start: {msg[1]}")
+        self.first_snapshot: LiveSnapshot = msg[1]
+        self._reader = threading.Thread(target=self._read, name="ecmp-live-reader", daemon=True)
+        self._reader.start()
+
+    @property
+    def alive(self) -> bool:
+        """Whether the child process runs."""
+        return self._proc.poll() is None
+
+    def call(self, method: str, *args: object, wait: bool = True, timeout: float = 60.0):
+        """Run a :meth:`LiveRunner.call` command in the child; its result if ``wait``."""
+        ident = next(self._ids)
+        box: queue.Queue = queue.Queue(maxsize=1)
+        self._pending[ident] = box
+        with self._send_lock:
+            self._out.send(("call", ident, method, args))
+        if not wait:
+            return None
+        try:
+            ok, value = box.get(timeout=timeout)
+        except queue.Empty:
+            raise TimeoutError("the live simulation process did not answer") from None
+        finally:
+            self._pending.pop(ident, None)
+        if not ok:
+            raise value
+        if method == "set_paused":
+            self.paused = bool(value)
+        return value
+
+    def _read(self) -> None:
+        while True:
+            try:
+                msg = self._conn.recv()
+            except (EOFError, OSError):
+                return
+            if msg[0] == "snap":
+                _k, snap, self.stats, self.paused = msg
+                if self._on_snapshot is not None:
+                    try:
+                        self._on_snapshot(snap)
+                    except Exception as exc:  # noqa: BLE001 - drawing must not stop reading
+                        self.last_error = exc
+            elif msg[0] == "result":
+                box = self._pending.get(msg[1])
+                if box is not None:
+                    box.put((msg[2], msg[3]))
+
+    def stop(self) -> None:
+        """Stop the child (terminated if it does not exit within 5 s)."""
+        try:
+            with self._send_lock:
+                self._out.send(("stop",))
+        except (OSError, ValueError):
+            pass
+        try:
+            self._proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self._proc.terminate()
+            self._proc.wait(timeout=5.0)
+        self._out.close()
+        self._conn.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Child entry point: ``python -m server.live_process READ_FD WRITE_FD``."""
+    args = sys.argv[1:] if argv is None else argv
+    inbox = Connection(int(args[0]), writable=False)
+    out = Connection(int(args[1]), readable=False)
+    _child(inbox, out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
