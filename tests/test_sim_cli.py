@@ -23,7 +23,7 @@ def _args(**kw):
     ("kw", "option"),
     [
         ({"name": "nope"}, "NAME"),
-        ({"name": "walk-push"}, "NAME"),
+        ({"name": "walk"}, "NAME"),
         ({"strategies": "ankle,fly"}, "--strategies"),
         ({"strategies": ""}, "--strategies"),
         ({"push": "100,180"}, "--push"),

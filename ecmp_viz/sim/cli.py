@@ -1,6 +1,7 @@
 """``ecmp-viz simulate NAME [--strategies LIST] [--push F,DIR,DUR,START] [--duration S] --out LOG``.
 
-DESIGN.md contract 1. Runs the scenario with the push-recovery law, writes
+DESIGN.md contract 1. Runs the scenario with the push-recovery law (walking and
+stepping scenarios with :class:`ecmp_viz.sim.walking.WalkingSimulation`), writes
 the MCAP log (every tick, 1 kHz) and prints one JSON line with the outcome::
 
     {"scenario": ..., "strategies": [...], "recovered": bool, "fell": bool,
@@ -26,9 +27,6 @@ from typing import Any
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.wbc.qp import Strategies, WbcInputError
 
-#: Scenarios of DESIGN.md contract 1 that are not built yet (issue 5).
-NOT_YET = ("walk-push", "stand-step")
-
 
 class SimulateOptionError(EcmpVizError, ValueError):
     """A ``simulate`` option has a bad value (the message names the option)."""
@@ -47,8 +45,6 @@ def build_config(args: Any):  # noqa: ANN201 - ScenarioConfig (lazy mujoco impor
     from ecmp_viz.sim.world import Push, WorldConfigError
 
     name = str(args.name)
-    if name in NOT_YET:
-        raise SimulateOptionError(f"NAME: scenario {name!r} is not implemented yet (issue 5)")
     try:
         cfg = scenario(name)
     except ScenarioNotFoundError:
@@ -96,17 +92,19 @@ def simulate_command(args: Any, write_log: Callable[..., int]) -> int:
         raise SimulateOptionError(f"--out {out!r}: folder {str(path.parent)!r} does not exist")
     cfg = build_config(args)
 
-    from ecmp_viz.sim.metrics import outcome
-    from ecmp_viz.sim.runner import Simulation
+    from ecmp_viz.sim.metrics import outcome, walk_outcome
+    from ecmp_viz.sim.walking import simulation_for
 
     t0 = time.perf_counter()
-    rec = Simulation(cfg).run()
+    rec = simulation_for(cfg).run()
     try:
         frames = write_log(rec, path)
     except OSError as exc:
         raise SimulateOptionError(f"--out {out!r}: cannot write ({exc.strerror})") from None
     wall = time.perf_counter() - t0
-    print(json.dumps(summary(rec, outcome(rec), str(path), frames, wall)))
+    # walking / stepping: slip per contact interval, DCM error < 2 cm over the last 0.3 s
+    out_ = walk_outcome(rec) if cfg.walk is not None else outcome(rec)
+    print(json.dumps(summary(rec, out_, str(path), frames, wall)))
     sys.stdout.flush()
     return 0
 

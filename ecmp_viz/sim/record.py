@@ -97,6 +97,16 @@ _INT_FIELDS = (
 #: Step-strategy phase codes of ``step_phase`` (eqs. 75–78).
 STEP_PHASE_CODES = {"none": 0, "step_adjusting": 1, "step_saturated": 2}
 _STEP_KEYS = ("delta_e1_xy", "delta_e2_xy", "delta_pt_xy", "delta_e_ankle_xy")
+#: Phase names of a walking log (fig. 34): the law's phases and the step strategy's.
+LOG_PHASES = ("nominal", "ankle_saturated", "hip_height", "step_adjusting", "step_saturated")
+
+
+def log_phase_codes(record: dict) -> np.ndarray:
+    """Per tick, an index into :data:`LOG_PHASES`: ``hip_height`` (eq. 74) wins, then
+    the step strategy's phase (eqs. 75–78) when it adjusts, then the law's phase."""
+    law = np.asarray(record["phase"])
+    step = np.asarray(record.get("step_phase", np.zeros_like(law)))
+    return np.where(law == 2, 2, np.where(step > 0, step + 2, law))
 
 
 class Recorder:

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
+from ecmp_viz.control.step import StepLimits
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.model.ik import FrameTarget, stance_ik
@@ -42,7 +43,6 @@ from ecmp_viz.model.robot import GRAVITY, RobotModel
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
-from ecmp_viz.control.step import StepLimits
 from ecmp_viz.sim.gait import WalkConfig
 from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, Recorder
 from ecmp_viz.sim.world import (
@@ -160,10 +160,13 @@ SCENARIOS: dict[str, ScenarioConfig] = {
         walk=WalkConfig("in_place", n_steps=6),
     ),
     # exp. #3: walking forward (step 0.15 m, T_SS 0.9 s, T_DS 0.3 s), pushed from the front
-    # (100 N peak, 32.3 N·s) early in the swing of the right foot (footstep 3, left stance)
+    # with the paper's 100 N peak / 32.3 N·s during the swing of the right foot (footstep 3,
+    # left stance, 0.4 s into it); with touchdown shifts limited to 0.2 m from the stance
+    # foot and 0.6 m/s of swing, the phases run step_adjusting -> step_saturated ->
+    # hip_height as in the paper's fig. 34
     "walk-push": ScenarioConfig(
         "walk-push",
-        push=Push(100.0, 180.0, 0.507, 4.8),
+        push=Push(100.0, 180.0, 0.507, 5.1),
         duration_s=8.0,
         strategies=Strategies(step=True),
         k_hhv=0.1,
@@ -173,7 +176,7 @@ SCENARIOS: dict[str, ScenarioConfig] = {
             step_length_m=0.15,
             t_ss_s=0.9,
             t_ds_s=0.3,
-            limits=StepLimits(reach_x_m=0.25),
+            limits=StepLimits(reach_x_m=0.2, max_swing_speed_mps=0.6),
         ),
     ),
     # sec. 5.2.2: standing, a push the ankle cannot absorb triggers a step in place

@@ -281,9 +281,12 @@ class WalkingSimulation(Simulation):
         offset = np.array([landed[0] - planned[0], landed[1] - planned[1], 0.0])
         for j in range(i, len(st.steps)):
             st.steps[j] = Footstep(st.steps[j].side, st.steps[j].position + offset)
-        wps = np.array(st.nominal.plan.waypoints_m)
-        wps[i + 1 :] += offset  # waypoint 0 is the initial midpoint, i + 1 footstep i
-        st.nominal = st.nominal.with_waypoints(wps)
+        plan = st.nominal.plan
+        wps = np.array(plan.waypoints_m)
+        wps[i + 1 : -1] += offset  # waypoint 0 is the initial midpoint, i + 1 footstep i
+        wps[-1] = 0.5 * (wps[-2] + wps[-3])  # the final midpoint of the last two footsteps
+        final = wps[-1] + np.array([0.0, 0.0, plan.segments[-1].delta_z_m])  # rest (eq. 19)
+        st.nominal = DcmReference.from_plan(replace(plan, waypoints_m=wps, final_dcm_m=final))
         st.touchdowns.append((float(t), side, tuple(landed[:2]), tuple(planned[:2])))
         st.in_contact[side] = True
         st.swing = st.swing_side = st.swing_step = st.frozen = None

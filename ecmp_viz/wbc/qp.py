@@ -56,8 +56,9 @@ class Strategies:
     Attributes:
         hip: allow a torque about the CoM different from τ_c_cmd (angular momentum).
         height: allow a vertical CoM force different from f_cmd,z (height variation).
-        step: the step strategy was asked for (eqs. 75–78). Standing scenarios
-            do not step yet (issue 5); the flag is carried into the log.
+        step: the step strategy (eqs. 75–78): touchdown adjustment while walking,
+            step-in-place trigger while standing (``ecmp_viz.sim.walking``; scenarios
+            without a walk config stand still whatever the flag).
     """
 
     hip: bool = True
