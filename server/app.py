@@ -26,25 +26,22 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.geometry.sets import FrameSets, compute_sets
+from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
-from server import colors
 from server.analysis_source import load_any
-from server.live_gui import LiveMode, snapshot_frame
+from server.cones_view import CONE_LAYERS, ConesView
+from server.live_gui import LiveMode
 from server.panels import NO_LOG, ExplorerPanel
 from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
 from server.records import Rendered, bundled_scenarios, describe
+from server.render import RenderMixin
 from server.robot import TORO_URDF, RobotView
 from server.scene import FrameView
+from server.teaching import LESSONS, TeachingPanel, lesson_scenarios
 from server.volume_view import VolumeView
 from server.whatif import (
     Overrides,
-    apply_overrides,
-    nominal_ecmp,
-    summarize,
-    summary_markdown,
 )
 from server.worker import LatestWorker
 
@@ -57,12 +54,9 @@ DEMO_LOG = DEMO_DIR / "balance-push.mcap"
 CAMERA_POSITION = (2.0, -2.35, 1.75)
 CAMERA_LOOK_AT = (0.0, 0.0, 0.72)
 CAMERA_FOV_RAD = 0.75
-_CACHE_SIZE = 256
-#: Rate of the set computations of the live session [Hz] (the robot moves at 30 Hz).
-LIVE_SETS_HZ = 10.0
 
 
-class App:
+class App(RenderMixin):
     """The viewer: scene, explorer and playback panels and a render worker on one viser server.
 
     Two modes: the *explorer* shows one scenario of the dropdown; a *playback*
@@ -106,6 +100,10 @@ class App:
         self.scenarios = dict(scenarios) if scenarios is not None else bundled_scenarios()
         if not self.scenarios:
             raise ValueError("no scenarios to show")
+        lessons = lesson_scenarios(self.scenarios)
+        self.lessons = [ls for i, ls in enumerate(LESSONS) if ls.scene_name(i) in lessons]
+        self._lesson_names = list(lessons)
+        self.scenarios.update(lessons)
         if verbose:
             self.server = viser.ViserServer(host=host, port=port, verbose=True)
         else:  # viser prints its banner whatever `verbose` says; serve() prints one line
@@ -131,6 +129,7 @@ class App:
         self.view = FrameView(scene)
         self.traces = TraceView(scene)
         self.volume = VolumeView(scene)
+        self.cones = ConesView(scene)
         self.robot: RobotView | None = None
         if robot and TORO_URDF.exists():
             try:
@@ -168,6 +167,14 @@ class App:
             leave=lambda: self.select_scenario(self._name),
         )
         self._live_sets: tuple[float, Overrides, FrameSets, int] | None = None
+        self.teaching = TeachingPanel(self.server.gui, self.lessons, on_show=self.show_lesson)
+        with self.server.gui.add_folder("Export", expand_by_default=False, order=90):
+            self.shot_button = self.server.gui.add_button(
+                "save screenshot (PNG)", icon=viser.Icon.CAMERA
+            )
+            self.shot_status = self.server.gui.add_markdown("")
+        self.shot_button.on_click(lambda ev: self.screenshot(ev.client))
+        self.last_screenshot: Path | None = None
         self.select_scenario(self._name)
 
     # ------------------------------------------------------------- control
@@ -264,6 +271,35 @@ class App:
             self._overrides = Overrides()
             self._live_sets = None
 
+    def show_lesson(self, i: int) -> int:
+        """Teaching mode: show lesson ``i``'s scene with its slider values and layers."""
+        lesson = self.lessons[i]
+        self.select_scenario(self._lesson_names[i])
+        for layer, on in lesson.layers.items():
+            self.set_layer(layer, on)
+        if lesson.overrides.active:
+            return self.set_overrides(lesson.overrides)
+        return self.request_redraw()
+
+    def screenshot(self, client: viser.ClientHandle | None = None) -> Path:
+        """Save the view of ``client`` (default: the first connected) as a PNG in out_dir.
+
+        Raises:
+            RuntimeError: no browser is connected (the browser renders the picture).
+        """
+        from server.export import save_screenshot
+
+        if client is None:
+            clients = self.server.get_clients()
+            if not clients:
+                raise RuntimeError("no browser connected: the screenshot is rendered by one")
+            client = clients[min(clients)]
+        self.shot_status.content = "Rendering …"
+        path = save_screenshot(client, self.out_dir / "screenshots")
+        self.last_screenshot = path
+        self.shot_status.content = f"Saved `{path}` (and sent as a download)."
+        return path
+
     def play_sweep(self) -> PlaybackSession:
         """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""
         s = self.scenario
@@ -322,6 +358,10 @@ class App:
             self.volume.set_visible(visible)
             self._worker.request()
             return
+        if layer in CONE_LAYERS:
+            self.cones.set_visible(layer.removeprefix("cone_"), visible)
+            self._worker.request()
+            return
         self.view.set_visible(layer, visible)
 
     def request_redraw(self) -> int:
@@ -341,142 +381,6 @@ class App:
         self.server.stop()
 
     # -------------------------------------------------------------- render
-    def sets_for(
-        self, key: object, scenario: Scenario, overrides: Overrides
-    ) -> tuple[Frame, FrameSets, float]:
-        """The (overridden) frame and its sets, from the LRU cache when computed before."""
-        frame = apply_overrides(scenario.frame, overrides)
-        k = (key, overrides)
-        with self._lock:
-            sets = self._cache.get(k)
-            if sets is not None:
-                self._cache.move_to_end(k)
-                return frame, sets, 0.0
-        t0 = time.perf_counter()
-        sets = compute_sets(frame, constraints=scenario.constraints)
-        dt = time.perf_counter() - t0
-        with self._lock:
-            self._cache[k] = sets
-            while len(self._cache) > _CACHE_SIZE:
-                self._cache.popitem(last=False)
-        return frame, sets, dt
-
-    def _render(self) -> None:
-        with self._lock:
-            name, overrides, session = self._name, self._overrides, self._session
-        snap = self.live.snapshot
-        if snap is not None and self.live.running:
-            self._render_live(snap, overrides)
-            return
-        if session is None:
-            scenario = self.scenarios[name]
-            frame, sets, compute_s = self.sets_for(name, scenario, overrides)
-            self.draw(name, scenario, frame, sets, overrides, compute_s, key=(name, overrides))
-            return
-        i = session.clock.index
-        pf = session.frames[i]
-        if overrides.active:
-            frame, sets, compute_s = self.sets_for((id(session), i), pf.scenario, overrides)
-        else:
-            frame = pf.scenario.frame
-            sets, compute_s = session.cache.get(i)
-        self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
-        key = (id(session), i, overrides)
-        self.draw(session.name, pf.scenario, frame, sets, overrides, compute_s, pf, i, key)
-        if self.playback_panel is not None and self.playback_panel.session is session:
-            self.playback_panel.show(i)
-
-    def _render_live(self, snap, overrides: Overrides) -> None:  # noqa: ANN001 - LiveSnapshot
-        """Draw a live snapshot; its sets are recomputed at most LIVE_SETS_HZ times a second."""
-        pf = snapshot_frame(snap)
-        frame = apply_overrides(pf.scenario.frame, overrides)
-        now = time.monotonic()
-        cached = self._live_sets
-        compute_s = 0.0
-        if (
-            cached is None
-            or cached[1] != overrides
-            or now - cached[0] >= 1.0 / LIVE_SETS_HZ
-            or snap.fallen
-        ):
-            t0 = time.perf_counter()
-            try:
-                sets = compute_sets(frame, constraints=pf.scenario.constraints)
-            except Exception:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
-                if cached is None:
-                    raise
-                sets = cached[2]
-            compute_s = time.perf_counter() - t0
-            cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
-            self._live_sets = cached
-        self.live.show_status(snap)
-        self.draw(
-            f"live: {snap.scenario}",
-            pf.scenario,
-            frame,
-            cached[2],
-            overrides,
-            compute_s,
-            pf,
-            key=("live", cached[3], overrides),
-            numbers=compute_s > 0.0,
-        )
-
-    def draw(
-        self,
-        name: str,
-        scenario: Scenario,
-        frame: Frame,
-        sets: FrameSets,
-        overrides: Overrides,
-        compute_s: float = 0.0,
-        playback_frame: PlaybackFrame | None = None,
-        index: int | None = None,
-        key: object = None,
-        numbers: bool = True,
-    ) -> Rendered:
-        """Update the scene and the numbers panel for a frame and its sets.
-
-        ``key`` identifies the frame and overrides for the 3D-volume cache
-        (None: not cached); ``numbers=False`` leaves the numbers panel as it is.
-        """
-        t0 = time.perf_counter()
-        summary = summarize(frame, sets, scenario.k_nom)
-        e_nom = nominal_ecmp(frame, scenario.k_nom)
-        pf = playback_frame
-        with self.server.atomic():
-            self.view.draw(
-                frame,
-                sets,
-                e_nom,
-                markers=None if pf is None else pf.markers,
-                push=None if pf is None else pf.push,
-            )
-            if self.robot is not None and pf is not None and pf.base_position is not None:
-                wxyz = pf.base_wxyz if pf.base_wxyz is not None else np.array([1.0, 0, 0, 0])
-                self.robot.pose(pf.base_position, wxyz, pf.joints)
-            self.volume.draw(
-                key if key is not None else object(),
-                frame,
-                sets.constraints,
-                bounded=not sets.unbounded.get("feasible", False),
-            )
-        if numbers:
-            self.panel.numbers.content = summary_markdown(name, frame, summary, colors.SET_LABELS)
-        self._version += 1
-        r = Rendered(
-            name=name,
-            frame=frame,
-            sets=sets,
-            summary=summary,
-            overrides=overrides,
-            version=self._version,
-            compute_s=compute_s,
-            draw_s=time.perf_counter() - t0,
-            index=index,
-        )
-        self.current = r
-        return r
 
 
 def start(
@@ -486,10 +390,17 @@ def start(
     robot: bool = True,
     log_dir: Path | None = DEMO_DIR,
     verbose: bool = False,
+    out_dir: Path | None = None,
 ) -> App:
     """Start the viewer without blocking; call ``app.stop()`` when done (see :class:`App`)."""
     return App(
-        host=host, port=port, scenarios=scenarios, robot=robot, log_dir=log_dir, verbose=verbose
+        host=host,
+        port=port,
+        scenarios=scenarios,
+        robot=robot,
+        log_dir=log_dir,
+        verbose=verbose,
+        out_dir=out_dir,
     )
 
 

@@ -13,6 +13,7 @@ import viser
 
 from ecmp_viz.geometry.frame import Frame
 from server import colors
+from server.cones_view import CONE_LAYERS
 from server.scene import LAYERS
 from server.whatif import E_Z_RANGE, MU_RANGE, TAU_RANGE, Overrides, frame_mu
 
@@ -102,12 +103,12 @@ class ExplorerPanel:
             )
         with gui.add_folder("Numbers"):
             self.numbers = gui.add_markdown("")
+        off = {"volume", *CONE_LAYERS}
         with gui.add_folder("Layers", expand_by_default=False):
             gui.add_html(_legend_html())
-            extra = {"robot": "robot", "volume": "3D feasible volume (slower)"}
+            extra = {"robot": "robot", "volume": "3D feasible volume (slower)", **CONE_LAYERS}
             self.layers = {
-                k: gui.add_checkbox(label, k != "volume")
-                for k, label in {**LAYERS, **extra}.items()
+                k: gui.add_checkbox(label, k not in off) for k, label in {**LAYERS, **extra}.items()
             }
 
         self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))

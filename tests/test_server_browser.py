@@ -66,10 +66,10 @@ def _near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> np.ndarr
 
 
 @pytest.fixture(scope="module")
-def app():
+def app(tmp_path_factory):
     from server.app import start
 
-    a = start(host="127.0.0.1", port=_free_port())
+    a = start(host="127.0.0.1", port=_free_port(), out_dir=tmp_path_factory.mktemp("out"))
     assert a.wait_idle(timeout=30)
     yield a
     a.stop()
@@ -85,6 +85,7 @@ def context():
             args=CHROMIUM_ARGS,
             headless=True,
             viewport=VIEWPORT,
+            accept_downloads=True,
         )
         requests: list[str] = []
         ctx.on("request", lambda r: requests.append(r.url))
@@ -309,3 +310,75 @@ def test_client_disconnect_leaves_server_healthy(context, page, app):
     finally:
         again.close()
     app.wait_idle(app.reset_overrides())
+
+
+def _expand(page, folder: str) -> None:
+    """Open a collapsed GUI folder by its title."""
+    page.get_by_text(folder, exact=True).first.click()
+    page.wait_for_timeout(300)
+
+
+def test_live_push_button_pushes_the_robot(page, app, shots):
+    _expand(page, "Live simulation (MuJoCo)")
+    page.get_by_role("button", name="start live session").click()
+    _until(
+        lambda: app.live.snapshot is not None and app.live.snapshot.t_s > 0.5,
+        timeout=90,
+        what="the live session running",
+    )
+    _until(lambda: app.current.name == "live: stand", what="the scene shows the live session")
+    assert app.robot is not None
+    before = app.live.snapshot
+    q0 = app.robot.q.copy()
+    # The push panel's defaults: 150 N for 0.2 s towards 180° (-x).
+    page.get_by_role("button", name="apply push").click()
+
+    def arrow_dx() -> float:
+        segs = app.view.state.segments["push"]
+        return float(segs[0, 1, 0] - segs[0, 0, 0]) if len(segs) else 0.0
+
+    # drawn along -x, its length ∝ force (0.6 m at the 150 N peak)
+    _until(lambda: arrow_dx() < -0.2, timeout=10, what="the push arrow")
+    _until(
+        lambda: app.live.snapshot.dcm[0] - before.dcm[0] < -0.03,
+        timeout=30,
+        what="the DCM moving in the push direction",
+    )
+    page.wait_for_timeout(300)
+    after = app.live.snapshot
+    d = after.dcm - before.dcm
+    assert abs(d[1]) < 0.5 * abs(d[0])  # along the push, not sideways
+    assert after.com[0] < before.com[0]
+    assert not after.fallen
+    assert not np.array_equal(app.robot.q, q0)  # the robot in the scene follows the simulation
+    assert app.current.sets.polygons["feasible"].shape[0] >= 3
+    PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "live_push.png")
+    page.get_by_role("button", name="stop").click()
+    _until(
+        lambda: not app.live.running and not app.current.name.startswith("live"),
+        what="back to the explorer",
+    )
+
+
+def test_teaching_next_and_previous(page, app):
+    _expand(page, "Teaching (guided lessons)")
+    page.get_by_role("button", name="next ▶").click()
+    first = app.lessons[0].scene_name(0)
+    _until(lambda: app.current.name == first, what="lesson 1")
+    page.get_by_role("button", name="next ▶").click()
+    _until(lambda: app.current.name == app.lessons[1].scene_name(1), what="lesson 2")
+    page.get_by_text(app.lessons[1].title, exact=False).first.wait_for(timeout=10_000)
+    page.get_by_role("button", name="◀ previous").click()
+    _until(lambda: app.current.name == first, what="back to lesson 1")
+    # lesson 1 turns the analytic cones on
+    assert app.cones.visible["cop"] and app.cones.status.get("cop") == "analytic"
+
+
+def test_screenshot_button_saves_a_png(page, app):
+    _expand(page, "Export")
+    with page.expect_download(timeout=60_000) as dl:
+        page.get_by_role("button", name="save screenshot (PNG)").click()
+    _until(lambda: app.last_screenshot is not None, timeout=30, what="the screenshot file")
+    img = np.asarray(PIL_Image.open(app.last_screenshot).convert("RGB"), dtype=np.int16)
+    assert img.shape[0] >= 100 and img.std() > 10.0
+    assert dl.value.suggested_filename == app.last_screenshot.name

@@ -1,0 +1,207 @@
+"""From the app's state to the scene: the render worker's job and the scene/panel update.
+
+:class:`RenderMixin` is the half of :class:`server.app.App` that runs in the
+render worker thread: it reads the mode (explorer, playback, live) and the
+what-if overrides, gets the sets (the LRU cache, the playback's per-frame
+cache or the analysis, or a fresh computation at most
+:data:`LIVE_SETS_HZ` times a second for the live session) and updates every
+scene layer inside one ``server.atomic()`` block.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from typing import TYPE_CHECKING
+
+import numpy as np
+import viser
+
+from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.geometry.sets import FrameSets, compute_sets
+from ecmp_viz.scenario import Scenario
+from server import colors
+from server.cones_view import ConesView
+from server.live_gui import LiveMode, snapshot_frame
+from server.playback import PlaybackFrame
+from server.records import Rendered
+from server.scene import FrameView
+from server.volume_view import VolumeView
+from server.whatif import (
+    Overrides,
+    apply_overrides,
+    nominal_ecmp,
+    summarize,
+    summary_markdown,
+)
+
+if TYPE_CHECKING:
+    from ecmp_viz.sim.live import LiveSnapshot
+    from server.panels import ExplorerPanel
+    from server.playback_gui import PlaybackPanel, PlaybackSession
+    from server.robot import RobotView
+
+_CACHE_SIZE = 256
+#: Rate of the set computations of the live session [Hz] (the robot moves at 30 Hz).
+LIVE_SETS_HZ = 10.0
+
+
+class RenderMixin:
+    """Render half of the app (see the module docstring); the app sets these attributes."""
+
+    server: viser.ViserServer
+    scenarios: dict[str, Scenario]
+    view: FrameView
+    volume: VolumeView
+    cones: ConesView
+    robot: RobotView | None
+    panel: ExplorerPanel
+    playback_panel: PlaybackPanel | None
+    live: LiveMode
+    current: Rendered | None
+    _lock: threading.Lock
+    _name: str
+    _overrides: Overrides
+    _session: PlaybackSession | None
+    _cache: OrderedDict[tuple[object, ...], FrameSets]
+    _live_sets: tuple[float, Overrides, FrameSets, int] | None
+    _version: int
+
+    def sets_for(
+        self, key: object, scenario: Scenario, overrides: Overrides
+    ) -> tuple[Frame, FrameSets, float]:
+        """The (overridden) frame and its sets, from the LRU cache when computed before."""
+        frame = apply_overrides(scenario.frame, overrides)
+        k = (key, overrides)
+        with self._lock:
+            sets = self._cache.get(k)
+            if sets is not None:
+                self._cache.move_to_end(k)
+                return frame, sets, 0.0
+        t0 = time.perf_counter()
+        sets = compute_sets(frame, constraints=scenario.constraints)
+        dt = time.perf_counter() - t0
+        with self._lock:
+            self._cache[k] = sets
+            while len(self._cache) > _CACHE_SIZE:
+                self._cache.popitem(last=False)
+        return frame, sets, dt
+
+    def _render(self) -> None:
+        with self._lock:
+            name, overrides, session = self._name, self._overrides, self._session
+        snap = self.live.snapshot
+        if snap is not None and self.live.running:
+            self._render_live(snap, overrides)
+            return
+        if session is None:
+            scenario = self.scenarios[name]
+            frame, sets, compute_s = self.sets_for(name, scenario, overrides)
+            self.draw(name, scenario, frame, sets, overrides, compute_s, key=(name, overrides))
+            return
+        i = session.clock.index
+        pf = session.frames[i]
+        if overrides.active:
+            frame, sets, compute_s = self.sets_for((id(session), i), pf.scenario, overrides)
+        else:
+            frame = pf.scenario.frame
+            sets, compute_s = session.cache.get(i)
+        self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
+        key = (id(session), i, overrides)
+        self.draw(session.name, pf.scenario, frame, sets, overrides, compute_s, pf, i, key)
+        if self.playback_panel is not None and self.playback_panel.session is session:
+            self.playback_panel.show(i)
+
+    def _render_live(self, snap: LiveSnapshot, overrides: Overrides) -> None:
+        """Draw a live snapshot; its sets are recomputed at most LIVE_SETS_HZ times a second."""
+        pf = snapshot_frame(snap)
+        frame = apply_overrides(pf.scenario.frame, overrides)
+        now = time.monotonic()
+        cached = self._live_sets
+        compute_s = 0.0
+        if (
+            cached is None
+            or cached[1] != overrides
+            or now - cached[0] >= 1.0 / LIVE_SETS_HZ
+            or snap.fallen
+        ):
+            t0 = time.perf_counter()
+            try:
+                sets = compute_sets(frame, constraints=pf.scenario.constraints)
+            except Exception:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
+                if cached is None:
+                    raise
+                sets = cached[2]
+            compute_s = time.perf_counter() - t0
+            cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
+            self._live_sets = cached
+        self.live.show_status(snap)
+        self.draw(
+            f"live: {snap.scenario}",
+            pf.scenario,
+            frame,
+            cached[2],
+            overrides,
+            compute_s,
+            pf,
+            key=("live", cached[3], overrides),
+            numbers=compute_s > 0.0,
+        )
+
+    def draw(
+        self,
+        name: str,
+        scenario: Scenario,
+        frame: Frame,
+        sets: FrameSets,
+        overrides: Overrides,
+        compute_s: float = 0.0,
+        playback_frame: PlaybackFrame | None = None,
+        index: int | None = None,
+        key: object = None,
+        numbers: bool = True,
+    ) -> Rendered:
+        """Update the scene and the numbers panel for a frame and its sets.
+
+        ``key`` identifies the frame and overrides for the 3D-volume cache
+        (None: not cached); ``numbers=False`` leaves the numbers panel as it is.
+        """
+        t0 = time.perf_counter()
+        summary = summarize(frame, sets, scenario.k_nom)
+        e_nom = nominal_ecmp(frame, scenario.k_nom)
+        pf = playback_frame
+        with self.server.atomic():
+            self.view.draw(
+                frame,
+                sets,
+                e_nom,
+                markers=None if pf is None else pf.markers,
+                push=None if pf is None else pf.push,
+            )
+            if self.robot is not None and pf is not None and pf.base_position is not None:
+                wxyz = pf.base_wxyz if pf.base_wxyz is not None else np.array([1.0, 0, 0, 0])
+                self.robot.pose(pf.base_position, wxyz, pf.joints)
+            self.cones.draw(key if key is not None else object(), frame, sets)
+            self.volume.draw(
+                key if key is not None else object(),
+                frame,
+                sets.constraints,
+                bounded=not sets.unbounded.get("feasible", False),
+            )
+        if numbers:
+            self.panel.numbers.content = summary_markdown(name, frame, summary, colors.SET_LABELS)
+        self._version += 1
+        r = Rendered(
+            name=name,
+            frame=frame,
+            sets=sets,
+            summary=summary,
+            overrides=overrides,
+            version=self._version,
+            compute_s=compute_s,
+            draw_s=time.perf_counter() - t0,
+            index=index,
+        )
+        self.current = r
+        return r

@@ -1,0 +1,217 @@
+"""Live session, analysis playback, analytic cones, teaching lessons, PNG export (no browser)."""
+
+from __future__ import annotations
+
+import io
+import time
+
+import numpy as np
+import pytest
+
+from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.analytic import cone_of
+from ecmp_viz.geometry.sets import compute_sets
+from ecmp_viz.sim.live import LiveRunner, LiveSession, merge_records
+from ecmp_viz.wbc.qp import Strategies
+from server.records import bundled_scenarios
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A 0.4 s live recording with a push, written as a log and analysed."""
+    from loaders.analyze import analyze_log
+    from loaders.sim_log import write_log
+
+    s = LiveSession("stand")
+    s.advance(0.05)
+    s.start_recording()
+    s.push(150.0, 90.0, 0.15)
+    for _ in range(8):
+        s.advance(0.05)
+    rec = s.stop_recording()
+    d = tmp_path_factory.mktemp("live")
+    log = d / "live-stand.mcap"
+    write_log(rec, log, stride=10)
+    analyze_log(log, d / "live-stand", workers=1)
+    return s, rec, log, d / "live-stand" / "analysis.mcap"
+
+
+def test_live_session_push_moves_the_dcm_along_it(recorded):
+    s, rec, _log, _a = recorded
+    dcm = rec["dcm"]
+    assert len(rec["time_ns"]) == 400  # 8 chunks of 50 ticks, nothing lost between chunks
+    assert np.all(np.diff(rec["time_ns"]) == 1_000_000)
+    # 90° = +y: the DCM moves along +y, hardly along x
+    k = int(np.argmax(np.abs(dcm[:, 1] - dcm[0, 1])))
+    dy, dx = dcm[k, 1] - dcm[0, 1], dcm[k, 0] - dcm[0, 0]
+    assert dy > 0.03 and abs(dx) < 0.3 * dy
+    assert rec["meta"]["push"]["direction_deg"] == 90.0
+    assert np.any(rec["push_force"][:, 1] > 100.0)
+    snap = s.snapshot
+    assert not snap.fallen and len(snap.contacts) == 2
+    f = snap.frame()
+    assert f.e_z == pytest.approx(snap.e_cmd[2]) and np.allclose(f.tau_c, snap.tau_c_cmd)
+
+
+def test_live_strategies_and_mu_reach_the_controller():
+    s = LiveSession("balance-push")
+    s.set_strategies(Strategies(hip=False, height=False))
+    assert s.config.strategies.names == ("ankle",)
+    assert not s.sim.balance.law_gains.hhv_enabled
+    s.set_mu(0.2)
+    assert all(t.contact.mu == 0.2 for t in s.sim.contact_tasks)
+    snap = s.advance(0.01)
+    assert snap.strategies == ("ankle",) and snap.mu == 0.2
+    assert all(c.mu == 0.2 for c in snap.contacts)
+
+
+def test_merge_records_joins_chunks():
+    a = {"time_ns": np.arange(3), "q": np.zeros((3, 2)), "touched_bodies": ["x"]}
+    b = {"time_ns": np.arange(3, 5), "q": np.ones((2, 2)), "touched_bodies": ["y"]}
+    meta = {"push": None, "timing_s": {"wbc": np.zeros(3)}}
+    a["meta"], b["meta"] = meta, {"push": {"peak_N": 1.0}, "timing_s": {"wbc": np.ones(2)}}
+    m = merge_records([a, b])
+    assert list(m["time_ns"]) == [0, 1, 2, 3, 4] and m["q"].shape == (5, 2)
+    assert m["touched_bodies"] == ["x", "y"] and m["meta"]["push"] == {"peak_N": 1.0}
+    assert len(m["meta"]["timing_s"]["wbc"]) == 5
+    with pytest.raises(ValueError):
+        merge_records([])
+
+
+def test_runner_never_runs_ahead_of_the_wall_clock():
+    snaps = []
+    r = LiveRunner(LiveSession("stand"), on_snapshot=lambda sn: snaps.append(sn.t_s))
+    try:
+        t0 = time.monotonic()
+        time.sleep(1.0)
+        assert r.call("push", 100.0, 0.0, 0.1) is None
+        sim_t = r.session.t
+        wall = time.monotonic() - t0
+        assert 0.0 < sim_t <= wall + 0.06  # paced: at most one chunk ahead
+        assert snaps and snaps == sorted(snaps)
+        with pytest.raises(KeyError):
+            r.call("not_a_command")
+        snap = r.call("reset", "multi-contact", Strategies())
+        assert snap.scenario == "multi-contact" and snap.t_s == 0.0
+        assert r.call("set_paused", True) is True
+    finally:
+        r.stop()
+    assert not r.alive
+
+
+def test_analysis_playback_uses_the_precomputed_sets(recorded):
+    from loaders.analyze import read_analysis_mcap
+    from server.analysis_source import find_analysis, find_source_log, load_any
+
+    _s, _rec, log, analysis = recorded
+    assert find_source_log(analysis) == log.resolve()
+    assert find_analysis(log) == analysis.resolve()
+    records = read_analysis_mcap(analysis)
+    for path in (analysis, log):  # the analysis file, or the log with its analysis next to it
+        loaded = load_any(path)
+        assert len(loaded.frames) == len(records)
+        f = loaded.frames[10]
+        assert f.sets is not None and f.sets.method == "analysis"
+        r = records[10]
+        assert np.allclose(f.sets.polygons["feasible"], np.asarray(r["feasible"]).reshape(-1, 2))
+        assert np.allclose(f.sets.polygons["ankle"], np.asarray(r["ankle"]).reshape(-1, 2))
+        assert f.info["limiting"] == r["limiting"] and f.phase
+
+
+def test_app_plays_an_analysis_without_recomputing(recorded):
+    from server.app import start
+
+    _s, _rec, _log, analysis = recorded
+    app = start(port=_port(), robot=False, log_dir=None)
+    try:
+        session = app.play_file(analysis)
+        session.cache.stop()
+        for i in (0, 5, len(session.frames) - 1):
+            session.clock.seek_index(i)
+            assert app.wait_idle(app.request_redraw())
+            assert app.current.index == i and app.current.compute_s == 0.0
+        assert session.cache.computed == 0
+        ankle = app.view.state.segments["sets/ankle"]
+        feas = app.view.state.segments["sets/feasible"]
+        assert len(ankle) > len(feas)  # dashed: many short pieces
+        lengths = np.linalg.norm(ankle[:, 1] - ankle[:, 0], axis=1)
+        assert lengths.max() <= 0.0201
+        assert "limiting" in app.playback_panel.status.content
+    finally:
+        app.stop()
+
+
+def _port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_analytic_cone_mesh_cuts_to_the_numeric_section():
+    from server.cones_view import ConesView, cone_mesh
+
+    s = bundled_scenarios()["single_support"]
+    frame = s.frame.replace(e_z=-0.2, tau_c=np.array([0.0, 10.0, 0.0]))
+    c = frame.contacts[0]
+    for kind in ("cop", "friction"):
+        v, faces = cone_mesh(cone_of(frame, c, kind).truncated(-0.3))
+        apex, base = v[0].astype(float), v[1:].astype(float)
+        t = (frame.e_z - apex[2]) / (base[:, 2] - apex[2])
+        section = poly.convex_hull(apex[:2] + t[:, None] * (base[:, :2] - apex[:2]))
+        numeric = compute_sets(frame, constraints=(kind,)).polygons[kind]
+        assert abs(poly.area(section)) == pytest.approx(abs(poly.area(numeric)), rel=1e-4)
+        assert len(faces) == 2 * len(base) - 2
+    view = ConesView(_FakeScene())  # type: ignore[arg-type]
+    view.set_visible("friction", True)
+    view.draw("k", frame, compute_sets(frame))
+    assert view.status["friction"] == "analytic"
+    two = bundled_scenarios()["double_support"].frame
+    view.set_visible("torsion_upper", True)
+    view.draw("k2", two, compute_sets(two))
+    assert view.status["friction"] == "volume" and view.status["torsion_upper"] == "unbounded"
+
+
+class _FakeScene:
+    def add_mesh_simple(self, *a, **k):  # noqa: ANN002, ANN003
+        return type("H", (), {"visible": True})()
+
+
+def test_every_lesson_caption_holds():
+    from server.teaching import LESSONS, lesson_scenarios
+    from server.whatif import apply_overrides, summarize
+
+    bundled = bundled_scenarios()
+    scenes = lesson_scenarios(bundled)
+    assert len(scenes) == len(LESSONS)
+    for i, lesson in enumerate(LESSONS):
+        sc = scenes[lesson.scene_name(i)]
+        frame = apply_overrides(sc.frame, lesson.overrides)
+        summary = summarize(frame, compute_sets(frame, constraints=sc.constraints))
+        if lesson.recovering is not None:
+            assert summary.recovering_empty is (not lesson.recovering), lesson.title
+    step = scenes[LESSONS[5].scene_name(5)].frame
+    assert step.contacts[1].position[0] == pytest.approx(0.25)
+
+
+def test_png_encoder_round_trips():
+    Image = pytest.importorskip("PIL.Image")
+    from server.export import png_bytes
+
+    rng = np.random.default_rng(0)
+    for c in (3, 4):
+        img = rng.integers(0, 255, (7, 5, c), dtype=np.uint8)
+        back = np.asarray(Image.open(io.BytesIO(png_bytes(img))))
+        assert back.shape == img.shape and np.array_equal(back, img)
+    with pytest.raises(ValueError):
+        png_bytes(np.zeros((4, 4)))
+
+
+def test_dashed_pattern_is_continuous_along_a_loop():
+    from server.shapes import dashed, loop_segments
+
+    square = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])
+    d = dashed(loop_segments(square, 0.0), dash=0.02, gap=0.01)
+    total = np.linalg.norm(d[:, 1] - d[:, 0], axis=1).sum()
+    assert total == pytest.approx(0.4 * 2 / 3, abs=0.011)
