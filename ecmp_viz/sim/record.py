@@ -76,6 +76,7 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "in_contact": (2,),
     "swing_ref": (3,),
     "touchdown_xy": (2,),
+    "swing_t_remaining_s": (),
     "step_phase": (),
     "step_delta_e1_xy": (2,),
     "step_delta_e2_xy": (2,),
@@ -163,6 +164,7 @@ class Recorder:
             a["in_contact"][k] = walk["in_contact"]
             a["swing_ref"][k] = walk["swing_ref"]
             a["touchdown_xy"][k] = walk["touchdown_xy"]
+            a["swing_t_remaining_s"][k] = walk["swing_t_remaining_s"]
             a["step_phase"][k] = STEP_PHASE_CODES[walk["step_phase"]]
             for key in _STEP_KEYS:
                 a[f"step_{key}"][k] = walk[key]

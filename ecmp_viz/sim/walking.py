@@ -349,6 +349,9 @@ class WalkingSimulation(Simulation):
             "in_contact": (int(st.in_contact["left"]), int(st.in_contact["right"])),
             "swing_ref": np.zeros(3) if st.swing is None else st.swing.sample(self.d.time)[0],
             "touchdown_xy": z2 if st.swing is None else st.swing.target_m[:2].copy(),
+            "swing_t_remaining_s": 0.0
+            if st.swing is None
+            else max(0.0, st.swing.t1_s - float(self.d.time)),
             "step_phase": "none" if adj is None else adj.phase,
             "delta_e1_xy": z2 if adj is None else adj.delta_e1_xy,
             "delta_e2_xy": z2 if adj is None else adj.delta_e2_xy,
