@@ -24,7 +24,16 @@ messages are also serialised and sent to a client while measuring.
 ``--log PATH`` plays a log instead (e.g. ``assets/demo/balance-push.mcap``:
 robot posed per frame, logged markers, push arrow, at 50 Hz).
 
-Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``.
+``--live SECONDS`` measures the live MuJoCo session instead: the
+``balance-push`` scenario (one 103 N push in the middle) shown in the scene
+for SECONDS with the runner in a child process and then in a thread of the
+server; reports the real-time factor (simulated / wall time), the wall time
+dropped to stay real-time, the snapshots and redraws per second, and the
+CPU real-time factor (simulated / CPU seconds of the simulation thread: what
+one idle core would give, independent of other processes' load).
+
+Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``
+or ``python benchmarks/viewer.py --live 10 --browser``.
 """
 
 from __future__ import annotations
@@ -116,13 +125,62 @@ def _connect_browser(stack: ExitStack, url: str) -> None:
     page.get_by_text("Connected").first.wait_for(timeout=30_000)
 
 
+def _live(app: App, seconds: float, process: bool) -> dict[str, object]:
+    """Run the live session for ``seconds`` and report its pacing."""
+    app.live.process = process
+    app.live.start("balance-push")
+    time.sleep(0.5)  # start-up (the first chunks build the controllers)
+    r = app.live.runner
+    assert r is not None
+    base = r.call("stats")
+    v0, t0 = app.current.version if app.current else 0, time.monotonic()
+    time.sleep(seconds / 2)
+    app.live.push(102.7, 180.0, 0.5)
+    time.sleep(seconds / 2)
+    st = r.call("stats")
+    wall = time.monotonic() - t0
+    draws = (app.current.version if app.current else 0) - v0
+    fell = bool(app.live.snapshot is not None and app.live.snapshot.fallen)
+    app.live.stop()
+    sim = st.sim_s - base.sim_s
+    cpu = st.cpu_s - base.cpu_s
+    return {
+        "runner": "child process" if process else "thread",
+        "seconds": round(wall, 2),
+        "rtf": round(sim / max(st.wall_s - base.wall_s, 1e-9), 3),
+        "dropped_s": round(st.dropped_s - base.dropped_s, 3),
+        "cpu_rtf": round(sim / max(cpu, 1e-9), 3),
+        "snapshots_per_s": round((st.snapshots - base.snapshots) / wall, 1),
+        "redraws_per_s": round(draws / wall, 1),
+        "fell": fell,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=2, help="passes over the frames")
     ap.add_argument("--slider", type=int, default=80, help="slider changes to time")
     ap.add_argument("--browser", action="store_true", help="connect a headless Chromium")
     ap.add_argument("--log", default=None, help="play this MCAP log instead of the e_z sweeps")
+    ap.add_argument("--live", type=float, default=0.0, help="measure the live session [s]")
     args = ap.parse_args(argv)
+    if args.live > 0:
+        with ExitStack() as stack:
+            app = App(port=_free_port(), robot=True)
+            stack.callback(app.stop)
+            app.wait_idle(timeout=30)
+            if args.browser:
+                _connect_browser(stack, app.url)
+            runs = [_live(app, args.live, process) for process in (True, False)]
+        out_live = {
+            "browser_connected": bool(args.browser),
+            "live": runs,
+            "target": {"rtf": 1.0},
+            "meets_target": any(float(r["rtf"]) >= 0.99 for r in runs),  # type: ignore[arg-type]
+        }
+        json.dump(out_live, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
 
     rng = random.Random(0)
     with ExitStack() as stack:

@@ -270,6 +270,7 @@ class App(RenderMixin):
         with self._lock:
             self._overrides = Overrides()
             self._live_sets = None
+        self.panel.show_frame_values(self.scenario.frame)  # forget moved sliders
 
     def show_lesson(self, i: int) -> int:
         """Teaching mode: show lesson ``i``'s scene with its slider values and layers."""

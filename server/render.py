@@ -137,6 +137,8 @@ class RenderMixin:
             cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
             self._live_sets = cached
         self.live.show_status(snap)
+        if compute_s > 0.0:  # the sliders follow the commanded e_z / τ_c (at the sets' rate)
+            self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
         self.draw(
             f"live: {snap.scenario}",
             pf.scenario,

@@ -80,3 +80,45 @@ def test_serve_bad_log_is_one_line_and_exit_2(tmp_path):
     assert p.returncode == 2
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("ecmp-viz: error:") and "nope.mcap" in lines[0]
+
+
+def _synthetic_log(path) -> None:  # noqa: ANN001
+    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from loaders.writer import LogWriter
+
+    with LogWriter(path, synthetic_meta()) as w:
+        for i in range(100):
+            w.write_tick(i * 1_000_000, **synthetic_tick(i))
+
+
+def test_serve_analysis_mcap_finds_its_log_and_serves(tmp_path):
+    from loaders.analyze import analyze_log
+
+    log = tmp_path / "run.mcap"
+    _synthetic_log(log)
+    analyze_log(log, tmp_path / "run", workers=1)
+    p, port = _serve(str(tmp_path / "run" / "analysis.mcap"))
+    try:
+        _wait_http(port, p)
+        first = p.stdout.readline()
+        assert first.startswith("ecmp-viz: serving on"), first
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+
+
+def test_serve_analysis_without_its_log_is_one_line_and_exit_2(tmp_path):
+    from loaders.analyze import analyze_log
+
+    log = tmp_path / "run.mcap"
+    _synthetic_log(log)
+    analyze_log(log, tmp_path / "elsewhere" / "out", workers=1)
+    log.unlink()
+    p, _ = _serve(str(tmp_path / "elsewhere" / "out" / "analysis.mcap"))
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "analysis without its log" in lines[0], lines

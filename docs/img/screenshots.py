@@ -9,6 +9,7 @@ Run: ``python docs/img/screenshots.py``.
 
 from __future__ import annotations
 
+import shutil
 import socket
 import sys
 import tempfile
@@ -17,7 +18,8 @@ from pathlib import Path
 
 from playwright.sync_api import sync_playwright
 
-from server.app import start
+from loaders.analyze import analyze_log
+from server.app import DEMO_DIR, start
 from server.whatif import Overrides
 
 OUT = Path(__file__).resolve().parent
@@ -62,6 +64,8 @@ def main() -> int:
                 page.screenshot(path=str(OUT / name))
                 print(OUT / name)
 
+            for layer in ("cone_cop", "cone_friction", "cone_torsion_upper", "cone_torsion_lower"):
+                app.set_layer(layer, False)
             shot("explorer.png")
             app.set_layer("volume", True)
             shot("explorer_volume.png")
@@ -85,6 +89,33 @@ def main() -> int:
                 s.clock.seek_time(1.3)  # during the push: hip / height strategy
                 app.request_redraw()
                 shot("playback_balance_push.png")
+                # the same log with its analysis: ankle set dashed grey, modulated black
+                with tempfile.TemporaryDirectory() as tmp:
+                    log = Path(tmp) / "balance-push.mcap"
+                    shutil.copy(DEMO_DIR / "balance-push.mcap", log)
+                    analyze_log(log, Path(tmp) / "balance-push", workers=1)
+                    s = app.play_file(Path(tmp) / "balance-push" / "analysis.mcap")
+                    s.clock.seek_time(1.3)
+                    app.request_redraw()
+                    shot("playback_analysis.png")
+                app.close_playback()
+            # teaching mode: lesson 1 (analytic cones of one foot) and the roller-board lesson
+            page.get_by_text("Teaching (guided lessons)", exact=True).first.click()
+            app.teaching.show(0)
+            shot("teaching_cones.png")
+            app.teaching.show(7)
+            shot("teaching_roller_board.png")
+            page.get_by_text("Teaching (guided lessons)", exact=True).first.click()
+            # live session: push the robot and catch the push arrow and the moving sets
+            page.get_by_text("Live simulation (MuJoCo)", exact=True).first.click()
+            app.live.start("balance-push")
+            time.sleep(1.5)
+            app.live.push(160.0, 180.0, 0.4)
+            time.sleep(0.22)
+            app.wait_idle()
+            page.screenshot(path=str(OUT / "live_push.png"))
+            print(OUT / "live_push.png")
+            app.live.stop()
             ctx.close()
     finally:
         app.stop()
