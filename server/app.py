@@ -337,8 +337,14 @@ class App(RenderMixin):
         return self._worker.request()
 
     def reset_overrides(self) -> int:
-        """Back to the scenario's (or the logged frame's) own values."""
+        """Back to the scenario's (or the logged / live frame's) own values."""
         session = self._session
+        snap = self.live.snapshot
+        if self.live.running and snap is not None:
+            with self._lock:
+                self._overrides = Overrides()
+            self.panel.show_frame_values(snap.frame())
+            return self._worker.request()
         if session is None:
             return self.select_scenario(self._name)
         with self._lock:

@@ -26,9 +26,10 @@ import viser
 
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.scenario import Scenario
-from ecmp_viz.sim.live import LIVE_SCENARIOS, LiveRunner, LiveSession, LiveSnapshot
+from ecmp_viz.sim.live import LIVE_SCENARIOS, LiveSession, LiveSnapshot
 from ecmp_viz.sim.runner import scenario
 from ecmp_viz.wbc.qp import Strategies
+from server.live_runner import LiveRunner
 from server.playback import PlaybackFrame
 
 if TYPE_CHECKING:

@@ -3,14 +3,14 @@
 The simulation is CPU-bound Python; in the server's process it shares the
 interpreter lock with viser and the render worker, so with a browser connected
 it cannot use a second core. :class:`ProcessLiveRunner` runs a
-:class:`~ecmp_viz.sim.live.LiveRunner` in a child process instead
+:class:`~server.live_runner.LiveRunner` in a child process instead
 (``python -m server.live_process R W``, two inherited pipe descriptors; not
 ``multiprocessing`` spawning, which would re-run the parent's main script)
 and forwards commands (by name, plain-data arguments, pickled over the pipes:
 only this server's own child talks on them) and snapshots (≤ 30 Hz). The
 child exits when told to, or when the pipe closes (the server died).
 
-No viser here: the child imports only ``ecmp_viz.sim.live``.
+No viser here: the child imports only ``server.live_runner`` and ``ecmp_viz.sim``.
 """
 
 from __future__ import annotations
@@ -25,8 +25,9 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
 
-from ecmp_viz.sim.live import LiveRunner, LiveSession, LiveSnapshot, LiveStats
+from ecmp_viz.sim.live import LiveSession, LiveSnapshot
 from ecmp_viz.wbc.qp import Strategies
+from server.live_runner import LiveRunner, LiveStats
 
 _START_TIMEOUT_S = 120.0
 

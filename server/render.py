@@ -110,8 +110,12 @@ class RenderMixin:
         self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
         key = (id(session), i, overrides)
         self.draw(session.name, pf.scenario, frame, sets, overrides, compute_s, pf, i, key)
-        if self.playback_panel is not None and self.playback_panel.session is session:
-            self.playback_panel.show(i)
+        panel = self.playback_panel
+        if panel is not None and panel.session is session:
+            try:
+                panel.show(i)
+            except RuntimeError:  # the panel was removed meanwhile (playback closed)
+                pass
 
     def _render_live(self, snap: LiveSnapshot, overrides: Overrides) -> None:
         """Draw a live snapshot; its sets are recomputed at most LIVE_SETS_HZ times a second."""

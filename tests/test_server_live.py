@@ -11,8 +11,9 @@ import pytest
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.analytic import cone_of
 from ecmp_viz.geometry.sets import compute_sets
-from ecmp_viz.sim.live import LiveRunner, LiveSession, merge_records
+from ecmp_viz.sim.live import LiveSession, merge_records
 from ecmp_viz.wbc.qp import Strategies
+from server.live_runner import LiveRunner
 from server.records import bundled_scenarios
 
 
