@@ -411,7 +411,12 @@ def start(
     )
 
 
-def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
+def serve(
+    log: str | Path | None = None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    out_dir: str | Path | None = None,
+) -> int:
     """Serve the viewer until Ctrl-C (``ecmp-viz serve``).
 
     Args:
@@ -420,6 +425,7 @@ def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 80
             shows the scenario explorer.
         host: interface to bind.
         port: TCP port.
+        out_dir: where live recordings and screenshots go (default: a temp folder).
 
     Returns:
         0 after Ctrl-C; 2 (one line on stderr) when the log cannot be read.
@@ -435,7 +441,12 @@ def serve(log: str | Path | None = None, host: str = "127.0.0.1", port: int = 80
     app: App | None = None
     try:
         log_dir = Path(log).resolve().parent if log is not None else DEMO_DIR
-        app = start(host=host, port=port, log_dir=log_dir)
+        app = start(
+            host=host,
+            port=port,
+            log_dir=log_dir,
+            out_dir=None if out_dir is None else Path(out_dir),
+        )
         if loaded is not None:
             app.load_playback(loaded.frames, name=loaded.name)
             if app.panel.log is not None and Path(log).name in app.log_names:
