@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 import warnings as _warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -303,8 +303,18 @@ def _key_instants(results: Sequence[FrameAnalysis], summary: dict[str, Any], t0_
     return out
 
 
+SegmentMap = Callable[[Callable[[Any], Any], list[Any]], Iterable[Any]]
+#: Frames per segment task (a segment is analysed by one process or Ray task).
+SEGMENT_FRAMES = 50
+
+
 def analyze_log(
-    path: str | Path, out_dir: str | Path, rate_hz: float | None = DEFAULT_RATE_HZ, workers: int = 2
+    path: str | Path,
+    out_dir: str | Path,
+    rate_hz: float | None = DEFAULT_RATE_HZ,
+    workers: int = 2,
+    map_segments: SegmentMap | None = None,
+    segment_frames: int = SEGMENT_FRAMES,
 ) -> dict[str, Any]:
     """Analyse one log; write summary.json, analysis.mcap and report.html into out_dir.
 
@@ -313,6 +323,10 @@ def analyze_log(
         out_dir: output folder (created).
         rate_hz: rate of the set computations (None: every frame).
         workers: processes for the set computations (1: in this process).
+        map_segments: ``map_segments(fn, tasks) -> results`` to run the per-segment
+            tasks elsewhere (e.g. as Ray tasks, see :mod:`loaders.batch`); overrides
+            ``workers``. Each task holds only the log's path and frame indices.
+        segment_frames: analysed frames per segment task.
 
     Returns:
         The summary dict.
@@ -335,11 +349,16 @@ def analyze_log(
     step = 1 if rate_hz is None else max(1, round(1.0 / (rate_hz * dt)))
     picked = tuple(finite[::step])
     frame_dt = step * dt
-    chunks = [picked[i : i + 50] for i in range(0, len(picked), 50)]
+    seg = max(1, int(segment_frames))
+    chunks = [picked[i : i + seg] for i in range(0, len(picked), seg)]
     tasks = [_Task(src, c) for c in chunks]
     results: list[FrameAnalysis] = []
     errors: list[str] = []
-    if workers > 1 and len(tasks) > 1:
+    if map_segments is not None:
+        for res, errs in map_segments(_run_task, tasks):
+            results.extend(res)
+            errors.extend(errs)
+    elif workers > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=workers) as ex:
             for res, errs in ex.map(_run_task, tasks):
                 results.extend(res)

@@ -25,7 +25,9 @@ does the distribution and retries (``max_retries`` on worker death); the
 driver keeps at most a few tasks per CPU in flight (Ray's documented
 ``ray.wait`` pattern) for back-pressure. On a cluster the logs and ``out_dir``
 must be on a filesystem every node sees at the same path; a row says so when not.
-Per-segment tasks for long logs are not implemented (each log is one task).
+On Ray, a long log's set computations are split further into nested segment
+tasks of ``LogJob.segment_frames`` analysed frames (each receives the log's
+path and frame indices); the per-log task gathers them and writes the results.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ import time
 import warnings as _warnings
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -75,12 +77,17 @@ class LogJob:
         out_dir: the log's result folder (absolute).
         name: the folder's name (the row's ``log``).
         rate_hz: rate of the set computations (None: every frame).
+        segments_on_ray: split a long log's set computations into nested Ray tasks
+            of ``segment_frames`` analysed frames each (set for the Ray executor).
+        segment_frames: analysed frames per Ray segment task.
     """
 
     path: str
     out_dir: str
     name: str
     rate_hz: float | None
+    segments_on_ray: bool = False
+    segment_frames: int = 1000
 
 
 @dataclass
@@ -258,6 +265,14 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _ray_segment_map(fn: Any, tasks: list[Any]) -> list[Any]:
+    """Run a log's segment tasks as nested Ray tasks (the per-log task waits for them)."""
+    import ray
+
+    remote = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES, retry_exceptions=False)(fn)
+    return ray.get([remote.remote(t) for t in tasks])
+
+
 def run_job(job: LogJob) -> dict[str, Any]:
     """Analyse one log into job.out_dir; its row (status "ok" or "error"). Never raises
     for a bad log: any error of the analysis is the row's ``error``."""
@@ -272,7 +287,16 @@ def run_job(job: LogJob) -> dict[str, Any]:
         row.update(_meta_columns(job.path))
         with _warnings.catch_warnings():
             _warnings.simplefilter("ignore", LogWarning)
-            summary = analyze_log(job.path, out, rate_hz=job.rate_hz, workers=1)
+            if job.segments_on_ray:
+                summary = analyze_log(
+                    job.path,
+                    out,
+                    rate_hz=job.rate_hz,
+                    map_segments=_ray_segment_map,
+                    segment_frames=job.segment_frames,
+                )
+            else:
+                summary = analyze_log(job.path, out, rate_hz=job.rate_hz, workers=1)
         row.update(summary_row(summary))
         row["status"], row["error"] = "ok", None
         row["elapsed_s"] = time.perf_counter() - t0
@@ -420,7 +444,7 @@ def _run_ray(
         while queue or pending:
             while queue and len(pending) < cap:
                 i, job = queue.pop()
-                pending[task.remote(job)] = i
+                pending[task.remote(replace(job, segments_on_ray=True))] = i
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
                 i = pending.pop(ref)

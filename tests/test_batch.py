@@ -257,3 +257,30 @@ def test_without_pyarrow_the_table_is_csv_only(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
     assert write_parquet(tmp_path / "t.parquet", [{"log": "x"}], ["log"]) is False
     assert not (tmp_path / "t.parquet").exists()
+
+
+def test_a_long_log_split_into_ray_segments_matches_one_local_task(logs, local_run, tmp_path):
+    """Per-segment Ray tasks (nested in the per-log task) give the same analysis."""
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'ecmp-viz[ray]')")
+    out_l, _, _ = local_run
+    stem = LOGS[0][0]
+    job = LogJob(
+        str(logs / f"{stem}.mcap"),
+        str(tmp_path / stem),
+        stem,
+        RATE,
+        segments_on_ray=True,
+        segment_frames=2,
+    )
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        row = ray.get(ray.remote(run_job).remote(job))
+    finally:
+        ray.shutdown()
+    assert row["status"] == "ok", row["error"]
+    recs = read_analysis_mcap(tmp_path / stem / "analysis.mcap")
+    assert len(recs) == 6  # 300 ticks at 20 Hz: three segments of two frames
+    assert recs == read_analysis_mcap(out_l / stem / "analysis.mcap")
+    a = json.loads((out_l / stem / "summary.json").read_text())
+    b = json.loads((tmp_path / stem / "summary.json").read_text())
+    assert a == b
