@@ -83,7 +83,7 @@ def test_walk_push_runs_the_fig34_phases(tmp_path):
     sim, rec = _walk("all", scenario("walk-push").push, 6.2, "walk-push")
     names = [LOG_PHASES[c] for c in log_phase_codes(rec)]
     t = rec["time_ns"] * 1e-9
-    pushed = t >= 5.1
+    pushed = t >= 4.9
 
     def first(name):
         idx = [i for i, n in enumerate(names) if n == name and pushed[i]]

@@ -161,12 +161,12 @@ SCENARIOS: dict[str, ScenarioConfig] = {
     ),
     # exp. #3: walking forward (step 0.15 m, T_SS 0.9 s, T_DS 0.3 s), pushed from the front
     # with the paper's 100 N peak / 32.3 N·s during the swing of the right foot (footstep 3,
-    # left stance, 0.4 s into it); with touchdown shifts limited to 0.2 m from the stance
+    # left stance, 0.2 s into it); with touchdown shifts limited to 0.2 m from the stance
     # foot and 0.6 m/s of swing, the phases run step_adjusting -> step_saturated ->
     # hip_height as in the paper's fig. 34
     "walk-push": ScenarioConfig(
         "walk-push",
-        push=Push(100.0, 180.0, 0.507, 5.1),
+        push=Push(100.0, 180.0, 0.507, 4.9),
         duration_s=8.0,
         strategies=Strategies(step=True),
         k_hhv=0.1,

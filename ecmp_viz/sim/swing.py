@@ -4,8 +4,9 @@ The paper recomputes the swing-leg reference at every tick from the touchdown
 target p_T that the step strategy (eq. 78) moves. Here:
 
 - horizontally, a quintic from the *current reference state* (p, ṗ, p̈) to
-  (p_T, 0, 0) at the touchdown time t_1, so a retarget keeps the reference C²
-  continuous;
+  (p_T, 0, 0) at t_1 − m (m = ``xy_margin_s``, the foot is horizontally at rest
+  for the last m of the descent, so it does not land sliding), so a retarget
+  keeps the reference C² continuous;
 - vertically, z(s) = z_0 + (z_T − δ − z_0) β(s) + h · 64 s³ (1 − s)³ with
   s = (t − t_0)/(t_1 − t_0), β(s) = 10 s³ − 15 s⁴ + 6 s⁵: zero velocity and
   acceleration at lift-off and touchdown, apex clearance h at mid-swing (the
@@ -79,6 +80,7 @@ class SwingTrajectory:
         land_depth_m: δ, how far below the target the reference ends [m].
         ta_s: start time of the horizontal quintic (t_0, or the last retarget).
         coef_xy: (6, 2) horizontal quintic coefficients in τ = t − ta.
+        xy_margin_s: the horizontal motion ends this long before touchdown [s].
     """
 
     t0_s: float
@@ -89,6 +91,12 @@ class SwingTrajectory:
     land_depth_m: float
     ta_s: float
     coef_xy: FloatArray
+    xy_margin_s: float = 0.0
+
+    @property
+    def t_xy_end_s(self) -> float:
+        """When the horizontal motion ends (t_1 − margin) [s]."""
+        return self.t1_s - self.xy_margin_s
 
     @classmethod
     def plan(
@@ -99,20 +107,34 @@ class SwingTrajectory:
         target_m: ArrayLike,
         height_m: float = 0.06,
         land_depth_m: float = 0.004,
+        xy_margin_s: float = 0.1,
     ) -> SwingTrajectory:
-        """A swing at rest at both ends."""
+        """A swing at rest at both ends (margin capped at a fifth of the swing)."""
         if not t1_s > t0_s:
             raise SwingError(f"swing: touchdown {t1_s} must follow lift-off {t0_s}")
         p0 = np.array(start_m, float).reshape(3)
         pt = np.array(target_m, float).reshape(3)
         z = np.zeros(2)
-        c = quintic_coefficients(p0[:2], z, z, pt[:2], z, z, t1_s - t0_s)
-        return cls(float(t0_s), float(t1_s), p0, pt, float(height_m), float(land_depth_m), t0_s, c)
+        margin = min(float(xy_margin_s), 0.2 * (t1_s - t0_s))
+        c = quintic_coefficients(p0[:2], z, z, pt[:2], z, z, t1_s - margin - t0_s)
+        return cls(
+            float(t0_s),
+            float(t1_s),
+            p0,
+            pt,
+            float(height_m),
+            float(land_depth_m),
+            t0_s,
+            c,
+            margin,
+        )
 
     def sample(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(p, ṗ, p̈) of the sole reference at ``t_s`` (held at the ends) [m, m/s, m/s²]."""
         t = min(max(float(t_s), self.t0_s), self.t1_s)
-        pxy, vxy, axy = _poly(self.coef_xy, t - self.ta_s)
+        pxy, vxy, axy = _poly(self.coef_xy, min(t, self.t_xy_end_s) - self.ta_s)
+        if t >= self.t_xy_end_s:
+            vxy, axy = np.zeros(2), np.zeros(2)
         T = self.t1_s - self.t0_s
         s = (t - self.t0_s) / T
         z0, dz = self.start_m[2], self.target_m[2] - self.land_depth_m - self.start_m[2]
@@ -133,18 +155,26 @@ class SwingTrajectory:
     def retarget(self, t_s: float, target_xy: ArrayLike, min_time_s: float = 0.03):
         """The swing with a new horizontal target, continuous at ``t_s`` (C² in x, y).
 
-        Returns ``self`` when less than ``min_time_s`` of the swing remains (the
-        foot can no longer follow; eq. 78's swing-speed bound is 0 there anyway).
+        Returns ``self`` when less than ``min_time_s`` of the horizontal motion
+        remains (the foot can no longer follow).
         """
         t = float(t_s)
-        if self.t1_s - t < min_time_s:
+        if self.t_xy_end_s - t < min_time_s:
             return self
         p, v, a = _poly(self.coef_xy, max(t, self.t0_s) - self.ta_s)
         z = np.zeros(2)
         pt = self.target_m.copy()
         pt[:2] = np.asarray(target_xy, float)[:2]
         ta = max(t, self.t0_s)
-        c = quintic_coefficients(p, v, a, pt[:2], z, z, self.t1_s - ta)
+        c = quintic_coefficients(p, v, a, pt[:2], z, z, self.t_xy_end_s - ta)
         return SwingTrajectory(
-            self.t0_s, self.t1_s, self.start_m, pt, self.height_m, self.land_depth_m, ta, c
+            self.t0_s,
+            self.t1_s,
+            self.start_m,
+            pt,
+            self.height_m,
+            self.land_depth_m,
+            ta,
+            c,
+            self.xy_margin_s,
         )

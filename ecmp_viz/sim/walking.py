@@ -56,8 +56,9 @@ TOUCHDOWN_EARLY_S = 0.15
 TOUCHDOWN_LATE_S = 0.15
 #: Touchdown shifts below this are reported as phase "none" (they still apply) [m].
 STEP_DEADBAND_M = 1e-3
-#: The touchdown target is frozen this long before the planned touchdown [s].
-STEP_FREEZE_S = 0.05
+#: The touchdown target is frozen when the swing's horizontal motion ends
+#: (:attr:`SwingTrajectory.t_xy_end_s`, 0.1 s before touchdown): the foot then
+#: descends without moving sideways and cannot land sliding.
 #: |Δξ| below which the step-in-place trigger stays off [m].
 TRIGGER_MIN_ERROR_M = 0.01
 
@@ -294,11 +295,11 @@ class WalkingSimulation(Simulation):
     def _adjust(self, est: dict, t: float, ph: GaitPhase) -> DcmReference:
         """Eqs. (75)–(78) on the nominal plan; retargets the swing to the clipped p_T.
 
-        In the last :data:`STEP_FREEZE_S` of the swing the foot can no longer
-        follow a new target: the last adjustment is kept (its touchdown and reference).
+        Once the swing's horizontal motion has ended the foot no longer follows a new
+        target: the last adjustment is kept (its touchdown and reference).
         """
         st = self.state
-        if st.swing.t1_s - t < STEP_FREEZE_S and st.frozen is not None:
+        if t >= st.swing.t_xy_end_s and st.frozen is not None:
             st.adjustment = st.frozen
             p = np.array(st.nominal.plan.waypoints_m[st.swing_step + 1])
             p[:2] = st.swing.target_m[:2]
@@ -308,9 +309,13 @@ class WalkingSimulation(Simulation):
         side = 1 if st.swing_side == "left" else -1
         dxi = (est["dcm"] - st.nominal.dcm(t))[:2]
         de_ankle = self._delta_e_ankle(dxi)
-        adj = adjust_step(
-            st.nominal, t, est["dcm"], de_ankle, stance_xy, side, self.walk.limits, swing_xy
-        )
+        # eq. (78)'s swing-speed bound over the time the foot can still move sideways
+        lim = self.walk.limits
+        t_left = st.swing.t1_s - t
+        if t_left > 1e-9:
+            v = lim.max_swing_speed_mps * max(0.0, st.swing.t_xy_end_s - t) / t_left
+            lim = replace(lim, max_swing_speed_mps=v)
+        adj = adjust_step(st.nominal, t, est["dcm"], de_ankle, stance_xy, side, lim, swing_xy)
         shift = float(np.max(np.abs(adj.delta_touchdown_xy)))
         if not any(adj.saturated) and shift < STEP_DEADBAND_M:
             adj = replace(adj, phase="none")  # a sub-millimetre retarget is not a step adjustment
