@@ -23,7 +23,8 @@ from pathlib import Path
 
 from ecmp_viz.sim.cli import summary
 from ecmp_viz.sim.metrics import outcome
-from ecmp_viz.sim.runner import Simulation, scenario
+from ecmp_viz.sim.runner import scenario
+from ecmp_viz.sim.walking import simulation_for
 from ecmp_viz.wbc.qp import Strategies
 from loaders.sim_log import write_log
 
@@ -40,7 +41,7 @@ def make_demo(out_dir: Path, stride: int = 10, names=DEMO_SCENARIOS) -> list[dic
         for suffix, strategies in (("", "all"), ("-ankle", "ankle")):
             cfg = replace(scenario(name), strategies=Strategies.parse(strategies))
             t0 = time.perf_counter()
-            rec = Simulation(cfg).run()
+            rec = simulation_for(cfg).run()
             path = out_dir / f"{name}{suffix}.mcap"
             frames = write_log(rec, path, stride=stride)
             s = summary(rec, outcome(rec), str(path), frames, time.perf_counter() - t0)

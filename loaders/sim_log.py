@@ -29,7 +29,7 @@ import numpy as np
 
 from ecmp_viz.model.robot import GRAVITY
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
-from ecmp_viz.sim.record import END_EFFECTORS, SOLES
+from ecmp_viz.sim.record import END_EFFECTORS, LOG_PHASES, SOLES
 from ecmp_viz.sim.world import BAR_CONTACT_POINT
 from loaders.schema import (
     TOPIC_CENTROIDAL,
@@ -43,7 +43,6 @@ from loaders.writer import BackgroundLogWriter, LogWriter
 
 #: Measured normal force above which a sole counts as in contact [N].
 ACTIVE_FORCE_N = 1.0
-PHASE_NAMES = ("nominal", "ankle_saturated", "hip_height")
 _HAND_NORMAL = np.array([-1.0, 0.0, 0.0])
 
 
@@ -179,8 +178,8 @@ def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -
             "e_z_cmd_m": float(e_cmd[2]),
             "tau_c_cmd_Nm": a["tau_c_cmd"][k],
             "vdot": {"nom": vd[0], "ankle": vd[1], "hhv": vd[2], "cmd": vd[3]},
-            "phase": PHASE_NAMES[int(a["phase"][k])],
-            "step": None,
+            "phase": _phase(a, k),
+            "step": _step(a, k),
         },
         "disturbance": None,
     }
@@ -188,6 +187,27 @@ def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -
         body = "pelvis" if push_on_robot else "roller_board"
         rec["disturbance"] = {"force_N": f_push, "point_m": p_push, "body": body}
     return rec
+
+
+def _phase(a: dict, k: int) -> str:
+    """The law's phase (eq. 74), or the step strategy's while it adjusts (fig. 34)."""
+    law = int(a["phase"][k])
+    stp = int(a["step_phase"][k]) if "step_phase" in a else 0
+    return LOG_PHASES[2 if law == 2 else (stp + 2 if stp else law)]
+
+
+def _step(a: dict, k: int) -> dict | None:
+    """The swing foot's touchdown target while one foot is in the air, else None."""
+    if "in_contact" not in a or bool(np.all(a["in_contact"][k])):
+        return None
+    foot = "left_sole" if int(a["in_contact"][k][0]) == 0 else "right_sole"
+    stp = int(a["step_phase"][k]) if "step_phase" in a else 0
+    return {
+        "active": stp > 0,
+        "foot": foot,
+        "target_m": [float(a["touchdown_xy"][k][0]), float(a["touchdown_xy"][k][1]), 0.0],
+        "t_remaining_s": float(a["swing_t_remaining_s"][k]),
+    }
 
 
 def write_log(record: dict, path: str | Path, stride: int = 1, background: bool = False) -> int:

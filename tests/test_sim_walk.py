@@ -96,7 +96,16 @@ def test_walk_push_runs_the_fig34_phases(tmp_path):
     out = walk_outcome(rec)
     assert not out.fell and out.max_slip_m < 5e-3 and out.final_dcm_error_m < 0.02, out
     path = tmp_path / "walk.mcap"
-    assert write_log(rec, path, stride=50) == len(range(0, len(t), 50))
+    assert write_log(rec, path) == len(t)
+    # The log carries the same phases and the swing foot's touchdown target (viewer, analysis).
+    from loaders.reader import LogReader
+
+    with LogReader(path) as log:
+        logged = [f.controller for f in log.iter_frames()]
+    assert [c.phase for c in logged] == names
+    in_swing = [c.step for c in logged if c.step is not None]
+    assert in_swing and all(len(s["target_m"]) == 3 for s in in_swing)
+    assert any(s["active"] for s in in_swing)
 
 
 def test_stand_step_triggers_a_step_that_hhv_alone_lacks():

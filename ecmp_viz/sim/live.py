@@ -30,7 +30,8 @@ from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.record import PHASE_CODES, SOLES
-from ecmp_viz.sim.runner import ScenarioConfig, Simulation, scenario
+from ecmp_viz.sim.runner import ScenarioConfig, scenario
+from ecmp_viz.sim.walking import simulation_for
 from ecmp_viz.sim.world import Push
 from ecmp_viz.wbc.qp import Strategies
 
@@ -168,7 +169,7 @@ class LiveSession:
             strategies=strategies or base.strategies,
             mu=base.mu if mu is None else float(mu),
         )
-        self.sim = Simulation(cfg)
+        self.sim = simulation_for(cfg)
         self._com0_z = float(self.sim.com_desired[2])
         self._recording: list[dict] | None = None
         self._last: dict | None = None
