@@ -74,8 +74,9 @@ def test_default_push_needs_the_whole_body_strategies(name, tmp_path):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 4 gap: on the roller board ankle,hip still recovers the default push "
-    "(the WBC's height variation adds nothing beyond the hip strategy yet)",
+    reason="issue 4 gap: on the roller board ankle,hip still recovers the default push: the "
+    "feet's horizontal forces stay far inside the friction bound, so friction never limits; "
+    "from 530 N (0.1 s) up every variant falls (scenario needs retuning)",
 )
 def test_roller_board_needs_height_variation():
     bad = outcome(_run("roller-board", "ankle,hip", 2.4))
