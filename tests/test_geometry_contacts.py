@@ -143,3 +143,30 @@ def test_restricted_polyhedron_rows_equal_the_per_kind_rows(hand_contact):
         rows = [contact_inequalities(c, kinds) for c in hand_contact.contacts]
         np.testing.assert_array_equal(P.A, block_diag(*[a for a, _ in rows]))
         np.testing.assert_array_equal(P.b, np.concatenate([b for _, b in rows]))
+
+
+def test_transformed_equals_a_validated_construction_and_checks_the_motion():
+    R0 = rotation_from_rpy(0.1, -0.2, 0.3)
+    c = SurfaceContact(
+        "f", [0.1, 0.2, 0.0], R0, 0.095, 0.0475, 0.4, 2.0, (-0.05, 0.05, -0.04, 0.04)
+    )
+    R, t = rotation_from_rpy(0.3, 0.2, -1.0), np.array([0.5, -0.1, 0.2])
+    moved = c.transformed(R, t)
+    ref = SurfaceContact("f", R @ c.position + t, R @ R0, 0.095, 0.0475, 0.4, 2.0, c.cop_bounds)
+    for f in ("position", "R_world_contact"):
+        np.testing.assert_allclose(getattr(moved, f), getattr(ref, f), atol=1e-15)
+        assert not getattr(moved, f).flags.writeable
+    assert (moved.half_length_x, moved.mu, moved.f_min, moved.cop_bounds, moved.kind) == (
+        0.095,
+        0.4,
+        2.0,
+        c.cop_bounds,
+        "surface",
+    )
+    with pytest.raises(InvalidContactError, match="rotation"):
+        c.transformed(np.diag([1.0, 1.0, 2.0]), t)
+    with pytest.raises(InvalidContactError, match="rotation"):
+        c.transformed(R, [0.0, np.nan, 0.0])
+    p = PointContact("h", [0.3, -0.6, 1.1], [-1.0, 0, 0], -5, 35).transformed(R, t)
+    np.testing.assert_allclose(p.normal, R @ [-1.0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(p.position, R @ [0.3, -0.6, 1.1] + t, atol=1e-15)

@@ -45,6 +45,22 @@ def _finite(name: str, fld: str, value: object) -> float:
     return x
 
 
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+def _rigid_motion(name: str, R: object, t: object) -> tuple[np.ndarray, np.ndarray]:
+    """Check a rigid motion (R a rotation, t a finite 3-vector) for ``transformed``."""
+    R = np.asarray(R, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if R.shape != (3, 3) or t.shape != (3,) or not (np.isfinite(R).all() and np.isfinite(t).all()):
+        raise InvalidContactError(name, "rotation", "transform needs a finite 3x3 R and 3-vector t")
+    if np.abs(R.T @ R - np.eye(3)).max() > _ROT_TOL or np.linalg.det(R) < 0:
+        raise InvalidContactError(name, "rotation", "transform R is not a rotation matrix")
+    return R, t
+
+
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) (DESIGN.md contract 2)."""
     cr, sr = math.cos(roll), math.sin(roll)
@@ -182,17 +198,18 @@ class SurfaceContact:
         )
 
     def transformed(self, R: np.ndarray, t: np.ndarray) -> SurfaceContact:
-        """The contact moved by the rigid motion p -> R p + t."""
-        return SurfaceContact(
-            self.name,
-            R @ self.position + t,
-            R @ self.R_world_contact,
-            self.half_length_x,
-            self.half_length_y,
-            self.mu,
-            self.f_min,
-            self.cop_bounds,
-        )
+        """The contact moved by the rigid motion p -> R p + t.
+
+        Hot path (once per contact per control tick): only the motion is checked; the
+        other fields were validated when this contact was made.
+        """
+        R, t = _rigid_motion(self.name, R, t)
+        new = object.__new__(SurfaceContact)
+        for f in ("name", "half_length_x", "half_length_y", "mu", "f_min", "cop_bounds", "kind"):
+            object.__setattr__(new, f, getattr(self, f))
+        object.__setattr__(new, "position", _readonly(R @ self.position + t))
+        object.__setattr__(new, "R_world_contact", _readonly(R @ self.R_world_contact))
+        return new
 
 
 @dataclass(frozen=True)
@@ -273,15 +290,13 @@ class PointContact:
         Note: for a rotation about z the tangent frame rotates with the normal
         (t1 = z × n), so the force-closure box is invariant.
         """
-        return PointContact(
-            self.name,
-            R @ self.position + t,
-            R @ self.normal,
-            self.f_n_min,
-            self.f_n_max,
-            self.mu,
-            self.f_t_max,
-        )
+        R, t = _rigid_motion(self.name, R, t)
+        new = object.__new__(PointContact)
+        for f in ("name", "f_n_min", "f_n_max", "mu", "f_t_max", "kind"):
+            object.__setattr__(new, f, getattr(self, f))
+        object.__setattr__(new, "position", _readonly(R @ self.position + t))
+        object.__setattr__(new, "normal", _readonly(R @ self.normal))
+        return new
 
 
 Contact = Union[SurfaceContact, PointContact]
