@@ -4,52 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ecmp_viz.geometry.contacts import tangent_frame
+from ecmp_viz.geometry.rotations import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 
-def matrix_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a (not necessarily unit) quaternion ``(w, x, y, z)``."""
-    w, x, y, z = np.asarray(q_wxyz, dtype=np.float64) / np.linalg.norm(q_wxyz)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with w >= 0 of a rotation matrix (Shepperd)."""
-    R = np.asarray(R, dtype=np.float64)
-    t = R[0, 0] + R[1, 1] + R[2, 2]
-    if t > 0:
-        s = 2.0 * np.sqrt(1.0 + t)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+matrix_from_quat = matrix_from_quat_wxyz
+quat_from_matrix = quat_wxyz_from_matrix
 
 
 def frame_from_normal(normal: np.ndarray) -> np.ndarray:
-    """R_world_contact = [t1, t2, n] of a point contact, t1 = normalize(z × n), x if n ∥ z.
-
-    This is the convention of DESIGN.md contract 2.
-    """
-    n = np.asarray(normal, dtype=np.float64)
-    n = n / np.linalg.norm(n)
-    t1 = np.cross([0.0, 0.0, 1.0], n)
-    nt = np.linalg.norm(t1)
-    t1 = np.array([1.0, 0.0, 0.0]) if nt < 1e-9 else t1 / nt
-    t2 = np.cross(n, t1)
-    return np.column_stack([t1, t2, n])
+    """R_world_contact = [t1, t2, n] of a point contact (DESIGN.md contract 2)."""
+    return tangent_frame(np.asarray(normal, dtype=np.float64))
 
 
 def normal_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
