@@ -44,7 +44,6 @@ import json
 import random
 import socket
 import sys
-import tempfile
 import time
 from contextlib import ExitStack
 
@@ -102,22 +101,9 @@ def _connect_browser(stack: ExitStack, url: str) -> None:
     from playwright.sync_api import sync_playwright
 
     p = stack.enter_context(sync_playwright())
-    ctx = p.chromium.launch_persistent_context(
-        tempfile.mkdtemp(prefix="ecmp-bench-"),
-        executable_path="/usr/bin/chromium",
-        args=[
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-        ],
-        headless=True,
-        viewport={"width": 1000, "height": 620},
-    )
+    from server.headless import launch_context
+
+    ctx = launch_context(p, {"width": 1000, "height": 620})
     stack.callback(ctx.close)
     page = ctx.new_page()
     page.goto(url)

@@ -11,9 +11,7 @@ from __future__ import annotations
 import io
 import math
 import os
-import shutil
 import socket
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -24,21 +22,14 @@ import pytest
 PIL_Image = pytest.importorskip("PIL.Image")
 sync_api = pytest.importorskip("playwright.sync_api")
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+from server.headless import CHROMIUM, launch_context  # noqa: E402
+
 VIEWPORT = {"width": 1000, "height": 620}
 FRICTION_RED = (220, 30, 30)
 
 if not os.path.exists(CHROMIUM):
+    if os.environ.get("CI"):  # CI must run the browser tests, not skip them
+        raise RuntimeError(f"{CHROMIUM} is missing: .ci/run installs Debian's chromium")
     pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
 
 
@@ -77,22 +68,13 @@ def app(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def context():
-    profile = tempfile.mkdtemp(prefix="ecmp-viz-chromium-")
     with sync_api.sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(
-            profile,
-            executable_path=CHROMIUM,
-            args=CHROMIUM_ARGS,
-            headless=True,
-            viewport=VIEWPORT,
-            accept_downloads=True,
-        )
+        ctx = launch_context(p, VIEWPORT, accept_downloads=True)
         requests: list[str] = []
         ctx.on("request", lambda r: requests.append(r.url))
         ctx.requests = requests  # type: ignore[attr-defined]
         yield ctx
         ctx.close()
-    shutil.rmtree(profile, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")

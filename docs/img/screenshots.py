@@ -20,19 +20,10 @@ from playwright.sync_api import sync_playwright
 
 from loaders.analyze import analyze_log
 from server.app import DEMO_DIR, start
+from server.headless import launch_context
 from server.whatif import Overrides
 
 OUT = Path(__file__).resolve().parent
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 
 def _free_port() -> int:
@@ -45,13 +36,7 @@ def main() -> int:
     app = start(port=_free_port())
     try:
         with sync_playwright() as p:
-            ctx = p.chromium.launch_persistent_context(
-                tempfile.mkdtemp(prefix="ecmp-shots-"),
-                executable_path="/usr/bin/chromium",
-                args=ARGS,
-                headless=True,
-                viewport={"width": 1400, "height": 850},
-            )
+            ctx = launch_context(p, {"width": 1400, "height": 850})
             page = ctx.new_page()
             page.goto(app.url)
             page.wait_for_selector("canvas", timeout=30_000)
