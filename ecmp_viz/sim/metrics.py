@@ -40,6 +40,16 @@ class Outcome:
     qp_failures: int
 
 
+def _settle_time(t: np.ndarray, err: np.ndarray, tol_m: float, t_end_push: float) -> float | None:
+    """Seconds after the push until the DCM error stays below ``tol_m`` (None: never)."""
+    outside = np.nonzero(err >= tol_m)[0]
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == len(err) - 1:
+        return None
+    return max(0.0, float(t[outside[-1] + 1] - t_end_push))
+
+
 def outcome(
     record: dict,
     slip_m: float = 0.005,
@@ -58,13 +68,7 @@ def outcome(
     fell = bool(np.any(record["other_contacts"] > 0))
     push = record["meta"].get("push")
     t_end_push = (push["start_s"] + push["duration_s"]) if push else 0.0
-    outside = np.nonzero(err >= dcm_tol_m)[0]
-    if outside.size == 0:
-        settle: float | None = 0.0
-    elif outside[-1] == len(err) - 1:
-        settle = None
-    else:
-        settle = max(0.0, float(t[outside[-1] + 1] - t_end_push))
+    settle = _settle_time(t, err, dcm_tol_m, t_end_push)
     ok = (
         not fell
         and slip < slip_m
@@ -144,13 +148,7 @@ def walk_outcome(
     ok_end = bool(window.any()) and float(err[window].max()) < dcm_tol_m
     push = record["meta"].get("push")
     t_end_push = (push["start_s"] + push["duration_s"]) if push else float(t[0])
-    outside = np.nonzero(err >= dcm_tol_m)[0]
-    if outside.size == 0:
-        settle: float | None = 0.0
-    elif outside[-1] == len(err) - 1:
-        settle = None
-    else:
-        settle = max(0.0, float(t[outside[-1] + 1] - t_end_push))
+    settle = _settle_time(t, err, dcm_tol_m, t_end_push)
     return Outcome(
         (not fell) and slip < slip_m and ok_end,
         fell,
