@@ -21,7 +21,8 @@ def _free_port() -> int:
 
 def _serve(*args: str) -> tuple[subprocess.Popen, int]:
     port = _free_port()
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # faulthandler: a SIGABRT after a timeout prints every thread's stack to stderr
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
     p = subprocess.Popen(
         [sys.executable, "-m", "ecmp_viz.cli", "serve", *args, "--port", str(port)],
         stdout=subprocess.PIPE,
@@ -65,7 +66,12 @@ def test_serve_blocks_until_ctrl_c_and_exits_0(tmp_path, with_log):
         assert first.startswith(f"ecmp-viz: serving on http://127.0.0.1:{port}"), first
         assert p.poll() is None  # still serving
         p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=30)
+        try:
+            out, err = p.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGABRT)
+            out, err = p.communicate(timeout=30)
+            raise AssertionError(f"no exit 30 s after SIGINT; stacks:\n{err[-8000:]}") from None
     finally:
         if p.poll() is None:
             p.kill()
@@ -103,7 +109,12 @@ def test_serve_analysis_mcap_finds_its_log_and_serves(tmp_path):
         first = p.stdout.readline()
         assert first.startswith("ecmp-viz: serving on"), first
         p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=30)
+        try:
+            out, err = p.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGABRT)
+            out, err = p.communicate(timeout=30)
+            raise AssertionError(f"no exit 30 s after SIGINT; stacks:\n{err[-8000:]}") from None
     finally:
         if p.poll() is None:
             p.kill()

@@ -54,6 +54,30 @@ def test_live_session_push_moves_the_dcm_along_it(recorded):
     assert f.e_z == pytest.approx(snap.e_cmd[2]) and np.allclose(f.tau_c, snap.tau_c_cmd)
 
 
+def test_live_push_arrow_is_shown_at_peak_force_and_held_after_the_push():
+    """A 0.1 s push stays drawable for PUSH_SHOWN_AFTER_S after it ends (any frame rate)."""
+    from ecmp_viz.sim.live import PUSH_SHOWN_AFTER_S
+
+    s = LiveSession("stand")
+    s.advance(0.02)
+    assert s.snapshot.push is None
+    s.push(120.0, 180.0, 0.1)
+    shown, acting = [], []
+    for _ in range(int((0.1 + PUSH_SHOWN_AFTER_S + 0.2) / 0.02)):
+        snap = s.advance(0.02)
+        shown.append(snap.push is not None)
+        acting.append(bool(np.any(snap.push_force_now)))
+        if snap.push is not None:
+            point, force = snap.push
+            # the peak force of the push towards 180° (-x), at the pelvis
+            assert force == pytest.approx([-120.0, 0.0, 0.0], abs=1e-9)
+            assert abs(point[2] - snap.base_position[2]) < 0.3
+    t_shown = 0.02 * sum(shown)
+    assert sum(acting) >= 3  # the force itself acts only while the push lasts
+    assert 0.1 + PUSH_SHOWN_AFTER_S - 0.03 <= t_shown <= 0.1 + PUSH_SHOWN_AFTER_S + 0.03
+    assert not shown[-1]
+
+
 def test_live_strategies_and_mu_reach_the_controller():
     s = LiveSession("balance-push")
     s.set_strategies(Strategies(hip=False, height=False))

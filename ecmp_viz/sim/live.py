@@ -47,6 +47,9 @@ SNAPSHOT_HZ = 30.0
 ACTIVE_FORCE_N = 1.0
 #: Longest recording kept [s] (about 2.5 MB per simulated second); later chunks are not kept.
 MAX_RECORD_S = 120.0
+#: After a push ends, its arrow stays in the snapshots this long [s of simulated time],
+#: so that a 0.1 s push is seen at any frame rate of the viewer.
+PUSH_SHOWN_AFTER_S = 0.5
 #: A CoM below this fraction of its initial height means the robot fell.
 FALL_COM_FRACTION = 0.6
 _PHASE_NAMES = {v: k for k, v in PHASE_CODES.items()}
@@ -70,7 +73,9 @@ class LiveSnapshot:
         e_realized: realised eCMP (3,) [m].
         tau_c_cmd: commanded torque about the CoM [N·m].
         phase: "nominal", "ankle_saturated" or "hip_height".
-        push: (point [m], force [N]) of the push acting now, or None.
+        push: (point [m], peak force [N]) of the last push, from its start until
+            :data:`PUSH_SHOWN_AFTER_S` after its end, else None.
+        push_force_now: the push force acting at the end of the chunk (3,) [N].
         contacts: the active contacts in the world (measured normal force > 1 N).
         mass: [kg]; b: DCM time constant [s].
         fallen: the robot fell (another body touched the world or the CoM dropped).
@@ -103,6 +108,7 @@ class LiveSnapshot:
     fallen: bool
     touchdown: dict[str, np.ndarray] = field(default_factory=dict)
     k_nom: float = 4.0
+    push_force_now: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def frame(self) -> Frame:
         """The geometric frame at the commanded e_z and τ_c (the sets the controller had)."""
@@ -173,6 +179,7 @@ class LiveSession:
         self._com0_z = float(self.sim.com_desired[2])
         self._recording: list[dict] | None = None
         self._last: dict | None = None
+        self._push_point: np.ndarray | None = None
         self.fallen = False
         self.snapshot = self._snapshot(None)
 
@@ -211,6 +218,7 @@ class LiveSession:
         start = self.t + self.timestep
         p = Push(float(peak_N), float(direction_deg), float(duration_s), start, body=body)
         self.sim.config = replace(self.sim.config, push=p)
+        self._push_point = None
 
     def set_strategies(self, strategies: Strategies) -> None:
         """Switch the hip / height / step strategies (the ankle strategy is always on)."""
@@ -295,7 +303,7 @@ class LiveSession:
             c for c in sim.world_contacts({"soles": soles}) if active.get(c.name, True)
         )
         f_push = np.asarray(row["push_force"], float)
-        push = (np.asarray(row["push_point"], float), f_push) if np.any(f_push) else None
+        push = self._shown_push(rec)
         com = np.asarray(row["com"], float)
         fallen = bool(row["other_contacts"]) or com[2] < FALL_COM_FRACTION * self._com0_z
         self.fallen = self.fallen or fallen
@@ -329,11 +337,28 @@ class LiveSession:
             fallen=self.fallen,
             touchdown=touchdown,
             k_nom=float(cfg.k_nom),
+            push_force_now=f_push,
         )
+
+    def _shown_push(self, rec: dict | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """(point, peak force) of the push to draw: while it acts and shortly after."""
+        p = self.sim.config.push
+        if rec is not None and p is not None and p.start_s <= self.t:
+            forces = np.asarray(rec["push_force"], float)
+            acting = np.flatnonzero(np.any(forces != 0.0, axis=1))
+            if len(acting):
+                self._push_point = np.asarray(rec["push_point"][acting[-1]], float).copy()
+        if p is None or self._push_point is None:
+            return None
+        if not p.start_s <= self.t <= p.start_s + p.duration_s + PUSH_SHOWN_AFTER_S:
+            return None
+        a = np.radians(p.direction_deg)
+        return self._push_point, p.peak_N * np.array([np.cos(a), np.sin(a), 0.0])
 
 
 __all__ = [
     "LIVE_SCENARIOS",
+    "PUSH_SHOWN_AFTER_S",
     "LiveSession",
     "LiveSnapshot",
     "merge_records",
