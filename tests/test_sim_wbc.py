@@ -117,3 +117,50 @@ def test_controller_packages_do_not_import_mujoco():
         "assert 'mujoco' not in sys.modules, 'mujoco imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize(
+    ("name", "seconds", "strategies"),
+    [
+        ("balance-push", 0.7, Strategies()),  # the push starts at 0.5 s
+        ("balance-push", 0.3, Strategies(hip=False, height=False)),
+        ("multi-contact", 0.3, Strategies()),  # a world-fixed point contact (the hand)
+        ("roller-board", 0.6, Strategies()),  # contacts on a moving support
+        ("walk-in-place", 1.2, Strategies(step=True)),  # single support, swing-foot task
+    ],
+)
+def test_hot_path_solve_equals_the_reference(name, seconds, strategies):
+    """The in-place hot path (``solve``) gives exactly what ``solve_reference`` builds from
+    scratch, on the states of real runs (contact switching, frame tasks, moving support)."""
+    from dataclasses import replace
+
+    from ecmp_viz.sim.runner import scenario
+    from ecmp_viz.sim.walking import simulation_for
+
+    cfg = scenario(name)
+    sim = simulation_for(replace(cfg, strategies=replace(strategies, step=cfg.strategies.step)))
+    wbc, fast = sim.wbc, sim.wbc.solve
+    seen = {"ticks": 0, "frame_tasks": 0, "motion": 0, "contact_lists": set()}
+
+    def both(command, contacts, strat=Strategies()):
+        res = fast(command, contacts, strat)
+        ref = wbc.solve_reference(command, contacts, strat)
+        assert res.status == ref.status == 1
+        for f in ("tau", "a", "f_realized", "tau_c_realized"):
+            np.testing.assert_allclose(getattr(res, f), getattr(ref, f), rtol=0, atol=1e-9)
+        assert res.wrenches.keys() == ref.wrenches.keys()
+        for k in res.wrenches:
+            np.testing.assert_allclose(res.wrenches[k], ref.wrenches[k], rtol=0, atol=1e-9)
+        seen["ticks"] += 1
+        seen["frame_tasks"] += bool(command.frame_tasks)
+        seen["motion"] += command.contact_motion is not None
+        seen["contact_lists"].add(tuple(c.frame for c in contacts))
+        return res
+
+    wbc.solve = both
+    sim.run(seconds)
+    assert seen["ticks"] == round(seconds * 1000)
+    if name == "walk-in-place":
+        assert seen["frame_tasks"] > 0 and len(seen["contact_lists"]) >= 2
+    if name == "roller-board":
+        assert seen["motion"] == seen["ticks"]

@@ -257,6 +257,7 @@ class WholeBodyController:
         self._zero_nv = np.zeros(robot.nv)
         self._tril = np.tril_indices(robot.nv, -1)
         self._row_cache: dict = {}
+        self._layouts: dict[tuple[int, ...], _QpLayout] = {}
         self.com = np.zeros(3)
         self.com_velocity = np.zeros(3)
         self.momentum = np.zeros(6)
@@ -325,6 +326,143 @@ class WholeBodyController:
         strategies: Strategies = Strategies(),
     ) -> WbcResult:
         """Solve one tick at the state of the last :meth:`update`.
+
+        Hot path of the 1 kHz loop: the problem's structure (sizes, constant rows,
+        selection matrices) is built once per contact list (:class:`_QpLayout`) and
+        only the state-dependent entries are written per tick, in place. Same
+        arithmetic as :meth:`solve_reference`, which spells the problem out.
+
+        Args:
+            command: commanded CoM force / torque and posture reference.
+            contacts: active contacts (at least one).
+            strategies: hip / height switches.
+
+        Returns:
+            The result; on a solver failure the torques are gravity compensation
+            with zero contact forces and ``status`` != 1 (never raises for that).
+        """
+        t0 = time.perf_counter()
+        g = self.gains
+        model, data = self.model, self.data
+        q, v = self._q, self._v
+        nv = model.nv
+        if not contacts:
+            raise WbcInputError("at least one contact is required")
+        f_cmd = np.asarray(command.f_cmd, float).reshape(3)
+        tau_c_cmd = np.asarray(command.tau_c_cmd, float).reshape(3)
+        M, h, com = self._M, self._h, self.com
+        lay = self._layout(contacts)
+        nw, nx, n_eq, nj = lay.nw, lay.nx, lay.n_eq, nv - 6
+        A, bu, bl, H, f_lin, Jc, bias, S_t = lay.A, lay.bu, lay.bl, lay.H, lay.f, lay.Jc, lay.bias, lay.S_t
+        kd = g.kd_contact
+        motions = command.contact_motion
+        LWA = pin.LOCAL_WORLD_ALIGNED
+        for c, fid, d, offs, rows, A_l, A_l3, A_l6 in lay.items:
+            J = pin.getFrameJacobian(model, data, fid, LWA)
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
+            Jc[offs : offs + d] = J[:d]
+            bias[offs : offs + d] = acc.vector[:d] + kd * (J[:d] @ v)
+            motion = None if motions is None else motions.get(c.frame)
+            if motion is not None:  # the support moves: track its velocity/acceleration
+                v_des, a_des = motion
+                bias[offs : offs + d] -= (
+                    np.asarray(a_des, float)[:d] + kd * np.asarray(v_des, float)[:d]
+                )
+            oMf = data.oMf[fid]
+            r = com - oMf.translation
+            # f × r = −[r]× f  (eq. 59)
+            S_t[:, offs : offs + 3] = ((0.0, r[2], -r[1]), (-r[2], 0.0, r[0]), (r[1], -r[0], 0.0))
+            if c.in_frame:  # rotate the contact's local rows into the world
+                R = oMf.rotation
+                if d == 3:
+                    A[rows, nv + offs : nv + offs + 3] = A_l @ R.T
+                else:
+                    A[rows, nv + offs : nv + offs + 3] = A_l3 @ R.T
+                    A[rows, nv + offs + 3 : nv + offs + 6] = A_l6 @ R.T
+
+        # ---- cost ½ Σ_j w_j ‖A_j x − r_j‖² (same terms as solve_reference)
+        ws = slice(nv, nx)
+        w_tau = g.w_torque * (1.0 if strategies.hip else g.strict_factor)
+        P_f, W_fc = lay.force_block(g, strategies.height)
+        H[ws, ws] = P_f + w_tau * (S_t.T @ S_t) + lay.D_wrench
+        f_lin[ws] = -(lay.S_f.T @ (W_fc * f_cmd)) - w_tau * (S_t.T @ tau_c_cmd)
+        v_ref = self._zero_nv if command.v_ref is None else command.v_ref
+        dq = pin.difference(model, command.q_ref, q)  # q ⊖ q_ref
+        a_ref = -g.kp_joint * dq[6:] - g.kd_joint * (v[6:] - v_ref[6:])
+        a_base_ref = -g.kp_base * dq[3:6] - g.kd_base * (v[3:6] - v_ref[3:6])
+        H[:nv, :nv] = lay.H_acc
+        f_lin[:3] = 0.0
+        f_lin[3:6] = -g.w_base * a_base_ref
+        f_lin[6:nv] = -g.w_posture * a_ref
+        if command.frame_tasks:
+            active = {c.frame for c in contacts}
+            for ft in command.frame_tasks:
+                if ft.frame in active:
+                    raise WbcInputError(f"frame task {ft.frame!r}: the frame is also a contact")
+                fid = self.robot.frame_id(ft.frame)
+                J = pin.getFrameJacobian(model, data, fid, LWA)
+                jdv = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
+                W = np.broadcast_to(np.asarray(ft.weight, float), (6,))
+                H[:nv, :nv] += J.T @ (W[:, None] * J)
+                f_lin[:nv] += J.T @ (W * (jdv.vector - np.asarray(ft.a_des, float).reshape(6)))
+
+        # ---- constraints: dynamics + contact equalities, torque limits (contact rows above)
+        A[:6, :nv] = M[:6]
+        A[:6, nv:] = -Jc[:, :6].T
+        bu[:6] = -h[:6]
+        A[6:n_eq, :nv] = Jc
+        bu[6:n_eq] = -bias
+        bl[:n_eq] = bu[:n_eq]
+        A[n_eq : n_eq + nj, :nv] = M[6:]
+        A[n_eq : n_eq + nj, nv:] = -Jc[:, 6:].T
+        bu[n_eq : n_eq + nj] = self.tau_max - h[6:]
+        bl[n_eq : n_eq + nj] = -self.tau_max - h[6:]
+        t1 = time.perf_counter()
+        x, _, status, _ = daqp.solve(H, f_lin, A, bu, bl, lay.sense)
+        t2 = time.perf_counter()
+
+        if status != 1:
+            tau = np.clip(h[6:], -self.tau_max, self.tau_max)
+            zero = {c.frame: np.zeros(d) for c, d in zip(contacts, lay.dims, strict=True)}
+            return WbcResult(
+                tau, np.zeros(nv), zero, np.zeros(3), np.zeros(3), int(status), t2 - t1, t1 - t0, com
+            )
+        a, w = x[:nv], x[nv:]
+        tau = M[6:] @ a + h[6:] - Jc[:, 6:].T @ w
+        wrenches = {c.frame: w[offs : offs + d].copy() for c, _f, d, offs, *_ in lay.items}
+        return WbcResult(
+            np.clip(tau, -self.tau_max, self.tau_max),
+            a,
+            wrenches,
+            lay.S_f @ w,
+            S_t @ w,
+            int(status),
+            t2 - t1,
+            t1 - t0,
+            com,
+        )
+
+    def _layout(self, contacts: Sequence[ContactTask]) -> _QpLayout:
+        """The cached :class:`_QpLayout` of this contact list (built on first use)."""
+        key = tuple(map(id, contacts))
+        lay = self._layouts.get(key)
+        if lay is None or any(a is not b for a, b in zip(lay.contacts, contacts, strict=True)):
+            if len(self._layouts) >= _MAX_LAYOUTS:
+                self._layouts.pop(next(iter(self._layouts)))
+            lay = _QpLayout(self, tuple(contacts))
+            self._layouts[key] = lay
+        return lay
+
+    def solve_reference(
+        self,
+        command: WbcCommand,
+        contacts: Sequence[ContactTask],
+        strategies: Strategies = Strategies(),
+    ) -> WbcResult:
+        """:meth:`solve` written out plainly (every matrix built from scratch).
+
+        The readable reference of the hot path: :meth:`solve` must give the same
+        result (a test compares them); use it to check a change to either.
 
         Args:
             command: commanded CoM force / torque and posture reference.
@@ -473,6 +611,80 @@ class WholeBodyController:
             t1 - t0,
             com,
         )
+
+
+#: Contact lists whose QP layout a controller keeps (walking uses three).
+_MAX_LAYOUTS = 8
+
+
+class _QpLayout:
+    """Structure of the whole-body QP for one contact list (private to the controller).
+
+    Preallocated H, f, A, bounds and sense with everything that does not change
+    between ticks already in place (zeros, the contact rows of world-fixed
+    contacts and all contact right-hand sides, the equality senses, the force
+    selection S_f and the wrench regularisation); :meth:`WholeBodyController.solve`
+    overwrites the rest every tick. daqp does not write to its inputs.
+    """
+
+    def __init__(self, wbc: WholeBodyController, contacts: tuple[ContactTask, ...]) -> None:
+        g = wbc.gains
+        nv = wbc.model.nv
+        nj = nv - 6
+        self.contacts = contacts
+        self.dims = [c.dim for c in contacts]
+        self.nw = nw = int(sum(self.dims))
+        self.nx = nx = nv + nw
+        self.n_eq = n_eq = 6 + nw
+        reg = np.concatenate([np.full(c.dim, c.regularization) for c in contacts])
+        self.D_wrench = g.w_wrench * np.diag(reg)
+        self.S_f = np.zeros((3, nw))
+        self.S_t = np.zeros((3, nw))
+        self.Jc = np.zeros((nw, nv))
+        self.bias = np.zeros(nw)
+        rows_b = []
+        self.items = []
+        offs, r0 = 0, n_eq + nj
+        blocks = []
+        for c, d in zip(contacts, self.dims, strict=True):
+            A_l, b_i = contact_inequalities(c.contact, c.kinds)
+            rows = slice(r0, r0 + b_i.shape[0])
+            fid = wbc.robot.frame_id(c.frame)
+            self.items.append((c, fid, d, offs, rows, A_l, A_l[:, :3], A_l[:, 3:]))
+            blocks.append((rows, slice(nv + offs, nv + offs + d), A_l))
+            rows_b.append(b_i)
+            self.S_f[0, offs], self.S_f[1, offs + 1], self.S_f[2, offs + 2] = 1.0, 1.0, 1.0
+            if d == 6:
+                self.S_t[0, offs + 3], self.S_t[1, offs + 4], self.S_t[2, offs + 5] = 1.0, 1.0, 1.0
+            offs += d
+            r0 += b_i.shape[0]
+        n_rows = r0
+        self.A = np.zeros((n_rows, nx))
+        for rows, cols, A_l in blocks:  # world-fixed contacts keep these rows
+            self.A[rows, cols] = A_l
+        self.bu = np.empty(n_rows)
+        self.bl = np.empty(n_rows)
+        self.bu[n_eq + nj :] = np.concatenate(rows_b)
+        self.bl[n_eq + nj :] = -1e30
+        self.sense = np.zeros(n_rows, dtype=np.int32)
+        self.sense[:n_eq] = 5
+        self.H = np.zeros((nx, nx))
+        self.f = np.zeros(nx)
+        diag = np.full(nv, g.w_acc)
+        diag[3:6] += g.w_base
+        diag[6:] += g.w_posture
+        self.H_acc = np.diag(diag)
+        self._force: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
+
+    def force_block(self, g: WbcGains, height: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(S_fᵀ W_f S_f, W_f) of the CoM force task for the height switch."""
+        hit = self._force.get(height)
+        if hit is None:
+            w_fz = g.w_force_z * (1.0 if height else g.strict_factor)
+            W_f = np.array([g.w_force_xy, g.w_force_xy, w_fz])
+            hit = ((self.S_f.T * W_f) @ self.S_f, W_f)
+            self._force[height] = hit
+        return hit
 
 
 def check_result(result: WbcResult) -> WbcResult:
