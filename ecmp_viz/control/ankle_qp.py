@@ -385,6 +385,8 @@ class AnkleQp:
                 if flag < 0:
                     lay.model = None
                     return None, flag, 0
+            elif lay is self._check:  # its H and f are constant: only A and the bounds move
+                lay.model.update(A=lay.A, bupper=lay.bu, blower=lay.bl)
             else:
                 lay.model.update(H=lay.H, f=lay.f, A=lay.A, bupper=lay.bu, blower=lay.bl)
             y, _fval, exitflag, info = lay.model.solve()

@@ -252,7 +252,9 @@ def commanded_ecmp_xy(
 
 def _vec3(name: str, v: ArrayLike) -> FloatArray:
     a = np.asarray(v, float).reshape(-1)
-    if a.size != 3 or not np.all(np.isfinite(a)):
+    # a finite sum means finite entries (NaN/inf propagate); only a sum that overflows
+    # needs the element-wise test
+    if a.size != 3 or not (math.isfinite(float(a.sum())) or np.all(np.isfinite(a))):
         raise RecoveryError(name, f"must be 3 finite numbers, got {np.asarray(v)!r}")
     return a
 

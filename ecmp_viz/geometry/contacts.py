@@ -54,9 +54,20 @@ def _rigid_motion(name: str, R: object, t: object) -> tuple[np.ndarray, np.ndarr
     """Check a rigid motion (R a rotation, t a finite 3-vector) for ``transformed``."""
     R = np.asarray(R, dtype=float)
     t = np.asarray(t, dtype=float)
-    if R.shape != (3, 3) or t.shape != (3,) or not (np.isfinite(R).all() and np.isfinite(t).all()):
+    # scalar arithmetic on the 12 numbers: this runs once per contact per control tick
+    if R.shape != (3, 3) or t.shape != (3,) or not math.isfinite(float(R.sum() + t.sum())):
         raise InvalidContactError(name, "rotation", "transform needs a finite 3x3 R and 3-vector t")
-    if np.abs(R.T @ R - np.eye(3)).max() > _ROT_TOL or np.linalg.det(R) < 0:
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    gram = (  # the entries of Rᵀ R − I (upper triangle)
+        a * a + d * d + g * g - 1.0,
+        b * b + e * e + h * h - 1.0,
+        c * c + f * f + i * i - 1.0,
+        a * b + d * e + g * h,
+        a * c + d * f + g * i,
+        b * c + e * f + h * i,
+    )
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if max(map(abs, gram)) > _ROT_TOL or det < 0:
         raise InvalidContactError(name, "rotation", "transform R is not a rotation matrix")
     return R, t
 
@@ -205,8 +216,7 @@ class SurfaceContact:
         """
         R, t = _rigid_motion(self.name, R, t)
         new = object.__new__(SurfaceContact)
-        for f in ("name", "half_length_x", "half_length_y", "mu", "f_min", "cop_bounds", "kind"):
-            object.__setattr__(new, f, getattr(self, f))
+        new.__dict__.update(self.__dict__)  # name, sizes, mu, f_min, cop_bounds, kind
         object.__setattr__(new, "position", _readonly(R @ self.position + t))
         object.__setattr__(new, "R_world_contact", _readonly(R @ self.R_world_contact))
         return new
@@ -292,8 +302,7 @@ class PointContact:
         """
         R, t = _rigid_motion(self.name, R, t)
         new = object.__new__(PointContact)
-        for f in ("name", "f_n_min", "f_n_max", "mu", "f_t_max", "kind"):
-            object.__setattr__(new, f, getattr(self, f))
+        new.__dict__.update(self.__dict__)  # name, force limits, mu, kind
         object.__setattr__(new, "position", _readonly(R @ self.position + t))
         object.__setattr__(new, "normal", _readonly(R @ self.normal))
         return new

@@ -19,6 +19,7 @@ the last build (a rolling foot, the roller board), never every tick.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,20 @@ class RecoveryBalanceGains:
     rebuild_rad: float = 0.02
 
 
+def _moved(pos: list, nrm: list, built: tuple, g: RecoveryBalanceGains) -> bool:
+    """A contact moved by more than ``rebuild_m`` (any coordinate) or its normal turned by
+    more than ``rebuild_rad`` (chord length) since the ankle QP was built (scalar math:
+    this runs every tick)."""
+    for p, p0 in zip(pos, built[1], strict=True):
+        if max(abs(p[0] - p0[0]), abs(p[1] - p0[1]), abs(p[2] - p0[2])) > g.rebuild_m:
+            return True
+    for n, n0 in zip(nrm, built[2], strict=True):
+        dx, dy, dz = n[0] - n0[0], n[1] - n0[1], n[2] - n0[2]
+        if math.sqrt(dx * dx + dy * dy + dz * dz) > g.rebuild_rad:
+            return True
+    return False
+
+
 class RecoveryBalance:
     """Callable ``(sim, est) -> BalanceOutput`` running :class:`RecoveryLaw`.
 
@@ -80,23 +95,17 @@ class RecoveryBalance:
             k_nom_per_s=g.k_nom_per_s, k_hhv_per_s=g.k_hhv_per_s, hhv_enabled=hhv_enabled
         )
         self._law: RecoveryLaw | None = None
-        self._built: tuple[tuple[str, ...], np.ndarray, np.ndarray] | None = None
+        self._built: tuple[tuple[str, ...], list, list] | None = None
         self.rebuilds = 0
         self.fallbacks = 0
         self.boundary_direction_xy: np.ndarray | None = None
 
     def _law_for(self, contacts: tuple[Contact, ...]) -> RecoveryLaw:
         names = tuple(c.name for c in contacts)
-        pos = np.array([c.position for c in contacts])
-        nrm = np.array([c.R_world_contact[:, 2] for c in contacts])
+        pos = [c.position.tolist() for c in contacts]
+        nrm = [c.R_world_contact[:, 2].tolist() for c in contacts]
         b = self._built
-        if (
-            self._law is None
-            or b is None
-            or b[0] != names
-            or float(np.max(np.abs(pos - b[1]))) > self.gains.rebuild_m
-            or float(np.max(np.linalg.norm(nrm - b[2], axis=1))) > self.gains.rebuild_rad
-        ):
+        if self._law is None or b is None or b[0] != names or _moved(pos, nrm, b, self.gains):
             if self._law is None:
                 self._law = RecoveryLaw.for_contacts(contacts, self.law_gains)
             else:
