@@ -78,6 +78,39 @@ def test_live_push_arrow_is_shown_at_peak_force_and_held_after_the_push():
     assert not shown[-1]
 
 
+
+def test_live_snapshot_without_recording_equals_the_full_record():
+    """Not recording, a chunk keeps only its last tick (and its pushes): the snapshots
+    must be those a full per-tick record gives."""
+    from dataclasses import fields
+
+    light, full = LiveSession("balance-push"), LiveSession("balance-push")
+    full.start_recording()
+    for s in (light, full):
+        s.advance(0.02)
+        s.push(150.0, 180.0, 0.1)
+    for _ in range(12):
+        a, b = light.advance(0.03), full.advance(0.03)
+        for f in fields(a):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            if f.name == "push":
+                assert (x is None) == (y is None)
+                if x is not None:
+                    np.testing.assert_array_equal(x[0], y[0])
+                    np.testing.assert_array_equal(x[1], y[1])
+            elif f.name == "contacts":
+                assert [c.name for c in x] == [c.name for c in y]
+                for c, d in zip(x, y, strict=True):
+                    np.testing.assert_array_equal(c.position, d.position)
+                    np.testing.assert_array_equal(c.R_world_contact, d.R_world_contact)
+            elif isinstance(x, np.ndarray):
+                np.testing.assert_array_equal(x, y)
+            else:
+                assert x == y, f.name
+    assert light.snapshot.push is not None or light.t > 0.02 + 0.1 + 0.5
+    rec = full.stop_recording()
+    assert len(rec["time_ns"]) == 380  # every tick of the recording kept
+
 def test_live_strategies_and_mu_reach_the_controller():
     s = LiveSession("balance-push")
     s.set_strategies(Strategies(hip=False, height=False))

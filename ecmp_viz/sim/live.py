@@ -261,8 +261,10 @@ class LiveSession:
         push = self.sim.config.push
         if push is not None and self.t > push.start_s + push.duration_s + 1.0:
             self.sim.config = replace(self.sim.config, push=None)  # long over
-        rec = self.sim.run(n * self.timestep)
-        if self._recording is not None and self.recorded_s < MAX_RECORD_S:
+        keep = self._recording is not None and self.recorded_s < MAX_RECORD_S
+        # not recording: the snapshot needs only the last tick (and the chunk's pushes)
+        rec = self.sim.run(n * self.timestep, record="full" if keep else "last")
+        if keep:
             self._recording.append(rec)
         self._last = rec
         self.snapshot = self._snapshot(rec)

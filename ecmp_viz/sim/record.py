@@ -193,3 +193,45 @@ class Recorder:
             out[f"{s}_rel"] = np.einsum("nji,nj->ni", Rs, out[f"{s}_pos"] - ps)
         out["touched_bodies"] = sorted(self.touched)
         return out
+
+
+class LastTickRecorder:
+    """A record of the last tick only, plus every tick's push (for live snapshots).
+
+    Same interface as :class:`Recorder`; per tick it keeps the push and references
+    to the tick's objects (each tick makes new ones), and :meth:`finish` records the
+    last tick with a one-row :class:`Recorder`, so those values are exactly what a
+    full record's last row holds. The result's per-tick fields have one row, except
+    ``push_force`` and ``push_point`` (all ticks, for the push arrow);
+    ``touched_bodies`` covers all ticks. Not for logs or ``tick_hook``.
+    """
+
+    def __init__(self, n: int, robot: RobotModel) -> None:
+        self.robot = robot
+        self.push_force = np.zeros((n, 3))
+        self.push_point = np.zeros((n, 3))
+        self.touched: set[str] = set()
+        self._last: tuple | None = None
+
+    def put(self, k, t, q, v, est, bal, res, push, reading, sim) -> None:  # noqa: ANN001
+        """Keep tick k's push and its objects (see :meth:`Recorder.put`)."""
+        self.push_force[k], self.push_point[k] = push
+        if reading.other_contacts:
+            self.touched.update(reading.other_contacts)
+        self._last = (t, q, v, est, bal, res, push, reading, sim)
+
+    def truncate(self, n: int) -> None:
+        """Keep the first n ticks' pushes (a run stopped early)."""
+        self.push_force, self.push_point = self.push_force[:n], self.push_point[:n]
+
+    def finish(self, push_on_robot: bool) -> dict:
+        """The last tick as a one-row record, with all ticks' pushes."""
+        if self._last is None:
+            raise ValueError("no tick recorded")
+        last = Recorder(1, self.robot)
+        last.put(0, *self._last)
+        out = last.finish(push_on_robot)
+        out["push_force"], out["push_point"] = self.push_force, self.push_point
+        out["touched_bodies"] = sorted(self.touched)
+        return out
+

@@ -44,7 +44,7 @@ from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
 from ecmp_viz.sim.gait import WalkConfig
-from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, Recorder
+from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, LastTickRecorder, Recorder
 from ecmp_viz.sim.world import (
     BAR_CONTACT_POINT,
     Push,
@@ -402,7 +402,13 @@ class Simulation:
         """The whole-body QP's command of this tick (walking adds the swing-foot task)."""
         return WbcCommand(bal.f_cmd, bal.tau_c_cmd, self.q_ref, contact_motion=motion)
 
-    def run(self, duration_s: float | None = None, tick_hook=None, stop=None) -> dict:  # noqa: ANN001
+    def run(
+        self,
+        duration_s: float | None = None,
+        tick_hook=None,  # noqa: ANN001
+        stop=None,  # noqa: ANN001
+        record: str = "full",
+    ) -> dict:
         """Simulate and return the per-tick record (dict of arrays + ``meta``).
 
         Args:
@@ -412,10 +418,18 @@ class Simulation:
                 written (e.g. a live log writer); its time is in ``timing_s["log"]``.
             stop: optional ``fn(recorder, k) -> bool``; True ends the run after
                 tick k (the record then holds k + 1 ticks), e.g. once the robot fell.
+            record: "full" (a row per tick) or "last" (only the last tick, and every
+                tick's push: :class:`~ecmp_viz.sim.record.LastTickRecorder`, for a live
+                session that shows the state but does not record it; no hooks).
         """
         cfg, m, d, robot = self.config, self.m, self.d, self.robot
         n = int(round((cfg.duration_s if duration_s is None else duration_s) / m.opt.timestep))
-        rec = Recorder(n, robot)
+        if record == "full":
+            rec = Recorder(n, robot)
+        elif record == "last" and tick_hook is None and stop is None:
+            rec = LastTickRecorder(n, robot)
+        else:
+            raise ValueError(f"record: 'full', or 'last' without hooks; got {record!r}")
         push = cfg.push
         push_site = m.site("pelvis_push").id
         timing = np.zeros((n, 5))  # estimate, balance, wbc, physics, record (+log)
