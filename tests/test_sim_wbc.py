@@ -142,7 +142,7 @@ def test_hot_path_solve_equals_the_reference(name, seconds, strategies):
     wbc, fast = sim.wbc, sim.wbc.solve
     seen = {"ticks": 0, "frame_tasks": 0, "motion": 0, "contact_lists": set()}
 
-    def both(command, contacts, strat=Strategies()):
+    def both(command, contacts, strat):
         res = fast(command, contacts, strat)
         ref = wbc.solve_reference(command, contacts, strat)
         assert res.status == ref.status == 1

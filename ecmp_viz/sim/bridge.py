@@ -114,6 +114,9 @@ class ContactMeter:
         self.sites = dict(sites)
         self.site_id = {s: m.site(s).id for s in sites}
         self.site_body = {s: m.body(b).id for s, b in sites.items()}
+        self._items = tuple(
+            (s, b, int(m.body_rootid[b]), self.site_id[s]) for s, b in self.site_body.items()
+        )
         root = m.body("pelvis").id
         robot = np.array([_is_descendant(m, i, root) for i in range(m.nbody)])
         allowed = np.zeros(m.nbody, dtype=bool)
@@ -125,14 +128,24 @@ class ContactMeter:
         """Measured wrenches and unexpected contacts of the last step (call after mj_step)."""
         m = self.m
         mujoco.mj_rnePostConstraint(m, d)
+        # per-tick hot path: Python floats (the same IEEE operations as numpy scalars)
+        cf, sc, sx = d.cfrc_ext, d.subtree_com, d.site_xpos
         out = {}
-        for s, b in self.site_body.items():
-            tc, f = d.cfrc_ext[b, :3], d.cfrc_ext[b, 3:]
-            r = d.subtree_com[m.body_rootid[b]] - d.site_xpos[self.site_id[s]]
-            tau = tc + np.array(
-                [r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]]
+        for s, b, root, site in self._items:
+            t0, t1, t2, f0, f1, f2 = cf[b].tolist()
+            c0, c1, c2 = sc[root].tolist()
+            p0, p1, p2 = sx[site].tolist()
+            r0, r1, r2 = c0 - p0, c1 - p1, c2 - p2
+            out[s] = np.array(
+                [
+                    f0,
+                    f1,
+                    f2,
+                    t0 + (r1 * f2 - r2 * f1),
+                    t1 + (r2 * f0 - r0 * f2),
+                    t2 + (r0 * f1 - r1 * f0),
+                ]
             )
-            out[s] = np.concatenate([f, tau])
         other: tuple[str, ...] = ()
         if d.ncon:
             geoms = d.contact.geom[: d.ncon]

@@ -255,7 +255,7 @@ class WholeBodyController:
         if self.tau_max.shape != (n,):
             raise WbcInputError("effort limits missing from the model")
         self._zero_nv = np.zeros(robot.nv)
-        self._tril = np.tril_indices(robot.nv, -1)
+        self._lower = np.tril(np.ones((robot.nv, robot.nv), dtype=bool), -1)
         self._row_cache: dict = {}
         self._layouts: dict[tuple[int, ...], _QpLayout] = {}
         self.com = np.zeros(3)
@@ -269,15 +269,15 @@ class WholeBodyController:
         :meth:`frame_pose` describe the measured state.
         """
         model, data = self.model, self.data
-        pin.computeAllTerms(model, data, q, v)  # M, nle, J, com, vcom, Ag, hg
-        M = data.M.copy()
-        M[self._tril] = M.T[self._tril]  # pinocchio fills the upper triangle only
-        self._M = M
+        # M, nle, J, com, vcom, Ag, hg; also the joint velocities and the drift
+        # accelerations data.a at zero joint acceleration (what forwardKinematics(q, v, 0)
+        # gives, bit for bit), used by the frames' classical accelerations J̇ v
+        pin.computeAllTerms(model, data, q, v)
+        self._M = np.where(self._lower, data.M.T, data.M)  # pinocchio fills the upper triangle
         self._h = data.nle.copy()
         self.com = data.com[0].copy()
         self.com_velocity = data.vcom[0].copy()
         self.momentum = data.hg.vector.copy()
-        pin.forwardKinematics(model, data, q, v, self._zero_nv)
         pin.updateFramePlacements(model, data)
         self._q, self._v = q, v
 
@@ -352,8 +352,17 @@ class WholeBodyController:
         tau_c_cmd = np.asarray(command.tau_c_cmd, float).reshape(3)
         M, h, com = self._M, self._h, self.com
         lay = self._layout(contacts)
-        nw, nx, n_eq, nj = lay.nw, lay.nx, lay.n_eq, nv - 6
-        A, bu, bl, H, f_lin, Jc, bias, S_t = lay.A, lay.bu, lay.bl, lay.H, lay.f, lay.Jc, lay.bias, lay.S_t
+        nx, n_eq, nj = lay.nx, lay.n_eq, nv - 6
+        A, bu, bl, H, f_lin, Jc, bias, S_t = (
+            lay.A,
+            lay.bu,
+            lay.bl,
+            lay.H,
+            lay.f,
+            lay.Jc,
+            lay.bias,
+            lay.S_t,
+        )
         kd = g.kd_contact
         motions = command.contact_motion
         LWA = pin.LOCAL_WORLD_ALIGNED
@@ -425,7 +434,15 @@ class WholeBodyController:
             tau = np.clip(h[6:], -self.tau_max, self.tau_max)
             zero = {c.frame: np.zeros(d) for c, d in zip(contacts, lay.dims, strict=True)}
             return WbcResult(
-                tau, np.zeros(nv), zero, np.zeros(3), np.zeros(3), int(status), t2 - t1, t1 - t0, com
+                tau,
+                np.zeros(nv),
+                zero,
+                np.zeros(3),
+                np.zeros(3),
+                int(status),
+                t2 - t1,
+                t1 - t0,
+                com,
             )
         a, w = x[:nv], x[nv:]
         tau = M[6:] @ a + h[6:] - Jc[:, 6:].T @ w
