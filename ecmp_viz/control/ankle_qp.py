@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Literal
 
 import daqp
@@ -358,9 +358,11 @@ class AnkleQp:
 
     def _solve_layout(self, lay: _Layout, soft: bool, fu, rhs, p: _Inputs):
         n, m = self.n, self.m
+        if lay.k != p.k:  # the contact rows' bounds k b (k = b²/m is constant in a run)
+            lay.bu[:m] = p.k * self.b_ineq
+            lay.k = p.k
         if lay is self._check:
             lay.A[m : m + 4] = self._Ceq
-            lay.bu[:m] = p.k * self.b_ineq
             lay.bu[m : m + 4] = rhs
             lay.bl[m : m + 4] = rhs
             lay.bu[m + 4 :] = p.com[:2] - p.e_nom
@@ -374,7 +376,6 @@ class AnkleQp:
             lay.f[:] = fu
             lay.A[m:] = self._Ceq
         if lay is not self._check:
-            lay.bu[:m] = p.k * self.b_ineq
             lay.bu[m:] = rhs
             lay.bl[m:] = rhs
         try:
@@ -394,7 +395,8 @@ class AnkleQp:
             lay.model = None
             return None, -100, 0
         iters = int(info.get("iterations", 0))
-        if exitflag < 0 or not np.all(np.isfinite(y)):
+        # a finite sum means finite entries; only an overflowing sum needs the full test
+        if exitflag < 0 or not (math.isfinite(float(y.sum())) or np.all(np.isfinite(y))):
             lay.model = None  # rebuild (and forget the warm start) next time
             return None, exitflag, iters
         return np.asarray(y[:n], float), exitflag, iters
@@ -457,17 +459,22 @@ class AnkleQp:
         if u is None:
             self.failures += 1
             return _failed(self.n, dt, iters)
-        res = self._result(u, p, dt, iters, "daqp", mode)
-        if snapped:
-            res = replace(res, e_ankle_xy=p.e_nom.copy(), nominal_feasible=True)
-        return res
+        return self._result(u, p, dt, iters, "daqp", mode, snapped)
 
     def _result(
-        self, u: FloatArray, p: _Inputs, dt: float, iters: int, solver: str, mode: str
+        self,
+        u: FloatArray,
+        p: _Inputs,
+        dt: float,
+        iters: int,
+        solver: str,
+        mode: str,
+        nominal: bool = False,
     ) -> AnkleQpResult:
-        """Residuals of a scaled solution u = k w (uses the current τ_c rows)."""
+        """Residuals of a scaled solution u = k w (uses the current τ_c rows); ``nominal``:
+        u is the nominal check's, e_ankle is e_nom itself (``nominal_feasible``)."""
         wrench = u / p.k
-        e = p.com[:2] - self.S @ u
+        e = p.e_nom.copy() if nominal else p.com[:2] - self.S @ u
         ceq = self._Ceq @ u
         e_z = p.com[2] - ceq[0]
         tau = ceq[1:] / p.k
@@ -484,6 +491,7 @@ class AnkleQp:
             solve_time_s=dt,
             solver=solver,
             mode=mode,
+            nominal_feasible=nominal,
         )
 
 
@@ -498,6 +506,7 @@ class _Layout:
     bl: FloatArray
     sense: NDArray[np.int32]
     model: daqp.Model | None = None
+    k: float = math.nan  # the k of the contact rows' bounds in ``bu``
 
 
 def _failed(n: int, dt: float, iters: int) -> AnkleQpResult:
