@@ -9,9 +9,14 @@ per-tick record + logging. Logging is measured both ways:
 - ``after``: the record is written to MCAP after the run (LogWriter in this
   process); its cost per tick is reported separately.
 
+- ``live session``: the path of the viewer's live session when it is not
+  recording (``Simulation.run(record="last")`` in chunks of 33 ms: only the
+  last tick of a chunk is recorded; ``record`` is then the push bookkeeping).
+
 Prints the median tick and its split, the real-time factor from the median
 tick (robust to load from other processes) and from the wall clock, and the
-physics-only baseline of the same world.
+physics-only baseline of the same world measured in the same process (the
+ratios to it compare runs on a loaded machine).
 
     python benchmarks/sim_rtf.py [--seconds 3] [--scenario balance-push]
 """
@@ -99,9 +104,29 @@ def main() -> None:
         wall = time.perf_counter() - t0
         med_live = _report("live BackgroundLogWriter", rec, wall, args.seconds)
         print(f"  full stack with live logging: RTF from the median tick {1e-3 / med_live:.2f}")
+
+    # 3. the live session's path: 33 ms chunks, only each chunk's last tick recorded
+    sim = Simulation(scenario(args.scenario))
+    chunks, chunk_s = [], 1.0 / 30.0
+    t0 = time.perf_counter()
+    while sim.d.time < args.seconds - 1e-9:
+        chunks.append(sim.run(min(chunk_s, args.seconds - sim.d.time), record="last"))
+    wall = time.perf_counter() - t0
+    timing = {
+        k: np.concatenate([c["meta"]["timing_s"][k] for c in chunks])
+        for k in chunks[0]["meta"]["timing_s"]
+    }
+    qp = {
+        "qp_time_s": np.concatenate([c["qp_time_s"] for c in chunks]),
+        "qp_status": np.concatenate([c["qp_status"] for c in chunks]),
+    }
+    med_chunks = _report(
+        "live session (record='last')", {"meta": {"timing_s": timing}, **qp}, wall, args.seconds
+    )
+    print("  (daqp figures: last tick of each chunk only)")
     print(
-        f"physics-only baseline: median {physics_only * 1e6:.0f} us/step;"
-        f" full tick / baseline = {med_after / physics_only:.1f}x"
+        f"physics-only baseline: median {physics_only * 1e6:.0f} us/step; full tick / baseline ="
+        f" {med_after / physics_only:.1f}x (no log), {med_chunks / physics_only:.1f}x (live session)"
     )
 
 

@@ -78,7 +78,6 @@ def test_live_push_arrow_is_shown_at_peak_force_and_held_after_the_push():
     assert not shown[-1]
 
 
-
 def test_live_snapshot_without_recording_equals_the_full_record():
     """Not recording, a chunk keeps only its last tick (and its pushes): the snapshots
     must be those a full per-tick record gives."""
@@ -110,6 +109,7 @@ def test_live_snapshot_without_recording_equals_the_full_record():
     assert light.snapshot.push is not None or light.t > 0.02 + 0.1 + 0.5
     rec = full.stop_recording()
     assert len(rec["time_ns"]) == 380  # every tick of the recording kept
+
 
 def test_live_strategies_and_mu_reach_the_controller():
     s = LiveSession("balance-push")

@@ -234,4 +234,3 @@ class LastTickRecorder:
         out["push_force"], out["push_point"] = self.push_force, self.push_point
         out["touched_bodies"] = sorted(self.touched)
         return out
-
