@@ -145,3 +145,38 @@ def test_bad_input_raises_typed_error():
         AnkleQp(())
     with pytest.raises(AnkleQpError):
         AnkleQpWeights(ecmp=0.0)
+
+
+@pytest.mark.parametrize("name", ["double", "tilted", "hand"])
+def test_warm_hot_path_and_nominal_check_agree_with_fresh_solves_and_exact_set(name):
+    """One AnkleQp reused over random frames (warm starts, the nominal check's constant H, f
+    not re-sent, the contact bounds rewritten only when k changes) answers as a fresh
+    AnkleQp per frame; its nominal check says "e_nom feasible" exactly when e_nom lies in
+    the exact feasible polygon (away from its boundary)."""
+    qp = AnkleQp(CONFIGS[name])
+    rng = np.random.default_rng(5)
+    seen = {True: 0, False: 0}
+    for i, (contacts, com, e_d, dxi, _e_nom, tau, e_z) in enumerate(_cases(name, 30, seed=3)):
+        mass = MASS if i % 3 else MASS * 1.1  # k = b²/m changes now and then
+        dxi = dxi * rng.uniform(0.0, 1.2)  # e_nom inside and outside the set
+        e_nom = e_d + (1 + 4 * B) * dxi
+        d = orthogonal_direction(dxi)
+        hot = qp.solve(com, B, mass, e_nom, e_d, d, e_z, tau)
+        fresh = AnkleQp(contacts).solve(com, B, mass, e_nom, e_d, d, e_z, tau)
+        assert hot.ok and fresh.ok and hot.mode == fresh.mode
+        assert hot.nominal_feasible == fresh.nominal_feasible
+        np.testing.assert_allclose(hot.e_ankle_xy, fresh.e_ankle_xy, rtol=0, atol=1e-8)
+        if hot.mode != "hard":
+            continue
+        frame = Frame(mass, com, B, e_z, tau, contacts)
+        pg = project_kinds(
+            frame, ("cop", "friction", "torsion_upper", "torsion_lower"), backend="reference"
+        ).vertices
+        sd = poly.signed_distance(e_nom, pg) if len(pg) >= 3 else math.inf
+        if sd < -1e-4:
+            assert hot.nominal_feasible and np.array_equal(hot.e_ankle_xy, e_nom)
+            seen[True] += 1
+        elif sd > 1e-4:
+            assert not hot.nominal_feasible
+            seen[False] += 1
+    assert seen[True] >= 5 and seen[False] >= 1

@@ -44,6 +44,9 @@ from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.constraints import contact_inequalities
 from ecmp_viz.geometry.contacts import Contact, SurfaceContact
 
+#: ``np.add.reduce`` without the ``ndarray.sum`` wrapper (finite tests of the hot path).
+_add = np.add.reduce
+
 FloatArray = NDArray[np.float64]
 Status = Literal["solved", "inaccurate", "failed"]
 
@@ -139,7 +142,7 @@ def orthogonal_direction(delta_dcm_xy: ArrayLike, eps_m: float = 1e-9) -> FloatA
 
 def _check_vec(name: str, v: ArrayLike, size: int) -> FloatArray:
     a = np.asarray(v, float).reshape(-1)
-    if a.size != size or not math.isfinite(float(a.sum())):  # NaN/inf propagate into the sum
+    if a.size != size or not math.isfinite(_add(a)):  # NaN/inf propagate into the sum
         raise AnkleQpError(name, f"must be {size} finite numbers, got {np.asarray(v)!r}")
     return a
 
@@ -284,6 +287,14 @@ class AnkleQp:
         self._ix, self._iy = np.meshgrid(fxy, fxy, indexing="ij")
         self._ax, self._ay = np.meshgrid(axis, axis, indexing="ij")
         self._M = np.zeros((2, 2))
+        pc = len(slices)
+        src = np.arange(pc) * 3
+        self._tau_rows = np.repeat([1, 1, 2, 2, 3, 3], pc)
+        self._tau_cols = np.concatenate(
+            [self._fy, self._fz, self._fx, self._fz, self._fx, self._fy]
+        )
+        self._tau_src = np.concatenate([src + 2, src + 1, src + 2, src, src + 1, src])
+        self._tau_sign = np.repeat([1.0, -1.0, -1.0, 1.0, 1.0, -1.0], pc)
         self._reg_xy = 2.0 * w.regularization * np.eye(len(fxy))
         self._Hu = 2.0 * w.regularization * np.eye(n)
         # hard layout: y = u
@@ -344,13 +355,9 @@ class AnkleQp:
         fu[self._fy] = 2.0 * g[1]
         # τ_c rows: Σ −[x − x_i]× u_f + u_τ = k τ_c_cmd
         r = p.com - self._positions  # (p, 3)
-        C = self._Ceq
-        C[1, self._fy] = r[:, 2]
-        C[1, self._fz] = -r[:, 1]
-        C[2, self._fx] = -r[:, 2]
-        C[2, self._fz] = r[:, 0]
-        C[3, self._fx] = r[:, 1]
-        C[3, self._fy] = -r[:, 0]
+        # row 1: (f_y, r_z), (f_z, −r_y); row 2: (f_x, −r_z), (f_z, r_x); row 3: (f_x, r_y),
+        # (f_y, −r_x): one gather and one scatter (×(±1) is exact)
+        self._Ceq[self._tau_rows, self._tau_cols] = r.ravel()[self._tau_src] * self._tau_sign
         rhs = np.empty(4)
         rhs[0] = p.com[2] - p.e_z_cmd
         rhs[1:] = p.k * p.tau_c_cmd
@@ -396,7 +403,7 @@ class AnkleQp:
             return None, -100, 0
         iters = int(info.get("iterations", 0))
         # a finite sum means finite entries; only an overflowing sum needs the full test
-        if exitflag < 0 or not (math.isfinite(float(y.sum())) or np.all(np.isfinite(y))):
+        if exitflag < 0 or not (math.isfinite(_add(y)) or np.all(np.isfinite(y))):
             lay.model = None  # rebuild (and forget the warm start) next time
             return None, exitflag, iters
         return np.asarray(y[:n], float), exitflag, iters

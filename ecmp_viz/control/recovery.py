@@ -42,6 +42,9 @@ from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.contacts import Contact, SurfaceContact
 from ecmp_viz.scenario import Scenario, scenario_from_dict
 
+#: ``np.add.reduce`` without the ``ndarray.sum`` wrapper (finite tests of the hot path).
+_add = np.add.reduce
+
 FloatArray = NDArray[np.float64]
 Phase = Literal["nominal", "ankle_saturated", "hip_height"]
 
@@ -254,7 +257,7 @@ def _vec3(name: str, v: ArrayLike) -> FloatArray:
     a = np.asarray(v, float).reshape(-1)
     # a finite sum means finite entries (NaN/inf propagate); only a sum that overflows
     # needs the element-wise test
-    if a.size != 3 or not (math.isfinite(float(a.sum())) or np.all(np.isfinite(a))):
+    if a.size != 3 or not (math.isfinite(_add(a)) or np.all(np.isfinite(a))):
         raise RecoveryError(name, f"must be 3 finite numbers, got {np.asarray(v)!r}")
     return a
 

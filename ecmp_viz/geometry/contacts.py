@@ -19,6 +19,9 @@ import numpy as np
 
 from ecmp_viz.errors import InvalidContactError
 
+#: ``np.add.reduce`` without the ``ndarray.sum`` wrapper (finite tests of the hot path).
+_add = np.add.reduce
+
 _ROT_TOL = 1e-6
 
 
@@ -55,7 +58,7 @@ def _rigid_motion(name: str, R: object, t: object) -> tuple[np.ndarray, np.ndarr
     R = np.asarray(R, dtype=float)
     t = np.asarray(t, dtype=float)
     # scalar arithmetic on the 12 numbers: this runs once per contact per control tick
-    if R.shape != (3, 3) or t.shape != (3,) or not math.isfinite(float(R.sum() + t.sum())):
+    if R.shape != (3, 3) or t.shape != (3,) or not math.isfinite(_add(R, None) + _add(t)):
         raise InvalidContactError(name, "rotation", "transform needs a finite 3x3 R and 3-vector t")
     (a, b, c), (d, e, f), (g, h, i) = R.tolist()
     gram = (  # the entries of Rᵀ R − I (upper triangle)
