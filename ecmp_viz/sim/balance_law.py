@@ -27,7 +27,7 @@ import numpy as np
 from ecmp_viz.control.ankle_qp import orthogonal_direction
 from ecmp_viz.control.recovery import RecoveryGains, RecoveryLaw
 from ecmp_viz.geometry.contacts import Contact
-from ecmp_viz.wbc.balance import BalanceOutput, base_torque_command, com_force_command
+from ecmp_viz.wbc.balance import BalanceOutput, base_torque_command
 
 #: Phase names as integers, for the per-tick record.
 PHASES = ("nominal", "ankle_saturated", "hip_height")
@@ -133,7 +133,7 @@ class RecoveryBalance:
         )
         if cmd.fallback:
             self.fallbacks += 1
-        f = com_force_command(est["com"], cmd.e_cmd, sim.robot.mass, sim.b)
+        f = cmd.force_cmd_n  # = com_force_command(x, e_cmd, m, b), eq. (94), computed by the law
         internals = {
             "e_nom": cmd.e_nom,
             "e_ankle_xy": cmd.e_ankle_xy,

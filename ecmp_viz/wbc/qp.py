@@ -448,7 +448,7 @@ class WholeBodyController:
         tau = M[6:] @ a + h[6:] - Jc[:, 6:].T @ w
         wrenches = {c.frame: w[offs : offs + d].copy() for c, _f, d, offs, *_ in lay.items}
         return WbcResult(
-            np.clip(tau, -self.tau_max, self.tau_max),
+            np.minimum(np.maximum(tau, -self.tau_max), self.tau_max),  # = np.clip
             a,
             wrenches,
             lay.S_f @ w,
