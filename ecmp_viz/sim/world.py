@@ -272,6 +272,8 @@ def apply_push(
     b = m.body(push.body).id
     d.xfrc_applied[b, :3] = f
     if push.body == "pelvis":
-        r = d.site_xpos[m.site(site).id] - d.xipos[b]
-        d.xfrc_applied[b, 3:] = np.cross(r, f)
+        r0, r1, r2 = (d.site_xpos[m.site(site).id] - d.xipos[b]).tolist()
+        f0, f1, f2 = f.tolist()
+        # r × f written out (np.cross costs ~10 µs per tick; the same IEEE operations)
+        d.xfrc_applied[b, 3:] = (r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0)
     return f
