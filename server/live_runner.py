@@ -6,7 +6,9 @@ it: when behind it simulates a longer chunk to catch up (at most
 :data:`~ecmp_viz.sim.live.MAX_LAG_S` behind it drops the missed wall time
 (counted in :attr:`LiveStats.dropped_s`) instead of spiralling. After every
 chunk the snapshot goes to a callback (≤ :data:`~ecmp_viz.sim.live.SNAPSHOT_HZ`
-per second: chunks are at most 1/30 s of simulated time). User actions are
+per second: the runner waits until the wall clock is a snapshot period, 1/30 s
+of simulated time, ahead and simulates it in one chunk; so the session is up to
+one period behind the wall clock, never ahead). User actions are
 commands by name (:data:`COMMANDS`) drained between chunks, so only the
 runner thread touches the simulation; :mod:`server.live_process` sends the
 same commands to a runner in a child process.
@@ -214,10 +216,14 @@ class LiveRunner:
                 self.stats.dropped_s += (lag - MAX_CHUNK_S) / self.speed
                 wall0 += (lag - MAX_CHUNK_S) / self.speed
                 lag = MAX_CHUNK_S
-            if lag < s.timestep:
-                self._stop.wait(min(1.0 / SNAPSHOT_HZ, (s.timestep - lag) / self.speed + 1e-4))
+            # one chunk per snapshot period: waking for every tick of lag would run 1-tick
+            # chunks whose fixed cost (record, snapshot, pickling; ~0.5 ms) doubles the tick's
+            # and sends hundreds of snapshots per second
+            period = max(s.timestep, min(MAX_CHUNK_S, 1.0 / SNAPSHOT_HZ * self.speed))
+            if lag < period:
+                self._stop.wait(min(1.0 / SNAPSHOT_HZ, (period - lag) / self.speed + 1e-4))
                 continue
-            chunk = min(lag, MAX_CHUNK_S, 1.0 / SNAPSHOT_HZ * self.speed)
+            chunk = min(lag, period)
             t0, c0, before = time.monotonic(), time.thread_time(), s.t
             try:
                 s.advance(chunk)
