@@ -107,7 +107,9 @@ class LiveRunner:
             queue.Queue()
         )
         self._stop = threading.Event()
+        self._wake = threading.Event()  # set by a command or stop: end the wait for the clock
         self._reset_clock = True
+        self._command_s = 0.0
         self._thread = threading.Thread(target=self._run, name="ecmp-live", daemon=True)
         self._thread.start()
 
@@ -130,6 +132,7 @@ class LiveRunner:
             raise KeyError(f"unknown live command {method!r}; valid: {', '.join(COMMANDS)}")
         box: queue.Queue = queue.Queue(maxsize=1)
         self._commands.put((method, args, box))
+        self._wake.set()
         if not wait:
             return None
         try:
@@ -154,6 +157,7 @@ class LiveRunner:
     def stop(self) -> None:
         """Stop the thread."""
         self._stop.set()
+        self._wake.set()
         self._thread.join(timeout=10.0)
 
     @property
@@ -167,12 +171,15 @@ class LiveRunner:
                 method, args, box = self._commands.get_nowait()
             except queue.Empty:
                 return
+            t0 = time.monotonic()
             try:
                 box.put((True, self._dispatch(method, args)))
             except Exception as exc:  # noqa: BLE001 - handed back to the caller
                 box.put((False, exc))
-            self._reset_clock = True  # a reset or rebuild must not count as lag
             self._publish()
+            # the command's time (a rebuild, a reset) is not lag: the clock skips it, and
+            # the lag built up before it is kept (a reset or pause restarts the clock)
+            self._command_s += time.monotonic() - t0
 
     def _dispatch(self, method: str, args: tuple) -> object:
         if method == "reset":
@@ -198,9 +205,14 @@ class LiveRunner:
         wall0 = sim0 = 0.0
         last = time.monotonic()
         while not self._stop.is_set():
+            self._wake.clear()
             self._drain()
             s = self.session
             now = time.monotonic()
+            if self._command_s:
+                wall0 += self._command_s
+                last += self._command_s
+                self._command_s = 0.0
             if self._reset_clock:
                 wall0, sim0, last = now, s.t, now
                 self._reset_clock = False
@@ -221,7 +233,7 @@ class LiveRunner:
             # and sends hundreds of snapshots per second
             period = max(s.timestep, min(MAX_CHUNK_S, 1.0 / SNAPSHOT_HZ * self.speed))
             if lag < period:
-                self._stop.wait(min(1.0 / SNAPSHOT_HZ, (period - lag) / self.speed + 1e-4))
+                self._wake.wait(min(1.0 / SNAPSHOT_HZ, (period - lag) / self.speed + 1e-4))
                 continue
             chunk = min(lag, period)
             t0, c0, before = time.monotonic(), time.thread_time(), s.t

@@ -11,7 +11,7 @@ import pytest
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.analytic import cone_of
 from ecmp_viz.geometry.sets import compute_sets
-from ecmp_viz.sim.live import LiveSession, merge_records
+from ecmp_viz.sim.live import SNAPSHOT_HZ, LiveSession, merge_records
 from ecmp_viz.wbc.qp import Strategies
 from server.live_runner import LiveRunner
 from server.records import bundled_scenarios
@@ -146,6 +146,9 @@ def test_runner_never_runs_ahead_of_the_wall_clock():
         sim_t = r.session.t
         wall = time.monotonic() - t0
         assert 0.0 < sim_t <= wall + 0.06  # paced: at most one chunk ahead
+        st = r.call("stats")
+        # one chunk per snapshot period, not one per tick of lag (each chunk has a fixed cost)
+        assert 0 < st.chunks <= st.sim_s * SNAPSHOT_HZ + 2
         assert snaps and snaps == sorted(snaps)
         with pytest.raises(KeyError):
             r.call("not_a_command")
