@@ -217,7 +217,7 @@ class LiveRunner:
                 wall0, sim0, last = now, s.t, now
                 self._reset_clock = False
             if self.paused or s.fallen:
-                self._stop.wait(1.0 / SNAPSHOT_HZ)
+                self._wake.wait(1.0 / SNAPSHOT_HZ)
                 last = time.monotonic()
                 wall0, sim0 = last, s.t
                 continue
