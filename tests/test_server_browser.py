@@ -12,6 +12,7 @@ import io
 import math
 import os
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -302,6 +303,17 @@ def _expand(page, folder: str) -> None:
 
 def test_live_push_button_pushes_the_robot(page, app, shots):
     _expand(page, "Live simulation (MuJoCo)")
+    # Keep every snapshot, not only the latest: the DCM is off by > 3 cm for only ~0.3 s
+    # of simulated time (the law brings it back), and on a loaded machine the push
+    # button's click can return later than that (seen: 2.4 s).
+    snaps: list = []
+    on_snapshot = app.live._on_snapshot
+
+    def keep(snap) -> None:  # noqa: ANN001
+        snaps.append(snap)
+        on_snapshot(snap)
+
+    app.live._on_snapshot = keep  # the runner is handed it when the session starts
     page.get_by_role("button", name="start live session").click()
     _until(
         lambda: app.live.snapshot is not None and app.live.snapshot.t_s > 0.5,
@@ -312,25 +324,41 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
     assert app.robot is not None
     before = app.live.snapshot
     q0 = app.robot.q.copy()
-    # The push panel's defaults: 150 N for 0.2 s towards 180° (-x).
-    page.get_by_role("button", name="apply push").click()
 
     def arrow_dx() -> float:
         segs = app.view.state.segments["push"]
         return float(segs[0, 1, 0] - segs[0, 0, 0]) if len(segs) else 0.0
 
-    # drawn along -x, its length ∝ force (0.6 m at the 150 N peak)
-    _until(lambda: arrow_dx() < -0.2, timeout=10, what="the push arrow")
-    _until(
-        lambda: app.live.snapshot.dcm[0] - before.dcm[0] < -0.03,
-        timeout=30,
-        what="the DCM moving in the push direction",
-    )
+    # the arrow is drawn for 0.7 s of simulated time: watch for it while the click runs
+    arrow = threading.Event()
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.is_set():
+            if arrow_dx() < -0.2:  # drawn along -x, its length ∝ force (0.6 m at the 150 N peak)
+                arrow.set()
+                return
+            time.sleep(0.01)
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    # The push panel's defaults: 150 N for 0.2 s towards 180° (-x).
+    page.get_by_role("button", name="apply push").click()
+
+    def moved():  # noqa: ANN202
+        late = [s for s in list(snaps) if s.t_s > before.t_s]
+        return next((s for s in late if s.dcm[0] - before.dcm[0] < -0.03), None)
+
+    try:
+        _until(arrow.is_set, timeout=10, what="the push arrow")
+    finally:
+        done.set()
+    _until(moved, timeout=30, what="the DCM moving in the push direction")
     page.wait_for_timeout(300)
-    after = app.live.snapshot
-    d = after.dcm - before.dcm
+    m, after = moved(), app.live.snapshot
+    d = m.dcm - before.dcm
     assert abs(d[1]) < 0.5 * abs(d[0])  # along the push, not sideways
-    assert after.com[0] < before.com[0]
+    assert m.com[0] < before.com[0]
     assert not after.fallen
     assert not np.array_equal(app.robot.q, q0)  # the robot in the scene follows the simulation
     assert app.current.sets.polygons["feasible"].shape[0] >= 3
