@@ -458,8 +458,11 @@ def serve(
             except Exception:  # noqa: BLE001 - the explorer still works
                 _log.exception("cannot play the demo log %s", DEMO_LOG)
         print(f"ecmp-viz: serving on {app.url} (Ctrl-C to stop)", flush=True)
+        # Short sleeps, not one long one: SIGINT may be delivered to any thread
+        # (viser's, the render worker's), and then only wakes the main thread
+        # when it next runs Python code, i.e. when its sleep ends.
         while True:
-            time.sleep(3600.0)
+            time.sleep(0.2)
     except KeyboardInterrupt:
         pass
     finally:
