@@ -23,7 +23,7 @@ import weakref
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
@@ -42,6 +42,9 @@ from loaders.schema import (
     schema_bytes,
 )
 
+if TYPE_CHECKING:
+    from typing_extensions import Self
+
 _COMPRESSION = {
     "zstd": CompressionType.ZSTD,
     "lz4": CompressionType.LZ4,
@@ -49,7 +52,75 @@ _COMPRESSION = {
 }
 
 
-class LogWriter:
+class _TickWriter:
+    """What both writers share: time checks, errors, ``write_record``, context manager."""
+
+    path: Path
+    _closed: bool
+    _last_t: int | None
+
+    def write_tick(
+        self,
+        log_time_ns: int,
+        *,
+        state: Mapping[str, Any],
+        centroidal: Mapping[str, Any],
+        contacts: Sequence[Mapping[str, Any]],
+        controller: Mapping[str, Any] | None = None,
+        disturbance: Mapping[str, Any] | None = None,
+    ) -> None:
+        raise NotImplementedError
+
+    def finish(self) -> None:
+        raise NotImplementedError
+
+    def write_record(self, record: Mapping[str, Any]) -> None:
+        """Write a tick given as one mapping: ``log_time_ns`` plus the channel keys of
+        :meth:`write_tick` (``state``, ``centroidal``, ``contacts``, ...)."""
+        if "log_time_ns" not in record:
+            raise LogWriteError(self.path, "*", "log_time_ns", "missing")
+        self.write_tick(
+            record["log_time_ns"],
+            state=record.get("state"),  # type: ignore[arg-type]
+            centroidal=record.get("centroidal"),  # type: ignore[arg-type]
+            contacts=record.get("contacts"),  # type: ignore[arg-type]
+            controller=record.get("controller"),
+            disturbance=record.get("disturbance"),
+        )
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.finish()  # also on an exception: what was written stays a valid log
+
+    def _raise(self, topic: str, field: str, message: str) -> None:
+        raise LogWriteError(self.path, topic, field, message)
+
+    def _check_time(self, log_time_ns: int) -> int:
+        if self._closed:
+            raise LogWriteError(self.path, "*", "log_time_ns", "writer is finished")
+        t = int(log_time_ns)
+        if t != log_time_ns or t < 0:
+            raise LogWriteError(
+                self.path,
+                "*",
+                "log_time_ns",
+                f"must be a non-negative integer [ns], got {log_time_ns!r}",
+            )
+        if self._last_t is not None and t <= self._last_t:
+            raise LogWriteError(
+                self.path, "*", "log_time_ns", f"must increase strictly ({t} after {self._last_t})"
+            )
+        return t
+
+
+class LogWriter(_TickWriter):
     """Writes one ecmp_viz log file.
 
     Args:
@@ -153,20 +224,6 @@ class LogWriter:
         key, vals, step = self._packer.pack(state, centroidal, contacts, controller, disturbance)
         self._write_packed(t, key, vals, step)
 
-    def write_record(self, record: Mapping[str, Any]) -> None:
-        """Write a tick given as one mapping: ``log_time_ns`` plus the channel keys of
-        :meth:`write_tick` (``state``, ``centroidal``, ``contacts``, ...)."""
-        if "log_time_ns" not in record:
-            raise LogWriteError(self.path, "*", "log_time_ns", "missing")
-        self.write_tick(
-            record["log_time_ns"],
-            state=record.get("state"),  # type: ignore[arg-type]
-            centroidal=record.get("centroidal"),  # type: ignore[arg-type]
-            contacts=record.get("contacts"),  # type: ignore[arg-type]
-            controller=record.get("controller"),
-            disturbance=record.get("disturbance"),
-        )
-
     def finish(self) -> None:
         """Close the last chunk, write the summary and footer, close the file."""
         if self._closed:
@@ -180,38 +237,7 @@ class LogWriter:
         finally:
             self._stream.close()
 
-    def __enter__(self) -> LogWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.finish()  # also on an exception: what was written stays a valid log
-
     # ------------------------------------------------------------------ internals
-
-    def _raise(self, topic: str, field: str, message: str) -> None:
-        raise LogWriteError(self.path, topic, field, message)
-
-    def _check_time(self, log_time_ns: int) -> int:
-        if self._closed:
-            raise LogWriteError(self.path, "*", "log_time_ns", "writer is finished")
-        t = int(log_time_ns)
-        if t != log_time_ns or t < 0:
-            raise LogWriteError(
-                self.path,
-                "*",
-                "log_time_ns",
-                f"must be a non-negative integer [ns], got {log_time_ns!r}",
-            )
-        if self._last_t is not None and t <= self._last_t:
-            raise LogWriteError(
-                self.path, "*", "log_time_ns", f"must increase strictly ({t} after {self._last_t})"
-            )
-        return t
 
     def _write_packed(self, t: int, key: tuple[Any, ...], vals: Any, step: str) -> None:
         add = self._w.add_message
@@ -278,7 +304,7 @@ def _background_main(
             pass
 
 
-class BackgroundLogWriter:
+class BackgroundLogWriter(_TickWriter):
     """A :class:`LogWriter` whose JSON encoding and file I/O run in a child process.
 
     The calling process only validates and packs each tick (~20 µs) and sends
@@ -319,10 +345,6 @@ class BackgroundLogWriter:
         # finish the file and exit (multiprocessing joins it at interpreter exit)
         self._finalizer = weakref.finalize(self, self._conn.close)
         self._expect_ready("start")
-
-    write_record = LogWriter.write_record
-    _check_time = LogWriter._check_time
-    _raise = LogWriter._raise
 
     def write_tick(
         self,
@@ -375,17 +397,6 @@ class BackgroundLogWriter:
             raise LogWriteError(
                 self.path, "*", "*", f"background writer failed at {what}: {reply[1:].decode()}"
             )
-
-    def __enter__(self) -> BackgroundLogWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.finish()
 
 
 def open_log(
