@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -264,7 +264,7 @@ class TickPacker:
         controller: Any,
         disturbance: Any,
         key: tuple[Any, ...],
-    ) -> None:
+    ) -> NoReturn:
         checks: list[tuple[str, str, Any, int]] = []
         checks += [(TOPIC_STATE, k, state[k], n) for k, n in STATE_VECTORS]
         checks += [
@@ -297,6 +297,7 @@ class TickPacker:
             if n > 0 and a.shape != (n,):
                 self.on_error(topic, field, f"expected shape ({n},), got {a.shape}")
         self.on_error(TOPIC_CONTACTS, "contacts", "a scalar field is not a number")
+        raise AssertionError("on_error must raise")  # pragma: no cover
 
 
 def layout_size(key: tuple[Any, ...], n_joints: int) -> int:

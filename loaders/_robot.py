@@ -47,6 +47,9 @@ def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
     root = ET.parse(urdf_path).getroot()
     out: dict[str, FootBox] = {}
     for link in root.iter("link"):
+        name = link.get("name")
+        if name is None:
+            continue
         best = None
         for col in link.findall("collision"):
             box = col.find("geometry/box")
@@ -63,9 +66,9 @@ def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
             R = _rpy(rpy)
             p = np.array(xyz) + R @ np.array([0.0, 0.0, -sz / 2])
             if best is None or sx * sy > best[0]:
-                best = (sx * sy, FootBox(link.get("name"), p, R, sx / 2, sy / 2))
+                best = (sx * sy, FootBox(name, p, R, sx / 2, sy / 2))
         if best is not None:
-            out[link.get("name")] = best[1]
+            out[name] = best[1]
     return out
 
 

@@ -545,7 +545,7 @@ def analyze_many(
         executor=executor,
     )
     write_csv(res.csv_path, ordered, cols)
-    if not write_parquet(res.parquet_path, ordered, cols):
+    if not write_parquet(out / "summary.parquet", ordered, cols):
         res.parquet_path = None
     res.elapsed_s = time.perf_counter() - t0
     _write_atomic(res.html_path, render_index(ordered, res.to_json()))

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -41,6 +41,25 @@ class _Parser:
     def err(self, field: str, msg: str) -> FrameRecordError:
         return FrameRecordError(self.path, self.topic, field, self.t, msg)
 
+    @overload
+    def vec(
+        self,
+        key: str,
+        n: int | None = ...,
+        d: Any = ...,
+        label: str | None = ...,
+        optional: Literal[False] = ...,
+    ) -> np.ndarray: ...
+    @overload
+    def vec(
+        self,
+        key: str,
+        n: int | None = ...,
+        d: Any = ...,
+        label: str | None = ...,
+        *,
+        optional: Literal[True],
+    ) -> np.ndarray | None: ...
     def vec(
         self,
         key: str,
@@ -68,14 +87,18 @@ class _Parser:
         a.flags.writeable = False
         return a
 
+    @overload
     def num(
-        self,
-        key: str,
-        d: Any = None,
-        label: str | None = None,
-        nullable: bool = False,
-        nan_if_null: bool = True,
+        self, key: str, d: Any = ..., label: str | None = ..., nullable: Literal[False] = ...
+    ) -> float: ...
+    @overload
+    def num(
+        self, key: str, d: Any = ..., label: str | None = ..., *, nullable: Literal[True]
+    ) -> float | None: ...
+    def num(
+        self, key: str, d: Any = None, label: str | None = None, nullable: bool = False
     ) -> float | None:
+        """A number; JSON null is None when ``nullable``, else NaN (the field is marked bad)."""
         d = self.d if d is None else d
         label = label or key
         if key not in d:
@@ -84,9 +107,8 @@ class _Parser:
         if v is None:
             if nullable:
                 return None
-            if nan_if_null:
-                self.bad.append(f"{self.topic}.{label}")
-                return math.nan
+            self.bad.append(f"{self.topic}.{label}")
+            return math.nan
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.err(label, f"expected a number, got {v!r}")
         return float(v)

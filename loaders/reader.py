@@ -188,9 +188,10 @@ class LogReader:
                 per.setdefault(ch, []).append(t)
             elif op in (mx.OP_CHANNEL, mx.OP_SCHEMA):
                 rec = mx.parse_channel_or_schema(data, op, off, length)
-                (self._layout.channels if op == mx.OP_CHANNEL else self._layout.schemas)[rec.id] = (
-                    rec
-                )
+                if isinstance(rec, mx.Channel):
+                    self._layout.channels[rec.id] = rec
+                else:
+                    self._layout.schemas[rec.id] = rec
         return {ch: np.asarray(ts, dtype=np.uint64) for ch, ts in per.items()}
 
     def _resolve_topics(self) -> None:

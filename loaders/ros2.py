@@ -198,14 +198,14 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
             ]
         )
         # Odometry twist is expressed in child_frame_id (the base): rotate to world
-        V = np.array(
+        V: np.ndarray | None = np.array(
             [
                 base_rotation(q)
                 @ [o.twist.twist.linear.x, o.twist.twist.linear.y, o.twist.twist.linear.z]
                 for q, (_, o) in zip(Q, od)
             ]
         )
-        W = np.array(
+        W: np.ndarray | None = np.array(
             [
                 base_rotation(q)
                 @ [o.twist.twist.angular.x, o.twist.twist.angular.y, o.twist.twist.angular.z]
