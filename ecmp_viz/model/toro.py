@@ -196,6 +196,10 @@ def _segment(key: str, length: float) -> tuple[float, float, tuple[float, float,
     return mass, com_frac * length, inertia  # type: ignore[return-value]
 
 
+def _scaled(v: tuple[float, float, float], k: float) -> tuple[float, float, float]:
+    return (k * v[0], k * v[1], k * v[2])
+
+
 def _small(mass: float, radius: float = 0.04) -> tuple[float, float, float]:
     """Inertia of a solid sphere (the small actuator links) [kg·m²]."""
     i = 0.4 * mass * radius**2
@@ -246,7 +250,7 @@ def _leg(side: str) -> list[LinkSpec]:
             (0.0, 0.0, 0.0),
             0.85 * m_th,
             (0, 0, -c_th),
-            tuple(0.85 * x for x in i_th),
+            _scaled(i_th, 0.85),
             (GeomSpec("capsule", (0, 0, -THIGH / 2), (0.07, THIGH / 2 - 0.07)),),
         ),
         LinkSpec(
@@ -275,7 +279,7 @@ def _leg(side: str) -> list[LinkSpec]:
             (0.0, 0.0, 0.0),
             0.8 * m_ft,
             (SOLE_OFFSET_X, 0.0, -ANKLE_HEIGHT + 0.025),
-            tuple(0.8 * x for x in i_ft),
+            _scaled(i_ft, 0.8),
             (
                 GeomSpec(
                     "box",
@@ -333,7 +337,7 @@ def _arm(side: str) -> list[LinkSpec]:
             (0.0, 0.0, 0.0),
             0.8 * m_ua,
             (0, 0, -c_ua),
-            tuple(0.8 * x for x in i_ua),
+            _scaled(i_ua, 0.8),
             (GeomSpec("capsule", (0, 0, -UPPER_ARM / 2), (0.045, UPPER_ARM / 2 - 0.05)),),
         ),
         LinkSpec(
@@ -352,7 +356,7 @@ def _arm(side: str) -> list[LinkSpec]:
             (0.0, 0.0, 0.0),
             0.8 * m_fa,
             (0, 0, -c_fa),
-            tuple(0.8 * x for x in i_fa),
+            _scaled(i_fa, 0.8),
             (GeomSpec("capsule", (0, 0, -FOREARM / 2), (0.04, FOREARM / 2 - 0.04)),),
         ),
         LinkSpec(
