@@ -16,6 +16,7 @@ from ecmp_viz.wbc.qp import (
     ContactTask,
     Strategies,
     WbcCommand,
+    WbcGains,
     WbcInputError,
     WholeBodyController,
 )
@@ -96,6 +97,27 @@ def test_strategies_decide_what_gives_way(robot):
     # height only: more vertical force buys more horizontal force (CoP ratio)
     assert height.f_realized[2] > mg + 20.0
     assert height.f_realized[0] > none.f_realized[0] + 10.0
+
+
+def test_joint_limits_brake_a_joint_before_its_limit(robot):
+    """A knee 3° from straight, straightening at 2 rad/s: the QP brakes it so that it would
+    not pass q_min + margin within the horizon T (it coasts through without the rows)."""
+    q = robot.standing_configuration()
+    i = robot.joint_names.index("left_knee")
+    q_min = robot.model.lowerPositionLimit[7 + i]
+    q[7 + i] = q_min + np.radians(3.0)
+    v = np.zeros(robot.nv)
+    v[6 + i] = -2.0
+    cmd = WbcCommand(np.array([0.0, 0.0, robot.mass * 9.81]), np.zeros(3), q)
+    g = WbcGains(joint_limit_horizon_s=0.1)
+    res = WholeBodyController(robot, g).step(q, v, cmd, _feet())
+    free = WholeBodyController(robot).step(q, v, cmd, _feet())  # default: no rows
+    assert res.ok and free.ok
+    T, m = g.joint_limit_horizon_s, g.joint_limit_margin_rad
+    bound = 2.0 * (q_min + m - q[7 + i] - v[6 + i] * T) / T**2
+    assert bound > 0.0  # must brake
+    assert res.a[6 + i] >= bound - 1e-6
+    assert free.a[6 + i] < bound - 1.0
 
 
 def test_bad_inputs_raise_typed_errors(robot):

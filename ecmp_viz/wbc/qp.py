@@ -7,6 +7,7 @@ Per 1 ms tick, with pinocchio dynamics and daqp:
           J_i a + J̇_i v = −k_c J_i v      contacts keep still (damped; relative to
                                            a moving support: WbcCommand.contact_motion)
           −τ_max ≤ M_q a + h_q − J_qᵀ w ≤ τ_max            (eq. 107, limits)
+          a_j ≤ 2 (q_max − m − q_j − v_j T) / T² (and ≥ for q_min) joint limits
           A_i w_i ≤ b_i                    contact constraints (2)-(7), hand limits
 
 Tasks, by weight (paper C.6: Q_c,1:2 > Q_c,3 > Q_c,4:6, Q_l > Q_x > Q_w):
@@ -149,6 +150,18 @@ class WbcGains:
         kp_joint, kd_joint: posture PD [1/s², 1/s].
         kp_base, kd_base: base orientation PD [1/s², 1/s].
         kd_contact: contact velocity damping [1/s].
+        joint_limit_horizon_s: T of the joint-limit rows: each joint may not reach
+            its position limit (less ``joint_limit_margin_rad``) within T at constant
+            acceleration (the paper's whole-body controller respects joint limits;
+            without them a straightening knee hits MuJoCo's limit and the impact
+            kicks the feet). None (default): no joint-limit rows; the roller-board
+            scenario turns them on (``ScenarioConfig.wbc_gains``; enabled everywhere
+            they make ``stand-step`` fall, not yet understood).
+        joint_limit_margin_rad: [rad].
+        joint_limit_active_acc: a joint's row is added only when its bound is
+            below this acceleration [rad/s²] (far from a limit it cannot bind).
+            The rows are best effort: when they make the QP infeasible (e.g. a
+            stance ankle already at its limit), the tick is solved without them.
     """
 
     w_force_xy: float = 10.0
@@ -164,6 +177,9 @@ class WbcGains:
     kp_base: float = 100.0
     kd_base: float = 20.0
     kd_contact: float = 20.0
+    joint_limit_horizon_s: float | None = None
+    joint_limit_margin_rad: float = 0.02
+    joint_limit_active_acc: float = 50.0
 
 
 @dataclass(frozen=True)
@@ -252,6 +268,9 @@ class WholeBodyController:
         self.data = robot.model.createData()
         n = robot.nv - 6
         self.tau_max = np.array(self.model.effortLimit[6:], dtype=float)
+        # joint position limits (unlimited joints: ±1e6 rad, never near)
+        self.q_min = np.clip(np.array(self.model.lowerPositionLimit[7:], dtype=float), -1e6, 1e6)
+        self.q_max = np.clip(np.array(self.model.upperPositionLimit[7:], dtype=float), -1e6, 1e6)
         if self.tau_max.shape != (n,):
             raise WbcInputError("effort limits missing from the model")
         self._zero_nv = np.zeros(robot.nv)
@@ -291,6 +310,22 @@ class WholeBodyController:
         return pin.getFrameVelocity(
             self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED
         ).vector.copy()
+
+    def _joint_limit_rows(self, q: np.ndarray, v: np.ndarray):
+        """Joints near a position limit and their acceleration bounds (lo, hi) [rad/s²]."""
+        g = self.gains
+        T = g.joint_limit_horizon_s
+        if T is None:
+            return [], [], []
+        qj, vj = q[7:], v[6:]
+        k = 2.0 / (T * T)
+        hi = k * (self.q_max - g.joint_limit_margin_rad - qj - vj * T)
+        lo = k * (self.q_min + g.joint_limit_margin_rad - qj - vj * T)
+        cap = g.joint_limit_active_acc
+        rows = np.nonzero((hi < cap) | (lo > -cap))[0]
+        # a bound beyond the other one (already past a limit): keep the row feasible
+        lo_r = np.minimum(lo[rows], hi[rows])
+        return list(rows), list(lo_r), list(np.maximum(hi[rows], lo_r))
 
     def _rows(self, c: ContactTask, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = (id(c.contact), c.kinds)
@@ -416,8 +451,9 @@ class WholeBodyController:
 
         # ---- constraints: dynamics + contact equalities, torque limits, contact rows
         n_in = int(sum(b.shape[0] for b in ineq_b))
+        jl_rows, jl_lo, jl_hi = self._joint_limit_rows(q, v)
         n_eq = 6 + nw
-        A = np.zeros((n_eq + nj + n_in, nx))
+        A = np.zeros((n_eq + nj + n_in + len(jl_rows), nx))
         bu = np.empty(A.shape[0])
         bl = np.empty(A.shape[0])
         A[:6, :nv] = M[:6]
@@ -436,10 +472,21 @@ class WholeBodyController:
             bu[r0 : r0 + b_i.shape[0]] = b_i
             r0 += b_i.shape[0]
         bl[n_eq + nj :] = -1e30
+        for j, lo_j, hi_j in zip(jl_rows, jl_lo, jl_hi, strict=True):
+            A[r0, 6 + j] = 1.0
+            bl[r0], bu[r0] = lo_j, hi_j
+            r0 += 1
         sense = np.zeros(A.shape[0], dtype=np.int32)
         sense[:n_eq] = 5
         t1 = time.perf_counter()
         x, _, status, _ = daqp.solve(H, f_lin, A, bu, bl, sense)
+        if status != 1 and jl_rows:
+            # the joint-limit rows are best effort: dynamics and contacts come first (a
+            # stance ankle at its limit cannot be braked); solve again without them
+            n_keep = A.shape[0] - len(jl_rows)
+            x, _, status, _ = daqp.solve(
+                H, f_lin, A[:n_keep], bu[:n_keep], bl[:n_keep], sense[:n_keep]
+            )
         t2 = time.perf_counter()
 
         if status != 1:
