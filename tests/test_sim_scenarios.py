@@ -9,6 +9,7 @@ fell. Every run writes an MCAP log that ``loaders`` reads and analyses.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import replace
 
@@ -18,7 +19,7 @@ import pytest
 from ecmp_viz.sim.metrics import outcome
 from ecmp_viz.sim.runner import Simulation, scenario
 from ecmp_viz.wbc.qp import Strategies
-from loaders.analyze import analyze_log
+from loaders.analyze import analyze_log, read_analysis_mcap
 from loaders.reader import LogReader
 from loaders.sim_log import write_log
 
@@ -26,11 +27,13 @@ from loaders.sim_log import write_log
 CASES = {
     "balance-push": (2.6, 1.8, ("ankle",)),
     "multi-contact": (2.0, 1.6, ("ankle",)),
-    "roller-board": (2.4, 2.0, ("ankle",)),
+    "roller-board": (2.7, 2.2, ("ankle", "ankle,hip")),
 }
 
 
+@functools.lru_cache(maxsize=8)
 def _run(name: str, strategies: str, seconds: float):
+    """One run per (scenario, strategies, seconds) in this module (tests only read it)."""
     cfg = replace(scenario(name), strategies=Strategies.parse(strategies))
     return Simulation(cfg).run(seconds)
 
@@ -72,15 +75,44 @@ def test_default_push_needs_the_whole_body_strategies(name, tmp_path):
         assert bad.fell or bad.final_dcm_error_m > 0.15 or bad.max_slip_m > 5e-3, (strategies, bad)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 4 gap: on the roller board ankle,hip still recovers the default push: the "
-    "feet's horizontal forces stay far inside the friction bound, so friction never limits; "
-    "from 530 N (0.1 s) up every variant falls (scenario needs retuning)",
-)
-def test_roller_board_needs_height_variation():
-    bad = outcome(_run("roller-board", "ankle,hip", 2.4))
-    assert not bad.recovered, bad
+def test_roller_board_needs_height_variation(tmp_path):
+    """Exp. #2 (sec. 6.3): with μ = 0.09 the translational friction set limits; only a
+    lowered vertical eCMP (more f_z) grows it. All strategies recover the default board
+    jerk, ankle,hip does not (the runs are those of the test above)."""
+    rec = _run("roller-board", "all", CASES["roller-board"][0])
+    t = rec["time_ns"] * 1e-9
+    push = rec["meta"]["push"]
+    t0, t1 = push["start_s"], push["start_s"] + push["duration_s"]
+    assert rec["meta"]["board_drive"] == "velocity"
+    # the board was accelerated in −x under the robot and keeps the velocity ∫f dt / m
+    v_board = np.gradient(rec["support_pos"][:, 0], t)
+    assert v_board[-1] == pytest.approx(-push["impulse_Ns"] / rec["meta"]["mass_kg"], rel=0.02)
+    recovery = (t > t0) & (t < t1 + 1.0)
+    assert np.any(rec["phase"][recovery] == 2)  # hip_height (eq. 74)
+    # the realised vertical eCMP is lowered below the ground and below the commanded one
+    ground = 0.5 * (rec["left_sole_pos"][:, 2] + rec["right_sole_pos"][:, 2])
+    ez_real = rec["e_realized"][:, 2] - ground
+    ez_cmd = rec["e_cmd"][:, 2] - ground
+    k = int(np.argmin(np.where(recovery, ez_real, np.inf)))
+    assert ez_real[k] < -0.1 and ez_cmd[k] - ez_real[k] > 0.1, (t[k], ez_real[k], ez_cmd[k])
+    # ... and the analysis of the log names translational friction as what limits
+    path = tmp_path / "roller-board.mcap"
+    write_log(rec, path, stride=10)
+    summary = analyze_log(path, tmp_path / "an", rate_hz=20.0, workers=1)
+    assert summary["min_e_z_m"] < -0.1  # from the measured wrenches
+    lim = summary["limiting_constraint"]
+    assert lim["friction"] > max(v for k_, v in lim.items() if k_ != "friction"), lim
+    during = [
+        r
+        for r in read_analysis_mcap(tmp_path / "an" / "analysis.mcap")
+        if t1 + 0.05 <= r["t_ns"] * 1e-9 <= t1 + 0.4
+    ]
+    assert during and all(
+        r["limiting"] == "friction" and r["limiting_distance"] > 0.0 for r in during
+    ), [(r["t_ns"], r["limiting"], r["limiting_distance"]) for r in during]
+    # without height variation the same board jerk is not recovered
+    bad = outcome(_run("roller-board", "ankle,hip", CASES["roller-board"][1]))
+    assert not bad.recovered and (bad.fell or bad.final_dcm_error_m > 0.15), bad
 
 
 def test_measured_centroidal_rates_match_the_momentum_history():

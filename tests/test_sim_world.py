@@ -17,6 +17,7 @@ from ecmp_viz.sim.world import (
     WorldConfig,
     WorldConfigError,
     apply_push,
+    board_velocity,
     build_world,
 )
 
@@ -83,7 +84,8 @@ def test_wedge_stance_is_non_coplanar():
 
 
 def test_roller_board_friction_is_the_boards():
-    sim = Simulation(scenario("roller-board", push=None))
+    free = WorldConfig(roller_board=True, board_mass_kg=40.0, board_drive="force")
+    sim = Simulation(scenario("roller-board", world=free, push=None))
     m, d = sim.m, sim.d
     mus = {}
     for c in d.contact[: d.ncon]:
@@ -91,6 +93,33 @@ def test_roller_board_friction_is_the_boards():
         mus[key] = float(c.friction[0])
     assert mus[frozenset(("floor", "board_bottom"))] == pytest.approx(0.09)
     assert mus[frozenset(("board_top", "left_sole_geom"))] == pytest.approx(0.8)
+
+
+def test_velocity_driven_board_carries_the_push_impulse():
+    """The guided board follows v = ∫ f dt / m_robot (no floor contact, no vertical play);
+    the reference DCM moves with it: ξ^d = x^d + Δp_board + b v_board."""
+    sim = Simulation(scenario("roller-board"))
+    m, d = sim.m, sim.d
+    assert not any(
+        {m.geom(int(c.geom1)).name, m.geom(int(c.geom2)).name} >= {"floor", "board_bottom"}
+        for c in d.contact[: d.ncon]
+    )
+    push = sim.config.push
+    rec = sim.run(push.start_s + push.duration_s + 0.05)
+    v = board_velocity(m, d)
+    expected = push.impulse_Ns / sim.robot.mass * push.direction
+    # a stiff P servo (500 1/s): the feet's ~50 N on a 40 kg board leave ~1 % of lag
+    np.testing.assert_allclose(v[:3], expected, atol=0.02 * np.linalg.norm(expected))
+    np.testing.assert_allclose(v[3:], 0.0, atol=1e-12)
+    assert abs(rec["support_pos"][-1, 2] - rec["support_pos"][0, 2]) < 1e-9
+    shift = rec["support_pos"][-1] - rec["support_pos"][0]
+    v_last = (rec["support_pos"][-1] - rec["support_pos"][-2]) / m.opt.timestep
+    np.testing.assert_allclose(
+        rec["dcm_desired"][-1, :2], sim.com_desired[:2] + shift[:2] + sim.b * v_last[:2], atol=1e-5
+    )
+    # the logged push is f(t) at the board (the force that would carry the robot along)
+    k = int(np.argmax(np.linalg.norm(rec["push_force"], axis=1)))
+    assert np.linalg.norm(rec["push_force"][k]) == pytest.approx(push.peak_N, rel=1e-3)
 
 
 def test_bar_grasp_holds_the_hand_at_the_paper_point():

@@ -23,7 +23,12 @@ Plugging in another law: pass ``balance=fn`` to :class:`Simulation`,
 ``sim.config.strategies`` the switches.
 
 On the roller board the reference (ξ^d, e^d) moves with the board and the
-feet are held still relative to it (``WbcCommand.contact_motion``).
+feet are held still relative to it (``WbcCommand.contact_motion``). A
+velocity-driven board (``WorldConfig.board_drive == "velocity"``) follows
+v_ref = (1/m_robot) ∫ f_push dt through :func:`ecmp_viz.sim.world.drive_board`;
+its reference acceleration f_push/m_robot is fed forward to the feet's contact
+rows, and the logged push is f_push at the board's CoM (the force that would
+carry the robot along rigidly, not the servo's force).
 """
 
 from __future__ import annotations
@@ -50,7 +55,9 @@ from ecmp_viz.sim.world import (
     Push,
     WorldConfig,
     apply_push,
+    board_velocity,
     build_world,
+    drive_board,
     sole_targets,
 )
 from ecmp_viz.wbc.balance import BalanceOutput, DcmBalance
@@ -99,6 +106,8 @@ class ScenarioConfig:
         k_dcm: DCM gain of the stand-in balance law [1/s].
         walk: walking / stepping parameters (None: the robot stands;
             :class:`ecmp_viz.sim.walking.WalkingSimulation` runs scenarios with it).
+        wbc_gains: the whole-body QP's gains (None: :class:`WbcGains` defaults);
+            a ``gains`` argument of :class:`Simulation` takes precedence.
     """
 
     name: str
@@ -115,6 +124,7 @@ class ScenarioConfig:
     k_hhv: float = 1.0
     k_dcm: float = 4.0
     walk: WalkConfig | None = None
+    wbc_gains: WbcGains | None = None
 
     def __post_init__(self) -> None:
         if self.balance_law not in BALANCE_LAWS:
@@ -130,17 +140,24 @@ SCENARIOS: dict[str, ScenarioConfig] = {
     "balance-push": ScenarioConfig(
         "balance-push", WorldConfig(wedge_deg=12.0), Push(102.7, 180.0, 0.5, 0.6), 4.0
     ),
-    # exp. #2: a 40 kg board (its floor friction, μ = 0.09, holds ~106 N, more than the
-    # robot's feet may apply under the controller's μ = 0.09) jerked in −x under the feet.
-    # Known gap: ankle,hip recovers this push as well as all strategies do (the hip
-    # strategy saturates before the height strategy is needed; see the issue-4 note)
+    # exp. #2: the board is accelerated in −x under the robot (a guided, velocity-driven
+    # board: v_board = ∫ f dt / m_robot, i.e. a push of 290 N, 0.1 s, 18.5 N·s on the robot
+    # in +x in the board's frame) and keeps its 0.23 m/s. With the controller's μ = 0.09
+    # the feet carry at most ~50 N at f_z = m g: the translational friction set limits,
+    # and only height variation (lower e_z, more f_z) grows it. Measured (3.5 s runs):
+    # all strategies recover 270–305 N and fall at 310 N; ankle,hip recovers up to 275 N
+    # and falls from 280 N; ankle falls from 230 N: the requirement holds for 280–305 N.
+    # The paper's 29.5 N·s is beyond this model under μ = 0.09.
     "roller-board": ScenarioConfig(
         "roller-board",
-        WorldConfig(roller_board=True, board_mass_kg=40.0),
-        Push(480.0, 180.0, 0.1, 0.5, body="roller_board"),
+        WorldConfig(roller_board=True, board_mass_kg=40.0, board_drive="velocity"),
+        Push(290.0, 180.0, 0.1, 0.5, body="roller_board"),
         3.5,
         mu=0.09,
         cop_half_x=0.05,
+        # joint limits in the QP: the height strategy straightens the knees; hitting
+        # MuJoCo's limit kicks the feet off the friction bound
+        wbc_gains=WbcGains(joint_limit_horizon_s=0.1),
     ),
     # exp. #4: the paper's 34.7 N·s (82.6 N over 0.66 s) is recovered by the feet and the
     # hand alone here; a shorter, harder push of 35.9 N·s needs the hip strategy
@@ -220,7 +237,7 @@ class Simulation:
         if config.world.bar:
             sites["right_hand"] = "right_hand_link"
         self.meter = ContactMeter(self.m, sites)
-        self.wbc = WholeBodyController(self.robot, gains)
+        self.wbc = WholeBodyController(self.robot, gains or config.wbc_gains)
         self.dcm_law = DcmBalance(k_dcm=config.k_dcm)
         if balance is None and config.balance_law == "recovery":
             balance = RecoveryBalance(
@@ -230,6 +247,10 @@ class Simulation:
         self.balance = balance
         self.R_base_ref = np.eye(3)
         self._board = self.m.body("roller_board").id if config.world.roller_board else None
+        self._board_driven = self._board is not None and config.world.board_drive == "velocity"
+        #: velocity-driven board: reference velocity and acceleration of this tick [m/s, m/s²]
+        self.board_v_ref = np.zeros(3)
+        self.board_a_ref = np.zeros(3)
         self.last_reading = None
         self.last_balance: BalanceOutput | None = None
         self._init_state()
@@ -285,28 +306,28 @@ class Simulation:
     def _support_motion(self, est: dict) -> dict | None:
         """Board-relative contacts: desired sole velocity/acceleration = the board's.
 
-        Also moves the rest reference with the board: ξ^d = ξ^d_0 + Δp_board,xy,
-        e^d = ξ^d − Δz ẑ (a rest point; the DCM is the world-frame one, so a
-        sliding board shows as a DCM error b·v_board until friction stops it).
+        Also moves the rest reference with the board: standing still on the board
+        is moving with it, so e^d = x^d_0 + Δp_board,xy − Δz ẑ and
+        ξ^d = x^d_0 + Δp_board,xy + b v_board,xy (eq. 12 for a CoM at rest on the
+        board; ξ − ξ^d is then the DCM error in the board's frame).
         """
         if self._board is None:
             return None
-        m, d, j = self.m, self.d, self.m.body("roller_board").jntadr[0]
-        dof = int(m.jnt_dofadr[j])
         p_b, R_b = est["support"]
-        v_b = d.qvel[dof : dof + 3].copy()
-        w_b = R_b @ d.qvel[dof + 3 : dof + 6]
-        zero = np.zeros(6)
+        vel = board_velocity(self.m, self.d)
+        v_b, w_b = vel[:3], vel[3:]
+        # acceleration feed-forward only for a velocity-driven board (its reference
+        # acceleration); a free board's acceleration depends on the feet's own forces,
+        # feeding it back makes an algebraic loop: friction carries the feet instead
+        a_ff = np.r_[self.board_a_ref, 0.0, 0.0, 0.0] if self._board_driven else np.zeros(6)
         out = {}
         for s in SOLES:
             r = est["soles"][s][0] - p_b
-            # velocity of the board point under the sole; no acceleration feed-forward:
-            # the board's acceleration depends on the feet's own forces (a 5 kg board),
-            # feeding it back makes an algebraic loop; friction carries the feet instead
-            out[s] = (np.r_[v_b + np.cross(w_b, r), w_b], zero)
+            out[s] = (np.r_[v_b + np.cross(w_b, r), w_b], a_ff)
         shift = p_b - self.support_init[0]
-        self.dcm_desired = self.com_desired + np.array([shift[0], shift[1], 0.0])
-        self.ecmp_desired = self.dcm_desired - np.array([0.0, 0.0, self.delta_z])
+        rest = self.com_desired + np.array([shift[0], shift[1], 0.0])
+        self.dcm_desired = rest + self.b * np.array([v_b[0], v_b[1], 0.0])
+        self.ecmp_desired = rest - np.array([0.0, 0.0, self.delta_z])
         return out
 
     # --------------------------------------------------------------- tick
@@ -422,6 +443,10 @@ class Simulation:
         for k in range(n):
             t = d.time
             t0 = time.perf_counter()
+            board_push = push if push is not None and push.body == "roller_board" else None
+            if self._board_driven:
+                f_b = board_push.force(t) if board_push is not None else np.zeros(3)
+                self.board_a_ref = f_b / robot.mass
             q, v = self.smap.to_pinocchio(d)
             est = self.estimate(q, v)
             motion = self._support_motion(est)
@@ -432,9 +457,17 @@ class Simulation:
             t2 = time.perf_counter()
             res = self.wbc.solve(self._wbc_command(bal, motion, est), contacts, cfg.strategies)
             self.smap.set_torques(res.tau, d)
-            f_push = apply_push(m, d, push, t)
-            if push is not None and push.body == "roller_board":
-                p_push = d.xipos[m.body("roller_board").id].copy()
+            if self._board_driven:
+                f_push = apply_push(m, d, None if board_push is not None else push, t)
+                if board_push is not None:
+                    f_push = board_push.force(t)
+                # the servo tracks v_ref at the end of this step
+                self.board_v_ref = self.board_v_ref + self.board_a_ref * m.opt.timestep
+                drive_board(m, d, self.board_v_ref, self.board_a_ref)
+            else:
+                f_push = apply_push(m, d, push, t)
+            if board_push is not None:
+                p_push = d.xipos[self._board].copy()
             else:
                 p_push = d.site_xpos[push_site].copy()
             t3 = time.perf_counter()
@@ -491,6 +524,7 @@ class Simulation:
             "cop_half_y_m": cfg.cop_half_y,
             "hand_contact": cfg.hand_contact,
             "roller_board": cfg.world.roller_board,
+            "board_drive": cfg.world.board_drive if cfg.world.roller_board else None,
             "sole_init": {s: (p.tolist(), R.tolist()) for s, (p, R) in self.sole_init.items()},
             "timing_s": {
                 "estimate": timing[:, 0],

@@ -8,6 +8,16 @@ coefficient, not the robot's, is the one MuJoCo uses in a contact.
 Paper experiments: #1 one foot on a wedge (non-coplanar feet), #2 a roller
 board sliding on the floor with μ = 0.09, #4 a vertical bar for the right hand
 with the contact point at (0.3, −0.6, 1.1) m.
+
+The roller board is moved in one of two ways (``WorldConfig.board_drive``):
+``"force"``, a board push is a force on the free board, which then slides on
+its floor friction (and under the feet's forces); ``"velocity"``, the board is
+accelerated under the robot: the board rides on horizontal slides (no floor
+contact, no vertical or rotational play) and a stiff servo (:func:`drive_board`)
+makes it follow the velocity profile v(t) = (1/m_robot) ∫ f_push dt, so that
+the push's force f_push(t) is exactly the force that would carry the robot
+along rigidly (in the board's frame, the robot feels −f_push as an inertial
+disturbance), and the board keeps the final velocity after the push.
 """
 
 from __future__ import annotations
@@ -25,6 +35,9 @@ from ecmp_viz.model.toro import toro_description
 #: Hand contact point on the bar (paper, experiment #4) [m].
 BAR_CONTACT_POINT = np.array([0.3, -0.6, 1.1])
 BAR_RADIUS_M = 0.02
+BOARD_DRIVES = ("force", "velocity")
+#: Velocity gain of the board servo of :func:`drive_board` [1/s] (K·dt = 0.5 at 1 ms).
+BOARD_SERVO_GAIN_PER_S = 500.0
 
 
 class WorldConfigError(EcmpVizError, ValueError):
@@ -42,9 +55,10 @@ class WorldConfig:
         wedge_foot: "left" or "right".
         wedge_height_m: height of the sole centre on the wedge [m].
         roller_board: put a free board of ``board_mass_kg`` under both feet.
-        board_mu: board-floor friction (experiment #2: 0.09).
+        board_mu: board-floor friction (experiment #2: 0.09; force drive only).
         board_mass_kg: [kg].
         board_height_m: board thickness [m].
+        board_drive: "force" or "velocity" (see the module docstring).
         bar: add the vertical bar of experiment #4 and a (deactivated) grasp.
     """
 
@@ -56,6 +70,7 @@ class WorldConfig:
     board_mu: float = 0.09
     board_mass_kg: float = 5.0
     board_height_m: float = 0.04
+    board_drive: str = "force"
     bar: bool = False
 
     def __post_init__(self) -> None:
@@ -65,6 +80,10 @@ class WorldConfig:
             raise WorldConfigError(f"field 'wedge_deg': {self.wedge_deg} not in [-20, 20]")
         if self.wedge_foot not in ("left", "right"):
             raise WorldConfigError("field 'wedge_foot': must be 'left' or 'right'")
+        if self.board_drive not in BOARD_DRIVES:
+            raise WorldConfigError(
+                f"field 'board_drive': {self.board_drive!r} not in {BOARD_DRIVES}"
+            )
         if self.roller_board and self.wedge_deg != 0.0:
             raise WorldConfigError("field 'roller_board': cannot be combined with a wedge")
 
@@ -136,7 +155,16 @@ def build_spec(config: WorldConfig) -> mujoco.MjSpec:
 
     if config.roller_board:
         board = wb.add_body(name="roller_board", pos=[0.02, 0, config.board_height_m / 2])
-        board.add_freejoint(name="roller_board_root")
+        if config.board_drive == "velocity":
+            # a guided board (the floor under the robot moves): horizontal slides only,
+            # no vertical or rotational play to rattle the feet's contacts
+            for axis, name in (([1, 0, 0], "x"), ([0, 1, 0], "y")):
+                j = board.add_joint(name=f"roller_board_{name}")
+                j.type = mujoco.mjtJoint.mjJNT_SLIDE
+                j.axis = axis
+                j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        else:
+            board.add_freejoint(name="roller_board_root")
         h = config.board_height_m / 2
         # bottom: only touches the floor (bit 2), with the board's low friction
         bottom = world_geom(
@@ -147,6 +175,8 @@ def build_spec(config: WorldConfig) -> mujoco.MjSpec:
             mass=config.board_mass_kg,
         )
         bottom.contype, bottom.conaffinity, bottom.priority = 2, 0, 2
+        if config.board_drive == "velocity":
+            bottom.contype = 0  # guided: held by its slides, not by the floor
         bottom.friction = [config.board_mu, 0.005, 0.0001]
         # top skin: what the feet touch, floor-like friction
         top = world_geom(
@@ -274,4 +304,36 @@ def apply_push(
     if push.body == "pelvis":
         r = d.site_xpos[m.site(site).id] - d.xipos[b]
         d.xfrc_applied[b, 3:] = np.cross(r, f)
+    return f
+
+
+def board_velocity(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """The roller board's [linear, angular] velocity (6,), world axes, at its frame origin."""
+    res = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, m.body("roller_board").id, res, 0)
+    return np.r_[res[3:], res[:3]]
+
+
+def drive_board(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
+    gain_per_s: float = BOARD_SERVO_GAIN_PER_S,
+) -> np.ndarray:
+    """Velocity-driven roller board: add the servo force to ``d.xfrc_applied`` [N].
+
+    f = m_board (a_ref + K (v_ref − v)), horizontal only, at the board's CoM: a
+    stiff actuator (a strong hand) that makes the board follow the
+    reference velocity whatever the floor friction and the feet's forces do
+    (with K = 500 1/s, 200 N of disturbance leave ~1 cm/s of velocity error on a
+    40 kg board). Call after :func:`apply_push` (which clears the applied forces).
+    """
+    b = m.body("roller_board").id
+    v = board_velocity(m, d)[:3]
+    f = float(m.body_subtreemass[b]) * (
+        np.asarray(a_ref, float) + gain_per_s * (np.asarray(v_ref, float) - v)
+    )
+    f[2] = 0.0
+    d.xfrc_applied[b, :3] += f
     return f
