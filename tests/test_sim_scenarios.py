@@ -100,6 +100,7 @@ def test_roller_board_needs_height_variation(tmp_path):
     write_log(rec, path, stride=10)
     summary = analyze_log(path, tmp_path / "an", rate_hz=20.0, workers=1)
     assert summary["min_e_z_m"] < -0.1  # from the measured wrenches
+    assert any(p["phase"] == "hip_height" for p in summary["phases"]), summary["phases"]
     lim = summary["limiting_constraint"]
     assert lim["friction"] > max(v for k_, v in lim.items() if k_ != "friction"), lim
     during = [
