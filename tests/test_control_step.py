@@ -105,6 +105,26 @@ def test_clipping_is_reported_as_saturation():
     assert adj.phase == "step_adjusting" and not any(adj.saturated)
 
 
+def test_reach_disc_and_swing_box_clip_the_touchdown():
+    """A touchdown inside the box but out of the leg's reach moves onto the reach disc
+    (saturation); a swing box (where the foot can still get to) wins over the box."""
+    t = 2.2
+    stance = STEPS[1, :2]
+    xi = REF.dcm(t) + np.array([-0.15, 0.08, 0.0])  # back and out: far from the hip
+    free = adjust_step(REF, t, xi, [0.0, 0.0], stance, +1, WIDE)
+    hip = STEPS[2, :2] + np.array([0.0, -0.02])
+    adj = adjust_step(REF, t, xi, [0.0, 0.0], stance, +1, WIDE, reach_disc=(hip, 0.15))
+    assert np.linalg.norm(free.touchdown_xy - hip) > 0.15
+    assert np.linalg.norm(adj.touchdown_xy - hip) == pytest.approx(0.15, abs=1e-6)
+    assert adj.phase == "step_saturated" and any(adj.saturated)
+    d_free, d_adj = free.touchdown_xy - hip, adj.touchdown_xy - hip
+    assert float(d_free @ d_adj) / (np.linalg.norm(d_free) * 0.15) > 0.999  # radially
+    box = np.array([[0.25, 0.28], [0.2, 0.3]])  # the foot is heading forward
+    adj = adjust_step(REF, t, xi, [0.0, 0.0], stance, +1, WIDE, swing_box_xy=box)
+    assert adj.touchdown_xy[0] == pytest.approx(0.25) and adj.saturated[0]
+    assert box[1, 0] <= adj.touchdown_xy[1] <= box[1, 1]
+
+
 def test_no_next_waypoint_raises():
     with pytest.raises(StepError):
         adjust_step(REF, REF.t_end_s - 0.01, REF.dcm(REF.t_end_s), [0, 0], [0.45, -0.1], 1)

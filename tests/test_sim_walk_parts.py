@@ -63,6 +63,34 @@ def test_retarget_is_c2_continuous_and_lands_on_the_new_target():
     assert sw.retarget(0.69, [1.0, 1.0]) is sw  # too late to move the foot
 
 
+def _peak_rates(sw, t0, t1, n=400):
+    ts = np.linspace(t0, t1, n)
+    v = np.array([sw.sample(t)[1][:2] for t in ts])
+    a = np.array([sw.sample(t)[2][:2] for t in ts])
+    return np.abs(v).max(axis=0), np.abs(a).max(axis=0)
+
+
+def test_reachable_box_bounds_the_retargeted_quintic():
+    """A retarget onto the box's edge peaks at the limit; beyond it the limit is broken;
+    a foot already moving fast cannot be turned back within the limits."""
+    sw = SwingTrajectory.plan(0.0, 0.7, [0.0, 0.09, 0.0], [0.0, 0.09, 0.0])
+    t, vmax, amax = 0.35, 3.0, 40.0
+    box = sw.reachable_xy(t, vmax, amax)
+    assert box[0, 0] < -0.1 and box[0, 1] > 0.1  # 0.25 s left: ±(a T²/5.77) ≈ ±0.43 m
+    for target in ([box[0, 1], 0.09], [box[0, 0], box[1, 1]]):
+        v, a = _peak_rates(sw.retarget(t, target), t, sw.t_xy_end_s)
+        assert np.all(v <= vmax + 1e-6) and np.all(a <= amax * 1.01), (v, a)
+        assert max(v.max() / vmax, a.max() / amax) > 0.97  # the edge is tight
+    _, a = _peak_rates(sw.retarget(t, [box[0, 1] + 0.05, 0.09]), t, sw.t_xy_end_s)
+    assert a[0] > amax
+    # moving fast backwards late in the swing: only targets further back are reachable
+    fast = sw.retarget(0.3, [-0.3, 0.09])
+    late = fast.reachable_xy(0.55, vmax, amax)
+    assert late[0, 1] < -0.1 and late[0, 0] <= late[0, 1]
+    # less than 30 ms of horizontal motion left: no retarget, the target stays
+    np.testing.assert_allclose(fast.reachable_xy(0.59, vmax, amax)[:, 0], [-0.3, 0.09])
+
+
 def test_footsteps_alternate_and_advance():
     cfg = WalkConfig("straight", n_steps=4, step_length_m=0.15, t_ss_s=0.9, t_ds_s=0.3)
     steps = footsteps(cfg, FEET)

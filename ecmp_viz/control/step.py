@@ -13,6 +13,9 @@ e_1 the current waypoint (stance foot, ankle strategy) and e_2 the next one
 * the touchdown shift is clipped, ``Δp_T = min(Δp_max, max(Δp_min, Δe_2))``
   (eq. 78), the bounds coming from :class:`StepLimits` (leg reach, swing
   speed, no crossing into the stance foot); clipping is saturation.
+  Optionally (``reach_disc``) the clipped touchdown is also kept inside a
+  disc, the leg's horizontal reach around the swing hip, the box's per-axis
+  bounds not knowing that a step both far back and far out is out of reach.
 
 The DCM reference is then recomputed from the moved waypoint
 (:meth:`~ecmp_viz.control.planner.DcmReference.with_waypoint`, a row
@@ -194,6 +197,8 @@ def adjust_step(
     swing_side: int,
     limits: StepLimits | None = None,
     swing_foot_xy: ArrayLike | None = None,
+    reach_disc: tuple[ArrayLike, float] | None = None,
+    swing_box_xy: ArrayLike | None = None,
 ) -> StepAdjustment:
     """The step strategy of eqs. (75)–(78) at time ``t_s``.
 
@@ -206,6 +211,13 @@ def adjust_step(
         swing_side: +1 if the touchdown lies on the +y side of the stance foot.
         limits: kinematic limits (defaults of :class:`StepLimits`).
         swing_foot_xy: current swing-foot position, for the swing-speed limit.
+        reach_disc: (centre xy, radius) [m]: the touchdown must also lie in this
+            disc (the leg's reach around the swing hip); a clipped touchdown
+            outside it moves radially onto it, then back into the box.
+        swing_box_xy: [[lo_x, hi_x], [lo_y, hi_y]] touchdowns the swing foot can
+            still reach (world, e.g. under its speed and acceleration limits); it is
+            intersected with the bounds and, where they do not overlap, wins (the
+            foot cannot land elsewhere).
 
     Returns:
         The :class:`StepAdjustment` (its ``reference`` has e_2 moved by Δp_T).
@@ -229,7 +241,18 @@ def adjust_step(
         swing_foot_xy,
         t_touch - float(t_s) if swing_foot_xy is not None else None,
     )
+    if swing_box_xy is not None:
+        sb = np.asarray(swing_box_xy, float).reshape(2, 2) - p_nom[:2, None]
+        for a in range(2):
+            lo, hi = max(bounds[a, 0], sb[a, 0]), min(bounds[a, 1], sb[a, 1])
+            if lo <= hi:
+                bounds[a] = (lo, hi)
+            else:
+                v = sb[a, 0] if sb[a, 0] > bounds[a, 1] else sb[a, 1]
+                bounds[a] = (v, v)
     dpt = np.minimum(bounds[:, 1], np.maximum(bounds[:, 0], de2))  # eq. (78)
+    if reach_disc is not None:
+        dpt = _into_disc(dpt, p_nom[:2], bounds, reach_disc)
     sat = tuple(bool(abs(dpt[a] - de2[a]) > 1e-12) for a in range(2))
     if any(sat):
         phase: StepPhase = "step_saturated"
@@ -255,6 +278,27 @@ def adjust_step(
         residual_dcm_error_xy=dxi - c1 * de1 - c2 * dpt,
         reference=reference.with_waypoint(i2, new_p),
     )
+
+
+def _into_disc(
+    dpt: FloatArray, p_nom_xy: FloatArray, bounds: FloatArray, disc: tuple[ArrayLike, float]
+) -> FloatArray:
+    """Δp_T moved into the reach disc (radially) and back into the box, alternately.
+
+    A few alternations land in (or within a millimetre of) the intersection when
+    it is not empty; when it is, the box wins (the reach/collision bounds).
+    """
+    c = np.asarray(disc[0], float)[:2]
+    r = max(float(disc[1]), 0.0)
+    p = p_nom_xy + dpt
+    for _ in range(4):
+        d = p - c
+        n = float(np.linalg.norm(d))
+        if n <= r + 1e-9:
+            break
+        p = c + d * (r / n)
+        p = np.minimum(p_nom_xy + bounds[:, 1], np.maximum(p_nom_xy + bounds[:, 0], p))
+    return p - p_nom_xy
 
 
 def _touchdown_time(reference: DcmReference, t_s: float, i2: int) -> float:

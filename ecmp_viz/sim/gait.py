@@ -51,6 +51,20 @@ class WalkConfig:
         trigger_t_ds_s, trigger_t_ss_s: timing of a triggered step in place [s].
         swing_kp, swing_kd: swing-foot PD [1/s², 1/s].
         swing_weight: WBC weight of the swing-foot task.
+        touchdown_knee_rad: if set, the adjusted touchdown stays within the reach
+            of the swing leg with the knee bent at least this much at touchdown
+            (:meth:`ecmp_viz.sim.walking.WalkingSimulation.reach_disc`); None (the
+            default): no reach limit but the box of ``limits``. Off by default: with
+            0.4 rad it keeps far backward steps off the knee limit (walk-in-place
+            pushed at 150°: recovers 35 N·s with ankle+step, 32 N·s without it) but
+            its hip prediction (hip + LIP CoM travel) misses the pelvis moving forward
+            under the hip strategy, and it shortens stand-step's step so much that a
+            second step is needed.
+        swing_peak_speed_mps, swing_max_acc_mps2: a touchdown adjustment retargets
+            the swing only within what its new quintic reaches under these peak
+            horizontal speed / acceleration limits
+            (:meth:`ecmp_viz.sim.swing.SwingTrajectory.reachable_xy`); None: no limit
+            but the average-speed bound of ``limits``.
     """
 
     mode: str = "in_place"
@@ -69,6 +83,9 @@ class WalkConfig:
     swing_kp: float = 400.0
     swing_kd: float = 40.0
     swing_weight: float = 3.0
+    touchdown_knee_rad: float | None = None
+    swing_peak_speed_mps: float | None = 3.0
+    swing_max_acc_mps2: float | None = 40.0
 
     def __post_init__(self) -> None:
         if self.mode not in GAIT_MODES:

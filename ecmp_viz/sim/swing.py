@@ -152,6 +152,54 @@ class SwingTrajectory:
             v[:], a[:] = 0.0, 0.0
         return p, v, a
 
+    def reachable_xy(
+        self,
+        t_s: float,
+        max_speed_mps: float,
+        max_acc_mps2: float,
+        min_time_s: float = 0.03,
+        samples: int = 24,
+    ) -> FloatArray:
+        """[[lo_x, hi_x], [lo_y, hi_y]]: the horizontal targets a :meth:`retarget` at
+        ``t_s`` reaches with the new quintic's |ṗ| ≤ ``max_speed_mps`` and
+        |p̈| ≤ ``max_acc_mps2`` per axis for the rest of the horizontal motion [m].
+
+        The quintic is affine in its target, so each sampled time bounds the target
+        to an interval; the box is their intersection. Where it is empty (the foot is
+        already moving too fast to stop within the limits) the target of least
+        squared acceleration is the only one. When no retarget is possible any more
+        (less than ``min_time_s`` left) it is the current target.
+        """
+        t = max(float(t_s), self.t0_s)
+        T = self.t_xy_end_s - t
+        if T < min_time_s:
+            return np.repeat(self.target_m[:2, None], 2, axis=1)
+        p, v, a = _poly(self.coef_xy, t - self.ta_s)
+        z = np.zeros(2)
+        c_free = quintic_coefficients(p, v, a, z, z, z, T)  # target 0
+        c_unit = quintic_coefficients(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, T)[:, 0]  # per metre
+        tau = np.linspace(T / samples, T, samples)
+        zero, one = np.zeros_like(tau), np.ones_like(tau)
+        pw1 = np.stack([zero, one, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])  # d/dτ
+        pw2 = np.stack([zero, zero, 2 * one, 6 * tau, 12 * tau**2, 20 * tau**3])  # d²/dτ²
+        box = np.empty((2, 2))
+        for ax in range(2):
+            lo, hi = -np.inf, np.inf
+            for pw, lim in ((pw1, max_speed_mps), (pw2, max_acc_mps2)):
+                g = c_unit @ pw  # d(rate)/d(target) at each sample
+                f = c_free[:, ax] @ pw  # the rate with target 0
+                ok = np.abs(g) > 1e-12
+                b1 = (-lim - f[ok]) / g[ok]
+                b2 = (lim - f[ok]) / g[ok]
+                lo = max(lo, float(np.max(np.minimum(b1, b2))))
+                hi = min(hi, float(np.min(np.maximum(b1, b2))))
+            if lo > hi:
+                g = c_unit @ pw2
+                f = c_free[:, ax] @ pw2
+                lo = hi = float(-(g @ f) / (g @ g))
+            box[ax] = (lo, hi)
+        return box
+
     def retarget(self, t_s: float, target_xy: ArrayLike, min_time_s: float = 0.03):
         """The swing with a new horizontal target, continuous at ``t_s`` (C² in x, y).
 

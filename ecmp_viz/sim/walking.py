@@ -16,7 +16,12 @@ before the balance law:
 2. with the step strategy on, in single support: eqs. (75)–(78)
    (:func:`ecmp_viz.control.step.adjust_step`) on the *nominal* reference with the
    last tick's Δe_ankle (eq. 66), the clipped touchdown p_T, the DCM reference with
-   e_2 moved (what the law tracks) and the swing trajectory retargeted to p_T;
+   e_2 moved (what the law tracks) and the swing trajectory retargeted to p_T. Besides
+   eq. (78)'s box, p_T stays where the retargeted swing quintic keeps its peak speed
+   and acceleration within ``WalkConfig.swing_peak_speed_mps`` / ``swing_max_acc_mps2``
+   (:meth:`~ecmp_viz.sim.swing.SwingTrajectory.reachable_xy`): a late retarget of a
+   fast foot otherwise asked for >100 m/s², saturated the hip and slammed the sole
+   down sliding (issue 5); optionally within the leg's reach (:meth:`reach_disc`);
 3. at touchdown the landed sole becomes the footstep and every later footstep
    moves by the same offset (walking resumes around the new foothold);
 4. while standing (mode "stand", or once a plan has ended) the step-in-place
@@ -34,6 +39,7 @@ import pinocchio as pin
 
 from ecmp_viz.control.planner import DcmReference
 from ecmp_viz.control.step import StepAdjustment, adjust_step, step_in_place_triggered
+from ecmp_viz.model.toro import ANKLE_HEIGHT, SHANK, SOLE_OFFSET_X, THIGH
 from ecmp_viz.sim.gait import (
     SIDES,
     Footstep,
@@ -61,6 +67,10 @@ STEP_DEADBAND_M = 1e-3
 #: descends without moving sideways and cannot land sliding.
 #: |Δξ| below which the step-in-place trigger stays off [m].
 TRIGGER_MIN_ERROR_M = 0.01
+#: Largest CoM travel the reach limit extrapolates to the touchdown [m].
+REACH_MAX_TRAVEL_M = 0.3
+#: Smallest reach radius (the hip already too high for the leg) [m].
+REACH_MIN_RADIUS_M = 0.05
 
 
 @dataclass
@@ -315,7 +325,23 @@ class WalkingSimulation(Simulation):
         if t_left > 1e-9:
             v = lim.max_swing_speed_mps * max(0.0, st.swing.t_xy_end_s - t) / t_left
             lim = replace(lim, max_swing_speed_mps=v)
-        adj = adjust_step(st.nominal, t, est["dcm"], de_ankle, stance_xy, side, lim, swing_xy)
+        disc = self.reach_disc(est, t)
+        box = None
+        w = self.walk
+        if w.swing_peak_speed_mps is not None and w.swing_max_acc_mps2 is not None:
+            box = st.swing.reachable_xy(t, w.swing_peak_speed_mps, w.swing_max_acc_mps2)
+        adj = adjust_step(
+            st.nominal,
+            t,
+            est["dcm"],
+            de_ankle,
+            stance_xy,
+            side,
+            lim,
+            swing_xy,
+            reach_disc=disc,
+            swing_box_xy=box,
+        )
         shift = float(np.max(np.abs(adj.delta_touchdown_xy)))
         if not any(adj.saturated) and shift < STEP_DEADBAND_M:
             adj = replace(adj, phase="none")  # a sub-millimetre retarget is not a step adjustment
@@ -324,6 +350,38 @@ class WalkingSimulation(Simulation):
         if float(np.linalg.norm(adj.touchdown_xy - st.swing.target_m[:2])) > 1e-5:
             st.swing = st.swing.retarget(t, adj.touchdown_xy)
         return adj.reference
+
+    def reach_disc(self, est: dict, t: float) -> tuple[np.ndarray, float] | None:
+        """Where the swing sole can land with the knee bent ≥ ``touchdown_knee_rad``.
+
+        A horizontal disc around the swing hip *at touchdown*: the hip now plus the
+        CoM travel of the LIP (ẍ = (x − e)/b², e the stance sole centre) until the
+        planned touchdown; radius √(d² − h²) with d the hip–ankle distance at that
+        knee angle and h the hip height above the ankle of a flat foot (the current
+        hip height). Centred on the sole (the sole centre is ahead of the ankle).
+        Without it a step far back stretched the knee into its limit: the leg slammed
+        down and the foot slid (issue 5).
+        """
+        st, w = self.state, self.walk
+        if w.touchdown_knee_rad is None or st.swing is None:
+            return None
+        jid = self.robot.model.getJointId(f"{st.swing_side}_hip_pitch")
+        hip = self.wbc.data.oMi[jid].translation
+        tau = max(0.0, st.swing.t1_s - t)
+        x0, v0 = est["com"][:2], est["com_vel"][:2]
+        # the CoP stays on the stance foot (the hip strategy's eCMP is short-lived)
+        e = est["soles"][f"{other(st.swing_side)}_sole"][0][:2]
+        c, s = np.cosh(tau / self.b), np.sinh(tau / self.b)
+        travel = (x0 - e) * (c - 1.0) + self.b * v0 * s
+        n = float(np.linalg.norm(travel))
+        if n > REACH_MAX_TRAVEL_M:
+            travel *= REACH_MAX_TRAVEL_M / n
+        k = float(w.touchdown_knee_rad)
+        d2 = THIGH**2 + SHANK**2 + 2.0 * THIGH * SHANK * np.cos(k)
+        h = float(hip[2]) - self.ground_z - ANKLE_HEIGHT
+        r = float(np.sqrt(max(d2 - h * h, 0.0)))
+        centre = hip[:2] + travel + np.array([SOLE_OFFSET_X, 0.0])
+        return centre, max(r, REACH_MIN_RADIUS_M)
 
     def _wbc_command(self, bal: BalanceOutput, motion: dict | None, est: dict) -> WbcCommand:
         """Adds the swing-foot task: PD on the swing trajectory, sole kept level."""
