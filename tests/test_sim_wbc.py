@@ -16,6 +16,7 @@ from ecmp_viz.wbc.qp import (
     ContactTask,
     Strategies,
     WbcCommand,
+    WbcGains,
     WbcInputError,
     WholeBodyController,
 )
@@ -98,6 +99,27 @@ def test_strategies_decide_what_gives_way(robot):
     assert height.f_realized[0] > none.f_realized[0] + 10.0
 
 
+def test_joint_limits_brake_a_joint_before_its_limit(robot):
+    """A knee 3° from straight, straightening at 2 rad/s: the QP brakes it so that it would
+    not pass q_min + margin within the horizon T (it coasts through without the rows)."""
+    q = robot.standing_configuration()
+    i = robot.joint_names.index("left_knee")
+    q_min = robot.model.lowerPositionLimit[7 + i]
+    q[7 + i] = q_min + np.radians(3.0)
+    v = np.zeros(robot.nv)
+    v[6 + i] = -2.0
+    cmd = WbcCommand(np.array([0.0, 0.0, robot.mass * 9.81]), np.zeros(3), q)
+    g = WbcGains(joint_limit_horizon_s=0.1)
+    res = WholeBodyController(robot, g).step(q, v, cmd, _feet())
+    free = WholeBodyController(robot).step(q, v, cmd, _feet())  # default: no rows
+    assert res.ok and free.ok
+    T, m = g.joint_limit_horizon_s, g.joint_limit_margin_rad
+    bound = 2.0 * (q_min + m - q[7 + i] - v[6 + i] * T) / T**2
+    assert bound > 0.0  # must brake
+    assert res.a[6 + i] >= bound - 1e-6
+    assert free.a[6 + i] < bound - 1.0
+
+
 def test_bad_inputs_raise_typed_errors(robot):
     wbc = WholeBodyController(robot)
     q = robot.standing_configuration()
@@ -125,7 +147,7 @@ def test_controller_packages_do_not_import_mujoco():
         ("balance-push", 0.7, Strategies()),  # the push starts at 0.5 s
         ("balance-push", 0.3, Strategies(hip=False, height=False)),
         ("multi-contact", 0.3, Strategies()),  # a world-fixed point contact (the hand)
-        ("roller-board", 0.6, Strategies()),  # contacts on a moving support
+        ("roller-board", 1.1, Strategies()),  # moving support; joint-limit rows from ~1 s
         ("walk-in-place", 1.2, Strategies(step=True)),  # single support, swing-foot task
     ],
 )
@@ -140,7 +162,7 @@ def test_hot_path_solve_equals_the_reference(name, seconds, strategies):
     cfg = scenario(name)
     sim = simulation_for(replace(cfg, strategies=replace(strategies, step=cfg.strategies.step)))
     wbc, fast = sim.wbc, sim.wbc.solve
-    seen = {"ticks": 0, "frame_tasks": 0, "motion": 0, "contact_lists": set()}
+    seen = {"ticks": 0, "frame_tasks": 0, "motion": 0, "limits": 0, "contact_lists": set()}
 
     def both(command, contacts, strat):
         res = fast(command, contacts, strat)
@@ -154,6 +176,7 @@ def test_hot_path_solve_equals_the_reference(name, seconds, strategies):
         seen["ticks"] += 1
         seen["frame_tasks"] += bool(command.frame_tasks)
         seen["motion"] += command.contact_motion is not None
+        seen["limits"] += bool(wbc._joint_limit_rows(wbc._q, wbc._v)[0])
         seen["contact_lists"].add(tuple(c.frame for c in contacts))
         return res
 
@@ -163,4 +186,4 @@ def test_hot_path_solve_equals_the_reference(name, seconds, strategies):
     if name == "walk-in-place":
         assert seen["frame_tasks"] > 0 and len(seen["contact_lists"]) >= 2
     if name == "roller-board":
-        assert seen["motion"] == seen["ticks"]
+        assert seen["motion"] == seen["ticks"] and seen["limits"] > 0
