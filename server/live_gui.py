@@ -103,7 +103,10 @@ class LivePanel:
                 self.hip = gui.add_checkbox("hip", True)
                 self.height = gui.add_checkbox("height", True)
                 self.step = gui.add_checkbox(
-                    "step", False, hint="carried into the log; standing scenarios do not step yet"
+                    "step",
+                    False,
+                    hint="stand: a step in place when the ankles saturate (sec. 5.2.2); "
+                    "walk-in-place: the touchdown moves (eqs. 75-78); other scenarios do not step",
                 )
             self.mu = gui.add_slider("controller μ", 0.02, 1.2, 0.01, 0.4)
             self.controls = gui.add_button_group("session", ("reset", "pause", "stop"))

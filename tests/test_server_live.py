@@ -111,6 +111,38 @@ def test_live_snapshot_without_recording_equals_the_full_record():
     assert len(rec["time_ns"]) == 380  # every tick of the recording kept
 
 
+def test_live_stand_steps_when_the_step_strategy_is_switched_on():
+    """Standing live: with "step" on, a large push triggers a step in place (sec. 5.2.2)."""
+    s = LiveSession("stand")
+    assert not s.config.strategies.step  # standing's own default
+    s.set_strategies(Strategies(step=True))
+    s.advance(0.2)
+    s.push(550.0, 180.0, 0.1)
+    feet0 = {c.name: c.position.copy() for c in s.snapshot.contacts}
+    single = touchdown = False
+    for _ in range(30):  # 1.5 s
+        snap = s.advance(0.05)
+        single = single or len(snap.contacts) == 1
+        touchdown = touchdown or "adjusted" in snap.touchdown
+    assert s.sim.state.triggers and single and touchdown
+    moved = [float(np.linalg.norm(c.position[:2] - feet0[c.name][:2])) for c in snap.contacts]
+    assert max(moved) > 0.05  # a foot landed somewhere else
+    assert not snap.fallen
+
+
+def test_live_walk_in_place_walks_and_switching_step_off_keeps_walking():
+    s = LiveSession("walk-in-place")
+    assert s.config.strategies.step and s.config.walk.n_steps >= 20
+    n_contacts = []
+    for _ in range(12):  # 1.8 s: the first steps
+        n_contacts.append(len(s.advance(0.15).contacts))
+    s.set_strategies(Strategies(step=False))
+    for _ in range(8):
+        n_contacts.append(len(s.advance(0.15).contacts))
+    assert 1 in n_contacts[:12] and 1 in n_contacts[12:]  # single support: it walks
+    assert not s.snapshot.fallen
+
+
 def test_live_strategies_and_mu_reach_the_controller():
     s = LiveSession("balance-push")
     s.set_strategies(Strategies(hip=False, height=False))

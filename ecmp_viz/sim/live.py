@@ -37,8 +37,14 @@ from ecmp_viz.sim.walking import simulation_for
 from ecmp_viz.sim.world import Push
 from ecmp_viz.wbc.qp import Strategies
 
-#: Scenarios offered by the live session (exp. #1, #2, #4 and quiet standing).
-LIVE_SCENARIOS = ("stand", "balance-push", "roller-board", "multi-contact")
+#: Scenarios offered by the live session (quiet standing, exp. #1, #2, #4, walking in place).
+LIVE_SCENARIOS = ("stand", "balance-push", "roller-board", "multi-contact", "walk-in-place")
+#: Live scenarios built on another scenario's configuration: standing runs the
+#: ``stand-step`` gait (feet planted; with the step strategy on, the step-in-place
+#: trigger of sec. 5.2.2 acts), so the "step" switch works while standing.
+LIVE_BASE_SCENARIO = {"stand": "stand-step"}
+#: Footsteps of the live walk in place (about 0.9 s each), then it stands.
+LIVE_WALK_STEPS = 40
 #: Longest chunk simulated between two snapshots when catching up [s].
 MAX_CHUNK_S = 0.05
 #: Lag behind the wall clock beyond which the missed time is dropped [s].
@@ -163,14 +169,19 @@ class LiveSession:
 
     Args:
         name: scenario (one of :data:`LIVE_SCENARIOS`, or any runner scenario).
-        strategies: enabled strategies (default: all but step).
+        strategies: enabled strategies (default: the scenario's; all but step for
+            "stand", step included for "walk-in-place").
         mu: controller friction coefficient (default: the scenario's).
     """
 
     def __init__(
         self, name: str = "stand", strategies: Strategies | None = None, mu: float | None = None
     ) -> None:
-        base = scenario(name, push=None, duration_s=3600.0)
+        base = scenario(LIVE_BASE_SCENARIO.get(name, name), push=None, duration_s=3600.0)
+        if name in LIVE_BASE_SCENARIO:  # the named scenario's own strategies
+            base = replace(base, name=name, strategies=scenario(name).strategies)
+        if base.walk is not None and base.walk.mode == "in_place":
+            base = replace(base, walk=replace(base.walk, n_steps=LIVE_WALK_STEPS))
         self.default_push: Push | None = scenario(name).push
         cfg = replace(
             base,
@@ -361,7 +372,9 @@ class LiveSession:
 
 
 __all__ = [
+    "LIVE_BASE_SCENARIO",
     "LIVE_SCENARIOS",
+    "LIVE_WALK_STEPS",
     "PUSH_SHOWN_AFTER_S",
     "LiveSession",
     "LiveSnapshot",
