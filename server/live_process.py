@@ -30,11 +30,28 @@ from ecmp_viz.wbc.qp import Strategies
 from server.live_runner import LiveRunner, LiveStats
 
 _START_TIMEOUT_S = 120.0
+#: The child's scheduling niceness increment: the simulation must keep wall-clock
+#: time, a browser can drop frames. Negative values need root or CAP_SYS_NICE;
+#: without them the child runs at normal priority. ``ECMP_VIZ_LIVE_NICE`` overrides.
+LIVE_NICE = -5
+
+
+def _raise_priority() -> int | None:
+    """Apply :data:`LIVE_NICE` (or ``$ECMP_VIZ_LIVE_NICE``) to this process; its niceness."""
+    try:
+        inc = int(os.environ.get("ECMP_VIZ_LIVE_NICE", LIVE_NICE))
+    except ValueError:
+        inc = LIVE_NICE
+    try:
+        return os.nice(inc)
+    except (OSError, AttributeError):  # not permitted / not POSIX: normal priority
+        return None
 
 
 def _child(inbox: Connection, conn: Connection) -> None:
     """Child process: run a LiveRunner, answer commands, send snapshots."""
     name, strategies, speed = inbox.recv()
+    _raise_priority()
     lock = threading.Lock()
     holder: dict[str, LiveRunner] = {}
 

@@ -308,3 +308,17 @@ def test_dashed_pattern_is_continuous_along_a_loop():
     d = dashed(loop_segments(square, 0.0), dash=0.02, gap=0.01)
     total = np.linalg.norm(d[:, 1] - d[:, 0], axis=1).sum()
     assert total == pytest.approx(0.4 * 2 / 3, abs=0.011)
+
+
+def test_live_child_priority_follows_the_setting():
+    """The child's niceness moves by ECMP_VIZ_LIVE_NICE (here +3: allowed for anyone)."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import os; from server.live_process import _raise_priority as r; print(os.nice(0), r())"
+    env = {**os.environ, "ECMP_VIZ_LIVE_NICE": "3"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert int(out[1]) == int(out[0]) + 3
