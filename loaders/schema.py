@@ -216,7 +216,7 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
             },
             "step": {
                 "type": ["object", "null"],
-                "description": "step quantities: active, foot, target_m, t_remaining_s",
+                "description": "step quantities: active, foot, target_m, planned_m, t_remaining_s",
             },
         },
         [

@@ -197,17 +197,22 @@ def _phase(a: dict, k: int) -> str:
 
 
 def _step(a: dict, k: int) -> dict | None:
-    """The swing foot's touchdown target while one foot is in the air, else None."""
+    """The swing foot's touchdown target (and the planned one) while a foot is in the air."""
     if "in_contact" not in a or bool(np.all(a["in_contact"][k])):
         return None
     foot = "left_sole" if int(a["in_contact"][k][0]) == 0 else "right_sole"
     stp = int(a["step_phase"][k]) if "step_phase" in a else 0
-    return {
+    target = np.asarray(a["touchdown_xy"][k], float)
+    out = {
         "active": stp > 0,
         "foot": foot,
-        "target_m": [float(a["touchdown_xy"][k][0]), float(a["touchdown_xy"][k][1]), 0.0],
+        "target_m": [float(target[0]), float(target[1]), 0.0],
         "t_remaining_s": float(a["swing_t_remaining_s"][k]),
     }
+    if "step_delta_pt_xy" in a:  # the plan's touchdown before the step strategy moved it
+        planned = target - np.asarray(a["step_delta_pt_xy"][k], float)
+        out["planned_m"] = [float(planned[0]), float(planned[1]), 0.0]
+    return out
 
 
 def write_log(record: dict, path: str | Path, stride: int = 1, background: bool = False) -> int:

@@ -106,6 +106,16 @@ def test_walk_push_runs_the_fig34_phases(tmp_path):
     in_swing = [c.step for c in logged if c.step is not None]
     assert in_swing and all(len(s["target_m"]) == 3 for s in in_swing)
     assert any(s["active"] for s in in_swing)
+    # the planned touchdown of the pushed swing is the gait's footstep (walking meta,
+    # recorded by the gait; the log derives it from the target and the step offset);
+    # 0.1 mm: the touchdown rebase moves later footsteps by micrometres
+    swing = [(ti, c.step) for ti, c in zip(t, logged) if c.step is not None]
+    pushed_swing = [s for ti, s in swing if 4.9 <= ti <= td[0]["t_s"] and s["active"]]
+    assert pushed_swing
+    for s in pushed_swing:
+        np.testing.assert_allclose(s["planned_m"][:2], td[0]["planned_xy"], atol=1e-4)
+    moved = max(np.linalg.norm(np.subtract(s["target_m"], s["planned_m"])) for s in pushed_swing)
+    assert moved > 0.05
 
 
 def test_stand_step_triggers_a_step_that_hhv_alone_lacks():
