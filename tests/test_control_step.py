@@ -139,3 +139,31 @@ def test_step_in_place_trigger():
     assert not step_in_place_triggered(np.zeros(2), 1.0, k_step, k_hhv)
     with pytest.raises(StepError):
         step_in_place_triggered(d, 0.0, 0.5, k_hhv)  # k_step must exceed k_hhv
+
+
+def test_followers_move_the_rest_point_with_the_touchdown():
+    """Step in place (sec. 5.2.2): the rest point between the feet moves with the
+    touchdown (fraction 0.5), so eq. (75)'s C_ξ,2 includes it and eq. (77) asks for a
+    smaller touchdown shift; the moved reference still reproduces the measured DCM."""
+    from ecmp_viz.sim.gait import Footstep, reference_for
+
+    feet = {"left": np.array([0.02, 0.09, 0.0]), "right": np.array([0.02, -0.09, 0.0])}
+    steps = [Footstep("left", feet["left"]), Footstep("right", feet["right"])]
+    ref = reference_for(steps, feet, DZ, 0.4, 0.1, 1e-3, 1.0, 0.0)
+    t = 0.15  # single support on the left foot (waypoint 1); the right foot lands on 2
+    xi = ref.dcm(t) + np.array([-0.03, -0.01, 0.0])
+    plain = adjust_step(ref, t, xi, [0.0, 0.0], feet["left"][:2], -1, WIDE)
+    moved = adjust_step(ref, t, xi, [0.0, 0.0], feet["left"][:2], -1, WIDE, followers={3: 0.5})
+    assert not any(plain.saturated) and not any(moved.saturated)
+    assert moved.c2 > plain.c2 and moved.c1 == plain.c1
+    np.testing.assert_allclose(moved.delta_e2_xy, plain.delta_e2_xy * plain.c2 / moved.c2)
+    np.testing.assert_allclose(moved.residual_dcm_error_xy, 0.0, atol=1e-12)
+    np.testing.assert_allclose(moved.reference_with_ankle_shift().dcm(t)[:2], xi[:2], atol=1e-12)
+    wp0, wp1 = ref.plan.waypoints_m, moved.reference.plan.waypoints_m
+    np.testing.assert_allclose(wp1[3, :2] - wp0[3, :2], 0.5 * moved.delta_touchdown_xy)
+    np.testing.assert_allclose(
+        moved.reference.plan.final_dcm_m[:2] - ref.plan.final_dcm_m[:2],
+        0.5 * moved.delta_touchdown_xy,
+    )
+    # without followers the walking behaviour is unchanged (only e_2 moves)
+    np.testing.assert_array_equal(plain.reference.plan.waypoints_m[3], wp0[3])

@@ -242,12 +242,17 @@ class DcmReference:
         wp[index] = p
         return DcmReference(replace(self.plan, waypoints_m=wp), self._tables)
 
-    def with_waypoints(self, waypoints_m: ArrayLike) -> DcmReference:
-        """The same timings with all waypoints replaced (shape (k, 3))."""
+    def with_waypoints(
+        self, waypoints_m: ArrayLike, final_dcm_m: ArrayLike | None = None
+    ) -> DcmReference:
+        """The same timings with all waypoints replaced (shape (k, 3)); ξ_k too if given."""
         wp = _frozen(waypoints_m, (3,), "waypoints_m")
         if wp.shape != self.plan.waypoints_m.shape:
             raise PlanError("waypoints_m", f"must have shape {self.plan.waypoints_m.shape}")
-        return DcmReference(replace(self.plan, waypoints_m=wp), self._tables)
+        plan = replace(self.plan, waypoints_m=wp)
+        if final_dcm_m is not None:
+            plan = replace(plan, final_dcm_m=np.asarray(final_dcm_m, float))
+        return DcmReference(plan, self._tables)
 
     # -- timing -------------------------------------------------------------
     @property

@@ -199,6 +199,7 @@ def adjust_step(
     swing_foot_xy: ArrayLike | None = None,
     reach_disc: tuple[ArrayLike, float] | None = None,
     swing_box_xy: ArrayLike | None = None,
+    followers: dict[int, float] | None = None,
 ) -> StepAdjustment:
     """The step strategy of eqs. (75)–(78) at time ``t_s``.
 
@@ -218,6 +219,13 @@ def adjust_step(
             still reach (world, e.g. under its speed and acceleration limits); it is
             intersected with the bounds and, where they do not overlap, wins (the
             foot cannot land elsewhere).
+        followers: waypoint index → fraction: waypoints that the plan moves with the
+            touchdown (by fraction · Δp_T), e.g. the rest point between the feet
+            after a step in place (sec. 5.2.2), which the touchdown handling
+            recentres on the landed foot. Eq. (75)'s C_ξ,2 then includes their
+            coefficients (and ξ_k's, when it is the last waypoint's rest VRP), so
+            eq. (77) does not ask the touchdown alone for what the moved rest point
+            also provides. None (walking): only e_2 moves.
 
     Returns:
         The :class:`StepAdjustment` (its ``reference`` has e_2 moved by Δp_T).
@@ -229,6 +237,13 @@ def adjust_step(
     c1, c2, i1, i2 = reference.step_coefficients(t_s)
     if i2 is None:
         raise StepError("t_s", f"no next waypoint after t = {t_s} s")
+    follow = _followers(reference, i2, followers)
+    if follow:
+        row = reference.coefficients(t_s)
+        k = reference.plan.num_waypoints
+        for j, f in follow.items():
+            c2 += f * float(row[j]) + (f * float(row[k]) if j == k - 1 else 0.0)
+        c2 = min(c2, 1.0)
     dxi = np.asarray(dcm_m, float)[:2] - reference.dcm(t_s)[:2]
     de1, de2 = required_shifts(dxi, delta_e_ankle_xy, c1, c2)
     t_touch = _touchdown_time(reference, t_s, i2)
@@ -262,6 +277,17 @@ def adjust_step(
         phase = "none"
     new_p = p_nom.copy()
     new_p[:2] += dpt
+    if follow:
+        wps = np.array(reference.plan.waypoints_m)
+        wps[i2] = new_p
+        final = np.array(reference.plan.final_dcm_m)
+        for j, f in follow.items():
+            wps[j, :2] += f * dpt
+            if j == len(wps) - 1:
+                final[:2] += f * dpt
+        new_ref = reference.with_waypoints(wps, final)
+    else:
+        new_ref = reference.with_waypoint(i2, new_p)
     return StepAdjustment(
         delta_dcm_xy=dxi,
         c1=c1,
@@ -276,8 +302,23 @@ def adjust_step(
         saturated=(sat[0], sat[1]),
         phase=phase,
         residual_dcm_error_xy=dxi - c1 * de1 - c2 * dpt,
-        reference=reference.with_waypoint(i2, new_p),
+        reference=new_ref,
     )
+
+
+def _followers(
+    reference: DcmReference, i2: int, followers: dict[int, float] | None
+) -> dict[int, float]:
+    """The valid followers of e_2 (not e_2 itself, inside the plan, fraction > 0)."""
+    if not followers:
+        return {}
+    k = reference.plan.num_waypoints
+    out = {}
+    for j, f in followers.items():
+        j, f = int(j), float(f)
+        if j != i2 and 0 <= j < k and f > 0.0:
+            out[j] = f
+    return out
 
 
 def _into_disc(
