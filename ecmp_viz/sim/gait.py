@@ -48,7 +48,9 @@ class WalkConfig:
         swing_height_m: apex clearance of the swing foot [m].
         limits: kinematic limits of the touchdown adjustment (eq. 78).
         k_step_per_s: k_ξ,step of the step-in-place trigger (sec. 5.2.2).
-        trigger_t_ds_s, trigger_t_ss_s: timing of a triggered step in place [s].
+        trigger_t_ds_s, trigger_t_ss_s: timing of a triggered step in place [s]
+            (0.5 s of single support, with the anticipatory weight shift before it,
+            stepped too late for a 550 N standing push).
         swing_kp, swing_kd: swing-foot PD [1/s², 1/s].
         swing_weight: WBC weight of the swing-foot task.
         touchdown_knee_rad: if set, the adjusted touchdown stays within the reach
@@ -79,7 +81,7 @@ class WalkConfig:
     limits: StepLimits = field(default_factory=StepLimits)
     k_step_per_s: float = 2.0
     trigger_t_ds_s: float = 0.1
-    trigger_t_ss_s: float = 0.5
+    trigger_t_ss_s: float = 0.4
     swing_kp: float = 400.0
     swing_kd: float = 40.0
     swing_weight: float = 3.0

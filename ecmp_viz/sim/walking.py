@@ -26,7 +26,13 @@ before the balance law:
    moves by the same offset (walking resumes around the new foothold);
 4. while standing (mode "stand", or once a plan has ended) the step-in-place
    trigger of sec. 5.2.2, ``V̇_ankle > V̇_step = −k_step Δξ·Δξ``, starts a
-   two-footstep plan (weight transfer, one step in place, back to double support).
+   two-footstep plan (weight transfer, one step in place, back to double support):
+   the foot on the side of the DCM error swings, unless the other is not under the
+   CoM or the DCM is already over the swing foot (no step then); a short
+   anticipatory shift of the eCMP towards the swing foot reduces the ξ^d jump of the
+   weight transfer; during the swing the rest point between the feet moves with the
+   adjusted touchdown (eq. 75 with it, as :meth:`_touchdown` recentres it); no new
+   step until the previous one has come to rest and settled.
 """
 
 from __future__ import annotations
@@ -67,6 +73,27 @@ STEP_DEADBAND_M = 1e-3
 #: descends without moving sideways and cannot land sliding.
 #: |Δξ| below which the step-in-place trigger stays off [m].
 TRIGGER_MIN_ERROR_M = 0.01
+#: A triggered step in place waits this long after the previous one's plan came to
+#: rest (its final hold began) before another may start [s]: the robot settles on
+#: its new stance first instead of lifting a foot during the weight transfer.
+TRIGGER_SETTLE_S = 0.3
+#: The stance foot of a triggered step in place must lie within this horizontal
+#: distance of the CoM [m] (the other foot is tried; else no step is triggered).
+TRIGGER_STANCE_MAX_M = 0.15
+#: A step in place first moves the DCM onto the stance foot. It is only triggered when
+#: the measured DCM lies at least this far inside the swing foot's centre, towards the
+#: stance foot, along the feet axis [m]: a DCM already over (or beyond) the swing foot,
+#: e.g. after a sideways push, cannot be shifted onto the other foot; lifting it
+#: anyway made a 550 N sideways push that hip/height alone recover fatal.
+TRIGGER_SHIFT_MARGIN_M = 0.03
+#: Anticipatory weight shift of a triggered step in place: the eCMP first moves this
+#: fraction of the way to the swing foot (along the feet axis) and stays there for
+#: the time that makes ξ^d continuous at the trigger, at most TRIGGER_APA_MAX_S (0 s:
+#: none). The full ~0.13 s came too late for a 550 N frontal push (it fell, as with
+#: 0.15 s; 0.1 s survived with 2.3 cm landing slip, 0.05 s with 6 mm); 0.05 s still
+#: shrinks the ~6 cm lateral ξ^d jump that sent 350–400 N pushes into wide steps.
+TRIGGER_APA_FRACTION = 1.0
+TRIGGER_APA_MAX_S = 0.05
 #: Largest CoM travel the reach limit extrapolates to the touchdown [m].
 REACH_MAX_TRAVEL_M = 0.3
 #: Smallest reach radius (the hip already too high for the leg) [m].
@@ -89,6 +116,8 @@ class WalkState:
         frozen: the last computed adjustment of this swing (kept near touchdown).
         delta_e_ankle: the Δe_ankle the last adjustment used (eq. 77).
         triggers: times at which a step in place was triggered.
+        triggered: the plan is a triggered step in place (sec. 5.2.2): its rest point
+            between the feet moves with the adjusted touchdown (eq. 75's followers).
     """
 
     steps: list[Footstep]
@@ -105,6 +134,7 @@ class WalkState:
     frozen: StepAdjustment | None = None
     delta_e_ankle: np.ndarray = field(default_factory=lambda: np.zeros(2))
     triggers: list[float] = field(default_factory=list)
+    triggered: bool = False
 
 
 class WalkingSimulation(Simulation):
@@ -243,27 +273,85 @@ class WalkingSimulation(Simulation):
         dxi = (est["dcm"] - self.dcm_desired)[:2]
         if float(np.linalg.norm(dxi)) < TRIGGER_MIN_ERROR_M:
             return
+        st = self.state
+        if st.triggered and st.nominal is not None:
+            # no new step until the last one's plan has come to rest and settled
+            t_rest = float(st.nominal.segment_start_times_s[-2])
+            if t < t_rest + TRIGGER_SETTLE_S:
+                return
         if not step_in_place_triggered(dxi, bal.internals["vdot"][1], w.k_step_per_s):
             return
-        swing = "left" if dxi[1] >= 0.0 else "right"
-        stance = other(swing)
         feet = self._feet_now()
+        swing = "left" if dxi[1] >= 0.0 else "right"
+        com = np.asarray(est["com"], float)[:2]
+
+        def far(side: str) -> bool:
+            return float(np.linalg.norm(feet[side][:2] - com)) > TRIGGER_STANCE_MAX_M
+
+        if far(other(swing)):
+            if far(swing):
+                return  # neither foot is under the CoM: a step would not help
+            swing = other(swing)
+        stance = other(swing)
+        axis = (feet[stance] - feet[swing])[:2]
+        n = float(np.linalg.norm(axis))
+        xi = np.asarray(est["dcm"], float)[:2]
+        if n > 1e-6 and float((xi - feet[swing][:2]) @ axis) / n < TRIGGER_SHIFT_MARGIN_M:
+            return  # the DCM cannot be shifted onto the stance foot (see the constant)
         steps = [Footstep(stance, feet[stance]), Footstep(swing, feet[swing])]
-        st = self.state
         st.steps = steps
         st.lifted_step = None
-        st.nominal = reference_for(
-            steps,
-            feet,
-            self.delta_z,
-            w.trigger_t_ss_s,
-            w.trigger_t_ds_s,
-            1e-3,
-            w.t_final_s,
-            t,
-            initial_ecmp=self.ecmp_desired.copy(),
-        )
+        st.nominal = self._step_in_place_reference(steps, feet, t)
+        st.triggered = True
         st.triggers.append(float(t))
+
+    def _step_in_place_reference(
+        self, steps: list[Footstep], feet: dict[str, np.ndarray], t: float
+    ) -> DcmReference:
+        """The triggered step in place's DCM reference, continuous with ξ^d at ``t``.
+
+        A plan that starts its weight transfer at once puts ξ^d(t) near the stance
+        foot (the DCM must be there when the swing begins): a lateral reference jump of
+        ~6 cm that the step strategy then reads as a DCM error and answers with a wide
+        outward step. Instead the eCMP first moves towards the swing foot (the
+        anticipatory weight shift) for the time T_apa that makes ξ^d(t) equal the
+        previous ξ^d along the feet axis (bisection; 1 ms, the old plan, when no jump).
+        """
+        w = self.walk
+        stance, swing = steps[0].position, steps[1].position
+        u = np.zeros(3)
+        u[:2] = (stance - swing)[:2]
+        n = float(np.linalg.norm(u))
+        e_now = self.ecmp_desired.copy()
+        prev = self.dcm_desired.copy()
+
+        def build(t_hold: float, e0: np.ndarray) -> DcmReference:
+            return reference_for(
+                steps, feet, self.delta_z, w.trigger_t_ss_s, w.trigger_t_ds_s,
+                t_hold, w.t_final_s, t, initial_ecmp=e0,
+            )  # fmt: skip
+
+        ref = build(1e-3, e_now)
+        if n < 1e-6:
+            return ref
+        u /= n
+
+        def jump(r: DcmReference) -> float:
+            return float((r.dcm(t) - prev) @ u)
+
+        if jump(ref) < 1e-3 or TRIGGER_APA_MAX_S <= 1e-3:
+            return ref
+        e0 = e_now + TRIGGER_APA_FRACTION * float((swing - e_now) @ u) * u
+        lo, hi = 1e-3, TRIGGER_APA_MAX_S
+        if jump(build(hi, e0)) > 0.0:
+            return build(hi, e0)
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            if jump(build(mid, e0)) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        return build(hi, e0)
 
     def _lift_off(self, est: dict, t: float, ph: GaitPhase) -> None:
         st = self.state
@@ -311,9 +399,20 @@ class WalkingSimulation(Simulation):
         st = self.state
         if t >= st.swing.t_xy_end_s and st.frozen is not None:
             st.adjustment = st.frozen
-            p = np.array(st.nominal.plan.waypoints_m[st.swing_step + 1])
-            p[:2] = st.swing.target_m[:2]
-            return st.nominal.with_waypoint(st.swing_step + 1, p)
+            i2 = st.swing_step + 1
+            p = np.array(st.nominal.plan.waypoints_m[i2])
+            if not st.triggered:
+                p[:2] = st.swing.target_m[:2]
+                return st.nominal.with_waypoint(i2, p)
+            d = st.swing.target_m[:2] - p[:2]
+            wps = np.array(st.nominal.plan.waypoints_m)
+            final = np.array(st.nominal.plan.final_dcm_m)
+            wps[i2, :2] += d
+            for j, f in self._followers(i2).items():
+                wps[j, :2] += f * d
+                if j == len(wps) - 1:
+                    final[:2] += f * d
+            return st.nominal.with_waypoints(wps, final)
         stance_xy = est["soles"][f"{ph.stance}_sole"][0][:2]
         swing_xy = st.swing.sample(t)[0][:2]
         side = 1 if st.swing_side == "left" else -1
@@ -341,6 +440,7 @@ class WalkingSimulation(Simulation):
             swing_xy,
             reach_disc=disc,
             swing_box_xy=box,
+            followers=self._followers(st.swing_step + 1) if st.triggered else None,
         )
         shift = float(np.max(np.abs(adj.delta_touchdown_xy)))
         if not any(adj.saturated) and shift < STEP_DEADBAND_M:
@@ -350,6 +450,12 @@ class WalkingSimulation(Simulation):
         if float(np.linalg.norm(adj.touchdown_xy - st.swing.target_m[:2])) > 1e-5:
             st.swing = st.swing.retarget(t, adj.touchdown_xy)
         return adj.reference
+
+    def _followers(self, i2: int) -> dict[int, float]:
+        """Waypoints that move with touchdown waypoint ``i2`` (triggered step in place):
+        the rest point between the feet, recentred at touchdown (:meth:`_touchdown`)."""
+        k = self.state.nominal.plan.num_waypoints
+        return {k - 1: 0.5} if i2 == k - 2 else {}
 
     def reach_disc(self, est: dict, t: float) -> tuple[np.ndarray, float] | None:
         """Where the swing sole can land with the knee bent ≥ ``touchdown_knee_rad``.
