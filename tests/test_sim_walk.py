@@ -125,6 +125,26 @@ def test_stand_step_triggers_a_step_that_hhv_alone_lacks():
     assert bad.fell or bad.final_dcm_error_m > 0.15, bad  # falling (diverged DCM)
 
 
+def test_stand_step_never_makes_a_recoverable_push_fatal():
+    """Pushes that hip/height alone recover must survive with the step strategy on too.
+    350 N from the front (hip/height: max DCM error 8 cm) used to trigger a step whose
+    0.1 s weight shift jumped ξ^d 6 cm sideways and whose rest point ignored the moved
+    touchdown (eq. 77 ÷ C_ξ,2 ≈ 0.05): a saturated step 45 cm back and 26 cm out, then a
+    second step lifting the foot under the CoM at 1.4 s, and a fall. 550 N sideways (hip/
+    height recover) lifted the foot the DCM was already over."""
+    frontal = Push(350.0, 180.0, 0.1, 0.5)
+    _, rec = _walk("all", frontal, 2.5, "stand-step")
+    walk = rec["meta"]["walk"]
+    assert len(walk["triggers_s"]) == 1 and len(walk["touchdowns"]) == 1, walk
+    td = walk["touchdowns"][0]
+    assert np.linalg.norm(np.subtract(td["landed_xy"], td["planned_xy"])) < 0.15, td
+    out = walk_outcome(rec)
+    assert not out.fell and out.max_slip_m < 2e-3 and out.final_dcm_error_m < 0.01, out
+    _, side = _walk("all", Push(550.0, 90.0, 0.1, 0.5), 2.0, "stand-step")
+    out = walk_outcome(side)
+    assert not out.fell and out.final_dcm_error_m < 0.02, out
+
+
 def test_simulate_cli_runs_the_walking_scenarios(tmp_path, capsys):
     out = tmp_path / "w.mcap"
     args = SimpleNamespace(
