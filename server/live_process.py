@@ -31,9 +31,11 @@ from server.live_runner import LiveRunner, LiveStats
 
 _START_TIMEOUT_S = 120.0
 #: The child's scheduling niceness increment: the simulation must keep wall-clock
-#: time, a browser can drop frames. Negative values need root or CAP_SYS_NICE;
-#: without them the child runs at normal priority. ``ECMP_VIZ_LIVE_NICE`` overrides.
-LIVE_NICE = -5
+#: time, a browser can drop frames (Chromium raises its own GPU process to nice -8;
+#: on 2 cores with headless Chromium: RTF 0.95-0.98 at nice 0 / -5, 1.00 at -10).
+#: Negative values need root or CAP_SYS_NICE; without them the child runs at
+#: normal priority. ``ECMP_VIZ_LIVE_NICE`` overrides.
+LIVE_NICE = -10
 
 
 def _raise_priority() -> int | None:
