@@ -46,6 +46,17 @@ def _wait_http(port: int, p: subprocess.Popen, timeout: float = 60.0) -> str:
     raise AssertionError("server did not answer")
 
 
+def _interrupt(p: subprocess.Popen) -> tuple[str, str]:
+    """Ctrl-C; on a hang after 30 s, SIGABRT makes faulthandler print every stack."""
+    p.send_signal(signal.SIGINT)
+    try:
+        return p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGABRT)
+        _out, err = p.communicate(timeout=30)
+        raise AssertionError(f"no exit 30 s after SIGINT; stacks:\n{err[-8000:]}") from None
+
+
 @pytest.mark.parametrize("with_log", [False, True])
 def test_serve_blocks_until_ctrl_c_and_exits_0(tmp_path, with_log):
     args: list[str] = []
@@ -65,13 +76,7 @@ def test_serve_blocks_until_ctrl_c_and_exits_0(tmp_path, with_log):
         first = p.stdout.readline()  # printed once the app is fully up
         assert first.startswith(f"ecmp-viz: serving on http://127.0.0.1:{port}"), first
         assert p.poll() is None  # still serving
-        p.send_signal(signal.SIGINT)
-        try:
-            out, err = p.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            p.send_signal(signal.SIGABRT)
-            out, err = p.communicate(timeout=30)
-            raise AssertionError(f"no exit 30 s after SIGINT; stacks:\n{err[-8000:]}") from None
+        out, err = _interrupt(p)
     finally:
         if p.poll() is None:
             p.kill()
@@ -108,13 +113,7 @@ def test_serve_analysis_mcap_finds_its_log_and_serves(tmp_path):
         _wait_http(port, p)
         first = p.stdout.readline()
         assert first.startswith("ecmp-viz: serving on"), first
-        p.send_signal(signal.SIGINT)
-        try:
-            out, err = p.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            p.send_signal(signal.SIGABRT)
-            out, err = p.communicate(timeout=30)
-            raise AssertionError(f"no exit 30 s after SIGINT; stacks:\n{err[-8000:]}") from None
+        out, err = _interrupt(p)
     finally:
         if p.poll() is None:
             p.kill()
