@@ -84,6 +84,13 @@ def main() -> int:
                     app.request_redraw()
                     shot("playback_analysis.png")
                 app.close_playback()
+            if "walk-push.mcap" in app.log_names:
+                # exp. #3: the step strategy moved the touchdown (planned black, adjusted blue)
+                s = app.open_log("walk-push.mcap")
+                s.clock.seek_time(5.44)
+                app.request_redraw()
+                shot("playback_walk_push.png")
+                app.close_playback()
             # teaching mode: lesson 1 (analytic cones of one foot) and the roller-board lesson
             page.get_by_text("Teaching (guided lessons)", exact=True).first.click()
             app.teaching.show(0)
