@@ -68,9 +68,10 @@ TOUCHDOWN_EARLY_S = 0.15
 TOUCHDOWN_LATE_S = 0.15
 #: Touchdown shifts below this are reported as phase "none" (they still apply) [m].
 STEP_DEADBAND_M = 1e-3
-#: The touchdown target is frozen when the swing's horizontal motion ends
-#: (:attr:`SwingTrajectory.t_xy_end_s`, 0.1 s before touchdown): the foot then
-#: descends without moving sideways and cannot land sliding.
+# (The touchdown target is frozen when the swing's horizontal motion ends,
+# SwingTrajectory.t_xy_end_s, 0.1 s before touchdown: the foot then descends
+# without moving sideways and cannot land sliding.)
+
 #: |Δξ| below which the step-in-place trigger stays off [m].
 TRIGGER_MIN_ERROR_M = 0.01
 #: A triggered step in place waits this long after the previous one's plan came to
