@@ -277,17 +277,7 @@ def adjust_step(
         phase = "none"
     new_p = p_nom.copy()
     new_p[:2] += dpt
-    if follow:
-        wps = np.array(reference.plan.waypoints_m)
-        wps[i2] = new_p
-        final = np.array(reference.plan.final_dcm_m)
-        for j, f in follow.items():
-            wps[j, :2] += f * dpt
-            if j == len(wps) - 1:
-                final[:2] += f * dpt
-        new_ref = reference.with_waypoints(wps, final)
-    else:
-        new_ref = reference.with_waypoint(i2, new_p)
+    new_ref = with_touchdown(reference, i2, dpt, followers)
     return StepAdjustment(
         delta_dcm_xy=dxi,
         c1=c1,
@@ -304,6 +294,33 @@ def adjust_step(
         residual_dcm_error_xy=dxi - c1 * de1 - c2 * dpt,
         reference=new_ref,
     )
+
+
+def with_touchdown(
+    reference: DcmReference,
+    i2: int,
+    shift_xy: ArrayLike,
+    followers: dict[int, float] | None = None,
+) -> DcmReference:
+    """``reference`` with touchdown waypoint ``i2`` moved by ``shift_xy`` (height kept).
+
+    ``followers`` (see :func:`adjust_step`) move by their fraction of the shift; a
+    follower that is the last waypoint (the rest VRP) carries the final DCM along.
+    """
+    shift = np.asarray(shift_xy, float)[:2]
+    follow = _followers(reference, i2, followers)
+    if not follow:
+        p = np.array(reference.plan.waypoints_m[i2], float)
+        p[:2] += shift
+        return reference.with_waypoint(i2, p)
+    wps = np.array(reference.plan.waypoints_m, float)
+    final = np.array(reference.plan.final_dcm_m, float)
+    wps[i2, :2] += shift
+    for j, f in follow.items():
+        wps[j, :2] += f * shift
+        if j == len(wps) - 1:
+            final[:2] += f * shift
+    return reference.with_waypoints(wps, final)
 
 
 def _followers(

@@ -452,15 +452,15 @@ class Simulation:
         else:
             raise ValueError(f"record: 'full', or 'last' without hooks; got {record!r}")
         push = cfg.push
+        board_push = push if push is not None and push.body == "roller_board" else None
         push_site = m.site("pelvis_push").id
         timing = np.zeros((n, 5))  # estimate, balance, wbc, physics, record (+log)
         for k in range(n):
             t = d.time
             t0 = time.perf_counter()
-            board_push = push if push is not None and push.body == "roller_board" else None
             if self._board_driven:
-                f_b = board_push.force(t) if board_push is not None else np.zeros(3)
-                self.board_a_ref = f_b / robot.mass
+                f_board = board_push.force(t) if board_push is not None else np.zeros(3)
+                self.board_a_ref = f_board / robot.mass
             q, v = self.smap.to_pinocchio(d)
             est = self.estimate(q, v)
             motion = self._support_motion(est)
@@ -472,9 +472,10 @@ class Simulation:
             res = self.wbc.solve(self._wbc_command(bal, motion, est), contacts, cfg.strategies)
             self.smap.set_torques(res.tau, d)
             if self._board_driven:
+                # clears the applied forces; a board push is the drive's, not a force
                 f_push = apply_push(m, d, None if board_push is not None else push, t)
                 if board_push is not None:
-                    f_push = board_push.force(t)
+                    f_push = f_board
                 # the servo tracks v_ref at the end of this step
                 self.board_v_ref = self.board_v_ref + self.board_a_ref * m.opt.timestep
                 drive_board(m, d, self.board_v_ref, self.board_a_ref)

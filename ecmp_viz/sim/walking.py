@@ -44,7 +44,12 @@ import numpy as np
 import pinocchio as pin
 
 from ecmp_viz.control.planner import DcmReference
-from ecmp_viz.control.step import StepAdjustment, adjust_step, step_in_place_triggered
+from ecmp_viz.control.step import (
+    StepAdjustment,
+    adjust_step,
+    step_in_place_triggered,
+    with_touchdown,
+)
 from ecmp_viz.model.toro import ANKLE_HEIGHT, SHANK, SOLE_OFFSET_X, THIGH
 from ecmp_viz.sim.gait import (
     SIDES,
@@ -405,15 +410,8 @@ class WalkingSimulation(Simulation):
             if not st.triggered:
                 p[:2] = st.swing.target_m[:2]
                 return st.nominal.with_waypoint(i2, p)
-            d = st.swing.target_m[:2] - p[:2]
-            wps = np.array(st.nominal.plan.waypoints_m)
-            final = np.array(st.nominal.plan.final_dcm_m)
-            wps[i2, :2] += d
-            for j, f in self._followers(i2).items():
-                wps[j, :2] += f * d
-                if j == len(wps) - 1:
-                    final[:2] += f * d
-            return st.nominal.with_waypoints(wps, final)
+            shift = st.swing.target_m[:2] - p[:2]
+            return with_touchdown(st.nominal, i2, shift, self._followers(i2))
         stance_xy = est["soles"][f"{ph.stance}_sole"][0][:2]
         swing_xy = st.swing.sample(t)[0][:2]
         side = 1 if st.swing_side == "left" else -1
