@@ -48,7 +48,13 @@ from typing import Any, TextIO
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.constraints import KINDS
 from loaders.analyze import DEFAULT_RATE_HZ, analyze_log
-from loaders.batch_report import render_index, table_columns, write_csv, write_parquet
+from loaders.batch_report import (
+    SUMMARY_COLUMNS,
+    render_index,
+    table_columns,
+    write_csv,
+    write_parquet,
+)
 from loaders.errors import LoaderError, LogWarning
 from loaders.reader import LogReader
 
@@ -220,19 +226,7 @@ def _phase_seconds(phases: Sequence[dict[str, Any]]) -> dict[str, float]:
 
 def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
     """The analysis columns of a row, from a per-log summary.json dict."""
-    row: dict[str, Any] = {
-        k: summary.get(k)
-        for k in (
-            "fell",
-            "recovery_time_s",
-            "max_dcm_error_m",
-            "final_dcm_error_m",
-            "time_outside_feasible_s",
-            "duration_s",
-            "frames",
-            "analysed_frames",
-        )
-    }
+    row: dict[str, Any] = {k: summary.get(k) for k in SUMMARY_COLUMNS}
     row["pushes"] = len(summary.get("pushes") or [])
     row["warnings"] = "; ".join(summary.get("warnings") or []) or None
     lim = summary.get("limiting_constraint") or {}

@@ -20,14 +20,8 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import KINDS
 
-#: Columns every row has, in table order (tag_* after "seed"; then limiting_*_s, phase_*_s).
-BASE_COLUMNS = (
-    "log",
-    "status",
-    "error",
-    "robot",
-    "policy",
-    "seed",
+#: Columns copied from a log's summary.json (``loaders.batch`` fills them).
+SUMMARY_COLUMNS = (
     "fell",
     "recovery_time_s",
     "max_dcm_error_m",
@@ -36,6 +30,16 @@ BASE_COLUMNS = (
     "duration_s",
     "frames",
     "analysed_frames",
+)
+#: Columns every row has, in table order (tag_* after "seed"; then limiting_*_s, phase_*_s).
+BASE_COLUMNS = (
+    "log",
+    "status",
+    "error",
+    "robot",
+    "policy",
+    "seed",
+    *SUMMARY_COLUMNS,
     "pushes",
     "warnings",
     "result_dir",
