@@ -59,6 +59,8 @@ _MAX_GROWTH = 1e8
 #: Angles below this [rad] count as "now" (the vertex in between is lost by < box·angle).
 _TOL_ANG = 1e-11
 _TWO_PI = 2.0 * np.pi
+#: Relative distance within which the walk's last vertex is its first one again.
+_TOL_CLOSE = 1e-8
 #: Duals whose crossing lies this far [rad] in the past are rounding of a zero.
 _WRAP = 1e-9
 #: Rows of Λ below this norm are identically zero duals (never leave the basis).
@@ -436,6 +438,8 @@ def _ccw_clean(pts: np.ndarray, tol: float) -> np.ndarray:
     Raises:
         ShadowVertexError: when the walk turns clockwise (it cannot, exactly).
     """
+    if len(pts) > 1 and np.abs(pts[-1] - pts[0]).max() <= _TOL_CLOSE * (1.0 + np.abs(pts).max()):
+        pts = pts[:-1]  # the walk ends on its first vertex again (up to rounding)
     d = pts - pts[np.arange(-1, len(pts) - 1)]
     keep = np.hypot(d[:, 0], d[:, 1]) > tol
     if keep.sum() <= 1:
@@ -457,7 +461,13 @@ def _ccw_clean(pts: np.ndarray, tol: float) -> np.ndarray:
         if flat.all():  # all on a line: keep the two extreme points
             t = h @ ab[int(nab.argmax())]
             return np.array([h[int(t.argmin())], h[int(t.argmax())]])
-        h = h[~flat]
+        # Drop flat vertices, never two neighbours in one pass: of two near-coincident
+        # vertices each is "flat" on the other's edge, and only one may go.
+        drop = np.zeros(len(h), dtype=bool)
+        for i in flat.nonzero()[0]:
+            if not drop[i - 1] and not (i == len(h) - 1 and drop[0]):
+                drop[i] = True
+        h = h[~drop]
     if len(h) == 2 and np.linalg.norm(h[1] - h[0]) <= tol:
         h = h[:1]
     return h
