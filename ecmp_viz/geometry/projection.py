@@ -62,15 +62,20 @@ def new_highs() -> highspy.Highs:
 
 @dataclass(frozen=True)
 class ProjectedPolygon:
-    """A projected set: CCW vertices (K, 2) [m] and whether the box clipped it."""
+    """A projected set: CCW vertices (K, 2) [m] and whether the box clipped it.
+
+    ``unknown`` is True when no method could compute the set (its ``vertices`` are
+    then (0, 2) but it is *not* empty: see :mod:`ecmp_viz.geometry.fallback`).
+    """
 
     vertices: np.ndarray
     unbounded: bool
     lp_count: int = 0
+    unknown: bool = False
 
     @property
     def is_empty(self) -> bool:
-        return len(self.vertices) == 0
+        return len(self.vertices) == 0 and not self.unknown
 
 
 class SupportOracle:
@@ -80,7 +85,8 @@ class SupportOracle:
     warm-starts from the previous basis.
 
     Variables are scaled by ``scale`` (w = scale · u) so that forces [N] and eCMP
-    offsets [m] are of comparable size for the solver.
+    offsets [m] are of comparable size for the solver. ``options`` are extra HiGHS
+    options (name → value), set after the defaults.
     """
 
     def __init__(
@@ -93,6 +99,7 @@ class SupportOracle:
         e0: np.ndarray,
         center: np.ndarray,
         box: float = DEFAULT_BOX,
+        options: dict[str, object] | None = None,
     ) -> None:
         n = E.shape[1]
         self.n = n
@@ -119,6 +126,8 @@ class SupportOracle:
         h = new_highs()
         h.setOptionValue("presolve", "off")
         h.setOptionValue("simplex_strategy", 4)  # primal simplex: warm start stays feasible
+        for key, value in (options or {}).items():  # e.g. the fallback chain's retry
+            h.setOptionValue(key, value)
         lp = highspy.HighsLp()
         lp.num_col_ = n
         lp.num_row_ = M.shape[0]

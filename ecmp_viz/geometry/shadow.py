@@ -26,7 +26,8 @@ simplex tableau is rotated once around the polygon:
    it and the slacks from the basis and checks primal feasibility and drift; the
    vertex walk must turn counter-clockwise; pivots below a tolerance or with a
    large growth are refused. Any such inconsistency raises
-   :class:`ShadowVertexError` (``project_auto`` then falls back to the reference).
+   :class:`ShadowVertexError` (``project_auto`` then runs the fallback chain of
+   :mod:`ecmp_viz.geometry.fallback`).
 
 The tableau ``T = G G_B^{-1}`` (m × k) and ``Λ = G_B^{-T} Mᵀ`` (k × 2) get one
 rank-1 update per pivot (numpy only, no compiled code). Vertices closer than
@@ -35,6 +36,7 @@ rank-1 update per pivot (numpy only, no compiled code). Vertices closer than
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +46,7 @@ from scipy.linalg.lapack import dgetrf as _getrf
 
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.fallback import project_fallback, unknown_polygon
 from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
 
 #: Pivots between refactorisations of the basis inverse.
@@ -73,14 +76,23 @@ class ShadowVertexError(SolverError):
     """The shadow-vertex method hit an internal inconsistency (use the reference)."""
 
 
+#: The failures of :func:`project_fast` that :func:`project_auto` answers with the
+#: fallback chain (any other exception is a bug and propagates).
+NUMERIC_FAILURES: tuple[type[Exception], ...] = (ShadowVertexError, np.linalg.LinAlgError)
+
+_log = logging.getLogger("ecmp_viz.geometry")
+
+
 @dataclass(frozen=True)
 class FastProjectedPolygon(ProjectedPolygon):
     """A :class:`ProjectedPolygon` that also says how it was computed.
 
     Attributes:
-        method: "shadow" (this module) or "reference" (the HiGHS expansion).
+        method: "shadow" (this module), or the step of the fallback chain that
+            answered ("reference", "reference-rescaled", "clarabel"), or "unknown".
         pivots: simplex pivots of the shadow-vertex method (phase 1 + rotation).
-        fallback_reason: why :func:`project_auto` fell back, or None.
+        fallback_reason: why :func:`project_auto` fell back (and why each failed
+            step of the chain failed), or None.
     """
 
     method: str = "shadow"
@@ -534,6 +546,8 @@ def project_fast(
         float(box),
         float(tol),
     )
+    if not np.all(np.isfinite(verts)):
+        raise ShadowVertexError("non-finite vertex")
     unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
     return FastProjectedPolygon(
         vertices=verts, unbounded=unbounded, lp_count=0, method="shadow", pivots=pivots
@@ -551,19 +565,31 @@ def project_auto(
     box: float = DEFAULT_BOX,
     tol: float = DEFAULT_TOL,
 ) -> FastProjectedPolygon:
-    """:func:`project_fast`, or the reference ``project`` when it fails internally.
+    """:func:`project_fast`, or the fallback chain when it fails numerically.
 
-    The result's ``method`` / ``fallback_reason`` say which one answered.
+    Only the named numeric failures (:data:`NUMERIC_FAILURES`) fall back; any other
+    exception is a programming error and propagates. The chain
+    (:func:`~ecmp_viz.geometry.fallback.project_fallback`) tries the reference
+    expansion, a re-scaled one with another HiGHS simplex, then Clarabel; if all
+    fail, the result is flagged ``unknown`` (``method == "unknown"``), never empty.
+    The result's ``method`` / ``fallback_reason`` say which one answered and why;
+    each fallback is logged at DEBUG level on ``ecmp_viz.geometry``.
     """
     try:
         return project_fast(A, b, C, d, E, e0, center, box=box, tol=tol)
-    except Exception as exc:  # any internal failure: the reference decides
-        r = project(A, b, C, d, E, e0, center, box=box, tol=tol)
-        return FastProjectedPolygon(
-            vertices=r.vertices,
-            unbounded=r.unbounded,
-            lp_count=r.lp_count,
-            method="reference",
-            pivots=0,
-            fallback_reason=f"{type(exc).__name__}: {exc}",
-        )
+    except NUMERIC_FAILURES as exc:
+        reason = f"{type(exc).__name__}: {exc}"
+    _log.debug("shadow-vertex walk failed (%s); falling back", reason)
+    r, method, failures = project_fallback(A, b, C, d, E, e0, center, box=box, tol=tol)
+    why = "; ".join([reason, *failures])
+    if r is None:
+        r = unknown_polygon()
+    return FastProjectedPolygon(
+        vertices=r.vertices,
+        unbounded=r.unbounded,
+        lp_count=r.lp_count,
+        unknown=r.unknown,
+        method=method,
+        pivots=0,
+        fallback_reason=why,
+    )
