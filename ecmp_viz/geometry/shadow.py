@@ -57,6 +57,8 @@ _TOL_FEAS = 1e-9
 _TOL_PIV = 1e-9
 #: Among tied rows, pivots smaller than this times the largest tied one are skipped.
 _REL_PIV = 1e-3
+#: A rank-1 update with a multiplier above this is followed by a refactorisation.
+_REFACTOR_GROWTH = 1e3
 #: Largest multiplier of a rank-1 update before the pivot counts as unstable.
 _MAX_GROWTH = 1e8
 #: Angles below this [rad] count as "now" (the vertex in between is lost by < box·angle).
@@ -66,6 +68,8 @@ _TWO_PI = 2.0 * np.pi
 _TOL_CLOSE = 1e-8
 #: Duals whose crossing lies this far [rad] in the past are rounding of a zero.
 _WRAP = 1e-9
+#: Duals above -this at the current angle are rounded zeros (scaled units, Λ ~ 1).
+_TOL_DUAL = 1e-11
 #: Rows of Λ below this norm are identically zero duals (never leave the basis).
 _TOL_RHO = 1e-10
 #: Starting direction of the rotation [rad] (generic: not an axis, not a diagonal).
@@ -264,7 +268,8 @@ class _Tableau:
         np.divide(W[:, q], up, out=v)
         v[p] = 1.0 - 1.0 / up
         v[-1] = 0.0
-        if np.abs(v).max() > _MAX_GROWTH:
+        growth = np.abs(v).max()
+        if growth > _MAX_GROWTH:
             raise ShadowVertexError(f"unstable pivot ({up:.1e})")
         v[-1] = -t
         W -= v[:, None] * W[p]
@@ -273,8 +278,8 @@ class _Tableau:
         self.B[p] = q
         self.pivots += 1
         self.since += 1
-        if self.since >= _REFACTOR:
-            self.refactor()
+        if self.since >= _REFACTOR or growth > _REFACTOR_GROWTH:
+            self.refactor()  # a large multiplier: recompute (and check) at once
 
 
 def _independent_rows(X: np.ndarray, r: int) -> np.ndarray:
@@ -409,8 +414,14 @@ def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> np.ndarray:
         delta -= _WRAP
         np.hypot(L0, nL1, out=rho)
         delta[rho <= _TOL_RHO] = np.inf  # identically zero duals
-        if tab.since == 0 and np.any(delta[np.isfinite(delta)] > np.pi + 1e-6):
-            raise ShadowVertexError("lost dual feasibility")
+        if tab.since == 0:
+            # λ_i(θ) < 0 beyond rounding (the angle alone is not enough: a dual of
+            # small ρ that is a rounded zero can have any angle).
+            past = np.isfinite(delta) & (delta > np.pi + 1e-6)
+            if past.any():
+                lam = L0[past] * np.cos(theta) - nL1[past] * np.sin(theta)
+                if lam.min() < -_TOL_DUAL:
+                    raise ShadowVertexError("lost dual feasibility")
         p = int(delta.argmin())
         dmin = delta[p]
         if dmin == np.inf:  # the objective vanishes on P: its image is a point
