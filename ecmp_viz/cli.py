@@ -24,13 +24,18 @@ def _cmd_sets(args: argparse.Namespace) -> int:
 
     if args.directions < 3:
         raise CliError(f"--directions: must be >= 3, got {args.directions}")
+    from ecmp_viz.errors import SolverError
+
     scenarios, is_list = load_scenarios(args.scenario)
-    out = [
-        compute_sets(
-            s.frame, constraints=s.constraints, method=args.method, directions=args.directions
-        ).to_json()
-        for s in scenarios
-    ]
+    out = []
+    for i, s in enumerate(scenarios):
+        try:  # only --method qp raises here (the exact method flags "unknown" instead)
+            sets = compute_sets(
+                s.frame, constraints=s.constraints, method=args.method, directions=args.directions
+            )
+        except SolverError as exc:
+            raise CliError(f"{args.scenario}{f'[{i}]' if is_list else ''}: {exc}") from None
+        out.append(sets.to_json())
     json.dump(out if is_list else out[0], sys.stdout)
     sys.stdout.write("\n")
     return 0

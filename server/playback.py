@@ -10,6 +10,7 @@ recomputes.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -19,6 +20,8 @@ import numpy as np
 
 from ecmp_viz.geometry.sets import FrameSets, compute_sets
 from ecmp_viz.scenario import Scenario
+
+_log = logging.getLogger(__name__)
 
 #: Playback speed range (× real time).
 SPEED_RANGE = (0.1, 2.0)
@@ -152,6 +155,8 @@ class SetsCache:
         self._sets: dict[int, FrameSets] = {}
         self._lock = threading.Lock()
         self.computed = 0
+        #: frame index -> why its sets failed in the prefetch ("Type: message").
+        self.errors: dict[int, str] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -176,6 +181,20 @@ class SetsCache:
                 self.computed += 1
         return s, dt
 
+    def status(self, i: int) -> str:
+        """What the GUI can show for frame ``i``: "ok", "pending", "unknown: <sets>"
+        (no method could compute them) or "error: <why>" (the computation raised)."""
+        f = self._frames[i]
+        with self._lock:
+            err = self.errors.get(i)
+            s = f.sets if f.sets is not None else self._sets.get(i)
+        if err is not None:
+            return f"error: {err}"
+        if s is None:
+            return "pending"
+        unknown = getattr(s, "unknown", frozenset())
+        return f"unknown: {', '.join(sorted(unknown))}" if unknown else "ok"
+
     def prefetch(self, order: Sequence[int] | None = None) -> None:
         """Compute every missing frame's sets in a background thread (idempotent)."""
         if self._thread is not None:
@@ -186,7 +205,12 @@ class SetsCache:
             for i in idx:
                 if self._stop.is_set():
                     return
-                self.get(i)
+                try:
+                    self.get(i)
+                except Exception as exc:  # noqa: BLE001 - one bad frame must not end the prefetch
+                    with self._lock:
+                        self.errors[i] = f"{type(exc).__name__}: {exc}"
+                    _log.exception("sets of frame %d failed", i)
 
         self._thread = threading.Thread(target=run, name="ecmp-prefetch", daemon=True)
         self._thread.start()

@@ -23,6 +23,7 @@ import functools
 import cvxpy as cp
 import numpy as np
 
+from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import DEFAULT_BOX, ProjectedPolygon
@@ -62,6 +63,27 @@ class _BoundaryQP:
         cons = [self.A @ self.w <= self.b, self.r == self.Ck @ self.w - self.dk]
         self.problem = cp.Problem(cp.Minimize(obj), cons)
         self.e_c = e_c
+
+
+def _solve(qp: _BoundaryQP, kinds: tuple[str, ...], t: float) -> None:
+    """Solve eq. (61) with the tight options, then Clarabel's defaults.
+
+    Raises:
+        SolverError: (ours, one line) when both fail.
+    """
+    try:
+        qp.problem.solve(solver=cp.CLARABEL, **_CLARABEL_OPTS)
+        return
+    except cp.error.SolverError:
+        pass
+    try:
+        qp.problem.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exc:
+        msg = " ".join(str(exc).split())
+        raise SolverError(
+            f"paper's QP (eq. 61) failed for constraints {','.join(kinds)} "
+            f"at direction {np.degrees(t):.1f} deg: {msg}"
+        ) from None
 
 
 @functools.lru_cache(maxsize=16)
@@ -112,7 +134,7 @@ def boundary_points(
     pts = []
     for t in np.linspace(0.0, 2 * np.pi, directions, endpoint=False):
         qp.eu.value = origin + BETA * np.array([np.cos(t), np.sin(t)])
-        qp.problem.solve(solver=cp.CLARABEL, **_CLARABEL_OPTS)
+        _solve(qp, kinds, t)
         if qp.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             return None
         r_val = qp.r.value

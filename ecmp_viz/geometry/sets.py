@@ -17,6 +17,7 @@ import numpy as np
 
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS, normalize_kinds
+from ecmp_viz.geometry.coplanar import DEFAULT_COPLANAR, CoplanarTolerance, snap_coplanar
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
 from ecmp_viz.geometry.shadow import project_auto
@@ -49,6 +50,12 @@ class FrameSets:
         constraints: the kinds intersected into "feasible".
         e_z, tau_c: the section height [m] and torque about the CoM [N·m].
         lp_count: number of support LPs (exact) or QPs (qp) solved.
+        snapped: near-coplanar surface contacts were put on their common plane
+            before every set was computed (:mod:`~ecmp_viz.geometry.coplanar`).
+        unknown: the polygons no method could compute (their entry in
+            ``polygons`` is None; not empty, which would mean infeasible).
+        fallbacks: per polygon whose fast path failed, the method that answered
+            and why (``"reference: ShadowVertexError: ..."``); empty when none did.
     """
 
     polygons: dict[str, np.ndarray | None]
@@ -60,6 +67,9 @@ class FrameSets:
     lp_count: int = 0
     method: str = "exact"
     extra: dict[str, object] = field(default_factory=dict)
+    snapped: bool = False
+    unknown: frozenset[str] = frozenset()
+    fallbacks: dict[str, str] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, object]:
         """DESIGN.md contract 1 output of ``ecmp-viz sets``."""
@@ -78,6 +88,8 @@ class FrameSets:
             "dcm_halfplane": hp,
             "e_z": self.e_z,
             "tau_c": self.tau_c.tolist(),
+            "snapped": self.snapped,
+            "unknown": {k: k in self.unknown for k in self.polygons},
         }
 
 
@@ -117,6 +129,7 @@ def project_kinds(
     box: float = DEFAULT_BOX,
     tol: float = DEFAULT_TOL,
     backend: Backend = "auto",
+    coplanar: CoplanarTolerance | None = DEFAULT_COPLANAR,
 ) -> ProjectedPolygon:
     """Exact horizontal eCMP set of the frame under the given constraint kinds.
 
@@ -125,9 +138,13 @@ def project_kinds(
         kinds: constraint kinds (None: all four).
         box: half-width of the clipping square [m].
         tol: exactness tolerance [m].
-        backend: "auto" = the shadow-vertex simplex (falling back to the reference
-            on an internal failure); "reference" = support-LP expansion with HiGHS.
+        backend: "auto" = the shadow-vertex simplex (falling back to the chain of
+            :mod:`~ecmp_viz.geometry.fallback` on a numeric failure); "reference" =
+            support-LP expansion with HiGHS.
+        coplanar: near-coplanar snapping of the surface contacts (None: off), as in
+            :func:`compute_sets`.
     """
+    frame, _ = snap_coplanar(frame, coplanar)
     P = build_wrench_polyhedron(frame, kinds)
     return project_polyhedron(frame, P, box=box, tol=tol, backend=backend)
 
@@ -139,7 +156,11 @@ def project_polyhedron(
     tol: float = DEFAULT_TOL,
     backend: Backend = "auto",
 ) -> ProjectedPolygon:
-    """Exact horizontal eCMP set of an already built (possibly restricted) polyhedron."""
+    """Exact horizontal eCMP set of an already built (possibly restricted) polyhedron.
+
+    ``backend="auto"`` never raises on a numeric failure (see :func:`project_auto`);
+    ``"reference"`` is the bare HiGHS expansion and raises ``SolverError`` when it fails.
+    """
     if not frame.contacts:
         return ProjectedPolygon(vertices=poly.empty(), unbounded=False)
     if backend == "reference":
@@ -156,6 +177,7 @@ def compute_sets(
     directions: int = 72,
     box: float = DEFAULT_BOX,
     backend: Backend = "auto",
+    coplanar: CoplanarTolerance | None = DEFAULT_COPLANAR,
 ) -> FrameSets:
     """Every horizontal eCMP set of a frame at its (e_z, τ_c).
 
@@ -168,11 +190,20 @@ def compute_sets(
         directions: number of directions for the QP method.
         box: half-width of the clipping square for unbounded sets [m].
         backend: exact-method backend (see :func:`project_kinds`).
+        coplanar: surface contacts within these tolerances of a common plane
+            (default 1°, 1 mm) are put on it for every set of the frame
+            (:func:`~ecmp_viz.geometry.coplanar.snap_coplanar`); None: off.
 
     Returns:
         A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
+        The exact method never raises on a numeric failure: a set that no method
+        of the fallback chain computes is None and listed in ``unknown``.
+
+    Raises:
+        SolverError: ``method="qp"`` only, when Clarabel fails on the QP of eq. (61).
     """
     kinds = normalize_kinds(constraints)
+    frame, snapped = snap_coplanar(frame, coplanar)
     if method == "exact":
         full = build_wrench_polyhedron(frame, None)
         solve = lambda ks: project_polyhedron(  # noqa: E731
@@ -186,16 +217,25 @@ def compute_sets(
         raise ValueError(f"unknown method {method!r}; valid: exact, qp")
     polygons: dict[str, np.ndarray | None] = {}
     unbounded: dict[str, bool] = {}
+    unknown: set[str] = set()
+    fallbacks: dict[str, str] = {}
     count = 0
-    for k in KINDS:
-        r = solve((k,))
-        polygons[k], unbounded[k] = r.vertices, r.unbounded
+    for name, ks in [(k, (k,)) for k in KINDS] + [("feasible", kinds)]:
+        r = solve(ks)
+        polygons[name], unbounded[name] = r.vertices, r.unbounded
         count += r.lp_count
-    r = solve(kinds)
-    polygons["feasible"], unbounded["feasible"] = r.vertices, r.unbounded
-    count += r.lp_count
+        reason = getattr(r, "fallback_reason", None)
+        if reason is not None:
+            fallbacks[name] = f"{getattr(r, 'method', '?')}: {reason}"
+        if r.unknown:
+            polygons[name] = None
+            unknown.add(name)
     hp = dcm_halfplane(frame)
-    if frame.has_dcm:
+    if frame.has_dcm and "feasible" in unknown:
+        polygons["recovering"] = None
+        unbounded["recovering"] = False
+        unknown.add("recovering")
+    elif frame.has_dcm:
         polygons["recovering"] = recovering_set(polygons["feasible"], hp)  # type: ignore[arg-type]
         unbounded["recovering"] = unbounded["feasible"]
     else:
@@ -210,4 +250,7 @@ def compute_sets(
         tau_c=frame.tau_c.copy(),
         lp_count=count,
         method=method,
+        snapped=snapped,
+        unknown=frozenset(unknown),
+        fallbacks=fallbacks,
     )
