@@ -19,6 +19,21 @@ import numpy as np
 from scipy.optimize import linprog
 
 _OPTS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+#: Tried in turn when HiGHS returns no status (ill-conditioned raw frames).
+_RETRIES = (
+    ("highs", {}),
+    ("highs-ds", {"presolve": False}),
+    ("highs-ipm", {}),
+    ("highs-ds", {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}),
+)
+
+
+def _linprog(c, **kw):
+    for method, extra in _RETRIES:
+        res = linprog(c, method=method, options={**_OPTS, **extra}, **kw)
+        if res.status in (0, 2):
+            return res
+    return res
 
 
 def _skew(r):
@@ -116,15 +131,13 @@ class IndependentSetLP:
     def support(self, a: np.ndarray) -> float | None:
         """max a·e over the set, or None when the set is empty."""
         # a·e = a·x − a·Σu_xy: minimise a·Σu_xy.
-        res = linprog(
+        res = _linprog(
             a @ self.Sxy,
             A_ub=self.A_ub,
             b_ub=self.b_ub,
             A_eq=self.A_eq,
             b_eq=self.b_eq,
             bounds=[(None, None)] * self.n,
-            method="highs",
-            options=_OPTS,
         )
         if res.status == 2:
             return None
@@ -147,15 +160,13 @@ class IndependentSetLP:
         A = np.vstack([np.hstack([self.A_ub, np.zeros((len(self.A_ub), 1))]), rows])
         b = np.concatenate([self.b_ub, rhs])
         Aeq = np.hstack([self.A_eq, np.zeros((len(self.A_eq), 1))])
-        res = linprog(
+        res = _linprog(
             c,
             A_ub=A,
             b_ub=b,
             A_eq=Aeq,
             b_eq=self.b_eq,
             bounds=[(None, None)] * n + [(0, None)],
-            method="highs",
-            options=_OPTS,
         )
         if res.status == 2:
             return float("inf")

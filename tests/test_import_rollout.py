@@ -61,6 +61,16 @@ def _mujoco_model():
 def rollout(tmp_path_factory):
     if not TALOS.is_file():
         pytest.skip("example-robot-data Talos URDF not installed")
+    return make_rollout(tmp_path_factory.mktemp("rollout"))
+
+
+def _rollout_npz(dirpath: Path) -> Path:
+    """The rollout file only (also used by tests/test_sets_real_frames.py)."""
+    return make_rollout(dirpath)[0]
+
+
+def make_rollout(dirpath: Path):
+    """Simulate the pushed Talos in MuJoCo; (npz path, arrays, CoM, total mass)."""
     m = _mujoco_model()
     d = mujoco.MjData(m)
     feet = [m.body("leg_left_6_link").id, m.body("leg_right_6_link").id]
@@ -93,7 +103,7 @@ def rollout(tmp_path_factory):
         forces.append(f)
         com.append(d.subtree_com[base].copy())
         push.append(f_push)
-    p = tmp_path_factory.mktemp("rollout") / "talos_push.npz"
+    p = dirpath / "talos_push.npz"
     arrays = dict(
         qpos=np.array(qpos),
         qvel=np.array(qvel),
