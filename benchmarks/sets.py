@@ -6,13 +6,27 @@ each frame computes the four per-constraint polygons, the combined one and the
 recovering set. Prints median and p95 per frame and the ratio to the reference
 (HiGHS support-LP expansion) measured in the same process.
 
+The baseline of the default path (issue 12: within 10 %) is the same
+``compute_sets`` of an older commit (``--baseline-rev``, default the merge-base
+with ``main``), its ``shadow.py`` and ``sets.py`` loaded from git into this
+process next to the current ones; the two are timed interleaved, frame by
+frame. A second block times both on every frame of a real log (``--log``, at
+``--log-rate`` Hz) and counts the polygons whose fast path fell back, and why.
+
     python benchmarks/sets.py [--frames 200] [--qp-frames 5] [--directions 72]
+                              [--baseline-rev REV] [--log LOG.mcap] [--log-rate HZ]
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import importlib.util
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +34,8 @@ from ecmp_viz.geometry import polygon as P
 from ecmp_viz.geometry.contacts import SurfaceContact, rotation_from_rpy
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import compute_sets
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def frames(n: int, seed: int = 0) -> list[Frame]:
@@ -53,6 +69,66 @@ def frames(n: int, seed: int = 0) -> list[Frame]:
     return out
 
 
+def load_baseline(rev: str):
+    """``compute_sets`` of commit ``rev`` (its shadow.py + sets.py), or None without git."""
+    tmp = Path(tempfile.mkdtemp(prefix="ecmp-baseline-"))
+    mods = {}
+    try:
+        for name in ("shadow", "sets"):
+            src = subprocess.run(
+                ["git", "-C", str(ROOT), "show", f"{rev}:ecmp_viz/geometry/{name}.py"],
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+            (tmp / f"baseline_{name}.py").write_text(src)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"no baseline ({rev}): {exc}")
+        return None
+    current = sys.modules["ecmp_viz.geometry.shadow"]
+    try:
+        for name in ("shadow", "sets"):
+            spec = importlib.util.spec_from_file_location(
+                f"baseline_{name}", tmp / f"baseline_{name}.py"
+            )
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+            mods[name] = mod
+            if name == "shadow":  # the old sets.py imports the old shadow.py
+                sys.modules["ecmp_viz.geometry.shadow"] = mod
+    finally:
+        sys.modules["ecmp_viz.geometry.shadow"] = current
+    return mods["sets"].compute_sets
+
+
+def interleaved(fns, items) -> tuple[list[np.ndarray], list[list]]:
+    """Time every fn on every item, alternating fns per item (same load for all)."""
+    times = [[] for _ in fns]
+    results = [[] for _ in fns]
+    for it in items:
+        for j, fn in enumerate(fns):
+            t = time.perf_counter()
+            results[j].append(fn(it))
+            times[j].append(time.perf_counter() - t)
+    return [np.array(t) for t in times], results
+
+
+def fallback_counts(results) -> collections.Counter:
+    """(method, reason) of every polygon whose fast path fell back."""
+    c: collections.Counter = collections.Counter()
+    for r in results:
+        for why in getattr(r, "fallbacks", {}).values():
+            method, _, reason = why.partition(": ")
+            c[(method, reason.split(":")[1].strip() if ":" in reason else reason)] += 1
+    return c
+
+
+def log_frames(path: str, rate_hz: float):
+    from server.sources import frames_from_log
+
+    return [pf.scenario for pf in frames_from_log(path, rate_hz=rate_hz).frames]
+
+
 def timeit(fn, items) -> tuple[np.ndarray, list]:
     times, results = [], []
     for it in items:
@@ -67,11 +143,30 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--qp-frames", type=int, default=5)
     ap.add_argument("--directions", type=int, default=72)
+    ap.add_argument("--baseline-rev", default=None, help="default: merge-base with main")
+    ap.add_argument("--log", default=str(ROOT / "assets/demo/roller-board.mcap"))
+    ap.add_argument("--log-rate", type=float, default=20.0)
     args = ap.parse_args()
+    rev = args.baseline_rev
+    if rev is None:
+        rev = (
+            subprocess.run(
+                ["git", "-C", str(ROOT), "merge-base", "HEAD", "main"],
+                capture_output=True,
+                text=True,
+            ).stdout.strip()
+            or "main"
+        )
+    old_sets = load_baseline(rev)
     fs = frames(args.frames)
     compute_sets(fs[0])  # warm up imports
     compute_sets(fs[0], backend="reference")
-    t_fast, r_fast = timeit(lambda f: compute_sets(f, backend="auto"), fs)
+    fns = [lambda f: compute_sets(f, backend="auto")]
+    if old_sets is not None:
+        old_sets(fs[0])
+        fns.append(lambda f: old_sets(f, backend="auto"))
+    ts, rs = interleaved(fns, fs)
+    t_fast, r_fast = ts[0], rs[0]
     t_ref, r_ref = timeit(lambda f: compute_sets(f, backend="reference"), fs)
     worst = max(
         P.hausdorff(a.polygons[k], b.polygons[k])
@@ -92,10 +187,42 @@ def main() -> None:
 
     print(f"{len(fs)} double-support frames (5 polygons + recovering set each)")
     row("exact, shadow-vertex (default)", t_fast)
+    if old_sets is not None:
+        row(f"exact, default path of {rev[:10]}", ts[1])
+        print(
+            f"default path vs {rev[:10]} (same frames, interleaved): "
+            f"median x{np.median(ts[0]) / np.median(ts[1]):.3f}, "
+            f"total x{ts[0].sum() / ts[1].sum():.3f} (time new / old)"
+        )
     row("exact, reference (HiGHS expansion)", t_ref)
     row(f"paper's QP, {args.directions} dirs ({len(t_qp)} frames)", t_qp)
     print(f"max Hausdorff distance shadow vs reference: {worst:.2e} m")
     print(f"frames/s on one core (default): {1.0 / np.median(t_fast):.0f}")
+    fb = fallback_counts(r_fast)
+    print(f"fallbacks of the fast path: {sum(fb.values())} of {5 * len(fs)} polygons")
+    if args.log:
+        scs = log_frames(args.log, args.log_rate)
+        lfns = [lambda s: compute_sets(s.frame, constraints=s.constraints)]
+        if old_sets is not None:
+            lfns.append(lambda s: old_sets(s.frame, constraints=s.constraints))
+        try:
+            lt, lr = interleaved(lfns, scs)
+        except Exception as exc:  # noqa: BLE001 - the old path may raise on a real frame
+            print(f"{Path(args.log).name}: the baseline raised ({type(exc).__name__}: {exc})")
+            lt, lr = interleaved(lfns[:1], scs)
+        name = f"{Path(args.log).name} at {args.log_rate:g} Hz ({len(scs)} frames)"
+        print(f"{name}: default median {np.median(lt[0]) * 1e3:.2f} ms, total {lt[0].sum():.2f} s")
+        if len(lt) > 1:
+            print(
+                f"{name}: {rev[:10]} median {np.median(lt[1]) * 1e3:.2f} ms, total {lt[1].sum():.2f} s"
+            )
+        fb = fallback_counts(lr[0])
+        n_snap = sum(r.snapped for r in lr[0])
+        print(
+            f"{name}: snapped {n_snap} frames; fallbacks {sum(fb.values())} of {5 * len(scs)} polygons"
+        )
+        for (method, why), n in fb.most_common(8):
+            print(f"    {n:4d}  answered by {method}; fast path: {why}")
 
 
 if __name__ == "__main__":

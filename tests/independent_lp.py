@@ -45,13 +45,7 @@ class IndependentSetLP:
 
     def __init__(self, frame, kinds, box: float = 10.0) -> None:
         k = frame.b**2 / frame.mass
-        cols_f, cols_t, rows, rhs, dims = [], [], [], [], []
-        for c in frame.contacts:
-            R = c.R_world_contact
-            if c.kind == "surface":
-                dims.append(6)
-            else:
-                dims.append(3)
+        dims = [6 if c.kind == "surface" else 3 for c in frame.contacts]
         n = sum(dims)
         A_ub: list[np.ndarray] = []
         b_ub: list[float] = []

@@ -28,7 +28,16 @@ def test_sets_contract_on_every_bundled_scenario(capsys):
         rc, out, err = run(["sets", str(path)], capsys)
         assert rc == 0, err
         d = json.loads(out)
-        assert set(d) == {"polygons", "unbounded", "dcm_halfplane", "e_z", "tau_c"}
+        assert set(d) == {
+            "polygons",
+            "unbounded",
+            "dcm_halfplane",
+            "e_z",
+            "tau_c",
+            "snapped",
+            "unknown",
+        }
+        assert isinstance(d["snapped"], bool) and not any(d["unknown"].values())
         assert set(d["polygons"]) == {
             "cop",
             "friction",

@@ -23,13 +23,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from independent_lp import IndependentSetLP, check_polygon
 
+from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
 from ecmp_viz.geometry.coplanar import snap_coplanar
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import compute_sets
-from ecmp_viz.errors import SolverError
 
 #: Independent LP vs our polygons [m] (HiGHS at 1e-10 on metre-scaled variables).
 LP_TOL = 1e-6
@@ -108,9 +108,7 @@ def hard_frames(draw, case: str):
         SurfaceContact(f"foot{i}", pos[i], rotation_from_rpy(*rpy[i]), hx, hy, mu[i], f_min[i])
         for i in range(2)
     ]
-    frame = Frame.from_delta_z(
-        mass, com, dz, e_z=e_z, tau_c=tau_c, contacts=tuple(feet + extra)
-    )
+    frame = Frame.from_delta_z(mass, com, dz, e_z=e_z, tau_c=tau_c, contacts=tuple(feet + extra))
     return frame, box
 
 

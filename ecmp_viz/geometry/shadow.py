@@ -47,7 +47,7 @@ from scipy.linalg.lapack import dgetrf as _getrf
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.fallback import project_fallback, unknown_polygon
-from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
+from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon
 
 #: Pivots between refactorisations of the basis inverse.
 _REFACTOR = 24
