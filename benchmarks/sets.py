@@ -30,12 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ecmp_viz.geometry import polygon as P
-from ecmp_viz.geometry.contacts import SurfaceContact, rotation_from_rpy
-from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.geometry.sets import compute_sets
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this checkout's ecmp_viz, not an installed one
+
+from ecmp_viz.geometry import polygon as P  # noqa: E402
+from ecmp_viz.geometry.contacts import SurfaceContact, rotation_from_rpy  # noqa: E402
+from ecmp_viz.geometry.frame import Frame  # noqa: E402
+from ecmp_viz.geometry.sets import compute_sets  # noqa: E402
 
 
 def frames(n: int, seed: int = 0) -> list[Frame]:
@@ -92,6 +93,7 @@ def load_baseline(rev: str):
                 f"baseline_{name}", tmp / f"baseline_{name}.py"
             )
             mod = importlib.util.module_from_spec(spec)
+            sys.modules[spec.name] = mod  # dataclasses look their module up
             spec.loader.exec_module(mod)
             mods[name] = mod
             if name == "shadow":  # the old sets.py imports the old shadow.py
@@ -105,11 +107,13 @@ def interleaved(fns, items) -> tuple[list[np.ndarray], list[list]]:
     """Time every fn on every item, alternating fns per item (same load for all)."""
     times = [[] for _ in fns]
     results = [[] for _ in fns]
-    for it in items:
-        for j, fn in enumerate(fns):
+    for i, it in enumerate(items):
+        order = range(len(fns)) if i % 2 == 0 else reversed(range(len(fns)))
+        for j in order:  # alternate who goes first (no position bias)
             t = time.perf_counter()
-            results[j].append(fn(it))
+            out = fns[j](it)
             times[j].append(time.perf_counter() - t)
+            results[j].append(out)
     return [np.array(t) for t in times], results
 
 
