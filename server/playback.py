@@ -192,7 +192,7 @@ class SetsCache:
             return f"error: {err}"
         if s is None:
             return "pending"
-        unknown = getattr(s, "unknown", frozenset())
+        unknown: frozenset[str] = getattr(s, "unknown", frozenset())
         return f"unknown: {', '.join(sorted(unknown))}" if unknown else "ok"
 
     def prefetch(self, order: Sequence[int] | None = None) -> None:

@@ -41,7 +41,7 @@ _log = logging.getLogger("ecmp_viz.geometry")
 #: Exactness accepted from the interior-point fallback [m] (its gap tolerance is 1e-10).
 CLARABEL_TOL = 1e-7
 #: HiGHS options of the rescaled retry: dual simplex with presolve, from scratch.
-_RESCALED_OPTIONS = {"simplex_strategy": 1, "presolve": "on"}
+_RESCALED_OPTIONS: dict[str, bool | float | str | int] = {"simplex_strategy": 1, "presolve": "on"}
 
 
 class ClarabelSupport:

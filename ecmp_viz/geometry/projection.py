@@ -99,7 +99,7 @@ class SupportOracle:
         e0: np.ndarray,
         center: np.ndarray,
         box: float = DEFAULT_BOX,
-        options: dict[str, object] | None = None,
+        options: dict[str, bool | float | str | int] | None = None,
     ) -> None:
         n = E.shape[1]
         self.n = n
