@@ -36,6 +36,9 @@ from ecmp_viz.geometry import polygon as poly
 DEFAULT_BOX = 10.0
 #: Distance within which the inner and outer approximations must meet [m].
 DEFAULT_TOL = 1e-9
+#: Largest row violation of a support LP's answer on the unit rows [≈ m]
+#: (HiGHS' primal tolerance is 1e-7; larger means a broken "optimal" answer).
+_TOL_CHECK = 1e-6
 
 
 @functools.cache
@@ -119,6 +122,8 @@ class SupportOracle:
         en = np.linalg.norm(A_eq, axis=1)
         en[en == 0] = 1.0
         A_eq, d_eq = A_eq / en[:, None], d / en
+        self._check = (A_ub, b_ub, A_eq, d_eq)
+        self._violation = 0.0
         M = np.vstack([A_ub, A_eq])
         inf = highspy.kHighsInf
         lower = np.concatenate([np.full(len(b_ub), -inf), d_eq])
@@ -158,8 +163,10 @@ class SupportOracle:
         status = self._h.getModelStatus()
         if status == highspy.HighsModelStatus.kInfeasible:
             return None
-        if status != highspy.HighsModelStatus.kOptimal:
-            # Retry once from scratch (a stale basis can stall the warm start).
+        u = self._solution() if status == highspy.HighsModelStatus.kOptimal else None
+        if u is None:
+            # Retry once from scratch (a stale basis can stall the warm start, or
+            # leave an "optimal" point that violates the rows on ill-posed frames).
             self._h.clearSolver()
             self._h.run()
             status = self._h.getModelStatus()
@@ -167,8 +174,23 @@ class SupportOracle:
                 return None
             if status != highspy.HighsModelStatus.kOptimal:
                 raise SolverError(f"support LP failed: {self._h.modelStatusToString(status)}")
-        u = np.asarray(self._h.getSolution().col_value)
+            u = self._solution()
+            if u is None:
+                raise SolverError(
+                    f"support LP returned a point that violates its rows by {self._violation:.1e}"
+                )
         return self.e0 + self.E @ (u * self.scale)
+
+    def _solution(self) -> np.ndarray | None:
+        """HiGHS' primal solution, or None when it violates the (unit) rows by > 1e-6."""
+        u = np.asarray(self._h.getSolution().col_value)
+        A_ub, b_ub, A_eq, d_eq = self._check
+        viol = max(
+            float((A_ub @ u - b_ub).max(initial=0.0)),
+            float(np.abs(A_eq @ u - d_eq).max(initial=0.0)),
+        )
+        self._violation = viol
+        return u if viol <= _TOL_CHECK else None
 
 
 def expand_polygon(
