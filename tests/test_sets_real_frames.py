@@ -269,3 +269,24 @@ def test_prefetch_survives_a_failing_frame() -> None:
     assert len(calls) == 4 and len(cache) == 3
     assert cache.status(1).startswith("error: RuntimeError: boom")
     assert [cache.status(i) for i in (0, 2, 3)] == ["ok"] * 3
+
+
+def test_balance_push_3s_cop_set_is_not_the_broken_reference_one() -> None:
+    # At t = 3.0 s HiGHS called a support LP "optimal" at |w| ~ 1e15 with rows
+    # violated by 1e6: the reference polygon came out 100 m² too large. The oracle
+    # now checks its answers; the default path agrees with the independent LP.
+    from ecmp_viz.geometry.projection import project
+    from ecmp_viz.geometry.wrench import build_wrench_polyhedron
+
+    frames = _all_frames(DEMO / "balance-push.mcap", rate_hz=10.0)
+    pf = next(p for p in frames if abs(p.t_s - 3.0) < 1e-9)
+    sets = compute_sets(pf.scenario.frame, constraints=pf.scenario.constraints)
+    frame = snap_coplanar(pf.scenario.frame)[0]
+    lp = IndependentSetLP(frame, ("cop",))
+    check_polygon(lp, sets.polygons["cop"], 1e-6)
+    P = build_wrench_polyhedron(frame, ("cop",))
+    try:
+        ref = project(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
+    except SolverError:
+        return  # refused, not wrong
+    check_polygon(lp, ref.vertices, 1e-6)
