@@ -112,15 +112,17 @@ def hard_frames(draw, case: str):
     return frame, box
 
 
-def _check_frame(frame: Frame, box: float) -> dict[str, int]:
+def _check_frame(frame: Frame, box: float, with_reference: bool = True) -> dict[str, int]:
     sets = compute_sets(frame, box=box)
     assert not sets.unknown, sets.fallbacks
     snapped, _ = snap_coplanar(frame)
     kind_sets = {k: (k,) for k in KINDS} | {"feasible": KINDS}
-    try:
-        ref = compute_sets(frame, box=box, backend="reference")
-    except SolverError:  # the bare reference may fail where the default path may not
-        ref = None
+    ref = None
+    if with_reference:
+        try:
+            ref = compute_sets(frame, box=box, backend="reference")
+        except SolverError:  # the bare reference may fail where the default path may not
+            pass
     counts = {"nonempty": 0, "unbounded": 0}
     for name, kinds in kind_sets.items():
         verts = sets.polygons[name]
@@ -144,7 +146,10 @@ def test_hard_frames_agree_with_an_independent_lp(case: str) -> None:
     @SETTINGS
     @given(hard_frames(case))
     def run(fb) -> None:
-        for k, v in _check_frame(*fb).items():
+        # On small clip boxes the reference expansion itself can miss a box corner
+        # (found by this test: 1 cm box, mass 50 kg, μ 0.2, cop set; see
+        # test_reference_misses_a_clip_box_corner); the independent LP decides there.
+        for k, v in _check_frame(*fb, with_reference=case != "clipped").items():
             seen[k] += v
 
     run()
@@ -165,3 +170,24 @@ def test_near_coplanar_frames_are_snapped_and_bounded() -> None:
         assert not raw.snapped and raw.to_json()["snapped"] is False
 
     run()
+
+
+@pytest.mark.xfail(reason="reference expansion bug on a 1 cm clip box (issue 12 follow-up)")
+def test_reference_misses_a_clip_box_corner() -> None:
+    R = rotation_from_rpy(0.0, 0.0, -0.3)
+    feet = tuple(
+        SurfaceContact(f"foot{i}", [-0.1, y, 0.0], R, 0.06, 0.03, 0.2)
+        for i, y in enumerate((0.07, -0.07))
+    )
+    frame = Frame(
+        mass=50.0,
+        com=[-0.05, -0.05, 0.8],
+        b=0.281071199819533,
+        e_z=-0.3,
+        tau_c=[-20.0, 20.0, -20.0],
+        contacts=feet,
+    )
+    lp = IndependentSetLP(frame, ("cop",), box=0.01)
+    check_polygon(lp, compute_sets(frame, box=0.01).polygons["cop"], LP_TOL)  # default: right
+    ref = compute_sets(frame, box=0.01, backend="reference").polygons["cop"]
+    check_polygon(lp, ref, LP_TOL)  # the reference: a box corner is missing
