@@ -146,10 +146,7 @@ def test_hard_frames_agree_with_an_independent_lp(case: str) -> None:
     @SETTINGS
     @given(hard_frames(case))
     def run(fb) -> None:
-        # On small clip boxes the reference expansion itself can miss a box corner
-        # (found by this test: 1 cm box, mass 50 kg, μ 0.2, cop set; see
-        # test_reference_misses_a_clip_box_corner); the independent LP decides there.
-        for k, v in _check_frame(*fb, with_reference=case != "clipped").items():
+        for k, v in _check_frame(*fb).items():
             seen[k] += v
 
     run()
@@ -172,8 +169,9 @@ def test_near_coplanar_frames_are_snapped_and_bounded() -> None:
     run()
 
 
-@pytest.mark.xfail(reason="reference expansion bug on a 1 cm clip box (issue 12 follow-up)")
-def test_reference_misses_a_clip_box_corner() -> None:
+def test_reference_keeps_every_clip_box_corner() -> None:
+    # Found by the clipped case above: the reference expansion's hull (tolerance
+    # 1e-18) popped the corner (-0.04 - 2e-17, -0.04) of a 1 cm clip box for good.
     R = rotation_from_rpy(0.0, 0.0, -0.3)
     feet = tuple(
         SurfaceContact(f"foot{i}", [-0.1, y, 0.0], R, 0.06, 0.03, 0.2)
@@ -190,4 +188,5 @@ def test_reference_misses_a_clip_box_corner() -> None:
     lp = IndependentSetLP(frame, ("cop",), box=0.01)
     check_polygon(lp, compute_sets(frame, box=0.01).polygons["cop"], LP_TOL)  # default: right
     ref = compute_sets(frame, box=0.01, backend="reference").polygons["cop"]
-    check_polygon(lp, ref, LP_TOL)  # the reference: a box corner is missing
+    check_polygon(lp, ref, LP_TOL)
+    assert len(ref) == 4

@@ -217,7 +217,10 @@ def expand_polygon(
         if p is None:
             return poly.empty()
         pts.append(p)
-    hull = poly.convex_hull(np.array(pts), tol=1e-18)
+    # tol=0: the chain pops only exact non-left turns. With a tolerance it can pop
+    # the far end of a near-vertical run (x rounded 1e-17 the wrong way) and lose a
+    # true corner for good; near-collinear vertices go in _clean at the end.
+    hull = poly.convex_hull(np.array(pts), tol=0.0)
     verified: set[tuple[float, float, float, float]] = set()
     calls = 4
     while calls < max_iter:
@@ -237,7 +240,7 @@ def expand_polygon(
                     grown = True
             if not grown:
                 return hull
-            hull = poly.convex_hull(np.array(pts), tol=1e-18)
+            hull = poly.convex_hull(np.array(pts), tol=0.0)
             continue
         new = False
         k = len(hull)
@@ -263,7 +266,7 @@ def expand_polygon(
                 verified.add(key)
         if not new:
             break
-        hull = poly.convex_hull(np.array(pts), tol=1e-18)
+        hull = poly.convex_hull(np.array(pts), tol=0.0)
     return _clean(hull, tol)
 
 
