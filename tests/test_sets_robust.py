@@ -27,7 +27,7 @@ from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
-from ecmp_viz.geometry.coplanar import snap_coplanar
+from ecmp_viz.geometry.coplanar import CoplanarTolerance, snap_coplanar
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import compute_sets
 
@@ -190,3 +190,30 @@ def test_reference_keeps_every_clip_box_corner() -> None:
     ref = compute_sets(frame, box=0.01, backend="reference").polygons["cop"]
     check_polygon(lp, ref, LP_TOL)
     assert len(ref) == 4
+
+
+@pytest.mark.parametrize(
+    "dz, tilt_deg, snapped",
+    [(0.5e-3, 0.5, True), (0.99e-3, 0.0, True), (2.5e-3, 0.0, False), (0.0, 1.5, False)],
+)
+def test_snapping_tolerances(dz: float, tilt_deg: float, snapped: bool) -> None:
+    # 1 mm from the common mean plane and 1° between the normals (the defaults).
+    feet = (
+        SurfaceContact(
+            "l", [0.0, 0.1, dz], rotation_from_rpy(tilt_deg * math.pi / 180, 0, 0), 0.1, 0.05, 0.5
+        ),
+        SurfaceContact("r", [0.0, -0.1, 0.0], np.eye(3), 0.1, 0.05, 0.5),
+    )
+    frame = Frame.from_delta_z(70.0, [0.0, 0.0, 0.9], 0.9, e_z=0.0, tau_c=[0, 0, 0], contacts=feet)
+    out, moved = snap_coplanar(frame)
+    assert moved == snapped
+    if snapped:
+        a, b = out.contacts
+        assert np.array_equal(a.normal, b.normal)
+        assert abs(a.normal @ (a.position - b.position)) < 1e-15
+        for old, new in zip(feet, out.contacts):
+            assert np.linalg.norm(new.position - old.position) <= dz / 2 + 1e-12
+            ang = math.degrees(math.acos(min(1.0, float(old.normal @ new.normal))))
+            assert ang <= tilt_deg / 2 + 1e-9
+    # Tighter tolerances (0.1°, 0.1 mm; a parameter) snap none of these.
+    assert not snap_coplanar(frame, CoplanarTolerance(0.1, 1e-4))[1]
