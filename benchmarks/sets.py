@@ -70,12 +70,19 @@ def frames(n: int, seed: int = 0) -> list[Frame]:
     return out
 
 
+#: The modules of the default path loaded from the baseline commit, in import order.
+NAMES = ("projection", "shadow", "sets")
+
+
 def load_baseline(rev: str):
-    """``compute_sets`` of commit ``rev`` (its shadow.py + sets.py), or None without git."""
+    """``compute_sets`` of commit ``rev`` (its projection, shadow and sets modules).
+
+    None without git. The old modules import each other (not the current ones).
+    """
     tmp = Path(tempfile.mkdtemp(prefix="ecmp-baseline-"))
     mods = {}
     try:
-        for name in ("shadow", "sets"):
+        for name in NAMES:
             src = subprocess.run(
                 ["git", "-C", str(ROOT), "show", f"{rev}:ecmp_viz/geometry/{name}.py"],
                 check=True,
@@ -86,9 +93,9 @@ def load_baseline(rev: str):
     except (OSError, subprocess.CalledProcessError) as exc:
         print(f"no baseline ({rev}): {exc}")
         return None
-    current = sys.modules["ecmp_viz.geometry.shadow"]
+    current = {n: sys.modules[f"ecmp_viz.geometry.{n}"] for n in NAMES}
     try:
-        for name in ("shadow", "sets"):
+        for name in NAMES:
             spec = importlib.util.spec_from_file_location(
                 f"baseline_{name}", tmp / f"baseline_{name}.py"
             )
@@ -96,10 +103,10 @@ def load_baseline(rev: str):
             sys.modules[spec.name] = mod  # dataclasses look their module up
             spec.loader.exec_module(mod)
             mods[name] = mod
-            if name == "shadow":  # the old sets.py imports the old shadow.py
-                sys.modules["ecmp_viz.geometry.shadow"] = mod
+            sys.modules[f"ecmp_viz.geometry.{name}"] = mod  # for the next old module
     finally:
-        sys.modules["ecmp_viz.geometry.shadow"] = current
+        for n, m in current.items():
+            sys.modules[f"ecmp_viz.geometry.{n}"] = m
     return mods["sets"].compute_sets
 
 
