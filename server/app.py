@@ -31,6 +31,7 @@ from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.cones_view import CONE_LAYERS, ConesView
 from server.live_gui import LiveMode
+from server.md import md_text
 from server.panels import NO_LOG, ExplorerPanel
 from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
@@ -298,7 +299,7 @@ class App(RenderMixin):
         self.shot_status.content = "Rendering …"
         path = save_screenshot(client, self.out_dir / "screenshots")
         self.last_screenshot = path
-        self.shot_status.content = f"Saved `{path}` (and sent as a download)."
+        self.shot_status.content = f"Saved {md_text(path)} (and sent as a download)."
         return path
 
     def play_sweep(self) -> PlaybackSession:

@@ -30,6 +30,7 @@ from ecmp_viz.sim.live import LIVE_SCENARIOS, LiveSession, LiveSnapshot
 from ecmp_viz.sim.runner import scenario
 from ecmp_viz.wbc.qp import Strategies
 from server.live_runner import LiveRunner
+from server.md import md_text
 from server.playback import PlaybackFrame
 
 if TYPE_CHECKING:
@@ -217,7 +218,7 @@ class LiveMode:
         if runner is None:
             self._enter()
             self.panel.show_defaults_of(name)
-            self.panel.status.content = f"Starting {name} …"
+            self.panel.status.content = f"Starting {md_text(name)} …"
             if self.process:
                 from server.live_process import ProcessLiveRunner
 
@@ -320,7 +321,9 @@ class LiveMode:
         self.last_recording = path
         self.panel.replay.disabled = False
         self.panel.analyse.disabled = False
-        self.panel.status.content = f"Recorded **{name}** ({len(record['time_ns'])} ticks)."
+        self.panel.status.content = (
+            f"Recorded **{md_text(name)}** ({len(record['time_ns'])} ticks)."
+        )
         return path
 
     def replay(self) -> object:
@@ -337,7 +340,7 @@ class LiveMode:
         from loaders.analyze import analyze_log  # only when asked
 
         out = self.last_recording.with_suffix("")
-        self.panel.status.content = f"Analysing {self.last_recording.name} …"
+        self.panel.status.content = f"Analysing {md_text(self.last_recording.name)} …"
         analyze_log(self.last_recording, out, workers=1)
         self.last_analysis = out / "analysis.mcap"
         self.stop()
@@ -357,7 +360,7 @@ class LiveMode:
         state = "paused" if r.paused else ("**fell** (reset)" if snap.fallen else "running")
         rec = " · ● recording" if self._recording else ""
         self.panel.status.content = (
-            f"{snap.scenario} · t = **{snap.t_s:.2f} s** · {state} · RTF {st.rtf:.2f}"
-            f" (dropped {st.dropped_s:.2f} s) · phase **{snap.phase}** · "
-            f"{', '.join(snap.strategies)}{rec}"
+            f"{md_text(snap.scenario)} · t = **{snap.t_s:.2f} s** · {state} · RTF {st.rtf:.2f}"
+            f" (dropped {st.dropped_s:.2f} s) · phase **{md_text(snap.phase)}** · "
+            f"{md_text(', '.join(snap.strategies))}{rec}"
         )

@@ -20,6 +20,8 @@ import viser
 from viser import uplot
 
 from server import colors
+from server.html import esc
+from server.md import md_text
 from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
 from server.whatif import nominal_ecmp
 
@@ -61,7 +63,7 @@ def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
         w = 100.0 * max(b - a, 0.0) / span
         c = colors.hex_color(PHASE_COLORS.get(phase, colors.GREY))
         parts.append(
-            f'<div title="{phase} {a:.2f}-{b:.2f} s" '
+            f'<div title="{esc(phase)} {a:.2f}-{b:.2f} s" '
             f'style="position:absolute;left:{100.0 * (a - t0) / span:.3f}%;width:{w:.3f}%;'
             f'min-width:1px;top:0;bottom:0;background:{c}"></div>'
         )
@@ -73,7 +75,7 @@ def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
     names = sorted({f.phase for f in frames})
     legend = " ".join(
         f'<span style="color:{colors.hex_color(PHASE_COLORS.get(p, colors.GREY))}">■</span>'
-        f"{p or 'unknown'}"
+        f"{esc(p) if p else 'unknown'}"
         for p in names
     )
     return (
@@ -102,7 +104,7 @@ def _info_text(info: dict[str, object]) -> str:
             else " · e_real **outside** the modulated set"
         )
     )
-    return f"  \nanalysis: limiting **{lim}**{where}{real}"
+    return f"  \nanalysis: limiting **{md_text(lim)}**{where}{real}"
 
 
 def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
@@ -209,7 +211,8 @@ class PlaybackPanel:
             self._quiet = False
         self.status.content = (
             f"t = **{f.t_s:.3f} s** / {self.session.frames[-1].t_s:.3f} s · "
-            f"frame {i + 1}/{len(c)} · phase: **{f.phase or '—'}**" + _info_text(f.info)
+            f"frame {i + 1}/{len(c)} · phase: **{md_text(f.phase) if f.phase else '—'}**"
+            + _info_text(f.info)
         )
         self._show_play_state()
         now = time.monotonic()

@@ -8,6 +8,7 @@ from pathlib import Path
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario, load_scenarios
+from server.md import md_text
 from server.whatif import Overrides, SetSummary
 
 #: The bundled scenarios shown by the explorer.
@@ -58,4 +59,4 @@ def describe(s: Scenario) -> str:
     parts = [f"{n_surface} surface contact(s)"] + (
         [f"{n_point} point contact(s)"] if n_point else []
     )
-    return f"{', '.join(parts)}; constraints: {', '.join(s.constraints)}."
+    return f"{', '.join(parts)}; constraints: {md_text(', '.join(s.constraints))}."

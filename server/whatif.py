@@ -16,6 +16,7 @@ from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import PointContact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets
+from server.md import md_text
 
 #: Slider ranges (SI): e_z [m], τ_c components [N·m], μ [-].
 E_Z_RANGE = (-0.5, 0.3)
@@ -165,7 +166,7 @@ def summary_markdown(name: str, frame: Frame, summary: SetSummary, labels: dict[
     mu = frame_mu(frame)
     tau = ", ".join(f"{t:+.1f}" for t in frame.tau_c)
     lines = [
-        f"**{name}**  ",
+        f"**{md_text(name)}**  ",
         f"e_z = {frame.e_z:+.3f} m · τ_c = ({tau}) N·m · μ = "
         + ("—" if mu is None else f"{mu:.2f}"),
         "",
@@ -196,7 +197,7 @@ def summary_markdown(name: str, frame: Frame, summary: SetSummary, labels: dict[
         label = (
             "the combination of constraints"
             if summary.limiting == "feasible"
-            else labels.get(summary.limiting, summary.limiting)
+            else labels.get(summary.limiting, md_text(summary.limiting))
         )
         lines.append(
             f"Limiting: **{label}** ({verb} {summary.reference_name} by {abs(d) * 100:.1f} cm)"

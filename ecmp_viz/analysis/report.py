@@ -175,7 +175,10 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         return html.escape(str(v))
 
     rows = [
-        ("frames (analysed)", f"{summary.get('frames')} ({summary.get('analysed_frames')})"),
+        (
+            "frames (analysed)",
+            f"{fmt(summary.get('frames'))} ({fmt(summary.get('analysed_frames'))})",
+        ),
         ("duration [s]", fmt(summary.get("duration_s"))),
         ("fell", fmt(summary.get("fell"))),
         (
@@ -194,7 +197,7 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         (
             "limiting constraint [s]",
             ", ".join(
-                f"{k} {v:.2f}"
+                f"{html.escape(str(k))} {v:.2f}"
                 for k, v in lim.items()
                 if v  # type: ignore[union-attr]
             )
@@ -206,7 +209,8 @@ def summary_table(summary: Mapping[str, Any]) -> str:
             (
                 "push",
                 f"{p['t_start_s']:.2f}–{p['t_end_s']:.2f} s, peak {p['peak_N']:.1f} N, "
-                f"{p['impulse_Ns']:.1f} N·s at {p['direction_deg']:.0f}° ({p['source']})",
+                f"{p['impulse_Ns']:.1f} N·s at {p['direction_deg']:.0f}° "
+                f"({html.escape(str(p['source']))})",
             )
         )
     for w in summary.get("warnings", []) or []:  # type: ignore[union-attr]
