@@ -55,7 +55,17 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         from server.app import serve
     except ImportError as exc:
         raise CliError(f"serve: the viewer cannot start ({exc})") from None
-    return int(serve(log=args.log, host=args.host, port=args.port, out_dir=args.out) or 0)
+    return int(
+        serve(
+            log=args.log,
+            host=args.host,
+            port=args.port,
+            out_dir=args.out,
+            allow_origins=args.allow_origin,
+            token=not args.no_token,
+        )
+        or 0
+    )
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -119,6 +129,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8080)
     s.add_argument("--out", default=None, help="folder for live recordings and screenshots")
+    s.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="also accept the websocket from pages of ORIGIN (scheme://host[:port]; repeatable)",
+    )
+    s.add_argument(
+        "--no-token",
+        action="store_true",
+        help="do not require the access token on a non-loopback --host (unsafe)",
+    )
     s.set_defaults(func=_cmd_serve)
 
     s = sub.add_parser("sets", help="print the eCMP sets of a scenario as JSON")

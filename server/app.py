@@ -30,6 +30,7 @@ from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.cones_view import CONE_LAYERS, ConesView
+from server.guard import AccessPolicy, exposure_warning, guarded_viser_server
 from server.live_gui import LiveMode
 from server.md import md_text
 from server.panels import NO_LOG, ExplorerPanel
@@ -75,6 +76,11 @@ class App(RenderMixin):
         verbose: let viser log its own messages.
         out_dir: where live recordings and screenshots are saved (default: a
             per-process folder in the system temp directory).
+        allow_origins: further origins whose pages may open the websocket
+            (``scheme://host[:port]``; the page's own origin always may).
+        token: the access token every request must carry: "auto" (a random
+            one iff ``host`` is not loopback), True / False, or the token
+            (see :mod:`server.guard`).
     """
 
     def __init__(
@@ -86,7 +92,10 @@ class App(RenderMixin):
         log_dir: Path | None = DEMO_DIR,
         verbose: bool = False,
         out_dir: Path | None = None,
+        allow_origins: Sequence[str] = (),
+        token: str | bool = "auto",
     ) -> None:
+        self.access = AccessPolicy.create(host, tuple(allow_origins), token)
         self.log_dir = log_dir
         self.out_dir = (
             Path(out_dir)
@@ -106,10 +115,10 @@ class App(RenderMixin):
         self._lesson_names = list(lessons)
         self.scenarios.update(lessons)
         if verbose:
-            self.server = viser.ViserServer(host=host, port=port, verbose=True)
+            self.server = guarded_viser_server(host, port, self.access, verbose=True)
         else:  # viser prints its banner whatever `verbose` says; serve() prints one line
             with contextlib.redirect_stdout(io.StringIO()):
-                self.server = viser.ViserServer(host=host, port=port, verbose=False)
+                self.server = guarded_viser_server(host, port, self.access, verbose=False)
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         scene = self.server.scene
         scene.set_up_direction("+z")
@@ -181,8 +190,8 @@ class App(RenderMixin):
     # ------------------------------------------------------------- control
     @property
     def url(self) -> str:
-        """http://host:port of the server."""
-        return f"http://{self.server.get_host()}:{self.server.get_port()}"
+        """http://host:port of the server (with ``/?token=…`` when it needs one)."""
+        return self.access.url(self.server.get_host(), self.server.get_port())
 
     @property
     def scenario(self) -> Scenario:
@@ -399,6 +408,8 @@ def start(
     log_dir: Path | None = DEMO_DIR,
     verbose: bool = False,
     out_dir: Path | None = None,
+    allow_origins: Sequence[str] = (),
+    token: str | bool = "auto",
 ) -> App:
     """Start the viewer without blocking; call ``app.stop()`` when done (see :class:`App`)."""
     return App(
@@ -409,6 +420,8 @@ def start(
         log_dir=log_dir,
         verbose=verbose,
         out_dir=out_dir,
+        allow_origins=allow_origins,
+        token=token,
     )
 
 
@@ -417,6 +430,8 @@ def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
     out_dir: str | Path | None = None,
+    allow_origins: Sequence[str] = (),
+    token: bool = True,
 ) -> int:
     """Serve the viewer until Ctrl-C (``ecmp-viz serve``).
 
@@ -427,10 +442,17 @@ def serve(
         host: interface to bind.
         port: TCP port.
         out_dir: where live recordings and screenshots go (default: a temp folder).
+        allow_origins: further origins allowed to open the websocket (``--allow-origin``).
+        token: require an access token off loopback (``--no-token``: False).
 
     Returns:
         0 after Ctrl-C; 2 (one line on stderr) when the log cannot be read.
     """
+    try:
+        access = AccessPolicy.create(host, tuple(allow_origins), "auto" if token else False)
+    except ValueError as exc:
+        print(f"ecmp-viz: error: {exc}", file=sys.stderr)
+        return 2
     loaded = None
     if log is not None:
         try:
@@ -447,7 +469,11 @@ def serve(
             port=port,
             log_dir=log_dir,
             out_dir=None if out_dir is None else Path(out_dir),
+            allow_origins=access.allowed_origins,
+            token=access.token or False,
         )
+        for line in exposure_warning(host, app.server.get_port(), app.access):
+            print(f"ecmp-viz: warning: {line}", file=sys.stderr)
         if loaded is not None:
             app.load_playback(loaded.frames, name=loaded.name)
             if app.panel.log is not None and Path(log).name in app.log_names:
