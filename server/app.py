@@ -21,6 +21,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
+from concurrent.futures import Future
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,7 @@ from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.cones_view import CONE_LAYERS, ConesView
+from server.export import ScreenshotQueue
 from server.guard import AccessPolicy, exposure_warning, guarded_viser_server
 from server.live_gui import LiveMode
 from server.md import md_text
@@ -183,7 +185,8 @@ class App(RenderMixin):
                 "save screenshot (PNG)", icon=viser.Icon.CAMERA
             )
             self.shot_status = self.server.gui.add_markdown("")
-        self.shot_button.on_click(lambda ev: self.screenshot(ev.client))
+        self.screenshots = ScreenshotQueue(self.out_dir / "screenshots", on_done=self._shot_done)
+        self.shot_button.on_click(lambda ev: ev.client and self.request_screenshot(ev.client))
         self.last_screenshot: Path | None = None
         self.select_scenario(self._name)
 
@@ -292,24 +295,40 @@ class App(RenderMixin):
             return self.set_overrides(lesson.overrides)
         return self.request_redraw()
 
+    def request_screenshot(self, client: viser.ClientHandle) -> Future[Path] | None:
+        """Start saving ``client``'s view as a PNG (the button); None while one is pending.
+
+        Returns at once (the render is awaited in a thread of :class:`ScreenshotQueue`).
+        """
+        fut = self.screenshots.request(client)
+        self.shot_status.content = (
+            "Rendering …" if fut is not None else "A screenshot is still being rendered."
+        )
+        return fut
+
+    def _shot_done(self, _client: viser.ClientHandle, path: Path | None, error: str) -> None:
+        if path is None:
+            self.shot_status.content = f"Screenshot failed: {md_text(error)}"
+            return
+        self.last_screenshot = path
+        self.shot_status.content = f"Saved {md_text(path)} (and sent as a download)."
+
     def screenshot(self, client: viser.ClientHandle | None = None) -> Path:
-        """Save the view of ``client`` (default: the first connected) as a PNG in out_dir.
+        """Save the view of ``client`` (default: the first connected) as a PNG; wait for it.
 
         Raises:
-            RuntimeError: no browser is connected (the browser renders the picture).
+            RuntimeError: no browser is connected (the browser renders the picture), a
+                screenshot of that tab is pending, or the render failed / timed out.
         """
-        from server.export import save_screenshot
-
         if client is None:
             clients = self.server.get_clients()
             if not clients:
                 raise RuntimeError("no browser connected: the screenshot is rendered by one")
             client = clients[min(clients)]
-        self.shot_status.content = "Rendering …"
-        path = save_screenshot(client, self.out_dir / "screenshots")
-        self.last_screenshot = path
-        self.shot_status.content = f"Saved {md_text(path)} (and sent as a download)."
-        return path
+        fut = self.request_screenshot(client)
+        if fut is None:
+            raise RuntimeError("a screenshot of this browser tab is still being rendered")
+        return fut.result(timeout=self.screenshots.timeout + 30.0)
 
     def play_sweep(self) -> PlaybackSession:
         """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""

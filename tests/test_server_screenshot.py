@@ -1,0 +1,161 @@
+"""Screenshot requests are bounded per tab and never hold viser's callback threads.
+
+A tab that never answers a render request (a raw websocket client that
+registers a camera and then only clicks "save screenshot") gets one pending
+render; the other 39 clicks are refused at once and viser's thread pool stays
+free for everyone else.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+import numpy as np
+import pytest
+import viser
+from websockets.sync.client import connect
+
+from server.export import ScreenshotQueue
+
+
+class _FakeClient:
+    """A client handle whose browser renders (``delay_s`` later) or never answers."""
+
+    def __init__(self, client_id: int, answer: bool, delay_s: float = 0.0) -> None:
+        self.client_id = client_id
+        self.camera = type("Cam", (), {"aspect": 1.0})()
+        self._answer = answer
+        self._delay = delay_s
+        self.renders = 0
+        self.downloads: list[str] = []
+
+    def get_render(self, height, width, transport_format="png", timeout=None):
+        self.renders += 1
+        if not self._answer:
+            time.sleep(timeout)
+            raise TimeoutError("no render")
+        time.sleep(self._delay)
+        return np.full((height, width, 3), 200, np.uint8)
+
+    def send_file_download(self, name, data, save_immediately=True):
+        self.downloads.append(name)
+
+
+def test_one_pending_render_per_tab_and_others_are_not_blocked(tmp_path):
+    done: list[tuple[int, Path | None, str]] = []
+    q = ScreenshotQueue(
+        tmp_path, on_done=lambda c, p, e: done.append((c.client_id, p, e)), timeout=1.0
+    )
+    silent, good = _FakeClient(1, answer=False), _FakeClient(2, answer=True, delay_s=0.05)
+    t0 = time.monotonic()
+    accepted = [q.request(silent) for _ in range(40)]
+    assert time.monotonic() - t0 < 0.5  # requests return at once
+    assert sum(f is not None for f in accepted) == 1 and silent.renders <= 1
+    fut = q.request(good)
+    assert fut is not None
+    path = fut.result(timeout=5)  # answered while the silent tab is still pending
+    assert path.exists() and path.read_bytes().startswith(b"\x89PNG") and good.downloads
+    assert q.pending == {1}
+    with pytest.raises(RuntimeError, match="TimeoutError"):
+        accepted[0].result(timeout=5)
+    assert q.pending == frozenset() and silent.renders == 1
+    assert sorted((c, p is None, bool(e)) for c, p, e in done) == [
+        (1, True, True),
+        (2, False, False),
+    ]
+    assert q.request(silent) is not None  # after the timeout the tab may ask again
+
+
+def test_pending_renders_are_capped_over_all_tabs(tmp_path):
+    q = ScreenshotQueue(tmp_path, timeout=0.5, max_pending=3)
+    futs = [q.request(_FakeClient(i, answer=False)) for i in range(10)]
+    assert sum(f is not None for f in futs) == 3
+    for f in futs[:3]:
+        with pytest.raises(RuntimeError):
+            f.result(timeout=5)
+    assert q.pending == frozenset()
+
+
+# --------------------------------------------------- a real, silent browser tab
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _msg(type_: str, **fields) -> bytes:
+    return msgspec.msgpack.encode({"type": type_, **fields})
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    from server.app import start
+    from server.records import bundled_scenarios
+
+    first = dict([next(iter(bundled_scenarios().items()))])
+    a = start(
+        port=_free_port(), scenarios=first, robot=False, log_dir=None,
+        out_dir=tmp_path_factory.mktemp("out"),
+    )  # fmt: skip
+    assert a.wait_idle(timeout=60)
+    yield a
+    a.stop()
+
+
+def test_a_tab_that_never_renders_does_not_block_the_server(app):
+    port = app.server.get_port()
+    with connect(
+        f"ws://127.0.0.1:{port}",
+        origin=f"http://127.0.0.1:{port}",  # type: ignore[arg-type]
+        subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+        max_size=None,
+        open_timeout=10,
+    ) as ws:
+        stop = threading.Event()
+        # drain the server's messages (never answering the render requests)
+        drain = threading.Thread(
+            target=lambda: _drain(ws, stop), name="drain", daemon=True
+        )  # fmt: skip
+        drain.start()
+        ws.send(
+            _msg(
+                "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(2.0, -2.0, 1.5),
+                fov=0.75, near=0.01, far=100.0, image_height=600, image_width=900,
+                look_at=(0.0, 0.0, 0.7), up_direction=(0.0, 0.0, 1.0),
+            )
+        )  # fmt: skip
+        t_end = time.monotonic() + 10
+        while not app.server.get_clients() and time.monotonic() < t_end:
+            time.sleep(0.05)
+        (cid,) = app.server.get_clients()
+        uuid = app.shot_button._impl.uuid
+        for _ in range(40):
+            ws.send(_msg("GuiUpdateMessage", uuid=uuid, updates={"value": True}))
+        t_end = time.monotonic() + 10
+        while app.screenshots.pending != {cid} and time.monotonic() < t_end:
+            time.sleep(0.02)
+        assert app.screenshots.pending == {cid}
+        time.sleep(0.5)  # every click has reached its callback by now
+        # viser's callback pool answers at once (before: 32 threads waited 30 s each)
+        t0 = time.monotonic()
+        app.server._thread_executor.submit(lambda: None).result(timeout=5)
+        assert time.monotonic() - t0 < 1.0
+        assert "still being rendered" in app.shot_status.content
+        stop.set()
+    with contextlib.suppress(Exception):
+        drain.join(timeout=5)
+
+
+def _drain(ws, stop: threading.Event) -> None:
+    while not stop.is_set():
+        try:
+            ws.recv(timeout=0.2)
+        except TimeoutError:
+            continue
+        except Exception:  # noqa: BLE001 - the connection closed
+            return
