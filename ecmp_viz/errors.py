@@ -1,10 +1,30 @@
-"""Typed exceptions of ecmp-viz: one root class, each error says what is wrong."""
+"""Typed exceptions of ecmp-viz: one root class, each error says what is wrong.
+
+Every error survives pickling with its fields (the live simulation's child
+process hands its errors to the server over a pipe): the default
+``Exception.__reduce__`` would call ``cls(*args)``, i.e. ``__init__`` with the
+formatted message only, which fails for errors whose ``__init__`` takes the
+fields. :meth:`EcmpVizError.__reduce__` rebuilds them without ``__init__``.
+"""
 
 from __future__ import annotations
+
+from typing import Any
+
+
+def _rebuild(cls: type[BaseException], args: tuple[Any, ...], state: dict[str, Any]) -> Any:
+    """Unpickle an error: ``args`` and fields restored, ``__init__`` not called."""
+    err = cls.__new__(cls, *args)
+    err.args = args
+    err.__dict__.update(state)
+    return err
 
 
 class EcmpVizError(Exception):
     """Root of every error raised on purpose by ecmp-viz."""
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuild, (type(self), self.args, dict(self.__dict__)))
 
 
 class InvalidContactError(EcmpVizError, ValueError):
