@@ -14,6 +14,7 @@ Recordings are written with :func:`loaders.sim_log.write_log` (100 Hz, every
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -24,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
+from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.scenario import Scenario
 from ecmp_viz.sim.live import LIVE_SCENARIOS, LiveSession, LiveSnapshot
@@ -43,6 +45,10 @@ PEAK_RANGE = (0.0, 600.0)
 DURATION_RANGE = (0.05, 1.0)
 #: Recordings are written at 100 Hz (every 10th 1 kHz tick), like the demo logs.
 RECORD_STRIDE = 10
+#: A dead simulation process is restarted at most this often per minute.
+MAX_RESTARTS = 3
+#: How long the status line says that the process was restarted [s].
+NOTICE_S = 20.0
 
 
 def snapshot_frame(snap: LiveSnapshot) -> PlaybackFrame:
@@ -202,6 +208,9 @@ class LiveMode:
         self._count = 0
         self._recording = False
         self._status_t = 0.0
+        #: A line the status shows until the given monotonic time (e.g. "restarted").
+        self._notice: tuple[str, float] | None = None
+        self._restarts: list[float] = []
         self.panel = LivePanel(gui, self)
 
     @property
@@ -222,7 +231,9 @@ class LiveMode:
             if self.process:
                 from server.live_process import ProcessLiveRunner
 
-                runner = ProcessLiveRunner(name, strategies, on_snapshot=self._on_snapshot)
+                runner = ProcessLiveRunner(
+                    name, strategies, on_snapshot=self._on_snapshot, on_exit=self._child_exited
+                )
                 snap = runner.first_snapshot
             else:
                 session = LiveSession(name, strategies)
@@ -257,6 +268,35 @@ class LiveMode:
         if notify and self._leave is not None:
             self._leave()
 
+    def _child_exited(self, code: int | None) -> None:
+        """The simulation process died: restart the scenario and say so (in the reader thread).
+
+        A process that dies :data:`MAX_RESTARTS` times within a minute is not restarted.
+        """
+        with self._lock:
+            dead, self.runner = self.runner, None
+            self.snapshot = None
+        if dead is None:
+            return
+        name = getattr(dead, "name", self.panel.scenario.value)
+        with contextlib.suppress(OSError, ValueError, RuntimeError):
+            dead.stop()  # close its pipes (the process is gone)
+        now = time.monotonic()
+        self._restarts = [t for t in self._restarts if now - t < 60.0] + [now]
+        why = f"the live simulation process died (exit code {code})"
+        _log.warning("%s", why)
+        if len(self._restarts) > MAX_RESTARTS:
+            self.panel.start.label = "start live session"
+            self.panel.status.content = f"Stopped: {why}, {MAX_RESTARTS + 1} times in a minute."
+            return
+        self.panel.status.content = f"Restarting: {why} …"
+        try:
+            self.start(name)
+        except (RuntimeError, OSError) as exc:
+            self.panel.status.content = f"Stopped: {why}; the restart failed: {md_text(exc)}"
+            return
+        self._notice = (f"⚠ restarted: {why}", time.monotonic() + NOTICE_S)
+
     def _on_snapshot(self, snap: LiveSnapshot) -> None:
         with self._lock:
             self.snapshot = snap
@@ -285,9 +325,14 @@ class LiveMode:
         """Switch strategies in the running session."""
         self.call("set_strategies", strategies)
 
-    def set_mu(self, mu: float) -> None:
-        """Change the controller's μ in the running session."""
-        self.call("set_mu", mu)
+    def set_mu(self, mu: float) -> bool:
+        """Change the controller's μ in the running session; False (and said so) if refused."""
+        try:
+            self.call("set_mu", mu)
+        except EcmpVizError as exc:
+            self._notice = (f"μ refused: {md_text(exc)}", time.monotonic() + NOTICE_S)
+            return False
+        return True
 
     def toggle_pause(self) -> bool:
         """Pause / resume; returns whether it is paused now."""
@@ -359,6 +404,8 @@ class LiveMode:
         st = r.stats
         state = "paused" if r.paused else ("**fell** (reset)" if snap.fallen else "running")
         rec = " · ● recording" if self._recording else ""
+        if self._notice is not None and now < self._notice[1]:
+            rec += f"  \n{self._notice[0]}"
         self.panel.status.content = (
             f"{md_text(snap.scenario)} · t = **{snap.t_s:.2f} s** · {state} · RTF {st.rtf:.2f}"
             f" (dropped {st.dropped_s:.2f} s) · phase **{md_text(snap.phase)}** · "

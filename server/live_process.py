@@ -15,8 +15,11 @@ No viser here: the child imports only ``server.live_runner`` and ``ecmp_viz.sim`
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import logging
 import os
+import pickle
 import queue
 import subprocess
 import sys
@@ -29,6 +32,7 @@ from ecmp_viz.sim.live import LiveSession, LiveSnapshot
 from ecmp_viz.wbc.qp import Strategies
 from server.live_runner import LiveRunner, LiveStats
 
+_log = logging.getLogger(__name__)
 _START_TIMEOUT_S = 120.0
 #: The child's scheduling niceness increment: the simulation must keep wall-clock
 #: time, a browser can drop frames (Chromium raises its own GPU process to nice -8;
@@ -50,6 +54,15 @@ def _raise_priority() -> int | None:
         return None
 
 
+def _portable(exc: BaseException) -> BaseException:
+    """``exc`` if it survives pickling, else a RuntimeError with its type and message."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+    except Exception:  # noqa: BLE001 - any failure to round-trip: send words instead
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+    return exc
+
+
 def _child(inbox: Connection, conn: Connection) -> None:
     """Child process: run a LiveRunner, answer commands, send snapshots."""
     name, strategies, speed = inbox.recv()
@@ -69,7 +82,7 @@ def _child(inbox: Connection, conn: Connection) -> None:
     try:
         session = LiveSession(name, strategies)
     except Exception as exc:  # noqa: BLE001 - reported to the parent
-        send(("failed", exc))
+        send(("failed", _portable(exc)))
         return
     send(("ready", session.snapshot))
     runner = LiveRunner(session, on_snapshot=on_snapshot, speed=speed)
@@ -86,7 +99,7 @@ def _child(inbox: Connection, conn: Connection) -> None:
             try:
                 send(("result", ident, True, runner.call(method, *args)))
             except Exception as exc:  # noqa: BLE001 - handed back to the caller
-                send(("result", ident, False, exc))
+                send(("result", ident, False, _portable(exc)))
     finally:
         runner.stop()
 
@@ -99,6 +112,8 @@ class ProcessLiveRunner:
         strategies: enabled strategies.
         on_snapshot: called (in a reader thread of this process) with each snapshot.
         speed: simulated seconds per wall second.
+        on_exit: called (in the reader thread) with the child's exit code when it
+            died without being told to stop.
 
     Raises:
         RuntimeError: the child could not build the session (its error in the message).
@@ -110,7 +125,12 @@ class ProcessLiveRunner:
         strategies: Strategies,
         on_snapshot: Callable[[LiveSnapshot], None] | None = None,
         speed: float = 1.0,
+        on_exit: Callable[[int | None], None] | None = None,
     ) -> None:
+        self.name = name
+        self._on_exit = on_exit
+        self._stopping = False
+        self._dead = False
         to_r, to_w = os.pipe()
         from_r, from_w = os.pipe()
         root = str(Path(__file__).resolve().parent.parent)
@@ -152,11 +172,17 @@ class ProcessLiveRunner:
 
     def call(self, method: str, *args: object, wait: bool = True, timeout: float = 60.0):
         """Run a :meth:`LiveRunner.call` command in the child; its result if ``wait``."""
+        if self._dead:
+            raise RuntimeError("the live simulation process has exited")
         ident = next(self._ids)
         box: queue.Queue = queue.Queue(maxsize=1)
         self._pending[ident] = box
-        with self._send_lock:
-            self._out.send(("call", ident, method, args))
+        try:
+            with self._send_lock:
+                self._out.send(("call", ident, method, args))
+        except (OSError, ValueError):
+            self._pending.pop(ident, None)
+            raise RuntimeError("the live simulation process has exited") from None
         if not wait:
             return None
         try:
@@ -166,31 +192,62 @@ class ProcessLiveRunner:
         finally:
             self._pending.pop(ident, None)
         if not ok:
-            raise value
+            raise value if isinstance(value, BaseException) else RuntimeError(str(value))
         if method == "set_paused":
             self.paused = bool(value)
         return value
 
     def _read(self) -> None:
+        """Reader thread: one bad message is logged and skipped; it ends with the child."""
         while True:
             try:
                 msg = self._conn.recv()
             except (EOFError, OSError):
-                return
-            if msg[0] == "snap":
-                _k, snap, self.stats, self.paused = msg
-                if self._on_snapshot is not None:
-                    try:
-                        self._on_snapshot(snap)
-                    except Exception as exc:  # noqa: BLE001 - drawing must not stop reading
-                        self.last_error = exc
-            elif msg[0] == "result":
-                box = self._pending.get(msg[1])
-                if box is not None:
-                    box.put((msg[2], msg[3]))
+                break
+            except Exception as exc:  # noqa: BLE001 - a message that cannot be unpickled
+                self._bad_message(exc)
+                continue
+            try:
+                self._handle(msg)
+            except Exception as exc:  # noqa: BLE001 - a malformed message or a failed draw
+                self._bad_message(exc)
+        self._child_exited()
+
+    def _bad_message(self, exc: BaseException) -> None:
+        self.last_error = exc
+        _log.warning("live simulation: skipped a message (%s: %s)", type(exc).__name__, exc)
+
+    def _handle(self, msg: tuple) -> None:
+        if msg[0] == "snap":
+            _k, snap, stats, paused = msg
+            self.stats, self.paused = stats, bool(paused)
+            if self._on_snapshot is not None:
+                self._on_snapshot(snap)
+        elif msg[0] == "result":
+            _k, ident, ok, value = msg
+            box = self._pending.get(ident)
+            if box is not None:
+                box.put((bool(ok), value))
+        else:
+            raise ValueError(f"unknown message kind {msg[0]!r}")
+
+    def _child_exited(self) -> None:
+        """The pipe closed: fail the calls waiting for an answer; report an unasked exit."""
+        self._dead = True
+        for box in list(self._pending.values()):
+            with contextlib.suppress(queue.Full):
+                box.put_nowait((False, RuntimeError("the live simulation process exited")))
+        if self._stopping or self._on_exit is None:
+            return
+        try:
+            code = self._proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            code = None
+        self._on_exit(code)
 
     def stop(self) -> None:
         """Stop the child (terminated if it does not exit within 5 s)."""
+        self._stopping = True
         try:
             with self._send_lock:
                 self._out.send(("stop",))

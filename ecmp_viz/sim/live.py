@@ -24,15 +24,17 @@ Nothing here imports viser or the loaders; the server draws the snapshots.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ecmp_viz.errors import EcmpVizError, InvalidContactError
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.record import PHASE_CODES, SOLES
-from ecmp_viz.sim.runner import ScenarioConfig, scenario
+from ecmp_viz.sim.runner import ScenarioConfig, ScenarioConfigError, scenario
 from ecmp_viz.sim.walking import simulation_for
 from ecmp_viz.sim.world import Push
 from ecmp_viz.wbc.qp import Strategies
@@ -62,6 +64,17 @@ PUSH_SHOWN_AFTER_S = 0.5
 FALL_COM_FRACTION = 0.6
 _PHASE_NAMES = {v: k for k, v in PHASE_CODES.items()}
 _SKIP = ("meta", "touched_bodies")
+
+
+def _finite_arg(name: str, v: object) -> float:
+    """``v`` as a finite float, else :class:`ScenarioConfigError` naming the push field."""
+    try:
+        x = float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ScenarioConfigError(f"push: {name} must be a number, got {v!r}") from None
+    if not math.isfinite(x):
+        raise ScenarioConfigError(f"push: {name} must be finite, got {v!r}")
+    return x
 
 
 @dataclass(frozen=True)
@@ -225,11 +238,22 @@ class LiveSession:
             direction_deg: direction about z, 0° = +x [deg].
             duration_s: [s].
             body: "pelvis", or "roller_board" on the roller board.
+
+        Raises:
+            ScenarioConfigError: a value is not finite, the peak is negative or the
+                duration not positive (nothing changed).
         """
+        peak = _finite_arg("peak_N", peak_N)
+        direction = _finite_arg("direction_deg", direction_deg)
+        duration = _finite_arg("duration_s", duration_s)
+        if peak < 0.0 or duration <= 0.0:
+            raise ScenarioConfigError(
+                f"push: peak_N must be >= 0 and duration_s > 0, got {peak_N!r}, {duration_s!r}"
+            )
         if body == "roller_board" and not self.config.world.roller_board:
             body = "pelvis"
         start = self.t + self.timestep
-        p = Push(float(peak_N), float(direction_deg), float(duration_s), start, body=body)
+        p = Push(peak, direction, duration, start, body=body)
         self.sim.config = replace(self.sim.config, push=p)
         self._push_point = None
 
@@ -244,9 +268,26 @@ class LiveSession:
             )
 
     def set_mu(self, mu: float) -> None:
-        """Change the friction coefficient the controller assumes for the feet."""
-        self.sim.config = replace(self.sim.config, mu=float(mu))
-        self.sim._make_contacts()
+        """Change the friction coefficient the controller assumes for the feet.
+
+        Raises:
+            InvalidContactError: μ is not a finite number >= 0 (checked before anything
+                changes: the session goes on with its old μ).
+        """
+        try:
+            value = float(mu)
+        except (TypeError, ValueError):
+            raise InvalidContactError("feet", "mu", f"must be a number, got {mu!r}") from None
+        if not (math.isfinite(value) and value >= 0.0):
+            raise InvalidContactError("feet", "mu", f"must be a finite number >= 0, got {mu!r}")
+        old = self.sim.config
+        self.sim.config = replace(old, mu=value)
+        try:
+            self.sim._make_contacts()
+        except EcmpVizError:  # the contacts refused it after all: back to the old μ
+            self.sim.config = old
+            self.sim._make_contacts()
+            raise
 
     # --------------------------------------------------------------- record
     @property
