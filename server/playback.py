@@ -68,6 +68,8 @@ class Clock:
         t = np.asarray(times_s, dtype=float)
         if t.ndim != 1 or len(t) == 0:
             raise ValueError("a playback needs at least one frame time")
+        if not np.all(np.isfinite(t)):
+            raise ValueError("frame times must be finite")
         if np.any(np.diff(t) < 0):
             raise ValueError("frame times must be non-decreasing")
         self.times = t
@@ -82,12 +84,22 @@ class Clock:
 
     @property
     def speed(self) -> float:
-        """Playback speed (× real time), clamped to :data:`SPEED_RANGE`."""
+        """Playback speed (× real time), clamped to :data:`SPEED_RANGE`.
+
+        A value that is not a number (NaN, a string from a crafted message) keeps
+        the current speed; ±inf, 0 and negative values clamp to the range.
+        """
         return self._speed
 
     @speed.setter
     def speed(self, v: float) -> None:
-        self._speed = float(min(max(v, SPEED_RANGE[0]), SPEED_RANGE[1]))
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            return
+        if x != x:  # NaN
+            return
+        self._speed = float(min(max(x, SPEED_RANGE[0]), SPEED_RANGE[1]))
 
     @property
     def duration(self) -> float:
@@ -101,7 +113,9 @@ class Clock:
         return self.index
 
     def seek_time(self, t: float) -> int:
-        """Jump to the last frame at or before time ``t`` [s]."""
+        """Jump to the last frame at or before time ``t`` [s] (NaN: stays)."""
+        if not np.isfinite(t):
+            t = self.t if t != t else (self.times[-1] if t > 0 else self.times[0])
         i = int(np.searchsorted(self.times, t, side="right")) - 1
         self.seek_index(max(i, 0))
         self.t = float(min(max(t, self.times[0]), self.times[-1]))
@@ -117,7 +131,7 @@ class Clock:
 
     def tick(self, wall_dt: float) -> bool:
         """Advance by ``wall_dt`` seconds of wall time × speed; True if the index changed."""
-        if not self.playing or len(self.times) < 2:
+        if not self.playing or len(self.times) < 2 or not np.isfinite(wall_dt) or wall_dt < 0:
             return False
         old = self.index
         t = self.t + wall_dt * self._speed

@@ -1,4 +1,6 @@
-"""Screenshot requests are bounded per tab and never hold viser's callback threads.
+"""Crafted messages of a connected tab: screenshot floods and a NaN playback speed.
+
+Screenshot requests are bounded per tab and never hold viser's callback threads.
 
 A tab that never answers a render request (a raw websocket client that
 registers a camera and then only clicks "save screenshot") gets one pending
@@ -9,6 +11,7 @@ free for everyone else.
 from __future__ import annotations
 
 import contextlib
+import math
 import socket
 import threading
 import time
@@ -107,31 +110,62 @@ def app(tmp_path_factory):
     a.stop()
 
 
-def test_a_tab_that_never_renders_does_not_block_the_server(app):
+def _tab(app):
     port = app.server.get_port()
-    with connect(
+    return connect(
         f"ws://127.0.0.1:{port}",
         origin=f"http://127.0.0.1:{port}",  # type: ignore[arg-type]
         subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
         max_size=None,
         open_timeout=10,
-    ) as ws:
+    )
+
+
+def _register(ws, app) -> None:
+    """Send a camera, which makes the connection one of the server's clients."""
+    ws.send(
+        _msg(
+            "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(2.0, -2.0, 1.5),
+            fov=0.75, near=0.01, far=100.0, image_height=600, image_width=900,
+            look_at=(0.0, 0.0, 0.7), up_direction=(0.0, 0.0, 1.0),
+        )
+    )  # fmt: skip
+    t_end = time.monotonic() + 10
+    while not app.server.get_clients() and time.monotonic() < t_end:
+        time.sleep(0.05)
+
+
+def test_nan_speed_from_a_websocket_never_freezes_playback(app):
+    session = app.play_sweep()
+    try:
+        speed = app.playback_panel.speed
+        with _tab(app) as ws:
+            _register(ws, app)
+            for v in (0.5, math.nan):
+                ws.send(_msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": v}))
+            t_end = time.monotonic() + 10
+            while not math.isnan(speed.value) and time.monotonic() < t_end:
+                time.sleep(0.02)
+            assert math.isnan(speed.value)  # viser took the NaN ...
+            time.sleep(0.3)
+            assert session.clock.speed == 0.5  # ... the clock kept its speed
+            i0, t0 = session.clock.index, time.monotonic()
+            while session.clock.index == i0 and time.monotonic() - t0 < 5:
+                time.sleep(0.02)
+            assert session.clock.index != i0 and math.isfinite(session.clock.t)
+    finally:
+        app.close_playback()
+
+
+def test_a_tab_that_never_renders_does_not_block_the_server(app):
+    with _tab(app) as ws:
         stop = threading.Event()
         # drain the server's messages (never answering the render requests)
         drain = threading.Thread(
             target=lambda: _drain(ws, stop), name="drain", daemon=True
         )  # fmt: skip
         drain.start()
-        ws.send(
-            _msg(
-                "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(2.0, -2.0, 1.5),
-                fov=0.75, near=0.01, far=100.0, image_height=600, image_width=900,
-                look_at=(0.0, 0.0, 0.7), up_direction=(0.0, 0.0, 1.0),
-            )
-        )  # fmt: skip
-        t_end = time.monotonic() + 10
-        while not app.server.get_clients() and time.monotonic() < t_end:
-            time.sleep(0.05)
+        _register(ws, app)
         (cid,) = app.server.get_clients()
         uuid = app.shot_button._impl.uuid
         for _ in range(40):
