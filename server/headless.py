@@ -24,19 +24,22 @@ CHROMIUM_ARGS = (
 )
 
 
-def launch_context(playwright: Any, viewport: dict[str, int], **kw: Any) -> Any:
+def launch_context(
+    playwright: Any, viewport: dict[str, int], extra_args: tuple[str, ...] = (), **kw: Any
+) -> Any:
     """A persistent browser context with a fresh profile folder (removed on close).
 
     Args:
         playwright: the object of ``sync_playwright()``.
         viewport: ``{"width": w, "height": h}``.
+        extra_args: more Chromium flags (e.g. ``--host-resolver-rules=MAP x 127.0.0.1``).
         **kw: more options of ``launch_persistent_context`` (e.g. accept_downloads).
     """
     profile = tempfile.mkdtemp(prefix="ecmp-viz-chromium-")
     ctx = playwright.chromium.launch_persistent_context(
         profile,
         executable_path=CHROMIUM,
-        args=list(CHROMIUM_ARGS),
+        args=[*CHROMIUM_ARGS, *extra_args],
         headless=True,
         viewport=viewport,
         **kw,

@@ -20,8 +20,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-PIL_Image = pytest.importorskip("PIL.Image")
-sync_api = pytest.importorskip("playwright.sync_api")
+if os.environ.get("CI"):  # CI must run the browser tests: a missing package fails them
+    import PIL.Image as PIL_Image
+    from playwright import sync_api
+else:
+    PIL_Image = pytest.importorskip("PIL.Image")
+    sync_api = pytest.importorskip("playwright.sync_api")
 
 from server.headless import CHROMIUM, launch_context  # noqa: E402
 
