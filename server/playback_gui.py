@@ -162,13 +162,19 @@ class PlaybackPanel:
         self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value)))
         self.play.on_click(lambda _: self.toggle())
         self.steps.on_click(lambda _: self._step(self.steps.value))
-        self.speed.on_update(lambda _: setattr(clock, "speed", float(self.speed.value)))
+        self.speed.on_update(lambda _: self._set_speed())
         self.loop.on_update(lambda _: setattr(clock, "loop", bool(self.loop.value)))
         self._last_plot = 0.0
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
 
     # --------------------------------------------------------------- control
+    def _set_speed(self) -> None:
+        clock = self.session.clock
+        clock.speed = self.speed.value  # NaN is ignored, the rest clamped (Clock.speed)
+        if self.speed.value != clock.speed:  # the slider shows the speed in use
+            self.speed.value = clock.speed
+
     def toggle(self) -> None:
         """Play / pause."""
         c = self.session.clock

@@ -143,12 +143,16 @@ def test_nan_speed_from_a_websocket_never_freezes_playback(app):
             _register(ws, app)
             for v in (0.5, math.nan):
                 ws.send(_msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": v}))
+            # a later message of the same tab: once it is applied, the NaN was too
+            marker = app.panel.layers["robot"]
+            ws.send(_msg("GuiUpdateMessage", uuid=marker._impl.uuid, updates={"value": False}))
             t_end = time.monotonic() + 10
-            while not math.isnan(speed.value) and time.monotonic() < t_end:
+            while marker.value is not False and time.monotonic() < t_end:
                 time.sleep(0.02)
-            assert math.isnan(speed.value)  # viser took the NaN ...
-            time.sleep(0.3)
-            assert session.clock.speed == 0.5  # ... the clock kept its speed
+            assert marker.value is False
+            time.sleep(0.5)  # the callbacks ran
+            assert session.clock.speed == 0.5  # the clock kept its speed ...
+            assert speed.value == 0.5  # ... and the slider shows it again
             i0, t0 = session.clock.index, time.monotonic()
             while session.clock.index == i0 and time.monotonic() - t0 < 5:
                 time.sleep(0.02)
