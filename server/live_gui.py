@@ -274,10 +274,10 @@ class LiveMode:
         A process that dies :data:`MAX_RESTARTS` times within a minute is not restarted.
         """
         with self._lock:
+            if self.runner is None or getattr(self.runner, "alive", True):
+                return  # stopped meanwhile, or already replaced by a running one
             dead, self.runner = self.runner, None
             self.snapshot = None
-        if dead is None:
-            return
         name = getattr(dead, "name", self.panel.scenario.value)
         with contextlib.suppress(OSError, ValueError, RuntimeError):
             dead.stop()  # close its pipes (the process is gone)
