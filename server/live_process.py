@@ -10,6 +10,11 @@ and forwards commands (by name, plain-data arguments, pickled over the pipes:
 only this server's own child talks on them) and snapshots (≤ 30 Hz). The
 child exits when told to, or when the pipe closes (the server died).
 
+Errors come back typed (every ``EcmpVizError`` unpickles; anything else is
+sent as a RuntimeError with its words). The reader thread logs and skips a
+message it cannot decode; when the child dies, waiting calls fail at once and
+``on_exit`` tells the owner (:class:`~server.live_gui.LiveMode` restarts it).
+
 No viser here: the child imports only ``server.live_runner`` and ``ecmp_viz.sim``.
 """
 
@@ -195,6 +200,8 @@ class ProcessLiveRunner:
             raise value if isinstance(value, BaseException) else RuntimeError(str(value))
         if method == "set_paused":
             self.paused = bool(value)
+        elif method == "reset" and args:
+            self.name = str(args[0])
         return value
 
     def _read(self) -> None:
