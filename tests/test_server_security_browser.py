@@ -180,3 +180,28 @@ def test_a_foreign_page_cannot_open_the_websocket(context, app, evil_site):
         assert page.evaluate(WS_OPEN_JS, [f"ws://{EVIL}:{port}", proto]) == "error"
     finally:
         page.close()
+
+
+def test_a_token_server_opens_with_its_url_only(context, tmp_path):
+    from server.app import start
+    from server.records import bundled_scenarios
+
+    first = dict([next(iter(bundled_scenarios().items()))])
+    a = start(
+        port=_free_port(), scenarios=first, robot=False, log_dir=None, out_dir=tmp_path,
+        token="tok-3f9a",
+    )  # fmt: skip
+    page = context.new_page()
+    try:
+        port = a.server.get_port()
+        assert a.url == f"http://127.0.0.1:{port}/?token=tok-3f9a"
+        resp = page.goto(f"http://127.0.0.1:{port}/")
+        assert resp is not None and resp.status == 403
+        # the printed URL works: its cookie carries the token to the client's websocket
+        resp = page.goto(a.url)
+        assert resp is not None and resp.status == 200
+        page.get_by_text("Connected").first.wait_for(timeout=30_000)
+        _until(lambda: len(a.server.get_clients()) == 1, 30, "the browser tab as a client")
+    finally:
+        page.close()
+        a.stop()
