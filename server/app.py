@@ -21,6 +21,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
+from concurrent.futures import Future
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,10 @@ from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.cones_view import CONE_LAYERS, ConesView
+from server.export import ScreenshotQueue
+from server.guard import AccessPolicy, exposure_warning, guarded_viser_server
 from server.live_gui import LiveMode
+from server.md import md_text
 from server.panels import NO_LOG, ExplorerPanel
 from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
@@ -74,6 +78,11 @@ class App(RenderMixin):
         verbose: let viser log its own messages.
         out_dir: where live recordings and screenshots are saved (default: a
             per-process folder in the system temp directory).
+        allow_origins: further origins whose pages may open the websocket
+            (``scheme://host[:port]``; the page's own origin always may).
+        token: the access token every request must carry: "auto" (a random
+            one iff ``host`` is not loopback), True / False, or the token
+            (see :mod:`server.guard`).
     """
 
     def __init__(
@@ -85,7 +94,10 @@ class App(RenderMixin):
         log_dir: Path | None = DEMO_DIR,
         verbose: bool = False,
         out_dir: Path | None = None,
+        allow_origins: Sequence[str] = (),
+        token: str | bool = "auto",
     ) -> None:
+        self.access = AccessPolicy.create(host, tuple(allow_origins), token)
         self.log_dir = log_dir
         self.out_dir = (
             Path(out_dir)
@@ -105,10 +117,10 @@ class App(RenderMixin):
         self._lesson_names = list(lessons)
         self.scenarios.update(lessons)
         if verbose:
-            self.server = viser.ViserServer(host=host, port=port, verbose=True)
+            self.server = guarded_viser_server(host, port, self.access, verbose=True)
         else:  # viser prints its banner whatever `verbose` says; serve() prints one line
             with contextlib.redirect_stdout(io.StringIO()):
-                self.server = viser.ViserServer(host=host, port=port, verbose=False)
+                self.server = guarded_viser_server(host, port, self.access, verbose=False)
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         scene = self.server.scene
         scene.set_up_direction("+z")
@@ -173,15 +185,16 @@ class App(RenderMixin):
                 "save screenshot (PNG)", icon=viser.Icon.CAMERA
             )
             self.shot_status = self.server.gui.add_markdown("")
-        self.shot_button.on_click(lambda ev: self.screenshot(ev.client))
+        self.screenshots = ScreenshotQueue(self.out_dir / "screenshots", on_done=self._shot_done)
+        self.shot_button.on_click(lambda ev: ev.client and self.request_screenshot(ev.client))
         self.last_screenshot: Path | None = None
         self.select_scenario(self._name)
 
     # ------------------------------------------------------------- control
     @property
     def url(self) -> str:
-        """http://host:port of the server."""
-        return f"http://{self.server.get_host()}:{self.server.get_port()}"
+        """http://host:port of the server (with ``/?token=…`` when it needs one)."""
+        return self.access.url(self.server.get_host(), self.server.get_port())
 
     @property
     def scenario(self) -> Scenario:
@@ -282,24 +295,40 @@ class App(RenderMixin):
             return self.set_overrides(lesson.overrides)
         return self.request_redraw()
 
+    def request_screenshot(self, client: viser.ClientHandle) -> Future[Path] | None:
+        """Start saving ``client``'s view as a PNG (the button); None while one is pending.
+
+        Returns at once (the render is awaited in a thread of :class:`ScreenshotQueue`).
+        """
+        fut = self.screenshots.request(client)
+        self.shot_status.content = (
+            "Rendering …" if fut is not None else "A screenshot is still being rendered."
+        )
+        return fut
+
+    def _shot_done(self, _client: viser.ClientHandle, path: Path | None, error: str) -> None:
+        if path is None:
+            self.shot_status.content = f"Screenshot failed: {md_text(error)}"
+            return
+        self.last_screenshot = path
+        self.shot_status.content = f"Saved {md_text(path)} (and sent as a download)."
+
     def screenshot(self, client: viser.ClientHandle | None = None) -> Path:
-        """Save the view of ``client`` (default: the first connected) as a PNG in out_dir.
+        """Save the view of ``client`` (default: the first connected) as a PNG; wait for it.
 
         Raises:
-            RuntimeError: no browser is connected (the browser renders the picture).
+            RuntimeError: no browser is connected (the browser renders the picture), a
+                screenshot of that tab is pending, or the render failed / timed out.
         """
-        from server.export import save_screenshot
-
         if client is None:
             clients = self.server.get_clients()
             if not clients:
                 raise RuntimeError("no browser connected: the screenshot is rendered by one")
             client = clients[min(clients)]
-        self.shot_status.content = "Rendering …"
-        path = save_screenshot(client, self.out_dir / "screenshots")
-        self.last_screenshot = path
-        self.shot_status.content = f"Saved `{path}` (and sent as a download)."
-        return path
+        fut = self.request_screenshot(client)
+        if fut is None:
+            raise RuntimeError("a screenshot of this browser tab is still being rendered")
+        return fut.result(timeout=self.screenshots.timeout + 30.0)
 
     def play_sweep(self) -> PlaybackSession:
         """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""
@@ -398,6 +427,8 @@ def start(
     log_dir: Path | None = DEMO_DIR,
     verbose: bool = False,
     out_dir: Path | None = None,
+    allow_origins: Sequence[str] = (),
+    token: str | bool = "auto",
 ) -> App:
     """Start the viewer without blocking; call ``app.stop()`` when done (see :class:`App`)."""
     return App(
@@ -408,6 +439,8 @@ def start(
         log_dir=log_dir,
         verbose=verbose,
         out_dir=out_dir,
+        allow_origins=allow_origins,
+        token=token,
     )
 
 
@@ -416,6 +449,8 @@ def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
     out_dir: str | Path | None = None,
+    allow_origins: Sequence[str] = (),
+    token: bool = True,
 ) -> int:
     """Serve the viewer until Ctrl-C (``ecmp-viz serve``).
 
@@ -426,10 +461,17 @@ def serve(
         host: interface to bind.
         port: TCP port.
         out_dir: where live recordings and screenshots go (default: a temp folder).
+        allow_origins: further origins allowed to open the websocket (``--allow-origin``).
+        token: require an access token off loopback (``--no-token``: False).
 
     Returns:
         0 after Ctrl-C; 2 (one line on stderr) when the log cannot be read.
     """
+    try:
+        access = AccessPolicy.create(host, tuple(allow_origins), "auto" if token else False)
+    except ValueError as exc:
+        print(f"ecmp-viz: error: {exc}", file=sys.stderr)
+        return 2
     loaded = None
     if log is not None:
         try:
@@ -446,7 +488,11 @@ def serve(
             port=port,
             log_dir=log_dir,
             out_dir=None if out_dir is None else Path(out_dir),
+            allow_origins=access.allowed_origins,
+            token=access.token or False,
         )
+        for line in exposure_warning(host, app.server.get_port(), app.access):
+            print(f"ecmp-viz: warning: {line}", file=sys.stderr)
         if loaded is not None:
             app.load_playback(loaded.frames, name=loaded.name)
             if app.panel.log is not None and Path(log).name in app.log_names:

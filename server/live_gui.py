@@ -14,6 +14,7 @@ Recordings are written with :func:`loaders.sim_log.write_log` (100 Hz, every
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -24,12 +25,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
+from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.scenario import Scenario
 from ecmp_viz.sim.live import LIVE_SCENARIOS, LiveSession, LiveSnapshot
 from ecmp_viz.sim.runner import scenario
 from ecmp_viz.wbc.qp import Strategies
 from server.live_runner import LiveRunner
+from server.md import md_text
 from server.playback import PlaybackFrame
 
 if TYPE_CHECKING:
@@ -42,6 +45,10 @@ PEAK_RANGE = (0.0, 600.0)
 DURATION_RANGE = (0.05, 1.0)
 #: Recordings are written at 100 Hz (every 10th 1 kHz tick), like the demo logs.
 RECORD_STRIDE = 10
+#: A dead simulation process is restarted at most this often per minute.
+MAX_RESTARTS = 3
+#: How long the status line says that the process was restarted [s].
+NOTICE_S = 20.0
 
 
 def snapshot_frame(snap: LiveSnapshot) -> PlaybackFrame:
@@ -201,6 +208,9 @@ class LiveMode:
         self._count = 0
         self._recording = False
         self._status_t = 0.0
+        #: A line the status shows until the given monotonic time (e.g. "restarted").
+        self._notice: tuple[str, float] | None = None
+        self._restarts: list[float] = []
         self.panel = LivePanel(gui, self)
 
     @property
@@ -217,11 +227,13 @@ class LiveMode:
         if runner is None:
             self._enter()
             self.panel.show_defaults_of(name)
-            self.panel.status.content = f"Starting {name} …"
+            self.panel.status.content = f"Starting {md_text(name)} …"
             if self.process:
                 from server.live_process import ProcessLiveRunner
 
-                runner = ProcessLiveRunner(name, strategies, on_snapshot=self._on_snapshot)
+                runner = ProcessLiveRunner(
+                    name, strategies, on_snapshot=self._on_snapshot, on_exit=self._child_exited
+                )
                 snap = runner.first_snapshot
             else:
                 session = LiveSession(name, strategies)
@@ -256,6 +268,35 @@ class LiveMode:
         if notify and self._leave is not None:
             self._leave()
 
+    def _child_exited(self, code: int | None) -> None:
+        """The simulation process died: restart the scenario and say so (in the reader thread).
+
+        A process that dies :data:`MAX_RESTARTS` times within a minute is not restarted.
+        """
+        with self._lock:
+            if self.runner is None or getattr(self.runner, "alive", True):
+                return  # stopped meanwhile, or already replaced by a running one
+            dead, self.runner = self.runner, None
+            self.snapshot = None
+        name = getattr(dead, "name", self.panel.scenario.value)
+        with contextlib.suppress(OSError, ValueError, RuntimeError):
+            dead.stop()  # close its pipes (the process is gone)
+        now = time.monotonic()
+        self._restarts = [t for t in self._restarts if now - t < 60.0] + [now]
+        why = f"the live simulation process died (exit code {code})"
+        _log.warning("%s", why)
+        if len(self._restarts) > MAX_RESTARTS:
+            self.panel.start.label = "start live session"
+            self.panel.status.content = f"Stopped: {why}, {MAX_RESTARTS + 1} times in a minute."
+            return
+        self.panel.status.content = f"Restarting: {why} …"
+        try:
+            self.start(name)
+        except (RuntimeError, OSError) as exc:
+            self.panel.status.content = f"Stopped: {why}; the restart failed: {md_text(exc)}"
+            return
+        self._notice = (f"⚠ restarted: {why}", time.monotonic() + NOTICE_S)
+
     def _on_snapshot(self, snap: LiveSnapshot) -> None:
         with self._lock:
             self.snapshot = snap
@@ -284,9 +325,14 @@ class LiveMode:
         """Switch strategies in the running session."""
         self.call("set_strategies", strategies)
 
-    def set_mu(self, mu: float) -> None:
-        """Change the controller's μ in the running session."""
-        self.call("set_mu", mu)
+    def set_mu(self, mu: float) -> bool:
+        """Change the controller's μ in the running session; False (and said so) if refused."""
+        try:
+            self.call("set_mu", mu)
+        except EcmpVizError as exc:
+            self._notice = (f"μ refused: {md_text(exc)}", time.monotonic() + NOTICE_S)
+            return False
+        return True
 
     def toggle_pause(self) -> bool:
         """Pause / resume; returns whether it is paused now."""
@@ -320,7 +366,9 @@ class LiveMode:
         self.last_recording = path
         self.panel.replay.disabled = False
         self.panel.analyse.disabled = False
-        self.panel.status.content = f"Recorded **{name}** ({len(record['time_ns'])} ticks)."
+        self.panel.status.content = (
+            f"Recorded **{md_text(name)}** ({len(record['time_ns'])} ticks)."
+        )
         return path
 
     def replay(self) -> object:
@@ -337,7 +385,7 @@ class LiveMode:
         from loaders.analyze import analyze_log  # only when asked
 
         out = self.last_recording.with_suffix("")
-        self.panel.status.content = f"Analysing {self.last_recording.name} …"
+        self.panel.status.content = f"Analysing {md_text(self.last_recording.name)} …"
         analyze_log(self.last_recording, out, workers=1)
         self.last_analysis = out / "analysis.mcap"
         self.stop()
@@ -356,8 +404,10 @@ class LiveMode:
         st = r.stats
         state = "paused" if r.paused else ("**fell** (reset)" if snap.fallen else "running")
         rec = " · ● recording" if self._recording else ""
+        if self._notice is not None and now < self._notice[1]:
+            rec += f"  \n{self._notice[0]}"
         self.panel.status.content = (
-            f"{snap.scenario} · t = **{snap.t_s:.2f} s** · {state} · RTF {st.rtf:.2f}"
-            f" (dropped {st.dropped_s:.2f} s) · phase **{snap.phase}** · "
-            f"{', '.join(snap.strategies)}{rec}"
+            f"{md_text(snap.scenario)} · t = **{snap.t_s:.2f} s** · {state} · RTF {st.rtf:.2f}"
+            f" (dropped {st.dropped_s:.2f} s) · phase **{md_text(snap.phase)}** · "
+            f"{md_text(', '.join(snap.strategies))}{rec}"
         )
