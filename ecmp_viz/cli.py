@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from ecmp_viz.errors import EcmpVizError
 
@@ -75,34 +76,47 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return int(analyze_command(args) or 0)
 
 
+def _run_import(fn: Any, *args: Any, **kwargs: Any) -> int:
+    """Run an importer; its warnings become one stderr line each and a JSON list."""
+    import warnings
+
+    from loaders.errors import LogWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LogWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        out = fn(*args, **kwargs)
+    msgs = [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, LogWarning)]
+    for m in msgs:
+        print(f"ecmp-viz: warning: {m}", file=sys.stderr)
+    print(json.dumps({"out": str(out), "warnings": msgs}))
+    return 0
+
+
 def _cmd_import_ros2(args: argparse.Namespace) -> int:
     from loaders.ros2 import import_ros2_bag
 
-    out = import_ros2_bag(args.bag, args.mapping, args.out)
-    print(json.dumps({"out": str(out)}))
-    return 0
+    return _run_import(import_ros2_bag, args.bag, args.mapping, args.out)
 
 
 def _cmd_import_rollout(args: argparse.Namespace) -> int:
-    from loaders.rollout import import_rollout
+    from loaders.rollout import import_rollout, load_feet_file
 
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
-    try:
-        with open(args.feet, "rb") as fh:
-            feet = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise CliError(f"--feet: {args.feet}: cannot read ({exc})") from None
-    feet = feet.get("feet", feet)
-    if not isinstance(feet, dict) or not feet:
-        raise CliError(
-            f"--feet: {args.feet}: expected a [feet] table of contact name = {{frame = ...}}"
-        )
-    out = import_rollout(args.rollout, args.model, args.out, feet=feet, delta_z_m=args.delta_z)
-    print(json.dumps({"out": str(out)}))
-    return 0
+    doc = load_feet_file(args.feet)
+    opts = doc.get("options", {})
+    return _run_import(
+        import_rollout,
+        args.rollout,
+        args.model,
+        args.out,
+        feet=doc["feet"],
+        delta_z_m=args.delta_z if args.delta_z is not None else opts.get("delta_z_m"),
+        force_threshold_N=opts.get("force_threshold_N"),
+        force_scale=opts.get("force_scale", 1.0),
+        rename=doc.get("joints", {}).get("rename"),
+        quaternion_order=args.quat_order or opts.get("quaternion_order"),
+        tags=doc.get("tags"),
+    )
 
 
 class _Parser(argparse.ArgumentParser):
@@ -158,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     s.set_defaults(func=_cmd_analyze)
 
-    s = sub.add_parser("import-ros2", help="convert a ROS 2 bag (MCAP, CDR) into an ecmp-viz log")
+    s = sub.add_parser("import-ros2", help="convert a ROS 2 bag (directory, .mcap, .db3, .zstd) into an ecmp-viz log")
     s.add_argument("bag")
     s.add_argument("--mapping", required=True, help="TOML naming topics, URDF and feet")
     s.add_argument("--out", required=True)
@@ -169,6 +183,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--model", required=True, help="the robot's URDF or MJCF")
     s.add_argument("--feet", required=True, help="TOML: [feet] name = {frame = 'link', ...}")
     s.add_argument("--delta-z", type=float, default=None, dest="delta_z")
+    s.add_argument(
+        "--quat-order",
+        choices=("wxyz", "xyzw"),
+        default=None,
+        dest="quat_order",
+        help="order of qpos[:, 3:7] (default wxyz, MuJoCo's; checked for plausibility)",
+    )
     s.add_argument("--out", required=True)
     s.set_defaults(func=_cmd_import_rollout)
     return p

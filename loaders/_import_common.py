@@ -18,13 +18,62 @@ from typing import Any
 
 import numpy as np
 
-from loaders._robot import RobotModel, base_rotation, urdf_foot_boxes
+from loaders import _toml as T
+from loaders._robot import RobotModel, base_rotation
 from loaders._rot import quat_from_matrix
-from loaders.errors import MappingError
+from loaders.errors import ImporterWarning, MappingError
 from loaders.schema import ContactSpec, LogMeta
 from loaders.writer import LogWriter
 
 G = 9.81
+
+#: Keys of one ``[feet.<name>]`` entry (both importers).
+FOOT_KEYS = {
+    "frame": T.string,
+    "half_length_x_m": T.positive,
+    "half_length_y_m": T.positive,
+    "offset_m": T.vector3,
+    "mu": T.nonnegative,
+}
+#: ``[joints]``: ``rename = {log_name = "model_name"}``.
+JOINTS_SCHEMA = {"rename": T.table_of(T.string)}
+#: ``[options]`` of both importers (``quaternion_order`` is read by rollouts only).
+OPTIONS_SCHEMA = {
+    "delta_z_m": T.positive,
+    "force_threshold_N": T.nonnegative,
+    "force_scale": T.number,
+    "quaternion_order": T.one_of("wxyz", "xyzw"),
+}
+#: Σ f_z / m(g + a_z) outside [1 − tol, 1 + tol] is reported (:func:`check_force_convention`).
+FORCE_RATIO_TOL = 0.15
+
+
+def load_robot(path: str | Path, source: str | Path | None = None) -> Any:
+    """The robot's kinematics: pinocchio, or MuJoCo for MJCF that pinocchio cannot represent.
+
+    A URDF is read by pinocchio. An MJCF is read by pinocchio only when its
+    joints come out one to one (same names, one degree of freedom each) with
+    the same total mass as MuJoCo compiles; otherwise (several hinges in one
+    body, which pinocchio merges into a composite joint; ball joints;
+    inertia from geoms) MuJoCo computes CoM and momentum
+    (:class:`loaders.mjcf_kinematics.MujocoKinematics`).
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".urdf":
+        return RobotModel(p, source=source)
+    from loaders.mjcf_kinematics import MujocoKinematics
+
+    mj = MujocoKinematics(p, source=source)
+    try:
+        pin_model = RobotModel(p, source=source)
+    except MappingError:
+        return mj
+    faithful = (
+        pin_model.joint_names == mj.joint_names
+        and all(n == 1 for n in pin_model._nq)
+        and abs(pin_model.mass_kg - mj.mass_kg) <= 1e-6 * mj.mass_kg
+    )
+    return pin_model if faithful else mj
 
 
 @dataclass(frozen=True)
@@ -54,32 +103,36 @@ def make_feet(
     feet: Mapping[str, Mapping[str, Any]],
     source: str | Path,
     field: str = "feet",
+    schema: Mapping[str, Any] | None = None,
 ) -> list[Foot]:
     """Build the feet from ``{name: {"frame": link, "half_length_x_m"?, ...}}``.
 
-    Without sizes, the largest collision box of the link (URDF) gives the sole.
+    Every key and type is checked (:data:`FOOT_KEYS`). Without sizes, the
+    model gives the sole (``robot.foot_sole``): the largest collision box of a
+    URDF link; the lowest collision geom of an MJCF body (box, sphere, capsule).
 
     Raises:
-        MappingError: unknown frame, or no size and no collision box.
+        MappingError: unknown key or frame, a non-numeric size, or no size and
+            no collision geometry.
     """
-    boxes = urdf_foot_boxes(robot.path) if robot.format == "urdf" else {}
+    feet = T.check(feet, {"*": schema or FOOT_KEYS}, source, field + ".")
     out = []
     for name, spec in feet.items():
         frame = spec.get("frame")
-        if not isinstance(frame, str):
+        if frame is None:
             raise MappingError(source, f"{field}.{name}.frame", "missing (a link or frame name)")
         fid = robot.frame_id(frame, f"{field}.{name}.frame")
         hx, hy = spec.get("half_length_x_m"), spec.get("half_length_y_m")
         p = np.asarray(spec.get("offset_m", (0.0, 0.0, 0.0)), dtype=float)
         R = np.eye(3)
         if hx is None or hy is None:
-            box = boxes.get(frame)
+            box = robot.foot_sole(frame)
             if box is None:
                 raise MappingError(
                     source,
                     f"{field}.{name}",
-                    f"no half_length_x_m/half_length_y_m and link {frame!r} has no collision box",
-                    sorted(boxes),
+                    f"no half_length_x_m/half_length_y_m and link {frame!r} has no collision "
+                    "geometry to take them from",
                 )
             hx, hy, p, R = (
                 box.half_length_x_m,
@@ -89,6 +142,44 @@ def make_feet(
             )
         out.append(Foot(name, fid, p, R, float(hx), float(hy), float(spec.get("mu", 0.7))))
     return out
+
+
+def check_force_convention(
+    total_force_N: np.ndarray, com_acc_mps2: np.ndarray, mass_kg: float, source: str | Path
+) -> float | None:
+    """Hold the measured contact forces against the momentum balance Σf = m(g + a) (eq. 10).
+
+    Uses the frames where m(g + a_z) > mg/2 (not in flight) and the median of
+    Σf_z / m(g + a_z) there, robust to pushes and impacts. Warns
+    (:class:`ImporterWarning`) when the forces look negated or scaled.
+
+    Returns:
+        the ratio, or None when too few frames carry weight.
+    """
+    need = mass_kg * (com_acc_mps2[:, 2] + G)
+    fz = total_force_N[:, 2]
+    sel = np.isfinite(need) & np.isfinite(fz) & (need > 0.5 * mass_kg * G)
+    if sel.sum() < max(5, 0.2 * len(need)):
+        return None
+    k = float(np.median(fz[sel] / need[sel]))
+    import warnings
+
+    if k < -0.5:
+        warnings.warn(
+            f"{source}: contact forces look negated: Σf_z ≈ {k:.2f}·m(g + a_z) over "
+            f"{int(sel.sum())} frames; set options.force_scale = -1 (or fix the sensor sign)",
+            ImporterWarning,
+            stacklevel=3,
+        )
+    elif abs(k - 1.0) > FORCE_RATIO_TOL:
+        warnings.warn(
+            f"{source}: contact forces look scaled by {k:.3g}: Σf_z ≈ {k:.3g}·m(g + a_z) over "
+            f"{int(sel.sum())} frames (wrong units, or feet missing from the mapping?); "
+            f"options.force_scale = {1 / k:.4g} would undo it",
+            ImporterWarning,
+            stacklevel=3,
+        )
+    return k
 
 
 def _as6(w: np.ndarray) -> np.ndarray:
@@ -128,11 +219,13 @@ def write_imported_log(
     push_point_m: np.ndarray | None = None,
     delta_z_m: float | None = None,
     force_threshold_N: float | None = None,
+    force_scale: float = 1.0,
     height_threshold_m: float = 0.01,
     speed_threshold_mps: float = 0.1,
     source: str = "import",
     tags: Mapping[str, Any] | None = None,
     embed_model: bool = True,
+    source_path: str | Path | None = None,
 ) -> Path:
     """Compute centroidal quantities and contacts, and write our log format.
 
@@ -147,6 +240,9 @@ def write_imported_log(
         push_force_N, push_point_m: (T, 3) external push, if known.
         delta_z_m: DCM Δz [m]; default the mean CoM height above the soles at t0.
         force_threshold_N: a foot is active above this normal force (default 5 % of mg).
+        force_scale: factor applied to the measured wrenches (-1 flips a sensor sign);
+            the result is checked against the momentum balance
+            (:func:`check_force_convention`).
 
     Returns:
         the output path.
@@ -164,7 +260,9 @@ def write_imported_log(
     sole_p = np.zeros((T, len(feet), 3))
     sole_R = np.zeros((T, len(feet), 3, 3))
     wrench_frames = dict(wrench_frames or {})
-    world_wrenches = {k: np.array(v, dtype=float) for k, v in (wrenches or {}).items()}
+    world_wrenches = {
+        k: float(force_scale) * np.array(v, dtype=float) for k, v in (wrenches or {}).items()
+    }
     for k_ in wrench_frames:
         if k_ in world_wrenches:
             world_wrenches[k_] = _as6(world_wrenches[k_])
@@ -185,8 +283,18 @@ def write_imported_log(
                 world_wrenches[f.name][k] = np.concatenate([fw, tw])
     tau_c = _diff(L, t_s)
     acc = _diff(vcom, t_s)
+    if world_wrenches and all(f.name in world_wrenches for f in feet):
+        total = sum(_as6(world_wrenches[f.name])[:, :3] for f in feet)
+        check_force_convention(np.asarray(total), acc, robot.mass_kg, source_path or source)
     if delta_z_m is None:
         delta_z_m = float(com[0, 2] - sole_p[0, :, 2].mean()) if feet else float(com[0, 2])
+        field = "Δz from the CoM height above the soles at t0"
+    else:
+        field = "delta_z_m (--delta-z / options.delta_z_m)"
+    if not (math.isfinite(delta_z_m) and delta_z_m > 0):
+        raise MappingError(
+            source_path or source, field, f"must be a positive finite height [m], got {delta_z_m}"
+        )
     b = math.sqrt(delta_z_m / G)
     dcm = com + b * vcom
     weight = robot.mass_kg * G

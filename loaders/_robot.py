@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+import difflib
+import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from loaders._rot import matrix_from_quat
-from loaders.errors import MappingError
+from loaders.errors import ImporterWarning, MappingError
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,15 @@ class RobotModel:
         self.mass_kg = float(pin.computeTotalMass(m))
         self.frame_names = tuple(f.name for f in m.frames)
         self._src = src
+        self._boxes: dict[str, FootBox] | None = None
+
+    def foot_sole(self, frame: str) -> FootBox | None:
+        """The sole of a link from the model: its largest collision box (URDF), or None."""
+        if self.format != "urdf":
+            return None
+        if self._boxes is None:
+            self._boxes = urdf_foot_boxes(self.path)
+        return self._boxes.get(frame)
 
     def frame_id(self, name: str, field: str) -> int:
         """Pinocchio frame id; unknown names raise MappingError listing valid ones."""
@@ -117,18 +128,14 @@ class RobotModel:
             )
         return self.model.getFrameId(name)
 
-    def joint_order(self, names: Sequence[str], field: str) -> np.ndarray:
-        """Index into ``names`` of each model joint; unknown or missing names raise."""
-        pos = {n: i for i, n in enumerate(names)}
-        unknown = [n for n in names if n not in self.joint_names]
-        if unknown:
-            raise MappingError(self._src, field, f"unknown joint(s) {unknown}", self.joint_names)
-        missing = [n for n in self.joint_names if n not in pos]
-        if missing:
-            raise MappingError(
-                self._src, field, f"joint(s) {missing} of the model have no data", self.joint_names
-            )
-        return np.array([pos[n] for n in self.joint_names])
+    def joint_order(
+        self,
+        names: Sequence[str],
+        field: str,
+        rename: Mapping[str, str] | None = None,
+    ) -> np.ndarray:
+        """Index into ``names`` of each model joint (:func:`match_joints`)."""
+        return match_joints(self.joint_names, names, field, self._src, self.path.name, rename)
 
     def configuration(
         self, p_base: np.ndarray, q_base_wxyz: np.ndarray, qj: np.ndarray
@@ -174,6 +181,62 @@ class RobotModel:
         """(position, rotation) of a frame after :meth:`centroidal` (world)."""
         M = self.data.oMf[fid]
         return M.translation.copy(), M.rotation.copy()
+
+
+def match_joints(
+    model_joints: Sequence[str],
+    names: Sequence[str],
+    field: str,
+    source: str | Path,
+    model_name: str,
+    rename: Mapping[str, str] | None = None,
+) -> np.ndarray:
+    """Index into ``names`` (the log's joints) of each model joint, in model order.
+
+    ``rename`` maps log names to model names (the ``[joints.rename]`` table).
+    Log joints the model lacks (grippers, passive wheels) are ignored with an
+    :class:`ImporterWarning`; a model joint without data is a MappingError
+    naming, for each, the closest log names (difflib).
+    """
+    rename = dict(rename or {})
+    bad = [k for k, v in rename.items() if v not in model_joints]
+    if bad:
+        raise MappingError(
+            source, "joints.rename", f"renames to joint(s) not in {model_name}: "
+            f"{[rename[k] for k in bad]}", model_joints
+        )
+    mapped = [rename.get(str(n), str(n)) for n in names]
+    pos: dict[str, int] = {}
+    for i, n in enumerate(mapped):
+        if n in pos:
+            raise MappingError(source, field, f"joint {n!r} appears twice (after renaming)")
+        pos[n] = i
+    extra = [n for n in names if rename.get(str(n), str(n)) not in model_joints]
+    if extra:
+        warnings.warn(
+            f"{source}: {field}: {len(extra)} joint(s) not in {model_name} ignored: "
+            f"{', '.join(map(str, extra[:8]))}{' …' if len(extra) > 8 else ''}",
+            ImporterWarning,
+            stacklevel=3,
+        )
+    missing = [n for n in model_joints if n not in pos]
+    if missing:
+        unused = [n for n in mapped if n not in model_joints]
+        hints = []
+        for n in missing[:6]:
+            close = difflib.get_close_matches(n, unused, n=3, cutoff=0.5) or (
+                difflib.get_close_matches(n, mapped, n=3, cutoff=0.6)
+            )
+            hints.append(f"{n!r} (closest in the log: {', '.join(close) or 'none'})")
+        tail = f"; log joints not in the model: {', '.join(unused[:8])}" if unused else ""
+        raise MappingError(
+            source,
+            field,
+            f"{len(missing)} joint(s) of {model_name} have no data: {'; '.join(hints)}"
+            f"{' …' if len(missing) > 6 else ''}{tail}; map names with [joints.rename] "
+            'log_name = "model_name"',
+        )
+    return np.array([pos[n] for n in model_joints], dtype=int)
 
 
 def base_rotation(q_wxyz: np.ndarray) -> np.ndarray:

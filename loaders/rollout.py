@@ -24,35 +24,149 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from loaders._import_common import make_feet, write_imported_log
-from loaders._robot import RobotModel, base_rotation
-from loaders.errors import MappingError, RolloutError
+from loaders._import_common import (
+    FOOT_KEYS,
+    JOINTS_SCHEMA,
+    OPTIONS_SCHEMA,
+    load_robot,
+    make_feet,
+    write_imported_log,
+)
+from loaders._robot import base_rotation
+from loaders import _toml as T
+from loaders.errors import ImporterWarning, MappingError, RolloutError
 
 TAG_KEYS = ("policy", "seed", "task", "env", "checkpoint")
+
+
+#: An array of a rollout may not be larger than this (checked on its header) [bytes].
+MAX_ARRAY_BYTES = 2 << 30
+NPY_MAGIC = b"\x93NUMPY"
 
 
 def load_rollout_arrays(path: str | Path) -> dict[str, Any]:
     """Arrays of a rollout file (``.npz`` or ``.mcap``), without interpreting them.
 
+    ``.npz`` members are read with numpy's ``.npy`` format reader after their
+    header was checked: object arrays (pickles) are refused, and so is any
+    array whose header claims more than :data:`MAX_ARRAY_BYTES` or more bytes
+    than the member holds (a crafted header would otherwise allocate it).
+
     Raises:
-        RolloutError: unreadable file, or object arrays (pickles are refused).
+        RolloutError: unreadable file, a plain ``.npy``, object arrays, or a
+            header that does not fit its data.
     """
     path = Path(path)
     if path.suffix.lower() == ".mcap":
         return _load_mcap(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except ValueError as e:  # object arrays need pickle: refused
-        raise RolloutError(path, f"cannot read without pickle: {e}") from None
-    except (OSError, zipfile.BadZipFile, EOFError) as e:
+        with open(path, "rb") as fh:
+            head = fh.read(6)
+    except OSError as e:
+        raise RolloutError(path, f"cannot read: {e.strerror or e}") from None
+    if head == NPY_MAGIC:
+        raise RolloutError(
+            path, "a plain .npy array, not a rollout: save the arrays by name with "
+            "np.savez(path, qpos=..., time_s=..., ...)"
+        )
+    try:
+        with zipfile.ZipFile(path) as z:
+            return {_member_name(i.filename): _read_member(path, z, i) for i in z.infolist()}
+    except (OSError, zipfile.BadZipFile, EOFError, zlib.error, NotImplementedError) as e:
         raise RolloutError(path, f"not a readable .npz: {e}") from None
+
+
+def _member_name(filename: str) -> str:
+    return filename[:-4] if filename.endswith(".npy") else filename
+
+
+def _read_member(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
+    name = _member_name(info.filename)
+    with z.open(info) as f:
+        try:
+            version = np.lib.format.read_magic(f)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+            else:
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        except ValueError as e:
+            raise RolloutError(path, f"array {name!r}: not a .npy member ({e})") from None
+        if dtype.hasobject:
+            raise RolloutError(path, f"array {name!r} holds Python objects: cannot read without "
+                               "pickle (refused); save numbers and strings only")
+        nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if nbytes > MAX_ARRAY_BYTES or nbytes > info.file_size:
+            raise RolloutError(path, f"array {name!r}: header claims shape {shape} "
+                               f"({nbytes} bytes) but the member holds {info.file_size} bytes")
+    with z.open(info) as f:
+        try:
+            return np.lib.format.read_array(f, allow_pickle=False)
+        except ValueError as e:
+            raise RolloutError(path, f"array {name!r}: {e}") from None
+
+
+def _numeric(src: Path, a: Mapping[str, Any], key: str, ndim: int | None = None) -> np.ndarray:
+    """A finite float array ``a[key]``; names the array when it is not one."""
+    x = np.asarray(a[key])
+    if x.dtype.kind not in "biuf":
+        raise RolloutError(src, f"{key} must be numeric, got dtype {x.dtype}")
+    x = x.astype(float)
+    if ndim is not None and x.ndim != ndim:
+        raise RolloutError(src, f"{key} must have {ndim} dimension(s), got shape {x.shape}")
+    if not np.all(np.isfinite(x)):
+        k = int(np.argwhere(~np.isfinite(x))[0][0]) if x.ndim else 0
+        raise RolloutError(src, f"{key} has non-finite values (first at index {k})")
+    return x
+
+
+def _strings(src: Path, a: Mapping[str, Any], key: str) -> list[str]:
+    x = np.asarray(a[key])
+    if x.ndim != 1 or x.dtype.kind not in "US":
+        raise RolloutError(src, f"{key} must be a 1-D array of strings, got {x.dtype} {x.shape}")
+    return [v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v) for v in x.tolist()]
+
+
+def base_quaternions(
+    src: Path, q: np.ndarray, order: str | None
+) -> np.ndarray:
+    """Base quaternions as w, x, y, z from ``order`` (default ``"wxyz"``), checked.
+
+    Plausibility: a humanoid's base is upright most of the time. If the given
+    (or default) order tilts the base by more than 60° in most steps while the
+    other order keeps it within 30° in 90 % of them, the order is wrong: an
+    error when the order was not given, a warning when it was.
+    """
+    import warnings
+
+    norm = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-2)
+    if len(bad):
+        raise RolloutError(src, f"qpos[:, 3:7] must be unit quaternions; step {bad[0]} has norm "
+                           f"{norm[bad[0]]:.4g}")
+    wxyz = q if (order or "wxyz") == "wxyz" else q[:, [3, 0, 1, 2]]
+    other = q[:, [3, 0, 1, 2]] if (order or "wxyz") == "wxyz" else q
+    up = lambda qq: 1 - 2 * (qq[:, 1] ** 2 + qq[:, 2] ** 2)  # noqa: E731  R[2, 2]
+    given_ok = float(np.mean(up(wxyz) > np.cos(np.radians(60))))
+    other_ok = float(np.mean(up(other) > np.cos(np.radians(30))))
+    used, alt = order or "wxyz", "xyzw" if (order or "wxyz") == "wxyz" else "wxyz"
+    if given_ok < 0.5 and other_ok >= 0.9:
+        msg = (f"base quaternions read as {used} tilt the base over 60° in "
+               f"{100 * (1 - given_ok):.0f}% of steps; read as {alt} it stays upright")
+        if order is None:
+            raise RolloutError(src, f"{msg}: pass --quat-order {alt} (options.quaternion_order)")
+        warnings.warn(f"{src}: {msg}; check quaternion_order", ImporterWarning, stacklevel=3)
+    elif np.allclose(np.abs(wxyz[0]), [0, 0, 0, 1], atol=1e-6):
+        warnings.warn(f"{src}: the first base quaternion read as {used} is a 180° yaw, "
+                      f"the identity as {alt}: check the quaternion order", ImporterWarning,
+                      stacklevel=3)
+    return wxyz
 
 
 def _load_mcap(path: Path) -> dict[str, Any]:
@@ -72,8 +186,8 @@ def _load_mcap(path: Path) -> dict[str, Any]:
                 else:
                     d.setdefault("time_s", m.log_time * 1e-9)
                     rows.append(d)
-    except (McapError, OSError, ValueError, EOFError) as e:
-        raise RolloutError(path, f"cannot read MCAP rollout: {e}") from None
+    except (McapError, OSError, ValueError, EOFError, RecursionError) as e:
+        raise RolloutError(path, f"cannot read MCAP rollout: {type(e).__name__}: {e}") from None
     if not rows:
         raise RolloutError(path, "no /rollout/step messages")
     out: dict[str, Any] = {k: np.asarray(v) for k, v in info.items()}
@@ -83,6 +197,34 @@ def _load_mcap(path: Path) -> dict[str, Any]:
         except (KeyError, ValueError, TypeError):
             raise RolloutError(path, f"/rollout/step: field {k!r} missing or ragged") from None
     return out
+
+
+FEET_FILE_SCHEMA = {
+    "feet": {"*": FOOT_KEYS},
+    "joints": JOINTS_SCHEMA,
+    "options": OPTIONS_SCHEMA,
+    "tags": {"*": T.scalar},
+}
+
+
+def load_feet_file(path: str | Path) -> dict[str, Any]:
+    """Read ``import-rollout --feet``: ``[feet]``, optional ``[joints]``, ``[options]``, ``[tags]``.
+
+    A file without a ``[feet]`` table is taken as the feet table itself (the
+    older form ``left_foot = {frame = ...}``). Every key and type is checked.
+
+    Raises:
+        MappingError: unreadable, unknown key (listing the valid ones), wrong type,
+            or no feet.
+    """
+    path = Path(path)
+    doc = T.read_toml(path, "--feet")
+    if "feet" not in doc:
+        doc = {"feet": doc}
+    doc = T.check(doc, FEET_FILE_SCHEMA, path)
+    if not doc["feet"]:
+        raise MappingError(path, "feet", "no feet: add [feet] left_foot = {frame = \"...\"}")
+    return doc
 
 
 def import_rollout(
@@ -96,71 +238,93 @@ def import_rollout(
     height_threshold_m: float = 0.01,
     speed_threshold_mps: float = 0.1,
     tags: Mapping[str, Any] | None = None,
+    rename: Mapping[str, str] | None = None,
+    quaternion_order: str | None = None,
+    force_scale: float = 1.0,
 ) -> Path:
     """Convert a rollout into an ecmp_viz log.
 
     Args:
         src: rollout ``.npz`` or ``.mcap``.
-        model: the robot's URDF or MJCF.
+        model: the robot's URDF or MJCF (an MJCF that pinocchio cannot represent
+            is computed by MuJoCo, :func:`loaders._import_common.load_robot`).
         out: output ``.mcap``.
         feet: ``{contact name: {"frame": link, optional "half_length_x_m",
-            "half_length_y_m", "offset_m", "mu"}}``; sizes default to the link's
-            collision box.
-        delta_z_m, force_threshold_N, height_threshold_m, speed_threshold_mps: see
-            :func:`loaders._import_common.write_imported_log`.
+            "half_length_y_m", "offset_m", "mu"}}``; sizes default to the model's
+            sole geometry.
+        delta_z_m, force_threshold_N, height_threshold_m, speed_threshold_mps, force_scale:
+            see :func:`loaders._import_common.write_imported_log`.
         tags: extra tags for the log metadata.
+        rename: log joint name -> model joint name.
+        quaternion_order: ``"wxyz"`` or ``"xyzw"`` for ``qpos[:, 3:7]``; None means
+            ``"wxyz"`` with a plausibility check (:func:`base_quaternions`).
 
     Raises:
-        RolloutError: missing arrays or wrong shapes (names the array).
-        MappingError: joint or frame names that the model does not have (lists valid ones).
+        RolloutError: missing arrays, wrong shapes or types (names the array).
+        MappingError: joint or frame names that the model does not have (lists the closest).
     """
     src = Path(src)
     a = load_rollout_arrays(src)
-    robot = RobotModel(model, source=src)
+    robot = load_robot(model, source=src)
     if "qpos" not in a:
         raise RolloutError(src, f"missing array 'qpos' (found: {', '.join(sorted(a))})")
-    qpos = np.asarray(a["qpos"], dtype=float)
-    if qpos.ndim != 2 or qpos.shape[1] < 8:
+    qpos = _numeric(src, a, "qpos")
+    if qpos.ndim != 2 or qpos.shape[1] < 8 or qpos.shape[0] < 1:
         raise RolloutError(src, f"qpos must be (T, 7 + n), got {qpos.shape}")
-    T, n = qpos.shape[0], qpos.shape[1] - 7
+    T_, n = qpos.shape[0], qpos.shape[1] - 7
     if "time_s" in a:
-        t_s = np.asarray(a["time_s"], dtype=float).reshape(-1)
+        t_s = _numeric(src, a, "time_s").reshape(-1)
     elif "dt_s" in a:
-        t_s = np.arange(T) * float(a["dt_s"])
+        dt = _numeric(src, a, "dt_s")
+        if dt.size != 1 or not float(dt.reshape(-1)[0]) > 0:
+            raise RolloutError(src, f"dt_s must be one positive number, got shape {dt.shape}")
+        t_s = np.arange(T_) * float(dt.reshape(-1)[0])
     else:
         raise RolloutError(src, "need 'time_s' (T,) or 'dt_s'")
-    if t_s.shape != (T,) or (T > 1 and not np.all(np.diff(t_s) > 0)):
-        raise RolloutError(src, f"time_s must be ({T},) and strictly increasing")
-    names = [str(x) for x in a["joint_names"]] if "joint_names" in a else list(robot.joint_names)
+    if t_s.shape != (T_,) or (T_ > 1 and not np.all(np.diff(t_s) > 0)):
+        raise RolloutError(src, f"time_s must be ({T_},) and strictly increasing")
+    if np.any(np.abs(t_s) > 1e9):
+        raise RolloutError(src, "time_s beyond 1e9 s: give seconds from the start")
+    names = _strings(src, a, "joint_names") if "joint_names" in a else list(robot.joint_names)
     if len(names) != n:
         raise RolloutError(src, f"qpos has {n} joints, joint_names {len(names)}")
-    order = robot.joint_order(names, "joint_names")
+    order = robot.joint_order(names, "joint_names", rename)
     qj = qpos[:, 7:][:, order]
-    p_base, q_base = qpos[:, 0:3], qpos[:, 3:7]
+    p_base = qpos[:, 0:3]
+    q_base = base_quaternions(src, qpos[:, 3:7], quaternion_order)
     v_world = w_world = dqj = None
     if "qvel" in a:
-        qvel = np.asarray(a["qvel"], dtype=float)
-        if qvel.shape != (T, 6 + n):
-            raise RolloutError(src, f"qvel must be ({T}, {6 + n}), got {qvel.shape}")
+        qvel = _numeric(src, a, "qvel")
+        if qvel.shape != (T_, 6 + n):
+            raise RolloutError(src, f"qvel must be ({T_}, {6 + n}), got {qvel.shape}")
         v_world = qvel[:, 0:3]
-        w_world = np.stack([base_rotation(q_base[k]) @ qvel[k, 3:6] for k in range(T)])
+        w_world = np.stack([base_rotation(q_base[k]) @ qvel[k, 3:6] for k in range(T_)])
         dqj = qvel[:, 6:][:, order]
     feet_list = make_feet(robot, feet, src)
     wrenches = None
     if "contact_forces" in a:
-        cf = np.asarray(a["contact_forces"], dtype=float)
-        cn = [str(x) for x in a.get("contact_names", [f.name for f in feet_list])]
-        if cf.ndim != 3 or cf.shape[0] != T or cf.shape[1] != len(cn) or cf.shape[2] not in (3, 6):
-            raise RolloutError(src, f"contact_forces must be ({T}, {len(cn)}, 3|6), got {cf.shape}")
+        cf = _numeric(src, a, "contact_forces")
+        cn = _strings(src, a, "contact_names") if "contact_names" in a else [
+            f.name for f in feet_list]
+        if cf.ndim != 3 or cf.shape[0] != T_ or cf.shape[1] != len(cn) or cf.shape[2] not in (3, 6):
+            raise RolloutError(src, f"contact_forces must be ({T_}, {len(cn)}, 3|6), got {cf.shape}")
         unknown = [c for c in cn if c not in feet]
         if unknown:
             raise MappingError(src, "contact_names", f"unknown contact(s) {unknown}", list(feet))
         wrenches = {c: cf[:, j] for j, c in enumerate(cn)}
+    push = {}
+    for k in ("push_force_N", "push_point_m"):
+        if k in a:
+            push[k] = _numeric(src, a, k)
+            if push[k].shape != (T_, 3):
+                raise RolloutError(src, f"{k} must be ({T_}, 3), got {push[k].shape}")
     all_tags: dict[str, Any] = {"rollout": src.name}
     for k in TAG_KEYS:
         if k in a and np.ndim(a[k]) == 0:
             v = a[k].item()
             all_tags[k] = v if isinstance(v, (str, int, float, bool)) else str(v)
+            if isinstance(v, float) and not np.isfinite(v):
+                all_tags[k] = str(v)
     all_tags.update(tags or {})
     return write_imported_log(
         out,
@@ -174,12 +338,14 @@ def import_rollout(
         w_base_world=w_world,
         dqj=dqj,
         wrenches=wrenches,
-        push_force_N=a.get("push_force_N"),
-        push_point_m=a.get("push_point_m"),
+        push_force_N=push.get("push_force_N"),
+        push_point_m=push.get("push_point_m"),
         delta_z_m=delta_z_m,
         force_threshold_N=force_threshold_N,
+        force_scale=force_scale,
         height_threshold_m=height_threshold_m,
         speed_threshold_mps=speed_threshold_mps,
         source="rollout",
         tags=all_tags,
+        source_path=src,
     )

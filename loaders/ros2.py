@@ -27,21 +27,24 @@ interpolated (linearly; quaternions normalised) or held at those instants.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from loaders._import_common import make_feet, write_imported_log
-from loaders._robot import RobotModel, base_rotation
+from loaders import _toml as T
+from loaders._bag import read_bag
+from loaders._import_common import (
+    FOOT_KEYS,
+    JOINTS_SCHEMA,
+    OPTIONS_SCHEMA,
+    load_robot,
+    make_feet,
+    write_imported_log,
+)
+from loaders._robot import base_rotation
 from loaders.errors import ImporterWarning, MappingError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 needs the tomli backport
-    import tomli as tomllib
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH = "geometry_msgs/msg/WrenchStamped"
@@ -49,20 +52,32 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 TF = "tf2_msgs/msg/TFMessage"
 
 
+FOOT_SCHEMA = {**FOOT_KEYS, "wrench_topic": T.string, "wrench_frame": T.string}
+MAPPING_SCHEMA = {
+    "robot": {"model": T.string},
+    "topics": {"joint_states": T.string, "odometry": T.string, "tf": T.string},
+    "tf": {"parent": T.string, "child": T.string},
+    "feet": {"*": FOOT_SCHEMA},
+    "joints": JOINTS_SCHEMA,
+    "options": OPTIONS_SCHEMA,
+    "tags": {"*": T.scalar},
+}
+
+
 def load_mapping(path: str | Path) -> dict[str, Any]:
-    """Read and check the shape of a mapping file.
+    """Read a mapping file and check every key and type (``loaders._toml``).
 
     Raises:
-        MappingError: unreadable TOML or a missing section/key.
+        MappingError: unreadable TOML, an unknown key (listing the valid ones),
+            a wrong type, or a missing section/key.
     """
     path = Path(path)
-    try:
-        m = tomllib.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-        raise MappingError(path, "*", f"cannot read mapping: {e}") from None
+    m = T.check(T.read_toml(path, "--mapping"), MAPPING_SCHEMA, path)
     for key in ("robot", "topics", "feet"):
-        if not isinstance(m.get(key), dict):
+        if key not in m:
             raise MappingError(path, key, "missing table")
+    if not m["feet"]:
+        raise MappingError(path, "feet", "no feet: add [feet.left_foot] frame = \"...\" etc.")
     if "model" not in m["robot"]:
         raise MappingError(path, "robot.model", "missing (URDF or MJCF path)")
     if "joint_states" not in m["topics"]:
@@ -82,40 +97,53 @@ def _stamp(msg: Any, log_time: int) -> int:
 def _read_bag(
     bag: Path, mapping_path: Path, wanted: Mapping[str, tuple[str, str]]
 ) -> dict[str, list[tuple[int, Any]]]:
-    """Decoded messages of the mapped topics; checks that they exist and have the right type."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
+    """Decoded messages of the mapped topics (any rosbag2 layout, ``loaders._bag``).
 
-    out: dict[str, list[tuple[int, Any]]] = {t: [] for t, _ in wanted.values()}
-    try:
-        with open(bag, "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            summary = reader.get_summary()
-            if summary is None:
-                raise MappingError(bag, "*", "bag has no summary (re-index it with `mcap recover`)")
-            types = {
-                c.topic: summary.schemas[c.schema_id].name
-                for c in summary.channels.values()
-                if c.schema_id in summary.schemas
-            }
-            for field, (topic, want) in wanted.items():
-                if topic not in types:
-                    raise MappingError(
-                        mapping_path, field, f"topic {topic!r} is not in {bag.name}", sorted(types)
-                    )
-                if types[topic] != want:
-                    raise MappingError(
-                        mapping_path,
-                        field,
-                        f"topic {topic!r} has type {types[topic]}, expected {want}",
-                    )
-            for _s, ch, m, msg in reader.iter_decoded_messages(topics=list(out)):
-                out[ch.topic].append((_stamp(msg, m.log_time), msg))
-    except (McapError, OSError, EOFError, ValueError) as e:
-        if isinstance(e, MappingError):
-            raise
-        raise MappingError(bag, "*", f"cannot read ROS 2 bag: {e}") from None
+    Checks that the topics exist with the right type; the reader's warnings
+    (cut bag, missing metadata.yaml) become :class:`ImporterWarning`.
+    """
+    import warnings
+
+    topics = {t for t, _ in wanted.values()}
+    contents = read_bag(bag, topics)
+    for w in contents.warnings:
+        warnings.warn(w, ImporterWarning, stacklevel=3)
+    types = contents.types
+    for field, (topic, want) in wanted.items():
+        if topic not in types:
+            raise MappingError(
+                mapping_path, field, f"topic {topic!r} is not in {bag.name}", sorted(types)
+            )
+        if types[topic] != want:
+            raise MappingError(
+                mapping_path, field, f"topic {topic!r} has type {types[topic]}, expected {want}"
+            )
+    return {t: [(_stamp(msg, lt), msg) for lt, msg in contents.messages.get(t, [])] for t in topics}
+
+
+def _joint_rows(
+    bag: Path, js: list[tuple[int, Any]], names: list[str], attr: str
+) -> np.ndarray | None:
+    """(T, n) ``position`` or ``velocity`` of JointState messages; checks every length."""
+    rows = []
+    for k, (t, x) in enumerate(js):
+        if list(x.name) != names:
+            raise MappingError(
+                bag, "topics.joint_states", f"message {k} (t={t} ns) names other joints than "
+                "the first; record one JointState topic with every joint"
+            )
+        v = np.asarray(getattr(x, attr), dtype=float).reshape(-1)
+        if len(v) != len(names):
+            if attr == "velocity":
+                return None
+            raise MappingError(
+                bag, "topics.joint_states", f"message {k} (t={t} ns): {len(v)} positions for "
+                f"{len(names)} names"
+            )
+        rows.append(v)
+    out = np.array(rows)
+    if not np.all(np.isfinite(out)):
+        raise MappingError(bag, "topics.joint_states", f"non-finite {attr} values")
     return out
 
 
@@ -127,7 +155,8 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
     """Convert a ROS 2 bag into an ecmp_viz log.
 
     Args:
-        bag: the ``.mcap`` ROS 2 bag.
+        bag: the ROS 2 bag: a directory (with or without ``metadata.yaml``), a
+            ``.mcap``, ``.db3``, ``.mcap.zstd`` or ``.db3.zstd`` file.
         mapping: the TOML mapping file (see the module docstring).
         out: output ``.mcap``.
 
@@ -142,7 +171,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
     model = Path(m["robot"]["model"])
     if not model.is_absolute():
         model = mapping_path.parent / model
-    robot = RobotModel(model, source=mapping_path)
+    robot = load_robot(model, source=mapping_path)
     topics = m["topics"]
     wanted: dict[str, tuple[str, str]] = {
         "topics.joint_states": (topics["joint_states"], JOINT_STATE)
@@ -158,8 +187,9 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
     js = msgs[topics["joint_states"]]
     if not js:
         raise MappingError(mapping_path, "topics.joint_states", "topic has no messages")
-    names = list(js[0][1].name)
-    order = robot.joint_order(names, "topics.joint_states (JointState.name)")
+    names = [str(n) for n in js[0][1].name]
+    rename = m.get("joints", {}).get("rename")
+    order = robot.joint_order(names, "topics.joint_states (JointState.name)", rename)
     t = np.array([s for s, _ in js], dtype=np.int64)
     keep = np.concatenate([[True], np.diff(t) > 0])
     if not keep.all():
@@ -170,10 +200,9 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         )
     js = [x for x, k in zip(js, keep) if k]
     t = t[keep]
-    qj = np.array([np.asarray(x.position, dtype=float) for _, x in js])[:, order]
-    dqj = None
-    if all(len(x.velocity) == len(names) for _, x in js):
-        dqj = np.array([np.asarray(x.velocity, dtype=float) for _, x in js])[:, order]
+    qj = _joint_rows(bag, js, names, "position")[:, order]  # type: ignore[index]
+    vel = _joint_rows(bag, js, names, "velocity")
+    dqj = None if vel is None else vel[:, order]
     # floating base
     if "odometry" in topics:
         od = msgs[topics["odometry"]]
@@ -239,7 +268,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
     q_base /= np.linalg.norm(q_base, axis=1, keepdims=True)
     v_world = None if V is None else _interp(tb, V, t.astype(float))
     w_world = None if W is None else _interp(tb, W, t.astype(float))
-    feet = make_feet(robot, m["feet"], mapping_path)
+    feet = make_feet(robot, m["feet"], mapping_path, schema=FOOT_SCHEMA)
     wrenches: dict[str, np.ndarray] = {}
     frames: dict[str, int] = {}
     for name, spec in m["feet"].items():
@@ -281,6 +310,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         wrench_frames=frames,
         delta_z_m=opts.get("delta_z_m"),
         force_threshold_N=opts.get("force_threshold_N"),
+        force_scale=opts.get("force_scale", 1.0),
         source="ros2bag",
         tags={"bag": bag.name, **{k: v for k, v in m.get("tags", {}).items()}},
     )

@@ -189,9 +189,11 @@ def test_unknown_joint_name_lists_valid_ones(rollout, tmp_path):
     a["joint_names"] = names
     p = tmp_path / "bad.npz"
     np.savez(p, **a)
-    with pytest.raises(MappingError) as e:
+    with pytest.raises(MappingError) as e, pytest.warns(UserWarning, match="knee_of_a_cat"):
         import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)
-    assert "knee_of_a_cat" in str(e.value) and "leg_left_1_joint" in e.value.valid
+    # the model joint without data is named, with the log's unmatched joint beside it
+    missing = str(arrays["joint_names"][0])
+    assert f"'{missing}' (closest in the log:" in str(e.value) and "knee_of_a_cat" in str(e.value)
 
 
 def test_unknown_foot_frame_lists_valid_ones(rollout, tmp_path):

@@ -261,13 +261,16 @@ def test_mapping_with_a_topic_of_the_wrong_type(tmp_path):
         import_ros2_bag(bag, mp, tmp_path / "log.mcap")
 
 
-def test_unknown_joint_in_bag_lists_model_joints(tmp_path):
+def test_extra_joint_in_bag_is_ignored_with_a_warning(tmp_path):
+    from loaders.errors import ImporterWarning
+
     bag = tmp_path / "talos.mcap"
-    write_bag(bag, extra_joint="tail_joint")
+    write_bag(bag, extra_joint="gripper_joint")
     mp = write_mapping(tmp_path / "map.toml")
-    with pytest.raises(MappingError) as e:
-        import_ros2_bag(bag, mp, tmp_path / "log.mcap")
-    assert "tail_joint" in str(e.value) and "leg_left_1_joint" in e.value.valid
+    with pytest.warns(ImporterWarning, match="gripper_joint"):
+        out = import_ros2_bag(bag, mp, tmp_path / "log.mcap")
+    with LogReader(out) as r:
+        assert len(r) == N and "gripper_joint" not in r.meta.joint_names
 
 
 def test_unknown_foot_frame_lists_model_frames(tmp_path):
@@ -282,8 +285,8 @@ def test_unknown_foot_frame_lists_model_frames(tmp_path):
 def test_malformed_mapping(tmp_path):
     p = tmp_path / "m.toml"
     p.write_text("[robot\nmodel=")
-    with pytest.raises(MappingError, match="cannot read mapping"):
+    with pytest.raises(MappingError, match="not valid TOML"):
         import_ros2_bag(tmp_path / "none.mcap", p, tmp_path / "o.mcap")
-    p.write_text('[robot]\nmodel = "x.urdf"\n[topics]\njoint_states = "/j"\n[feet]\n')
+    p.write_text('[robot]\nmodel = "x.urdf"\n[topics]\njoint_states = "/j"\n[feet.l]\nframe = "x"\n')
     with pytest.raises(MappingError, match="exactly one of 'odometry' or 'tf'"):
         import_ros2_bag(tmp_path / "none.mcap", p, tmp_path / "o.mcap")
