@@ -207,23 +207,21 @@ def _recover_mcap(path: Path, topics: Collection[str], out: BagContents, reason:
 
     with open(path, "rb") as f:
         sr = StreamReader(f, emit_chunks=True, record_size_limit=size)
+        pos = 0  # where the record being read starts
         try:
             for rec in sr.records:
                 if isinstance(rec, Chunk):
-                    try:
-                        for r in breakup_chunk(rec, validate_crc=True):
-                            take(r)
-                    except Exception:  # noqa: BLE001 - a cut chunk: keep its readable prefix
-                        cut_at = sr._stream.count
-                        for r in _partial_chunk(rec):
-                            take(r)
-                        break
+                    for r in breakup_chunk(rec, validate_crc=True):
+                        take(r)
                 elif isinstance(rec, Footer):
                     complete = True
                 else:
                     take(rec)
-        except Exception:  # noqa: BLE001 - the record at the cut is incomplete
-            cut_at = sr._stream.count
+                pos = sr._stream.count
+        except Exception:  # noqa: BLE001 - the record at the cut is incomplete or damaged
+            cut_at = pos
+            for r in _partial_record(f, pos):
+                take(r)
     if not channels:
         raise _err(path, f"cannot read ROS 2 bag ({reason}) and no channel before the cut")
 
@@ -252,12 +250,32 @@ def _recover_mcap(path: Path, topics: Collection[str], out: BagContents, reason:
         except Exception:  # noqa: BLE001 - a message cut by the end of the file
             continue
     if not complete:
-        where = f"at byte {cut_at} of {size}" if cut_at is not None else f"after {size} bytes"
+        where = (
+            f"inside the record at byte {cut_at} of {size}" if cut_at is not None
+            else f"after {size} bytes"
+        )
         last = max((m.log_time for m in msgs), default=0)
         out.warnings.append(
             f"{path}: bag was cut {where} (recording interrupted: {reason}); kept "
             f"{kept} complete messages of the mapped topics, up to t={last} ns"
         )
+
+
+def _partial_record(f: Any, pos: int) -> Iterator[Any]:
+    """Records of the readable prefix of the cut chunk that starts at ``pos``, if it is one."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.opcode import Opcode
+    from mcap.records import Chunk
+
+    f.seek(pos)
+    rest = f.read()
+    if len(rest) < 9 or rest[0] != Opcode.CHUNK:
+        return iter(())
+    try:
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(rest[9:])))
+    except Exception:  # noqa: BLE001 - the chunk header itself is cut
+        return iter(())
+    return _partial_chunk(chunk)
 
 
 def _partial_chunk(chunk: Any) -> Iterator[Any]:
