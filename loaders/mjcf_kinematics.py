@@ -59,9 +59,9 @@ class MujocoKinematics:
             m = mujoco.MjModel.from_xml_path(str(self.path))
         except (ValueError, RuntimeError) as e:
             raise MappingError(self._src, "robot model", f"cannot load {self.path}: {e}") from None
-        FREE, HINGE, SLIDE = (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_HINGE,
-                              mujoco.mjtJoint.mjJNT_SLIDE)
-        if m.njnt == 0 or m.jnt_type[0] != FREE:
+        FREE, HINGE, SLIDE = (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_HINGE),
+                              int(mujoco.mjtJoint.mjJNT_SLIDE))
+        if m.njnt == 0 or int(m.jnt_type[0]) != FREE:
             raise MappingError(self._src, "robot model", "the model has no floating base "
                                "(its first joint must be a free joint)")
         self.m, self.data = m, mujoco.MjData(m)
@@ -71,7 +71,7 @@ class MujocoKinematics:
         for j in range(1, m.njnt):
             if m.body_rootid[m.jnt_bodyid[j]] != root:
                 continue  # another free body in the scene (a box, a ball)
-            if m.jnt_type[j] not in (HINGE, SLIDE):
+            if int(m.jnt_type[j]) not in (HINGE, SLIDE):
                 raise MappingError(self._src, "robot model", f"joint {m.joint(j).name!r} is a "
                                    "ball or free joint: only hinge and slide joints are supported")
             names.append(m.joint(j).name or f"joint{j}")
@@ -189,12 +189,13 @@ def _geom_sole(mj: Any, gtype: int, size: np.ndarray, aabb: np.ndarray, pos: np.
                R: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float, float] | None:
     """(lowest z, sole centre, R_world_sole, half x, half y) of one geom, world frame."""
     G = mj.mjtGeom
+    gtype = int(gtype)
     up = np.array([0.0, 0.0, 1.0])
     level = np.eye(3)
-    if gtype == G.mjGEOM_SPHERE:
+    if gtype == int(G.mjGEOM_SPHERE):
         c = pos - size[0] * up
         return c[2], c, level, POINT_SOLE_HALF_M, POINT_SOLE_HALF_M
-    if gtype in (G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER):
+    if gtype in (int(G.mjGEOM_CAPSULE), int(G.mjGEOM_CYLINDER)):
         r, h, a = size[0], size[1], R[:, 2]
         if abs(a[2]) < 0.1:  # lying flat: a line (capsule) or a strip (cylinder) under the axis
             x = np.array([a[0], a[1], 0.0]) / np.linalg.norm(a[:2])
@@ -202,11 +203,11 @@ def _geom_sole(mj: Any, gtype: int, size: np.ndarray, aabb: np.ndarray, pos: np.
             c = pos - r * up
             return c[2], c, Rs, float(h), POINT_SOLE_HALF_M
         end = pos - np.sign(a[2]) * h * a
-        if gtype == G.mjGEOM_CAPSULE:
+        if gtype == int(G.mjGEOM_CAPSULE):
             c = end - r * up
             return c[2], c, level, POINT_SOLE_HALF_M, POINT_SOLE_HALF_M
         return end[2], end, level, float(r / np.sqrt(2)), float(r / np.sqrt(2))
-    if gtype == G.mjGEOM_BOX:
+    if gtype == int(G.mjGEOM_BOX):
         half, centre = np.asarray(size[:3], float), pos
     else:  # mesh, ellipsoid, ...: the geom's local bounding box
         half, centre = np.asarray(aabb[3:6], float), pos + R @ aabb[:3]
