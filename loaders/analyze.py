@@ -29,7 +29,7 @@ from ecmp_viz.analysis.frame_analysis import (
     analyze_frame,
 )
 from ecmp_viz.analysis.report import render_report
-from ecmp_viz.analysis.summary import Series, summarize
+from ecmp_viz.analysis.summary import Series, SupportSeries, summarize
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.scenario import scenario_from_dict
 from loaders.errors import LoaderError, LogFormatError, LogWarning
@@ -140,6 +140,7 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
             "vankle",
             "vhhv",
             "vcmd",
+            "contacts",
         )
     }
     finite, skipped = [], 0
@@ -170,6 +171,7 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
         e_real = x - b2m * f if ok else np.full(3, np.nan)
         ctl = lf.controller
         rows["t"].append(lf.log_time_ns)
+        rows["contacts"].append(lf.contacts)
         rows["com"].append(x)
         rows["vel"].append(ce.com_velocity_mps)
         rows["ez"].append(e_real[2])
@@ -204,6 +206,7 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
         contact_force=arr("fc", 3) if have_wrench else None,
         phase=rows["phase"] if has_ctl else None,
         b=math.sqrt(meta.delta_z_m / meta.gravity_mps2),
+        support=SupportSeries.from_contacts(rows["contacts"]),
     )
     s.ecmp["e_real"] = arr("e_real", 2)
     if has_ctl:

@@ -57,10 +57,12 @@ def _mujoco_model():
     return m
 
 
-@pytest.fixture(scope="module")
-def rollout(tmp_path_factory):
-    if not TALOS.is_file():
-        pytest.skip("example-robot-data Talos URDF not installed")
+def simulate_talos(path, *, push_N=120.0, push=PUSH, drop_m=0.0005, steps=T):
+    """A PD-standing Talos in MuJoCo, pushed at the base along +x during ``push`` steps.
+
+    ``drop_m``: initial clearance of the lowest foot geom (a drop gives touchdowns).
+    Returns (path, arrays, MuJoCo CoM (T, 3), MuJoCo mass).
+    """
     m = _mujoco_model()
     d = mujoco.MjData(m)
     feet = [m.body("leg_left_6_link").id, m.body("leg_right_6_link").id]
@@ -70,11 +72,11 @@ def rollout(tmp_path_factory):
     zmin = min(
         d.geom_xpos[g][2] - m.geom_size[g][2] for g in range(m.ngeom) if m.geom_bodyid[g] in feet
     )
-    d.qpos[2] -= zmin - 0.0005
+    d.qpos[2] -= zmin - drop_m
     mujoco.mj_forward(m, d)
-    qpos, qvel, forces, com, push = [], [], [], [], []
-    for k in range(T):
-        f_push = np.array([120.0, 0.0, 0.0]) if PUSH.start <= k < PUSH.stop else np.zeros(3)
+    qpos, qvel, forces, com, pushes = [], [], [], [], []
+    for k in range(steps):
+        f_push = np.array([push_N, 0.0, 0.0]) if push.start <= k < push.stop else np.zeros(3)
         d.xfrc_applied[base, :3] = f_push
         mujoco.mj_step(m, d)
         mujoco.mj_forward(m, d)  # kinematics and contact forces of the recorded qpos
@@ -92,21 +94,27 @@ def rollout(tmp_path_factory):
         qvel.append(d.qvel.copy())
         forces.append(f)
         com.append(d.subtree_com[base].copy())
-        push.append(f_push)
-    p = tmp_path_factory.mktemp("rollout") / "talos_push.npz"
+        pushes.append(f_push)
     arrays = dict(
         qpos=np.array(qpos),
         qvel=np.array(qvel),
-        time_s=DT * np.arange(1, T + 1),
+        time_s=DT * np.arange(1, steps + 1),
         joint_names=np.array([m.joint(i).name for i in range(1, m.njnt)]),
         contact_forces=np.array(forces),
         contact_names=np.array(["left_foot", "right_foot"]),
-        push_force_N=np.array(push),
+        push_force_N=np.array(pushes),
         policy=np.array("pd-stand"),
         seed=np.array(7),
     )
-    np.savez(p, **arrays)
-    return p, arrays, np.array(com), float(np.sum(m.body_mass))
+    np.savez(path, **arrays)
+    return path, arrays, np.array(com), float(np.sum(m.body_mass))
+
+
+@pytest.fixture(scope="module")
+def rollout(tmp_path_factory):
+    if not TALOS.is_file():
+        pytest.skip("example-robot-data Talos URDF not installed")
+    return simulate_talos(tmp_path_factory.mktemp("rollout") / "talos_push.npz")
 
 
 def test_pushed_talos_rollout_imports(rollout, tmp_path):

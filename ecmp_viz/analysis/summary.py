@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ecmp_viz.analysis.frame_analysis import FrameAnalysis
+from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 
 #: DCM error under which the robot counts as recovered [m] (issue 4: 1 cm).
@@ -22,6 +23,17 @@ RECOVERED_DCM_M = 0.01
 PUSH_FORCE_N = 30.0
 #: A push shorter than this is noise [s].
 PUSH_MIN_S = 0.02
+#: An estimated push this short that starts within IMPACT_WINDOW_S of a touchdown is
+#: the impact of that foot (force and finite-differenced momentum disagree), not a push [s].
+IMPACT_MAX_S = 0.06
+IMPACT_WINDOW_S = 0.03
+#: An estimated push's impulse must be at least this fraction of ∫|f| dt (it keeps its
+#: direction; impact chatter does not).
+PUSH_COHERENCE = 0.7
+#: Without contact forces: a foot moving slower than this is planted [m/s].
+PLANTED_SPEED_MPS = 0.1
+#: Without contact forces: contacts coplanar within this height are one flat support [m].
+FLAT_SUPPORT_M = 0.02
 #: The robot fell when its CoM dropped below this fraction of its initial height.
 FALL_FRACTION = 0.6
 
@@ -55,10 +67,63 @@ class Series:
     vdot: dict[str, np.ndarray] = field(default_factory=dict)
     ecmp: dict[str, np.ndarray] = field(default_factory=dict)
     b: float = 0.3
+    support: SupportSeries | None = None
 
     @property
     def t_s(self) -> np.ndarray:
         return (self.t_ns - self.t_ns[0]) * 1e-9 if len(self.t_ns) else np.zeros(0)
+
+
+@dataclass(frozen=True)
+class SupportSeries:
+    """Per-tick contact geometry for push detection (N ticks, k contacts).
+
+    Attributes:
+        active: (N, k) contact active.
+        position: (N, k, 3) contact position [m], world.
+        normal_z: (N, k) z component of the contact normal.
+        corners_xy: (N, k, 4, 2) sole corners [m], world xy (a point contact: its
+            position four times).
+    """
+
+    active: np.ndarray
+    position: np.ndarray
+    normal_z: np.ndarray
+    corners_xy: np.ndarray
+
+    @classmethod
+    def from_contacts(cls, per_tick: Sequence[Sequence[object]]) -> SupportSeries | None:
+        """From each tick's contact states (``loaders.frames.ContactState``-like objects).
+
+        None when ticks have different contact counts.
+        """
+        if not per_tick or len({len(c) for c in per_tick}) != 1:
+            return None
+        n, k = len(per_tick), len(per_tick[0])
+        active = np.zeros((n, k), bool)
+        pos = np.zeros((n, k, 3))
+        nz = np.ones((n, k))
+        corners = np.zeros((n, k, 4, 2))
+        signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
+        for i, cs in enumerate(per_tick):
+            for j, c in enumerate(cs):
+                active[i, j] = bool(getattr(c, "active", False))
+                pos[i, j] = getattr(c, "position_m")
+                hx = getattr(c, "half_length_x_m", None)
+                hy = getattr(c, "half_length_y_m", None)
+                R = np.asarray(getattr(c, "R_world_contact"), float)
+                nz[i, j] = R[2, 2]
+                if hx and hy:
+                    corners[i, j] = pos[i, j, :2] + (signs * [hx, hy]) @ R[:2, :2].T
+                else:
+                    corners[i, j] = pos[i, j, :2]
+        return cls(active, pos, nz, corners)
+
+    def touchdowns(self) -> np.ndarray:
+        """(N,) True at ticks where some contact becomes active."""
+        td = np.zeros(len(self.active), bool)
+        td[1:] = np.any(self.active[1:] & ~self.active[:-1], axis=1)
+        return td
 
 
 @dataclass(frozen=True)
@@ -68,7 +133,7 @@ class PushEvent:
     peak_N: float
     impulse_Ns: float
     direction_deg: float
-    source: str  # "logged" or "estimated"
+    source: str  # "logged", "estimated" (momentum balance) or "zmp_bound" (lower bound)
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -91,36 +156,144 @@ def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def external_force(s: Series) -> tuple[np.ndarray | None, str]:
-    """The push force: logged, else m ẍ − Σ f_contacts − m g (momentum balance, eq. 10)."""
+    """The push force: logged, else from the momentum balance (eq. 10), else a lower bound.
+
+    With measured contact forces: f = m ẍ − Σ f_contacts − m g ("estimated").
+    Without them, a push is detectable only where the contacts cannot explain
+    the motion: :func:`zmp_push_bound` ("zmp_bound"). None when neither applies.
+    """
     if s.push_force is not None:
         return s.push_force, "logged"
-    if s.contact_force is None or len(s.t_ns) < 3:
+    if len(s.t_ns) < 3:
         return None, "none"
     t = s.t_s
     acc = np.gradient(s.com_vel, t, axis=0)
+    if s.contact_force is None:
+        if s.support is None:
+            return None, "none"
+        return zmp_push_bound(s, acc), "zmp_bound"
     g = np.array([0.0, 0.0, -9.81])
     return s.mass * acc - s.contact_force - s.mass * g, "estimated"
 
 
+def _nearest_in_hull(p: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    if len(hull) == 1:
+        return hull[0]
+    if len(hull) >= 3 and poly.contains(hull, p):
+        return p
+    best, best_d = hull[0], np.inf
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        ab = b - a
+        u = 0.0 if not ab @ ab else float(np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0))
+        q = a + u * ab
+        d = float(np.linalg.norm(p - q))
+        if d < best_d:
+            best, best_d = q, d
+    return best
+
+
+def zmp_push_bound(s: Series, acc: np.ndarray) -> np.ndarray:
+    """Smallest horizontal force at the CoM that explains the motion, without contact forces.
+
+    On flat ground at height h the contact forces alone put the ZMP at
+    p = x − (z − h) ẍ_xy / (g + z̈) + (−τ_y, τ_x) / (m (g + z̈)) (τ = L̇, the
+    momentum balance eqs. 9–10 about the CoM). It must lie in the convex hull of
+    the active soles; if it does not, an external force F at the CoM shifts it by
+    (z − h) F / (m (g + z̈)), so F ≥ m (g + z̈) (q − p) / (z − h) with q the nearest
+    hull point. Evaluated only where every active contact is planted (slower
+    than PLANTED_SPEED_MPS), level (normal within 25° of up) and coplanar within
+    FLAT_SUPPORT_M; zero elsewhere. A push the ankles could have balanced
+    (ZMP still inside) is not detectable this way.
+
+    Returns:
+        (N, 3) lower bound of the horizontal push force [N] (z = 0).
+    """
+    sup = s.support
+    assert sup is not None
+    n = len(s.t_ns)
+    out = np.zeros((n, 3))
+    speed = np.linalg.norm(np.gradient(sup.position, s.t_s, axis=0), axis=2)
+    gz = 9.81 + acc[:, 2]
+    for i in range(n):
+        act = sup.active[i]
+        if not act.any() or gz[i] <= 0.1 * 9.81:
+            continue
+        if np.any(speed[i, act] > PLANTED_SPEED_MPS) or np.any(sup.normal_z[i, act] < 0.9):
+            continue
+        z = sup.position[i, act, 2]
+        if np.ptp(z) > FLAT_SUPPORT_M:
+            continue
+        height = s.com[i, 2] - float(z.mean())
+        if not np.isfinite(height) or height <= 0.05:
+            continue
+        tau = s.tau_c[i]
+        p = s.com[i, :2] - height * acc[i, :2] / gz[i] + np.array([-tau[1], tau[0]]) / (
+            s.mass * gz[i]
+        )
+        if not np.all(np.isfinite(p)):
+            continue
+        hull = poly.convex_hull(sup.corners_xy[i, act].reshape(-1, 2))
+        q = _nearest_in_hull(p, hull)
+        out[i, :2] = s.mass * gz[i] * (q - p) / height
+    return out
+
+
+def _moving_average(f: np.ndarray, t: np.ndarray, width_s: float) -> np.ndarray:
+    """Centred moving average over ``width_s``: the mean external force over that window
+    is its impulse / width, where differentiation noise and contact chatter cancel."""
+    if len(t) < 3:
+        return f
+    n = max(1, int(round(width_s / float(np.median(np.diff(t))))))
+    if n <= 1:
+        return f
+    kernel = np.ones(n) / n
+    pad = np.pad(f, ((n // 2, n - 1 - n // 2), (0, 0)), mode="edge")
+    return np.stack([np.convolve(pad[:, j], kernel, mode="valid") for j in range(f.shape[1])], 1)
+
+
 def push_events(s: Series) -> list[PushEvent]:
-    """Intervals where the horizontal external force exceeds PUSH_FORCE_N (logged: 1 N)."""
+    """Intervals where the horizontal external force exceeds PUSH_FORCE_N (logged: 1 N).
+
+    Estimated forces (momentum balance, or the ZMP lower bound without
+    contact forces) are averaged over PUSH_MIN_S first (the window's impulse,
+    where differentiation noise cancels). Then runs shorter than PUSH_MIN_S
+    are noise; runs shorter than IMPACT_MAX_S that start within
+    IMPACT_WINDOW_S of a touchdown are the impact of the landing foot, and so
+    are runs whose direction swings (impulse < PUSH_COHERENCE ∫|f| dt): not pushes.
+    """
     f, source = external_force(s)
     if f is None:
         return []
     t = s.t_s
     thresh = 1.0 if source == "logged" else PUSH_FORCE_N
-    fxy = np.linalg.norm(np.nan_to_num(f[:, :2]), axis=1)
+    f = np.nan_to_num(f)
+    raw_xy = np.linalg.norm(f[:, :2], axis=1)
+    if source != "logged":
+        f = _moving_average(f, t, PUSH_MIN_S)
+    fxy = np.linalg.norm(f[:, :2], axis=1)
+    td_t = t[s.support.touchdowns()] if s.support is not None else np.zeros(0)
     out = []
     for i0, i1 in _intervals(fxy > thresh):
-        if t[i1 - 1] - t[i0] < PUSH_MIN_S and source == "estimated":
-            continue
+        dur = t[i1 - 1] - t[i0]
+        if source != "logged":
+            if dur < PUSH_MIN_S:
+                continue
+            near_td = np.any((td_t >= t[i0] - IMPACT_WINDOW_S) & (td_t <= t[i1 - 1]))
+            if near_td and dur < IMPACT_MAX_S:
+                continue
         seg = slice(i0, i1)
         imp = np.trapezoid(f[seg, :2], t[seg], axis=0) if i1 - i0 > 1 else f[i0, :2] * 1e-3
+        if source != "logged" and i1 - i0 > 1:
+            # a push keeps its direction; contact chatter at impacts swings back and forth
+            if np.linalg.norm(imp) < PUSH_COHERENCE * np.trapezoid(fxy[seg], t[seg]):
+                continue
         k = i0 + int(np.argmax(fxy[seg]))
+        over = i0 + np.flatnonzero(raw_xy[seg] > thresh)  # the edges of the unaveraged force
+        j0, j1 = (int(over[0]), int(over[-1])) if len(over) else (i0, i1 - 1)
         out.append(
             PushEvent(
-                t_start_s=float(t[i0]),
-                t_end_s=float(t[i1 - 1]),
+                t_start_s=float(t[j0]),
+                t_end_s=float(t[j1]),
                 peak_N=float(fxy[k]),
                 impulse_Ns=float(np.linalg.norm(imp)),
                 direction_deg=float(np.degrees(np.arctan2(imp[1], imp[0]))),
