@@ -141,7 +141,9 @@ def base_quaternions(
     Plausibility: a humanoid's base is upright most of the time. If the given
     (or default) order tilts the base by more than 60° in most steps while the
     other order keeps it within 30° in 90 % of them, the order is wrong: an
-    error when the order was not given, a warning when it was.
+    error when the order was not given, a warning when it was. A rollout that
+    starts at a ~180° yaw which the other order reads as the identity (the
+    usual sign of x,y,z,w read as w,x,y,z) gets a warning.
     """
     import warnings
 
@@ -162,10 +164,10 @@ def base_quaternions(
         if order is None:
             raise RolloutError(src, f"{msg}: pass --quat-order {alt} (options.quaternion_order)")
         warnings.warn(f"{src}: {msg}; check quaternion_order", ImporterWarning, stacklevel=3)
-    elif np.allclose(np.abs(wxyz[0]), [0, 0, 0, 1], atol=1e-6):
-        warnings.warn(f"{src}: the first base quaternion read as {used} is a 180° yaw, "
-                      f"the identity as {alt}: check the quaternion order", ImporterWarning,
-                      stacklevel=3)
+    elif abs(wxyz[0, 0]) < 0.1 and abs(other[0, 0]) > 0.99:
+        warnings.warn(f"{src}: the first base pose read as {used} is a ~180° yaw, but ~identity "
+                      f"read as {alt}: if the rollout starts facing +x, pass --quat-order {alt}",
+                      ImporterWarning, stacklevel=3)
     return wxyz
 
 
