@@ -171,6 +171,13 @@ def check_force_convention(
             ImporterWarning,
             stacklevel=3,
         )
+    elif abs(k) < 0.05:
+        warnings.warn(
+            f"{source}: contact forces look zero: Σf_z ≈ {k:.2g}·m(g + a_z) over "
+            f"{int(sel.sum())} frames while the robot does not fall (wrong topic or channel?)",
+            ImporterWarning,
+            stacklevel=3,
+        )
     elif abs(k - 1.0) > FORCE_RATIO_TOL:
         warnings.warn(
             f"{source}: contact forces look scaled by {k:.3g}: Σf_z ≈ {k:.3g}·m(g + a_z) over "

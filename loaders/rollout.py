@@ -23,6 +23,7 @@ speed. The output is our log (``loaders.writer``), which everything reads.
 from __future__ import annotations
 
 import json
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Mapping
@@ -83,6 +84,14 @@ def load_rollout_arrays(path: str | Path) -> dict[str, Any]:
         raise RolloutError(path, f"not a readable .npz: {e}") from None
 
 
+#: What numpy's .npy header parser (it uses ``ast.literal_eval``) and the zip
+#: reader raise on a damaged member.
+_HEADER_ERRORS = (
+    ValueError, SyntaxError, TypeError, EOFError, OverflowError, MemoryError,
+    tokenize.TokenError, zipfile.BadZipFile, zlib.error, OSError,
+)
+
+
 def _member_name(filename: str) -> str:
     return filename[:-4] if filename.endswith(".npy") else filename
 
@@ -96,7 +105,7 @@ def _read_member(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.nd
                 shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
             else:
                 shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
-        except ValueError as e:
+        except _HEADER_ERRORS as e:
             raise RolloutError(path, f"array {name!r}: not a .npy member ({e})") from None
         if dtype.hasobject:
             raise RolloutError(path, f"array {name!r} holds Python objects: cannot read without "
@@ -108,7 +117,7 @@ def _read_member(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.nd
     with z.open(info) as f:
         try:
             return np.lib.format.read_array(f, allow_pickle=False)
-        except ValueError as e:
+        except _HEADER_ERRORS as e:
             raise RolloutError(path, f"array {name!r}: {e}") from None
 
 
