@@ -172,7 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     s.set_defaults(func=_cmd_analyze)
 
-    s = sub.add_parser("import-ros2", help="convert a ROS 2 bag (directory, .mcap, .db3, .zstd) into an ecmp-viz log")
+    s = sub.add_parser(
+        "import-ros2",
+        help="convert a ROS 2 bag (directory, .mcap, .db3, .zstd) into an ecmp-viz log",
+    )
     s.add_argument("bag")
     s.add_argument("--mapping", required=True, help="TOML naming topics, URDF and feet")
     s.add_argument("--out", required=True)

@@ -67,8 +67,10 @@ def _storage_files(bag: Path, out: BagContents) -> tuple[list[Path], str | None]
             names = [Path(str(p)).name for p in info["relative_file_paths"]]
             mode = str(info.get("compression_mode") or "").lower() or None
         except (OSError, YAMLError, KeyError, TypeError, ValueError) as e:
-            raise _err(meta, f"not a rosbag2 metadata.yaml ({e}); delete it to read the "
-                       "storage files alone") from None
+            raise _err(
+                meta,
+                f"not a rosbag2 metadata.yaml ({e}); delete it to read the storage files alone",
+            ) from None
         files = [bag / n for n in names]
         missing = [f.name for f in files if not f.exists()]
         if missing:
@@ -78,8 +80,9 @@ def _storage_files(bag: Path, out: BagContents) -> tuple[list[Path], str | None]
         p for p in bag.iterdir() if p.name.endswith(STORAGE_SUFFIXES + (".mcap.zstd", ".db3.zstd"))
     )
     if not files:
-        raise _err(bag, "a directory without metadata.yaml and without .mcap/.db3 files: "
-                   "not a rosbag2 bag")
+        raise _err(
+            bag, "a directory without metadata.yaml and without .mcap/.db3 files: not a rosbag2 bag"
+        )
     out.warnings.append(
         f"{bag}: no metadata.yaml (the recording was interrupted before rosbag2 wrote it?); "
         f"reading {', '.join(f.name for f in files)} in name order"
@@ -123,9 +126,7 @@ def _typestore(connections: list[Any]) -> Any:
     return store
 
 
-def _read_storage(
-    path: Path, topics: Collection[str], mode: str | None, out: BagContents
-) -> None:
+def _read_storage(path: Path, topics: Collection[str], mode: str | None, out: BagContents) -> None:
     """One .mcap/.db3 file through rosbags; a cut MCAP goes to :func:`_recover_mcap`."""
     from rosbags.rosbag2 import Reader, ReaderError
 
@@ -152,8 +153,9 @@ def _read_storage(
                     import zstandard
 
                     raw = zstandard.ZstdDecompressor().decompress(raw)
-                out.messages.setdefault(c.topic, []).append((t, _decode(store, raw, c.msgtype,
-                                                                        c.topic, t, path)))
+                out.messages.setdefault(c.topic, []).append(
+                    (t, _decode(store, raw, c.msgtype, c.topic, t, path))
+                )
                 n += 1
         except LogFormatError:
             raise
@@ -168,18 +170,26 @@ def _decode(store: Any, raw: bytes, msgtype: str, topic: str, t: int, path: Path
     try:
         return store.deserialize_cdr(bytes(raw), msgtype)
     except KeyError:
-        raise _err(path, f"{topic}: type {msgtype} has no definition in the bag and is not a "
-                   "standard ROS 2 message; record with a rosbag2 that stores definitions "
-                   "(Iron or later, or the mcap storage)") from None
+        raise _err(
+            path,
+            f"{topic}: type {msgtype} has no definition in the bag and is not a "
+            "standard ROS 2 message; record with a rosbag2 that stores definitions "
+            "(Iron or later, or the mcap storage)",
+        ) from None
     except Exception as e:  # noqa: BLE001 - rosbags raises several serde errors
-        raise _err(path, f"{topic} at t={t} ns: cannot decode as {msgtype} ({e}); the bag's "
-                   "message definition does not match its data") from None
+        raise _err(
+            path,
+            f"{topic} at t={t} ns: cannot decode as {msgtype} ({e}); the bag's "
+            "message definition does not match its data",
+        ) from None
 
 
 def _advice(path: Path, err: str) -> str:
     if path.suffix == ".db3":
-        return (f"sqlite bag: {err}; if the recorder was killed, run `sqlite3 {path.name} "
-                "'.recover'` into a new .db3, or re-record with the mcap storage")
+        return (
+            f"sqlite bag: {err}; if the recorder was killed, run `sqlite3 {path.name} "
+            "'.recover'` into a new .db3, or re-record with the mcap storage"
+        )
     if path.suffix == ".bag":
         return f"ROS 1 bag: convert it first (`rosbags-convert --src {path.name}`)"
     return f"cannot read ROS 2 bag: {err}"
@@ -229,8 +239,11 @@ def _recover_mcap(path: Path, topics: Collection[str], out: BagContents, reason:
         def __init__(self, ch: Channel) -> None:
             s = schemas.get(ch.schema_id)
             self.topic, self.msgtype = ch.topic, s.name if s else ""
-            fmt = MessageDefinitionFormat.MSG if s and s.encoding == "ros2msg" else (
-                MessageDefinitionFormat.NONE)
+            fmt = (
+                MessageDefinitionFormat.MSG
+                if s and s.encoding == "ros2msg"
+                else (MessageDefinitionFormat.NONE)
+            )
             self.msgdef = MessageDefinition(fmt, s.data.decode("utf-8", "replace") if s else "")
 
     conns = {cid: _Conn(ch) for cid, ch in channels.items()}
@@ -251,7 +264,8 @@ def _recover_mcap(path: Path, topics: Collection[str], out: BagContents, reason:
             continue
     if not complete:
         where = (
-            f"inside the record at byte {cut_at} of {size}" if cut_at is not None
+            f"inside the record at byte {cut_at} of {size}"
+            if cut_at is not None
             else f"after {size} bytes"
         )
         last = max((m.log_time for m in msgs), default=0)

@@ -7,10 +7,10 @@ CoM, its velocity and the angular momentum about it, and the foot rectangles
 
 from __future__ import annotations
 
-import math
-import xml.etree.ElementTree as ET
 import difflib
+import math
 import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -202,8 +202,10 @@ def match_joints(
     bad = [k for k, v in rename.items() if v not in model_joints]
     if bad:
         raise MappingError(
-            source, "joints.rename", f"renames to joint(s) not in {model_name}: "
-            f"{[rename[k] for k in bad]}", model_joints
+            source,
+            "joints.rename",
+            f"renames to joint(s) not in {model_name}: {[rename[k] for k in bad]}",
+            model_joints,
         )
     mapped = [rename.get(str(n), str(n)) for n in names]
     pos: dict[str, int] = {}

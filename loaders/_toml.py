@@ -43,14 +43,18 @@ def read_toml(path: str | Path, field: str = "*") -> dict[str, Any]:
     path = Path(path)
     try:
         if path.stat().st_size > MAX_TOML_BYTES:
-            raise MappingError(path, field, f"larger than {MAX_TOML_BYTES} bytes: not a mapping file")
+            raise MappingError(
+                path, field, f"larger than {MAX_TOML_BYTES} bytes: not a mapping file"
+            )
         raw = path.read_bytes()
     except OSError as e:
         raise MappingError(path, field, f"cannot read: {e.strerror or e}") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise MappingError(path, field, f"not UTF-8 text (byte {e.start}); save it as UTF-8") from None
+        raise MappingError(
+            path, field, f"not UTF-8 text (byte {e.start}); save it as UTF-8"
+        ) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -59,11 +59,17 @@ class MujocoKinematics:
             m = mujoco.MjModel.from_xml_path(str(self.path))
         except (ValueError, RuntimeError) as e:
             raise MappingError(self._src, "robot model", f"cannot load {self.path}: {e}") from None
-        FREE, HINGE, SLIDE = (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_HINGE),
-                              int(mujoco.mjtJoint.mjJNT_SLIDE))
+        FREE, HINGE, SLIDE = (
+            int(mujoco.mjtJoint.mjJNT_FREE),
+            int(mujoco.mjtJoint.mjJNT_HINGE),
+            int(mujoco.mjtJoint.mjJNT_SLIDE),
+        )
         if m.njnt == 0 or int(m.jnt_type[0]) != FREE:
-            raise MappingError(self._src, "robot model", "the model has no floating base "
-                               "(its first joint must be a free joint)")
+            raise MappingError(
+                self._src,
+                "robot model",
+                "the model has no floating base (its first joint must be a free joint)",
+            )
         self.m, self.data = m, mujoco.MjData(m)
         root = int(m.jnt_bodyid[0])
         self._bodies = np.array([b for b in range(1, m.nbody) if m.body_rootid[b] == root])
@@ -72,8 +78,12 @@ class MujocoKinematics:
             if m.body_rootid[m.jnt_bodyid[j]] != root:
                 continue  # another free body in the scene (a box, a ball)
             if int(m.jnt_type[j]) not in (HINGE, SLIDE):
-                raise MappingError(self._src, "robot model", f"joint {m.joint(j).name!r} is a "
-                                   "ball or free joint: only hinge and slide joints are supported")
+                raise MappingError(
+                    self._src,
+                    "robot model",
+                    f"joint {m.joint(j).name!r} is a "
+                    "ball or free joint: only hinge and slide joints are supported",
+                )
             names.append(m.joint(j).name or f"joint{j}")
             self._qadr.append(int(m.jnt_qposadr[j]))
             self._vadr.append(int(m.jnt_dofadr[j]))
@@ -92,8 +102,12 @@ class MujocoKinematics:
         """Index of a body or site; unknown names raise MappingError listing the closest."""
         if name not in self._frames:
             close = difflib.get_close_matches(name, self.frame_names, n=5, cutoff=0.3)
-            raise MappingError(self._src, field, f"no body or site {name!r} in {self.path.name}",
-                               close or sorted(self.frame_names))
+            raise MappingError(
+                self._src,
+                field,
+                f"no body or site {name!r} in {self.path.name}",
+                close or sorted(self.frame_names),
+            )
         self._ids.append(self._frames[name])
         return len(self._ids) - 1
 
@@ -103,18 +117,25 @@ class MujocoKinematics:
         """Index into ``names`` of each model joint (:func:`loaders._robot.match_joints`)."""
         return match_joints(self.joint_names, names, field, self._src, self.path.name, rename)
 
-    def configuration(self, p_base: np.ndarray, q_base_wxyz: np.ndarray, qj: np.ndarray
-                      ) -> np.ndarray:
+    def configuration(
+        self, p_base: np.ndarray, q_base_wxyz: np.ndarray, qj: np.ndarray
+    ) -> np.ndarray:
         """MuJoCo qpos from a base pose (quaternion w first, as MuJoCo) and joints."""
         q = self.m.qpos0.copy()
         q[self._q0 : self._q0 + 3] = p_base
         q[self._q0 + 3 : self._q0 + 7] = np.asarray(q_base_wxyz, float) / np.linalg.norm(
-            q_base_wxyz)
+            q_base_wxyz
+        )
         q[self._qadr] = qj
         return q
 
-    def velocity(self, R_world_base: np.ndarray, v_base_world: np.ndarray,
-                 w_base_world: np.ndarray, dqj: np.ndarray) -> np.ndarray:
+    def velocity(
+        self,
+        R_world_base: np.ndarray,
+        v_base_world: np.ndarray,
+        w_base_world: np.ndarray,
+        dqj: np.ndarray,
+    ) -> np.ndarray:
         """MuJoCo qvel: free-joint linear velocity in world, angular in the base frame."""
         v = np.zeros(self.m.nv)
         v[self._v0 : self._v0 + 3] = v_base_world
@@ -174,8 +195,14 @@ class MujocoKinematics:
         for g in range(m.ngeom):
             if m.geom_bodyid[g] != b or not (m.geom_contype[g] or m.geom_conaffinity[g]):
                 continue
-            cand = _geom_sole(mj, m.geom_type[g], m.geom_size[g], m.geom_aabb[g],
-                              d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3))
+            cand = _geom_sole(
+                mj,
+                m.geom_type[g],
+                m.geom_size[g],
+                m.geom_aabb[g],
+                d.geom_xpos[g],
+                d.geom_xmat[g].reshape(3, 3),
+            )
             if cand is not None and (best is None or cand[0] < best[0]):
                 best = cand
         if best is None:
@@ -185,8 +212,9 @@ class MujocoKinematics:
         return FootBox(frame, Rb.T @ (p_world - pb), Rb.T @ R_world_sole, hx, hy)
 
 
-def _geom_sole(mj: Any, gtype: int, size: np.ndarray, aabb: np.ndarray, pos: np.ndarray,
-               R: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float, float] | None:
+def _geom_sole(
+    mj: Any, gtype: int, size: np.ndarray, aabb: np.ndarray, pos: np.ndarray, R: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray, float, float] | None:
     """(lowest z, sole centre, R_world_sole, half x, half y) of one geom, world frame."""
     G = mj.mjtGeom
     gtype = int(gtype)

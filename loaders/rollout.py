@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from loaders import _toml as T
 from loaders._import_common import (
     FOOT_KEYS,
     JOINTS_SCHEMA,
@@ -41,7 +42,6 @@ from loaders._import_common import (
     write_imported_log,
 )
 from loaders._robot import base_rotation
-from loaders import _toml as T
 from loaders.errors import ImporterWarning, MappingError, RolloutError
 
 TAG_KEYS = ("policy", "seed", "task", "env", "checkpoint")
@@ -74,8 +74,9 @@ def load_rollout_arrays(path: str | Path) -> dict[str, Any]:
         raise RolloutError(path, f"cannot read: {e.strerror or e}") from None
     if head == NPY_MAGIC:
         raise RolloutError(
-            path, "a plain .npy array, not a rollout: save the arrays by name with "
-            "np.savez(path, qpos=..., time_s=..., ...)"
+            path,
+            "a plain .npy array, not a rollout: save the arrays by name with "
+            "np.savez(path, qpos=..., time_s=..., ...)",
         )
     try:
         with zipfile.ZipFile(path) as z:
@@ -87,8 +88,16 @@ def load_rollout_arrays(path: str | Path) -> dict[str, Any]:
 #: What numpy's .npy header parser (it uses ``ast.literal_eval``) and the zip
 #: reader raise on a damaged member.
 _HEADER_ERRORS = (
-    ValueError, SyntaxError, TypeError, EOFError, OverflowError, MemoryError,
-    tokenize.TokenError, zipfile.BadZipFile, zlib.error, OSError,
+    ValueError,
+    SyntaxError,
+    TypeError,
+    EOFError,
+    OverflowError,
+    MemoryError,
+    tokenize.TokenError,
+    zipfile.BadZipFile,
+    zlib.error,
+    OSError,
 )
 
 
@@ -108,12 +117,18 @@ def _read_member(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.nd
         except _HEADER_ERRORS as e:
             raise RolloutError(path, f"array {name!r}: not a .npy member ({e})") from None
         if dtype.hasobject:
-            raise RolloutError(path, f"array {name!r} holds Python objects: cannot read without "
-                               "pickle (refused); save numbers and strings only")
+            raise RolloutError(
+                path,
+                f"array {name!r} holds Python objects: cannot read without "
+                "pickle (refused); save numbers and strings only",
+            )
         nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
         if nbytes > MAX_ARRAY_BYTES or nbytes > info.file_size:
-            raise RolloutError(path, f"array {name!r}: header claims shape {shape} "
-                               f"({nbytes} bytes) but the member holds {info.file_size} bytes")
+            raise RolloutError(
+                path,
+                f"array {name!r}: header claims shape {shape} "
+                f"({nbytes} bytes) but the member holds {info.file_size} bytes",
+            )
     with z.open(info) as f:
         try:
             return np.lib.format.read_array(f, allow_pickle=False)
@@ -142,9 +157,7 @@ def _strings(src: Path, a: Mapping[str, Any], key: str) -> list[str]:
     return [v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v) for v in x.tolist()]
 
 
-def base_quaternions(
-    src: Path, q: np.ndarray, order: str | None
-) -> np.ndarray:
+def base_quaternions(src: Path, q: np.ndarray, order: str | None) -> np.ndarray:
     """Base quaternions as w, x, y, z from ``order`` (default ``"wxyz"``), checked.
 
     Plausibility: a humanoid's base is upright most of the time. If the given
@@ -159,8 +172,9 @@ def base_quaternions(
     norm = np.linalg.norm(q, axis=1)
     bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-2)
     if len(bad):
-        raise RolloutError(src, f"qpos[:, 3:7] must be unit quaternions; step {bad[0]} has norm "
-                           f"{norm[bad[0]]:.4g}")
+        raise RolloutError(
+            src, f"qpos[:, 3:7] must be unit quaternions; step {bad[0]} has norm {norm[bad[0]]:.4g}"
+        )
     wxyz = q if (order or "wxyz") == "wxyz" else q[:, [3, 0, 1, 2]]
     other = q[:, [3, 0, 1, 2]] if (order or "wxyz") == "wxyz" else q
     up = lambda qq: 1 - 2 * (qq[:, 1] ** 2 + qq[:, 2] ** 2)  # noqa: E731  R[2, 2]
@@ -168,15 +182,20 @@ def base_quaternions(
     other_ok = float(np.mean(up(other) > np.cos(np.radians(30))))
     used, alt = order or "wxyz", "xyzw" if (order or "wxyz") == "wxyz" else "wxyz"
     if given_ok < 0.5 and other_ok >= 0.9:
-        msg = (f"base quaternions read as {used} tilt the base over 60° in "
-               f"{100 * (1 - given_ok):.0f}% of steps; read as {alt} it stays upright")
+        msg = (
+            f"base quaternions read as {used} tilt the base over 60° in "
+            f"{100 * (1 - given_ok):.0f}% of steps; read as {alt} it stays upright"
+        )
         if order is None:
             raise RolloutError(src, f"{msg}: pass --quat-order {alt} (options.quaternion_order)")
         warnings.warn(f"{src}: {msg}; check quaternion_order", ImporterWarning, stacklevel=3)
     elif abs(wxyz[0, 0]) < 0.1 and abs(other[0, 0]) > 0.99:
-        warnings.warn(f"{src}: the first base pose read as {used} is a ~180° yaw, but ~identity "
-                      f"read as {alt}: if the rollout starts facing +x, pass --quat-order {alt}",
-                      ImporterWarning, stacklevel=3)
+        warnings.warn(
+            f"{src}: the first base pose read as {used} is a ~180° yaw, but ~identity "
+            f"read as {alt}: if the rollout starts facing +x, pass --quat-order {alt}",
+            ImporterWarning,
+            stacklevel=3,
+        )
     return wxyz
 
 
@@ -234,7 +253,7 @@ def load_feet_file(path: str | Path) -> dict[str, Any]:
         doc = {"feet": doc}
     doc = T.check(doc, FEET_FILE_SCHEMA, path)
     if not doc["feet"]:
-        raise MappingError(path, "feet", "no feet: add [feet] left_foot = {frame = \"...\"}")
+        raise MappingError(path, "feet", 'no feet: add [feet] left_foot = {frame = "..."}')
     return doc
 
 
@@ -315,10 +334,15 @@ def import_rollout(
     wrenches = None
     if "contact_forces" in a:
         cf = _numeric(src, a, "contact_forces")
-        cn = _strings(src, a, "contact_names") if "contact_names" in a else [
-            f.name for f in feet_list]
+        cn = (
+            _strings(src, a, "contact_names")
+            if "contact_names" in a
+            else [f.name for f in feet_list]
+        )
         if cf.ndim != 3 or cf.shape[0] != T_ or cf.shape[1] != len(cn) or cf.shape[2] not in (3, 6):
-            raise RolloutError(src, f"contact_forces must be ({T_}, {len(cn)}, 3|6), got {cf.shape}")
+            raise RolloutError(
+                src, f"contact_forces must be ({T_}, {len(cn)}, 3|6), got {cf.shape}"
+            )
         unknown = [c for c in cn if c not in feet]
         if unknown:
             raise MappingError(src, "contact_names", f"unknown contact(s) {unknown}", list(feet))

@@ -77,7 +77,7 @@ def load_mapping(path: str | Path) -> dict[str, Any]:
         if key not in m:
             raise MappingError(path, key, "missing table")
     if not m["feet"]:
-        raise MappingError(path, "feet", "no feet: add [feet.left_foot] frame = \"...\" etc.")
+        raise MappingError(path, "feet", 'no feet: add [feet.left_foot] frame = "..." etc.')
     if "model" not in m["robot"]:
         raise MappingError(path, "robot.model", "missing (URDF or MJCF path)")
     if "joint_states" not in m["topics"]:
@@ -129,16 +129,19 @@ def _joint_rows(
     for k, (t, x) in enumerate(js):
         if list(x.name) != names:
             raise MappingError(
-                bag, "topics.joint_states", f"message {k} (t={t} ns) names other joints than "
-                "the first; record one JointState topic with every joint"
+                bag,
+                "topics.joint_states",
+                f"message {k} (t={t} ns) names other joints than "
+                "the first; record one JointState topic with every joint",
             )
         v = np.asarray(getattr(x, attr), dtype=float).reshape(-1)
         if len(v) != len(names):
             if attr == "velocity":
                 return None
             raise MappingError(
-                bag, "topics.joint_states", f"message {k} (t={t} ns): {len(v)} positions for "
-                f"{len(names)} names"
+                bag,
+                "topics.joint_states",
+                f"message {k} (t={t} ns): {len(v)} positions for {len(names)} names",
             )
         rows.append(v)
     out = np.array(rows)

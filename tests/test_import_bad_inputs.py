@@ -24,7 +24,9 @@ TALOS = (
     / "talos_reduced_box.urdf"
 )
 pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
-FEET_TOML = '[feet]\nleft_foot = {frame = "leg_left_6_link"}\nright_foot = {frame = "leg_right_6_link"}\n'
+FEET_TOML = (
+    '[feet]\nleft_foot = {frame = "leg_left_6_link"}\nright_foot = {frame = "leg_right_6_link"}\n'
+)
 
 
 def _standing():
@@ -62,7 +64,18 @@ def rollout(tmp_path, capsys, arrays=None, feet=FEET_TOML, extra=(), raw=None):
     f = tmp_path / "feet.toml"
     f.write_bytes(feet if isinstance(feet, bytes) else feet.encode())
     return run(
-        ["import-rollout", src, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap", *extra], capsys
+        [
+            "import-rollout",
+            src,
+            "--model",
+            TALOS,
+            "--feet",
+            f,
+            "--out",
+            tmp_path / "o.mcap",
+            *extra,
+        ],
+        capsys,
     )
 
 
@@ -96,7 +109,12 @@ def _with(**over):
         (_with(qpos=np.zeros((20, 7 + len(NAMES)))), "unit quaternions"),
         (_with(joint_names=np.arange(len(NAMES))), "joint_names"),
         (_with(qvel=np.zeros((20, 3))), "qvel"),
-        (_with(contact_forces=np.zeros((20, 2, 3)), contact_names=np.array(["left_foot", "paw"])), "paw"),
+        (
+            _with(
+                contact_forces=np.zeros((20, 2, 3)), contact_names=np.array(["left_foot", "paw"])
+            ),
+            "paw",
+        ),
         (_with(push_force_N=np.array(["x"] * 20)), "push_force_N"),
         (_with(push_force_N=np.zeros((3, 3))), "push_force_N"),
     ],
@@ -143,16 +161,19 @@ def _npy(a):
     "feet,needle",
     [
         ('[feet]\nleft_foot = "leg_left_6_link"\n', "feet.left_foot: must be a table"),
-        ('[feet]\nleft_foot = {frame = "leg_left_6_link", half_length_x_m = "big", half_length_y_m = 0.1}\n', "half_length_x_m"),
+        (
+            '[feet]\nleft_foot = {frame = "leg_left_6_link", half_length_x_m = "big", half_length_y_m = 0.1}\n',
+            "half_length_x_m",
+        ),
         ('[feet]\nleft_foot = {frame = "leg_left_6_link", mu = "high"}\n', "mu"),
         ('[feet]\nleft_foot = {frame = "leg_left_6_link", offset_m = [0, "a", 0]}\n', "offset_m"),
         ('[feet]\nleft_foot = {frame = "leg_left_6_link", offset_m = 3}\n', "offset_m"),
         ('[feet]\nleft_foot = {frame = "leg_left_6_link", mu = nan}\n', "mu"),
-        ('[feet]\nleft_foot = {frame = 7}\n', "frame"),
+        ("[feet]\nleft_foot = {frame = 7}\n", "frame"),
         ('[feet]\nleft_foot = {frme = "leg_left_6_link"}\n', "did you mean 'frame'"),
         (FEET_TOML + '[options]\nquaternion_ordr = "xyzw"\n', "quaternion_order"),
         (FEET_TOML + '[options]\nquaternion_order = "zyxw"\n', "quaternion_order"),
-        (FEET_TOML + '[joints]\nrename = {a = 1}\n', "joints.rename"),
+        (FEET_TOML + "[joints]\nrename = {a = 1}\n", "joints.rename"),
         (FEET_TOML + '[joints]\nrename = {a = "no_such_joint"}\n', "no_such_joint"),
         ("[feet]\n", "no feet"),
         ("[feet\n", "not valid TOML"),
@@ -185,7 +206,9 @@ def test_quaternion_order_is_checked(tmp_path, capsys):
     # x,y,z,w read as w,x,y,z tilts a base yawed by 100-150° over 60°: refused
     rc, _o, err = rollout(tmp_path, capsys, arrays=_yawed("xyzw", 1.8, 2.6))
     assert_exit2(rc, err, "--quat-order xyzw")
-    rc, _o, err = rollout(tmp_path, capsys, arrays=_yawed("xyzw", 1.8, 2.6), extra=["--quat-order", "xyzw"])
+    rc, _o, err = rollout(
+        tmp_path, capsys, arrays=_yawed("xyzw", 1.8, 2.6), extra=["--quat-order", "xyzw"]
+    )
     assert rc == 0, err
     with LogReader(tmp_path / "o.mcap") as r:
         want = _yawed("wxyz", 1.8, 2.6)["qpos"][0, 3:7]
@@ -196,7 +219,12 @@ def test_quaternion_order_is_checked(tmp_path, capsys):
     rc, out, err = rollout(tmp_path, capsys, arrays=_yawed("xyzw", 0.0, 0.1))
     assert rc == 0 and "~180° yaw" in err and "--quat-order xyzw" in out
     # given explicitly but implausible (w,x,y,z read as x,y,z,w: upside down): a warning
-    rc, out, err = rollout(tmp_path, capsys, arrays=_yawed("wxyz", 0.0, 0.3), extra=["--quat-order", "xyzw", "--delta-z", "0.9"])
+    rc, out, err = rollout(
+        tmp_path,
+        capsys,
+        arrays=_yawed("wxyz", 0.0, 0.3),
+        extra=["--quat-order", "xyzw", "--delta-z", "0.9"],
+    )
     assert rc == 0 and "warning:" in err and "check quaternion_order" in out
 
 
@@ -228,14 +256,17 @@ def ros2(tmp_path, capsys, mapping, bag=None):
         (MAPPING.replace(f'model = "{TALOS}"', "model = 3"), "robot.model"),
         (MAPPING.replace(f'model = "{TALOS}"', 'model = ["a.urdf"]'), "robot.model"),
         (MAPPING.split("[feet.left_foot]")[0] + "[feet]\n", "no feet"),
-        (MAPPING.replace('joint_states = "/joint_states"', 'joint_states = ["/a", "/b"]'), "topics.joint_states"),
+        (
+            MAPPING.replace('joint_states = "/joint_states"', 'joint_states = ["/a", "/b"]'),
+            "topics.joint_states",
+        ),
         (MAPPING.replace('odometry = "/odom"', "odometry = {a = 1}"), "topics.odometry"),
         (MAPPING + "wrench_frame = 3\n", "wrench_frame"),
         (MAPPING + "[options]\nforce_scale = true\n", "force_scale"),
         (MAPPING + "[tags]\nx = [1, 2]\n", "tags.x"),
         (MAPPING + "[robots]\n", "did you mean 'robot'"),
         ("a = " + "{b = " * 3000 + "1" + "}" * 3000 + "\n", "nested too deeply"),
-        (b"[robot]\nmodel = \"\xe9\"\n", "UTF-8"),
+        (b'[robot]\nmodel = "\xe9"\n', "UTF-8"),
     ],
 )
 def test_bad_mappings(tmp_path, capsys, mapping, needle):
@@ -261,7 +292,11 @@ def test_short_joint_state_position(tmp_path, capsys):
             )
             n = len(NAMES) if k != 3 else 4  # message 3 is short
             js = M["sensor_msgs/msg/JointState"](
-                header=hdr, name=NAMES, position=np.zeros(n), velocity=np.zeros(0), effort=np.zeros(0)
+                header=hdr,
+                name=NAMES,
+                position=np.zeros(n),
+                velocity=np.zeros(0),
+                effort=np.zeros(0),
             )
             w.write(cj, t, ts.serialize_cdr(js, js.__msgtype__))
             od = M["nav_msgs/msg/Odometry"](

@@ -17,10 +17,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_import_bad_inputs import FEET_TOML, MAPPING, NAMES, TALOS, valid_arrays  # noqa: E402
 
 from ecmp_viz import cli
-
-from test_import_bad_inputs import FEET_TOML, MAPPING, NAMES, TALOS, valid_arrays  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
 SETTINGS = settings(
@@ -37,7 +36,9 @@ def toml_value(v):
     if isinstance(v, int):
         return str(v)
     if isinstance(v, float):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+        return (
+            "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+        )
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, list):
@@ -50,17 +51,55 @@ def toml_doc(d):
 
 
 KEYS = st.sampled_from(
-    ["feet", "left_foot", "right_foot", "frame", "half_length_x_m", "half_length_y_m", "mu",
-     "offset_m", "joints", "rename", "options", "quaternion_order", "delta_z_m", "force_scale",
-     "force_threshold_N", "tags", "robot", "model", "topics", "joint_states", "odometry", "tf",
-     "parent", "child", "wrench_topic", "wrench_frame", "leg_left_6_link", "x", ""]
+    [
+        "feet",
+        "left_foot",
+        "right_foot",
+        "frame",
+        "half_length_x_m",
+        "half_length_y_m",
+        "mu",
+        "offset_m",
+        "joints",
+        "rename",
+        "options",
+        "quaternion_order",
+        "delta_z_m",
+        "force_scale",
+        "force_threshold_N",
+        "tags",
+        "robot",
+        "model",
+        "topics",
+        "joint_states",
+        "odometry",
+        "tf",
+        "parent",
+        "child",
+        "wrench_topic",
+        "wrench_frame",
+        "leg_left_6_link",
+        "x",
+        "",
+    ]
 )
 SCALARS = st.one_of(
     st.booleans(),
     st.integers(-(2**63), 2**63 - 1),
     st.floats(allow_nan=True, allow_infinity=True),
-    st.sampled_from(["leg_left_6_link", "leg_right_6_link", "wxyz", "xyzw", "/odom", "/joint_states",
-                     str(TALOS), "", "é"]),
+    st.sampled_from(
+        [
+            "leg_left_6_link",
+            "leg_right_6_link",
+            "wxyz",
+            "xyzw",
+            "/odom",
+            "/joint_states",
+            str(TALOS),
+            "",
+            "é",
+        ]
+    ),
     st.text(max_size=8),
 )
 VALUES = st.recursive(
@@ -99,7 +138,11 @@ def npz(tmp_path_factory):
 def test_fuzzed_feet_tables(npz, tmp_path, capsys, doc):
     f = tmp_path / "feet.toml"
     f.write_text(toml_doc(doc))
-    _run(["import-rollout", npz, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"], capsys, "toml")
+    _run(
+        ["import-rollout", npz, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"],
+        capsys,
+        "toml",
+    )
 
 
 @SETTINGS
@@ -119,10 +162,16 @@ def test_mutated_feet_files(npz, tmp_path, capsys, data, base):
         elif op == "delete":
             del raw[i]
         else:
-            raw[i:i] = data.draw(st.sampled_from([b"[", b"]", b"=", b'"', b"\n", b"{", b"x", b"\xff"]))
+            raw[i:i] = data.draw(
+                st.sampled_from([b"[", b"]", b"=", b'"', b"\n", b"{", b"x", b"\xff"])
+            )
     f = tmp_path / "feet.toml"
     f.write_bytes(bytes(raw))
-    _run(["import-rollout", npz, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"], capsys, "mutated")
+    _run(
+        ["import-rollout", npz, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"],
+        capsys,
+        "mutated",
+    )
 
 
 @SETTINGS
@@ -130,7 +179,10 @@ def test_mutated_feet_files(npz, tmp_path, capsys, data, base):
 def test_fuzzed_ros2_mappings(tmp_path, capsys, doc, keep):
     m = tmp_path / "map.toml"
     m.write_text((MAPPING if keep else "") + toml_doc(doc))
-    _run(["import-ros2", tmp_path / "no_bag.mcap", "--mapping", m, "--out", tmp_path / "o.mcap"], capsys)
+    _run(
+        ["import-ros2", tmp_path / "no_bag.mcap", "--mapping", m, "--out", tmp_path / "o.mcap"],
+        capsys,
+    )
 
 
 N_J = len(NAMES)
@@ -147,7 +199,9 @@ def _array(draw, shape_hint):
         return np.array(["a"] * T)
     if kind == "nan":
         a = np.zeros(shape_hint)
-        a.flat[draw(st.integers(0, a.size - 1))] = draw(st.sampled_from([np.nan, np.inf, -np.inf, 1e308]))
+        a.flat[draw(st.integers(0, a.size - 1))] = draw(
+            st.sampled_from([np.nan, np.inf, -np.inf, 1e308])
+        )
         return a
     if kind == "int":
         return np.ones(shape_hint, dtype=np.int64)
@@ -162,8 +216,13 @@ def _array(draw, shape_hint):
 def rollouts(draw):
     a = valid_arrays()
     shapes = {
-        "qpos": (20, 7 + N_J), "qvel": (20, 6 + N_J), "time_s": (20,), "dt_s": (),
-        "contact_forces": (20, 2, 3), "push_force_N": (20, 3), "push_point_m": (20, 3),
+        "qpos": (20, 7 + N_J),
+        "qvel": (20, 6 + N_J),
+        "time_s": (20,),
+        "dt_s": (),
+        "contact_forces": (20, 2, 3),
+        "push_force_N": (20, 3),
+        "push_point_m": (20, 3),
     }
     for k in draw(st.lists(st.sampled_from(sorted(shapes)), max_size=3, unique=True)):
         a[k] = _array(draw, shapes[k])
@@ -172,8 +231,10 @@ def rollouts(draw):
     for k in draw(st.lists(st.sampled_from(["time_s", "joint_names", "qpos"]), max_size=1)):
         a.pop(k, None)
     if draw(st.booleans()):
-        a["contact_names"] = np.array(draw(st.lists(st.sampled_from(["left_foot", "right_foot", "x"]),
-                                                    max_size=3)) or ["left_foot"])
+        a["contact_names"] = np.array(
+            draw(st.lists(st.sampled_from(["left_foot", "right_foot", "x"]), max_size=3))
+            or ["left_foot"]
+        )
     if draw(st.booleans()):
         a["joint_names"] = np.array(draw(st.permutations(NAMES))[: draw(st.integers(N_J - 2, N_J))])
     return a
@@ -186,7 +247,11 @@ def test_fuzzed_npz_rollouts(tmp_path, capsys, arrays):
     np.savez(src, **arrays)
     f = tmp_path / "feet.toml"
     f.write_text(FEET_TOML)
-    _run(["import-rollout", src, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"], capsys, "npz")
+    _run(
+        ["import-rollout", src, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"],
+        capsys,
+        "npz",
+    )
 
 
 @SETTINGS
@@ -203,15 +268,22 @@ def test_damaged_npz_bytes(npz, tmp_path, capsys, data):
     src.write_bytes(bytes(raw))
     f = tmp_path / "feet.toml"
     f.write_text(FEET_TOML)
-    _run(["import-rollout", src, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"], capsys)
+    _run(
+        ["import-rollout", src, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"], capsys
+    )
 
 
 @SETTINGS
-@given(shape=st.lists(st.integers(0, 2**40), min_size=1, max_size=3), dtype=st.sampled_from(["<f8", "<U20", "|b1", "<c16"]))
+@given(
+    shape=st.lists(st.integers(0, 2**40), min_size=1, max_size=3),
+    dtype=st.sampled_from(["<f8", "<U20", "|b1", "<c16"]),
+)
 def test_crafted_npy_headers(tmp_path, capsys, shape, dtype):
     """A member's header may claim any shape and dtype; only its real bytes are ever read."""
     hdr = io.BytesIO()
-    np.lib.format.write_array_header_1_0(hdr, {"descr": dtype, "fortran_order": False, "shape": tuple(shape)})
+    np.lib.format.write_array_header_1_0(
+        hdr, {"descr": dtype, "fortran_order": False, "shape": tuple(shape)}
+    )
     z = io.BytesIO()
     with zipfile.ZipFile(z, "w") as zf:
         zf.writestr("qpos.npy", hdr.getvalue() + b"\x00" * 256)
@@ -220,7 +292,9 @@ def test_crafted_npy_headers(tmp_path, capsys, shape, dtype):
     src.write_bytes(z.getvalue())
     f = tmp_path / "feet.toml"
     f.write_text(FEET_TOML)
-    _run(["import-rollout", src, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"], capsys)
+    _run(
+        ["import-rollout", src, "--model", TALOS, "--feet", f, "--out", tmp_path / "o.mcap"], capsys
+    )
 
 
 def _npy(a):
@@ -245,13 +319,16 @@ def bags(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bags")
     out = {
         "mcap": write_bag(tmp / "m", frames=range(12)) / "m.mcap",
-        "zstd_chunks": write_bag(tmp / "z", frames=range(12), compression=CompressionMode.STORAGE) / "z.mcap",
+        "zstd_chunks": write_bag(tmp / "z", frames=range(12), compression=CompressionMode.STORAGE)
+        / "z.mcap",
         "db3": write_bag(tmp / "d", storage="sqlite3", frames=range(12)) / "d.db3",
     }
     return out, write_mapping(tmp / "map.toml")
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data(), kind=st.sampled_from(["mcap", "zstd_chunks", "db3"]))
 def test_damaged_bags(bags, tmp_path, capsys, data, kind):
     """Truncated and byte-flipped bags: imported (possibly with a cut warning) or refused."""

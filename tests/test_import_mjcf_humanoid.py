@@ -133,7 +133,16 @@ def test_cli_with_rename_table_and_humanoid(rollout, tmp_path, capsys):
         '[joints.rename]\nwaist_yaw = "abdomen_z"\n'
     )
     out = tmp_path / "h.mcap"
-    args = ["import-rollout", str(p), "--model", str(HUMANOID), "--feet", str(feet), "--out", str(out)]
+    args = [
+        "import-rollout",
+        str(p),
+        "--model",
+        str(HUMANOID),
+        "--feet",
+        str(feet),
+        "--out",
+        str(out),
+    ]
     rc = cli.main(args)
     cap = capsys.readouterr()
     assert rc == 0, cap.err
@@ -141,7 +150,9 @@ def test_cli_with_rename_table_and_humanoid(rollout, tmp_path, capsys):
     with LogReader(out) as r:
         np.testing.assert_allclose(r.frame(T // 2).centroidal.com_m, com[T // 2], atol=1e-9)
     # without the rename, the missing joint is named with the closest log names
-    feet.write_text('[feet]\nleft_foot = {frame = "left_foot"}\nright_foot = {frame = "right_foot"}\n')
+    feet.write_text(
+        '[feet]\nleft_foot = {frame = "left_foot"}\nright_foot = {frame = "right_foot"}\n'
+    )
     rc = cli.main(args)
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") - err.count("warning:") == 1

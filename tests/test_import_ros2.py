@@ -287,6 +287,8 @@ def test_malformed_mapping(tmp_path):
     p.write_text("[robot\nmodel=")
     with pytest.raises(MappingError, match="not valid TOML"):
         import_ros2_bag(tmp_path / "none.mcap", p, tmp_path / "o.mcap")
-    p.write_text('[robot]\nmodel = "x.urdf"\n[topics]\njoint_states = "/j"\n[feet.l]\nframe = "x"\n')
+    p.write_text(
+        '[robot]\nmodel = "x.urdf"\n[topics]\njoint_states = "/j"\n[feet.l]\nframe = "x"\n'
+    )
     with pytest.raises(MappingError, match="exactly one of 'odometry' or 'tf'"):
         import_ros2_bag(tmp_path / "none.mcap", p, tmp_path / "o.mcap")

@@ -67,7 +67,8 @@ def _msgs(k, force_sign=1.0):
         effort=np.zeros(0),
     )
     pose = M["geometry_msgs/msg/Pose"](
-        position=M["geometry_msgs/msg/Point"](x=0.01 * k, y=0.0, z=Z0), orientation=Q(x=0, y=0, z=0, w=1)
+        position=M["geometry_msgs/msg/Point"](x=0.01 * k, y=0.0, z=Z0),
+        orientation=Q(x=0, y=0, z=0, w=1),
     )
     twist = M["geometry_msgs/msg/Twist"](linear=V3(x=1.0, y=0, z=0), angular=V3(x=0, y=0, z=0))
     od = M["nav_msgs/msg/Odometry"](
@@ -82,7 +83,10 @@ def _msgs(k, force_sign=1.0):
             force=V3(x=0.0, y=0.0, z=force_sign * MASS * 9.81 / 2), torque=V3(x=0, y=0, z=0)
         )
         out.append(
-            (f"/{side}_ft", M["geometry_msgs/msg/WrenchStamped"](header=hdr(f"leg_{side}_6_link"), wrench=w))
+            (
+                f"/{side}_ft",
+                M["geometry_msgs/msg/WrenchStamped"](header=hdr(f"leg_{side}_6_link"), wrench=w),
+            )
         )
     return t, out
 
@@ -148,7 +152,9 @@ def check_log(out, n=N, n_odom=None):
 def _import(bag, tmp_path, **opts):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        out = import_ros2_bag(bag, write_mapping(tmp_path / "map.toml", **opts), tmp_path / "log.mcap")
+        out = import_ros2_bag(
+            bag, write_mapping(tmp_path / "map.toml", **opts), tmp_path / "log.mcap"
+        )
     return out, [str(w.message) for w in caught if issubclass(w.category, ImporterWarning)]
 
 
@@ -291,7 +297,14 @@ def test_cli_import_of_a_bag_directory(tmp_path, capsys):
 
     bag = write_bag(tmp_path / "bag", storage="sqlite3")
     rc = cli.main(
-        ["import-ros2", str(bag), "--mapping", str(write_mapping(tmp_path / "m.toml")), "--out", str(tmp_path / "o.mcap")]
+        [
+            "import-ros2",
+            str(bag),
+            "--mapping",
+            str(write_mapping(tmp_path / "m.toml")),
+            "--out",
+            str(tmp_path / "o.mcap"),
+        ]
     )
     cap = capsys.readouterr()
     assert rc == 0, cap.err

@@ -108,10 +108,10 @@ class SupportSeries:
         for i, cs in enumerate(per_tick):
             for j, c in enumerate(cs):
                 active[i, j] = bool(getattr(c, "active", False))
-                pos[i, j] = getattr(c, "position_m")
+                pos[i, j] = c.position_m
                 hx = getattr(c, "half_length_x_m", None)
                 hy = getattr(c, "half_length_y_m", None)
-                R = np.asarray(getattr(c, "R_world_contact"), float)
+                R = np.asarray(c.R_world_contact, float)
                 nz[i, j] = R[2, 2]
                 if hx and hy:
                     corners[i, j] = pos[i, j, :2] + (signs * [hx, hy]) @ R[:2, :2].T
@@ -227,8 +227,10 @@ def zmp_push_bound(s: Series, acc: np.ndarray) -> np.ndarray:
         if not np.isfinite(height) or height <= 0.05:
             continue
         tau = s.tau_c[i]
-        p = s.com[i, :2] - height * acc[i, :2] / gz[i] + np.array([-tau[1], tau[0]]) / (
-            s.mass * gz[i]
+        p = (
+            s.com[i, :2]
+            - height * acc[i, :2] / gz[i]
+            + np.array([-tau[1], tau[0]]) / (s.mass * gz[i])
         )
         if not np.all(np.isfinite(p)):
             continue
