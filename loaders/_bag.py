@@ -252,12 +252,12 @@ def _recover_mcap(path: Path, topics: Collection[str], out: BagContents, reason:
     store = _typestore(list(conns.values()))
     kept = 0
     for m in sorted(msgs, key=lambda m: m.log_time):
-        c = conns.get(m.channel_id)
-        if c is None or c.topic not in topics:
+        cm = conns.get(m.channel_id)
+        if cm is None or cm.topic not in topics:
             continue
         try:
-            out.messages.setdefault(c.topic, []).append(
-                (m.log_time, store.deserialize_cdr(m.data, c.msgtype))
+            out.messages.setdefault(cm.topic, []).append(
+                (m.log_time, store.deserialize_cdr(m.data, cm.msgtype))
             )
             kept += 1
         except Exception:  # noqa: BLE001 - a message cut by the end of the file

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -92,7 +93,7 @@ class SupportSeries:
     corners_xy: np.ndarray
 
     @classmethod
-    def from_contacts(cls, per_tick: Sequence[Sequence[object]]) -> SupportSeries | None:
+    def from_contacts(cls, per_tick: Sequence[Sequence[Any]]) -> SupportSeries | None:
         """From each tick's contact states (``loaders.frames.ContactState``-like objects).
 
         None when ticks have different contact counts.
@@ -111,7 +112,7 @@ class SupportSeries:
                 pos[i, j] = c.position_m
                 hx = getattr(c, "half_length_x_m", None)
                 hy = getattr(c, "half_length_y_m", None)
-                R = np.asarray(c.R_world_contact, float)
+                R = np.asarray(c.R_world_contact, dtype=np.float64)
                 nz[i, j] = R[2, 2]
                 if hx and hy:
                     corners[i, j] = pos[i, j, :2] + (signs * [hx, hy]) @ R[:2, :2].T
