@@ -190,6 +190,8 @@ def _advice(path: Path, err: str) -> str:
             f"sqlite bag: {err}; if the recorder was killed, run `sqlite3 {path.name} "
             "'.recover'` into a new .db3, or re-record with the mcap storage"
         )
+    if err.startswith("Profile"):
+        return f"not a ROS 2 bag (MCAP profile is not 'ros2'; an ecmp-viz log needs no import): {err}"
     if path.suffix == ".bag":
         return f"ROS 1 bag: convert it first (`rosbags-convert --src {path.name}`)"
     return f"cannot read ROS 2 bag: {err}"

@@ -18,8 +18,16 @@ model and the foot frames::
     frame = "leg_left_6_link"       # sole = this link's collision box (or give
     wrench_topic = "/left_ft"       # half_length_x_m / half_length_y_m / mu)
     wrench_frame = "leg_left_6_link"  # default: the messages' header.frame_id
-    [options]
-    delta_z_m = 0.95                # optional
+    [joints.rename]                 # optional: log joint name -> model joint name
+    torso_1 = "torso_1_joint"
+    [options]                       # optional
+    delta_z_m = 0.95
+    force_scale = -1.0              # e.g. FT sensors of the opposite sign convention
+    [tags]
+    robot_serial = "sim-0"
+
+Every key and type is checked (``loaders/SCHEMA.md``, "Importer inputs"); the
+bag may be in any rosbag2 layout (``loaders/_bag.py``).
 
 The timeline is the joint-state stamps; base pose, velocity and wrenches are
 interpolated (linearly; quaternions normalised) or held at those instants.
