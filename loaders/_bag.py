@@ -191,7 +191,7 @@ def _advice(path: Path, err: str) -> str:
             "'.recover'` into a new .db3, or re-record with the mcap storage"
         )
     if err.startswith("Profile"):
-        return f"not a ROS 2 bag (MCAP profile is not 'ros2'; an ecmp-viz log needs no import): {err}"
+        return f"not a ROS 2 bag (MCAP profile is not ros2; ecmp-viz logs need no import): {err}"
     if path.suffix == ".bag":
         return f"ROS 1 bag: convert it first (`rosbags-convert --src {path.name}`)"
     return f"cannot read ROS 2 bag: {err}"
