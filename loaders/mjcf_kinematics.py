@@ -227,6 +227,8 @@ def _geom_sole(
         r, h, a = size[0], size[1], R[:, 2]
         if abs(a[2]) < 0.1:  # lying flat: a line (capsule) or a strip (cylinder) under the axis
             x = np.array([a[0], a[1], 0.0]) / np.linalg.norm(a[:2])
+            if x[0] < -1e-9 or (abs(x[0]) <= 1e-9 and x[1] < 0):
+                x = -x  # sole x towards world +x (MuJoCo's capsule axis may point either way)
             Rs = np.column_stack([x, np.cross(up, x), up])
             c = pos - r * up
             return c[2], c, Rs, float(h), POINT_SOLE_HALF_M

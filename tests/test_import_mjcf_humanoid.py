@@ -157,3 +157,45 @@ def test_cli_with_rename_table_and_humanoid(rollout, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") - err.count("warning:") == 1
     assert "'abdomen_z' (closest in the log: " in err and "waist_yaw" in err
+
+
+CAPSULE_BOX = """
+<mujoco>
+  <worldbody>
+    <body name="base" pos="0 0 1">
+      <freejoint/>
+      <geom type="box" size="0.1 0.1 0.1" mass="10"/>
+      <body name="leg_l" pos="0 0.1 -0.5">
+        <joint name="hip_l" type="hinge" axis="0 1 0"/>
+        <joint name="roll_l" type="hinge" axis="1 0 0"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="2"/>
+        <body name="foot_l" pos="0 0 -0.4">
+          <geom name="sole_l" type="capsule" fromto="-0.08 0 0 0.12 0 0" size="0.02" mass="0.5"/>
+        </body>
+      </body>
+      <body name="leg_r" pos="0 -0.1 -0.5">
+        <joint name="hip_r" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="2"/>
+        <body name="foot_r" pos="0 0 -0.4">
+          <geom name="sole_r" type="box" pos="0.02 0 -0.01" size="0.11 0.05 0.015" mass="0.5"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_capsule_and_box_soles_from_the_model(tmp_path):
+    """A capsule lying along x: a line under its axis; a box: its bottom face (sizes from the XML)."""
+    p = tmp_path / "robot.xml"
+    p.write_text(CAPSULE_BOX)
+    robot = load_robot(p)
+    assert isinstance(robot, MujocoKinematics)  # two hinges in one body
+    left, right = robot.foot_sole("foot_l"), robot.foot_sole("foot_r")
+    # capsule from x=-0.08 to 0.12, radius 0.02: centre x=0.02, half length 0.1, 2 cm below
+    np.testing.assert_allclose(left.p_link_sole, [0.02, 0.0, -0.02], atol=1e-12)
+    assert left.half_length_x_m == pytest.approx(0.1) and left.half_length_y_m == POINT_SOLE_HALF_M
+    np.testing.assert_allclose(right.p_link_sole, [0.02, 0.0, -0.025], atol=1e-12)
+    assert (right.half_length_x_m, right.half_length_y_m) == pytest.approx((0.11, 0.05))
+    np.testing.assert_allclose(left.R_link_sole, np.eye(3), atol=1e-12)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import re
 import sysconfig
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -264,3 +265,23 @@ def test_cli_import_then_analyze_the_talos_rollout(rollout, tmp_path, capsys):
         ]
     )
     assert rc == 2 and "--feet" in capsys.readouterr().err
+
+
+def test_negated_force_sensors_are_reported_and_fixable(rollout, tmp_path):
+    """FT sensors of the opposite sign: a warning naming the fix, then the fix works."""
+    from loaders.errors import ImporterWarning
+
+    src, arrays, _com, mass = rollout
+    a = dict(arrays)
+    a["contact_forces"] = -arrays["contact_forces"]
+    p = tmp_path / "negated.npz"
+    np.savez(p, **a)
+    with pytest.warns(ImporterWarning, match=r"forces look negated: Σf_z ≈ -1\.0"):
+        import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ImporterWarning)
+        out = import_rollout(p, TALOS, tmp_path / "o2.mcap", feet=FEET, force_scale=-1.0)
+    with LogReader(out) as r:
+        f = r.frame(50)
+    assert all(c.active for c in f.contacts)
+    assert sum(c.wrench_N_Nm[2] for c in f.contacts) == pytest.approx(mass * 9.81, rel=0.02)
