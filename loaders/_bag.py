@@ -10,12 +10,14 @@ by the ``rosbags`` writer):
 * one ``.mcap`` or ``.db3`` file, or a whole-file ``.mcap.zstd`` / ``.db3.zstd``;
 * an interrupted MCAP (no footer, a cut chunk): every complete message before
   the cut is kept (also from the readable part of a cut zstd/lz4 chunk), and a
-  warning says where the bag was cut.
+  warning says where the bag was cut; a cut ``.db3`` likewise keeps the
+  messages stored before its first missing page.
 
 ``rosbags`` reads the intact storages and decodes CDR without ROS: its
 typestore gets the definitions stored in the bag and, for bags that store none
 (older sqlite3 bags), the ROS 2 Humble standard messages. Only the recovery of
-cut MCAP files is ours; it parses records with the ``mcap`` package's readers.
+cut files is ours: MCAP records are parsed with the ``mcap`` package's
+readers, a cut sqlite3 file is read with the standard ``sqlite3`` module.
 """
 
 from __future__ import annotations
@@ -137,8 +139,12 @@ def _read_storage(path: Path, topics: Collection[str], mode: str | None, out: Ba
         if path.suffix == ".mcap" and not str(e).startswith(("File magic", "Profile")):
             _recover_mcap(path, topics, out, reason=str(e))
             return
+        if path.suffix == ".db3" and _recover_db3(path, topics, out, reason=str(e)):
+            return
         raise _err(path, _advice(path, str(e))) from None
     except Exception as e:  # noqa: BLE001 - apsw/sqlite raise their own error types
+        if path.suffix == ".db3" and _recover_db3(path, topics, out, reason=str(e)):
+            return
         raise _err(path, _advice(path, f"{type(e).__name__}: {e}")) from None
     try:
         conns = reader.connections
@@ -275,6 +281,89 @@ def _recover_mcap(path: Path, topics: Collection[str], out: BagContents, reason:
             f"{path}: bag was cut {where} (recording interrupted: {reason}); kept "
             f"{kept} complete messages of the mapped topics, up to t={last} ns"
         )
+
+
+def _recover_db3(path: Path, topics: Collection[str], out: BagContents, reason: str) -> bool:
+    """Messages of a cut sqlite3 bag, in insertion order, up to the first missing page.
+
+    A copy is padded to the size its header declares (SQLite then opens it) and read with the standard ``sqlite3`` module until the first
+    damaged page. Returns False when nothing is readable (no topics table).
+    """
+    import sqlite3
+
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+
+    raw_head = path.read_bytes()[:100]
+    if len(raw_head) < 100 or not raw_head.startswith(b"SQLite format 3\x00"):
+        return False
+    page = int.from_bytes(raw_head[16:18], "big")
+    page = 65536 if page == 1 else page
+    declared = int.from_bytes(raw_head[28:32], "big") * page
+    size = path.stat().st_size
+    if not size < declared <= MAX_DECOMPRESSED_BYTES:
+        return False
+    with tempfile.TemporaryDirectory() as tmp:
+        padded = Path(tmp) / path.name
+        with open(path, "rb") as fi, open(padded, "wb") as fo:
+            while chunk := fi.read(1 << 20):
+                fo.write(chunk)
+            # 0xFF, not zeros: a missing overflow page then points past the file and the
+            # row fails, where zeros would end the blob early and return padding as data
+            left = declared - size
+            while left > 0:
+                fo.write(b"\xff" * min(left, 1 << 20))
+                left -= 1 << 20
+        con = sqlite3.connect(f"file:{padded}?mode=ro&immutable=1", uri=True)
+        try:
+            try:
+                tops = con.execute("SELECT id, name, type FROM topics").fetchall()
+            except sqlite3.DatabaseError:
+                return False
+            defs: dict[str, str] = {}
+            try:
+                for typ, enc, text in con.execute(
+                    "SELECT topic_type, encoding, encoded_message_definition FROM "
+                    "message_definitions"
+                ):
+                    if enc == "ros2msg":
+                        defs[str(typ)] = str(text)
+            except sqlite3.DatabaseError:
+                pass
+
+            class _Conn:
+                def __init__(self, topic: str, msgtype: str) -> None:
+                    self.topic, self.msgtype = topic, msgtype
+                    d = defs.get(msgtype, "")
+                    fmt = MessageDefinitionFormat.MSG if d else MessageDefinitionFormat.NONE
+                    self.msgdef = MessageDefinition(fmt, d)
+
+            conns = {int(i): _Conn(str(n), str(t)) for i, n, t in tops}
+            for c in conns.values():
+                out.types.setdefault(c.topic, c.msgtype)
+            store = _typestore(list(conns.values()))
+            kept = 0
+            try:
+                for tid, t, data in con.execute(
+                    "SELECT topic_id, timestamp, data FROM messages ORDER BY id"
+                ):
+                    c = conns.get(int(tid))
+                    if c is None or c.topic not in topics:
+                        continue
+                    try:
+                        msg = _decode(store, data, c.msgtype, c.topic, int(t), path)
+                    except LogFormatError:
+                        break  # a row reaching into the missing pages
+                    out.messages.setdefault(c.topic, []).append((int(t), msg))
+                    kept += 1
+            except sqlite3.DatabaseError:
+                pass
+        finally:
+            con.close()
+    out.warnings.append(
+        f"{path}: bag was cut: {size} of {declared} bytes ({reason}); kept {kept} messages "
+        "of the mapped topics before the first missing page"
+    )
+    return True
 
 
 def _partial_record(f: Any, pos: int) -> Iterator[Any]:

@@ -260,6 +260,23 @@ def test_interrupted_zstd_chunk_keeps_its_readable_prefix(tmp_path):
     check_log(out, n=n, n_odom=n if x_last == pytest.approx(0.01 * (n - 1)) else n - 1)
 
 
+@pytest.mark.parametrize("frac", [0.35, 0.8])
+def test_cut_sqlite_bag_keeps_the_messages_before_the_cut(tmp_path, frac):
+    """A .db3 copied while recording (cut): the messages on the pages before the cut."""
+    n_written = 300
+    bag = write_bag(tmp_path / "bag", storage="sqlite3", frames=range(n_written))
+    f = bag / "bag.db3"
+    f.write_bytes(f.read_bytes()[: int(frac * f.stat().st_size)])
+    out, warns = _import(bag, tmp_path)
+    assert any("bag was cut" in w for w in warns), warns
+    with LogReader(out) as r:
+        n = len(r)
+        x_last = r.frame(n - 1).state.base_position_m[0]
+    # messages fill the file in order: about frac of them survive (pages hold the rest)
+    assert 0.5 * frac * n_written < n < min(1.0, frac + 0.15) * n_written
+    check_log(out, n=n, n_odom=n if x_last == pytest.approx(0.01 * (n - 1)) else n - 1)
+
+
 def test_negated_force_sensors_are_reported(tmp_path):
     bag = write_bag(tmp_path / "bag", force_sign=-1.0)
     _out, warns = _import(bag, tmp_path)
