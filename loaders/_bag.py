@@ -286,8 +286,9 @@ def _recover_mcap(path: Path, topics: Collection[str], out: BagContents, reason:
 def _recover_db3(path: Path, topics: Collection[str], out: BagContents, reason: str) -> bool:
     """Messages of a cut sqlite3 bag, in insertion order, up to the first missing page.
 
-    A copy is padded to the size its header declares (SQLite then opens it) and read with the standard ``sqlite3`` module until the first
-    damaged page. Returns False when nothing is readable (no topics table).
+    A copy is padded to the size its header declares (SQLite then opens it)
+    and read with the standard ``sqlite3`` module until the first damaged page.
+    Returns False when nothing is readable (no topics table).
     """
     import sqlite3
 
