@@ -347,14 +347,14 @@ def _recover_db3(path: Path, topics: Collection[str], out: BagContents, reason: 
                 for tid, t, data in con.execute(
                     "SELECT topic_id, timestamp, data FROM messages ORDER BY id"
                 ):
-                    c = conns.get(int(tid))
-                    if c is None or c.topic not in topics:
+                    row = conns.get(int(tid))
+                    if row is None or row.topic not in topics:
                         continue
                     try:
-                        msg = _decode(store, data, c.msgtype, c.topic, int(t), path)
+                        msg = _decode(store, data, row.msgtype, row.topic, int(t), path)
                     except LogFormatError:
                         break  # a row reaching into the missing pages
-                    out.messages.setdefault(c.topic, []).append((int(t), msg))
+                    out.messages.setdefault(row.topic, []).append((int(t), msg))
                     kept += 1
             except sqlite3.DatabaseError:
                 pass
