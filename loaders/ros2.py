@@ -272,7 +272,17 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         arr = np.array(sorted(rows))
         tb, P, Q = arr[:, 0], arr[:, 1:4], arr[:, 4:8]
         V = W = None
-    Qs = Q.copy()
+    base_field = "topics.odometry" if "odometry" in topics else "tf"
+    norms = np.linalg.norm(Q, axis=1)
+    bad = np.flatnonzero(~np.isfinite(P).all(axis=1) | ~(np.abs(norms - 1.0) < 1e-2))
+    if len(bad):
+        raise MappingError(
+            bag,
+            base_field,
+            f"base pose {bad[0]} is not finite or its quaternion is not unit "
+            f"(norm {norms[bad[0]]:.4g})",
+        )
+    Qs = Q / norms[:, None]
     Qs[1:][np.sum(Qs[1:] * Qs[:-1], axis=1) < 0] *= -1
     p_base = _interp(tb, P, t.astype(float))
     q_base = _interp(tb, Qs, t.astype(float))
@@ -304,6 +314,9 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
                 for _, x in wm
             ]
         )
+        if not np.all(np.isfinite(X)):
+            k = int(np.flatnonzero(~np.isfinite(X).all(axis=1))[0])
+            raise MappingError(bag, f"feet.{name}.wrench_topic", f"message {k} is not finite")
         wrenches[name] = _interp(tw, X, t.astype(float))
     opts = m.get("options", {})
     return write_imported_log(

@@ -52,7 +52,7 @@ def _talos():
 Z0, NAMES, MASS = _talos()
 
 
-def _msgs(k, force_sign=1.0):
+def _msgs(k, force_sign=1.0, quat_w=1.0):
     """(topic, msgtype, message) of frame k."""
     t = T0 + k * DT
     M = TS.types
@@ -68,7 +68,7 @@ def _msgs(k, force_sign=1.0):
     )
     pose = M["geometry_msgs/msg/Pose"](
         position=M["geometry_msgs/msg/Point"](x=0.01 * k, y=0.0, z=Z0),
-        orientation=Q(x=0, y=0, z=0, w=1),
+        orientation=Q(x=0, y=0, z=0, w=quat_w),
     )
     twist = M["geometry_msgs/msg/Twist"](linear=V3(x=1.0, y=0, z=0), angular=V3(x=0, y=0, z=0))
     od = M["nav_msgs/msg/Odometry"](
@@ -91,7 +91,9 @@ def _msgs(k, force_sign=1.0):
     return t, out
 
 
-def write_bag(path, *, storage="mcap", compression=None, frames=range(N), force_sign=1.0):
+def write_bag(
+    path, *, storage="mcap", compression=None, frames=range(N), force_sign=1.0, quat_w=1.0
+):
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     w = Writer(path, version=9, storage_plugin=plugin)
     if compression:
@@ -99,7 +101,7 @@ def write_bag(path, *, storage="mcap", compression=None, frames=range(N), force_
     with w:
         conns = {}
         for k in frames:
-            t, msgs = _msgs(k, force_sign)
+            t, msgs = _msgs(k, force_sign, quat_w if k == 5 else 1.0)
             for topic, msg in msgs:
                 if topic not in conns:
                     conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=TS)
@@ -291,6 +293,15 @@ def test_scaled_force_sensors_are_reported(tmp_path):
     bag = write_bag(tmp_path / "bag", force_sign=9.81)  # e.g. kgf read as N the other way
     _out, warns = _import(bag, tmp_path)
     assert any("scaled by 9.81" in w for w in warns), warns
+
+
+@pytest.mark.parametrize("w", [0.0, float("nan")])
+def test_a_broken_base_quaternion_is_named(tmp_path, w):
+    bag = write_bag(tmp_path / "bag", quat_w=w)
+    with pytest.raises(
+        MappingError, match="base pose 5 is not finite or its quaternion is not unit"
+    ):
+        import_ros2_bag(bag, write_mapping(tmp_path / "m.toml"), tmp_path / "o.mcap")
 
 
 def test_not_a_bag_says_what_it_is(tmp_path):
