@@ -171,7 +171,7 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
         e_real = x - b2m * f if ok else np.full(3, np.nan)
         ctl = lf.controller
         rows["t"].append(lf.log_time_ns)
-        rows["contacts"].append(lf.contacts)
+        rows["contacts"].append(SupportSeries.row(lf.contacts))
         rows["com"].append(x)
         rows["vel"].append(ce.com_velocity_mps)
         rows["ez"].append(e_real[2])
@@ -206,7 +206,7 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
         contact_force=arr("fc", 3) if have_wrench else None,
         phase=rows["phase"] if has_ctl else None,
         b=math.sqrt(meta.delta_z_m / meta.gravity_mps2),
-        support=SupportSeries.from_contacts(rows["contacts"]),
+        support=SupportSeries.from_rows(rows["contacts"]),
     )
     s.ecmp["e_real"] = arr("e_real", 2)
     if has_ctl:

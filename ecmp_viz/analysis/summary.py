@@ -92,33 +92,37 @@ class SupportSeries:
     normal_z: np.ndarray
     corners_xy: np.ndarray
 
+    @staticmethod
+    def row(contacts: Sequence[Any]) -> np.ndarray:
+        """One tick as a compact (k, 13) array: active, position (3), normal z, corners (8).
+
+        ``contacts`` are ``loaders.frames.ContactState``-like objects (``active``,
+        ``position_m``, ``R_world_contact``, ``half_length_x_m``, ``half_length_y_m``).
+        """
+        out = np.zeros((len(contacts), 13))
+        signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
+        for j, c in enumerate(contacts):
+            p = np.asarray(c.position_m, dtype=np.float64)
+            R = np.asarray(c.R_world_contact, dtype=np.float64)
+            hx = getattr(c, "half_length_x_m", None)
+            hy = getattr(c, "half_length_y_m", None)
+            corners = p[:2] + (signs * [hx, hy]) @ R[:2, :2].T if hx and hy else np.tile(p[:2], 4)
+            out[j] = [float(bool(c.active)), *p, R[2, 2], *np.ravel(corners)]
+        return out
+
+    @classmethod
+    def from_rows(cls, rows: Sequence[np.ndarray]) -> SupportSeries | None:
+        """From :meth:`row` of each tick; None when ticks have different contact counts."""
+        if not rows or len({r.shape for r in rows}) != 1:
+            return None
+        a = np.stack(rows)
+        n, k = a.shape[:2]
+        return cls(a[..., 0] > 0.5, a[..., 1:4], a[..., 4], a[..., 5:13].reshape(n, k, 4, 2))
+
     @classmethod
     def from_contacts(cls, per_tick: Sequence[Sequence[Any]]) -> SupportSeries | None:
-        """From each tick's contact states (``loaders.frames.ContactState``-like objects).
-
-        None when ticks have different contact counts.
-        """
-        if not per_tick or len({len(c) for c in per_tick}) != 1:
-            return None
-        n, k = len(per_tick), len(per_tick[0])
-        active = np.zeros((n, k), bool)
-        pos = np.zeros((n, k, 3))
-        nz = np.ones((n, k))
-        corners = np.zeros((n, k, 4, 2))
-        signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
-        for i, cs in enumerate(per_tick):
-            for j, c in enumerate(cs):
-                active[i, j] = bool(getattr(c, "active", False))
-                pos[i, j] = c.position_m
-                hx = getattr(c, "half_length_x_m", None)
-                hy = getattr(c, "half_length_y_m", None)
-                R = np.asarray(c.R_world_contact, dtype=np.float64)
-                nz[i, j] = R[2, 2]
-                if hx and hy:
-                    corners[i, j] = pos[i, j, :2] + (signs * [hx, hy]) @ R[:2, :2].T
-                else:
-                    corners[i, j] = pos[i, j, :2]
-        return cls(active, pos, nz, corners)
+        """From each tick's contact states (see :meth:`row`)."""
+        return cls.from_rows([cls.row(cs) for cs in per_tick])
 
     def touchdowns(self) -> np.ndarray:
         """(N,) True at ticks where some contact becomes active."""
