@@ -336,5 +336,6 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         force_threshold_N=opts.get("force_threshold_N"),
         force_scale=opts.get("force_scale", 1.0),
         source="ros2bag",
+        source_path=bag,
         tags={"bag": bag.name, **{k: v for k, v in m.get("tags", {}).items()}},
     )
