@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import re
 import sysconfig
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -57,20 +58,12 @@ def _mujoco_model():
     return m
 
 
-@pytest.fixture(scope="module")
-def rollout(tmp_path_factory):
-    if not TALOS.is_file():
-        pytest.skip("example-robot-data Talos URDF not installed")
-    return make_rollout(tmp_path_factory.mktemp("rollout"))
+def simulate_talos(path, *, push_N=120.0, push=PUSH, drop_m=0.0005, steps=T):
+    """A PD-standing Talos in MuJoCo, pushed at the base along +x during ``push`` steps.
 
-
-def _rollout_npz(dirpath: Path) -> Path:
-    """The rollout file only (also used by tests/test_sets_real_frames.py)."""
-    return make_rollout(dirpath)[0]
-
-
-def make_rollout(dirpath: Path):
-    """Simulate the pushed Talos in MuJoCo; (npz path, arrays, CoM, total mass)."""
+    ``drop_m``: initial clearance of the lowest foot geom (a drop gives touchdowns).
+    Returns (path, arrays, MuJoCo CoM (T, 3), MuJoCo mass).
+    """
     m = _mujoco_model()
     d = mujoco.MjData(m)
     feet = [m.body("leg_left_6_link").id, m.body("leg_right_6_link").id]
@@ -80,11 +73,11 @@ def make_rollout(dirpath: Path):
     zmin = min(
         d.geom_xpos[g][2] - m.geom_size[g][2] for g in range(m.ngeom) if m.geom_bodyid[g] in feet
     )
-    d.qpos[2] -= zmin - 0.0005
+    d.qpos[2] -= zmin - drop_m
     mujoco.mj_forward(m, d)
-    qpos, qvel, forces, com, push = [], [], [], [], []
-    for k in range(T):
-        f_push = np.array([120.0, 0.0, 0.0]) if PUSH.start <= k < PUSH.stop else np.zeros(3)
+    qpos, qvel, forces, com, pushes = [], [], [], [], []
+    for k in range(steps):
+        f_push = np.array([push_N, 0.0, 0.0]) if push.start <= k < push.stop else np.zeros(3)
         d.xfrc_applied[base, :3] = f_push
         mujoco.mj_step(m, d)
         mujoco.mj_forward(m, d)  # kinematics and contact forces of the recorded qpos
@@ -102,21 +95,32 @@ def make_rollout(dirpath: Path):
         qvel.append(d.qvel.copy())
         forces.append(f)
         com.append(d.subtree_com[base].copy())
-        push.append(f_push)
-    p = dirpath / "talos_push.npz"
+        pushes.append(f_push)
     arrays = dict(
         qpos=np.array(qpos),
         qvel=np.array(qvel),
-        time_s=DT * np.arange(1, T + 1),
+        time_s=DT * np.arange(1, steps + 1),
         joint_names=np.array([m.joint(i).name for i in range(1, m.njnt)]),
         contact_forces=np.array(forces),
         contact_names=np.array(["left_foot", "right_foot"]),
-        push_force_N=np.array(push),
+        push_force_N=np.array(pushes),
         policy=np.array("pd-stand"),
         seed=np.array(7),
     )
-    np.savez(p, **arrays)
-    return p, arrays, np.array(com), float(np.sum(m.body_mass))
+    np.savez(path, **arrays)
+    return path, arrays, np.array(com), float(np.sum(m.body_mass))
+
+
+def _rollout_npz(dirpath: Path) -> Path:
+    """The rollout file only (also used by tests/test_sets_real_frames.py)."""
+    return simulate_talos(dirpath / "talos_push.npz")[0]
+
+
+@pytest.fixture(scope="module")
+def rollout(tmp_path_factory):
+    if not TALOS.is_file():
+        pytest.skip("example-robot-data Talos URDF not installed")
+    return simulate_talos(tmp_path_factory.mktemp("rollout") / "talos_push.npz")
 
 
 def test_pushed_talos_rollout_imports(rollout, tmp_path):
@@ -199,9 +203,11 @@ def test_unknown_joint_name_lists_valid_ones(rollout, tmp_path):
     a["joint_names"] = names
     p = tmp_path / "bad.npz"
     np.savez(p, **a)
-    with pytest.raises(MappingError) as e:
+    with pytest.raises(MappingError) as e, pytest.warns(UserWarning, match="knee_of_a_cat"):
         import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)
-    assert "knee_of_a_cat" in str(e.value) and "leg_left_1_joint" in e.value.valid
+    # the model joint without data is named, with the log's unmatched joint beside it
+    missing = str(arrays["joint_names"][0])
+    assert f"'{missing}' (closest in the log:" in str(e.value) and "knee_of_a_cat" in str(e.value)
 
 
 def test_unknown_foot_frame_lists_valid_ones(rollout, tmp_path):
@@ -264,3 +270,23 @@ def test_cli_import_then_analyze_the_talos_rollout(rollout, tmp_path, capsys):
         ]
     )
     assert rc == 2 and "--feet" in capsys.readouterr().err
+
+
+def test_negated_force_sensors_are_reported_and_fixable(rollout, tmp_path):
+    """FT sensors of the opposite sign: a warning naming the fix, then the fix works."""
+    from loaders.errors import ImporterWarning
+
+    src, arrays, _com, mass = rollout
+    a = dict(arrays)
+    a["contact_forces"] = -arrays["contact_forces"]
+    p = tmp_path / "negated.npz"
+    np.savez(p, **a)
+    with pytest.warns(ImporterWarning, match=r"forces look negated: Σf_z ≈ -1\.0"):
+        import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ImporterWarning)
+        out = import_rollout(p, TALOS, tmp_path / "o2.mcap", feet=FEET, force_scale=-1.0)
+    with LogReader(out) as r:
+        f = r.frame(50)
+    assert all(c.active for c in f.contacts)
+    assert sum(c.wrench_N_Nm[2] for c in f.contacts) == pytest.approx(mass * 9.81, rel=0.02)
