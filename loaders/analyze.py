@@ -33,11 +33,11 @@ from ecmp_viz.analysis.summary import Series, summarize
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.scenario import scenario_from_dict
 from loaders.errors import LoaderError, LogFormatError, LogWarning
+from loaders.foxglove import foxglove_for_analysis
 from loaders.frames import Frame as LogFrame
 from loaders.reader import LogReader
-from loaders.schema import LogMeta
+from loaders.schema import ANALYSIS_TOPIC, LogMeta, schema_bytes
 
-ANALYSIS_TOPIC = "/ecmp/analysis"
 ANALYSIS_SCHEMA = "ecmp_viz.Analysis"
 ANALYSIS_VERSION = "ecmp_viz_analysis/1.0"
 #: Longest per-tick series kept in memory (a 1-hour 1 kHz log is decimated).
@@ -247,21 +247,22 @@ def write_analysis_mcap(
     with open(path, "wb") as f:
         w = Writer(f, compression=CompressionType.ZSTD)
         w.start(profile="", library="ecmp_viz")
-        schema = {"title": ANALYSIS_SCHEMA, "type": "object"}
-        sid = w.register_schema(ANALYSIS_SCHEMA, "jsonschema", json.dumps(schema).encode())
+        sid = w.register_schema(ANALYSIS_SCHEMA, "jsonschema", schema_bytes(ANALYSIS_TOPIC))
         cid = w.register_channel(ANALYSIS_TOPIC, "json", sid, {"version": ANALYSIS_VERSION})
         w.add_metadata(
             "ecmp_viz_analysis",
             {"version": ANALYSIS_VERSION, "source": source, "summary": json.dumps(summary)},
         )
+        fox = foxglove_for_analysis(w, source)  # Foxglove's 3D scene and links (or None)
         for i, r in enumerate(results):
+            rec = analysis_record(r)
             w.add_message(
-                cid,
-                log_time=r.t_ns,
-                publish_time=r.t_ns,
-                sequence=i,
-                data=json.dumps(analysis_record(r)).encode(),
+                cid, log_time=r.t_ns, publish_time=r.t_ns, sequence=i, data=json.dumps(rec).encode()
             )
+            if fox is not None:
+                fox.write(rec)
+        if fox is not None:
+            fox.close()
         w.finish()
 
 

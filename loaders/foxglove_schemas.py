@@ -144,16 +144,23 @@ def scene_update_schema() -> dict[str, Any]:
             "lifetime": _time("duration", False),
             "frame_locked": {"type": "boolean"},
             "metadata": _array(
-                _msg("foxglove.KeyValuePair", {"key": {"type": "string"}, "value": {"type": "string"}})
+                _msg(
+                    "foxglove.KeyValuePair",
+                    {"key": {"type": "string"}, "value": {"type": "string"}},
+                )
             ),
             "arrows": _array(arrow),
             "cubes": _array(_sized("foxglove.CubePrimitive")),
             "spheres": _array(_sized("foxglove.SpherePrimitive")),
             "cylinders": _array(
-                _sized("foxglove.CylinderPrimitive", {"bottom_scale": _NUMBER, "top_scale": _NUMBER})
+                _sized(
+                    "foxglove.CylinderPrimitive", {"bottom_scale": _NUMBER, "top_scale": _NUMBER}
+                )
             ),
             "lines": _array(line),
-            "triangles": _array(_msg("foxglove.TriangleListPrimitive", _indexed({"pose": _pose()}))),
+            "triangles": _array(
+                _msg("foxglove.TriangleListPrimitive", _indexed({"pose": _pose()}))
+            ),
             "texts": _array(text),
             "models": _array(model),
         },

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ecmp_viz.geometry.constraints import KINDS
 from loaders.errors import LogFormatError, SchemaVersionError
 
 SCHEMA_MAJOR = 1
@@ -33,6 +34,8 @@ TOPIC_CENTROIDAL = "/ecmp/centroidal"
 TOPIC_CONTACTS = "/ecmp/contacts"
 TOPIC_CONTROLLER = "/ecmp/controller"
 TOPIC_DISTURBANCE = "/ecmp/disturbance"
+#: The per-frame results of ``ecmp-viz analyze`` (``DIR/analysis.mcap``, not a log channel).
+ANALYSIS_TOPIC = "/ecmp/analysis"
 
 #: Topics every log must have.
 REQUIRED_TOPICS = (TOPIC_META, TOPIC_STATE, TOPIC_CENTROIDAL, TOPIC_CONTACTS)
@@ -132,6 +135,30 @@ _CONTACT_ITEM = {
     ],
 }
 
+_CONTACT_SPEC = {
+    "type": "object",
+    "description": "static contact geometry and limits (defaults of the per-tick records)",
+    "properties": {
+        "name": {"type": "string"},
+        "type": {"enum": list(CONTACT_TYPES)},
+        "frame": {"type": ["string", "null"], "description": "robot link of the contact"},
+        "half_length_x_m": _num("surface: half length along t_x [m]"),
+        "half_length_y_m": _num("surface: half length along t_y [m]"),
+        "mu": _num("friction coefficient; null = force-closure grasp"),
+        "f_min_N": _num("surface: minimum normal force [N]"),
+        "f_n_min_N": _num("point: minimum normal force [N]"),
+        "f_n_max_N": _num("point: maximum normal force [N]"),
+        "f_t_max_N": _num("point: maximum tangential force per axis [N]"),
+        "cop_bounds_m": {
+            "oneOf": [
+                _vec(4, "reduced CoP area x_min, x_max, y_min, y_max in the contact frame [m]"),
+                {"type": "null"},
+            ]
+        },
+    },
+    "required": ["name", "type"],
+}
+
 JSON_SCHEMAS: dict[str, dict[str, Any]] = {
     TOPIC_META: _obj(
         "ecmp_viz.Meta",
@@ -149,8 +176,11 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
             },
             "model_xml": {"type": ["string", "null"], "description": "embedded robot model"},
             "gains": {"type": "object", "additionalProperties": {"type": "number"}},
-            "contacts": {"type": "array", "items": {"type": "object"}},
-            "tags": {"type": "object"},
+            "contacts": {"type": "array", "items": _CONTACT_SPEC},
+            "tags": {
+                "type": "object",
+                "additionalProperties": {"type": ["string", "number", "boolean", "null"]},
+            },
             "tick_topics": {"type": "array", "items": {"enum": list(TICK_TOPICS)}},
             "rate_hz": {"type": ["number", "null"]},
             "source": {"type": "string"},
@@ -216,7 +246,14 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
             },
             "step": {
                 "type": ["object", "null"],
-                "description": "step quantities: active, foot, target_m, planned_m, t_remaining_s",
+                "description": "step quantities while a foot swings (null: no step)",
+                "properties": {
+                    "active": {"type": "boolean", "description": "the step strategy adjusts"},
+                    "foot": {"type": "string", "description": "the swing foot's contact name"},
+                    "target_m": _vec(3, "touchdown target (adjusted) [m]"),
+                    "planned_m": _vec(3, "the plan's touchdown before the adjustment [m]"),
+                    "t_remaining_s": _num("time to touchdown [s]"),
+                },
             },
         },
         [
@@ -245,9 +282,50 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
 SCHEMA_NAMES = {topic: s["title"] for topic, s in JSON_SCHEMAS.items()}
 
 
+def _polygon(description: str) -> dict[str, Any]:
+    return {
+        "oneOf": [
+            {"type": "array", "items": _vec(2, "vertex x, y [m]"), "description": description},
+            {"type": "null"},
+        ]
+    }
+
+
+#: ``/ecmp/analysis`` (analysis.mcap): one message per analysed frame. Polygons are CCW
+#: vertex lists [[x, y], ...] [m], world, horizontal sections; ``[]`` is an empty set.
+ANALYSIS_JSON_SCHEMA = _obj(
+    "ecmp_viz.Analysis",
+    {
+        "t_ns": {"type": "integer", "minimum": 0, "description": "log time of the frame [ns]"},
+        "per_kind": {
+            "type": "object",
+            "description": "per-constraint sets (the ankle set's when commands are logged)",
+            "properties": {k: _polygon(f"{k} set") for k in KINDS},
+        },
+        "feasible": _polygon("modulated feasible set (realised e_z, τ_c)"),
+        "ankle": _polygon("ankle set (commanded e_z, τ_c), null without a controller"),
+        "recovering": _polygon("feasible ∩ DCM half-plane (eq. 57), null without a DCM state"),
+        "e_real": {"oneOf": [_vec(3, "realised eCMP (eqs. 58, 17) [m]"), {"type": "null"}]},
+        "tau_real": {"oneOf": [_vec(3, "realised τ_c (eq. 59) [N·m]"), {"type": "null"}]},
+        "probe": {
+            "oneOf": [_vec(2, "eCMP tested for the limiting constraint [m]"), {"type": "null"}]
+        },
+        "in_feasible": {"type": ["boolean", "null"], "description": "e_real inside feasible"},
+        "feasible_distance": _num("signed distance of e_real to feasible, + outside [m]"),
+        "limiting": {"enum": [*KINDS, None], "description": "the limiting constraint"},
+        "limiting_distance": _num("signed distance of the probe to its set, + outside [m]"),
+        "phase": {"type": "string", "description": "strategy phase"},
+        "dcm_error": _num("|ξ_xy − ξ^d_xy| [m]"),
+    },
+    ["t_ns", "per_kind", "feasible", "phase"],
+)
+
+_ALL_SCHEMAS = {**JSON_SCHEMAS, ANALYSIS_TOPIC: ANALYSIS_JSON_SCHEMA}
+
+
 def schema_bytes(topic: str) -> bytes:
     """The JSON Schema of a channel, UTF-8 encoded, as stored in the MCAP Schema record."""
-    return json.dumps(JSON_SCHEMAS[topic], ensure_ascii=False).encode()
+    return json.dumps(_ALL_SCHEMAS[topic], ensure_ascii=False).encode()
 
 
 # --------------------------------------------------------------------------- metadata

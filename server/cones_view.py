@@ -20,7 +20,7 @@ from collections.abc import Hashable
 import numpy as np
 import viser
 
-from ecmp_viz.geometry.analytic import AnalyticSetError, cone_of
+from ecmp_viz.geometry.analytic import AnalyticSetError, cone_of, cone_triangles
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame
@@ -38,16 +38,9 @@ Mesh = tuple[np.ndarray, np.ndarray]
 
 
 def cone_mesh(apex_and_base: np.ndarray) -> Mesh:
-    """Triangles of a truncated cone: [apex, b_1..b_k] → sides (0, i, i+1) and the base fan.
-
-    Args:
-        apex_and_base: (k + 1, 3) vertices as :meth:`Cone.truncated` returns them.
-    """
-    v = np.asarray(apex_and_base, dtype=np.float32)
-    k = len(v) - 1
-    sides = [(0, 1 + i, 1 + (i + 1) % k) for i in range(k)]
-    base = [(1, 1 + i, 2 + i) for i in range(1, k - 1)]
-    return v, np.asarray(sides + base, dtype=np.uint32)
+    """Triangles of a truncated cone (:func:`ecmp_viz.geometry.analytic.cone_triangles`)."""
+    v, f = cone_triangles(apex_and_base)
+    return v.astype(np.float32), f.astype(np.uint32)
 
 
 def single_surface(frame: Frame) -> SurfaceContact | None:

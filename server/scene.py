@@ -188,7 +188,7 @@ class FrameView:
             self._push = self._scene.add_arrows(
                 f"{self._root}/push",
                 pts,
-                colors=(230, 90, 0),
+                colors=colors.PUSH,
                 shaft_radius=0.012,
                 head_radius=0.03,
                 head_length=0.07,

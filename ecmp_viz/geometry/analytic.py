@@ -72,6 +72,22 @@ class Cone:
         return np.vstack([self.apex, base])
 
 
+def cone_triangles(apex_and_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of a truncated cone: [apex, b_1..b_k] → sides (0, i, i+1) and the base fan.
+
+    Args:
+        apex_and_base: (k + 1, 3) vertices as :meth:`Cone.truncated` returns them.
+
+    Returns:
+        (vertices (k + 1, 3), faces (2k − 2, 3) vertex indices).
+    """
+    v = np.asarray(apex_and_base, dtype=float)
+    k = len(v) - 1
+    sides = [(0, 1 + i, 1 + (i + 1) % k) for i in range(k)]
+    base = [(1, 1 + i, 2 + i) for i in range(1, k - 1)]
+    return v, np.asarray(sides + base, dtype=np.int64).reshape(-1, 3)
+
+
 def _unit_rows(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 

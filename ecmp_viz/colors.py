@@ -1,0 +1,68 @@
+"""The paper's colours (SUPPLEMENT.md, "Colours used by the paper's figures").
+
+RGB 0-255 tuples (as viser takes them; the Foxglove channels of
+:mod:`loaders.foxglove` scale them to 0-1). Keys of :data:`SET_COLORS` are the
+polygon names of :class:`ecmp_viz.geometry.sets.FrameSets`.
+"""
+
+from __future__ import annotations
+
+RGB = tuple[int, int, int]
+
+BLUE: RGB = (20, 90, 230)
+RED: RGB = (220, 30, 30)
+ORANGE: RGB = (255, 140, 0)
+MAGENTA: RGB = (225, 0, 200)
+BLACK: RGB = (0, 0, 0)
+GREY: RGB = (130, 130, 130)
+GREEN: RGB = (0, 165, 60)
+PURPLE: RGB = (130, 40, 190)
+
+#: Colour of each horizontal eCMP set (CoP blue, translational friction red,
+#: rotational friction upper orange / lower magenta, feasible black, ankle grey,
+#: recovering purple).
+SET_COLORS: dict[str, RGB] = {
+    "cop": BLUE,
+    "friction": RED,
+    "torsion_upper": ORANGE,
+    "torsion_lower": MAGENTA,
+    "feasible": BLACK,
+    "ankle": GREY,
+    "recovering": PURPLE,
+}
+
+#: Human-readable names of the sets, in drawing/legend order.
+SET_LABELS: dict[str, str] = {
+    "cop": "CoP",
+    "friction": "translational friction",
+    "torsion_upper": "rotational friction (upper)",
+    "torsion_lower": "rotational friction (lower)",
+    "feasible": "feasible (all constraints)",
+    "ankle": "ankle set (commanded e_z, τ_c; dashed)",
+    "recovering": "recovering (filled)",
+}
+
+#: Point colours: CoM blue, DCM red, eCMP purple, DCM-convergence boundary green.
+COM: RGB = BLUE
+DCM: RGB = RED
+ECMP: RGB = PURPLE
+CONVERGENCE: RGB = GREEN
+#: Ring drawn around desired values ("desired values circled in black").
+DESIRED_RING: RGB = BLACK
+
+#: Realised eCMP (from the measured wrenches): a darker purple than the commanded one.
+ECMP_REAL: RGB = (70, 0, 110)
+#: Touchdown markers: planned (nominal) and adjusted by the step strategy.
+TOUCHDOWN_PLANNED: RGB = (40, 40, 40)
+TOUCHDOWN_ADJUSTED: RGB = (0, 120, 200)
+
+#: External push arrow.
+PUSH: RGB = (230, 90, 0)
+
+CONTACT_FILL: RGB = (175, 175, 170)
+CONTACT_EDGE: RGB = (70, 70, 70)
+
+
+def hex_color(rgb: RGB) -> str:
+    """``#rrggbb`` of an RGB tuple (for the HTML legend)."""
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
