@@ -7,6 +7,7 @@ file or frame that is wrong; no traceback.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from collections.abc import Sequence
@@ -64,6 +65,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from loaders.sim_log import write_log
     except ImportError as exc:
         raise CliError(f"simulate: the simulation is not available ({exc})") from None
+    if getattr(args, "foxglove", False):
+        write_log = functools.partial(write_log, foxglove=True)
     return int(simulate_command(args, write_log) or 0)
 
 
@@ -137,6 +140,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--push", default=None, help="F_N,DIR_DEG,DUR_S,START_S")
     s.add_argument("--duration", type=float, default=None)
     s.add_argument("--out", required=True)
+    s.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also write the channels Foxglove draws (robot links, CoM/DCM/eCMP markers)",
+    )
     s.set_defaults(func=_cmd_simulate)
 
     s = sub.add_parser("analyze", help="analyse MCAP logs (one, several, or directories)")

@@ -37,13 +37,20 @@ def stamp(t_ns: int) -> dict[str, int]:
     return {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000}
 
 
+#: Decimals kept in Foxglove messages: 1 µm for positions, 1e-9 for quaternion parts
+#: (|q| stays 1 within 1e-8). Shorter numbers compress 3-4x better.
+POS_DECIMALS, QUAT_DECIMALS = 6, 9
+
+
 def xyz(p: Sequence[float]) -> dict[str, float]:
-    return {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}
+    """A Foxglove Vector3 / Point3 [m]."""
+    return {k: round(float(v), POS_DECIMALS) for k, v in zip("xyz", p[:3])}
 
 
 def quat_xyzw(R: np.ndarray) -> dict[str, float]:
+    """A Foxglove Quaternion (x, y, z, w order) of a rotation matrix."""
     q = pin.Quaternion(np.asarray(R, float)).normalized()
-    return {"x": float(q.x), "y": float(q.y), "z": float(q.z), "w": float(q.w)}
+    return {k: round(float(v), QUAT_DECIMALS) for k, v in zip("xyzw", (q.x, q.y, q.z, q.w))}
 
 
 def _color(rgb: tuple[int, int, int], a: float = 1.0) -> dict[str, float]:

@@ -215,7 +215,13 @@ def _step(a: dict, k: int) -> dict | None:
     return out
 
 
-def write_log(record: dict, path: str | Path, stride: int = 1, background: bool = False) -> int:
+def write_log(
+    record: dict,
+    path: str | Path,
+    stride: int = 1,
+    background: bool = False,
+    foxglove: bool = False,
+) -> int:
     """Write a finished record as an MCAP log; returns the number of frames written.
 
     Args:
@@ -223,6 +229,7 @@ def write_log(record: dict, path: str | Path, stride: int = 1, background: bool 
         path: output file (overwritten).
         stride: write every ``stride``-th tick (demo logs: 10 → 100 Hz).
         background: encode in a child process (:class:`BackgroundLogWriter`).
+        foxglove: also write the channels Foxglove draws (:mod:`loaders.foxglove`).
     """
     stride = max(1, int(stride))
     meta = record["meta"]
@@ -231,7 +238,7 @@ def write_log(record: dict, path: str | Path, stride: int = 1, background: bool 
     hand = bool(meta.get("hand_contact"))
     cls = BackgroundLogWriter if background else LogWriter
     n = len(record["time_ns"])
-    with cls(path, log_meta(record, stride)) as w:
+    with cls(path, log_meta(record, stride), foxglove=foxglove) as w:
         for k in range(0, n, stride):
             w.write_record(tick_record(record, k, meta["mass_kg"], on_robot, hand))
     return len(range(0, n, stride))

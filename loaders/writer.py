@@ -132,6 +132,8 @@ class LogWriter(_TickWriter):
         max_ticks_per_chunk: ... or this many ticks (bounds the loss on a crash).
         compression: ``"zstd"``, ``"lz4"`` or ``"none"``.
         fsync: ``os.fsync`` after every chunk (survives power loss, slower).
+        foxglove: also write the channels Foxglove draws (robot links, markers;
+            :mod:`loaders.foxglove`), about 3x the file size.
 
     Raises:
         LogWriteError: a record is malformed (names the channel and field).
@@ -147,6 +149,7 @@ class LogWriter(_TickWriter):
         max_ticks_per_chunk: int = 1000,
         compression: str = "zstd",
         fsync: bool = False,
+        foxglove: bool = False,
     ) -> None:
         if compression not in _COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}")
@@ -182,6 +185,12 @@ class LogWriter(_TickWriter):
             self._ch[topic] = self._w.register_channel(
                 topic, "json", sid, {CHANNEL_VERSION_KEY: SCHEMA_VERSION}
             )
+        self._fox = None
+        if foxglove:
+            from loaders.foxglove import FoxgloveChannels  # lazy: pinocchio
+
+            self._fox = FoxgloveChannels(self._w, meta, self.path)
+            self._fox.start(int(start_time_ns))
         data = dumps_small(meta.to_json()).encode()
         self._w.add_message(self._ch[TOPIC_META], int(start_time_ns), data, int(start_time_ns))
         self._close_chunk()  # the metadata survives even a crash before the first tick
@@ -242,10 +251,13 @@ class LogWriter(_TickWriter):
     def _write_packed(self, t: int, key: tuple[Any, ...], vals: Any, step: str) -> None:
         add = self._w.add_message
         ch = self._ch
-        for topic, s in self._renderer.render(key, vals, step):
+        rendered = list(self._renderer.render(key, vals, step))
+        for topic, s in rendered:
             data = s.encode()
             self._bytes += len(data)
             add(ch[topic], t, data, t)
+        if self._fox is not None:
+            self._fox.write_rendered(t, rendered, self.ticks_written)
         self._last_t = t
         self.ticks_written += 1
         self._ticks_in_chunk += 1
