@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -36,7 +37,7 @@ from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.frame import Frame as GeometryFrame
 from ecmp_viz.scenario import scenario_from_dict
 from loaders._robot import RobotModel
-from loaders.errors import LoaderError
+from loaders.errors import LoaderError, LogWarning
 from loaders.foxglove_scene import WORLD, cones_scene, markers, quat_xyzw, sets_scene, stamp, xyz
 from loaders.foxglove_schemas import FRAME_TRANSFORMS, SCENE_UPDATE, STRING, schema_bytes
 from loaders.frames import Frame as LogFrame
@@ -242,7 +243,9 @@ class AnalysisFoxglove:
     def __init__(self, writer: Any, source: str | Path) -> None:
         from loaders.reader import LogReader  # the reader imports the writer's schema only
 
-        self._log = LogReader(source)
+        with warnings.catch_warnings():  # the analysis has reported the log's warnings
+            warnings.simplefilter("ignore", LogWarning)
+            self._log = LogReader(source)
         self._times = np.asarray(self._log.times_ns, np.int64)
         self.channels = FoxgloveChannels(writer, self._log.meta, source, analysis=True)
 
