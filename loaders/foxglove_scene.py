@@ -29,6 +29,8 @@ PUSH_M_PER_N = 0.004
 #: How far below the contact (or the section plane) the cones are cut [m], as the viewer.
 CONE_DEPTH_M = 0.25
 _LINE_M = 0.006
+#: A point or vector: a sequence or a numpy array of 3 floats.
+Vec = Sequence[float] | np.ndarray
 
 
 def stamp(t_ns: int) -> dict[str, int]:
@@ -42,7 +44,7 @@ def stamp(t_ns: int) -> dict[str, int]:
 POS_DECIMALS, QUAT_DECIMALS = 6, 9
 
 
-def xyz(p: Sequence[float]) -> dict[str, float]:
+def xyz(p: Vec) -> dict[str, float]:
     """A Foxglove Vector3 / Point3 [m]."""
     return {k: round(float(v), POS_DECIMALS) for k, v in zip("xyz", p[:3])}
 
@@ -57,7 +59,7 @@ def _color(rgb: tuple[int, int, int], a: float = 1.0) -> dict[str, float]:
     return {"r": rgb[0] / 255.0, "g": rgb[1] / 255.0, "b": rgb[2] / 255.0, "a": float(a)}
 
 
-def _pose(p: Sequence[float] = (0.0, 0.0, 0.0), q: Mapping[str, float] | None = None) -> dict:
+def _pose(p: Vec = (0.0, 0.0, 0.0), q: Mapping[str, float] | None = None) -> dict:
     return {"position": xyz(p), "orientation": dict(q or {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0})}
 
 
@@ -81,7 +83,7 @@ def _entity(t_ns: int, eid: str, **prims: list[dict[str, Any]]) -> dict[str, Any
     return e
 
 
-def _line(points: Iterable[Sequence[float]], rgb, kind: int = 0, a: float = 1.0) -> dict:
+def _line(points: Iterable[Vec], rgb, kind: int = 0, a: float = 1.0) -> dict:
     """LINE_STRIP (0) or LINE_LIST (2) through world points [m]."""
     return {
         "type": kind,
@@ -105,7 +107,7 @@ def _triangles(points: np.ndarray, faces: np.ndarray, rgb, a: float) -> dict:
     }
 
 
-def _sphere(p: Sequence[float], d: float, rgb, a: float = 1.0) -> dict:
+def _sphere(p: Vec, d: float, rgb, a: float = 1.0) -> dict:
     return {"pose": _pose(p), "size": xyz((d, d, d)), "color": _color(rgb, a)}
 
 
@@ -135,7 +137,7 @@ def polygon_fill(poly: np.ndarray, z: float, rgb, a: float) -> dict:
     return _triangles(p, faces, rgb, a)
 
 
-def ring(center: Sequence[float], radius: float, rgb) -> dict:
+def ring(center: Vec, radius: float, rgb) -> dict:
     """A horizontal circle (the paper circles desired values in black)."""
     a = np.linspace(0.0, 2 * math.pi, 25)
     c = np.asarray(center, float)
@@ -144,7 +146,7 @@ def ring(center: Sequence[float], radius: float, rgb) -> dict:
     )
 
 
-def arrow(tip: Sequence[float], vector: Sequence[float], rgb) -> dict | None:
+def arrow(tip: Vec, vector: Vec, rgb) -> dict | None:
     """An arrow ending at ``tip`` along ``vector`` [m] (None when the vector is zero)."""
     v = np.asarray(vector, float)
     L = float(np.linalg.norm(v))
