@@ -371,3 +371,20 @@ def test_analysis_schema_types_every_record(walk_analysis):
     assert set(ANALYSIS_JSON_SCHEMA["properties"]) == set(records[0])
     assert not v.is_valid(dict(records[0], limiting="gravity"))
     assert not v.is_valid(dict(records[0], feasible=[[0.0, 1.0, 2.0]]))
+
+
+def test_background_writer_without_a_model_writes_markers_only(node_validator, tmp_path):
+    """``open_log(..., background=True, foxglove=True)``: the child process writes the
+    Foxglove channels too; a log without a robot model gets markers but no /tf."""
+    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from loaders.writer import open_log
+
+    path = tmp_path / "synthetic.mcap"
+    with open_log(path, synthetic_meta(), background=True, foxglove=True) as w:
+        for k in range(30):
+            w.write_tick(1_000_000 * (k + 1), **synthetic_tick(k))
+    msgs = _messages(path)
+    assert len(msgs["/foxglove/markers"]) == 30 and "/tf" not in msgs
+    assert "/robot_description" not in msgs
+    (rep,) = node_validator(path)
+    _check_report(rep, {"/foxglove/markers"})
