@@ -74,20 +74,60 @@ def check_version(version: object, path: str | Path) -> tuple[int, int]:
 # --------------------------------------------------------------------------- JSON Schemas
 
 
-def _vec(n: int | None, description: str) -> dict[str, Any]:
+# The stored schemas are written in the dialect Foxglove's JSON Schema parser reads
+# (one "type" string per field; objects with "properties"; arrays of numbers,
+# strings, booleans or objects; "oneOf" only for numeric enums), so its Plot and
+# message-path panels get typed fields. Nullability is OpenAPI's "nullable": true
+# (honoured by ajv; :func:`validation_schema` turns it into standard JSON Schema),
+# and what that dialect cannot say (vertex lists [[x, y], ...]) lives in an "allOf"
+# sibling that validators apply and Foxglove ignores.
+
+
+def _vec(n: int | None, description: str, nullable: bool = False) -> dict[str, Any]:
     s: dict[str, Any] = {
         "type": "array",
-        "items": {"type": ["number", "null"]},
+        "items": {"type": "number", "nullable": True},
         "description": description + " (null = NaN/inf)",
     }
     if n is not None:
         s["minItems"] = n
         s["maxItems"] = n
+    if nullable:
+        s["nullable"] = True
     return s
 
 
 def _num(description: str, nullable: bool = True) -> dict[str, Any]:
-    return {"type": ["number", "null"] if nullable else "number", "description": description}
+    s: dict[str, Any] = {"type": "number", "description": description}
+    if nullable:
+        s["nullable"] = True
+    return s
+
+
+def _str(description: str = "", nullable: bool = False, enum: Any = None) -> dict[str, Any]:
+    s: dict[str, Any] = {"type": "string"}
+    if description:
+        s["description"] = description
+    if enum is not None:
+        s["enum"] = [*enum, None] if nullable else list(enum)
+    if nullable:
+        s["nullable"] = True
+    return s
+
+
+def validation_schema(schema: Any) -> Any:
+    """Standard JSON Schema (2020-12) of a stored schema: ``nullable`` becomes a type list.
+
+    For validators without OpenAPI's ``nullable`` (Python's ``jsonschema``).
+    """
+    if isinstance(schema, list):
+        return [validation_schema(x) for x in schema]
+    if not isinstance(schema, dict):
+        return schema
+    out = {k: validation_schema(v) for k, v in schema.items() if k != "nullable"}
+    if schema.get("nullable") is True and isinstance(out.get("type"), str):
+        out["type"] = [out["type"], "null"]
+    return out
 
 
 def _obj(title: str, props: dict[str, Any], required: list[str]) -> dict[str, Any]:
@@ -104,7 +144,7 @@ _CONTACT_ITEM = {
     "type": "object",
     "properties": {
         "name": {"type": "string"},
-        "type": {"enum": list(CONTACT_TYPES)},
+        "type": _str(enum=CONTACT_TYPES),
         "active": {"type": "boolean", "description": "in contact at this tick"},
         "position_m": _vec(3, "contact frame origin, world [m]"),
         "quat_wxyz": _vec(4, "R_world_contact as a unit quaternion, w first"),
@@ -116,12 +156,11 @@ _CONTACT_ITEM = {
         "f_n_min_N": _num("point: minimum normal force [N]"),
         "f_n_max_N": _num("point: maximum normal force [N]"),
         "f_t_max_N": _num("point: maximum tangential force per axis [N]"),
-        "wrench_N_Nm": {
-            "oneOf": [
-                _vec(6, "measured (fx, fy, fz, tx, ty, tz), world, about position_m"),
-                {"type": "null"},
-            ],
-        },
+        "wrench_N_Nm": _vec(
+            6,
+            "measured (fx, fy, fz, tx, ty, tz), world, about position_m; null: not measured",
+            True,
+        ),
     },
     "required": [
         "name",
@@ -140,8 +179,8 @@ _CONTACT_SPEC = {
     "description": "static contact geometry and limits (defaults of the per-tick records)",
     "properties": {
         "name": {"type": "string"},
-        "type": {"enum": list(CONTACT_TYPES)},
-        "frame": {"type": ["string", "null"], "description": "robot link of the contact"},
+        "type": _str(enum=CONTACT_TYPES),
+        "frame": _str("robot link of the contact", nullable=True),
         "half_length_x_m": _num("surface: half length along t_x [m]"),
         "half_length_y_m": _num("surface: half length along t_y [m]"),
         "mu": _num("friction coefficient; null = force-closure grasp"),
@@ -149,12 +188,9 @@ _CONTACT_SPEC = {
         "f_n_min_N": _num("point: minimum normal force [N]"),
         "f_n_max_N": _num("point: maximum normal force [N]"),
         "f_t_max_N": _num("point: maximum tangential force per axis [N]"),
-        "cop_bounds_m": {
-            "oneOf": [
-                _vec(4, "reduced CoP area x_min, x_max, y_min, y_max in the contact frame [m]"),
-                {"type": "null"},
-            ]
-        },
+        "cop_bounds_m": _vec(
+            4, "reduced CoP area x_min, x_max, y_min, y_max in the contact frame [m]", True
+        ),
     },
     "required": ["name", "type"],
 }
@@ -169,20 +205,22 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
             "mass_kg": _num("total mass [kg]", nullable=False),
             "delta_z_m": _num("DCM parameter Δz [m]", nullable=False),
             "gravity_mps2": _num("gravity [m/s²]", nullable=False),
-            "model_format": {"enum": ["urdf", "mjcf", "none"]},
-            "model_path": {
-                "type": ["string", "null"],
-                "description": "robot model file, relative to assets/ or absolute",
+            "model_format": _str(enum=("urdf", "mjcf", "none")),
+            "model_path": _str("robot model file, relative to assets/ or absolute", True),
+            "model_xml": _str("embedded robot model", nullable=True),
+            "gains": {
+                "type": "object",
+                "properties": {"k_nom": _num("[1/s]", False), "k_hhv": _num("[1/s]", False)},
+                "additionalProperties": {"type": "number"},
             },
-            "model_xml": {"type": ["string", "null"], "description": "embedded robot model"},
-            "gains": {"type": "object", "additionalProperties": {"type": "number"}},
             "contacts": {"type": "array", "items": _CONTACT_SPEC},
             "tags": {
                 "type": "object",
+                "properties": {},
                 "additionalProperties": {"type": ["string", "number", "boolean", "null"]},
             },
-            "tick_topics": {"type": "array", "items": {"enum": list(TICK_TOPICS)}},
-            "rate_hz": {"type": ["number", "null"]},
+            "tick_topics": {"type": "array", "items": _str(enum=TICK_TOPICS)},
+            "rate_hz": _num("nominal tick rate [Hz]"),
             "source": {"type": "string"},
         },
         ["schema_version", "robot_name", "joint_names", "mass_kg", "delta_z_m", "tick_topics"],
@@ -214,9 +252,7 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
             "dcm_m": _vec(3, "3D DCM ξ = x + b ẋ, world [m]"),
             "tau_c_Nm": _vec(3, "torque about the CoM τ_c = dL/dt [N·m]"),
             "angular_momentum_Nms": _vec(3, "angular momentum about the CoM L, world [N·m·s]"),
-            "com_acceleration_mps2": {
-                "oneOf": [_vec(3, "CoM acceleration [m/s²]"), {"type": "null"}]
-            },
+            "com_acceleration_mps2": _vec(3, "CoM acceleration [m/s²]; null: not logged", True),
         },
         ["com_m", "com_velocity_mps", "dcm_m", "tau_c_Nm", "angular_momentum_Nms"],
     ),
@@ -245,7 +281,8 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
                 "description": "nominal | ankle_saturated | hip_height | step | ...",
             },
             "step": {
-                "type": ["object", "null"],
+                "type": "object",
+                "nullable": True,
                 "description": "step quantities while a foot swings (null: no step)",
                 "properties": {
                     "active": {"type": "boolean", "description": "the step strategy adjusts"},
@@ -273,7 +310,7 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
         {
             "force_N": _vec(3, "external push force, world [N]"),
             "point_m": _vec(3, "point of application, world [m]"),
-            "body": {"type": ["string", "null"]},
+            "body": _str("pushed body", nullable=True),
         },
         ["force_N", "point_m"],
     ),
@@ -283,13 +320,19 @@ SCHEMA_NAMES = {topic: s["title"] for topic, s in JSON_SCHEMAS.items()}
 
 
 def _polygon(description: str) -> dict[str, Any]:
+    """A CCW vertex list [[x, y], ...] [m] or null (standard JSON Schema: in "allOf")."""
     return {
-        "oneOf": [
-            {"type": "array", "items": _vec(2, "vertex x, y [m]"), "description": description},
-            {"type": "null"},
-        ]
+        "type": ["array", "null"],
+        "items": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2},
+        "description": description,
     }
 
+
+_POLYGONS = {
+    "feasible": "modulated feasible set (realised e_z, τ_c)",
+    "ankle": "ankle set (commanded e_z, τ_c), null without a controller",
+    "recovering": "feasible ∩ DCM half-plane (eq. 57), null without a DCM state",
+}
 
 #: ``/ecmp/analysis`` (analysis.mcap): one message per analysed frame. Polygons are CCW
 #: vertex lists [[x, y], ...] [m], world, horizontal sections; ``[]`` is an empty set.
@@ -300,25 +343,22 @@ ANALYSIS_JSON_SCHEMA = _obj(
         "per_kind": {
             "type": "object",
             "description": "per-constraint sets (the ankle set's when commands are logged)",
-            "properties": {k: _polygon(f"{k} set") for k in KINDS},
+            "properties": {},
+            "allOf": [{"properties": {k: _polygon(f"{k} set") for k in KINDS}}],
         },
-        "feasible": _polygon("modulated feasible set (realised e_z, τ_c)"),
-        "ankle": _polygon("ankle set (commanded e_z, τ_c), null without a controller"),
-        "recovering": _polygon("feasible ∩ DCM half-plane (eq. 57), null without a DCM state"),
-        "e_real": {"oneOf": [_vec(3, "realised eCMP (eqs. 58, 17) [m]"), {"type": "null"}]},
-        "tau_real": {"oneOf": [_vec(3, "realised τ_c (eq. 59) [N·m]"), {"type": "null"}]},
-        "probe": {
-            "oneOf": [_vec(2, "eCMP tested for the limiting constraint [m]"), {"type": "null"}]
-        },
-        "in_feasible": {"type": ["boolean", "null"], "description": "e_real inside feasible"},
+        "e_real": _vec(3, "realised eCMP (eqs. 58, 17) [m]", True),
+        "tau_real": _vec(3, "realised τ_c (eq. 59) [N·m]", True),
+        "probe": _vec(2, "eCMP tested for the limiting constraint [m]", True),
+        "in_feasible": {"type": "boolean", "nullable": True, "description": "e_real in feasible"},
         "feasible_distance": _num("signed distance of e_real to feasible, + outside [m]"),
-        "limiting": {"enum": [*KINDS, None], "description": "the limiting constraint"},
+        "limiting": _str("the limiting constraint", nullable=True, enum=KINDS),
         "limiting_distance": _num("signed distance of the probe to its set, + outside [m]"),
-        "phase": {"type": "string", "description": "strategy phase"},
+        "phase": _str("strategy phase"),
         "dcm_error": _num("|ξ_xy − ξ^d_xy| [m]"),
     },
     ["t_ns", "per_kind", "feasible", "phase"],
 )
+ANALYSIS_JSON_SCHEMA["allOf"] = [{"properties": {k: _polygon(d) for k, d in _POLYGONS.items()}}]
 
 _ALL_SCHEMAS = {**JSON_SCHEMAS, ANALYSIS_TOPIC: ANALYSIS_JSON_SCHEMA}
 

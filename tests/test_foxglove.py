@@ -36,7 +36,7 @@ from ecmp_viz import colors
 from loaders import foxglove_schemas as fs
 from loaders.analyze import analyze_log
 from loaders.foxglove import LinkTransforms
-from loaders.schema import ANALYSIS_JSON_SCHEMA, JSON_SCHEMAS, LogMeta
+from loaders.schema import ANALYSIS_JSON_SCHEMA, JSON_SCHEMAS, LogMeta, validation_schema
 
 ROOT = Path(__file__).resolve().parents[1]
 JS = ROOT / "tests" / "js"
@@ -124,6 +124,7 @@ def _check_report(rep: dict, topics: set[str]) -> None:
         assert c["message_encoding"] == "json" and c["schema_encoding"] == "jsonschema", topic
         assert c["invalid"] == 0, (topic, c["first_error"])
         assert c["typed_properties"] > 0, f"{topic}: schema without properties"
+        assert c["foxglove_parse_error"] is None, (topic, c["foxglove_parse_error"])
         if c["schema"].startswith("foxglove."):
             assert c["foxglove_schema_known"] and c["matches_foxglove"], topic
         if topic != "/ecmp/disturbance":
@@ -141,6 +142,31 @@ def test_foxglove_reader_accepts_analysis_and_sim_log(node_validator, walk_analy
     urdf = ET.parse(ROOT / "assets" / "toro" / "toro.urdf").getroot()
     links = sorted(lk.get("name") for lk in urdf.iter("link"))
     assert analysis["frames"] == links == sim["frames"]
+
+
+def test_foxglove_parser_subset_flags_schemas_foxglove_cannot_read(node_validator, tmp_path):
+    """Type lists, enums without a type, arrays of arrays, objects without properties:
+    each makes Foxglove's JSON-channel parser give up on the channel, and is flagged."""
+    bad = {
+        "/type_list": {"a": {"type": ["number", "null"]}},
+        "/enum": {"a": {"enum": ["x", "y"]}},
+        "/nested_arrays": {"a": {"type": "array", "items": {"type": "array"}}},
+        "/free_object": {"a": {"type": "object"}},
+        "/ok": {"a": {"type": "number", "nullable": True}, "b": {"type": "string", "enum": ["x"]}},
+    }
+    path = tmp_path / "schemas.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        for topic, props in bad.items():
+            schema = {"type": "object", "properties": props}
+            sid = w.register_schema(topic, "jsonschema", json.dumps(schema).encode())
+            w.add_message(w.register_channel(topic, "json", sid), 1, b'{"a": null}', 1)
+        w.finish()
+    (rep,) = node_validator(path)
+    errs = {t: c["foxglove_parse_error"] for t, c in rep["channels"].items()}
+    assert errs.pop("/ok") is None
+    assert all(e and e.startswith("a") for e in errs.values()), errs
 
 
 def test_foxglove_reader_rejects_broken_messages(node_validator, tmp_path):
@@ -338,7 +364,7 @@ def test_no_model_no_links(tmp_path):
 
 @pytest.mark.parametrize("log", sorted(p.name for p in DEMO.glob("*.mcap")))
 def test_typed_schemas_accept_every_demo_message(log):
-    validators = {t: Draft202012Validator(s) for t, s in JSON_SCHEMAS.items()}
+    validators = {t: Draft202012Validator(validation_schema(s)) for t, s in JSON_SCHEMAS.items()}
     n = 0
     for topic, items in _messages(DEMO / log).items():
         for _t, msg in items:
@@ -350,7 +376,7 @@ def test_typed_schemas_accept_every_demo_message(log):
 
 def test_typed_schemas_reject_broken_messages():
     msgs = _messages(DEMO / "walk-push.mcap")
-    v = {t: Draft202012Validator(s) for t, s in JSON_SCHEMAS.items()}
+    v = {t: Draft202012Validator(validation_schema(s)) for t, s in JSON_SCHEMAS.items()}
     ce = dict(msgs["/ecmp/centroidal"][0][1], com_m=[0.0, 1.0])
     assert not v["/ecmp/centroidal"].is_valid(ce)
     steps = [m for _t, m in msgs["/ecmp/controller"] if m.get("step")]
@@ -363,14 +389,20 @@ def test_typed_schemas_reject_broken_messages():
 
 
 def test_analysis_schema_types_every_record(walk_analysis):
-    v = Draft202012Validator(ANALYSIS_JSON_SCHEMA)
+    v = Draft202012Validator(validation_schema(ANALYSIS_JSON_SCHEMA))
     records = [m for _t, m in _messages(walk_analysis)["/ecmp/analysis"]]
     for r in records:
         errs = list(v.iter_errors(r))
         assert not errs, errs[0].message
-    assert set(ANALYSIS_JSON_SCHEMA["properties"]) == set(records[0])
+    typed = set(ANALYSIS_JSON_SCHEMA["properties"]) | set(
+        ANALYSIS_JSON_SCHEMA["allOf"][0]["properties"]
+    )
+    assert typed == set(records[0])
     assert not v.is_valid(dict(records[0], limiting="gravity"))
     assert not v.is_valid(dict(records[0], feasible=[[0.0, 1.0, 2.0]]))
+    assert not v.is_valid(dict(records[0], per_kind={"cop": [[0.0, "a"]]}))
+    assert not v.is_valid(dict(records[0], e_real=[0.0, "x", 1.0]))
+    assert v.is_valid(dict(records[0], e_real=None, limiting=None, ankle=None))
 
 
 def test_background_writer_without_a_model_writes_markers_only(node_validator, tmp_path):

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from loaders.errors import LogWriteError
 from loaders.reader import LogReader
-from loaders.schema import JSON_SCHEMAS, TOPIC_CONTROLLER, TOPIC_META
+from loaders.schema import JSON_SCHEMAS, TOPIC_CONTROLLER, TOPIC_META, validation_schema
 from loaders.synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter, open_log
 
@@ -129,7 +129,8 @@ def test_messages_follow_their_json_schema_and_mcap_reads_it(tmp_path):
         for schema, channel, msg in reader.iter_messages():
             d = json.loads(msg.data, parse_constant=lambda s: pytest.fail(s))
             if schema.id not in validators:
-                validators[schema.id] = jsonschema.Draft202012Validator(json.loads(schema.data))
+                stored = validation_schema(json.loads(schema.data))  # "nullable" -> type lists
+                validators[schema.id] = jsonschema.Draft202012Validator(stored)
             validators[schema.id].validate(d)
             seen.add(channel.topic)
     assert seen == set(JSON_SCHEMAS)

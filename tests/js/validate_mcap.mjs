@@ -10,7 +10,8 @@
 // FrameTransforms messages are checked for well-formedness: ids, frame ids,
 // {sec, nsec} timestamps equal to the message's log time, unit quaternions,
 // index ranges, colours in [0, 1], and one parent per frame (a tree rooted at
-// "world").
+// "world"), and every stored schema is checked to lie in the subset of JSON
+// Schema that Foxglove's JSON-channel parser reads (foxgloveParseError).
 import { readFile } from "node:fs/promises";
 import { McapIndexedReader } from "@mcap/core";
 import { createRequire } from "node:module";
@@ -40,6 +41,42 @@ function sameJson(a, b) {
     return ka.length === kb.length && ka.every((k, i) => k === kb[i] && sameJson(a[k], b[k]));
   }
   return a === b;
+}
+
+// The subset of JSON Schema that Foxglove's (and Lichtblick's) JSON-channel
+// parser turns into message datatypes, as its source states it: the root and
+// every nested object has "type": "object" and "properties"; every field has one
+// "type" string among boolean, string, number, integer, object, array (strings
+// may be base64 "contentEncoding"); array items are boolean, string, number,
+// integer or object; "oneOf" only lists numeric consts (enums). A schema outside
+// it makes the whole channel unreadable there. Returns the first violation or null.
+function foxgloveParseError(schema, path = "") {
+  if (schema.type !== "object") return `${path || "root"}: type ${JSON.stringify(schema.type)}`;
+  if (!schema.properties || typeof schema.properties !== "object") return `${path}: no properties`;
+  for (const [name, f] of Object.entries(schema.properties)) {
+    const p = path ? `${path}.${name}` : name;
+    if (Array.isArray(f.oneOf)) {
+      if (!f.oneOf.every((a) => typeof a.const === "number")) return `${p}: non-numeric oneOf`;
+      continue;
+    }
+    if (f.type === "object") {
+      const e = foxgloveParseError(f, p);
+      if (e) return e;
+    } else if (f.type === "array") {
+      const it = f.items ?? {};
+      if (it.type === "object") {
+        const e = foxgloveParseError(it, `${p}[]`);
+        if (e) return e;
+      } else if (!["boolean", "string", "number", "integer"].includes(it.type)) {
+        return `${p}[]: item type ${JSON.stringify(it.type)}`;
+      } else if (it.contentEncoding !== undefined) return `${p}[]: contentEncoding`;
+    } else if (f.type === "string") {
+      if (f.contentEncoding !== undefined && f.contentEncoding !== "base64") return `${p}: encoding`;
+    } else if (!["boolean", "number", "integer"].includes(f.type)) {
+      return `${p}: type ${JSON.stringify(f.type)}`;
+    }
+  }
+  return null;
 }
 
 const timeNs = (t) => BigInt(t.sec) * 1000000000n + BigInt(t.nsec);
@@ -143,6 +180,7 @@ async function validate(path) {
       invalid: 0,
       first_error: null,
       typed_properties: Object.keys(stored.properties ?? {}).length,
+      foxglove_parse_error: foxgloveParseError(stored),
     };
     let reference = stored;
     if (schema.name.startsWith("foxglove.")) {
