@@ -176,6 +176,7 @@ class FoxgloveChannels:
     ) -> None:
         self._w = writer
         self.meta = meta
+        self._path = str(log_path) if log_path is not None else "<log>"
         self.links, self.note = LinkTransforms.for_log(meta, log_path)
         topics = [(TOPIC_MARKERS, SCENE_UPDATE)]
         if self.links is not None:
@@ -229,7 +230,7 @@ class FoxgloveChannels:
     def write_rendered(self, t_ns: int, rendered: Sequence[tuple[str, str]], index: int) -> None:
         """The messages of one tick given as the writer's rendered JSON (topic, text) pairs."""
         msgs = {topic: json.loads(s) for topic, s in rendered}
-        self.write_frame(parse_frame("<writer>", index, t_ns, msgs, len(self.meta.joint_names)))
+        self.write_frame(parse_frame(self._path, index, t_ns, msgs, len(self.meta.joint_names)))
 
 
 class AnalysisFoxglove:

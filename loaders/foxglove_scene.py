@@ -211,7 +211,8 @@ def markers(t_ns: int, lf: LogFrame, record: Mapping[str, Any] | None = None) ->
             )
         else:
             spheres.append(_sphere(c.position_m, 0.03, colors.CONTACT_EDGE, a))
-    ents.append(_entity(t_ns, "contacts", cubes=cubes, spheres=spheres))
+    if cubes or spheres:  # none in flight
+        ents.append(_entity(t_ns, "contacts", cubes=cubes, spheres=spheres))
     d = lf.disturbance
     if (
         d is not None

@@ -407,14 +407,18 @@ def test_analysis_schema_types_every_record(walk_analysis):
 
 def test_background_writer_without_a_model_writes_markers_only(node_validator, tmp_path):
     """``open_log(..., background=True, foxglove=True)``: the child process writes the
-    Foxglove channels too; a log without a robot model gets markers but no /tf."""
+    Foxglove channels too; a log without a robot model gets markers but no /tf;
+    flight frames and point contacts are well formed."""
     from loaders.synthetic import synthetic_meta, synthetic_tick
     from loaders.writer import open_log
 
     path = tmp_path / "synthetic.mcap"
     with open_log(path, synthetic_meta(), background=True, foxglove=True) as w:
         for k in range(30):
-            w.write_tick(1_000_000 * (k + 1), **synthetic_tick(k))
+            rec = synthetic_tick(k, hand=k % 3 == 0)
+            if k % 10 == 5:
+                rec["contacts"] = []  # flight: no contact entity at all (not an empty one)
+            w.write_tick(1_000_000 * (k + 1), **rec)
     msgs = _messages(path)
     assert len(msgs["/foxglove/markers"]) == 30 and "/tf" not in msgs
     assert "/robot_description" not in msgs
