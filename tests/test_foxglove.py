@@ -424,3 +424,32 @@ def test_background_writer_without_a_model_writes_markers_only(node_validator, t
     assert "/robot_description" not in msgs
     (rep,) = node_validator(path)
     _check_report(rep, {"/foxglove/markers"})
+
+
+def test_mjcf_model_gives_world_to_body_transforms():
+    """An MJCF robot (RL rollouts): no URDF to publish, world → body transforms that
+    agree with MuJoCo's forward kinematics (< 1e-5 m)."""
+    import mujoco
+
+    from loaders.reader import LogReader
+
+    with LogReader(DEMO / "balance-push.mcap") as log:
+        meta, lf = log.meta, log.frame(150)
+    from dataclasses import replace
+
+    lt, why = LinkTransforms.for_log(
+        replace(meta, model_format="mjcf", model_path="toro/toro.xml"), None
+    )
+    assert lt is not None and lt.urdf is None, why
+    m = mujoco.MjModel.from_xml_path(str(ROOT / "assets" / "toro" / "toro.xml"))
+    d = mujoco.MjData(m)
+    d.qpos[:3], d.qpos[3:7] = lf.state.base_position_m, lf.state.base_quat_wxyz
+    for name, q in zip(meta.joint_names, lf.state.joint_positions):
+        d.qpos[m.jnt_qposadr[m.joint(name).id]] = q
+    mujoco.mj_kinematics(m, d)
+    tfs = lt.transforms(lf.log_time_ns, lf)
+    assert {t["parent_frame_id"] for t in tfs} == {"world"}
+    assert len(tfs) == m.nbody - 1  # every body but MuJoCo's world
+    for t in tfs:
+        p = np.array([t["translation"][k] for k in "xyz"])
+        assert np.linalg.norm(p - d.body(t["child_frame_id"]).xpos) < 1e-5, t["child_frame_id"]
