@@ -133,7 +133,7 @@ class LogWriter(_TickWriter):
         compression: ``"zstd"``, ``"lz4"`` or ``"none"``.
         fsync: ``os.fsync`` after every chunk (survives power loss, slower).
         foxglove: also write the channels Foxglove draws (robot links, markers;
-            :mod:`loaders.foxglove`), about 3x the file size.
+            :mod:`loaders.foxglove`), about 1.6x the file size at 1 kHz.
 
     Raises:
         LogWriteError: a record is malformed (names the channel and field).
@@ -190,9 +190,10 @@ class LogWriter(_TickWriter):
             from loaders.foxglove import FoxgloveChannels  # lazy: pinocchio
 
             self._fox = FoxgloveChannels(self._w, meta, self.path)
-            self._fox.start(int(start_time_ns))
         data = dumps_small(meta.to_json()).encode()
         self._w.add_message(self._ch[TOPIC_META], int(start_time_ns), data, int(start_time_ns))
+        if self._fox is not None:
+            self._fox.start(int(start_time_ns))  # the robot description, after the metadata
         self._close_chunk()  # the metadata survives even a crash before the first tick
 
     def write_tick(
