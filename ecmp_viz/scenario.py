@@ -182,8 +182,8 @@ def scenario_from_dict(d: Any, source: str = "<dict>", where: str = "") -> Scena
     for k in ("dcm", "dcm_desired", "ecmp_desired"):
         if d.get(k) is not None:
             opt[k] = _vector(source, p(k), d[k])
-    if "dcm" in opt and "dcm_desired" not in opt:
-        raise ScenarioError(source, p("dcm_desired"), "is required when dcm is given")
+    if "dcm_desired" in opt and "dcm" not in opt:
+        raise ScenarioError(source, p("dcm"), "is required when dcm_desired is given")
     try:
         kinds = normalize_kinds(d.get("constraints"))
     except UnknownConstraintError as exc:

@@ -378,7 +378,12 @@ def recover_scenario(scenario: Scenario, source: str = "<dict>") -> dict[str, ob
         ScenarioError: a required field is missing or a gain is invalid.
     """
     frame = scenario.frame
-    for name, value in (("dcm", frame.dcm), ("k_nom", scenario.k_nom), ("k_hhv", scenario.k_hhv)):
+    for name, value in (
+        ("dcm", frame.dcm),
+        ("dcm_desired", frame.dcm_desired),
+        ("k_nom", scenario.k_nom),
+        ("k_hhv", scenario.k_hhv),
+    ):
         if value is None:
             raise ScenarioError(source, name, "is required by recover")
     if not frame.contacts:

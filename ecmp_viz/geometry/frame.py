@@ -42,8 +42,9 @@ class Frame:
         e_z: height of the horizontal section, the vertical eCMP [m] (world z).
         tau_c: torque about the CoM τ_c [N·m], world axes, shape (3,).
         contacts: the active contacts.
-        dcm: measured DCM ξ [m] (optional).
-        dcm_desired: desired DCM ξ^d [m] (optional).
+        dcm: measured DCM ξ [m] (optional; imported logs have it without a desired one).
+        dcm_desired: desired DCM ξ^d [m] (optional; needs ``dcm``: the DCM error and
+            the recovering set of eqs. 66–74 exist only with both).
         ecmp_desired: desired eCMP e^d [m] (optional; defaults to ξ^d − (0, 0, Δz),
             the steady state of eq. 13, when the DCM state is given).
     """
@@ -81,8 +82,8 @@ class Frame:
         if len(set(names)) != len(names):
             raise InvalidFrameError("contacts", f"duplicate contact names in {names}")
         object.__setattr__(self, "contacts", contacts)
-        if (self.dcm is None) != (self.dcm_desired is None):
-            raise InvalidFrameError("dcm", "dcm and dcm_desired must be given together")
+        if self.dcm is None and self.dcm_desired is not None:
+            raise InvalidFrameError("dcm", "a desired DCM needs the measured dcm")
 
     @classmethod
     def from_delta_z(cls, mass: float, com: object, delta_z: float, **kw: object) -> Frame:
@@ -98,7 +99,11 @@ class Frame:
 
     @property
     def has_dcm(self) -> bool:
-        return self.dcm is not None
+        """Whether the DCM *state* of eqs. (49)–(57) is known: measured and desired DCM.
+
+        A log without a controller has ``dcm`` alone: no DCM error, no recovering set.
+        """
+        return self.dcm is not None and self.dcm_desired is not None
 
     @property
     def ecmp_desired_or_default(self) -> np.ndarray | None:
