@@ -27,10 +27,13 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.sets import FrameSets, dcm_halfplane
+from server.autopsy_data import capture_margin_ankle, read_summary_autopsy
 from server.playback import PlaybackFrame
 from server.sources import LoadedLog, frames_from_log
 
 ANALYSIS_NAME = "analysis.mcap"
+#: Per-frame autopsy fields of an analysis record (docs/INTERFACE-11, SCHEMA.md).
+AUTOPSY_FIELDS = ("contact_states", "capture_margin_ankle_m", "capture_margin_modulated_m")
 #: A polygon vertex farther than this from the CoM marks a clipped (unbounded) set [m].
 _UNBOUNDED_M = 5.0
 
@@ -153,19 +156,27 @@ def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:
     """
     records = read_analysis(analysis)
     by_t = {int(r["t_ns"]): r for r in records}
-    loaded = frames_from_log(log, times_ns=sorted(by_t))
+    loaded = frames_from_log(log, times_ns=sorted(by_t), autopsy=False)
     frames = []
     for pf, i_log in zip(loaded.frames, loaded.log_indices):
         r = by_t.get(loaded.times_ns[i_log])
         if r is None:
             frames.append(pf)
             continue
-        info = {
-            "limiting": r.get("limiting"),
-            "limiting_distance": r.get("limiting_distance"),
-            "in_feasible": r.get("in_feasible"),
-            "analysis_phase": r.get("phase"),
-        }
+        info = dict(pf.info)  # the raw frame's facts (wrenches, ...), then the analysis's
+        info.update(
+            {
+                "limiting": r.get("limiting"),
+                "limiting_distance": r.get("limiting_distance"),
+                "in_feasible": r.get("in_feasible"),
+                "analysis_phase": r.get("phase"),
+            }
+        )
+        for k in AUTOPSY_FIELDS:
+            if k in r:
+                info[k] = r[k]
+        if "capture_margin_ankle_m" not in r:  # an analysis from before the autopsy
+            info["capture_margin_ankle_m"] = capture_margin_ankle(pf.scenario)
         markers = dict(pf.markers)
         if r.get("e_real") is not None:
             markers["ecmp_real"] = np.asarray(r["e_real"], float)
@@ -184,6 +195,7 @@ def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:
         frames.append(_with_sets(pf2, analysis_sets(pf2, r)))
     if not any(f.sets is not None for f in frames):
         raise ValueError(f"{analysis}: none of its instants is in {log}")
+    autopsy, events = read_summary_autopsy(analysis)
     return LoadedLog(
         name=f"{Path(log).name} + {Path(analysis).parent.name}/{Path(analysis).name}",
         frames=frames,
@@ -192,6 +204,11 @@ def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:
         warnings=loaded.warnings,
         model_path=loaded.model_path,
         times_ns=loaded.times_ns,
+        unusable=loaded.unusable,
+        model=loaded.model,
+        picked=loaded.picked,
+        autopsy=autopsy,
+        events=None if events is None else tuple(events),
     )
 
 

@@ -29,15 +29,20 @@ import viser
 from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
+from server.autopsy_view import CauseView
 from server.cones_view import CONE_LAYERS, ConesView
 from server.live_gui import LiveMode
+from server.log_robot import LogRobot, build_log_robot
+from server.mjcf_robot import MjcfRobotView
 from server.panels import NO_LOG, ExplorerPanel
 from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
 from server.records import Rendered, bundled_scenarios, describe
 from server.render import RenderMixin
 from server.robot import TORO_URDF, RobotView
+from server.robot_models import ModelChoice, choose_model
 from server.scene import FrameView
+from server.sources import LoadedLog
 from server.teaching import LESSONS, TeachingPanel, lesson_scenarios
 from server.volume_view import VolumeView
 from server.whatif import (
@@ -130,10 +135,16 @@ class App(RenderMixin):
         self.traces = TraceView(scene)
         self.volume = VolumeView(scene)
         self.cones = ConesView(scene)
-        self.robot: RobotView | None = None
+        self.autopsy_view = CauseView(scene)
+        self.robot: RobotView | MjcfRobotView | None = None
+        self._toro: RobotView | None = None
+        self._robots = robot
+        self._robot_visible = True
+        self._log_robots: dict[tuple[object, ...], LogRobot] = {}
+        self.log_robot: LogRobot | None = None
         if robot and TORO_URDF.exists():
             try:
-                self.robot = RobotView(self.server)
+                self._toro = self.robot = RobotView(self.server)
             except Exception:  # noqa: BLE001 - the viewer works without the robot
                 _log.exception("cannot load %s; continuing without the robot", TORO_URDF)
         self._lock = threading.Lock()
@@ -217,8 +228,37 @@ class App(RenderMixin):
                 self.robot.stand_between(mid)
         return self._worker.request()
 
+    def _show_robot(self, robot: RobotView | MjcfRobotView | None) -> None:
+        """Make ``robot`` the drawn one (the others hidden)."""
+        for r in (self._toro, *(lr.view for lr in self._log_robots.values())):
+            if r is not None and r is not robot:
+                r.set_visible(False)
+        if robot is not None:
+            robot.set_visible(self._robot_visible)
+        self.robot = robot
+
+    def _robot_for(self, loaded: LoadedLog | None) -> LogRobot | None:
+        """Draw the log's own robot (built once per model); None: the TORO model."""
+        choice = choose_model(None if loaded is None else loaded.model)
+        if choice.kind == "toro":
+            self._show_robot(self._toro)
+            return None
+        if not self._robots:
+            choice = ModelChoice("none", note="robot drawing is off (robot=False)")
+        key = (choice.kind, str(choice.path), hash(choice.xml), choice.note)
+        lr = self._log_robots.get(key)
+        if lr is None:
+            root = f"/log_robot_{len(self._log_robots)}"
+            lr = self._log_robots[key] = build_log_robot(self.server, choice, root=root)
+        self._show_robot(lr.view)
+        return lr
+
     def load_playback(
-        self, frames: Sequence[PlaybackFrame], name: str, prefetch: bool = True
+        self,
+        frames: Sequence[PlaybackFrame],
+        name: str,
+        prefetch: bool = True,
+        log: LoadedLog | None = None,
     ) -> PlaybackSession:
         """Playback mode: play a frame sequence (sets cached per frame index).
 
@@ -226,14 +266,21 @@ class App(RenderMixin):
             frames: the sequence (times non-decreasing).
             name: shown in the panel title.
             prefetch: compute the sets of every frame in a background thread.
+            log: the log the frames come from: its own robot is drawn, and its
+                unusable frames are listed (None: a sweep; the TORO model).
         """
         self.live.stop()
         self.close_playback(redraw=False)
-        session = PlaybackSession.create(name, frames)
+        session = PlaybackSession.create(name, frames, log)
         with self._lock:
             self._overrides = Overrides()
+        self.log_robot = self._robot_for(log)
         self.playback_panel = PlaybackPanel(
-            self.server.gui, session, self._worker.request, on_close=self.close_playback
+            self.server.gui,
+            session,
+            self._worker.request,
+            on_close=self.close_playback,
+            robot=self.log_robot,
         )
         self.traces.draw(session.frames)
         self.panel.show_frame_values(session.frames[0].scenario.frame)
@@ -262,7 +309,7 @@ class App(RenderMixin):
             analysis: the analysis of ``path`` (default: looked for next to it).
         """
         loaded = load_any(path, analysis)
-        return self.load_playback(loaded.frames, name=loaded.name)
+        return self.load_playback(loaded.frames, name=loaded.name, log=loaded)
 
     def _enter_live(self) -> None:
         """Leave playback for the live session (overrides reset)."""
@@ -320,6 +367,8 @@ class App(RenderMixin):
             self.playback_panel.remove()
             self.playback_panel = None
         self.traces.clear()
+        self.log_robot = None
+        self._show_robot(self._toro)
         if self.panel.log is not None:
             with self.panel.quiet():
                 self.panel.log.value = NO_LOG
@@ -358,6 +407,7 @@ class App(RenderMixin):
         if cb is not None:
             cb.value = visible  # no-op when the call came from the checkbox itself
         if layer == "robot":
+            self._robot_visible = visible
             if self.robot is not None:
                 self.robot.set_visible(visible)
             return
@@ -448,7 +498,7 @@ def serve(
             out_dir=None if out_dir is None else Path(out_dir),
         )
         if loaded is not None:
-            app.load_playback(loaded.frames, name=loaded.name)
+            app.load_playback(loaded.frames, name=loaded.name, log=loaded)
             if app.panel.log is not None and Path(log).name in app.log_names:
                 with app.panel.quiet():
                     app.panel.log.value = Path(log).name

@@ -13,15 +13,23 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
 from viser import uplot
 
 from server import colors
+from server.autopsy_data import ContactEvent, cause_of, contact_events
+from server.autopsy_view import events_html, unusable_markdown
+from server.html import esc_md
 from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
 from server.whatif import nominal_ecmp
+
+if TYPE_CHECKING:
+    from server.log_robot import LogRobot
+    from server.sources import LoadedLog
 
 #: Colours of the phase timeline (unknown phases are grey).
 PHASE_COLORS: dict[str, colors.RGB] = {
@@ -39,17 +47,41 @@ _PLOT_HZ = 4.0
 
 @dataclass
 class PlaybackSession:
-    """A loaded sequence with its clock and sets cache."""
+    """A loaded sequence with its clock and sets cache.
+
+    Attributes:
+        log: the log it was read from (None: a sweep).
+        events: per-contact tilting/sliding/twisting/lifting runs (the analysis
+            summary's, else derived from the frames' contact states).
+        cause: (constraint, contact, t_s) of the autopsy's cause, or None.
+    """
 
     name: str
     frames: list[PlaybackFrame]
     clock: Clock
     cache: SetsCache
+    log: LoadedLog | None = None
+    events: list[ContactEvent] = field(default_factory=list)
+    cause: tuple[str, str, float] | None = None
 
     @classmethod
-    def create(cls, name: str, frames: Sequence[PlaybackFrame]) -> PlaybackSession:
+    def create(
+        cls, name: str, frames: Sequence[PlaybackFrame], log: LoadedLog | None = None
+    ) -> PlaybackSession:
         fs = list(frames)
-        return cls(name=name, frames=fs, clock=Clock([f.t_s for f in fs]), cache=SetsCache(fs))
+        if log is not None and log.events is not None:
+            events = list(log.events)
+        else:
+            events = contact_events([f.t_s for f in fs], [f.info.get("contact_states") for f in fs])
+        return cls(
+            name=name,
+            frames=fs,
+            clock=Clock([f.t_s for f in fs]),
+            cache=SetsCache(fs),
+            log=log,
+            events=events,
+            cause=cause_of(None if log is None else log.autopsy),
+        )
 
 
 def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
@@ -83,11 +115,46 @@ def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
     )
 
 
+def _autopsy_text(info: dict[str, object]) -> str:
+    """Capture margin and saturated contacts of a frame ('' when unknown; escaped)."""
+    parts = []
+    cm = info.get("capture_margin_ankle_m")
+    if isinstance(cm, (int, float)):
+        where = "inside" if cm >= 0 else "**outside**"
+        parts.append(f"capture margin {cm * 100:+.1f} cm (ξ {where} the ankle set)")
+    sat = []
+    for s in info.get("contact_states") or []:  # type: ignore[union-attr]
+        flags = [
+            e
+            for e, on in (
+                ("tilting", s.get("tilting")),
+                ("sliding", s.get("sliding")),
+                ("twisting", s.get("twisting_upper") or s.get("twisting_lower")),
+                ("lifting", s.get("lifting")),
+            )
+            if on
+        ]
+        if flags:
+            sat.append(f"{esc_md(s.get('contact', '?'))} {'+'.join(flags)}")
+    if sat:
+        parts.append("contacts: " + ", ".join(sat))
+    return ("  \n" + " · ".join(parts)) if parts else ""
+
+
 def _info_text(info: dict[str, object]) -> str:
     """The analysis facts of a frame for the status line ('' when there are none)."""
     lim = info.get("limiting")
+    if isinstance(lim, dict):  # the one definition (ecmp_viz.analysis.limiting)
+        c, who = lim.get("constraint"), lim.get("contact")
+        if not c:
+            return ""
+        m = lim.get("margin_m")
+        where = "" if not isinstance(m, (int, float)) else f" (margin {m * 100:+.1f} cm)"
+        of = f" of {esc_md(who)}" if who else ""
+        return f"  \nanalysis: limiting **{esc_md(c)}**{of}{where}"
     if not lim:
         return ""
+    lim = esc_md(lim)
     d = info.get("limiting_distance")
     where = ""
     if isinstance(d, (int, float)):
@@ -108,6 +175,14 @@ def _info_text(info: dict[str, object]) -> str:
 def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
     t = np.array([f.t_s for f in frames])
     dxi = np.full(len(frames), np.nan)
+    cm = np.array(
+        [
+            float(v)
+            if isinstance(v := f.info.get("capture_margin_ankle_m"), (int, float))
+            else np.nan
+            for f in frames
+        ]
+    )
     ez = np.array([f.scenario.frame.e_z for f in frames])
     tau = np.array([f.scenario.frame.tau_c for f in frames])
     for i, f in enumerate(frames):
@@ -117,6 +192,8 @@ def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
     return {
         "t": t,
         "dxi": dxi,
+        "capture": cm,
+        "zero": np.zeros(len(frames)),
         "e_z": ez,
         "tau_x": tau[:, 0],
         "tau_y": tau[:, 1],
@@ -132,6 +209,7 @@ class PlaybackPanel:
         session: the loaded sequence.
         on_seek: called after the clock moved (scrubber, step); redraws.
         on_close: called by the "close playback" button.
+        robot: the log's own robot and what to say about it (None: the TORO model).
     """
 
     def __init__(
@@ -140,6 +218,7 @@ class PlaybackPanel:
         session: PlaybackSession,
         on_seek: Callable[[], None],
         on_close: Callable[[], None] | None = None,
+        robot: LogRobot | None = None,
     ) -> None:
         self.session = session
         self._on_seek = on_seek
@@ -148,8 +227,10 @@ class PlaybackPanel:
         n = len(clock)
         self.folder = gui.add_folder(f"Playback: {session.name}", order=0)
         with self.folder:
+            self.notes = gui.add_markdown(self._notes_markdown(robot))
             self.status = gui.add_markdown("")
             self.timeline = gui.add_html(_timeline_html(session.frames, clock.t))
+            self.events = gui.add_html(self._events_html(clock.t))
             self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
             self.play = gui.add_button("play", icon=viser.Icon.PLAYER_PLAY)
             self.steps = gui.add_button_group("step", ("|◀", "◀ 1", "1 ▶", "▶|"))
@@ -165,6 +246,24 @@ class PlaybackPanel:
         self._last_plot = 0.0
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
+
+    def _notes_markdown(self, robot: LogRobot | None) -> str:
+        """The robot line, its note and the unusable frames (escaped)."""
+        lines = []
+        if robot is not None:
+            lines.append(robot.summary)
+            if robot.note:
+                lines.append(robot.note)
+        log = self.session.log
+        if log is not None:
+            u = unusable_markdown(log.unusable, log.picked)
+            if u:
+                lines.append(u)
+        return "\n\n".join(lines)
+
+    def _events_html(self, t: float) -> str:
+        fs = self.session.frames
+        return events_html(self.session.events, fs[0].t_s, fs[-1].t_s, t, self.session.cause)
 
     # --------------------------------------------------------------- control
     def toggle(self) -> None:
@@ -209,13 +308,16 @@ class PlaybackPanel:
             self._quiet = False
         self.status.content = (
             f"t = **{f.t_s:.3f} s** / {self.session.frames[-1].t_s:.3f} s · "
-            f"frame {i + 1}/{len(c)} · phase: **{f.phase or '—'}**" + _info_text(f.info)
+            f"frame {i + 1}/{len(c)} · phase: **{esc_md(f.phase) if f.phase else '—'}**"
+            + _info_text(f.info)
+            + _autopsy_text(f.info)
         )
         self._show_play_state()
         now = time.monotonic()
         if force_plots or now - self._last_plot >= 1.0 / _PLOT_HZ or not c.playing:
             self._last_plot = now
             self.timeline.content = _timeline_html(self.session.frames, f.t_s)
+            self.events.content = self._events_html(f.t_s)
             self._move_plot_cursor(i)
 
     def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
@@ -240,7 +342,14 @@ class PlaybackPanel:
             ),
         ]
         if not np.isfinite(s["dxi"]).any():
-            specs = specs[1:]  # no DCM state in this sequence
+            # No desired DCM (imported logs): the capture margin takes the DCM error's place.
+            if np.isfinite(s["capture"]).any():
+                specs[0] = (
+                    "capture margin [m] (> 0: ξ inside the ankle set)",
+                    [("capture", "margin", colors.DCM), ("zero", "0", colors.GREY)],
+                )
+            else:
+                specs = specs[1:]  # no DCM in this sequence
         out = []
         for title, lines in specs:
             data = (

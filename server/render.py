@@ -22,6 +22,7 @@ from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets, compute_sets
 from ecmp_viz.scenario import Scenario
 from server import colors
+from server.autopsy_view import CauseView
 from server.cones_view import ConesView
 from server.live_gui import LiveMode, snapshot_frame
 from server.playback import PlaybackFrame
@@ -40,6 +41,7 @@ if TYPE_CHECKING:
     from ecmp_viz.sim.live import LiveSnapshot
     from server.panels import ExplorerPanel
     from server.playback_gui import PlaybackPanel, PlaybackSession
+    from server.mjcf_robot import MjcfRobotView
     from server.robot import RobotView
 
 _CACHE_SIZE = 256
@@ -55,7 +57,8 @@ class RenderMixin:
     view: FrameView
     volume: VolumeView
     cones: ConesView
-    robot: RobotView | None
+    autopsy_view: CauseView
+    robot: RobotView | MjcfRobotView | None
     panel: ExplorerPanel
     playback_panel: PlaybackPanel | None
     live: LiveMode
@@ -188,6 +191,11 @@ class RenderMixin:
             if self.robot is not None and pf is not None and pf.base_position is not None:
                 wxyz = pf.base_wxyz if pf.base_wxyz is not None else np.array([1.0, 0, 0, 0])
                 self.robot.pose(pf.base_position, wxyz, pf.joints)
+            session = self._session
+            if pf is not None and session is not None and index is not None:
+                self.autopsy_view.draw(frame, pf.info, pf.t_s, session.cause)
+            else:
+                self.autopsy_view.clear()
             self.cones.draw(key if key is not None else object(), frame, sets)
             self.volume.draw(
                 key if key is not None else object(),

@@ -1,12 +1,16 @@
-"""The robot in the scene: the TORO-like URDF through viser's ``ViserUrdf``, posed per frame.
+"""The robot in the scene: a URDF through viser's ``ViserUrdf``, posed per frame.
 
 The floating base is a scene frame (``/robot``) the URDF hangs under; joints
 are set by name, so any log whose joint names match the URDF poses it
-(unknown names are ignored, missing joints keep their standing value).
+(unknown names are ignored, missing joints keep their standing value). The
+explorer and our own logs show the TORO-like model; an imported log shows its
+own URDF (:func:`load_urdf`, mesh URIs resolved by
+:mod:`server.robot_models`) or MJCF (:mod:`server.mjcf_robot`).
 """
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -15,6 +19,7 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
+from server.robot_models import ModelChoice, resolve_uri, uri_handler
 from server.shapes import rotation_to_wxyz
 
 #: The generated TORO-like model (ecmp_viz/model; ``python -m ecmp_viz.model``).
@@ -46,14 +51,45 @@ def standing_posture() -> dict[str, float]:
     return dict(STANDING_POSTURE)
 
 
+def load_urdf(choice: ModelChoice) -> tuple[yourdfpy.URDF, list[str]]:
+    """The URDF of a model choice with its meshes, and the mesh URIs that did not resolve.
+
+    Raises:
+        ValueError: the choice has neither a file nor text; yourdfpy's errors for
+            a malformed URDF.
+    """
+    handler = uri_handler(choice.base_dir)
+    if choice.path is not None:
+        src: object = str(choice.path)
+    elif choice.xml is not None:
+        src = io.BytesIO(choice.xml.encode("utf-8"))
+    else:
+        raise ValueError("no URDF file or text to load")
+    urdf = yourdfpy.URDF.load(src, filename_handler=handler)
+    missing = sorted(
+        {
+            v.geometry.mesh.filename
+            for link in urdf.robot.links
+            for v in link.visuals
+            if v.geometry is not None
+            and v.geometry.mesh is not None
+            and resolve_uri(v.geometry.mesh.filename, choice.base_dir) is None
+        }
+    )
+    return urdf, missing
+
+
 class RobotView:
     """A URDF robot posed from a base pose and joint positions.
 
     Args:
         scene_target: the viser server (the robot is shared by every client).
-        urdf_path: the URDF file.
+        urdf_path: the URDF file (ignored when ``urdf`` is given).
         root: scene-tree name of the base frame.
         rgba: colour override of every visual (None: the URDF's materials).
+        urdf: an already loaded URDF (e.g. :func:`load_urdf` of a log's model).
+        posture: initial joint positions by name (default: TORO's standing posture
+            for the TORO model, zeros otherwise).
     """
 
     def __init__(
@@ -62,15 +98,19 @@ class RobotView:
         urdf_path: Path = TORO_URDF,
         root: str = "/robot",
         rgba: tuple[float, float, float, float] | None = GHOST_RGBA,
+        urdf: yourdfpy.URDF | None = None,
+        posture: Mapping[str, float] | None = None,
     ) -> None:
-        self.urdf = yourdfpy.URDF.load(str(urdf_path))
+        self.urdf = urdf if urdf is not None else yourdfpy.URDF.load(str(urdf_path))
         self.base = scene_target.scene.add_frame(root, show_axes=False)
         self.viser_urdf = ViserUrdf(
             scene_target, self.urdf, root_node_name=root, mesh_color_override=rgba
         )
         self.joint_names: tuple[str, ...] = tuple(self.viser_urdf.get_actuated_joint_names())
         self._index = {n: i for i, n in enumerate(self.joint_names)}
-        self._standing = self._cfg(standing_posture())
+        if posture is None and urdf is None:
+            posture = standing_posture()
+        self._standing = self._cfg(posture or {})
         self.q = self._standing.copy()
         self.viser_urdf.update_cfg(self.q)  # also places the fixed joints, once
         self._fast = self._fast_joints()
@@ -120,9 +160,23 @@ class RobotView:
                 q[i] = float(v)
         return q
 
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """The links that carry a drawn visual mesh."""
+        scene = self.urdf.scene
+        if scene is None:
+            return ()
+        parents = scene.graph.transforms.parents
+        return tuple(sorted({parents[g] for g in scene.geometry if g in parents}))
+
     def set_visible(self, on: bool) -> None:
         """Show or hide the whole robot."""
         self.base.visible = on
+
+    def remove(self) -> None:
+        """Remove the robot from the scene."""
+        self.viser_urdf.remove()
+        self.base.remove()
 
     def pose(
         self,

@@ -2,7 +2,11 @@
 
 A log ticks at up to 1 kHz; the viewer plays a subsampled sequence
 (``rate_hz``, default 50 Hz), which keeps the per-frame sets cheap to cache.
-Frames that hold NaN/inf are skipped (their indices are reported).
+A frame that cannot be played (NaN/inf in a field, contact data that do not
+form a valid frame) is not skipped silently: it is listed in
+:attr:`LoadedLog.unusable` with the reason, and the GUI shows the count and
+the list. Logs without a desired DCM (imported ones) play with their measured
+DCM; what the log says about its robot model is kept in :class:`LogModel`.
 """
 
 from __future__ import annotations
@@ -10,14 +14,53 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.scenario import scenario_from_dict
+from server.autopsy_data import ContactEvent, frame_autopsy_info
 from server.playback import PlaybackFrame
 
 #: Default playback rate of a log [Hz].
 DEFAULT_RATE_HZ = 50.0
+
+
+@dataclass(frozen=True)
+class Unusable:
+    """A log frame the playback could not use.
+
+    Attributes:
+        index: frame number in the log.
+        t_s: its time since the log's first frame [s].
+        reason: why (the non-finite fields, or the frame error's message).
+    """
+
+    index: int
+    t_s: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class LogModel:
+    """What a log's metadata says about its robot model (SCHEMA.md ``/ecmp/meta``).
+
+    Attributes:
+        format: ``"urdf"``, ``"mjcf"`` or ``"none"``.
+        path: ``model_path`` (relative to ``assets/`` or absolute), or None.
+        xml: the embedded ``model_xml``, or None.
+        robot_name: ``robot_name``.
+        source: ``source`` (``ecmp_viz.sim``, ``rollout``, ``ros2bag``, ...).
+        log_path: the log file (a relative model path is also looked up next to it).
+    """
+
+    format: str
+    path: str | None
+    xml: str | None
+    robot_name: str
+    source: str
+    log_path: Path
 
 
 @dataclass(frozen=True)
@@ -28,10 +71,16 @@ class LoadedLog:
         name: file name.
         frames: the subsampled frames.
         log_indices: index of each playback frame in the log.
-        skipped: log indices dropped for non-finite values or bad scenarios.
+        skipped: log indices of the unusable frames (see ``unusable`` for why).
         warnings: the reader's warnings (truncation, ...).
         model_path: the robot model named by the log's metadata, if any.
         times_ns: every frame time of the log [ns] (index with ``log_indices``).
+        unusable: the frames that could not be played, with the reason.
+        model: the log's robot model description (None: not from a log).
+        picked: how many log frames the playback tried (kept + unusable).
+        autopsy: the analysis summary's ``autopsy`` (None: no analysis / not given).
+        events: the analysis summary's ``contact_events`` (None: derive them from
+            the frames' contact states).
     """
 
     name: str
@@ -41,6 +90,11 @@ class LoadedLog:
     warnings: list[str]
     model_path: str | None
     times_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    unusable: tuple[Unusable, ...] = ()
+    model: LogModel | None = None
+    picked: int = 0
+    autopsy: dict[str, Any] | None = None
+    events: tuple[ContactEvent, ...] | None = None
 
 
 def touchdown_markers(step: object) -> dict[str, np.ndarray]:
@@ -69,7 +123,10 @@ def touchdown_markers(step: object) -> dict[str, np.ndarray]:
 
 
 def frames_from_log(
-    path: str | Path, rate_hz: float = DEFAULT_RATE_HZ, times_ns: Sequence[int] | None = None
+    path: str | Path,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    times_ns: Sequence[int] | None = None,
+    autopsy: bool = True,
 ) -> LoadedLog:
     """Read an ecmp_viz MCAP log into playback frames.
 
@@ -78,16 +135,18 @@ def frames_from_log(
         rate_hz: playback rate; every log frame when it is at or above the log's rate.
         times_ns: play exactly the log frames at these times [ns] instead (e.g. the
             instants of an analysis); times not in the log are ignored.
+        autopsy: compute each frame's capture margin and contact states (the
+            autopsy library); False when an analysis file brings them.
 
     Raises:
         loaders.errors.LogError subclasses: the file is not a readable log.
-        ValueError: no usable frame.
+        ValueError: no usable frame (the message gives the first reasons).
     """
     from loaders.reader import LogReader  # only when a log is opened
 
     frames: list[PlaybackFrame] = []
     kept: list[int] = []
-    skipped: list[int] = []
+    unusable: list[Unusable] = []
     with LogReader(path) as log:
         meta = log.meta
         times = log.times_ns
@@ -103,15 +162,17 @@ def frames_from_log(
             picks = np.arange(len(times))
         for i in picks:
             f = log.frame(int(i))
+            t_s = (f.log_time_ns - t0) * 1e-9
             if not f.is_finite:
-                skipped.append(f.index)
+                bad = ", ".join(f.nonfinite_fields)
+                unusable.append(Unusable(f.index, t_s, f"NaN or infinite: {bad}"))
                 continue
             try:
                 sc = scenario_from_dict(
-                    f.scenario_dict(meta), source=str(path), where=f"[{f.index}]"
+                    f.scenario_dict(meta), source=Path(path).name, where=f"frame {f.index}"
                 )
-            except Exception:  # noqa: BLE001 - a bad frame is skipped, not fatal
-                skipped.append(f.index)
+            except EcmpVizError as exc:  # a bad frame is listed, not fatal
+                unusable.append(Unusable(f.index, t_s, " ".join(str(exc).split())))
                 continue
             markers: dict[str, np.ndarray] = {}
             phase = ""
@@ -131,9 +192,13 @@ def frames_from_log(
                 push = (f.disturbance.point_m, f.disturbance.force_N)
             st = f.state
             joints = dict(zip(meta.joint_names, (float(q) for q in st.joint_positions)))
+            active = [c for c in f.contacts if c.active]
+            wrenches = tuple(
+                None if c.wrench_N_Nm is None else np.asarray(c.wrench_N_Nm, float) for c in active
+            )
             frames.append(
                 PlaybackFrame(
-                    t_s=(f.log_time_ns - t0) * 1e-9,
+                    t_s=t_s,
                     scenario=sc,
                     phase=phase,
                     base_position=st.base_position_m,
@@ -141,18 +206,32 @@ def frames_from_log(
                     joints=joints,
                     markers=markers,
                     push=push,
+                    info=frame_autopsy_info(
+                        sc, wrenches, with_controller=ctl is not None, compute=autopsy
+                    ),
                 )
             )
             kept.append(f.index)
         warns = list(log.warnings)
     if not frames:
-        raise ValueError(f"{path}: no usable frame")
+        why = "; ".join(f"frame {u.index}: {u.reason}" for u in unusable[:3])
+        raise ValueError(f"{path}: no usable frame" + (f" ({why})" if why else ""))
     return LoadedLog(
         name=Path(path).name,
         frames=frames,
         log_indices=kept,
-        skipped=skipped,
+        skipped=[u.index for u in unusable],
         warnings=warns,
         model_path=meta.model_path,
         times_ns=np.asarray(times),
+        unusable=tuple(unusable),
+        model=LogModel(
+            format=meta.model_format,
+            path=meta.model_path,
+            xml=meta.model_xml,
+            robot_name=meta.robot_name,
+            source=meta.source,
+            log_path=Path(path).resolve(),
+        ),
+        picked=len(picks),
     )
