@@ -39,9 +39,9 @@ from server.whatif import (
 
 if TYPE_CHECKING:
     from ecmp_viz.sim.live import LiveSnapshot
+    from server.mjcf_robot import MjcfRobotView
     from server.panels import ExplorerPanel
     from server.playback_gui import PlaybackPanel, PlaybackSession
-    from server.mjcf_robot import MjcfRobotView
     from server.robot import RobotView
 
 _CACHE_SIZE = 256
