@@ -25,7 +25,8 @@ from ecmp_viz.geometry.contacts import Contact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from server import colors, shapes
 from server.autopsy_data import EVENTS, ContactEvent, flag
-from server.html import esc, esc_md
+from server.html import esc
+from server.md import md_text
 
 #: Colour of each contact event (the family colours of the sets).
 EVENT_COLORS: dict[str, colors.RGB] = {
@@ -111,7 +112,7 @@ def unusable_markdown(unusable: Sequence[Any], picked: int) -> str:
         return ""
     lines = [f"⚠ **{len(unusable)} of {picked} frames unusable** (not played):", ""]
     for u in unusable[:_LIST]:
-        lines.append(f"- frame {u.index} (t = {u.t_s:.3f} s): {esc_md(u.reason)}")
+        lines.append(f"- frame {u.index} (t = {u.t_s:.3f} s): {md_text(u.reason)}")
     if len(unusable) > _LIST:
         lines.append(f"- … and {len(unusable) - _LIST} more")
     return "\n".join(lines)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import viser
 
 from ecmp_viz.errors import EcmpVizError
-from server.html import esc_md
+from server.md import md_text
 from server.mjcf_robot import MjcfRobotView
 from server.robot import RobotView, load_urdf
 from server.robot_models import ModelChoice
@@ -52,15 +52,15 @@ def build_log_robot(
     and a note with the loader's message.
     """
     if choice.kind == "none":
-        return LogRobot(None, choice, "robot: none", f"⚠ **{esc_md(choice.note)}**")
-    summary = f"robot: {esc_md(choice.origin)}"
+        return LogRobot(None, choice, "robot: none", f"⚠ **{md_text(choice.note)}**")
+    summary = f"robot: {md_text(choice.origin)}"
     try:
         if choice.kind == "urdf":
             urdf, missing = load_urdf(choice)
             view: RobotView | MjcfRobotView = RobotView(server, root=root, urdf=urdf)
             note = ""
             if missing:
-                shown = ", ".join(f"`{esc_md(m)}`" for m in missing[:_LIST])
+                shown = ", ".join(f"`{md_text(m)}`" for m in missing[:_LIST])
                 more = f" and {len(missing) - _LIST} more" if len(missing) > _LIST else ""
                 note = (
                     f"⚠ **{len(missing)} mesh file(s) of the model not found** "
@@ -76,6 +76,6 @@ def build_log_robot(
             None,
             choice,
             summary,
-            f"⚠ **robot model cannot be loaded**: {esc_md(msg)}; sets and traces shown without it",
+            f"⚠ **robot model cannot be loaded**: {md_text(msg)}; sets and traces shown without it",
         )
-    return LogRobot(None, choice, summary, f"⚠ **unknown model kind** {esc_md(choice.kind)}")
+    return LogRobot(None, choice, summary, f"⚠ **unknown model kind** {md_text(choice.kind)}")

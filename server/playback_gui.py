@@ -23,7 +23,8 @@ from viser import uplot
 from server import colors
 from server.autopsy_data import ContactEvent, cause_of, contact_events
 from server.autopsy_view import events_html, unusable_markdown
-from server.html import esc_md
+from server.html import esc
+from server.md import md_text
 from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
 from server.whatif import nominal_ecmp
 
@@ -93,7 +94,7 @@ def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
         w = 100.0 * max(b - a, 0.0) / span
         c = colors.hex_color(PHASE_COLORS.get(phase, colors.GREY))
         parts.append(
-            f'<div title="{phase} {a:.2f}-{b:.2f} s" '
+            f'<div title="{esc(phase)} {a:.2f}-{b:.2f} s" '
             f'style="position:absolute;left:{100.0 * (a - t0) / span:.3f}%;width:{w:.3f}%;'
             f'min-width:1px;top:0;bottom:0;background:{c}"></div>'
         )
@@ -105,7 +106,7 @@ def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
     names = sorted({f.phase for f in frames})
     legend = " ".join(
         f'<span style="color:{colors.hex_color(PHASE_COLORS.get(p, colors.GREY))}">■</span>'
-        f"{p or 'unknown'}"
+        f"{esc(p) if p else 'unknown'}"
         for p in names
     )
     return (
@@ -135,14 +136,19 @@ def _autopsy_text(info: dict[str, object]) -> str:
             if on
         ]
         if flags:
-            sat.append(f"{esc_md(s.get('contact', '?'))} {'+'.join(flags)}")
+            sat.append(f"{md_text(s.get('contact', '?'))} {'+'.join(flags)}")
     if sat:
         parts.append("contacts: " + ", ".join(sat))
     return ("  \n" + " · ".join(parts)) if parts else ""
 
 
 def _info_text(info: dict[str, object]) -> str:
-    """The analysis facts of a frame for the status line ('' when there are none)."""
+    """The analysis and autopsy facts of a frame for the status line ('' when none)."""
+    return _limiting_text(info) + _autopsy_text(info)
+
+
+def _limiting_text(info: dict[str, object]) -> str:
+    """The limiting constraint of a frame for the status line ('' when unknown)."""
     lim = info.get("limiting")
     if isinstance(lim, dict):  # the one definition (ecmp_viz.analysis.limiting)
         c, who = lim.get("constraint"), lim.get("contact")
@@ -150,11 +156,10 @@ def _info_text(info: dict[str, object]) -> str:
             return ""
         m = lim.get("margin_m")
         where = "" if not isinstance(m, (int, float)) else f" (margin {m * 100:+.1f} cm)"
-        of = f" of {esc_md(who)}" if who else ""
-        return f"  \nanalysis: limiting **{esc_md(c)}**{of}{where}"
+        of = f" of {md_text(who)}" if who else ""
+        return f"  \nanalysis: limiting **{md_text(c)}**{of}{where}"
     if not lim:
         return ""
-    lim = esc_md(lim)
     d = info.get("limiting_distance")
     where = ""
     if isinstance(d, (int, float)):
@@ -169,7 +174,7 @@ def _info_text(info: dict[str, object]) -> str:
             else " · e_real **outside** the modulated set"
         )
     )
-    return f"  \nanalysis: limiting **{lim}**{where}{real}"
+    return f"  \nanalysis: limiting **{md_text(lim)}**{where}{real}"
 
 
 def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
@@ -308,9 +313,8 @@ class PlaybackPanel:
             self._quiet = False
         self.status.content = (
             f"t = **{f.t_s:.3f} s** / {self.session.frames[-1].t_s:.3f} s · "
-            f"frame {i + 1}/{len(c)} · phase: **{esc_md(f.phase) if f.phase else '—'}**"
+            f"frame {i + 1}/{len(c)} · phase: **{md_text(f.phase) if f.phase else '—'}**"
             + _info_text(f.info)
-            + _autopsy_text(f.info)
         )
         self._show_play_state()
         now = time.monotonic()
