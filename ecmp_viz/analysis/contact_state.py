@@ -1,0 +1,298 @@
+"""Per-contact state of one instant: tilting, sliding, twisting, lifting (paper eqs. 2-9).
+
+From a **measured wrench** (world-aligned, about the contact position, as in
+the log) the state is read off the contact's own constraints, in contact
+coordinates f_l = Rᵀ f, τ_l = Rᵀ τ (sec. 2.2). Every margin is dimensionless,
+relative to the normal force f_z = n·f, and is 1 for an unloaded-tangential,
+centred wrench, 0 on the boundary and negative beyond it:
+
+- **lifting** (eq. 2, unilaterality n·f >= f_min): margin (f_z − f_min)/(m g);
+  lifting when below ``lift_rel`` (default 1 % of the weight). A lifting
+  contact has no meaningful CoP, friction or torsion ratio: those flags are off
+  and their margins NaN.
+- **tilting** (eq. 4, CoP in the rectangle): with the CoP p = (−τ_y, τ_x)/f_z,
+  margin = min over the four edges of (edge − p)/half-extent, e.g.
+  (x_max − p_x)/((x_max − x_min)/2); 0 = the CoP on the edge (the
+  ``cop_bounds`` box when the contact has one).
+- **sliding** (eq. 3, the Coulomb cone itself, not its inscribed pyramid
+  μ~ = μ/√2 used for the sets, which would report sliding at 71 % of the
+  cone): margin 1 − ‖f_t‖/(μ f_z).
+- **twisting** (eqs. 6-9, upper and lower torsion limit): the four rows
+  κ₁·f_l ± κ₂·τ_l <= 0 of each limit, margin = min_j (−row_j)/(μ~ (p_x + p_y) f_z)
+  (the f_z term of κ₁ is the scale, so a wrench without tangential force and
+  CoP offset has margin 1 − |τ_n|/(μ~ (p_x + p_y) f_z)).
+
+A family is *active* (the flag is set) when its margin is <= ``rel_tol``
+(default 0.05): on the boundary within 5 % of its range, or beyond it.
+
+Without a measured wrench the limits cannot be seen before they are reached:
+:func:`kinematic_contact_states` reads the sole's motion instead (a foot that
+slides, tips or twists *moves*), see its docstring for what that can and
+cannot tell.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ecmp_viz.geometry.constraints import torsion_kappas
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
+from ecmp_viz.geometry.frame import GRAVITY, Frame
+
+#: A family is active when its relative margin is at most this (see module docstring).
+REL_TOL = 0.05
+#: A contact lifts when its normal force is below this fraction of the weight m g.
+LIFT_REL = 0.01
+FAMILIES = ("tilting", "sliding", "twisting_upper", "twisting_lower", "lifting")
+SOURCES = ("wrench", "kinematics", "unknown")
+#: The constraint kind (:data:`ecmp_viz.geometry.constraints.KINDS`) of each saturation.
+KIND_OF = {
+    "tilting": "cop",
+    "sliding": "friction",
+    "twisting_upper": "torsion_upper",
+    "twisting_lower": "torsion_lower",
+}
+
+
+@dataclass(frozen=True)
+class ContactState:
+    """What one contact was doing at one instant.
+
+    Attributes:
+        contact: the contact's name.
+        tilting, sliding, twisting_upper, twisting_lower, lifting: the active families.
+        source: "wrench" (measured wrench), "kinematics" (sole motion) or "unknown".
+        margins: family -> relative margin (>= 0 inside, 0 on the boundary; NaN when
+            undefined; empty for kinematic states).
+    """
+
+    contact: str
+    tilting: bool = False
+    sliding: bool = False
+    twisting_upper: bool = False
+    twisting_lower: bool = False
+    lifting: bool = False
+    source: str = "unknown"
+    margins: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise ValueError(f"source must be one of {SOURCES}, got {self.source!r}")
+
+    @property
+    def twisting(self) -> bool:
+        return self.twisting_upper or self.twisting_lower
+
+    @property
+    def saturated(self) -> bool:
+        """At a CoP, friction or torsion limit (tilting, sliding or twisting)."""
+        return self.tilting or self.sliding or self.twisting
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "contact": self.contact,
+            "tilting": self.tilting,
+            "sliding": self.sliding,
+            "twisting_upper": self.twisting_upper,
+            "twisting_lower": self.twisting_lower,
+            "lifting": self.lifting,
+            "source": self.source,
+            "margins": {k: (v if math.isfinite(v) else None) for k, v in self.margins.items()},
+        }
+
+
+def surface_margins(
+    c: SurfaceContact, R_world_contact: np.ndarray, wrench: np.ndarray, weight_N: float
+) -> dict[str, np.ndarray]:
+    """Relative margins of N wrenches of one surface contact (module docstring).
+
+    Args:
+        c: the contact (sizes, μ, f_min, cop_bounds).
+        R_world_contact: (N, 3, 3) or (3, 3) contact orientations.
+        wrench: (N, 6) or (6,) world-aligned wrenches about the contact position.
+        weight_N: m g [N], the scale of the lifting margin.
+
+    Returns:
+        family -> (N,) margins (NaN where f_z is too small for a ratio).
+    """
+    R = np.asarray(R_world_contact, float).reshape(-1, 3, 3)
+    w = np.asarray(wrench, float).reshape(-1, 6)
+    f = np.einsum("nji,nj->ni", R, w[:, :3])  # f_l = Rᵀ f
+    t = np.einsum("nji,nj->ni", R, w[:, 3:6])
+    fz = f[:, 2]
+    lift = (fz - c.f_min) / weight_N
+    ok = fz > 1e-9
+    fzs = np.where(ok, fz, np.nan)
+    x0, x1, y0, y1 = c.cop_box
+    px, py = -t[:, 1] / fzs, t[:, 0] / fzs
+    hx, hy = (x1 - x0) / 2.0, (y1 - y0) / 2.0
+    cop = np.minimum.reduce([(x1 - px) / hx, (px - x0) / hx, (y1 - py) / hy, (py - y0) / hy])
+    ft = np.hypot(f[:, 0], f[:, 1])
+    if c.mu > 0:
+        fric = 1.0 - ft / (c.mu * fzs)
+    else:
+        fric = np.where(ft <= 1e-9 * np.abs(fz), 0.0, -np.inf)
+    K1, K2 = torsion_kappas(c)
+    scale = max(c.mu_tilde, 1e-12) * (c.half_length_x + c.half_length_y) * fzs
+    up = np.min(-(f @ K1.T + t @ K2.T), axis=1) / scale
+    lo = np.min(-(f @ K1.T - t @ K2.T), axis=1) / scale
+    return {
+        "tilting": cop,
+        "sliding": fric,
+        "twisting_upper": up,
+        "twisting_lower": lo,
+        "lifting": lift,
+    }
+
+
+def point_margins(c: PointContact, wrench: np.ndarray, weight_N: float) -> dict[str, float]:
+    """Margins of a point contact: lifting (n·f − f_n_min)/(m g) and, with μ, sliding (eq. 3)."""
+    f = np.asarray(wrench, float)[:3]
+    fn = float(c.normal @ f)
+    out = {"lifting": (fn - c.f_n_min) / weight_N}
+    if c.mu is not None:
+        ft = float(np.linalg.norm(f - fn * c.normal))
+        out["sliding"] = 1.0 - ft / (c.mu * fn) if c.mu > 0 and fn > 1e-9 else math.nan
+    return out
+
+
+def state_from_margins(
+    name: str,
+    margins: dict[str, float],
+    rel_tol: float = REL_TOL,
+    lift_rel: float = LIFT_REL,
+    source: str = "wrench",
+) -> ContactState:
+    """Flags from margins: lifting below ``lift_rel``, else each family at <= ``rel_tol``."""
+    lifting = bool(margins.get("lifting", math.inf) <= lift_rel)
+    flags = {}
+    for fam in ("tilting", "sliding", "twisting_upper", "twisting_lower"):
+        m = margins.get(fam, math.nan)
+        flags[fam] = (not lifting) and bool(m <= rel_tol)  # NaN -> False
+    shown = {k: float(v) for k, v in margins.items()}
+    if lifting:
+        shown = {k: (v if k == "lifting" else math.nan) for k, v in shown.items()}
+    return ContactState(name, lifting=lifting, source=source, margins=shown, **flags)
+
+
+def contact_states(
+    frame: Frame,
+    wrenches: Sequence[np.ndarray | None],
+    *,
+    rel_tol: float = REL_TOL,
+    lift_rel: float = LIFT_REL,
+) -> tuple[ContactState, ...]:
+    """State of each contact of ``frame.contacts`` from its measured wrench (eqs. 2-9).
+
+    Args:
+        frame: the frame (contacts with their geometry; ``mass`` scales lifting).
+        wrenches: per contact, the measured wrench (6, or 3 for a point contact;
+            world-aligned, about the contact position) or None (state "unknown").
+        rel_tol: active-family tolerance on the relative margins.
+        lift_rel: lifting threshold as a fraction of the weight.
+    """
+    weight = frame.mass * GRAVITY
+    out = []
+    for i, c in enumerate(frame.contacts):
+        w = wrenches[i] if i < len(wrenches) else None
+        if w is None:
+            out.append(ContactState(c.name, source="unknown"))
+            continue
+        w = np.asarray(w, float)
+        if isinstance(c, SurfaceContact):
+            if w.shape[0] < 6:
+                w = np.concatenate([w[:3], np.zeros(3)])
+            m = {k: float(v[0]) for k, v in surface_margins(c, c.R_world_contact, w[:6], weight).items()}
+        else:
+            m = point_margins(c, w, weight)
+        out.append(state_from_margins(c.name, m, rel_tol, lift_rel))
+    return tuple(out)
+
+
+#: Kinematic thresholds: slip speed of the lowest sole corner [m/s], tilt rate about
+#: the sole plane [rad/s], yaw rate about the normal [rad/s], sole height above its
+#: ground reference [m].
+SLIP_MPS = 0.03
+TILT_RADPS = 0.3
+TWIST_RADPS = 0.3
+LIFT_M = 0.01
+
+
+def _rates(R: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """World angular velocity (N, 3) of a rotation series by central differences."""
+    n = len(R)
+    w = np.zeros((n, 3))
+    if n < 2:
+        return w
+    i0 = np.clip(np.arange(n) - 1, 0, n - 1)
+    i1 = np.clip(np.arange(n) + 1, 0, n - 1)
+    dR = np.einsum("nij,nkj->nik", R[i1], R[i0])  # R1 R0ᵀ
+    dt = (t_s[i1] - t_s[i0])[:, None]
+    skew = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], 1)
+    return skew / np.where(dt > 0, dt, np.inf)
+
+
+def kinematic_contact_states(
+    name: str,
+    t_s: np.ndarray,
+    position: np.ndarray,
+    R_world_contact: np.ndarray,
+    half_length_x: float,
+    half_length_y: float,
+    *,
+    ground_z: float | None = None,
+) -> tuple[ContactState, ...]:
+    """States of one surface contact from its sole pose series (no wrench measured).
+
+    What the sole's motion tells: **lifting** (the lowest corner more than LIFT_M
+    above ``ground_z``, default the lowest corner height of the series); with a
+    corner on the ground, **sliding** (the slowest grounded corner moves faster
+    than SLIP_MPS horizontally), **tilting** (rotation rate about the sole plane
+    above TILT_RADPS: the foot pivots on an edge) and **twisting** (yaw rate about
+    the normal above TWIST_RADPS; kinetic friction opposes the motion, so a foot
+    turning about −n is held at the upper torsion limit, about +n at the lower).
+    What it cannot tell: how close a contact is to a limit before it breaks (the
+    margins are empty), nor a saturation that produces no motion in the log's
+    resolution (a CoP on the edge of a foot that has not yet rotated).
+
+    Args:
+        t_s: (N,) times [s]; position: (N, 3) sole centre [m]; R_world_contact: (N, 3, 3).
+    """
+    t = np.asarray(t_s, float)
+    p = np.asarray(position, float).reshape(-1, 3)
+    R = np.asarray(R_world_contact, float).reshape(-1, 3, 3)
+    hx, hy = half_length_x, half_length_y
+    loc = np.array([[hx, hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0], [hx, -hy, 0.0]])
+    corners = p[:, None, :] + np.einsum("nij,kj->nki", R, loc)  # (N, 4, 3)
+    zmin = corners[:, :, 2].min(axis=1)
+    g = float(zmin.min()) if ground_z is None else float(ground_z)
+    lifting = zmin - g > LIFT_M
+    if len(t) > 1:
+        v = np.gradient(corners, t, axis=0)
+    else:
+        v = np.zeros_like(corners)
+    grounded = corners[:, :, 2] - zmin[:, None] < 0.002  # corners within 2 mm of the lowest
+    speed = np.where(grounded, np.hypot(v[:, :, 0], v[:, :, 1]), np.inf).min(axis=1)
+    w = _rates(R, t)
+    n = R[:, :, 2]
+    w_n = np.einsum("ni,ni->n", w, n)
+    w_t = np.linalg.norm(w - w_n[:, None] * n, axis=1)
+    out = []
+    for k in range(len(t)):
+        on = not lifting[k]
+        out.append(
+            ContactState(
+                name,
+                tilting=bool(on and w_t[k] > TILT_RADPS),
+                sliding=bool(on and speed[k] > SLIP_MPS),
+                twisting_upper=bool(on and w_n[k] < -TWIST_RADPS),
+                twisting_lower=bool(on and w_n[k] > TWIST_RADPS),
+                lifting=bool(lifting[k]),
+                source="kinematics",
+            )
+        )
+    return tuple(out)

@@ -1,0 +1,294 @@
+"""The limiting constraint of a frame: ONE definition for summary, report, mcap and viewer.
+
+DESIGN.md contract 3: the limiting constraint is the constraint family and
+the contact whose rows are active at the point q of the feasible set F (all
+constraints, eqs. 2-9 with the e_z/τ_c equalities 58-59) nearest the probe p
+(e_nom of eq. 63 when a controller is logged, else the DCM ξ).
+
+- p outside F: q is the nearest point, and the nearest-point QP
+  min ½‖e0 + E w − p‖² s.t. A w <= b, C w = d has the same KKT multipliers (up
+  to the factor ‖p − q‖) as the support LP max n·(E w) with n = (p − q)/‖p − q‖.
+- p inside F: the nearest point of F is p itself and nothing is active; the
+  constraint that limits is the one at the nearest *boundary* point, whose
+  outward normal n is the nearest edge's.
+
+So one LP in direction n, solved with HiGHS, gives the dual multipliers y_i
+of the rows. Rows are compared by the support's sensitivity to relaxing them
+by the same *relative* amount ε as the contact-state margins
+(:mod:`ecmp_viz.analysis.contact_state`): row i of family F of contact c is
+relaxed to a_i·w <= ε s_i with s_i = (half-extent | μ~ | μ~(p_x + p_y)) · f_z,c
+for (cop | friction | torsion), and to n·f >= f_min − ε m g for unilaterality;
+the weight is y_i s_i. The limiting (family, contact) is the one of largest
+summed weight among the constraint families; only when no family row is
+active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
+point contact's own force limits). The per-constraint sets are not used: in
+multi-contact they are unbounded and say nothing about the combination.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import highspy
+import numpy as np
+from scipy.sparse import csc_matrix
+
+from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.contacts import SurfaceContact
+from ecmp_viz.geometry.frame import GRAVITY, Frame
+from ecmp_viz.geometry.projection import new_highs
+from ecmp_viz.geometry.sets import project_polyhedron
+from ecmp_viz.geometry.wrench import WrenchPolyhedron, build_wrench_polyhedron
+
+#: Dual weights below this fraction of the largest are not "active".
+ACTIVE_REL = 1e-3
+
+
+@dataclass(frozen=True)
+class Limiting:
+    """The limiting constraint of one frame for one probe.
+
+    Attributes:
+        constraint: "cop" | "friction" | "torsion_upper" | "torsion_lower" (or, when no
+            family row is active, "unilateral" | "point_limits"); None without a set.
+        contact: the contact whose rows these are.
+        margin_m: signed distance of the probe to F [m], positive = inside.
+        nearest_xy: q, the point of F's boundary nearest the probe [m], (2,).
+        active: every active (constraint, contact, weight share), largest first.
+    """
+
+    constraint: str | None = None
+    contact: str | None = None
+    margin_m: float | None = None
+    nearest_xy: np.ndarray | None = None
+    active: tuple[tuple[str, str, float], ...] = ()
+
+    def to_json(self) -> dict[str, object]:
+        return {"constraint": self.constraint, "contact": self.contact, "margin_m": self.margin_m}
+
+    @property
+    def label(self) -> str:
+        """"cop of left_sole", or "—"."""
+        if self.constraint is None:
+            return "—"
+        return f"{self.constraint} of {self.contact}"
+
+
+def _nearest_and_normal(polygon: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Nearest boundary point q of a CCW polygon to p and the outward direction there."""
+    k = len(polygon)
+    best = (np.inf, polygon[0], None, False)
+    for i in range(k):
+        a, b = polygon[i], polygon[(i + 1) % k]
+        ab = b - a
+        den = float(ab @ ab)
+        t = 0.0 if den == 0.0 else float(np.clip((p - a) @ ab / den, 0.0, 1.0))
+        q = a + t * ab
+        d = float(np.linalg.norm(p - q))
+        if d < best[0]:
+            nrm = None if den == 0.0 or k < 3 else np.array([ab[1], -ab[0]]) / np.sqrt(den)
+            interior = 1e-9 < t < 1.0 - 1e-9
+            best = (d, q, nrm, interior)
+    d, q, edge_n, interior = best
+    inside = k >= 3 and poly.contains(polygon, p)
+    if not inside and d > 1e-12 and not (interior and edge_n is not None):
+        return q, (p - q) / d  # at a vertex: a direction of its normal cone
+    return q, edge_n  # on an edge: its outward normal (the whole edge is the support)
+
+
+def support_duals(
+    P: WrenchPolyhedron, n: np.ndarray, b: np.ndarray | None = None
+) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """Solve max n·(E w) s.t. A w <= b, C w = d (HiGHS simplex).
+
+    Returns (optimal value, w, duals of A's rows); ``b`` overrides P.b.
+
+    Rows are normalised for the solver and its duals mapped back to the original
+    rows (y_i = y'_i / ‖row_i‖). None when the LP is not solved to optimality.
+    """
+    E = P.E
+    nE = float(np.abs(E).max()) if E.size else 1.0
+    scale = 1.0 / nE if nE > 0 else 1.0  # w = scale · u
+    A = P.A * scale
+    nu = np.linalg.norm(A, axis=1)
+    nu[nu == 0] = 1.0
+    A, b = A / nu[:, None], (P.b if b is None else b) / nu
+    C = P.C * scale
+    en = np.linalg.norm(C, axis=1)
+    en[en == 0] = 1.0
+    C, d = C / en[:, None], P.d / en
+    M = np.vstack([A, C])
+    inf = highspy.kHighsInf
+    h = new_highs()
+    # Interior point without crossover: the solution lies in the relative interior
+    # of the optimal faces (strict complementarity), so every row that limits the
+    # support along a whole edge carries a dual, not just the ones of one vertex.
+    h.setOptionValue("solver", "ipm")
+    h.setOptionValue("run_crossover", "off")
+    lp = highspy.HighsLp()
+    N = E.shape[1]
+    lp.num_col_, lp.num_row_ = N, M.shape[0]
+    lp.col_cost_ = (n @ E) * scale
+    lp.col_lower_, lp.col_upper_ = np.full(N, -inf), np.full(N, inf)
+    lp.row_lower_ = np.concatenate([np.full(len(b), -inf), d])
+    lp.row_upper_ = np.concatenate([b, d])
+    S = csc_matrix(M)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = S.indptr, S.indices, S.data
+    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = N, M.shape[0]
+    lp.sense_ = highspy.ObjSense.kMaximize
+    h.passModel(lp)
+    h.run()
+    if h.getModelStatus() not in (
+        highspy.HighsModelStatus.kOptimal,
+        highspy.HighsModelStatus.kUnknown,  # IPM without crossover may not certify
+    ):
+        return None
+    sol = h.getSolution()
+    w = np.asarray(sol.col_value, float) * scale
+    y = np.asarray(sol.row_dual, float)[: len(b)] / nu
+    return float(n @ (P.E @ w)), w, y
+
+
+def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Per row of P.A: the relative-relaxation scale s_i and the contact index.
+
+    s_i = (half-extent | μ~ | μ~(p_x + p_y)) · m g for the homogeneous family rows,
+    m g for unilaterality and point limits: independent of the (non-unique) load
+    split of the LP's solution.
+    """
+    weight = frame.mass * GRAVITY
+    scales = np.zeros(len(P.b))
+    owner: list[int] = []
+    row = 0
+    for ci, (c, sl) in enumerate(zip(frame.contacts, P.slices)):
+        nrows = int(np.count_nonzero(np.any(P.A[:, sl] != 0.0, axis=1)))
+        fz = weight
+        n_cop = 0
+        for j in range(nrows):
+            lab = P.labels[row + j]
+            if isinstance(c, SurfaceContact) and lab != "always":
+                if lab == "cop":  # rows x_max, x_min, y_max, y_min (constraints.py)
+                    x0, x1, y0, y1 = c.cop_box
+                    ext = (x1 - x0) / 2.0 if n_cop < 2 else (y1 - y0) / 2.0
+                    n_cop += 1
+                elif lab == "friction":
+                    ext = c.mu_tilde
+                else:
+                    ext = c.mu_tilde * (c.half_length_x + c.half_length_y)
+                scales[row + j] = ext * fz
+            else:
+                scales[row + j] = weight
+            owner.append(ci)
+        row += nrows
+    return scales, owner
+
+
+#: Groups carrying at least this share of the largest weight are compared.
+MAJOR_SHARE = 0.1
+#: Where families limit only jointly (their rows meet at a foot corner: the torsion
+#: rows of eqs. 6-9 contain the CoP diamond |p_x| + |p_y| <= p_x^max + p_y^max that
+#: touches the rectangle at its corners), the first of this order is reported.
+PRIORITY = ("cop", "friction", "torsion_upper", "torsion_lower", "unilateral", "point_limits")
+#: Relative relaxation used to measure each active group's sensitivity.
+RELAX_EPS = 1e-3
+#: A relaxed group "gains" when the support moves by more than this [m] (IPM accuracy).
+GAIN_MIN_M = 1e-7
+
+
+def _group_of(frame: Frame, P: WrenchPolyhedron, owner: list[int], i: int) -> tuple[str, str]:
+    c = frame.contacts[owner[i]]
+    lab = P.labels[i]
+    if lab == "always":
+        lab = "unilateral" if isinstance(c, SurfaceContact) else "point_limits"
+    return lab, c.name
+
+
+def _sensitivities(
+    frame: Frame,
+    P: WrenchPolyhedron,
+    n: np.ndarray,
+    h0: float,
+    scales: np.ndarray,
+    owner: list[int],
+    groups: dict[tuple[str, str], float],
+) -> dict[tuple[str, str], float]:
+    """Per active group: (h(b + ε s_G) − h(b))/ε, the support's gain when only that group
+    is relaxed by the relative amount ε (one LP each). Empty when none gains."""
+    out: dict[tuple[str, str], float] = {}
+    rows = [_group_of(frame, P, owner, i) for i in range(len(P.b))]
+    for g in groups:
+        mask = np.array([r == g for r in rows])
+        sol = support_duals(P, n, P.b + RELAX_EPS * scales * mask)
+        if sol is not None and sol[0] - h0 > GAIN_MIN_M:
+            out[g] = (sol[0] - h0) / RELAX_EPS
+    return out
+
+
+def limiting_constraint(
+    frame: Frame,
+    probe_xy: np.ndarray,
+    *,
+    constraints: Iterable[str] | None = None,
+    polygon: np.ndarray | None = None,
+) -> Limiting:
+    """The family and contact active at the point of F nearest ``probe_xy`` (module doc).
+
+    Args:
+        frame: the frame; F is its feasible set at its own (e_z, τ_c).
+        probe_xy: the probe [m] (e_nom, else ξ).
+        constraints: the kinds in F (None: all four).
+        polygon: F if already computed (saves a projection), CCW (K, 2).
+
+    Returns:
+        a :class:`Limiting`; all None when the frame has no contact or F is empty.
+    """
+    if not frame.contacts:
+        return Limiting()
+    P = build_wrench_polyhedron(frame, constraints)
+    if polygon is None:
+        polygon = project_polyhedron(frame, P).vertices
+    if len(polygon) == 0:
+        return Limiting()
+    p = np.asarray(probe_xy, float)[:2]
+    margin = -float(poly.signed_distance(p, polygon))
+    q, n = _nearest_and_normal(polygon, p)
+    if n is None:
+        return Limiting(margin_m=margin, nearest_xy=q)
+    sol = support_duals(P, n)
+    if sol is None:
+        return Limiting(margin_m=margin, nearest_xy=q)
+    h0, w, y = sol
+    y = np.abs(y)
+    scales, owner = _row_scales(frame, P, w)
+    weight = y * scales
+    if not np.any(weight > 0):
+        return Limiting(margin_m=margin, nearest_xy=q)
+    tol = ACTIVE_REL * float(weight.max())
+    sums: dict[tuple[str, str], float] = {}
+    for i in np.flatnonzero(weight > tol):
+        g = _group_of(frame, P, owner, i)
+        sums[g] = sums.get(g, 0.0) + float(weight[i])
+    big = {g: v for g, v in sums.items() if v >= MAJOR_SHARE * max(sums.values())}
+    if len({g[0] for g in big}) > 1:  # several families: measure each one's own effect
+        gains = _sensitivities(frame, P, n, h0, scales, owner, big)
+        if gains:
+            sums = gains
+        else:  # jointly limiting only (a foot corner): the primary family first
+            sums = {g: v for g, v in big.items() if g[0] == min(
+                (g_[0] for g_ in big), key=PRIORITY.index)}
+    total = sum(sums.values())
+    order = {c.name: i for i, c in enumerate(frame.contacts)}
+    # largest first; within 1 % (symmetric double stance) the frame's contact order
+    vmax = max(sums.values())
+    ranked = sorted(
+        sums.items(),
+        key=lambda kv: (-round(kv[1] / vmax, 2), PRIORITY.index(kv[0][0]), order[kv[0][1]]),
+    )
+    active = tuple((k, c, v / total) for (k, c), v in ranked)
+    family = [a for a in active if a[0] not in ("unilateral", "point_limits")]
+    top = family[0] if family else active[0]
+    return Limiting(
+        constraint=top[0], contact=top[1], margin_m=margin, nearest_xy=q, active=active
+    )
