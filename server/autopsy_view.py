@@ -46,7 +46,7 @@ CAUSE_RGB: colors.RGB = (235, 0, 80)
 #: How many unusable frames the list shows.
 _LIST = 40
 _CONE_H = 0.12
-_LIFT = 0.004
+_LIFT = 0.006
 
 
 def events_html(
@@ -252,7 +252,7 @@ class CauseView:
                     f"{self._root}/{len(self._nodes)}",
                     segs.astype(np.float32),
                     colors=rgb,
-                    thickness=7.0 if is_cause else 3.5,
+                    thickness=8.0 if is_cause else 5.0,
                     thickness_units="screen",
                 )
             )

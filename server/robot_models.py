@@ -63,6 +63,12 @@ def _candidates(model_path: str, log_path: Path) -> list[Path]:
     return [ASSETS / p, log_path.parent / p, log_path.parent / p.name]
 
 
+def _short(p: Path, parts: int = 3) -> str:
+    """The last ``parts`` components of a path (the GUI has no room for a full one)."""
+    tail = Path(*p.parts[-parts:])
+    return str(tail) if len(p.parts) <= parts else f"…/{tail}"
+
+
 def choose_model(model: LogModel | None) -> ModelChoice:
     """The model to draw for a log (see the module docstring); None (not a log) → TORO."""
     if model is None:
@@ -81,7 +87,9 @@ def choose_model(model: LogModel | None) -> ModelChoice:
                 if c.parent == TORO_DIR.resolve():
                     toro = TORO_DIR / "toro.urdf"
                     return ModelChoice("toro", toro, origin=f"TORO-like model ({c.name})")
-                return ModelChoice(fmt, path=c, base_dir=c.parent, origin=f"{fmt.upper()} {c}")
+                return ModelChoice(
+                    fmt, path=c, base_dir=c.parent, origin=f"{fmt.upper()} {_short(c)}"
+                )
     where = f"meta.model_path {model.path!r} not found" if model.path else "no meta.model_path"
     if model.xml:
         base = Path(model.path).parent if model.path else None

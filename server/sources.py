@@ -57,7 +57,7 @@ class LogModel:
 
     format: str
     path: str | None
-    xml: str | None
+    xml: str | None = field(repr=False)
     robot_name: str
     source: str
     log_path: Path
