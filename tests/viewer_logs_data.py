@@ -84,7 +84,11 @@ def talos_rollout_npz(out: Path, steps: int, push_N: float, push: slice) -> Path
                 sgn = int(m.geom_bodyid[con.geom2] == b) - int(m.geom_bodyid[con.geom1] == b)
                 if sgn:  # world force and torque about the sole centre (SCHEMA.md)
                     g = boxes[j]
-                    sole = d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3) @ [0, 0, -m.geom_size[g][2]]
+                    sole = d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3) @ [
+                        0,
+                        0,
+                        -m.geom_size[g][2],
+                    ]
                     f[j, :3] += sgn * fw
                     f[j, 3:] += sgn * np.cross(con.pos - sole, fw)
         qpos.append(d.qpos.copy())
