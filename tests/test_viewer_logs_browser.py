@@ -22,8 +22,9 @@ PIL_Image = pytest.importorskip("PIL.Image")
 sync_api = pytest.importorskip("playwright.sync_api")
 pytest.importorskip("mujoco")
 
-from server.headless import CHROMIUM, launch_context  # noqa: E402
 from viewer_logs_data import TALOS, talos_log  # noqa: E402
+
+from server.headless import CHROMIUM, launch_context  # noqa: E402
 
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
@@ -59,7 +60,7 @@ def test_talos_log_in_the_browser(tmp_path_factory):
     from server.app import start
 
     d = tmp_path_factory.mktemp("talos")
-    log = talos_log(d, steps=500, push_N=400.0)
+    talos_log(d, steps=500, push_N=400.0)
     shots = Path(os.environ.get("ECMP_VIZ_SHOTS") or tmp_path_factory.mktemp("shots"))
     shots.mkdir(parents=True, exist_ok=True)
     app = start(port=_port(), log_dir=d, out_dir=tmp_path_factory.mktemp("out"))
