@@ -22,6 +22,9 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from ecmp_viz.analysis.autopsy import Autopsy, autopsy_from
+from ecmp_viz.analysis.contact_series import ContactTrack, track_states
+from ecmp_viz.analysis.contact_state import ContactState
 from ecmp_viz.analysis.frame_analysis import (
     ControllerInfo,
     FrameAnalysis,
@@ -31,6 +34,7 @@ from ecmp_viz.analysis.frame_analysis import (
 from ecmp_viz.analysis.report import render_report
 from ecmp_viz.analysis.summary import Series, summarize
 from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.scenario import scenario_from_dict
 from loaders.errors import LoaderError, LogFormatError, LogWarning
 from loaders.frames import Frame as LogFrame
@@ -87,6 +91,7 @@ def frame_input(
         com_acc=lf.centroidal.com_acceleration_mps2,
         controller=ctl,
         new_contact=new_contact,
+        dcm=lf.centroidal.dcm_m,
     )
 
 
@@ -94,6 +99,7 @@ def frame_input(
 class _Task:
     path: str
     indices: tuple[int, ...]
+    autopsy: bool = True
 
 
 def _run_task(task: _Task) -> tuple[list[FrameAnalysis], list[str]]:
@@ -110,14 +116,73 @@ def _run_task(task: _Task) -> tuple[list[FrameAnalysis], list[str]]:
                 if i > 0:
                     prev = {c.name for c in log.frame(i - 1).contacts if c.active}
                 try:
-                    out.append(analyze_frame(frame_input(lf, log.meta, task.path, prev)))
+                    inp = frame_input(lf, log.meta, task.path, prev)
+                    out.append(analyze_frame(inp, autopsy=task.autopsy))
                 except EcmpVizError as exc:
                     errors.append(" ".join(str(exc).split()))
     return out, errors
 
 
-def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
-    """Per-tick series (every ``stride``-th frame) and the indices of finite frames."""
+class _Tracks:
+    """Per-contact records over the series rows (for :class:`ContactTrack`)."""
+
+    def __init__(self, meta: LogMeta) -> None:
+        self.meta = meta
+        self.rows: dict[str, dict[int, Any]] = {}
+        self.first: dict[str, Any] = {}
+
+    def add(self, row: int, lf: LogFrame) -> None:
+        for c in lf.contacts:
+            self.rows.setdefault(c.name, {})[row] = c
+            self.first.setdefault(c.name, lf)
+
+    def _contact(self, name: str) -> Contact | None:
+        lf = self.first[name]
+        d = lf.scenario_dict(self.meta)
+        c0 = next(c for c in lf.contacts if c.name == name)
+        entry = c0.scenario_dict()
+        spec = next((c for c in d["contacts"] if c["name"] == name), None)
+        if spec is not None:
+            entry = spec  # carries cop_bounds
+        try:
+            fr = scenario_from_dict({**d, "contacts": [entry]}, f"contact {name}").frame
+        except EcmpVizError:
+            return None
+        return fr.contacts[0]
+
+    def tracks(self, n: int) -> list[ContactTrack]:
+        out = []
+        for name, rows in self.rows.items():
+            c = self._contact(name)
+            if c is None:
+                continue
+            present = np.zeros(n, bool)
+            active = np.zeros(n, bool)
+            pos = np.full((n, 3), np.nan)
+            R = np.tile(np.eye(3), (n, 1, 1))
+            wr = np.full((n, 6), np.nan)
+            for k, cs in rows.items():
+                present[k], active[k] = True, cs.active
+                pos[k] = cs.position_m
+                R[k] = cs.R_world_contact
+                if cs.wrench_N_Nm is not None:
+                    wr[k] = cs.wrench_N_Nm
+            out.append(ContactTrack(c, present, active, pos, R, wr))
+        return out
+
+
+def _support_reference_error(xi: np.ndarray, centre: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """|(ξ − c) − (ξ − c)(t0)| [m]: the DCM error without a desired DCM (SCHEMA.md)."""
+    d = xi - centre
+    first = t_s <= (t_s[0] + 0.1 if len(t_s) else 0.0)
+    ok = first & np.all(np.isfinite(d), axis=1)
+    if not ok.any():
+        return np.full(len(xi), np.nan)
+    return np.linalg.norm(d - np.median(d[ok], axis=0), axis=1)
+
+
+def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Tracks]:
+    """Per-tick series (every ``stride``-th frame), the indices of finite frames, contacts."""
     meta = log.meta
     b2m = (meta.delta_z_m / meta.gravity_mps2) / meta.mass_kg
     rows: dict[str, list[Any]] = {
@@ -140,8 +205,12 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
             "vankle",
             "vhhv",
             "vcmd",
+            "quat",
+            "xi",
+            "centre",
         )
     }
+    tracks = _Tracks(meta)
     finite, skipped = [], 0
     has_ctl = has_push = False
     have_wrench = True
@@ -169,6 +238,11 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
         have_wrench &= ok
         e_real = x - b2m * f if ok else np.full(3, np.nan)
         ctl = lf.controller
+        tracks.add(len(rows["t"]), lf)
+        act = [c.position_m for c in lf.contacts if c.active]
+        rows["centre"].append(np.mean(act, axis=0)[:2] if act else np.full(2, np.nan))
+        rows["xi"].append(ce.dcm_m[:2])
+        rows["quat"].append(lf.state.base_quat_wxyz)
         rows["t"].append(lf.log_time_ns)
         rows["com"].append(x)
         rows["vel"].append(ce.com_velocity_mps)
@@ -192,11 +266,17 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
             has_push = True
         rows["push"].append(np.zeros(3) if d is None else d.force_N)
     arr = lambda k, w: np.array(rows[k], float).reshape(-1, w)  # noqa: E731
+    t_ns = np.array(rows["t"], np.int64)
+    err = np.array(rows["err"], float)
+    ref = "desired"
+    if not has_ctl and len(t_ns):
+        err = _support_reference_error(arr("xi", 2), arr("centre", 2), (t_ns - t_ns[0]) * 1e-9)
+        ref = "support_centre_t0"
     s = Series(
-        t_ns=np.array(rows["t"], np.int64),
+        t_ns=t_ns,
         com=arr("com", 3),
         com_vel=arr("vel", 3),
-        dcm_error=np.array(rows["err"], float),
+        dcm_error=err,
         e_z=np.array(rows["ez"], float),
         tau_c=arr("tau", 3),
         mass=meta.mass_kg,
@@ -204,23 +284,40 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int]:
         contact_force=arr("fc", 3) if have_wrench else None,
         phase=rows["phase"] if has_ctl else None,
         b=math.sqrt(meta.delta_z_m / meta.gravity_mps2),
+        base_quat=arr("quat", 4),
+        dcm_error_reference=ref,
     )
     s.ecmp["e_real"] = arr("e_real", 2)
     if has_ctl:
         for k in ("e_cmd", "e_nom", "e_ankle"):
             s.ecmp[k] = arr(k, 2)
         s.vdot = {f"V̇_{k}": np.array(rows["v" + k]) for k in ("nom", "ankle", "hhv", "cmd")}
-    return s, finite, skipped
+    return s, finite, skipped, tracks
 
 
 def _poly(p: np.ndarray | None) -> list[list[float]] | None:
     return None if p is None else np.round(np.asarray(p), 9).tolist()
 
 
-def analysis_record(r: FrameAnalysis) -> dict[str, Any]:
-    """One /ecmp/analysis message."""
+def _num(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def analysis_record(r: FrameAnalysis, states: Sequence[ContactState] = ()) -> dict[str, Any]:
+    """One /ecmp/analysis message (INTERFACE-11: contact states, capture margins, limiting)."""
     vec = lambda v: None if v is None else [float(x) for x in v]  # noqa: E731
+    lim = r.limiting_info
     return {
+        "contact_states": [s.to_json() for s in states],
+        "capture_margin_ankle_m": _num(r.capture_margin_ankle),
+        "capture_margin_modulated_m": _num(r.capture_margin_modulated),
+        "limiting": {
+            "constraint": lim.constraint,
+            "contact": lim.contact,
+            "margin_m": _num(lim.margin_m),
+        },
+        "limiting_constraint": r.limiting,
+        "dcm": vec(r.xi),
         "t_ns": r.t_ns,
         "per_kind": {k: _poly(v) for k, v in r.per_kind.items()},
         "feasible": _poly(r.feasible),
@@ -233,7 +330,6 @@ def analysis_record(r: FrameAnalysis) -> dict[str, Any]:
         "feasible_distance": r.feasible_distance
         if r.feasible_distance is None or math.isfinite(r.feasible_distance)
         else None,
-        "limiting": r.limiting,
         "limiting_distance": r.limiting_distance,
         "phase": r.phase,
         "dcm_error": r.dcm_error,
@@ -241,9 +337,16 @@ def analysis_record(r: FrameAnalysis) -> dict[str, Any]:
 
 
 def write_analysis_mcap(
-    path: Path, results: Sequence[FrameAnalysis], summary: dict[str, Any], source: str
+    path: Path,
+    results: Sequence[FrameAnalysis],
+    summary: dict[str, Any],
+    source: str,
+    states: Sequence[Sequence[ContactState]] | None = None,
 ) -> None:
-    """analysis.mcap: one JSON message per analysed frame on /ecmp/analysis."""
+    """analysis.mcap: one JSON message per analysed frame on /ecmp/analysis.
+
+    ``states[i]``: the contact states at results[i] (all contacts of the log).
+    """
     with open(path, "wb") as f:
         w = Writer(f, compression=CompressionType.ZSTD)
         w.start(profile="", library="ecmp_viz")
@@ -260,7 +363,7 @@ def write_analysis_mcap(
                 log_time=r.t_ns,
                 publish_time=r.t_ns,
                 sequence=i,
-                data=json.dumps(analysis_record(r)).encode(),
+                data=json.dumps(analysis_record(r, states[i] if states else ())).encode(),
             )
         w.finish()
 
@@ -303,6 +406,38 @@ def _key_instants(results: Sequence[FrameAnalysis], summary: dict[str, Any], t0_
     return out
 
 
+def _autopsy(
+    src: str, series: Series, tracks: _Tracks, results: Sequence[FrameAnalysis]
+) -> tuple[Autopsy, list[list[ContactState]]]:
+    """The autopsy of the log and, per analysed frame, the contact states at its time."""
+    t = series.t_s
+    n = len(t)
+    states = {tr.contact.name: track_states(t, tr, series.mass) for tr in tracks.tracks(n)}
+    t0 = int(series.t_ns[0]) if n else 0
+    ft = np.array([(r.t_ns - t0) * 1e-9 for r in results])
+    cm = [r.capture_margin_ankle for r in results]
+    with _warnings.catch_warnings():
+        _warnings.simplefilter("ignore", LogWarning)
+        with LogReader(src) as log:
+            times = np.asarray(log.times_ns)
+
+            def frame_at(t_s: float) -> tuple[Any, np.ndarray] | None:
+                i = int(np.argmin(np.abs(times - (t0 + round(t_s * 1e9)))))
+                lf = log.frame(i)
+                try:
+                    inp = frame_input(lf, log.meta, src, None)
+                except EcmpVizError:
+                    return None
+                return inp.frame, np.asarray(lf.centroidal.dcm_m, float)[:2]
+
+            ap = autopsy_from(
+                t, series.com[:, 2], series.base_quat, states, ft, cm, frame_at=frame_at
+            )
+    idx = np.clip(np.searchsorted(series.t_ns, [r.t_ns for r in results]), 0, max(n - 1, 0))
+    per_frame = [[st[k] for st in states.values()] for k in idx] if n else []
+    return ap, per_frame
+
+
 SegmentMap = Callable[[Callable[[Any], Any], list[Any]], Iterable[Any]]
 #: Frames per segment task (a segment is analysed by one process or Ray task).
 SEGMENT_FRAMES = 50
@@ -315,6 +450,7 @@ def analyze_log(
     workers: int = 2,
     map_segments: SegmentMap | None = None,
     segment_frames: int = SEGMENT_FRAMES,
+    autopsy: bool = True,
 ) -> dict[str, Any]:
     """Analyse one log; write summary.json, analysis.mcap and report.html into out_dir.
 
@@ -327,6 +463,8 @@ def analyze_log(
             tasks elsewhere (e.g. as Ray tasks, see :mod:`loaders.batch`); overrides
             ``workers``. Each task holds only the log's path and frame indices.
         segment_frames: analysed frames per segment task.
+        autopsy: compute the fall autopsy (contact states and events, capture margins,
+            limiting constraint, summary "autopsy"); False is the benchmark baseline.
 
     Returns:
         The summary dict.
@@ -341,7 +479,7 @@ def analyze_log(
         if n == 0:
             raise AnalysisError(path, "the log has no complete frame")
         stride = max(1, math.ceil(n / MAX_SERIES))
-        series, finite, skipped = _series(log, stride)
+        series, finite, skipped, tracks = _series(log, stride)
         t = log.times_ns
         dt = float(np.median(np.diff(t))) * 1e-9 if n > 1 else 1e-3
     if skipped:
@@ -351,7 +489,7 @@ def analyze_log(
     frame_dt = step * dt
     seg = max(1, int(segment_frames))
     chunks = [picked[i : i + seg] for i in range(0, len(picked), seg)]
-    tasks = [_Task(src, c) for c in chunks]
+    tasks = [_Task(src, c, autopsy) for c in chunks]
     results: list[FrameAnalysis] = []
     errors: list[str] = []
     if map_segments is not None:
@@ -372,9 +510,19 @@ def analyze_log(
         warn.append(f"{len(errors)} frame(s) could not be analysed, first: {errors[0]}")
     summary = summarize(series, results, frame_dt, warnings=warn, skipped_frames=skipped)
     summary["set_rate_hz"] = 1.0 / frame_dt
+    per_frame_states = None
+    if autopsy:
+        ap, per_frame_states = _autopsy(src, series, tracks, results)
+        summary["autopsy"] = ap.to_json()
+        summary["contact_events"] = [
+            {k: e.to_json()[k] for k in ("contact", "event", "t_start_s", "t_end_s")}
+            | {"constraint": e.constraint, "source": e.source}
+            for e in ap.events
+        ]
+        summary["fell"] = ap.fell
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    write_analysis_mcap(out / "analysis.mcap", results, summary, src)
+    write_analysis_mcap(out / "analysis.mcap", results, summary, src, per_frame_states)
     snaps = [(title, r, None) for title, r in _key_instants(results, summary, int(t[0]))]
     (out / "report.html").write_text(render_report(summary, series, snaps, src), encoding="utf-8")
     tmp = out / "summary.json.tmp"

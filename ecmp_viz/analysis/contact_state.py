@@ -206,7 +206,10 @@ def contact_states(
         if isinstance(c, SurfaceContact):
             if w.shape[0] < 6:
                 w = np.concatenate([w[:3], np.zeros(3)])
-            m = {k: float(v[0]) for k, v in surface_margins(c, c.R_world_contact, w[:6], weight).items()}
+            m = {
+                k: float(v[0])
+                for k, v in surface_margins(c, c.R_world_contact, w[:6], weight).items()
+            }
         else:
             m = point_margins(c, w, weight)
         out.append(state_from_margins(c.name, m, rel_tol, lift_rel))
@@ -232,7 +235,9 @@ def _rates(R: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     i1 = np.clip(np.arange(n) + 1, 0, n - 1)
     dR = np.einsum("nij,nkj->nik", R[i1], R[i0])  # R1 R0ᵀ
     dt = (t_s[i1] - t_s[i0])[:, None]
-    skew = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], 1)
+    skew = 0.5 * np.stack(
+        [dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], 1
+    )
     return skew / np.where(dt > 0, dt, np.inf)
 
 
@@ -245,6 +250,7 @@ def kinematic_contact_states(
     half_length_y: float,
     *,
     ground_z: float | None = None,
+    active: np.ndarray | None = None,
 ) -> tuple[ContactState, ...]:
     """States of one surface contact from its sole pose series (no wrench measured).
 
@@ -261,6 +267,8 @@ def kinematic_contact_states(
 
     Args:
         t_s: (N,) times [s]; position: (N, 3) sole centre [m]; R_world_contact: (N, 3, 3).
+        ground_z: the ground height under the sole [m]; default the lowest corner
+            height over the frames the log marks ``active`` (all frames if none).
     """
     t = np.asarray(t_s, float)
     p = np.asarray(position, float).reshape(-1, 3)
@@ -269,7 +277,11 @@ def kinematic_contact_states(
     loc = np.array([[hx, hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0], [hx, -hy, 0.0]])
     corners = p[:, None, :] + np.einsum("nij,kj->nki", R, loc)  # (N, 4, 3)
     zmin = corners[:, :, 2].min(axis=1)
-    g = float(zmin.min()) if ground_z is None else float(ground_z)
+    if ground_z is None:
+        act = np.ones(len(zmin), bool) if active is None else np.asarray(active, bool)
+        g = float(zmin[act].min() if act.any() else zmin.min())
+    else:
+        g = float(ground_z)
     lifting = zmin - g > LIFT_M
     if len(t) > 1:
         v = np.gradient(corners, t, axis=0)

@@ -9,10 +9,13 @@ A pure function of one frame (DESIGN.md: batches parallelise trivially):
   realised (e_z, τ_c) — what the robot actually had available;
 - the recovering set (feasible ∩ DCM half-plane, eq. 57);
 - whether the realised eCMP lay in the modulated feasible set;
-- the **limiting constraint**: the kind whose set excludes the probe eCMP (the
-  nominal eCMP of eq. 63 when known) by the largest distance, or, when none
-  excludes it, whose boundary is nearest;
-- the strategy phase: the controller's when logged, otherwise inferred.
+- the **limiting constraint** (:func:`ecmp_viz.analysis.limiting.limiting_constraint`,
+  the one definition): family and contact active at the point of the feasible
+  set nearest the probe (e_nom of eq. 63 when logged, else the DCM ξ);
+- the **capture margins** (:mod:`ecmp_viz.analysis.capture`): signed distance of
+  ξ_xy to the ankle set (e_z = 0, τ_c = 0) and to the modulated set, positive inside;
+- the strategy phase: the controller's when logged, otherwise inferred
+  (per frame here; :mod:`ecmp_viz.analysis.robust` adds hysteresis over the log).
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ecmp_viz.analysis.capture import capture_set, margin_in_polygon
+from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.frame import GRAVITY, Frame
@@ -63,6 +68,8 @@ class FrameInput:
         com_acc: CoM acceleration [m/s²] used when no wrench is measured.
         controller: logged controller internals, or None.
         new_contact: a contact became active at this instant (a step).
+        dcm: the measured DCM ξ [m] (3,), also when the log has no desired DCM
+            (``frame.dcm`` needs one); None: ``frame.dcm``.
     """
 
     t_ns: int
@@ -71,6 +78,12 @@ class FrameInput:
     com_acc: np.ndarray | None = None
     controller: ControllerInfo | None = None
     new_contact: bool = False
+    dcm: np.ndarray | None = None
+
+    @property
+    def xi(self) -> np.ndarray | None:
+        """The measured DCM ξ [m], or None."""
+        return self.dcm if self.dcm is not None else self.frame.dcm
 
 
 @dataclass(frozen=True)
@@ -86,9 +99,16 @@ class FrameAnalysis:
         recovering: modulated feasible ∩ DCM half-plane, or None without a DCM state.
         in_feasible: whether e_real lies in ``feasible`` (within INSIDE_TOL_M).
         feasible_distance: signed distance of e_real to ``feasible`` [m].
-        limiting: the limiting constraint kind; limiting_distance its signed distance.
-        probe: the eCMP that was tested for the limiting constraint.
+        limiting: the limiting constraint kind; limiting_distance the probe's signed
+            distance to the feasible set, positive OUTSIDE (kept for compatibility;
+            ``limiting_info.margin_m`` is its negative).
+        probe: the point tested for the limiting constraint (e_nom, else ξ, else e_real).
         dcm_error: |Δξ_xy| [m].
+        limiting_info: the full :class:`~ecmp_viz.analysis.limiting.Limiting` (contact,
+            margin, active rows).
+        capture_margin_ankle, capture_margin_modulated: signed distance of ξ_xy to the
+            ankle set (e_z = 0, τ_c = 0) and to ``feasible`` [m], positive inside.
+        xi: the measured DCM ξ [m] or None.
     """
 
     t_ns: int
@@ -106,6 +126,10 @@ class FrameAnalysis:
     probe: np.ndarray | None
     dcm_error: float | None
     extra: dict[str, object] = field(default_factory=dict)
+    limiting_info: Limiting = field(default_factory=Limiting)
+    capture_margin_ankle: float | None = None
+    capture_margin_modulated: float | None = None
+    xi: np.ndarray | None = None
 
 
 def realised_ecmp(inp: FrameInput) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -134,7 +158,11 @@ def realised_ecmp(inp: FrameInput) -> tuple[np.ndarray | None, np.ndarray | None
 
 
 def _probe(inp: FrameInput, e_real: np.ndarray | None) -> np.ndarray | None:
-    """The eCMP the robot wanted: e_nom (logged or from eq. 63), else the realised one."""
+    """The probe of the limiting constraint (DESIGN.md contract 3).
+
+    e_nom when a controller is logged (or computed by eq. 63 from a desired DCM),
+    else the DCM ξ, else (neither) the realised eCMP.
+    """
     ctl, fr = inp.controller, inp.frame
     if ctl is not None and ctl.e_nom_xy is not None:
         return np.asarray(ctl.e_nom_xy, float)
@@ -142,32 +170,9 @@ def _probe(inp: FrameInput, e_real: np.ndarray | None) -> np.ndarray | None:
     if fr.dcm is not None and fr.dcm_desired is not None and e_d is not None:
         k_nom = ctl.k_nom if ctl is not None and ctl.k_nom is not None else 4.0
         return e_d[:2] + (1.0 + fr.b * k_nom) * (fr.dcm - fr.dcm_desired)[:2]
+    if inp.xi is not None:
+        return np.asarray(inp.xi, float)[:2]
     return None if e_real is None else e_real[:2]
-
-
-def limiting_constraint(
-    polygons: dict[str, np.ndarray], probe: np.ndarray
-) -> tuple[str | None, float | None]:
-    """The kind that excludes ``probe`` the most, else the one with the nearest boundary.
-
-    Returns:
-        (kind, signed distance [m], positive outside), or (None, None) when every
-        per-constraint set is empty or missing.
-    """
-    best, best_d = None, None
-    for k in KINDS:
-        p = polygons.get(k)
-        if p is None or len(p) == 0:
-            continue
-        d = poly.signed_distance(probe, p)
-        if best_d is None:
-            best, best_d = k, d
-            continue
-        if (d > 0 or best_d > 0) and d > best_d:
-            best, best_d = k, d
-        elif d <= 0 and best_d <= 0 and d > best_d:  # nearer boundary (less negative)
-            best, best_d = k, d
-    return best, best_d
 
 
 def _infer_phase(inp: FrameInput, e_real, tau_real, feasible: np.ndarray) -> str:
@@ -189,8 +194,13 @@ def _poly(p: np.ndarray | None) -> np.ndarray:
     return np.zeros((0, 2)) if p is None else p
 
 
-def analyze_frame(inp: FrameInput, constraints: tuple[str, ...] | None = None) -> FrameAnalysis:
+def analyze_frame(
+    inp: FrameInput, constraints: tuple[str, ...] | None = None, autopsy: bool = True
+) -> FrameAnalysis:
     """Analyse one frame (see the module docstring).
+
+    ``autopsy=False`` leaves out the limiting constraint and the capture margins
+    (the benchmark's baseline, ``benchmarks/autopsy.py``).
 
     The per-constraint polygons are those of the ankle set (commanded e_z, τ_c)
     when the controller is logged, else of the modulated set (realised e_z, τ_c);
@@ -206,6 +216,7 @@ def analyze_frame(inp: FrameInput, constraints: tuple[str, ...] | None = None) -
     tau_cmd = None if ctl is None else ctl.tau_c_cmd
     ankle: np.ndarray | None
     recovering: np.ndarray | None
+    ref_frame = mod_frame
     if e_z_cmd is not None and tau_cmd is not None:
         ref_frame = fr.replace(e_z=float(e_z_cmd), tau_c=np.asarray(tau_cmd, float))
         ref = compute_sets(ref_frame, constraints=constraints)
@@ -225,9 +236,23 @@ def analyze_frame(inp: FrameInput, constraints: tuple[str, ...] | None = None) -
         dist = float(poly.signed_distance(e_real[:2], feasible)) if len(feasible) else float("inf")
         in_feasible = bool(dist <= INSIDE_TOL_M)
     probe = _probe(inp, e_real)
-    limiting, lim_d = (None, None)
-    if probe is not None and fr.contacts:
-        limiting, lim_d = limiting_constraint(per_kind, probe)
+    lim = Limiting()
+    if autopsy and probe is not None and fr.contacts:
+        lim = limiting_constraint(
+            ref_frame,
+            probe,
+            constraints=constraints,
+            polygon=ankle if ankle is not None else feasible,
+        )
+    cap_ankle = cap_mod = None
+    xi = None if inp.xi is None else np.asarray(inp.xi, float)
+    if autopsy and xi is not None and fr.contacts:
+        at_rest = ref_frame.e_z == 0.0 and not np.any(ref_frame.tau_c)
+        ankle0 = (ankle if ankle is not None else feasible) if at_rest else None
+        if ankle0 is None:
+            ankle0 = capture_set(fr, constraints=constraints)
+        cap_ankle = margin_in_polygon(ankle0, xi)
+        cap_mod = margin_in_polygon(feasible, xi)
     phase = (
         ctl.phase
         if ctl is not None and ctl.phase
@@ -246,9 +271,13 @@ def analyze_frame(inp: FrameInput, constraints: tuple[str, ...] | None = None) -
         recovering=recovering,
         in_feasible=in_feasible,
         feasible_distance=dist,
-        limiting=limiting,
-        limiting_distance=None if lim_d is None else float(lim_d),
+        limiting=lim.constraint,
+        limiting_distance=None if lim.margin_m is None else -float(lim.margin_m),
         phase=phase,
         probe=probe,
         dcm_error=dcm_err,
+        limiting_info=lim,
+        capture_margin_ankle=cap_ankle,
+        capture_margin_modulated=cap_mod,
+        xi=xi,
     )

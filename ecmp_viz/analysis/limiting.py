@@ -69,7 +69,7 @@ class Limiting:
 
     @property
     def label(self) -> str:
-        """"cop of left_sole", or "—"."""
+        """ "cop of left_sole", or "—"."""
         if self.constraint is None:
             return "—"
         return f"{self.constraint} of {self.contact}"
@@ -154,9 +154,10 @@ def support_duals(
 def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.ndarray, list[int]]:
     """Per row of P.A: the relative-relaxation scale s_i and the contact index.
 
-    s_i = (half-extent | μ~ | μ~(p_x + p_y)) · m g for the homogeneous family rows,
-    m g for unilaterality and point limits: independent of the (non-unique) load
-    split of the LP's solution.
+    s_i = (half-extent | μ~ | μ~(p_x + p_y)) · f_z,c for the homogeneous family rows
+    (f_z,c the contact's normal force in ``w``, the interior-point solution: the
+    analytic centre of the optimal face, so a load split that the optimum leaves
+    free is shared), m g for unilaterality and point limits.
     """
     weight = frame.mass * GRAVITY
     scales = np.zeros(len(P.b))
@@ -164,7 +165,7 @@ def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.nd
     row = 0
     for ci, (c, sl) in enumerate(zip(frame.contacts, P.slices)):
         nrows = int(np.count_nonzero(np.any(P.A[:, sl] != 0.0, axis=1)))
-        fz = weight
+        fz = max(float(c.R_world_contact[:, 2] @ w[sl][:3]), 0.0)
         n_cop = 0
         for j in range(nrows):
             lab = P.labels[row + j]
@@ -276,8 +277,11 @@ def limiting_constraint(
         if gains:
             sums = gains
         else:  # jointly limiting only (a foot corner): the primary family first
-            sums = {g: v for g, v in big.items() if g[0] == min(
-                (g_[0] for g_ in big), key=PRIORITY.index)}
+            sums = {
+                g: v
+                for g, v in big.items()
+                if g[0] == min((g_[0] for g_ in big), key=PRIORITY.index)
+            }
     total = sum(sums.values())
     order = {c.name: i for i, c in enumerate(frame.contacts)}
     # largest first; within 1 % (symmetric double stance) the frame's contact order
@@ -289,6 +293,4 @@ def limiting_constraint(
     active = tuple((k, c, v / total) for (k, c), v in ranked)
     family = [a for a in active if a[0] not in ("unilateral", "point_limits")]
     top = family[0] if family else active[0]
-    return Limiting(
-        constraint=top[0], contact=top[1], margin_m=margin, nearest_xy=q, active=active
-    )
+    return Limiting(constraint=top[0], contact=top[1], margin_m=margin, nearest_xy=q, active=active)

@@ -13,7 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ecmp_viz.analysis.autopsy import fall_time
 from ecmp_viz.analysis.frame_analysis import FrameAnalysis
+from ecmp_viz.analysis.robust import EXTREME_WINDOW_S, infer_phases, windowed_extreme
 from ecmp_viz.geometry.constraints import KINDS
 
 #: DCM error under which the robot counts as recovered [m] (issue 4: 1 cm).
@@ -22,8 +24,7 @@ RECOVERED_DCM_M = 0.01
 PUSH_FORCE_N = 30.0
 #: A push shorter than this is noise [s].
 PUSH_MIN_S = 0.02
-#: The robot fell when its CoM dropped below this fraction of its initial height.
-FALL_FRACTION = 0.6
+#: (The fall rule is :func:`ecmp_viz.analysis.autopsy.fall_time`.)
 
 
 @dataclass
@@ -40,6 +41,10 @@ class Series:
         phase: (N,) controller phase strings, or None.
         vdot: name -> (N,) V̇ series (logged), possibly empty.
         ecmp: name -> (N, 2) eCMP series (e_cmd, e_nom, e_ankle, e_real).
+        base_quat: (N, 4) base orientation, w x y z (the fall rule's trunk tilt), or None.
+        dcm_error_reference: "desired" (|ξ − ξ^d|) or "support_centre_t0" (without a
+            desired DCM: |(ξ − c) − (ξ − c)(t0)|, c the mean of the active contacts'
+            positions, t0 the median of the first 0.1 s), see loaders/SCHEMA.md.
     """
 
     t_ns: np.ndarray
@@ -55,6 +60,8 @@ class Series:
     vdot: dict[str, np.ndarray] = field(default_factory=dict)
     ecmp: dict[str, np.ndarray] = field(default_factory=dict)
     b: float = 0.3
+    base_quat: np.ndarray | None = None
+    dcm_error_reference: str = "desired"
 
     @property
     def t_s(self) -> np.ndarray:
@@ -157,6 +164,22 @@ def phase_intervals(t_s: np.ndarray, phases: Sequence[str]) -> list[dict[str, ob
     return out
 
 
+def inferred_phases(s: Series, results: Sequence[FrameAnalysis]) -> tuple[np.ndarray, list[str]]:
+    """(times [s], phases) of the analysed frames, inferred with hysteresis (robust.py)."""
+    ts = np.array([(r.t_ns - s.t_ns[0]) * 1e-9 for r in results]) if len(s.t_ns) else np.zeros(0)
+    nan = float("nan")
+    tau = np.array(
+        [nan if r.tau_real is None else float(np.linalg.norm(r.tau_real)) for r in results]
+    )
+    ez = np.array([nan if r.e_real is None else float(r.e_real[2]) for r in results])
+    dist = np.array(
+        [nan if r.feasible_distance is None else float(r.feasible_distance) for r in results]
+    )
+    has = np.array([r.phase != "flight" for r in results], bool)
+    new = np.array([r.phase == "step_adjusting" for r in results], bool)
+    return ts, infer_phases(ts, tau, ez, dist, has, new)
+
+
 def summarize(
     s: Series,
     results: Sequence[FrameAnalysis],
@@ -174,8 +197,9 @@ def summarize(
         skipped_frames: frames left out (NaN).
     """
     t = s.t_s
-    z0 = float(np.nanmedian(s.com[: max(1, min(len(s.com), 50)), 2])) if len(s.com) else 0.0
-    fell = bool(len(s.com) and np.nanmin(s.com[:, 2]) < FALL_FRACTION * z0)
+    t_fall = fall_time(t, s.com[:, 2], s.base_quat)[0] if len(s.com) else None
+    fell = t_fall is not None
+    before = t <= t_fall if t_fall is not None else np.ones(len(t), bool)  # extremes before a fall
     pushes = push_events(s)
     last_push_end = max((p.t_end_s for p in pushes), default=0.0)
     err = s.dcm_error
@@ -189,12 +213,15 @@ def summarize(
     if s.phase is not None:
         phases = phase_intervals(t, s.phase)
     else:
-        phases = phase_intervals(
-            np.array([(r.t_ns - s.t_ns[0]) * 1e-9 for r in results]), [r.phase for r in results]
-        )
+        phases = phase_intervals(*inferred_phases(s, results))
 
     def nanmax(a: np.ndarray) -> float | None:
         return None if not len(a) or np.all(np.isnan(a)) else float(np.nanmax(a))
+
+    def nanmin(a: np.ndarray) -> float | None:
+        return None if not len(a) or np.all(np.isnan(a)) else float(np.nanmin(a))
+
+    tau_norm = np.linalg.norm(s.tau_c, axis=1) if len(s.tau_c) else np.zeros(0)
 
     final_err = None
     if len(err) and not np.all(np.isnan(err)):
@@ -207,8 +234,12 @@ def summarize(
         "fell": fell,
         "max_dcm_error_m": nanmax(err),
         "final_dcm_error_m": final_err,
-        "min_e_z_m": None if not len(s.e_z) or np.all(np.isnan(s.e_z)) else float(np.nanmin(s.e_z)),
-        "max_tau_c_Nm": nanmax(np.linalg.norm(s.tau_c, axis=1)) if len(s.tau_c) else None,
+        "min_e_z_m": windowed_extreme(t[before], s.e_z[before], "min"),
+        "max_tau_c_Nm": windowed_extreme(t[before], tau_norm[before], "max"),
+        "min_e_z_raw_m": nanmin(s.e_z),
+        "max_tau_c_raw_Nm": nanmax(tau_norm),
+        "extreme_window_s": EXTREME_WINDOW_S,
+        "dcm_error_reference": s.dcm_error_reference,
         "time_outside_feasible_s": outside,
         "limiting_constraint": limiting,
         "phases": phases,

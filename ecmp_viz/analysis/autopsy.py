@@ -1,0 +1,327 @@
+"""The fall autopsy of a log (DESIGN.md contract 3): when it fell, why, what would have saved it.
+
+Controller-agnostic: it reads only what every log carries (CoM, base pose,
+contacts with their wrenches or poses, the DCM) and the per-frame capture
+margins (:mod:`ecmp_viz.analysis.capture`).
+
+**Fall rule.** The robot fell at the first sample where either
+(a) the CoM height is below FALL_COM_FRAC (0.7) of its initial height (median
+of the first 0.1 s), or (b) the base (trunk) is tilted more than FALL_TILT_DEG
+(45°) from its initial orientation. (Contacts of other bodies with the ground
+are not in the log format, so they are not a criterion.)
+
+**Safe state.** A sample is safe when no active contact is saturated (tilting,
+sliding or twisting, :mod:`ecmp_viz.analysis.contact_state`) and the DCM is
+inside the ankle feasible set (capture margin >= 0, sec. 5.1.1).
+
+**Cause.** The first persistent saturation (>= PERSIST_S, runs merged over
+gaps <= GAP_S, :mod:`ecmp_viz.analysis.events`) that is still under way after
+the last safe sample before the fall: the root of the chain. A foot that
+slides and then tips has its sliding event first, so friction is the cause;
+events that start on the same sample are ranked friction, cop, torsion. When
+no saturation is seen (e.g. no wrench and no motion of the soles before the
+fall), the cause is the limiting constraint (:mod:`ecmp_viz.analysis.limiting`)
+of the ankle set at the DCM at the capture loss (``basis: "capture_loss"``).
+
+**Capture loss.** The start of the last run of negative ankle capture margin
+that lasts until the fall (no fall: the first persistent negative run).
+
+**Rescue**, computed on the frame of the most negative capture margin within
+RESCUE_HORIZON_S (0.2 s) after the capture loss, and before the fall (the
+state frozen there; later frames are the fall itself): the step that would
+have caught the DCM (``step_distance_m`` = the distance from ξ to the ankle
+set), and for the cause the contact parameter that keeps ξ in the ankle set:
+friction/torsion → ``mu_required`` (one μ for every contact, bisection to
+1e-4), cop → ``foot_length_required_m`` / ``foot_width_required_m`` of the
+cause contact (sole and CoP box scaled about the sole centre, bisection to
+0.1 mm), null when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ecmp_viz.analysis.capture import capture_margin
+from ecmp_viz.analysis.contact_state import ContactState
+from ecmp_viz.analysis.events import GAP_S, PERSIST_S, Event, contact_events, runs
+from ecmp_viz.analysis.limiting import limiting_constraint
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
+from ecmp_viz.geometry.frame import Frame
+
+FALL_COM_FRAC = 0.7
+FALL_TILT_DEG = 45.0
+#: Initial posture: medians over the first this many seconds.
+INITIAL_S = 0.1
+MU_MAX = 3.0
+SIZE_MAX_SCALE = 4.0
+#: Ranking of saturations that start on the same sample (contract 3: slide, then tip).
+#: CoP before torsion: the torsion rows of eqs. 6-9 contain the CoP diamond
+#: |p_x| + |p_y| <= p_x^max + p_y^max, so a CoP reaching a corner trips both at once.
+_TIE = {"friction": 0, "cop": 1, "torsion_upper": 2, "torsion_lower": 2}
+#: The rescue is computed on the worst frame this long after the capture loss [s].
+RESCUE_HORIZON_S = 0.2
+
+#: ``frame_at(t_s) -> (frame, ξ_xy)``: the geometric frame and the DCM at a time.
+FrameAt = Callable[[float], "tuple[Frame, np.ndarray] | None"]
+
+
+def _tilt_deg(q_wxyz: np.ndarray, q0_wxyz: np.ndarray) -> np.ndarray:
+    """Angle between each base z axis and the initial one [deg]."""
+
+    def z_axis(q: np.ndarray) -> np.ndarray:
+        w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+        return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
+
+    q = np.asarray(q_wxyz, float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q0 = np.asarray(q0_wxyz, float)
+    z0 = z_axis(q0 / np.linalg.norm(q0))
+    c = np.clip(z_axis(q) @ z0, -1.0, 1.0)
+    return np.degrees(np.arccos(c))
+
+
+def fall_time(
+    t_s: np.ndarray, com_z: np.ndarray, base_quat_wxyz: np.ndarray | None = None
+) -> tuple[float | None, str | None]:
+    """(fall time [s], the criterion that fired) by the module's fall rule, or (None, None)."""
+    t = np.asarray(t_s, float)
+    z = np.asarray(com_z, float)
+    if not len(t):
+        return None, None
+    first = t <= t[0] + INITIAL_S
+    z0 = float(np.nanmedian(z[first]))
+    low = z < FALL_COM_FRAC * z0
+    hits = [(int(np.argmax(low)), "com_height")] if low.any() else []
+    if base_quat_wxyz is not None and len(base_quat_wxyz) == len(t):
+        q = np.asarray(base_quat_wxyz, float)
+        tilt = _tilt_deg(q, np.median(q[first], axis=0))
+        over = tilt > FALL_TILT_DEG
+        if over.any():
+            hits.append((int(np.argmax(over)), "trunk_tilt"))
+    if not hits:
+        return None, None
+    i, why = min(hits)
+    return float(t[i]), why
+
+
+@dataclass(frozen=True)
+class Autopsy:
+    """The "autopsy" of summary.json (DESIGN.md contract 3), plus the events it used."""
+
+    fell: bool
+    fall_time_s: float | None
+    fall_rule: str | None
+    cause: dict[str, object]
+    first_saturation: dict[str, object] | None
+    capture_lost_s: float | None
+    capture_margin_min_m: float | None
+    rescue: dict[str, object]
+    events: tuple[Event, ...] = ()
+    extra: dict[str, object] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, object]:
+        out: dict[str, object] = {
+            "fell": self.fell,
+            "fall_time_s": self.fall_time_s,
+            "cause": self.cause,
+            "first_saturation": self.first_saturation,
+            "capture_lost_s": self.capture_lost_s,
+            "capture_margin_min_m": self.capture_margin_min_m,
+            "rescue": self.rescue,
+            "fall_rule": self.fall_rule,
+            "persistence_s": PERSIST_S,
+            "gap_s": GAP_S,
+        }
+        out.update(self.extra)
+        return out
+
+
+def _sat(e: Event) -> dict[str, object]:
+    return {"constraint": e.constraint, "contact": e.contact, "t_s": e.t_start_s}
+
+
+def _bisect(ok: Callable[[float], bool], lo: float, hi: float, tol: float) -> float | None:
+    """Smallest x in [lo, hi] with ok(x) (ok monotone), or None when ok(hi) fails."""
+    if ok(lo):
+        return lo
+    if not ok(hi):
+        return None
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
+
+
+def _scaled(c: SurfaceContact, sx: float, sy: float) -> SurfaceContact:
+    cb = None
+    if c.cop_bounds is not None:
+        x0, x1, y0, y1 = c.cop_bounds
+        cb = (x0 * sx, x1 * sx, y0 * sy, y1 * sy)
+    return SurfaceContact(
+        c.name,
+        c.position,
+        c.R_world_contact,
+        c.half_length_x * sx,
+        c.half_length_y * sy,
+        c.mu,
+        c.f_min,
+        cb,
+    )
+
+
+def rescue_for(frame: Frame, xi_xy: np.ndarray, constraint: str | None, contact: str | None):
+    """What keeps ξ_xy in the ankle set of ``frame`` (module docstring); units in the keys."""
+    m0 = capture_margin(frame, xi_xy)
+    out: dict[str, object] = {
+        "capture_margin_m": m0,
+        "step_distance_m": None if m0 is None else max(0.0, -m0),
+    }
+
+    def inside(fr: Frame) -> bool:
+        m = capture_margin(fr, xi_xy)
+        return m is not None and m >= 0.0
+
+    if constraint in ("friction", "torsion_upper", "torsion_lower"):
+        mus = [c.mu for c in frame.contacts if c.mu is not None]
+        mu0 = float(min(mus)) if mus else 0.0
+
+        def with_mu(mu: float) -> Frame:
+            return frame.replace(
+                contacts=tuple(
+                    c if isinstance(c, PointContact) and c.mu is None else c.with_mu(mu)
+                    for c in frame.contacts
+                )
+            )
+
+        out["mu_logged"] = mu0
+        out["mu_required"] = _bisect(lambda mu: inside(with_mu(mu)), mu0, MU_MAX, 1e-4)
+    elif constraint == "cop":
+        c = next((c for c in frame.contacts if c.name == contact), None)
+        if isinstance(c, SurfaceContact):
+            others = [o for o in frame.contacts if o.name != contact]
+
+            def sized(sx: float, sy: float) -> Frame:
+                return frame.replace(contacts=tuple(others) + (_scaled(c, sx, sy),))
+
+            L, W = 2 * c.half_length_x, 2 * c.half_length_y
+            sx = _bisect(lambda s: inside(sized(s, 1.0)), 1.0, SIZE_MAX_SCALE, 1e-4 / L)
+            sy = _bisect(lambda s: inside(sized(1.0, s)), 1.0, SIZE_MAX_SCALE, 1e-4 / W)
+            out["foot_length_logged_m"] = L
+            out["foot_width_logged_m"] = W
+            out["foot_length_required_m"] = None if sx is None else sx * L
+            out["foot_width_required_m"] = None if sy is None else sy * W
+    return out
+
+
+def _capture_lost(ft: np.ndarray, margin: np.ndarray, t_end: float | None) -> float | None:
+    ok = np.array([m is not None and math.isfinite(m) for m in margin])
+    m = np.where(ok, [x if x is not None else np.nan for x in margin], np.nan).astype(float)
+    if t_end is None:
+        r = runs(ft, ok & (m < 0))
+        return float(ft[r[0][0]]) if r else None
+    sel = ft <= t_end
+    if not sel.any():
+        return None
+    idx = np.flatnonzero(sel)
+    good = idx[ok[idx] & (m[idx] >= 0)]
+    if not len(good):
+        return float(ft[idx[0]])
+    k = good[-1] + 1
+    return float(ft[k]) if k <= idx[-1] else None
+
+
+def autopsy_from(
+    t_s: np.ndarray,
+    com_z: np.ndarray,
+    base_quat_wxyz: np.ndarray | None,
+    states: Mapping[str, Sequence[ContactState]],
+    frame_t_s: np.ndarray,
+    capture_ankle_m: Sequence[float | None],
+    frame_at: FrameAt | None = None,
+) -> Autopsy:
+    """The autopsy of one log (module docstring).
+
+    Args:
+        t_s: (N,) sample times [s] of the series; com_z (N,) [m]; base_quat_wxyz (N, 4).
+        states: contact -> N :class:`ContactState` (active or not) at ``t_s``.
+        frame_t_s: (M,) times of the analysed frames [s]; capture_ankle_m: their ankle
+            capture margins [m] (None: no contact / empty set).
+        frame_at: gives the frame and ξ_xy at a time, for the cause by capture loss and
+            the rescue (None: those stay null).
+    """
+    t = np.asarray(t_s, float)
+    ft = np.asarray(frame_t_s, float)
+    t_fall, rule = fall_time(t, com_z, base_quat_wxyz)
+    fell = t_fall is not None
+    events = contact_events(t, states)
+    sats = [e for e in events if e.event != "lifting" and (not fell or e.t_start_s <= t_fall)]
+    first = _sat(sats[0]) if sats else None
+    cm = list(capture_ankle_m)
+    valid = [m for m, tt in zip(cm, ft) if m is not None and (not fell or tt <= t_fall)]
+    cm_min = float(min(valid)) if valid else None
+    lost = _capture_lost(ft, np.array(cm, dtype=object), t_fall)
+    cause: dict[str, object] = {"constraint": None, "contact": None, "t_s": None}
+    extra: dict[str, object] = {}
+    rescue: dict[str, object] = {}
+    if fell:
+        # the last safe sample before the fall (capture margin held from the frames)
+        k = np.clip(np.searchsorted(ft, t, side="right") - 1, 0, max(len(ft) - 1, 0))
+        cap_ok = np.array(
+            [len(ft) > 0 and cm[j] is not None and cm[j] >= 0.0 for j in k], dtype=bool
+        )
+        sat_any = np.zeros(len(t), bool)
+        for st in states.values():
+            sat_any |= np.array([s.saturated and not s.lifting for s in st], bool)
+        safe = cap_ok & ~sat_any & (t <= t_fall)
+        t_safe = float(t[np.flatnonzero(safe)[-1]]) if safe.any() else -math.inf
+        cands = [e for e in sats if e.t_end_s > t_safe]
+        if cands:
+            e = min(cands, key=lambda e: (e.t_start_s, _TIE.get(e.constraint or "", 9)))
+            cause = _sat(e)
+            extra["cause_basis"] = "saturation"
+            extra["cause_source"] = e.source
+        elif lost is not None and frame_at is not None:
+            got = frame_at(lost)
+            if got is not None:
+                lim = limiting_constraint(got[0].replace(e_z=0.0, tau_c=np.zeros(3)), got[1])
+                cause = {"constraint": lim.constraint, "contact": lim.contact, "t_s": lost}
+                extra["cause_basis"] = "capture_loss"
+        extra["last_safe_s"] = None if t_safe == -math.inf else t_safe
+        extra["cause_lead_s"] = None if cause["t_s"] is None else t_fall - float(cause["t_s"])
+        extra["capture_lead_s"] = None if lost is None else t_fall - lost
+        if frame_at is not None:
+            rescue = _rescue(ft, cm, lost, t_fall, cause, frame_at)
+    return Autopsy(
+        fell=fell,
+        fall_time_s=t_fall,
+        fall_rule=rule,
+        cause=cause,
+        first_saturation=first,
+        capture_lost_s=lost,
+        capture_margin_min_m=cm_min,
+        rescue=rescue,
+        events=tuple(events),
+        extra=extra,
+    )
+
+
+def _rescue(ft, cm, lost, t_fall, cause, frame_at: FrameAt) -> dict[str, object]:
+    t0 = lost if lost is not None else cause.get("t_s")
+    if t0 is None:
+        return {}
+    t1 = min(t_fall, t0 + RESCUE_HORIZON_S)
+    sel = [j for j in range(len(ft)) if t0 <= ft[j] <= t1 and cm[j] is not None]
+    if not sel:
+        return {}
+    j = min(sel, key=lambda j: cm[j])
+    got = frame_at(float(ft[j]))
+    if got is None:
+        return {}
+    fr, xi = got
+    out = {"t_s": float(ft[j])}
+    out.update(rescue_for(fr, xi, cause.get("constraint"), cause.get("contact")))  # type: ignore[arg-type]
+    return out
