@@ -524,7 +524,23 @@ def analyze_log(
     out.mkdir(parents=True, exist_ok=True)
     write_analysis_mcap(out / "analysis.mcap", results, summary, src, per_frame_states)
     snaps = [(title, r, None) for title, r in _key_instants(results, summary, int(t[0]))]
-    (out / "report.html").write_text(render_report(summary, series, snaps, src), encoding="utf-8")
+    capture = None
+    if autopsy and results:
+        nan = float("nan")
+        capture = (
+            np.array([(r.t_ns - int(t[0])) * 1e-9 for r in results]),
+            np.array(
+                [nan if r.capture_margin_ankle is None else r.capture_margin_ankle for r in results]
+            ),
+            np.array(
+                [
+                    nan if r.capture_margin_modulated is None else r.capture_margin_modulated
+                    for r in results
+                ]
+            ),
+        )
+    report = render_report(summary, series, snaps, src, capture)
+    (out / "report.html").write_text(report, encoding="utf-8")
     tmp = out / "summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=1))
     tmp.replace(out / "summary.json")  # written last and atomically: marks a complete result

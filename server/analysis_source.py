@@ -160,8 +160,15 @@ def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:
         if r is None:
             frames.append(pf)
             continue
+        lim = r.get("limiting")
+        if isinstance(lim, dict):  # analysis 1.x with the autopsy: {constraint, contact, margin_m}
+            lim = (
+                None
+                if lim.get("constraint") is None
+                else f"{lim['constraint']} of {lim['contact']}"
+            )
         info = {
-            "limiting": r.get("limiting"),
+            "limiting": lim,
             "limiting_distance": r.get("limiting_distance"),
             "in_feasible": r.get("in_feasible"),
             "analysis_phase": r.get("phase"),

@@ -7,10 +7,13 @@ scenario) values, and every set is recomputed at once. Pure functions, no viser.
 
 from __future__ import annotations
 
+import html
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
+from ecmp_viz.analysis.limiting import limiting_constraint
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import PointContact
@@ -94,12 +97,13 @@ class SetSummary:
             the nominal eCMP e_nom (eq. 63) with a DCM state, else the CoM's
             ground projection.
         reference_name: "e_nom" or "CoM".
-        limiting: the constraint kind whose set excludes the reference point by
-            the most; "feasible" when each set alone contains it but their
-            intersection does not; else the kind whose boundary is nearest to it.
+        limiting: the limiting constraint (``ecmp_viz.analysis.limiting``, the one
+            definition of DESIGN.md contract 3): the family active at the point of
+            the feasible set nearest the reference.
         distances: signed distance of the reference to each constraint set [m]
-            (negative inside).
-        excluded: whether ``limiting`` excludes the reference point.
+            (negative inside), and to the "feasible" set.
+        excluded: whether the feasible set excludes the reference point.
+        limiting_contact: the contact whose rows limit.
     """
 
     areas: dict[str, float | None]
@@ -110,6 +114,7 @@ class SetSummary:
     limiting: str | None
     distances: dict[str, float]
     excluded: bool
+    limiting_contact: str | None = None
 
 
 def summarize(frame: Frame, sets: FrameSets, k_nom: float | None = None) -> SetSummary:
@@ -134,20 +139,13 @@ def summarize(frame: Frame, sets: FrameSets, k_nom: float | None = None) -> SetS
     for k in kinds:
         v = sets.polygons[k]
         dist[k] = float("inf") if v is None or len(v) == 0 else poly.signed_distance(ref, v)
-    limiting: str | None = None
-    excluded = False
-    if dist:
-        outside = {k: d for k, d in dist.items() if d > 0.0}
-        feas = sets.polygons.get("feasible")
-        d_feas = float("inf") if feas is None or len(feas) == 0 else poly.signed_distance(ref, feas)
-        if outside:
-            limiting, excluded = max(outside, key=lambda k: outside[k]), True
-        elif d_feas > 0.0:
-            # Every constraint alone admits the point, their combination does not.
-            limiting, excluded = "feasible", True
-            dist["feasible"] = d_feas
-        else:
-            limiting = min(dist, key=lambda k: abs(dist[k]))
+    feas = sets.polygons.get("feasible")
+    d_feas = float("inf") if feas is None or len(feas) == 0 else poly.signed_distance(ref, feas)
+    dist["feasible"] = d_feas
+    lim = limiting_constraint(
+        frame, ref, constraints=sets.constraints, polygon=None if feas is None else feas
+    )
+    limiting, excluded = lim.constraint, bool(d_feas > 0.0)
     return SetSummary(
         areas=areas,
         unbounded=dict(sets.unbounded),
@@ -157,7 +155,13 @@ def summarize(frame: Frame, sets: FrameSets, k_nom: float | None = None) -> SetS
         limiting=limiting,
         distances=dist,
         excluded=excluded,
+        limiting_contact=lim.contact,
     )
+
+
+def _md(text: str) -> str:
+    """A string from a file, safe inside Markdown (HTML-escaped, specials backslashed)."""
+    return re.sub(r"([\\`*_{}\[\]()#+!|~-])", r"\\\1", html.escape(text))
 
 
 def summary_markdown(name: str, frame: Frame, summary: SetSummary, labels: dict[str, str]) -> str:
@@ -191,13 +195,11 @@ def summary_markdown(name: str, frame: Frame, summary: SetSummary, labels: dict[
             else "Recovering set: non-empty  "
         )
     if summary.limiting is not None:
-        d = summary.distances[summary.limiting]
+        d = summary.distances["feasible"]
         verb = "excludes" if summary.excluded else "nearest to"
-        label = (
-            "the combination of constraints"
-            if summary.limiting == "feasible"
-            else labels.get(summary.limiting, summary.limiting)
-        )
+        label = labels.get(summary.limiting, summary.limiting)
+        if summary.limiting_contact:
+            label = f"{label} of {_md(summary.limiting_contact)}"
         lines.append(
             f"Limiting: **{label}** ({verb} {summary.reference_name} by {abs(d) * 100:.1f} cm)"
         )

@@ -14,7 +14,6 @@ from ecmp_viz.analysis.frame_analysis import (
     ControllerInfo,
     FrameInput,
     analyze_frame,
-    limiting_constraint,
 )
 from ecmp_viz.analysis.summary import Series, push_events
 from ecmp_viz.geometry.wrench import build_wrench_polyhedron
@@ -85,16 +84,6 @@ def test_limiting_constraint_friction_on_the_roller_board():
     res = analyze_frame(FrameInput(t_ns=0, frame=fr, controller=ctl))
     assert res.limiting == "friction"  # 0.09 > μ~ x_z = 0.057, but well inside the CoP hull
     assert res.ankle is not None and len(res.ankle) >= 3
-
-
-def test_limiting_picks_the_nearest_boundary_when_nothing_excludes():
-    sq = lambda h: np.array([[-h, -h], [h, -h], [h, h], [-h, h]])  # noqa: E731
-    k, d = limiting_constraint({"cop": sq(0.1), "friction": sq(0.05)}, np.array([0.04, 0.0]))
-    assert k == "friction" and d == pytest.approx(-0.01)
-    k, d = limiting_constraint({"cop": sq(0.1), "friction": sq(0.05)}, np.array([0.2, 0.0]))
-    assert k == "friction" and d == pytest.approx(0.15)  # excludes by the most
-    k, d = limiting_constraint({"cop": sq(0.05), "friction": sq(0.1)}, np.array([0.07, 0.0]))
-    assert k == "cop" and d == pytest.approx(0.02)  # the only one that excludes
 
 
 def test_flight_frame_gives_empty_sets_and_no_crash(single_support):

@@ -208,7 +208,8 @@ def test_analysis_playback_uses_the_precomputed_sets(recorded):
         r = records[10]
         assert np.allclose(f.sets.polygons["feasible"], np.asarray(r["feasible"]).reshape(-1, 2))
         assert np.allclose(f.sets.polygons["ankle"], np.asarray(r["ankle"]).reshape(-1, 2))
-        assert f.info["limiting"] == r["limiting"] and f.phase
+        lim = r["limiting"]  # {constraint, contact, margin_m} (INTERFACE-11)
+        assert f.info["limiting"] == f"{lim['constraint']} of {lim['contact']}" and f.phase
 
 
 def test_app_plays_an_analysis_without_recomputing(recorded):

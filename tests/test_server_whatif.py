@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from ecmp_viz.analysis.limiting import limiting_constraint
+
 from ecmp_viz.geometry.sets import compute_sets
 from server import shapes
 from server.app import bundled_scenarios
@@ -54,8 +56,13 @@ def test_summary_names_the_constraint_that_excludes_e_nom(scenarios):
     b = s.frame.b
     assert e_nom[0] == pytest.approx(0.1 * (1 + b * 4.0))
     assert summ.reference_name == "e_nom"
-    assert summ.excluded and summ.distances[summ.limiting] > 0
-    assert summ.limiting == max(summ.distances, key=summ.distances.get)
+    assert summ.excluded and summ.distances["feasible"] > 0
+    # the one definition (ecmp_viz.analysis.limiting): the family at the nearest feasible point
+    lim = limiting_constraint(s.frame, summ.reference, constraints=s.constraints)
+    assert (summ.limiting, summ.limiting_contact) == (lim.constraint, lim.contact)
+    # along +x (e_nom's direction) the feasible set ends at the CoP bound x = 0.05 m, inside
+    # the friction square's μ~ Δz = 0.057 m: the CoP rows of both feet are the active ones
+    assert summ.limiting == "cop" and lim.nearest_xy[0] == pytest.approx(0.05, abs=1e-9)
     assert summ.recovering_empty is True
     single = scenarios["single_support"]
     summ1 = summarize(single.frame, compute_sets(single.frame), single.k_nom)

@@ -155,7 +155,7 @@ def sets_snapshot(r: FrameAnalysis, title: str, com_xy: np.ndarray | None, size:
     if r.probe is not None:
         X, Y = s(r.probe)
         out.append(f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="5" fill="none" stroke="#000"/>')
-    lim = f" — limiting: {r.limiting}" if r.limiting else ""
+    lim = f" — limiting: {r.limiting_info.label}" if r.limiting else ""
     out.append(
         f'<text x="2" y="{size + 12}" font-size="11">{html.escape(title + lim)}</text></svg>'
     )
@@ -227,8 +227,14 @@ def render_report(
     series: Series,
     snapshots: Sequence[tuple[str, FrameAnalysis, np.ndarray | None]],
     source: str,
+    capture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> str:
-    """The whole report as one self-contained HTML page."""
+    """The whole report as one self-contained HTML page.
+
+    ``capture``: (t [s], ankle, modulated capture margins [m]) of the analysed frames.
+    """
+    from ecmp_viz.analysis.report_autopsy import autopsy_section
+
     t = series.t_s
     k = series.mass / series.b**2
     ecmp = {f"{n} x": v[:, 0] for n, v in series.ecmp.items()}
@@ -245,6 +251,7 @@ def render_report(
     body = [
         f"<h1>ecmp-viz analysis</h1><p>{html.escape(source)}</p>",
         "<h2>Summary</h2>" + summary_table(summary),
+        autopsy_section(summary, capture) if "autopsy" in summary else "",
         "<h2>Strategy phases</h2>"
         + phase_timeline(summary.get("phases", []), float(summary.get("duration_s", 0.0))),  # type: ignore[arg-type]
         "<h2>eCMP</h2>" + line_plot("eCMP components", t, ecmp, "m"),
