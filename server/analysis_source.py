@@ -163,7 +163,9 @@ def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:
         if r is None:
             frames.append(pf)
             continue
-        info = dict(pf.info)  # the raw frame's facts (wrenches, ...), then the analysis's
+        # the raw frame's facts (wrenches, ...), then the analysis's; "limiting" may be the
+        # autopsy's dict {constraint, contact, margin_m} (shown by playback_gui)
+        info = dict(pf.info)
         info.update(
             {
                 "limiting": r.get("limiting"),
