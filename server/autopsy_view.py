@@ -21,10 +21,11 @@ from typing import Any
 import numpy as np
 import viser
 
+from ecmp_viz.analysis.events import Event
 from ecmp_viz.geometry.contacts import Contact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from server import colors, shapes
-from server.autopsy_data import EVENTS, ContactEvent, flag
+from server.autopsy_data import EVENTS, flag
 from server.html import esc
 from server.md import md_text
 
@@ -50,7 +51,7 @@ _LIFT = 0.006
 
 
 def events_html(
-    events: Sequence[ContactEvent],
+    events: Sequence[Event],
     t0: float,
     t1: float,
     t: float,
@@ -104,6 +105,47 @@ def events_html(
             f"cause: {esc(cause[0])} of {esc(cause[1] or '?')} at {cause[2]:.2f} s"
         )
     return "".join(rows) + f'<div style="font-size:10px">{legend}</div>'
+
+
+def verdict_markdown(autopsy: Mapping[str, Any] | None) -> str:
+    """One Markdown line of the autopsy: fall, cause, capture loss, rescue (escaped)."""
+    if not autopsy:
+        return ""
+
+    def num(v: object, fmt: str) -> str | None:
+        return format(v, fmt) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    parts = []
+    if autopsy.get("fell"):
+        t = num(autopsy.get("fall_time_s"), ".2f")
+        rule = autopsy.get("fall_rule")
+        parts.append(f"**fell** at {t} s" + (f" ({md_text(rule)})" if rule else ""))
+        c = autopsy.get("cause") or {}
+        if isinstance(c, dict) and c.get("constraint"):
+            who = f" of {md_text(c.get('contact'))}" if c.get("contact") else ""
+            when = num(c.get("t_s"), ".2f")
+            parts.append(
+                f"cause: **{md_text(c['constraint'])}**{who}" + (f" from {when} s" if when else "")
+            )
+    else:
+        parts.append("no fall")
+    lost = num(autopsy.get("capture_lost_s"), ".2f")
+    if lost:
+        parts.append(f"capture lost at {lost} s")
+    saves = []
+    r = autopsy.get("rescue") or {}
+    if isinstance(r, dict):
+        for key, label, scale, unit in (
+            ("step_distance_m", "a step of", 100.0, "cm"),
+            ("mu_required", "μ", 1.0, ""),
+            ("foot_length_required_m", "foot length", 100.0, "cm"),
+            ("foot_width_required_m", "foot width", 100.0, "cm"),
+        ):
+            v = r.get(key)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                saves.append(f"{label} {v * scale:.3g}{(' ' + unit) if unit else ''}")
+    head = "autopsy: " + " · ".join(parts)
+    return head + (" · would have saved it (any one): " + ", ".join(saves) if saves else "")
 
 
 def unusable_markdown(unusable: Sequence[Any], picked: int) -> str:

@@ -20,9 +20,10 @@ import numpy as np
 import viser
 from viser import uplot
 
+from ecmp_viz.analysis.events import Event
 from server import colors
-from server.autopsy_data import ContactEvent, cause_of, contact_events
-from server.autopsy_view import events_html, unusable_markdown
+from server.autopsy_data import cause_of
+from server.autopsy_view import events_html, unusable_markdown, verdict_markdown
 from server.html import esc
 from server.md import md_text
 from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
@@ -52,8 +53,8 @@ class PlaybackSession:
 
     Attributes:
         log: the log it was read from (None: a sweep).
-        events: per-contact tilting/sliding/twisting/lifting runs (the analysis
-            summary's, else derived from the frames' contact states).
+        events: per-contact tilting/sliding/twisting/lifting events (the analysis
+            summary's, or the library's on the played frames).
         cause: (constraint, contact, t_s) of the autopsy's cause, or None.
     """
 
@@ -62,7 +63,7 @@ class PlaybackSession:
     clock: Clock
     cache: SetsCache
     log: LoadedLog | None = None
-    events: list[ContactEvent] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
     cause: tuple[str, str, float] | None = None
 
     @classmethod
@@ -70,10 +71,7 @@ class PlaybackSession:
         cls, name: str, frames: Sequence[PlaybackFrame], log: LoadedLog | None = None
     ) -> PlaybackSession:
         fs = list(frames)
-        if log is not None and log.events is not None:
-            events = list(log.events)
-        else:
-            events = contact_events([f.t_s for f in fs], [f.info.get("contact_states") for f in fs])
+        events = list(log.events) if log is not None and log.events is not None else []
         return cls(
             name=name,
             frames=fs,
@@ -260,6 +258,8 @@ class PlaybackPanel:
             if robot.note:
                 lines.append(robot.note)
         log = self.session.log
+        if log is not None and log.autopsy:
+            lines.append(verdict_markdown(log.autopsy))
         if log is not None:
             u = unusable_markdown(log.unusable, log.picked)
             if u:

@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.analysis.events import Event
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.scenario import scenario_from_dict
-from server.autopsy_data import ContactEvent, frame_autopsy_info
+from server.autopsy_data import Tracks, frame_autopsy_info, playback_autopsy
 from server.playback import PlaybackFrame
 
 #: Default playback rate of a log [Hz].
@@ -78,9 +79,9 @@ class LoadedLog:
         unusable: the frames that could not be played, with the reason.
         model: the log's robot model description (None: not from a log).
         picked: how many log frames the playback tried (kept + unusable).
-        autopsy: the analysis summary's ``autopsy`` (None: no analysis / not given).
-        events: the analysis summary's ``contact_events`` (None: derive them from
-            the frames' contact states).
+        autopsy: the ``autopsy`` (DESIGN.md contract 3) of the analysis summary, or
+            of the library run on the played frames (None: not computed).
+        events: the contact events that go with it (None: not computed).
     """
 
     name: str
@@ -94,7 +95,7 @@ class LoadedLog:
     model: LogModel | None = None
     picked: int = 0
     autopsy: dict[str, Any] | None = None
-    events: tuple[ContactEvent, ...] | None = None
+    events: tuple[Event, ...] | None = None
 
 
 def touchdown_markers(step: object) -> dict[str, np.ndarray]:
@@ -147,6 +148,7 @@ def frames_from_log(
     frames: list[PlaybackFrame] = []
     kept: list[int] = []
     unusable: list[Unusable] = []
+    tracks = Tracks()
     with LogReader(path) as log:
         meta = log.meta
         times = log.times_ns
@@ -206,16 +208,16 @@ def frames_from_log(
                     joints=joints,
                     markers=markers,
                     push=push,
-                    info=frame_autopsy_info(
-                        sc, wrenches, with_controller=ctl is not None, compute=autopsy
-                    ),
+                    info=frame_autopsy_info(sc, wrenches, compute=autopsy),
                 )
             )
             kept.append(f.index)
+            tracks.add(f.contacts, sc)
         warns = list(log.warnings)
     if not frames:
         why = "; ".join(f"frame {u.index}: {u.reason}" for u in unusable[:3])
         raise ValueError(f"{path}: no usable frame" + (f" ({why})" if why else ""))
+    verdict, events = playback_autopsy(frames, tracks, meta.mass_kg) if autopsy else (None, None)
     return LoadedLog(
         name=Path(path).name,
         frames=frames,
@@ -234,4 +236,6 @@ def frames_from_log(
             log_path=Path(path).resolve(),
         ),
         picked=len(picks),
+        autopsy=verdict,
+        events=events,
     )
