@@ -140,6 +140,51 @@ def test_talos_log_shows_talos_with_its_meshes(app, talos):
     assert app.robot is app._toro and app._toro.base.visible
 
 
+def test_a_talos_tipping_over_its_toes_shows_the_cause_at_its_instant(app, tmp_path):
+    """600 N for 0.1 s: Talos tips forward and falls; the physics (MuJoCo) is the truth."""
+    log = talos_log(tmp_path, steps=600, push_N=600.0)
+    a = np.load(tmp_path / "talos.npz")
+    session = app.play_file(log)
+    assert app.wait_idle(timeout=60)
+    assert session.cause is not None
+    constraint, contact, t_cause = session.cause
+    assert constraint == "cop" and contact in ("left_foot", "right_foot")
+    # truth 1: MuJoCo's contact forces put the CoP at the toe edge (x = +0.105 m of the
+    # 0.21 m sole) from the cause on, about the sole centre: p_x = -τ_y / f_z
+    k = int(round((t_cause + 0.04) / 0.002)) - 1
+    j = 0 if contact == "left_foot" else 1
+    w = a["contact_forces"][k, j]
+    assert -w[4] / w[2] == pytest.approx(0.105, abs=0.01)
+    k0 = int(round((t_cause - 0.1) / 0.002)) - 1  # before it: well inside the sole
+    w0 = a["contact_forces"][k0, j]
+    assert abs(-w0[4] / w0[2]) < 0.09
+    # truth 2: the fall time (trunk tilted > 45°) from the simulated base orientation
+    q = a["qpos"][:, 3:7]
+    tilt = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(q * q[0], axis=1)), 0, 1)))
+    t_fall = a["time_s"][np.argmax(tilt > 45.0)] - a["time_s"][0]
+    assert session.log.autopsy["fell"]
+    assert session.log.autopsy["fall_time_s"] == pytest.approx(t_fall, abs=0.021)  # 50 Hz frames
+    assert "cause: **cop**" in app.playback_panel.notes.content
+    # in 3D: the cause contact's toe edge, highlighted from the cause's instant on
+    i = int(np.searchsorted([f.t_s for f in session.frames], t_cause + 0.1))
+    app.playback_panel._seek(i)
+    assert app.wait_idle()
+    assert (contact, "tilting", True) in app.autopsy_view.drawn
+    f = session.frames[i]
+    c = next(c for c in f.scenario.frame.contacts if c.name == contact)
+    from server.autopsy_view import cop_edge_segments
+
+    seg = cop_edge_segments(c, f.info["wrenches"][contact])
+    toe = c.position + c.R_world_contact @ [0.105, 0.0, 0.0]
+    assert len(seg) >= 1 and np.linalg.norm(seg[0].mean(axis=0)[:2] - toe[:2]) < 0.01
+    app.playback_panel._seek(
+        max(int(np.searchsorted([f.t_s for f in session.frames], t_cause)) - 3, 0)
+    )
+    assert app.wait_idle()
+    assert not any(d[2] for d in app.autopsy_view.drawn)  # not before its instant
+    app.close_playback()
+
+
 def _mjcf(tmp: Path) -> Path:
     import trimesh
 

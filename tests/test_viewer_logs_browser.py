@@ -1,6 +1,6 @@
 """An imported Talos log in a real headless browser: Talos's meshes and the sets at its feet.
 
-The Talos rollout (pushed forward 400 N for 0.1 s, it tips over its toes) is
+The Talos rollout (pushed forward 600 N for 0.1 s, it tips over its toes and falls) is
 simulated in MuJoCo and imported (tests/viewer_logs_data.py), then opened from
 the page's "log" dropdown. Pixels decide: the robot layer and the feasible-set
 layer each change the picture where they should. Set ECMP_VIZ_SHOTS=docs/img to
@@ -60,7 +60,7 @@ def test_talos_log_in_the_browser(tmp_path_factory):
     from server.app import start
 
     d = tmp_path_factory.mktemp("talos")
-    talos_log(d, steps=500, push_N=400.0)
+    talos_log(d, steps=600, push_N=600.0)
     shots = Path(os.environ.get("ECMP_VIZ_SHOTS") or tmp_path_factory.mktemp("shots"))
     shots.mkdir(parents=True, exist_ok=True)
     app = start(port=_port(), log_dir=d, out_dir=tmp_path_factory.mktemp("out"))
@@ -85,10 +85,12 @@ def test_talos_log_in_the_browser(tmp_path_factory):
             page.get_by_text("capture margin [m]", exact=False).first.wait_for(timeout=30_000)
             for c in app.server.get_clients().values():
                 c.camera.position, c.camera.look_at = CAMERA
-            i = int(np.searchsorted([f.t_s for f in session.frames], 0.7))  # tipping forward
+            assert session.cause is not None  # the autopsy's cause is drawn from its instant on
+            i = int(np.searchsorted([f.t_s for f in session.frames], 0.75))  # tipping forward
             app.playback_panel._seek(i)
             assert app.wait_idle(timeout=30)
             page.wait_for_timeout(2500)
+            assert any(d[2] for d in app.autopsy_view.drawn)
             with_all = _canvas(page)
             page.screenshot(path=str(shots / "playback_talos.png"))
             app.set_layer("robot", False)
