@@ -183,6 +183,20 @@ def test_a_talos_tipping_over_its_toes_shows_the_cause_at_its_instant(app, tmp_p
     assert app.wait_idle()
     assert not any(d[2] for d in app.autopsy_view.drawn)  # not before its instant
     app.close_playback()
+    # the analysis playback reads analyze's autopsy: the same cause, at log rate
+    from loaders.analyze import analyze_log
+
+    summary = analyze_log(log, tmp_path / "talos", workers=1)
+    s2 = app.play_file(tmp_path / "talos" / "analysis.mcap")
+    assert app.wait_idle(timeout=60)
+    assert s2.cause is not None and s2.cause[:2] == (constraint, contact)
+    assert s2.cause[2] == summary["autopsy"]["cause"]["t_s"]
+    assert abs(s2.cause[2] - t_cause) <= 0.02 + 1e-9  # raw playback samples at 50 Hz
+    assert {(e.contact, e.event) for e in s2.events} >= {(contact, "tilting")}
+    app.playback_panel._seek(len(s2.frames) // 2)
+    assert app.wait_idle()
+    assert "capture margin" in app.playback_panel.status.content
+    app.close_playback()
 
 
 def _mjcf(tmp: Path) -> Path:
