@@ -157,6 +157,7 @@ class MjcfVisual:
             if int(m.geom_bodyid[g]) == 0:
                 continue  # world geoms: the floor and the scenery
             kind = int(m.geom_type[g])
+            mesh: trimesh.Trimesh | None
             if kind == mj.mjtGeom.mjGEOM_MESH:
                 k = int(m.geom_dataid[g])
                 v0, nv = int(m.mesh_vertadr[k]), int(m.mesh_vertnum[k])
