@@ -306,3 +306,12 @@ def test_strings_from_the_log_are_escaped_in_the_panel(app, tmp_path):
     note = app.playback_panel.notes.content
     assert "<img" not in note and "&lt;img" in note
     app.close_playback()
+    from ecmp_viz.analysis.events import Event
+    from server.autopsy_view import events_html, unusable_markdown
+    from server.sources import Unusable
+
+    html = events_html(
+        [Event(evil, "tilting", 0.1, 0.3, "cop", "wrench")], 0, 1, 0.2, ("cop", evil, 0.1)
+    )
+    assert "<img" not in html and "&lt;img" in html
+    assert "<img" not in unusable_markdown([Unusable(1, 0.1, evil)], 3)
