@@ -7,9 +7,6 @@ URDF; the importer itself uses pinocchio only.
 from __future__ import annotations
 
 import json
-import re
-import sysconfig
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,41 +17,14 @@ from loaders.rollout import import_rollout
 
 mujoco = pytest.importorskip("mujoco")
 
-TALOS = (
-    Path(sysconfig.get_paths()["purelib"])
-    / "cmeel.prefix/share/example-robot-data/robots/talos_data/robots"
-    / "talos_reduced_box.urdf"
-)
-FEET = {"left_foot": {"frame": "leg_left_6_link"}, "right_foot": {"frame": "leg_right_6_link"}}
-DT = 0.002
+from talos_sim import DT, FEET, TALOS, talos_mujoco_model  # noqa: E402
+
 T = 300
 PUSH = slice(100, 150)
 
 
 def _mujoco_model():
-    txt = TALOS.read_text()
-    txt = re.sub(r"<!--.*?-->", "", txt, flags=re.S)
-    txt = re.sub(r"<visual>.*?</visual>", "", txt, flags=re.S)
-    txt = re.sub(r"<collision>(?:(?!</collision>).)*<mesh.*?</collision>", "", txt, flags=re.S)
-    txt = re.sub(r"<(gazebo|transmission).*?</\1>", "", txt, flags=re.S)
-    txt = txt.replace(
-        "</robot>", '<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco></robot>'
-    )
-    spec = mujoco.MjSpec.from_string(txt)
-    spec.worldbody.first_body().add_freejoint()
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1])
-    for j in spec.joints:
-        if j.type != mujoco.mjtJoint.mjJNT_FREE:
-            spec.add_actuator(
-                trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                target=j.name,
-                gainprm=[800] + [0] * 9,
-                biasprm=[0, -800, -40] + [0] * 7,
-                biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-            )
-    m = spec.compile()
-    m.opt.timestep = DT
-    return m
+    return talos_mujoco_model(mujoco)
 
 
 @pytest.fixture(scope="module")

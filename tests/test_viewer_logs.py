@@ -1,7 +1,7 @@
 """The viewer opens other robots' logs: usable frames, the log's own robot, notes, the autopsy.
 
 A Talos rollout is simulated in MuJoCo here and imported with our importer
-(tests/viewer_logs_data.py); an MJCF log and a log whose model is gone are
+(tests/talos_sim.py); an MJCF log and a log whose model is gone are
 written directly. The checks use independent truth: the link names and mesh
 files parsed from the URDF with ElementTree, the MJCF body poses from the
 hinge's rotation by hand, the support polygon's geometry for the capture margin.
@@ -23,7 +23,7 @@ from loaders.writer import LogWriter
 from server.sources import frames_from_log
 
 mujoco = pytest.importorskip("mujoco")
-from viewer_logs_data import TALOS, talos_log  # noqa: E402
+from talos_sim import TALOS, talos_log  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
 

@@ -1,7 +1,7 @@
 """An imported Talos log in a real headless browser: Talos's meshes and the sets at its feet.
 
 The Talos rollout (pushed forward 600 N for 0.1 s, it tips over its toes and falls) is
-simulated in MuJoCo and imported (tests/viewer_logs_data.py), then opened from
+simulated in MuJoCo and imported (tests/talos_sim.py), then opened from
 the page's "log" dropdown. Pixels decide: the robot layer and the feasible-set
 layer each change the picture where they should. Set ECMP_VIZ_SHOTS=docs/img to
 refresh the README picture ``playback_talos.png``.
@@ -22,7 +22,7 @@ PIL_Image = pytest.importorskip("PIL.Image")
 sync_api = pytest.importorskip("playwright.sync_api")
 pytest.importorskip("mujoco")
 
-from viewer_logs_data import TALOS, talos_log  # noqa: E402
+from talos_sim import TALOS, talos_log  # noqa: E402
 
 from server.headless import CHROMIUM, launch_context  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""Logs of other robots for the viewer tests: a Talos rollout simulated in MuJoCo and imported.
+"""Talos (example-robot-data) in MuJoCo for the tests: the model, a pushed rollout, its log.
 
 The simulation follows tests/test_import_rollout.py (Talos from
 example-robot-data, PD stand, a push on the base, contact forces summed per
@@ -23,7 +23,8 @@ FEET = {"left_foot": {"frame": "leg_left_6_link"}, "right_foot": {"frame": "leg_
 DT = 0.002
 
 
-def _mujoco_model(mujoco):
+def talos_mujoco_model(mujoco):
+    """Talos's URDF as a MuJoCo model: boxes for feet, free base, PD position actuators."""
     txt = TALOS.read_text()
     txt = re.sub(r"<!--.*?-->", "", txt, flags=re.S)
     txt = re.sub(r"<visual>.*?</visual>", "", txt, flags=re.S)
@@ -53,7 +54,7 @@ def talos_rollout_npz(out: Path, steps: int, push_N: float, push: slice) -> Path
     """Simulate Talos standing and pushed along +x; write the rollout ``.npz``."""
     import mujoco
 
-    m = _mujoco_model(mujoco)
+    m = talos_mujoco_model(mujoco)
     d = mujoco.MjData(m)
     feet = [m.body("leg_left_6_link").id, m.body("leg_right_6_link").id]
     base = m.body("base_link").id
