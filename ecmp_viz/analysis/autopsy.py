@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ecmp_viz.analysis.capture import capture_margin
+from ecmp_viz.analysis.capture import ankle_height, capture_margin
 from ecmp_viz.analysis.contact_state import ContactState
 from ecmp_viz.analysis.events import GAP_S, PERSIST_S, Event, contact_events, runs
 from ecmp_viz.analysis.limiting import limiting_constraint
@@ -175,14 +175,15 @@ def _scaled(c: SurfaceContact, sx: float, sy: float) -> SurfaceContact:
 
 def rescue_for(frame: Frame, xi_xy: np.ndarray, constraint: str | None, contact: str | None):
     """What keeps ξ_xy in the ankle set of ``frame`` (module docstring); units in the keys."""
-    m0 = capture_margin(frame, xi_xy)
+    z_a = ankle_height(frame)
+    m0 = capture_margin(frame, xi_xy, e_z=z_a)
     out: dict[str, object] = {
         "capture_margin_m": m0,
         "step_distance_m": None if m0 is None else max(0.0, -m0),
     }
 
     def inside(fr: Frame) -> bool:
-        m = capture_margin(fr, xi_xy)
+        m = capture_margin(fr, xi_xy, e_z=z_a)
         return m is not None and m >= 0.0
 
     if constraint in ("friction", "torsion_upper", "torsion_lower"):
@@ -287,7 +288,10 @@ def autopsy_from(
         elif lost is not None and frame_at is not None:
             got = frame_at(lost)
             if got is not None:
-                lim = limiting_constraint(got[0].replace(e_z=0.0, tau_c=np.zeros(3)), got[1])
+                fr = got[0]
+                lim = limiting_constraint(
+                    fr.replace(e_z=ankle_height(fr), tau_c=np.zeros(3)), got[1]
+                )
                 cause = {"constraint": lim.constraint, "contact": lim.contact, "t_s": lost}
                 extra["cause_basis"] = "capture_loss"
         extra["last_safe_s"] = None if t_safe == -math.inf else t_safe

@@ -6,8 +6,8 @@ outside it, ξ diverges from every feasible eCMP. The **capture margin** is the
 signed distance of ξ_xy to F, POSITIVE inside (the margin left), negative
 outside (the distance a step or a larger set must cover):
 
-- the **ankle** margin uses F at e_z = 0, τ_c = 0 (sec. 5.1.1, no hip or height
-  strategy);
+- the **ankle** margin uses F at e_z = 0 above the ground (:func:`ankle_height`)
+  and τ_c = 0 (sec. 5.1.1, no hip or height strategy);
 - the **modulated** margin uses F at the realised e_z and τ_c (what the robot's
   own hip and height modulation made available).
 
@@ -26,11 +26,40 @@ from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import project_kinds
 
 
+def nearest_on_boundary(polygon: np.ndarray, p: np.ndarray) -> tuple[float, int, float, bool]:
+    """(distance, edge index i, parameter t on edge i→i+1, p inside) for a CCW polygon.
+
+    Vectorised over the edges; a polygon of one vertex is a point, of two a segment.
+    """
+    V = np.asarray(polygon, float)
+    W = np.roll(V, -1, axis=0)
+    ab = W - V
+    den = np.einsum("ij,ij->i", ab, ab)
+    ap = p - V
+    t = np.clip(np.einsum("ij,ij->i", ap, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    t = np.where(den > 0, t, 0.0)
+    d = np.linalg.norm(ap - t[:, None] * ab, axis=1)
+    i = int(np.argmin(d))
+    inside = len(V) >= 3 and bool(np.all(ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0] >= 0.0))
+    return float(d[i]), i, float(t[i]), inside
+
+
 def margin_in_polygon(polygon: np.ndarray | None, xi_xy: np.ndarray) -> float | None:
     """Signed distance of ``xi_xy`` to a CCW polygon, positive inside [m]; None if empty."""
     if polygon is None or len(polygon) == 0:
         return None
-    return -float(poly.signed_distance(np.asarray(xi_xy, float)[:2], polygon))
+    d, _i, _t, inside = nearest_on_boundary(polygon, np.asarray(xi_xy, float)[:2])
+    return d if inside else -d
+
+
+def ankle_height(frame: Frame) -> float:
+    """The section height of the ankle set: the mean height of the surface contacts [m].
+
+    This is e_z = 0 above the ground under the feet (0 on flat ground at z = 0; the
+    controller's nominal e_z on a wedge); point contacts (hands) do not count.
+    """
+    zs = [float(c.position[2]) for c in frame.contacts if c.kind == "surface"]
+    return float(np.mean(zs)) if zs else 0.0
 
 
 def capture_set(

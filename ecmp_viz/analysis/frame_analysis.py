@@ -13,7 +13,8 @@ A pure function of one frame (DESIGN.md: batches parallelise trivially):
   the one definition): family and contact active at the point of the feasible
   set nearest the probe (e_nom of eq. 63 when logged, else the DCM ξ);
 - the **capture margins** (:mod:`ecmp_viz.analysis.capture`): signed distance of
-  ξ_xy to the ankle set (e_z = 0, τ_c = 0) and to the modulated set, positive inside;
+  ξ_xy to the ankle set (e_z = 0 above the ground under the feet, τ_c = 0) and to
+  the modulated set, positive inside;
 - the strategy phase: the controller's when logged, otherwise inferred
   (per frame here; :mod:`ecmp_viz.analysis.robust` adds hysteresis over the log).
 """
@@ -24,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ecmp_viz.analysis.capture import capture_set, margin_in_polygon
+from ecmp_viz.analysis.capture import ankle_height, capture_set, margin_in_polygon
 from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
@@ -247,10 +248,11 @@ def analyze_frame(
     cap_ankle = cap_mod = None
     xi = None if inp.xi is None else np.asarray(inp.xi, float)
     if autopsy and xi is not None and fr.contacts:
-        at_rest = ref_frame.e_z == 0.0 and not np.any(ref_frame.tau_c)
+        z_a = ankle_height(fr)
+        at_rest = abs(ref_frame.e_z - z_a) < 1e-9 and not np.any(ref_frame.tau_c)
         ankle0 = (ankle if ankle is not None else feasible) if at_rest else None
         if ankle0 is None:
-            ankle0 = capture_set(fr, constraints=constraints)
+            ankle0 = capture_set(fr, e_z=z_a, constraints=constraints)
         cap_ankle = margin_in_polygon(ankle0, xi)
         cap_mod = margin_in_polygon(feasible, xi)
     phase = (

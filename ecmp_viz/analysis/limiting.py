@@ -34,7 +34,7 @@ import highspy
 import numpy as np
 from scipy.sparse import csc_matrix
 
-from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import GRAVITY, Frame
 from ecmp_viz.geometry.projection import new_highs
@@ -77,78 +77,79 @@ class Limiting:
 
 def _nearest_and_normal(polygon: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """Nearest boundary point q of a CCW polygon to p and the outward direction there."""
+    d, i, t, inside = nearest_on_boundary(polygon, p)
     k = len(polygon)
-    best = (np.inf, polygon[0], None, False)
-    for i in range(k):
-        a, b = polygon[i], polygon[(i + 1) % k]
-        ab = b - a
-        den = float(ab @ ab)
-        t = 0.0 if den == 0.0 else float(np.clip((p - a) @ ab / den, 0.0, 1.0))
-        q = a + t * ab
-        d = float(np.linalg.norm(p - q))
-        if d < best[0]:
-            nrm = None if den == 0.0 or k < 3 else np.array([ab[1], -ab[0]]) / np.sqrt(den)
-            interior = 1e-9 < t < 1.0 - 1e-9
-            best = (d, q, nrm, interior)
-    d, q, edge_n, interior = best
-    inside = k >= 3 and poly.contains(polygon, p)
+    a, b = polygon[i], polygon[(i + 1) % k]
+    ab = b - a
+    den = float(ab @ ab)
+    q = a + t * ab
+    edge_n = None if den == 0.0 or k < 3 else np.array([ab[1], -ab[0]]) / np.sqrt(den)
+    interior = 1e-9 < t < 1.0 - 1e-9
     if not inside and d > 1e-12 and not (interior and edge_n is not None):
         return q, (p - q) / d  # at a vertex: a direction of its normal cone
     return q, edge_n  # on an edge: its outward normal (the whole edge is the support)
 
 
-def support_duals(
-    P: WrenchPolyhedron, n: np.ndarray, b: np.ndarray | None = None
-) -> tuple[float, np.ndarray, np.ndarray] | None:
-    """Solve max n·(E w) s.t. A w <= b, C w = d (HiGHS simplex).
+class SupportLP:
+    """max n·(E w) s.t. A w <= b, C w = d with HiGHS' interior point (no crossover).
 
-    Returns (optimal value, w, duals of A's rows); ``b`` overrides P.b.
-
-    Rows are normalised for the solver and its duals mapped back to the original
-    rows (y_i = y'_i / ‖row_i‖). None when the LP is not solved to optimality.
+    The interior-point solution lies in the relative interior of the optimal faces
+    (strict complementarity), so every row that limits the support along a whole
+    edge carries a dual, not just the ones of one vertex. Rows are normalised for the
+    solver and the duals mapped back to the original rows (y_i = y'_i / ‖row_i‖).
+    The model is built once; :meth:`solve` may change the right-hand side b.
     """
-    E = P.E
-    nE = float(np.abs(E).max()) if E.size else 1.0
-    scale = 1.0 / nE if nE > 0 else 1.0  # w = scale · u
-    A = P.A * scale
-    nu = np.linalg.norm(A, axis=1)
-    nu[nu == 0] = 1.0
-    A, b = A / nu[:, None], (P.b if b is None else b) / nu
-    C = P.C * scale
-    en = np.linalg.norm(C, axis=1)
-    en[en == 0] = 1.0
-    C, d = C / en[:, None], P.d / en
-    M = np.vstack([A, C])
-    inf = highspy.kHighsInf
-    h = new_highs()
-    # Interior point without crossover: the solution lies in the relative interior
-    # of the optimal faces (strict complementarity), so every row that limits the
-    # support along a whole edge carries a dual, not just the ones of one vertex.
-    h.setOptionValue("solver", "ipm")
-    h.setOptionValue("run_crossover", "off")
-    lp = highspy.HighsLp()
-    N = E.shape[1]
-    lp.num_col_, lp.num_row_ = N, M.shape[0]
-    lp.col_cost_ = (n @ E) * scale
-    lp.col_lower_, lp.col_upper_ = np.full(N, -inf), np.full(N, inf)
-    lp.row_lower_ = np.concatenate([np.full(len(b), -inf), d])
-    lp.row_upper_ = np.concatenate([b, d])
-    S = csc_matrix(M)
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = S.indptr, S.indices, S.data
-    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = N, M.shape[0]
-    lp.sense_ = highspy.ObjSense.kMaximize
-    h.passModel(lp)
-    h.run()
-    if h.getModelStatus() not in (
-        highspy.HighsModelStatus.kOptimal,
-        highspy.HighsModelStatus.kUnknown,  # IPM without crossover may not certify
-    ):
-        return None
-    sol = h.getSolution()
-    w = np.asarray(sol.col_value, float) * scale
-    y = np.asarray(sol.row_dual, float)[: len(b)] / nu
-    return float(n @ (P.E @ w)), w, y
+
+    def __init__(self, P: WrenchPolyhedron, n: np.ndarray) -> None:
+        E = P.E
+        nE = float(np.abs(E).max()) if E.size else 1.0
+        self.scale = 1.0 / nE if nE > 0 else 1.0  # w = scale · u
+        A = P.A * self.scale
+        nu = np.linalg.norm(A, axis=1)
+        nu[nu == 0] = 1.0
+        self.nu = nu
+        C = P.C * self.scale
+        en = np.linalg.norm(C, axis=1)
+        en[en == 0] = 1.0
+        C, d = C / en[:, None], P.d / en
+        M = np.vstack([A / nu[:, None], C])
+        inf = highspy.kHighsInf
+        h = new_highs()
+        h.setOptionValue("solver", "ipm")
+        h.setOptionValue("run_crossover", "off")
+        lp = highspy.HighsLp()
+        N = E.shape[1]
+        m = len(P.b)
+        lp.num_col_, lp.num_row_ = N, M.shape[0]
+        lp.col_cost_ = (n @ E) * self.scale
+        lp.col_lower_, lp.col_upper_ = np.full(N, -inf), np.full(N, inf)
+        lp.row_lower_ = np.concatenate([np.full(m, -inf), d])
+        lp.row_upper_ = np.concatenate([P.b / nu, d])
+        S = csc_matrix(M)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_, lp.a_matrix_.index_ = S.indptr, S.indices
+        lp.a_matrix_.value_ = S.data
+        lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = N, M.shape[0]
+        lp.sense_ = highspy.ObjSense.kMaximize
+        h.passModel(lp)
+        self._h, self._P, self._n, self._m = h, P, n, m
+        self._idx = np.arange(m, dtype=np.int32)
+        self._lower = np.full(m, -inf)
+
+    def solve(self, b: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """(optimal value, w, duals of A's rows), or None when not solved."""
+        if b is not None:
+            self._h.changeRowsBounds(self._m, self._idx, self._lower, b / self.nu)
+        self._h.run()
+        if self._h.getModelStatus() not in (
+            highspy.HighsModelStatus.kOptimal,
+            highspy.HighsModelStatus.kUnknown,  # IPM without crossover may not certify
+        ):
+            return None
+        sol = self._h.getSolution()
+        w = np.asarray(sol.col_value, float) * self.scale
+        y = np.asarray(sol.row_dual, float)[: self._m] / self.nu
+        return float(self._n @ (self._P.E @ w)), w, y
 
 
 def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.ndarray, list[int]]:
@@ -209,7 +210,7 @@ def _group_of(frame: Frame, P: WrenchPolyhedron, owner: list[int], i: int) -> tu
 def _sensitivities(
     frame: Frame,
     P: WrenchPolyhedron,
-    n: np.ndarray,
+    lp: SupportLP,
     h0: float,
     scales: np.ndarray,
     owner: list[int],
@@ -221,7 +222,7 @@ def _sensitivities(
     rows = [_group_of(frame, P, owner, i) for i in range(len(P.b))]
     for g in groups:
         mask = np.array([r == g for r in rows])
-        sol = support_duals(P, n, P.b + RELAX_EPS * scales * mask)
+        sol = lp.solve(P.b + RELAX_EPS * scales * mask)
         if sol is not None and sol[0] - h0 > GAIN_MIN_M:
             out[g] = (sol[0] - h0) / RELAX_EPS
     return out
@@ -253,11 +254,13 @@ def limiting_constraint(
     if len(polygon) == 0:
         return Limiting()
     p = np.asarray(probe_xy, float)[:2]
-    margin = -float(poly.signed_distance(p, polygon))
+    margin = margin_in_polygon(polygon, p)
+    assert margin is not None  # polygon is not empty
     q, n = _nearest_and_normal(polygon, p)
     if n is None:
         return Limiting(margin_m=margin, nearest_xy=q)
-    sol = support_duals(P, n)
+    lp = SupportLP(P, n)
+    sol = lp.solve()
     if sol is None:
         return Limiting(margin_m=margin, nearest_xy=q)
     h0, w, y = sol
@@ -272,25 +275,34 @@ def limiting_constraint(
         g = _group_of(frame, P, owner, i)
         sums[g] = sums.get(g, 0.0) + float(weight[i])
     big = {g: v for g, v in sums.items() if v >= MAJOR_SHARE * max(sums.values())}
-    if len({g[0] for g in big}) > 1:  # several families: measure each one's own effect
-        gains = _sensitivities(frame, P, n, h0, scales, owner, big)
-        if gains:
-            sums = gains
+    pick = big
+    fams = {g[0] for g in big}
+    if len(fams) > 1:  # several families: measure each one's own effect
+        best: dict[str, tuple[str, str]] = {}  # one group per family (its largest) suffices
+        for g, _v in sorted(big.items(), key=lambda kv: -kv[1]):
+            best.setdefault(g[0], g)
+        gains = _sensitivities(frame, P, lp, h0, scales, owner, {g: big[g] for g in best.values()})
+        real = {g: v for g, v in gains.items() if g[0] not in ("unilateral", "point_limits")}
+        if real or gains:
+            fam = max(real or gains, key=lambda g: (real or gains)[g])[0]
         else:  # jointly limiting only (a foot corner): the primary family first
-            sums = {
-                g: v
-                for g, v in big.items()
-                if g[0] == min((g_[0] for g_ in big), key=PRIORITY.index)
-            }
-    total = sum(sums.values())
+            fam = min(fams, key=PRIORITY.index)
+        pick = {g: v for g, v in big.items() if g[0] == fam}
     order = {c.name: i for i, c in enumerate(frame.contacts)}
-    # largest first; within 1 % (symmetric double stance) the frame's contact order
-    vmax = max(sums.values())
-    ranked = sorted(
-        sums.items(),
-        key=lambda kv: (-round(kv[1] / vmax, 2), PRIORITY.index(kv[0][0]), order[kv[0][1]]),
-    )
-    active = tuple((k, c, v / total) for (k, c), v in ranked)
-    family = [a for a in active if a[0] not in ("unilateral", "point_limits")]
-    top = family[0] if family else active[0]
+
+    def ranked(d: dict[tuple[str, str], float]) -> list[tuple[tuple[str, str], float]]:
+        # largest first; within 1 % (symmetric double stance) the frame's contact order
+        vmax = max(d.values())
+        return sorted(
+            d.items(),
+            key=lambda kv: (-round(kv[1] / vmax, 2), PRIORITY.index(kv[0][0]), order[kv[0][1]]),
+        )
+
+    total = sum(sums.values())
+    active = tuple((k, c, v / total) for (k, c), v in ranked(sums))
+    cands = [g for g, _v in ranked(pick)]
+    family = [g for g in cands if g[0] not in ("unilateral", "point_limits")]
+    if not family and pick is big:
+        family = [g for g, _v in ranked(sums) if g[0] not in ("unilateral", "point_limits")]
+    top = family[0] if family else cands[0]
     return Limiting(constraint=top[0], contact=top[1], margin_m=margin, nearest_xy=q, active=active)
