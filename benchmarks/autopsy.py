@@ -4,7 +4,8 @@ For each log, ``loaders.analyze.analyze_log`` runs alternately with
 ``autopsy=False`` (the baseline: sets, realised eCMP, phases, summary, report;
 no contact states, capture margins, limiting-constraint LP or autopsy) and
 ``autopsy=True``, ``--rounds`` times each, in this process (``workers=1``, so
-the machine's other load affects both alike); medians and the ratio are printed.
+the machine's other load affects both alike); medians of the process CPU time
+and the ratio are printed.
 
 Logs: the bundled demo logs (100 Hz, every frame analysed: ``rate=None``) and a
 synthetic 1 kHz log (``loaders.synthetic``, 5 s; sets at 100 Hz, contact states
@@ -38,9 +39,10 @@ def _synthetic(path: Path, ticks: int) -> Path:
 
 
 def _time(log: Path, out: Path, rate: float | None, autopsy: bool) -> float:
-    t0 = time.perf_counter()
+    """CPU seconds of this process (workers=1): less sensitive to other jobs than wall time."""
+    t0 = time.process_time()
     analyze_log(log, out, rate_hz=rate, workers=1, autopsy=autopsy)
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def main() -> None:

@@ -258,11 +258,12 @@ def autopsy_from(
     ft = np.asarray(frame_t_s, float)
     t_fall, rule = fall_time(t, com_z, base_quat_wxyz)
     fell = t_fall is not None
+    t_end = math.inf if t_fall is None else t_fall
     events = contact_events(t, states)
-    sats = [e for e in events if e.event != "lifting" and (not fell or e.t_start_s <= t_fall)]
+    sats = [e for e in events if e.event != "lifting" and e.t_start_s <= t_end]
     first = _sat(sats[0]) if sats else None
     cm = list(capture_ankle_m)
-    valid = [m for m, tt in zip(cm, ft) if m is not None and (not fell or tt <= t_fall)]
+    valid = [m for m, tt in zip(cm, ft) if m is not None and tt <= t_end]
     cm_min = float(min(valid)) if valid else None
     lost = _capture_lost(ft, np.array(cm, dtype=object), t_fall)
     cause: dict[str, object] = {"constraint": None, "contact": None, "t_s": None}
@@ -277,7 +278,7 @@ def autopsy_from(
         sat_any = np.zeros(len(t), bool)
         for st in states.values():
             sat_any |= np.array([s.saturated and not s.lifting for s in st], bool)
-        safe = cap_ok & ~sat_any & (t <= t_fall)
+        safe = cap_ok & ~sat_any & (t <= t_end)
         t_safe = float(t[np.flatnonzero(safe)[-1]]) if safe.any() else -math.inf
         cands = [e for e in sats if e.t_end_s > t_safe]
         if cands:
@@ -295,10 +296,11 @@ def autopsy_from(
                 cause = {"constraint": lim.constraint, "contact": lim.contact, "t_s": lost}
                 extra["cause_basis"] = "capture_loss"
         extra["last_safe_s"] = None if t_safe == -math.inf else t_safe
-        extra["cause_lead_s"] = None if cause["t_s"] is None else t_fall - float(cause["t_s"])
-        extra["capture_lead_s"] = None if lost is None else t_fall - lost
+        t_c = cause["t_s"]
+        extra["cause_lead_s"] = None if not isinstance(t_c, float) else t_end - t_c
+        extra["capture_lead_s"] = None if lost is None else t_end - lost
         if frame_at is not None:
-            rescue = _rescue(ft, cm, lost, t_fall, cause, frame_at)
+            rescue = _rescue(ft, cm, lost, t_end, cause, frame_at)
     return Autopsy(
         fell=fell,
         fall_time_s=t_fall,
@@ -326,6 +328,6 @@ def _rescue(ft, cm, lost, t_fall, cause, frame_at: FrameAt) -> dict[str, object]
     if got is None:
         return {}
     fr, xi = got
-    out = {"t_s": float(ft[j])}
+    out: dict[str, object] = {"t_s": float(ft[j])}
     out.update(rescue_for(fr, xi, cause.get("constraint"), cause.get("contact")))  # type: ignore[arg-type]
     return out

@@ -17,6 +17,7 @@ the horizontal plane (``geometry.sets.project_kinds``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 
 import numpy as np
@@ -24,6 +25,7 @@ import numpy as np
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import project_kinds
+from ecmp_viz.geometry.wrench import WrenchPolyhedron
 
 
 def nearest_on_boundary(polygon: np.ndarray, p: np.ndarray) -> tuple[float, int, float, bool]:
@@ -60,6 +62,15 @@ def ankle_height(frame: Frame) -> float:
     """
     zs = [float(c.position[2]) for c in frame.contacts if c.kind == "surface"]
     return float(np.mean(zs)) if zs else 0.0
+
+
+def at_section(
+    P: WrenchPolyhedron, frame: Frame, e_z: float, tau_c: np.ndarray
+) -> WrenchPolyhedron:
+    """The polyhedron of ``frame`` at another (e_z, τ_c): only d of eqs. (58)-(59) changes."""
+    k = frame.b**2 / frame.mass
+    d = np.concatenate([[(frame.com[2] - e_z) / k], np.asarray(tau_c, float)])
+    return dataclasses.replace(P, d=d)
 
 
 def capture_set(

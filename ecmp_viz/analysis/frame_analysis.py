@@ -25,13 +25,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ecmp_viz.analysis.capture import ankle_height, capture_set, margin_in_polygon
+from ecmp_viz.analysis.capture import ankle_height, at_section, margin_in_polygon
 from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.frame import GRAVITY, Frame
-from ecmp_viz.geometry.sets import compute_sets, project_kinds, recovering_set
-from ecmp_viz.geometry.wrench import com_wrench_matrix
+from ecmp_viz.geometry.sets import (
+    compute_sets,
+    project_kinds,
+    project_polyhedron,
+    recovering_set,
+)
+from ecmp_viz.geometry.wrench import build_wrench_polyhedron, com_wrench_matrix
 
 #: |τ_c| above which an un-instrumented log is said to use the hip strategy [N·m].
 HIP_TORQUE_NM = 5.0
@@ -238,21 +243,24 @@ def analyze_frame(
         in_feasible = bool(dist <= INSIDE_TOL_M)
     probe = _probe(inp, e_real)
     lim = Limiting()
-    if autopsy and probe is not None and fr.contacts:
+    P_ref = build_wrench_polyhedron(ref_frame, constraints) if autopsy and fr.contacts else None
+    if P_ref is not None and probe is not None:
         lim = limiting_constraint(
             ref_frame,
             probe,
             constraints=constraints,
             polygon=ankle if ankle is not None else feasible,
+            polyhedron=P_ref,
         )
     cap_ankle = cap_mod = None
     xi = None if inp.xi is None else np.asarray(inp.xi, float)
-    if autopsy and xi is not None and fr.contacts:
+    if P_ref is not None and xi is not None:
         z_a = ankle_height(fr)
         at_rest = abs(ref_frame.e_z - z_a) < 1e-9 and not np.any(ref_frame.tau_c)
         ankle0 = (ankle if ankle is not None else feasible) if at_rest else None
-        if ankle0 is None:
-            ankle0 = capture_set(fr, e_z=z_a, constraints=constraints)
+        if ankle0 is None:  # the same rows, other equalities (e_z = ground, τ_c = 0)
+            P_a = at_section(P_ref, ref_frame, z_a, np.zeros(3))
+            ankle0 = project_polyhedron(ref_frame.replace(e_z=z_a, tau_c=np.zeros(3)), P_a).vertices
         cap_ankle = margin_in_polygon(ankle0, xi)
         cap_mod = margin_in_polygon(feasible, xi)
     phase = (

@@ -139,7 +139,9 @@ class SupportLP:
     def solve(self, b: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(optimal value, w, duals of A's rows), or None when not solved."""
         if b is not None:
-            self._h.changeRowsBounds(self._m, self._idx, self._lower, b / self.nu)
+            self._h.changeRowsBounds(  # type: ignore[attr-defined]  # not in highspy's stubs
+                self._m, self._idx, self._lower, b / self.nu
+            )
         self._h.run()
         if self._h.getModelStatus() not in (
             highspy.HighsModelStatus.kOptimal,
@@ -234,6 +236,7 @@ def limiting_constraint(
     *,
     constraints: Iterable[str] | None = None,
     polygon: np.ndarray | None = None,
+    polyhedron: WrenchPolyhedron | None = None,
 ) -> Limiting:
     """The family and contact active at the point of F nearest ``probe_xy`` (module doc).
 
@@ -242,13 +245,14 @@ def limiting_constraint(
         probe_xy: the probe [m] (e_nom, else ξ).
         constraints: the kinds in F (None: all four).
         polygon: F if already computed (saves a projection), CCW (K, 2).
+        polyhedron: ``build_wrench_polyhedron(frame, constraints)`` if already built.
 
     Returns:
         a :class:`Limiting`; all None when the frame has no contact or F is empty.
     """
     if not frame.contacts:
         return Limiting()
-    P = build_wrench_polyhedron(frame, constraints)
+    P = build_wrench_polyhedron(frame, constraints) if polyhedron is None else polyhedron
     if polygon is None:
         polygon = project_polyhedron(frame, P).vertices
     if len(polygon) == 0:
@@ -272,22 +276,24 @@ def limiting_constraint(
     tol = ACTIVE_REL * float(weight.max())
     sums: dict[tuple[str, str], float] = {}
     for i in np.flatnonzero(weight > tol):
-        g = _group_of(frame, P, owner, i)
+        g = _group_of(frame, P, owner, int(i))
         sums[g] = sums.get(g, 0.0) + float(weight[i])
     big = {g: v for g, v in sums.items() if v >= MAJOR_SHARE * max(sums.values())}
     pick = big
     fams = {g[0] for g in big}
     if len(fams) > 1:  # several families: measure each one's own effect
-        best: dict[str, tuple[str, str]] = {}  # one group per family (its largest) suffices
+        # one group per family (its largest) suffices; the two heaviest families are compared
+        best: dict[str, tuple[str, str]] = {}
         for g, _v in sorted(big.items(), key=lambda kv: -kv[1]):
-            best.setdefault(g[0], g)
+            if len(best) < 2 or g[0] in best:
+                best.setdefault(g[0], g)
         gains = _sensitivities(frame, P, lp, h0, scales, owner, {g: big[g] for g in best.values()})
         real = {g: v for g, v in gains.items() if g[0] not in ("unilateral", "point_limits")}
         if real or gains:
             fam = max(real or gains, key=lambda g: (real or gains)[g])[0]
         else:  # jointly limiting only (a foot corner): the primary family first
             fam = min(fams, key=PRIORITY.index)
-        pick = {g: v for g, v in big.items() if g[0] == fam}
+        pick = {g: v for g, v in big.items() if g[0] == fam} or big
     order = {c.name: i for i, c in enumerate(frame.contacts)}
 
     def ranked(d: dict[tuple[str, str], float]) -> list[tuple[tuple[str, str], float]]:
