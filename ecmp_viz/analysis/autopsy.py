@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ecmp_viz.analysis.capture import capture_margin
+from ecmp_viz.analysis.capture import ankle_height, capture_margin
 from ecmp_viz.analysis.contact_state import ContactState
 from ecmp_viz.analysis.events import GAP_S, PERSIST_S, Event, contact_events, runs
 from ecmp_viz.analysis.limiting import limiting_constraint
@@ -175,14 +175,15 @@ def _scaled(c: SurfaceContact, sx: float, sy: float) -> SurfaceContact:
 
 def rescue_for(frame: Frame, xi_xy: np.ndarray, constraint: str | None, contact: str | None):
     """What keeps ξ_xy in the ankle set of ``frame`` (module docstring); units in the keys."""
-    m0 = capture_margin(frame, xi_xy)
+    z_a = ankle_height(frame)
+    m0 = capture_margin(frame, xi_xy, e_z=z_a)
     out: dict[str, object] = {
         "capture_margin_m": m0,
         "step_distance_m": None if m0 is None else max(0.0, -m0),
     }
 
     def inside(fr: Frame) -> bool:
-        m = capture_margin(fr, xi_xy)
+        m = capture_margin(fr, xi_xy, e_z=z_a)
         return m is not None and m >= 0.0
 
     if constraint in ("friction", "torsion_upper", "torsion_lower"):
@@ -257,11 +258,12 @@ def autopsy_from(
     ft = np.asarray(frame_t_s, float)
     t_fall, rule = fall_time(t, com_z, base_quat_wxyz)
     fell = t_fall is not None
+    t_end = math.inf if t_fall is None else t_fall
     events = contact_events(t, states)
-    sats = [e for e in events if e.event != "lifting" and (not fell or e.t_start_s <= t_fall)]
+    sats = [e for e in events if e.event != "lifting" and e.t_start_s <= t_end]
     first = _sat(sats[0]) if sats else None
     cm = list(capture_ankle_m)
-    valid = [m for m, tt in zip(cm, ft) if m is not None and (not fell or tt <= t_fall)]
+    valid = [m for m, tt in zip(cm, ft) if m is not None and tt <= t_end]
     cm_min = float(min(valid)) if valid else None
     lost = _capture_lost(ft, np.array(cm, dtype=object), t_fall)
     cause: dict[str, object] = {"constraint": None, "contact": None, "t_s": None}
@@ -276,7 +278,7 @@ def autopsy_from(
         sat_any = np.zeros(len(t), bool)
         for st in states.values():
             sat_any |= np.array([s.saturated and not s.lifting for s in st], bool)
-        safe = cap_ok & ~sat_any & (t <= t_fall)
+        safe = cap_ok & ~sat_any & (t <= t_end)
         t_safe = float(t[np.flatnonzero(safe)[-1]]) if safe.any() else -math.inf
         cands = [e for e in sats if e.t_end_s > t_safe]
         if cands:
@@ -287,14 +289,18 @@ def autopsy_from(
         elif lost is not None and frame_at is not None:
             got = frame_at(lost)
             if got is not None:
-                lim = limiting_constraint(got[0].replace(e_z=0.0, tau_c=np.zeros(3)), got[1])
+                fr = got[0]
+                lim = limiting_constraint(
+                    fr.replace(e_z=ankle_height(fr), tau_c=np.zeros(3)), got[1]
+                )
                 cause = {"constraint": lim.constraint, "contact": lim.contact, "t_s": lost}
                 extra["cause_basis"] = "capture_loss"
         extra["last_safe_s"] = None if t_safe == -math.inf else t_safe
-        extra["cause_lead_s"] = None if cause["t_s"] is None else t_fall - float(cause["t_s"])
-        extra["capture_lead_s"] = None if lost is None else t_fall - lost
+        t_c = cause["t_s"]
+        extra["cause_lead_s"] = None if not isinstance(t_c, float) else t_end - t_c
+        extra["capture_lead_s"] = None if lost is None else t_end - lost
         if frame_at is not None:
-            rescue = _rescue(ft, cm, lost, t_fall, cause, frame_at)
+            rescue = _rescue(ft, cm, lost, t_end, cause, frame_at)
     return Autopsy(
         fell=fell,
         fall_time_s=t_fall,
@@ -322,6 +328,6 @@ def _rescue(ft, cm, lost, t_fall, cause, frame_at: FrameAt) -> dict[str, object]
     if got is None:
         return {}
     fr, xi = got
-    out = {"t_s": float(ft[j])}
+    out: dict[str, object] = {"t_s": float(ft[j])}
     out.update(rescue_for(fr, xi, cause.get("constraint"), cause.get("contact")))  # type: ignore[arg-type]
     return out
