@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ecmp_viz.analysis.autopsy import autopsy_from
-from ecmp_viz.analysis.capture import capture_margin
+from ecmp_viz.analysis.capture import ankle_height, capture_margin
 from ecmp_viz.analysis.contact_series import ContactTrack, track_states
 from ecmp_viz.analysis.events import EVENT_FLAGS, Event
 from ecmp_viz.geometry.contacts import Contact
@@ -43,14 +43,18 @@ EVENTS = tuple(EVENT_FLAGS)
 
 
 def capture_margin_ankle(scenario: Scenario) -> float | None:
-    """ξ's signed distance to the ankle feasible set (e_z = 0, τ_c = 0), positive inside [m].
+    """ξ's signed distance to the ankle feasible set, positive inside [m].
 
-    None without a DCM, without contacts or with an empty set (sec. 5.1.1).
+    The ankle set is the library's: e_z = 0 above the ground under the feet
+    (:func:`~ecmp_viz.analysis.capture.ankle_height`), τ_c = 0 (sec. 5.1.1). None
+    without a DCM, without contacts or with an empty set.
     """
     fr = scenario.frame
     if fr.dcm is None or not fr.contacts:
         return None
-    m = capture_margin(fr, fr.dcm[:2], e_z=0.0, tau_c=np.zeros(3), constraints=scenario.constraints)
+    m = capture_margin(
+        fr, fr.dcm[:2], e_z=ankle_height(fr), tau_c=np.zeros(3), constraints=scenario.constraints
+    )
     return None if m is None else float(m)
 
 
