@@ -13,17 +13,25 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
 from viser import uplot
 
+from ecmp_viz.analysis.events import Event
 from server import colors
+from server.autopsy_data import cause_of
+from server.autopsy_view import events_html, unusable_markdown, verdict_markdown
 from server.html import esc
 from server.md import md_text
 from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
 from server.whatif import nominal_ecmp
+
+if TYPE_CHECKING:
+    from server.log_robot import LogRobot
+    from server.sources import LoadedLog
 
 #: Colours of the phase timeline (unknown phases are grey).
 PHASE_COLORS: dict[str, colors.RGB] = {
@@ -41,17 +49,38 @@ _PLOT_HZ = 4.0
 
 @dataclass
 class PlaybackSession:
-    """A loaded sequence with its clock and sets cache."""
+    """A loaded sequence with its clock and sets cache.
+
+    Attributes:
+        log: the log it was read from (None: a sweep).
+        events: per-contact tilting/sliding/twisting/lifting events (the analysis
+            summary's, or the library's on the played frames).
+        cause: (constraint, contact, t_s) of the autopsy's cause, or None.
+    """
 
     name: str
     frames: list[PlaybackFrame]
     clock: Clock
     cache: SetsCache
+    log: LoadedLog | None = None
+    events: list[Event] = field(default_factory=list)
+    cause: tuple[str, str, float] | None = None
 
     @classmethod
-    def create(cls, name: str, frames: Sequence[PlaybackFrame]) -> PlaybackSession:
+    def create(
+        cls, name: str, frames: Sequence[PlaybackFrame], log: LoadedLog | None = None
+    ) -> PlaybackSession:
         fs = list(frames)
-        return cls(name=name, frames=fs, clock=Clock([f.t_s for f in fs]), cache=SetsCache(fs))
+        events = list(log.events) if log is not None and log.events is not None else []
+        return cls(
+            name=name,
+            frames=fs,
+            clock=Clock([f.t_s for f in fs]),
+            cache=SetsCache(fs),
+            log=log,
+            events=events,
+            cause=cause_of(None if log is None else log.autopsy),
+        )
 
 
 def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
@@ -85,9 +114,48 @@ def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
     )
 
 
+def _autopsy_text(info: dict[str, object]) -> str:
+    """Capture margin and saturated contacts of a frame ('' when unknown; escaped)."""
+    parts = []
+    cm = info.get("capture_margin_ankle_m")
+    if isinstance(cm, (int, float)):
+        where = "inside" if cm >= 0 else "**outside**"
+        parts.append(f"capture margin {cm * 100:+.1f} cm (ξ {where} the ankle set)")
+    sat = []
+    for s in info.get("contact_states") or []:  # type: ignore[union-attr]
+        flags = [
+            e
+            for e, on in (
+                ("tilting", s.get("tilting")),
+                ("sliding", s.get("sliding")),
+                ("twisting", s.get("twisting_upper") or s.get("twisting_lower")),
+                ("lifting", s.get("lifting")),
+            )
+            if on
+        ]
+        if flags:
+            sat.append(f"{md_text(s.get('contact', '?'))} {'+'.join(flags)}")
+    if sat:
+        parts.append("contacts: " + ", ".join(sat))
+    return ("  \n" + " · ".join(parts)) if parts else ""
+
+
 def _info_text(info: dict[str, object]) -> str:
-    """The analysis facts of a frame for the status line ('' when there are none)."""
+    """The analysis and autopsy facts of a frame for the status line ('' when none)."""
+    return _limiting_text(info) + _autopsy_text(info)
+
+
+def _limiting_text(info: dict[str, object]) -> str:
+    """The limiting constraint of a frame for the status line ('' when unknown)."""
     lim = info.get("limiting")
+    if isinstance(lim, dict):  # the one definition (ecmp_viz.analysis.limiting)
+        c, who = lim.get("constraint"), lim.get("contact")
+        if not c:
+            return ""
+        m = lim.get("margin_m")
+        where = "" if not isinstance(m, (int, float)) else f" (margin {m * 100:+.1f} cm)"
+        of = f" of {md_text(who)}" if who else ""
+        return f"  \nanalysis: limiting **{md_text(c)}**{of}{where}"
     if not lim:
         return ""
     d = info.get("limiting_distance")
@@ -110,6 +178,14 @@ def _info_text(info: dict[str, object]) -> str:
 def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
     t = np.array([f.t_s for f in frames])
     dxi = np.full(len(frames), np.nan)
+    cm = np.array(
+        [
+            float(v)
+            if isinstance(v := f.info.get("capture_margin_ankle_m"), (int, float))
+            else np.nan
+            for f in frames
+        ]
+    )
     ez = np.array([f.scenario.frame.e_z for f in frames])
     tau = np.array([f.scenario.frame.tau_c for f in frames])
     for i, f in enumerate(frames):
@@ -119,6 +195,8 @@ def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
     return {
         "t": t,
         "dxi": dxi,
+        "capture": cm,
+        "zero": np.zeros(len(frames)),
         "e_z": ez,
         "tau_x": tau[:, 0],
         "tau_y": tau[:, 1],
@@ -134,6 +212,7 @@ class PlaybackPanel:
         session: the loaded sequence.
         on_seek: called after the clock moved (scrubber, step); redraws.
         on_close: called by the "close playback" button.
+        robot: the log's own robot and what to say about it (None: the TORO model).
     """
 
     def __init__(
@@ -142,6 +221,7 @@ class PlaybackPanel:
         session: PlaybackSession,
         on_seek: Callable[[], None],
         on_close: Callable[[], None] | None = None,
+        robot: LogRobot | None = None,
     ) -> None:
         self.session = session
         self._on_seek = on_seek
@@ -150,8 +230,10 @@ class PlaybackPanel:
         n = len(clock)
         self.folder = gui.add_folder(f"Playback: {session.name}", order=0)
         with self.folder:
+            self.notes = gui.add_markdown(self._notes_markdown(robot))
             self.status = gui.add_markdown("")
             self.timeline = gui.add_html(_timeline_html(session.frames, clock.t))
+            self.events = gui.add_html(self._events_html(clock.t))
             self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
             self.play = gui.add_button("play", icon=viser.Icon.PLAYER_PLAY)
             self.steps = gui.add_button_group("step", ("|◀", "◀ 1", "1 ▶", "▶|"))
@@ -167,6 +249,26 @@ class PlaybackPanel:
         self._last_plot = 0.0
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
+
+    def _notes_markdown(self, robot: LogRobot | None) -> str:
+        """The robot line, its note and the unusable frames (escaped)."""
+        lines = []
+        if robot is not None:
+            lines.append(robot.summary)
+            if robot.note:
+                lines.append(robot.note)
+        log = self.session.log
+        if log is not None and log.autopsy:
+            lines.append(verdict_markdown(log.autopsy))
+        if log is not None:
+            u = unusable_markdown(log.unusable, log.picked)
+            if u:
+                lines.append(u)
+        return "\n\n".join(lines)
+
+    def _events_html(self, t: float) -> str:
+        fs = self.session.frames
+        return events_html(self.session.events, fs[0].t_s, fs[-1].t_s, t, self.session.cause)
 
     # --------------------------------------------------------------- control
     def _set_speed(self) -> None:
@@ -225,6 +327,7 @@ class PlaybackPanel:
         if force_plots or now - self._last_plot >= 1.0 / _PLOT_HZ or not c.playing:
             self._last_plot = now
             self.timeline.content = _timeline_html(self.session.frames, f.t_s)
+            self.events.content = self._events_html(f.t_s)
             self._move_plot_cursor(i)
 
     def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
@@ -249,7 +352,14 @@ class PlaybackPanel:
             ),
         ]
         if not np.isfinite(s["dxi"]).any():
-            specs = specs[1:]  # no DCM state in this sequence
+            # No desired DCM (imported logs): the capture margin takes the DCM error's place.
+            if np.isfinite(s["capture"]).any():
+                specs[0] = (
+                    "capture margin [m] (> 0: ξ inside the ankle set)",
+                    [("capture", "margin", colors.DCM), ("zero", "0", colors.GREY)],
+                )
+            else:
+                specs = specs[1:]  # no DCM in this sequence
         out = []
         for title, lines in specs:
             data = (
