@@ -38,7 +38,7 @@ def _pushes(log):
     from loaders.reader import LogReader
 
     with LogReader(log) as r:
-        s, _, _ = _series(r, 1)
+        s = _series(r, 1)[0]
     return push_events(s)
 
 
