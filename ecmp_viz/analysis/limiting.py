@@ -19,8 +19,10 @@ by the same *relative* amount ε as the contact-state margins
 relaxed to a_i·w <= ε s_i with s_i = (half-extent | μ~ | μ~(p_x + p_y)) · f_z,c
 for (cop | friction | torsion), and to n·f >= f_min − ε m g for unilaterality;
 the weight is y_i s_i. The limiting (family, contact) is the one of largest
-summed weight among the constraint families; only when no family row is
-active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
+summed weight among the constraint families (when the two heaviest families are
+within a factor CLOSE_SHARE, e.g. at a degenerate vertex, the family whose
+relaxation alone moves the support the most, by one LP each); only when no
+family row is active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
 point contact's own force limits). The per-constraint sets are not used: in
 multi-contact they are unbounded and say nothing about the combination.
 """
@@ -191,6 +193,9 @@ def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.nd
 
 #: Groups carrying at least this share of the largest weight are compared.
 MAJOR_SHARE = 0.1
+#: The dual weights decide unless the two heaviest families are within this factor;
+#: then each one's relaxation (one LP each) does.
+CLOSE_SHARE = 0.5
 #: Where families limit only jointly (their rows meet at a foot corner: the torsion
 #: rows of eqs. 6-9 contain the CoP diamond |p_x| + |p_y| <= p_x^max + p_y^max that
 #: touches the rectangle at its corners), the first of this order is reported.
@@ -281,7 +286,8 @@ def limiting_constraint(
     big = {g: v for g, v in sums.items() if v >= MAJOR_SHARE * max(sums.values())}
     pick = big
     fams = {g[0] for g in big}
-    if len(fams) > 1:  # several families: measure each one's own effect
+    fam_w = sorted((sum(v for g, v in big.items() if g[0] == f) for f in fams), reverse=True)
+    if len(fams) > 1 and fam_w[1] >= CLOSE_SHARE * fam_w[0]:  # close: measure each family
         # one group per family (its largest) suffices; the two heaviest families are compared
         best: dict[str, tuple[str, str]] = {}
         for g, _v in sorted(big.items(), key=lambda kv: -kv[1]):
