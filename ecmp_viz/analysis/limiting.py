@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import highspy
 import numpy as np
-from scipy.sparse import csc_matrix
 
 from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
 from ecmp_viz.geometry.contacts import SurfaceContact
@@ -127,10 +126,11 @@ class SupportLP:
         lp.col_lower_, lp.col_upper_ = np.full(N, -inf), np.full(N, inf)
         lp.row_lower_ = np.concatenate([np.full(m, -inf), d])
         lp.row_upper_ = np.concatenate([P.b / nu, d])
-        S = csc_matrix(M)
+        cols, rows = np.nonzero(M.T)  # column-major non-zeros (CSC without scipy.sparse)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_, lp.a_matrix_.index_ = S.indptr, S.indices
-        lp.a_matrix_.value_ = S.data
+        lp.a_matrix_.start_ = np.searchsorted(cols, np.arange(N + 1)).astype(np.int32)
+        lp.a_matrix_.index_ = rows.astype(np.int32)
+        lp.a_matrix_.value_ = M[rows, cols]
         lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = N, M.shape[0]
         lp.sense_ = highspy.ObjSense.kMaximize
         h.passModel(lp)
