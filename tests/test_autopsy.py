@@ -227,3 +227,32 @@ def test_analyze_names_the_fall(tmp_path):
     assert ap["fall_rule"] == "com_height" and s["fell"]
     html = (tmp_path / "out" / "report.html").read_text()
     assert "Fell at t = 0.48" in html
+
+
+def test_analyze_without_wrenches_or_controller_reads_the_sole_motion(tmp_path):
+    """An imported-style log: no wrench, no controller; the left sole slides at 0.3 m/s
+    from 0.5 s, then the CoM drops (2 mm per ms from 0.7 s)."""
+    meta = synthetic_meta(with_controller=False)
+    with LogWriter(tmp_path / "kin.mcap", meta) as w:
+        for i in range(1000):
+            tk = synthetic_tick(i, with_controller=False)
+            for c in tk["contacts"]:
+                c["wrench_N_Nm"] = None
+                if c["name"] == "left_foot" and i > 500:
+                    c["position_m"] = c["position_m"] + [0.0003 * (i - 500), 0.0, 0.0]
+            if i > 700:
+                tk["centroidal"]["com_m"] = tk["centroidal"]["com_m"] - [0, 0, 0.002 * (i - 700)]
+            w.write_tick(i * 1_000_000, **tk)
+    s = analyze_log(tmp_path / "kin.mcap", tmp_path / "out", workers=1)
+    ap = s["autopsy"]
+    assert ap["fell"] and ap["fall_time_s"] == pytest.approx(0.7 + 0.27 / 2.0, abs=0.002)
+    assert ap["cause"]["constraint"] == "friction" and ap["cause"]["contact"] == "left_foot"
+    assert (
+        ap["cause"]["t_s"] == pytest.approx(0.5, abs=0.003) and ap["cause_source"] == "kinematics"
+    )
+    (ev,) = s["contact_events"]
+    assert ev["event"] == "sliding" and ev["source"] == "kinematics"
+    assert s["dcm_error_reference"] == "support_centre_t0" and s["max_dcm_error_m"] is not None
+    rec = read_analysis_mcap(tmp_path / "out" / "analysis.mcap")[60]  # t = 0.6 s
+    left = next(c for c in rec["contact_states"] if c["contact"] == "left_foot")
+    assert left["sliding"] and left["source"] == "kinematics" and left["margins"] == {}

@@ -34,7 +34,8 @@ set), and for the cause the contact parameter that keeps ξ in the ankle set:
 friction/torsion → ``mu_required`` (one μ for every contact, bisection to
 1e-4), cop → ``foot_length_required_m`` / ``foot_width_required_m`` of the
 cause contact (sole and CoP box scaled about the sole centre, bisection to
-0.1 mm), null when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``.
+0.1 mm), null when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``; the
+rescue is empty when ξ never left the ankle set before the fall.
 """
 
 from __future__ import annotations
@@ -316,8 +317,8 @@ def autopsy_from(
 
 
 def _rescue(ft, cm, lost, t_fall, cause, frame_at: FrameAt) -> dict[str, object]:
-    t0 = lost if lost is not None else cause.get("t_s")
-    if t0 is None:
+    t0 = lost
+    if t0 is None:  # ξ never left the ankle set: no capture failure to undo
         return {}
     t1 = min(t_fall, t0 + RESCUE_HORIZON_S)
     sel = [j for j in range(len(ft)) if t0 <= ft[j] <= t1 and cm[j] is not None]
