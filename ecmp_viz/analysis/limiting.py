@@ -19,8 +19,10 @@ by the same *relative* amount ε as the contact-state margins
 relaxed to a_i·w <= ε s_i with s_i = (half-extent | μ~ | μ~(p_x + p_y)) · f_z,c
 for (cop | friction | torsion), and to n·f >= f_min − ε m g for unilaterality;
 the weight is y_i s_i. The limiting (family, contact) is the one of largest
-summed weight among the constraint families; only when no family row is
-active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
+summed weight among the constraint families (when the two heaviest families are
+within a factor CLOSE_SHARE, e.g. at a degenerate vertex, the family whose
+relaxation alone moves the support the most, by one LP each); only when no
+family row is active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
 point contact's own force limits). The per-constraint sets are not used: in
 multi-contact they are unbounded and say nothing about the combination.
 """
@@ -32,7 +34,6 @@ from dataclasses import dataclass
 
 import highspy
 import numpy as np
-from scipy.sparse import csc_matrix
 
 from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
 from ecmp_viz.geometry.contacts import SurfaceContact
@@ -125,10 +126,11 @@ class SupportLP:
         lp.col_lower_, lp.col_upper_ = np.full(N, -inf), np.full(N, inf)
         lp.row_lower_ = np.concatenate([np.full(m, -inf), d])
         lp.row_upper_ = np.concatenate([P.b / nu, d])
-        S = csc_matrix(M)
+        cols, rows = np.nonzero(M.T)  # column-major non-zeros (CSC without scipy.sparse)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_, lp.a_matrix_.index_ = S.indptr, S.indices
-        lp.a_matrix_.value_ = S.data
+        lp.a_matrix_.start_ = np.searchsorted(cols, np.arange(N + 1)).astype(np.int32)
+        lp.a_matrix_.index_ = rows.astype(np.int32)
+        lp.a_matrix_.value_ = M[rows, cols]
         lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = N, M.shape[0]
         lp.sense_ = highspy.ObjSense.kMaximize
         h.passModel(lp)
@@ -191,6 +193,9 @@ def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.nd
 
 #: Groups carrying at least this share of the largest weight are compared.
 MAJOR_SHARE = 0.1
+#: The dual weights decide unless the two heaviest families are within this factor;
+#: then each one's relaxation (one LP each) does.
+CLOSE_SHARE = 0.5
 #: Where families limit only jointly (their rows meet at a foot corner: the torsion
 #: rows of eqs. 6-9 contain the CoP diamond |p_x| + |p_y| <= p_x^max + p_y^max that
 #: touches the rectangle at its corners), the first of this order is reported.
@@ -281,7 +286,8 @@ def limiting_constraint(
     big = {g: v for g, v in sums.items() if v >= MAJOR_SHARE * max(sums.values())}
     pick = big
     fams = {g[0] for g in big}
-    if len(fams) > 1:  # several families: measure each one's own effect
+    fam_w = sorted((sum(v for g, v in big.items() if g[0] == f) for f in fams), reverse=True)
+    if len(fams) > 1 and fam_w[1] >= CLOSE_SHARE * fam_w[0]:  # close: measure each family
         # one group per family (its largest) suffices; the two heaviest families are compared
         best: dict[str, tuple[str, str]] = {}
         for g, _v in sorted(big.items(), key=lambda kv: -kv[1]):
