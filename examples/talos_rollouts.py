@@ -228,6 +228,7 @@ class Truth:
         slip_mps: tangential speed of the foot at the centroid of its floor contacts.
         yaw_rate_radps: foot angular velocity along the floor normal.
         in_contact: the foot's box touches the floor.
+        R_world_sole: (T, 3, 3) sole orientation (columns: toe direction, left, normal).
         fall_time_s: first tick a non-foot geom touches the floor (None: no fall).
         fall_geom: the body whose geom touched first.
         base_height_m: base (pelvis) height.
@@ -242,6 +243,7 @@ class Truth:
     slip_mps: dict[str, np.ndarray]
     yaw_rate_radps: dict[str, np.ndarray]
     in_contact: dict[str, np.ndarray]
+    R_world_sole: dict[str, np.ndarray]
     base_height_m: np.ndarray
     fall_time_s: float | None
     fall_geom: str | None
@@ -271,6 +273,22 @@ class Truth:
     def slip_onset(self) -> dict[str, float | None]:
         """When each foot slid faster than SLIP_ONSET_MPS (held ONSET_HOLD_S) before the fall."""
         return self.onset(self.slip_mps, SLIP_ONSET_MPS, self.fall_time_s)
+
+    def cop_sole_m(self, contact_forces: np.ndarray, min_fz_N: float = 20.0) -> np.ndarray:
+        """(T, feet, 2) CoP in the sole frame [m] from the rollout's wrenches (NaN if unloaded).
+
+        ``contact_forces`` (T, feet, 6) are world wrenches about the sole centre:
+        in the sole frame, CoP = (-τ_y, τ_x) / f_z.
+        """
+        out = np.full(contact_forces.shape[:2] + (2,), np.nan)
+        for j, foot in enumerate(self.R_world_sole):
+            R = self.R_world_sole[foot]
+            f = np.einsum("kji,kj->ki", R, contact_forces[:, j, :3])
+            tau = np.einsum("kji,kj->ki", R, contact_forces[:, j, 3:])
+            ok = f[:, 2] > min_fz_N
+            out[ok, j, 0] = -tau[ok, 1] / f[ok, 2]
+            out[ok, j, 1] = tau[ok, 0] / f[ok, 2]
+        return out
 
     def to_json(self) -> dict:
         """Scalars and onsets (the per-tick arrays stay in memory)."""
@@ -366,7 +384,7 @@ def simulate(case: Case) -> Rollout:
     floor = m.geom("floor").id
     nsteps = int(round(case.duration_s / DT))
     rec = {k: [] for k in ("qpos", "qvel", "t", "wrench", "push", "point")}
-    keys = ("tilt", "rate", "pitch", "roll", "slip", "yaw", "on")
+    keys = ("tilt", "rate", "pitch", "roll", "slip", "yaw", "on", "R")
     tr: dict[str, dict[str, list]] = {k: {n: [] for n in foot_ids} for k in keys}
     zb: list[float] = []
     fall_t, fall_geom = None, None
@@ -414,6 +432,7 @@ def simulate(case: Case) -> Rollout:
             nz = R[:, 2]
             mujoco.mj_jacBody(m, d, None, jacr, b)
             w = jacr @ v0
+            tr["R"][n].append(R.copy())
             tr["tilt"][n].append(float(np.arccos(np.clip(nz[2], -1.0, 1.0))))
             tr["rate"][n].append(float(np.linalg.norm(w[:2])))
             tr["pitch"][n].append(float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))))
@@ -460,6 +479,7 @@ def simulate(case: Case) -> Rollout:
         slip_mps=a("slip"),
         yaw_rate_radps=a("yaw"),
         in_contact={n: np.array(v, dtype=bool) for n, v in tr["on"].items()},
+        R_world_sole=a("R"),
         base_height_m=np.array(zb),
         fall_time_s=fall_t,
         fall_geom=fall_geom,

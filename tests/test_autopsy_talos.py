@@ -1,0 +1,305 @@
+"""The fall autopsy end to end, against the physics of Talos rollouts simulated here.
+
+Issue 11, point 5: ``examples/talos_rollouts.py`` simulates Talos
+(example-robot-data) in MuJoCo and extracts the truth from MuJoCo's own state
+(sole tilt, slip and yaw per foot; the fall = a non-foot geom on the floor).
+Each rollout goes through ``import-rollout`` and ``analyze``; summary.json's
+``"autopsy"`` and ``"contact_events"`` (DESIGN.md contract 3,
+notes/INTERFACE-11.md) are held against that truth. The tool never decides
+what the truth is.
+
+Tolerances (stated once): the fall time within FALL_TOL_S of the physics; a
+saturation counts as "not late" when it starts no later than the physics'
+onset + ONSET_TOL_S, and as "not before the push" when it starts no earlier
+than the push - EARLY_TOL_S.
+
+Every case is simulated, imported and analysed once per session (about 2 s each).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+ROOT = Path(__file__).resolve().parents[1]
+FALL_TOL_S = 0.15
+ONSET_TOL_S = 0.05
+EARLY_TOL_S = 0.02
+#: Analysed frames per second (the logs are at 500 Hz).
+RATE_HZ = 100.0
+
+
+def _generator():
+    name = "talos_rollouts"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / "talos_rollouts.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+gen = _generator()
+if not gen.TALOS.is_file():
+    pytest.skip("example-robot-data Talos URDF not installed", allow_module_level=True)
+
+
+class Run:
+    """One case: the rollout (arrays + truth), its imported log and the analysis output."""
+
+    def __init__(self, rollout, log: Path, out: Path, summary: dict):
+        self.rollout, self.log, self.out, self.summary = rollout, log, out, summary
+        self.truth = rollout.truth
+        self.case = rollout.case
+
+    @property
+    def autopsy(self) -> dict:
+        if "autopsy" not in self.summary:
+            pytest.fail(f"summary.json has no 'autopsy' (keys: {sorted(self.summary)})")
+        return self.summary["autopsy"]
+
+    @property
+    def events(self) -> list[dict]:
+        if "contact_events" not in self.summary:
+            pytest.fail(f"summary.json has no 'contact_events' (keys: {sorted(self.summary)})")
+        return self.summary["contact_events"]
+
+    def cop_x_sole(self) -> np.ndarray:
+        """(T, 2) CoP along each sole's x axis [m], from MuJoCo's contact wrenches."""
+        return self.truth.cop_sole_m(self.rollout.arrays["contact_forces"])[..., 0]
+
+
+@pytest.fixture(scope="session")
+def talos(tmp_path_factory):
+    """``talos(name) -> Run``: simulate, import and analyse a case once per session."""
+    from loaders.analyze import analyze_log
+    from loaders.rollout import import_rollout
+
+    cache: dict[str, Run] = {}
+    root = tmp_path_factory.mktemp("talos")
+
+    def get(name: str) -> Run:
+        if name not in cache:
+            r = gen.simulate(gen.CASES[name])
+            npz, _ = r.save(root)
+            log = import_rollout(
+                npz, gen.TALOS, root / f"{name}.mcap", feet=gen.feet_spec(r.case.mu)
+            )
+            out = root / f"{name}.res"
+            summary = analyze_log(log, out, rate_hz=RATE_HZ, workers=1)
+            cache[name] = Run(r, log, out, summary)
+        return cache[name]
+
+    return get
+
+
+def _first(onsets: dict) -> float | None:
+    ts = [t for t in onsets.values() if t is not None]
+    return min(ts) if ts else None
+
+
+def _events(run: Run, kinds: set[str], contact: str | None = None) -> list[dict]:
+    return [
+        e
+        for e in run.events
+        if e["event"] in kinds and (contact is None or e["contact"] == contact)
+    ]
+
+
+# ---------------------------------------------------------------------------
+# The cases are what they claim to be (physics only: these hold without the tool).
+
+
+def test_the_simulated_cases_show_what_they_are_named_for(talos):
+    quiet, survived = talos("quiet").truth, talos("push_survived").truth
+    for tr in (quiet, survived):
+        assert tr.fall_time_s is None
+        assert max(np.max(v) for v in tr.tilt_rad.values()) < np.deg2rad(0.2)
+        assert max(np.nanmax(v) for v in tr.slip_mps.values()) < 0.005
+    for name, sign in (("tip_forward", 1.0), ("tip_backward", -1.0)):
+        tr = talos(name).truth
+        assert tr.fall_time_s is not None
+        tilt = tr.tilt_onset()
+        assert all(t is not None for t in tilt.values())  # both feet roll over an edge
+        k = np.searchsorted(tr.t_s, tr.fall_time_s) - 1
+        for pitch in tr.pitch_rad.values():
+            assert sign * pitch[k] > np.deg2rad(20)  # over the toes (+) / heels (-)
+        slip = _first(tr.slip_onset())
+        assert slip is None or slip > _first(tilt) + 0.3  # no slip before it tipped
+    tr = talos("slide").truth
+    assert tr.fall_time_s is not None
+    assert _first(tr.slip_onset()) + 0.2 < _first(tr.tilt_onset())  # slid first, then tipped
+    tr = talos("twist").truth
+    assert tr.fall_time_s is None
+    for w in tr.yaw_rate_radps.values():
+        assert np.nanmax(np.abs(w)) > 1.0
+    noforce = talos("tip_forward_noforce")
+    assert "contact_forces" not in noforce.rollout.arrays
+    assert noforce.truth.fall_time_s == talos("tip_forward").truth.fall_time_s
+
+
+def test_the_logged_wrenches_agree_with_the_foot_motion(talos):
+    """Truth cross-check: while a foot tilts in contact, its CoP is on the sole edge."""
+    for name, edge in (("tip_forward", 0.105), ("tip_backward", -0.105)):
+        run = talos(name)
+        tr = run.truth
+        cop = run.cop_x_sole()
+        for j, foot in enumerate(gen.FOOT_LINKS):
+            tilting = (tr.tilt_rad[foot] > np.deg2rad(2)) & (tr.t_s < tr.fall_time_s - 0.4)
+            assert tilting.sum() > 50
+            np.testing.assert_allclose(cop[tilting, j], edge, atol=0.006)
+    quiet = talos("quiet")
+    assert np.nanmax(np.abs(quiet.cop_x_sole())) < 0.05
+    f = quiet.rollout.arrays["contact_forces"]
+    mass = float(np.sum(gen.build_model().body_mass))
+    np.testing.assert_allclose(f[:, :, 2].sum(axis=1), mass * 9.81, rtol=0.02)
+
+
+# ---------------------------------------------------------------------------
+# The autopsy against the truth.
+
+
+def test_quiet_stance_no_fall_no_cause_no_saturation(talos):
+    run = talos("quiet")
+    a = run.autopsy
+    assert a["fell"] is False and a["fall_time_s"] is None
+    assert a["cause"]["constraint"] is None
+    # physics: tilt < 0.03°, slip < 1 mm/s, CoP within 5 cm of the centre, |f_t|/f_z < 0.05
+    assert a["first_saturation"] is None, a["first_saturation"]
+    assert run.events == [], run.events
+    assert a["capture_margin_min_m"] is None or a["capture_margin_min_m"] > 0.0
+
+
+def test_survived_push_no_fall_no_cause(talos):
+    run = talos("push_survived")
+    a = run.autopsy
+    assert a["fell"] is False and a["fall_time_s"] is None
+    assert a["cause"]["constraint"] is None
+    # physics: the feet neither tilted (< 0.04°) nor slid (< 1 mm/s); CoP < 0.1 m of 0.105
+    assert np.nanmax(np.abs(run.cop_x_sole())) < 0.1
+    assert _events(run, {"tilting", "sliding", "twisting"}) == [], run.events
+
+
+@pytest.mark.parametrize("name", ["tip_forward", "tip_backward"])
+def test_tipping_over_an_edge_is_a_cop_fall(talos, name):
+    run = talos(name)
+    tr, a = run.truth, run.autopsy
+    tilt = tr.tilt_onset()
+    t_tilt = _first(tilt)
+    assert a["fell"] is True
+    assert a["fall_time_s"] == pytest.approx(tr.fall_time_s, abs=FALL_TOL_S)
+    cause = a["cause"]
+    assert cause["constraint"] == "cop", cause
+    # the right contact: one of the feet that tilted first (both, within ONSET_TOL_S)
+    first_feet = {f for f, t in tilt.items() if t is not None and t <= t_tilt + ONSET_TOL_S}
+    assert cause["contact"] in first_feet, (cause, tilt)
+    assert cause["t_s"] is not None and cause["t_s"] <= a["fall_time_s"]
+    fs = a["first_saturation"]
+    assert fs is not None
+    assert tr.push_s[0] - EARLY_TOL_S <= fs["t_s"] <= t_tilt + ONSET_TOL_S, (fs, tilt)
+    # each foot that tilted has a tilting event starting by its physical onset
+    for foot, t in tilt.items():
+        ev = _events(run, {"tilting"}, foot)
+        assert ev, f"no tilting event of {foot} (physics: tilt onset {t:.3f} s)"
+        assert min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S
+    # and no sliding before the physics slid (it did not, until the fall)
+    t_slip = _first(tr.slip_onset())
+    for e in _events(run, {"sliding"}):
+        assert t_slip is not None and e["t_start_s"] >= t_slip - ONSET_TOL_S, (e, t_slip)
+
+
+def test_sliding_on_low_friction_is_a_friction_fall(talos):
+    run = talos("slide")
+    tr, a = run.truth, run.autopsy
+    slip = tr.slip_onset()
+    t_slip = _first(slip)
+    assert a["fell"] is True
+    assert a["fall_time_s"] == pytest.approx(tr.fall_time_s, abs=FALL_TOL_S)
+    cause = a["cause"]
+    assert cause["constraint"] == "friction", (cause, slip, tr.tilt_onset())
+    assert cause["contact"] in {f for f, t in slip.items() if t is not None}
+    fs = a["first_saturation"]
+    assert fs is not None and fs["constraint"] == "friction", fs
+    assert tr.push_s[0] - EARLY_TOL_S <= fs["t_s"] <= t_slip + ONSET_TOL_S, (fs, slip)
+    for foot, t in slip.items():
+        ev = _events(run, {"sliding"}, foot)
+        assert ev and min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S, (foot, t, run.events)
+
+
+def test_the_same_tip_without_contact_forces(talos):
+    run, ref = talos("tip_forward_noforce"), talos("tip_forward")
+    tr, a = run.truth, run.autopsy
+    assert a["fell"] is True
+    assert a["fall_time_s"] == pytest.approx(tr.fall_time_s, abs=FALL_TOL_S)
+    # Without wrenches it may name a kinematic cause, but never one the physics denies
+    # (the feet tilted, they did not slide or twist before the fall).
+    assert a["cause"]["constraint"] in (None, "cop"), a["cause"]
+    if a["first_saturation"] is not None:
+        assert a["first_saturation"]["constraint"] in (None, "cop"), a["first_saturation"]
+        t_tilt = _first(tr.tilt_onset())
+        assert a["first_saturation"]["t_s"] <= t_tilt + 0.15
+    # ... and it says what it cannot know: no contact state claims a measured wrench
+    from mcap.reader import make_reader
+
+    sources = set()
+    with open(run.out / "analysis.mcap", "rb") as fh:
+        for _s, _ch, msg in make_reader(fh).iter_messages(topics=["/ecmp/analysis"]):
+            rec = json.loads(msg.data)
+            for cs in rec.get("contact_states", []):
+                sources.add(cs["source"])
+    assert sources, "analysis.mcap records carry no contact_states"
+    assert "wrench" not in sources and sources <= {"kinematics", "unknown"}
+    assert ref.autopsy["fell"] is True
+
+
+def test_a_yaw_torque_makes_the_feet_twist_or_slide_not_fall(talos):
+    run = talos("twist")
+    tr, a = run.truth, run.autopsy
+    assert a["fell"] is False and a["cause"]["constraint"] is None
+    t0, t1 = tr.push_s
+    for foot in gen.FOOT_LINKS:
+        # physics: both feet yaw at > 1 rad/s during the torque
+        ev = _events(run, {"twisting", "sliding"}, foot)
+        assert any(t0 - EARLY_TOL_S <= e["t_start_s"] <= t1 for e in ev), (foot, run.events)
+    assert a["first_saturation"] is not None
+    assert a["first_saturation"]["constraint"] in ("friction", "torsion_upper", "torsion_lower")
+
+
+def test_cli_import_then_analyze_names_the_cause(talos, tmp_path, capsys):
+    """The user's workflow on files: feet TOML with μ, `import-rollout`, `analyze`."""
+    from ecmp_viz import cli
+
+    ref = talos("tip_backward")
+    npz = tmp_path / "tip_backward.npz"
+    np.savez(npz, **ref.rollout.arrays)
+    feet = tmp_path / "feet.toml"
+    feet.write_text(gen.feet_toml(ref.case.mu))
+    mcap = tmp_path / "tb.mcap"
+    rc = cli.main(
+        [
+            "import-rollout",
+            str(npz),
+            "--model",
+            str(gen.TALOS),
+            "--feet",
+            str(feet),
+            "--out",
+            str(mcap),
+        ]
+    )
+    assert rc == 0, capsys.readouterr().err
+    rc = cli.main(["analyze", str(mcap), "--out", str(tmp_path / "res"), "--rate", "50"])
+    assert rc == 0, capsys.readouterr().err
+    s = json.loads((tmp_path / "res" / "summary.json").read_text())
+    assert s["fell"] is True
+    a = s["autopsy"]
+    assert a["fell"] is True and a["cause"]["constraint"] == "cop"
+    assert a["fall_time_s"] == pytest.approx(ref.truth.fall_time_s, abs=FALL_TOL_S)
