@@ -63,6 +63,9 @@ KP, KD = 800.0, 20.0
 TILT_ONSET_RAD = np.deg2rad(1.0)
 SLIP_ONSET_MPS = 0.02
 ONSET_HOLD_S = 0.02
+#: The fall is under way from: base tilted this much, or the base this low (fraction).
+FALLING_TILT_RAD = np.deg2rad(30.0)
+FALLING_HEIGHT_FRAC = 0.8
 #: Spheres added for the fall rule: (body, radius [m], offset in the body frame [m]).
 BUMPERS = (
     ("base_link", 0.15, (0.0, 0.0, 0.0)),
@@ -232,6 +235,8 @@ class Truth:
         fall_time_s: first tick a non-foot geom touches the floor (None: no fall).
         fall_geom: the body whose geom touched first.
         base_height_m: base (pelvis) height.
+        base_tilt_rad: angle of the base z axis from its initial direction.
+        com_height_m: whole-body CoM height.
         push_s: window of the applied push/torque.
     """
 
@@ -245,6 +250,8 @@ class Truth:
     in_contact: dict[str, np.ndarray]
     R_world_sole: dict[str, np.ndarray]
     base_height_m: np.ndarray
+    base_tilt_rad: np.ndarray
+    com_height_m: np.ndarray
     fall_time_s: float | None
     fall_geom: str | None
     push_s: tuple[float, float]
@@ -290,6 +297,18 @@ class Truth:
             out[ok, j, 1] = tau[ok, 0] / f[ok, 2]
         return out
 
+    def falling_from_s(self) -> float | None:
+        """When the fall was under way: base tilt > FALLING_TILT_RAD or base height below
+        FALLING_HEIGHT_FRAC of its initial value, before the fall (None: no fall)."""
+        if self.fall_time_s is None:
+            return None
+        z0 = self.base_height_m[0]
+        k = np.flatnonzero(
+            (self.base_tilt_rad > FALLING_TILT_RAD)
+            | (self.base_height_m < FALLING_HEIGHT_FRAC * z0)
+        )
+        return float(min(self.t_s[k[0]], self.fall_time_s)) if len(k) else self.fall_time_s
+
     def to_json(self) -> dict:
         """Scalars and onsets (the per-tick arrays stay in memory)."""
 
@@ -300,6 +319,7 @@ class Truth:
         tilt, slip = self.tilt_onset(), self.slip_onset()
         return {
             "fall_time_s": self.fall_time_s,
+            "falling_from_s": self.falling_from_s(),
             "fall_geom": self.fall_geom,
             "push_s": list(self.push_s),
             "tilt_onset_s": tilt,
@@ -313,6 +333,8 @@ class Truth:
             },
             "rules": {
                 "fall": "first tick a non-foot geom touches the floor (MuJoCo contact list)",
+                "falling_from": f"base tilt > {np.degrees(FALLING_TILT_RAD):g} deg or base "
+                f"height < {FALLING_HEIGHT_FRAC:g} x initial",
                 "tilt_onset_rad": float(TILT_ONSET_RAD),
                 "slip_onset_mps": SLIP_ONSET_MPS,
                 "hold_s": ONSET_HOLD_S,
@@ -387,6 +409,9 @@ def simulate(case: Case) -> Rollout:
     keys = ("tilt", "rate", "pitch", "roll", "slip", "yaw", "on", "R")
     tr: dict[str, dict[str, list]] = {k: {n: [] for n in foot_ids} for k in keys}
     zb: list[float] = []
+    tilt_b: list[float] = []
+    zc: list[float] = []
+    z0_base = d.xmat[base].reshape(3, 3)[:, 2].copy()
     fall_t, fall_geom = None, None
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     for k in range(nsteps):
@@ -455,6 +480,9 @@ def simulate(case: Case) -> Rollout:
         rec["push"].append(f_push)
         rec["point"].append(d.xipos[push_ids].mean(axis=0))
         zb.append(float(q0[2]))
+        zc.append(float(d.subtree_com[0][2]))
+        zbase = d.xmat[base].reshape(3, 3)[:, 2]
+        tilt_b.append(float(np.arccos(np.clip(zbase @ z0_base, -1.0, 1.0))))
     arrays = {
         "qpos": np.array(rec["qpos"]),
         "qvel": np.array(rec["qvel"]),
@@ -481,6 +509,8 @@ def simulate(case: Case) -> Rollout:
         in_contact={n: np.array(v, dtype=bool) for n, v in tr["on"].items()},
         R_world_sole=a("R"),
         base_height_m=np.array(zb),
+        base_tilt_rad=np.array(tilt_b),
+        com_height_m=np.array(zc),
         fall_time_s=fall_t,
         fall_geom=fall_geom,
         push_s=case.push_s,

@@ -8,10 +8,13 @@ Each rollout goes through ``import-rollout`` and ``analyze``; summary.json's
 notes/INTERFACE-11.md) are held against that truth. The tool never decides
 what the truth is.
 
-Tolerances (stated once): the fall time within FALL_TOL_S of the physics; a
-saturation counts as "not late" when it starts no later than the physics'
-onset + ONSET_TOL_S, and as "not before the push" when it starts no earlier
-than the push - EARLY_TOL_S.
+Tolerances (stated once). The fall time: the physics gives an interval, from
+the instant the fall is under way (base tilted 30° or base at 80 % of its
+height: ``Truth.falling_from_s``) to the impact (a non-foot geom touches the
+floor: ``Truth.fall_time_s``); any documented fall rule (trunk tilt, CoM height,
+impact) must land in it, within FALL_TOL_S. A saturation counts as "not late"
+when it starts no later than the physics' onset + ONSET_TOL_S, and as "not
+before the push" when it starts no earlier than the push - EARLY_TOL_S.
 
 Every case is simulated, imported and analysed once per session (about 2 s each).
 """
@@ -29,7 +32,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 ROOT = Path(__file__).resolve().parents[1]
-FALL_TOL_S = 0.15
+FALL_TOL_S = 0.05
 ONSET_TOL_S = 0.05
 EARLY_TOL_S = 0.02
 #: Analysed frames per second (the logs are at 500 Hz).
@@ -106,6 +109,14 @@ def _first(onsets: dict) -> float | None:
     return min(ts) if ts else None
 
 
+def _assert_fall_time(a: dict, tr) -> None:
+    lo, hi = tr.falling_from_s() - FALL_TOL_S, tr.fall_time_s + FALL_TOL_S
+    assert a["fall_time_s"] is not None and lo <= a["fall_time_s"] <= hi, (
+        f"fall_time_s {a['fall_time_s']} outside the physics' fall [{lo:.3f}, {hi:.3f}] s "
+        f"(under way from {tr.falling_from_s():.3f}, impact {tr.fall_time_s:.3f})"
+    )
+
+
 def _events(run: Run, kinds: set[str], contact: str | None = None) -> list[dict]:
     return [
         e
@@ -126,7 +137,7 @@ def test_the_simulated_cases_show_what_they_are_named_for(talos):
         assert max(np.nanmax(v) for v in tr.slip_mps.values()) < 0.005
     for name, sign in (("tip_forward", 1.0), ("tip_backward", -1.0)):
         tr = talos(name).truth
-        assert tr.fall_time_s is not None
+        assert tr.fall_time_s is not None and tr.falling_from_s() < tr.fall_time_s - 0.1
         tilt = tr.tilt_onset()
         assert all(t is not None for t in tilt.values())  # both feet roll over an edge
         k = np.searchsorted(tr.t_s, tr.fall_time_s) - 1
@@ -195,7 +206,7 @@ def test_tipping_over_an_edge_is_a_cop_fall(talos, name):
     tilt = tr.tilt_onset()
     t_tilt = _first(tilt)
     assert a["fell"] is True
-    assert a["fall_time_s"] == pytest.approx(tr.fall_time_s, abs=FALL_TOL_S)
+    _assert_fall_time(a, tr)
     cause = a["cause"]
     assert cause["constraint"] == "cop", cause
     # the right contact: one of the feet that tilted first (both, within ONSET_TOL_S)
@@ -224,7 +235,7 @@ def test_sliding_on_low_friction_is_a_friction_fall(talos):
     slip = tr.slip_onset()
     t_slip = _first(slip)
     assert a["fell"] is True
-    assert a["fall_time_s"] == pytest.approx(tr.fall_time_s, abs=FALL_TOL_S)
+    _assert_fall_time(a, tr)
     cause = a["cause"]
     assert cause["constraint"] == "friction", (cause, slip, tr.tilt_onset())
     assert cause["contact"] in {f for f, t in slip.items() if t is not None}
@@ -240,7 +251,7 @@ def test_the_same_tip_without_contact_forces(talos):
     run, ref = talos("tip_forward_noforce"), talos("tip_forward")
     tr, a = run.truth, run.autopsy
     assert a["fell"] is True
-    assert a["fall_time_s"] == pytest.approx(tr.fall_time_s, abs=FALL_TOL_S)
+    _assert_fall_time(a, tr)
     # Without wrenches it may name a kinematic cause, but never one the physics denies
     # (the feet tilted, they did not slide or twist before the fall).
     assert a["cause"]["constraint"] in (None, "cop"), a["cause"]
@@ -305,4 +316,4 @@ def test_cli_import_then_analyze_names_the_cause(talos, tmp_path, capsys):
     assert s["fell"] is True
     a = s["autopsy"]
     assert a["fell"] is True and a["cause"]["constraint"] == "cop"
-    assert a["fall_time_s"] == pytest.approx(ref.truth.fall_time_s, abs=FALL_TOL_S)
+    _assert_fall_time(a, ref.truth)
