@@ -139,6 +139,8 @@ class _Tracks:
     def _contact(self, name: str) -> Contact | None:
         lf = self.first[name]
         d = lf.scenario_dict(self.meta)
+        if "dcm_desired" not in d:
+            d.pop("dcm", None)  # as in frame_input: imported logs have no desired DCM
         c0 = next(c for c in lf.contacts if c.name == name)
         entry = c0.scenario_dict()
         spec = next((c for c in d["contacts"] if c["name"] == name), None)
