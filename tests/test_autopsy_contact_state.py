@@ -172,6 +172,21 @@ def test_kinematics_tipping_about_the_toe_edge():
     assert all(s.tilting and not s.sliding and not s.lifting for s in st[2:-2])
 
 
+def test_kinematics_slow_tip_is_seen_by_its_angle():
+    """A tip at 0.2 rad/s (below TILT_RADPS): tilting once the sole is inclined 2°, at 0.175 s."""
+    from ecmp_viz.analysis.contact_state import TILT_RAD, TILT_RADPS
+
+    rate = 0.2
+    assert rate < TILT_RADPS
+    R = np.array([rotation_from_rpy(0.0, rate * t, 0.0) for t in T])
+    toe = np.array([HX, 0.0, 0.0])
+    pos = toe - np.einsum("nij,j->ni", R, toe)
+    st = _kin(pos, R)
+    t_on = TILT_RAD / rate
+    assert not any(s.tilting for s, t in zip(st, T) if t < t_on - 0.01)
+    assert all(s.tilting and not s.sliding for s, t in zip(st, T) if t > t_on + 0.01)
+
+
 @pytest.mark.parametrize("rate,upper", [(-1.0, True), (1.0, False)])
 def test_kinematics_twisting_sign(rate, upper):
     R = np.array([rotation_from_rpy(0.0, 0.0, rate * t) for t in T])

@@ -221,6 +221,9 @@ def contact_states(
 #: ground reference [m].
 SLIP_MPS = 0.03
 TILT_RADPS = 0.3
+#: ... or its sole normal inclined this much [rad] from where the grounded run began
+#: (a slow tip accumulates an angle while its rate stays below TILT_RADPS).
+TILT_RAD = math.radians(2.0)
 TWIST_RADPS = 0.3
 LIFT_M = 0.01
 
@@ -258,9 +261,11 @@ def kinematic_contact_states(
     above ``ground_z``, default the lowest corner height of the series); with a
     corner on the ground, **sliding** (the slowest grounded corner moves faster
     than SLIP_MPS horizontally), **tilting** (rotation rate about the sole plane
-    above TILT_RADPS: the foot pivots on an edge) and **twisting** (yaw rate about
-    the normal above TWIST_RADPS; kinetic friction opposes the motion, so a foot
-    turning about −n is held at the upper torsion limit, about +n at the lower).
+    above TILT_RADPS, or the sole normal inclined more than TILT_RAD from its
+    direction at the start of the grounded run: the foot pivots on an edge) and
+    **twisting** (yaw rate about the normal above TWIST_RADPS; kinetic friction
+    opposes the motion, so a foot turning about −n is held at the upper torsion
+    limit, about +n at the lower).
     What it cannot tell: how close a contact is to a limit before it breaks (the
     margins are empty), nor a saturation that produces no motion in the log's
     resolution (a CoP on the edge of a foot that has not yet rotated).
@@ -293,13 +298,19 @@ def kinematic_contact_states(
     n = R[:, :, 2]
     w_n = np.einsum("ni,ni->n", w, n)
     w_t = np.linalg.norm(w - w_n[:, None] * n, axis=1)
+    incl = np.zeros(len(t))
+    n0 = n[0] if len(t) else None
+    for k in range(len(t)):
+        if lifting[k] or (k > 0 and lifting[k - 1]):
+            n0 = n[k]  # a new grounded run: the sole normal at its start is the reference
+        incl[k] = math.acos(min(1.0, max(-1.0, float(n[k] @ n0))))
     out = []
     for k in range(len(t)):
         on = not lifting[k]
         out.append(
             ContactState(
                 name,
-                tilting=bool(on and w_t[k] > TILT_RADPS),
+                tilting=bool(on and (w_t[k] > TILT_RADPS or incl[k] > TILT_RAD)),
                 sliding=bool(on and speed[k] > SLIP_MPS),
                 twisting_upper=bool(on and w_n[k] < -TWIST_RADPS),
                 twisting_lower=bool(on and w_n[k] > TWIST_RADPS),
