@@ -93,6 +93,8 @@ class Case:
         torque_Nm: torque on the base [N·m] (world) during the same window.
         mu: floor (and feet) friction coefficient.
         with_forces: write the feet's contact wrenches into the rollout.
+        foot_length_m: ((contact name, sole length [m]), ...): feet made longer or
+            shorter than the URDF's 0.21 m, about the sole centre (what-if runs).
         expect_fall: what the case is meant to show (checked against the truth by tests).
     """
 
@@ -106,6 +108,7 @@ class Case:
     mu: float = 1.0
     with_forces: bool = True
     expect_fall: bool = False
+    foot_length_m: tuple[tuple[str, float], ...] = ()
 
 
 CASES = {
@@ -153,7 +156,7 @@ def half_sitting() -> dict[str, float]:
     raise KeyError("no half_sitting group_state in " + str(SRDF))
 
 
-def build_model(mu: float = 1.0):
+def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = ()):
     """MuJoCo model of Talos from the URDF: free base, box feet, PD actuators, floor.
 
     Contact settings of SIM-NOTES.md (condim 3, impratio 10, step ``DT``) except
@@ -213,7 +216,13 @@ def build_model(mu: float = 1.0):
             biasprm=[0, -kp, -kd] + [0] * 7,
             biastype=mujoco.mjtBias.mjBIAS_AFFINE,
         )
-    return spec.compile()
+    m = spec.compile()
+    for name, length in foot_length_m:
+        bid = m.body(FOOT_LINKS[name]).id
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] == bid and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+                m.geom_size[g][0] = 0.5 * float(length)
+    return m
 
 
 @dataclass
@@ -393,7 +402,7 @@ def simulate(case: Case) -> Rollout:
     """Simulate ``case`` and return its rollout arrays and truth."""
     if mujoco is None:
         raise RuntimeError("mujoco is not installed")
-    m = build_model(case.mu)
+    m = build_model(case.mu, case.foot_length_m)
     hs = half_sitting()
     names = [m.joint(i).name for i in range(1, m.njnt)]
     q_ref = np.array([hs.get(n, 0.0) for n in names])

@@ -287,6 +287,38 @@ def test_a_yaw_torque_makes_the_feet_twist_or_slide_not_fall(talos):
     assert fs is not None and t0 - EARLY_TOL_S <= fs["t_s"] <= t1, fs
 
 
+@pytest.mark.parametrize("name", ["tip_forward", "tip_backward"])
+def test_the_rescue_foot_length_saves_it_in_the_physics(talos, name):
+    """Re-simulate with the cause foot as long as the rescue says: it must not fall;
+    at 80 % of that length it must (the rescue is sufficient, and not loose by > 25 %).
+
+    (Measured: the physics' threshold for the left foot alone is 0.269-0.276 m
+    forward, 0.344-0.356 m backward.)"""
+    import dataclasses
+
+    run = talos(name)
+    a = run.autopsy
+    contact, L = a["cause"]["contact"], a["rescue"].get("foot_length_required_m")
+    assert L is not None and L > 0.21, a["rescue"]
+    for scale, falls in ((1.0, False), (0.8, True)):
+        case = dataclasses.replace(run.case, foot_length_m=((contact, scale * L),))
+        tr = gen.simulate(case).truth
+        assert (tr.fall_time_s is not None) is falls, (scale, L, tr.fall_time_s)
+
+
+def test_the_rescue_friction_saves_the_slide_in_the_physics(talos):
+    """The slide does not happen on μ = 1 (the physics: no fall; threshold μ 0.18-0.21):
+    the rescue must name a μ, and that μ must save it when re-simulated."""
+    import dataclasses
+
+    run = talos("slide")
+    tr1 = gen.simulate(dataclasses.replace(run.case, mu=1.0)).truth
+    assert tr1.fall_time_s is None  # the physics: friction would have saved it
+    mu = run.autopsy["rescue"].get("mu_required")
+    assert mu is not None, run.autopsy["rescue"]
+    assert gen.simulate(dataclasses.replace(run.case, mu=float(mu))).truth.fall_time_s is None
+
+
 def test_cli_import_then_analyze_names_the_cause(talos, tmp_path, capsys):
     """The user's workflow on files: feet TOML with μ, `import-rollout`, `analyze`."""
     from ecmp_viz import cli
