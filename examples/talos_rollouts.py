@@ -118,6 +118,8 @@ CASES = {
         Case("push_survived", 1.5, push_N=(80.0, 0.0, 0.0)),
         Case("tip_forward", 2.5, push_N=(450.0, 0.0, 0.0), expect_fall=True),
         Case("tip_backward", 2.5, push_N=(-450.0, 0.0, 0.0), expect_fall=True),
+        # to the right (-y): the left foot lifts off, the right one rolls over its outer edge
+        Case("tip_sideways", 2.0, push_N=(0.0, -700.0, 0.0), expect_fall=True),
         # μ = 0.1, a rising push at the shins: the feet slide forward from ~90 N
         # (μ m g) with the CoP mid-foot; the push's moment about the CoM then brings
         # the CoP to the heels while they still slide, and the robot falls on its back.
@@ -281,6 +283,11 @@ class Truth:
             idx = np.flatnonzero(run)
             out[foot] = float(self.t_s[idx[0]]) if len(idx) else None
         return out
+
+    def liftoff(self) -> dict[str, float | None]:
+        """When each foot left the floor (no floor contact for ONSET_HOLD_S) before the fall."""
+        off = {n: (~v).astype(float) for n, v in self.in_contact.items()}
+        return self.onset(off, 0.5, self.fall_time_s)
 
     def tilt_onset(self) -> dict[str, float | None]:
         """When each foot's tilt exceeded TILT_ONSET_RAD (held ONSET_HOLD_S) before the fall."""

@@ -96,6 +96,27 @@ def test_the_cause_is_the_saturation_never_followed_by_a_safe_state():
     assert ap.to_json()["last_safe_s"] == pytest.approx(0.8 - DT)
 
 
+def test_the_unloading_foot_of_a_sideways_tip_is_not_the_cause():
+    # tipped to the right: the left foot's CoP sweeps to its inner edge as it unloads, then
+    # it lifts off for good; the right foot rolls over its outer edge until the fall
+    st = {
+        "left": _states("left", tilting=[(0.5, 0.6)], lifting=[(0.6, 1.5)]),
+        "right": _states("right", tilting=[(0.504, 1.5)]),
+    }
+    ap = autopsy_from(T, _com_z(1.2), None, st, FT, _margins(lost_at=0.55))
+    assert ap.cause == {"constraint": "cop", "contact": "right", "t_s": pytest.approx(0.504)}
+    assert ap.first_saturation["contact"] == "left"
+
+
+def test_a_foot_that_slips_away_and_lifts_stays_the_cause():
+    st = {
+        "left": _states("left", sliding=[(0.5, 0.6)], lifting=[(0.6, 1.5)]),
+        "right": _states("right", tilting=[(0.55, 1.5)]),
+    }
+    ap = autopsy_from(T, _com_z(1.2), None, st, FT, _margins(lost_at=0.55))
+    assert ap.cause == {"constraint": "friction", "contact": "left", "t_s": pytest.approx(0.5)}
+
+
 def test_same_sample_slide_and_tip_rank_friction_first():
     st = {"left": _states("left", tilting=[(0.5, 1.5)], sliding=[(0.5, 1.5)])}
     ap = autopsy_from(T, _com_z(1.2), None, st, FT, _margins(lost_at=0.6))

@@ -130,6 +130,8 @@ def _events(run: Run, kinds: set[str], contact: str | None = None) -> list[dict]
 
 
 def test_the_simulated_cases_show_what_they_are_named_for(talos):
+    for name, case in gen.CASES.items():
+        assert (talos(name).truth.fall_time_s is not None) is case.expect_fall, name
     quiet, survived = talos("quiet").truth, talos("push_survived").truth
     for tr in (quiet, survived):
         assert tr.fall_time_s is None
@@ -227,6 +229,25 @@ def test_tipping_over_an_edge_is_a_cop_fall(talos, name):
     for e in _events(run, {"sliding"}):
         if e["t_start_s"] < tr.fall_time_s - 0.3:
             assert t_slip is not None and e["t_start_s"] >= t_slip - ONSET_TOL_S, (e, t_slip)
+
+
+def test_tipping_sideways_names_the_foot_it_pivots_on(talos):
+    """Pushed to the right: the physics has the left foot lift off and the right foot
+    roll over its outer edge; the cause is the right foot's CoP, the left one lifts."""
+    run = talos("tip_sideways")
+    tr, a = run.truth, run.autopsy
+    off = tr.liftoff()
+    assert off["left_foot"] is not None and off["right_foot"] is None  # physics
+    k = np.searchsorted(tr.t_s, off["left_foot"]) + 25  # 50 ms later: right foot alone
+    assert tr.in_contact["right_foot"][k] and tr.roll_rad["right_foot"][k] > np.deg2rad(1)
+    assert a["fell"] is True
+    _assert_fall_time(a, tr)
+    assert a["cause"]["constraint"] == "cop" and a["cause"]["contact"] == "right_foot", a
+    lifts = _events(run, {"lifting"}, "left_foot")
+    assert lifts and min(e["t_start_s"] for e in lifts) <= off["left_foot"] + ONSET_TOL_S
+    assert not any(
+        e["t_start_s"] < off["left_foot"] for e in _events(run, {"lifting"}, "right_foot")
+    )
 
 
 def test_sliding_on_low_friction_is_a_friction_fall(talos):

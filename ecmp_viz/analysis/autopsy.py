@@ -235,6 +235,24 @@ def _capture_lost(ft: np.ndarray, margin: np.ndarray, t_end: float | None) -> fl
     return float(ft[k]) if k <= idx[-1] else None
 
 
+def _unloading(e: Event, events: Sequence[Event], t_fall: float) -> bool:
+    """A tilting run that ended in its contact's lift-off, lifted until the fall.
+
+    Its CoP swept to the edge because the load left the foot (the unloading foot
+    of a sideways tip, just before it lifts): the fall did not go over that edge,
+    so such a run is not the cause while another saturation carries on.
+    """
+    if e.event != "tilting":
+        return False
+    return any(
+        o.contact == e.contact
+        and o.event == "lifting"
+        and abs(o.t_start_s - e.t_end_s) <= GAP_S
+        and o.t_end_s >= t_fall
+        for o in events
+    )
+
+
 def autopsy_from(
     t_s: np.ndarray,
     com_z: np.ndarray,
@@ -280,6 +298,8 @@ def autopsy_from(
         safe = cap_ok & ~sat_any & (t <= t_fall)
         t_safe = float(t[np.flatnonzero(safe)[-1]]) if safe.any() else -math.inf
         cands = [e for e in sats if e.t_end_s > t_safe]
+        kept = [e for e in cands if not _unloading(e, events, t_fall)]
+        cands = kept or cands
         if cands:
             e = min(cands, key=lambda e: (e.t_start_s, _TIE.get(e.constraint or "", 9)))
             cause = _sat(e)
