@@ -100,7 +100,9 @@ def test_the_unloading_foot_of_a_sideways_tip_is_not_the_cause():
     # tipped to the right: the left foot's CoP sweeps to its inner edge as it unloads, then
     # it lifts off for good; the right foot rolls over its outer edge until the fall
     st = {
-        "left": _states("left", tilting=[(0.5, 0.6)], lifting=[(0.6, 1.5)]),
+        "left": _states(
+            "left", tilting=[(0.5, 0.6)], twisting_lower=[(0.52, 0.6)], lifting=[(0.6, 1.5)]
+        ),
         "right": _states("right", tilting=[(0.504, 1.5)]),
     }
     ap = autopsy_from(T, _com_z(1.2), None, st, FT, _margins(lost_at=0.55))

@@ -236,19 +236,21 @@ def _capture_lost(ft: np.ndarray, margin: np.ndarray, t_end: float | None) -> fl
 
 
 def _unloading(e: Event, events: Sequence[Event], t_fall: float) -> bool:
-    """A tilting run that ended in its contact's lift-off, lifted until the fall.
+    """A tilting or twisting run that ended in lift-off before the fall, lifted until it.
 
-    Its CoP swept to the edge because the load left the foot (the unloading foot
-    of a sideways tip, just before it lifts): the fall did not go over that edge,
-    so such a run is not the cause while another saturation carries on.
+    Its CoP swept to the edge (and with it the torsion rows, which shrink with
+    f_z) because the load left the foot (the unloading foot of a sideways tip,
+    just before it lifts): the fall did not go over that edge, so such a run is
+    not the cause while another saturation carries on. Sliding is kept: a foot
+    that slips away and then lifts is the classic friction fall.
     """
-    if e.event != "tilting":
+    if e.event not in ("tilting", "twisting"):
         return False
     return any(
         o.contact == e.contact
         and o.event == "lifting"
         and abs(o.t_start_s - e.t_end_s) <= GAP_S
-        and o.t_end_s >= t_fall
+        and o.t_start_s < t_fall <= o.t_end_s
         for o in events
     )
 
