@@ -19,8 +19,10 @@ by the same *relative* amount ε as the contact-state margins
 relaxed to a_i·w <= ε s_i with s_i = (half-extent | μ~ | μ~(p_x + p_y)) · f_z,c
 for (cop | friction | torsion), and to n·f >= f_min − ε m g for unilaterality;
 the weight is y_i s_i. The limiting (family, contact) is the one of largest
-summed weight among the constraint families; only when no family row is
-active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
+summed weight among the constraint families (when the two heaviest families are
+within a factor CLOSE_SHARE, e.g. at a degenerate vertex, the family whose
+relaxation alone moves the support the most, by one LP each); only when no
+family row is active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
 point contact's own force limits). The per-constraint sets are not used: in
 multi-contact they are unbounded and say nothing about the combination.
 """
@@ -139,7 +141,9 @@ class SupportLP:
     def solve(self, b: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(optimal value, w, duals of A's rows), or None when not solved."""
         if b is not None:
-            self._h.changeRowsBounds(self._m, self._idx, self._lower, b / self.nu)
+            self._h.changeRowsBounds(  # type: ignore[attr-defined]  # not in highspy's stubs
+                self._m, self._idx, self._lower, b / self.nu
+            )
         self._h.run()
         if self._h.getModelStatus() not in (
             highspy.HighsModelStatus.kOptimal,
@@ -189,6 +193,9 @@ def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.nd
 
 #: Groups carrying at least this share of the largest weight are compared.
 MAJOR_SHARE = 0.1
+#: The dual weights decide unless the two heaviest families are within this factor;
+#: then each one's relaxation (one LP each) does.
+CLOSE_SHARE = 0.5
 #: Where families limit only jointly (their rows meet at a foot corner: the torsion
 #: rows of eqs. 6-9 contain the CoP diamond |p_x| + |p_y| <= p_x^max + p_y^max that
 #: touches the rectangle at its corners), the first of this order is reported.
@@ -234,6 +241,7 @@ def limiting_constraint(
     *,
     constraints: Iterable[str] | None = None,
     polygon: np.ndarray | None = None,
+    polyhedron: WrenchPolyhedron | None = None,
 ) -> Limiting:
     """The family and contact active at the point of F nearest ``probe_xy`` (module doc).
 
@@ -242,13 +250,14 @@ def limiting_constraint(
         probe_xy: the probe [m] (e_nom, else ξ).
         constraints: the kinds in F (None: all four).
         polygon: F if already computed (saves a projection), CCW (K, 2).
+        polyhedron: ``build_wrench_polyhedron(frame, constraints)`` if already built.
 
     Returns:
         a :class:`Limiting`; all None when the frame has no contact or F is empty.
     """
     if not frame.contacts:
         return Limiting()
-    P = build_wrench_polyhedron(frame, constraints)
+    P = build_wrench_polyhedron(frame, constraints) if polyhedron is None else polyhedron
     if polygon is None:
         polygon = project_polyhedron(frame, P).vertices
     if len(polygon) == 0:
@@ -272,22 +281,25 @@ def limiting_constraint(
     tol = ACTIVE_REL * float(weight.max())
     sums: dict[tuple[str, str], float] = {}
     for i in np.flatnonzero(weight > tol):
-        g = _group_of(frame, P, owner, i)
+        g = _group_of(frame, P, owner, int(i))
         sums[g] = sums.get(g, 0.0) + float(weight[i])
     big = {g: v for g, v in sums.items() if v >= MAJOR_SHARE * max(sums.values())}
     pick = big
     fams = {g[0] for g in big}
-    if len(fams) > 1:  # several families: measure each one's own effect
-        best: dict[str, tuple[str, str]] = {}  # one group per family (its largest) suffices
+    fam_w = sorted((sum(v for g, v in big.items() if g[0] == f) for f in fams), reverse=True)
+    if len(fams) > 1 and fam_w[1] >= CLOSE_SHARE * fam_w[0]:  # close: measure each family
+        # one group per family (its largest) suffices; the two heaviest families are compared
+        best: dict[str, tuple[str, str]] = {}
         for g, _v in sorted(big.items(), key=lambda kv: -kv[1]):
-            best.setdefault(g[0], g)
+            if len(best) < 2 or g[0] in best:
+                best.setdefault(g[0], g)
         gains = _sensitivities(frame, P, lp, h0, scales, owner, {g: big[g] for g in best.values()})
         real = {g: v for g, v in gains.items() if g[0] not in ("unilateral", "point_limits")}
         if real or gains:
             fam = max(real or gains, key=lambda g: (real or gains)[g])[0]
         else:  # jointly limiting only (a foot corner): the primary family first
             fam = min(fams, key=PRIORITY.index)
-        pick = {g: v for g, v in big.items() if g[0] == fam}
+        pick = {g: v for g, v in big.items() if g[0] == fam} or big
     order = {c.name: i for i, c in enumerate(frame.contacts)}
 
     def ranked(d: dict[tuple[str, str], float]) -> list[tuple[tuple[str, str], float]]:
