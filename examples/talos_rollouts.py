@@ -158,6 +158,18 @@ def half_sitting() -> dict[str, float]:
     raise KeyError("no half_sitting group_state in " + str(SRDF))
 
 
+def urdf_for_mujoco(path: Path) -> str:
+    """The URDF text MuJoCo compiles: no comments, visuals, mesh collisions, gazebo tags."""
+    txt = Path(path).read_text()
+    txt = re.sub(r"<!--.*?-->", "", txt, flags=re.S)
+    txt = re.sub(r"<visual>.*?</visual>", "", txt, flags=re.S)
+    txt = re.sub(r"<collision>(?:(?!</collision>).)*<mesh.*?</collision>", "", txt, flags=re.S)
+    txt = re.sub(r"<(gazebo|transmission).*?</\1>", "", txt, flags=re.S)
+    return txt.replace(
+        "</robot>", '<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco></robot>'
+    )
+
+
 def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = ()):
     """MuJoCo model of Talos from the URDF: free base, box feet, PD actuators, floor.
 
@@ -171,15 +183,7 @@ def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = 
     elliptic cone (|f_t| <= μ f_z) does not (|f_t|/f_z <= 0.03). implicitfast integrator.
     Non-foot geoms (and the added ``BUMPERS``) collide with the floor only.
     """
-    txt = TALOS.read_text()
-    txt = re.sub(r"<!--.*?-->", "", txt, flags=re.S)
-    txt = re.sub(r"<visual>.*?</visual>", "", txt, flags=re.S)
-    txt = re.sub(r"<collision>(?:(?!</collision>).)*<mesh.*?</collision>", "", txt, flags=re.S)
-    txt = re.sub(r"<(gazebo|transmission).*?</\1>", "", txt, flags=re.S)
-    txt = txt.replace(
-        "</robot>", '<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco></robot>'
-    )
-    spec = mujoco.MjSpec.from_string(txt)
+    spec = mujoco.MjSpec.from_string(urdf_for_mujoco(TALOS))
     spec.worldbody.first_body().add_freejoint()
     spec.option.timestep = DT
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
