@@ -140,7 +140,7 @@ class _Tracks:
         lf = self.first[name]
         d = lf.scenario_dict(self.meta)
         if "dcm_desired" not in d:
-            d.pop("dcm", None)  # as in frame_input: imported logs have no desired DCM
+            d.pop("dcm", None)  # only the contact's geometry is wanted here
         c0 = next(c for c in lf.contacts if c.name == name)
         entry = c0.scenario_dict()
         spec = next((c for c in d["contacts"] if c["name"] == name), None)
