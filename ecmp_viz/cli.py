@@ -1,15 +1,26 @@
 """The ``ecmp-viz`` command line (DESIGN.md contract 1).
 
 Errors on every command: exit code 2 and one line on stderr naming the field,
-file or frame that is wrong; no traceback.
+file or frame that is wrong; no traceback. Option values are checked here,
+once, before a command runs (:func:`_check_args`); stdout is strict JSON
+(:func:`_print_json`: no ``NaN``/``Infinity``), and a closed stdout
+(``ecmp-viz sets ... | head -c1``) ends the command quietly.
 """
 
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
+import math
+import os
+import socket
 import sys
+import tempfile
+import warnings
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 from ecmp_viz.errors import EcmpVizError
 
@@ -18,12 +29,105 @@ class CliError(Exception):
     """A usage error reported as one stderr line with exit code 2."""
 
 
+#: ``--directions`` of ``sets --method qp``: at least a triangle, at most one QP per 0.1°.
+DIRECTIONS_RANGE = (3, 3600)
+#: ``analyze --rate`` [Hz]: 0 (every frame) or in this range.
+RATE_RANGE_HZ = (1e-6, 1e6)
+
+
+def _print_json(obj: Any, what: str) -> None:
+    """One line of strict JSON on stdout (a non-finite number is an error, not ``NaN``)."""
+    try:
+        text = json.dumps(obj, allow_nan=False)
+    except ValueError:
+        raise CliError(f"{what}: the result is not finite (NaN or infinity)") from None
+    sys.stdout.write(text + "\n")
+    sys.stdout.flush()
+
+
+def _check_out_dir(opt: str, value: str) -> None:
+    """Create the output folder now and probe it with a temporary file."""
+    p = Path(value)
+    if p.exists() and not p.is_dir():
+        raise CliError(f"{opt} {value!r}: exists and is not a directory")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=p):
+            pass
+    except OSError as exc:
+        raise CliError(f"{opt} {value!r}: not a writable directory ({exc.strerror})") from None
+
+
+def _check_out_file(opt: str, value: str) -> None:
+    """The output file's folder exists and a file can be created in it."""
+    p = Path(value)
+    if p.is_dir():
+        raise CliError(f"{opt} {value!r}: is a directory")
+    parent = p.parent
+    if not parent.is_dir():
+        raise CliError(f"{opt} {value!r}: folder {str(parent)!r} does not exist")
+    try:
+        if p.exists():
+            with open(p, "ab"):
+                pass
+        else:
+            with tempfile.TemporaryFile(dir=parent):
+                pass
+    except OSError as exc:
+        raise CliError(f"{opt} {value!r}: not writable ({exc.strerror})") from None
+
+
+def _check_host_port(host: str, port: int) -> None:
+    """A valid port, and a host that parses (IP literal or host name) and can be bound now."""
+    if not 0 <= port <= 65535:
+        raise CliError(f"--port: must be in 0..65535, got {port}")
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        label = host.rstrip(".").split(".")
+        if not host or all(x.isdigit() for x in label) or not all(
+            x and len(x) <= 63 and x.replace("-", "").isalnum() for x in label
+        ):
+            raise CliError(f"--host: {host!r} is neither an IP address nor a host name") from None
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as exc:
+        raise CliError(f"--host {host!r}: cannot resolve ({exc})") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as s:
+        try:
+            s.bind(addr)
+        except OSError as exc:
+            raise CliError(f"--host {host!r} --port {port}: cannot bind ({exc.strerror})") from None
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """Range and path checks of the options (one place for every command)."""
+    cmd = args.command
+    if cmd == "sets":
+        lo, hi = DIRECTIONS_RANGE
+        if not lo <= args.directions <= hi:
+            raise CliError(f"--directions: must be in {lo}..{hi}, got {args.directions}")
+    elif cmd == "analyze":
+        rate = args.rate
+        lo, hi = RATE_RANGE_HZ
+        if not (rate == 0 or (math.isfinite(rate) and lo <= rate <= hi)):
+            raise CliError(f"--rate: must be 0 (every frame) or in [{lo:g}, {hi:g}] Hz, got {rate}")
+        if args.workers is not None and not 1 <= args.workers <= 1024:
+            raise CliError(f"--workers: must be in 1..1024, got {args.workers}")
+        _check_out_dir("--out", args.out)
+    elif cmd == "serve":
+        _check_host_port(args.host, args.port)
+        if args.out is not None:
+            _check_out_dir("--out", args.out)
+    elif cmd in ("simulate", "import-ros2", "import-rollout"):
+        _check_out_file("--out", args.out)
+
+
 def _cmd_sets(args: argparse.Namespace) -> int:
     from ecmp_viz.geometry.sets import compute_sets
     from ecmp_viz.scenario import load_scenarios
 
-    if args.directions < 3:
-        raise CliError(f"--directions: must be >= 3, got {args.directions}")
     scenarios, is_list = load_scenarios(args.scenario)
     out = [
         compute_sets(
@@ -31,8 +135,7 @@ def _cmd_sets(args: argparse.Namespace) -> int:
         ).to_json()
         for s in scenarios
     ]
-    json.dump(out if is_list else out[0], sys.stdout)
-    sys.stdout.write("\n")
+    _print_json(out if is_list else out[0], f"sets {args.scenario}")
     return 0
 
 
@@ -44,9 +147,16 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     from ecmp_viz.scenario import load_scenarios
 
     scenarios, is_list = load_scenarios(args.scenario)
-    out = [recover_scenario(s, source=args.scenario) for s in scenarios]
-    json.dump(out if is_list else out[0], sys.stdout)
-    sys.stdout.write("\n")
+    out = []
+    for i, s in enumerate(scenarios):
+        where = f"{args.scenario}: [{i}]" if is_list else args.scenario
+        try:
+            out.append(recover_scenario(s, source=where))
+        except EcmpVizError as exc:
+            if not is_list or f"[{i}]" in str(exc):
+                raise
+            raise CliError(f"{where}: {exc}") from None
+    _print_json(out if is_list else out[0], f"recover {args.scenario}")
     return 0
 
 
@@ -79,7 +189,7 @@ def _cmd_import_ros2(args: argparse.Namespace) -> int:
     from loaders.ros2 import import_ros2_bag
 
     out = import_ros2_bag(args.bag, args.mapping, args.out)
-    print(json.dumps({"out": str(out)}))
+    _print_json({"out": str(out)}, "out")
     return 0
 
 
@@ -101,7 +211,7 @@ def _cmd_import_rollout(args: argparse.Namespace) -> int:
             f"--feet: {args.feet}: expected a [feet] table of contact name = {{frame = ...}}"
         )
     out = import_rollout(args.rollout, args.model, args.out, feet=feet, delta_z_m=args.delta_z)
-    print(json.dumps({"out": str(out)}))
+    _print_json({"out": str(out)}, "out")
     return 0
 
 
@@ -180,14 +290,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv:
         argv = ["serve"]
     try:
-        args = build_parser().parse_args(argv)
-        if getattr(args, "func", None) is None:
-            raise CliError("missing command; see ecmp-viz --help")
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            # numeric warnings (overflow in a solver...) must not break the one-line
+            # error contract: the checks at the edge report what is wrong instead
+            warnings.simplefilter("ignore", RuntimeWarning)
+            args = build_parser().parse_args(argv)
+            if getattr(args, "func", None) is None:
+                raise CliError("missing command; see ecmp-viz --help")
+            _check_args(args)
+            return int(args.func(args))
     except (CliError, EcmpVizError) as exc:
         msg = " ".join(str(exc).split())
         print(f"ecmp-viz: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader of stdout went away (``| head -c1``): stop quietly; point stdout
+        # at devnull so the interpreter's final flush does not raise again
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 0
     except KeyboardInterrupt:
         return 130
 
