@@ -171,10 +171,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     try:
         from ecmp_viz.sim.cli import simulate_command
-        from loaders.sim_log import write_log
+        from loaders.sim_log import LiveLog
     except ImportError as exc:
         raise CliError(f"simulate: the simulation is not available ({exc})") from None
-    return int(simulate_command(args, write_log) or 0)
+    return int(simulate_command(args, LiveLog) or 0)
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:

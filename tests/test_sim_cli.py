@@ -10,7 +10,7 @@ import pytest
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.sim.cli import SimulateOptionError, build_config, simulate_command
 from loaders.reader import LogReader
-from loaders.sim_log import write_log
+from loaders.sim_log import LiveLog, write_log
 
 
 def _args(**kw):
@@ -55,7 +55,7 @@ def test_strategy_lists_map_onto_the_switches():
 def test_simulate_prints_one_json_line_and_writes_the_log(tmp_path, capsys):
     out = tmp_path / "run.mcap"
     args = _args(push="150,180,0.2,0.1", duration=0.4, out=str(out), strategies="ankle")
-    assert simulate_command(args, write_log) == 0
+    assert simulate_command(args, LiveLog) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 1
     res = json.loads(lines[0])
@@ -70,4 +70,4 @@ def test_simulate_prints_one_json_line_and_writes_the_log(tmp_path, capsys):
 
 def test_out_folder_must_exist(tmp_path):
     with pytest.raises(SimulateOptionError, match="^--out"):
-        simulate_command(_args(out=str(tmp_path / "missing" / "x.mcap")), write_log)
+        simulate_command(_args(out=str(tmp_path / "missing" / "x.mcap")), LiveLog)

@@ -17,7 +17,7 @@ from ecmp_viz.sim.runner import scenario
 from ecmp_viz.sim.walking import WalkingSimulation, simulation_for
 from ecmp_viz.sim.world import Push
 from ecmp_viz.wbc.qp import Strategies
-from loaders.sim_log import write_log
+from loaders.sim_log import LiveLog, write_log
 
 
 def _walk(strategies: str, push: Push | None, seconds: float, name: str = "walk-in-place"):
@@ -160,7 +160,7 @@ def test_simulate_cli_runs_the_walking_scenarios(tmp_path, capsys):
     args = SimpleNamespace(
         name="walk-push", strategies="all", push=None, duration=0.3, out=str(out)
     )
-    assert simulate_command(args, write_log) == 0
+    assert simulate_command(args, LiveLog) == 0
     res = json.loads(capsys.readouterr().out.strip())
     assert res["scenario"] == "walk-push" and res["frames"] == 300
     assert res["strategies"] == ["ankle", "hip", "height", "step"] and res["recovered"]

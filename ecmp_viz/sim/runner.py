@@ -11,6 +11,11 @@ Per 1 ms tick (nothing here locks to the wall clock):
 3. whole-body QP (:class:`ecmp_viz.wbc.qp.WholeBodyController`) → torques;
 4. MuJoCo step, measured contact wrenches, one row of the record.
 
+A diverged simulation (after a step: a non-finite state, a speed above
+:data:`DIVERGED_SPEED`, or MuJoCo's own "unstable, reset" warning) ends the
+run before that tick is recorded: the record holds the ticks before it and
+:attr:`Simulation.diverged` says when and why (None for a sound run).
+
 The record is a dict of numpy arrays with a leading axis of ticks (see
 :data:`ecmp_viz.sim.record.RECORD_FIELDS`) plus ``meta`` and
 ``touched_bodies``; :mod:`loaders.sim_log` turns it into an MCAP log.
@@ -85,6 +90,39 @@ class ScenarioNotFoundError(EcmpVizError, KeyError):
 
 class ScenarioConfigError(EcmpVizError, ValueError):
     """A scenario field (duration, balance law, ...) is out of range."""
+
+
+#: |generalised velocity| above which a run counts as diverged [m/s, rad/s]
+#: (a falling robot stays under 50; MuJoCo blows up far beyond).
+DIVERGED_SPEED = 1e3
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Why and when a run was stopped as numerically diverged.
+
+    Attributes:
+        t_s: simulated time of the step that diverged [s].
+        tick: its tick index (the record holds ticks 0 .. tick - 1).
+        reason: what was seen, in words.
+    """
+
+    t_s: float
+    tick: int
+    reason: str
+
+
+def divergence_reason(d: mujoco.MjData, bad_acc_before: int) -> str | None:
+    """Why the state after a step is unusable, or None when it is sound."""
+    if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != bad_acc_before:
+        return "MuJoCo found NaN/inf/huge accelerations and reset the state"
+    qpos, qvel = d.qpos, d.qvel
+    if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+        return "the state is NaN or infinite"
+    vmax = float(np.abs(qvel).max())
+    if vmax > DIVERGED_SPEED:
+        return f"a velocity reached {vmax:.3g} (> {DIVERGED_SPEED:g})"
+    return None
 
 
 @dataclass(frozen=True)
@@ -252,6 +290,7 @@ class Simulation:
         self.board_v_ref = np.zeros(3)
         self.board_a_ref = np.zeros(3)
         self.last_reading = None
+        self.diverged: Divergence | None = None
         self.last_balance: BalanceOutput | None = None
         self._init_state()
         self._make_contacts()
@@ -455,6 +494,7 @@ class Simulation:
         board_push = push if push is not None and push.body == "roller_board" else None
         push_site = m.site("pelvis_push").id
         timing = np.zeros((n, 5))  # estimate, balance, wbc, physics, record (+log)
+        bad_acc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
         for k in range(n):
             t = d.time
             t0 = time.perf_counter()
@@ -488,6 +528,12 @@ class Simulation:
             t3 = time.perf_counter()
             mujoco.mj_step(m, d)
             t4 = time.perf_counter()
+            why = divergence_reason(d, bad_acc)
+            if why is not None:  # this tick's readings are garbage: keep ticks 0 .. k-1
+                self.diverged = Divergence(float(t), k, why)
+                rec.truncate(k)
+                timing = timing[:k]
+                break
             reading = self.meter.read(d)
             self.last_reading = reading
             self.last_balance = bal
