@@ -8,9 +8,14 @@ one JSON line with the outcome::
 
     {"scenario": ..., "strategies": [...], "recovered": bool, "fell": bool,
      "max_dcm_error_m": x, "final_dcm_error_m": x, "settle_time_s": x | null,
-     "max_slip_m": x, "max_tilt_deg": x, "qp_failures": n, "push": {...} | null,
+     "max_slip_m": x, "max_tilt_deg": x, "qp_failures": n, "qp_held": n,
+     "push": {...} | null,
      "duration_s": x, "frames": n, "log": "path", "wall_s": x, "rtf": x,
      "diverged": {"t_s": x, "reason": "..."} | null}
+
+``qp_failures`` counts the ticks whose whole-body QP failed, ``qp_held`` those of
+them that held the last solution (:mod:`ecmp_viz.wbc.hold`) instead of falling
+back to gravity compensation.
 
 A run whose state diverges (:class:`ecmp_viz.sim.runner.Divergence`) stops
 there; its log and outcome cover the ticks before, ``diverged`` says when and
@@ -34,6 +39,8 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.wbc.qp import Strategies, WbcInputError
@@ -178,6 +185,7 @@ def summary(rec: dict, out, log: str, frames: int, wall_s: float, diverged=None)
         "max_slip_m": None if out is None else round(out.max_slip_m, 6),
         "max_tilt_deg": None if out is None else round(math.degrees(out.max_tilt_rad), 4),
         "qp_failures": 0 if out is None else out.qp_failures,
+        "qp_held": int(np.count_nonzero(rec["qp_held"])) if "qp_held" in rec else 0,
         "push": meta["push"],
         "duration_s": dur,
         "frames": frames,

@@ -56,6 +56,7 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "push_point": (3,),
     "tau": (-3,),
     "qp_status": (),
+    "qp_held": (),  # failed ticks in a row the last QP solution has been held for (0: solved)
     "qp_time_s": (),
     "wrench_left_sole": (6,),
     "wrench_right_sole": (6,),
@@ -89,6 +90,7 @@ DERIVED_FIELDS = ("tau_c_measured", "com_acc", "left_sole_rel", "right_sole_rel"
 _INT_FIELDS = (
     "time_ns",
     "qp_status",
+    "qp_held",
     "other_contacts",
     "phase",
     "fallback",
@@ -144,6 +146,7 @@ class Recorder:
         a["l_c"][k], a["tau"][k] = est["l_c"], res.tau
         a["push_force"][k], a["push_point"][k] = push
         a["qp_status"][k], a["qp_time_s"][k] = res.status, res.solve_time_s
+        a["qp_held"][k] = res.held_ticks
         for s, w in reading.wrenches.items():
             a[f"wrench_{s}"][k] = w
         for s in SOLES:

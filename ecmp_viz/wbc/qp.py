@@ -32,6 +32,7 @@ surface contact, f for a point contact), the convention of
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,6 +45,9 @@ from ecmp_viz.errors import EcmpVizError, SolverError
 from ecmp_viz.geometry.constraints import contact_inequalities
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.wbc.hold import FailureHold
+
+_log = logging.getLogger(__name__)
 
 
 class WbcInputError(EcmpVizError, ValueError):
@@ -162,6 +166,11 @@ class WbcGains:
             below this acceleration [rad/s²] (far from a limit it cannot bind).
             The rows are best effort: when they make the QP infeasible (e.g. a
             stance ankle already at its limit), the tick is solved without them.
+        hold_decay: a tick whose QP fails holds the last optimal torques, their
+            deviation from gravity compensation scaled by ``hold_decay`` per failed
+            tick (0.98: about 50 ms at 1 kHz; :mod:`ecmp_viz.wbc.hold`).
+        hold_max_ticks: ... for at most this many failed ticks in a row; then
+            gravity compensation with zero contact forces.
     """
 
     w_force_xy: float = 10.0
@@ -180,6 +189,8 @@ class WbcGains:
     joint_limit_horizon_s: float | None = None
     joint_limit_margin_rad: float = 0.02
     joint_limit_active_acc: float = 50.0
+    hold_decay: float = 0.98
+    hold_max_ticks: int = 200
 
 
 @dataclass(frozen=True)
@@ -237,6 +248,9 @@ class WbcResult:
         f_realized: Σ f_i [N] (the CoM force the QP delivers).
         tau_c_realized: Σ (f_i × (x − x_i) + τ_i) [N·m].
         status: daqp exit flag (1 = optimal).
+        held_ticks: on a failed tick, how many failed ticks in a row the last
+            optimal solution has been held (decaying) for; 0 when the tick solved
+            or nothing was held (gravity-compensation fallback).
         solve_time_s: wall time of the daqp call [s].
         build_time_s: wall time of dynamics + problem assembly [s].
         com: CoM used [m].
@@ -251,6 +265,7 @@ class WbcResult:
     solve_time_s: float
     build_time_s: float
     com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    held_ticks: int = 0
 
     @property
     def ok(self) -> bool:
@@ -280,6 +295,7 @@ class WholeBodyController:
         self.com = np.zeros(3)
         self.com_velocity = np.zeros(3)
         self.momentum = np.zeros(6)
+        self.hold = FailureHold(self.gains.hold_decay, self.gains.hold_max_ticks)
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         """Compute the dynamics terms of this tick (call before :meth:`solve`).
@@ -373,8 +389,8 @@ class WholeBodyController:
             strategies: hip / height switches.
 
         Returns:
-            The result; on a solver failure the torques are gravity compensation
-            with zero contact forces and ``status`` != 1 (never raises for that).
+            The result; on a solver failure ``status`` != 1 and the last optimal
+            solution is held, decaying (:meth:`_failed`; never raises for that).
         """
         t0 = time.perf_counter()
         g = self.gains
@@ -479,23 +495,11 @@ class WholeBodyController:
         t2 = time.perf_counter()
 
         if status != 1:
-            tau = np.clip(h[6:], -self.tau_max, self.tau_max)
-            zero = {c.frame: np.zeros(d) for c, d in zip(contacts, lay.dims, strict=True)}
-            return WbcResult(
-                tau,
-                np.zeros(nv),
-                zero,
-                np.zeros(3),
-                np.zeros(3),
-                int(status),
-                t2 - t1,
-                t1 - t0,
-                com,
-            )
+            return self._failed(int(status), h, contacts, lay.dims, t2 - t1, t1 - t0, com)
         a, w = x[:nv], x[nv:]
         tau = M[6:] @ a + h[6:] - Jc[:, 6:].T @ w
         wrenches = {c.frame: w[offs : offs + d].copy() for c, _f, d, offs, *_ in lay.items}
-        return WbcResult(
+        res = WbcResult(
             np.minimum(np.maximum(tau, -self.tau_max), self.tau_max),  # = np.clip
             a,
             wrenches,
@@ -504,6 +508,54 @@ class WholeBodyController:
             int(status),
             t2 - t1,
             t1 - t0,
+            com,
+        )
+        self.hold.remember(res.tau, a, wrenches, res.f_realized, res.tau_c_realized, h[6:])
+        return res
+
+    def _failed(
+        self,
+        status: int,
+        h: np.ndarray,
+        contacts: Sequence[ContactTask],
+        dims: Sequence[int],
+        solve_s: float,
+        build_s: float,
+        com: np.ndarray,
+    ) -> WbcResult:
+        """A failed tick: the last solution held (:mod:`ecmp_viz.wbc.hold`), else gravity
+        compensation with zero contact forces. ``status`` stays daqp's flag (!= 1)."""
+        frames = tuple(c.frame for c in contacts)
+        held = self.hold.hold(frames, h[6:], self.tau_max)
+        if self.hold.streak == 1:
+            _log.info(
+                "whole-body QP failed (daqp exit flag %d): %s",
+                status,
+                "holding the last solution" if held else "gravity compensation",
+            )
+        if held is not None:
+            return WbcResult(
+                held.tau,
+                held.a,
+                held.wrenches,
+                held.f_realized,
+                held.tau_c_realized,
+                status,
+                solve_s,
+                build_s,
+                com,
+                held.ticks,
+            )
+        zero = {c.frame: np.zeros(d) for c, d in zip(contacts, dims, strict=True)}
+        return WbcResult(
+            np.clip(h[6:], -self.tau_max, self.tau_max),
+            np.zeros(self.model.nv),
+            zero,
+            np.zeros(3),
+            np.zeros(3),
+            status,
+            solve_s,
+            build_s,
             com,
         )
 
@@ -535,8 +587,8 @@ class WholeBodyController:
             strategies: hip / height switches.
 
         Returns:
-            The result; on a solver failure the torques are gravity compensation
-            with zero contact forces and ``status`` != 1 (never raises for that).
+            The result; on a solver failure ``status`` != 1 and the last optimal
+            solution is held, decaying (:meth:`_failed`; never raises for that).
         """
         t0 = time.perf_counter()
         g = self.gains
@@ -658,26 +710,14 @@ class WholeBodyController:
         t2 = time.perf_counter()
 
         if status != 1:
-            tau = np.clip(h[6:], -self.tau_max, self.tau_max)
-            zero = {c.frame: np.zeros(d) for c, d in zip(contacts, dims, strict=True)}
-            return WbcResult(
-                tau,
-                np.zeros(nv),
-                zero,
-                np.zeros(3),
-                np.zeros(3),
-                int(status),
-                t2 - t1,
-                t1 - t0,
-                com,
-            )
+            return self._failed(int(status), h, contacts, dims, t2 - t1, t1 - t0, com)
         a, w = x[:nv], x[nv:]
         tau = M[6:] @ a + h[6:] - Jc[:, 6:].T @ w
         wrenches, offs = {}, 0
         for c, d in zip(contacts, dims, strict=True):
             wrenches[c.frame] = w[offs : offs + d].copy()
             offs += d
-        return WbcResult(
+        res = WbcResult(
             np.clip(tau, -self.tau_max, self.tau_max),
             a,
             wrenches,
@@ -688,6 +728,8 @@ class WholeBodyController:
             t1 - t0,
             com,
         )
+        self.hold.remember(res.tau, a, wrenches, res.f_realized, res.tau_c_realized, h[6:])
+        return res
 
 
 #: Contact lists whose QP layout a controller keeps (walking uses three).
