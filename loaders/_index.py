@@ -2,10 +2,18 @@
 
 The official ``mcap`` reader trusts the summary and reads short records
 without noticing; a crashed writer leaves neither summary nor footer and
-possibly a half-written chunk. This module finds every *complete* chunk and
-its message index with bounded reads (record headers and index blocks only;
-chunk bodies are skipped with ``seek``), so opening a long log is fast and a
-truncated one is recovered up to its last complete chunk.
+possibly a half-written chunk. This module finds every *complete* chunk with
+bounded reads (record headers only; chunk bodies are skipped with ``seek``),
+so a truncated log is recovered up to its last complete chunk.
+
+Damage is survived, not trusted: every chunk found through the summary is
+checked against its own record header (opcode, sizes, compression; its CRC
+comes from there); when one does not match (bytes inserted or removed, a
+duplicated chunk) the summary is dropped and the file scanned linearly. The
+linear scan, on a record that cannot be one (unknown opcode, a chunk whose
+sizes disagree), searches forward for the next well-formed chunk record and
+notes the skipped bytes in :attr:`McapLayout.damaged`; a record that runs
+past the end of the file, with no chunk after it, is the truncation point.
 """
 
 from __future__ import annotations
@@ -14,7 +22,7 @@ import io
 import struct
 import zlib
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import BinaryIO
 
@@ -70,6 +78,8 @@ class McapLayout:
         from_summary: the summary section was present and used.
         truncated: the data section ends before its DataEnd record.
         lost_bytes: bytes after the last complete record (0 when not truncated).
+        damaged: (file offset, what) of each stretch of bytes the scan skipped
+            because it held no well-formed record.
     """
 
     channels: dict[int, Channel] = field(default_factory=dict)
@@ -78,6 +88,7 @@ class McapLayout:
     from_summary: bool = False
     truncated: bool = False
     lost_bytes: int = 0
+    damaged: list[tuple[int, str]] = field(default_factory=list)
 
 
 def _read_exact(f: BinaryIO, offset: int, n: int) -> bytes:
@@ -163,23 +174,72 @@ def _from_summary(f: BinaryIO, size: int) -> McapLayout | None:
     if not indexes:
         return None
     for ci in sorted(indexes, key=lambda c: c.chunk_start_offset):
-        data_offset = ci.chunk_start_offset + 9 + _CHUNK_HEAD.size + len(ci.compression) + 8
+        head = _chunk_header(f, ci.chunk_start_offset, size)
+        if head is None:
+            return None  # the summary does not describe this file's data: scan it
+        c, _end = head
+        if (c.data_size, c.compression, c.uncompressed_size) != (
+            ci.compressed_size,
+            ci.compression,
+            ci.uncompressed_size,
+        ):
+            return None
         offs = list(ci.message_index_offsets.values())
         layout.chunks.append(
-            ChunkInfo(
-                offset=ci.chunk_start_offset,
-                start_ns=ci.message_start_time,
-                end_ns=ci.message_end_time,
-                compression=ci.compression,
-                data_offset=data_offset,
-                data_size=ci.compressed_size,
-                uncompressed_size=ci.uncompressed_size,
-                uncompressed_crc=0,
+            replace(
+                c,
                 mi_offset=min(offs) if offs else -1,
                 mi_length=ci.message_index_length if offs else 0,
             )
         )
     return layout
+
+
+_COMPRESSIONS = ("", "zstd", "lz4")
+
+
+def _chunk_header(f: BinaryIO, pos: int, size: int) -> tuple[ChunkInfo, int] | None:
+    """The chunk record at ``pos`` and its end offset, or None if there is none there.
+
+    Checks the opcode, that the record fits in the file, a known compression,
+    start <= end and that the record length equals its header plus its data.
+    """
+    try:
+        head = _read_exact(f, pos, min(9 + _CHUNK_HEAD.size + 4 + 8 + 8, size - pos))
+    except EOFError:
+        return None
+    if len(head) < 9 + _CHUNK_HEAD.size + 8 or head[0] != OP_CHUNK:
+        return None
+    (length,) = struct.unpack_from("<Q", head, 1)
+    end = pos + 9 + length
+    start, stop, usize, crc, clen = _CHUNK_HEAD.unpack_from(head, 9)
+    if end > size or start > stop or clen > 4 or len(head) < 9 + _CHUNK_HEAD.size + clen + 8:
+        return None
+    try:
+        comp = head[9 + _CHUNK_HEAD.size : 9 + _CHUNK_HEAD.size + clen].decode("ascii")
+    except UnicodeDecodeError:
+        return None
+    (dlen,) = struct.unpack_from("<Q", head, 9 + _CHUNK_HEAD.size + clen)
+    doff = pos + 9 + _CHUNK_HEAD.size + clen + 8
+    if comp not in _COMPRESSIONS or doff + dlen != end:
+        return None
+    return ChunkInfo(pos, start, stop, comp, doff, dlen, usize, crc), end
+
+
+def _resync(f: BinaryIO, pos: int, size: int) -> int | None:
+    """Offset of the next well-formed chunk record after ``pos`` (None: there is none)."""
+    block = 1 << 20
+    at = pos + 1
+    while at < size:
+        f.seek(at)
+        buf = f.read(block + 64)
+        i = buf.find(bytes([OP_CHUNK]))
+        while i != -1 and i < block:
+            if _chunk_header(f, at + i, size) is not None:
+                return at + i
+            i = buf.find(bytes([OP_CHUNK]), i + 1)
+        at += block
+    return None
 
 
 def _linear_scan(f: BinaryIO, size: int) -> McapLayout:
@@ -193,29 +253,35 @@ def _linear_scan(f: BinaryIO, size: int) -> McapLayout:
             break
         op, length = _HDR.unpack(_read_exact(f, pos, 9))
         end = pos + 9 + length
-        if end > size:
-            break
+        chunk = _chunk_header(f, pos, size) if op == OP_CHUNK else None
+        if end > size or not OP_HEADER <= op <= OP_DATA_END or (op == OP_CHUNK and chunk is None):
+            # not a record: damage (skip to the next chunk record) or the cut of a truncation
+            nxt = _resync(f, pos, size)
+            if pending is not None:
+                layout.chunks.append(pending if end > size else _with_mi(pending, mi_start, pos))
+                pending = None
+            if nxt is None:
+                break
+            layout.damaged.append((pos, f"{nxt - pos} bytes without a valid record"))
+            pos = nxt
+            continue
         if op != OP_MESSAGE_INDEX and pending is not None:
             layout.chunks.append(_with_mi(pending, mi_start, pos))
             pending = None
-        if op == OP_CHUNK:
-            head = _read_exact(f, pos + 9, min(length, _CHUNK_HEAD.size + 4 + 64 + 8))
-            start, stop, usize, crc, clen = _CHUNK_HEAD.unpack_from(head)
-            comp = head[_CHUNK_HEAD.size : _CHUNK_HEAD.size + clen].decode("utf-8", "replace")
-            (dlen,) = struct.unpack_from("<Q", head, _CHUNK_HEAD.size + clen)
-            doff = pos + 9 + _CHUNK_HEAD.size + clen + 8
-            if doff + dlen > end:
-                raise LogFormatError(getattr(f, "name", "<stream>"), f"corrupt chunk at {pos}")
-            pending = ChunkInfo(pos, start, stop, comp, doff, dlen, usize, crc)
+        if chunk is not None:
+            pending = chunk[0]
             mi_start = end
         elif op in (OP_SCHEMA, OP_CHANNEL):
             rs = ReadDataStream(io.BytesIO(_read_exact(f, pos + 9, length)))
-            if op == OP_SCHEMA:
-                s = Schema.read(rs)
-                layout.schemas[s.id] = s
-            else:
-                c = Channel.read(rs)
-                layout.channels[c.id] = c
+            try:
+                if op == OP_SCHEMA:
+                    s = Schema.read(rs)
+                    layout.schemas[s.id] = s
+                else:
+                    c = Channel.read(rs)
+                    layout.channels[c.id] = c
+            except (struct.error, UnicodeDecodeError, EOFError, ValueError):
+                layout.damaged.append((pos, "unreadable schema or channel record"))
         elif op in (OP_DATA_END, OP_FOOTER):
             data_end = True
             pos = end
@@ -250,20 +316,23 @@ def _with_mi(c: ChunkInfo, start: int, stop: int) -> ChunkInfo:
 def read_message_index(f: BinaryIO, c: ChunkInfo) -> dict[int, np.ndarray]:
     """Log times [ns] (uint64, file order) of each channel's messages in a chunk.
 
-    Returns an empty dict when the chunk has no (complete) message index.
+    Returns an empty dict when the chunk has no (complete, well-formed) message index.
     """
     if c.mi_offset < 0:
         return {}
-    block = _read_exact(f, c.mi_offset, c.mi_length)
-    out: dict[int, np.ndarray] = {}
-    pos = 0
-    while pos + 9 <= len(block):
-        op, length = _HDR.unpack_from(block, pos)
-        if op == OP_MESSAGE_INDEX and length >= 6:
-            ch, n = struct.unpack_from("<HI", block, pos + 9)
-            pairs = np.frombuffer(block, dtype="<u8", count=n // 8, offset=pos + 15)
-            out[ch] = pairs[0::2]
-        pos += 9 + length
+    try:
+        block = _read_exact(f, c.mi_offset, c.mi_length)
+        out: dict[int, np.ndarray] = {}
+        pos = 0
+        while pos + 9 <= len(block):
+            op, length = _HDR.unpack_from(block, pos)
+            if op == OP_MESSAGE_INDEX and length >= 6:
+                ch, n = struct.unpack_from("<HI", block, pos + 9)
+                pairs = np.frombuffer(block, dtype="<u8", count=n // 8, offset=pos + 15)
+                out[ch] = pairs[0::2]
+            pos += 9 + length
+    except (EOFError, struct.error, ValueError):
+        return {}
     return out
 
 
@@ -293,6 +362,8 @@ def read_chunk(f: BinaryIO, c: ChunkInfo, path: str | Path) -> bytes:
         raise
     except Exception as e:  # noqa: BLE001 - any codec error means a corrupt chunk
         raise LogFormatError(path, f"chunk at {c.offset}: cannot decompress: {e}") from None
+    if len(data) != c.uncompressed_size:
+        raise LogFormatError(path, f"chunk at {c.offset}: decompressed size mismatch")
     if c.uncompressed_crc and zlib.crc32(data) != c.uncompressed_crc:
         raise LogFormatError(path, f"chunk at {c.offset}: CRC mismatch")
     return data

@@ -150,6 +150,11 @@ class LogTruncatedWarning(LogWarning):
     """A log ended early (crash, cut copy); complete frames before the cut were kept."""
 
 
+class LogDamagedWarning(LogWarning):
+    """Chunks of a log were damaged (CRC, codec, garbled records) and skipped; the
+    frames of every intact chunk were kept, and the warning says how many were lost."""
+
+
 class LogIncompleteFramesWarning(LogWarning):
     """Some ticks lack a message a frame needs (e.g. ``/ecmp/contacts``); they were dropped."""
 

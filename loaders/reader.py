@@ -11,6 +11,16 @@ A truncated file (crashed writer, cut copy) yields every complete frame before
 the cut; a :class:`loaders.errors.LogTruncatedWarning` says how many, and the
 message is also kept in :attr:`LogReader.warnings`.
 
+Damage costs only the damaged chunks: opening reads every chunk once,
+checks its CRC (also when the summary is present) and indexes its records
+(not the message index blocks, which no CRC protects). A chunk that fails
+(CRC, codec, garbled record) is skipped with a
+:class:`loaders.errors.LogDamagedWarning` that says how many frames were lost;
+a repeated chunk's frames are read once; chunks out of time order are read in
+time order. A frame's messages may lie in several chunks (the stock ``mcap``
+writer splits chunks by size, not between ticks): each frame is assembled from
+every chunk that holds a message at its time.
+
 Example:
     >>> with LogReader("run.mcap") as log:                 # doctest: +SKIP
     ...     last = log.frame(len(log) - 1)
@@ -31,6 +41,7 @@ import numpy as np
 
 from loaders import _index as mx
 from loaders.errors import (
+    LogDamagedWarning,
     LogFormatError,
     LogIncompleteFramesWarning,
     LogTruncatedWarning,
@@ -47,7 +58,7 @@ from loaders.schema import (
     check_version,
 )
 
-_CACHE_CHUNKS = 2
+_CACHE_CHUNKS = 4
 
 
 def _loads(b: bytes) -> Any:
@@ -95,56 +106,61 @@ class LogReader:
         layout = mx.scan_layout(self.path, self._f)
         self._layout = layout
         self.truncated = layout.truncated
-        self._chunks = layout.chunks
         self._cache: OrderedDict[int, dict[int, dict[int, bytes]]] = OrderedDict()
         self._topic_ids: dict[str, int] = {}
-        if not self._chunks:
+        if not layout.chunks:
             self._fail_no_chunks(layout)
-        walked: dict[int, dict[int, np.ndarray]] = {}
-        if not layout.from_summary:
-            # channels live inside the chunks: walk chunks until ours are all known
-            for ci in range(len(self._chunks)):
-                walked[ci] = self._index_chunk_by_walking(ci)
-                self._resolve_topics()
-                if all(t in self._topic_ids for t in REQUIRED_TOPICS):
-                    break
+        # every chunk once: CRC, codec and records checked, message times indexed
+        self._chunks: list[mx.ChunkInfo] = []
+        index: list[dict[int, np.ndarray]] = []
+        bad: list[tuple[mx.ChunkInfo, str]] = []
+        for c in layout.chunks:
+            try:
+                mi = self._index_chunk(c)
+            except LogFormatError as e:
+                bad.append((c, e.what))
+                continue
+            self._chunks.append(c)
+            index.append(mi)
+        if not self._chunks:
+            raise LogFormatError(self.path, f"no readable chunk ({bad[0][1]})")
         self._check_channels()
-        self._read_meta()
+        self._read_meta(index)
         missing = [t for t in self.meta.tick_topics if t not in self._topic_ids]
         if missing:
             raise MissingChannelsError(self.path, missing, sorted(self._topic_ids))
         tick_ids = [self._topic_ids[t] for t in self.meta.tick_topics if t != TOPIC_STATE]
         state_id = self._topic_ids[TOPIC_STATE]
-        times: list[np.ndarray] = []
-        counts = np.zeros(len(self._chunks), dtype=np.int64)
-        dropped = 0
-        for ci, c in enumerate(self._chunks):
-            mi = walked.pop(ci, None)
-            if mi is None:
-                mi = mx.read_message_index(self._f, c)
-                if not mi or any(ch not in layout.channels for ch in mi):
-                    mi = self._index_chunk_by_walking(ci)
-            st = mi.get(state_id)
-            if st is None or st.size == 0:
-                continue
-            ok = np.ones(st.size, dtype=bool)
-            for tid in tick_ids:
-                other = mi.get(tid)
-                if other is None:
-                    ok[:] = False
-                elif other.size != st.size or not np.array_equal(other, st):
-                    ok &= np.isin(st, other)
-            kept = st[ok].astype(np.int64)
-            dropped += int(st.size - kept.size)
-            times.append(kept)
-            counts[ci] = kept.size
-        self._times = np.concatenate(times) if times else np.zeros(0, dtype=np.int64)
+
+        def times_of(ch: int) -> np.ndarray:
+            parts = [mi[ch] for mi in index if ch in mi]
+            return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+
+        all_state = times_of(state_id)
+        uniq = np.unique(all_state)
+        repeated = int(all_state.size - uniq.size)
+        ok = np.ones(uniq.size, dtype=bool)
+        for tid in tick_ids:
+            ok &= np.isin(uniq, times_of(tid))
+        self._times = uniq[ok]
         self._times.flags.writeable = False
-        self._chunk_first = np.concatenate([[0], np.cumsum(counts)])
-        if self._times.size > 1 and not np.all(np.diff(self._times) > 0):
-            raise LogFormatError(
-                self.path,
-                "frame times are not strictly increasing (file not written by LogWriter?)",
+        dropped = int(uniq.size - self._times.size)
+        # message time -> the chunks holding a message at that time
+        pt = [mi[ch].astype(np.int64) for mi in index for ch in mi]
+        pc = [np.full(mi[ch].size, ci) for ci, mi in enumerate(index) for ch in mi]
+        pair_t = np.concatenate(pt) if pt else np.zeros(0, np.int64)
+        pair_c = np.concatenate(pc) if pc else np.zeros(0, np.int64)
+        order = np.argsort(pair_t, kind="stable")
+        self._pair_c = pair_c[order]
+        pair_t = pair_t[order]
+        self._lo = np.searchsorted(pair_t, self._times, side="left")
+        self._hi = np.searchsorted(pair_t, self._times, side="right")
+        if bad or layout.damaged:
+            self._warn_damage(bad, layout, state_id)
+        if repeated:
+            self._warn(
+                LogIncompleteFramesWarning,
+                f"{repeated} frames appear twice (a repeated chunk); each was read once",
             )
         if layout.truncated:
             self._warn(
@@ -159,6 +175,39 @@ class LogReader:
                 f"{dropped} frames lack a per-tick message and were dropped; "
                 f"{len(self)} frames kept",
             )
+
+    def _warn_damage(
+        self, bad: list[tuple[mx.ChunkInfo, str]], layout: mx.McapLayout, state_id: int
+    ) -> None:
+        """One warning: which chunks were skipped and how many frames were lost."""
+        lost_t: list[np.ndarray] = []
+        exact = not layout.damaged
+        for c, _why in bad:
+            mi = mx.read_message_index(self._f, c)
+            if state_id in mi:
+                lost_t.append(mi[state_id].astype(np.int64))
+            else:
+                exact = False
+        known = np.unique(np.concatenate(lost_t)) if lost_t else np.zeros(0, np.int64)
+        lost = int(np.count_nonzero(~np.isin(known, self._times)))
+        rate = self.meta.rate_hz
+        if not exact and rate and self._times.size > 1:
+            # the frames missing from the regular time grid
+            period = 1e9 / float(rate)
+            gaps = np.diff(self._times) / period
+            lost = max(lost, int(np.sum(np.round(gaps[gaps > 1.5]) - 1)))
+        first = (
+            f"chunk at byte {bad[0][0].offset}: {bad[0][1]}"
+            if bad
+            else f"byte {layout.damaged[0][0]}: {layout.damaged[0][1]}"
+        )
+        n = len(bad) + len(layout.damaged)
+        how_many = f"{lost}" if exact else (f"about {lost}" if rate else "an unknown number of")
+        self._warn(
+            LogDamagedWarning,
+            f"{n} damaged chunk(s) skipped (first: {first}); {how_many} frames lost, "
+            f"{len(self)} frames kept",
+        )
 
     def _warn(self, cls: type[LogWarning], msg: str) -> None:
         text = f"{self.path}: {msg}"
@@ -179,19 +228,30 @@ class LogReader:
             self.path, "MCAP file has no chunks (unchunked MCAP files are not ecmp_viz logs)"
         )
 
-    def _index_chunk_by_walking(self, ci: int) -> dict[int, np.ndarray]:
-        data = self._decoded_records(ci)
+    def _index_chunk(self, c: mx.ChunkInfo) -> dict[int, np.ndarray]:
+        """Log times of each channel's messages in a chunk, from its (CRC-checked) records.
+
+        Raises:
+            LogFormatError: the chunk does not decompress, fails its CRC or holds a
+                record that cannot be parsed.
+        """
+        data = mx.read_chunk(self._f, c, self.path)
         per: dict[int, list[int]] = {}
-        for op, off, length in mx.iter_chunk_records(data):
-            if op == mx.OP_MESSAGE:
-                ch, t = mx.message_head(data, off)
-                per.setdefault(ch, []).append(t)
-            elif op in (mx.OP_CHANNEL, mx.OP_SCHEMA):
-                rec = mx.parse_channel_or_schema(data, op, off, length)
-                if isinstance(rec, mx.Channel):
-                    self._layout.channels[rec.id] = rec
-                else:
-                    self._layout.schemas[rec.id] = rec
+        try:
+            for op, off, length in mx.iter_chunk_records(data):
+                if op == mx.OP_MESSAGE:
+                    if length < mx.MESSAGE_DATA_OFFSET:
+                        raise ValueError("short message record")
+                    ch, t = mx.message_head(data, off)
+                    per.setdefault(ch, []).append(t)
+                elif op in (mx.OP_CHANNEL, mx.OP_SCHEMA):
+                    rec = mx.parse_channel_or_schema(data, op, off, length)
+                    if isinstance(rec, mx.Channel):
+                        self._layout.channels.setdefault(rec.id, rec)
+                    else:
+                        self._layout.schemas.setdefault(rec.id, rec)
+        except (ValueError, EOFError, UnicodeDecodeError, mx.struct.error) as e:
+            raise LogFormatError(self.path, f"chunk at {c.offset}: bad record ({e})") from None
         return {ch: np.asarray(ts, dtype=np.uint64) for ch, ts in per.items()}
 
     def _resolve_topics(self) -> None:
@@ -215,13 +275,11 @@ class LogReader:
             if CHANNEL_VERSION_KEY in ch.metadata:
                 check_version(ch.metadata[CHANNEL_VERSION_KEY], self.path)
 
-    def _read_meta(self) -> None:
+    def _read_meta(self, index: list[dict[int, np.ndarray]]) -> None:
         mid = self._topic_ids[TOPIC_META]
-        for ci in range(len(self._chunks)):
-            if self._layout.from_summary:
-                mi = mx.read_message_index(self._f, self._chunks[ci])
-                if mi and mid not in mi:
-                    continue
+        for ci, mi in enumerate(index):
+            if mid not in mi:
+                continue
             for t_ch in self._decoded(ci).values():
                 if mid in t_ch:
                     try:
@@ -234,16 +292,13 @@ class LogReader:
 
     # ------------------------------------------------------------------ chunks
 
-    def _decoded_records(self, ci: int) -> bytes:
-        return mx.read_chunk(self._f, self._chunks[ci], self.path)
-
     def _decoded(self, ci: int) -> dict[int, dict[int, bytes]]:
         """log_time -> channel id -> message payload, for one chunk (LRU cached)."""
         hit = self._cache.get(ci)
         if hit is not None:
             self._cache.move_to_end(ci)
             return hit
-        data = self._decoded_records(ci)
+        data = mx.read_chunk(self._f, self._chunks[ci], self.path)
         out: dict[int, dict[int, bytes]] = {}
         for op, off, length in mx.iter_chunk_records(data):
             if op == mx.OP_MESSAGE:
@@ -254,8 +309,17 @@ class LogReader:
             self._cache.popitem(last=False)
         return out
 
-    def _chunk_of(self, i: int) -> int:
-        return int(np.searchsorted(self._chunk_first, i, side="right")) - 1
+    def _messages(self, i: int) -> dict[int, bytes]:
+        """channel id -> payload of frame i, from every chunk with a message at its time."""
+        t = int(self._times[i])
+        chunks = self._pair_c[self._lo[i] : self._hi[i]]
+        first = int(chunks[0])
+        if chunks[-1] == first and (chunks == first).all():
+            return self._decoded(first)[t]
+        by_ch: dict[int, bytes] = {}
+        for ci in sorted(set(chunks.tolist())):
+            by_ch.update(self._decoded(ci).get(t, {}))
+        return by_ch
 
     def _build(self, i: int, t: int, by_ch: dict[int, bytes]) -> Frame:
         msgs: dict[str, Any] = {}
@@ -287,7 +351,7 @@ class LogReader:
 
     @property
     def chunk_count(self) -> int:
-        """Number of complete chunks in the file."""
+        """Number of complete, intact chunks in the file."""
         return len(self._chunks)
 
     def index_at(self, log_time_ns: int) -> int:
@@ -306,21 +370,13 @@ class LogReader:
             i += n
         if not 0 <= i < n:
             raise IndexError(f"frame {i} out of range (log has {n} frames)")
-        t = int(self._times[i])
-        return self._build(i, t, self._decoded(self._chunk_of(i))[t])
+        return self._build(i, int(self._times[i]), self._messages(i))
 
     def iter_frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """Frames ``start`` .. ``stop - 1`` in order, one chunk in memory at a time."""
         stop = len(self) if stop is None else min(stop, len(self))
-        i = max(start, 0)
-        while i < stop:
-            ci = self._chunk_of(i)
-            end = min(int(self._chunk_first[ci + 1]), stop)
-            dec = self._decoded(ci)
-            for j in range(i, end):
-                t = int(self._times[j])
-                yield self._build(j, t, dec[t])
-            i = end
+        for j in range(max(start, 0), stop):
+            yield self._build(j, int(self._times[j]), self._messages(j))
 
     def __iter__(self) -> Iterator[Frame]:
         return self.iter_frames()
