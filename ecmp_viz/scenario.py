@@ -8,8 +8,8 @@ computes with it: besides types and shapes, every number must lie in a
 physical range (:data:`LIMITS`: a length beyond 1 km, a force beyond 10 MN or
 b outside [3 ms, 3.2 s] is a typo, and it would make the sets overflow), a file
 holds at most :data:`MAX_SCENARIOS` scenarios of at most :data:`MAX_CONTACTS`
-contacts (the exact sets cost grows steeply with the contacts: 128 tilted
-contacts take over a minute), and the file at most :data:`MAX_FILE_BYTES`.
+contacts (the exact sets' cost grows about with the cube of the contacts), and
+the file at most :data:`MAX_FILE_BYTES`.
 Integers of any length, ``NaN``/``Infinity`` literals and nesting deeper than
 Python's recursion limit are refused with the same one-line error.
 """
@@ -65,10 +65,12 @@ _SURFACE_KEYS = {
 }
 _POINT_KEYS = {"type", "name", "position", "normal", "f_n_min", "f_n_max", "mu", "f_t_max"}
 
-#: Most contacts per scenario (``sets`` takes about 4 s at 32 coplanar contacts).
-MAX_CONTACTS = 32
+#: Most contacts per scenario: ``sets`` takes up to about 5 s at 16 tilted or
+#: duplicated contacts, and its cost grows about with the cube (32 duplicated
+#: contacts: 36 s; 128 tilted ones: 76 s; 500: over 500 s at 1.5 GB).
+MAX_CONTACTS = 16
 #: Most scenarios in one file (a JSON list).
-MAX_SCENARIOS = 1000
+MAX_SCENARIOS = 100
 #: Largest scenario file [bytes].
 MAX_FILE_BYTES = 16 << 20
 #: Longest contact / scenario name [characters].

@@ -196,11 +196,7 @@ class LogReader:
             period = 1e9 / float(rate)
             gaps = np.diff(self._times) / period
             lost = max(lost, int(np.sum(np.round(gaps[gaps > 1.5]) - 1)))
-        first = (
-            f"chunk at byte {bad[0][0].offset}: {bad[0][1]}"
-            if bad
-            else f"byte {layout.damaged[0][0]}: {layout.damaged[0][1]}"
-        )
+        first = bad[0][1] if bad else f"at byte {layout.damaged[0][0]}: {layout.damaged[0][1]}"
         n = len(bad) + len(layout.damaged)
         how_many = f"{lost}" if exact else (f"about {lost}" if rate else "an unknown number of")
         self._warn(
