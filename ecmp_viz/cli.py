@@ -85,8 +85,10 @@ def _check_host_port(host: str, port: int) -> None:
         ipaddress.ip_address(host)
     except ValueError:
         label = host.rstrip(".").split(".")
-        if not host or all(x.isdigit() for x in label) or not all(
-            x and len(x) <= 63 and x.replace("-", "").isalnum() for x in label
+        if (
+            not host
+            or all(x.isdigit() for x in label)
+            or not all(x and len(x) <= 63 and x.replace("-", "").isalnum() for x in label)
         ):
             raise CliError(f"--host: {host!r} is neither an IP address nor a host name") from None
     try:
@@ -105,9 +107,9 @@ def _check_args(args: argparse.Namespace) -> None:
     """Range and path checks of the options (one place for every command)."""
     cmd = args.command
     if cmd == "sets":
-        lo, hi = DIRECTIONS_RANGE
-        if not lo <= args.directions <= hi:
-            raise CliError(f"--directions: must be in {lo}..{hi}, got {args.directions}")
+        n_lo, n_hi = DIRECTIONS_RANGE
+        if not n_lo <= args.directions <= n_hi:
+            raise CliError(f"--directions: must be in {n_lo}..{n_hi}, got {args.directions}")
     elif cmd == "analyze":
         rate = args.rate
         lo, hi = RATE_RANGE_HZ

@@ -143,9 +143,7 @@ def _constraints(src: str, path: str, v: Any) -> tuple[str, ...]:
     if v is None:
         return normalize_kinds(None)
     if not isinstance(v, list) or not all(isinstance(k, str) for k in v):
-        raise ScenarioError(
-            src, path, f"expected a list of constraint names, got {_short.repr(v)}"
-        )
+        raise ScenarioError(src, path, f"expected a list of constraint names, got {_short.repr(v)}")
     try:
         return normalize_kinds(v)
     except UnknownConstraintError as exc:

@@ -150,7 +150,9 @@ def test_mutated_scenarios_exit_0_or_2(tmp_path, capsys, d):
     _check_file(tmp_path, capsys, json.dumps(d))
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(text=st.one_of(st.text(max_size=200), st.binary(max_size=200).map(bytes)))
 def test_arbitrary_text_exits_2(tmp_path, capsys, text):
     _check_file(tmp_path, capsys, text)

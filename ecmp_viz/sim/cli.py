@@ -192,8 +192,7 @@ def summary(rec: dict, out, log: str, frames: int, wall_s: float, diverged=None)
         "log": log,
         "wall_s": round(wall_s, 3),
         "rtf": round(dur / wall_s, 3) if wall_s > 0 else None,
-        "diverged": None
-        if diverged is None
-        else {"t_s": diverged.t_s, "reason": diverged.reason},
+        "diverged": None if diverged is None else {"t_s": diverged.t_s, "reason": diverged.reason},
     }
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in res.items()}
+    finite = lambda v: not (isinstance(v, float) and not math.isfinite(v))  # noqa: E731
+    return {k: (v if finite(v) else None) for k, v in res.items()}
