@@ -244,3 +244,22 @@ def test_analyze_a_damaged_log_warns_and_exits_0(tmp_path, log, capsys):
     assert code == 0, cap.err
     assert json.loads(cap.out)["frames"] == N_TICKS - len(spans[3].frames)
     assert "40 frames lost" in cap.err and "Traceback" not in cap.err
+
+
+DEMOS = sorted((Path(__file__).resolve().parents[1] / "assets" / "demo").glob("*.mcap"))
+
+
+@pytest.mark.parametrize("demo", DEMOS, ids=lambda p: p.stem)
+def test_bundled_demo_logs_with_a_corrupt_chunk(tmp_path, demo):
+    data = demo.read_bytes()
+    spans = _chunks(data)
+    with LogReader(demo) as r:
+        ref = {int(t): _state(f) for t, f in zip(r.times_ns, r, strict=True)}
+    assert len(ref) == sum(len(s.frames) for s in spans)
+    s = max(spans, key=lambda c: len(c.frames))
+    bad = bytearray(data)
+    bad[(s.start + s.end) // 2] ^= 0x01
+    frames, warns = _read(tmp_path, bytes(bad))
+    _expect_intact(frames, ref, spans, [(s.start + s.end) // 2])
+    assert frames.keys() == set(ref) - s.frames
+    assert any(f"; {len(s.frames)} frames lost" in w for w in warns), warns
