@@ -117,3 +117,20 @@ def test_broken_stdout_in_process(monkeypatch, capsys):
     monkeypatch.setattr(sys, "stdout", Closed())
     assert main(["sets", SCENARIO]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_runtime_warning_does_not_add_lines_to_an_error(monkeypatch, capsys):
+    import warnings
+
+    import ecmp_viz.scenario as scenario
+    from ecmp_viz.errors import ScenarioError
+
+    def warn_then_fail(path):  # noqa: ANN001, ANN202
+        warnings.warn("overflow encountered in multiply", RuntimeWarning, stacklevel=1)
+        raise ScenarioError(str(path), "mass", "is wrong")
+
+    monkeypatch.setattr(scenario, "load_scenarios", warn_then_fail)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")  # as under python -W always: still one line
+        assert main(["sets", SCENARIO]) == 2
+    assert "mass: is wrong" in _one_error_line(capsys)
