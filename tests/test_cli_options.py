@@ -130,7 +130,11 @@ def test_a_runtime_warning_does_not_add_lines_to_an_error(monkeypatch, capsys):
         raise ScenarioError(str(path), "mass", "is wrong")
 
     monkeypatch.setattr(scenario, "load_scenarios", warn_then_fail)
+    def to_stderr(msg, cat, filename, lineno, file=None, line=None):  # noqa: ANN001, ANN202
+        sys.stderr.write(warnings.formatwarning(msg, cat, filename, lineno, line))
+
     with warnings.catch_warnings():
         warnings.simplefilter("always")  # as under python -W always: still one line
+        warnings.showwarning = to_stderr  # as outside pytest (which records warnings)
         assert main(["sets", SCENARIO]) == 2
     assert "mass: is wrong" in _one_error_line(capsys)
