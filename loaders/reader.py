@@ -30,6 +30,7 @@ Example:
 from __future__ import annotations
 
 import json
+import struct
 import warnings
 from collections import OrderedDict
 from collections.abc import Iterator
@@ -246,7 +247,7 @@ class LogReader:
                         self._layout.channels.setdefault(rec.id, rec)
                     else:
                         self._layout.schemas.setdefault(rec.id, rec)
-        except (ValueError, EOFError, UnicodeDecodeError, mx.struct.error) as e:
+        except (ValueError, EOFError, UnicodeDecodeError, struct.error) as e:
             raise LogFormatError(self.path, f"chunk at {c.offset}: bad record ({e})") from None
         return {ch: np.asarray(ts, dtype=np.uint64) for ch, ts in per.items()}
 

@@ -143,8 +143,14 @@ def test_a_killed_simulate_leaves_a_readable_log(kill, tmp_path):
         else:
             os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    if kill == "parent":
-        time.sleep(2.0)  # the child closes the file
+    if kill == "parent":  # wait for the writer child to close the file and exit
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end:
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.2)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         with LogReader(out) as log:
@@ -158,5 +164,10 @@ def test_a_killed_simulate_leaves_a_readable_log(kill, tmp_path):
         assert truncated and any("truncated" in str(w.message) for w in caught)
     else:  # the writer child finished the file (summary and all) and exited
         assert not truncated
-        with pytest.raises(ProcessLookupError):
+        try:
             os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            pass
+        else:
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail("the log writer child did not exit after its parent died")
