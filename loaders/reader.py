@@ -146,16 +146,22 @@ class LogReader:
         self._times = uniq[ok]
         self._times.flags.writeable = False
         dropped = int(uniq.size - self._times.size)
-        # message time -> the chunks holding a message at that time
-        pt = [mi[ch].astype(np.int64) for mi in index for ch in mi]
-        pc = [np.full(mi[ch].size, ci) for ci, mi in enumerate(index) for ch in mi]
+        # message time -> the chunks holding a message at that time (one entry per
+        # time and chunk: about one per frame and chunk boundary, 12 bytes each)
+        pt, pc = [], []
+        for ci, mi in enumerate(index):
+            if mi:
+                u = np.unique(np.concatenate(list(mi.values()))).astype(np.int64)
+                pt.append(u)
+                pc.append(np.full(u.size, ci, dtype=np.int32))
         pair_t = np.concatenate(pt) if pt else np.zeros(0, np.int64)
-        pair_c = np.concatenate(pc) if pc else np.zeros(0, np.int64)
+        pair_c = np.concatenate(pc) if pc else np.zeros(0, np.int32)
         order = np.argsort(pair_t, kind="stable")
         self._pair_c = pair_c[order]
         pair_t = pair_t[order]
-        self._lo = np.searchsorted(pair_t, self._times, side="left")
-        self._hi = np.searchsorted(pair_t, self._times, side="right")
+        idx = np.int32 if pair_t.size < 2**31 else np.int64
+        self._lo = np.searchsorted(pair_t, self._times, side="left").astype(idx)
+        self._hi = np.searchsorted(pair_t, self._times, side="right").astype(idx)
         if bad or layout.damaged:
             self._warn_damage(bad, layout, state_id)
         if repeated:
