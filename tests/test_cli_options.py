@@ -130,6 +130,7 @@ def test_a_runtime_warning_does_not_add_lines_to_an_error(monkeypatch, capsys):
         raise ScenarioError(str(path), "mass", "is wrong")
 
     monkeypatch.setattr(scenario, "load_scenarios", warn_then_fail)
+
     def to_stderr(msg, cat, filename, lineno, file=None, line=None):  # noqa: ANN001, ANN202
         sys.stderr.write(warnings.formatwarning(msg, cat, filename, lineno, line))
 
