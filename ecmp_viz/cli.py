@@ -1,16 +1,26 @@
 """The ``ecmp-viz`` command line (DESIGN.md contract 1).
 
 Errors on every command: exit code 2 and one line on stderr naming the field,
-file or frame that is wrong; no traceback.
+file or frame that is wrong; no traceback. Option values are checked here,
+once, before a command runs (:func:`_check_args`); stdout is strict JSON
+(:func:`_print_json`: no ``NaN``/``Infinity``), and a closed stdout
+(``ecmp-viz sets ... | head -c1``) ends the command quietly.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import ipaddress
 import json
+import math
+import os
+import socket
 import sys
+import tempfile
+import warnings
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from ecmp_viz.errors import EcmpVizError
@@ -20,13 +30,107 @@ class CliError(Exception):
     """A usage error reported as one stderr line with exit code 2."""
 
 
+#: ``--directions`` of ``sets --method qp``: at least a triangle, at most one QP per 0.1°.
+DIRECTIONS_RANGE = (3, 3600)
+#: ``analyze --rate`` [Hz]: 0 (every frame) or in this range.
+RATE_RANGE_HZ = (1e-6, 1e6)
+
+
+def _print_json(obj: Any, what: str) -> None:
+    """One line of strict JSON on stdout (a non-finite number is an error, not ``NaN``)."""
+    try:
+        text = json.dumps(obj, allow_nan=False)
+    except ValueError:
+        raise CliError(f"{what}: the result is not finite (NaN or infinity)") from None
+    sys.stdout.write(text + "\n")
+    sys.stdout.flush()
+
+
+def _check_out_dir(opt: str, value: str) -> None:
+    """Create the output folder now and probe it with a temporary file."""
+    p = Path(value)
+    if p.exists() and not p.is_dir():
+        raise CliError(f"{opt} {value!r}: exists and is not a directory")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=p):
+            pass
+    except OSError as exc:
+        raise CliError(f"{opt} {value!r}: not a writable directory ({exc.strerror})") from None
+
+
+def _check_out_file(opt: str, value: str) -> None:
+    """The output file's folder exists and a file can be created in it."""
+    p = Path(value)
+    if p.is_dir():
+        raise CliError(f"{opt} {value!r}: is a directory")
+    parent = p.parent
+    if not parent.is_dir():
+        raise CliError(f"{opt} {value!r}: folder {str(parent)!r} does not exist")
+    try:
+        if p.exists():
+            with open(p, "ab"):
+                pass
+        else:
+            with tempfile.TemporaryFile(dir=parent):
+                pass
+    except OSError as exc:
+        raise CliError(f"{opt} {value!r}: not writable ({exc.strerror})") from None
+
+
+def _check_host_port(host: str, port: int) -> None:
+    """A valid port, and a host that parses (IP literal or host name) and can be bound now."""
+    if not 0 <= port <= 65535:
+        raise CliError(f"--port: must be in 0..65535, got {port}")
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        label = host.rstrip(".").split(".")
+        if (
+            not host
+            or all(x.isdigit() for x in label)
+            or not all(x and len(x) <= 63 and x.replace("-", "").isalnum() for x in label)
+        ):
+            raise CliError(f"--host: {host!r} is neither an IP address nor a host name") from None
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as exc:
+        raise CliError(f"--host {host!r}: cannot resolve ({exc})") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as s:
+        try:
+            s.bind(addr)
+        except OSError as exc:
+            raise CliError(f"--host {host!r} --port {port}: cannot bind ({exc.strerror})") from None
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """Range and path checks of the options (one place for every command)."""
+    cmd = args.command
+    if cmd == "sets":
+        n_lo, n_hi = DIRECTIONS_RANGE
+        if not n_lo <= args.directions <= n_hi:
+            raise CliError(f"--directions: must be in {n_lo}..{n_hi}, got {args.directions}")
+    elif cmd == "analyze":
+        rate = args.rate
+        lo, hi = RATE_RANGE_HZ
+        if not (rate == 0 or (math.isfinite(rate) and lo <= rate <= hi)):
+            raise CliError(f"--rate: must be 0 (every frame) or in [{lo:g}, {hi:g}] Hz, got {rate}")
+        if args.workers is not None and not 1 <= args.workers <= 1024:
+            raise CliError(f"--workers: must be in 1..1024, got {args.workers}")
+        _check_out_dir("--out", args.out)
+    elif cmd == "serve":
+        _check_host_port(args.host, args.port)
+        if args.out is not None:
+            _check_out_dir("--out", args.out)
+    elif cmd in ("simulate", "import-ros2", "import-rollout"):
+        _check_out_file("--out", args.out)
+
+
 def _cmd_sets(args: argparse.Namespace) -> int:
+    from ecmp_viz.errors import SolverError
     from ecmp_viz.geometry.sets import compute_sets
     from ecmp_viz.scenario import load_scenarios
-
-    if args.directions < 3:
-        raise CliError(f"--directions: must be >= 3, got {args.directions}")
-    from ecmp_viz.errors import SolverError
 
     scenarios, is_list = load_scenarios(args.scenario)
     out = []
@@ -38,8 +142,7 @@ def _cmd_sets(args: argparse.Namespace) -> int:
         except SolverError as exc:
             raise CliError(f"{args.scenario}{f'[{i}]' if is_list else ''}: {exc}") from None
         out.append(sets.to_json())
-    json.dump(out if is_list else out[0], sys.stdout)
-    sys.stdout.write("\n")
+    _print_json(out if is_list else out[0], f"sets {args.scenario}")
     return 0
 
 
@@ -51,9 +154,16 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     from ecmp_viz.scenario import load_scenarios
 
     scenarios, is_list = load_scenarios(args.scenario)
-    out = [recover_scenario(s, source=args.scenario) for s in scenarios]
-    json.dump(out if is_list else out[0], sys.stdout)
-    sys.stdout.write("\n")
+    out = []
+    for i, s in enumerate(scenarios):
+        where = f"{args.scenario}: [{i}]" if is_list else args.scenario
+        try:
+            out.append(recover_scenario(s, source=where))
+        except EcmpVizError as exc:
+            if not is_list or f"[{i}]" in str(exc):
+                raise
+            raise CliError(f"{where}: {exc}") from None
+    _print_json(out if is_list else out[0], f"recover {args.scenario}")
     return 0
 
 
@@ -78,12 +188,11 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     try:
         from ecmp_viz.sim.cli import simulate_command
-        from loaders.sim_log import write_log
+        from loaders.sim_log import LiveLog
     except ImportError as exc:
         raise CliError(f"simulate: the simulation is not available ({exc})") from None
-    if getattr(args, "foxglove", False):
-        write_log = functools.partial(write_log, foxglove=True)
-    return int(simulate_command(args, write_log) or 0)
+    live_log = functools.partial(LiveLog, foxglove=True) if args.foxglove else LiveLog
+    return int(simulate_command(args, live_log) or 0)
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
@@ -107,7 +216,7 @@ def _run_import(fn: Any, *args: Any, **kwargs: Any) -> int:
     msgs = [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, LogWarning)]
     for m in msgs:
         print(f"ecmp-viz: warning: {m}", file=sys.stderr)
-    print(json.dumps({"out": str(out), "warnings": msgs}))
+    _print_json({"out": str(out), "warnings": msgs}, "out")
     return 0
 
 
@@ -239,14 +348,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv:
         argv = ["serve"]
     try:
-        args = build_parser().parse_args(argv)
-        if getattr(args, "func", None) is None:
-            raise CliError("missing command; see ecmp-viz --help")
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            # numeric warnings (overflow in a solver...) must not break the one-line
+            # error contract: the checks at the edge report what is wrong instead
+            warnings.simplefilter("ignore", RuntimeWarning)
+            args = build_parser().parse_args(argv)
+            if getattr(args, "func", None) is None:
+                raise CliError("missing command; see ecmp-viz --help")
+            _check_args(args)
+            return int(args.func(args))
     except (CliError, EcmpVizError) as exc:
         msg = " ".join(str(exc).split())
         print(f"ecmp-viz: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader of stdout went away (``| head -c1``): stop quietly; point stdout
+        # at devnull so the interpreter's final flush does not raise again
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):  # stdout without a file descriptor
+            pass
+        return 0
     except KeyboardInterrupt:
         return 130
 
