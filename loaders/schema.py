@@ -336,6 +336,9 @@ _POLYGONS = {
 
 #: ``/ecmp/analysis`` (analysis.mcap): one message per analysed frame. Polygons are CCW
 #: vertex lists [[x, y], ...] [m], world, horizontal sections; ``[]`` is an empty set.
+CONTACT_FAMILIES = ("tilting", "sliding", "twisting_upper", "twisting_lower", "lifting")
+CONTACT_STATE_SOURCES = ("wrench", "kinematics", "unknown")
+
 ANALYSIS_JSON_SCHEMA = _obj(
     "ecmp_viz.Analysis",
     {
@@ -351,10 +354,47 @@ ANALYSIS_JSON_SCHEMA = _obj(
         "probe": _vec(2, "eCMP tested for the limiting constraint [m]", True),
         "in_feasible": {"type": "boolean", "nullable": True, "description": "e_real in feasible"},
         "feasible_distance": _num("signed distance of e_real to feasible, + outside [m]"),
-        "limiting": _str("the limiting constraint", nullable=True, enum=KINDS),
         "limiting_distance": _num("signed distance of the probe to its set, + outside [m]"),
         "phase": _str("strategy phase"),
         "dcm_error": _num("|ξ_xy − ξ^d_xy| [m]"),
+        "limiting": {
+            "type": "object",
+            "description": "the limiting constraint (one definition, ecmp_viz/analysis/limiting.py)",
+            "properties": {
+                "constraint": _str("family active nearest the probe", nullable=True, enum=KINDS),
+                "contact": _str("contact whose rows are active", nullable=True),
+                "margin_m": _num("signed distance of the probe to the feasible set, + inside [m]"),
+            },
+        },
+        "limiting_constraint": _str(
+            "the limiting family (older readers' 'limiting')", nullable=True, enum=KINDS
+        ),
+        "dcm": _vec(3, "the DCM ξ [m]", True),
+        "capture_margin_ankle_m": _num("ξ_xy to the ankle feasible set, + inside [m]"),
+        "capture_margin_modulated_m": _num("ξ_xy to the set at the realised e_z, τ_c [m]"),
+        "contact_states": {
+            "type": "array",
+            "description": "per contact of the log: the constraint families at their limit",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "contact": _str("contact name"),
+                    **{
+                        f: {"type": "boolean", "description": f"{f} (at the limit)"}
+                        for f in ("tilting", "sliding", "twisting_upper", "twisting_lower")
+                    },
+                    "lifting": {"type": "boolean", "description": "normal force ~ 0"},
+                    "source": _str("what the state is read from", enum=CONTACT_STATE_SOURCES),
+                    "margins": {
+                        "type": "object",
+                        "description": "relative margin per family, >= 0 inside",
+                        "properties": {
+                            f: _num(f"{f} margin (relative)") for f in CONTACT_FAMILIES
+                        },
+                    },
+                },
+            },
+        },
     },
     ["t_ns", "per_kind", "feasible", "phase"],
 )

@@ -109,7 +109,7 @@ def test_roller_board_needs_height_variation(tmp_path):
         if t1 + 0.05 <= r["t_ns"] * 1e-9 <= t1 + 0.4
     ]
     assert during and all(
-        r["limiting"] == "friction" and r["limiting_distance"] > 0.0 for r in during
+        r["limiting"]["constraint"] == "friction" and r["limiting_distance"] > 0.0 for r in during
     ), [(r["t_ns"], r["limiting"], r["limiting_distance"]) for r in during]
     # without height variation the same board jerk is not recovered
     bad = outcome(_run("roller-board", "ankle,hip", CASES["roller-board"][1]))
