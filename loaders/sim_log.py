@@ -252,14 +252,18 @@ class LiveLog:
     so the tick pays only packing.
     """
 
-    def __init__(self, sim, path: str | Path, stride: int = 1) -> None:  # noqa: ANN001
+    def __init__(  # noqa: ANN001
+        self, sim, path: str | Path, stride: int = 1, *, foxglove: bool = False
+    ) -> None:
         self.sim, self.path, self.stride = sim, Path(path), max(1, int(stride))
         cfg = sim.config
         meta = sim._meta(cfg.push, np.zeros((1, 5)))
         self._on_robot = cfg.push is None or cfg.push.body != "roller_board"
         self._hand = cfg.hand_contact
         self._mass = sim.robot.mass
-        self.writer = BackgroundLogWriter(self.path, log_meta({"meta": meta}, self.stride))
+        self.writer = BackgroundLogWriter(
+            self.path, log_meta({"meta": meta}, self.stride), foxglove=foxglove
+        )
 
     def __call__(self, rec, k: int) -> None:  # noqa: ANN001 - Recorder
         if k % self.stride == 0:

@@ -160,8 +160,11 @@ def test_fall_rule_trunk_tilt_and_com_height():
     q = np.tile([1.0, 0.0, 0.0, 0.0], (len(T), 1))
     ang = np.clip((T - 0.5) * 2.0, 0.0, 1.2)  # pitch grows at 2 rad/s from 0.5 s
     q[:, 0], q[:, 2] = np.cos(ang / 2), np.sin(ang / 2)
-    t, why = fall_time(T, np.full(len(T), Z0), q)
+    # a rigid body tipping about its sole edge: CoM height Z0 cos(angle)
+    t, why = fall_time(T, Z0 * np.cos(ang), q)
     assert why == "trunk_tilt" and t == pytest.approx(0.5 + math.radians(45) / 2.0, abs=2 * DT)
+    # a pelvis pitched by the hip strategy with the CoM held up is no fall
+    assert fall_time(T, np.full(len(T), Z0), q) == (None, None)
     t, why = fall_time(T, _com_z(1.0), None)
     assert why == "com_height" and _com_z(1.0)[np.searchsorted(T, t)] < 0.7 * Z0
     assert fall_time(T, np.full(len(T), Z0), None) == (None, None)

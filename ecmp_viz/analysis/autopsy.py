@@ -7,7 +7,11 @@ margins (:mod:`ecmp_viz.analysis.capture`).
 **Fall rule.** The robot fell at the first sample where either
 (a) the CoM height is below FALL_COM_FRAC (0.7) of its initial height (median
 of the first 0.1 s), or (b) the base (trunk) is tilted more than FALL_TILT_DEG
-(45°) from its initial orientation. (Contacts of other bodies with the ground
+(45°) from its initial orientation while the CoM is below FALL_TILT_COM_FRAC
+(0.85) of its initial height. The tilt alone is no fall: the hip strategy
+pitches a supported robot's pelvis far (TORO's reaches 74° on the roller board
+of exp. #2, and 43° in exp. #1, with the CoM above 0.92 of its height), and
+a rigid body tipping over its sole edge passes (b) near 45°. (Contacts of other bodies with the ground
 are not in the log format, so they are not a criterion.)
 
 **Safe state.** A sample is safe when no active contact is saturated (tilting,
@@ -32,7 +36,8 @@ state frozen there; later frames are the fall itself): the step that would
 have caught the DCM (``step_distance_m`` = the distance from ξ to the ankle
 set), and for the cause the contact parameter that keeps ξ in the ankle set:
 friction/torsion → ``mu_required`` (one μ for every contact, bisection to
-1e-4), cop → ``foot_length_required_m`` / ``foot_width_required_m`` of the
+1e-4; for these causes the largest μ that any frame of the window needs, among
+the frames some μ ≤ MU_MAX can help, at ``mu_required_t_s``), cop → ``foot_length_required_m`` / ``foot_width_required_m`` of the
 cause contact (sole and CoP box scaled about the sole centre, bisection to
 0.1 mm), null when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``; the
 rescue is empty when ξ never left the ankle set before the fall.
@@ -55,6 +60,7 @@ from ecmp_viz.geometry.frame import Frame
 
 FALL_COM_FRAC = 0.7
 FALL_TILT_DEG = 45.0
+FALL_TILT_COM_FRAC = 0.85
 #: Initial posture: medians over the first this many seconds.
 INITIAL_S = 0.1
 MU_MAX = 3.0
@@ -100,7 +106,7 @@ def fall_time(
     if base_quat_wxyz is not None and len(base_quat_wxyz) == len(t):
         q = np.asarray(base_quat_wxyz, float)
         tilt = _tilt_deg(q, np.median(q[first], axis=0))
-        over = tilt > FALL_TILT_DEG
+        over = (tilt > FALL_TILT_DEG) & (z < FALL_TILT_COM_FRAC * z0)
         if over.any():
             hits.append((int(np.argmax(over)), "trunk_tilt"))
     if not hits:
@@ -353,4 +359,18 @@ def _rescue(ft, cm, lost, t_fall, cause, frame_at: FrameAt) -> dict[str, object]
     fr, xi = got
     out: dict[str, object] = {"t_s": float(ft[j])}
     out.update(rescue_for(fr, xi, cause.get("constraint"), cause.get("contact")))  # type: ignore[arg-type]
+    if cause.get("constraint") in ("friction", "torsion_upper", "torsion_lower"):
+        # The μ of the worst frame alone can be too small (the state of that frame already
+        # holds the slide's damage) or unreachable (by then the CoP limits, whatever μ):
+        # take the largest μ that any frame of the window needs and can be helped by.
+        best: tuple[float, float] | None = None
+        for k in sel:
+            g = frame_at(float(ft[k]))
+            if g is None:
+                continue
+            mu = rescue_for(g[0], g[1], cause.get("constraint"), None).get("mu_required")
+            if isinstance(mu, float) and (best is None or mu > best[0]):
+                best = (mu, float(ft[k]))
+        if best is not None:
+            out["mu_required"], out["mu_required_t_s"] = best
     return out
