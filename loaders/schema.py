@@ -359,6 +359,7 @@ ANALYSIS_JSON_SCHEMA = _obj(
         "dcm_error": _num("|ξ_xy − ξ^d_xy| [m]"),
         "limiting": {
             "type": "object",
+            "nullable": True,
             "description": "the limiting constraint (one definition, ecmp_viz/analysis/limiting.py)",
             "properties": {
                 "constraint": _str("family active nearest the probe", nullable=True, enum=KINDS),
