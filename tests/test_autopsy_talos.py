@@ -329,7 +329,9 @@ def test_the_rescue_foot_length_saves_it_in_the_physics(talos, name):
 
 def test_the_rescue_friction_saves_the_slide_in_the_physics(talos):
     """The slide does not happen on μ = 1 (the physics: no fall; threshold μ 0.18-0.21):
-    the rescue must name a μ, and that μ must save it when re-simulated."""
+    the rescue must name a μ near the physics' threshold. It is computed on frozen
+    states, so it may fall short by a little: 10 % more than it must save the robot
+    in the re-simulation, and 80 % of it must not."""
     import dataclasses
 
     run = talos("slide")
@@ -337,7 +339,9 @@ def test_the_rescue_friction_saves_the_slide_in_the_physics(talos):
     assert tr1.fall_time_s is None  # the physics: friction would have saved it
     mu = run.autopsy["rescue"].get("mu_required")
     assert mu is not None, run.autopsy["rescue"]
-    assert gen.simulate(dataclasses.replace(run.case, mu=float(mu))).truth.fall_time_s is None
+    for scale, falls in ((1.1, False), (0.8, True)):
+        tr = gen.simulate(dataclasses.replace(run.case, mu=scale * float(mu))).truth
+        assert (tr.fall_time_s is not None) is falls, (scale, mu, tr.fall_time_s)
 
 
 def test_cli_import_then_analyze_names_the_cause(talos, tmp_path, capsys):
