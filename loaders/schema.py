@@ -360,7 +360,7 @@ ANALYSIS_JSON_SCHEMA = _obj(
         "limiting": {
             "type": "object",
             "nullable": True,
-            "description": "the limiting constraint (one definition, ecmp_viz/analysis/limiting.py)",
+            "description": "the limiting constraint (ecmp_viz/analysis/limiting.py)",
             "properties": {
                 "constraint": _str("family active nearest the probe", nullable=True, enum=KINDS),
                 "contact": _str("contact whose rows are active", nullable=True),
@@ -389,9 +389,7 @@ ANALYSIS_JSON_SCHEMA = _obj(
                     "margins": {
                         "type": "object",
                         "description": "relative margin per family, >= 0 inside",
-                        "properties": {
-                            f: _num(f"{f} margin (relative)") for f in CONTACT_FAMILIES
-                        },
+                        "properties": {f: _num(f"{f} margin (relative)") for f in CONTACT_FAMILIES},
                     },
                 },
             },

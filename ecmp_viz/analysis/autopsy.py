@@ -11,8 +11,9 @@ of the first 0.1 s), or (b) the base (trunk) is tilted more than FALL_TILT_DEG
 (0.85) of its initial height. The tilt alone is no fall: the hip strategy
 pitches a supported robot's pelvis far (TORO's reaches 74° on the roller board
 of exp. #2, and 43° in exp. #1, with the CoM above 0.92 of its height), and
-a rigid body tipping over its sole edge passes (b) near 45°. (Contacts of other bodies with the ground
-are not in the log format, so they are not a criterion.)
+a rigid body tipping over its sole edge passes (b) near 45°. (Contacts of
+other bodies with the ground are not in the log format, so they are not a
+criterion.)
 
 **Safe state.** A sample is safe when no active contact is saturated (tilting,
 sliding or twisting, :mod:`ecmp_viz.analysis.contact_state`) and the DCM is
@@ -37,9 +38,9 @@ have caught the DCM (``step_distance_m`` = the distance from ξ to the ankle
 set), and for the cause the contact parameter that keeps ξ in the ankle set:
 friction/torsion → ``mu_required`` (one μ for every contact, bisection to
 1e-4; for these causes the largest μ that any frame of the window needs, among
-the frames some μ ≤ MU_MAX can help, at ``mu_required_t_s``), cop → ``foot_length_required_m`` / ``foot_width_required_m`` of the
-cause contact (sole and CoP box scaled about the sole centre, bisection to
-0.1 mm), null when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``; the
+the frames some μ ≤ MU_MAX can help, at ``mu_required_t_s``), cop →
+``foot_length_required_m`` / ``foot_width_required_m`` of the cause contact
+(sole and CoP box scaled about the sole centre, bisection to 0.1 mm), null when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``; the
 rescue is empty when ξ never left the ankle set before the fall.
 """
 
