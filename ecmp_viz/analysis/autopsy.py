@@ -40,7 +40,8 @@ friction/torsion → ``mu_required`` (one μ for every contact, bisection to
 1e-4; for these causes the largest μ that any frame of the window needs, among
 the frames some μ ≤ MU_MAX can help, at ``mu_required_t_s``), cop →
 ``foot_length_required_m`` / ``foot_width_required_m`` of the cause contact
-(sole and CoP box scaled about the sole centre, bisection to 0.1 mm), null when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``; the
+(sole and CoP box scaled about the sole centre, bisection to 0.1 mm), null
+when not reached within ``MU_MAX`` or ``SIZE_MAX_SCALE``; the
 rescue is empty when ξ never left the ankle set before the fall.
 """
 
