@@ -209,7 +209,7 @@ def test_analysis_playback_uses_the_precomputed_sets(recorded):
         assert np.allclose(f.sets.polygons["feasible"], np.asarray(r["feasible"]).reshape(-1, 2))
         assert np.allclose(f.sets.polygons["ankle"], np.asarray(r["ankle"]).reshape(-1, 2))
         lim = r["limiting"]  # {constraint, contact, margin_m} (INTERFACE-11)
-        assert f.info["limiting"] == f"{lim['constraint']} of {lim['contact']}" and f.phase
+        assert f.info["limiting"] == lim and f.phase  # drawn by playback_gui._limiting_text
 
 
 def test_app_plays_an_analysis_without_recomputing(recorded):

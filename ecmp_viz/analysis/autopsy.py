@@ -310,7 +310,7 @@ def autopsy_from(
         safe = cap_ok & ~sat_any & (t <= t_end)
         t_safe = float(t[np.flatnonzero(safe)[-1]]) if safe.any() else -math.inf
         cands = [e for e in sats if e.t_end_s > t_safe]
-        kept = [e for e in cands if not _unloading(e, events, t_fall)]
+        kept = [e for e in cands if not _unloading(e, events, t_end)]
         cands = kept or cands
         if cands:
             e = min(cands, key=lambda e: (e.t_start_s, _TIE.get(e.constraint or "", 9)))
