@@ -6,13 +6,13 @@ it cannot use a second core. :class:`ProcessLiveRunner` runs a
 :class:`~server.live_runner.LiveRunner` in a child process instead
 (``python -m server.live_process R W``, two inherited pipe descriptors; not
 ``multiprocessing`` spawning, which would re-run the parent's main script)
-and forwards commands (by name, plain-data arguments, pickled over the pipes:
-only this server's own child talks on them) and snapshots (≤ 30 Hz). The
-child exits when told to, or when the pipe closes (the server died).
+and forwards commands (by name, plain-data arguments) and snapshots (≤ 30 Hz)
+as tagged JSON (:mod:`server.ipc`; no pickle on the pipes). The child exits
+when told to, or when the pipe closes (the server died).
 
-Errors come back typed (every ``EcmpVizError`` unpickles; anything else is
-sent as a RuntimeError with its words). The reader thread logs and skips a
-message it cannot decode; when the child dies, waiting calls fail at once and
+Errors come back typed (every ``EcmpVizError``; anything else is sent as a
+RuntimeError with its words). The reader thread logs and skips a message it
+cannot decode; when the child dies, waiting calls fail at once and
 ``on_exit`` tells the owner (:class:`~server.live_gui.LiveMode` restarts it).
 
 No viser here: the child imports only ``server.live_runner`` and ``ecmp_viz.sim``.
@@ -24,7 +24,6 @@ import contextlib
 import itertools
 import logging
 import os
-import pickle
 import queue
 import subprocess
 import sys
@@ -35,6 +34,7 @@ from pathlib import Path
 
 from ecmp_viz.sim.live import LiveSession, LiveSnapshot
 from ecmp_viz.wbc.qp import Strategies
+from server import ipc
 from server.live_runner import LiveRunner, LiveStats
 
 _log = logging.getLogger(__name__)
@@ -60,9 +60,9 @@ def _raise_priority() -> int | None:
 
 
 def _portable(exc: BaseException) -> BaseException:
-    """``exc`` if it survives pickling, else a RuntimeError with its type and message."""
+    """``exc`` if it survives the pipe (:mod:`server.ipc`), else a RuntimeError with its words."""
     try:
-        pickle.loads(pickle.dumps(exc))
+        ipc.decode(ipc.encode(exc))
     except Exception:  # noqa: BLE001 - any failure to round-trip: send words instead
         return RuntimeError(f"{type(exc).__name__}: {exc}")
     return exc
@@ -70,14 +70,14 @@ def _portable(exc: BaseException) -> BaseException:
 
 def _child(inbox: Connection, conn: Connection) -> None:
     """Child process: run a LiveRunner, answer commands, send snapshots."""
-    name, strategies, speed = inbox.recv()
+    name, strategies, speed = ipc.recv(inbox)
     _raise_priority()
     lock = threading.Lock()
     holder: dict[str, LiveRunner] = {}
 
     def send(msg: tuple) -> None:
         with lock:
-            conn.send(msg)
+            ipc.send(conn, msg)
 
     def on_snapshot(snap: LiveSnapshot) -> None:
         r = holder.get("runner")
@@ -95,14 +95,19 @@ def _child(inbox: Connection, conn: Connection) -> None:
     try:
         while True:
             try:
-                msg = inbox.recv()
+                msg = ipc.recv(inbox)
             except (EOFError, OSError):
                 break
+            except ipc.MessageError as exc:  # only the server writes here: log, go on
+                print(f"live child: skipped a message ({exc})", file=sys.stderr)
+                continue
             if msg[0] == "stop":
                 break
             _kind, ident, method, args = msg
             try:
-                send(("result", ident, True, runner.call(method, *args)))
+                value = runner.call(method, *args)
+                ipc.encode(value)  # a result the pipe cannot carry is an error of the call
+                send(("result", ident, True, value))
             except Exception as exc:  # noqa: BLE001 - handed back to the caller
                 send(("result", ident, False, _portable(exc)))
     finally:
@@ -151,7 +156,7 @@ class ProcessLiveRunner:
         os.close(from_w)
         self._out = Connection(to_w, readable=False)
         self._conn = Connection(from_r, writable=False)
-        self._out.send((name, strategies, float(speed)))
+        ipc.send(self._out, (name, strategies, float(speed)))
         self._on_snapshot = on_snapshot
         self._send_lock = threading.Lock()
         self._pending: dict[int, queue.Queue] = {}
@@ -162,7 +167,7 @@ class ProcessLiveRunner:
         if not self._conn.poll(_START_TIMEOUT_S):
             self.stop()
             raise RuntimeError("the live simulation process did not start")
-        msg = self._conn.recv()
+        msg = ipc.recv(self._conn)
         if msg[0] != "ready":
             self.stop()
             raise RuntimeError(f"the live simulation could not start: {msg[1]}")
@@ -184,7 +189,7 @@ class ProcessLiveRunner:
         self._pending[ident] = box
         try:
             with self._send_lock:
-                self._out.send(("call", ident, method, args))
+                ipc.send(self._out, ("call", ident, method, args))
         except (OSError, ValueError):
             self._pending.pop(ident, None)
             raise RuntimeError("the live simulation process has exited") from None
@@ -208,10 +213,10 @@ class ProcessLiveRunner:
         """Reader thread: one bad message is logged and skipped; it ends with the child."""
         while True:
             try:
-                msg = self._conn.recv()
+                msg = ipc.recv(self._conn)
             except (EOFError, OSError):
                 break
-            except Exception as exc:  # noqa: BLE001 - a message that cannot be unpickled
+            except Exception as exc:  # noqa: BLE001 - a message that cannot be decoded
                 self._bad_message(exc)
                 continue
             try:
@@ -257,7 +262,7 @@ class ProcessLiveRunner:
         self._stopping = True
         try:
             with self._send_lock:
-                self._out.send(("stop",))
+                ipc.send(self._out, ("stop",))
         except (OSError, ValueError):
             pass
         try:

@@ -23,6 +23,7 @@ import viser
 from ecmp_viz.errors import InvalidContactError
 from ecmp_viz.sim.live import LiveSession
 from ecmp_viz.sim.runner import ScenarioConfigError
+from server import ipc
 from server.live_process import ProcessLiveRunner
 
 
@@ -93,11 +94,12 @@ def test_reader_survives_bad_messages():
     r._pending[8] = waiting
     reader = threading.Thread(target=r._read, daemon=True)
     reader.start()
-    theirs.send_bytes(b"not a pickle")
-    theirs.send(("snap", 1))  # wrong arity
-    theirs.send(("nonsense",))
-    theirs.send(42)
-    theirs.send(("result", 7, False, InvalidContactError("left_sole", "mu", "must be >= 0")))
+    theirs.send_bytes(b"\x80not a message")
+    theirs.send_bytes(b'{"__dc__": "os:system", "fields": {}}')  # a class not of ours
+    ipc.send(theirs, ("snap", 1))  # wrong arity
+    ipc.send(theirs, ("nonsense",))
+    ipc.send(theirs, 42)
+    ipc.send(theirs, ("result", 7, False, InvalidContactError("left_sole", "mu", "must be >= 0")))
     ok, err = box.get(timeout=5)
     assert not ok and isinstance(err, InvalidContactError) and err.contact == "left_sole"
     assert reader.is_alive() and r.last_error is not None

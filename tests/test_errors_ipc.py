@@ -1,21 +1,23 @@
-"""Every typed error survives ``pickle`` with its type, message and fields.
+"""Every typed error crosses a process boundary with its type, message and fields.
 
 The live session's child process sends its errors to the server over a pipe
-(pickled); an error that cannot be unpickled killed the server's reader
-thread. Every subclass of :class:`EcmpVizError` defined in the package is
+(tagged JSON, :mod:`server.ipc`); an error that could not be decoded killed the
+server's reader thread. Process pools (``analyze --workers``) copy errors
+through ``EcmpVizError.__reduce__``, which ``copy.deepcopy`` exercises too. Every subclass of :class:`EcmpVizError` defined in the package is
 found (not listed by hand) and built from its own ``__init__`` signature.
 """
 
 from __future__ import annotations
 
+import copy
 import importlib
 import inspect
-import pickle
 from pathlib import Path
 
 import pytest
 
 from ecmp_viz.errors import EcmpVizError
+from server import ipc
 
 MODULES = (
     "ecmp_viz.errors", "loaders.errors", "ecmp_viz.model.robot", "ecmp_viz.model.toro",
@@ -64,7 +66,7 @@ def test_the_search_found_the_errors():
 
 
 @pytest.mark.parametrize("cls", ERRORS, ids=lambda c: c.__name__)
-def test_error_round_trips_through_pickle(cls):
+def test_error_round_trips_through_the_pipe_and_reduce(cls):
     init = cls.__init__
     if init is Exception.__init__ or init is BaseException.__init__:
         err = cls("what is wrong")
@@ -76,18 +78,18 @@ def test_error_round_trips_through_pickle(cls):
             if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.default is p.empty
         }
         err = cls(**kwargs)
-    back = pickle.loads(pickle.dumps(err))
-    assert type(back) is cls
-    assert str(back) == str(err) and back.args == err.args
-    assert back.__dict__ == err.__dict__
-    assert isinstance(back, EcmpVizError)
+    for back in (ipc.decode(ipc.encode(err)), copy.deepcopy(err)):
+        assert type(back) is cls
+        assert str(back) == str(err) and back.args == err.args
+        assert back.__dict__ == err.__dict__
+        assert isinstance(back, EcmpVizError)
 
 
-def test_unpickled_error_keeps_named_fields():
+def test_decoded_error_keeps_named_fields():
     from ecmp_viz.errors import InvalidContactError
     from loaders.errors import MissingChannelsError
 
-    e = pickle.loads(pickle.dumps(InvalidContactError("left_sole", "mu", "must be >= 0, got -1")))
+    e = ipc.decode(ipc.encode(InvalidContactError("left_sole", "mu", "must be >= 0, got -1")))
     assert (e.contact, e.field) == ("left_sole", "mu") and "got -1" in str(e)
-    m = pickle.loads(pickle.dumps(MissingChannelsError("a.mcap", ["/x"], ["/y", "/z"])))
+    m = ipc.decode(ipc.encode(MissingChannelsError("a.mcap", ["/x"], ["/y", "/z"])))
     assert (m.path, m.missing, m.found) == ("a.mcap", ("/x",), ("/y", "/z"))
