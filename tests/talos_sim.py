@@ -50,10 +50,8 @@ def talos_mujoco_model(mujoco):
     return m
 
 
-def talos_rollout_npz(out: Path, steps: int, push_N: float, push: slice) -> Path:
-    """Simulate Talos standing and pushed along +x; write the rollout ``.npz``."""
-    import mujoco
-
+def talos_standing(mujoco, drop_m: float = 0.0005):
+    """(model, data, foot body ids, base body id): Talos with its lowest sole ``drop_m`` up."""
     m = talos_mujoco_model(mujoco)
     d = mujoco.MjData(m)
     feet = [m.body("leg_left_6_link").id, m.body("leg_right_6_link").id]
@@ -63,8 +61,16 @@ def talos_rollout_npz(out: Path, steps: int, push_N: float, push: slice) -> Path
     zmin = min(
         d.geom_xpos[g][2] - m.geom_size[g][2] for g in range(m.ngeom) if m.geom_bodyid[g] in feet
     )
-    d.qpos[2] -= zmin - 0.0005
+    d.qpos[2] -= zmin - drop_m
     mujoco.mj_forward(m, d)
+    return m, d, feet, base
+
+
+def talos_rollout_npz(out: Path, steps: int, push_N: float, push: slice) -> Path:
+    """Simulate Talos standing and pushed along +x; write the rollout ``.npz``."""
+    import mujoco
+
+    m, d, feet, base = talos_standing(mujoco)
     boxes = []  # the sole of each foot: its largest-footprint collision box (as the importer)
     for b in feet:
         gs = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_type[g] == 6]

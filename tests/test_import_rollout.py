@@ -19,14 +19,10 @@ from loaders.rollout import import_rollout
 
 mujoco = pytest.importorskip("mujoco")
 
-from talos_sim import DT, FEET, TALOS, talos_mujoco_model  # noqa: E402
+from talos_sim import DT, FEET, TALOS, talos_standing  # noqa: E402
 
 T = 300
 PUSH = slice(100, 150)
-
-
-def _mujoco_model():
-    return talos_mujoco_model(mujoco)
 
 
 def simulate_talos(path, *, push_N=120.0, push=PUSH, drop_m=0.0005, steps=T):
@@ -35,17 +31,7 @@ def simulate_talos(path, *, push_N=120.0, push=PUSH, drop_m=0.0005, steps=T):
     ``drop_m``: initial clearance of the lowest foot geom (a drop gives touchdowns).
     Returns (path, arrays, MuJoCo CoM (T, 3), MuJoCo mass).
     """
-    m = _mujoco_model()
-    d = mujoco.MjData(m)
-    feet = [m.body("leg_left_6_link").id, m.body("leg_right_6_link").id]
-    base = m.body("base_link").id
-    d.qpos[2] = 1.2
-    mujoco.mj_forward(m, d)
-    zmin = min(
-        d.geom_xpos[g][2] - m.geom_size[g][2] for g in range(m.ngeom) if m.geom_bodyid[g] in feet
-    )
-    d.qpos[2] -= zmin - drop_m
-    mujoco.mj_forward(m, d)
+    m, d, feet, base = talos_standing(mujoco, drop_m)
     qpos, qvel, forces, com, pushes = [], [], [], [], []
     for k in range(steps):
         f_push = np.array([push_N, 0.0, 0.0]) if push.start <= k < push.stop else np.zeros(3)
