@@ -145,7 +145,7 @@ def test_followers_move_the_rest_point_with_the_touchdown():
     """Step in place (sec. 5.2.2): the rest point between the feet moves with the
     touchdown (fraction 0.5), so eq. (75)'s C_ξ,2 includes it and eq. (77) asks for a
     smaller touchdown shift; the moved reference still reproduces the measured DCM."""
-    from ecmp_viz.sim.gait import Footstep, reference_for
+    from ecmp_viz.control.gait import Footstep, reference_for
 
     feet = {"left": np.array([0.02, 0.09, 0.0]), "right": np.array([0.02, -0.09, 0.0])}
     steps = [Footstep("left", feet["left"]), Footstep("right", feet["right"])]

@@ -22,7 +22,7 @@ from server import ipc
 MODULES = (
     "ecmp_viz.errors", "loaders.errors", "ecmp_viz.model.robot", "ecmp_viz.model.toro",
     "ecmp_viz.model.ik", "ecmp_viz.sim.cli", "ecmp_viz.sim.world", "ecmp_viz.sim.runner",
-    "ecmp_viz.sim.gait", "ecmp_viz.sim.swing", "ecmp_viz.geometry.constraints",
+    "ecmp_viz.control.gait", "ecmp_viz.control.swing", "ecmp_viz.geometry.constraints",
     "ecmp_viz.geometry.analytic", "ecmp_viz.geometry.shadow", "ecmp_viz.wbc.qp",
     "ecmp_viz.control.dcm", "ecmp_viz.control.step", "ecmp_viz.control.recovery",
     "ecmp_viz.control.ankle_qp", "ecmp_viz.control.planner", "loaders.analyze", "loaders.batch",

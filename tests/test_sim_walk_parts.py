@@ -8,9 +8,9 @@ import pytest
 from ecmp_viz.control.planner import DcmReference
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.model.robot import GRAVITY, RobotModel
-from ecmp_viz.sim.gait import WalkConfig, footsteps, phase_at, reference_for
+from ecmp_viz.control.gait import WalkConfig, footsteps, phase_at, reference_for
 from ecmp_viz.sim.record import LOG_PHASES, log_phase_codes
-from ecmp_viz.sim.swing import SwingError, SwingTrajectory, quintic_coefficients
+from ecmp_viz.control.swing import SwingError, SwingTrajectory, quintic_coefficients
 from ecmp_viz.wbc.qp import ContactTask, FrameTask, WbcCommand, WbcInputError, WholeBodyController
 
 FEET = {"left": np.array([0.02, 0.09, 0.0]), "right": np.array([0.02, -0.09, 0.0])}

@@ -32,7 +32,7 @@ import numpy as np
 from ecmp_viz.errors import EcmpVizError, InvalidContactError
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
+from ecmp_viz.control.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.record import PHASE_CODES, SOLES
 from ecmp_viz.sim.runner import ScenarioConfig, ScenarioConfigError, scenario
 from ecmp_viz.sim.walking import simulation_for

@@ -5,7 +5,7 @@ Per 1 ms tick (nothing here locks to the wall clock):
 1. estimator: (q, v) from MuJoCo, CoM, CoM velocity, DCM ξ = x + b ẋ (eq. 12),
    centroidal angular momentum, sole poses from the model (pinocchio);
 2. balance law: by default the paper's push-recovery law (eqs. 63–74,
-   :class:`ecmp_viz.sim.balance_law.RecoveryBalance`) → e_cmd, e_z_cmd,
+   :class:`ecmp_viz.control.balance_law.RecoveryBalance`) → e_cmd, e_z_cmd,
    τ_c_cmd (eqs. 95–97 simplified), f_cmd (eq. 94); ``balance_law="standin"``
    selects the constant-gain DCM law of eq. (22) (:class:`DcmBalance`);
 3. whole-body QP (:class:`ecmp_viz.wbc.qp.WholeBodyController`) → torques;
@@ -51,9 +51,9 @@ from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.model.ik import FrameTarget, stance_ik
 from ecmp_viz.model.robot import GRAVITY, RobotModel
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
-from ecmp_viz.sim.balance_law import RecoveryBalance, RecoveryBalanceGains
+from ecmp_viz.control.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
-from ecmp_viz.sim.gait import WalkConfig
+from ecmp_viz.control.gait import WalkConfig
 from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, LastTickRecorder, Recorder
 from ecmp_viz.sim.world import (
     BAR_CONTACT_POINT,

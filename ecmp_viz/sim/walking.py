@@ -5,9 +5,9 @@
 before the balance law:
 
 1. the gait phase from the footstep plan's DCM reference (eq. 19,
-   :mod:`ecmp_viz.sim.gait`): double support = both soles are contacts;
+   :mod:`ecmp_viz.control.gait`): double support = both soles are contacts;
    single support = the stance sole is the only contact and the swing sole a
-   :class:`~ecmp_viz.wbc.qp.FrameTask` tracking a :class:`~ecmp_viz.sim.swing.SwingTrajectory`.
+   :class:`~ecmp_viz.wbc.qp.FrameTask` tracking a :class:`~ecmp_viz.control.swing.SwingTrajectory`.
    Lift-off at the start of single support; touchdown when the measured normal
    force on the swing sole exceeds :data:`TOUCHDOWN_FORCE_N` (from 0.15 s
    before the planned time), at the latest 0.15 s after it. The recovery law's
@@ -19,7 +19,7 @@ before the balance law:
    e_2 moved (what the law tracks) and the swing trajectory retargeted to p_T. Besides
    eq. (78)'s box, p_T stays where the retargeted swing quintic keeps its peak speed
    and acceleration within ``WalkConfig.swing_peak_speed_mps`` / ``swing_max_acc_mps2``
-   (:meth:`~ecmp_viz.sim.swing.SwingTrajectory.reachable_xy`): a late retarget of a
+   (:meth:`~ecmp_viz.control.swing.SwingTrajectory.reachable_xy`): a late retarget of a
    fast foot otherwise asked for >100 m/s², saturated the hip and slammed the sole
    down sliding (issue 5); optionally within the leg's reach (:meth:`reach_disc`);
 3. at touchdown the landed sole becomes the footstep and every later footstep
@@ -51,7 +51,7 @@ from ecmp_viz.control.step import (
     with_touchdown,
 )
 from ecmp_viz.model.toro import ANKLE_HEIGHT, SHANK, SOLE_OFFSET_X, THIGH
-from ecmp_viz.sim.gait import (
+from ecmp_viz.control.gait import (
     SIDES,
     Footstep,
     GaitPhase,
@@ -61,7 +61,7 @@ from ecmp_viz.sim.gait import (
     reference_for,
 )
 from ecmp_viz.sim.runner import ScenarioConfig, Simulation
-from ecmp_viz.sim.swing import SwingTrajectory
+from ecmp_viz.control.swing import SwingTrajectory
 from ecmp_viz.wbc.balance import BalanceOutput
 from ecmp_viz.wbc.qp import ContactTask, FrameTask, WbcCommand
 
@@ -249,7 +249,7 @@ class WalkingSimulation(Simulation):
         along the nominal DCM error Δξ, minus e^d.
 
         The boundary comes from the last tick's extra ankle-QP solve
-        (:class:`~ecmp_viz.sim.balance_law.RecoveryBalance` ``boundary_direction_xy``);
+        (:class:`~ecmp_viz.control.balance_law.RecoveryBalance` ``boundary_direction_xy``);
         its distance is applied along the *current* Δξ so that, per axis, Δe_ankle has
         the sign of Δξ (a noisy, flipping Δξ near zero cannot read as "the ankle pushes
         the wrong way"). Without it (first tick): e_ankle − e^d of the last tick.

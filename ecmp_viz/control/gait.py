@@ -65,7 +65,7 @@ class WalkConfig:
         swing_peak_speed_mps, swing_max_acc_mps2: a touchdown adjustment retargets
             the swing only within what its new quintic reaches under these peak
             horizontal speed / acceleration limits
-            (:meth:`ecmp_viz.sim.swing.SwingTrajectory.reachable_xy`); None: no limit
+            (:meth:`ecmp_viz.control.swing.SwingTrajectory.reachable_xy`); None: no limit
             but the average-speed bound of ``limits``.
     """
 
