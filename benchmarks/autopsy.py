@@ -1,6 +1,6 @@
 """Cost of the fall autopsy in ``analyze``: the same logs with and without it, one process.
 
-For each log, ``loaders.analyze.analyze_log`` runs alternately with
+For each log, ``ecmp_viz.pipeline.analyze.analyze_log`` runs alternately with
 ``autopsy=False`` (the baseline: sets, realised eCMP, phases, summary, report;
 no contact states, capture margins, limiting-constraint LP or autopsy) and
 ``autopsy=True``, ``--rounds`` times each, in this process (``workers=1``, so
@@ -8,7 +8,7 @@ the machine's other load affects both alike); medians of the process CPU time
 and the ratio are printed.
 
 Logs: the bundled demo logs (100 Hz, every frame analysed: ``rate=None``) and a
-synthetic 1 kHz log (``loaders.synthetic``, 5 s; sets at 100 Hz, contact states
+synthetic 1 kHz log (``tests/synthetic.py``, 5 s; sets at 100 Hz, contact states
 at every tick). Goal (issue 11): at most +30 %.
 
 Run: ``python benchmarks/autopsy.py [--rounds 3] [--quick]``.
@@ -20,13 +20,16 @@ import argparse
 import json
 import os
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from loaders.analyze import analyze_log
-from loaders.synthetic import synthetic_meta, synthetic_tick
+from ecmp_viz.pipeline.analyze import analyze_log
 from loaders.writer import LogWriter
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the synthetic-log fixture
+from synthetic import synthetic_meta, synthetic_tick  # noqa: E402
 
 DEMO = Path(__file__).resolve().parents[1] / "assets" / "demo"
 

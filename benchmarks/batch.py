@@ -38,9 +38,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from loaders.batch import LogJob, analyze_many, run_job
-from loaders.synthetic import synthetic_meta, synthetic_tick
+from ecmp_viz.pipeline.batch import LogJob, analyze_many, run_job
 from loaders.writer import LogWriter
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the synthetic-log fixture
+from synthetic import synthetic_meta, synthetic_tick  # noqa: E402
 
 
 def write_logs(d: Path, n: int, ticks: int) -> list[Path]:

@@ -20,14 +20,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 from loaders._encode import jsonable
 from loaders.reader import LogReader
-from loaders.synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter, open_log
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the synthetic-log fixture
+from synthetic import synthetic_meta, synthetic_tick  # noqa: E402
 
 
 def _ticks(n: int) -> list[dict]:
@@ -151,7 +154,7 @@ def bench_analysis(path: Path, tmp: Path) -> dict[str, float]:
     """Analysis frames/s (sets at every frame) on one and on two processes, same log."""
     import time
 
-    from loaders.analyze import analyze_log
+    from ecmp_viz.pipeline.analyze import analyze_log
 
     out = {}
     for workers in (1, 2):

@@ -37,8 +37,8 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ecmp_viz.pipeline.sim_log import LiveLog, write_log  # noqa: E402
 from ecmp_viz.sim.runner import Simulation, scenario  # noqa: E402
-from loaders.sim_log import LiveLog, write_log  # noqa: E402
 
 
 def _report(label: str, rec: dict, wall: float, seconds: float) -> float:

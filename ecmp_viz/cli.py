@@ -187,8 +187,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     try:
+        from ecmp_viz.pipeline.sim_log import LiveLog
         from ecmp_viz.sim.cli import simulate_command
-        from loaders.sim_log import LiveLog
     except ImportError as exc:
         raise CliError(f"simulate: the simulation is not available ({exc})") from None
     live_log = functools.partial(LiveLog, foxglove=True) if args.foxglove else LiveLog
@@ -197,7 +197,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     try:
-        from loaders.analyze import analyze_command
+        from ecmp_viz.pipeline.commands import analyze_command
     except ImportError as exc:
         raise CliError(f"analyze: the analysis is not available ({exc})") from None
     return int(analyze_command(args) or 0)

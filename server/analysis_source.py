@@ -39,8 +39,8 @@ _UNBOUNDED_M = 5.0
 
 
 def read_analysis(path: str | Path) -> list[dict[str, Any]]:
-    """The per-frame analysis records (see :func:`loaders.analyze.read_analysis_mcap`)."""
-    from loaders.analyze import read_analysis_mcap  # only when an analysis is opened
+    """The per-frame analysis records (see :func:`ecmp_viz.pipeline.analyze.read_analysis_mcap`)."""
+    from ecmp_viz.pipeline.analyze import read_analysis_mcap  # only when an analysis is opened
 
     return read_analysis_mcap(path)
 

@@ -56,7 +56,7 @@ from server.worker import LatestWorker
 
 _log = logging.getLogger(__name__)
 
-#: The bundled demo logs (``python -m loaders.demo``); the first is shown by default.
+#: The bundled demo logs (``python -m ecmp_viz.pipeline.demo``); the first is shown by default.
 DEMO_DIR = Path(__file__).resolve().parent.parent / "assets" / "demo"
 DEMO_LOG = DEMO_DIR / "balance-push.mcap"
 #: Initial camera: front-right, above, looking at the feet and the CoM [m].

@@ -7,9 +7,9 @@ app's render worker. The runner thread calls :meth:`LiveMode._on_snapshot`
 (≤ 30 Hz), which only stores the snapshot and asks for a redraw, so the
 physics never waits for the scene.
 
-Recordings are written with :func:`loaders.sim_log.write_log` (100 Hz, every
+Recordings are written with :func:`ecmp_viz.pipeline.sim_log.write_log` (100 Hz, every
 10th tick) into the app's recording directory; "analyse" runs
-:func:`loaders.analyze.analyze_log` into ``<recording stem>/`` next to it.
+:func:`ecmp_viz.pipeline.analyze.analyze_log` into ``<recording stem>/`` next to it.
 """
 
 from __future__ import annotations
@@ -356,7 +356,7 @@ class LiveMode:
         self.panel.record.label = "● record"
         if record is None:
             return None
-        from loaders.sim_log import write_log  # only when a recording is saved
+        from ecmp_viz.pipeline.sim_log import write_log  # only when a recording is saved
 
         self.record_dir.mkdir(parents=True, exist_ok=True)
         self._count += 1
@@ -382,7 +382,7 @@ class LiveMode:
         """Analyse the last recording and play it with its analysis (stops the session)."""
         if self.last_recording is None:
             return None
-        from loaders.analyze import analyze_log  # only when asked
+        from ecmp_viz.pipeline.analyze import analyze_log  # only when asked
 
         out = self.last_recording.with_suffix("")
         self.panel.status.content = f"Analysing {md_text(self.last_recording.name)} …"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from conftest import foot, frame
 from scipy.optimize import linprog
+from synthetic import synthetic_meta, synthetic_tick
 
 from ecmp_viz import cli
 from ecmp_viz.analysis.frame_analysis import (
@@ -17,8 +18,7 @@ from ecmp_viz.analysis.frame_analysis import (
 )
 from ecmp_viz.analysis.summary import Series, push_events
 from ecmp_viz.geometry.wrench import build_wrench_polyhedron
-from loaders.analyze import analyze_log, read_analysis_mcap
-from loaders.synthetic import synthetic_meta, synthetic_tick
+from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap
 from loaders.writer import LogWriter
 
 

@@ -11,13 +11,13 @@ import math
 import numpy as np
 import pytest
 from conftest import foot, frame
+from synthetic import synthetic_meta, synthetic_tick
 
 from ecmp_viz.analysis.autopsy import autopsy_from, fall_time, rescue_for
 from ecmp_viz.analysis.contact_state import ContactState
 from ecmp_viz.analysis.events import PERSIST_S, runs
 from ecmp_viz.analysis.robust import infer_phases, windowed_extreme
-from loaders.analyze import analyze_log, read_analysis_mcap
-from loaders.synthetic import synthetic_meta, synthetic_tick
+from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap
 from loaders.writer import LogWriter
 
 DT = 0.001

@@ -83,7 +83,7 @@ class Run:
 @pytest.fixture(scope="session")
 def talos(tmp_path_factory):
     """``talos(name) -> Run``: simulate, import and analyse a case once per session."""
-    from loaders.analyze import analyze_log
+    from ecmp_viz.pipeline.analyze import analyze_log
     from loaders.rollout import import_rollout
 
     cache: dict[str, Run] = {}

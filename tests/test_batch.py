@@ -11,9 +11,10 @@ import sys
 
 import numpy as np
 import pytest
+from synthetic import synthetic_meta, synthetic_tick
 
-from loaders.analyze import read_analysis_mcap
-from loaders.batch import (
+from ecmp_viz.pipeline.analyze import read_analysis_mcap
+from ecmp_viz.pipeline.batch import (
     MARKER,
     BatchError,
     LogJob,
@@ -24,7 +25,6 @@ from loaders.batch import (
     result_names,
     run_job,
 )
-from loaders.synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter
 
 RATE = 20.0
@@ -251,7 +251,7 @@ def test_progress_line_without_a_tty():
 
 
 def test_without_pyarrow_the_table_is_csv_only(tmp_path, monkeypatch):
-    from loaders.batch_report import write_parquet
+    from ecmp_viz.pipeline.batch_report import write_parquet
 
     monkeypatch.setitem(sys.modules, "pyarrow", None)
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)

@@ -25,7 +25,7 @@ MODULES = (
     "ecmp_viz.control.gait", "ecmp_viz.control.swing", "ecmp_viz.geometry.constraints",
     "ecmp_viz.geometry.analytic", "ecmp_viz.geometry.shadow", "ecmp_viz.wbc.qp",
     "ecmp_viz.control.dcm", "ecmp_viz.control.step", "ecmp_viz.control.recovery",
-    "ecmp_viz.control.ankle_qp", "ecmp_viz.control.planner", "loaders.analyze", "loaders.batch",
+    "ecmp_viz.control.ankle_qp", "ecmp_viz.control.planner", "ecmp_viz.pipeline.analyze", "ecmp_viz.pipeline.batch",
 )  # fmt: skip
 
 

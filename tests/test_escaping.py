@@ -148,7 +148,7 @@ def test_report_html_escapes_summary_strings(hostile):
 
 @pytest.mark.parametrize("hostile", HOSTILE)
 def test_batch_index_escapes_log_strings(hostile):
-    from loaders.batch_report import render_index
+    from ecmp_viz.pipeline.batch_report import render_index
 
     rows = [
         {

@@ -33,8 +33,8 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from ecmp_viz import colors
+from ecmp_viz.pipeline.analyze import analyze_log
 from loaders import foxglove_schemas as fs
-from loaders.analyze import analyze_log
 from loaders.foxglove import LinkTransforms
 from loaders.schema import ANALYSIS_JSON_SCHEMA, JSON_SCHEMAS, LogMeta, validation_schema
 
@@ -409,7 +409,8 @@ def test_background_writer_without_a_model_writes_markers_only(node_validator, t
     """``open_log(..., background=True, foxglove=True)``: the child process writes the
     Foxglove channels too; a log without a robot model gets markers but no /tf;
     flight frames and point contacts are well formed."""
-    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from synthetic import synthetic_meta, synthetic_tick
+
     from loaders.writer import open_log
 
     path = tmp_path / "synthetic.mcap"

@@ -23,12 +23,12 @@ from hypothesis import strategies as st
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
+from synthetic import synthetic_meta, synthetic_tick
 
 from ecmp_viz.cli import main
 from loaders.errors import LoaderError, LogDamagedWarning
 from loaders.reader import LogReader
 from loaders.schema import TOPIC_STATE
-from loaders.synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter
 
 N_TICKS, PER_CHUNK = 400, 40

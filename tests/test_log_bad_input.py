@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 from mcap.writer import Writer
+from synthetic import synthetic_meta, synthetic_tick
 
 from loaders.errors import (
     EmptyLogError,
@@ -27,7 +30,6 @@ from loaders.schema import (
     TOPIC_META,
     schema_bytes,
 )
-from loaders.synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter
 
 
@@ -128,9 +130,11 @@ def test_summary_cut_after_data_end_reads_everything_without_warning(tmp_path):
             assert len(r) == 100 and not r.truncated and r.warnings == []
 
 
+TESTS = str(Path(__file__).resolve().parent)
 CRASH = """
 import os, signal, sys
-from loaders.synthetic import synthetic_meta, synthetic_tick
+sys.path.insert(1, sys.argv[2])  # tests/: the synthetic-log fixture
+from synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter
 w = LogWriter(sys.argv[1], synthetic_meta(), max_ticks_per_chunk=100)
 for i in range(1050):
@@ -141,8 +145,8 @@ os.kill(os.getpid(), signal.SIGKILL)   # no finish(), Python buffers lost
 
 def test_writer_killed_without_finish(tmp_path):
     p = tmp_path / "crash.mcap"
-    r = subprocess.run([sys.executable, "-c", CRASH, str(p)], capture_output=True, timeout=120)
-    assert r.returncode != 0
+    r = subprocess.run([sys.executable, "-c", CRASH, str(p), TESTS], capture_output=True, timeout=120)
+    assert r.returncode == -signal.SIGKILL, r.stderr
     with pytest.warns(LogTruncatedWarning, match="recovered 1000 complete frames"):
         log = LogReader(p)
     with log:
@@ -154,7 +158,8 @@ def test_writer_killed_without_finish(tmp_path):
 def test_crash_before_first_tick_still_has_metadata(tmp_path):
     p = tmp_path / "crash0.mcap"
     code = CRASH.replace("range(1050)", "range(0)")
-    subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, timeout=120)
+    r = subprocess.run([sys.executable, "-c", code, str(p), TESTS], capture_output=True, timeout=120)
+    assert r.returncode == -signal.SIGKILL, r.stderr
     with pytest.warns(LogTruncatedWarning, match="recovered 0 complete frames"):
         log = LogReader(p)
     assert len(log) == 0 and log.meta.joint_names[0] == "joint_00"

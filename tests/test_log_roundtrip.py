@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synthetic import synthetic_meta, synthetic_tick
 
 from loaders.errors import LogWriteError
 from loaders.reader import LogReader
 from loaders.schema import JSON_SCHEMAS, TOPIC_CONTROLLER, TOPIC_META, validation_schema
-from loaders.synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter, open_log
 
 
@@ -244,7 +245,8 @@ def test_meta_is_first_and_chunked_alone(tmp_path):
 
 FORGETFUL = """
 import sys
-from loaders.synthetic import synthetic_meta, synthetic_tick
+sys.path.insert(1, sys.argv[2])  # tests/: the synthetic-log fixture
+from synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import open_log
 w = open_log(sys.argv[1], synthetic_meta(), background=True, max_ticks_per_chunk=100)
 for i in range(250):
@@ -258,7 +260,8 @@ def test_background_writer_finishes_the_file_when_the_caller_forgets(tmp_path):
     import sys
 
     p = tmp_path / "bg.mcap"
-    r = subprocess.run([sys.executable, "-c", FORGETFUL, str(p)], capture_output=True, timeout=120)
+    tests = str(Path(__file__).resolve().parent)
+    r = subprocess.run([sys.executable, "-c", FORGETFUL, str(p), tests], capture_output=True, timeout=120)
     assert r.returncode == 0, r.stderr
     with LogReader(p) as log:
         assert len(log) == 250 and not log.truncated and log.warnings == []

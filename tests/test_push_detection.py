@@ -34,7 +34,7 @@ def _log(tmp, name, arrays, forces):
 
 
 def _pushes(log):
-    from loaders.analyze import _series
+    from ecmp_viz.pipeline.analyze import _series
     from loaders.reader import LogReader
 
     with LogReader(log) as r:

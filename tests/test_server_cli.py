@@ -61,7 +61,8 @@ def _interrupt(p: subprocess.Popen) -> tuple[str, str]:
 def test_serve_blocks_until_ctrl_c_and_exits_0(tmp_path, with_log):
     args: list[str] = []
     if with_log:
-        from loaders.synthetic import synthetic_meta, synthetic_tick
+        from synthetic import synthetic_meta, synthetic_tick
+
         from loaders.writer import LogWriter
 
         path = tmp_path / "run.mcap"
@@ -94,7 +95,8 @@ def test_serve_bad_log_is_one_line_and_exit_2(tmp_path):
 
 
 def _synthetic_log(path) -> None:  # noqa: ANN001
-    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from synthetic import synthetic_meta, synthetic_tick
+
     from loaders.writer import LogWriter
 
     with LogWriter(path, synthetic_meta()) as w:
@@ -103,7 +105,7 @@ def _synthetic_log(path) -> None:  # noqa: ANN001
 
 
 def test_serve_analysis_mcap_finds_its_log_and_serves(tmp_path):
-    from loaders.analyze import analyze_log
+    from ecmp_viz.pipeline.analyze import analyze_log
 
     log = tmp_path / "run.mcap"
     _synthetic_log(log)
@@ -121,7 +123,7 @@ def test_serve_analysis_mcap_finds_its_log_and_serves(tmp_path):
 
 
 def test_serve_analysis_without_its_log_is_one_line_and_exit_2(tmp_path):
-    from loaders.analyze import analyze_log
+    from ecmp_viz.pipeline.analyze import analyze_log
 
     log = tmp_path / "run.mcap"
     _synthetic_log(log)

@@ -20,8 +20,8 @@ from server.records import bundled_scenarios
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """A 0.4 s live recording with a push, written as a log and analysed."""
-    from loaders.analyze import analyze_log
-    from loaders.sim_log import write_log
+    from ecmp_viz.pipeline.analyze import analyze_log
+    from ecmp_viz.pipeline.sim_log import write_log
 
     s = LiveSession("stand")
     s.advance(0.05)
@@ -193,7 +193,7 @@ def test_runner_never_runs_ahead_of_the_wall_clock():
 
 
 def test_analysis_playback_uses_the_precomputed_sets(recorded):
-    from loaders.analyze import read_analysis_mcap
+    from ecmp_viz.pipeline.analyze import read_analysis_mcap
     from server.analysis_source import find_analysis, find_source_log, load_any
 
     _s, _rec, log, analysis = recorded

@@ -114,7 +114,8 @@ def test_app_playback_uses_cached_sets_and_overrides():
 
 
 def test_frames_from_a_log_subsampled(tmp_path):
-    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from synthetic import synthetic_meta, synthetic_tick
+
     from loaders.writer import LogWriter
     from server.sources import frames_from_log
 
@@ -158,7 +159,8 @@ def test_volume_layer_is_computed_once_and_only_when_on():
 
 
 def test_log_dropdown_offers_only_the_served_directory(tmp_path):
-    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from synthetic import synthetic_meta, synthetic_tick
+
     from loaders.writer import LogWriter
     from server.app import start
 

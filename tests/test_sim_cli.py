@@ -8,9 +8,9 @@ from types import SimpleNamespace
 import pytest
 
 from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.pipeline.sim_log import LiveLog
 from ecmp_viz.sim.cli import SimulateOptionError, build_config, simulate_command
 from loaders.reader import LogReader
-from loaders.sim_log import LiveLog
 
 
 def _args(**kw):

@@ -16,12 +16,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap
+from ecmp_viz.pipeline.sim_log import write_log
 from ecmp_viz.sim.metrics import outcome
 from ecmp_viz.sim.runner import Simulation, scenario
 from ecmp_viz.wbc.qp import Strategies
-from loaders.analyze import analyze_log, read_analysis_mcap
 from loaders.reader import LogReader
-from loaders.sim_log import write_log
 
 #: (scenario, seconds for the recovered run, seconds for the failing run(s), failing strategies)
 CASES = {

@@ -18,11 +18,11 @@ import pytest
 
 import ecmp_viz.sim.cli as sim_cli
 from ecmp_viz.cli import main
+from ecmp_viz.pipeline.sim_log import LiveLog, write_log
 from ecmp_viz.sim.runner import scenario
 from ecmp_viz.sim.walking import simulation_for
 from ecmp_viz.sim.world import Push
 from loaders.reader import LogReader
-from loaders.sim_log import LiveLog, write_log
 
 ROOT = Path(__file__).resolve().parents[1]
 

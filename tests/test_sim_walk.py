@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from ecmp_viz.pipeline.sim_log import LiveLog, write_log
 from ecmp_viz.sim.cli import simulate_command
 from ecmp_viz.sim.metrics import walk_outcome
 from ecmp_viz.sim.record import LOG_PHASES, log_phase_codes
@@ -17,7 +18,6 @@ from ecmp_viz.sim.runner import scenario
 from ecmp_viz.sim.walking import WalkingSimulation, simulation_for
 from ecmp_viz.sim.world import Push
 from ecmp_viz.wbc.qp import Strategies
-from loaders.sim_log import LiveLog, write_log
 
 
 def _walk(strategies: str, push: Push | None, seconds: float, name: str = "walk-in-place"):

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import synthetic_meta, synthetic_tick
 
 from ecmp_viz.errors import ScenarioError
-from loaders.synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter
 from server.sources import frames_from_log
 
@@ -184,7 +184,7 @@ def test_a_talos_tipping_over_its_toes_shows_the_cause_at_its_instant(app, tmp_p
     assert not any(d[2] for d in app.autopsy_view.drawn)  # not before its instant
     app.close_playback()
     # the analysis playback reads analyze's autopsy: the same cause, at log rate
-    from loaders.analyze import analyze_log
+    from ecmp_viz.pipeline.analyze import analyze_log
 
     summary = analyze_log(log, tmp_path / "talos", workers=1)
     s2 = app.play_file(tmp_path / "talos" / "analysis.mcap")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from playwright.sync_api import sync_playwright
 
-from loaders.analyze import analyze_log
+from ecmp_viz.pipeline.analyze import analyze_log
 from server.app import DEMO_DIR, start
 from server.headless import launch_context
 from server.whatif import Overrides

@@ -120,7 +120,7 @@ def simulate_command(args: Any, live_log: Callable[..., Any]) -> int:
     Args:
         args: the parsed options (name, strategies, push, duration, out).
         live_log: ``live_log(sim, path)`` -> a ``tick_hook`` with ``finish()``
-            (:class:`loaders.sim_log.LiveLog`; passed in so that ``ecmp_viz`` does
+            (:class:`ecmp_viz.pipeline.sim_log.LiveLog`; passed in so that ``ecmp_viz`` does
             not import the log format). It writes each tick as the run goes.
     """
     out = getattr(args, "out", None)

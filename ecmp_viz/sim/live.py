@@ -15,7 +15,7 @@ paced to the wall clock (catching up with longer chunks of at most
 
 Recording: :meth:`LiveSession.start_recording` keeps every chunk's record;
 :meth:`LiveSession.stop_recording` joins them into one record of the same form
-as :meth:`Simulation.run` returns (``loaders.sim_log.write_log`` writes it).
+as :meth:`Simulation.run` returns (``ecmp_viz.pipeline.sim_log.write_log`` writes it).
 When not recording, a chunk records only its last tick (and every tick's push,
 ``Simulation.run(record="last")``): the snapshot needs no more.
 

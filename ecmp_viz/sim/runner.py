@@ -18,7 +18,7 @@ run before that tick is recorded: the record holds the ticks before it and
 
 The record is a dict of numpy arrays with a leading axis of ticks (see
 :data:`ecmp_viz.sim.record.RECORD_FIELDS`) plus ``meta`` and
-``touched_bodies``; :mod:`loaders.sim_log` turns it into an MCAP log.
+``touched_bodies``; :mod:`ecmp_viz.pipeline.sim_log` turns it into an MCAP log.
 
 Plugging in another law: pass ``balance=fn`` to :class:`Simulation`,
 ``fn(sim, est) -> BalanceOutput``. ``est`` holds ``com``, ``com_vel``, ``dcm``

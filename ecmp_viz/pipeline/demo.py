@@ -1,4 +1,4 @@
-"""Regenerate the bundled demo logs: ``python -m loaders.demo [--out assets/demo]``.
+"""Regenerate the bundled demo logs: ``python -m ecmp_viz.pipeline.demo [--out assets/demo]``.
 
 Runs the paper's experiments #1, #2, #4 and #3 (``balance-push``,
 ``roller-board``, ``multi-contact``, ``walk-push``) with their default pushes,
@@ -23,12 +23,12 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from ecmp_viz.pipeline.sim_log import write_log
 from ecmp_viz.sim.cli import summary
 from ecmp_viz.sim.metrics import outcome, walk_outcome
 from ecmp_viz.sim.runner import scenario
 from ecmp_viz.sim.walking import simulation_for
 from ecmp_viz.wbc.qp import Strategies
-from loaders.sim_log import write_log
 
 DEMO_SCENARIOS = ("balance-push", "roller-board", "multi-contact", "walk-push")
 #: (file suffix, strategies) per scenario; the default is all strategies and ankle only.
@@ -40,7 +40,7 @@ _DEFAULT_VARIANTS = (("", "all"), ("-ankle", "ankle"))
 #: Scenarios written at a coarser stride (× ``stride``): the 8 s walk at 50 Hz.
 DEMO_STRIDE_FACTOR = {"walk-push": 2}
 #: Default output folder: assets/demo of the checkout.
-DEFAULT_OUT = Path(__file__).resolve().parents[1] / "assets" / "demo"
+DEFAULT_OUT = Path(__file__).resolve().parents[2] / "assets" / "demo"
 
 
 def make_demo(out_dir: Path, stride: int = 10, names=DEMO_SCENARIOS) -> list[dict]:  # noqa: ANN001

@@ -1,6 +1,6 @@
 """Batch analysis of many logs (``ecmp-viz analyze DIR|LOG... --out DIR``), locally or on Ray.
 
-One task per log: :func:`run_job` calls :func:`loaders.analyze.analyze_log` with
+One task per log: :func:`run_job` calls :func:`ecmp_viz.pipeline.analyze.analyze_log` with
 ``workers=1`` on a log path and returns the log's row of the dataset table (plain
 str/number/bool values). Nothing read from a log crosses a process boundary
 except these rows of our own making; tasks receive only paths and numbers.
@@ -47,8 +47,8 @@ from typing import Any, TextIO
 
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.constraints import KINDS
-from loaders.analyze import DEFAULT_RATE_HZ, analyze_log
-from loaders.batch_report import (
+from ecmp_viz.pipeline.analyze import DEFAULT_RATE_HZ, analyze_log
+from ecmp_viz.pipeline.batch_report import (
     SUMMARY_COLUMNS,
     render_index,
     table_columns,

@@ -466,7 +466,7 @@ def analyze_log(
         rate_hz: rate of the set computations (None: every frame).
         workers: processes for the set computations (1: in this process).
         map_segments: ``map_segments(fn, tasks) -> results`` to run the per-segment
-            tasks elsewhere (e.g. as Ray tasks, see :mod:`loaders.batch`); overrides
+            tasks elsewhere (e.g. as Ray tasks, see :mod:`ecmp_viz.pipeline.batch`); overrides
             ``workers``. Each task holds only the log's path and frame indices.
         segment_frames: analysed frames per segment task.
         autopsy: compute the fall autopsy (contact states and events, capture margins,
@@ -551,35 +551,3 @@ def analyze_log(
     tmp.write_text(json.dumps(summary, indent=1))
     tmp.replace(out / "summary.json")  # written last and atomically: marks a complete result
     return summary
-
-
-def analyze_command(args: Any) -> int:
-    """CLI glue (``ecmp-viz analyze LOG... --out DIR``)."""
-    logs: Iterable[str] = args.log
-    rate = getattr(args, "rate", DEFAULT_RATE_HZ)
-    logs = list(logs)
-    if len(logs) > 1 or Path(logs[0]).is_dir() or getattr(args, "executor", "local") == "ray":
-        from loaders.batch import batch_command  # imports this module: keep it lazy
-
-        return batch_command(args)
-    p = Path(logs[0])
-    if not p.exists():
-        raise AnalysisError(p, "no such file")
-    summary = analyze_log(p, args.out, rate_hz=None if rate == 0 else rate)
-    for w in summary["warnings"]:
-        print(f"ecmp-viz: warning: {w}", file=__import__("sys").stderr)
-    print(
-        json.dumps(
-            {
-                k: summary[k]
-                for k in (
-                    "frames",
-                    "duration_s",
-                    "fell",
-                    "max_dcm_error_m",
-                    "time_outside_feasible_s",
-                )
-            }
-        )
-    )
-    return 0

@@ -37,7 +37,7 @@ def synthetic_meta(
         tags={"seed": 0, **tags},
         tick_topics=topics,
         rate_hz=rate_hz,
-        source="loaders.synthetic",
+        source="tests/synthetic.py",
     )
 
 

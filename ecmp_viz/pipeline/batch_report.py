@@ -1,6 +1,6 @@
 """The dataset level of a batch: the table (CSV, Parquet) and index.html (inline SVG).
 
-Rows are the per-log dicts of :mod:`loaders.batch` (plain str/number/bool/None).
+Rows are the per-log dicts of :mod:`ecmp_viz.pipeline.batch` (plain str/number/bool/None).
 Every string that came from a log (names, tags, errors) is HTML-escaped; the
 page has no script and loads nothing.
 """
@@ -20,7 +20,7 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import KINDS
 
-#: Columns copied from a log's summary.json (``loaders.batch`` fills them).
+#: Columns copied from a log's summary.json (``ecmp_viz.pipeline.batch`` fills them).
 SUMMARY_COLUMNS = (
     "fell",
     "recovery_time_s",
