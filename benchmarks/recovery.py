@@ -22,7 +22,8 @@ import numpy as np
 from ecmp_viz.control.ankle_qp import AnkleQp, orthogonal_direction
 from ecmp_viz.control.ankle_qp_reference import solve_reference
 from ecmp_viz.control.recovery import RecoveryGains, RecoveryLaw, nominal_ecmp_xy
-from ecmp_viz.geometry.contacts import SurfaceContact, rotation_from_rpy
+from ecmp_viz.geometry.contacts import SurfaceContact
+from ecmp_viz.spatial import rotation_from_rpy
 
 MASS = 79.2
 B = math.sqrt(0.9 / 9.81)

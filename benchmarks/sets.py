@@ -34,9 +34,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # this checkout's ecmp_viz, not an installed one
 
 from ecmp_viz.geometry import polygon as P  # noqa: E402
-from ecmp_viz.geometry.contacts import SurfaceContact, rotation_from_rpy  # noqa: E402
+from ecmp_viz.geometry.contacts import SurfaceContact  # noqa: E402
 from ecmp_viz.geometry.frame import Frame  # noqa: E402
 from ecmp_viz.geometry.sets import compute_sets  # noqa: E402
+from ecmp_viz.spatial import rotation_from_rpy  # noqa: E402
 
 
 def frames(n: int, seed: int = 0) -> list[Frame]:

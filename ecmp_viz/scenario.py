@@ -28,8 +28,9 @@ import numpy as np
 
 from ecmp_viz.errors import InvalidContactError, InvalidFrameError, ScenarioError
 from ecmp_viz.geometry.constraints import UnknownConstraintError, normalize_kinds
-from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact, rotation_from_rpy
-from ecmp_viz.geometry.frame import GRAVITY, Frame
+from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
+from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.spatial import GRAVITY_MPS2, rotation_from_rpy
 
 _FRAME_KEYS = {
     "name",
@@ -80,7 +81,10 @@ _FORCE_N = 1e7  # |force| [N]
 #: Allowed closed range of each kind of number (name -> (lo, hi)); SI units.
 LIMITS: dict[str, tuple[float, float]] = {
     "mass": (1e-3, 1e5),  # kg
-    "b": (math.sqrt(1e-4 / GRAVITY), math.sqrt(100.0 / GRAVITY)),  # s: Δz in [0.1 mm, 100 m]
+    "b": (
+        math.sqrt(1e-4 / GRAVITY_MPS2),
+        math.sqrt(100.0 / GRAVITY_MPS2),
+    ),  # s: Δz in [0.1 mm, 100 m]
     "delta_z": (1e-4, 100.0),  # m
     "length": (-_LEN_M, _LEN_M),  # positions, CoM, DCM, e_z [m]
     "half_length": (0.0, 10.0),  # rectangle half sizes [m] (> 0 checked by the contact)
@@ -246,7 +250,7 @@ def scenario_from_dict(d: Any, source: str = "<dict>", where: str = "") -> Scena
         b = _number(source, p("b"), d["b"], "b")
     else:
         dz = _number(source, p("delta_z"), d["delta_z"], "delta_z")
-        b = math.sqrt(dz / GRAVITY)
+        b = math.sqrt(dz / GRAVITY_MPS2)
     contacts_raw = d["contacts"]
     if not isinstance(contacts_raw, list):
         raise ScenarioError(source, p("contacts"), "expected a list")

@@ -26,7 +26,8 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from loaders._rot import frame_from_normal, normal_from_quat, quat_from_matrix
+from ecmp_viz.geometry.contacts import tangent_frame
+from ecmp_viz.spatial import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from loaders.schema import (
     TOPIC_CENTROIDAL,
     TOPIC_CONTACTS,
@@ -206,14 +207,14 @@ class TickPacker:
         q = c.get("quat_wxyz")
         if q is None:
             if c.get("rotation") is not None:
-                q = quat_from_matrix(c["rotation"])
+                q = quat_wxyz_from_matrix(c["rotation"])
             elif ctype == "point" and c.get("normal") is not None:
-                q = quat_from_matrix(frame_from_normal(c["normal"]))
+                q = quat_wxyz_from_matrix(tangent_frame(np.asarray(c["normal"], dtype=np.float64)))
             else:
                 err(TOPIC_CONTACTS, f"{where}.quat_wxyz", f"{name!r}: give quat_wxyz or rotation")
         normal = c.get("normal")
         if normal is None:
-            normal = normal_from_quat(q)
+            normal = matrix_from_quat_wxyz(q)[:, 2]  # the surface normal
         if "position_m" not in c:
             err(TOPIC_CONTACTS, f"{where}.position_m", f"{name!r}: missing")
         wrench = c.get("wrench_N_Nm")

@@ -18,14 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.spatial import GRAVITY_MPS2, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from loaders import _toml as T
-from loaders._robot import RobotModel, base_rotation
-from loaders._rot import quat_from_matrix
+from loaders._robot import RobotModel
 from loaders.errors import ImporterWarning, MappingError
 from loaders.schema import ContactSpec, LogMeta
 from loaders.writer import LogWriter
-
-G = 9.81
 
 #: Keys of one ``[feet.<name>]`` entry (both importers).
 FOOT_KEYS = {
@@ -156,9 +154,9 @@ def check_force_convention(
     Returns:
         the ratio, or None when too few frames carry weight.
     """
-    need = mass_kg * (com_acc_mps2[:, 2] + G)
+    need = mass_kg * (com_acc_mps2[:, 2] + GRAVITY_MPS2)
     fz = total_force_N[:, 2]
-    sel = np.isfinite(need) & np.isfinite(fz) & (need > 0.5 * mass_kg * G)
+    sel = np.isfinite(need) & np.isfinite(fz) & (need > 0.5 * mass_kg * GRAVITY_MPS2)
     if sel.sum() < max(5, 0.2 * len(need)):
         return None
     k = float(np.median(fz[sel] / need[sel]))
@@ -274,7 +272,7 @@ def write_imported_log(
         if k_ in world_wrenches:
             world_wrenches[k_] = _as6(world_wrenches[k_])
     for k in range(T):
-        R = base_rotation(q_base_wxyz[k])
+        R = matrix_from_quat_wxyz(q_base_wxyz[k])
         q = robot.configuration(p_base[k], q_base_wxyz[k], qj[k])
         v = robot.velocity(R, v_base_world[k], w_base_world[k], dqj[k])
         com[k], vcom[k], L[k] = robot.centroidal(q, v)
@@ -302,9 +300,9 @@ def write_imported_log(
         raise MappingError(
             source_path or source, field, f"must be a positive finite height [m], got {delta_z_m}"
         )
-    b = math.sqrt(delta_z_m / G)
+    b = math.sqrt(delta_z_m / GRAVITY_MPS2)
     dcm = com + b * vcom
-    weight = robot.mass_kg * G
+    weight = robot.mass_kg * GRAVITY_MPS2
     f_thr = 0.05 * weight if force_threshold_N is None else force_threshold_N
     sole_v = _diff(sole_p, t_s) if T > 1 else np.zeros_like(sole_p)
     ground = sole_p[..., 2].min()
@@ -343,7 +341,7 @@ def write_imported_log(
                         "name": f.name,
                         "active": bool(active),
                         "position_m": sole_p[k, j],
-                        "quat_wxyz": quat_from_matrix(sole_R[k, j]),
+                        "quat_wxyz": quat_wxyz_from_matrix(sole_R[k, j]),
                         "wrench_N_Nm": wr,
                     }
                 )

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from loaders._rot import matrix_from_quat
+from ecmp_viz.spatial import rotation_from_rpy
 from loaders.errors import ImporterWarning, MappingError
 
 
@@ -38,10 +38,6 @@ class FootBox:
     R_link_sole: np.ndarray
     half_length_x_m: float
     half_length_y_m: float
-
-
-def _rpy(rpy: Sequence[float]) -> np.ndarray:
-    return pin.rpy.rpyToMatrix(*[float(x) for x in rpy])
 
 
 def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
@@ -65,7 +61,7 @@ def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
             rpy = [
                 float(v) for v in (org.get("rpy", "0 0 0") if org is not None else "0 0 0").split()
             ]
-            R = _rpy(rpy)
+            R = rotation_from_rpy(*rpy)
             p = np.array(xyz) + R @ np.array([0.0, 0.0, -sz / 2])
             if best is None or sx * sy > best[0]:
                 best = (sx * sy, FootBox(name, p, R, sx / 2, sy / 2))
@@ -241,6 +237,3 @@ def match_joints(
     return np.array([pos[n] for n in model_joints], dtype=int)
 
 
-def base_rotation(q_wxyz: np.ndarray) -> np.ndarray:
-    """R_world_base of a w-first quaternion."""
-    return matrix_from_quat(q_wxyz)

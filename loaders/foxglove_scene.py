@@ -13,13 +13,13 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from ecmp_viz import colors
 from ecmp_viz.geometry.analytic import AnalyticSetError, cone_of, cone_triangles
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame as GeometryFrame
+from ecmp_viz.spatial import quat_wxyz_from_matrix
 from loaders.frames import Frame as LogFrame
 
 #: The fixed frame every entity and the robot's root transform refer to.
@@ -51,8 +51,8 @@ def xyz(p: Vec) -> dict[str, float]:
 
 def quat_xyzw(R: np.ndarray) -> dict[str, float]:
     """A Foxglove Quaternion (x, y, z, w order) of a rotation matrix."""
-    q = pin.Quaternion(np.asarray(R, float)).normalized()
-    return {k: round(float(v), QUAT_DECIMALS) for k, v in zip("xyzw", (q.x, q.y, q.z, q.w))}
+    w, x, y, z = quat_wxyz_from_matrix(R)
+    return {k: round(float(v), QUAT_DECIMALS) for k, v in zip("xyzw", (x, y, z, w))}
 
 
 def _color(rgb: tuple[int, int, int], a: float = 1.0) -> dict[str, float]:

@@ -18,7 +18,7 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
-from loaders._rot import matrix_from_quat
+from ecmp_viz.spatial import matrix_from_quat_wxyz
 from loaders.errors import FrameRecordError
 from loaders.schema import (
     TOPIC_CENTROIDAL,
@@ -164,7 +164,7 @@ class ContactState:
     @property
     def R_world_contact(self) -> np.ndarray:
         """Rotation matrix, columns t_x, t_y, n."""
-        return matrix_from_quat(self.quat_wxyz)
+        return matrix_from_quat_wxyz(self.quat_wxyz)
 
     def scenario_dict(self) -> dict[str, Any]:
         """This contact as a DESIGN.md contract-2 contact entry."""

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from ecmp_viz.spatial import matrix_from_quat_wxyz, quat_wxyz_multiply
 from loaders.errors import LoaderError
 
 #: Geom groups MuJoCo's viewer shows by default.
@@ -53,30 +54,6 @@ class VisualGeom:
     vertices: np.ndarray
     faces: np.ndarray
     rgba: tuple[float, float, float, float]
-
-
-def _quat_matrix(q_wxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.asarray(q_wxyz, float) / np.linalg.norm(q_wxyz)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
 
 
 def _primitive(mujoco: Any, kind: int, size: np.ndarray) -> trimesh.Trimesh | None:
@@ -172,7 +149,7 @@ class MjcfVisual:
                 if mesh is None:
                     continue
             T = np.eye(4)
-            T[:3, :3] = _quat_matrix(m.geom_quat[g])
+            T[:3, :3] = matrix_from_quat_wxyz(m.geom_quat[g])
             T[:3, 3] = m.geom_pos[g]
             mesh.apply_transform(T)
             body = m.body(int(m.geom_bodyid[g])).name or f"body{int(m.geom_bodyid[g])}"
@@ -220,10 +197,10 @@ class MjcfVisual:
         pos = np.array(d.xpos[self._body_ids], float)
         quat = np.array(d.xquat[self._body_ids], float)
         if self._free_adr is None:  # a fixed-base model: carry its root to the base pose
-            R_root = _quat_matrix(d.xquat[self._root])
+            R_root = matrix_from_quat_wxyz(d.xquat[self._root])
             p_root = np.array(d.xpos[self._root], float)
             q_inv = np.array(d.xquat[self._root], float) * np.array([1.0, -1.0, -1.0, -1.0])
-            R = _quat_matrix(q) @ R_root.T
+            R = matrix_from_quat_wxyz(q) @ R_root.T
             pos = (R @ (pos - p_root).T).T + p
-            quat = np.array([_quat_mul(_quat_mul(q, q_inv), b) for b in quat])
+            quat = np.array([quat_wxyz_multiply(quat_wxyz_multiply(q, q_inv), b) for b in quat])
         return pos, quat

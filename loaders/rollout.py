@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.spatial import matrix_from_quat_wxyz
 from loaders import _toml as T
 from loaders._import_common import (
     FOOT_KEYS,
@@ -41,7 +42,6 @@ from loaders._import_common import (
     make_feet,
     write_imported_log,
 )
-from loaders._robot import base_rotation
 from loaders.errors import ImporterWarning, MappingError, RolloutError
 
 TAG_KEYS = ("policy", "seed", "task", "env", "checkpoint")
@@ -328,7 +328,7 @@ def import_rollout(
         if qvel.shape != (T_, 6 + n):
             raise RolloutError(src, f"qvel must be ({T_}, {6 + n}), got {qvel.shape}")
         v_world = qvel[:, 0:3]
-        w_world = np.stack([base_rotation(q_base[k]) @ qvel[k, 3:6] for k in range(T_)])
+        w_world = np.stack([matrix_from_quat_wxyz(q_base[k]) @ qvel[k, 3:6] for k in range(T_)])
         dqj = qvel[:, 6:][:, order]
     feet_list = make_feet(robot, feet, src)
     wrenches = None

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.spatial import matrix_from_quat_wxyz
 from loaders import _toml as T
 from loaders._bag import read_bag
 from loaders._import_common import (
@@ -51,7 +52,6 @@ from loaders._import_common import (
     make_feet,
     write_imported_log,
 )
-from loaders._robot import base_rotation
 from loaders.errors import ImporterWarning, MappingError
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -240,14 +240,14 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         # Odometry twist is expressed in child_frame_id (the base): rotate to world
         V: np.ndarray | None = np.array(
             [
-                base_rotation(q)
+                matrix_from_quat_wxyz(q)
                 @ [o.twist.twist.linear.x, o.twist.twist.linear.y, o.twist.twist.linear.z]
                 for q, (_, o) in zip(Q, od)
             ]
         )
         W: np.ndarray | None = np.array(
             [
-                base_rotation(q)
+                matrix_from_quat_wxyz(q)
                 @ [o.twist.twist.angular.x, o.twist.twist.angular.y, o.twist.twist.angular.z]
                 for q, (_, o) in zip(Q, od)
             ]

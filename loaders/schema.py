@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ecmp_viz.geometry.constraints import KINDS
+from ecmp_viz.spatial import GRAVITY_MPS2
 from loaders.errors import LogFormatError, SchemaVersionError
 
 SCHEMA_MAJOR = 1
@@ -499,7 +500,7 @@ class LogMeta:
     joint_names: tuple[str, ...]
     mass_kg: float
     delta_z_m: float
-    gravity_mps2: float = 9.81
+    gravity_mps2: float = GRAVITY_MPS2
     model_format: str = "none"
     model_path: str | None = None
     model_xml: str | None = None
@@ -584,7 +585,7 @@ class LogMeta:
                 joint_names=tuple(d["joint_names"]),
                 mass_kg=d["mass_kg"],
                 delta_z_m=d["delta_z_m"],
-                gravity_mps2=d.get("gravity_mps2", 9.81),
+                gravity_mps2=d.get("gravity_mps2", GRAVITY_MPS2),
                 model_format=d.get("model_format", "none"),
                 model_path=d.get("model_path"),
                 model_xml=d.get("model_xml"),

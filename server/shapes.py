@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ecmp_viz.geometry import polygon as poly
-from ecmp_viz.geometry.rotations import quat_wxyz_from_matrix
+from ecmp_viz.spatial import quat_wxyz_from_matrix
 
 #: Half-width of the square around the view centre that unbounded (or very
 #: large) sets are clipped to for display [m].

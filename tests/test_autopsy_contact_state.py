@@ -16,7 +16,7 @@ from ecmp_viz.analysis.contact_state import (
     contact_states,
     kinematic_contact_states,
 )
-from ecmp_viz.geometry.contacts import rotation_from_rpy
+from ecmp_viz.spatial import rotation_from_rpy
 
 FZ = 500.0
 MU = 0.4

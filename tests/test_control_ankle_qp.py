@@ -16,9 +16,10 @@ from ecmp_viz.control.ankle_qp import (
 )
 from ecmp_viz.control.ankle_qp_reference import solve_reference
 from ecmp_viz.geometry import polygon as poly
-from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import project_kinds
+from ecmp_viz.spatial import rotation_from_rpy
 
 MASS = 79.2
 B = math.sqrt(0.9 / 9.81)

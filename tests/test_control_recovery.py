@@ -22,9 +22,10 @@ from ecmp_viz.control.recovery import (
 )
 from ecmp_viz.errors import ScenarioError
 from ecmp_viz.geometry import polygon as poly
-from ecmp_viz.geometry.contacts import SurfaceContact, rotation_from_rpy
+from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import project_kinds
+from ecmp_viz.spatial import rotation_from_rpy
 
 MASS = 79.2
 DZ = 0.9

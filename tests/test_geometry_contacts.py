@@ -7,7 +7,8 @@ import pytest
 
 from ecmp_viz.errors import InvalidContactError
 from ecmp_viz.geometry.constraints import contact_inequalities, normalize_kinds
-from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
+from ecmp_viz.spatial import rotation_from_rpy
 
 I3 = np.eye(3)
 

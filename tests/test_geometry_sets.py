@@ -18,7 +18,7 @@ from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.projection import expand_polygon
 from ecmp_viz.geometry.qp import boundary_points
 from ecmp_viz.geometry.sets import compute_sets, dcm_halfplane, project_kinds
-from ecmp_viz.geometry.wrench import skew
+from ecmp_viz.spatial import skew
 
 KIND_LIST = ["cop", "friction", "torsion_upper", "torsion_lower", "torsion", "feasible"]
 

@@ -15,11 +15,12 @@ import pytest
 
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
-from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import project
 from ecmp_viz.geometry.shadow import FastProjectedPolygon, project_auto, project_fast
 from ecmp_viz.geometry.wrench import build_wrench_polyhedron
+from ecmp_viz.spatial import rotation_from_rpy
 
 #: Hausdorff tolerance between the two methods [m].
 HAUSDORFF_TOL = 1e-8

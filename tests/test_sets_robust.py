@@ -26,10 +26,11 @@ from independent_lp import IndependentSetLP, check_polygon
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
-from ecmp_viz.geometry.contacts import PointContact, SurfaceContact, rotation_from_rpy
+from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.coplanar import CoplanarTolerance, snap_coplanar
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import compute_sets
+from ecmp_viz.spatial import rotation_from_rpy
 
 #: Independent LP vs our polygons [m] (HiGHS at 1e-10 on metre-scaled variables).
 LP_TOL = 1e-6

@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ecmp_viz.control.planner import DcmReference
-from ecmp_viz.geometry.contacts import SurfaceContact
-from ecmp_viz.model.robot import GRAVITY, RobotModel
 from ecmp_viz.control.gait import WalkConfig, footsteps, phase_at, reference_for
-from ecmp_viz.sim.record import LOG_PHASES, log_phase_codes
+from ecmp_viz.control.planner import DcmReference
 from ecmp_viz.control.swing import SwingError, SwingTrajectory, quintic_coefficients
+from ecmp_viz.geometry.contacts import SurfaceContact
+from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.sim.record import LOG_PHASES, log_phase_codes
+from ecmp_viz.spatial import GRAVITY_MPS2
 from ecmp_viz.wbc.qp import ContactTask, FrameTask, WbcCommand, WbcInputError, WholeBodyController
 
 FEET = {"left": np.array([0.02, 0.09, 0.0]), "right": np.array([0.02, -0.09, 0.0])}
@@ -107,7 +108,7 @@ def test_reference_starts_at_rest_and_puts_the_ecmp_on_the_stance_foot():
     ref = reference_for(steps, FEET, dz, cfg.t_ss_s, cfg.t_ds_s, cfg.t_hold_s, cfg.t_final_s)
     assert isinstance(ref, DcmReference)
     mid = 0.5 * (FEET["left"] + FEET["right"])
-    b = np.sqrt(dz / GRAVITY)
+    b = np.sqrt(dz / GRAVITY_MPS2)
     # the initial hold: ξ^d(0) is the standing DCM to within exp(−T_hold/b) of the first shift
     assert np.linalg.norm(ref.dcm(0.0)[:2] - mid[:2]) < 0.09 * np.exp(-cfg.t_hold_s / b)
     assert ref.dcm(0.0)[2] == pytest.approx(dz, abs=1e-9)
@@ -142,7 +143,7 @@ def test_frame_task_drives_the_swing_foot_acceleration():
         "right_sole", SurfaceContact("right_sole", np.zeros(3), np.eye(3), 0.095, 0.0475, 0.4)
     )
     a_des = np.array([0.3, 0.0, 1.5, 0.0, 0.0, 0.0])
-    f = np.array([0.0, 0.0, robot.mass * GRAVITY])
+    f = np.array([0.0, 0.0, robot.mass * GRAVITY_MPS2])
     cmd = WbcCommand(f, np.zeros(3), q, frame_tasks=(FrameTask("left_sole", a_des, 100.0),))
     res = wbc.solve(cmd, [right])
     assert res.ok

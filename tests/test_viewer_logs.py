@@ -260,9 +260,9 @@ def test_mjcf_log_shows_mujocos_geoms_posed_by_its_joints(app, tmp_path):
     np.testing.assert_allclose(pos[1], p + Rz @ [0, 0, -0.1], atol=1e-12)
     # the arm mesh's far end: 0.3 m below the shoulder, rotated by Rz Ry
     arm = next(g for g in vis.geoms if g.body == "arm")
-    from loaders.mjcf_visual import _quat_matrix
+    from ecmp_viz.spatial import matrix_from_quat_wxyz
 
-    world = pos[1] + arm.vertices.astype(float) @ _quat_matrix(quat[1]).T
+    world = pos[1] + arm.vertices.astype(float) @ matrix_from_quat_wxyz(quat[1]).T
     box = np.array([[sx, sy, sz] for sx in (-0.02, 0.02) for sy in (-0.03, 0.03)
                     for sz in (-0.3, 0.0)])  # fmt: skip
     truth = pos[1] + box @ (Rz @ Ry).T

@@ -23,7 +23,7 @@ from ecmp_viz.analysis.contact_state import (
     surface_margins,
 )
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
-from ecmp_viz.geometry.frame import GRAVITY
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ def track_states(
     n = len(t_s)
     name = tr.contact.name
     out: list[ContactState] = [ContactState(name, source="unknown")] * n
-    weight = mass_kg * GRAVITY
+    weight = mass_kg * GRAVITY_MPS2
     has_w = tr.present & np.all(np.isfinite(tr.wrench), axis=1)
     c = tr.contact
     idx = np.flatnonzero(has_w)

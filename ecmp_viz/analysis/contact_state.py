@@ -41,7 +41,8 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import torsion_kappas
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
-from ecmp_viz.geometry.frame import GRAVITY, Frame
+from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 #: A family is active when its relative margin is at most this (see module docstring).
 REL_TOL = 0.05
@@ -195,7 +196,7 @@ def contact_states(
         rel_tol: active-family tolerance on the relative margins.
         lift_rel: lifting threshold as a fraction of the weight.
     """
-    weight = frame.mass * GRAVITY
+    weight = frame.mass * GRAVITY_MPS2
     out = []
     for i, c in enumerate(frame.contacts):
         w = wrenches[i] if i < len(wrenches) else None

@@ -29,7 +29,7 @@ from ecmp_viz.analysis.capture import ankle_height, at_section, margin_in_polygo
 from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
-from ecmp_viz.geometry.frame import GRAVITY, Frame
+from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import (
     compute_sets,
     project_kinds,
@@ -37,6 +37,7 @@ from ecmp_viz.geometry.sets import (
     recovering_set,
 )
 from ecmp_viz.geometry.wrench import build_wrench_polyhedron, com_wrench_matrix
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 #: |τ_c| above which an un-instrumented log is said to use the hip strategy [N·m].
 HIP_TORQUE_NM = 5.0
@@ -158,7 +159,7 @@ def realised_ecmp(inp: FrameInput) -> tuple[np.ndarray | None, np.ndarray | None
         F = G @ w
         return fr.com - k * F[:3], F[3:]
     if inp.com_acc is not None:
-        g = np.array([0.0, 0.0, -GRAVITY])
+        g = np.array([0.0, 0.0, -GRAVITY_MPS2])
         return fr.com - fr.b**2 * (np.asarray(inp.com_acc, float) - g), None
     return None, None
 

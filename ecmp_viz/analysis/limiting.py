@@ -37,10 +37,11 @@ import numpy as np
 
 from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
 from ecmp_viz.geometry.contacts import SurfaceContact
-from ecmp_viz.geometry.frame import GRAVITY, Frame
+from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import new_highs
 from ecmp_viz.geometry.sets import project_polyhedron
 from ecmp_viz.geometry.wrench import WrenchPolyhedron, build_wrench_polyhedron
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 #: Dual weights below this fraction of the largest are not "active".
 ACTIVE_REL = 1e-3
@@ -164,7 +165,7 @@ def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.nd
     analytic centre of the optimal face, so a load split that the optimum leaves
     free is shared), m g for unilaterality and point limits.
     """
-    weight = frame.mass * GRAVITY
+    weight = frame.mass * GRAVITY_MPS2
     scales = np.zeros(len(P.b))
     owner: list[int] = []
     row = 0

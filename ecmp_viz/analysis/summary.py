@@ -19,6 +19,7 @@ from ecmp_viz.analysis.frame_analysis import FrameAnalysis
 from ecmp_viz.analysis.robust import EXTREME_WINDOW_S, infer_phases, windowed_extreme
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
+from ecmp_viz.spatial import GRAVITY_MPS2, gravity_vector
 
 #: DCM error under which the robot counts as recovered [m] (issue 4: 1 cm).
 RECOVERED_DCM_M = 0.01
@@ -184,7 +185,7 @@ def external_force(s: Series) -> tuple[np.ndarray | None, str]:
         if s.support is None:
             return None, "none"
         return zmp_push_bound(s, acc), "zmp_bound"
-    g = np.array([0.0, 0.0, -9.81])
+    g = gravity_vector()
     return s.mass * acc - s.contact_force - s.mass * g, "estimated"
 
 
@@ -225,10 +226,10 @@ def zmp_push_bound(s: Series, acc: np.ndarray) -> np.ndarray:
     n = len(s.t_ns)
     out = np.zeros((n, 3))
     speed = np.linalg.norm(np.gradient(sup.position, s.t_s, axis=0), axis=2)
-    gz = 9.81 + acc[:, 2]
+    gz = GRAVITY_MPS2 + acc[:, 2]
     for i in range(n):
         act = sup.active[i]
-        if not act.any() or gz[i] <= 0.1 * 9.81:
+        if not act.any() or gz[i] <= 0.1 * GRAVITY_MPS2:
             continue
         if np.any(speed[i, act] > PLANTED_SPEED_MPS) or np.any(sup.normal_z[i, act] < 0.9):
             continue

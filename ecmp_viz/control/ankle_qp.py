@@ -127,10 +127,6 @@ class AnkleQpResult:
         return self.status != "failed"
 
 
-def _skew(r: FloatArray) -> FloatArray:
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-
-
 def orthogonal_direction(delta_dcm_xy: ArrayLike, eps_m: float = 1e-9) -> FloatArray | None:
     """d_xy = (a × ẑ)_xy with a = Δξ/‖Δξ‖ (below eq. 63); None when ‖Δξ‖ ≤ eps."""
     dxi = np.asarray(delta_dcm_xy, float)[:2]

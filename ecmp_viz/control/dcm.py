@@ -14,11 +14,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.spatial import GRAVITY_MPS2, gravity_vector
 
-GRAVITY_MPS2 = 9.81
-"""Magnitude of the gravitational acceleration [m/s²]; g = (0, 0, -9.81)."""
-
-_G_VEC = np.array([0.0, 0.0, -GRAVITY_MPS2])
+_G_VEC = gravity_vector()
 _E_Z = np.array([0.0, 0.0, 1.0])
 
 FloatArray = NDArray[np.float64]

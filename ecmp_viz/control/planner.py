@@ -44,8 +44,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ecmp_viz.control.dcm import GRAVITY_MPS2
 from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 FloatArray = NDArray[np.float64]
 SegmentKind = Literal["single", "double", "hold"]

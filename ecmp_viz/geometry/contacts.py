@@ -75,17 +75,6 @@ def _rigid_motion(name: str, R: object, t: object) -> tuple[np.ndarray, np.ndarr
     return R, t
 
 
-def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll) (DESIGN.md contract 2)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
-
-
 def tangent_frame(normal: np.ndarray) -> np.ndarray:
     """Frame [t1, t2, n] of a point contact: t1 = normalize(z × n), x if n is vertical."""
     n = normal / np.linalg.norm(normal)

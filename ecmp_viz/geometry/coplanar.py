@@ -28,6 +28,7 @@ import numpy as np
 from ecmp_viz.errors import InvalidFrameError
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.spatial import skew
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation taking unit vector a onto unit vector b (Rodrigues)."""
     v = np.cross(a, b)
     c = float(a @ b)
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    vx = skew(v)
     return np.eye(3) + vx + vx @ vx / (1.0 + c)  # c > 0: the angle is below 90°
 
 

@@ -9,9 +9,7 @@ import numpy as np
 
 from ecmp_viz.errors import InvalidFrameError
 from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
-
-#: Gravitational acceleration [m/s²] (DESIGN.md conventions).
-GRAVITY = 9.81
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 
 def _vec(field: str, value: object, optional: bool = False) -> np.ndarray | None:
@@ -90,12 +88,12 @@ class Frame:
         """Build a frame from Δz [m] instead of b (b = sqrt(Δz/g), sec. 2.3.1)."""
         if not (isinstance(delta_z, (int, float)) and math.isfinite(delta_z) and delta_z > 0):
             raise InvalidFrameError("delta_z", f"must be a number > 0, got {delta_z!r}")
-        return cls(mass=mass, com=com, b=math.sqrt(delta_z / GRAVITY), **kw)  # type: ignore[arg-type]
+        return cls(mass=mass, com=com, b=math.sqrt(delta_z / GRAVITY_MPS2), **kw)  # type: ignore[arg-type]
 
     @property
     def delta_z(self) -> float:
         """Δz = g b² [m]."""
-        return GRAVITY * self.b * self.b
+        return GRAVITY_MPS2 * self.b * self.b
 
     @property
     def has_dcm(self) -> bool:

@@ -21,11 +21,7 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import labelled_inequalities, normalize_kinds
 from ecmp_viz.geometry.frame import Frame
-
-
-def skew(r: np.ndarray) -> np.ndarray:
-    """[r]× with [r]× v = r × v."""
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+from ecmp_viz.spatial import skew
 
 
 @dataclass(frozen=True)

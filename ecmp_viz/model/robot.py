@@ -22,8 +22,6 @@ from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.model.export import to_urdf
 from ecmp_viz.model.toro import STANDING_POSTURE, RobotDescription, toro_description
 
-GRAVITY = 9.81
-
 
 class FrameNotFoundError(EcmpVizError, KeyError):
     """A frame name is not in the model.

@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ecmp_viz.model.robot import GRAVITY
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.sim.record import END_EFFECTORS, LOG_PHASES, SOLES
 from ecmp_viz.sim.world import BAR_CONTACT_POINT
+from ecmp_viz.spatial import GRAVITY_MPS2, matrix_from_quat_wxyz
 from loaders.schema import (
     TOPIC_CENTROIDAL,
     TOPIC_CONTACTS,
@@ -91,7 +91,7 @@ def log_meta(record: dict, stride: int = 1) -> LogMeta:
         joint_names=tuple(meta["joint_names"]),
         mass_kg=float(meta["mass_kg"]),
         delta_z_m=float(meta["delta_z_m"]),
-        gravity_mps2=GRAVITY,
+        gravity_mps2=GRAVITY_MPS2,
         model_format="urdf",
         model_path="toro/toro.urdf",
         gains={k: float(v) for k, v in meta["gains"].items()},
@@ -111,7 +111,7 @@ def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -
     """
     q, v = a["q"][k], a["v"][k]
     quat = a["base_quat_wxyz"][k]
-    R = _quat_R(quat)
+    R = matrix_from_quat_wxyz(quat, normalize=False)
     com = a["com"][k]
     f_push, p_push = a["push_force"][k], a["push_point"][k]
     f_sum = np.zeros(3)
@@ -147,7 +147,7 @@ def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -
     if push_on_robot and pushing:
         f_sum += f_push
         tau_c += np.cross(p_push - com, f_push)
-    acc = f_sum / mass + np.array([0.0, 0.0, -GRAVITY])
+    acc = f_sum / mass + np.array([0.0, 0.0, -GRAVITY_MPS2])
     vd = a["vdot"][k]
     e_cmd = a["e_cmd"][k]
     rec = {
@@ -272,17 +272,6 @@ class LiveLog:
     def finish(self) -> None:
         """Close the log (summary and footer)."""
         self.writer.finish()
-
-
-def _quat_R(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _shift(w: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:

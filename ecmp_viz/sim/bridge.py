@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.spatial import matrix_from_quat_wxyz
 
 
 class StateMap:
@@ -52,7 +53,7 @@ class StateMap:
         w, x, y, z = d.qpos[r + 3 : r + 7]
         q[3:7] = (x, y, z, w)
         q[7:] = d.qpos[self.qpos_joint]
-        R = _quat_to_R(w, x, y, z)
+        R = matrix_from_quat_wxyz((w, x, y, z), normalize=False)
         v = np.empty(self.nv)
         v[:3] = R.T @ d.qvel[rd : rd + 3]
         v[3:6] = d.qvel[rd + 3 : rd + 6]
@@ -66,23 +67,13 @@ class StateMap:
         d.qpos[r : r + 3] = q[:3]
         d.qpos[r + 3 : r + 7] = (w, x, y, z)
         d.qpos[self.qpos_joint] = q[7:]
-        d.qvel[rd : rd + 3] = _quat_to_R(w, x, y, z) @ v[:3]
+        d.qvel[rd : rd + 3] = matrix_from_quat_wxyz((w, x, y, z), normalize=False) @ v[:3]
         d.qvel[rd + 3 : rd + 6] = v[3:6]
         d.qvel[self.dof_joint] = v[6:]
 
     def set_torques(self, tau: np.ndarray, d: mujoco.MjData) -> None:
         """Write joint torques (pinocchio joint order) [N·m] to ``d.ctrl``."""
         d.ctrl[:] = tau[self.ctrl_of_joint]
-
-
-def _quat_to_R(w: float, x: float, y: float, z: float) -> np.ndarray:
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ecmp_viz.model.robot import GRAVITY, RobotModel
+from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 SOLES = ("left_sole", "right_sole")
 END_EFFECTORS = ("left_sole", "right_sole", "right_hand")
@@ -189,7 +190,7 @@ class Recorder:
         if push_on_robot:
             f_sum += out["push_force"]
             tau += np.cross(out["push_point"] - com, out["push_force"])
-        out["com_acc"] = f_sum / self.mass + np.array([0.0, 0.0, -GRAVITY])
+        out["com_acc"] = f_sum / self.mass + np.array([0.0, 0.0, -GRAVITY_MPS2])
         out["tau_c_measured"] = tau
         Rs, ps = out["support_R"], out["support_pos"]
         for s in SOLES:

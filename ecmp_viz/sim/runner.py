@@ -49,7 +49,8 @@ from ecmp_viz.control.step import StepLimits
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.model.ik import FrameTarget, stance_ik
-from ecmp_viz.model.robot import GRAVITY, RobotModel
+from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.spatial import GRAVITY_MPS2
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.control.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.bridge import ContactMeter, StateMap
@@ -329,7 +330,7 @@ class Simulation:
         mujoco.mj_forward(self.m, self.d)
         self.com_desired = robot.com(q)
         self.delta_z = float(self.com_desired[2] - self.ground_z)
-        self.b = float(np.sqrt(self.delta_z / GRAVITY))
+        self.b = float(np.sqrt(self.delta_z / GRAVITY_MPS2))
         self.sole_init = {s: robot.frame_pose(q, s) for s in SOLES}
         self.dcm_desired = self.com_desired.copy()
         self.ecmp_desired = self.com_desired - np.array([0.0, 0.0, self.delta_z])
