@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.control.dcm import force_from_acceleration
 from ecmp_viz.spatial import GRAVITY_MPS2, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from loaders import _toml as T
 from loaders._robot import RobotModel
@@ -145,7 +146,7 @@ def make_feet(
 def check_force_convention(
     total_force_N: np.ndarray, com_acc_mps2: np.ndarray, mass_kg: float, source: str | Path
 ) -> float | None:
-    """Hold the measured contact forces against the momentum balance Σf = m(g + a) (eq. 10).
+    """Hold the measured contact forces against the momentum balance Σf = m(a − g) (eq. 10).
 
     Uses the frames where m(g + a_z) > mg/2 (not in flight) and the median of
     Σf_z / m(g + a_z) there, robust to pushes and impacts. Warns
@@ -154,7 +155,7 @@ def check_force_convention(
     Returns:
         the ratio, or None when too few frames carry weight.
     """
-    need = mass_kg * (com_acc_mps2[:, 2] + GRAVITY_MPS2)
+    need = force_from_acceleration(com_acc_mps2, mass_kg)[:, 2]
     fz = total_force_N[:, 2]
     sel = np.isfinite(need) & np.isfinite(fz) & (need > 0.5 * mass_kg * GRAVITY_MPS2)
     if sel.sum() < max(5, 0.2 * len(need)):

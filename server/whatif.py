@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ecmp_viz.analysis.limiting import limiting_constraint
+from ecmp_viz.control.recovery import nominal_ecmp_xy
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import PointContact
@@ -74,14 +75,14 @@ def apply_overrides(frame: Frame, ov: Overrides) -> Frame:
 
 
 def nominal_ecmp(frame: Frame, k_nom: float | None) -> np.ndarray | None:
-    """e_nom = e^d + (1 + b k_nom) Δξ, horizontal (eq. 63); None without a DCM state."""
+    """The frame's nominal eCMP (eq. 63, :func:`nominal_ecmp_xy`); None without a DCM state."""
     if frame.dcm is None or frame.dcm_desired is None:
         return None
     e_d = frame.ecmp_desired_or_default
     assert e_d is not None  # dcm_desired is given
     k = DEFAULT_K_NOM if k_nom is None else float(k_nom)
     dxi = (frame.dcm - frame.dcm_desired)[:2]
-    return e_d[:2] + (1.0 + frame.b * k) * dxi
+    return nominal_ecmp_xy(e_d[:2], dxi, frame.b, k)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ecmp_viz.control.dcm import lyapunov_rate
 from ecmp_viz.control.recovery import (
     RecoveryGains,
     RecoveryLaw,
@@ -18,7 +19,6 @@ from ecmp_viz.control.recovery import (
     hip_height_offset,
     recover_from_dict,
     support_polygon,
-    vdot_ecmp,
 )
 from ecmp_viz.errors import ScenarioError
 from ecmp_viz.geometry import polygon as poly
@@ -116,11 +116,11 @@ def test_hhv_offset_vanishes_at_the_switching_rate(dxi, perp, k_hhv, b):
     d = np.array(dxi)
     n = np.array([-d[1], d[0]])
     de_ankle = (1 + b * k_hhv) * d + perp * n  # any e_ankle with V̇_ankle = V̇_hhv
-    assert abs(vdot_ecmp(d, de_ankle, b) + k_hhv * d @ d) < 1e-9
+    assert abs(lyapunov_rate(d, de_ankle, b) + k_hhv * d @ d) < 1e-9
     np.testing.assert_allclose(hip_height_offset(d, de_ankle, b, k_hhv), 0.0, atol=1e-12)
     other = 0.3 * d + perp * n
     off = hip_height_offset(d, other, b, k_hhv)
-    assert abs(vdot_ecmp(d, other + off, b) + k_hhv * d @ d) < 1e-9
+    assert abs(lyapunov_rate(d, other + off, b) + k_hhv * d @ d) < 1e-9
     np.testing.assert_allclose(off[0] * d[1] - off[1] * d[0], 0.0, atol=1e-12)  # along Δξ
 
 

@@ -17,9 +17,10 @@ import numpy as np
 from ecmp_viz.analysis.autopsy import fall_time
 from ecmp_viz.analysis.frame_analysis import FrameAnalysis
 from ecmp_viz.analysis.robust import EXTREME_WINDOW_S, infer_phases, windowed_extreme
+from ecmp_viz.control.dcm import force_from_acceleration
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
-from ecmp_viz.spatial import GRAVITY_MPS2, gravity_vector
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 #: DCM error under which the robot counts as recovered [m] (issue 4: 1 cm).
 RECOVERED_DCM_M = 0.01
@@ -185,8 +186,7 @@ def external_force(s: Series) -> tuple[np.ndarray | None, str]:
         if s.support is None:
             return None, "none"
         return zmp_push_bound(s, acc), "zmp_bound"
-    g = gravity_vector()
-    return s.mass * acc - s.contact_force - s.mass * g, "estimated"
+    return force_from_acceleration(acc, s.mass) - s.contact_force, "estimated"
 
 
 def _nearest_in_hull(p: np.ndarray, hull: np.ndarray) -> np.ndarray:

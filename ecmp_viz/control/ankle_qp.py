@@ -190,7 +190,7 @@ def contact_key(contacts: tuple[Contact, ...], kinds: tuple[str, ...] | None = N
 
 
 class AnkleQp:
-    """Hot-path ankle QP for one contact configuration (eqs. 64–65).
+    """Hot-path ankle QP for one contact configuration. Implements eqs. (64), (65).
 
     Build once per contact set; call :meth:`solve` every tick. Not
     thread-safe (it keeps the solver workspaces and their warm starts).

@@ -1,9 +1,10 @@
-"""3D-DCM point relations (paper section 2.3, eqs. 12–18 and 20–22).
+"""3D-DCM point relations (paper section 2.3, eqs. 10–18 and 20–22; V̇ of eqs. 49–51).
 
 Pure functions on numpy arrays. Points are world-frame positions [m], CoM
 velocities [m/s], accelerations [m/s²]; ``b`` is the DCM time constant [s]
 and ``delta_z_m`` the VRP height above the eCMP [m], ``b = sqrt(Δz / g)``.
-Every function broadcasts over leading axes (the last axis has length 3).
+Every function broadcasts over leading axes (the last axis has length 3), except the
+scalar V̇ of :func:`lyapunov_rate` and :func:`lyapunov_rate_of_gain` (one error vector).
 """
 
 from __future__ import annotations
@@ -95,9 +96,21 @@ def force_from_ecmp(com_m: ArrayLike, ecmp_m: ArrayLike, mass_kg: float, b_s: fl
 
 
 def ecmp_from_acceleration(com_m: ArrayLike, com_acc_mps2: ArrayLike, b_s: float) -> FloatArray:
-    """eCMP ``e = x − b² (ẍ − g)``. Implements eq. (17)."""
-    b_s = _positive("b_s", b_s)
-    return np.asarray(com_m, float) - b_s * b_s * (np.asarray(com_acc_mps2, float) - _G_VEC)
+    """eCMP ``e = x − b² (ẍ − g)``: eq. (17) through :func:`ecmp_from_force`.
+
+    Newton (eq. 10) gives f/m = ẍ − g; passed as the force of a unit mass, the
+    arithmetic is exactly ``x − b² (ẍ − g)``.
+    """
+    return ecmp_from_force(com_m, np.asarray(com_acc_mps2, float) - _G_VEC, 1.0, b_s)
+
+
+def force_from_acceleration(com_acc_mps2: ArrayLike, mass_kg: float) -> FloatArray:
+    """Total contact force ``f = m (ẍ − g)`` [N] of a CoM acceleration. Implements eq. (10).
+
+    Shape (..., 3); eq. (10) solved for f.
+    """
+    mass_kg = _positive("mass_kg", mass_kg)
+    return mass_kg * (np.asarray(com_acc_mps2, float) - _G_VEC)
 
 
 def vrp_from_ecmp(ecmp_m: ArrayLike, delta_z: float) -> FloatArray:
@@ -137,13 +150,23 @@ def dcm_tracking_ecmp(
     return np.asarray(ecmp_desired_m, float) + (1.0 + b_s * k) * delta
 
 
-def lyapunov_rate(delta_dcm_m: ArrayLike, delta_ecmp_m: ArrayLike, b_s: float) -> FloatArray:
-    """``V̇ = (1/b)(Δξ·Δξ − Δξ·Δe)`` for ``V = ½ Δξ·Δξ`` [m²/s].
+def lyapunov_rate(delta_dcm_m: ArrayLike, delta_ecmp_m: ArrayLike, b_s: float) -> float:
+    """``V̇ = (1/b)(Δξ·Δξ − Δξ·Δe)`` for ``V = ½ Δξ·Δξ`` [m²/s]. Implements eqs. (49), (67).
 
-    Implements eq. (49) (SUPPLEMENT: ``Δξ̇ = (Δξ − Δe)/b``); with eq. (22)
-    and ``K_ξ = k I`` it equals ``−k Δξ·Δξ`` (eq. 51).
+    SUPPLEMENT: ``Δξ̇ = (Δξ − Δe)/b``. With Δe = Δe_ankle it is V̇_ankle (eq. 67); with
+    eq. (22) and ``K_ξ = k I`` it equals ``−k Δξ·Δξ`` (eq. 51, :func:`lyapunov_rate_of_gain`).
+    ``delta_dcm_m`` Δξ and ``delta_ecmp_m`` Δe = e − e^d: vectors of one length (2 or 3).
     """
     b_s = _positive("b_s", b_s)
-    dxi = np.asarray(delta_dcm_m, float)
+    d = np.asarray(delta_dcm_m, float)
     de = np.asarray(delta_ecmp_m, float)
-    return (np.sum(dxi * dxi, axis=-1) - np.sum(dxi * de, axis=-1)) / b_s
+    return float(d @ d - d @ de) / b_s
+
+
+def lyapunov_rate_of_gain(delta_dcm_m: ArrayLike, k_per_s: float) -> float:
+    """``V̇ = −k Δξ·Δξ`` [m²/s] of the DCM law with ``K_ξ = k I``. Implements eqs. (51), (68).
+
+    With k = k_hhv it is V̇_hhv (eq. 68); with k = k_nom, V̇_nom (sec. 5.1).
+    """
+    d = np.asarray(delta_dcm_m, float)
+    return -float(k_per_s) * float(d @ d)

@@ -398,7 +398,7 @@ class DcmReference:
         return cur, None
 
     def step_coefficients(self, t_s: float) -> tuple[float, float, int, int | None]:
-        """(C_ξ,1, C_ξ,2, index of e_1, index of e_2) at ``t_s`` (eqs. 75–77).
+        """(C_ξ,1, C_ξ,2, index of e_1, index of e_2) at ``t_s``. Implements eq. (75).
 
         C_ξ,2 is 0.0 when there is no next waypoint.
         """

@@ -36,7 +36,12 @@ from ecmp_viz.control.ankle_qp import (
     AnkleQpResult,
     orthogonal_direction,
 )
-from ecmp_viz.control.dcm import force_from_ecmp
+from ecmp_viz.control.dcm import (
+    dcm_tracking_ecmp,
+    force_from_ecmp,
+    lyapunov_rate,
+    lyapunov_rate_of_gain,
+)
 from ecmp_viz.errors import EcmpVizError, ScenarioError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.contacts import Contact, SurfaceContact
@@ -142,19 +147,6 @@ def nominal_ecmp_xy(
     )
 
 
-def vdot_gain(delta_dcm_xy: ArrayLike, k_per_s: float) -> float:
-    """``V̇ = −k Δξ·Δξ`` (eqs. 51, 68) [m²/s]."""
-    d = np.asarray(delta_dcm_xy, float)
-    return -float(k_per_s) * float(d @ d)
-
-
-def vdot_ecmp(delta_dcm_xy: ArrayLike, delta_ecmp_xy: ArrayLike, b_s: float) -> float:
-    """``V̇ = (Δξ·Δξ − Δξ·Δe)/b`` for an eCMP offset Δe = e − e^d. Implements eqs. (49), (67)."""
-    d = np.asarray(delta_dcm_xy, float)
-    de = np.asarray(delta_ecmp_xy, float)
-    return float(d @ d - d @ de) / b_s
-
-
 def hip_height_offset(
     delta_dcm_xy: ArrayLike,
     delta_e_ankle_xy: ArrayLike,
@@ -162,7 +154,7 @@ def hip_height_offset(
     k_hhv_per_s: float,
     small_error_m: float = 1e-9,
 ) -> FloatArray:
-    """``Δe_hhv = (1 + b k_hhv − Δξ·Δe_ankle / Δξ·Δξ) Δξ``. Implements eq. (72).
+    """``Δe_hhv = (1 + b k_hhv − Δξ·Δe_ankle / Δξ·Δξ) Δξ``. Implements eqs. (70)–(72).
 
     It is the offset along Δξ that makes V̇ of e_ankle + Δe_hhv equal V̇_hhv
     (eq. 71 solved for λ); it vanishes when V̇_ankle = V̇_hhv. Zero when
@@ -225,7 +217,7 @@ def commanded_ecmp_xy(
     b_s: float,
     gains: RecoveryGains,
 ) -> tuple[FloatArray, FloatArray, Phase, dict[str, float]]:
-    """The case distinction of eq. (74) given e_ankle.
+    """The case distinction of eq. (74) given e_ankle. Implements eqs. (69), (73), (74).
 
     Returns:
         (e_cmd_xy, Δe_hhv applied, phase, {"nom", "ankle", "hhv", "cmd"} V̇).
@@ -235,9 +227,9 @@ def commanded_ecmp_xy(
     e_ankle = np.asarray(e_ankle_xy, float)
     e_nom = nominal_ecmp_xy(e_d, d, b_s, gains.k_nom_per_s)
     de_ankle = e_ankle - e_d
-    v_nom = vdot_gain(d, gains.k_nom_per_s)
-    v_ankle = vdot_ecmp(d, de_ankle, b_s)
-    v_hhv = vdot_gain(d, gains.k_hhv_per_s)
+    v_nom = lyapunov_rate_of_gain(d, gains.k_nom_per_s)
+    v_ankle = lyapunov_rate(d, de_ankle, b_s)
+    v_hhv = lyapunov_rate_of_gain(d, gains.k_hhv_per_s)
     zero = np.zeros(2)
     if float(np.linalg.norm(e_ankle - e_nom)) <= gains.nominal_tol_m:
         e_cmd, de_hhv, phase = e_nom, zero, "nominal"
@@ -248,7 +240,7 @@ def commanded_ecmp_xy(
     else:
         de_hhv = hip_height_offset(d, de_ankle, b_s, gains.k_hhv_per_s, gains.small_error_m)
         e_cmd, phase = e_ankle + de_hhv, "hip_height"
-    v_cmd = vdot_ecmp(d, e_cmd - e_d, b_s)
+    v_cmd = lyapunov_rate(d, e_cmd - e_d, b_s)
     rates = {"nom": v_nom, "ankle": v_ankle, "hhv": v_hhv, "cmd": v_cmd}
     return np.asarray(e_cmd, float), de_hhv, phase, rates  # type: ignore[return-value]
 
@@ -335,7 +327,7 @@ class RecoveryLaw:
         tau = _vec3("tau_c_cmd_nm", tau_c_cmd_nm)
         dxi = xi - xi_d
         if e_z_cmd_m is None:  # eq. (22), z row
-            e_z_cmd = float(e_d[2] + (1.0 + b_s * g.k_nom_per_s) * dxi[2])
+            e_z_cmd = float(dcm_tracking_ecmp(e_d[2], xi[2], xi_d[2], g.k_nom_per_s, b_s))
         else:
             e_z_cmd = float(e_z_cmd_m)
         e_z_nom = e_z_cmd  # e_z_cmd = e_z_nom (sec. 5.1)

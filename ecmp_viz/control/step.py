@@ -121,7 +121,7 @@ class StepAdjustment:
 def required_shifts(
     delta_dcm_xy: ArrayLike, delta_e_ankle_xy: ArrayLike, c1: float, c2: float
 ) -> tuple[FloatArray, FloatArray]:
-    """(Δe_1, Δe_2) per axis from eqs. (76)–(77).
+    """(Δe_1, Δe_2) per axis. Implements eqs. (76), (77).
 
     Raises:
         StepError: C_ξ,1 or C_ξ,2 not in (0, 1].
@@ -150,7 +150,7 @@ def touchdown_bounds(
     swing_foot_xy: ArrayLike | None = None,
     time_remaining_s: float | None = None,
 ) -> FloatArray:
-    """[[lo_x, hi_x], [lo_y, hi_y]] bounds on Δp_T of eq. (78).
+    """[[lo_x, hi_x], [lo_y, hi_y]] bounds on the touchdown shift Δp_T. Implements eq. (78).
 
     Reach and the self-collision margin form a box around the stance foot;
     the swing-speed box around the current swing foot is intersected with it

@@ -93,7 +93,7 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
 
 
 def cop_cone(frame: Frame, contact: SurfaceContact) -> Cone:
-    """CoP-constraint cone of eq. (30) (tilted contacts included)."""
+    """CoP-constraint cone (tilted contacts included). Implements eq. (30)."""
     n = contact.normal
     h_x = float(n @ (frame.com - contact.position))
     if h_x <= 0:
@@ -105,7 +105,7 @@ def cop_cone(frame: Frame, contact: SurfaceContact) -> Cone:
 
 
 def friction_cone(frame: Frame, contact: SurfaceContact) -> Cone:
-    """Translational-friction cone of eq. (35)."""
+    """Translational-friction cone. Implements eq. (35)."""
     R = contact.R_world_contact
     tx, ty, n = R[:, 0], R[:, 1], R[:, 2]
     mt = contact.mu_tilde
@@ -117,7 +117,7 @@ def friction_cone(frame: Frame, contact: SurfaceContact) -> Cone:
 def torsion_plane_normals(
     frame: Frame, contact: SurfaceContact, upper: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Plane normals n_u (eq. 36) or n_l (eq. 37) and the world κ₂ rows, each (4, 3)."""
+    """Plane normals n_u or n_l and the world κ₂ rows, each (4, 3). Implements eqs. (36), (37)."""
     K1l, K2l = torsion_kappas(contact)
     R = contact.R_world_contact
     K1, K2 = K1l @ R.T, K2l @ R.T
@@ -128,7 +128,7 @@ def torsion_plane_normals(
 
 
 def torsion_cone(frame: Frame, contact: SurfaceContact, upper: bool = True) -> Cone:
-    """Rotational-friction cone of eq. (43) (upper) or eq. (44) (lower).
+    """Rotational-friction cone, upper or lower. Implements eqs. (43), (44).
 
     Raises:
         AnalyticSetError: the four planes do not bound a cone with a quadrilateral
@@ -168,7 +168,7 @@ def cone_of(frame: Frame, contact: SurfaceContact, kind: str) -> Cone:
 
 
 def unilateral_clip(frame: Frame, contact: SurfaceContact, polygon: np.ndarray) -> np.ndarray:
-    """Intersect a section with n·f >= f_min, i.e. n·(x − e) >= f_min b²/m (eq. 27)."""
+    """Intersect a section with n·f >= f_min, i.e. n·(x − e) >= f_min b²/m. Implements eq. (27)."""
     n = contact.normal
     k = frame.b**2 / frame.mass
     # n_xy · e_xy <= n·x − n_z e_z − k f_min  ⇔  (−n_xy) · e_xy >= −(...)
@@ -179,7 +179,7 @@ def unilateral_clip(frame: Frame, contact: SurfaceContact, polygon: np.ndarray) 
 
 
 def analytic_section(frame: Frame, kind: str) -> np.ndarray:
-    """Horizontal section at frame.e_z of a single surface contact's set (eqs. 52-55).
+    """Horizontal section at frame.e_z of one surface contact's set. Implements eqs. (52)–(56).
 
     ``kind`` is one of the four constraint kinds, "torsion" (both limits) or
     "feasible" (all four intersected).

@@ -46,7 +46,7 @@ def normalize_kinds(kinds: Iterable[str] | None) -> tuple[str, ...]:
 
 
 def torsion_kappas(contact: SurfaceContact) -> tuple[np.ndarray, np.ndarray]:
-    """κ₁ and κ₂ of eqs. (8)-(9) in contact coordinates for the four sign pairs.
+    """κ₁ and κ₂ in contact coordinates for the four sign pairs. Implements eqs. (8), (9).
 
     Returns:
         (K1, K2), each of shape (4, 3); row j has (σ₁, σ₂) =
@@ -120,7 +120,10 @@ def labelled_inequalities(contact: Contact) -> tuple[np.ndarray, np.ndarray, tup
 def contact_inequalities(
     contact: Contact, kinds: Iterable[str] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Constraint rows ``A @ w <= b`` of one contact.
+    """Constraint rows ``A @ w <= b`` of one contact. Implements eqs. (2)–(4), (6), (7).
+
+    Eq. (3) linearised (μ̃ = μ/√2 pyramid); eq. (5) is not used: eqs. (6)–(7) bound
+    the torsion instead.
 
     Args:
         contact: the contact.

@@ -98,7 +98,7 @@ def boundary_points(
     box: float = DEFAULT_BOX,
     origin: np.ndarray | None = None,
 ) -> np.ndarray | None:
-    """Boundary points of the set found by the QP of eq. (61), one per direction.
+    """Boundary points of the set, one per direction, by a QP. Implements eq. (61).
 
     Args:
         frame: the frame.

@@ -94,7 +94,7 @@ class FrameSets:
 
 
 def dcm_halfplane(frame: Frame) -> HalfPlane | None:
-    """The DCM-convergence half-plane of eq. (57), or None.
+    """The DCM-convergence half-plane, or None. Implements eqs. (50), (57).
 
     V̇ < 0 ⇔ e ∈ {e^d + Δξ + e' | Δξ · e' > 0} (eq. 50, SUPPLEMENT); in the
     horizontal plane the boundary is the line through e^d_xy + Δξ_xy with normal

@@ -66,7 +66,7 @@ class WrenchPolyhedron:
 
 
 def com_wrench_matrix(frame: Frame) -> np.ndarray:
-    """G (6 × n) with [Σ f_i; Σ (f_i × (x − x_i) + τ_i)] = G w (eqs. 1, 59)."""
+    """G (6 × n) with [Σ f_i; Σ (f_i × (x − x_i) + τ_i)] = G w. Implements eq. (1)."""
     cols = []
     for c in frame.contacts:
         r = frame.com - c.position
@@ -80,7 +80,7 @@ def com_wrench_matrix(frame: Frame) -> np.ndarray:
 
 
 def build_wrench_polyhedron(frame: Frame, kinds: Iterable[str] | None = None) -> WrenchPolyhedron:
-    """Stack the contact constraints of ``kinds`` and the e_z/τ_c equalities.
+    """Stack the contact constraints and the e_z/τ_c equalities. Implements eqs. (58), (59).
 
     Args:
         frame: the frame.

@@ -173,13 +173,9 @@ class RobotModel:
         self._check(q)
         return pin.jacobianCenterOfMass(self.model, self.data, q, False).copy()
 
-    def dcm(self, q: np.ndarray, v: np.ndarray, b: float) -> np.ndarray:
-        """DCM xi = x + b x_dot [m] (paper eq. 12) for a time constant b [s]."""
-        return self.com(q) + b * self.com_velocity(q, v)
-
     # ------------------------------------------------------------ momentum
     def centroidal_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Centroidal momentum matrix A_g (6, nv): h = A_g v (eq. 86)."""
+        """Centroidal momentum matrix A_g (6, nv): h = A_g v. Implements eq. (86)."""
         self._check(q)
         return pin.computeCentroidalMap(self.model, self.data, q).copy()
 

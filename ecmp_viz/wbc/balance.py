@@ -49,7 +49,7 @@ def base_torque_command(
     d_rot: float = 30.0,
     k_l: float = 2.0,
 ) -> np.ndarray:
-    """τ_c_cmd = −K log(R R_refᵀ) − D ω − k_l l_c [N·m], world axes.
+    """τ_c_cmd = −K log(R R_refᵀ) − D ω − k_l l_c [N·m], world axes. Implements eq. (97).
 
     The first two terms are the rotational spring and damper of eq. (97); the
     last one damps the centroidal angular momentum l_c [kg·m²/s].
