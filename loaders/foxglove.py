@@ -40,8 +40,7 @@ from loaders._robot import RobotModel
 from loaders.errors import LoaderError, LogWarning
 from loaders.foxglove_scene import WORLD, cones_scene, markers, quat_xyzw, sets_scene, stamp, xyz
 from loaders.foxglove_schemas import FRAME_TRANSFORMS, SCENE_UPDATE, STRING, schema_bytes
-from loaders.frames import Frame as LogFrame
-from loaders.frames import parse_frame
+from loaders.frames import LogFrame, parse_frame
 from loaders.schema import LogMeta
 
 TOPIC_ROBOT_DESCRIPTION = "/robot_description"

@@ -20,7 +20,7 @@ from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame as GeometryFrame
 from ecmp_viz.spatial import quat_wxyz_from_matrix
-from loaders.frames import Frame as LogFrame
+from loaders.frames import LogFrame
 
 #: The fixed frame every entity and the robot's root transform refer to.
 WORLD = "world"

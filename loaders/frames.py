@@ -1,11 +1,11 @@
 """Decoded log frames: one tick of every channel, as frozen records.
 
-A :class:`Frame` converts to the scenario dict of DESIGN.md contract 2 with
-:meth:`Frame.scenario_dict`, which is what ``ecmp_viz.scenario.frame_from_dict``
+A :class:`LogFrame` converts to the scenario dict of DESIGN.md contract 2 with
+:meth:`LogFrame.scenario_dict`, which is what ``ecmp_viz.scenario.frame_from_dict``
 and the analysis consume.
 
 Non-finite values are stored as JSON ``null`` and come back as NaN; the names
-of the fields that hold them are in :attr:`Frame.nonfinite_fields`, so the
+of the fields that hold them are in :attr:`LogFrame.nonfinite_fields`, so the
 analysis can skip and count such frames.
 """
 
@@ -217,7 +217,7 @@ class Disturbance:
 
 
 @dataclass(frozen=True)
-class Frame:
+class LogFrame:
     """One tick of a log.
 
     Attributes:
@@ -284,8 +284,8 @@ class Frame:
 
 def parse_frame(
     path: str | Path, index: int, t: int, msgs: dict[str, Any], n_joints: int | None = None
-) -> Frame:
-    """Build a :class:`Frame` from the decoded JSON messages of one tick.
+) -> LogFrame:
+    """Build a :class:`LogFrame` from the decoded JSON messages of one tick.
 
     Args:
         msgs: topic -> decoded JSON object (state, centroidal, contacts required).
@@ -375,4 +375,4 @@ def parse_frame(
         dist = Disturbance(
             p.vec("force_N", 3), p.vec("point_m", 3), body if isinstance(body, str) else None
         )
-    return Frame(index, t, state, cen, tuple(contacts), ctl, dist, tuple(bad))
+    return LogFrame(index, t, state, cen, tuple(contacts), ctl, dist, tuple(bad))

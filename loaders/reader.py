@@ -49,7 +49,7 @@ from loaders.errors import (
     LogWarning,
     MissingChannelsError,
 )
-from loaders.frames import Frame, parse_frame
+from loaders.frames import LogFrame, parse_frame
 from loaders.schema import (
     CHANNEL_VERSION_KEY,
     REQUIRED_TOPICS,
@@ -324,7 +324,7 @@ class LogReader:
             by_ch.update(self._decoded(ci).get(t, {}))
         return by_ch
 
-    def _build(self, i: int, t: int, by_ch: dict[int, bytes]) -> Frame:
+    def _build(self, i: int, t: int, by_ch: dict[int, bytes]) -> LogFrame:
         msgs: dict[str, Any] = {}
         names = self._layout.channels
         for ch, payload in by_ch.items():
@@ -361,7 +361,7 @@ class LogReader:
         """Index of the last frame at or before ``log_time_ns`` (0 if before the first)."""
         return max(int(np.searchsorted(self._times, log_time_ns, side="right")) - 1, 0)
 
-    def frame(self, i: int) -> Frame:
+    def frame(self, i: int) -> LogFrame:
         """Frame ``i`` (negative counts from the end); reads only its chunk.
 
         Raises:
@@ -375,13 +375,13 @@ class LogReader:
             raise IndexError(f"frame {i} out of range (log has {n} frames)")
         return self._build(i, int(self._times[i]), self._messages(i))
 
-    def iter_frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+    def iter_frames(self, start: int = 0, stop: int | None = None) -> Iterator[LogFrame]:
         """Frames ``start`` .. ``stop - 1`` in order, one chunk in memory at a time."""
         stop = len(self) if stop is None else min(stop, len(self))
         for j in range(max(start, 0), stop):
             yield self._build(j, int(self._times[j]), self._messages(j))
 
-    def __iter__(self) -> Iterator[Frame]:
+    def __iter__(self) -> Iterator[LogFrame]:
         return self.iter_frames()
 
     def scenario_dict(self, i: int, **kwargs: Any) -> dict[str, Any]:

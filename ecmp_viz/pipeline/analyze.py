@@ -38,7 +38,7 @@ from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.scenario import scenario_from_dict
 from loaders.errors import LoaderError, LogFormatError, LogWarning
 from loaders.foxglove import foxglove_for_analysis
-from loaders.frames import Frame as LogFrame
+from loaders.frames import LogFrame
 from loaders.reader import LogReader
 from loaders.schema import ANALYSIS_TOPIC, LogMeta, schema_bytes
 
