@@ -29,8 +29,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-mujoco = pytest.importorskip("mujoco")
-
 ROOT = Path(__file__).resolve().parents[1]
 FALL_TOL_S = 0.05
 ONSET_TOL_S = 0.05

@@ -275,7 +275,6 @@ def test_bad_mappings(tmp_path, capsys, mapping, needle):
 
 
 def test_short_joint_state_position(tmp_path, capsys):
-    pytest.importorskip("rosbags")
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 

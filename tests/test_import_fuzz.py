@@ -312,7 +312,6 @@ def test_the_fuzzers_reached_both_outcomes():
 
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory):
-    pytest.importorskip("rosbags")
     from rosbags.rosbag2 import CompressionMode
     from test_import_ros2_layouts import write_bag, write_mapping
 

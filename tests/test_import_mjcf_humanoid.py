@@ -12,10 +12,10 @@ from __future__ import annotations
 import json
 from importlib.resources import files
 
+import mujoco  # a required dependency: a broken install fails here, it does not skip
 import numpy as np
 import pytest
 
-mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium")
 
 from loaders._import_common import load_robot  # noqa: E402

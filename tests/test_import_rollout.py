@@ -10,16 +10,14 @@ import json
 import warnings
 from pathlib import Path
 
+import mujoco  # a required dependency: a broken install fails here, it does not skip
 import numpy as np
 import pytest
+from talos_sim import DT, FEET, TALOS, talos_standing  # noqa: E402
 
 from loaders.errors import MappingError, RolloutError
 from loaders.reader import LogReader
 from loaders.rollout import import_rollout
-
-mujoco = pytest.importorskip("mujoco")
-
-from talos_sim import DT, FEET, TALOS, talos_standing  # noqa: E402
 
 T = 300
 PUSH = slice(100, 150)

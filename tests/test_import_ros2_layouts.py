@@ -17,8 +17,6 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-
-pytest.importorskip("rosbags")
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from ruamel.yaml import YAML  # noqa: E402

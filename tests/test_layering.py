@@ -11,6 +11,7 @@ say: no module-level import cycle, and every package of ecmp_viz placed in a lay
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 from pathlib import Path
@@ -132,3 +133,23 @@ def test_no_import_cycles():
     finally:
         sys.path.remove(str(ROOT))
     assert _cycles(graph) == KNOWN_CYCLES
+
+
+def test_no_test_skips_when_a_project_module_or_required_dependency_breaks():
+    """``pytest.importorskip`` only for optional extras (ray, the dev tools), never for
+    the project's own packages or its [project.dependencies]: a broken one must fail."""
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    required = {"ecmp_viz", "server", "loaders", "mujoco", "rosbags", "pinocchio", "mcap"}
+    required |= {d.split(">")[0].split("=")[0].split(";")[0].strip() for d in deps}
+    bad = []
+    for f in sorted((ROOT / "tests").glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if (
+                isinstance(node, ast.Call)
+                and ast.unparse(node.func).endswith("importorskip")
+                and node.args
+                and isinstance(node.args[0], ast.Constant)
+                and str(node.args[0].value).split(".")[0] in required
+            ):
+                bad.append(f"{f.name}:{node.lineno} {node.args[0].value}")
+    assert bad == []

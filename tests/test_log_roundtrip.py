@@ -107,11 +107,19 @@ def test_hand_point_contact_and_scenario_dict(tmp_path):
 
 
 def test_scenario_dict_is_accepted_by_frame_from_dict(tmp_path):
-    scenario = pytest.importorskip("ecmp_viz.scenario")
+    from ecmp_viz.scenario import frame_from_dict  # a broken module fails here, not skips
+
     p = tmp_path / "log.mcap"
-    write_log(p, 3)
+    meta, ticks = write_log(p, 3)
     with LogReader(p) as r:
-        scenario.frame_from_dict(r.scenario_dict(0))
+        fr = frame_from_dict(r.scenario_dict(0))
+    c, ctl = ticks[0]["centroidal"], ticks[0]["controller"]  # as written, not as decoded
+    assert fr.mass == meta.mass_kg
+    np.testing.assert_array_equal(fr.com, c["com_m"])
+    np.testing.assert_array_equal(fr.tau_c, ctl["tau_c_cmd_Nm"])  # the commanded section
+    assert fr.e_z == ctl["e_z_cmd_m"]
+    assert fr.delta_z == pytest.approx(meta.delta_z_m, rel=1e-12)
+    assert len(fr.contacts) == len(ticks[0]["contacts"])
 
 
 def test_messages_follow_their_json_schema_and_mcap_reads_it(tmp_path):

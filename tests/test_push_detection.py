@@ -11,9 +11,6 @@ import json
 
 import numpy as np
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
-
 from test_import_rollout import DT, FEET, TALOS, simulate_talos  # noqa: E402
 
 from ecmp_viz.analysis.summary import Series, SupportSeries, push_events, zmp_push_bound  # noqa: E402

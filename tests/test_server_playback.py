@@ -132,7 +132,9 @@ def test_frames_from_a_log_subsampled(tmp_path):
     assert {"ecmp_cmd", "ecmp_ankle", "ecmp_nominal"} <= set(f.markers)
     assert f.joints and f.base_wxyz.shape == (4,)
     assert log.frames[0].push is None
-    SetsCache(log.frames).get(12)  # the logged frame is a valid contract-2 scenario
+    sets, _seconds = SetsCache(log.frames).get(12)  # a valid contract-2 scenario
+    feasible = sets.polygons["feasible"]  # a polygon (the robot stands), not unknown/empty
+    assert feasible is not None and feasible.shape[1] == 2 and len(feasible) >= 3
 
 
 def test_volume_layer_is_computed_once_and_only_when_on():

@@ -155,7 +155,6 @@ def test_every_frame_of_every_bundled_log_computes(log: str) -> None:
 
 
 def test_every_frame_of_an_imported_talos_log_computes(tmp_path) -> None:
-    pytest.importorskip("mujoco")
     from test_import_rollout import FEET, TALOS, _rollout_npz
 
     from loaders.rollout import import_rollout

@@ -17,13 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from synthetic import synthetic_meta, synthetic_tick
+from talos_sim import TALOS, talos_log  # noqa: E402
 
 from ecmp_viz.errors import ScenarioError
 from loaders.writer import LogWriter
 from server.sources import frames_from_log
-
-mujoco = pytest.importorskip("mujoco")
-from talos_sim import TALOS, talos_log  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
 

@@ -20,7 +20,6 @@ import pytest
 
 PIL_Image = pytest.importorskip("PIL.Image")
 sync_api = pytest.importorskip("playwright.sync_api")
-pytest.importorskip("mujoco")
 
 from talos_sim import TALOS, talos_log  # noqa: E402
 
