@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 GRAVITY_MPS2 = 9.81
 """Magnitude g of the gravitational acceleration [m/s²]; the world's gravity is (0, 0, -g)."""
@@ -40,7 +41,7 @@ def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def matrix_from_quat_wxyz(q_wxyz: np.ndarray, normalize: bool = True) -> np.ndarray:
+def matrix_from_quat_wxyz(q_wxyz: ArrayLike, normalize: bool = True) -> np.ndarray:
     """Rotation matrix, shape (3, 3), of a quaternion ``(w, x, y, z)``.
 
     ``normalize=False`` skips dividing by ‖q‖ for a quaternion known to be unit

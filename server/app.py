@@ -197,7 +197,7 @@ class App(RenderMixin):
             )
             self.shot_status = self.server.gui.add_markdown("")
         self.screenshots = ScreenshotQueue(self.out_dir / "screenshots", on_done=self._shot_done)
-        self.shot_button.on_click(lambda ev: ev.client and self.request_screenshot(ev.client))
+        self.shot_button.on_click(lambda ev: ev.client and self.request_screenshot(ev.client))  # type: ignore[type-var]
         self.last_screenshot: Path | None = None
         self.select_scenario(self._name)
 
@@ -228,10 +228,11 @@ class App(RenderMixin):
             self._overrides = Overrides()
         s = self.scenarios[name]
         with self.panel.quiet():
-            self.panel.scenario.value = name
+            self.panel.scenario.value = name  # type: ignore[misc]
         self.panel.show_frame_values(s.frame)
         self.panel.description.content = describe(s)
         if self.robot is not None:
+            assert isinstance(self.robot, RobotView)  # scenarios pose the TORO model
             feet = [c for c in s.frame.contacts if c.kind == "surface"]
             if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
                 side = "left" if feet[0].name.startswith("left") else "right"
@@ -311,7 +312,7 @@ class App(RenderMixin):
         session = self.play_file(self.log_dir / name)
         if self.panel.log is not None:
             with self.panel.quiet():
-                self.panel.log.value = name
+                self.panel.log.value = name  # type: ignore[misc]
         return session
 
     def play_file(self, path: Path, analysis: Path | None = None) -> PlaybackSession:
@@ -400,7 +401,7 @@ class App(RenderMixin):
         self._show_robot(self._toro)
         if self.panel.log is not None:
             with self.panel.quiet():
-                self.panel.log.value = NO_LOG
+                self.panel.log.value = NO_LOG  # type: ignore[misc]
         if redraw:
             self.select_scenario(self._name)
 
@@ -434,7 +435,7 @@ class App(RenderMixin):
         """Show or hide one layer of the scene ("robot" and "volume" included)."""
         cb = self.panel.layers.get(layer)
         if cb is not None:
-            cb.value = visible  # no-op when the call came from the checkbox itself
+            cb.value = visible  # type: ignore[misc]  # no-op when the call came from the checkbox itself
         if layer == "robot":
             self._robot_visible = visible
             if self.robot is not None:
@@ -545,9 +546,10 @@ def serve(
             print(f"ecmp-viz: warning: {line}", file=sys.stderr)
         if loaded is not None:
             app.load_playback(loaded.frames, name=loaded.name, log=loaded)
+            assert log is not None  # loaded from it
             if app.panel.log is not None and Path(log).name in app.log_names:
                 with app.panel.quiet():
-                    app.panel.log.value = Path(log).name
+                    app.panel.log.value = Path(log).name  # type: ignore[misc]
         elif DEMO_LOG.name in app.log_names:
             try:
                 app.open_log(DEMO_LOG.name)

@@ -20,7 +20,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
@@ -120,18 +120,18 @@ class LivePanel:
             self.record = gui.add_button("● record", color="red")
             self.replay = gui.add_button("replay recording", disabled=True)
             self.analyse = gui.add_button("analyse recording", disabled=True)
-        self.start.on_click(lambda _: mode.start(self.scenario.value))
-        self.scenario.on_update(
+        self.start.on_click(lambda _: mode.start(self.scenario.value))  # type: ignore[type-var]
+        self.scenario.on_update(  # type: ignore[type-var]
             lambda _: self._quiet or (mode.running and mode.start(self.scenario.value))
         )
         self.push.on_click(lambda _: mode.push_from_panel())
         for cb in (self.hip, self.height, self.step):
-            cb.on_update(lambda _: self._quiet or mode.set_strategies(self.strategies()))
-        self.mu.on_update(lambda _: self._quiet or mode.set_mu(float(self.mu.value)))
+            cb.on_update(lambda _: self._quiet or mode.set_strategies(self.strategies()))  # type: ignore[func-returns-value, type-var]
+        self.mu.on_update(lambda _: self._quiet or mode.set_mu(float(self.mu.value)))  # type: ignore[type-var]
         self.controls.on_click(lambda _: self._control(self.controls.value))
-        self.record.on_click(lambda _: mode.toggle_recording())
-        self.replay.on_click(lambda _: mode.replay())
-        self.analyse.on_click(lambda _: mode.analyse())
+        self.record.on_click(lambda _: mode.toggle_recording())  # type: ignore[type-var]
+        self.replay.on_click(lambda _: mode.replay())  # type: ignore[type-var]
+        self.analyse.on_click(lambda _: mode.analyse())  # type: ignore[type-var]
 
     def strategies(self) -> Strategies:
         """The strategy switches of the panel."""
@@ -155,14 +155,14 @@ class LivePanel:
         try:
             p = cfg.push
             if p is not None:
-                self.direction.value = float(((p.direction_deg + 180.0) % 360.0) - 180.0)
-                self.peak.value = float(min(max(p.peak_N, PEAK_RANGE[0]), PEAK_RANGE[1]))
-                self.duration.value = float(min(max(p.duration_s, DURATION_RANGE[0]), 1.0))
-                self.body.value = p.body
+                self.direction.value = float(((p.direction_deg + 180.0) % 360.0) - 180.0)  # type: ignore[misc]
+                self.peak.value = float(min(max(p.peak_N, PEAK_RANGE[0]), PEAK_RANGE[1]))  # type: ignore[misc]
+                self.duration.value = float(min(max(p.duration_s, DURATION_RANGE[0]), 1.0))  # type: ignore[misc]
+                self.body.value = p.body  # type: ignore[misc]
             else:
-                self.body.value = "pelvis"
-            self.mu.value = float(cfg.mu)
-            self.scenario.value = name
+                self.body.value = "pelvis"  # type: ignore[misc]
+            self.mu.value = float(cfg.mu)  # type: ignore[misc]
+            self.scenario.value = name  # type: ignore[misc]
         finally:
             self._quiet = False
 
@@ -351,7 +351,7 @@ class LiveMode:
             self._recording = True
             self.panel.record.label = "■ stop recording"
             return None
-        record = self.call("stop_recording")
+        record: Any = self.call("stop_recording")  # the record dict (or None)
         self._recording = False
         self.panel.record.label = "● record"
         if record is None:

@@ -103,7 +103,7 @@ class LiveRunner:
         self.paused = False
         self.stats = LiveStats()
         self.last_error: BaseException | None = None
-        self._commands: queue.Queue[tuple[Callable[[LiveSession], object], queue.Queue]] = (
+        self._commands: queue.Queue[tuple[str, tuple[object, ...], queue.Queue]] = (
             queue.Queue()
         )
         self._stop = threading.Event()

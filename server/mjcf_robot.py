@@ -63,7 +63,7 @@ class MjcfRobotView:
                     f"{root}/{_node(i, g.body)}/g{k:03d}",
                     g.vertices,
                     g.faces,
-                    color=tuple(int(255 * v) for v in c[:3]),
+                    color=(int(255 * c[0]), int(255 * c[1]), int(255 * c[2])),
                     opacity=float(c[3]) if c[3] < 1.0 else None,
                     cast_shadow=False,
                 )

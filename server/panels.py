@@ -57,9 +57,9 @@ class ExplorerPanel:
         self,
         gui: viser.GuiApi,
         scenario_names: Sequence[str],
-        on_scenario: Callable[[str], None],
-        on_overrides: Callable[[Overrides], None],
-        on_reset: Callable[[], None],
+        on_scenario: Callable[[str], object],
+        on_overrides: Callable[[Overrides], object],
+        on_reset: Callable[[], object],
         on_layer: Callable[[str, bool], None],
         on_sweep: Callable[[], object] | None = None,
         log_names: Sequence[str] = (),
@@ -111,19 +111,19 @@ class ExplorerPanel:
                 k: gui.add_checkbox(label, k not in off) for k, label in {**LAYERS, **extra}.items()
             }
 
-        self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))
+        self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))  # type: ignore[type-var]
         self.e_z.on_update(lambda _: self._emit("e_z"))
         for s in self.tau:
             s.on_update(lambda _: self._emit("tau_c"))
         self.mu.on_update(lambda _: self._emit("mu"))
-        self.reset.on_click(lambda _: on_reset())
+        self.reset.on_click(lambda _: on_reset())  # type: ignore[type-var]
         if on_sweep is not None:
-            self.sweep.on_click(lambda _: on_sweep())
+            self.sweep.on_click(lambda _: on_sweep())  # type: ignore[type-var]
         if self.log is not None and on_log is not None:
             log = self.log
-            log.on_update(lambda _: self._quiet or log.value == NO_LOG or on_log(log.value))
+            log.on_update(lambda _: self._quiet or log.value == NO_LOG or on_log(log.value))  # type: ignore[type-var]
         for k, cb in self.layers.items():
-            cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))
+            cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))  # type: ignore[misc]
 
     @contextmanager
     def quiet(self) -> Iterator[None]:
@@ -156,28 +156,28 @@ class ExplorerPanel:
         t = self._touched
         with self.quiet():
             if "e_z" not in t:
-                self.e_z.value = _clip(frame.e_z, E_Z_RANGE)
+                self.e_z.value = _clip(frame.e_z, E_Z_RANGE)  # type: ignore[misc]
             if "tau_c" not in t:
                 for s, v in zip(self.tau, frame.tau_c):
-                    s.value = _clip(float(v), TAU_RANGE)
+                    s.value = _clip(float(v), TAU_RANGE)  # type: ignore[misc]
             mu = frame_mu(frame)
             self.mu.disabled = mu is None
             if mu is not None and "mu" not in t:
-                self.mu.value = _clip(mu, MU_RANGE)
+                self.mu.value = _clip(mu, MU_RANGE)  # type: ignore[misc]
 
     def show_overrides(self, ov: Overrides) -> None:
         """Move the sliders to overrides set from code (no callbacks); they count as moved."""
         with self.quiet():
             if ov.e_z is not None:
                 self._touched.add("e_z")
-                self.e_z.value = _clip(ov.e_z, E_Z_RANGE)
+                self.e_z.value = _clip(ov.e_z, E_Z_RANGE)  # type: ignore[misc]
             if ov.tau_c is not None:
                 self._touched.add("tau_c")
                 for s, v in zip(self.tau, ov.tau_c):
-                    s.value = _clip(float(v), TAU_RANGE)
+                    s.value = _clip(float(v), TAU_RANGE)  # type: ignore[misc]
             if ov.mu is not None and not self.mu.disabled:
                 self._touched.add("mu")
-                self.mu.value = _clip(ov.mu, MU_RANGE)
+                self.mu.value = _clip(ov.mu, MU_RANGE)  # type: ignore[misc]
 
     def _emit(self, field: str) -> None:
         if not self._quiet:

@@ -122,7 +122,7 @@ def _autopsy_text(info: dict[str, object]) -> str:
         where = "inside" if cm >= 0 else "**outside**"
         parts.append(f"capture margin {cm * 100:+.1f} cm (ξ {where} the ankle set)")
     sat = []
-    for s in info.get("contact_states") or []:  # type: ignore[union-attr]
+    for s in info.get("contact_states") or []:  # type: ignore[attr-defined, union-attr]
         flags = [
             e
             for e, on in (
@@ -219,7 +219,7 @@ class PlaybackPanel:
         self,
         gui: viser.GuiApi,
         session: PlaybackSession,
-        on_seek: Callable[[], None],
+        on_seek: Callable[[], object],
         on_close: Callable[[], None] | None = None,
         robot: LogRobot | None = None,
     ) -> None:
@@ -241,7 +241,7 @@ class PlaybackPanel:
             self.loop = gui.add_checkbox("loop", True)
             self.plots = self._add_plots(gui)
             self.close = gui.add_button("close playback", icon=viser.Icon.X, color="gray")
-        self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value)))
+        self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value)))  # type: ignore[func-returns-value, type-var]
         self.play.on_click(lambda _: self.toggle())
         self.steps.on_click(lambda _: self._step(self.steps.value))
         self.speed.on_update(lambda _: self._set_speed())
@@ -275,7 +275,7 @@ class PlaybackPanel:
         clock = self.session.clock
         clock.speed = self.speed.value  # NaN is ignored, the rest clamped (Clock.speed)
         if self.speed.value != clock.speed:  # the slider shows the speed in use
-            self.speed.value = clock.speed
+            self.speed.value = clock.speed  # type: ignore[misc]
 
     def toggle(self) -> None:
         """Play / pause."""
@@ -314,7 +314,7 @@ class PlaybackPanel:
         c = self.session.clock
         self._quiet = True
         try:
-            self.scrubber.value = i
+            self.scrubber.value = i  # type: ignore[misc]
         finally:
             self._quiet = False
         self.status.content = (
@@ -450,7 +450,7 @@ class PlaybackDriver:
     def __init__(
         self,
         get_session: Callable[[], PlaybackSession | None],
-        on_frame: Callable[[], None],
+        on_frame: Callable[[], object],
     ) -> None:
         self._get = get_session
         self._on_frame = on_frame

@@ -122,8 +122,8 @@ class FrameView:
         if layer == "recovering" and self._fill is not None:
             self._fill.visible = on and len(self.state.fill) > 0
         if layer == "points":
-            for name, h in self._spheres.items():
-                h.visible = on and name in self.state.points
+            for name, sphere in self._spheres.items():
+                sphere.visible = on and name in self.state.points
         if layer == "contacts":
             self._contacts.set_visible(on)
         if layer == "push" and self._push is not None:

@@ -213,7 +213,7 @@ class TeachingPanel:
                 "strategies, the roller board and the hand contact. Press *next*."
             )
             self.nav = gui.add_button_group("lesson", ("◀ previous", "next ▶"))
-        self.nav.on_click(lambda _: self.go(-1 if self.nav.value.startswith("◀") else 1))
+        self.nav.on_click(lambda _: self.go(-1 if self.nav.value.startswith("◀") else 1))  # type: ignore[type-var]
 
     def go(self, delta: int) -> int:
         """Move ``delta`` lessons (clamped) and show that one; returns its index."""

@@ -1,31 +1,23 @@
-"""The modules that type-check cleanly stay clean (mypy, the project's [tool.mypy] settings).
+"""The whole package type-checks cleanly (mypy, the project's [tool.mypy] settings).
 
-The list grows as modules are cleaned up; viser- and mujoco-facing code
-(server/, ecmp_viz/sim) is not in it yet: their third-party stubs are
-incomplete.
+ecmp_viz, server and loaders, every module. Where a third-party library's types are
+wrong the line carries a targeted ``# type: ignore[code]``: viser declares
+``GuiInputHandle.value``'s setter apart from its getter (mypy reads the property as
+read-only, ``[misc]``) and types GUI callbacks as returning None (our lambdas return
+what they call, ``[type-var]``, ``[func-returns-value]``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
-api = pytest.importorskip("mypy.api")
+from mypy import api  # a dev dependency: missing, the suite fails rather than skips
 
 ROOT = Path(__file__).resolve().parents[1]
-CLEAN = (
-    "ecmp_viz/geometry",
-    "ecmp_viz/analysis",
-    "ecmp_viz/model",
-    "ecmp_viz/scenario.py",
-    "ecmp_viz/cli.py",
-    "ecmp_viz/errors.py",
-    "loaders",
-)
+CLEAN = ("ecmp_viz", "server", "loaders")
 
 
-def test_clean_modules_type_check(tmp_path):
+def test_the_package_type_checks(tmp_path):
     out, err, status = api.run(
         [
             "--config-file",

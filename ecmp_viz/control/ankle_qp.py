@@ -177,6 +177,7 @@ def _inputs(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m
 def contact_key(contacts: tuple[Contact, ...], kinds: tuple[str, ...] | None = None) -> bytes:
     """A hashable key of a contact configuration (for caching :class:`AnkleQp`)."""
     parts: list[bytes] = [repr(kinds).encode()]
+    vals: tuple[object, ...]
     for c in contacts:
         parts.append(repr((type(c).__name__, c.name)).encode())
         parts.append(np.asarray(c.position, float).tobytes())

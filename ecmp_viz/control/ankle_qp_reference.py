@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -59,7 +59,9 @@ def solve_reference(
     p = _inputs(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm)
     k = p.k
     x = p.com
-    forces, torques, cons = [], [], []
+    forces: list[cp.Variable] = []
+    torques: list[cp.Variable | None] = []
+    cons: list[cp.Constraint] = []
     for c in contacts:
         u_f = cp.Variable(3)  # k f_i
         forces.append(u_f)
@@ -71,9 +73,9 @@ def solve_reference(
         else:
             torques.append(None)
             cons.append(A_i @ u_f <= k * b_i)
-    u_sum = sum(forces)
+    u_sum: Any = sum(forces)  # a cvxpy expression
     e_ankle = x[:2] - u_sum[:2]  # eq. (65): x_xy − (b²/m) Σ f_xy
-    k_tau_c = 0  # k Σ (f_i × x_ic + τ_i), eq. (59)
+    k_tau_c: Any = 0  # k Σ (f_i × x_ic + τ_i), eq. (59); a cvxpy expression
     for c, f, tq in zip(contacts, forces, torques, strict=True):
         r = x - c.position  # x_ic
         cross = cp.hstack(
@@ -122,7 +124,8 @@ def solve_reference(
         return _failed(n, time.perf_counter() - t0, 0)
     u, status = sol
     snapped = False
-    gap = float(np.linalg.norm(p.e_nom - (x[:2] - sum(f.value for f in forces)[:2])))
+    f_sum: Any = sum(f.value for f in forces)
+    gap = float(np.linalg.norm(p.e_nom - (x[:2] - f_sum[:2])))
     if equalities == "hard" and 0.0 < gap <= snap_m:
         sol2 = _solve(w.regularization * reg, cons + [e_ankle == p.e_nom])
         if sol2 is not None:

@@ -218,7 +218,9 @@ class DcmReference:
     _w_aug: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        w = np.vstack([self.plan.waypoints_m, self.plan.final_dcm_m, [0.0, 0.0, 1.0]])
+        final = self.plan.final_dcm_m
+        assert final is not None  # DcmPlan.__post_init__ fills it
+        w = np.vstack([self.plan.waypoints_m, final, [0.0, 0.0, 1.0]])
         w.setflags(write=False)
         object.__setattr__(self, "_w_aug", w)
 

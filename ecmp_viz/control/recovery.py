@@ -380,6 +380,10 @@ def recover_scenario(scenario: Scenario, source: str = "<dict>") -> dict[str, ob
             raise ScenarioError(source, name, "is required by recover")
     if not frame.contacts:
         raise ScenarioError(source, "contacts", "recover needs at least one contact")
+    assert scenario.k_nom is not None and scenario.k_hhv is not None  # checked above
+    assert frame.dcm is not None and frame.dcm_desired is not None
+    e_d = frame.ecmp_desired_or_default
+    assert e_d is not None  # dcm_desired is given
     try:
         gains = RecoveryGains(k_nom_per_s=scenario.k_nom, k_hhv_per_s=scenario.k_hhv)
     except RecoveryError as exc:
@@ -391,7 +395,7 @@ def recover_scenario(scenario: Scenario, source: str = "<dict>") -> dict[str, ob
         frame.mass,
         frame.dcm,
         frame.dcm_desired,
-        frame.ecmp_desired_or_default,
+        e_d,
         frame.tau_c,
         e_z_cmd_m=frame.e_z,
     )

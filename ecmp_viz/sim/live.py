@@ -319,6 +319,7 @@ class LiveSession:
         # not recording: the snapshot needs only the last tick (and the chunk's pushes)
         rec = self.sim.run(n * self.timestep, record="full" if keep else "last")
         if keep:
+            assert self._recording is not None
             self._recording.append(rec)
         self._last = rec
         self.snapshot = self._snapshot(rec)

@@ -20,6 +20,8 @@ touches the world (a fall) τ_c and ẍ miss that contact.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ecmp_viz.model.robot import RobotModel
@@ -179,7 +181,7 @@ class Recorder:
 
     def finish(self, push_on_robot: bool) -> dict:
         """The record: the arrays, the derived fields and ``touched_bodies``."""
-        out = dict(self.a)
+        out: dict[str, Any] = dict(self.a)
         com = out["com"]
         f_sum = np.zeros_like(com)
         tau = np.zeros_like(com)

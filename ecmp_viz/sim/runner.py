@@ -53,7 +53,7 @@ from ecmp_viz.model.robot import RobotModel
 from ecmp_viz.spatial import GRAVITY_MPS2
 from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
 from ecmp_viz.control.balance_law import RecoveryBalance, RecoveryBalanceGains
-from ecmp_viz.sim.bridge import ContactMeter, StateMap
+from ecmp_viz.sim.bridge import ContactMeter, ContactReading, StateMap
 from ecmp_viz.control.gait import WalkConfig
 from ecmp_viz.sim.record import RECORD_FIELDS, SOLES, LastTickRecorder, Recorder
 from ecmp_viz.sim.world import (
@@ -290,7 +290,7 @@ class Simulation:
         #: velocity-driven board: reference velocity and acceleration of this tick [m/s, m/s²]
         self.board_v_ref = np.zeros(3)
         self.board_a_ref = np.zeros(3)
-        self.last_reading = None
+        self.last_reading: ContactReading | None = None
         self.diverged: Divergence | None = None
         self.last_balance: BalanceOutput | None = None
         self._init_state()
@@ -486,7 +486,7 @@ class Simulation:
         cfg, m, d, robot = self.config, self.m, self.d, self.robot
         n = int(round((cfg.duration_s if duration_s is None else duration_s) / m.opt.timestep))
         if record == "full":
-            rec = Recorder(n, robot)
+            rec: Recorder | LastTickRecorder = Recorder(n, robot)
         elif record == "last" and tick_hook is None and stop is None:
             rec = LastTickRecorder(n, robot)
         else:

@@ -235,14 +235,18 @@ class WalkingSimulation(Simulation):
                 ref = st.nominal
             elif self.config.strategies.step and ph.kind == "single":
                 ref = self._adjust(est, t, ph)
+                assert st.adjustment is not None  # _adjust sets it
                 direction = st.adjustment.delta_dcm_xy
         self._set_boundary_direction(direction)
+        assert ref is not None  # walking has a plan
         self.dcm_desired = ref.dcm(t)
         self.ecmp_desired = ref.ecmp(t)
         self._info = est["walk"] = self._walk_info()
 
     def _plan_done(self, ph: GaitPhase) -> bool:
-        return ph.kind == "hold" and ph.segment == len(self.state.nominal.plan.segments) - 1
+        nominal = self.state.nominal
+        assert nominal is not None
+        return ph.kind == "hold" and ph.segment == len(nominal.plan.segments) - 1
 
     def _delta_e_ankle(self, dxi: np.ndarray | None = None) -> np.ndarray:
         """Δe_ankle of eqs. (66), (77): the boundary point of the feasible ankle set
@@ -269,7 +273,7 @@ class WalkingSimulation(Simulation):
 
     def _set_boundary_direction(self, direction_xy: np.ndarray | None) -> None:
         if hasattr(self.balance, "boundary_direction_xy"):
-            self.balance.boundary_direction_xy = direction_xy
+            setattr(self.balance, "boundary_direction_xy", direction_xy)  # noqa: B010
 
     def _maybe_trigger(self, est: dict, t: float) -> None:
         """Sec. 5.2.2: a step in place when V̇_ankle > −k_step Δξ·Δξ (step strategy on)."""
@@ -361,6 +365,7 @@ class WalkingSimulation(Simulation):
 
     def _lift_off(self, est: dict, t: float, ph: GaitPhase) -> None:
         st = self.state
+        assert ph.stance is not None and ph.step is not None  # a single-support phase
         side = other(ph.stance)
         start = est["soles"][f"{side}_sole"][0]
         target = st.steps[ph.step + 1].position
@@ -370,6 +375,7 @@ class WalkingSimulation(Simulation):
 
     def _touched_down(self, t: float) -> bool:
         sw = self.state.swing
+        assert sw is not None  # called while swinging
         if t >= sw.t1_s + TOUCHDOWN_LATE_S:
             return True
         if t < sw.t1_s - TOUCHDOWN_EARLY_S or self.last_reading is None:
@@ -381,6 +387,7 @@ class WalkingSimulation(Simulation):
         """Contact on; the landed sole is the footstep, later footsteps move with it."""
         st = self.state
         side, i = st.swing_side, st.swing_step
+        assert side is not None and i is not None and st.nominal is not None  # swinging
         landed = est["soles"][f"{side}_sole"][0]
         planned = st.steps[i].position
         offset = np.array([landed[0] - planned[0], landed[1] - planned[1], 0.0])
@@ -403,6 +410,7 @@ class WalkingSimulation(Simulation):
         target: the last adjustment is kept (its touchdown and reference).
         """
         st = self.state
+        assert st.swing is not None and st.nominal is not None and st.swing_step is not None
         if t >= st.swing.t_xy_end_s and st.frozen is not None:
             st.adjustment = st.frozen
             i2 = st.swing_step + 1
@@ -453,7 +461,9 @@ class WalkingSimulation(Simulation):
     def _followers(self, i2: int) -> dict[int, float]:
         """Waypoints that move with touchdown waypoint ``i2`` (triggered step in place):
         the rest point between the feet, recentred at touchdown (:meth:`_touchdown`)."""
-        k = self.state.nominal.plan.num_waypoints
+        nominal = self.state.nominal
+        assert nominal is not None
+        k = nominal.plan.num_waypoints
         return {k - 1: 0.5} if i2 == k - 2 else {}
 
     def reach_disc(self, est: dict, t: float) -> tuple[np.ndarray, float] | None:
@@ -470,6 +480,7 @@ class WalkingSimulation(Simulation):
         st, w = self.state, self.walk
         if w.touchdown_knee_rad is None or st.swing is None:
             return None
+        assert st.swing_side is not None  # set with the swing
         jid = self.robot.model.getJointId(f"{st.swing_side}_hip_pitch")
         hip = self.wbc.data.oMi[jid].translation
         tau = max(0.0, st.swing.t1_s - t)
