@@ -20,14 +20,16 @@ the last build (a rolling foot, the roller board), never every tick.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ecmp_viz.control.ankle_qp import orthogonal_direction
 from ecmp_viz.control.recovery import RecoveryGains, RecoveryLaw
+from ecmp_viz.control.state import BalanceOutput, Estimate, Reference
 from ecmp_viz.geometry.contacts import Contact
-from ecmp_viz.wbc.balance import BalanceOutput, base_torque_command
+from ecmp_viz.wbc.balance import base_torque_command
 
 #: Phase names as integers, for the per-tick record.
 PHASES = ("nominal", "ankle_saturated", "hip_height")
@@ -70,7 +72,7 @@ def _moved(pos: list, nrm: list, built: tuple, g: RecoveryBalanceGains) -> bool:
 
 
 class RecoveryBalance:
-    """Callable ``(sim, est) -> BalanceOutput`` running :class:`RecoveryLaw`.
+    """A :class:`ecmp_viz.control.law.BalanceLaw` running :class:`RecoveryLaw`.
 
     Args:
         gains: gains of the law.
@@ -80,13 +82,15 @@ class RecoveryBalance:
     Attributes:
         rebuilds: how many times the ankle QP was (re)built.
         fallbacks: ticks where the ankle QP failed and the safe command was used.
-        boundary_direction_xy: when set (the step strategy, sec. 5.2.1), each tick
-            also solves the ankle QP towards a far point e^d + 1 m · a along this
-            direction a, which gives the boundary point of the feasible ankle set
-            on that ray: Δe_ankle of eqs. (66), (77) is that boundary point minus
-            e^d ("the boundary point on the feasible eCMP set"), whatever e_nom is.
-            Reported as ``internals["e_ankle_boundary_xy"]``.
+        reports_boundary: True: given a ``boundary_direction_xy`` (the step strategy,
+            sec. 5.2.1), a tick also solves the ankle QP towards a far point
+            e^d + 1 m · a along this direction a, which gives the boundary point of
+            the feasible ankle set on that ray: Δe_ankle of eqs. (66), (77) is that
+            boundary point minus e^d ("the boundary point on the feasible eCMP
+            set"), whatever e_nom is. Reported as ``e_ankle_boundary_xy``.
     """
+
+    reports_boundary = True
 
     def __init__(self, gains: RecoveryBalanceGains | None = None, hhv_enabled: bool = True):
         self.gains = gains or RecoveryBalanceGains()
@@ -98,7 +102,6 @@ class RecoveryBalance:
         self._built: tuple[tuple[str, ...], list, list] | None = None
         self.rebuilds = 0
         self.fallbacks = 0
-        self.boundary_direction_xy: np.ndarray | None = None
 
     def _law_for(self, contacts: tuple[Contact, ...]) -> RecoveryLaw:
         names = tuple(c.name for c in contacts)
@@ -114,46 +117,41 @@ class RecoveryBalance:
             self.rebuilds += 1
         return self._law
 
-    def __call__(self, sim, est: dict) -> BalanceOutput:  # noqa: ANN001 - runner.Simulation
+    def __call__(
+        self,
+        est: Estimate,
+        ref: Reference,
+        contacts: Sequence[Contact],
+        boundary_direction_xy: np.ndarray | None = None,
+    ) -> BalanceOutput:
         """One tick: τ_c_cmd (95–97), law (63–74), f_cmd (94)."""
         g = self.gains
-        contacts = tuple(sim.world_contacts(est))
-        law = self._law_for(contacts)
+        c = est.centroidal
+        law = self._law_for(tuple(contacts))
         tau_c = base_torque_command(
-            est["R_base"], est["omega_world"], sim.R_base_ref, est["l_c"], g.k_rot, g.d_rot, g.k_l
+            est.R_base, est.omega_world, ref.R_base_ref, c.l_c, g.k_rot, g.d_rot, g.k_l
         )
-        cmd = law.step(
-            est["com"],
-            sim.b,
-            sim.robot.mass,
-            est["dcm"],
-            sim.dcm_desired,
-            sim.ecmp_desired,
-            tau_c,
-        )
+        cmd = law.step(c.com, ref.b, ref.mass, c.dcm, ref.dcm_desired, ref.ecmp_desired, tau_c)
         if cmd.fallback:
             self.fallbacks += 1
         f = cmd.force_cmd_n  # = com_force_command(x, e_cmd, m, b), eq. (94), computed by the law
-        internals = {
-            "e_nom": cmd.e_nom,
-            "e_ankle_xy": cmd.e_ankle_xy,
-            "vdot": (cmd.vdot_nom, cmd.vdot_ankle, cmd.vdot_hhv, cmd.vdot_cmd),
-            "phase": cmd.phase,
-            "fallback": cmd.fallback,
-        }
-        a = self.boundary_direction_xy
+        boundary = None
+        a = boundary_direction_xy
         if a is not None and float(np.linalg.norm(a)) > 1e-9:
             a = np.asarray(a, float) / float(np.linalg.norm(a))
-            e_d = np.asarray(sim.ecmp_desired, float)[:2]
+            e_d = np.asarray(ref.ecmp_desired, float)[:2]
             res = law.ankle_qp.solve(
-                est["com"],
-                sim.b,
-                sim.robot.mass,
+                c.com,
+                ref.b,
+                ref.mass,
                 e_d + a,
                 e_d,
                 orthogonal_direction(a),
                 float(cmd.e_cmd[2]),
                 tau_c,
             )
-            internals["e_ankle_boundary_xy"] = res.e_ankle_xy if res.ok else cmd.e_ankle_xy
-        return BalanceOutput(cmd.e_cmd, f, tau_c, internals)
+            boundary = res.e_ankle_xy if res.ok else cmd.e_ankle_xy
+        vdot = (cmd.vdot_nom, cmd.vdot_ankle, cmd.vdot_hhv, cmd.vdot_cmd)
+        return BalanceOutput(
+            cmd.e_cmd, f, tau_c, cmd.e_nom, cmd.e_ankle_xy, vdot, cmd.phase, cmd.fallback, boundary
+        )

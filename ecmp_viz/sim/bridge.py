@@ -1,4 +1,4 @@
-"""MuJoCo <-> pinocchio state conversion and measured contact wrenches.
+"""The bridge MuJoCo <-> controller: state conversion, the controller's input, measured wrenches.
 
 SIM-NOTES pitfalls handled here, once:
 - quaternions: MuJoCo ``qpos[3:7]`` is w, x, y, z; pinocchio ``q[3:7]`` is x, y, z, w;
@@ -16,7 +16,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ecmp_viz.control.state import RobotMeasurement, SupportState
 from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.sim.world import board_velocity
 
 
 class StateMap:
@@ -162,3 +164,36 @@ def _is_descendant(m: mujoco.MjModel, body: int, root: int) -> bool:
             return True
         body = int(m.body_parentid[body])
     return False
+
+
+def support_state(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    board: int | None,
+    driven: bool = False,
+    acc_ff: np.ndarray | None = None,
+) -> SupportState:
+    """What the feet stand on, for the controller: the world, or the roller board
+    (body id ``board``: its pose, its velocity, a driven board's reference acceleration)."""
+    if board is None:
+        return SupportState()
+    return SupportState(
+        d.xpos[board].copy(),
+        d.xmat[board].reshape(3, 3).copy(),
+        board_velocity(m, d),
+        np.zeros(3) if acc_ff is None else acc_ff,
+        moving=True,
+        driven=driven,
+    )
+
+
+def measurement(
+    smap: StateMap,
+    d: mujoco.MjData,
+    support: SupportState,
+    reading: ContactReading | None,
+) -> RobotMeasurement:
+    """The controller's input from MuJoCo: (q, v) in pinocchio conventions, the support,
+    the last step's measured wrenches."""
+    q, v = smap.to_pinocchio(d)
+    return RobotMeasurement(q, v, support, None if reading is None else reading.wrenches)

@@ -1,7 +1,7 @@
 """``ecmp-viz simulate NAME [--strategies LIST] [--push F,DIR,DUR,START] [--duration S] --out LOG``.
 
 DESIGN.md contract 1. Runs the scenario with the push-recovery law (walking and
-stepping scenarios with :class:`ecmp_viz.sim.walking.WalkingSimulation`), streams
+stepping scenarios with the gait scheduler of :mod:`ecmp_viz.control.scheduler`), streams
 the MCAP log while it runs (every tick, 1 kHz; a killed run leaves a log that
 is valid up to its last complete chunk, 1000 ticks at most are lost) and prints
 one JSON line with the outcome::
@@ -136,10 +136,10 @@ def simulate_command(args: Any, live_log: Callable[..., Any]) -> int:
     import mujoco
 
     from ecmp_viz.sim.metrics import outcome, walk_outcome
-    from ecmp_viz.sim.walking import simulation_for
+    from ecmp_viz.sim.simulation import Simulation
 
     t0 = time.perf_counter()
-    sim = simulation_for(cfg)
+    sim = Simulation(cfg)
     try:
         log = live_log(sim, path)
     except OSError as exc:

@@ -29,13 +29,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ecmp_viz.errors import EcmpVizError, InvalidContactError
+from ecmp_viz.control.balance_law import RecoveryBalance
+from ecmp_viz.errors import InvalidContactError
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.control.balance_law import RecoveryBalance, RecoveryBalanceGains
 from ecmp_viz.sim.record import PHASE_CODES, SOLES
 from ecmp_viz.sim.runner import ScenarioConfig, ScenarioConfigError, scenario
-from ecmp_viz.sim.walking import simulation_for
+from ecmp_viz.sim.simulation import Simulation
 from ecmp_viz.sim.world import Push
 from ecmp_viz.wbc.qp import Strategies
 
@@ -201,8 +201,8 @@ class LiveSession:
             strategies=strategies or base.strategies,
             mu=base.mu if mu is None else float(mu),
         )
-        self.sim = simulation_for(cfg)
-        self._com0_z = float(self.sim.com_desired[2])
+        self.sim = Simulation(cfg)
+        self._com0_z = float(self.sim.setup.com_desired[2])
         self._recording: list[dict] | None = None
         self._last: dict | None = None
         self._push_point: np.ndarray | None = None
@@ -259,13 +259,9 @@ class LiveSession:
 
     def set_strategies(self, strategies: Strategies) -> None:
         """Switch the hip / height / step strategies (the ankle strategy is always on)."""
-        cfg = self.sim.config
-        self.sim.config = replace(cfg, strategies=strategies)
-        if isinstance(self.sim.balance, RecoveryBalance):
-            self.sim.balance = RecoveryBalance(
-                RecoveryBalanceGains(k_nom_per_s=cfg.k_nom, k_hhv_per_s=cfg.k_hhv),
-                hhv_enabled=strategies.hhv,
-            )
+        cfg = replace(self.sim.config, strategies=strategies)
+        # a fresh recovery law for the new hip/height switch (eq. 74)
+        self.sim.reconfigure(cfg, False, isinstance(self.sim.controller.law, RecoveryBalance))
 
     def set_mu(self, mu: float) -> None:
         """Change the friction coefficient the controller assumes for the feet.
@@ -280,14 +276,8 @@ class LiveSession:
             raise InvalidContactError("feet", "mu", f"must be a number, got {mu!r}") from None
         if not (math.isfinite(value) and value >= 0.0):
             raise InvalidContactError("feet", "mu", f"must be a finite number >= 0, got {mu!r}")
-        old = self.sim.config
-        self.sim.config = replace(old, mu=value)
-        try:
-            self.sim._make_contacts()
-        except EcmpVizError:  # the contacts refused it after all: back to the old μ
-            self.sim.config = old
-            self.sim._make_contacts()
-            raise
+        # the contacts may refuse it after all: the session keeps its old μ then
+        self.sim.reconfigure(replace(self.sim.config, mu=value), True, False)
 
     # --------------------------------------------------------------- record
     @property
@@ -328,23 +318,24 @@ class LiveSession:
         sim, cfg = self.sim, self.sim.config
         if rec is None:  # before the first tick: the initial state
             q, _v = sim.smap.to_pinocchio(sim.d)
-            est = sim.estimate(q, _v)
+            est = sim.estimate()
+            c, e_d = est.centroidal, sim.controller.ecmp_desired
             row = {
                 "q": q,
-                "com": est["com"],
-                "com_vel": est["com_vel"],
-                "dcm": est["dcm"],
-                "e_cmd": sim.ecmp_desired,
-                "e_nom": sim.ecmp_desired,
-                "e_ankle_xy": sim.ecmp_desired[:2],
-                "e_realized": sim.ecmp_desired,
+                "com": c.com,
+                "com_vel": c.com_vel,
+                "dcm": c.dcm,
+                "e_cmd": e_d,
+                "e_nom": e_d,
+                "e_ankle_xy": e_d[:2],
+                "e_realized": e_d,
                 "tau_c_cmd": np.zeros(3),
                 "phase": 0,
                 "push_force": np.zeros(3),
                 "push_point": np.zeros(3),
                 "other_contacts": 0,
             }
-            soles = est["soles"]
+            soles = est.soles
             active = {s: True for s in (*SOLES, "right_hand")}
         else:
             row = {k: v[-1] for k, v in rec.items() if k not in _SKIP}
@@ -356,7 +347,9 @@ class LiveSession:
                 active[s] = bool(w[:3] @ row[f"{s}_R"][:, 2] > ACTIVE_FORCE_N)
             active["right_hand"] = True  # the grasp holds both ways
         contacts = tuple(
-            c for c in sim.world_contacts({"soles": soles}) if active.get(c.name, True)
+            c
+            for c in sim.controller.world_contacts(soles, sim.controller.active_tasks())
+            if active.get(c.name, True)
         )
         f_push = np.asarray(row["push_force"], float)
         push = self._shown_push(rec)
@@ -378,8 +371,8 @@ class LiveSession:
             com=com,
             com_vel=np.asarray(row["com_vel"], float),
             dcm=np.asarray(row["dcm"], float),
-            dcm_desired=sim.dcm_desired.copy(),
-            ecmp_desired=sim.ecmp_desired.copy(),
+            dcm_desired=sim.controller.dcm_desired.copy(),
+            ecmp_desired=sim.controller.ecmp_desired.copy(),
             e_cmd=np.asarray(row["e_cmd"], float),
             e_nom=np.asarray(row["e_nom"], float),
             e_ankle_xy=np.asarray(row["e_ankle_xy"], float),

@@ -1,6 +1,7 @@
 """The per-tick record of a simulation run: preallocated numpy arrays, one row per tick.
 
-:class:`Recorder` fills one row per tick (cheap: array slot writes) and
+:class:`Recorder` fills one row per tick from the controller's
+:class:`~ecmp_viz.control.state.TickRecord` (cheap: array slot writes) and
 :meth:`Recorder.finish` adds the vectorised, derived quantities:
 
 - the measured rate of change of the centroidal momentum from Newton–Euler
@@ -20,13 +21,19 @@ touches the world (a fall) τ_c and ẍ miss that contact.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from ecmp_viz.control.state import LAW_PHASES, SOLES, STEP_PHASES, Pose, TickRecord
 from ecmp_viz.model.robot import GRAVITY, RobotModel
 
-SOLES = ("left_sole", "right_sole")
+if TYPE_CHECKING:
+    from ecmp_viz.sim.bridge import ContactReading
+
 END_EFFECTORS = ("left_sole", "right_sole", "right_hand")
-PHASE_CODES = {"nominal": 0, "ankle_saturated": 1, "hip_height": 2}
+PHASE_CODES = {name: i for i, name in enumerate(LAW_PHASES)}
 
 #: Per-tick record fields: name -> shape of one tick (nq/nv/nj filled at run time).
 _SHAPES: dict[str, tuple[int, ...]] = {
@@ -98,8 +105,7 @@ _INT_FIELDS = (
     "step_phase",
 )
 #: Step-strategy phase codes of ``step_phase`` (eqs. 75–78).
-STEP_PHASE_CODES = {"none": 0, "step_adjusting": 1, "step_saturated": 2}
-_STEP_KEYS = ("delta_e1_xy", "delta_e2_xy", "delta_pt_xy", "delta_e_ankle_xy")
+STEP_PHASE_CODES = {name: i for i, name in enumerate(STEP_PHASES)}
 #: Phase names of a walking log (fig. 34): the law's phases and the step strategy's.
 LOG_PHASES = ("nominal", "ankle_saturated", "hip_height", "step_adjusting", "step_saturated")
 
@@ -115,7 +121,7 @@ def log_phase_codes(record: dict) -> np.ndarray:
 class Recorder:
     """Preallocated per-tick arrays for ``n`` ticks."""
 
-    def __init__(self, n: int, robot: RobotModel) -> None:
+    def __init__(self, n: int, robot: RobotModel, sole_init: Mapping[str, Pose]) -> None:
         sizes = {-1: robot.nq, -2: robot.nv, -3: robot.nv - 6}
         self.a: dict[str, np.ndarray] = {}
         for name, shape in _SHAPES.items():
@@ -124,26 +130,35 @@ class Recorder:
             self.a[name] = np.zeros((n, *shp), dtype=dtype)
         self.touched: set[str] = set()
         self.mass = robot.mass
+        self.sole_init = sole_init
 
-    def put(self, k, t, q, v, est, bal, res, push, reading, sim) -> None:  # noqa: ANN001
-        """Fill row k (see :meth:`ecmp_viz.sim.runner.Simulation.run`)."""
+    def put(
+        self,
+        k: int,
+        tick: TickRecord,
+        push: tuple[np.ndarray, np.ndarray],
+        reading: ContactReading,
+    ) -> None:
+        """Fill row k from the controller's tick record, the push (force, point) and
+        the contact wrenches measured after the step."""
         a = self.a
-        a["time_ns"][k] = int(round(t * 1e9))
+        est, ref, bal, res = tick.estimate, tick.reference, tick.balance, tick.wbc
+        q, v, c = tick.measurement.q, tick.measurement.v, est.centroidal
+        a["time_ns"][k] = int(round(tick.t_s * 1e9))
         a["base_pos"][k] = q[:3]
         a["base_quat_wxyz"][k] = (q[6], q[3], q[4], q[5])
         a["q"][k], a["v"][k] = q, v
-        a["com"][k], a["com_vel"][k], a["dcm"][k] = est["com"], est["com_vel"], est["dcm"]
-        a["dcm_desired"][k], a["ecmp_desired"][k] = sim.dcm_desired, sim.ecmp_desired
+        a["com"][k], a["com_vel"][k], a["dcm"][k] = c.com, c.com_vel, c.dcm
+        a["dcm_desired"][k], a["ecmp_desired"][k] = ref.dcm_desired, ref.ecmp_desired
         a["e_cmd"][k], a["f_cmd"][k], a["tau_c_cmd"][k] = bal.e_cmd, bal.f_cmd, bal.tau_c_cmd
-        info = bal.internals
-        a["e_nom"][k] = info.get("e_nom", bal.e_cmd)
-        a["e_ankle_xy"][k] = info.get("e_ankle_xy", bal.e_cmd[:2])
-        a["vdot"][k] = info.get("vdot", (np.nan,) * 4)
-        a["phase"][k] = PHASE_CODES.get(info.get("phase", "nominal"), 0)
-        a["fallback"][k] = bool(info.get("fallback", False))
+        a["e_nom"][k] = bal.e_nom
+        a["e_ankle_xy"][k] = bal.e_ankle_xy
+        a["vdot"][k] = bal.vdot
+        a["phase"][k] = PHASE_CODES.get(bal.phase, 0)
+        a["fallback"][k] = bool(bal.fallback)
         a["f_realized"][k], a["tau_c_realized"][k] = res.f_realized, res.tau_c_realized
-        a["e_realized"][k] = est["com"] - (sim.b**2 / self.mass) * res.f_realized
-        a["l_c"][k], a["tau"][k] = est["l_c"], res.tau
+        a["e_realized"][k] = c.com - (ref.b**2 / self.mass) * res.f_realized
+        a["l_c"][k], a["tau"][k] = c.l_c, res.tau
         a["push_force"][k], a["push_point"][k] = push
         a["qp_status"][k], a["qp_time_s"][k] = res.status, res.solve_time_s
         a["qp_held"][k] = res.held_ticks
@@ -151,26 +166,28 @@ class Recorder:
             a[f"wrench_{s}"][k] = w
         for s in SOLES:
             a[f"qp_wrench_{s}"][k] = res.wrenches.get(s, np.zeros(6))
-            p, R = est["soles"][s]
-            R0 = sim.sole_init[s][1]
+            p, R = est.soles[s]
+            R0 = self.sole_init[s][1]
             a[f"{s}_pos"][k], a[f"{s}_R"][k] = p, R
             a[f"{s}_tilt"][k] = np.arccos(np.clip(R[:, 2] @ R0[:, 2], -1.0, 1.0))
-        if "right_hand" in est:
-            a["right_hand_pos"][k] = est["right_hand"]
-        a["support_pos"][k], a["support_R"][k] = est["support"]
+        if est.right_hand is not None:
+            a["right_hand_pos"][k] = est.right_hand
+        a["support_pos"][k], a["support_R"][k] = est.support
         a["other_contacts"][k] = len(reading.other_contacts)
         self.touched.update(reading.other_contacts)
-        walk = est.get("walk")
+        walk = tick.gait
         if walk is None:
             a["in_contact"][k] = (1, 1)
         else:
-            a["in_contact"][k] = walk["in_contact"]
-            a["swing_ref"][k] = walk["swing_ref"]
-            a["touchdown_xy"][k] = walk["touchdown_xy"]
-            a["swing_t_remaining_s"][k] = walk["swing_t_remaining_s"]
-            a["step_phase"][k] = STEP_PHASE_CODES[walk["step_phase"]]
-            for key in _STEP_KEYS:
-                a[f"step_{key}"][k] = walk[key]
+            a["in_contact"][k] = walk.in_contact
+            a["swing_ref"][k] = walk.swing_ref
+            a["touchdown_xy"][k] = walk.touchdown_xy
+            a["swing_t_remaining_s"][k] = walk.swing_t_remaining_s
+            a["step_phase"][k] = STEP_PHASE_CODES[walk.step_phase]
+            a["step_delta_e1_xy"][k] = walk.delta_e1_xy
+            a["step_delta_e2_xy"][k] = walk.delta_e2_xy
+            a["step_delta_pt_xy"][k] = walk.delta_pt_xy
+            a["step_delta_e_ankle_xy"][k] = walk.delta_e_ankle_xy
 
     def truncate(self, n: int) -> None:
         """Keep the first n ticks (a run stopped early)."""
@@ -209,19 +226,25 @@ class LastTickRecorder:
     ``touched_bodies`` covers all ticks. Not for logs or ``tick_hook``.
     """
 
-    def __init__(self, n: int, robot: RobotModel) -> None:
-        self.robot = robot
+    def __init__(self, n: int, robot: RobotModel, sole_init: Mapping[str, Pose]) -> None:
+        self.robot, self.sole_init = robot, sole_init
         self.push_force = np.zeros((n, 3))
         self.push_point = np.zeros((n, 3))
         self.touched: set[str] = set()
-        self._last: tuple | None = None
+        self._last: tuple[TickRecord, tuple[np.ndarray, np.ndarray], ContactReading] | None = None
 
-    def put(self, k, t, q, v, est, bal, res, push, reading, sim) -> None:  # noqa: ANN001
+    def put(
+        self,
+        k: int,
+        tick: TickRecord,
+        push: tuple[np.ndarray, np.ndarray],
+        reading: ContactReading,
+    ) -> None:
         """Keep tick k's push and its objects (see :meth:`Recorder.put`)."""
         self.push_force[k], self.push_point[k] = push
         if reading.other_contacts:
             self.touched.update(reading.other_contacts)
-        self._last = (t, q, v, est, bal, res, push, reading, sim)
+        self._last = (tick, push, reading)
 
     def truncate(self, n: int) -> None:
         """Keep the first n ticks' pushes (a run stopped early)."""
@@ -231,7 +254,7 @@ class LastTickRecorder:
         """The last tick as a one-row record, with all ticks' pushes."""
         if self._last is None:
             raise ValueError("no tick recorded")
-        last = Recorder(1, self.robot)
+        last = Recorder(1, self.robot, self.sole_init)
         last.put(0, *self._last)
         out = last.finish(push_on_robot)
         out["push_force"], out["push_point"] = self.push_force, self.push_point

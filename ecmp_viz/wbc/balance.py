@@ -16,23 +16,9 @@ import numpy as np
 import pinocchio as pin
 
 from ecmp_viz.control.dcm import dcm_tracking_ecmp, force_from_ecmp
+from ecmp_viz.control.state import BalanceOutput
 
-
-@dataclass(frozen=True)
-class BalanceOutput:
-    """What a balance law commands this tick.
-
-    Attributes:
-        e_cmd: commanded eCMP [m] (3,).
-        f_cmd: commanded CoM force [N] (3,) (eq. 94).
-        tau_c_cmd: commanded torque about the CoM [N·m] (3,) (eq. 95).
-        internals: scalars/arrays to log (e.g. "e_nom", "phase").
-    """
-
-    e_cmd: np.ndarray
-    f_cmd: np.ndarray
-    tau_c_cmd: np.ndarray
-    internals: dict
+__all__ = ["BalanceOutput", "DcmBalance", "base_torque_command", "com_force_command"]
 
 
 def com_force_command(com: np.ndarray, e_cmd: np.ndarray, mass: float, b: float) -> np.ndarray:
@@ -105,4 +91,4 @@ class DcmBalance:
             self.d_rot,
             self.k_l,
         )
-        return BalanceOutput(e, f, tau, {"e_nom": e_nom})
+        return BalanceOutput(e, f, tau, e_nom, e[:2])
