@@ -18,6 +18,7 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
+from ecmp_viz.control.state import CentroidalState, RobotMeasurement
 from loaders._rot import matrix_from_quat
 from loaders.errors import FrameRecordError
 from loaders.schema import (
@@ -125,6 +126,20 @@ class RobotState:
     joint_positions: np.ndarray
     joint_velocities: np.ndarray
 
+    def measurement(self, wrenches: dict[str, np.ndarray] | None = None) -> RobotMeasurement:
+        """The controller's input of this tick: (q, v) in pinocchio conventions
+        (quaternion xyzw; base velocities rotated into the base frame, v = Rᵀ v_world),
+        with the given measured wrenches (the last step's, for touchdown detection)."""
+        w, x, y, z = self.base_quat_wxyz
+        R = matrix_from_quat(self.base_quat_wxyz)
+        q = np.r_[self.base_position_m, x, y, z, w, self.joint_positions]
+        v = np.r_[
+            R.T @ self.base_linear_velocity_mps,
+            R.T @ self.base_angular_velocity_radps,
+            self.joint_velocities,
+        ]
+        return RobotMeasurement(q, v, wrenches=wrenches)
+
 
 @dataclass(frozen=True)
 class Centroidal:
@@ -136,6 +151,13 @@ class Centroidal:
     tau_c_Nm: np.ndarray
     angular_momentum_Nms: np.ndarray
     com_acceleration_mps2: np.ndarray | None
+
+    @property
+    def state(self) -> CentroidalState:
+        """CoM, CoM velocity, DCM and angular momentum as the controller's centroidal state."""
+        return CentroidalState(
+            self.com_m, self.com_velocity_mps, self.dcm_m, self.angular_momentum_Nms
+        )
 
 
 @dataclass(frozen=True)

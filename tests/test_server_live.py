@@ -124,7 +124,7 @@ def test_live_stand_steps_when_the_step_strategy_is_switched_on():
         snap = s.advance(0.05)
         single = single or len(snap.contacts) == 1
         touchdown = touchdown or "adjusted" in snap.touchdown
-    assert s.sim.state.triggers and single and touchdown
+    assert s.sim.controller.gait.state.triggers and single and touchdown
     moved = [float(np.linalg.norm(c.position[:2] - feet0[c.name][:2])) for c in snap.contacts]
     assert max(moved) > 0.05  # a foot landed somewhere else
     assert not snap.fallen
@@ -147,9 +147,9 @@ def test_live_strategies_and_mu_reach_the_controller():
     s = LiveSession("balance-push")
     s.set_strategies(Strategies(hip=False, height=False))
     assert s.config.strategies.names == ("ankle",)
-    assert not s.sim.balance.law_gains.hhv_enabled
+    assert not s.sim.controller.law.law_gains.hhv_enabled
     s.set_mu(0.2)
-    assert all(t.contact.mu == 0.2 for t in s.sim.contact_tasks)
+    assert all(t.contact.mu == 0.2 for t in s.sim.controller.contact_tasks)
     snap = s.advance(0.01)
     assert snap.strategies == ("ankle",) and snap.mu == 0.2
     assert all(c.mu == 0.2 for c in snap.contacts)

@@ -43,11 +43,11 @@ def session():
 
 @pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, -math.inf, "x", None])
 def test_bad_mu_is_refused_before_anything_changes(session, bad):
-    cfg, tasks = session.config, session.sim.contact_tasks
+    cfg, tasks = session.config, session.sim.controller.contact_tasks
     with pytest.raises(InvalidContactError) as e:
         session.set_mu(bad)  # type: ignore[arg-type]
     assert e.value.field == "mu"
-    assert session.config is cfg and session.sim.contact_tasks is tasks
+    assert session.config is cfg and session.sim.controller.contact_tasks is tasks
     t = session.t
     snap = session.advance(0.02)
     assert snap.t_s > t and not snap.fallen
@@ -56,7 +56,7 @@ def test_bad_mu_is_refused_before_anything_changes(session, bad):
 def test_good_mu_reaches_the_contacts(session):
     session.set_mu(0.55)
     assert session.config.mu == 0.55
-    assert {round(t.contact.mu, 9) for t in session.sim.contact_tasks} == {0.55}
+    assert {round(t.contact.mu, 9) for t in session.sim.controller.contact_tasks} == {0.55}
 
 
 @pytest.mark.parametrize(

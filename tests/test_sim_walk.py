@@ -14,7 +14,8 @@ from ecmp_viz.sim.cli import simulate_command
 from ecmp_viz.sim.metrics import walk_outcome
 from ecmp_viz.sim.record import LOG_PHASES, log_phase_codes
 from ecmp_viz.sim.runner import scenario
-from ecmp_viz.sim.walking import WalkingSimulation, simulation_for
+from ecmp_viz.sim.simulation import Simulation
+from ecmp_viz.sim.walking import simulation_for
 from ecmp_viz.sim.world import Push
 from ecmp_viz.wbc.qp import Strategies
 from loaders.sim_log import LiveLog, write_log
@@ -28,7 +29,7 @@ def _walk(strategies: str, push: Push | None, seconds: float, name: str = "walk-
 
 def test_walking_in_place_switches_contacts_and_tracks_the_plan():
     sim, rec = _walk("all", None, 1.9)  # one swing of the left foot: 1.0 s → 1.7 s
-    assert isinstance(sim, WalkingSimulation)
+    assert sim.controller.gait is not None  # the gait scheduler runs the walk
     t = rec["time_ns"] * 1e-9
     left = rec["in_contact"][:, 0]
     lifted = np.nonzero(left == 0)[0]
@@ -43,7 +44,7 @@ def test_walking_in_place_switches_contacts_and_tracks_the_plan():
     assert err.max() < 0.01 and np.all(rec["qp_status"] == 1)
     # the DCM reference walks over to the stance foot and back (eq. 19 on the plan)
     assert rec["dcm_desired"][:, 1].min() < -0.06
-    assert sim.balance.rebuilds >= 3  # ankle QP rebuilt at lift-off and touchdown
+    assert sim.controller.law.rebuilds >= 3  # ankle QP rebuilt at lift-off and touchdown
     out = walk_outcome(rec)
     assert out.recovered and out.max_slip_m < 1e-3, out
 
@@ -67,7 +68,7 @@ def test_step_strategy_moves_the_touchdown_towards_the_push():
 
 
 def test_snapshot_restore_resumes_the_same_run():
-    sim = WalkingSimulation(scenario("walk-in-place"))
+    sim = Simulation(scenario("walk-in-place"))
     sim.run(1.05)
     snap = sim.snapshot()
     a = sim.run(0.15)

@@ -161,7 +161,7 @@ def test_hot_path_solve_equals_the_reference(name, seconds, strategies):
 
     cfg = scenario(name)
     sim = simulation_for(replace(cfg, strategies=replace(strategies, step=cfg.strategies.step)))
-    wbc, fast = sim.wbc, sim.wbc.solve
+    wbc, fast = sim.controller.wbc, sim.controller.wbc.solve
     seen = {"ticks": 0, "frame_tasks": 0, "motion": 0, "limits": 0, "contact_lists": set()}
 
     def both(command, contacts, strat):

@@ -55,8 +55,8 @@ def test_holding_keeps_the_robot_up_where_gravity_compensation_sinks(monkeypatch
     old, _ = _run(monkeypatch, 0, every_5th)
     n_fail = sum(every_5th(k) for k in range(int(DURATION_S * 1000)))
     # counted: every injected failure, each one held
-    assert int(np.sum(held["qp_status"] != 1)) == n_fail == sim.wbc.hold.failures
-    assert sim.wbc.hold.held == n_fail and np.count_nonzero(held["qp_held"]) == n_fail
+    assert int(np.sum(held["qp_status"] != 1)) == n_fail == sim.controller.wbc.hold.failures
+    assert sim.controller.wbc.hold.held == n_fail and np.count_nonzero(held["qp_held"]) == n_fail
     assert set(held["qp_held"][held["qp_status"] != 1]) == {1}  # isolated failures
     z_ref = reference["com"][:, 2].min()
     # measured (2026-12-16): held 0.9451 m vs 0.9468 m without failures; the old

@@ -70,8 +70,8 @@ def test_cli_push_parsing():
 
 def test_wedge_stance_is_non_coplanar():
     sim = Simulation(scenario("balance-push", push=None))
-    p_l, R_l = sim.sole_init["left_sole"]
-    p_r, R_r = sim.sole_init["right_sole"]
+    p_l, R_l = sim.setup.sole_init["left_sole"]
+    p_r, R_r = sim.setup.sole_init["right_sole"]
     tilt = math.degrees(math.acos(R_l[:, 2] @ R_r[:, 2]))
     assert tilt == pytest.approx(12.0, abs=1e-6)
     # the left sole box touches the wedge, the right one the floor, no other contact
@@ -115,7 +115,7 @@ def test_velocity_driven_board_carries_the_push_impulse():
     shift = rec["support_pos"][-1] - rec["support_pos"][0]
     v_last = (rec["support_pos"][-1] - rec["support_pos"][-2]) / m.opt.timestep
     np.testing.assert_allclose(
-        rec["dcm_desired"][-1, :2], sim.com_desired[:2] + shift[:2] + sim.b * v_last[:2], atol=1e-5
+        rec["dcm_desired"][-1, :2], sim.setup.com_desired[:2] + shift[:2] + sim.b * v_last[:2], atol=1e-5
     )
     # the logged push is f(t) at the board (the force that would carry the robot along)
     k = int(np.argmax(np.linalg.norm(rec["push_force"], axis=1)))

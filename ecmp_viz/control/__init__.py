@@ -6,4 +6,13 @@ Modules:
     ankle_qp: the ankle QP (eqs. 64–65), DAQP hot path and a cvxpy reference.
     recovery: the push-recovery law (eqs. 63–74) and ``recover_scenario`` (contract 1).
     step: the step strategy (eqs. 75–78) and the step-in-place trigger (sec. 5.2.2).
+    gait, swing: footstep plans and their DCM reference (eq. 19), swing-foot trajectories.
+    state: one frozen type per concept of a control tick (measurement, centroidal state,
+        estimate, reference, balance output, gait tick, tick record).
+    law, balance_law: the balance-law protocol; the paper's law (eqs. 63–74), the
+        ankle-only variant and the eq. (22) stand-in.
+    setup, controller: the controller's settings and standing posture; ``Controller.step``
+        (estimator → gait scheduler → balance law → whole-body QP), free of MuJoCo.
+    scheduler, step_adjust, step_trigger: gait phase and contact switching, eqs. (75)–(78)
+        online, the step-in-place trigger.
 """

@@ -137,8 +137,7 @@ class Controller:
         """The contacts placed in the world for sole poses {frame: (p, R)}."""
         out: list[Contact] = []
         for c in self.contact_tasks if active is None else active:
-            p, R = soles.get(c.frame, (None, None))
-            out.append(c.world_contact(p, R) if c.in_frame else c.contact)
+            out.append(c.world_contact(*soles[c.frame]) if c.in_frame else c.contact)
         return out
 
     # ------------------------------------------------------------ settings
@@ -154,10 +153,9 @@ class Controller:
         self.config = config
         if contacts:
             try:
-                self.make_contacts()
+                self.make_contacts()  # assigns the tasks only once all are built
             except EcmpVizError:  # the contacts refused it: back to the old settings
                 self.config = old
-                self.make_contacts()
                 raise
         if new_law:
             self.law = self.default_law()

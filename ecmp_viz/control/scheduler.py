@@ -52,6 +52,22 @@ TOUCHDOWN_EARLY_S = 0.15
 TOUCHDOWN_LATE_S = 0.15
 
 
+@dataclass(frozen=True)
+class Swing:
+    """The foot in the air: its trajectory, which foot, the footstep it lands on."""
+
+    trajectory: SwingTrajectory
+    side: str
+    step: int
+
+
+def _plan(st: WalkState) -> DcmReference:
+    """The walking state's plan (only called while there is one)."""
+    if st.nominal is None:
+        raise RuntimeError("gait state: no plan")
+    return st.nominal
+
+
 @dataclass
 class WalkState:
     """The walking controller's state (plain data: copyable for snapshots).
@@ -60,8 +76,7 @@ class WalkState:
         steps: the footsteps (positions updated at touchdowns).
         nominal: DCM reference of the plan (None: standing without a plan).
         in_contact: which soles are contacts.
-        swing: current swing trajectory (None in double support).
-        swing_side, swing_step: the swinging foot and the footstep it lands on.
+        swing: the foot in the air (None in double support).
         lifted_step: stance footstep whose swing has started (no second lift-off).
         touchdowns: (time, side, landed xy, planned xy) of each touchdown.
         adjustment: this tick's step-strategy result (None when not adjusting).
@@ -75,9 +90,7 @@ class WalkState:
     steps: list[Footstep]
     nominal: DcmReference | None
     in_contact: dict[str, bool] = field(default_factory=lambda: {s: True for s in SIDES})
-    swing: SwingTrajectory | None = None
-    swing_side: str | None = None
-    swing_step: int | None = None
+    swing: Swing | None = None
     lifted_step: int | None = None
     touchdowns: list[tuple[float, str, tuple[float, float], tuple[float, float]]] = field(
         default_factory=list
@@ -172,18 +185,19 @@ class GaitScheduler:
         ref = st.nominal
         direction = None
         if st.swing is not None:
-            if self._touched_down(t, wrenches):
-                self._touchdown(est, t)
+            if self._touched_down(st.swing, t, wrenches):
+                self._touchdown(st.swing, est, t)
                 ref = st.nominal
             elif step_on and ph.kind == "single":
                 a = self.direction if law_boundary else None
-                ref = self.adjuster.adjust(st, est, t, ph, last, a, self._ecmp_d)
-                direction = st.adjustment.delta_dcm_xy
+                ref, adj = self.adjuster.adjust(st, est, t, ph, last, a, self._ecmp_d)
+                direction = adj.delta_dcm_xy
         self.direction = direction
-        return self.info(t), (ref.dcm(t), ref.ecmp(t))
+        plan = ref if ref is not None else _plan(st)
+        return self.info(t), (plan.dcm(t), plan.ecmp(t))
 
     def _plan_done(self, ph: GaitPhase) -> bool:
-        return ph.kind == "hold" and ph.segment == len(self.state.nominal.plan.segments) - 1
+        return ph.kind == "hold" and ph.segment == len(_plan(self.state).plan.segments) - 1
 
     def _maybe_trigger(self, est: Estimate, t: float, last: BalanceOutput | None) -> None:
         """Sec. 5.2.2: a step in place when V̇_ankle > −k_step Δξ·Δξ (step strategy on)."""
@@ -207,32 +221,36 @@ class GaitScheduler:
 
     def _lift_off(self, est: Estimate, t: float, ph: GaitPhase) -> None:
         st = self.state
+        if ph.stance is None or ph.step is None:
+            raise RuntimeError("gait phase: single support without a stance foot")
         side = other(ph.stance)
         start = est.soles[f"{side}_sole"][0]
         target = st.steps[ph.step + 1].position
-        st.swing = SwingTrajectory.plan(t, ph.t_end_s, start, target, self.walk.swing_height_m)
+        traj = SwingTrajectory.plan(t, ph.t_end_s, start, target, self.walk.swing_height_m)
+        st.swing = Swing(traj, side, ph.step + 1)
         st.in_contact[side] = False
-        st.swing_side, st.swing_step, st.lifted_step = side, ph.step + 1, ph.step
+        st.lifted_step = ph.step
 
-    def _touched_down(self, t: float, wrenches: Mapping[str, np.ndarray] | None) -> bool:
-        sw = self.state.swing
-        if t >= sw.t1_s + TOUCHDOWN_LATE_S:
+    @staticmethod
+    def _touched_down(sw: Swing, t: float, wrenches: Mapping[str, np.ndarray] | None) -> bool:
+        t1 = sw.trajectory.t1_s
+        if t >= t1 + TOUCHDOWN_LATE_S:
             return True
-        if t < sw.t1_s - TOUCHDOWN_EARLY_S or wrenches is None:
+        if t < t1 - TOUCHDOWN_EARLY_S or wrenches is None:
             return False
-        f = wrenches[f"{self.state.swing_side}_sole"]
+        f = wrenches[f"{sw.side}_sole"]
         return float(f[2]) > TOUCHDOWN_FORCE_N
 
-    def _touchdown(self, est: Estimate, t: float) -> None:
+    def _touchdown(self, sw: Swing, est: Estimate, t: float) -> None:
         """Contact on; the landed sole is the footstep, later footsteps move with it."""
         st = self.state
-        side, i = st.swing_side, st.swing_step
+        side, i = sw.side, sw.step
         landed = est.soles[f"{side}_sole"][0]
         planned = st.steps[i].position
         offset = np.array([landed[0] - planned[0], landed[1] - planned[1], 0.0])
         for j in range(i, len(st.steps)):
             st.steps[j] = Footstep(st.steps[j].side, st.steps[j].position + offset)
-        plan = st.nominal.plan
+        plan = _plan(st).plan
         wps = np.array(plan.waypoints_m)
         wps[i + 1 : -1] += offset  # waypoint 0 is the initial midpoint, i + 1 footstep i
         wps[-1] = 0.5 * (wps[-2] + wps[-3])  # the final midpoint of the last two footsteps
@@ -240,15 +258,15 @@ class GaitScheduler:
         st.nominal = DcmReference.from_plan(replace(plan, waypoints_m=wps, final_dcm_m=final))
         st.touchdowns.append((float(t), side, tuple(landed[:2]), tuple(planned[:2])))
         st.in_contact[side] = True
-        st.swing = st.swing_side = st.swing_step = st.frozen = None
+        st.swing = st.frozen = None
 
     def swing_task(self, est: Estimate, t: float) -> FrameTask | None:
         """The swing-foot task: PD on the swing trajectory, sole kept level (None: no swing)."""
         st, w = self.state, self.walk
         if st.swing is None:
             return None
-        frame = f"{st.swing_side}_sole"
-        p_ref, v_ref, a_ref = st.swing.sample(t)
+        frame = f"{st.swing.side}_sole"
+        p_ref, v_ref, a_ref = st.swing.trajectory.sample(t)
         p, R = est.soles[frame]
         vel = self.wbc.frame_velocity(frame)
         a_lin = a_ref + w.swing_kp * (p_ref - p) + w.swing_kd * (v_ref - vel[:3])
@@ -260,11 +278,12 @@ class GaitScheduler:
         st = self.state
         adj = st.adjustment
         z2 = np.zeros(2)
+        sw = None if st.swing is None else st.swing.trajectory
         return GaitTick(
             in_contact=(int(st.in_contact["left"]), int(st.in_contact["right"])),
-            swing_ref=np.zeros(3) if st.swing is None else st.swing.sample(t)[0],
-            touchdown_xy=z2 if st.swing is None else st.swing.target_m[:2].copy(),
-            swing_t_remaining_s=0.0 if st.swing is None else max(0.0, st.swing.t1_s - float(t)),
+            swing_ref=np.zeros(3) if sw is None else sw.sample(t)[0],
+            touchdown_xy=z2 if sw is None else sw.target_m[:2].copy(),
+            swing_t_remaining_s=0.0 if sw is None else max(0.0, sw.t1_s - float(t)),
             step_phase="none" if adj is None else adj.phase,
             delta_e1_xy=z2 if adj is None else adj.delta_e1_xy,
             delta_e2_xy=z2 if adj is None else adj.delta_e2_xy,
@@ -272,7 +291,7 @@ class GaitScheduler:
             delta_e_ankle_xy=z2 if adj is None else st.delta_e_ankle,
         )
 
-    def meta(self) -> dict:
+    def meta(self) -> dict[str, object]:
         """The touchdowns and triggers of the run so far (JSON-ready, for the log's meta)."""
         w, st = self.walk, self.state
         return {

@@ -18,10 +18,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ecmp_viz.wbc.qp import WbcResult
+if TYPE_CHECKING:
+    from ecmp_viz.wbc.qp import WbcResult
 
 #: The two soles, in record order.
 SOLES = ("left_sole", "right_sole")

@@ -21,7 +21,7 @@ import numpy as np
 from ecmp_viz.control.gait import GaitPhase, WalkConfig, other
 from ecmp_viz.control.planner import DcmReference
 from ecmp_viz.control.state import BalanceOutput, Estimate
-from ecmp_viz.control.step import adjust_step, with_touchdown
+from ecmp_viz.control.step import StepAdjustment, adjust_step, with_touchdown
 from ecmp_viz.model.toro import ANKLE_HEIGHT, SHANK, SOLE_OFFSET_X, THIGH
 from ecmp_viz.wbc.qp import WholeBodyController
 
@@ -82,39 +82,46 @@ class StepAdjuster:
         last: BalanceOutput | None,
         direction: np.ndarray | None,
         ecmp_desired: np.ndarray,
-    ) -> DcmReference:
+    ) -> tuple[DcmReference, StepAdjustment]:
         """Eqs. (75)–(78) on the nominal plan; retargets the swing to the clipped p_T.
 
         Once the swing's horizontal motion has ended the foot no longer follows a new
         target: the last adjustment is kept (its touchdown and reference).
+
+        Returns:
+            the DCM reference the law tracks, and the adjustment (also in ``st``).
         """
-        if t >= st.swing.t_xy_end_s and st.frozen is not None:
+        if st.swing is None or st.nominal is None:
+            raise RuntimeError("step adjustment outside single support")
+        sw, nominal = st.swing.trajectory, st.nominal
+        if t >= sw.t_xy_end_s and st.frozen is not None:
             st.adjustment = st.frozen
-            i2 = st.swing_step + 1
-            p = np.array(st.nominal.plan.waypoints_m[i2])
+            i2 = st.swing.step + 1
+            p = np.array(nominal.plan.waypoints_m[i2])
             if not st.triggered:
-                p[:2] = st.swing.target_m[:2]
-                return st.nominal.with_waypoint(i2, p)
-            shift = st.swing.target_m[:2] - p[:2]
-            return with_touchdown(st.nominal, i2, shift, self._followers(st, i2))
+                p[:2] = sw.target_m[:2]
+                return nominal.with_waypoint(i2, p), st.frozen
+            shift = sw.target_m[:2] - p[:2]
+            return with_touchdown(nominal, i2, shift, self._followers(nominal, i2)), st.frozen
         stance_xy = est.soles[f"{ph.stance}_sole"][0][:2]
-        swing_xy = st.swing.sample(t)[0][:2]
-        side = 1 if st.swing_side == "left" else -1
-        dxi = (est.centroidal.dcm - st.nominal.dcm(t))[:2]
+        swing_xy = sw.sample(t)[0][:2]
+        side = 1 if st.swing.side == "left" else -1
+        dxi = (est.centroidal.dcm - nominal.dcm(t))[:2]
         de_ankle = self.delta_e_ankle(last, direction, ecmp_desired, dxi)
         # eq. (78)'s swing-speed bound over the time the foot can still move sideways
         lim = self.walk.limits
-        t_left = st.swing.t1_s - t
+        t_left = sw.t1_s - t
         if t_left > 1e-9:
-            v = lim.max_swing_speed_mps * max(0.0, st.swing.t_xy_end_s - t) / t_left
+            v = lim.max_swing_speed_mps * max(0.0, sw.t_xy_end_s - t) / t_left
             lim = replace(lim, max_swing_speed_mps=v)
         disc = self.reach_disc(st, est, t)
         box = None
         w = self.walk
         if w.swing_peak_speed_mps is not None and w.swing_max_acc_mps2 is not None:
-            box = st.swing.reachable_xy(t, w.swing_peak_speed_mps, w.swing_max_acc_mps2)
+            box = sw.reachable_xy(t, w.swing_peak_speed_mps, w.swing_max_acc_mps2)
+        i2 = st.swing.step + 1
         adj = adjust_step(
-            st.nominal,
+            nominal,
             t,
             est.centroidal.dcm,
             de_ankle,
@@ -124,22 +131,22 @@ class StepAdjuster:
             swing_xy,
             reach_disc=disc,
             swing_box_xy=box,
-            followers=self._followers(st, st.swing_step + 1) if st.triggered else None,
+            followers=self._followers(nominal, i2) if st.triggered else None,
         )
         shift = float(np.max(np.abs(adj.delta_touchdown_xy)))
         if not any(adj.saturated) and shift < STEP_DEADBAND_M:
             adj = replace(adj, phase="none")  # a sub-millimetre retarget is not a step adjustment
         st.adjustment = st.frozen = adj
         st.delta_e_ankle = de_ankle
-        if float(np.linalg.norm(adj.touchdown_xy - st.swing.target_m[:2])) > 1e-5:
-            st.swing = st.swing.retarget(t, adj.touchdown_xy)
-        return adj.reference
+        if float(np.linalg.norm(adj.touchdown_xy - sw.target_m[:2])) > 1e-5:
+            st.swing = replace(st.swing, trajectory=sw.retarget(t, adj.touchdown_xy))
+        return adj.reference, adj
 
     @staticmethod
-    def _followers(st: WalkState, i2: int) -> dict[int, float]:
+    def _followers(nominal: DcmReference, i2: int) -> dict[int, float]:
         """Waypoints that move with touchdown waypoint ``i2`` (triggered step in place):
         the rest point between the feet, recentred at touchdown."""
-        k = st.nominal.plan.num_waypoints
+        k = nominal.plan.num_waypoints
         return {k - 1: 0.5} if i2 == k - 2 else {}
 
     def reach_disc(self, st: WalkState, est: Estimate, t: float) -> tuple[np.ndarray, float] | None:
@@ -156,13 +163,13 @@ class StepAdjuster:
         w = self.walk
         if w.touchdown_knee_rad is None or st.swing is None:
             return None
-        jid = self.wbc.robot.model.getJointId(f"{st.swing_side}_hip_pitch")
+        jid = self.wbc.robot.model.getJointId(f"{st.swing.side}_hip_pitch")
         hip = self.wbc.data.oMi[jid].translation
-        tau = max(0.0, st.swing.t1_s - t)
+        tau = max(0.0, st.swing.trajectory.t1_s - t)
         c = est.centroidal
         x0, v0 = c.com[:2], c.com_vel[:2]
         # the CoP stays on the stance foot (the hip strategy's eCMP is short-lived)
-        e = est.soles[f"{other(st.swing_side)}_sole"][0][:2]
+        e = est.soles[f"{other(st.swing.side)}_sole"][0][:2]
         ch, sh = np.cosh(tau / self.b), np.sinh(tau / self.b)
         travel = (x0 - e) * (ch - 1.0) + self.b * v0 * sh
         n = float(np.linalg.norm(travel))

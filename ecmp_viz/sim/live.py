@@ -25,11 +25,14 @@ Nothing here imports viser or the loaders; the server draws the snapshots.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from ecmp_viz.control.balance_law import RecoveryBalance
+from ecmp_viz.control.state import Pose
 from ecmp_viz.errors import InvalidContactError
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.geometry.frame import Frame
@@ -308,7 +311,7 @@ class LiveSession:
         keep = self._recording is not None and self.recorded_s < MAX_RECORD_S
         # not recording: the snapshot needs only the last tick (and the chunk's pushes)
         rec = self.sim.run(n * self.timestep, record="full" if keep else "last")
-        if keep:
+        if keep and self._recording is not None:
             self._recording.append(rec)
         self._last = rec
         self.snapshot = self._snapshot(rec)
@@ -320,7 +323,7 @@ class LiveSession:
             q, _v = sim.smap.to_pinocchio(sim.d)
             est = sim.estimate()
             c, e_d = est.centroidal, sim.controller.ecmp_desired
-            row = {
+            row: dict[str, Any] = {
                 "q": q,
                 "com": c.com,
                 "com_vel": c.com_vel,
@@ -335,7 +338,7 @@ class LiveSession:
                 "push_point": np.zeros(3),
                 "other_contacts": 0,
             }
-            soles = est.soles
+            soles: Mapping[str, Pose] = est.soles
             active = {s: True for s in (*SOLES, "right_hand")}
         else:
             row = {k: v[-1] for k, v in rec.items() if k not in _SKIP}

@@ -22,7 +22,7 @@ touches the world (a fall) τ_c and ẍ miss that contact.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -195,7 +195,7 @@ class Recorder:
 
     def finish(self, push_on_robot: bool) -> dict:
         """The record: the arrays, the derived fields and ``touched_bodies``."""
-        out = dict(self.a)
+        out: dict[str, Any] = dict(self.a)
         com = out["com"]
         f_sum = np.zeros_like(com)
         tau = np.zeros_like(com)
