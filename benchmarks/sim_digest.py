@@ -46,7 +46,42 @@ RUNS = (
     ("stand-step", "stand-step", {}, 1.8),
     ("walk-in-place", "walk-in-place", {}, 2.0),
     ("standin", "stand", {"balance_law": "standin", "push": (150.0, 90.0, 0.2, 0.1)}, 0.6),
+    # the push sweep's pattern: snapshot in the first swing, two pushed trials restored
+    # from it (the second one is recorded: it inherits what restore does not reset)
+    ("walk-restore", "walk-in-place", {}, 0.0),
+    # the viewer's live session: chunks, a push, other strategies and μ between chunks
+    ("live-stand", "stand", {}, 0.0),
+    ("live-walk", "walk-in-place", {}, 0.0),
 )
+
+
+def _live_session(name: str) -> dict:
+    from ecmp_viz.sim.live import LiveSession
+    from ecmp_viz.wbc.qp import Strategies
+
+    s = LiveSession(name)
+    s.advance(0.2)  # not recorded: last-tick chunks
+    s.start_recording()
+    for k in range(30):
+        if k == 2:
+            s.push(250.0, 45.0, 0.1)
+        if k == 12:
+            s.set_strategies(Strategies.parse("ankle,hip,step"))
+        if k == 20:
+            s.set_mu(0.3)
+        s.advance(0.033)
+    return s.stop_recording()
+
+
+def _restored_trials(sim, cfg, push_cls):  # noqa: ANN001, ANN202
+    sim.run(1.1)
+    snap = sim.snapshot()
+    rec = None
+    for peak, direction in ((60.0, 90.0), (90.0, 0.0)):
+        sim.config = replace(cfg, push=push_cls(peak, direction, 0.1, 1.15))
+        sim.restore(snap)
+        rec = sim.run(0.5)
+    return rec
 
 
 #: Not compared: wall-clock times (``qp_time_s``, ``meta["timing_s"]``), and the
@@ -79,7 +114,12 @@ def run_all(out: Path, only: list[str] | None) -> None:
         if "push" in kw:
             kw["push"] = Push(*kw["push"])
         cfg = replace(scenario(scen), **kw)
-        rec = simulation_for(cfg).run(seconds)
+        if name == "walk-restore":
+            rec = _restored_trials(simulation_for(cfg), cfg, Push)
+        elif name.startswith("live-"):
+            rec = _live_session(scen)
+        else:
+            rec = simulation_for(cfg).run(seconds)
         arrays = {k: np.asarray(v) for k, v in rec.items() if k not in _SKIP}
         meta = {k: v for k, v in rec["meta"].items() if k != "timing_s"}
         arrays["meta_json"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), np.uint8)

@@ -1,8 +1,7 @@
 """The modules that type-check cleanly stay clean (mypy, the project's [tool.mypy] settings).
 
-The list grows as modules are cleaned up; viser- and mujoco-facing code
-(server/, ecmp_viz/sim) is not in it yet: their third-party stubs are
-incomplete.
+The list grows as modules are cleaned up; viser-facing code (server/) is not
+in it yet: its third-party stubs are incomplete.
 """
 
 from __future__ import annotations
@@ -22,6 +21,15 @@ CLEAN = (
     "ecmp_viz/cli.py",
     "ecmp_viz/errors.py",
     "loaders",
+    "ecmp_viz/sim",
+    "ecmp_viz/control/state.py",
+    "ecmp_viz/control/law.py",
+    "ecmp_viz/control/setup.py",
+    "ecmp_viz/control/controller.py",
+    "ecmp_viz/control/scheduler.py",
+    "ecmp_viz/control/step_adjust.py",
+    "ecmp_viz/control/step_trigger.py",
+    "ecmp_viz/control/balance_law.py",
 )
 
 

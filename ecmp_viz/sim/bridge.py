@@ -11,7 +11,9 @@ SIM-NOTES pitfalls handled here, once:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import mujoco
 import numpy as np
@@ -98,7 +100,7 @@ class ContactReading:
             touch anything (a fall or a collision).
     """
 
-    wrenches: dict[str, np.ndarray]
+    wrenches: Mapping[str, np.ndarray]
     other_contacts: tuple[str, ...]
 
 
@@ -155,7 +157,7 @@ class ContactMeter:
             if bad.any():
                 bodies = {int(m.geom_bodyid[g]) for g in geoms[bad]}
                 other = tuple(sorted(m.body(i).name for i in bodies))
-        return ContactReading(out, other)
+        return ContactReading(MappingProxyType(out), other)
 
 
 def _is_descendant(m: mujoco.MjModel, body: int, root: int) -> bool:
