@@ -55,7 +55,7 @@ class WalkConfig:
         swing_weight: WBC weight of the swing-foot task.
         touchdown_knee_rad: if set, the adjusted touchdown stays within the reach
             of the swing leg with the knee bent at least this much at touchdown
-            (:meth:`ecmp_viz.sim.walking.WalkingSimulation.reach_disc`); None (the
+            (:meth:`ecmp_viz.control.step_adjust.StepAdjuster.reach_disc`); None (the
             default): no reach limit but the box of ``limits``. Off by default: with
             0.4 rad it keeps far backward steps off the knee limit (walk-in-place
             pushed at 150°: recovers 35 N·s with ankle+step, 32 N·s without it) but
