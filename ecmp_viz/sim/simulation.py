@@ -240,9 +240,13 @@ class Simulation:
         bad_acc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
         for k in range(n):
             t = d.time
+            t0 = time.perf_counter()
             acc_ff = dist.begin(push, t)
             sup = support_state(m, d, self._board, dist.driven, acc_ff)
-            cmd, tick = ctl.step(measurement(self.smap, d, sup, self.last_reading), t)
+            meas = measurement(self.smap, d, sup, self.last_reading)
+            t1 = time.perf_counter()
+            cmd, tick = ctl.step(meas, t)
+            t2 = time.perf_counter()
             self.smap.set_torques(cmd.tau, d)
             pushed = dist.apply(d, push, t)
             t3 = time.perf_counter()
@@ -259,7 +263,9 @@ class Simulation:
             rec.put(k, tick, pushed, reading)
             if tick_hook is not None:
                 tick_hook(rec, k)  # type: ignore[arg-type]
-            timing[k] = (*ctl.timing_s, t4 - t3, time.perf_counter() - t4)
+            # the bridge counts as estimation, torques / push / board drive as the QP's
+            est_s, bal_s, wbc_s = ctl.timing_s
+            timing[k] = (t1 - t0 + est_s, bal_s, wbc_s + t3 - t2, t4 - t3, time.perf_counter() - t4)
             if stop is not None and stop(rec, k):  # type: ignore[arg-type]
                 rec.truncate(k + 1)
                 timing = timing[: k + 1]
