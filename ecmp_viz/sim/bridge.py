@@ -1,4 +1,4 @@
-"""MuJoCo <-> pinocchio state conversion and measured contact wrenches.
+"""The bridge MuJoCo <-> controller: state conversion, the controller's input, measured wrenches.
 
 SIM-NOTES pitfalls handled here, once:
 - quaternions: MuJoCo ``qpos[3:7]`` is w, x, y, z; pinocchio ``q[3:7]`` is x, y, z, w;
@@ -11,12 +11,16 @@ SIM-NOTES pitfalls handled here, once:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import mujoco
 import numpy as np
 
+from ecmp_viz.control.state import RobotMeasurement, SupportState
 from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.sim.world import board_velocity
 from ecmp_viz.spatial import matrix_from_quat_wxyz
 
 
@@ -87,7 +91,7 @@ class ContactReading:
             touch anything (a fall or a collision).
     """
 
-    wrenches: dict[str, np.ndarray]
+    wrenches: Mapping[str, np.ndarray]
     other_contacts: tuple[str, ...]
 
 
@@ -144,7 +148,7 @@ class ContactMeter:
             if bad.any():
                 bodies = {int(m.geom_bodyid[g]) for g in geoms[bad]}
                 other = tuple(sorted(m.body(i).name for i in bodies))
-        return ContactReading(out, other)
+        return ContactReading(MappingProxyType(out), other)
 
 
 def _is_descendant(m: mujoco.MjModel, body: int, root: int) -> bool:
@@ -153,3 +157,36 @@ def _is_descendant(m: mujoco.MjModel, body: int, root: int) -> bool:
             return True
         body = int(m.body_parentid[body])
     return False
+
+
+def support_state(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    board: int | None,
+    driven: bool = False,
+    acc_ff: np.ndarray | None = None,
+) -> SupportState:
+    """What the feet stand on, for the controller: the world, or the roller board
+    (body id ``board``: its pose, its velocity, a driven board's reference acceleration)."""
+    if board is None:
+        return SupportState()
+    return SupportState(
+        d.xpos[board].copy(),
+        d.xmat[board].reshape(3, 3).copy(),
+        board_velocity(m, d),
+        np.zeros(3) if acc_ff is None else acc_ff,
+        moving=True,
+        driven=driven,
+    )
+
+
+def measurement(
+    smap: StateMap,
+    d: mujoco.MjData,
+    support: SupportState,
+    reading: ContactReading | None,
+) -> RobotMeasurement:
+    """The controller's input from MuJoCo: (q, v) in pinocchio conventions, the support,
+    the last step's measured wrenches."""
+    q, v = smap.to_pinocchio(d)
+    return RobotMeasurement(q, v, support, None if reading is None else reading.wrenches)
