@@ -33,11 +33,12 @@ import json  # noqa: E402
 import sys  # noqa: E402
 from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 #: (run name, scenario, overrides as (field, value) built lazily, duration [s]).
-RUNS = (
+RUNS: tuple[tuple[str, str, dict[str, Any], float], ...] = (
     ("balance-push", "balance-push", {}, 1.3),
     ("roller-board", "roller-board", {}, 0.9),
     ("multi-contact", "multi-contact", {}, 0.9),
@@ -70,7 +71,10 @@ def _live_session(name: str) -> dict:
         if k == 20:
             s.set_mu(0.3)
         s.advance(0.033)
-    return s.stop_recording()
+    rec = s.stop_recording()
+    if rec is None:
+        raise RuntimeError("the live session recorded nothing")
+    return rec
 
 
 def _restored_trials(sim, cfg, push_cls):  # noqa: ANN001, ANN202
@@ -124,7 +128,7 @@ def run_all(out: Path, only: list[str] | None) -> None:
         meta = {k: v for k, v in rec["meta"].items() if k != "timing_s"}
         arrays["meta_json"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), np.uint8)
         arrays["touched_bodies"] = np.array(sorted(rec["touched_bodies"]), dtype=str)
-        np.savez(out / f"{name}.npz", **arrays)
+        np.savez(out / f"{name}.npz", **arrays)  # type: ignore[arg-type]
         digest[name] = {
             k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
             for k, a in sorted(arrays.items())
