@@ -38,7 +38,20 @@ _get_drift = pin.getFrameClassicalAcceleration
 class _ContactSlot:
     """One contact's place in a cached problem: views into its arrays."""
 
-    __slots__ = ("task", "frame", "fid", "d", "offs", "jc", "bias", "st", "a_f", "a_t", "A_f", "A_t")
+    __slots__ = (
+        "task",
+        "frame",
+        "fid",
+        "d",
+        "offs",
+        "jc",
+        "bias",
+        "st",
+        "a_f",
+        "a_t",
+        "A_f",
+        "A_t",
+    )
 
     def __init__(
         self, task: ContactTask, fid: int, d: int, offs: int, lay: CachedProblem, rows: slice
@@ -51,9 +64,9 @@ class _ContactSlot:
         self.st = lay.S_t[:, offs : offs + 3]
         # local rows (force / torque columns) and their place in A
         self.A_f = A_l if d == 3 else A_l[:, :3]
-        self.A_t = None if d == 3 else A_l[:, 3:]
-        self.a_f = lay.A[rows, nv + offs : nv + offs + 3]
-        self.a_t = None if d == 3 else lay.A[rows, nv + offs + 3 : nv + offs + 6]
+        self.A_t: np.ndarray | None = None if d == 3 else A_l[:, 3:]
+        self.a_f: np.ndarray | None = lay.A[rows, nv + offs : nv + offs + 3]
+        self.a_t: np.ndarray | None = None if d == 3 else lay.A[rows, nv + offs + 3 : nv + offs + 6]
 
 
 class CachedProblem:
@@ -106,15 +119,14 @@ class CachedProblem:
         self._frame_tasks_written = False
         self._force: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
         self._w_tau: dict[bool, float] = {}
-        self.slots = []
+        self.slots: list[_ContactSlot] = []
         offs = 0
         for c, d, (rows, _cols, _A) in zip(contacts, self.dims, blocks, strict=True):
-            if c.in_frame:
-                self.slots.append(_ContactSlot(c, wbc.robot.frame_id(c.frame), d, offs, self, rows))
-            else:  # rows stay as written above
-                slot = _ContactSlot(c, wbc.robot.frame_id(c.frame), d, offs, self, rows)
-                slot.a_f = slot.a_t = None
-                self.slots.append(slot)
+            slot = _ContactSlot(c, wbc.robot.frame_id(c.frame), d, offs, self, rows)
+            if not c.in_frame:  # world-fixed: its rows stay as written above
+                slot.a_f = None
+                slot.a_t = None
+            self.slots.append(slot)
             offs += d
         # views of the blocks rewritten every tick
         self._A_base_a = self.A[:6, :nv]
@@ -196,7 +208,7 @@ class CachedProblem:
             if s.a_f is not None:  # rotate the contact's local rows into the world
                 RT = oMf.rotation.T
                 s.a_f[...] = s.A_f @ RT
-                if s.a_t is not None:
+                if s.a_t is not None and s.A_t is not None:
                     s.a_t[...] = s.A_t @ RT
 
         # ---- cost ½ Σ_j w_j ‖A_j x − r_j‖²

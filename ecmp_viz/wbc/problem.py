@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from ecmp_viz.geometry.constraints import contact_inequalities
-from ecmp_viz.wbc.strategies import Strategies
+from ecmp_viz.wbc.strategies import ALL_BALANCE, Strategies
 from ecmp_viz.wbc.tasks import ContactTask, WbcCommand, WbcGains, WbcInputError
 
 if TYPE_CHECKING:
@@ -152,7 +152,7 @@ def build_reference(
     wbc: WholeBodyController,
     command: WbcCommand,
     contacts: Sequence[ContactTask],
-    strategies: Strategies = Strategies(),
+    strategies: Strategies = ALL_BALANCE,
 ) -> QpProblem:
     """Assemble the QP from scratch at the controller's last ``update`` (reference).
 

@@ -52,7 +52,7 @@ from ecmp_viz.model.robot import RobotModel
 from ecmp_viz.wbc.builder import ProblemCache
 from ecmp_viz.wbc.hold import FailureHold
 from ecmp_viz.wbc.problem import QpProblem, build_reference, joint_limit_bounds
-from ecmp_viz.wbc.strategies import Strategies
+from ecmp_viz.wbc.strategies import ALL_BALANCE, Strategies
 from ecmp_viz.wbc.tasks import (
     ContactTask,
     FrameTask,
@@ -75,7 +75,6 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_daqp_solve = daqp.solve
 
 
 @dataclass(frozen=True)
@@ -201,7 +200,7 @@ class WholeBodyController:
         v: np.ndarray,
         command: WbcCommand,
         contacts: Sequence[ContactTask],
-        strategies: Strategies = Strategies(),
+        strategies: Strategies = ALL_BALANCE,
     ) -> WbcResult:
         """:meth:`update` then :meth:`solve`."""
         self.update(q, v)
@@ -212,7 +211,7 @@ class WholeBodyController:
         self,
         command: WbcCommand,
         contacts: Sequence[ContactTask],
-        strategies: Strategies = Strategies(),
+        strategies: Strategies = ALL_BALANCE,
     ) -> QpProblem:
         """This tick's QP at the last :meth:`update`, filled in place (hot path).
 
@@ -228,7 +227,7 @@ class WholeBodyController:
         self,
         command: WbcCommand,
         contacts: Sequence[ContactTask],
-        strategies: Strategies = Strategies(),
+        strategies: Strategies = ALL_BALANCE,
     ) -> QpProblem:
         """The same QP assembled from scratch, plainly (:func:`build_reference`)."""
         return build_reference(self, command, contacts, strategies)
@@ -238,7 +237,7 @@ class WholeBodyController:
         self,
         command: WbcCommand,
         contacts: Sequence[ContactTask],
-        strategies: Strategies = Strategies(),
+        strategies: Strategies = ALL_BALANCE,
     ) -> WbcResult:
         """Solve one tick at the state of the last :meth:`update`: :meth:`build`, then
         :meth:`solve_problem`.
@@ -260,7 +259,7 @@ class WholeBodyController:
         self,
         command: WbcCommand,
         contacts: Sequence[ContactTask],
-        strategies: Strategies = Strategies(),
+        strategies: Strategies = ALL_BALANCE,
     ) -> WbcResult:
         """:meth:`solve` with the problem from :meth:`build_reference` (every matrix new).
 
@@ -283,11 +282,11 @@ class WholeBodyController:
         """
         t1 = time.perf_counter()
         used = prob
-        x, _, status, info = _daqp_solve(prob.H, prob.f, prob.A, prob.bu, prob.bl, prob.sense)
+        x, _, status, info = daqp.solve(prob.H, prob.f, prob.A, prob.bu, prob.bl, prob.sense)
         dropped = False
         if status != 1 and prob.n_limit:
             used = prob.without_limits()
-            x, _, status, info = _daqp_solve(used.H, used.f, used.A, used.bu, used.bl, used.sense)
+            x, _, status, info = daqp.solve(used.H, used.f, used.A, used.bu, used.bl, used.sense)
             dropped = True
         t2 = time.perf_counter()
         h_q = prob.h_q
@@ -322,9 +321,7 @@ class WholeBodyController:
         self.hold.remember(res.tau, a, wrenches, res.f_realized, res.tau_c_realized, h_q)
         return res
 
-    def _failed(
-        self, status: int, prob: QpProblem, solve_s: float, build_s: float
-    ) -> WbcResult:
+    def _failed(self, status: int, prob: QpProblem, solve_s: float, build_s: float) -> WbcResult:
         """A failed tick: the last solution held (:mod:`ecmp_viz.wbc.hold`), else gravity
         compensation with zero contact forces. ``status`` stays daqp's flag (!= 1)."""
         h_q = prob.h_q

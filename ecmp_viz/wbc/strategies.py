@@ -47,3 +47,7 @@ class Strategies:
         if "all" in names:
             names.add("step")
         return cls(hip="hip" in names, height="height" in names, step="step" in names)
+
+
+#: The default switches (hip and height on, no stepping).
+ALL_BALANCE = Strategies()

@@ -19,7 +19,6 @@ class WbcInputError(EcmpVizError, ValueError):
     """A command or contact given to the whole-body controller is malformed."""
 
 
-
 @dataclass(frozen=True)
 class ContactTask:
     """A contact the controller uses: a robot frame and its constraint geometry.
