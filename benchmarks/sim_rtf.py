@@ -18,7 +18,15 @@ tick (robust to load from other processes) and from the wall clock, and the
 physics-only baseline of the same world measured in the same process (the
 ratios to it compare runs on a loaded machine).
 
+First, the code path of a baseline commit (``--baseline``, default the commit
+before the build → solve / speed work) is loaded side by side in this process
+(its ``ecmp_viz`` extracted with ``git archive`` into a temporary directory and
+imported under its own module objects) and the same scenario runs alternately
+on both, ``--rounds`` times: per part of the tick, the median of each and the
+ratio baseline / this tree.
+
     python benchmarks/sim_rtf.py [--seconds 3] [--scenario balance-push]
+        [--baseline 72f1158] [--rounds 3] [--compare-only]
 """
 
 from __future__ import annotations
@@ -30,8 +38,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import importlib  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import mujoco  # noqa: E402
@@ -59,15 +71,83 @@ def _report(label: str, rec: dict, wall: float, seconds: float) -> float:
     return med
 
 
+#: The code before the build → solve and speed work on the simulation tick.
+BASELINE_COMMIT = "72f1158"
+PARTS = ("estimate", "balance", "wbc", "physics", "record")
+
+
+def load_baseline(commit: str, into: Path) -> Callable:
+    """``simulation_for``-and-``scenario`` of ``commit``'s ecmp_viz, loaded beside ours.
+
+    The commit's ``ecmp_viz`` is extracted into ``into``; its modules are imported
+    with ``into`` first on the path and then taken out of ``sys.modules`` again, so
+    both versions live in this process, each with its own module objects.
+    """
+    repo = Path(__file__).resolve().parents[1]
+    tar = subprocess.run(
+        ["git", "-C", str(repo), "archive", commit, "ecmp_viz"], check=True, capture_output=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=tar, check=True)
+    ours = {k: m for k, m in sys.modules.items() if k == "ecmp_viz" or k.startswith("ecmp_viz.")}
+    for k in ours:
+        del sys.modules[k]
+    sys.path.insert(0, str(into))
+    try:
+        runner = importlib.import_module("ecmp_viz.sim.runner")
+        walking = importlib.import_module("ecmp_viz.sim.walking")
+        if not str(Path(runner.__file__)).startswith(str(into)):
+            raise RuntimeError(f"baseline import came from {runner.__file__}")
+    finally:
+        sys.path.remove(str(into))
+        for k in [k for k in sys.modules if k == "ecmp_viz" or k.startswith("ecmp_viz.")]:
+            del sys.modules[k]
+        sys.modules.update(ours)
+    return lambda name, **kw: walking.simulation_for(runner.scenario(name, **kw))
+
+
+def _ours(name: str, **kw: object) -> Simulation:
+    from ecmp_viz.sim.walking import simulation_for
+
+    return simulation_for(scenario(name, **kw))
+
+
+def compare_with_baseline(name: str, seconds: float, commit: str, rounds: int) -> None:
+    """Alternate runs of the baseline and this tree; per-part medians and ratios."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base = load_baseline(commit, Path(tmp))
+        times: dict[str, list[np.ndarray]] = {"baseline": [], "this tree": []}
+        for _ in range(rounds):
+            for label, make in (("baseline", base), ("this tree", _ours)):
+                rec = make(name).run(seconds)
+                t = rec["meta"]["timing_s"]
+                times[label].append(np.column_stack([t[p] for p in PARTS]))
+    print(f"[{name}, {seconds:g} s x {rounds} rounds, alternating] baseline = {commit}")
+    med = {k: np.median(np.vstack(v), axis=0) for k, v in times.items()}
+    tot = {k: float(np.median(np.vstack(v).sum(axis=1))) for k, v in times.items()}
+    print(f"    {'part':9s} {'baseline':>9s} {'this tree':>10s} {'ratio':>6s}")
+    for i, p in enumerate(PARTS):
+        b, o = med["baseline"][i], med["this tree"][i]
+        print(f"    {p:9s} {b * 1e6:7.0f} us {o * 1e6:8.0f} us {b / o:5.2f}x")
+    b, o = tot["baseline"], tot["this tree"]
+    print(f"    {'tick':9s} {b * 1e6:7.0f} us {o * 1e6:8.0f} us {b / o:5.2f}x")
+    print(f"    RTF from the median tick: baseline {1e-3 / b:.2f}, this tree {1e-3 / o:.2f}")
+
+
 def main() -> None:
     """Measure and print."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--scenario", default="balance-push")
+    ap.add_argument("--baseline", default=BASELINE_COMMIT, help="commit to compare with")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--compare-only", action="store_true", help="only the baseline comparison")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     n = int(args.seconds * 1000)
+    compare_with_baseline(args.scenario, args.seconds, args.baseline, args.rounds)
+    if args.compare_only:
+        return
 
     base = Simulation(scenario(args.scenario, push=None))
     ticks = np.empty(n)

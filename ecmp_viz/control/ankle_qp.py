@@ -141,24 +141,47 @@ def orthogonal_direction(delta_dcm_xy: ArrayLike, eps_m: float = 1e-9) -> FloatA
 
 
 def _check_vec(name: str, v: ArrayLike, size: int) -> FloatArray:
-    a = np.asarray(v, float).reshape(-1)
-    if a.size != size or not math.isfinite(_add(a)):  # NaN/inf propagate into the sum
+    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, float)
+    if a.ndim != 1:
+        a = a.reshape(-1)
+    # a finite sum means finite entries (NaN/inf propagate); only an overflowing sum needs
+    # the element-wise test
+    if a.shape[0] != size or not (
+        math.isfinite(sum(a.tolist())) or bool(np.all(np.isfinite(a)))
+    ):
         raise AnkleQpError(name, f"must be {size} finite numbers, got {np.asarray(v)!r}")
     return a
 
 
-@dataclass(frozen=True)
 class _Inputs:
-    com: FloatArray
-    k: float
-    e_nom: FloatArray
-    e_des: FloatArray
-    d: FloatArray | None
-    e_z_cmd: float
-    tau_c_cmd: FloatArray
+    """The validated per-tick inputs (private; plain slots: built every tick)."""
+
+    __slots__ = ("com", "k", "e_nom", "e_des", "d", "e_z_cmd", "tau_c_cmd")
+
+    def __init__(
+        self,
+        com: FloatArray,
+        k: float,
+        e_nom: FloatArray,
+        e_des: FloatArray,
+        d: FloatArray | None,
+        e_z_cmd: float,
+        tau_c_cmd: FloatArray,
+    ) -> None:
+        self.com, self.k, self.e_nom, self.e_des = com, k, e_nom, e_des
+        self.d, self.e_z_cmd, self.tau_c_cmd = d, e_z_cmd, tau_c_cmd
 
 
-def _inputs(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm):
+def _inputs(
+    com_m: ArrayLike,
+    b_s: float,
+    mass_kg: float,
+    e_nom_xy: ArrayLike,
+    e_desired_xy: ArrayLike,
+    direction_xy: ArrayLike | None,
+    e_z_cmd_m: float,
+    tau_c_cmd_nm: ArrayLike,
+) -> _Inputs:
     com = _check_vec("com_m", com_m, 3)
     b_s, mass_kg = float(b_s), float(mass_kg)
     if not (math.isfinite(b_s) and b_s > 0 and math.isfinite(mass_kg) and mass_kg > 0):
@@ -331,39 +354,93 @@ class AnkleQp:
             bl=np.full(m + 6, -_INF),
             sense=np.r_[np.zeros(m, np.int32), np.full(6, _EQ, np.int32)],
         )
+        # the hard layout holds the shared per-tick data (:meth:`_fill_common`)
+        hard = self._hard
+        hard.H[:] = self._Hu
+        self._Hu = hard.H
+        self._Hu_flat = hard.H.reshape(-1)
+        self._fu = hard.f
+        hard.A[m:] = self._Ceq
+        self._Ceq = hard.A[m:]
+        self._reg2 = 2.0 * w.regularization
+        self._pc = pc
+        self._fxy = fxy
+        # (f_x, f_y) block of Hu: flat indices and which of (h00 + r, h00, h01, h10,
+        # h11 + r, h11) goes where
+        k_xy = len(fxy)
+        sel = np.empty((k_xy, k_xy), dtype=np.intp)
+        for i in range(k_xy):
+            for j in range(k_xy):
+                a, b = int(axis[i]), int(axis[j])
+                if a == b:
+                    sel[i, j] = (0 if i == j else 1) if a == 0 else (4 if i == j else 5)
+                else:
+                    sel[i, j] = 2 if a == 0 else 3
+        self._blk_flat = (self._ix * n + self._iy).reshape(-1)
+        self._blk_sel = sel.reshape(-1)
+        self._positions_list = [tuple(float(x) for x in c.position) for c in contacts]
+        rows_c: list[int] = []
+        cols_c: list[int] = []
+        for fx, fy, fz in zip(self._fx.tolist(), self._fy.tolist(), self._fz.tolist(), strict=True):
+            rows_c += (1, 1, 2, 2, 3, 3)
+            cols_c += (fy, fz, fx, fz, fx, fy)
+        self._tau_rows_c = np.array(rows_c, dtype=np.intp)
+        self._tau_cols_c = np.array(cols_c, dtype=np.intp)
         self.solves = 0
         self.failures = 0
         self.residual_solves = 0
         self.nominal_checks = 0
 
-    # -- per-tick data ------------------------------------------------------
+    # -- build: this tick's data, in place ----------------------------------
     def _fill_common(self, p: _Inputs) -> tuple[FloatArray, FloatArray]:
+        """Write the tick's cost and τ_c rows into the hard layout (which holds the shared
+        data: ``H = Hu``, ``f = fu``, ``A[m:] = [Z; G_τ]``, bounds ``[m:] = rhs``)."""
         w = self.weights
+        com = p.com
         # cost(u) = Q1 ‖e_nom − x + S u‖² + Q4 (d·(e_d − x + S u))² + Q_r ‖u‖²
-        M = self._M
-        M[0, 0] = M[1, 1] = w.ecmp
-        M[0, 1] = M[1, 0] = 0.0
-        g = w.ecmp * (p.e_nom - p.com[:2])
-        if p.d is not None:
-            M += w.orthogonal * np.outer(p.d, p.d)
-            g = g + (w.orthogonal * float(p.d @ (p.e_des - p.com[:2]))) * p.d
-        # S is a column selection: Sᵀ M S only touches the (f_x, f_y) entries
-        Hu = self._Hu
-        Hu[self._ix, self._iy] = 2.0 * M[self._ax, self._ay] + self._reg_xy
-        fu = np.zeros(self.n)
-        fu[self._fx] = 2.0 * g[0]
-        fu[self._fy] = 2.0 * g[1]
-        # τ_c rows: Σ −[x − x_i]× u_f + u_τ = k τ_c_cmd
-        r = p.com - self._positions  # (p, 3)
-        # row 1: (f_y, r_z), (f_z, −r_y); row 2: (f_x, −r_z), (f_z, r_x); row 3: (f_x, r_y),
-        # (f_y, −r_x): one gather and one scatter (×(±1) is exact)
-        self._Ceq[self._tau_rows, self._tau_cols] = r.ravel()[self._tau_src] * self._tau_sign
-        rhs = np.empty(4)
-        rhs[0] = p.com[2] - p.e_z_cmd
-        rhs[1:] = p.k * p.tau_c_cmd
-        return fu, rhs
+        e = w.ecmp
+        c_xy = com[:2]
+        g = e * (p.e_nom - c_xy)
+        d = p.d
+        if d is not None:
+            o = w.orthogonal
+            d0, d1 = d.tolist()
+            # M = Q1 I + Q4 d dᵀ, entry by entry as ``M += Q4 np.outer(d, d)``
+            m00, m01 = e + o * (d0 * d0), 0.0 + o * (d0 * d1)
+            m10, m11 = 0.0 + o * (d1 * d0), e + o * (d1 * d1)
+            g = g + (o * float(d @ (p.e_des - c_xy))) * d
+        else:
+            m00, m01, m10, m11 = e, 0.0, 0.0, e
+        # S is a column selection: Sᵀ M S only touches the (f_x, f_y) entries (2 M, + 2 Q_r
+        # on the diagonal)
+        r2 = self._reg2
+        h00, h01, h10, h11 = 2.0 * m00, 2.0 * m01, 2.0 * m10, 2.0 * m11
+        self._Hu_flat[self._blk_flat] = np.array((h00 + r2, h00, h01, h10, h11 + r2, h11))[
+            self._blk_sel
+        ]
+        g0, g1 = g.tolist()
+        pc = self._pc
+        self._fu[self._fxy] = [2.0 * g0] * pc + [2.0 * g1] * pc
+        # τ_c rows: Σ −[x − x_i]× u_f + u_τ = k τ_c_cmd; entries ±(x − x_i)
+        c0, c1, c2 = com.tolist()
+        vals = []
+        for x0, x1, x2 in self._positions_list:
+            r0, r1, r2_ = c0 - x0, c1 - x1, c2 - x2
+            vals += (r2_, -r1, -r2_, r0, r1, -r0)
+        self._Ceq[self._tau_rows_c, self._tau_cols_c] = vals
+        k = p.k
+        t0, t1, t2 = p.tau_c_cmd.tolist()
+        rhs = [c2 - p.e_z_cmd, k * t0, k * t1, k * t2]
+        m = self.m
+        self._hard.bu[m:] = rhs
+        self._hard.bl[m:] = rhs
+        return self._fu, self._hard.bu[m:]
 
-    def _solve_layout(self, lay: _Layout, soft: bool, fu, rhs, p: _Inputs):
+    def _solve_layout(
+        self, lay: _Layout, soft: bool, fu: FloatArray, rhs: FloatArray, p: _Inputs
+    ) -> tuple[FloatArray | None, int, int]:
+        """The one solve path of every layout: daqp (warm-started), finite check; on a
+        failure the layout's workspace is dropped (rebuilt and cold next time)."""
         n, m = self.n, self.m
         if lay.k != p.k:  # the contact rows' bounds k b (k = b²/m is constant in a run)
             lay.bu[:m] = p.k * self.b_ineq
@@ -378,13 +455,9 @@ class AnkleQp:
             lay.H[:n, :n] = self._Hu
             lay.f[:n] = fu
             lay.A[m:, :n] = self._Ceq
-        else:
-            lay.H[:] = self._Hu
-            lay.f[:] = fu
-            lay.A[m:] = self._Ceq
-        if lay is not self._check:
             lay.bu[m:] = rhs
             lay.bl[m:] = rhs
+        # the hard layout's arrays are the shared data (:meth:`_fill_common`)
         try:
             if lay.model is None:
                 lay.model = daqp.Model()
@@ -401,12 +474,39 @@ class AnkleQp:
         except Exception:  # noqa: BLE001 - a numerical failure must not crash the loop
             lay.model = None
             return None, -100, 0
-        iters = int(info.get("iterations", 0))
+        iters = int(info["iterations"])
         # a finite sum means finite entries; only an overflowing sum needs the full test
         if exitflag < 0 or not (math.isfinite(_add(y)) or np.all(np.isfinite(y))):
             lay.model = None  # rebuild (and forget the warm start) next time
             return None, exitflag, iters
-        return np.asarray(y[:n], float), exitflag, iters
+        return y[:n] if soft else y, exitflag, iters
+
+    def build(
+        self,
+        com_m: ArrayLike,
+        b_s: float,
+        mass_kg: float,
+        e_nom_xy: ArrayLike,
+        e_desired_xy: ArrayLike,
+        direction_xy: ArrayLike | None,
+        e_z_cmd_m: float,
+        tau_c_cmd_nm: ArrayLike,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int32]]:
+        """The hard layout's QP of this tick, ``(H, f, A, bu, bl, sense)`` on u = k w.
+
+        Filled in place (valid until the next build or solve); arguments as
+        :meth:`solve`. :func:`ecmp_viz.control.ankle_qp_reference.build_reference`
+        assembles the same matrices plainly.
+        """
+        p = _inputs(
+            com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm
+        )
+        self._fill_common(p)
+        lay = self._hard
+        if lay.k != p.k:
+            lay.bu[: self.m] = p.k * self.b_ineq
+            lay.k = p.k
+        return lay.H, lay.f, lay.A, lay.bu, lay.bl, lay.sense
 
     def solve(
         self,
@@ -485,7 +585,7 @@ class AnkleQp:
         ceq = self._Ceq @ u
         e_z = p.com[2] - ceq[0]
         tau = ceq[1:] / p.k
-        viol = float(max(0.0, np.max(self.A_ineq @ wrench - self.b_ineq)))
+        viol = max(0.0, float((self.A_ineq @ wrench - self.b_ineq).max()))
         status: Status = "solved" if viol <= self.violation_tol else "inaccurate"
         return AnkleQpResult(
             e_ankle_xy=e,
