@@ -146,9 +146,7 @@ def _check_vec(name: str, v: ArrayLike, size: int) -> FloatArray:
         a = a.reshape(-1)
     # a finite sum means finite entries (NaN/inf propagate); only an overflowing sum needs
     # the element-wise test
-    if a.shape[0] != size or not (
-        math.isfinite(sum(a.tolist())) or bool(np.all(np.isfinite(a)))
-    ):
+    if a.shape[0] != size or not (math.isfinite(sum(a.tolist())) or bool(np.all(np.isfinite(a)))):
         raise AnkleQpError(name, f"must be {size} finite numbers, got {np.asarray(v)!r}")
     return a
 
@@ -554,7 +552,7 @@ class AnkleQp:
             iters += it2
         snapped = False
         if u is not None and mode == "hard" and self.snap_m > 0.0:
-            gap = p.e_nom - (p.com[:2] - self.S @ u)
+            gap = p.e_nom - (p.com[:2] - self.S.dot(u))
             if 0.0 < float(np.hypot(gap[0], gap[1])) <= self.snap_m:
                 self.nominal_checks += 1
                 u_nom, _flag, it3 = self._solve_layout(self._check, False, fu, rhs, p)
@@ -581,11 +579,11 @@ class AnkleQp:
         """Residuals of a scaled solution u = k w (uses the current τ_c rows); ``nominal``:
         u is the nominal check's, e_ankle is e_nom itself (``nominal_feasible``)."""
         wrench = u / p.k
-        e = p.e_nom.copy() if nominal else p.com[:2] - self.S @ u
-        ceq = self._Ceq @ u
+        e = p.e_nom.copy() if nominal else p.com[:2] - self.S.dot(u)  # .dot: gemv of @
+        ceq = self._Ceq.dot(u)
         e_z = p.com[2] - ceq[0]
         tau = ceq[1:] / p.k
-        viol = max(0.0, float((self.A_ineq @ wrench - self.b_ineq).max()))
+        viol = max(0.0, float((self.A_ineq.dot(wrench) - self.b_ineq).max()))
         status: Status = "solved" if viol <= self.violation_tol else "inaccurate"
         return AnkleQpResult(
             e_ankle_xy=e,

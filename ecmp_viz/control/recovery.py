@@ -239,10 +239,14 @@ def commanded_ecmp_xy(
     v_ankle = vdot_ecmp(d, de_ankle, b_s)
     v_hhv = vdot_gain(d, gains.k_hhv_per_s)
     zero = np.zeros(2)
-    if float(np.linalg.norm(e_ankle - e_nom)) <= gains.nominal_tol_m:
+    gap = e_ankle - e_nom
+    # |·| as sqrt(x·x): the arithmetic of np.linalg.norm, without its overhead
+    if math.sqrt(float(gap.dot(gap))) <= gains.nominal_tol_m:
         e_cmd, de_hhv, phase = e_nom, zero, "nominal"
     elif (
-        v_ankle <= v_hhv or not gains.hhv_enabled or float(np.linalg.norm(d)) <= gains.small_error_m
+        v_ankle <= v_hhv
+        or not gains.hhv_enabled
+        or math.sqrt(float(d.dot(d))) <= gains.small_error_m
     ):
         e_cmd, de_hhv, phase = e_ankle, zero, "ankle_saturated"
     else:
@@ -254,10 +258,12 @@ def commanded_ecmp_xy(
 
 
 def _vec3(name: str, v: ArrayLike) -> FloatArray:
-    a = np.asarray(v, float).reshape(-1)
+    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, float)
+    if a.ndim != 1:
+        a = a.reshape(-1)
     # a finite sum means finite entries (NaN/inf propagate); only a sum that overflows
     # needs the element-wise test
-    if a.size != 3 or not (math.isfinite(_add(a)) or np.all(np.isfinite(a))):
+    if a.shape[0] != 3 or not (math.isfinite(sum(a.tolist())) or bool(np.all(np.isfinite(a)))):
         raise RecoveryError(name, f"must be 3 finite numbers, got {np.asarray(v)!r}")
     return a
 

@@ -189,11 +189,11 @@ class CachedProblem:
             acc = _get_drift(model, data, s.fid, _LWA).vector
             if d == 6:
                 s.jc[...] = J
-                s.bias[...] = acc + kd * (J @ v)
+                s.bias[...] = acc + kd * J.dot(v)  # ndarray.dot: the same gemv as @, less overhead
             else:
                 Jd = J[:d]
                 s.jc[...] = Jd
-                s.bias[...] = acc[:d] + kd * (Jd @ v)
+                s.bias[...] = acc[:d] + kd * Jd.dot(v)
             motion = None if motions is None else motions.get(s.frame)
             if motion is not None:  # the support moves: track its velocity/acceleration
                 v_des, a_des = motion

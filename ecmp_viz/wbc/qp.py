@@ -294,22 +294,22 @@ class WholeBodyController:
             return self._failed(int(status), prob, t2 - t1, build_time_s)
         nv = prob.nv
         a, w = x[:nv], x[nv:]
-        tau = prob.M_q @ a + h_q - prob.Jc[:, 6:].T @ w
+        tau = prob.M_q.dot(a) + h_q - prob.Jc[:, 6:].T @ w  # .dot: the gemv of @, cheaper
         wrenches = {}
         offs = 0
         for frame, d in zip(prob.frames, prob.dims, strict=True):
             wrenches[frame] = w[offs : offs + d].copy()
             offs += d
         # residuals: rows (equalities: |Ax − b|; inequalities: the violation), stationarity
-        Ax = used.A @ x
+        Ax = used.A.dot(x)
         primal = max(0.0, float(np.maximum(Ax - used.bu, used.bl - Ax).max()))
-        dual = float(np.abs(used.H @ x + used.f + used.A.T @ info["lam"]).max())
+        dual = float(np.abs(used.H.dot(x) + used.f + used.A.T.dot(info["lam"])).max())
         res = WbcResult(
             tau=np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max),  # = np.clip
             a=a,
             wrenches=wrenches,
-            f_realized=prob.S_f @ w,
-            tau_c_realized=prob.S_t @ w,
+            f_realized=prob.S_f.dot(w),
+            tau_c_realized=prob.S_t.dot(w),
             status=int(status),
             solve_time_s=t2 - t1,
             build_time_s=build_time_s,
