@@ -95,7 +95,7 @@ def load_baseline(commit: str, into: Path) -> Callable:
     try:
         runner = importlib.import_module("ecmp_viz.sim.runner")
         walking = importlib.import_module("ecmp_viz.sim.walking")
-        if not str(Path(runner.__file__)).startswith(str(into)):
+        if not str(runner.__file__).startswith(str(into)):
             raise RuntimeError(f"baseline import came from {runner.__file__}")
     finally:
         sys.path.remove(str(into))

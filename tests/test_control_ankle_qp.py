@@ -180,3 +180,28 @@ def test_warm_hot_path_and_nominal_check_agree_with_fresh_solves_and_exact_set(n
             assert not hot.nominal_feasible
             seen[False] += 1
     assert seen[True] >= 5 and seen[False] >= 1
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_hot_build_equals_the_plain_reference_matrices(name):
+    """AnkleQp.build (in place, gathers/scatters) against build_reference (the cost
+    expanded term by term, cross products column by column), matrix by matrix, to
+    1e-12 of each matrix's scale (solutions: test_hot_path_matches_cvxpy_reference)."""
+    from ecmp_viz.control.ankle_qp_reference import build_reference
+
+    qp = AnkleQp(CONFIGS[name])
+    compared = 0
+    for contacts, com, e_d, dxi, e_nom, tau, e_z in _cases(name, 12, seed=31):
+        for d in (orthogonal_direction(dxi), None):
+            hot = [a.copy() for a in qp.build(com, B, MASS, e_nom, e_d, d, e_z, tau)]
+            ref = build_reference(contacts, com, B, MASS, e_nom, e_d, d, e_z, tau)
+            for label, h, r in zip(("H", "f", "A", "bu"), hot[:4], ref[:4], strict=True):
+                scale = max(1.0, float(np.abs(r).max()))
+                dev = float(np.abs(h - r).max())
+                assert dev <= 1e-12 * scale, f"{label}: {dev:.3g}"
+            m = qp.m
+            np.testing.assert_allclose(hot[4][m:], ref[4][m:], rtol=0, atol=1e-12)
+            assert np.all(hot[4][:m] <= -1e29) and np.all(np.isinf(ref[4][:m]))
+            np.testing.assert_array_equal(hot[5], ref[5])
+            compared += 1
+    assert compared == 24

@@ -206,6 +206,7 @@ def contact_key(contacts: tuple[Contact, ...], kinds: tuple[str, ...] | None = N
         parts.append(repr((type(c).__name__, c.name)).encode())
         parts.append(np.asarray(c.position, float).tobytes())
         parts.append(np.asarray(c.R_world_contact, float).tobytes())
+        vals: tuple[object, ...]
         if isinstance(c, SurfaceContact):
             vals = (c.half_length_x, c.half_length_y, c.mu, c.f_min, c.cop_bounds)
         else:
@@ -421,7 +422,7 @@ class AnkleQp:
         self._fu[self._fxy] = [2.0 * g0] * pc + [2.0 * g1] * pc
         # τ_c rows: Σ −[x − x_i]× u_f + u_τ = k τ_c_cmd; entries ±(x − x_i)
         c0, c1, c2 = com.tolist()
-        vals = []
+        vals: list[float] = []
         for x0, x1, x2 in self._positions_list:
             r0, r1, r2_ = c0 - x0, c1 - x1, c2 - x2
             vals += (r2_, -r1, -r2_, r0, r1, -r0)

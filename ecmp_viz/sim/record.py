@@ -154,7 +154,8 @@ class Recorder:
             p, R = est["soles"][s]
             R0 = sim.sole_init[s][1]
             a[f"{s}_pos"][k], a[f"{s}_R"][k] = p, R
-            a[f"{s}_tilt"][k] = np.arccos(np.clip(R[:, 2] @ R0[:, 2], -1.0, 1.0))
+            # min/max: np.clip of a scalar, without its overhead
+            a[f"{s}_tilt"][k] = np.arccos(min(max(R[:, 2] @ R0[:, 2], -1.0), 1.0))
         if "right_hand" in est:
             a["right_hand_pos"][k] = est["right_hand"]
         a["support_pos"][k], a["support_R"][k] = est["support"]

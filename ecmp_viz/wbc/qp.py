@@ -167,8 +167,9 @@ class WholeBodyController:
         # accelerations data.a at zero joint acceleration (what forwardKinematics(q, v, 0)
         # gives, bit for bit), used by the frames' classical accelerations J̇ v
         pin.computeAllTerms(model, data, q, v)
-        M = data.M
-        self._M = np.where(self._lower, M.T, M)  # pinocchio fills the upper triangle
+        M = data.M  # pinocchio fills the upper triangle: mirror it (in place, no temporaries)
+        np.copyto(self._M, M)
+        np.copyto(self._M, M.T, where=self._lower)
         self._h = data.nle.copy()
         self.com = data.com[0].copy()
         self.com_velocity = data.vcom[0].copy()
@@ -298,7 +299,7 @@ class WholeBodyController:
         wrenches = {}
         offs = 0
         for frame, d in zip(prob.frames, prob.dims, strict=True):
-            wrenches[frame] = w[offs : offs + d].copy()
+            wrenches[frame] = w[offs : offs + d]  # views of x: daqp returns a new array
             offs += d
         # residuals: rows (equalities: |Ax − b|; inequalities: the violation), stationarity
         Ax = used.A.dot(x)
