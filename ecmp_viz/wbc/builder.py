@@ -16,6 +16,7 @@ daqp copies its inputs: the arrays may be rewritten after the solve.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -298,11 +299,19 @@ class ProblemCache:
     def __init__(self, max_lists: int = 8) -> None:
         self.max_lists = max_lists
         self._by_ids: dict[tuple[int, ...], CachedProblem] = {}
+        self._last: CachedProblem | None = None
 
     def get(self, wbc: WholeBodyController, contacts: Sequence[ContactTask]) -> CachedProblem:
         """The cached problem of ``contacts`` (built on first use)."""
         if not contacts:
             raise WbcInputError("at least one contact is required")
+        last = self._last
+        if (
+            last is not None
+            and len(contacts) == len(last.contacts)
+            and all(map(operator.is_, contacts, last.contacts))
+        ):  # the same contacts as last tick (identity, C speed)
+            return last
         key = tuple(map(id, contacts))
         lay = self._by_ids.get(key)
         if lay is None or any(a is not b for a, b in zip(lay.contacts, contacts, strict=True)):
@@ -310,4 +319,5 @@ class ProblemCache:
                 self._by_ids.pop(next(iter(self._by_ids)))
             lay = CachedProblem(wbc, tuple(contacts))
             self._by_ids[key] = lay
+        self._last = lay
         return lay
