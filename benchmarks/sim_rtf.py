@@ -49,6 +49,9 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+#: this tree's code, not an installed copy (the editable install may point elsewhere)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 from ecmp_viz.sim.runner import Simulation, scenario  # noqa: E402
 from loaders.sim_log import LiveLog, write_log  # noqa: E402
 
@@ -121,7 +124,10 @@ def compare_with_baseline(name: str, seconds: float, commit: str, rounds: int) -
                 rec = make(name).run(seconds)
                 t = rec["meta"]["timing_s"]
                 times[label].append(np.column_stack([t[p] for p in PARTS]))
+    import ecmp_viz
+
     print(f"[{name}, {seconds:g} s x {rounds} rounds, alternating] baseline = {commit}")
+    print(f"    this tree: {Path(ecmp_viz.__file__).parent}")
     med = {k: np.median(np.vstack(v), axis=0) for k, v in times.items()}
     tot = {k: float(np.median(np.vstack(v).sum(axis=1))) for k, v in times.items()}
     print(f"    {'part':9s} {'baseline':>9s} {'this tree':>10s} {'ratio':>6s}")
