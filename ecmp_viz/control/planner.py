@@ -272,10 +272,12 @@ class DcmReference:
         """Index of the segment active at ``t_s`` (clamped to the plan)."""
         t = np.asarray(t_s, float)
         j = np.searchsorted(self._tables.t_bounds, t, side="right") - 1
-        return np.clip(j, 0, len(self.plan.segments) - 1)
+        # = np.clip(j, 0, n - 1); np.clip of integers looks up np.iinfo on every call
+        return np.minimum(np.maximum(j, 0), len(self.plan.segments) - 1)
 
     def _local(self, t_s: ArrayLike) -> tuple[NDArray[np.intp], FloatArray]:
-        t = np.clip(np.asarray(t_s, float), self.t_start_s, self.t_end_s)
+        # = np.clip (same values, NaN included), without its per-call overhead
+        t = np.minimum(np.maximum(np.asarray(t_s, float), self.t_start_s), self.t_end_s)
         j = self.segment_index(t)
         return j, t - self._tables.t_bounds[j]
 
