@@ -28,6 +28,7 @@ import numpy as np
 from ecmp_viz.analysis.capture import ankle_height, at_section, margin_in_polygon
 from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.frame import GRAVITY, Frame
 from ecmp_viz.geometry.sets import (
@@ -201,12 +202,18 @@ def _poly(p: np.ndarray | None) -> np.ndarray:
 
 
 def analyze_frame(
-    inp: FrameInput, constraints: tuple[str, ...] | None = None, autopsy: bool = True
+    inp: FrameInput,
+    constraints: tuple[str, ...] | None = None,
+    autopsy: bool = True,
+    projector: CoherentProjector | None = None,
 ) -> FrameAnalysis:
     """Analyse one frame (see the module docstring).
 
     ``autopsy=False`` leaves out the limiting constraint and the capture margins
-    (the benchmark's baseline, ``benchmarks/autopsy.py``).
+    (the benchmark's baseline, ``benchmarks/autopsy.py``). ``projector``: the frames
+    of a sequence analysed in order share it, and each set replays the previous
+    frame's walk when its certificate holds (:mod:`~ecmp_viz.geometry.coherent`:
+    the same polygons to rounding, without the pivots).
 
     The per-constraint polygons are those of the ankle set (commanded e_z, τ_c)
     when the controller is logged, else of the modulated set (realised e_z, τ_c);
@@ -225,14 +232,14 @@ def analyze_frame(
     ref_frame = mod_frame
     if e_z_cmd is not None and tau_cmd is not None:
         ref_frame = fr.replace(e_z=float(e_z_cmd), tau_c=np.asarray(tau_cmd, float))
-        ref = compute_sets(ref_frame, constraints=constraints)
+        ref = compute_sets(ref_frame, constraints=constraints, projector=projector, slot="ref")
         ankle = _poly(ref.polygons["feasible"])
-        feasible = project_kinds(mod_frame, constraints).vertices
+        feasible = project_kinds(mod_frame, constraints, projector=projector, slot="mod").vertices
         recovering = None
         if ref.dcm_halfplane is not None or fr.has_dcm:
             recovering = recovering_set(feasible, ref.dcm_halfplane)
     else:
-        ref = compute_sets(mod_frame, constraints=constraints)
+        ref = compute_sets(mod_frame, constraints=constraints, projector=projector, slot="mod")
         ankle = None
         feasible = _poly(ref.polygons["feasible"])
         recovering = ref.polygons.get("recovering")
@@ -260,7 +267,8 @@ def analyze_frame(
         ankle0 = (ankle if ankle is not None else feasible) if at_rest else None
         if ankle0 is None:  # the same rows, other equalities (e_z = ground, τ_c = 0)
             P_a = at_section(P_ref, ref_frame, z_a, np.zeros(3))
-            ankle0 = project_polyhedron(ref_frame.replace(e_z=z_a, tau_c=np.zeros(3)), P_a).vertices
+            fr_a = ref_frame.replace(e_z=z_a, tau_c=np.zeros(3))
+            ankle0 = project_polyhedron(fr_a, P_a, projector=projector, slot="capture").vertices
         cap_ankle = margin_in_polygon(ankle0, xi)
         cap_mod = margin_in_polygon(feasible, xi)
     phase = (

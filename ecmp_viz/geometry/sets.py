@@ -9,13 +9,14 @@ constraint list (the *feasible* set), the DCM-error-convergence half-plane
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Hashable, Iterable
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
 from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.constraints import KINDS, normalize_kinds
 from ecmp_viz.geometry.coplanar import DEFAULT_COPLANAR, CoplanarTolerance, snap_coplanar
 from ecmp_viz.geometry.frame import Frame
@@ -130,6 +131,8 @@ def project_kinds(
     tol: float = DEFAULT_TOL,
     backend: Backend = "auto",
     coplanar: CoplanarTolerance | None = DEFAULT_COPLANAR,
+    projector: CoherentProjector | None = None,
+    slot: Hashable = None,
 ) -> ProjectedPolygon:
     """Exact horizontal eCMP set of the frame under the given constraint kinds.
 
@@ -143,10 +146,13 @@ def project_kinds(
             support-LP expansion with HiGHS.
         coplanar: near-coplanar snapping of the surface contacts (None: off), as in
             :func:`compute_sets`.
+        projector, slot: coherent projections (see :func:`project_polyhedron`).
     """
     frame, _ = snap_coplanar(frame, coplanar)
     P = build_wrench_polyhedron(frame, kinds)
-    return project_polyhedron(frame, P, box=box, tol=tol, backend=backend)
+    return project_polyhedron(
+        frame, P, box=box, tol=tol, backend=backend, projector=projector, slot=slot
+    )
 
 
 def project_polyhedron(
@@ -155,11 +161,16 @@ def project_polyhedron(
     box: float = DEFAULT_BOX,
     tol: float = DEFAULT_TOL,
     backend: Backend = "auto",
+    projector: CoherentProjector | None = None,
+    slot: Hashable = None,
 ) -> ProjectedPolygon:
     """Exact horizontal eCMP set of an already built (possibly restricted) polyhedron.
 
     ``backend="auto"`` never raises on a numeric failure (see :func:`project_auto`);
     ``"reference"`` is the bare HiGHS expansion and raises ``SolverError`` when it fails.
+    With a ``projector`` (auto backend), the walk of the same ``slot`` in the previous
+    frame is replayed when its certificate holds
+    (:mod:`~ecmp_viz.geometry.coherent`; the same polygon to rounding).
     """
     if not frame.contacts:
         return ProjectedPolygon(vertices=poly.empty(), unbounded=False)
@@ -167,6 +178,9 @@ def project_polyhedron(
         return project(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
     if backend != "auto":
         raise ValueError(f"unknown backend {backend!r}; valid: auto, reference")
+    if projector is not None:
+        key = (slot, tuple(c.name for c in frame.contacts))
+        return projector.project(key, P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box, tol)
     return project_auto(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
 
 
@@ -178,6 +192,8 @@ def compute_sets(
     box: float = DEFAULT_BOX,
     backend: Backend = "auto",
     coplanar: CoplanarTolerance | None = DEFAULT_COPLANAR,
+    projector: CoherentProjector | None = None,
+    slot: Hashable = None,
 ) -> FrameSets:
     """Every horizontal eCMP set of a frame at its (e_z, τ_c).
 
@@ -193,6 +209,8 @@ def compute_sets(
         coplanar: surface contacts within these tolerances of a common plane
             (default 1°, 1 mm) are put on it for every set of the frame
             (:func:`~ecmp_viz.geometry.coplanar.snap_coplanar`); None: off.
+        projector, slot: coherent projections of a frame sequence (exact method, auto
+            backend; see :func:`project_polyhedron`); each set is slot ``(slot, name)``.
 
     Returns:
         A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
@@ -207,7 +225,12 @@ def compute_sets(
     if method == "exact":
         full = build_wrench_polyhedron(frame, None)
         solve = lambda ks: project_polyhedron(  # noqa: E731
-            frame, full.restricted(ks), box=box, backend=backend
+            frame,
+            full.restricted(ks),
+            box=box,
+            backend=backend,
+            projector=projector,
+            slot=(slot, ks),
         )
     elif method == "qp":
         from ecmp_viz.geometry.qp import qp_polygon

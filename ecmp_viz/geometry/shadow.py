@@ -57,6 +57,10 @@ _TOL_FEAS = 1e-9
 _TOL_PIV = 1e-9
 #: Among tied rows, pivots smaller than this times the largest tied one are skipped.
 _REL_PIV = 1e-3
+#: Phase-1 ratio-test entries below this times the largest are rounding of a zero
+#: (entries of ~1e-8 arise from ~1e-9 noise in real rotations: pivoting on them is
+#: unstable).
+_REL_CAND = 1e-7
 #: A rank-1 update with a multiplier above this is followed by a refactorisation.
 _REFACTOR_GROWTH = 1e3
 #: Largest multiplier of a rank-1 update before the pivot counts as unstable.
@@ -373,6 +377,9 @@ def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
         cand = (Tq > 1e-9).nonzero()[0]
         if not len(cand):
             raise _Empty  # Farkas: g_q = Σ T_ql g_Bl with T_ql <= 0
+        big = Tq[cand] > _REL_CAND * float(np.abs(Tq).max())
+        if big.any() and not big.all():
+            cand = cand[big]  # never an emptiness verdict from dropping small entries
         lam = L[cand] @ a_neg
         np.maximum(lam, 0.0, out=lam)
         ratios = lam / Tq[cand]
@@ -388,8 +395,14 @@ def _phase1(tab: _Tableau, a: np.ndarray, max_iter: int) -> None:
     raise ShadowVertexError("phase 1 did not converge")
 
 
-def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> np.ndarray:
-    """One full turn of the objective from θ0; the images M x of the vertices, CCW."""
+def _rotate(
+    tab: _Tableau, theta0: float, max_pivots: int, bases: list[np.ndarray] | None = None
+) -> np.ndarray:
+    """One full turn of the objective from θ0; the images M x of the vertices, CCW.
+
+    ``bases``, when given, receives the basis of each recorded vertex (optimal on the
+    arc that starts at the recording; :mod:`~ecmp_viz.geometry.coherent` replays them).
+    """
     k, m = tab.k, tab.m
     W, B = tab.W, tab.B
     L0, nL1 = W[:k, m], W[:k, m + 1]  # λ(θ) = Λ₀ cos θ + Λ₁ sin θ
@@ -433,6 +446,8 @@ def _rotate(tab: _Tableau, theta0: float, max_pivots: int) -> np.ndarray:
                 p = int(ties[B[ties].argmin()])
         else:
             records.append(P.copy())  # optimal on [θ, θ + Δ]: a polygon vertex
+            if bases is not None:
+                bases.append(B.copy())
             if theta + dmin >= end:
                 break
             theta += dmin
@@ -512,20 +527,32 @@ def _shadow(
         R = _reduce(A, b, C, d, E, e0, center, box)
     except _Empty:
         return poly.empty(), 0
+    verts, pivots, _ = _walk(R, tol)
+    return verts, pivots
+
+
+def _walk(
+    R: _Reduced, tol: float, bases: list[np.ndarray] | None = None
+) -> tuple[np.ndarray, int, np.ndarray | None]:
+    """Phase 1 and the rotation on a reduced problem: (vertices CCW, pivots, raw walk).
+
+    The raw walk is the recorded vertex images ``M x`` (without m0), one per entry
+    of ``bases`` (filled when given), or None when no rotation ran.
+    """
     G, h, M = R.G, R.h, R.M
     m, k = G.shape
     if k == 0:  # a single point x = 0 (no free direction left)
         if m and np.min(h) < -_TOL_FEAS:
-            return poly.empty(), 0
-        return R.m0[None, :].copy(), 0
+            return poly.empty(), 0, None
+        return R.m0[None, :].copy(), 0, None
     a0 = np.array([np.cos(_THETA0), np.sin(_THETA0)])
     tab = _Tableau(G, h, M, _initial_basis(R, a0))
     try:
         _phase1(tab, a0, max_iter=20 * (m + k))
     except _Empty:
-        return poly.empty(), tab.pivots
-    pts = R.m0 + _rotate(tab, _THETA0, max_pivots=tab.pivots + 40 * m + 200)
-    return _ccw_clean(pts, tol), tab.pivots
+        return poly.empty(), tab.pivots, None
+    raw = _rotate(tab, _THETA0, max_pivots=tab.pivots + 40 * m + 200, bases=bases)
+    return _ccw_clean(R.m0 + raw, tol), tab.pivots, raw
 
 
 def project_fast(
@@ -590,6 +617,22 @@ def project_auto(
         return project_fast(A, b, C, d, E, e0, center, box=box, tol=tol)
     except NUMERIC_FAILURES as exc:
         reason = f"{type(exc).__name__}: {exc}"
+    return fallback_polygon(A, b, C, d, E, e0, center, box, tol, reason)
+
+
+def fallback_polygon(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    d: np.ndarray,
+    E: np.ndarray,
+    e0: np.ndarray,
+    center: np.ndarray,
+    box: float,
+    tol: float,
+    reason: str,
+) -> FastProjectedPolygon:
+    """The fallback chain's answer after the walk failed for ``reason`` (logged at DEBUG)."""
     _log.debug("shadow-vertex walk failed (%s); falling back", reason)
     r, method, failures = project_fallback(A, b, C, d, E, e0, center, box=box, tol=tol)
     why = "; ".join([reason, *failures])

@@ -1,0 +1,229 @@
+"""Exact projections of a *sequence* of frames: replay the previous frame's walk.
+
+Consecutive frames of a 1 kHz log differ by a millisecond: the polyhedron
+``P = {x : G x <= h}`` of :mod:`~ecmp_viz.geometry.shadow` (same rows, slightly
+moved) usually has the same optimal bases along the whole turn, so its polygon
+is the one of the previous frame's bases evaluated on the new data. This module
+keeps, per *slot* (one polygon of the analysis: "ankle / cop", "modulated /
+feasible", …), the bases of the last shadow-vertex walk, one per polygon vertex
+``v_j`` — the basis ``B_j`` that was optimal just before the walk left ``v_j``
+along the edge ``v_j → v_{j+1}`` — and on the next frame checks a certificate
+instead of walking:
+
+1. every ``x_j = G_{B_j}^{-1} h_{B_j}`` is primal feasible (``G x_j <= h`` to
+   ``_TOL_FEAS``), so ``conv{v_j} ⊆ F`` with ``v_j = m0 + M x_j``;
+2. the ``v_j`` turn counter-clockwise exactly once (convex, winding number 1);
+3. at the outward normal ``n_j`` of every edge ``v_j → v_{j+1}`` the duals of
+   ``B_j``, ``λ = G_{B_j}^{-T} Mᵀ n_j``, are ``>= 0`` (to an angle of
+   ``REPLAY_ANGLE_TOL``): ``v_j`` maximises ``n_j · e`` over F, so
+   ``F ⊆ {e : n_j · e <= n_j · v_j}``. The edges' half-planes of a convex
+   polygon intersect to the polygon itself, so ``F ⊆ conv{v_j}``.
+
+Both inclusions hold, so the replayed polygon is F — the same polygon the walk
+would give, up to rounding of the vertices and ``REPLAY_ANGLE_TOL`` times the
+set's diameter (≤ 2.9e-9 m inside the ±10 m box) on the supports. Any failed
+check (contacts changed, a vertex appeared or vanished, a basis went singular)
+runs the full walk (and, if that fails numerically, the fallback chain, exactly
+as :func:`~ecmp_viz.geometry.shadow.project_auto`), whose bases are kept for the
+next frame. The check costs a few batched k × k inversions, no pivot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL
+from ecmp_viz.geometry.shadow import (
+    _TOL_FEAS,
+    _THETA0,
+    _TOL_RHO,
+    NUMERIC_FAILURES,
+    FastProjectedPolygon,
+    ShadowVertexError,
+    _ccw_clean,
+    _Empty,
+    _reduce,
+    _Reduced,
+    _walk,
+    fallback_polygon,
+)
+
+#: Angle [rad] by which an edge normal may miss a basis' dual cone (rounding of the
+#: normal computed from two vertices); bounds the support error by this × diameter.
+REPLAY_ANGLE_TOL = 1e-10
+#: Edges shorter than this [m] have no reliable normal: the certificate is refused.
+REPLAY_MIN_EDGE_M = 1e-7
+_A0 = np.array([np.cos(_THETA0), np.sin(_THETA0)])
+#: Largest entry of a basis inverse accepted (as the walk's refactorisation).
+_MAX_BINV = 1e10
+
+
+@dataclass
+class ReplayStats:
+    """How the coherent projections of a sequence were answered."""
+
+    replayed: int = 0
+    walked: int = 0
+    fell_back: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.replayed + self.walked + self.fell_back
+
+
+@dataclass
+class _Memo:
+    shape: tuple[int, int]
+    bases: np.ndarray  # (K, k) row indices into G, one per vertex, CCW
+
+
+def _memo_from_walk(
+    raw: np.ndarray, bases: list[np.ndarray], shape: tuple[int, int]
+) -> _Memo | None:
+    """One basis per distinct vertex of a walk: the last one recorded at it.
+
+    The walk records a vertex once per basis optimal on a sub-arc of its normal cone
+    (degenerate pivots); the last of such a run is optimal up to the angle where the
+    walk leaves along the next edge. The run at the start vertex wraps around: the
+    records at its end (before θ0 + 2π) are dropped.
+    """
+    if len(raw) < 3:
+        return None
+    scale = 1e-12 * (1.0 + float(np.abs(raw).max()))
+    same_next = np.abs(np.diff(raw, axis=0)).max(axis=1) <= scale  # record i == i + 1
+    n = len(raw)
+    end = n
+    while end > 1 and np.abs(raw[end - 1] - raw[0]).max() <= scale:
+        end -= 1  # closing records: the first vertex again
+    keep = [i for i in range(end) if i == end - 1 or not same_next[i]]
+    if len(keep) < 3:
+        return None
+    return _Memo(shape=shape, bases=np.array([bases[i] for i in keep], dtype=np.intp))
+
+
+def _replay(R: _Reduced, memo: _Memo) -> np.ndarray | None:
+    """The certified vertex images ``M x_j`` (without m0) of the memo's bases, or None."""
+    G, h, M = R.G, R.h, R.M
+    Bs = memo.bases
+    GB = G[Bs]  # (K, k, k)
+    try:
+        Binv = np.linalg.inv(GB)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(Binv)) or np.abs(Binv).max() > _MAX_BINV:
+        return None
+    x = np.einsum("kij,kj->ki", Binv, h[Bs])  # (K, k)
+    slack = h[None, :] - x @ G.T
+    if slack.min() < -_TOL_FEAS:
+        return None
+    pts = x @ M.T  # (K, 2)
+    edge = np.roll(pts, -1, axis=0) - pts
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    if length.min() <= REPLAY_MIN_EDGE_M:
+        return None
+    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]  # outward (CCW)
+    ang = np.arctan2(normal[:, 1], normal[:, 0])
+    turn = np.remainder(np.roll(ang, -1) - ang, 2.0 * np.pi)
+    if turn.max() >= np.pi or abs(turn.sum() - 2.0 * np.pi) > 1e-6:
+        return None  # not convex, or winds more than once
+    Lam = np.einsum("kji,jc->kic", Binv, M.T)  # G_B^{-T} Mᵀ: (K, k, 2)
+    lam = np.einsum("kic,kc->ki", Lam, normal)
+    rho = np.hypot(Lam[..., 0], Lam[..., 1])
+    live = rho > _TOL_RHO
+    if np.any(live & (lam < -REPLAY_ANGLE_TOL * rho)):
+        return None
+    # Start where the walk starts: the vertex optimal at θ0 (same output order).
+    return np.roll(pts, -int(np.argmax(pts @ _A0)), axis=0)
+
+
+@dataclass
+class CoherentProjector:
+    """Exact projections that reuse each slot's previous walk (module docstring).
+
+    One instance per sequence of frames analysed in order (e.g. one worker's segment);
+    ``project(slot, ...)`` has the contract of
+    :func:`~ecmp_viz.geometry.shadow.project_auto`. Not thread-safe.
+    """
+
+    stats: ReplayStats = field(default_factory=ReplayStats)
+    _memo: dict[Hashable, _Memo] = field(default_factory=dict)
+
+    def project(
+        self,
+        slot: Hashable,
+        A: np.ndarray,
+        b: np.ndarray,
+        C: np.ndarray,
+        d: np.ndarray,
+        E: np.ndarray,
+        e0: np.ndarray,
+        center: np.ndarray,
+        box: float = DEFAULT_BOX,
+        tol: float = DEFAULT_TOL,
+    ) -> FastProjectedPolygon:
+        center = np.asarray(center, dtype=float)
+        try:
+            verts, pivots, replayed = self._shadow(slot, A, b, C, d, E, e0, center, box, tol)
+            if not np.all(np.isfinite(verts)):
+                raise ShadowVertexError("non-finite vertex")
+        except NUMERIC_FAILURES as exc:
+            self._memo.pop(slot, None)
+            self.stats.fell_back += 1
+            reason = f"{type(exc).__name__}: {exc}"
+            return fallback_polygon(A, b, C, d, E, e0, center, box, tol, reason)
+        if replayed:
+            self.stats.replayed += 1
+        else:
+            self.stats.walked += 1
+        unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
+        return FastProjectedPolygon(
+            vertices=verts, unbounded=unbounded, lp_count=0, method="shadow", pivots=pivots
+        )
+
+    def _shadow(
+        self,
+        slot: Hashable,
+        A: np.ndarray,
+        b: np.ndarray,
+        C: np.ndarray,
+        d: np.ndarray,
+        E: np.ndarray,
+        e0: np.ndarray,
+        center: np.ndarray,
+        box: float,
+        tol: float,
+    ) -> tuple[np.ndarray, int, bool]:
+        try:
+            R = _reduce(
+                np.asarray(A, float),
+                np.asarray(b, float),
+                np.asarray(C, float),
+                np.asarray(d, float),
+                np.asarray(E, float),
+                np.asarray(e0, float),
+                center,
+                float(box),
+            )
+        except _Empty:
+            self._memo.pop(slot, None)
+            return poly.empty(), 0, False
+        memo = self._memo.get(slot)
+        if memo is not None and memo.shape == R.G.shape and R.G.shape[1] > 0:
+            pts = _replay(R, memo)
+            if pts is not None:
+                try:
+                    return _ccw_clean(R.m0 + pts, float(tol)), 0, True
+                except ShadowVertexError:
+                    pass  # the walk decides
+        bases: list[np.ndarray] = []
+        verts, pivots, raw = _walk(R, float(tol), bases)
+        new = None if raw is None else _memo_from_walk(raw, bases, R.G.shape)
+        if new is None:
+            self._memo.pop(slot, None)
+        else:
+            self._memo[slot] = new
+        return verts, pivots, False
