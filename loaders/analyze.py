@@ -34,6 +34,7 @@ from ecmp_viz.analysis.frame_analysis import (
 from ecmp_viz.analysis.report import render_report
 from ecmp_viz.analysis.summary import Series, SupportSeries, summarize
 from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.scenario import scenario_from_dict
 from loaders.errors import LoaderError, LogFormatError, LogWarning
@@ -100,24 +101,48 @@ class _Task:
     path: str
     indices: tuple[int, ...]
     autopsy: bool = True
+    coherent: bool = True
+    n_frames: int = -1  # frames of the log as the parent indexed it (-1: unknown)
+
+
+def _open_for_task(task: _Task) -> LogReader:
+    """The log, opened lazily (message indexes only) when that indexes the same frames."""
+    if task.n_frames >= 0:
+        log = LogReader(task.path, lazy=True)
+        if log.lazy and len(log) == task.n_frames:
+            return log
+        log.close()
+    return LogReader(task.path)
 
 
 def _run_task(task: _Task) -> tuple[list[FrameAnalysis], list[str]]:
-    """Worker: analyse the given frames of one log (opens the log itself)."""
+    """Worker: analyse the given frames of one log (opens the log itself).
+
+    With ``task.coherent`` the frames share one
+    :class:`~ecmp_viz.geometry.coherent.CoherentProjector` (each set replays the
+    previous frame's walk when its certificate holds: the same sets to rounding).
+    """
     out, errors = [], []
+    projector = CoherentProjector() if task.coherent else None
     with _warnings.catch_warnings():
         _warnings.simplefilter("ignore", LogWarning)
-        with LogReader(task.path) as log:
+        with _open_for_task(task) as log:
+            last: tuple[int, set[str]] | None = None  # (index, active contacts) read last
             for i in task.indices:
-                lf = log.frame(i)
-                if not lf.is_finite:
-                    continue
-                prev = None
-                if i > 0:
-                    prev = {c.name for c in log.frame(i - 1).contacts if c.active}
                 try:
+                    lf = log.frame(i)
+                    names = {c.name for c in lf.contacts if c.active}
+                    prev = None
+                    if i > 0:
+                        if last is not None and last[0] == i - 1:
+                            prev = last[1]
+                        else:
+                            prev = {c.name for c in log.frame(i - 1).contacts if c.active}
+                    last = (i, names)
+                    if not lf.is_finite:
+                        continue
                     inp = frame_input(lf, log.meta, task.path, prev)
-                    out.append(analyze_frame(inp, autopsy=task.autopsy))
+                    out.append(analyze_frame(inp, autopsy=task.autopsy, projector=projector))
                 except EcmpVizError as exc:
                     errors.append(" ".join(str(exc).split()))
     return out, errors
@@ -457,6 +482,7 @@ def analyze_log(
     map_segments: SegmentMap | None = None,
     segment_frames: int = SEGMENT_FRAMES,
     autopsy: bool = True,
+    coherent: bool = True,
 ) -> dict[str, Any]:
     """Analyse one log; write summary.json, analysis.mcap and report.html into out_dir.
 
@@ -471,6 +497,9 @@ def analyze_log(
         segment_frames: analysed frames per segment task.
         autopsy: compute the fall autopsy (contact states and events, capture margins,
             limiting constraint, summary "autopsy"); False is the benchmark baseline.
+        coherent: consecutive frames of a task replay each other's set computations
+            (:mod:`ecmp_viz.geometry.coherent`; same results to rounding); False: every
+            frame from scratch (the baseline of ``benchmarks/analyze.py``).
 
     Returns:
         The summary dict.
@@ -494,8 +523,13 @@ def analyze_log(
     picked = tuple(finite[::step])
     frame_dt = step * dt
     seg = max(1, int(segment_frames))
+    if coherent and map_segments is None and workers > 1:
+        # longer runs of consecutive frames per task (each task walks its first frame),
+        # still 4 tasks per worker to balance the load
+        seg = max(seg, math.ceil(len(picked) / (4 * workers)))
     chunks = [picked[i : i + seg] for i in range(0, len(picked), seg)]
-    tasks = [_Task(src, c, autopsy) for c in chunks]
+    lazy_n = n if not warn else -1  # workers may open lazily: the same frames as here
+    tasks = [_Task(src, c, autopsy, coherent, lazy_n) for c in chunks]
     results: list[FrameAnalysis] = []
     errors: list[str] = []
     if map_segments is not None:

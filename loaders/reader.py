@@ -91,9 +91,15 @@ class LogReader:
         LogFormatError: anything else that makes the file unreadable.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(
+        self, path: str | Path, lazy: bool = False, cache_chunks: int = _CACHE_CHUNKS
+    ) -> None:
         self.path = Path(path)
         self.warnings: list[str] = []
+        self._lazy_wanted = lazy
+        self._cache_size = max(1, int(cache_chunks))
+        self.lazy = False
+        self._bad_chunks: dict[int, str] = {}
         self._f = open(self.path, "rb")  # noqa: SIM115 - closed in close()
         try:
             self._open()
@@ -111,11 +117,16 @@ class LogReader:
         self._topic_ids: dict[str, int] = {}
         if not layout.chunks:
             self._fail_no_chunks(layout)
-        # every chunk once: CRC, codec and records checked, message times indexed
         self._chunks: list[mx.ChunkInfo] = []
         index: list[dict[int, np.ndarray]] = []
         bad: list[tuple[mx.ChunkInfo, str]] = []
-        for c in layout.chunks:
+        if self._lazy_wanted:
+            index = self._lazy_index(layout)
+            self.lazy = bool(index)
+            if self.lazy:
+                self._chunks = list(layout.chunks)
+        # eager: every chunk once: CRC, codec and records checked, message times indexed
+        for c in [] if self.lazy else layout.chunks:
             try:
                 mi = self._index_chunk(c)
             except LogFormatError as e:
@@ -182,6 +193,17 @@ class LogReader:
                 f"{dropped} frames lack a per-tick message and were dropped; "
                 f"{len(self)} frames kept",
             )
+
+    def _lazy_index(self, layout: mx.McapLayout) -> list[dict[int, np.ndarray]]:
+        """Per chunk, its message times from the message index blocks; [] if unusable.
+
+        Lazy opening needs an intact summary (its CRC checked by ``scan_layout``) and a
+        well-formed message index after every chunk; otherwise the reader opens eagerly.
+        """
+        if not layout.from_summary or any(c.mi_offset < 0 for c in layout.chunks):
+            return []
+        index = [mx.read_message_index(self._f, c) for c in layout.chunks]
+        return index if all(index) else []
 
     def _warn_damage(
         self, bad: list[tuple[mx.ChunkInfo, str]], layout: mx.McapLayout, state_id: int
@@ -301,14 +323,28 @@ class LogReader:
         if hit is not None:
             self._cache.move_to_end(ci)
             return hit
-        data = mx.read_chunk(self._f, self._chunks[ci], self.path)
-        out: dict[int, dict[int, bytes]] = {}
-        for op, off, length in mx.iter_chunk_records(data):
-            if op == mx.OP_MESSAGE:
-                ch, t = mx.message_head(data, off)
-                out.setdefault(t, {})[ch] = data[off + mx.MESSAGE_DATA_OFFSET : off + length]
+        if ci in self._bad_chunks:
+            raise LogFormatError(self.path, self._bad_chunks[ci])
+        try:
+            data = mx.read_chunk(self._f, self._chunks[ci], self.path)  # CRC checked here
+            out: dict[int, dict[int, bytes]] = {}
+            for op, off, length in mx.iter_chunk_records(data):
+                if op == mx.OP_MESSAGE:
+                    if length < mx.MESSAGE_DATA_OFFSET:
+                        raise LogFormatError(
+                            self.path, f"chunk at {self._chunks[ci].offset}: short message record"
+                        )
+                    ch, t = mx.message_head(data, off)
+                    out.setdefault(t, {})[ch] = data[off + mx.MESSAGE_DATA_OFFSET : off + length]
+        except LogFormatError as e:
+            if not self.lazy:
+                raise
+            # lazy: the damage is found now; this chunk's frames fail, the others read
+            self._bad_chunks[ci] = e.what
+            self._warn(LogDamagedWarning, f"damaged chunk skipped ({e.what}); its frames fail")
+            raise
         self._cache[ci] = out
-        while len(self._cache) > _CACHE_CHUNKS:
+        while len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
         return out
 
@@ -318,7 +354,10 @@ class LogReader:
         chunks = self._pair_c[self._lo[i] : self._hi[i]]
         first = int(chunks[0])
         if chunks[-1] == first and (chunks == first).all():
-            return self._decoded(first)[t]
+            hit = self._decoded(first).get(t)
+            if hit is None:  # lazy: the (unprotected) message index named a missing time
+                raise LogFormatError(self.path, f"frame {i}: no message at log_time_ns={t}")
+            return hit
         by_ch: dict[int, bytes] = {}
         for ci in sorted(set(chunks.tolist())):
             by_ch.update(self._decoded(ci).get(t, {}))

@@ -30,14 +30,18 @@ from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.constraints import KINDS
+from ecmp_viz.geometry.coplanar import DEFAULT_COPLANAR, snap_coplanar
 from ecmp_viz.geometry.frame import GRAVITY, Frame
 from ecmp_viz.geometry.sets import (
     compute_sets,
-    project_kinds,
     project_polyhedron,
     recovering_set,
 )
-from ecmp_viz.geometry.wrench import build_wrench_polyhedron, com_wrench_matrix
+from ecmp_viz.geometry.wrench import (
+    WrenchPolyhedron,
+    build_wrench_polyhedron,
+    com_wrench_matrix,
+)
 
 #: |τ_c| above which an un-instrumented log is said to use the hip strategy [N·m].
 HIP_TORQUE_NM = 5.0
@@ -230,16 +234,33 @@ def analyze_frame(
     ankle: np.ndarray | None
     recovering: np.ndarray | None
     ref_frame = mod_frame
+    P_ref_full: WrenchPolyhedron | None = None
     if e_z_cmd is not None and tau_cmd is not None:
         ref_frame = fr.replace(e_z=float(e_z_cmd), tau_c=np.asarray(tau_cmd, float))
-        ref = compute_sets(ref_frame, constraints=constraints, projector=projector, slot="ref")
+        # One polyhedron for both sections (only d of eqs. 58-59 differs), built on the
+        # snapped contacts as compute_sets and project_kinds would build it.
+        ref_s, snapped = snap_coplanar(ref_frame, DEFAULT_COPLANAR)
+        full = build_wrench_polyhedron(ref_s)
+        ref = compute_sets(
+            ref_frame, constraints=constraints, projector=projector, slot="ref", polyhedron=full
+        )
         ankle = _poly(ref.polygons["feasible"])
-        feasible = project_kinds(mod_frame, constraints, projector=projector, slot="mod").vertices
+        mod_s = mod_frame.replace(contacts=ref_s.contacts) if snapped else mod_frame
+        P_mod = at_section(full, mod_s, e_z_mod, tau_mod).restricted(constraints)
+        feasible = project_polyhedron(mod_s, P_mod, projector=projector, slot="mod").vertices
+        if not snapped:
+            P_ref_full = full
         recovering = None
         if ref.dcm_halfplane is not None or fr.has_dcm:
             recovering = recovering_set(feasible, ref.dcm_halfplane)
     else:
-        ref = compute_sets(mod_frame, constraints=constraints, projector=projector, slot="mod")
+        mod_s, snapped = snap_coplanar(mod_frame, DEFAULT_COPLANAR)
+        full = build_wrench_polyhedron(mod_s)
+        ref = compute_sets(
+            mod_frame, constraints=constraints, projector=projector, slot="mod", polyhedron=full
+        )
+        if not snapped:
+            P_ref_full = full
         ankle = None
         feasible = _poly(ref.polygons["feasible"])
         recovering = ref.polygons.get("recovering")
@@ -250,7 +271,13 @@ def analyze_frame(
         in_feasible = bool(dist <= INSIDE_TOL_M)
     probe = _probe(inp, e_real)
     lim = Limiting()
-    P_ref = build_wrench_polyhedron(ref_frame, constraints) if autopsy and fr.contacts else None
+    P_ref = None
+    if autopsy and fr.contacts:  # unsnapped (as the limiting LP has always used)
+        P_ref = (
+            P_ref_full.restricted(constraints)
+            if P_ref_full is not None
+            else build_wrench_polyhedron(ref_frame, constraints)
+        )
     if P_ref is not None and probe is not None:
         lim = limiting_constraint(
             ref_frame,

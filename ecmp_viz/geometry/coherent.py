@@ -38,13 +38,14 @@ import numpy as np
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL
 from ecmp_viz.geometry.shadow import (
-    _TOL_FEAS,
     _THETA0,
+    _TOL_FEAS,
     _TOL_RHO,
     NUMERIC_FAILURES,
     FastProjectedPolygon,
     ShadowVertexError,
     _ccw_clean,
+    _eliminate,
     _Empty,
     _reduce,
     _Reduced,
@@ -151,6 +152,19 @@ class CoherentProjector:
 
     stats: ReplayStats = field(default_factory=ReplayStats)
     _memo: dict[Hashable, _Memo] = field(default_factory=dict)
+    _elim: tuple[np.ndarray, np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None = None
+
+    def _eliminate(
+        self, C: np.ndarray, d: np.ndarray, scale: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`~ecmp_viz.geometry.shadow._eliminate`, reused while C and d are the same
+        arrays (the sets of one frame share them: ``WrenchPolyhedron.restricted``)."""
+        e = self._elim
+        if e is not None and e[0] is C and e[1] is d and e[2] == scale:
+            return e[3]
+        out = _eliminate(C, d, scale)
+        self._elim = (C, d, scale, out)
+        return out
 
     def project(
         self,
@@ -207,6 +221,7 @@ class CoherentProjector:
                 np.asarray(e0, float),
                 center,
                 float(box),
+                self._eliminate,
             )
         except _Empty:
             self._memo.pop(slot, None)

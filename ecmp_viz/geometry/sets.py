@@ -194,6 +194,7 @@ def compute_sets(
     coplanar: CoplanarTolerance | None = DEFAULT_COPLANAR,
     projector: CoherentProjector | None = None,
     slot: Hashable = None,
+    polyhedron: WrenchPolyhedron | None = None,
 ) -> FrameSets:
     """Every horizontal eCMP set of a frame at its (e_z, τ_c).
 
@@ -211,6 +212,8 @@ def compute_sets(
             (:func:`~ecmp_viz.geometry.coplanar.snap_coplanar`); None: off.
         projector, slot: coherent projections of a frame sequence (exact method, auto
             backend; see :func:`project_polyhedron`); each set is slot ``(slot, name)``.
+        polyhedron: ``build_wrench_polyhedron`` of the frame after snapping (all
+            kinds), when the caller has it already (exact method).
 
     Returns:
         A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
@@ -223,7 +226,7 @@ def compute_sets(
     kinds = normalize_kinds(constraints)
     frame, snapped = snap_coplanar(frame, coplanar)
     if method == "exact":
-        full = build_wrench_polyhedron(frame, None)
+        full = build_wrench_polyhedron(frame, None) if polyhedron is None else polyhedron
         solve = lambda ks: project_polyhedron(  # noqa: E731
             frame,
             full.restricted(ks),

@@ -37,6 +37,7 @@ rank-1 update per pivot (numpy only, no compiled code). Vertices closer than
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +128,25 @@ class _Empty(Exception):
     """The polyhedron is empty (raised inside the reduction and phase 1)."""
 
 
+def _eliminate(C: np.ndarray, d: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """(u_p, N): ``C (scale u) = d`` ⇔ ``u = u_p + N y`` (SVD; N orthonormal); raises _Empty."""
+    n = C.shape[1]
+    if not C.shape[0]:
+        return np.zeros(n), np.eye(n)
+    Cs = C * scale
+    U, S, Vt, info = _gesdd(Cs, full_matrices=1)
+    if info:
+        raise ShadowVertexError("SVD of the equalities failed")
+    r = int(np.count_nonzero(S > 1e-11 * S[0])) if S.size and S[0] > 0 else 0
+    u_p = Vt[:r].T @ ((U[:, :r].T @ d) / S[:r])
+    if np.linalg.norm(Cs @ u_p - d) > 1e-9 * (1.0 + np.linalg.norm(d)):
+        raise _Empty
+    return u_p, Vt[r:].T
+
+
+Eliminate = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
+
+
 def _reduce(
     A: np.ndarray,
     b: np.ndarray,
@@ -136,6 +156,7 @@ def _reduce(
     e0: np.ndarray,
     center: np.ndarray,
     box: float,
+    eliminate: Eliminate = _eliminate,
 ) -> _Reduced:
     n = E.shape[1]
     nE = float(np.abs(E).max()) if E.size else 0.0
@@ -150,19 +171,7 @@ def _reduce(
         return _Reduced(
             G=z0, h=np.zeros(0), M=np.zeros((2, 0)), m0=e0.copy(), box_rows=-np.ones(4, int)
         )
-    if C.shape[0]:
-        Cs = C * scale
-        U, S, Vt, info = _gesdd(Cs, full_matrices=1)
-        if info:
-            raise ShadowVertexError("SVD of the equalities failed")
-        r = int(np.count_nonzero(S > 1e-11 * S[0])) if S.size and S[0] > 0 else 0
-        u_p = Vt[:r].T @ ((U[:, :r].T @ d) / S[:r])
-        if np.linalg.norm(Cs @ u_p - d) > 1e-9 * (1.0 + np.linalg.norm(d)):
-            raise _Empty
-        N = Vt[r:].T
-    else:
-        u_p = np.zeros(n)
-        N = np.eye(n)
+    u_p, N = eliminate(C, d, scale)
     As = A * scale
     M = Es @ N
     m0 = e0 + Es @ u_p
