@@ -1,0 +1,179 @@
+"""The coherent path (replayed walks, geometry/coherent.py) against frame-by-frame sets.
+
+Every set of every frame is computed twice: by a :class:`CoherentProjector` fed the
+frames in order (replaying the previous frame's bases under its certificate) and
+from scratch (the shadow walk or its fallback chain, as before). They must agree
+to the engine's tolerance, 1e-7 m Hausdorff (the shadow walk vs the reference
+expansion, README), with the same limiting constraint and capture margins; and
+each test checks that the replay really answered most sets (else it compares
+the walk with itself).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ecmp_viz.analysis.frame_analysis import analyze_frame
+from ecmp_viz.geometry.coherent import CoherentProjector
+from ecmp_viz.geometry.polygon import hausdorff
+from ecmp_viz.geometry.sets import compute_sets
+from loaders.analyze import frame_input
+from loaders.reader import LogReader
+from tests.conftest import foot, frame, hand
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "assets" / "demo"
+TOL_M = 1e-7
+
+
+def _same_polygon(a: np.ndarray | None, b: np.ndarray | None, what: str) -> None:
+    if a is None or b is None:
+        assert a is None and b is None, what
+        return
+    if len(a) == 0 or len(b) == 0:
+        assert len(a) == len(b) == 0, what
+        return
+    assert hausdorff(a, b) <= TOL_M, what
+
+
+def _compare(old, new, where: str) -> None:
+    for k in old.per_kind:
+        _same_polygon(old.per_kind[k], new.per_kind[k], f"{where}: {k}")
+    for k in ("feasible", "ankle", "recovering"):
+        _same_polygon(getattr(old, k), getattr(new, k), f"{where}: {k}")
+    assert (old.limiting, old.limiting_info.contact) == (new.limiting, new.limiting_info.contact)
+    for k in ("capture_margin_ankle", "capture_margin_modulated", "limiting_distance"):
+        a, b = getattr(old, k), getattr(new, k)
+        assert (a is None) == (b is None), f"{where}: {k}"
+        if a is not None:
+            assert abs(a - b) <= TOL_M, f"{where}: {k}"
+    assert old.phase == new.phase and old.in_feasible == new.in_feasible
+
+
+def _inputs(path: Path, start: int, n: int) -> list:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with LogReader(path) as log:
+            stop = min(len(log), start + n)
+            return [
+                frame_input(log.frame(i), log.meta, str(path), None) for i in range(start, stop)
+            ]
+
+
+@pytest.mark.parametrize(
+    "name, start, share",
+    [
+        ("balance-push.mcap", 55, 0.5),  # during the push: hip and height strategies
+        ("walk-push.mcap", 30, 0.5),  # single/double support switches
+        ("multi-contact.mcap", 55, 0.5),  # a point contact (the hand on the bar)
+        ("roller-board-ankle.mcap", 60, 0.15),  # μ = 0.09, falling: sets change fast
+    ],
+)
+def test_demo_logs_coherent_equals_frame_by_frame(name, start, share):
+    inputs = _inputs(DEMO / name, start, 40)
+    proj = CoherentProjector()
+    for inp in inputs:
+        new = analyze_frame(inp, projector=proj)
+        old = analyze_frame(inp)
+        _compare(old, new, f"{name} t={inp.t_ns}")
+    s = proj.stats
+    assert s.total >= 5 * len(inputs)
+    # these logs are at 50-100 Hz (10-20 ms between frames): still many sets replay
+    assert s.replayed >= share * s.total, s
+
+
+@pytest.fixture(scope="module")
+def khz_log(tmp_path_factory) -> Path:
+    """0.4 s of balance-push at 1 kHz, the push (from 0.6 s) moved to 0.1 s."""
+    out = tmp_path_factory.mktemp("khz") / "bp.mcap"
+    cmd = [sys.executable, "-m", "ecmp_viz.cli", "simulate", "balance-push", "--duration", "0.4"]
+    cmd += ["--push", "102.7,180,0.5,0.1", "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    return out
+
+
+def test_1khz_log_coherent_equals_frame_by_frame(khz_log):
+    inputs = _inputs(khz_log, 100, 120)
+    proj = CoherentProjector()
+    for inp in inputs:
+        _compare(analyze_frame(inp), analyze_frame(inp, projector=proj), f"t={inp.t_ns}")
+    s = proj.stats
+    assert s.replayed >= 0.8 * s.total, s
+
+
+def _double(com, e_z, tau, yaw, tilt):
+    return frame(
+        [
+            foot("left", (0.0, 0.1, 0.0), (0.0, tilt, yaw)),
+            foot("right", (0.0, -0.1, 0.0)),
+        ],
+        com=com,
+        e_z=e_z,
+        tau_c=tau,
+        dcm=np.array([com[0] + 0.02, com[1], com[2]]),
+        dcm_desired=np.array([0.0, 0.0, com[2]]),
+    )
+
+
+steps = st.lists(
+    st.tuples(
+        st.floats(-1.0, 1.0),  # CoM x step [mm]
+        st.floats(-1.0, 1.0),  # CoM y step [mm]
+        st.floats(-5.0, 5.0),  # e_z step [mm]
+        st.floats(-1.0, 1.0),  # τ_c x, y steps [N·m]
+        st.booleans(),  # a jump (a new pose: the memo must not be trusted)
+    ),
+    min_size=5,
+    max_size=25,
+)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    steps=steps,
+    tilt=st.sampled_from([0.0, 0.21]),
+    hand_on=st.booleans(),
+    yaw=st.floats(-0.3, 0.3),
+)
+def test_random_sequences_coherent_equals_frame_by_frame(steps, tilt, hand_on, yaw):
+    com = np.array([0.0, 0.0, 0.9])
+    e_z, tau = -0.02, np.zeros(3)
+    proj = CoherentProjector()
+    for dx, dy, dz, dt, jump in steps:
+        if jump:
+            com = np.array([0.04 * dx, 0.05 * dy, 0.9])
+            tau = np.array([8.0 * dt, -8.0 * dt, 0.0])
+        com = com + np.array([dx, dy, 0.0]) * 1e-3
+        e_z += dz * 1e-3
+        tau = tau + np.array([dt, -dt, 0.0])
+        fr = _double(com, e_z, tau, yaw, tilt)
+        if hand_on:
+            fr = fr.replace(contacts=fr.contacts + (hand(),))
+        new = compute_sets(fr, projector=proj, slot="s")
+        old = compute_sets(fr)
+        assert new.unknown == old.unknown
+        for k, p in old.polygons.items():
+            _same_polygon(p, new.polygons[k], k)
+            assert new.unbounded[k] == old.unbounded[k], k
+
+
+def test_a_memo_of_another_pose_is_refused():
+    """Bases of a very different frame fail the certificate: the walk answers."""
+    proj = CoherentProjector()
+    a = _double(np.array([0.0, 0.0, 0.9]), 0.0, np.zeros(3), 0.0, 0.0)
+    b = _double(np.array([0.05, 0.05, 0.9]), -0.3, np.array([20.0, -15.0, 3.0]), 0.3, 0.21)
+    compute_sets(a, projector=proj, slot="s")
+    walked = proj.stats.walked
+    new = compute_sets(b, projector=proj, slot="s")
+    old = compute_sets(b)
+    assert proj.stats.walked > walked  # some certificates failed (and were not trusted)
+    for k, p in old.polygons.items():
+        _same_polygon(p, new.polygons[k], k)
