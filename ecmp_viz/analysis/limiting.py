@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import highspy
 import numpy as np
@@ -91,6 +92,18 @@ def _nearest_and_normal(polygon: np.ndarray, p: np.ndarray) -> tuple[np.ndarray,
     return q, edge_n  # on an edge: its outward normal (the whole edge is the support)
 
 
+def new_ipm_highs() -> Any:
+    """A silent HiGHS instance set up for :class:`SupportLP` (interior point, no crossover).
+
+    One instance may serve the LPs of many frames in turn (``passModel`` replaces the
+    model; the interior-point method has no warm start, so the answers are the same).
+    """
+    h = new_highs()
+    h.setOptionValue("solver", "ipm")
+    h.setOptionValue("run_crossover", "off")
+    return h
+
+
 class SupportLP:
     """max n·(E w) s.t. A w <= b, C w = d with HiGHS' interior point (no crossover).
 
@@ -101,7 +114,7 @@ class SupportLP:
     The model is built once; :meth:`solve` may change the right-hand side b.
     """
 
-    def __init__(self, P: WrenchPolyhedron, n: np.ndarray) -> None:
+    def __init__(self, P: WrenchPolyhedron, n: np.ndarray, highs: Any = None) -> None:
         E = P.E
         nE = float(np.abs(E).max()) if E.size else 1.0
         self.scale = 1.0 / nE if nE > 0 else 1.0  # w = scale · u
@@ -115,9 +128,7 @@ class SupportLP:
         C, d = C / en[:, None], P.d / en
         M = np.vstack([A / nu[:, None], C])
         inf = highspy.kHighsInf
-        h = new_highs()
-        h.setOptionValue("solver", "ipm")
-        h.setOptionValue("run_crossover", "off")
+        h = highs if highs is not None else new_ipm_highs()
         lp = highspy.HighsLp()
         N = E.shape[1]
         m = len(P.b)
@@ -242,6 +253,7 @@ def limiting_constraint(
     constraints: Iterable[str] | None = None,
     polygon: np.ndarray | None = None,
     polyhedron: WrenchPolyhedron | None = None,
+    highs: Any = None,
 ) -> Limiting:
     """The family and contact active at the point of F nearest ``probe_xy`` (module doc).
 
@@ -251,6 +263,7 @@ def limiting_constraint(
         constraints: the kinds in F (None: all four).
         polygon: F if already computed (saves a projection), CCW (K, 2).
         polyhedron: ``build_wrench_polyhedron(frame, constraints)`` if already built.
+        highs: a :func:`new_ipm_highs` instance to reuse (None: a new one).
 
     Returns:
         a :class:`Limiting`; all None when the frame has no contact or F is empty.
@@ -268,7 +281,7 @@ def limiting_constraint(
     q, n = _nearest_and_normal(polygon, p)
     if n is None:
         return Limiting(margin_m=margin, nearest_xy=q)
-    lp = SupportLP(P, n)
+    lp = SupportLP(P, n, highs)
     sol = lp.solve()
     if sol is None:
         return Limiting(margin_m=margin, nearest_xy=q)

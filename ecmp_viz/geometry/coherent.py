@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -117,22 +118,23 @@ def _replay(R: _Reduced, memo: _Memo) -> np.ndarray | None:
         return None
     if not np.all(np.isfinite(Binv)) or np.abs(Binv).max() > _MAX_BINV:
         return None
-    x = np.einsum("kij,kj->ki", Binv, h[Bs])  # (K, k)
+    x = (Binv @ h[Bs][:, :, None])[:, :, 0]  # (K, k)
     slack = h[None, :] - x @ G.T
     if slack.min() < -_TOL_FEAS:
         return None
     pts = x @ M.T  # (K, 2)
-    edge = np.roll(pts, -1, axis=0) - pts
+    nxt = np.arange(1, len(pts) + 1) % len(pts)
+    edge = pts[nxt] - pts
     length = np.hypot(edge[:, 0], edge[:, 1])
     if length.min() <= REPLAY_MIN_EDGE_M:
         return None
     normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]  # outward (CCW)
     ang = np.arctan2(normal[:, 1], normal[:, 0])
-    turn = np.remainder(np.roll(ang, -1) - ang, 2.0 * np.pi)
+    turn = np.remainder(ang[nxt] - ang, 2.0 * np.pi)
     if turn.max() >= np.pi or abs(turn.sum() - 2.0 * np.pi) > 1e-6:
         return None  # not convex, or winds more than once
-    Lam = np.einsum("kji,jc->kic", Binv, M.T)  # G_B^{-T} Mᵀ: (K, k, 2)
-    lam = np.einsum("kic,kc->ki", Lam, normal)
+    Lam = Binv.transpose(0, 2, 1) @ M.T  # G_B^{-T} Mᵀ: (K, k, 2)
+    lam = (Lam @ normal[:, :, None])[:, :, 0]
     rho = np.hypot(Lam[..., 0], Lam[..., 1])
     live = rho > _TOL_RHO
     if np.any(live & (lam < -REPLAY_ANGLE_TOL * rho)):
@@ -151,6 +153,9 @@ class CoherentProjector:
     """
 
     stats: ReplayStats = field(default_factory=ReplayStats)
+    #: Solver instance that the analysis of the same sequence may reuse (the limiting
+    #: LP's HiGHS: ``ecmp_viz.analysis.limiting.new_ipm_highs``); set by its user.
+    lp_solver: Any = None
     _memo: dict[Hashable, _Memo] = field(default_factory=dict)
     _elim: tuple[np.ndarray, np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None = None
 

@@ -1,0 +1,217 @@
+"""Analysis of a 1 kHz log at every frame (issue 17.1): coherent path vs frame by frame.
+
+1. **Per frame** (one process): the frames of a 1 kHz log (``--log``, else
+   ``balance-push`` simulated for ``--sim-s`` seconds at 1 kHz) are analysed with
+   every set and the autopsy (``analyze_frame``) by three paths, interleaved frame
+   by frame so the machine's load hits all alike:
+
+   - *new*: this checkout, one :class:`~ecmp_viz.geometry.coherent.CoherentProjector`
+     for the run (the previous frame's walks replayed under their certificate);
+   - *frame by frame, this checkout*: ``projector=None``;
+   - *today's path*: ``analyze_frame`` with its geometry of ``--baseline-rev``
+     (default: the merge-base with ``main``) loaded from git into this process.
+
+   Printed: median and mean CPU per frame, the ratios, and how the sets were
+   answered (replayed / walked / fell back). Reading the frames is timed apart:
+   the workers' lazy open + sequential reads vs the eager open per task and the
+   re-read of the previous frame of today's workers.
+2. **Wall time vs log duration** on ``--workers`` processes: ``analyze_log`` at
+   every frame (``rate_hz=None``) of simulated logs of ``--durations`` seconds, new
+   (coherent) vs this checkout's frame-by-frame path (``coherent=False``), and
+   the ratio of each to the log's own duration (< 1: faster than real time).
+
+    python benchmarks/analyze.py [--log LOG.mcap] [--frames 300] [--start 500]
+                                 [--durations 0.5,1,2] [--workers 2] [--no-wall]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ecmp_viz.analysis.frame_analysis import analyze_frame  # noqa: E402
+from ecmp_viz.geometry.coherent import CoherentProjector  # noqa: E402
+from loaders.analyze import _open_for_task, _Task, analyze_log, frame_input  # noqa: E402
+from loaders.reader import LogReader  # noqa: E402
+
+#: The modules of today's per-frame path, loaded from the baseline commit in this order.
+BASELINE = (
+    "geometry.projection",
+    "geometry.fallback",
+    "geometry.shadow",
+    "geometry.sets",
+    "analysis.capture",
+    "analysis.limiting",
+    "analysis.frame_analysis",
+)
+
+
+def load_baseline(rev: str):
+    """``analyze_frame`` of commit ``rev`` with its geometry (None without git)."""
+    tmp = Path(tempfile.mkdtemp(prefix="ecmp-analyze-baseline-"))
+    sources = {}
+    try:
+        for name in BASELINE:
+            path = "ecmp_viz/" + name.replace(".", "/") + ".py"
+            sources[name] = subprocess.run(
+                ["git", "-C", str(ROOT), "show", f"{rev}:{path}"],
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"no baseline ({rev}): {exc}")
+        return None
+    current = {n: sys.modules[f"ecmp_viz.{n}"] for n in BASELINE if f"ecmp_viz.{n}" in sys.modules}
+    mods = {}
+    try:
+        for name in BASELINE:
+            alias = "baseline_" + name.replace(".", "_")
+            (tmp / f"{alias}.py").write_text(sources[name])
+            spec = importlib.util.spec_from_file_location(alias, tmp / f"{alias}.py")
+            assert spec is not None and spec.loader is not None
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[alias] = mod  # dataclasses look their module up
+            spec.loader.exec_module(mod)
+            mods[name] = mod
+            sys.modules[f"ecmp_viz.{name}"] = mod  # the next old module imports this one
+    finally:
+        for n in BASELINE:
+            if n in current:
+                sys.modules[f"ecmp_viz.{n}"] = current[n]
+    return mods["analysis.frame_analysis"].analyze_frame
+
+
+def simulate(seconds: float, out: Path) -> Path:
+    cmd = [sys.executable, "-m", "ecmp_viz.cli", "simulate", "balance-push"]
+    cmd += ["--duration", f"{seconds:g}", "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    return out
+
+
+def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with LogReader(path) as log:
+            stop = min(len(log), start + frames)
+            inputs = [
+                frame_input(log.frame(i), log.meta, str(path), None) for i in range(start, stop)
+            ]
+    old = load_baseline(rev)
+    proj = CoherentProjector()
+    fns = {
+        "new (coherent)": lambda inp: analyze_frame(inp, projector=proj),
+        "frame by frame, this checkout": lambda inp: analyze_frame(inp),
+    }
+    if old is not None:
+        fns[f"today's path ({rev[:10]})"] = old
+    for f in fns.values():  # warm up (imports, HiGHS); the projector starts afresh below
+        f(inputs[0])
+    proj.__init__()  # type: ignore[misc]
+    names = list(fns)
+    cpu = {k: [] for k in names}
+    for i, inp in enumerate(inputs):
+        order = names if i % 2 == 0 else names[::-1]
+        for k in order:
+            t = time.process_time()
+            fns[k](inp)
+            cpu[k].append(time.process_time() - t)
+    base = names[-1]
+    print(f"{path.name}: frames {start}..{stop - 1} ({len(inputs)} at 1 kHz), every set + autopsy")
+    for k in names:
+        a = np.array(cpu[k]) * 1e3
+        ratio = np.mean(cpu[base]) / np.mean(cpu[k])
+        print(
+            f"  {k:<34} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
+            f"   x{ratio:5.2f} vs {base.split(' (')[0]}"
+        )
+    s = proj.stats
+    print(
+        f"  sets of the new path: {s.replayed} replayed, {s.walked} walked, "
+        f"{s.fell_back} fell back (of {s.total})"
+    )
+    read_cost(path, start, len(inputs))
+
+
+def read_cost(path: Path, start: int, frames: int) -> None:
+    """A worker task's reading: lazy open + sequential frames vs today's eager open + re-reads."""
+    idx = tuple(range(start, start + frames))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        n = len(LogReader(path))
+        rounds = []
+        for _ in range(3):
+            t = time.process_time()
+            with _open_for_task(_Task(str(path), idx, n_frames=n)) as log:
+                for i in idx:
+                    log.frame(i)
+            t_new = time.process_time() - t
+            t = time.process_time()
+            with LogReader(path) as log:
+                for i in idx:
+                    log.frame(i)
+                    log.frame(i - 1)
+            rounds.append((t_new, time.process_time() - t))
+    t_new, t_old = np.median(np.array(rounds), axis=0)
+    print(
+        f"  reading a task of {frames} frames: {t_new * 1e3:.0f} ms (lazy open) vs "
+        f"{t_old * 1e3:.0f} ms (eager open, previous frame re-read): x{t_old / t_new:.1f}"
+    )
+
+
+def wall(durations: list[float], workers: int, tmp: Path) -> None:
+    print(f"wall time of analyze_log at every frame on {workers} workers:")
+    for d in durations:
+        log = simulate(d, tmp / f"bp_{d:g}.mcap")
+        row = {}
+        for name, coherent in (("frame by frame", False), ("new", True)):
+            t = time.perf_counter()
+            analyze_log(
+                log, tmp / f"out_{d:g}_{name[:3]}", rate_hz=None, workers=workers, coherent=coherent
+            )
+            row[name] = time.perf_counter() - t
+        print(
+            f"  {d:5.2f} s log: frame by frame {row['frame by frame']:7.1f} s "
+            f"({row['frame by frame'] / d:5.2f}x its duration), new {row['new']:7.1f} s "
+            f"({row['new'] / d:5.2f}x), ratio x{row['frame by frame'] / row['new']:.2f}"
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--log", default=None, help="a 1 kHz log (default: simulate one)")
+    ap.add_argument("--sim-s", type=float, default=1.5)
+    ap.add_argument("--start", type=int, default=500)
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--baseline-rev", default=None, help="default: merge-base with main")
+    ap.add_argument("--durations", default="0.5,1,2")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-wall", action="store_true")
+    args = ap.parse_args()
+    rev = args.baseline_rev or (
+        subprocess.run(
+            ["git", "-C", str(ROOT), "merge-base", "HEAD", "main"], capture_output=True, text=True
+        ).stdout.strip()
+        or "main"
+    )
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        log = Path(args.log) if args.log else simulate(args.sim_s, tmp / "bp.mcap")
+        per_frame(log, args.start, args.frames, rev)
+        if not args.no_wall:
+            wall([float(x) for x in args.durations.split(",")], args.workers, tmp)
+
+
+if __name__ == "__main__":
+    main()
