@@ -150,6 +150,48 @@ class Clock:
         return self.index != old
 
 
+class NearestFirst:
+    """The indices 0..n-1, each once, nearest a movable cursor first (thread-safe).
+
+    :meth:`next` gives the undone index closest to the cursor (ties: the earlier one),
+    :meth:`focus` moves the cursor (a seek), :meth:`mark` records one done elsewhere.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = int(n)
+        self._done = np.zeros(self.n, dtype=bool)
+        self._left = self.n
+        self._cursor = 0
+        self._r = 0
+        self._lock = threading.Lock()
+
+    def focus(self, i: int) -> None:
+        with self._lock:
+            i = min(max(int(i), 0), max(self.n - 1, 0))
+            # everything nearer than r to the old cursor is done, so everything nearer
+            # than r - |move| to the new one is: the scan resumes there
+            self._r = max(0, self._r - abs(i - self._cursor))
+            self._cursor = i
+
+    def mark(self, i: int) -> None:
+        with self._lock:
+            if 0 <= i < self.n and not self._done[i]:
+                self._done[i] = True
+                self._left -= 1
+
+    def next(self) -> int | None:
+        with self._lock:
+            c = self._cursor
+            while self._left > 0 and self._r <= self.n:
+                for j in (c - self._r, c + self._r):
+                    if 0 <= j < self.n and not self._done[j]:
+                        self._done[j] = True
+                        self._left -= 1
+                        return j
+                self._r += 1
+            return None
+
+
 class SetsCache:
     """Sets of every frame of a sequence, computed at most once per index.
 
@@ -173,12 +215,20 @@ class SetsCache:
         self.errors: dict[int, str] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._order = NearestFirst(len(frames))
+        self._prefetch_ident: int | None = None
 
     def __len__(self) -> int:
         return len(self._sets)
 
     def get(self, i: int) -> tuple[FrameSets, float]:
-        """The sets of frame ``i`` and the seconds spent computing them now (0 if cached)."""
+        """The sets of frame ``i`` and the seconds spent computing them now (0 if cached).
+
+        A call from outside the prefetch thread moves its cursor to ``i`` (the frame
+        shown): the prefetch continues nearest to it.
+        """
+        if threading.get_ident() != self._prefetch_ident:
+            self._order.focus(i)
         f = self._frames[i]
         if f.sets is not None:
             return f.sets, 0.0
@@ -210,14 +260,20 @@ class SetsCache:
         return f"unknown: {', '.join(sorted(unknown))}" if unknown else "ok"
 
     def prefetch(self, order: Sequence[int] | None = None) -> None:
-        """Compute every missing frame's sets in a background thread (idempotent)."""
+        """Compute every missing frame's sets in a background thread (idempotent).
+
+        ``order``: the frames in this order; None: nearest the cursor (the frame last
+        asked for with :meth:`get`) first, following it when it moves.
+        """
         if self._thread is not None:
             return
-        idx = list(range(len(self._frames))) if order is None else list(order)
+        fixed = None if order is None else iter(list(order))
 
         def run() -> None:
-            for i in idx:
-                if self._stop.is_set():
+            self._prefetch_ident = threading.get_ident()
+            while True:
+                i = next(fixed, None) if fixed is not None else self._order.next()
+                if i is None or self._stop.is_set():
                     return
                 try:
                     self.get(i)

@@ -11,18 +11,21 @@ DCM; what the log says about its robot model is kept in :class:`LogModel`.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
 from ecmp_viz.analysis.events import Event
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.scenario import scenario_from_dict
-from server.autopsy_data import Tracks, frame_autopsy_info, playback_autopsy
-from server.playback import PlaybackFrame
+from loaders.errors import LoaderError
+from server.autopsy_data import Tracks, capture_margin_ankle, frame_autopsy_info, playback_autopsy
+from server.playback import NearestFirst, PlaybackFrame
 
 #: Default playback rate of a log [Hz].
 DEFAULT_RATE_HZ = 50.0
@@ -123,6 +126,71 @@ def touchdown_markers(step: object) -> dict[str, np.ndarray]:
     return out
 
 
+def playback_picks(
+    times: np.ndarray, rate_hz: float, times_ns: Sequence[int] | None = None
+) -> np.ndarray:
+    """Log indices played: the frames at ``times_ns``, else on a ``rate_hz`` grid, else all."""
+    t0 = int(times[0]) if len(times) else 0
+    if times_ns is not None:
+        want = np.asarray(list(times_ns), dtype=np.int64)
+        i = np.searchsorted(times, want).clip(0, max(len(times) - 1, 0))
+        return np.unique(i[times[i] == want]) if len(times) else np.zeros(0, int)
+    if rate_hz > 0 and len(times) > 1:
+        grid = np.arange(t0, int(times[-1]) + 1, int(1e9 / rate_hz))
+        return np.unique(np.searchsorted(times, grid, side="left").clip(0, len(times) - 1))
+    return np.arange(len(times))
+
+
+def playback_frame(
+    f: Any, meta: Any, source: str, t0: int, autopsy: bool
+) -> PlaybackFrame | Unusable:
+    """One log frame (``loaders.frames.Frame``) as a playback frame, or why it is unusable.
+
+    ``autopsy``: compute its capture margin now (else only the wrenches are kept).
+    """
+    t_s = (f.log_time_ns - t0) * 1e-9
+    if not f.is_finite:
+        bad = ", ".join(f.nonfinite_fields)
+        return Unusable(f.index, t_s, f"NaN or infinite: {bad}")
+    try:
+        sc = scenario_from_dict(f.scenario_dict(meta), source=source, where=f"frame {f.index}")
+    except EcmpVizError as exc:  # a bad frame is listed, not fatal
+        return Unusable(f.index, t_s, " ".join(str(exc).split()))
+    markers: dict[str, np.ndarray] = {}
+    phase = ""
+    ctl = f.controller
+    if ctl is not None:
+        phase = ctl.phase
+        z = float(ctl.e_z_cmd_m)
+        for key, xy in (
+            ("ecmp_nominal", ctl.ecmp_nominal_xy_m),
+            ("ecmp_ankle", ctl.ecmp_ankle_xy_m),
+            ("ecmp_cmd", ctl.ecmp_cmd_xy_m),
+        ):
+            markers[key] = np.array([xy[0], xy[1], z])
+        markers.update(touchdown_markers(ctl.step))
+    push = None
+    if f.disturbance is not None and np.linalg.norm(f.disturbance.force_N) > 0:
+        push = (f.disturbance.point_m, f.disturbance.force_N)
+    st = f.state
+    joints = dict(zip(meta.joint_names, (float(q) for q in st.joint_positions)))
+    active = [c for c in f.contacts if c.active]
+    wrenches = tuple(
+        None if c.wrench_N_Nm is None else np.asarray(c.wrench_N_Nm, float) for c in active
+    )
+    return PlaybackFrame(
+        t_s=t_s,
+        scenario=sc,
+        phase=phase,
+        base_position=st.base_position_m,
+        base_wxyz=st.base_quat_wxyz,
+        joints=joints,
+        markers=markers,
+        push=push,
+        info=frame_autopsy_info(sc, wrenches, compute=autopsy),
+    )
+
+
 def frames_from_log(
     path: str | Path,
     rate_hz: float = DEFAULT_RATE_HZ,
@@ -153,66 +221,16 @@ def frames_from_log(
         meta = log.meta
         times = log.times_ns
         t0 = int(times[0]) if len(times) else 0
-        if times_ns is not None:
-            want = np.asarray(list(times_ns), dtype=np.int64)
-            i = np.searchsorted(times, want).clip(0, max(len(times) - 1, 0))
-            picks = np.unique(i[times[i] == want]) if len(times) else np.zeros(0, int)
-        elif rate_hz > 0 and len(times) > 1:
-            grid = np.arange(t0, int(times[-1]) + 1, int(1e9 / rate_hz))
-            picks = np.unique(np.searchsorted(times, grid, side="left").clip(0, len(times) - 1))
-        else:
-            picks = np.arange(len(times))
+        picks = playback_picks(times, rate_hz, times_ns)
         for i in picks:
             f = log.frame(int(i))
-            t_s = (f.log_time_ns - t0) * 1e-9
-            if not f.is_finite:
-                bad = ", ".join(f.nonfinite_fields)
-                unusable.append(Unusable(f.index, t_s, f"NaN or infinite: {bad}"))
+            pf = playback_frame(f, meta, Path(path).name, t0, autopsy)
+            if isinstance(pf, Unusable):
+                unusable.append(pf)
                 continue
-            try:
-                sc = scenario_from_dict(
-                    f.scenario_dict(meta), source=Path(path).name, where=f"frame {f.index}"
-                )
-            except EcmpVizError as exc:  # a bad frame is listed, not fatal
-                unusable.append(Unusable(f.index, t_s, " ".join(str(exc).split())))
-                continue
-            markers: dict[str, np.ndarray] = {}
-            phase = ""
-            ctl = f.controller
-            if ctl is not None:
-                phase = ctl.phase
-                z = float(ctl.e_z_cmd_m)
-                for key, xy in (
-                    ("ecmp_nominal", ctl.ecmp_nominal_xy_m),
-                    ("ecmp_ankle", ctl.ecmp_ankle_xy_m),
-                    ("ecmp_cmd", ctl.ecmp_cmd_xy_m),
-                ):
-                    markers[key] = np.array([xy[0], xy[1], z])
-                markers.update(touchdown_markers(ctl.step))
-            push = None
-            if f.disturbance is not None and np.linalg.norm(f.disturbance.force_N) > 0:
-                push = (f.disturbance.point_m, f.disturbance.force_N)
-            st = f.state
-            joints = dict(zip(meta.joint_names, (float(q) for q in st.joint_positions)))
-            active = [c for c in f.contacts if c.active]
-            wrenches = tuple(
-                None if c.wrench_N_Nm is None else np.asarray(c.wrench_N_Nm, float) for c in active
-            )
-            frames.append(
-                PlaybackFrame(
-                    t_s=t_s,
-                    scenario=sc,
-                    phase=phase,
-                    base_position=st.base_position_m,
-                    base_wxyz=st.base_quat_wxyz,
-                    joints=joints,
-                    markers=markers,
-                    push=push,
-                    info=frame_autopsy_info(sc, wrenches, compute=autopsy),
-                )
-            )
+            frames.append(pf)
             kept.append(f.index)
-            tracks.add(f.contacts, sc)
+            tracks.add(f.contacts, pf.scenario)
         warns = list(log.warnings)
     if not frames:
         why = "; ".join(f"frame {u.index}: {u.reason}" for u in unusable[:3])
@@ -239,3 +257,137 @@ def frames_from_log(
         autopsy=verdict,
         events=events,
     )
+
+
+class LazyFrames(Sequence[PlaybackFrame]):
+    """The playback frames of a long log, built when asked for (issue 17.2).
+
+    Opening reads only the log's index (``LogReader(path, lazy=True)``: the summary's
+    message indexes, no chunk decoded); frame ``i`` decodes its chunk (CRC checked
+    then) and is kept in a bounded LRU of ``cache`` frames. A frame that cannot be
+    played is replaced by the nearest earlier playable one and listed in
+    :attr:`unusable`. The derived per-frame quantity (the capture margin of the ankle
+    set, ``info["capture_margin_ankle_m"]``) is filled in by a background thread,
+    nearest the last frame asked for first (:meth:`start_derived`); until then the
+    frame's ``info`` lacks it.
+
+    Args:
+        path: the log.
+        rate_hz: playback rate (as :func:`frames_from_log`).
+        cache: frames kept built.
+    """
+
+    def __init__(self, path: str | Path, rate_hz: float = DEFAULT_RATE_HZ, cache: int = 4096):
+        from loaders.reader import LogReader  # only when a log is opened
+
+        self.path = Path(path)
+        self._log = LogReader(path, lazy=True, cache_chunks=8)
+        self.meta = self._log.meta
+        self.warnings = self._log.warnings
+        times = self._log.times_ns
+        self._t0 = int(times[0]) if len(times) else 0
+        self.log_indices = playback_picks(times, rate_hz)
+        self.times_s = (times[self.log_indices] - self._t0) * 1e-9
+        self._cache: OrderedDict[int, PlaybackFrame] = OrderedDict()
+        self._size = max(16, int(cache))
+        self._lock = threading.RLock()  # the reader is not thread-safe
+        self.unusable: dict[int, Unusable] = {}
+        self._margin = np.full(len(self.log_indices), np.nan)
+        self._has_margin = np.zeros(len(self.log_indices), dtype=bool)
+        self._order = NearestFirst(len(self.log_indices))
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._worker_ident: int | None = None
+
+    def __len__(self) -> int:
+        return len(self.log_indices)
+
+    @overload
+    def __getitem__(self, i: int) -> PlaybackFrame: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[PlaybackFrame]: ...
+
+    def __getitem__(self, i: int | slice) -> PlaybackFrame | list[PlaybackFrame]:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(f"frame {i} out of range ({n} frames)")
+        if threading.get_ident() != self._worker_ident:
+            self._order.focus(i)  # the cursor: derived quantities fill in around it
+        return self._frame(i)
+
+    def _frame(self, i: int) -> PlaybackFrame:
+        with self._lock:
+            pf = self._cache.get(i)
+            if pf is not None:
+                self._cache.move_to_end(i)
+                return pf
+            pf = self._build(i)
+            self._cache[i] = pf
+            while len(self._cache) > self._size:
+                self._cache.popitem(last=False)
+            return pf
+
+    def _build(self, i: int) -> PlaybackFrame:
+        for j in range(i, -1, -1):  # the nearest playable frame at or before i
+            got = self._try(j)
+            if isinstance(got, PlaybackFrame):
+                if self._has_margin[i]:
+                    got.info["capture_margin_ankle_m"] = _margin_value(self._margin[i])
+                return got if j == i else replace(got, t_s=float(self.times_s[i]))
+            self.unusable[j] = got
+        raise ValueError(f"{self.path}: no playable frame at or before frame {i}")
+
+    def _try(self, j: int) -> PlaybackFrame | Unusable:
+        if j in self.unusable:
+            return self.unusable[j]
+        li = int(self.log_indices[j])
+        try:
+            f = self._log.frame(li)
+        except LoaderError as exc:  # e.g. a damaged chunk, found when it is decoded
+            return Unusable(li, float(self.times_s[j]), " ".join(str(exc).split()))
+        return playback_frame(f, self.meta, self.path.name, self._t0, autopsy=False)
+
+    def margin(self, i: int) -> float | None:
+        """The capture margin of frame i if computed yet (None: not yet, or no set)."""
+        return _margin_value(self._margin[i]) if self._has_margin[i] else None
+
+    @property
+    def derived_done(self) -> int:
+        """Frames whose derived quantities are computed."""
+        return int(self._has_margin.sum())
+
+    def start_derived(self) -> None:
+        """Fill in the capture margins in a background thread, nearest the cursor first."""
+        if self._thread is not None:
+            return
+
+        def run() -> None:
+            self._worker_ident = threading.get_ident()
+            while not self._stop.is_set():
+                i = self._order.next()
+                if i is None:
+                    return
+                pf = self._frame(i)
+                m = capture_margin_ankle(pf.scenario)
+                self._margin[i] = np.nan if m is None else m
+                self._has_margin[i] = True
+                pf.info["capture_margin_ankle_m"] = m
+
+        self._thread = threading.Thread(target=run, name="ecmp-derived", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop the background thread and close the log."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        with self._lock:
+            self._log.close()
+
+
+def _margin_value(x: float) -> float | None:
+    return None if np.isnan(x) else float(x)
