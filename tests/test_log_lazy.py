@@ -1,0 +1,183 @@
+"""Lazy opening of long logs (issue 17.2): the reader, the viewer's frames, the prefetch order.
+
+``LogReader(path, lazy=True)`` indexes from the summary's message indexes and
+decodes (and CRC-checks) a chunk only when one of its frames is read; it must give
+the same frames as the eager reader, fall back to the eager reader where it cannot
+trust the file (no summary: a cut file), and a damaged chunk found late must fail
+only its own frames, with a warning. The reference is the eager reader, itself
+held against the stock ``mcap`` reader by test_fuzz_mcap.py.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loaders.errors import LogFormatError
+from loaders.reader import LogReader
+from loaders.synthetic import synthetic_meta, synthetic_tick
+from loaders.writer import LogWriter
+from server.playback import NearestFirst, PlaybackFrame, SetsCache
+from server.sources import LazyFrames, frames_from_log
+from tests.test_fuzz_mcap import _chunks
+
+DEMO = Path(__file__).resolve().parents[1] / "assets" / "demo"
+N_TICKS, PER_CHUNK = 400, 40
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("lazy") / "log.mcap"
+    with LogWriter(p, synthetic_meta(), max_ticks_per_chunk=PER_CHUNK) as w:
+        for i in range(N_TICKS):
+            w.write_tick(i * 1_000_000, **synthetic_tick(i))
+    return p
+
+
+def _state(f) -> str:  # noqa: ANN001
+    return json.dumps([f.state.base_position_m.tolist(), f.state.joint_positions.tolist()])
+
+
+@pytest.mark.parametrize("name", ["balance-push.mcap", "walk-push.mcap", "multi-contact.mcap"])
+def test_lazy_reader_reads_the_same_frames_as_the_eager_one(name):
+    with LogReader(DEMO / name) as eager, LogReader(DEMO / name, lazy=True) as lazy:
+        assert lazy.lazy
+        assert np.array_equal(eager.times_ns, lazy.times_ns)
+        assert eager.meta == lazy.meta
+        for i in [0, 1, len(eager) // 2, len(eager) - 1]:
+            a, b = eager.frame(i), lazy.frame(i)
+            assert a.scenario_dict(eager.meta) == b.scenario_dict(lazy.meta)
+            assert _state(a) == _state(b)
+
+
+def test_lazy_open_decodes_no_chunk_but_the_metadata_one(synthetic, monkeypatch):
+    import loaders._index as mx
+
+    decoded = []
+    real = mx.read_chunk
+    monkeypatch.setattr(mx, "read_chunk", lambda f, c, p: decoded.append(c.offset) or real(f, c, p))
+    with LogReader(synthetic, lazy=True) as r:
+        assert r.lazy and len(r) == N_TICKS
+        assert len(decoded) == 1  # the chunk with /ecmp/meta
+        r.frame(N_TICKS - 1)
+        assert len(decoded) == 2
+    decoded.clear()
+    with LogReader(synthetic) as r:
+        assert len(decoded) >= r.chunk_count  # eager: every chunk at open
+
+
+def test_a_cut_file_opens_eagerly_and_keeps_its_complete_frames(synthetic, tmp_path):
+    data = synthetic.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])  # no summary
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with LogReader(cut) as eager, LogReader(cut, lazy=True) as lazy:
+            assert not lazy.lazy  # nothing to index lazily from: the eager reader's way
+            assert np.array_equal(eager.times_ns, lazy.times_ns) and len(lazy) > 0
+
+
+@pytest.mark.parametrize("k", [2, 6])
+def test_a_damaged_chunk_found_late_fails_only_its_frames(synthetic, tmp_path, k):
+    data = synthetic.read_bytes()
+    spans = _chunks(data)
+    s = spans[k]
+    bad = bytearray(data)
+    bad[s.end - 7] ^= 0x5A  # a byte of the chunk's compressed records: CRC or codec fails
+    p = tmp_path / "damaged.mcap"
+    p.write_bytes(bytes(bad))
+    with LogReader(synthetic) as ref, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with LogReader(p, lazy=True) as r:
+            assert r.lazy and len(r) == N_TICKS  # the summary is intact: damage not seen yet
+            failed, read = [], 0
+            for i, t in enumerate(r.times_ns):
+                try:
+                    f = r.frame(i)
+                except LogFormatError:
+                    failed.append(int(t))
+                    continue
+                assert _state(f) == _state(ref.frame(i))
+                read += 1
+        assert set(failed) == set(s.frames)  # exactly the damaged chunk's frames
+        assert read == N_TICKS - len(s.frames)  # every frame before (and after) it
+        damage = [str(w.message) for w in caught if "damaged chunk" in str(w.message)]
+        assert len(damage) == 1, damage  # one warning per chunk, not per frame
+
+
+def test_nearest_first_visits_every_index_once_around_a_moving_cursor():
+    o = NearestFirst(11)
+    o.focus(5)
+    got = [o.next() for _ in range(3)]
+    assert got == [5, 4, 6]
+    o.focus(0)
+    got += [o.next() for _ in range(2)]
+    assert got[3:] == [0, 1]
+    o.mark(2)
+    rest = []
+    while (i := o.next()) is not None:
+        rest.append(i)
+    assert sorted(got + rest + [2]) == list(range(11))
+    assert rest[0] == 3  # nearest undone to the cursor at 0
+
+
+def test_sets_prefetch_follows_the_cursor(double_support):
+    """The prefetch computes the frames nearest the last one asked for first."""
+    from ecmp_viz.scenario import Scenario
+
+    sc = Scenario(frame=double_support, constraints=("cop", "friction", "torsion"))
+    frames = [PlaybackFrame(t_s=0.01 * i, scenario=sc) for i in range(200)]
+    order: list[int] = []
+    lock = threading.Lock()
+
+    def compute(s):  # noqa: ANN001, ANN202
+        time.sleep(0.001)
+        return "sets"
+
+    cache = SetsCache(frames, compute=compute)
+    real_get = cache.get
+
+    def spy(i):  # noqa: ANN001, ANN202
+        if threading.current_thread().name == "ecmp-prefetch":
+            with lock:
+                order.append(i)
+        return real_get(i)
+
+    cache.get = spy  # type: ignore[method-assign]
+    cache.get(150)  # the viewer shows frame 150
+    cache.prefetch()
+    deadline = time.time() + 20
+    while len(order) < 20 and time.time() < deadline:
+        time.sleep(0.01)
+    cache.stop()
+    first = order[:20]
+    assert all(abs(i - 150) <= 12 for i in first), first
+
+
+def test_lazy_frames_equal_the_eager_playback_frames():
+    p = DEMO / "walk-push.mcap"
+    eager = frames_from_log(p)
+    lazy = LazyFrames(p)
+    try:
+        assert len(lazy) == len(eager.frames)
+        assert list(lazy.log_indices) == eager.log_indices
+        lazy[120]
+        lazy.start_derived()
+        deadline = time.time() + 60
+        while lazy.derived_done < len(lazy) and time.time() < deadline:
+            time.sleep(0.05)
+        assert lazy.derived_done == len(lazy)
+        for i, ef in enumerate(eager.frames):
+            lf = lazy[i]
+            assert lf.t_s == ef.t_s and lf.phase == ef.phase
+            assert np.array_equal(lf.scenario.frame.com, ef.scenario.frame.com)
+            a, b = ef.info.get("capture_margin_ankle_m"), lazy.margin(i)
+            assert (a is None and b is None) or abs(a - b) <= 1e-12, i
+    finally:
+        lazy.close()
