@@ -32,8 +32,20 @@ dropped to stay real-time, the snapshots and redraws per second, and the
 CPU real-time factor (simulated / CPU seconds of the simulation thread: what
 one idle core would give, independent of other processes' load).
 
+``--long-log PATH`` (issue 17.2) opens a long log the lazy way instead
+(:class:`server.sources.LazyFrames`: the reader's index from the summary, chunks
+decoded on demand, the capture margins and sets filled in nearest the cursor
+first) and reports: time to the first frame ready to draw (open + its frame +
+its sets), seek time to random frames (frame + sets, p95), the derived-quantity
+fill rate, the peak RSS of this process, and the eager reader's open of the same
+file (today's path: every chunk decompressed and CRC-checked) as the ratio's
+baseline. ``--long-log 10min`` writes a synthetic 10-minute 1 kHz log first
+(``loaders.synthetic``; several minutes). Server side only: the app's traces and
+plots still iterate every frame at load (not measured, see the README).
+
 Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``
-or ``python benchmarks/viewer.py --live 10 --browser``.
+or ``python benchmarks/viewer.py --live 10 --browser``
+or ``python benchmarks/viewer.py --long-log PATH|10min [--seeks 100]``.
 """
 
 from __future__ import annotations
@@ -142,6 +154,73 @@ def _live(app: App, seconds: float, process: bool) -> dict[str, object]:
     }
 
 
+def _write_long_log(minutes: float) -> str:
+    import tempfile
+    from pathlib import Path
+
+    from loaders.synthetic import synthetic_meta, synthetic_tick
+    from loaders.writer import LogWriter
+
+    path = Path(tempfile.mkdtemp(prefix="ecmp-long-")) / f"long_{minutes:g}min.mcap"
+    ticks = [synthetic_tick(i) for i in range(2000)]
+    with LogWriter(path, synthetic_meta(rate_hz=1000.0)) as w:
+        for i in range(int(minutes * 60_000)):
+            w.write_tick(i * 1_000_000, **ticks[i % len(ticks)])
+    return str(path)
+
+
+def long_log(spec: str, seeks: int) -> dict[str, object]:
+    """Open / seek / memory of a long log through :class:`server.sources.LazyFrames`."""
+    import os
+    import resource
+    import warnings
+
+    from loaders.reader import LogReader
+    from server.sources import LazyFrames
+
+    path = _write_long_log(float(spec[:-3])) if spec.endswith("min") else spec
+    rng = random.Random(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        frames = LazyFrames(path)
+        t_open = time.perf_counter() - t0
+        cache = SetsCache(frames)
+        cache.get(0)
+        t_first = time.perf_counter() - t0
+        frames.start_derived()
+        cache.prefetch()
+        seek = []
+        for _ in range(seeks):
+            i = rng.randrange(len(frames))
+            t = time.perf_counter()
+            cache.get(i)
+            seek.append(time.perf_counter() - t)
+        time.sleep(2.0)
+        derived, computed = frames.derived_done, cache.computed
+        cache.stop()
+        frames.close()
+        rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        t0 = time.perf_counter()
+        with LogReader(path) as eager:
+            n_eager = len(eager)
+        t_eager = time.perf_counter() - t0
+    return {
+        "log": path,
+        "file_MB": round(os.path.getsize(path) / 1e6, 1),
+        "log_frames": n_eager,
+        "playback_frames": len(frames),
+        "open_lazy_s": round(t_open, 3),
+        "first_frame_ready_s": round(t_first, 3),
+        "open_eager_reader_s (today)": round(t_eager, 3),
+        "open_speedup": round(t_eager / t_open, 1),
+        "seek_frame_and_sets": _stats(seek),
+        "derived_and_sets_filled_during_seeks": {"margins": derived, "sets": computed},
+        "peak_rss_MB (lazy part)": round(rss_mb, 1),
+        "targets": {"first_frame_s": 2.0, "seek_ms": 100.0, "rss_MB": 1024},
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=2, help="passes over the frames")
@@ -149,7 +228,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--browser", action="store_true", help="connect a headless Chromium")
     ap.add_argument("--log", default=None, help="play this MCAP log instead of the e_z sweeps")
     ap.add_argument("--live", type=float, default=0.0, help="measure the live session [s]")
+    ap.add_argument("--long-log", default=None, help="a long log, or e.g. 10min to write one")
+    ap.add_argument("--seeks", type=int, default=100, help="random seeks in --long-log")
     args = ap.parse_args(argv)
+    if args.long_log:
+        json.dump(long_log(args.long_log, args.seeks), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
     if args.live > 0:
         with ExitStack() as stack:
             app = App(port=_free_port(), robot=True)

@@ -217,6 +217,8 @@ class SetsCache:
         self._thread: threading.Thread | None = None
         self._order = NearestFirst(len(frames))
         self._prefetch_ident: int | None = None
+        self._idle = threading.Event()
+        self._idle.set()
 
     def __len__(self) -> int:
         return len(self._sets)
@@ -229,6 +231,14 @@ class SetsCache:
         """
         if threading.get_ident() != self._prefetch_ident:
             self._order.focus(i)
+            self._idle.clear()  # the prefetch waits while the viewer asks (one GIL)
+            try:
+                return self._get(i)
+            finally:
+                self._idle.set()
+        return self._get(i)
+
+    def _get(self, i: int) -> tuple[FrameSets, float]:
         f = self._frames[i]
         if f.sets is not None:
             return f.sets, 0.0
@@ -272,6 +282,7 @@ class SetsCache:
         def run() -> None:
             self._prefetch_ident = threading.get_ident()
             while True:
+                self._idle.wait(timeout=1.0)
                 i = next(fixed, None) if fixed is not None else self._order.next()
                 if i is None or self._stop.is_set():
                     return

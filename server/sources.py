@@ -298,6 +298,8 @@ class LazyFrames(Sequence[PlaybackFrame]):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._worker_ident: int | None = None
+        self._idle = threading.Event()
+        self._idle.set()
 
     def __len__(self) -> int:
         return len(self.log_indices)
@@ -317,6 +319,11 @@ class LazyFrames(Sequence[PlaybackFrame]):
             raise IndexError(f"frame {i} out of range ({n} frames)")
         if threading.get_ident() != self._worker_ident:
             self._order.focus(i)  # the cursor: derived quantities fill in around it
+            self._idle.clear()  # the background thread waits while the viewer asks
+            try:
+                return self._frame(i)
+            finally:
+                self._idle.set()
         return self._frame(i)
 
     def _frame(self, i: int) -> PlaybackFrame:
@@ -368,6 +375,7 @@ class LazyFrames(Sequence[PlaybackFrame]):
         def run() -> None:
             self._worker_ident = threading.get_ident()
             while not self._stop.is_set():
+                self._idle.wait(timeout=1.0)
                 i = self._order.next()
                 if i is None:
                     return
