@@ -318,18 +318,30 @@ def read_message_index(f: BinaryIO, c: ChunkInfo) -> dict[int, np.ndarray]:
 
     Returns an empty dict when the chunk has no (complete, well-formed) message index.
     """
+    return {ch: tv[0] for ch, tv in read_message_index_entries(f, c).items()}
+
+
+def read_message_index_entries(
+    f: BinaryIO, c: ChunkInfo
+) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Per channel, (log times [ns], record offsets in the decompressed chunk), uint64.
+
+    The offsets point at each message record's opcode byte (MCAP message index). Not
+    protected by any CRC: a reader that uses them checks the record it finds there.
+    Empty when the chunk has no (complete, well-formed) message index.
+    """
     if c.mi_offset < 0:
         return {}
     try:
         block = _read_exact(f, c.mi_offset, c.mi_length)
-        out: dict[int, np.ndarray] = {}
+        out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         pos = 0
         while pos + 9 <= len(block):
             op, length = _HDR.unpack_from(block, pos)
             if op == OP_MESSAGE_INDEX and length >= 6:
                 ch, n = struct.unpack_from("<HI", block, pos + 9)
                 pairs = np.frombuffer(block, dtype="<u8", count=n // 8, offset=pos + 15)
-                out[ch] = pairs[0::2]
+                out[ch] = (pairs[0::2], pairs[1::2])
             pos += 9 + length
     except (EOFError, struct.error, ValueError):
         return {}

@@ -202,8 +202,12 @@ class LogReader:
         """
         if not layout.from_summary or any(c.mi_offset < 0 for c in layout.chunks):
             return []
-        index = [mx.read_message_index(self._f, c) for c in layout.chunks]
-        return index if all(index) else []
+        entries = [mx.read_message_index_entries(self._f, c) for c in layout.chunks]
+        if not all(entries):
+            return []
+        self._entries = entries
+        self._raw: OrderedDict[int, bytes] = OrderedDict()
+        return [{ch: tv[0] for ch, tv in e.items()} for e in entries]
 
     def _warn_damage(
         self, bad: list[tuple[mx.ChunkInfo, str]], layout: mx.McapLayout, state_id: int
@@ -348,10 +352,60 @@ class LogReader:
             self._cache.popitem(last=False)
         return out
 
+    def _raw_chunk(self, ci: int) -> bytes:
+        """Lazy mode: the decompressed (CRC-checked) records of chunk ci (LRU cached)."""
+        hit = self._raw.get(ci)
+        if hit is not None:
+            self._raw.move_to_end(ci)
+            return hit
+        if ci in self._bad_chunks:
+            raise LogFormatError(self.path, self._bad_chunks[ci])
+        try:
+            data = mx.read_chunk(self._f, self._chunks[ci], self.path)  # CRC checked here
+        except LogFormatError as e:
+            # the damage is found now: this chunk's frames fail, the others read
+            self._bad_chunks[ci] = e.what
+            self._warn(LogDamagedWarning, f"damaged chunk skipped ({e.what}); its frames fail")
+            raise
+        self._raw[ci] = data
+        while len(self._raw) > self._cache_size:
+            self._raw.popitem(last=False)
+        return data
+
+    def _lazy_messages(self, i: int, t: int, chunks: np.ndarray) -> dict[int, bytes]:
+        """Lazy mode: frame i's payloads sliced out of its chunks by the message index.
+
+        The index is not CRC-protected: each record found at an indexed offset must be
+        a message of that channel at that time, or the frame fails (typed error).
+        """
+        by_ch: dict[int, bytes] = {}
+        for ci in sorted(set(chunks.tolist())):
+            data = self._raw_chunk(ci)
+            for ch, (ts, offs) in self._entries[ci].items():
+                k = int(np.searchsorted(ts, t))
+                while k < ts.size and int(ts[k]) == t:
+                    off = int(offs[k])
+                    ok = (
+                        off + 9 + mx.MESSAGE_DATA_OFFSET <= len(data) and data[off] == mx.OP_MESSAGE
+                    )
+                    if ok:
+                        (length,) = struct.unpack_from("<Q", data, off + 1)
+                        end = off + 9 + length
+                        ok = end <= len(data) and mx.message_head(data, off + 9) == (ch, t)
+                    if not ok:
+                        raise LogFormatError(
+                            self.path, f"frame {i}: the message index does not match chunk {ci}"
+                        )
+                    by_ch[ch] = data[off + 9 + mx.MESSAGE_DATA_OFFSET : end]
+                    k += 1
+        return by_ch
+
     def _messages(self, i: int) -> dict[int, bytes]:
         """channel id -> payload of frame i, from every chunk with a message at its time."""
         t = int(self._times[i])
         chunks = self._pair_c[self._lo[i] : self._hi[i]]
+        if self.lazy:
+            return self._lazy_messages(i, t, chunks)
         first = int(chunks[0])
         if chunks[-1] == first and (chunks == first).all():
             hit = self._decoded(first).get(t)
