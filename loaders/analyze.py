@@ -49,6 +49,8 @@ ANALYSIS_VERSION = "ecmp_viz_analysis/1.0"
 MAX_SERIES = 200_000
 #: Default rate of the set computations [Hz].
 DEFAULT_RATE_HZ = 100.0
+#: Highest rate of the Foxglove channels of analysis.mcap [Hz] (/ecmp/analysis: every frame).
+FOXGLOVE_MAX_HZ = 100.0
 
 
 class AnalysisError(LoaderError, ValueError):
@@ -387,13 +389,18 @@ def write_analysis_mcap(
             {"version": ANALYSIS_VERSION, "source": source, "summary": json.dumps(summary)},
         )
         fox = foxglove_for_analysis(w, source)  # Foxglove's 3D scene and links (or None)
+        # Foxglove's scene at most at FOXGLOVE_MAX_HZ: at 1 kHz its forward kinematics and
+        # JSON cost more than the analysis itself (/ecmp/analysis keeps every frame)
+        min_dt = int(0.99e9 / FOXGLOVE_MAX_HZ)
+        last_fox: int | None = None
         for i, r in enumerate(results):
             rec = analysis_record(r, states[i] if states else ())
             w.add_message(
                 cid, log_time=r.t_ns, publish_time=r.t_ns, sequence=i, data=json.dumps(rec).encode()
             )
-            if fox is not None:
+            if fox is not None and (last_fox is None or r.t_ns - last_fox >= min_dt):
                 fox.write(rec)
+                last_fox = r.t_ns
         if fox is not None:
             fox.close()
         w.finish()
@@ -449,13 +456,13 @@ def _autopsy(
     cm = [r.capture_margin_ankle for r in results]
     with _warnings.catch_warnings():
         _warnings.simplefilter("ignore", LogWarning)
-        with LogReader(src) as log:
+        with LogReader(src, lazy=True) as log:  # frames found by time, not by index
             times = np.asarray(log.times_ns)
 
             def frame_at(t_s: float) -> tuple[Any, np.ndarray] | None:
                 i = int(np.argmin(np.abs(times - (t0 + round(t_s * 1e9)))))
-                lf = log.frame(i)
                 try:
+                    lf = log.frame(i)
                     inp = frame_input(lf, log.meta, src, None)
                 except EcmpVizError:
                     return None

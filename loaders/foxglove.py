@@ -246,7 +246,7 @@ class AnalysisFoxglove:
 
         with warnings.catch_warnings():  # the analysis has reported the log's warnings
             warnings.simplefilter("ignore", LogWarning)
-            self._log = LogReader(source)
+            self._log = LogReader(source, lazy=True)  # frames matched by time, not index
         self._times = np.asarray(self._log.times_ns, np.int64)
         self.channels = FoxgloveChannels(writer, self._log.meta, source, analysis=True)
 
@@ -256,7 +256,10 @@ class AnalysisFoxglove:
         i = int(np.searchsorted(self._times, t))
         if i >= len(self._times) or self._times[i] != t:
             return
-        lf = self._log.frame(i)
+        try:
+            lf = self._log.frame(i)
+        except LoaderError:  # a damaged chunk found now (lazy reader): no scene for it
+            return
         try:
             geom = scenario_from_dict(lf.scenario_dict(self._log.meta), "foxglove").frame
         except EcmpVizError:

@@ -49,13 +49,28 @@ def _compare(old, new, where: str) -> None:
         _same_polygon(old.per_kind[k], new.per_kind[k], f"{where}: {k}")
     for k in ("feasible", "ankle", "recovering"):
         _same_polygon(getattr(old, k), getattr(new, k), f"{where}: {k}")
-    assert (old.limiting, old.limiting_info.contact) == (new.limiting, new.limiting_info.contact)
+    assert old.limiting == new.limiting, where
+    if old.limiting_info.contact != new.limiting_info.contact:
+        assert _tie(old.limiting_info.active), (where, old.limiting_info.active)
     for k in ("capture_margin_ankle", "capture_margin_modulated", "limiting_distance"):
         a, b = getattr(old, k), getattr(new, k)
         assert (a is None) == (b is None), f"{where}: {k}"
         if a is not None:
             assert abs(a - b) <= TOL_M, f"{where}: {k}"
     assert old.phase == new.phase and old.in_feasible == new.in_feasible
+
+
+def _tie(active) -> bool:  # noqa: ANN001
+    """The two heaviest contacts of the limiting family carry shares within 10 %.
+
+    There the limiting contact is decided by the interior-point LP's last digits: a
+    1e-15 change of the probe direction moves a 49/49 double-stance split to 51/47
+    (measured on balance-push-ankle at 0.64 s, with the frame-by-frame path alone).
+    """
+    if len(active) < 2:
+        return False
+    (k0, _c0, w0), (k1, _c1, w1) = active[0], active[1]
+    return k0 == k1 and w1 >= 0.9 * w0
 
 
 def _inputs(path: Path, start: int, n: int) -> list:
@@ -177,3 +192,51 @@ def test_a_memo_of_another_pose_is_refused():
     assert proj.stats.walked > walked  # some certificates failed (and were not trusted)
     for k, p in old.polygons.items():
         _same_polygon(p, new.polygons[k], k)
+
+
+def _close(a, b, where: str) -> None:  # noqa: ANN001
+    """JSON values equal, numbers within TOL_M (polygons vertex by vertex, any start)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            _close(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list) and a and isinstance(a[0], list) and len(a[0]) == 2:
+        _same_polygon(np.array(a, float), np.array(b, float), where)
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert abs(a - b) <= TOL_M, (where, a, b)
+    else:
+        assert a == b, (where, a, b)
+
+
+def test_analyze_log_coherent_equals_frame_by_frame(tmp_path):
+    """The whole ``analyze``: summary.json and every analysis.mcap record."""
+    import json
+
+    from loaders.analyze import analyze_log, read_analysis_mcap
+
+    log = DEMO / "balance-push-ankle.mcap"
+    outs = {}
+    for coherent in (False, True):
+        out = tmp_path / str(coherent)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            analyze_log(log, out, rate_hz=None, workers=1, coherent=coherent)
+        outs[coherent] = (
+            json.loads((out / "summary.json").read_text()),
+            read_analysis_mcap(out / "analysis.mcap"),
+        )
+    (s0, r0), (s1, r1) = outs[False], outs[True]
+    _close(s0, s1, "summary")
+    assert len(r0) == len(r1) > 100
+    flips = 0
+    for i, (a, b) in enumerate(zip(r0, r1)):
+        if a["limiting"]["contact"] != b["limiting"]["contact"]:
+            flips += 1  # a double-stance tie (see _tie); the family must agree
+            assert a["limiting"]["constraint"] == b["limiting"]["constraint"]
+            b = {**b, "limiting": {**b["limiting"], "contact": a["limiting"]["contact"]}}
+        _close(a, b, f"record {i}")
+    assert flips <= 0.02 * len(r0), flips

@@ -22,12 +22,11 @@ A pure function of one frame (DESIGN.md: batches parallelise trivially):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from ecmp_viz.analysis.capture import ankle_height, at_section, margin_in_polygon
-from ecmp_viz.analysis.limiting import Limiting, limiting_constraint, new_ipm_highs
+from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.constraints import KINDS
@@ -206,15 +205,6 @@ def _poly(p: np.ndarray | None) -> np.ndarray:
     return np.zeros((0, 2)) if p is None else p
 
 
-def _lp_solver(projector: CoherentProjector | None) -> Any:
-    """The limiting LP's solver kept with a sequence's projector (None: a new one per LP)."""
-    if projector is None:
-        return None
-    if projector.lp_solver is None:
-        projector.lp_solver = new_ipm_highs()
-    return projector.lp_solver
-
-
 def analyze_frame(
     inp: FrameInput,
     constraints: tuple[str, ...] | None = None,
@@ -295,7 +285,6 @@ def analyze_frame(
             constraints=constraints,
             polygon=ankle if ankle is not None else feasible,
             polyhedron=P_ref,
-            highs=_lp_solver(projector),
         )
     cap_ankle = cap_mod = None
     xi = None if inp.xi is None else np.asarray(inp.xi, float)

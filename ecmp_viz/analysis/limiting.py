@@ -95,8 +95,8 @@ def _nearest_and_normal(polygon: np.ndarray, p: np.ndarray) -> tuple[np.ndarray,
 def new_ipm_highs() -> Any:
     """A silent HiGHS instance set up for :class:`SupportLP` (interior point, no crossover).
 
-    One instance may serve the LPs of many frames in turn (``passModel`` replaces the
-    model; the interior-point method has no warm start, so the answers are the same).
+    Do not reuse one for another model: HiGHS then starts from the old solution and
+    the interior point's answer differs (measured: a 50/50 double-stance share moved).
     """
     h = new_highs()
     h.setOptionValue("solver", "ipm")

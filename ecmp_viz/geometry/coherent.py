@@ -32,7 +32,6 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -153,9 +152,6 @@ class CoherentProjector:
     """
 
     stats: ReplayStats = field(default_factory=ReplayStats)
-    #: Solver instance that the analysis of the same sequence may reuse (the limiting
-    #: LP's HiGHS: ``ecmp_viz.analysis.limiting.new_ipm_highs``); set by its user.
-    lp_solver: Any = None
     _memo: dict[Hashable, _Memo] = field(default_factory=dict)
     _elim: tuple[np.ndarray, np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None = None
 
