@@ -24,7 +24,8 @@ from ecmp_viz.control.state import (
     RobotMeasurement,
     frozen_map,
 )
-from ecmp_viz.model.robot import GRAVITY, RobotModel
+from ecmp_viz.model.robot import RobotModel
+from ecmp_viz.spatial import GRAVITY_MPS2 as GRAVITY
 from ecmp_viz.wbc.balance import DcmBalance
 
 SOLES = {

@@ -28,15 +28,20 @@ import numpy as np
 from ecmp_viz.analysis.capture import ankle_height, at_section, margin_in_polygon
 from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.constraints import KINDS
+from ecmp_viz.geometry.coplanar import DEFAULT_COPLANAR, snap_coplanar
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import (
     compute_sets,
-    project_kinds,
     project_polyhedron,
     recovering_set,
 )
-from ecmp_viz.geometry.wrench import build_wrench_polyhedron, com_wrench_matrix
+from ecmp_viz.geometry.wrench import (
+    WrenchPolyhedron,
+    build_wrench_polyhedron,
+    com_wrench_matrix,
+)
 from ecmp_viz.spatial import GRAVITY_MPS2
 
 #: |τ_c| above which an un-instrumented log is said to use the hip strategy [N·m].
@@ -202,12 +207,18 @@ def _poly(p: np.ndarray | None) -> np.ndarray:
 
 
 def analyze_frame(
-    inp: FrameInput, constraints: tuple[str, ...] | None = None, autopsy: bool = True
+    inp: FrameInput,
+    constraints: tuple[str, ...] | None = None,
+    autopsy: bool = True,
+    projector: CoherentProjector | None = None,
 ) -> FrameAnalysis:
     """Analyse one frame (see the module docstring).
 
     ``autopsy=False`` leaves out the limiting constraint and the capture margins
-    (the benchmark's baseline, ``benchmarks/autopsy.py``).
+    (the benchmark's baseline, ``benchmarks/autopsy.py``). ``projector``: the frames
+    of a sequence analysed in order share it, and each set replays the previous
+    frame's walk when its certificate holds (:mod:`~ecmp_viz.geometry.coherent`:
+    the same polygons to rounding, without the pivots).
 
     The per-constraint polygons are those of the ankle set (commanded e_z, τ_c)
     when the controller is logged, else of the modulated set (realised e_z, τ_c);
@@ -224,16 +235,33 @@ def analyze_frame(
     ankle: np.ndarray | None
     recovering: np.ndarray | None
     ref_frame = mod_frame
+    P_ref_full: WrenchPolyhedron | None = None
     if e_z_cmd is not None and tau_cmd is not None:
         ref_frame = fr.replace(e_z=float(e_z_cmd), tau_c=np.asarray(tau_cmd, float))
-        ref = compute_sets(ref_frame, constraints=constraints)
+        # One polyhedron for both sections (only d of eqs. 58-59 differs), built on the
+        # snapped contacts as compute_sets and project_kinds would build it.
+        ref_s, snapped = snap_coplanar(ref_frame, DEFAULT_COPLANAR)
+        full = build_wrench_polyhedron(ref_s)
+        ref = compute_sets(
+            ref_frame, constraints=constraints, projector=projector, slot="ref", polyhedron=full
+        )
         ankle = _poly(ref.polygons["feasible"])
-        feasible = project_kinds(mod_frame, constraints).vertices
+        mod_s = mod_frame.replace(contacts=ref_s.contacts) if snapped else mod_frame
+        P_mod = at_section(full, mod_s, e_z_mod, tau_mod).restricted(constraints)
+        feasible = project_polyhedron(mod_s, P_mod, projector=projector, slot="mod").vertices
+        if not snapped:
+            P_ref_full = full
         recovering = None
         if ref.dcm_halfplane is not None or fr.has_dcm:
             recovering = recovering_set(feasible, ref.dcm_halfplane)
     else:
-        ref = compute_sets(mod_frame, constraints=constraints)
+        mod_s, snapped = snap_coplanar(mod_frame, DEFAULT_COPLANAR)
+        full = build_wrench_polyhedron(mod_s)
+        ref = compute_sets(
+            mod_frame, constraints=constraints, projector=projector, slot="mod", polyhedron=full
+        )
+        if not snapped:
+            P_ref_full = full
         ankle = None
         feasible = _poly(ref.polygons["feasible"])
         recovering = ref.polygons.get("recovering")
@@ -244,7 +272,13 @@ def analyze_frame(
         in_feasible = bool(dist <= INSIDE_TOL_M)
     probe = _probe(inp, e_real)
     lim = Limiting()
-    P_ref = build_wrench_polyhedron(ref_frame, constraints) if autopsy and fr.contacts else None
+    P_ref = None
+    if autopsy and fr.contacts:  # unsnapped (as the limiting LP has always used)
+        P_ref = (
+            P_ref_full.restricted(constraints)
+            if P_ref_full is not None
+            else build_wrench_polyhedron(ref_frame, constraints)
+        )
     if P_ref is not None and probe is not None:
         lim = limiting_constraint(
             ref_frame,
@@ -261,7 +295,8 @@ def analyze_frame(
         ankle0 = (ankle if ankle is not None else feasible) if at_rest else None
         if ankle0 is None:  # the same rows, other equalities (e_z = ground, τ_c = 0)
             P_a = at_section(P_ref, ref_frame, z_a, np.zeros(3))
-            ankle0 = project_polyhedron(ref_frame.replace(e_z=z_a, tau_c=np.zeros(3)), P_a).vertices
+            fr_a = ref_frame.replace(e_z=z_a, tau_c=np.zeros(3))
+            ankle0 = project_polyhedron(fr_a, P_a, projector=projector, slot="capture").vertices
         cap_ankle = margin_in_polygon(ankle0, xi)
         cap_mod = margin_in_polygon(feasible, xi)
     phase = (
