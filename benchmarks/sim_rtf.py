@@ -119,9 +119,14 @@ def compare_with_baseline(name: str, seconds: float, commit: str, rounds: int) -
     with tempfile.TemporaryDirectory() as tmp:
         base = load_baseline(commit, Path(tmp))
         times: dict[str, list[np.ndarray]] = {"baseline": [], "this tree": []}
+        cpu: dict[str, list[float]] = {"baseline": [], "this tree": []}
         for _ in range(rounds):
             for label, make in (("baseline", base), ("this tree", _ours)):
-                rec = make(name).run(seconds)
+                sim = make(name)
+                c0 = time.process_time()
+                rec = sim.run(seconds)
+                ticks = len(rec["time_ns"])
+                cpu[label].append((time.process_time() - c0) / ticks)
                 t = rec["meta"]["timing_s"]
                 times[label].append(np.column_stack([t[p] for p in PARTS]))
     import ecmp_viz
@@ -137,6 +142,12 @@ def compare_with_baseline(name: str, seconds: float, commit: str, rounds: int) -
     b, o = tot["baseline"], tot["this tree"]
     print(f"    {'tick':9s} {b * 1e6:7.0f} us {o * 1e6:8.0f} us {b / o:5.2f}x")
     print(f"    RTF from the median tick: baseline {1e-3 / b:.2f}, this tree {1e-3 / o:.2f}")
+    cb, co = float(np.median(cpu["baseline"])), float(np.median(cpu["this tree"]))
+    print(
+        f"    CPU time per tick (process_time / ticks, median of rounds; robust to being"
+        f" preempted): baseline {cb * 1e6:.0f} us, this tree {co * 1e6:.0f} us, {cb / co:.2f}x"
+    )
+    print("    (physics is the same code in both: its ratio shows the noise of the machine)")
 
 
 def main() -> None:

@@ -155,3 +155,34 @@ def test_solve_reference_goes_through_the_same_solve_path():
     np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-4)
     np.testing.assert_allclose(a.f_realized, b.f_realized, rtol=0, atol=1e-4)
     assert b.primal_residual <= 1e-6 and b.dual_residual <= 1e-6
+
+
+def test_infeasible_joint_limit_rows_are_dropped_by_the_one_solve_path():
+    """A problem whose joint-limit rows cannot hold (bounds crossed) is solved again
+    without them, in solve_problem itself; the result says so and equals the solve
+    of the problem without those rows."""
+    sim = simulation_for(scenario("balance-push"))
+    sim.run(0.2)
+    q, v = sim.smap.to_pinocchio(sim.d)
+    est = sim.estimate(q, v)
+    cmd = sim._wbc_command(sim._command(est), None, est)
+    wbc = sim.wbc
+    base = wbc.build(cmd, sim.contact_tasks, sim.config.strategies)
+    nx = base.A.shape[1]
+    row = np.zeros((1, nx))
+    row[0, 6 + 3] = 1.0  # one joint's acceleration
+    bad = replace(
+        base,
+        A=np.vstack([base.A, row, row]),
+        # a_j <= -1 and a_j >= 2: infeasible together (daqp answers a single row with
+        # crossed bounds as "optimal", with a primal residual: such rows are never built)
+        bu=np.r_[base.bu, -1.0, 1e30],
+        bl=np.r_[base.bl, -1e30, 2.0],
+        sense=np.r_[base.sense, 0, 0].astype(np.int32),
+        n_limit=2,
+    )
+    res = wbc.solve_problem(bad)
+    assert res.ok and res.limits_dropped and res.primal_residual <= 1e-6
+    ref = wbc.solve_problem(base)
+    assert ref.ok and not ref.limits_dropped
+    np.testing.assert_array_equal(res.tau, ref.tau)
