@@ -303,8 +303,11 @@ class WholeBodyController:
             offs += d
         # residuals: rows (equalities: |Ax − b|; inequalities: the violation), stationarity
         Ax = used.A.dot(x)
-        primal = max(0.0, float(np.maximum(Ax - used.bu, used.bl - Ax).max()))
-        dual = float(np.abs(used.H.dot(x) + used.f + used.A.T.dot(info["lam"])).max())
+        primal = max(0.0, float((Ax - used.bu).max()), float((used.bl - Ax).max()))
+        g = used.H.dot(x)
+        g += used.f
+        g += used.A.T.dot(info["lam"])
+        dual = max(float(g.max()), -float(g.min()))
         res = WbcResult(
             tau=np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max),  # = np.clip
             a=a,
