@@ -150,6 +150,59 @@ def compare_with_baseline(name: str, seconds: float, commit: str, rounds: int) -
     print("    (physics is the same code in both: its ratio shows the noise of the machine)")
 
 
+def _parts_at_state(sim, at_s: float) -> dict[str, Callable[[], object]]:  # noqa: ANN001
+    """The tick's parts as calls on one fixed state (``at_s`` into the scenario)."""
+    sim.run(at_s)
+    d = sim.d
+    q, v = sim.smap.to_pinocchio(d)
+    est = sim.estimate(q, v)
+    bal = sim._command(est)
+    motion = sim._support_motion(est)
+    contacts = sim.contacts(est)
+    cmd = sim._wbc_command(bal, motion, est)
+    res = sim.wbc.solve(cmd, contacts, sim.config.strategies)
+    reading = sim.meter.read(d)
+    # the Recorder of the sim's own tree (module names are the same in both trees)
+    rec = type(sim).run.__globals__["Recorder"](4, sim.robot)
+    push = (np.zeros(3), np.zeros(3))
+    return {
+        "estimate": lambda: sim.estimate(*sim.smap.to_pinocchio(d)),
+        "balance": lambda: sim._command(est),
+        "wbc": lambda: sim.wbc.solve(cmd, contacts, sim.config.strategies),
+        "record": lambda: rec.put(1, 0.5, q, v, est, bal, res, push, reading, sim),
+    }
+
+
+def compare_parts_at_state(name: str, at_s: float, commit: str, blocks: int = 300) -> None:
+    """Each part called on the same state in both trees, interleaved; min over blocks of
+    5 calls (short blocks: on a loaded machine a preempted block is never the minimum):
+    the load-robust figure."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base = load_baseline(commit, Path(tmp))
+        calls = {
+            "baseline": _parts_at_state(base(name), at_s),
+            "this tree": _parts_at_state(_ours(name), at_s),
+        }
+        best = {k: dict.fromkeys(PARTS[:3] + ("record",), np.inf) for k in calls}
+        for _ in range(blocks):
+            for label, parts in calls.items():
+                for part, fn in parts.items():
+                    t0 = time.perf_counter()
+                    for _ in range(5):
+                        fn()
+                    best[label][part] = min(best[label][part], (time.perf_counter() - t0) / 5)
+    print(f"[{name} at t = {at_s:g} s, each part on one state, min of {blocks} blocks x 5 calls]")
+    tb = to = 0.0
+    for part in best["baseline"]:
+        b, o = best["baseline"][part], best["this tree"][part]
+        tb, to = tb + b, to + o
+        print(f"    {part:9s} {b * 1e6:7.1f} us {o * 1e6:8.1f} us {b / o:5.2f}x")
+    print(
+        f"    {'sum':9s} {tb * 1e6:7.1f} us {to * 1e6:8.1f} us {tb / to:5.2f}x  (+ physics, same code)"
+    )
+    print("    (record: Recorder.put only; the tick's record part also reads the contacts)")
+
+
 def main() -> None:
     """Measure and print."""
     ap = argparse.ArgumentParser(description=__doc__)
@@ -157,11 +210,13 @@ def main() -> None:
     ap.add_argument("--scenario", default="balance-push")
     ap.add_argument("--baseline", default=BASELINE_COMMIT, help="commit to compare with")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--at", type=float, default=0.55, help="state of the per-part comparison [s]")
     ap.add_argument("--compare-only", action="store_true", help="only the baseline comparison")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     n = int(args.seconds * 1000)
+    compare_parts_at_state(args.scenario, args.at, args.baseline)
     compare_with_baseline(args.scenario, args.seconds, args.baseline, args.rounds)
     if args.compare_only:
         return
