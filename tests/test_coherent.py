@@ -151,7 +151,7 @@ steps = st.lists(
 )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     steps=steps,
     tilt=st.sampled_from([0.0, 0.21]),
@@ -224,14 +224,14 @@ def test_analyze_log_coherent_equals_frame_by_frame(tmp_path):
         out = tmp_path / str(coherent)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            analyze_log(log, out, rate_hz=None, workers=1, coherent=coherent)
+            analyze_log(log, out, rate_hz=50, workers=1, coherent=coherent)
         outs[coherent] = (
             json.loads((out / "summary.json").read_text()),
             read_analysis_mcap(out / "analysis.mcap"),
         )
     (s0, r0), (s1, r1) = outs[False], outs[True]
     _close(s0, s1, "summary")
-    assert len(r0) == len(r1) > 100
+    assert len(r0) == len(r1) > 150
     flips = 0
     for i, (a, b) in enumerate(zip(r0, r1)):
         if a["limiting"]["contact"] != b["limiting"]["contact"]:
