@@ -19,6 +19,7 @@ Finding the pair (no path comes from the browser):
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -56,9 +57,11 @@ def is_analysis(path: str | Path) -> bool:
 def _log_times(path: Path) -> np.ndarray | None:
     from loaders.reader import LogReader
 
-    try:
-        with LogReader(path) as log:
-            return np.asarray(log.times_ns)
+    try:  # lazy: the index only (no chunk decoded), the times are all that is needed
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the real open reports them
+            with LogReader(path, lazy=True) as log:
+                return np.asarray(log.times_ns)
     except Exception:  # noqa: BLE001 - not a log
         return None
 
