@@ -72,6 +72,28 @@ def _none(_s: str) -> None:
     return None
 
 
+def _unique(a: np.ndarray) -> np.ndarray:
+    """``np.unique`` by sorting (numpy's hash-based unique is slow on log times: multiples
+    of 1 ms in ns share their low bits; 20 ms per 1000-frame chunk)."""
+    s = np.sort(a, kind="stable")
+    if s.size < 2:
+        return s
+    keep = np.empty(s.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(s[1:], s[:-1], out=keep[1:])
+    return s[keep]
+
+
+def _isin_sorted(a: np.ndarray, b_sorted: np.ndarray) -> np.ndarray:
+    """``np.isin(a, b)`` for a sorted, duplicate-free ``b_sorted``."""
+    if not b_sorted.size:
+        return np.zeros(a.shape, dtype=bool)
+    if a.shape == b_sorted.shape and np.array_equal(a, b_sorted):
+        return np.ones(a.shape, dtype=bool)  # the usual case: every tick has every topic
+    i = np.searchsorted(b_sorted, a).clip(0, b_sorted.size - 1)
+    return b_sorted[i] == a
+
+
 class LogReader:
     """Random-access, streaming reader of one ecmp_viz log.
 
@@ -149,11 +171,11 @@ class LogReader:
             return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
 
         all_state = times_of(state_id)
-        uniq = np.unique(all_state)
+        uniq = _unique(all_state)
         repeated = int(all_state.size - uniq.size)
         ok = np.ones(uniq.size, dtype=bool)
         for tid in tick_ids:
-            ok &= np.isin(uniq, times_of(tid))
+            ok &= _isin_sorted(uniq, _unique(times_of(tid)))
         self._times = uniq[ok]
         self._times.flags.writeable = False
         dropped = int(uniq.size - self._times.size)
@@ -162,7 +184,7 @@ class LogReader:
         pt, pc = [], []
         for ci, mi in enumerate(index):
             if mi:
-                u = np.unique(np.concatenate(list(mi.values()))).astype(np.int64)
+                u = _unique(np.concatenate(list(mi.values())).astype(np.int64))
                 pt.append(u)
                 pc.append(np.full(u.size, ci, dtype=np.int32))
         pair_t = np.concatenate(pt) if pt else np.zeros(0, np.int64)
@@ -221,8 +243,8 @@ class LogReader:
                 lost_t.append(mi[state_id].astype(np.int64))
             else:
                 exact = False
-        known = np.unique(np.concatenate(lost_t)) if lost_t else np.zeros(0, np.int64)
-        lost = int(np.count_nonzero(~np.isin(known, self._times)))
+        known = _unique(np.concatenate(lost_t)) if lost_t else np.zeros(0, np.int64)
+        lost = int(np.count_nonzero(~_isin_sorted(known, self._times)))
         rate = self.meta.rate_hz
         if not exact and rate and self._times.size > 1:
             # the frames missing from the regular time grid
