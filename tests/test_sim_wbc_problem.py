@@ -87,7 +87,7 @@ def _clarabel(p: QpProblem) -> tuple[np.ndarray, float]:
 def test_hot_builder_equals_reference_and_clarabel(name, seconds, strategies):
     cfg = scenario(name)
     sim = simulation_for(replace(cfg, strategies=replace(strategies, step=cfg.strategies.step)))
-    wbc, fast = sim.wbc, sim.wbc.solve
+    wbc, fast = sim.controller.wbc, sim.controller.wbc.solve
     seen = {"ticks": 0, "frame_tasks": 0, "motion": 0, "limits": 0, "clarabel": 0}
     lists: set[tuple[str, ...]] = set()
 
@@ -145,12 +145,20 @@ def test_solve_reference_goes_through_the_same_solve_path():
     """solve_reference = build_reference + the one solve path: same result as solve()
     to the solver's tolerance (the assemblies differ only by rounding)."""
     sim = simulation_for(scenario("balance-push"))
+    wbc = sim.controller.wbc
+    calls: list[tuple] = []
+    hot = wbc.solve
+
+    def capture(command, contacts, strat):  # the controller's last QP input of the run
+        calls[:] = [(command, list(contacts), strat)]
+        return hot(command, contacts, strat)
+
+    wbc.solve = capture
     sim.run(0.6)
-    q, v = sim.smap.to_pinocchio(sim.d)
-    est = sim.estimate(q, v)
-    cmd = sim._wbc_command(sim._command(est), None, est)
-    a = sim.wbc.solve(cmd, sim.contact_tasks, sim.config.strategies)
-    b = sim.wbc.solve_reference(cmd, sim.contact_tasks, sim.config.strategies)
+    wbc.solve = hot
+    cmd, contacts, strat = calls[0]
+    a = wbc.solve(cmd, contacts, strat)
+    b = wbc.solve_reference(cmd, contacts, strat)
     assert a.ok and b.ok
     np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-4)
     np.testing.assert_allclose(a.f_realized, b.f_realized, rtol=0, atol=1e-4)
