@@ -134,14 +134,15 @@ def compare_with_baseline(name: str, seconds: float, commit: str, rounds: int) -
     print(f"[{name}, {seconds:g} s x {rounds} rounds, alternating] baseline = {commit}")
     print(f"    this tree: {Path(ecmp_viz.__file__).parent}")
     med = {k: np.median(np.vstack(v), axis=0) for k, v in times.items()}
-    tot = {k: float(np.median(np.vstack(v).sum(axis=1))) for k, v in times.items()}
     print(f"    {'part':9s} {'baseline':>9s} {'this tree':>10s} {'ratio':>6s}")
     for i, p in enumerate(PARTS):
         b, o = med["baseline"][i], med["this tree"][i]
         print(f"    {p:9s} {b * 1e6:7.0f} us {o * 1e6:8.0f} us {b / o:5.2f}x")
-    b, o = tot["baseline"], tot["this tree"]
-    print(f"    {'tick':9s} {b * 1e6:7.0f} us {o * 1e6:8.0f} us {b / o:5.2f}x")
-    print(f"    RTF from the median tick: baseline {1e-3 / b:.2f}, this tree {1e-3 / o:.2f}")
+    # the sum of the parts' medians: on a loaded machine most whole ticks may contain a
+    # preemption, so the median tick itself is not robust, each part's median is
+    b, o = float(med["baseline"].sum()), float(med["this tree"].sum())
+    print(f"    {'sum':9s} {b * 1e6:7.0f} us {o * 1e6:8.0f} us {b / o:5.2f}x")
+    print(f"    RTF from the summed medians: baseline {1e-3 / b:.2f}, this tree {1e-3 / o:.2f}")
     cb, co = float(np.median(cpu["baseline"])), float(np.median(cpu["this tree"]))
     print(
         f"    CPU time per tick (process_time / ticks, median of rounds; robust to being"
