@@ -153,6 +153,9 @@ def compare_with_baseline(name: str, seconds: float, commit: str, rounds: int) -
 
 def _parts_at_state(sim, at_s: float) -> dict[str, Callable[[], object]]:  # noqa: ANN001
     """The tick's parts as calls on one fixed state (``at_s`` into the scenario)."""
+    if hasattr(sim, "controller"):
+        return _controller_parts_at_state(sim, at_s)
+    # the baseline tree (72f1158): balance law and QP inside the Simulation
     sim.run(at_s)
     d = sim.d
     q, v = sim.smap.to_pinocchio(d)
@@ -171,6 +174,35 @@ def _parts_at_state(sim, at_s: float) -> dict[str, Callable[[], object]]:  # noq
         "balance": lambda: sim._command(est),
         "wbc": lambda: sim.wbc.solve(cmd, contacts, sim.config.strategies),
         "record": lambda: rec.put(1, 0.5, q, v, est, bal, res, push, reading, sim),
+    }
+
+
+def _controller_parts_at_state(sim, at_s: float) -> dict[str, Callable[[], object]]:  # noqa: ANN001
+    """The same four parts for the MuJoCo-free controller (ecmp_viz.control.controller)."""
+    from ecmp_viz.control.state import Reference
+    from ecmp_viz.sim.bridge import measurement
+    from ecmp_viz.sim.record import Recorder
+    from ecmp_viz.wbc.qp import WbcCommand
+
+    sim.run(at_s)
+    ctl, d = sim.controller, sim.d
+    m = measurement(sim.smap, d, sim._support(), sim.last_reading)
+    est = ctl.estimate(m)
+    tasks = ctl.active_tasks()
+    ref = Reference(ctl.dcm_desired, ctl.ecmp_desired, ctl.R_base_ref, ctl.b, ctl.robot.mass)
+    world = ctl.world_contacts(est.soles, tasks)
+    bal = ctl.law(est, ref, world, None)
+    motion = ctl._support_motion(est, m.support)
+    cmd = WbcCommand(bal.f_cmd, bal.tau_c_cmd, ctl.q_ref, contact_motion=motion)
+    _, tick = ctl.step(m, at_s)
+    reading = sim.meter.read(d)
+    rec = Recorder(4, sim.robot, sim.setup.sole_init)
+    push = (np.zeros(3), np.zeros(3))
+    return {
+        "estimate": lambda: ctl.estimate(measurement(sim.smap, d, sim._support(), reading)),
+        "balance": lambda: ctl.law(est, ref, ctl.world_contacts(est.soles, tasks), None),
+        "wbc": lambda: ctl.wbc.solve(cmd, tasks, sim.config.strategies),
+        "record": lambda: rec.put(1, tick, push, reading),
     }
 
 

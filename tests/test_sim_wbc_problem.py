@@ -170,12 +170,19 @@ def test_infeasible_joint_limit_rows_are_dropped_by_the_one_solve_path():
     without them, in solve_problem itself; the result says so and equals the solve
     of the problem without those rows."""
     sim = simulation_for(scenario("balance-push"))
+    wbc = sim.controller.wbc
+    calls: list[tuple] = []
+    hot = wbc.solve
+
+    def capture(command, contacts, strat):  # the controller's last QP input of the run
+        calls[:] = [(command, list(contacts), strat)]
+        return hot(command, contacts, strat)
+
+    wbc.solve = capture
     sim.run(0.2)
-    q, v = sim.smap.to_pinocchio(sim.d)
-    est = sim.estimate(q, v)
-    cmd = sim._wbc_command(sim._command(est), None, est)
-    wbc = sim.wbc
-    base = wbc.build(cmd, sim.contact_tasks, sim.config.strategies)
+    wbc.solve = hot
+    cmd, contacts, strat = calls[0]
+    base = wbc.build(cmd, contacts, strat)
     nx = base.A.shape[1]
     row = np.zeros((1, nx))
     row[0, 6 + 3] = 1.0  # one joint's acceleration
