@@ -1,7 +1,7 @@
 """ecmp_viz.control: 3D-DCM control layer (paper sections 2.3 and 5).
 
 Modules:
-    dcm: point relations of the 3D-DCM (eqs. 12–18), tracking law (eq. 22), V̇ (eq. 49).
+    dcm: point relations of the 3D-DCM (eqs. 10, 12–18), tracking law (eq. 22), V̇ (eqs. 49–51).
     planner: closed-form DCM / eCMP / CoM reference from eCMP waypoints (eq. 19).
     ankle_qp: the ankle QP (eqs. 64–65), DAQP hot path and a cvxpy reference.
     recovery: the push-recovery law (eqs. 63–74) and ``recover_scenario`` (contract 1).
