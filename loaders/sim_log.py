@@ -212,6 +212,9 @@ def _step(a: dict, k: int) -> dict | None:
     if "step_delta_pt_xy" in a:  # the plan's touchdown before the step strategy moved it
         planned = target - np.asarray(a["step_delta_pt_xy"][k], float)
         out["planned_m"] = [float(planned[0]), float(planned[1]), 0.0]
+    for key in ("delta_e1_required_xy", "delta_e1_xy", "delta_e_ankle_xy"):
+        if f"step_{key}" in a:  # the step strategy's eqs. 76, 75, 77 (fig. 34)
+            out[f"{key}_m"] = [float(x) for x in a[f"step_{key}"][k]]
     return out
 
 

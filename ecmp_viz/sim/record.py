@@ -83,6 +83,7 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "step_delta_e2_xy": (2,),
     "step_delta_pt_xy": (2,),
     "step_delta_e_ankle_xy": (2,),
+    "step_delta_e1_required_xy": (2,),  # Δξ / C_ξ,1 (eq. 76) before the ankle clamp (fig. 34)
 }
 RECORD_FIELDS = tuple(_SHAPES)
 #: Derived in :meth:`Recorder.finish`.
@@ -99,7 +100,13 @@ _INT_FIELDS = (
 )
 #: Step-strategy phase codes of ``step_phase`` (eqs. 75–78).
 STEP_PHASE_CODES = {"none": 0, "step_adjusting": 1, "step_saturated": 2}
-_STEP_KEYS = ("delta_e1_xy", "delta_e2_xy", "delta_pt_xy", "delta_e_ankle_xy")
+_STEP_KEYS = (
+    "delta_e1_xy",
+    "delta_e2_xy",
+    "delta_pt_xy",
+    "delta_e_ankle_xy",
+    "delta_e1_required_xy",
+)
 #: Phase names of a walking log (fig. 34): the law's phases and the step strategy's.
 LOG_PHASES = ("nominal", "ankle_saturated", "hip_height", "step_adjusting", "step_saturated")
 

@@ -525,6 +525,8 @@ class WalkingSimulation(Simulation):
             "delta_e2_xy": z2 if adj is None else adj.delta_e2_xy,
             "delta_pt_xy": z2 if adj is None else adj.delta_touchdown_xy,
             "delta_e_ankle_xy": z2 if adj is None else st.delta_e_ankle,
+            # eq. (76) before the per-axis clamp to Δe_ankle (fig. 34)
+            "delta_e1_required_xy": z2 if adj is None else adj.delta_dcm_xy / adj.c1,
         }
         return info
 
