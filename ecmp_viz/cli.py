@@ -125,6 +125,8 @@ def _check_args(args: argparse.Namespace) -> None:
             _check_out_dir("--out", args.out)
     elif cmd in ("simulate", "import-ros2", "import-rollout"):
         _check_out_file("--out", args.out)
+    elif cmd == "figures":
+        _check_out_dir("--out", args.out)
 
 
 def _cmd_sets(args: argparse.Namespace) -> int:
@@ -201,6 +203,46 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise CliError(f"analyze: the analysis is not available ({exc})") from None
     return int(analyze_command(args) or 0)
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    try:
+        from ecmp_viz.figures.build import build_figures, parse_only
+        from ecmp_viz.figures.data import Sources
+        from loaders.figure_logs import read_log_series, simulate_to_log
+    except ImportError as exc:
+        raise CliError(f"figures: not available ({exc})") from None
+    import time
+
+    only = parse_only(args.only)
+    root = Path(__file__).resolve().parents[1]
+    sources = Sources(
+        assets=root / "assets",
+        sweep_json=root / "benchmarks" / "results" / "push_sweep.json",
+        load_log=read_log_series,
+        simulate=simulate_to_log,
+    )
+    t0 = time.perf_counter()
+    results, skipped, timings = build_figures(
+        sources,
+        Path(args.out),
+        quick=args.quick,
+        only=only,
+        log=lambda m: print(f"ecmp-viz: {m}", file=sys.stderr),
+    )
+    for s in skipped:
+        print(f"ecmp-viz: warning: figure {s.number} skipped: {s.reason}", file=sys.stderr)
+    _print_json(
+        {
+            "out": str(Path(args.out) / "index.html"),
+            "figures": [r.number for r in results],
+            "skipped": {str(s.number): s.reason for s in skipped},
+            "data_s": {k: round(v, 2) for k, v in timings.items()},
+            "wall_s": round(time.perf_counter() - t0, 2),
+        },
+        "figures",
+    )
+    return 0
 
 
 def _run_import(fn: Any, *args: Any, **kwargs: Any) -> int:
@@ -315,6 +357,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ray-address", dest="ray_address", default=None)
     s.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     s.set_defaults(func=_cmd_analyze)
+
+    s = sub.add_parser("figures", help="regenerate the paper's figures (PNG + SVG, index.html)")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--quick", action="store_true", help="a shorter new walking run (< 5 min)")
+    s.add_argument("--only", default=None, help="comma list of paper figure numbers")
+    s.set_defaults(func=_cmd_figures)
 
     s = sub.add_parser(
         "import-ros2",

@@ -66,3 +66,15 @@ CONTACT_EDGE: RGB = (70, 70, 70)
 def hex_color(rgb: RGB) -> str:
     """``#rrggbb`` of an RGB tuple (for the HTML legend)."""
     return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+#: Colours of the strategy phases (the viewer's phase timeline and the report; unknown
+#: phases are grey).
+PHASE_COLORS: dict[str, RGB] = {
+    "nominal": (90, 170, 90),
+    "ankle_saturated": (240, 170, 40),
+    "hip_height": (130, 40, 190),
+    "step_adjusting": (30, 120, 220),
+    "step_saturated": (20, 60, 150),
+    "flight": (200, 40, 40),
+    "sweep": (150, 170, 200),
+}

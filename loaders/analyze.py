@@ -211,6 +211,8 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Track
             "quat",
             "xi",
             "centre",
+            "ez_cmd",
+            "tau_cmd",
         )
     }
     tracks = _Tracks(meta)
@@ -261,6 +263,8 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Track
             rows["e_cmd"].append(ctl.ecmp_cmd_xy_m)
             rows["e_nom"].append(ctl.ecmp_nominal_xy_m)
             rows["e_ankle"].append(ctl.ecmp_ankle_xy_m)
+            rows["ez_cmd"].append(ctl.e_z_cmd_m)
+            rows["tau_cmd"].append(ctl.tau_c_cmd_Nm)
             for k in ("nom", "ankle", "hhv", "cmd"):
                 rows["v" + k].append(float(ctl.vdot.get(k, math.nan)))
         else:
@@ -297,6 +301,9 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Track
         for k in ("e_cmd", "e_nom", "e_ankle"):
             s.ecmp[k] = arr(k, 2)
         s.vdot = {f"V̇_{k}": np.array(rows["v" + k]) for k in ("nom", "ankle", "hhv", "cmd")}
+        if len(rows["ez_cmd"]) == len(t_ns):  # the commanded e_z, τ_c (the report's labels)
+            s.e_z_cmd = np.array(rows["ez_cmd"], float)
+            s.tau_c_cmd = arr("tau_cmd", 3)
     return s, finite, skipped, tracks
 
 
@@ -529,7 +536,10 @@ def analyze_log(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_analysis_mcap(out / "analysis.mcap", results, summary, src, per_frame_states)
-    snaps = [(title, r, None) for title, r in _key_instants(results, summary, int(t[0]))]
+    snaps = [
+        (title, r, series.com[min(int(np.searchsorted(series.t_ns, r.t_ns)), len(series.t_ns) - 1)])
+        for title, r in _key_instants(results, summary, int(t[0]))
+    ]
     capture = None
     if autopsy and results:
         nan = float("nan")

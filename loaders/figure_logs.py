@@ -36,6 +36,7 @@ def read_log_series(path: Path) -> LogSeries:
         rows.setdefault(key, []).append(value)
 
     inputs = []
+    feet: dict[str, list[np.ndarray]] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LogWarning)
         with LogReader(path) as log:
@@ -59,6 +60,8 @@ def read_log_series(path: Path) -> LogSeries:
                 for c in lf.contacts:
                     if c.active and c.wrench_N_Nm is not None:
                         f += np.asarray(c.wrench_N_Nm, float)[:3]
+                for c in lf.contacts:
+                    feet.setdefault(c.name, []).append(np.asarray(c.position_m, float))
                 put("t", (lf.log_time_ns - t0) * 1e-9)
                 put("com", ce.com_m)
                 put("dcm", ce.dcm_m)
@@ -119,5 +122,24 @@ def read_log_series(path: Path) -> LogSeries:
         delta_e1_required_xy=arr("de1_req"),
         delta_e1_xy=arr("de1"),
         delta_e_ankle_step_xy=arr("de_ankle"),
+        foot_pos={k: np.asarray(v) for k, v in feet.items() if len(v) == len(inputs)},
+        gains={k: float(v) for k, v in meta.gains.items()},
         inputs=tuple(inputs),
     )
+
+
+def simulate_to_log(name: str, duration_s: float, path: Path) -> Path:
+    """Run scenario ``name`` with all strategies for duration_s and log it at 100 Hz."""
+    from dataclasses import replace
+
+    import mujoco
+
+    from ecmp_viz.sim.runner import scenario
+    from ecmp_viz.sim.walking import simulation_for
+    from loaders.sim_log import write_log
+
+    mujoco.set_mju_user_warning(lambda _msg: None)
+    cfg = replace(scenario(name), duration_s=float(duration_s))
+    rec = simulation_for(cfg).run()
+    write_log(rec, path, stride=10)
+    return path

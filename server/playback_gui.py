@@ -33,16 +33,8 @@ if TYPE_CHECKING:
     from server.log_robot import LogRobot
     from server.sources import LoadedLog
 
-#: Colours of the phase timeline (unknown phases are grey).
-PHASE_COLORS: dict[str, colors.RGB] = {
-    "nominal": (90, 170, 90),
-    "ankle_saturated": (240, 170, 40),
-    "hip_height": (130, 40, 190),
-    "step_adjusting": (30, 120, 220),
-    "step_saturated": (20, 60, 150),
-    "flight": (200, 40, 40),
-    "sweep": (150, 170, 200),
-}
+#: Colours of the phase timeline (unknown phases are grey); shared with the report.
+PHASE_COLORS: dict[str, colors.RGB] = colors.PHASE_COLORS
 _TICK_HZ = 60.0
 _PLOT_HZ = 4.0
 

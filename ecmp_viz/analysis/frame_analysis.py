@@ -31,6 +31,7 @@ from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.frame import GRAVITY, Frame
 from ecmp_viz.geometry.sets import (
+    HalfPlane,
     compute_sets,
     project_kinds,
     project_polyhedron,
@@ -115,6 +116,8 @@ class FrameAnalysis:
         capture_margin_ankle, capture_margin_modulated: signed distance of ξ_xy to the
             ankle set (e_z = 0, τ_c = 0) and to ``feasible`` [m], positive inside.
         xi: the measured DCM ξ [m] or None.
+        dcm_line: the DCM-convergence half-plane (eq. 57; its boundary is the line
+            V̇ = 0), or None without a desired DCM or when Δξ = 0.
     """
 
     t_ns: int
@@ -136,6 +139,7 @@ class FrameAnalysis:
     capture_margin_ankle: float | None = None
     capture_margin_modulated: float | None = None
     xi: np.ndarray | None = None
+    dcm_line: HalfPlane | None = None
 
 
 def realised_ecmp(inp: FrameInput) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -290,4 +294,5 @@ def analyze_frame(
         capture_margin_ankle=cap_ankle,
         capture_margin_modulated=cap_mod,
         xi=xi,
+        dcm_line=ref.dcm_halfplane,
     )

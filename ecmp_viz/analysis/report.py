@@ -1,8 +1,10 @@
 """report.html of ``ecmp-viz analyze``: plots as inline SVG, no scripts, no network.
 
-Plots: eCMP components, the four V̇, CoM force, τ_c, e_z, the phase timeline,
-and top-down snapshots of the sets at key instants (like the paper's figs.
-20-22), in the paper's colours (SUPPLEMENT.md).
+Plots (matplotlib, :mod:`ecmp_viz.analysis.report_plots`): eCMP components, the
+four V̇, CoM force, τ_c and e_z (commanded and realised, labelled apart), the
+DCM error, the phase timeline, and top-down snapshots of the sets at key
+instants with the DCM and the V̇ = 0 line (like the paper's figs. 20-22), in the
+paper's colours (SUPPLEMENT.md) and the viewer's phase colours.
 """
 
 from __future__ import annotations
@@ -15,151 +17,30 @@ from typing import Any
 import numpy as np
 
 from ecmp_viz.analysis.frame_analysis import FrameAnalysis
+from ecmp_viz.analysis.report_plots import (  # noqa: F401 - re-exported for the autopsy section
+    COLORS,
+    PHASE_COLORS,
+    line_plot,
+    phase_timeline,
+)
+from ecmp_viz.analysis.report_plots import sets_snapshot as _snapshot_svg
 from ecmp_viz.analysis.summary import Series
 
-#: The paper's colours (SUPPLEMENT.md).
-COLORS = {
-    "cop": "#1f4fd8",
-    "friction": "#d62728",
-    "torsion_upper": "#ff8c00",
-    "torsion_lower": "#d400d4",
-    "feasible": "#000000",
-    "ankle": "#888888",
-    "recovering": "#7b2fbf",
-    "dcm": "#d62728",
-    "com": "#1f4fd8",
-    "ecmp": "#7b2fbf",
-    "dcm_line": "#2ca02c",
-}
-PHASE_COLORS = {
-    "nominal": "#cfe8cf",
-    "ankle_saturated": "#ffe08a",
-    "hip_height": "#f4a3a3",
-    "step_adjusting": "#a9c8f5",
-    "step_saturated": "#6f97d8",
-    "flight": "#bbbbbb",
-}
-_LINE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
-W, H, PAD = 720, 180, 42
 
-
-def _downsample(t: np.ndarray, y: np.ndarray, n: int = 1500) -> tuple[np.ndarray, np.ndarray]:
-    if len(t) <= n:
-        return t, y
-    idx = np.linspace(0, len(t) - 1, n).astype(int)
-    return t[idx], y[idx]
-
-
-def line_plot(title: str, t: np.ndarray, series: Mapping[str, np.ndarray], unit: str) -> str:
-    """An SVG line plot of several series over time [s]."""
-    ys = [np.asarray(v, float) for v in series.values() if v is not None and len(v)]
-    finite = np.concatenate([y[np.isfinite(y)] for y in ys]) if ys else np.zeros(0)
-    if not len(t) or not len(finite):
-        return f"<p><b>{html.escape(title)}</b>: no data</p>"
-    lo, hi = float(finite.min()), float(finite.max())
-    if hi - lo < 1e-12:
-        lo, hi = lo - 1.0, hi + 1.0
-    t0, t1 = float(t[0]), float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0
-    sx = lambda v: PAD + (v - t0) / (t1 - t0) * (W - 2 * PAD)  # noqa: E731
-    sy = lambda v: H - PAD / 2 - (v - lo) / (hi - lo) * (H - PAD)  # noqa: E731
-    parts = [
-        f'<svg width="{W}" height="{H}" xmlns="http://www.w3.org/2000/svg">',
-        f'<rect x="{PAD}" y="{PAD / 2}" width="{W - 2 * PAD}" height="{H - PAD}" '
-        'fill="none" stroke="#ccc"/>',
-        f'<text x="{PAD}" y="14" font-size="12">{html.escape(title)} [{unit}]</text>',
-        f'<text x="2" y="{sy(hi) + 4:.1f}" font-size="10">{hi:.3g}</text>',
-        f'<text x="2" y="{sy(lo):.1f}" font-size="10">{lo:.3g}</text>',
-        f'<text x="{W - PAD}" y="{H - 2}" font-size="10">{t1:.2f} s</text>',
-    ]
-    for i, (name, y) in enumerate(series.items()):
-        if y is None or not len(y):
-            continue
-        tt, yy = _downsample(t, np.asarray(y, float))
-        ok = np.isfinite(yy)
-        pts = " ".join(f"{sx(a):.1f},{sy(b):.1f}" for a, b in zip(tt[ok], yy[ok]))
-        c = _LINE[i % len(_LINE)]
-        parts.append(f'<polyline fill="none" stroke="{c}" stroke-width="1.3" points="{pts}"/>')
-        parts.append(
-            f'<text x="{W - PAD + 4}" y="{PAD / 2 + 12 * (i + 1)}" font-size="10" '
-            f'fill="{c}">{html.escape(name)}</text>'
-        )
-    parts.append("</svg>")
-    return "".join(parts)
-
-
-def phase_timeline(phases: Sequence[Mapping[str, object]], duration_s: float) -> str:
-    """The strategy phases as a coloured bar."""
-    if not phases or duration_s <= 0:
-        return "<p>phases: none</p>"
-    parts = [f'<svg width="{W}" height="46" xmlns="http://www.w3.org/2000/svg">']
-    for p in phases:
-        x0 = PAD + float(p["t_start"]) / duration_s * (W - 2 * PAD)  # type: ignore[arg-type]
-        x1 = PAD + float(p["t_end"]) / duration_s * (W - 2 * PAD)  # type: ignore[arg-type]
-        c = PHASE_COLORS.get(str(p["phase"]), "#eee")
-        parts.append(
-            f'<rect x="{x0:.1f}" y="4" width="{max(x1 - x0, 1):.1f}" height="20" '
-            f'fill="{c}"><title>{html.escape(str(p["phase"]))}</title></rect>'
-        )
-    for i, (name, c) in enumerate(PHASE_COLORS.items()):
-        parts.append(
-            f'<rect x="{PAD + 118 * i}" y="30" width="10" height="10" fill="{c}"/>'
-            f'<text x="{PAD + 118 * i + 13}" y="39" font-size="10">{name}</text>'
-        )
-    parts.append("</svg>")
-    return "".join(parts)
-
-
-def sets_snapshot(r: FrameAnalysis, title: str, com_xy: np.ndarray | None, size: int = 260) -> str:
-    """Top-down view of one frame's sets (figs. 20-22 style)."""
-    polys = {**r.per_kind, "feasible": r.feasible}
-    if r.ankle is not None:
-        polys["ankle"] = r.ankle
-    pts = [p for p in polys.values() if p is not None and len(p)]
-    extra = [
-        x for x in (r.probe, None if r.e_real is None else r.e_real[:2], com_xy) if x is not None
-    ]
-    allp = np.vstack(pts + [np.atleast_2d(x) for x in extra]) if pts or extra else np.zeros((1, 2))
-    # Clip unbounded sets' ±10 m boxes out of the view: frame the feasible set and points.
-    core = [r.feasible] if len(r.feasible) else pts
-    focus = np.vstack(core + [np.atleast_2d(x) for x in extra]) if core else allp
-    c = focus.mean(axis=0)
-    half = max(float(np.abs(focus - c).max()) * 1.4, 0.05)
-    s = lambda p: (
-        (p[0] - c[0]) / half * size / 2 + size / 2,
-        size / 2 - (p[1] - c[1]) / half * size / 2,
-    )  # noqa: E731
-    out = [
-        f'<svg width="{size}" height="{size + 16}" xmlns="http://www.w3.org/2000/svg">',
-        f'<rect width="{size}" height="{size}" fill="#fafafa" stroke="#ddd"/>',
-    ]
-    if r.recovering is not None and len(r.recovering) >= 3:
-        ps = " ".join("{:.1f},{:.1f}".format(*s(p)) for p in r.recovering)
-        out.append(f'<polygon points="{ps}" fill="{COLORS["recovering"]}" fill-opacity="0.35"/>')
-    for k, p in polys.items():
-        if p is None or len(p) < 2:
-            continue
-        ps = " ".join("{:.1f},{:.1f}".format(*s(q)) for q in p)
-        dash = ' stroke-dasharray="4,3"' if k == "ankle" else ""
-        width = 2.2 if k == "feasible" else 1.2
-        out.append(
-            f'<polygon points="{ps}" fill="none" stroke="{COLORS[k]}" '
-            f'stroke-width="{width}"{dash}/>'
-        )
-    for x, col in (
-        (com_xy, COLORS["com"]),
-        (None if r.e_real is None else r.e_real[:2], COLORS["ecmp"]),
-    ):
-        if x is not None:
-            X, Y = s(x)
-            out.append(f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="3.5" fill="{col}"/>')
-    if r.probe is not None:
-        X, Y = s(r.probe)
-        out.append(f'<circle cx="{X:.1f}" cy="{Y:.1f}" r="5" fill="none" stroke="#000"/>')
+def sets_snapshot(r: FrameAnalysis, title: str, com_xy: np.ndarray | None) -> str:
+    """Top-down view of one frame's sets (figs. 20-22 style) with the DCM and V̇ = 0 line."""
+    polys: dict[str, np.ndarray | None] = {**r.per_kind, "feasible": r.feasible}
+    polys["ankle"], polys["recovering"] = r.ankle, r.recovering
+    points = {
+        "com": None if com_xy is None else np.asarray(com_xy, float)[:2],
+        "dcm": None if r.xi is None else np.asarray(r.xi, float)[:2],
+        "e_real": None if r.e_real is None else r.e_real[:2],
+        "probe": r.probe,
+    }
+    hp = r.dcm_line
+    line = None if hp is None else (hp.point, hp.normal)
     lim = f" — limiting: {r.limiting_info.label}" if r.limiting else ""
-    out.append(
-        f'<text x="2" y="{size + 12}" font-size="11">{html.escape(title + lim)}</text></svg>'
-    )
-    return "".join(out)
+    return _snapshot_svg(polys, points, line, title + lim)
 
 
 def summary_table(summary: Mapping[str, Any]) -> str:
@@ -251,7 +132,22 @@ def render_report(
         }
     if series.contact_force is not None:
         force.update({"f x": series.contact_force[:, 0], "f y": series.contact_force[:, 1]})
-    tau = {"τ_c x": series.tau_c[:, 0], "τ_c y": series.tau_c[:, 1], "τ_c z": series.tau_c[:, 2]}
+    tau: dict[str, np.ndarray | None] = {}
+    tau_style: dict[str, dict[str, object]] = {}
+    for a, (ax, col) in enumerate(zip("xyz", ("#1f77b4", "#d62728", "#2ca02c"))):
+        if series.tau_c_cmd is not None:
+            tau[f"τ_c {ax} commanded"] = series.tau_c_cmd[:, a]
+            tau_style[f"τ_c {ax} commanded"] = {"color": col}
+        tau[f"τ_c {ax} realised (measured)"] = series.tau_c[:, a]
+        tau_style[f"τ_c {ax} realised (measured)"] = {"color": col, "ls": ":"}
+    e_z: dict[str, np.ndarray | None] = {}
+    if series.e_z_cmd is not None:
+        e_z["e_z commanded (controller)"] = series.e_z_cmd
+    e_z["e_z realised (measured wrenches, eq. 58)"] = series.e_z
+    e_z_style = {
+        "e_z commanded (controller)": {"color": COLORS["ecmp"], "lw": 1.5},
+        "e_z realised (measured wrenches, eq. 58)": {"color": COLORS["ecmp_real"], "ls": ":"},
+    }
     body = [
         f"<h1>ecmp-viz analysis</h1><p>{html.escape(source)}</p>",
         "<h2>Summary</h2>" + summary_table(summary),
@@ -261,20 +157,21 @@ def render_report(
         "<h2>eCMP</h2>" + line_plot("eCMP components", t, ecmp, "m"),
         "<h2>Lyapunov rates V̇</h2>" + line_plot("V̇ (eqs. 67-68)", t, series.vdot, "m²/s"),
         "<h2>CoM force</h2>" + line_plot("horizontal CoM force", t, force, "N"),
-        "<h2>Torque about the CoM</h2>" + line_plot("τ_c", t, tau, "N·m"),
-        "<h2>Vertical eCMP</h2>" + line_plot("e_z", t, {"e_z": series.e_z}, "m"),
+        "<h2>Torque about the CoM</h2>"
+        + line_plot("τ_c: commanded (solid), realised (dotted)", t, tau, "N·m", tau_style),
+        "<h2>Vertical eCMP</h2>" + line_plot("e_z", t, e_z, "m", e_z_style),
         "<h2>DCM error</h2>" + line_plot("|Δξ|", t, {"|Δξ|": series.dcm_error}, "m"),
         "<h2>Sets at key instants</h2><div style='display:flex;flex-wrap:wrap;gap:8px'>"
         + "".join(sets_snapshot(r, title, com) for title, r, com in snapshots)
         + "</div>",
         "<p style='font-size:11px'>Colours as in the paper: CoP blue, translational friction "
         "red, rotational friction upper orange / lower magenta, feasible black (ankle set "
-        "dashed grey), recovering purple; CoM blue dot, realised eCMP purple dot, "
-        "probe (nominal) eCMP black circle.</p>",
+        "dashed grey), recovering purple, V̇ = 0 line green; CoM blue dot, DCM red dot, "
+        "realised eCMP dark purple dot, probe (nominal) eCMP black circle. Phases in the "
+        "viewer's colours.</p>",
     ]
     return (
         "<!doctype html><html><head><meta charset='utf-8'><title>ecmp-viz report</title>"
-        "<style>body{font-family:sans-serif;margin:20px;max-width:900px}</style></head><body>"
-        + "".join(body)
-        + "</body></html>"
+        "<style>body{font-family:sans-serif;margin:20px;max-width:1000px}"
+        "svg{max-width:100%;height:auto}</style></head><body>" + "".join(body) + "</body></html>"
     )

@@ -49,6 +49,8 @@ class Series:
         com: (N, 3) CoM [m]; com_vel (N, 3) [m/s].
         dcm_error: (N,) |Δξ_xy| [m] (NaN without a desired DCM).
         e_z: (N,) realised vertical eCMP [m]; tau_c (N, 3) realised τ_c [N·m].
+        e_z_cmd, tau_c_cmd: (N,) / (N, 3) the controller's commanded e_z [m] and τ_c
+            [N·m], or None when no controller is logged.
         push_force: (N, 3) logged external force [N], or None when not logged.
         contact_force: (N, 3) Σ measured contact forces [N], or None.
         phase: (N,) controller phase strings, or None.
@@ -76,6 +78,8 @@ class Series:
     support: SupportSeries | None = None
     base_quat: np.ndarray | None = None
     dcm_error_reference: str = "desired"
+    e_z_cmd: np.ndarray | None = None
+    tau_c_cmd: np.ndarray | None = None
 
     @property
     def t_s(self) -> np.ndarray:

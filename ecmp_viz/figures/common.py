@@ -30,6 +30,7 @@ GREY = colors.hex_color(colors.GREY)
 CONTACT = colors.hex_color(colors.CONTACT_FILL)
 CONTACT_EDGE = colors.hex_color(colors.CONTACT_EDGE)
 PUSH = colors.hex_color(colors.PUSH)
+colors_adjusted = colors.hex_color(colors.TOUCHDOWN_ADJUSTED)
 #: Line colours of the time plots: nominal, ankle, commanded, realised, desired, measured.
 SERIES = {
     "nom": "#2ca02c",
@@ -121,8 +122,14 @@ def draw_set(
     ax.plot(p[:, 0], p[:, 1], color=c, lw=lw, ls="--" if dashed else "-", alpha=alpha, label=label)
 
 
-def draw_point(ax: Axes, xy: Sequence[float] | np.ndarray | None, color: str, label: str | None,
-               desired: bool = False, size: float = 5.0) -> None:
+def draw_point(
+    ax: Axes,
+    xy: Sequence[float] | np.ndarray | None,
+    color: str,
+    label: str | None,
+    desired: bool = False,
+    size: float = 5.0,
+) -> None:
     """A point; desired values circled in black (the paper's convention)."""
     if xy is None or not np.all(np.isfinite(np.asarray(xy, float)[:2])):
         return
@@ -133,8 +140,14 @@ def draw_point(ax: Axes, xy: Sequence[float] | np.ndarray | None, color: str, la
         ax.plot(x, y, "o", ms=size, color=color, label=label)
 
 
-def draw_line(ax: Axes, point: np.ndarray, normal: np.ndarray, label: str | None,
-              color: str = GREEN, half: float = 1.0) -> None:
+def draw_line(
+    ax: Axes,
+    point: np.ndarray,
+    normal: np.ndarray,
+    label: str | None,
+    color: str = GREEN,
+    half: float = 1.0,
+) -> None:
     """The line through point with the given normal (the V̇ = 0 boundary, eq. 57)."""
     d = np.array([-normal[1], normal[0]])
     p0, p1 = point - half * d, point + half * d
@@ -148,8 +161,9 @@ def rect(center: np.ndarray, R: np.ndarray, hx: float, hy: float) -> np.ndarray:
     return pts[:, :2]
 
 
-def frame_view(ax: Axes, pts: Iterable[np.ndarray | None], margin: float = 0.04,
-               min_half: float = 0.08) -> None:
+def frame_view(
+    ax: Axes, pts: Iterable[np.ndarray | None], margin: float = 0.04, min_half: float = 0.08
+) -> None:
     """Equal axes around the given points (unbounded sets' ±10 m boxes left out)."""
     ps = [np.atleast_2d(np.asarray(p, float))[:, :2] for p in pts if p is not None and len(p)]
     ps = [p[np.all(np.isfinite(p), axis=1)] for p in ps]
@@ -175,16 +189,28 @@ def time_axes(ax: Axes, ylabel: str) -> None:
     ax.grid(True, lw=0.3, alpha=0.5)
 
 
-def shade(ax: Axes, t: np.ndarray, mask: np.ndarray, color: str = "#bbbbbb",
-          alpha: float = 0.3, label: str | None = None) -> None:
+def shade(
+    ax: Axes,
+    t: np.ndarray,
+    mask: np.ndarray,
+    color: str = "#bbbbbb",
+    alpha: float = 0.3,
+    label: str | None = None,
+) -> None:
     """Shade the time intervals where mask holds (pushes, double support)."""
     m = np.asarray(mask, bool)
     if not m.any():
         return
     edges = np.flatnonzero(np.diff(np.r_[0, m.astype(int), 0]))
     for i, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
-        ax.axvspan(t[a], t[min(b, len(t)) - 1], color=color, alpha=alpha, lw=0,
-                   label=label if i == 0 else None)
+        ax.axvspan(
+            t[a],
+            t[min(b, len(t)) - 1],
+            color=color,
+            alpha=alpha,
+            lw=0,
+            label=label if i == 0 else None,
+        )
 
 
 def legend(ax: Axes, **kw: object) -> None:

@@ -114,8 +114,14 @@ def fig3(assets: Path) -> tuple[Figure, str]:
     ax2 = fig.axes[1]
     h = float(fr.com[2] - fr.e_z)
     th = np.linspace(0, 2 * np.pi, 121)
-    ax2.plot(fr.com[0] + c.mu * h * np.cos(th), fr.com[1] + c.mu * h * np.sin(th),
-             color=cm.HEX["friction"], lw=0.8, ls=":", label="Coulomb cone (μ)")
+    ax2.plot(
+        fr.com[0] + c.mu * h * np.cos(th),
+        fr.com[1] + c.mu * h * np.sin(th),
+        color=cm.HEX["friction"],
+        lw=0.8,
+        ls=":",
+        label="Coulomb cone (μ)",
+    )
     cm.legend(ax2, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return fig, (
         "Reproduces fig. 3: the friction cone, its inner pyramid (μ~ = μ/√2) and the "
@@ -162,8 +168,14 @@ def _construction(ax: Axes, frame: Frame, upper: bool, base: Frame | None) -> li
     for j in range(4):
         n = nxy[j]
         p0 = n * off[j] / float(n @ n)
-        cm.draw_line(ax, p0, n / np.linalg.norm(n), "planes of eq. 36/37" if j == 0 else None,
-                     color=col, half=3 * half)
+        cm.draw_line(
+            ax,
+            p0,
+            n / np.linalg.norm(n),
+            "planes of eq. 36/37" if j == 0 else None,
+            color=col,
+            half=3 * half,
+        )
     cone = analytic.torsion_cone(frame, c, upper)
     for r in cone.rays:  # the planes' pairwise intersections, projected top-down
         t = (frame.e_z - cone.apex[2]) / r[2]
@@ -179,11 +191,16 @@ def _construction(ax: Axes, frame: Frame, upper: bool, base: Frame | None) -> li
             n = bn[j] / np.linalg.norm(bn[j])
             p = bn[j] * boff[j] / float(bn[j] @ bn[j])
             d = (off[j] - boff[j]) / float(np.linalg.norm(bn[j]))
-            ax.annotate("", xy=p + d * n, xytext=p,
-                        arrowprops={"arrowstyle": "->", "color": cm.GREY})
+            ax.annotate(
+                "", xy=p + d * n, xytext=p, arrowprops={"arrowstyle": "->", "color": cm.GREY}
+            )
         apex0 = analytic.torsion_cone(base, c, upper).apex
-        ax.annotate("", xy=cone.apex[:2], xytext=apex0[:2],
-                    arrowprops={"arrowstyle": "->", "color": col, "lw": 1.5})
+        ax.annotate(
+            "",
+            xy=cone.apex[:2],
+            xytext=apex0[:2],
+            arrowprops={"arrowstyle": "->", "color": col, "lw": 1.5},
+        )
         ax.plot([], [], color=col, lw=1.5, label="apex shift (b²/m) N⁻¹K₂τ_c")
         del k
     ax.set_xlim(frame.com[0] - half, frame.com[0] + half)

@@ -40,6 +40,8 @@ class LogSeries:
         swing_foot: (N,) name of the swing foot ("" while both feet are down).
         delta_e1_required_xy, delta_e1_xy, delta_e_ankle_step_xy: (N, 2) step
             strategy (eqs. 76, 75, 66/77); NaN when the log does not carry them.
+        foot_pos: contact name → (N, 3) position [m], also while not in contact.
+        gains: the log's controller gains (``k_nom``, ``k_hhv`` [1/s]).
         inputs: per frame, the analysis input (contacts, DCM state, wrenches).
     """
 
@@ -69,6 +71,8 @@ class LogSeries:
     delta_e1_required_xy: np.ndarray
     delta_e1_xy: np.ndarray
     delta_e_ankle_step_xy: np.ndarray
+    foot_pos: dict[str, np.ndarray] = field(default_factory=dict)
+    gains: dict[str, float] = field(default_factory=dict)
     inputs: tuple[FrameInput, ...] = field(repr=False, default=())
 
     def __len__(self) -> int:

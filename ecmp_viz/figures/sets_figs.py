@@ -136,8 +136,15 @@ def fig12(assets: Path) -> tuple[Figure, str]:
     feet = _feet(ax, fr)
     cm.draw_set(ax, exact, "feasible", lw=2.0, label="exact feasible set")
     if pts is not None:
-        ax.plot(pts[:, 0], pts[:, 1], "o", mfc="none", color="#555555", ms=6,
-                label="QP (eq. 61), 36 directions a")
+        ax.plot(
+            pts[:, 0],
+            pts[:, 1],
+            "o",
+            mfc="none",
+            color="#555555",
+            ms=6,
+            label="QP (eq. 61), 36 directions a",
+        )
         e_d = fr.ecmp_desired_or_default
         assert e_d is not None
         for p in pts:
@@ -160,8 +167,9 @@ def law_sweep(assets: Path, n: int = 60) -> dict[str, np.ndarray]:
     e_d = fr.ecmp_desired_or_default
     assert e_d is not None and fr.dcm_desired is not None
     err = np.linspace(0.0, 0.2, n)
-    out: dict[str, list[float]] = {k: [] for k in ("nom", "ankle", "cmd", "v_nom", "v_ankle",
-                                                   "v_hhv", "v_cmd")}
+    out: dict[str, list[float]] = {
+        k: [] for k in ("nom", "ankle", "cmd", "v_nom", "v_ankle", "v_hhv", "v_cmd")
+    }
     for d in err:
         xi = fr.dcm_desired + np.array([d, 0.0, 0.0])
         c = law.step(fr.com, fr.b, fr.mass, xi, fr.dcm_desired, e_d, fr.tau_c, e_z_cmd_m=0.0)
@@ -187,8 +195,14 @@ def fig16(assets: Path) -> tuple[Figure, str]:
     top.fill_between(err, err, hi, color=cm.GREEN, alpha=0.12, label="K_ξ > 0: converges")
     top.fill_between(err, 0, err, color=cm.HEX["friction"], alpha=0.10, label="K_ξ < 0: diverges")
     for k, lab in (("k_nom", "k_nom"), ("k_hhv", "k_hhv")):
-        top.plot(err, err * (1 + b * float(s[k])), color="#777777", lw=0.8, ls="-.",
-                 label=f"origin line 1 + b·{lab}")
+        top.plot(
+            err,
+            err * (1 + b * float(s[k])),
+            color="#777777",
+            lw=0.8,
+            ls="-.",
+            label=f"origin line 1 + b·{lab}",
+        )
     top.plot(err, s["nom"], color=cm.SERIES["nom"], label="|e_nom − e^d| (eq. 63)")
     top.plot(err, s["ankle"], color=cm.SERIES["ankle"], label="|e_ankle − e^d| (eq. 64)")
     top.plot(err, s["cmd"], "--", color=cm.ECMP, lw=1.8, label="|e_cmd − e^d| (eq. 74)")
@@ -199,8 +213,13 @@ def fig16(assets: Path) -> tuple[Figure, str]:
     top.grid(True, lw=0.3, alpha=0.5)
     cm.legend(top, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     for k in ("nom", "ankle", "hhv", "cmd"):
-        bot.plot(err, s[f"v_{k}"], ls="--" if k == "cmd" else "-",
-                 color=cm.SERIES.get(k, cm.ECMP), label=f"V̇_{k}")
+        bot.plot(
+            err,
+            s[f"v_{k}"],
+            ls="--" if k == "cmd" else "-",
+            color=cm.SERIES.get(k, cm.ECMP),
+            label=f"V̇_{k}",
+        )
     bot.set_xlim(0, err[-1])
     bot.set_xlabel("|Δξ| [m]")
     bot.set_ylabel("V̇ [m²/s]")

@@ -1,0 +1,109 @@
+"""Top-down snapshots of a logged frame's sets (figs. 14, 15, 17, 20, 27, 32, 38).
+
+The sets come from :func:`ecmp_viz.analysis.frame_analysis.analyze_frame` (the
+ankle set at the commanded e_z, τ_c; the modulated feasible set at the realised
+ones; the recovering set), the convergence line from
+:func:`ecmp_viz.geometry.sets.dcm_halfplane` (eq. 57).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.axes import Axes
+
+from ecmp_viz.analysis.frame_analysis import FrameAnalysis, analyze_frame
+from ecmp_viz.figures import common as cm
+from ecmp_viz.figures.data import LogSeries
+from ecmp_viz.geometry.contacts import SurfaceContact
+from ecmp_viz.geometry.sets import dcm_halfplane
+
+
+def frame_sets(s: LogSeries, i: int) -> FrameAnalysis:
+    """The analysis of frame i (sets, realised eCMP) without the autopsy parts."""
+    return analyze_frame(s.inputs[i], autopsy=False)
+
+
+def cop_points(s: LogSeries, i: int) -> list[np.ndarray]:
+    """Each loaded surface contact's CoP [m] from its measured wrench (eq. 24)."""
+    inp = s.inputs[i]
+    out = []
+    for c, w in zip(inp.frame.contacts, inp.wrenches):
+        if not isinstance(c, SurfaceContact) or w is None:
+            continue
+        R = c.R_world_contact
+        f, tau = R.T @ np.asarray(w[:3], float), R.T @ np.asarray(w[3:6], float)
+        if f[2] <= 1.0:
+            continue
+        p_local = np.array([-tau[1] / f[2], tau[0] / f[2], 0.0])
+        out.append(c.position + R @ p_local)
+    return out
+
+
+def draw_feet(ax: Axes, s: LogSeries, i: int) -> list[np.ndarray]:
+    """The contacts of frame i (surface soles dark grey, point contacts as crosses)."""
+    out = []
+    for c in s.inputs[i].frame.contacts:
+        if isinstance(c, SurfaceContact):
+            p = cm.closed(c.corners_world[:, :2])
+            ax.fill(p[:, 0], p[:, 1], color=cm.CONTACT, alpha=0.6, lw=0.5, ec=cm.CONTACT_EDGE)
+            out.append(p)
+        else:
+            ax.plot(c.position[0], c.position[1], "x", color=cm.CONTACT_EDGE, ms=8, mew=2)
+            out.append(c.position[None, :2])
+    return out
+
+
+def snapshot(
+    ax: Axes,
+    s: LogSeries,
+    i: int,
+    *,
+    legend: bool = False,
+    r: FrameAnalysis | None = None,
+    view: list[np.ndarray] | None = None,
+) -> FrameAnalysis:
+    """Draw frame i's sets and points in the paper's colours; returns its analysis."""
+    r = frame_sets(s, i) if r is None else r
+    feet = draw_feet(ax, s, i)
+    if r.recovering is not None and len(r.recovering) >= 3:
+        cm.draw_set(ax, r.recovering, "recovering", fill=True, label="recovering set")
+    cm.draw_set(ax, r.ankle, "ankle", dashed=True, label="ankle set (commanded e_z, τ_c)")
+    cm.draw_set(ax, r.feasible, "feasible", lw=2.0, label="modulated set (realised e_z, τ_c)")
+    hp = dcm_halfplane(s.inputs[i].frame)
+    if hp is not None:
+        cm.draw_line(ax, hp.point, hp.normal, "V̇ = 0 (eq. 57)", half=0.6)
+    for j, p in enumerate(cop_points(s, i)):
+        ax.plot(p[0], p[1], "o", color="#000000", ms=3.5, label="CoP per foot" if j == 0 else None)
+    e_d = s.ecmp_desired[i]
+    cm.draw_point(ax, s.com[i], cm.COM, "CoM x")
+    cm.draw_point(ax, s.dcm[i], cm.DCM, "DCM ξ")
+    cm.draw_point(ax, s.dcm_desired[i], cm.DCM, "desired DCM ξ^d / eCMP e^d", desired=True)
+    cm.draw_point(ax, e_d, cm.ECMP, None, desired=True)
+    cm.draw_point(ax, s.e_cmd_xy[i], cm.ECMP, "commanded eCMP e_cmd")
+    if np.linalg.norm(s.e_cmd_xy[i] - e_d[:2]) > 1e-6:
+        d = s.e_cmd_xy[i] - e_d[:2]
+        far = e_d[:2] + 3.0 * d
+        ax.plot([e_d[0], far[0]], [e_d[1], far[1]], "--", color=cm.ECMP, lw=0.8)
+    pts = [r.feasible, r.ankle, s.dcm[i : i + 1], s.com[i : i + 1], s.e_cmd_xy[i : i + 1], *feet]
+    cm.frame_view(ax, view if view is not None else pts, min_half=0.15)
+    ax.set_title(f"t = {s.t_s[i]:.2f} s · {s.phase[i]}", fontsize=8)
+    ax.tick_params(labelsize=7)
+    if legend:
+        cm.legend(ax, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    return r
+
+
+def key_instants(s: LogSeries, n: int = 4) -> list[int]:
+    """Frames at rest, at the push's start and end, at the largest DCM error and later."""
+    err = np.linalg.norm(s.dcm_error_xy, axis=1)
+    w = s.push_window
+    picks = [s.index_at(0.2)]
+    if w is not None:
+        picks += [s.index_at(w[0] + 0.5 * (w[1] - w[0])), s.index_at(w[1])]
+    k = int(np.nanargmax(err))
+    picks += [k, s.index_at(s.t_s[k] + 0.6)]
+    out: list[int] = []
+    for p in picks:
+        if p not in out:
+            out.append(p)
+    return sorted(out[: max(n, 1)])
