@@ -24,6 +24,7 @@ OWN_TAGS = {
     "div", "span", "p", "b", "h1", "h2", "table", "tr", "th", "td", "svg", "rect", "text",
     "title", "polyline", "polygon", "circle", "line", "details", "summary", "pre", "html",
     "head", "meta", "style", "body", "figure", "figcaption", "a", "strong", "em", "ul", "li",
+    "g", "path", "defs", "use", "clippath",  # matplotlib's SVG (the report's plots)
 }  # fmt: skip
 
 

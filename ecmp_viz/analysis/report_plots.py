@@ -59,22 +59,17 @@ def downsample(t: np.ndarray, y: np.ndarray, n: int = 1500) -> tuple[np.ndarray,
     return t[idx], y[idx]
 
 
-def line_plot(
+def line_figure(
     title: str,
     t: np.ndarray,
     series: Mapping[str, np.ndarray | None],
     unit: str,
     styles: Mapping[str, Mapping[str, object]] | None = None,
-) -> str:
-    """An SVG line plot of several series over time t [s], with time ticks and a legend.
-
-    ``styles``: per series name, matplotlib line keywords (colour, ``ls``).
-    """
-    import html
-
+) -> Figure | None:
+    """The figure of :func:`line_plot` (None when there is nothing to draw)."""
     ys = {k: np.asarray(v, float) for k, v in series.items() if v is not None and len(v)}
     if not len(t) or not any(np.isfinite(y).any() for y in ys.values()):
-        return f"<p><b>{html.escape(title)}</b>: no data</p>"
+        return None
     with matplotlib.rc_context(_RC):
         fig = _figure(7.6, 2.5)
         ax = fig.add_subplot(1, 1, 1)
@@ -89,7 +84,26 @@ def line_plot(
         ax.set_xlim(float(t[0]), float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0)
         ax.grid(True, lw=0.3, alpha=0.5)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
-        return svg_of(fig, title)
+    return fig
+
+
+def line_plot(
+    title: str,
+    t: np.ndarray,
+    series: Mapping[str, np.ndarray | None],
+    unit: str,
+    styles: Mapping[str, Mapping[str, object]] | None = None,
+) -> str:
+    """An SVG line plot of several series over time t [s], with time ticks and a legend.
+
+    ``styles``: per series name, matplotlib line keywords (colour, ``ls``).
+    """
+    fig = line_figure(title, t, series, unit, styles)
+    if fig is None:
+        import html
+
+        return f"<p><b>{html.escape(title)}</b>: no data</p>"
+    return svg_of(fig, title)
 
 
 def phase_timeline(phases: Sequence[Mapping[str, object]], duration_s: float) -> str:

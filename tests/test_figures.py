@@ -1,0 +1,291 @@
+"""``ecmp-viz figures``: end to end on a subset, each module's geometry against an
+independent computation, the post-hoc recovery law against the logged one, CLI errors."""
+
+from __future__ import annotations
+
+import json
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ecmp_viz import cli
+from ecmp_viz.geometry import analytic
+from ecmp_viz.geometry import polygon as P
+from ecmp_viz.geometry.contacts import SurfaceContact
+
+ROOT = Path(__file__).resolve().parents[1]
+ASSETS = ROOT / "assets"
+KINDS = ("cop", "friction", "torsion_upper", "torsion_lower")
+
+
+def _hausdorff(a: np.ndarray, b: np.ndarray) -> float:
+    return max(
+        max(abs(P.signed_distance(p, b)) for p in a), max(abs(P.signed_distance(p, a)) for p in b)
+    )
+
+
+def _line_xy(ax, label: str) -> np.ndarray:
+    """The vertices of the line drawn with ``label`` (the closing vertex dropped)."""
+    for ln in ax.lines:
+        if ln.get_label() == label:
+            xy = np.asarray(ln.get_xydata(), float)
+            return xy[:-1] if len(xy) > 1 and np.allclose(xy[0], xy[-1]) else xy
+    raise AssertionError(f"no line labelled {label!r}: {[ln.get_label() for ln in ax.lines]}")
+
+
+class _Tags(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.imgs: list[str] = []
+        self.text: list[str] = []
+        self.tags: set[str] = set()
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.add(tag)
+        if tag == "img":
+            self.imgs.append(dict(attrs)["src"] or "")
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+# -- end to end ------------------------------------------------------------------------
+def test_figures_command_on_a_subset_writes_png_svg_and_index(tmp_path, capsys):
+    out = tmp_path / "figs"
+    rc = cli.main(["figures", "--out", str(out), "--only", "4,9,18,22"])
+    o, err = capsys.readouterr()
+    assert rc == 0, err
+    res = json.loads(o)
+    assert res["figures"] == [4, 9, 18, 22] and res["skipped"] == {}
+    for n in (4, 9, 18, 22):
+        png, svg = out / f"fig{n:02d}.png", out / f"fig{n:02d}.svg"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+        assert "<svg" in svg.read_text()[:2000]
+    p = _Tags()
+    p.feed((out / "index.html").read_text())
+    assert sorted(p.imgs) == [f"fig{n:02d}.png" for n in (4, 9, 18, 22)]
+    text = "".join(p.text)
+    assert "Paper, figure 22." in text and "Time derivative of quadratic DCM error" in text
+    assert "Reproduces fig. 9" in text and "TORO-like" in text
+    assert "script" not in p.tags and "Not reproduced" in text
+
+
+def test_index_escapes_every_string(tmp_path):
+    from ecmp_viz.figures.common import FigureResult, Skipped
+    from ecmp_viz.figures.index import write_index
+
+    bad = "<img src=x onerror=alert(1)>"
+    r = FigureResult(9, "fig09", bad, ("fig09.png", "fig09.svg"), 0.1)
+    write_index(tmp_path, [r], [Skipped(34, bad)], {19: bad}, {bad: 1.0}, quick=True)
+    p = _Tags()
+    p.feed((tmp_path / "index.html").read_text())
+    assert p.imgs == ["fig09.png"] and "".join(p.text).count(bad) == 4
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--only", "99"], "no figure 99"),
+        (["--only", "2,x"], "'x' is not a figure number"),
+        (["--only", "1"], "no figure 1"),
+    ],
+)
+def test_figures_cli_errors_exit_2_with_one_line(tmp_path, capsys, argv, needle):
+    rc = cli.main(["figures", "--out", str(tmp_path / "o"), *argv])
+    _, err = capsys.readouterr()
+    assert rc == 2 and err.count("\n") == 1 and needle in err and err.startswith("ecmp-viz: error:")
+
+
+def test_figures_out_that_is_a_file_is_exit_2(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    rc = cli.main(["figures", "--out", str(f), "--only", "2"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and err.count("\n") == 1 and "is not a directory" in err
+
+
+def test_a_figure_whose_data_are_missing_is_skipped_with_its_reason(tmp_path):
+    from ecmp_viz.figures.build import build_figures
+    from ecmp_viz.figures.data import Sources
+    from loaders.figure_logs import read_log_series
+
+    src = Sources(ASSETS, tmp_path / "missing.json", read_log_series, simulate=None)
+    res, skipped, _ = build_figures(src, tmp_path, only=(18, 34))
+    assert res == [] and {s.number for s in skipped} == {18, 34}
+    why = {s.number: s.reason for s in skipped}
+    assert "missing.json" in why[18] and "new simulation run" in why[34]
+
+
+# -- geometry against independent computations -------------------------------------------
+@pytest.mark.parametrize("tau", [np.zeros(3), np.array([20.0, 30.0, 10.0])])
+@pytest.mark.parametrize("e_z", [0.0, -0.2])
+def test_cone_sections_equal_the_analytic_sections(tau, e_z):
+    """The exact sets the cone figures draw vs eqs. 52-55 (analytic.py), to 1e-7 m."""
+    from ecmp_viz.figures import cones
+
+    fr = cones.single_support(ASSETS).replace(tau_c=tau, e_z=e_z)
+    for k in KINDS:
+        ours, ref = cones.section(fr, k), analytic.analytic_section(fr, k)
+        assert len(ours) >= 3 and _hausdorff(ours, ref) < 1e-7, k
+
+
+@pytest.mark.parametrize("upper", [True, False])
+def test_torsion_construction_planes_through_contact_and_friction_vertices(upper):
+    """Fig. 4/5's claim: at τ_c = 0 each plane of eq. 36/37 passes through one contact
+    vertex and one friction-pyramid vertex (1e-9 m); the set is the planes' intersection;
+    τ_c moves each plane along its normal by (b²/m) τ_c·κ₂ / ‖n‖ (eq. 42's text)."""
+    from ecmp_viz.figures import cones
+
+    fr = cones.single_support(ASSETS)
+    fr = fr.replace(com=fr.com + np.array([0.03, 0.02, 0.0]))
+    c = fr.contacts[0]
+    assert isinstance(c, SurfaceContact)
+    corners = c.corners_world[:, :2]
+    fv = cones.friction_vertices(fr)
+    mt, h = c.mu_tilde, float(fr.com[2] - c.position[2])  # pyramid section: square ±μ~ h
+    assert np.allclose(np.sort(np.abs(fv - fr.com[:2]), axis=0), mt * h, atol=1e-12)
+    nxy, off = cones.plane_lines(fr, upper)
+    for n, o in zip(nxy, off):
+        d_c = np.abs(corners @ n - o) / np.linalg.norm(n)
+        d_f = np.abs(fv @ n - o) / np.linalg.norm(n)
+        assert (d_c < 1e-9).sum() == 1 and (d_f < 1e-9).sum() == 1
+    # the set: the side of each line that holds the cone's interior (the CoM's side)
+    box = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
+    inter = box
+    for n, o in zip(nxy, off):
+        s = 1.0 if n @ fr.com[:2] <= o else -1.0
+        inter = P.clip_halfplane(inter, -s * n, -s * o)
+    kind = "torsion_upper" if upper else "torsion_lower"
+    assert _hausdorff(inter, cones.section(fr, kind)) < 1e-8
+    hip = fr.replace(tau_c=cones.TAU_HIP)
+    n3, k2 = analytic.torsion_plane_normals(hip, c, upper)
+    _, off2 = cones.plane_lines(hip, upper)
+    k = fr.b**2 / fr.mass
+    shift = (off2 - off) / np.linalg.norm(n3, axis=1)
+    assert np.allclose(shift, k * (k2 @ cones.TAU_HIP) / np.linalg.norm(n3, axis=1), atol=1e-12)
+
+
+def test_fig9_draws_the_sets_of_an_independent_lp():
+    """The feasible and CoP sets drawn in fig. 9 against tests/independent_lp.py (1e-6 m)."""
+    from ecmp_viz.figures import sets_figs
+    from tests.independent_lp import IndependentSetLP, check_polygon
+
+    fig, _ = sets_figs.fig9(ASSETS)
+    left, right = fig.axes[:2]
+    fr = sets_figs.double_support(ASSETS).frame
+    for label, kinds in (("feasible", KINDS), ("cop", ("cop",)), ("friction", ("friction",))):
+        check_polygon(IndependentSetLP(fr, kinds), _line_xy(left, label), tol=1e-6)
+    # recovering = feasible ∩ {Δξ·(e − e^d − Δξ) > 0} (eq. 50), vertex by vertex
+    rec = next(pa.get_xy() for pa in right.patches if pa.get_label() == "recovering")
+    assert len(rec) >= 4
+    dxi = (fr.dcm - fr.dcm_desired)[:2]
+    assert np.all((rec - dxi) @ dxi >= -1e-9)
+
+
+def test_fig12_qp_points_lie_on_the_exact_boundary():
+    from ecmp_viz.figures import sets_figs
+
+    fig, _ = sets_figs.fig12(ASSETS)
+    ax = fig.axes[0]
+    exact = _line_xy(ax, "exact feasible set")
+    pts = _line_xy(ax, "QP (eq. 61), 36 directions a")
+    assert len(pts) == 36
+    assert max(abs(P.signed_distance(p, exact)) for p in pts) < 1e-5
+
+
+def test_fig16_law_sweep_follows_eqs_63_and_72():
+    """|e_nom − e^d| = (1 + b k_nom)|Δξ| (eq. 63); where hip/height act, V̇_cmd = V̇_hhv =
+    −k_hhv |Δξ|² (eqs. 68, 72); e_cmd = e_nom while the ankle set holds e_nom."""
+    from ecmp_viz.figures.sets_figs import law_sweep
+
+    s = law_sweep(ASSETS)
+    err, b = s["err"], float(s["b"])
+    assert np.allclose(s["nom"], (1 + b * float(s["k_nom"])) * err, atol=1e-12)
+    hhv = s["v_ankle"] > s["v_hhv"] + 1e-12
+    assert hhv.sum() >= 10 and (~hhv).sum() >= 5
+    assert np.allclose(s["v_cmd"][hhv], -float(s["k_hhv"]) * err[hhv] ** 2, atol=1e-9)
+    inside = np.isclose(s["ankle"], s["nom"], atol=1e-9)
+    assert inside.sum() >= 3 and np.allclose(s["cmd"][inside], s["nom"][inside], atol=1e-9)
+
+
+# -- logs: the post-hoc law, the snapshots ----------------------------------------------------
+@pytest.fixture(scope="module")
+def balance_push():
+    from loaders.figure_logs import read_log_series
+
+    return read_log_series(ASSETS / "demo" / "balance-push.mcap")
+
+
+def test_posthoc_law_matches_the_logged_commands(balance_push):
+    """The recovery law re-run on logged frames vs the logged e_nom, e_ankle, e_cmd, V̇:
+    e_nom to 1e-9 m (eq. 63 on logged ξ, ξ^d), e_ankle/e_cmd to 1 mm (the log's contact
+    poses are the estimator's, rounded to 17 digits; the QP's tolerance), phases equal."""
+    from ecmp_viz.figures.posthoc import rerun_law
+
+    s = balance_push
+    checked = {"nominal": 0, "ankle_saturated": 0, "hip_height": 0}
+    for i in range(0, len(s), 7):
+        r = rerun_law(s, i)
+        c = r.command
+        assert np.allclose(c.e_nom[:2], s.e_nom_xy[i], atol=1e-9)
+        assert np.allclose(c.e_ankle_xy, s.e_ankle_xy[i], atol=1e-3), i
+        assert np.allclose(c.e_cmd[:2], s.e_cmd_xy[i], atol=1e-3), i
+        assert abs(c.vdot_ankle - s.vdot["ankle"][i]) < 2e-4
+        assert np.allclose(r.delta_e_ankle_xy, c.e_ankle_xy - s.ecmp_desired[i, :2])
+        assert c.phase == s.phase[i]
+        checked[c.phase] += 1
+    assert min(checked.values()) >= 2, checked
+
+
+def test_report_like_snapshot_draws_dcm_and_convergence_line(balance_push):
+    """Fig. 20's panels: the DCM dot at the logged ξ, the V̇ = 0 line through e^d + Δξ
+    with normal Δξ (eq. 57), and the modulated set against the independent LP."""
+    from ecmp_viz.figures import experiments
+    from tests.independent_lp import IndependentSetLP, check_polygon
+
+    s = balance_push
+    fig, _ = experiments.fig20(s)
+    from ecmp_viz.figures.snapshots import key_instants
+
+    idx = key_instants(s, 5)
+    ax = fig.axes[2]
+    i = idx[2]
+    dcm = _line_xy(ax, "DCM ξ")[0]
+    assert np.allclose(dcm, s.dcm[i, :2])
+    line = _line_xy(ax, "V̇ = 0 (eq. 57)")
+    dxi = s.dcm_error_xy[i]
+    p0 = s.ecmp_desired[i, :2] + dxi
+    assert np.allclose((line - p0) @ dxi, 0.0, atol=1e-12)
+    r = experiments.frame_sets(s, i)
+    assert r.e_real is not None and r.tau_real is not None
+    fr = s.inputs[i].frame.replace(e_z=float(r.e_real[2]), tau_c=r.tau_real)
+    check_polygon(IndependentSetLP(fr, KINDS), _line_xy(ax, "modulated set (realised e_z, τ_c)"),
+                  tol=1e-6)
+
+
+def test_step_keys_reach_the_log():
+    """The step strategy's Δe_1 (eq. 76), Δe_1 used and Δe_ankle go into the step object."""
+    from loaders.schema import JSON_SCHEMAS, TOPIC_CONTROLLER, validation_schema
+    from loaders.sim_log import _step
+
+    jsonschema = pytest.importorskip("jsonschema")
+    a = {
+        "in_contact": np.array([[1, 0]]),
+        "step_phase": np.array([1]),
+        "touchdown_xy": np.array([[0.5, -0.1]]),
+        "swing_t_remaining_s": np.array([0.2]),
+        "step_delta_pt_xy": np.array([[-0.1, 0.0]]),
+        "step_delta_e1_required_xy": np.array([[-0.2, 0.01]]),
+        "step_delta_e1_xy": np.array([[-0.1, 0.01]]),
+        "step_delta_e_ankle_xy": np.array([[-0.1, 0.02]]),
+    }
+    st = _step(a, 0)
+    assert st is not None and st["delta_e1_required_xy_m"] == [-0.2, 0.01]
+    assert st["delta_e1_xy_m"] == [-0.1, 0.01] and st["delta_e_ankle_xy_m"] == [-0.1, 0.02]
+    step_schema = validation_schema(JSON_SCHEMAS[TOPIC_CONTROLLER])["properties"]["step"]
+    jsonschema.validate(st, step_schema)
+    bad = dict(st, delta_e1_required_xy_m="x")
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, step_schema)
