@@ -261,8 +261,9 @@ def test_report_like_snapshot_draws_dcm_and_convergence_line(balance_push):
     r = experiments.frame_sets(s, i)
     assert r.e_real is not None and r.tau_real is not None
     fr = s.inputs[i].frame.replace(e_z=float(r.e_real[2]), tau_c=r.tau_real)
-    check_polygon(IndependentSetLP(fr, KINDS), _line_xy(ax, "modulated set (realised e_z, τ_c)"),
-                  tol=1e-6)
+    check_polygon(
+        IndependentSetLP(fr, KINDS), _line_xy(ax, "modulated set (realised e_z, τ_c)"), tol=1e-6
+    )
 
 
 def test_step_keys_reach_the_log():

@@ -93,8 +93,15 @@ def test_report_plots_both_e_z_with_distinct_labels():
         "τ_c y realised (measured)",
     ):
         assert lab in page
-    s2 = Series(t_ns=t_ns, com=s.com, com_vel=s.com_vel, dcm_error=s.dcm_error, e_z=s.e_z,
-                tau_c=s.tau_c, mass=79.2)
+    s2 = Series(
+        t_ns=t_ns,
+        com=s.com,
+        com_vel=s.com_vel,
+        dcm_error=s.dcm_error,
+        e_z=s.e_z,
+        tau_c=s.tau_c,
+        mass=79.2,
+    )
     page2 = render_report({"duration_s": 0.5, "phases": []}, s2, [], "log.mcap")
     assert "e_z realised (measured wrenches, eq. 58)" in page2 and "e_z commanded" not in page2
 
@@ -102,8 +109,12 @@ def test_report_plots_both_e_z_with_distinct_labels():
 def test_snapshot_has_the_dcm_and_the_convergence_line_clipped_to_the_panel():
     square = np.array([[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1], [0.1, -0.1]])
     svg = rp.sets_snapshot(
-        {"feasible": square, "ankle": 0.9 * square, "recovering": square * [0.5, 1.0] + [0.05, 0],
-         "cop": 40 * square},
+        {
+            "feasible": square,
+            "ankle": 0.9 * square,
+            "recovering": square * [0.5, 1.0] + [0.05, 0],
+            "cop": 40 * square,
+        },
         {"com": np.zeros(2), "dcm": np.array([0.03, 0.0]), "e_real": None, "probe": None},
         (np.array([0.02, 0.0]), np.array([1.0, 0.0])),
         "t = 1.00 s",
@@ -113,8 +124,12 @@ def test_snapshot_has_the_dcm_and_the_convergence_line_clipped_to_the_panel():
     green = colors.hex_color(colors.CONVERGENCE)
     root = ET.fromstring(svg)
     # the legend's handles and the markers' definitions are not data lines
-    legend = {id(p) for g in root.iter(f"{SVG}g") if (g.get("id") or "").startswith("legend")
-              for p in g.iter(f"{SVG}path")}
+    legend = {
+        id(p)
+        for g in root.iter(f"{SVG}g")
+        if (g.get("id") or "").startswith("legend")
+        for p in g.iter(f"{SVG}path")
+    }
     legend |= {id(p) for d in root.iter(f"{SVG}defs") for p in d.iter(f"{SVG}path")}
     data = [p for p in root.iter(f"{SVG}path") if id(p) not in legend]
     green_lines = [p for p in data if f"stroke: {green}" in (p.get("style") or "")]

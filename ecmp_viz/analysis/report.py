@@ -144,7 +144,7 @@ def render_report(
     if series.e_z_cmd is not None:
         e_z["e_z commanded (controller)"] = series.e_z_cmd
     e_z["e_z realised (measured wrenches, eq. 58)"] = series.e_z
-    e_z_style = {
+    e_z_style: dict[str, dict[str, object]] = {
         "e_z commanded (controller)": {"color": COLORS["ecmp"], "lw": 1.5},
         "e_z realised (measured wrenches, eq. 58)": {"color": COLORS["ecmp_real"], "ls": ":"},
     }

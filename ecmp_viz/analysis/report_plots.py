@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import re
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -32,7 +33,11 @@ COLORS = {k: colors.hex_color(v) for k, v in colors.SET_COLORS.items()} | {
 PHASE_COLORS = {k: colors.hex_color(v) for k, v in colors.PHASE_COLORS.items()}
 _UNKNOWN_PHASE = colors.hex_color(colors.GREY)
 _LINE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#17becf"]
-_RC = {"svg.fonttype": "none", "text.parse_math": False, "font.size": 8}
+_RC: Any = {  # matplotlib rcParams (typed by key literals in its stubs)
+    "svg.fonttype": "none",
+    "text.parse_math": False,
+    "font.size": 8,
+}
 _METADATA = re.compile(r"<metadata>.*?</metadata>\s*", re.S)
 
 

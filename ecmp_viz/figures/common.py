@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -213,8 +214,8 @@ def shade(
         )
 
 
-def legend(ax: Axes, **kw: object) -> None:
+def legend(ax: Axes, **kw: Any) -> None:
     """A legend outside the data (below the axes), so no entry is cut or hides a line."""
     h, lab = ax.get_legend_handles_labels()
     if h:
-        ax.legend(h, lab, fontsize=7, frameon=False, **kw)  # type: ignore[arg-type]
+        ax.legend(h, lab, fontsize=7, frameon=False, **kw)

@@ -60,7 +60,9 @@ def _cone3d(ax: Axes, cone: analytic.Cone, color: str, dashed: bool, z: float) -
 def _foot3d(ax: Axes, c: SurfaceContact) -> None:
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    ax.add_collection3d(Poly3DCollection([c.corners_world], color=cm.CONTACT, alpha=0.7))
+    ax.add_collection3d(  # type: ignore[attr-defined]  # a 3D axes (projection="3d")
+        Poly3DCollection([c.corners_world], color=cm.CONTACT, alpha=0.7)
+    )
 
 
 def _cone_figure(frame: Frame, kinds: tuple[str, ...], title: str) -> Figure:
@@ -192,13 +194,16 @@ def _construction(ax: Axes, frame: Frame, upper: bool, base: Frame | None) -> li
             p = bn[j] * boff[j] / float(bn[j] @ bn[j])
             d = (off[j] - boff[j]) / float(np.linalg.norm(bn[j]))
             ax.annotate(
-                "", xy=p + d * n, xytext=p, arrowprops={"arrowstyle": "->", "color": cm.GREY}
+                "",
+                xy=tuple(p + d * n),
+                xytext=tuple(p),
+                arrowprops={"arrowstyle": "->", "color": cm.GREY},
             )
         apex0 = analytic.torsion_cone(base, c, upper).apex
         ax.annotate(
             "",
-            xy=cone.apex[:2],
-            xytext=apex0[:2],
+            xy=tuple(cone.apex[:2]),
+            xytext=tuple(apex0[:2]),
             arrowprops={"arrowstyle": "->", "color": col, "lw": 1.5},
         )
         ax.plot([], [], color=col, lw=1.5, label="apex shift (b²/m) N⁻¹K₂τ_c")

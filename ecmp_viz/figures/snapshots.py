@@ -8,6 +8,8 @@ ones; the recovering set), the convergence line from
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from matplotlib.axes import Axes
 
@@ -60,7 +62,7 @@ def snapshot(
     *,
     legend: bool = False,
     r: FrameAnalysis | None = None,
-    view: list[np.ndarray] | None = None,
+    view: Sequence[np.ndarray | None] | None = None,
 ) -> FrameAnalysis:
     """Draw frame i's sets and points in the paper's colours; returns its analysis."""
     r = frame_sets(s, i) if r is None else r
@@ -84,7 +86,14 @@ def snapshot(
         d = s.e_cmd_xy[i] - e_d[:2]
         far = e_d[:2] + 3.0 * d
         ax.plot([e_d[0], far[0]], [e_d[1], far[1]], "--", color=cm.ECMP, lw=0.8)
-    pts = [r.feasible, r.ankle, s.dcm[i : i + 1], s.com[i : i + 1], s.e_cmd_xy[i : i + 1], *feet]
+    pts: list[np.ndarray | None] = [
+        r.feasible,
+        r.ankle,
+        s.dcm[i : i + 1],
+        s.com[i : i + 1],
+        s.e_cmd_xy[i : i + 1],
+        *feet,
+    ]
     cm.frame_view(ax, view if view is not None else pts, min_half=0.15)
     ax.set_title(f"t = {s.t_s[i]:.2f} s · {s.phase[i]}", fontsize=8)
     ax.tick_params(labelsize=7)

@@ -13,6 +13,7 @@ from ecmp_viz.figures import common as cm
 from ecmp_viz.figures import timeplots as tp
 from ecmp_viz.figures.data import LogSeries
 from ecmp_viz.figures.snapshots import frame_sets, snapshot
+from ecmp_viz.geometry.contacts import SurfaceContact
 
 EXP3 = (
     "Differs: our TORO-like model simulated in MuJoCo under our whole-body controller and "
@@ -27,9 +28,8 @@ def _phase_idx(s: LogSeries, name: str) -> np.ndarray:
 def _foot_size(s: LogSeries) -> tuple[float, float]:
     for inp in s.inputs:
         for c in inp.frame.contacts:
-            hx = getattr(c, "half_length_x", None)
-            if hx is not None:
-                return float(hx), float(c.half_length_y)  # type: ignore[attr-defined]
+            if isinstance(c, SurfaceContact):
+                return float(c.half_length_x), float(c.half_length_y)
     return 0.095, 0.0475
 
 
