@@ -69,7 +69,10 @@ def _cone_figure(frame: Frame, kinds: tuple[str, ...], title: str) -> Figure:
     """3D view (left) and top-down sections (right), τ_c ≠ 0 solid, τ_c = 0 dashed."""
     c = _contact(frame)
     hip = frame.replace(tau_c=TAU_HIP)
-    fig = cm.new_figure(9.0, 4.2)
+    fig = cm.new_figure(10.0, 4.2)
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.set(wspace=0.12)  # room for the 3D axes' z label
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
     _foot3d(ax3, c)

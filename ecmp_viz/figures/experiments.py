@@ -137,23 +137,28 @@ def fig27(s: LogSeries) -> tuple[Figure, str]:
         r = frame_sets(s, i)
         e_real = r.e_real if r.e_real is not None else np.r_[s.com[i, :2], 0.0]
         tau = r.tau_real if r.tau_real is not None else s.tau_c_real[i]
-        ankle = compute_sets(fr.replace(e_z=float(s.e_z_cmd[i]), tau_c=s.tau_c_cmd[i])).polygons
-        mod = compute_sets(fr.replace(e_z=float(e_real[2]), tau_c=tau)).polygons
+        ankle_sets = compute_sets(fr.replace(e_z=float(s.e_z_cmd[i]), tau_c=s.tau_c_cmd[i]))
+        mod_sets = compute_sets(fr.replace(e_z=float(e_real[2]), tau_c=tau))
+        ankle, mod = ankle_sets.polygons, mod_sets.polygons
         for j, k in enumerate(KINDS):
             ax = fig.add_subplot(2, 4, 4 * row + j + 1)
             feet = draw_feet(ax, s, i)
             cm.draw_set(ax, ankle[k], k, alpha=0.35, label="ankle set (commanded)")
             cm.draw_set(ax, mod[k], k, lw=2.0, label="modulated (realised)")
             cm.draw_point(ax, s.dcm[i], cm.DCM, "DCM ξ")
-            cm.frame_view(ax, [*feet, s.dcm[i : i + 1]], min_half=0.25)
+            unb = mod_sets.unbounded.get(k, False)
+            bounded = [] if unb else [mod[k], ankle[k]]
+            cm.frame_view(ax, [*feet, s.dcm[i : i + 1], *bounded], min_half=0.25)
             ax.tick_params(labelsize=7)
-            ax.set_title(f"{k} · t = {s.t_s[i]:.2f} s", fontsize=8)
+            ax.set_title(f"{k}{' (unbounded)' if unb else ''} · t = {s.t_s[i]:.2f} s", fontsize=8)
             if row == 0 and j == 3:
                 cm.legend(ax, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return fig, (
         "Reproduces fig. 27: experiment #2 (roller board, μ = 0.09, CoP x ±0.05 m), each "
         "constraint's set at the commanded (light) and realised (dark) e_z, τ_c, undisturbed "
-        f"(top) and at the largest DCM error (bottom). {EXP2}."
+        "(top) and at the largest DCM error (bottom). Each rotational-friction limit alone "
+        "leaves our double-support set unbounded (marked, nothing drawn in the view), where "
+        f"the paper draws bounded sets. {EXP2}."
     )
 
 

@@ -73,7 +73,7 @@ def snapshot(
     cm.draw_set(ax, r.feasible, "feasible", lw=2.0, label="modulated set (realised e_z, τ_c)")
     hp = dcm_halfplane(s.inputs[i].frame)
     if hp is not None:
-        cm.draw_line(ax, hp.point, hp.normal, "V̇ = 0 (eq. 57)", half=0.6)
+        cm.draw_line(ax, hp.point, hp.normal, "V̇ = 0 (eq. 57)", half=3.0)
     for j, p in enumerate(cop_points(s, i)):
         ax.plot(p[0], p[1], "o", color="#000000", ms=3.5, label="CoP per foot" if j == 0 else None)
     e_d = s.ecmp_desired[i]
