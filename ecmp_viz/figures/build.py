@@ -75,7 +75,8 @@ REGISTRY: tuple[Spec, ...] = (
 NUMBERS = tuple(s.number for s in REGISTRY)
 #: Paper figures with data or geometry that are not drawn, and why.
 NOT_REPRODUCED = {
-    7: "not in the figure list of issue 15 (no caption in the text extraction)",
+    1: "the relations diagram of the 3D-DCM points (no data)",
+    7: "neither its caption nor a mention survive in the text extraction (not in issue 15's list)",
     13: "the architecture diagram (no data)",
     19: "snapshots (photos) of the real robot",
     26: "snapshots (photos) of the real robot",
