@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from ecmp_viz import colors
 from ecmp_viz.figures import common as cm
 from ecmp_viz.figures import timeplots as tp
 from ecmp_viz.figures.data import LogSeries
@@ -141,12 +142,9 @@ def fig34(s: LogSeries) -> tuple[Figure, str]:
     fig = cm.new_figure(8.0, 3.6)
     ax = fig.add_subplot(1, 1, 1)
     cm.shade(ax, t, tp.double_support(s)[m], label="double support")
-    for name, col in (
-        ("step_adjusting", "#a9c8f5"),
-        ("step_saturated", "#6f97d8"),
-        ("hip_height", "#d9b3f0"),
-    ):
-        cm.shade(ax, t, np.array(s.phase)[m] == name, color=col, alpha=0.35, label=name)
+    for name in ("step_adjusting", "step_saturated", "hip_height"):  # the viewer's colours
+        col = colors.hex_color(colors.PHASE_COLORS[name])
+        cm.shade(ax, t, np.array(s.phase)[m] == name, color=col, alpha=0.25, label=name)
     ax.plot(
         t, s.delta_e1_required_xy[m, 0], color="#000000", lw=1.4, label="Δe_1 required (eq. 76)"
     )
