@@ -290,3 +290,20 @@ def test_step_keys_reach_the_log():
     bad = dict(st, delta_e1_required_xy_m="x")
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, step_schema)
+
+
+def test_fig3_pyramid_is_inscribed_in_the_coulomb_cone():
+    """Fig. 3: the pyramid's section (μ~ = μ/√2, eq. 35) touches the Coulomb cone's circle
+    (radius μ h) at its four corners, to 1e-9 m."""
+    from ecmp_viz.figures import cones
+
+    fr = cones.single_support(ASSETS)
+    c = fr.contacts[0]
+    fig, _ = cones.fig3(ASSETS)
+    ax = fig.axes[1]
+    sq = _line_xy(ax, "friction (τ_c has no effect)")
+    circle = _line_xy(ax, "Coulomb cone (μ)")
+    r = c.mu * float(fr.com[2] - fr.e_z)
+    assert len(sq) == 4
+    assert np.allclose(np.linalg.norm(sq - fr.com[:2], axis=1), r, atol=1e-9)
+    assert np.allclose(np.linalg.norm(circle - fr.com[:2], axis=1), r, atol=1e-12)

@@ -119,14 +119,16 @@ def fig3(assets: Path) -> tuple[Figure, str]:
     ax2 = fig.axes[1]
     h = float(fr.com[2] - fr.e_z)
     th = np.linspace(0, 2 * np.pi, 121)
+    circle = fr.com[:2] + c.mu * h * np.column_stack([np.cos(th), np.sin(th)])
     ax2.plot(
-        fr.com[0] + c.mu * h * np.cos(th),
-        fr.com[1] + c.mu * h * np.sin(th),
+        circle[:, 0],
+        circle[:, 1],
         color=cm.HEX["friction"],
         lw=0.8,
         ls=":",
         label="Coulomb cone (μ)",
     )
+    cm.frame_view(ax2, [circle, c.corners_world[:, :2]])
     cm.legend(ax2, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return fig, (
         "Reproduces fig. 3: the friction cone, its inner pyramid (μ~ = μ/√2) and the "
