@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLEAN = (
     "ecmp_viz/geometry",
     "ecmp_viz/analysis",
+    "ecmp_viz/figures",
     "ecmp_viz/model",
     "ecmp_viz/scenario.py",
     "ecmp_viz/cli.py",

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from ecmp_viz.figures import common as cm
 from ecmp_viz.geometry import analytic
@@ -71,7 +72,7 @@ def _cone_figure(frame: Frame, kinds: tuple[str, ...], title: str) -> Figure:
     hip = frame.replace(tau_c=TAU_HIP)
     fig = cm.new_figure(10.0, 4.2)
     engine = fig.get_layout_engine()
-    if engine is not None:
+    if isinstance(engine, ConstrainedLayoutEngine):
         engine.set(wspace=0.12)  # room for the 3D axes' z label
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
