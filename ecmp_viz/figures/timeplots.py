@@ -26,8 +26,13 @@ def double_support(s: LogSeries) -> np.ndarray:
     return np.array([f == "" for f in s.swing_foot])
 
 
-def dcm_quantities(s: LogSeries, comps: tuple[int, ...] = (0, 1), ds: bool = False) -> Figure:
-    """e_nom, e_ankle, e_cmd, ξ^d, ξ and x per horizontal component (figs. 21, 33)."""
+def dcm_quantities(
+    s: LogSeries, comps: tuple[int, ...] = (0, 1), ds: bool = False, e_desired: bool = False
+) -> Figure:
+    """e_nom, e_ankle, e_cmd, ξ^d, ξ and x per horizontal component (figs. 21, 33).
+
+    ``e_desired``: also the desired eCMP e^d in the first plot (fig. 33).
+    """
     fig = cm.new_figure(8.0, 2.6 * len(comps) + 0.6)
     for n, a in enumerate(comps):
         ax = fig.add_subplot(len(comps), 1, n + 1)
@@ -41,6 +46,8 @@ def dcm_quantities(s: LogSeries, comps: tuple[int, ...] = (0, 1), ds: bool = Fal
         ax.plot(t, s.dcm_desired[:, a], "--", color="#000000", lw=1.0, label="ξ^d desired DCM")
         ax.plot(t, s.dcm[:, a], color=cm.DCM, lw=1.4, label="ξ measured DCM")
         ax.plot(t, s.com[:, a], color=cm.COM, lw=1.0, label="x CoM")
+        if e_desired and n == 0:
+            ax.plot(t, s.ecmp_desired[:, a], ":", color="#000000", lw=1.0, label="e^d desired eCMP")
         cm.time_axes(ax, f"{AXES[a]} [m]")
         if n == 0:
             cm.legend(ax, loc="upper left", bbox_to_anchor=(1.01, 1.0))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from ecmp_viz import colors
 from ecmp_viz.figures import common as cm
@@ -83,9 +84,24 @@ def fig32(s: LogSeries) -> tuple[Figure, str]:
 
 
 def fig33(s: LogSeries) -> tuple[Figure, str]:
-    return tp.dcm_quantities(s, comps=(0,), ds=True), (
-        "Reproduces fig. 33 (upper plot; no zoomed lower plot): experiment #3's DCM quantities "
-        f"in x, double support shaded grey. {EXP3}."
+    """Fig. 33: DCM quantities in x over the whole walk (top) and around the push (bottom)."""
+    fig = tp.dcm_quantities(s, comps=(0, 0), ds=True, e_desired=True)
+    top, zoom = fig.axes[:2]
+    w = s.push_window
+    t0, t1 = ((w[0] - 0.2), (w[0] + 1.4)) if w else (float(s.t_s[0]), float(s.t_s[-1]))
+    m = (s.t_s >= t0) & (s.t_s <= t1)
+    vals = np.concatenate([s.dcm[m, 0], s.com[m, 0], s.dcm_desired[m, 0], s.e_cmd_xy[m, 0]])
+    lo, hi = float(np.nanmin(vals)), float(np.nanmax(vals))
+    pad = 0.05 * (hi - lo + 1e-6)
+    zoom.set_xlim(t0, t1)
+    zoom.set_ylim(lo - pad, hi + pad)
+    top.add_patch(
+        Rectangle((t0, lo - pad), t1 - t0, hi - lo + 2 * pad, fill=False, ec="#000000", lw=1.0)
+    )
+    return fig, (
+        "Reproduces fig. 33: experiment #3's DCM quantities in x, double support shaded grey, "
+        "the push orange; the lower plot zooms on the black rectangle and, as in the paper, "
+        f"omits the desired eCMP. {EXP3}."
     )
 
 
