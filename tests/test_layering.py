@@ -118,11 +118,7 @@ def test_cycle_finder_finds_a_cycle():
 
 
 #: Known module cycles, each with its owner; remove an entry when it is broken.
-KNOWN_CYCLES = [
-    # report.render_report lazily imports report_autopsy.autopsy_section, which lazily
-    # imports report.line_plot; the figures branch (#15) is redoing both modules' plots.
-    ["ecmp_viz.analysis.report", "ecmp_viz.analysis.report_autopsy"],
-]
+KNOWN_CYCLES: list[list[str]] = []
 
 
 def test_no_import_cycles():

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.analysis.report_plots import line_plot
+
 _EVENT_VERB = {
     "cop": "tilting (CoP at its limit)",
     "friction": "sliding (friction at its limit)",
@@ -125,8 +127,6 @@ def autopsy_section(
     summary: Mapping[str, Any], capture: tuple[np.ndarray, np.ndarray, np.ndarray] | None
 ) -> str:
     """The whole section: verdict, capture-margin plot, events."""
-    from ecmp_viz.analysis.report import line_plot  # the report's plot helper
-
     plot = ""
     if capture is not None:
         t, ankle, mod = capture

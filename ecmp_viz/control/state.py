@@ -164,6 +164,8 @@ class GaitTick:
         step_phase: one of :data:`STEP_PHASES` (eqs. 75–78).
         delta_e1_xy, delta_e2_xy, delta_pt_xy: Δe_1, Δe_2, Δp_T of eqs. (75)–(78) (2,) [m].
         delta_e_ankle_xy: the Δe_ankle the adjustment used (eqs. 66, 77) (2,) [m].
+        delta_e1_required_xy: Δξ / C_ξ,1 (eq. 76) before the per-axis clamp to Δe_ankle
+            (fig. 34) (2,) [m].
     """
 
     in_contact: tuple[int, int] = (1, 1)
@@ -175,6 +177,7 @@ class GaitTick:
     delta_e2_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
     delta_pt_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
     delta_e_ankle_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    delta_e1_required_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass(frozen=True)

@@ -91,6 +91,7 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "step_delta_e2_xy": (2,),
     "step_delta_pt_xy": (2,),
     "step_delta_e_ankle_xy": (2,),
+    "step_delta_e1_required_xy": (2,),  # Δξ / C_ξ,1 (eq. 76) before the ankle clamp (fig. 34)
 }
 RECORD_FIELDS = tuple(_SHAPES)
 #: Derived in :meth:`Recorder.finish`.
@@ -190,6 +191,7 @@ class Recorder:
             a["step_delta_e2_xy"][k] = walk.delta_e2_xy
             a["step_delta_pt_xy"][k] = walk.delta_pt_xy
             a["step_delta_e_ankle_xy"][k] = walk.delta_e_ankle_xy
+            a["step_delta_e1_required_xy"][k] = walk.delta_e1_required_xy
 
     def truncate(self, n: int) -> None:
         """Keep the first n ticks (a run stopped early)."""
