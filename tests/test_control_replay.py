@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("mujoco")  # the log is made by a simulation; the replay runs without it
+# the log is made by a simulation (mujoco, a required dependency); the replay runs without it
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,10 +83,10 @@ print(json.dumps({"ticks": n, "err": err, "phases": sorted(map(list, phases)),
 
 
 def _log_run(tmp_path: Path, name: str, push: tuple | None, seconds: float):  # noqa: ANN202
+    from ecmp_viz.pipeline.sim_log import write_log
     from ecmp_viz.sim.runner import scenario
     from ecmp_viz.sim.simulation import Simulation
     from ecmp_viz.sim.world import Push
-    from ecmp_viz.pipeline.sim_log import write_log
 
     cfg = scenario(name, push=None if push is None else Push(*push))
     rec = Simulation(cfg).run(seconds)

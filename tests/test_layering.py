@@ -122,10 +122,11 @@ KNOWN_CYCLES: list[list[str]] = []
 
 
 def test_no_import_cycles():
-    """No module-level import cycle in ecmp_viz, server, loaders (lazy imports count)."""
+    """No module-level import cycle in ecmp_viz, server, loaders (lazy imports count;
+    imports under ``if TYPE_CHECKING:`` do not: they never run)."""
     sys.path.insert(0, str(ROOT))
     try:
-        graph = grimp.build_graph(*PACKAGES, cache_dir=None)
+        graph = grimp.build_graph(*PACKAGES, cache_dir=None, exclude_type_checking_imports=True)
     finally:
         sys.path.remove(str(ROOT))
     assert _cycles(graph) == KNOWN_CYCLES

@@ -203,7 +203,6 @@ def contact_key(contacts: tuple[Contact, ...], kinds: tuple[str, ...] | None = N
         parts.append(repr((type(c).__name__, c.name)).encode())
         parts.append(np.asarray(c.position, float).tobytes())
         parts.append(np.asarray(c.R_world_contact, float).tobytes())
-        vals: tuple[object, ...]
         if isinstance(c, SurfaceContact):
             vals = (c.half_length_x, c.half_length_y, c.mu, c.f_min, c.cop_bounds)
         else:

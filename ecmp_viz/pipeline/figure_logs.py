@@ -132,13 +132,12 @@ def simulate_to_log(name: str, duration_s: float, path: Path) -> Path:
     """Run scenario ``name`` with all strategies for duration_s and log it at 100 Hz."""
     from dataclasses import replace
 
-    import mujoco
-
+    from ecmp_viz.pipeline.sim_log import write_log
     from ecmp_viz.sim.runner import scenario
     from ecmp_viz.sim.walking import simulation_for
-    from ecmp_viz.pipeline.sim_log import write_log
+    from ecmp_viz.sim.world import silence_mujoco_warnings
 
-    mujoco.set_mju_user_warning(lambda _msg: None)
+    silence_mujoco_warnings()
     cfg = replace(scenario(name), duration_s=float(duration_s))
     rec = simulation_for(cfg).run()
     write_log(rec, path, stride=10)

@@ -172,7 +172,7 @@ class Recorder:
             R0 = self.sole_init[s][1]
             a[f"{s}_pos"][k], a[f"{s}_R"][k] = p, R
             # min/max: np.clip of a scalar, without its overhead
-            a[f"{s}_tilt"][k] = np.arccos(min(max(R[:, 2] @ R0[:, 2], -1.0), 1.0))
+            a[f"{s}_tilt"][k] = np.arccos(min(max(float(R[:, 2] @ R0[:, 2]), -1.0), 1.0))
         if est.right_hand is not None:
             a["right_hand_pos"][k] = est.right_hand
         a["support_pos"][k], a["support_R"][k] = est.support

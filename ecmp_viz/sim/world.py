@@ -224,3 +224,9 @@ def drive_board(
     f[2] = 0.0
     d.xfrc_applied[b, :3] += f
     return f
+
+
+def silence_mujoco_warnings() -> None:
+    """MuJoCo prints its instability warning itself; callers report divergence instead
+    (:attr:`ecmp_viz.sim.simulation.Simulation.diverged`)."""
+    mujoco.set_mju_user_warning(lambda _msg: None)
