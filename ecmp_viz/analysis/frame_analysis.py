@@ -27,7 +27,6 @@ import numpy as np
 
 from ecmp_viz.analysis.capture import ankle_height, at_section, margin_in_polygon
 from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
-from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.coplanar import DEFAULT_COPLANAR, snap_coplanar
@@ -186,6 +185,12 @@ def _probe(inp: FrameInput, e_real: np.ndarray | None) -> np.ndarray | None:
     return None if e_real is None else e_real[:2]
 
 
+def _signed_distance(p: np.ndarray, polygon: np.ndarray) -> float:
+    """``polygon.signed_distance`` (negative inside), vectorised over the edges."""
+    m = margin_in_polygon(polygon, p)
+    return float("inf") if m is None else -m
+
+
 def _infer_phase(inp: FrameInput, e_real, tau_real, feasible: np.ndarray) -> str:
     if not inp.frame.contacts:
         return "flight"
@@ -196,7 +201,7 @@ def _infer_phase(inp: FrameInput, e_real, tau_real, feasible: np.ndarray) -> str
     if e_real is not None and e_real[2] < HEIGHT_E_Z_M:
         return "hip_height"
     if e_real is not None and len(feasible) >= 3:
-        if poly.signed_distance(e_real[:2], feasible) > -SATURATION_M:
+        if _signed_distance(e_real[:2], feasible) > -SATURATION_M:
             return "ankle_saturated"
     return "nominal"
 
@@ -267,7 +272,7 @@ def analyze_frame(
     per_kind = {k: _poly(ref.polygons[k]) for k in KINDS}
     in_feasible = dist = None
     if e_real is not None and fr.contacts:
-        dist = float(poly.signed_distance(e_real[:2], feasible)) if len(feasible) else float("inf")
+        dist = _signed_distance(e_real[:2], feasible) if len(feasible) else float("inf")
         in_feasible = bool(dist <= INSIDE_TOL_M)
     probe = _probe(inp, e_real)
     lim = Limiting()
