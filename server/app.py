@@ -3,9 +3,10 @@
 ``ecmp-viz`` (= ``ecmp-viz serve``) calls :func:`serve`, which blocks until
 Ctrl-C. Tests and benchmarks use the non-blocking :func:`start` / :class:`App`.
 
-Threads: viser runs GUI callbacks in its thread pool; they only record the
-requested state and call :meth:`LatestWorker.request`. One worker thread
-computes the sets and redraws, so a slider drag never queues up
+Every browser tab has its own :class:`~server.session.TabSession`. Threads:
+viser runs GUI callbacks in its thread pool; they only record the requested
+state and call the tab's :meth:`LatestWorker.request`. One worker thread per
+tab computes the sets and redraws, so a slider drag never queues up
 computations and the scene always ends at the newest value.
 """
 
@@ -24,35 +25,21 @@ from collections.abc import Sequence
 from concurrent.futures import Future
 from pathlib import Path
 
-import numpy as np
+from typing import Any
+
 import viser
 
 from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
-from server.autopsy_view import CauseView
-from server.cones_view import CONE_LAYERS, ConesView
 from server.export import ScreenshotQueue
+from server.files import PublishedFiles
 from server.guard import AccessPolicy, exposure_warning, guarded_viser_server
-from server.live_gui import LiveMode
-from server.log_robot import LogRobot, build_log_robot
-from server.md import md_text
-from server.mjcf_robot import MjcfRobotView
-from server.panels import NO_LOG, ExplorerPanel
-from server.playback import PlaybackFrame, sweep_frames
-from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
-from server.records import Rendered, bundled_scenarios, describe
-from server.render import RenderMixin
-from server.robot import TORO_URDF, RobotView
-from server.robot_models import ModelChoice, choose_model
-from server.scene import FrameView
-from server.sources import LoadedLog
-from server.teaching import LESSONS, TeachingPanel, lesson_scenarios
-from server.volume_view import VolumeView
-from server.whatif import (
-    Overrides,
-)
-from server.worker import LatestWorker
+from server.live_shared import SharedLive
+from server.playback import SetsCache
+from server.records import Rendered, bundled_scenarios
+from server.session import TabSession, TabState
+from server.teaching import LESSONS, lesson_scenarios
 
 _log = logging.getLogger(__name__)
 
@@ -65,12 +52,17 @@ CAMERA_LOOK_AT = (0.0, 0.0, 0.72)
 CAMERA_FOV_RAD = 0.75
 
 
-class App(RenderMixin):
-    """The viewer: scene, explorer and playback panels and a render worker on one viser server.
+class App:
+    """The viewer: one viser server, one :class:`~server.session.TabSession` per browser tab.
 
-    Two modes: the *explorer* shows one scenario of the dropdown; a *playback*
-    (:meth:`load_playback`) plays a frame sequence. The what-if sliders work in
-    both, overriding the shown frame's values.
+    Each tab has its own explorer scenario, playback, what-if overrides, lesson
+    and layers (see :mod:`server.session`); the live MuJoCo simulation is one
+    :class:`~server.live_shared.SharedLive` that any tab may watch. Before any
+    tab connects (and for scripts, tests and benchmarks), a headless session
+    on the server's own GUI holds the state; the first tab takes it over, later
+    tabs start from that same state. Attributes the app does not have itself
+    (``current``, ``panel``, ``select_scenario``, ``wait_idle`` …) are those of
+    :attr:`default`: the newest connected tab's session, else the headless one.
 
     Args:
         host: interface to bind (127.0.0.1 by default: never all interfaces
@@ -119,228 +111,126 @@ class App(RenderMixin):
             raise ValueError("no scenarios to show")
         lessons = lesson_scenarios(self.scenarios)
         self.lessons = [ls for i, ls in enumerate(LESSONS) if ls.scene_name(i) in lessons]
-        self._lesson_names = list(lessons)
+        self.lesson_names = list(lessons)
         self.scenarios.update(lessons)
+        self.robots = robot
+        self.files = PublishedFiles()
         if verbose:
-            self.server = guarded_viser_server(host, port, self.access, verbose=True)
+            self.server = guarded_viser_server(
+                host, port, self.access, routes=self.files.route, verbose=True
+            )
         else:  # viser prints its banner whatever `verbose` says; serve() prints one line
             with contextlib.redirect_stdout(io.StringIO()):
-                self.server = guarded_viser_server(host, port, self.access, verbose=False)
+                self.server = guarded_viser_server(
+                    host, port, self.access, routes=self.files.route, verbose=False
+                )
         self.server.gui.configure_theme(control_width="large", show_logo=False)
-        scene = self.server.scene
-        scene.set_up_direction("+z")
-        # Shadows of the robot and the markers would darken the sets on the floor.
-        scene.configure_default_lights(cast_shadow=False)
-        scene.add_grid(
-            "/floor",
-            width=4.0,
-            height=4.0,
-            cell_size=0.1,
-            section_size=0.5,
-            cell_color=(215, 215, 215),
-            section_color=(160, 160, 160),
-        )
         self.server.initial_camera.position = CAMERA_POSITION
         self.server.initial_camera.look_at = CAMERA_LOOK_AT
         self.server.initial_camera.fov = CAMERA_FOV_RAD
-        self.view = FrameView(scene)
-        self.traces = TraceView(scene)
-        self.volume = VolumeView(scene)
-        self.cones = ConesView(scene)
-        self.autopsy_view = CauseView(scene)
-        self.robot: RobotView | MjcfRobotView | None = None
-        self._toro: RobotView | None = None
-        self._robots = robot
-        self._robot_visible = True
-        self._log_robots: dict[tuple[object, ...], LogRobot] = {}
-        self.log_robot: LogRobot | None = None
-        if robot and TORO_URDF.exists():
-            try:
-                self._toro = self.robot = RobotView(self.server)
-            except Exception:  # noqa: BLE001 - the viewer works without the robot
-                _log.exception("cannot load %s; continuing without the robot", TORO_URDF)
-        self._lock = threading.Lock()
-        self._name = next(iter(self.scenarios))
-        self._overrides = Overrides()
-        self._session: PlaybackSession | None = None
-        self.playback_panel: PlaybackPanel | None = None
-        self._cache: OrderedDict[tuple[object, ...], FrameSets] = OrderedDict()
-        self._version = 0
-        self.current: Rendered | None = None
-        self.panel = ExplorerPanel(
-            self.server.gui,
-            list(self.scenarios),
-            on_scenario=self.select_scenario,
-            on_overrides=self.set_overrides,
-            on_reset=self.reset_overrides,
-            on_layer=self.set_layer,
-            on_sweep=lambda: self.play_sweep(),
-            log_names=self.log_names,
-            on_log=self.open_log,
-        )
-        self._worker = LatestWorker(self._render)
-        self._driver = PlaybackDriver(lambda: self._session, self._worker.request)
-        self.live = LiveMode(
-            self.server.gui,
-            self._worker.request,
-            enter=self._enter_live,
-            play_log=self.play_file,
-            play_analysis=self.play_file,
-            record_dir=self.out_dir / "recordings",
-            leave=lambda: self.select_scenario(self._name),
-        )
-        self._live_sets: tuple[float, Overrides, FrameSets, int] | None = None
-        self.teaching = TeachingPanel(self.server.gui, self.lessons, on_show=self.show_lesson)
-        with self.server.gui.add_folder("Export", expand_by_default=False, order=90):
-            self.shot_button = self.server.gui.add_button(
-                "save screenshot (PNG)", icon=viser.Icon.CAMERA
-            )
-            self.shot_status = self.server.gui.add_markdown("")
+        self.cache_lock = threading.Lock()
+        self.sets_cache: OrderedDict[tuple[object, ...], FrameSets] = OrderedDict()
+        self._cache_refs: dict[int, tuple[SetsCache, int]] = {}
+        self.live_shared = SharedLive(self.out_dir / "recordings")
         self.screenshots = ScreenshotQueue(self.out_dir / "screenshots", on_done=self._shot_done)
-        self.shot_button.on_click(lambda ev: ev.client and self.request_screenshot(ev.client))
         self.last_screenshot: Path | None = None
-        self.select_scenario(self._name)
+        self.sessions: dict[int, TabSession] = {}
+        self._sessions_lock = threading.Condition(threading.RLock())
+        self._connecting = 0
+        self._home: TabState | None = None
+        self._stopped = False
+        self._headless: TabSession | None = TabSession(self, self.server)
+        self._headless.select_scenario(next(iter(self.scenarios)))
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
 
-    # ------------------------------------------------------------- control
+    # ------------------------------------------------------------- sessions
+    @property
+    def default(self) -> TabSession:
+        """The session API calls go to: the newest tab's, else the headless one."""
+        with self._sessions_lock:
+            # a tab taking the headless state over: wait for its session
+            self._sessions_lock.wait_for(lambda: not self._connecting, timeout=60.0)
+            if self.sessions:
+                return self.sessions[max(self.sessions)]
+            if self._headless is None:  # every tab closed: a headless one again
+                self._headless = TabSession(self, self.server)
+                self._headless.restore(self._home_state())
+            return self._headless
+
+    def session_of(self, client_id: int) -> TabSession:
+        """The session of the tab ``client_id`` (KeyError: no such tab)."""
+        with self._sessions_lock:
+            return self.sessions[client_id]
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name in _OWN:
+            raise AttributeError(name)
+        return getattr(self.default, name)
+
+    def _home_state(self) -> TabState:
+        return self._home if self._home is not None else TabState(next(iter(self.scenarios)))
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        """A tab connected: give it a session (the first takes the headless one's state)."""
+        with self._sessions_lock:
+            if self._stopped:
+                return
+            self._connecting += 1
+            head, self._headless = self._headless, None
+            if head is not None:
+                self._home = head.state()
+                head.close(keep_cache=True)
+                self.server.gui.reset()
+                self.server.scene.reset()
+            home = self._home_state()
+        try:
+            tab = TabSession(self, client, client.client_id)
+            try:
+                tab.restore(home)
+            except Exception:  # noqa: BLE001 - e.g. a log gone: the explorer still works
+                _log.exception("cannot restore the state in tab %s", client.client_id)
+                tab.select_scenario(next(iter(self.scenarios)))
+            with self._sessions_lock:
+                if self._stopped:
+                    tab.close()
+                    return
+                self.sessions[client.client_id] = tab
+        finally:
+            with self._sessions_lock:
+                self._connecting -= 1
+                self._sessions_lock.notify_all()
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._sessions_lock:
+            tab = self.sessions.pop(client.client_id, None)
+        if tab is not None:
+            tab.close()
+
+    # --------------------------------------------------------- shared parts
+    def retain_cache(self, cache: SetsCache) -> None:
+        """One more playback uses ``cache`` (its prefetch stops when the last lets go)."""
+        with self.cache_lock:
+            c, n = self._cache_refs.get(id(cache), (cache, 0))
+            self._cache_refs[id(cache)] = (c, n + 1)
+
+    def release_cache(self, cache: SetsCache) -> None:
+        with self.cache_lock:
+            c, n = self._cache_refs.get(id(cache), (cache, 1))
+            if n > 1:
+                self._cache_refs[id(cache)] = (c, n - 1)
+                return
+            self._cache_refs.pop(id(cache), None)
+        cache.stop()
+
+    def publish(self, path: Path) -> str:
+        """Serve ``path`` (and the files beside it) to the browser; its URL path."""
+        return self.files.publish(path)
+
     @property
     def url(self) -> str:
         """http://host:port of the server (with ``/?token=…`` when it needs one)."""
         return self.access.url(self.server.get_host(), self.server.get_port())
-
-    @property
-    def scenario(self) -> Scenario:
-        """The explorer's scenario (before overrides)."""
-        return self.scenarios[self._name]
-
-    @property
-    def session(self) -> PlaybackSession | None:
-        """The loaded playback, or None in explorer mode."""
-        return self._session
-
-    def select_scenario(self, name: str) -> int:
-        """Explorer mode: show a scenario with its own values (overrides reset)."""
-        if name not in self.scenarios:
-            raise KeyError(f"unknown scenario {name!r}; valid: {', '.join(self.scenarios)}")
-        self.live.stop()
-        self.close_playback(redraw=False)
-        with self._lock:
-            self._name = name
-            self._overrides = Overrides()
-        s = self.scenarios[name]
-        with self.panel.quiet():
-            self.panel.scenario.value = name
-        self.panel.show_frame_values(s.frame)
-        self.panel.description.content = describe(s)
-        if self.robot is not None:
-            feet = [c for c in s.frame.contacts if c.kind == "surface"]
-            if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
-                side = "left" if feet[0].name.startswith("left") else "right"
-                self.robot.stand_between(feet[0].position[:2], soles=(f"{side}_sole",))
-            else:
-                mid = np.mean([c.position[:2] for c in feet], axis=0) if feet else s.frame.com[:2]
-                self.robot.stand_between(mid)
-        return self._worker.request()
-
-    def _show_robot(self, robot: RobotView | MjcfRobotView | None) -> None:
-        """Make ``robot`` the drawn one (the others hidden)."""
-        for r in (self._toro, *(lr.view for lr in self._log_robots.values())):
-            if r is not None and r is not robot:
-                r.set_visible(False)
-        if robot is not None:
-            robot.set_visible(self._robot_visible)
-        self.robot = robot
-
-    def _robot_for(self, loaded: LoadedLog | None) -> LogRobot | None:
-        """Draw the log's own robot (built once per model); None: the TORO model."""
-        choice = choose_model(None if loaded is None else loaded.model)
-        if choice.kind == "toro":
-            self._show_robot(self._toro)
-            return None
-        if not self._robots:
-            choice = ModelChoice("none", note="robot drawing is off (robot=False)")
-        key = (choice.kind, str(choice.path), hash(choice.xml), choice.note)
-        lr = self._log_robots.get(key)
-        if lr is None:
-            root = f"/log_robot_{len(self._log_robots)}"
-            lr = self._log_robots[key] = build_log_robot(self.server, choice, root=root)
-        self._show_robot(lr.view)
-        return lr
-
-    def load_playback(
-        self,
-        frames: Sequence[PlaybackFrame],
-        name: str,
-        prefetch: bool = True,
-        log: LoadedLog | None = None,
-    ) -> PlaybackSession:
-        """Playback mode: play a frame sequence (sets cached per frame index).
-
-        Args:
-            frames: the sequence (times non-decreasing).
-            name: shown in the panel title.
-            prefetch: compute the sets of every frame in a background thread.
-            log: the log the frames come from: its own robot is drawn, and its
-                unusable frames are listed (None: a sweep; the TORO model).
-        """
-        self.live.stop()
-        self.close_playback(redraw=False)
-        session = PlaybackSession.create(name, frames, log)
-        with self._lock:
-            self._overrides = Overrides()
-        self.log_robot = self._robot_for(log)
-        self.playback_panel = PlaybackPanel(
-            self.server.gui,
-            session,
-            self._worker.request,
-            on_close=self.close_playback,
-            robot=self.log_robot,
-        )
-        self.traces.draw(session.frames)
-        self.panel.show_frame_values(session.frames[0].scenario.frame)
-        if prefetch:
-            session.cache.prefetch()
-        with self._lock:
-            self._session = session
-        self._worker.request()
-        return session
-
-    def open_log(self, name: str) -> PlaybackSession:
-        """Play ``name``, a file of :attr:`log_dir` (other names are refused)."""
-        if name not in self.log_names or self.log_dir is None:
-            raise KeyError(f"unknown log {name!r}; valid: {', '.join(self.log_names)}")
-        session = self.play_file(self.log_dir / name)
-        if self.panel.log is not None:
-            with self.panel.quiet():
-                self.panel.log.value = name
-        return session
-
-    def play_file(self, path: Path, analysis: Path | None = None) -> PlaybackSession:
-        """Play a log, an analysis file (with its log) or a log with its analysis next to it.
-
-        Args:
-            path: a log or ``analysis.mcap`` (see :func:`load_any`).
-            analysis: the analysis of ``path`` (default: looked for next to it).
-        """
-        loaded = load_any(path, analysis)
-        return self.load_playback(loaded.frames, name=loaded.name, log=loaded)
-
-    def _enter_live(self) -> None:
-        """Leave playback for the live session (overrides reset)."""
-        self.close_playback(redraw=False)
-        with self._lock:
-            self._overrides = Overrides()
-            self._live_sets = None
-        self.panel.show_frame_values(self.scenario.frame)  # forget moved sliders
-
-    def show_lesson(self, i: int) -> int:
-        """Teaching mode: show lesson ``i``'s scene with its slider values and layers."""
-        lesson = self.lessons[i]
-        self.select_scenario(self._lesson_names[i])
-        for layer, on in lesson.layers.items():
-            self.set_layer(layer, on)
-        if lesson.overrides.active:
-            return self.set_overrides(lesson.overrides)
-        return self.request_redraw()
 
     def request_screenshot(self, client: viser.ClientHandle) -> Future[Path] | None:
         """Start saving ``client``'s view as a PNG (the button); None while one is pending.
@@ -348,17 +238,19 @@ class App(RenderMixin):
         Returns at once (the render is awaited in a thread of :class:`ScreenshotQueue`).
         """
         fut = self.screenshots.request(client)
-        self.shot_status.content = (
-            "Rendering …" if fut is not None else "A screenshot is still being rendered."
-        )
+        tab = self.sessions.get(client.client_id)
+        if tab is not None:
+            tab.shot_status.content = (
+                "Rendering …" if fut is not None else "A screenshot is still being rendered."
+            )
         return fut
 
-    def _shot_done(self, _client: viser.ClientHandle, path: Path | None, error: str) -> None:
-        if path is None:
-            self.shot_status.content = f"Screenshot failed: {md_text(error)}"
-            return
-        self.last_screenshot = path
-        self.shot_status.content = f"Saved {md_text(path)} (and sent as a download)."
+    def _shot_done(self, client: viser.ClientHandle, path: Path | None, error: str) -> None:
+        if path is not None:
+            self.last_screenshot = path
+        tab = self.sessions.get(client.client_id)
+        if tab is not None:
+            tab.shot_done(path, error)
 
     def screenshot(self, client: viser.ClientHandle | None = None) -> Path:
         """Save the view of ``client`` (default: the first connected) as a PNG; wait for it.
@@ -377,96 +269,37 @@ class App(RenderMixin):
             raise RuntimeError("a screenshot of this browser tab is still being rendered")
         return fut.result(timeout=self.screenshots.timeout + 30.0)
 
-    def play_sweep(self) -> PlaybackSession:
-        """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""
-        s = self.scenario
-        session = self.load_playback(sweep_frames(s), name=f"{self._name} e_z sweep")
-        session.clock.playing = True
-        return session
-
-    def close_playback(self, redraw: bool = True) -> None:
-        """Back to explorer mode."""
-        with self._lock:
-            session, self._session = self._session, None
-        if session is None:
-            return
-        session.clock.playing = False
-        session.cache.stop()
-        if self.playback_panel is not None:
-            self.playback_panel.remove()
-            self.playback_panel = None
-        self.traces.clear()
-        self.log_robot = None
-        self._show_robot(self._toro)
-        if self.panel.log is not None:
-            with self.panel.quiet():
-                self.panel.log.value = NO_LOG
-        if redraw:
-            self.select_scenario(self._name)
-
-    def set_overrides(self, overrides: Overrides) -> int:
-        """Override e_z / τ_c / μ of the shown frame and recompute every set.
-
-        The sliders follow (without firing their callbacks again).
-        """
-        with self._lock:
-            self._overrides = overrides
-        self.panel.show_overrides(overrides)
-        return self._worker.request()
-
-    def reset_overrides(self) -> int:
-        """Back to the scenario's (or the logged / live frame's) own values."""
-        session = self._session
-        snap = self.live.snapshot
-        if self.live.running and snap is not None:
-            with self._lock:
-                self._overrides = Overrides()
-            self.panel.show_frame_values(snap.frame())
-            return self._worker.request()
-        if session is None:
-            return self.select_scenario(self._name)
-        with self._lock:
-            self._overrides = Overrides()
-        self.panel.show_frame_values(session.frames[session.clock.index].scenario.frame)
-        return self._worker.request()
-
-    def set_layer(self, layer: str, visible: bool) -> None:
-        """Show or hide one layer of the scene ("robot" and "volume" included)."""
-        cb = self.panel.layers.get(layer)
-        if cb is not None:
-            cb.value = visible  # no-op when the call came from the checkbox itself
-        if layer == "robot":
-            self._robot_visible = visible
-            if self.robot is not None:
-                self.robot.set_visible(visible)
-            return
-        if layer == "volume":
-            self.volume.set_visible(visible)
-            self._worker.request()
-            return
-        if layer in CONE_LAYERS:
-            self.cones.set_visible(layer.removeprefix("cone_"), visible)
-            self._worker.request()
-            return
-        self.view.set_visible(layer, visible)
-
-    def request_redraw(self) -> int:
-        """Ask the worker to redraw the current state; returns a ticket for :meth:`wait_idle`."""
-        return self._worker.request()
-
-    def wait_idle(self, ticket: int | None = None, timeout: float = 10.0) -> bool:
-        """Block until the redraw for ``ticket`` (default: the latest request) is done."""
-        return self._worker.wait(ticket, timeout)
-
     def stop(self) -> None:
-        """Stop the live session, playback, the render worker and the server."""
-        self.live.stop()
-        self.close_playback(redraw=False)
-        self._driver.stop()
-        self._worker.stop()
+        """Stop the live session, every tab's threads and the server."""
+        with self._sessions_lock:
+            self._stopped = True
+            tabs = list(self.sessions.values())
+            self.sessions.clear()
+            head, self._headless = self._headless, None
+        self.live_shared.stop()
+        for t in (*tabs, *([head] if head is not None else [])):
+            t.close()
+        with self.cache_lock:
+            caches = [c for c, _ in self._cache_refs.values()]
+            self._cache_refs.clear()
+        for c in caches:
+            c.stop()
         self.server.stop()
 
-    # -------------------------------------------------------------- render
+
+#: Attributes of the App itself (never looked up on the default session).
+_OWN = frozenset(
+    {
+        "sessions",
+        "_sessions_lock",
+        "_headless",
+        "_home",
+        "_stopped",
+        "_cache_refs",
+        "files",
+        "_connecting",
+    }
+)
 
 
 def start(

@@ -211,10 +211,15 @@ def _single(headers: Any, name: str) -> str | None:
     return headers.get(name)
 
 
+#: ``routes(path)`` of :func:`guarded_viser_server`: (body, content type) or None (viser's).
+Routes = Callable[[str], "tuple[bytes, str] | None"]
+
+
 def guard_process_request(
-    policy: AccessPolicy, inner: Callable[[Any, Any], Any] | None
+    policy: AccessPolicy, inner: Callable[[Any, Any], Any] | None, routes: Routes | None = None
 ) -> Callable[[Any, Any], Any]:
-    """A ``websockets`` ``process_request`` running ``policy.check`` before ``inner``."""
+    """A ``websockets`` ``process_request`` running ``policy.check`` before ``routes``
+    (the app's own files, see :mod:`server.files`) and ``inner`` (viser's)."""
 
     def add_cookie(request: Any, response: Any) -> Any:
         if response is not None and policy.token and policy.token_of(request.path, {})[1]:
@@ -227,6 +232,17 @@ def guard_process_request(
         refusal = policy.check(request.path, request.headers)
         if refusal is not None:
             return connection.respond(refusal[0], refusal[1] + "\n")
+        own = None
+        if routes is not None and request.headers.get("Upgrade") != "websocket":
+            own = routes(request.path)
+        if own is not None:
+            from websockets.datastructures import Headers
+            from websockets.http11 import Response
+
+            body, ctype = own
+            headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body)))])
+            headers["Cache-Control"] = "no-store"
+            return add_cookie(request, Response(200, "OK", headers, body))
         response = None if inner is None else inner(connection, request)
         if inspect.isawaitable(response):
 
@@ -240,7 +256,7 @@ def guard_process_request(
 
 
 @contextmanager
-def _serve_wrapped(policy: AccessPolicy) -> Iterator[list[int]]:
+def _serve_wrapped(policy: AccessPolicy, routes: Routes | None = None) -> Iterator[list[int]]:
     """Route every ``websockets.asyncio.server.serve`` call in this block through the guard."""
     import websockets.asyncio.server as ws_server
 
@@ -248,7 +264,9 @@ def _serve_wrapped(policy: AccessPolicy) -> Iterator[list[int]]:
     calls: list[int] = []
 
     def serve(*args: Any, **kwargs: Any) -> Any:
-        kwargs["process_request"] = guard_process_request(policy, kwargs.get("process_request"))
+        kwargs["process_request"] = guard_process_request(
+            policy, kwargs.get("process_request"), routes
+        )
         calls.append(1)
         return original(*args, **kwargs)
 
@@ -261,14 +279,16 @@ def _serve_wrapped(policy: AccessPolicy) -> Iterator[list[int]]:
 
 
 def guarded_viser_server(
-    host: str, port: int, policy: AccessPolicy, **kw: Any
+    host: str, port: int, policy: AccessPolicy, routes: Routes | None = None, **kw: Any
 ) -> viser.ViserServer:
     """A ``viser.ViserServer`` whose HTTP and websocket handshakes pass ``policy`` first.
+
+    ``routes`` answers the app's own paths (after the check; see :mod:`server.files`).
 
     Raises:
         RuntimeError: viser started its server some other way (the guard would be missing).
     """
-    with _serve_wrapped(policy) as calls:
+    with _serve_wrapped(policy, routes) as calls:
         server = viser.ViserServer(host=host, port=port, **kw)
     if not calls:
         server.stop()

@@ -1,11 +1,13 @@
-"""The live MuJoCo session in the viewer: its panel and the glue to the runner thread.
+"""The live MuJoCo session in one browser tab: its panel and the glue to the shared runner.
 
 :class:`LivePanel` is the GUI (scenario, push, strategies, μ, reset, pause,
-record / replay / analyse); :class:`LiveMode` owns the
-:class:`~ecmp_viz.sim.live.LiveRunner` and keeps the newest snapshot for the
-app's render worker. The runner thread calls :meth:`LiveMode._on_snapshot`
-(≤ 30 Hz), which only stores the snapshot and asks for a redraw, so the
-physics never waits for the scene.
+record / replay / analyse, live plots); :class:`LiveMode` is one tab's view of
+the app's :class:`~server.live_shared.SharedLive` (one simulation, any number
+of tabs watching it). The runner thread calls
+:meth:`LiveMode.on_live_snapshot` (≤ 30 Hz), which only asks the tab's render
+worker for a redraw, so the physics never waits for the scene. Pause, resume,
+a fall, a reset and a stop refresh the status line at once (not only when a
+frame arrives: a paused or fallen simulation sends none).
 
 Recordings are written with :func:`loaders.sim_log.write_log` (100 Hz, every
 10th tick) into the app's recording directory; "analyse" runs
@@ -14,9 +16,7 @@ Recordings are written with :func:`loaders.sim_log.write_log` (100 Hz, every
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,19 +24,22 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
+from viser import uplot
 
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.scenario import Scenario
-from ecmp_viz.sim.live import LIVE_SCENARIOS, LiveSession, LiveSnapshot
+from ecmp_viz.sim.live import LIVE_SCENARIOS, LiveSnapshot
 from ecmp_viz.sim.runner import scenario
 from ecmp_viz.wbc.qp import Strategies
-from server.live_runner import LiveRunner
+from server import colors
+from server.live_shared import NOTICE_S, SharedLive
 from server.md import md_text
 from server.playback import PlaybackFrame
 
 if TYPE_CHECKING:
     from server.live_process import ProcessLiveRunner
+    from server.live_runner import LiveRunner
 
 _log = logging.getLogger(__name__)
 
@@ -45,10 +48,10 @@ PEAK_RANGE = (0.0, 600.0)
 DURATION_RANGE = (0.05, 1.0)
 #: Recordings are written at 100 Hz (every 10th 1 kHz tick), like the demo logs.
 RECORD_STRIDE = 10
-#: A dead simulation process is restarted at most this often per minute.
-MAX_RESTARTS = 3
-#: How long the status line says that the process was restarted [s].
-NOTICE_S = 20.0
+#: Push panel defaults (a scenario without a push of its own shows these).
+PUSH_DEFAULTS = (180.0, 150.0, 0.2)
+#: Rate of the live plots [Hz].
+PLOT_HZ = 2.0
 
 
 def snapshot_frame(snap: LiveSnapshot) -> PlaybackFrame:
@@ -79,10 +82,10 @@ def snapshot_frame(snap: LiveSnapshot) -> PlaybackFrame:
 
 
 class LivePanel:
-    """GUI of the live session (every callback goes to :class:`LiveMode`).
+    """GUI of the live session in one tab (every callback goes to its :class:`LiveMode`).
 
     Args:
-        gui: the server's GUI API.
+        gui: the tab's GUI API.
         mode: the live mode it drives.
     """
 
@@ -91,16 +94,19 @@ class LivePanel:
         self._quiet = False
         with gui.add_folder("Live simulation (MuJoCo)", expand_by_default=False, order=5):
             self.status = gui.add_markdown("Not running.")
+            self.message = gui.add_markdown("")
             self.scenario = gui.add_dropdown(
                 "live scenario", list(LIVE_SCENARIOS), initial_value=LIVE_SCENARIOS[0]
             )
             self.start = gui.add_button("start live session", icon=viser.Icon.PLAYER_PLAY)
             with gui.add_folder("Push"):
                 self.direction = gui.add_slider(
-                    "direction [deg]", -180.0, 180.0, 5.0, 180.0, hint="0° = +x (forward)"
+                    "direction [deg]", -180.0, 180.0, 5.0, PUSH_DEFAULTS[0], hint="0° = +x (forward)"
                 )
-                self.peak = gui.add_slider("peak [N]", *PEAK_RANGE, 5.0, 150.0)
-                self.duration = gui.add_slider("duration [s]", *DURATION_RANGE, 0.01, 0.2)
+                self.peak = gui.add_slider("peak [N]", *PEAK_RANGE, 5.0, PUSH_DEFAULTS[1])
+                self.duration = gui.add_slider(
+                    "duration [s]", *DURATION_RANGE, 0.01, PUSH_DEFAULTS[2]
+                )
                 self.body = gui.add_dropdown(
                     "push on", ("pelvis", "roller_board"), initial_value="pelvis"
                 )
@@ -116,10 +122,14 @@ class LivePanel:
                     "walk-in-place: the touchdown moves (eqs. 75-78); other scenarios do not step",
                 )
             self.mu = gui.add_slider("controller μ", 0.02, 1.2, 0.01, 0.4)
-            self.controls = gui.add_button_group("session", ("reset", "pause", "stop"))
+            self.reset = gui.add_button("reset", icon=viser.Icon.REFRESH)
+            self.pause = gui.add_button("pause", icon=viser.Icon.PLAYER_PAUSE)
+            self.stop = gui.add_button("stop", icon=viser.Icon.PLAYER_STOP, color="gray")
             self.record = gui.add_button("● record", color="red")
             self.replay = gui.add_button("replay recording", disabled=True)
             self.analyse = gui.add_button("analyse recording", disabled=True)
+            with gui.add_folder("Live plots (last seconds)", expand_by_default=True):
+                self.plots = _add_live_plots(gui)
         self.start.on_click(lambda _: mode.start(self.scenario.value))
         self.scenario.on_update(
             lambda _: self._quiet or (mode.running and mode.start(self.scenario.value))
@@ -128,7 +138,9 @@ class LivePanel:
         for cb in (self.hip, self.height, self.step):
             cb.on_update(lambda _: self._quiet or mode.set_strategies(self.strategies()))
         self.mu.on_update(lambda _: self._quiet or mode.set_mu(float(self.mu.value)))
-        self.controls.on_click(lambda _: self._control(self.controls.value))
+        self.reset.on_click(lambda _: self._control("reset"))
+        self.pause.on_click(lambda _: self._control("pause"))
+        self.stop.on_click(lambda _: self._control("stop"))
         self.record.on_click(lambda _: mode.toggle_recording())
         self.replay.on_click(lambda _: mode.replay())
         self.analyse.on_click(lambda _: mode.analyse())
@@ -149,7 +161,7 @@ class LivePanel:
             m.stop(notify=True)
 
     def show_defaults_of(self, name: str) -> None:
-        """Push panel and μ at scenario ``name``'s defaults (no callbacks fire)."""
+        """Push panel, strategies and μ at scenario ``name``'s defaults (no callbacks fire)."""
         cfg = scenario(name)
         self._quiet = True
         try:
@@ -159,27 +171,70 @@ class LivePanel:
                 self.peak.value = float(min(max(p.peak_N, PEAK_RANGE[0]), PEAK_RANGE[1]))
                 self.duration.value = float(min(max(p.duration_s, DURATION_RANGE[0]), 1.0))
                 self.body.value = p.body
-            else:
+            else:  # not the previous scenario's push
+                self.direction.value, self.peak.value, self.duration.value = PUSH_DEFAULTS
                 self.body.value = "pelvis"
+            s = cfg.strategies
+            self.hip.value, self.height.value, self.step.value = s.hip, s.height, s.step
             self.mu.value = float(cfg.mu)
             self.scenario.value = name
         finally:
             self._quiet = False
 
+    def show_running(self, snap: LiveSnapshot) -> None:
+        """Scenario, strategies and μ of the running session (no callbacks fire)."""
+        self._quiet = True
+        try:
+            if self.scenario.value != snap.scenario and snap.scenario in LIVE_SCENARIOS:
+                self.scenario.value = snap.scenario
+            on = set(snap.strategies)
+            for name, cb in (("hip", self.hip), ("height", self.height), ("step", self.step)):
+                if cb.value != (name in on):
+                    cb.value = name in on
+            if abs(float(self.mu.value) - float(snap.mu)) > 1e-9:
+                self.mu.value = float(snap.mu)
+        finally:
+            self._quiet = False
+
+
+def _add_live_plots(gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
+    """|Δξ|, e_z and τ_c of the last seconds (filled by :meth:`LiveMode.update_plots`)."""
+    specs = [
+        ("|Δξ| [m] (live)", [("|Δξ|", colors.DCM)]),
+        ("e_z commanded [m] (live)", [("e_z", colors.ECMP)]),
+        ("τ_c commanded [N·m] (live)", [("x", colors.RED), ("y", colors.GREEN), ("z", colors.BLUE)]),
+    ]
+    out = []
+    for title, lines in specs:
+        z = np.zeros(2)
+        data = (np.array([0.0, 1e-3]), *(z for _ in lines))
+        series = (
+            uplot.Series(label="t [s]"),
+            *(uplot.Series(label=lab, stroke=colors.hex_color(c), width=1.5) for lab, c in lines),
+        )
+        out.append(
+            gui.add_uplot(
+                data, series, title=title, scales={"x": uplot.Scale(time=False)}, aspect=2.6
+            )
+        )
+    return out
+
 
 class LiveMode:
-    """The live session of an app: runner thread, newest snapshot, recordings.
+    """One tab's live session: its panel, watching the app's :class:`SharedLive`.
 
     Args:
-        gui: the server's GUI API.
-        request_redraw: asks the app's render worker for a redraw.
-        enter: called before a session starts (the app leaves playback/explorer).
-        play_log: plays a log file (after "replay") in the app.
+        gui: the tab's GUI API.
+        request_redraw: asks the tab's render worker for a redraw.
+        enter: called before the tab shows the live session (it leaves playback/explorer).
+        play_log: plays a log file (after "replay") in the tab.
         play_analysis: plays a log with its analysis directory (after "analyse").
-        record_dir: where recordings go (created on first use).
+        record_dir: where recordings go (used when ``shared`` is None).
         leave: called when the user stops the session from the panel (back to the explorer).
-        process: run the simulation in a child process (its own interpreter lock, so
-            it uses a second core); False: in a thread of this process.
+        process: run the simulation in a child process (used when ``shared`` is None).
+        shared: the app's live session (None: one of its own).
+        publish: makes a report file reachable from the browser; returns its URL path
+            (None: reports are named, not linked).
     """
 
     def __init__(
@@ -192,120 +247,137 @@ class LiveMode:
         record_dir: Path,
         leave: Callable[[], object] | None = None,
         process: bool = True,
+        shared: SharedLive | None = None,
+        publish: Callable[[Path], str] | None = None,
     ) -> None:
-        self.process = process
+        self.shared = shared if shared is not None else SharedLive(record_dir, process)
         self._leave = leave
         self._request = request_redraw
         self._enter = enter
         self._play_log = play_log
         self._play_analysis = play_analysis
-        self.record_dir = record_dir
-        self.runner: LiveRunner | ProcessLiveRunner | None = None
-        self.snapshot: LiveSnapshot | None = None
-        self.last_recording: Path | None = None
-        self.last_analysis: Path | None = None
-        self._lock = threading.Lock()
-        self._count = 0
-        self._recording = False
+        self._publish = publish
+        #: Whether this tab shows the live session.
+        self.watching = False
         self._status_t = 0.0
-        #: A line the status shows until the given monotonic time (e.g. "restarted").
-        self._notice: tuple[str, float] | None = None
-        self._restarts: list[float] = []
+        self._shown: tuple[object, ...] | None = None
+        self._plot_t = 0.0
         self.panel = LivePanel(gui, self)
+        self.shared.attach(self)
+
+    # ------------------------------------------------------------ shared state
+    @property
+    def process(self) -> bool:
+        return self.shared.process
+
+    @process.setter
+    def process(self, on: bool) -> None:
+        self.shared.process = bool(on)
 
     @property
     def running(self) -> bool:
-        """Whether a live session is shown."""
-        return self.runner is not None
+        """Whether this tab shows a running live session."""
+        return self.watching and self.shared.running
+
+    @property
+    def runner(self) -> LiveRunner | ProcessLiveRunner | None:
+        return self.shared.runner if self.watching else None
+
+    @property
+    def snapshot(self) -> LiveSnapshot | None:
+        return self.shared.snapshot if self.watching else None
+
+    @property
+    def last_recording(self) -> Path | None:
+        return self.shared.last_recording
+
+    @property
+    def last_analysis(self) -> Path | None:
+        return self.shared.last_analysis
+
+    @property
+    def _notice(self) -> tuple[str, float] | None:
+        return self.shared.notice
+
+    @property
+    def _recording(self) -> bool:
+        return self.shared.recording
+
+    def detach(self) -> None:
+        """The tab closed: stop watching (the simulation stops with its last watcher)."""
+        self.watching = False
+        self.shared.detach(self)
+        if self.shared.watchers == 0:
+            self.shared.stop()
 
     # -------------------------------------------------------------- session
     def start(self, name: str) -> LiveSnapshot:
-        """(Re)start the live session of scenario ``name`` with the panel's strategies and μ."""
-        strategies = self.panel.strategies()
-        with self._lock:
-            runner = self.runner
-        if runner is None:
-            self._enter()
-            self.panel.show_defaults_of(name)
-            self.panel.status.content = f"Starting {md_text(name)} …"
-            if self.process:
-                from server.live_process import ProcessLiveRunner
+        """(Re)start the live session of ``name``; a tab joining a running session only watches.
 
-                runner = ProcessLiveRunner(
-                    name, strategies, on_snapshot=self._on_snapshot, on_exit=self._child_exited
-                )
-                snap = runner.first_snapshot
-            else:
-                session = LiveSession(name, strategies)
-                runner = LiveRunner(session, on_snapshot=self._on_snapshot)
-                snap = session.snapshot
-            with self._lock:
-                self.runner = runner
-        else:
-            snap = runner.call("reset", name, strategies)
+        A new scenario starts with its own push, strategies and μ in the panel; "reset"
+        of the running scenario keeps the panel's strategies.
+        """
+        sh = self.shared
+        snap = sh.snapshot
+        if not self.watching and sh.running and snap is not None and snap.scenario == name:
+            self._enter()
+            self.watching = True
+            sh.notify_state()
+            self._request()
+            return snap
+        if snap is None or snap.scenario != name or not sh.running:
             self.panel.show_defaults_of(name)
-        self._recording = False
-        self.panel.record.label = "● record"
-        self.panel.start.label = "restart live session"
-        self._on_snapshot(snap)
+        strategies = self.panel.strategies()
+        if not self.watching:
+            self._enter()
+            self.watching = True
+        sh.message = ""
+        self.panel.status.content = f"Starting {md_text(name)} …"
+        snap = sh.start(name, strategies)
         return snap
 
     def stop(self, notify: bool = False) -> None:
-        """Stop the session (a recording in progress is discarded).
+        """This tab leaves the live session; the simulation stops when no tab watches it.
 
         Args:
             notify: call ``leave`` afterwards (the user pressed "stop").
         """
-        with self._lock:
-            runner, self.runner = self.runner, None
-            self.snapshot = None
-        if runner is None:
+        if not self.watching:
             return
-        runner.stop()
-        self.panel.start.label = "start live session"
-        self.panel.status.content = "Not running."
-        self.panel.record.label = "● record"
+        self.watching = False
+        if self.shared.watchers == 0:
+            self.shared.stop()
+        else:
+            self.shared.notify_state()
+        self.on_live_stopped("Not running.")
         if notify and self._leave is not None:
             self._leave()
 
-    def _child_exited(self, code: int | None) -> None:
-        """The simulation process died: restart the scenario and say so (in the reader thread).
-
-        A process that dies :data:`MAX_RESTARTS` times within a minute is not restarted.
-        """
-        with self._lock:
-            if self.runner is None or getattr(self.runner, "alive", True):
-                return  # stopped meanwhile, or already replaced by a running one
-            dead, self.runner = self.runner, None
-            self.snapshot = None
-        name = getattr(dead, "name", self.panel.scenario.value)
-        with contextlib.suppress(OSError, ValueError, RuntimeError):
-            dead.stop()  # close its pipes (the process is gone)
-        now = time.monotonic()
-        self._restarts = [t for t in self._restarts if now - t < 60.0] + [now]
-        why = f"the live simulation process died (exit code {code})"
-        _log.warning("%s", why)
-        if len(self._restarts) > MAX_RESTARTS:
-            self.panel.start.label = "start live session"
-            self.panel.status.content = f"Stopped: {why}, {MAX_RESTARTS + 1} times in a minute."
-            return
-        self.panel.status.content = f"Restarting: {why} …"
-        try:
-            self.start(name)
-        except (RuntimeError, OSError) as exc:
-            self.panel.status.content = f"Stopped: {why}; the restart failed: {md_text(exc)}"
-            return
-        self._notice = (f"⚠ restarted: {why}", time.monotonic() + NOTICE_S)
-
-    def _on_snapshot(self, snap: LiveSnapshot) -> None:
-        with self._lock:
-            self.snapshot = snap
+    # ------------------------------------------------------ from SharedLive
+    def on_live_snapshot(self, snap: LiveSnapshot) -> None:
         self._request()
 
+    def on_live_state(self) -> None:
+        """Pause, resume, fall, reset, recording: refresh the status now."""
+        snap = self.shared.snapshot
+        if self.watching and snap is not None:
+            self.panel.show_running(snap)
+        self.show_status(snap, force=True)
+
+    def on_live_stopped(self, why: str) -> None:
+        was = self.watching
+        self.watching = False
+        p = self.panel
+        p.start.label = "start live session"
+        p.record.label = "● record"
+        p.pause.label = "pause"
+        self.show_status(None, force=True, stopped=why)
+        if was:
+            self._request()
+
     def call(self, method: str, *args: object) -> object:
-        """Run a :meth:`LiveRunner.call` command (None when not running)."""
-        runner = self.runner
-        return None if runner is None else runner.call(method, *args)
+        """Run a runner command (None when this tab does not watch a session)."""
+        return self.shared.call(method, *args) if self.running else None
 
     # --------------------------------------------------------------- actions
     def push(self, peak_N: float, direction_deg: float, duration_s: float, body: str = "pelvis"):
@@ -330,84 +402,154 @@ class LiveMode:
         try:
             self.call("set_mu", mu)
         except EcmpVizError as exc:
-            self._notice = (f"μ refused: {md_text(exc)}", time.monotonic() + NOTICE_S)
+            self.shared.notice = (f"μ refused: {md_text(exc)}", time.monotonic() + NOTICE_S)
+            self.shared.notify_state()
             return False
         return True
 
     def toggle_pause(self) -> bool:
         """Pause / resume; returns whether it is paused now."""
-        r = self.runner
-        if r is None:
+        if not self.running:
             return False
-        return bool(r.call("set_paused", not r.paused))
+        return self.shared.set_paused(not self.shared.paused)
 
     # ------------------------------------------------------------ recording
     def toggle_recording(self) -> Path | None:
         """Start recording, or stop and write the log; returns the log written (if any)."""
+        sh = self.shared
         if not self.running:
             return None
-        if not self._recording:
+        if not sh.recording:
             self.call("start_recording")
-            self._recording = True
-            self.panel.record.label = "■ stop recording"
+            sh.recording = True
+            sh.message = ""
+            sh.notify_state()
             return None
         record = self.call("stop_recording")
-        self._recording = False
-        self.panel.record.label = "● record"
+        sh.recording = False
         if record is None:
+            sh.notify_state()
             return None
         from loaders.sim_log import write_log  # only when a recording is saved
 
-        self.record_dir.mkdir(parents=True, exist_ok=True)
-        self._count += 1
-        name = f"live-{record['meta']['scenario']}-{time.strftime('%H%M%S')}-{self._count}.mcap"
-        path = self.record_dir / name
+        sh.record_dir.mkdir(parents=True, exist_ok=True)
+        sh.count += 1
+        name = f"live-{record['meta']['scenario']}-{time.strftime('%H%M%S')}-{sh.count}.mcap"
+        path = sh.record_dir / name
         write_log(record, path, stride=RECORD_STRIDE)
-        self.last_recording = path
-        self.panel.replay.disabled = False
-        self.panel.analyse.disabled = False
-        self.panel.status.content = (
-            f"Recorded **{md_text(name)}** ({len(record['time_ns'])} ticks)."
+        sh.last_recording = path
+        n = len(record["time_ns"])
+        frames = len(range(0, n, RECORD_STRIDE))
+        sh.message = (
+            f"Recorded **{md_text(name)}**: {frames} frames at 100 Hz "
+            f"({n} simulation ticks)  \n`{md_text(path)}`"
         )
+        sh.notify_state()
         return path
 
     def replay(self) -> object:
-        """Play the last recording (stops the live session)."""
-        if self.last_recording is None:
+        """Play the last recording in this tab (the tab leaves the live session)."""
+        path = self.shared.last_recording
+        if path is None:
             return None
         self.stop()
-        return self._play_log(self.last_recording)
+        return self._play_log(path)
 
     def analyse(self) -> object:
-        """Analyse the last recording and play it with its analysis (stops the session)."""
-        if self.last_recording is None:
+        """Analyse the last recording and play it with its analysis (this tab leaves live)."""
+        sh = self.shared
+        rec = sh.last_recording
+        if rec is None:
             return None
         from loaders.analyze import analyze_log  # only when asked
 
-        out = self.last_recording.with_suffix("")
-        self.panel.status.content = f"Analysing {md_text(self.last_recording.name)} …"
-        analyze_log(self.last_recording, out, workers=1)
-        self.last_analysis = out / "analysis.mcap"
+        out = rec.with_suffix("")
+        self.panel.message.content = f"Analysing {md_text(rec.name)} …"
+        analyze_log(rec, out, workers=1)
+        sh.last_analysis = out / "analysis.mcap"
+        report = out / "report.html"
+        link = ""
+        if report.is_file():
+            url = self._publish(report) if self._publish is not None else None
+            link = (
+                f"  \n[open the report]({url}) (`{md_text(report)}`)"
+                if url
+                else f"  \nreport: `{md_text(report)}`"
+            )
+        sh.message = f"Analysed **{md_text(rec.name)}** into `{md_text(out)}`{link}"
         self.stop()
-        return self._play_analysis(self.last_recording, self.last_analysis)
+        self.show_status(None, force=True)
+        return self._play_analysis(rec, sh.last_analysis)
 
     # --------------------------------------------------------------- status
-    def show_status(self, snap: LiveSnapshot) -> None:
-        """The status line (time, real-time factor, phase), at most 4 times a second."""
-        now = time.monotonic()
-        if now - self._status_t < 0.25:
-            return
-        self._status_t = now
-        r = self.runner
-        if r is None:
-            return
+    def status_text(self, snap: LiveSnapshot | None, stopped: str = "Not running.") -> str:
+        """The status line of this tab (markdown, escaped)."""
+        sh = self.shared
+        r = sh.runner
+        if r is None or snap is None:
+            return stopped
+        n = sh.watchers
+        if not self.watching:
+            return (
+                f"A live session ({md_text(snap.scenario)}) runs, shown in {n} other tab(s): "
+                "press *start* with that scenario to watch it."
+            )
         st = r.stats
-        state = "paused" if r.paused else ("**fell** (reset)" if snap.fallen else "running")
-        rec = " · ● recording" if self._recording else ""
-        if self._notice is not None and now < self._notice[1]:
-            rec += f"  \n{self._notice[0]}"
-        self.panel.status.content = (
+        if sh.fell_at is not None:
+            state = f"**FELL at t = {sh.fell_at:.2f} s** (press reset)"
+        elif r.paused:
+            state = "**paused**"
+        else:
+            state = "running"
+        rec = " · ● recording" if sh.recording else ""
+        now = time.monotonic()
+        if sh.notice is not None and now < sh.notice[1]:
+            rec += f"  \n{sh.notice[0]}"
+        shared = f"  \nshared live session: {n} tabs" if n > 1 else ""
+        return (
             f"{md_text(snap.scenario)} · t = **{snap.t_s:.2f} s** · {state} · RTF {st.rtf:.2f}"
             f" (dropped {st.dropped_s:.2f} s) · phase **{md_text(snap.phase)}** · "
-            f"{md_text(', '.join(snap.strategies))}{rec}"
+            f"{md_text(', '.join(snap.strategies))}{rec}{shared}"
         )
+
+    def show_status(
+        self, snap: LiveSnapshot | None, force: bool = False, stopped: str = "Not running."
+    ) -> None:
+        """Status line, buttons and message; at most 4 times a second unless ``force``
+        or the state (paused, fell, recording, watchers) changed."""
+        sh = self.shared
+        state = (self.watching, sh.running, sh.paused, sh.fell_at, sh.recording, sh.watchers)
+        now = time.monotonic()
+        if not force and state == self._shown and now - self._status_t < 0.25:
+            return
+        self._status_t, self._shown = now, state
+        p = self.panel
+        p.status.content = self.status_text(snap, stopped)
+        p.message.content = sh.message
+        p.pause.label = "resume" if self.running and sh.paused else "pause"
+        p.pause.icon = (
+            viser.Icon.PLAYER_PLAY if self.running and sh.paused else viser.Icon.PLAYER_PAUSE
+        )
+        p.record.label = "■ stop recording" if self.running and sh.recording else "● record"
+        if self.watching and sh.running:
+            p.start.label = "restart live session"
+        elif sh.running:
+            p.start.label = "watch the running live session"
+        else:
+            p.start.label = "start live session"
+        p.replay.disabled = p.analyse.disabled = sh.last_recording is None
+        if self.running and snap is not None:
+            self.update_plots()
+
+    def update_plots(self, force: bool = False) -> None:
+        """Refill the live plots from the shared history (at :data:`PLOT_HZ`)."""
+        now = time.monotonic()
+        if not force and now - self._plot_t < 1.0 / PLOT_HZ:
+            return
+        self._plot_t = now
+        h = self.shared.history()
+        if len(h.t) < 2:
+            return
+        cols = [(h.dxi,), (h.e_z,), (h.tau[:, 0], h.tau[:, 1], h.tau[:, 2])]
+        for handle, ys in zip(self.panel.plots, cols):
+            handle.data = (h.t, *(np.nan_to_num(y, nan=0.0) for y in ys))

@@ -44,7 +44,7 @@ class LogRobot:
 
 
 def build_log_robot(
-    server: viser.ViserServer, choice: ModelChoice, root: str = LOG_ROBOT_ROOT
+    server: viser.ViserServer | viser.ClientHandle, choice: ModelChoice, root: str = LOG_ROBOT_ROOT
 ) -> LogRobot:
     """Draw the robot of ``choice`` (kinds ``urdf``/``mjcf``) under ``root``.
 

@@ -27,7 +27,7 @@ class MjcfRobotView:
     """An MJCF robot posed from a base pose and joint positions.
 
     Args:
-        scene_target: the viser server.
+        scene_target: the viser server, or one client (a browser tab).
         path: the MJCF file, or
         xml: its text (``model_xml``).
         root: scene-tree name of the robot.
@@ -39,7 +39,7 @@ class MjcfRobotView:
 
     def __init__(
         self,
-        scene_target: viser.ViserServer,
+        scene_target: viser.ViserServer | viser.ClientHandle,
         path: Path | None = None,
         xml: str | None = None,
         root: str = "/robot",

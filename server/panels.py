@@ -14,11 +14,16 @@ import viser
 from ecmp_viz.geometry.frame import Frame
 from server import colors
 from server.cones_view import CONE_LAYERS
+from server.md import md_text
 from server.scene import LAYERS
 from server.whatif import E_Z_RANGE, MU_RANGE, TAU_RANGE, Overrides, frame_mu
 
 #: The "log" dropdown's entry for "no log loaded".
 NO_LOG = "(none)"
+#: Title of the explorer's folder while it shows its scenario.
+SCENARIO_FOLDER = "Scenario"
+#: The scenario dropdown's entry while a log, a sweep or the live session is shown.
+NOT_SHOWN = "— (explorer not shown)"
 
 
 def _legend_html() -> str:
@@ -66,9 +71,12 @@ class ExplorerPanel:
         on_log: Callable[[str], object] | None = None,
     ) -> None:
         self._quiet = False
+        self._names = tuple(scenario_names)
         self._touched: set[str] = set()
         self._on_overrides = on_overrides
-        with gui.add_folder("Scenario"):
+        self.folder = gui.add_folder(SCENARIO_FOLDER, order=1)
+        with self.folder:
+            self.source = gui.add_markdown("")
             self.scenario = gui.add_dropdown(
                 "scenario", list(scenario_names), initial_value=scenario_names[0]
             )
@@ -81,7 +89,7 @@ class ExplorerPanel:
                     initial_value=NO_LOG,
                     hint="play a log of the served directory",
                 )
-        with gui.add_folder("What-if (paper fig. 10)"):
+        with gui.add_folder("What-if (paper fig. 10)", order=2):
             self.e_z = gui.add_slider(
                 "e_z [m]",
                 E_Z_RANGE[0],
@@ -101,17 +109,21 @@ class ExplorerPanel:
                 icon=viser.Icon.PLAYER_PLAY,
                 hint="the scenario's sets from e_z = 0.3 m down to -0.5 m",
             )
-        with gui.add_folder("Numbers"):
+        with gui.add_folder("Numbers", order=6):
             self.numbers = gui.add_markdown("")
         off = {"volume", *CONE_LAYERS}
-        with gui.add_folder("Layers", expand_by_default=False):
+        with gui.add_folder("Layers", expand_by_default=False, order=7):
             gui.add_html(_legend_html())
             extra = {"robot": "robot", "volume": "3D feasible volume (slower)", **CONE_LAYERS}
             self.layers = {
                 k: gui.add_checkbox(label, k not in off) for k, label in {**LAYERS, **extra}.items()
             }
 
-        self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))
+        self.scenario.on_update(
+            lambda _: self._quiet
+            or self.scenario.value == NOT_SHOWN
+            or on_scenario(self.scenario.value)
+        )
         self.e_z.on_update(lambda _: self._emit("e_z"))
         for s in self.tau:
             s.on_update(lambda _: self._emit("tau_c"))
@@ -133,6 +145,29 @@ class ExplorerPanel:
             yield
         finally:
             self._quiet = old
+
+    def show_source(self, source: str | None) -> None:
+        """Say what the scene shows: None, the explorer scenario; else e.g. "playback: NAME"
+        (the folder then names that, not the last explorer scenario)."""
+        with self.quiet():
+            if source is None:
+                self.folder.label = SCENARIO_FOLDER
+                self.source.content = ""
+                self.description.visible = True
+                if self.scenario.options[0] == NOT_SHOWN:
+                    name = self.scenario.value
+                    self.scenario.options = self._names
+                    if name in self._names:
+                        self.scenario.value = name
+                return
+            self.folder.label = "Showing " + source.split(":")[0]
+            self.source.content = (
+                f"**Showing {md_text(source)}**; pick a scenario below to go back to the explorer."
+            )
+            self.description.visible = False
+            if self.scenario.options[0] != NOT_SHOWN:
+                self.scenario.options = (NOT_SHOWN, *self._names)
+            self.scenario.value = NOT_SHOWN
 
     def values(self) -> Overrides:
         """The values of the sliders moved since the last reset, as overrides."""

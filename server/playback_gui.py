@@ -68,15 +68,21 @@ class PlaybackSession:
 
     @classmethod
     def create(
-        cls, name: str, frames: Sequence[PlaybackFrame], log: LoadedLog | None = None
+        cls,
+        name: str,
+        frames: Sequence[PlaybackFrame],
+        log: LoadedLog | None = None,
+        cache: SetsCache | None = None,
     ) -> PlaybackSession:
-        fs = list(frames)
+        """A session on ``frames``; ``cache``: the sets cache of the same frames (another
+        tab's), else a new one."""
+        fs = frames if isinstance(frames, list) and cache is not None else list(frames)
         events = list(log.events) if log is not None and log.events is not None else []
         return cls(
             name=name,
             frames=fs,
             clock=Clock([f.t_s for f in fs]),
-            cache=SetsCache(fs),
+            cache=cache if cache is not None else SetsCache(fs),
             log=log,
             events=events,
             cause=cause_of(None if log is None else log.autopsy),
@@ -140,6 +146,24 @@ def _autopsy_text(info: dict[str, object]) -> str:
     return ("  \n" + " · ".join(parts)) if parts else ""
 
 
+def frame_label(i: int, n: int) -> str:
+    """The one frame numbering of the viewer: "frame 1/n" … "frame n/n" (the scrubber too)."""
+    return f"frame {i + 1}/{n}"
+
+
+def _fall_text(session: PlaybackSession, t: float) -> str:
+    """" · FELL at t = … s" from the log's autopsy (DESIGN.md contract 3) once it happened."""
+    ap = session.log.autopsy if session.log is not None else None
+    if not ap or not ap.get("fell"):
+        return ""
+    ft = ap.get("fall_time_s")
+    if not isinstance(ft, (int, float)):
+        return " · **FELL**"
+    if t + 1e-9 >= ft:
+        return f" · **FELL at t = {ft:.2f} s**"
+    return f" · falls at t = {ft:.2f} s"
+
+
 def _info_text(info: dict[str, object]) -> str:
     """The analysis and autopsy facts of a frame for the status line ('' when none)."""
     return _limiting_text(info) + _autopsy_text(info)
@@ -161,7 +185,11 @@ def _limiting_text(info: dict[str, object]) -> str:
     d = info.get("limiting_distance")
     where = ""
     if isinstance(d, (int, float)):
-        where = f" ({'excludes e_nom by' if d > 0 else 'e_nom inside by'} {abs(d) * 100:.1f} cm)"
+        where = (
+            " (the feasible set is empty)"
+            if not np.isfinite(d)
+            else f" ({'excludes e_nom by' if d > 0 else 'e_nom inside by'} {abs(d) * 100:.1f} cm)"
+        )
     inside = info.get("in_feasible")
     real = (
         ""
@@ -222,16 +250,23 @@ class PlaybackPanel:
         on_seek: Callable[[], None],
         on_close: Callable[[], None] | None = None,
         robot: LogRobot | None = None,
+        on_clear_overrides: Callable[[], object] | None = None,
     ) -> None:
         self.session = session
         self._on_seek = on_seek
         self._quiet = False
+        #: The frame whose drawing failed and why (shown until a frame draws).
+        self.error: tuple[int, str] | None = None
         clock = session.clock
         n = len(clock)
         self.folder = gui.add_folder(f"Playback: {session.name}", order=0)
         with self.folder:
             self.notes = gui.add_markdown(self._notes_markdown(robot))
             self.status = gui.add_markdown("")
+            self.override = gui.add_markdown("", visible=False)
+            self.clear_override = gui.add_button(
+                "clear override", icon=viser.Icon.X, color="orange", visible=False
+            )
             self.timeline = gui.add_html(_timeline_html(session.frames, clock.t))
             self.events = gui.add_html(self._events_html(clock.t))
             self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
@@ -249,6 +284,26 @@ class PlaybackPanel:
         self._last_plot = 0.0
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
+        if on_clear_overrides is not None:
+            self.clear_override.on_click(lambda _: on_clear_overrides())
+
+    def show_overrides(self, text: str) -> None:
+        """Say that what-if values replace the logged ones (``text``: which; "" none)."""
+        on = bool(text)
+        if self.override.visible != on or self.override.content != text:
+            self.override.content = f"⚠ **override active**: {text}" if on else ""
+            self.override.visible = on
+            self.clear_override.visible = on
+
+    def show_error(self, i: int, message: str) -> None:
+        """Frame ``i`` failed to draw: the status says so (markdown ``message``)."""
+        self.error = (i, message)
+        self._quiet = True
+        try:
+            self.scrubber.value = i
+        finally:
+            self._quiet = False
+        self.status.content = message
 
     def _notes_markdown(self, robot: LogRobot | None) -> str:
         """The robot line, its note and the unusable frames (escaped)."""
@@ -317,9 +372,11 @@ class PlaybackPanel:
             self.scrubber.value = i
         finally:
             self._quiet = False
+        self.error = None
         self.status.content = (
             f"t = **{f.t_s:.3f} s** / {self.session.frames[-1].t_s:.3f} s · "
-            f"frame {i + 1}/{len(c)} · phase: **{md_text(f.phase) if f.phase else '—'}**"
+            f"{frame_label(i, len(c))} · phase: **{md_text(f.phase) if f.phase else '—'}**"
+            + _fall_text(self.session, f.t_s)
             + _info_text(f.info)
         )
         self._show_play_state()

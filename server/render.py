@@ -1,6 +1,6 @@
 """From the app's state to the scene: the render worker's job and the scene/panel update.
 
-:class:`RenderMixin` is the half of :class:`server.app.App` that runs in the
+:class:`RenderMixin` is the half of :class:`server.session.TabSession` (one browser tab) that runs in the
 render worker thread: it reads the mode (explorer, playback, live) and the
 what-if overrides, gets the sets (the LRU cache, the playback's per-frame
 cache or the analysis, or a fresh computation at most
@@ -52,7 +52,7 @@ LIVE_SETS_HZ = 10.0
 class RenderMixin:
     """Render half of the app (see the module docstring); the app sets these attributes."""
 
-    server: viser.ViserServer
+    server: viser.ViserServer | viser.ClientHandle
     scenarios: dict[str, Scenario]
     view: FrameView
     volume: VolumeView
@@ -64,6 +64,7 @@ class RenderMixin:
     live: LiveMode
     current: Rendered | None
     _lock: threading.Lock
+    _state_lock: threading.Lock
     _name: str
     _overrides: Overrides
     _session: PlaybackSession | None
@@ -92,7 +93,7 @@ class RenderMixin:
         return frame, sets, dt
 
     def _render(self) -> None:
-        with self._lock:
+        with self._state_lock:
             name, overrides, session = self._name, self._overrides, self._session
         snap = self.live.snapshot
         if snap is not None and self.live.running:
@@ -117,6 +118,7 @@ class RenderMixin:
         if panel is not None and panel.session is session:
             try:
                 panel.show(i)
+                panel.show_overrides(overrides.describe())
             except RuntimeError:  # the panel was removed meanwhile (playback closed)
                 pass
 

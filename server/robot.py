@@ -83,7 +83,7 @@ class RobotView:
     """A URDF robot posed from a base pose and joint positions.
 
     Args:
-        scene_target: the viser server (the robot is shared by every client).
+        scene_target: the viser server, or one client (a browser tab).
         urdf_path: the URDF file (ignored when ``urdf`` is given).
         root: scene-tree name of the base frame.
         rgba: colour override of every visual (None: the URDF's materials).
@@ -94,7 +94,7 @@ class RobotView:
 
     def __init__(
         self,
-        scene_target: viser.ViserServer,
+        scene_target: viser.ViserServer | viser.ClientHandle,
         urdf_path: Path = TORO_URDF,
         root: str = "/robot",
         rgba: tuple[float, float, float, float] | None = GHOST_RGBA,

@@ -47,6 +47,17 @@ class Overrides:
         """Whether any value is overridden."""
         return self.e_z is not None or self.tau_c is not None or self.mu is not None
 
+    def describe(self) -> str:
+        """The overridden values in words ("" when none), e.g. "e_z = -0.200 m, μ = 0.30"."""
+        parts = []
+        if self.e_z is not None:
+            parts.append(f"e_z = {self.e_z:+.3f} m")
+        if self.tau_c is not None:
+            parts.append("τ_c = (" + ", ".join(f"{t:+.1f}" for t in self.tau_c) + ") N·m")
+        if self.mu is not None:
+            parts.append(f"μ = {self.mu:.2f}")
+        return ", ".join(parts)
+
 
 def frame_mu(frame: Frame) -> float | None:
     """The friction coefficient shown on the μ slider: the first contact's that has one."""
@@ -188,8 +199,10 @@ def summary_markdown(name: str, frame: Frame, summary: SetSummary, labels: dict[
             if summary.recovering_empty
             else "Recovering set: non-empty  "
         )
-    if summary.limiting is not None:
-        d = summary.distances["feasible"]
+    d = summary.distances.get("feasible", 0.0)
+    if not np.isfinite(d):  # e.g. no contact left after a fall: nothing to be limited by
+        lines.append("Feasible set: **empty** (no contact wrench can produce any eCMP here)")
+    elif summary.limiting is not None:
         verb = "excludes" if summary.excluded else "nearest to"
         label = labels.get(summary.limiting, md_text(summary.limiting))
         if summary.limiting_contact:

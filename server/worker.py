@@ -25,10 +25,18 @@ class LatestWorker:
     Args:
         job: the work to do (reads the current state itself).
         name: thread name.
+        on_error: called (in the worker thread) with the exception of a failed job,
+            e.g. to show it in the browser.
     """
 
-    def __init__(self, job: Callable[[], None], name: str = "ecmp-render") -> None:
+    def __init__(
+        self,
+        job: Callable[[], None],
+        name: str = "ecmp-render",
+        on_error: Callable[[BaseException], None] | None = None,
+    ) -> None:
         self._job = job
+        self._on_error = on_error
         self._cv = threading.Condition()
         self._requested = 0
         self._done = 0
@@ -70,6 +78,11 @@ class LatestWorker:
             except Exception as exc:  # noqa: BLE001 - a bad frame must not kill the viewer
                 self.last_error = exc
                 _log.exception("render job failed")
+                if self._on_error is not None:
+                    try:
+                        self._on_error(exc)
+                    except Exception:  # noqa: BLE001 - reporting must not kill the worker
+                        _log.exception("reporting the failed render failed")
             with self._cv:
                 self._done = target
                 self._cv.notify_all()

@@ -259,21 +259,49 @@ def _new_client(app, before: set[int]) -> int:
     return ids[0]
 
 
-def test_two_tabs_share_the_state(context, page, app):
+def test_two_tabs_are_independent(context, page, app, shots):
+    """Tab B loads a log and pauses it; tab A's sweep plays on, its panels unchanged."""
+    (a_id,) = set(app.server.get_clients())
+    tab_a = app.session_of(a_id)
+    _select_scenario(page, app, "double_support")
+    page.get_by_role("button", name="play an e_z sweep").click()
+    _until(lambda: tab_a.session is not None and tab_a.session.clock.playing, what="A plays")
     before = set(app.server.get_clients())
     second = _open(context, app)
     try:
         cid = _new_client(app, before)
-        _select_scenario(second, app, "roller_board")
-        # The first tab's dropdown follows (GUI state is shared by every client).
-        _until(
-            lambda: page.get_by_label("scenario", exact=True).input_value() == "roller_board",
-            what="first tab shows roller_board",
-        )
-        assert second.locator("canvas").first.screenshot()
+        tab_b = app.session_of(cid)
+        assert tab_b is not tab_a and app.default is tab_b
+        _settle(second)
+        # B starts from the app's first state (the explorer), not from A's sweep.
+        _until(lambda: tab_b.current is not None, what="B drawn")
+        assert tab_b.session is None
+        _pick(second, "scenario", "roller_board")
+        _until(lambda: tab_b.current.name == "roller_board", what="B shows roller_board")
+        if "balance-push.mcap" in app.log_names:
+            _pick(second, "log", "balance-push.mcap")
+            _until(lambda: tab_b.session is not None, 30, what="B plays the log")
+            second.get_by_role("button", name="play", exact=True).click()
+            _until(lambda: tab_b.session.clock.playing, what="B playing")
+            second.get_by_role("button", name="pause", exact=True).click()
+            _until(lambda: not tab_b.session.clock.playing, what="B paused")
+        # A is untouched: its sweep still plays, its dropdown and panel title are its own.
+        assert tab_a.session is not None and tab_a.session.name == "double_support e_z sweep"
+        assert tab_a.session.clock.playing
+        i = tab_a.session.clock.index
+        _until(lambda: tab_a.session.clock.index != i, what="A's sweep advancing")
+        page.get_by_text("Playback: double_support e_z sweep").first.wait_for(timeout=10_000)
+        assert page.get_by_text("Playback: balance-push.mcap").count() == 0
+        assert second.get_by_text("Playback: double_support e_z sweep").count() == 0
+        second.screenshot(path=str(shots / "tab_b.png"))
+        page.screenshot(path=str(shots / "tab_a.png"))
     finally:
         second.close()
     _until(lambda: cid not in app.server.get_clients(), what="second tab gone")
+    _until(lambda: cid not in app.sessions, what="B's session closed")
+    assert app.default is tab_a
+    page.get_by_role("button", name="close playback").click()
+    _until(lambda: tab_a.session is None, what="A closed its playback")
 
 
 def test_client_disconnect_leaves_server_healthy(context, page, app):
@@ -311,13 +339,13 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
     # of simulated time (the law brings it back), and on a loaded machine the push
     # button's click can return later than that (seen: 2.4 s).
     snaps: list = []
-    on_snapshot = app.live._on_snapshot
+    on_snapshot = app.live_shared._on_snapshot
 
     def keep(snap) -> None:  # noqa: ANN001
         snaps.append(snap)
         on_snapshot(snap)
 
-    app.live._on_snapshot = keep  # the runner is handed it when the session starts
+    app.live_shared._on_snapshot = keep  # the runner is handed it when the session starts
     page.get_by_role("button", name="start live session").click()
     _until(
         lambda: app.live.snapshot is not None and app.live.snapshot.t_s > 0.5,
@@ -367,13 +395,50 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
     assert not np.array_equal(app.robot.q, q0)  # the robot in the scene follows the simulation
     assert app.current.sets.polygons["feasible"].shape[0] >= 3
     PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "live_push.png")
-    page.get_by_role("button", name="stop").click()
+    page.get_by_role("button", name="stop", exact=True).click()
     _until(
         lambda: not app.live.running
         and not app.current.name.startswith("live")
         and app.live.panel.status.content == "Not running.",  # the stop callback is done
         what="back to the explorer",
     )
+    del app.live_shared._on_snapshot  # the class's method again
+
+
+def test_live_status_after_a_fall_pause_and_reset(page, app, shots):
+    """A fall, a pause and a reset show in the status line at once, without a new frame."""
+    if not page.get_by_role("button", name="start live session").is_visible():
+        _expand(page, "Live simulation (MuJoCo)")
+    page.get_by_role("button", name="start live session").click()
+    sh = app.live_shared
+    _until(lambda: sh.snapshot is not None and sh.snapshot.t_s > 0.3, 90, "live running")
+    p = app.live.panel
+    p.peak.value = 600.0  # the panel's sliders, set from the server
+    p.duration.value = 0.5
+    page.get_by_role("button", name="apply push").click()
+    _until(lambda: sh.fell_at is not None, 60, "the robot falling")
+    t_fall = sh.fell_at
+    assert sh.snapshot.fallen and sh.snapshot.t_s >= t_fall
+    page.get_by_text(f"FELL at t = {t_fall:.2f} s").first.wait_for(timeout=10_000)
+    page.screenshot(path=str(shots / "live_fell.png"))
+    # no frame arrives after the fall: the status must still be right, and stay so
+    n = sh.snapshot.t_s
+    page.wait_for_timeout(600)
+    assert sh.snapshot.t_s == n and "FELL" in p.status.content
+    page.get_by_role("button", name="reset", exact=True).click()
+    _until(lambda: sh.fell_at is None and not sh.snapshot.fallen, 60, "reset")
+    _until(lambda: "FELL" not in p.status.content, what="FELL gone after reset")
+    page.get_by_role("button", name="pause", exact=True).click()
+    _until(lambda: sh.paused, what="paused")
+    page.get_by_role("button", name="resume", exact=True).wait_for(timeout=10_000)
+    assert "**paused**" in p.status.content
+    page.get_by_text("paused", exact=True).first.wait_for(timeout=10_000)
+    page.screenshot(path=str(shots / "live_paused.png"))
+    page.get_by_role("button", name="resume", exact=True).click()
+    _until(lambda: not sh.paused, what="resumed")
+    page.get_by_role("button", name="pause", exact=True).wait_for(timeout=10_000)
+    page.get_by_role("button", name="stop", exact=True).click()
+    _until(lambda: not sh.running and p.status.content == "Not running.", what="stopped")
 
 
 def test_teaching_next_and_previous(page, app):
