@@ -252,7 +252,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="ecmp-viz", description="Feasible eCMP sets and push recovery (3D-DCM).")
+    p = _Parser(
+        prog="ecmp-viz",
+        description="Feasible eCMP sets and push recovery (3D-DCM). Without a command "
+        "(or with serve's options only, e.g. `ecmp-viz --port 8091`): serve the viewer.",
+    )
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
 
     s = sub.add_parser("serve", help="serve the viewer (default: the bundled demo)")
@@ -345,8 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ecmp-viz`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv:
-        argv = ["serve"]
+    if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
+        argv = ["serve", *argv]  # bare ``ecmp-viz [serve's options]`` = ``ecmp-viz serve``
     try:
         with warnings.catch_warnings():
             # numeric warnings (overflow in a solver...) must not break the one-line

@@ -10,7 +10,9 @@ without recomputing anything.
 
 Finding the pair (no path comes from the browser):
 
-- ``find_source_log(DIR/analysis.mcap)``: ``DIR.mcap`` next to ``DIR``
+- ``find_source_log(DIR/analysis.mcap)``: the log path the analysis records
+  (relative to ``DIR`` first, then as recorded; :mod:`server.analysis_log`),
+  then ``DIR.mcap`` next to ``DIR``
   (the live session's convention), then the other ``*.mcap`` in ``DIR`` and in
   its parent, the first whose frame times contain the analysed ones;
 - ``find_analysis(LOG.mcap)``: ``LOG/analysis.mcap`` (same stem), then
@@ -27,6 +29,7 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.sets import FrameSets, dcm_halfplane
+from server.analysis_log import missing_log_message, recorded_log_candidates
 from server.autopsy_data import capture_margin_ankle, read_summary_autopsy
 from server.playback import PlaybackFrame
 from server.sources import LoadedLog, frames_from_log
@@ -78,7 +81,9 @@ def find_source_log(analysis: str | Path) -> Path | None:
     records = read_analysis(a)
     t_ns = [int(r["t_ns"]) for r in records]
     d = a.parent
-    candidates = [d.parent / f"{d.name}.mcap"]
+    # the path the analysis records (relative to it first), then the conventions
+    candidates = [p.resolve() for p in recorded_log_candidates(a)]
+    candidates += [d.parent / f"{d.name}.mcap"]
     for folder in (d, d.parent):
         candidates += sorted(p for p in folder.glob("*.mcap") if p.name != ANALYSIS_NAME)
     seen: set[Path] = set()
@@ -228,8 +233,9 @@ def load_any(path: str | Path, analysis: str | Path | None = None) -> LoadedLog:
         src = find_source_log(p)
         if src is None:
             raise ValueError(
-                f"analysis without its log: put the analysed log at {p.parent}.mcap, "
-                f"in {p.parent} or in {p.parent.parent}"
+                missing_log_message(
+                    p, f"no log at {p.parent}.mcap, in {p.parent} or in {p.parent.parent}"
+                )
             )
         return frames_with_analysis(src, p)
     a = find_analysis(p)

@@ -59,7 +59,8 @@ class App:
     and layers (see :mod:`server.session`); the live MuJoCo simulation is one
     :class:`~server.live_shared.SharedLive` that any tab may watch. Before any
     tab connects (and for scripts, tests and benchmarks), a headless session
-    on the server's own GUI holds the state; the first tab takes it over, later
+    (drawn into a second, unreachable viser server, so no tab ever receives
+    it) holds the state; the first tab takes it over, later
     tabs start from that same state. Attributes the app does not have itself
     (``current``, ``panel``, ``select_scenario``, ``wait_idle`` …) are those of
     :attr:`default`: the newest connected tab's session, else the headless one.
@@ -139,7 +140,13 @@ class App:
         self._connecting = 0
         self._home: TabState | None = None
         self._stopped = False
-        self._headless: TabSession | None = TabSession(self, self.server)
+        # The headless session draws into a server no browser can open (loopback, a
+        # random token nobody is told): the tabs of `self.server` never receive it.
+        with contextlib.redirect_stdout(io.StringIO()):
+            self._backstage = guarded_viser_server(
+                "127.0.0.1", 0, AccessPolicy.create("127.0.0.1", (), True), verbose=False
+            )
+        self._headless: TabSession | None = TabSession(self, self._backstage)
         self._headless.select_scenario(next(iter(self.scenarios)))
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -154,7 +161,7 @@ class App:
             if self.sessions:
                 return self.sessions[max(self.sessions)]
             if self._headless is None:  # every tab closed: a headless one again
-                self._headless = TabSession(self, self.server)
+                self._headless = TabSession(self, self._backstage)
                 self._headless.restore(self._home_state())
             return self._headless
 
@@ -181,8 +188,8 @@ class App:
             if head is not None:
                 self._home = head.state()
                 head.close(keep_cache=True)
-                self.server.gui.reset()
-                self.server.scene.reset()
+                head.server.gui.reset()
+                head.server.scene.reset()
             home = self._home_state()
         try:
             tab = TabSession(self, client, client.client_id)
@@ -285,6 +292,8 @@ class App:
         for c in caches:
             c.stop()
         self.server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):
+            self._backstage.stop()
 
 
 #: Attributes of the App itself (never looked up on the default session).
@@ -298,6 +307,7 @@ _OWN = frozenset(
         "_cache_refs",
         "files",
         "_connecting",
+        "_backstage",
     }
 )
 

@@ -151,6 +151,22 @@ def frame_label(i: int, n: int) -> str:
     return f"frame {i + 1}/{n}"
 
 
+def frames_note(session: PlaybackSession) -> str:
+    """How many frames play, and of how many in the log (one numbering: 1 … n)."""
+    n = len(session.frames)
+    fs = session.frames
+    rate = (n - 1) / (fs[-1].t_s - fs[0].t_s) if n > 1 and fs[-1].t_s > fs[0].t_s else None
+    at = "" if rate is None else f" at {rate:.4g} Hz"
+    log = session.log
+    total = 0 if log is None else len(log.times_ns)
+    if total == 0 or total == n:
+        return f"{n} frames{at}" + (" (every log frame)" if total == n else "")
+    t = log.times_ns  # type: ignore[union-attr]
+    log_rate = (total - 1) / ((int(t[-1]) - int(t[0])) * 1e-9) if total > 1 else None
+    of = f"{total} frames" + ("" if log_rate is None else f" at {log_rate:.4g} Hz")
+    return f"{n} frames{at} of the log's {of}"
+
+
 def _fall_text(session: PlaybackSession, t: float) -> str:
     """" · FELL at t = … s" from the log's autopsy (DESIGN.md contract 3) once it happened."""
     ap = session.log.autopsy if session.log is not None else None
@@ -269,14 +285,15 @@ class PlaybackPanel:
             )
             self.timeline = gui.add_html(_timeline_html(session.frames, clock.t))
             self.events = gui.add_html(self._events_html(clock.t))
-            self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
+            # 1-based like the status line ("frame 1/n" … "frame n/n")
+            self.scrubber = gui.add_slider("frame", 1, max(n, 2), 1, 1, disabled=n < 2)
             self.play = gui.add_button("play", icon=viser.Icon.PLAYER_PLAY)
             self.steps = gui.add_button_group("step", ("|◀", "◀ 1", "1 ▶", "▶|"))
             self.speed = gui.add_slider("speed ×", SPEED_RANGE[0], SPEED_RANGE[1], 0.1, 1.0)
             self.loop = gui.add_checkbox("loop", True)
             self.plots = self._add_plots(gui)
             self.close = gui.add_button("close playback", icon=viser.Icon.X, color="gray")
-        self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value)))
+        self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value) - 1))
         self.play.on_click(lambda _: self.toggle())
         self.steps.on_click(lambda _: self._step(self.steps.value))
         self.speed.on_update(lambda _: self._set_speed())
@@ -300,14 +317,14 @@ class PlaybackPanel:
         self.error = (i, message)
         self._quiet = True
         try:
-            self.scrubber.value = i
+            self.scrubber.value = i + 1
         finally:
             self._quiet = False
         self.status.content = message
 
     def _notes_markdown(self, robot: LogRobot | None) -> str:
-        """The robot line, its note and the unusable frames (escaped)."""
-        lines = []
+        """The frame count, the robot line, its note and the unusable frames (escaped)."""
+        lines = [frames_note(self.session)]
         if robot is not None:
             lines.append(robot.summary)
             if robot.note:
@@ -369,7 +386,7 @@ class PlaybackPanel:
         c = self.session.clock
         self._quiet = True
         try:
-            self.scrubber.value = i
+            self.scrubber.value = i + 1
         finally:
             self._quiet = False
         self.error = None

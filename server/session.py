@@ -3,9 +3,8 @@
 :class:`TabSession` draws into one client's GUI and scene (``client.gui``,
 ``client.scene``), so two tabs never change each other: each has its own
 panels, playback clock, overrides, render worker and playback driver. The
-app (:class:`server.app.App`) creates one per connected tab, and one on the
-server's own GUI for headless / API use before any tab connects (the first
-tab takes its state over). What is shared lives in the app: the scenarios,
+app (:class:`server.app.App`) creates one per connected tab, and a headless
+one for API use before any tab connects (the first tab takes its state over). What is shared lives in the app: the scenarios,
 the explorer's LRU sets cache, the screenshot queue and the live simulation
 (:class:`~server.live_shared.SharedLive`).
 """

@@ -24,8 +24,9 @@ from ecmp_viz.scenario import scenario_from_dict
 from server.autopsy_data import Tracks, frame_autopsy_info, playback_autopsy
 from server.playback import PlaybackFrame
 
-#: Default playback rate of a log [Hz].
-DEFAULT_RATE_HZ = 50.0
+#: Default playback rate of a log [Hz]: the analysis's (``loaders.analyze.DEFAULT_RATE_HZ``),
+#: so a log and its analysis play the same frames (a 100 Hz log: every frame).
+DEFAULT_RATE_HZ = 100.0
 
 
 @dataclass(frozen=True)

@@ -136,13 +136,23 @@ def _register(ws, app) -> None:
 
 
 def test_nan_speed_from_a_websocket_never_freezes_playback(app):
-    session = app.play_sweep()
+    app.play_sweep()
     try:
-        speed = app.playback_panel.speed
         with _tab(app) as ws:
             _register(ws, app)
-            for v in (0.5, math.nan):
-                ws.send(_msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": v}))
+            # the tab took the sweep over (its own panel and clock)
+            t_end = time.monotonic() + 30
+            while not app.sessions and time.monotonic() < t_end:
+                time.sleep(0.05)
+            session = app.session
+            assert session is not None and session.clock.playing
+            speed = app.playback_panel.speed
+            # one at a time: viser may run two callbacks of one slider concurrently
+            ws.send(_msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": 0.5}))
+            t_end = time.monotonic() + 10
+            while session.clock.speed != 0.5 and time.monotonic() < t_end:
+                time.sleep(0.02)
+            ws.send(_msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": math.nan}))
             # a later message of the same tab: once it is applied, the NaN was too
             marker = app.panel.layers["robot"]
             ws.send(_msg("GuiUpdateMessage", uuid=marker._impl.uuid, updates={"value": False}))
