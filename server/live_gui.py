@@ -442,7 +442,7 @@ class LiveMode:
         frames = len(range(0, n, RECORD_STRIDE))
         sh.message = (
             f"Recorded **{md_text(name)}**: {frames} frames at 100 Hz "
-            f"({n} simulation ticks)  \n`{md_text(path)}`"
+            f"({n} simulation ticks)  \nsaved as {md_text(path)}"
         )
         sh.notify_state()
         return path
@@ -472,11 +472,11 @@ class LiveMode:
         if report.is_file():
             url = self._publish(report) if self._publish is not None else None
             link = (
-                f"  \n[open the report]({url}) (`{md_text(report)}`)"
+                f"  \n[open the report]({url}) ({md_text(report)})"
                 if url
-                else f"  \nreport: `{md_text(report)}`"
+                else f"  \nreport: {md_text(report)}"
             )
-        sh.message = f"Analysed **{md_text(rec.name)}** into `{md_text(out)}`{link}"
+        sh.message = f"Analysed **{md_text(rec.name)}** into {md_text(out)}{link}"
         self.stop()
         self.show_status(None, force=True)
         return self._play_analysis(rec, sh.last_analysis)
