@@ -130,20 +130,29 @@ class LivePanel:
             self.analyse = gui.add_button("analyse recording", disabled=True)
             with gui.add_folder("Live plots (last seconds)", expand_by_default=True):
                 self.plots = _add_live_plots(gui)
-        self.start.on_click(lambda _: mode.start(self.scenario.value))
-        self.scenario.on_update(
-            lambda _: self._quiet or (mode.running and mode.start(self.scenario.value))
-        )
-        self.push.on_click(lambda _: mode.push_from_panel())
-        for cb in (self.hip, self.height, self.step):
-            cb.on_update(lambda _: self._quiet or mode.set_strategies(self.strategies()))
-        self.mu.on_update(lambda _: self._quiet or mode.set_mu(float(self.mu.value)))
-        self.reset.on_click(lambda _: self._control("reset"))
-        self.pause.on_click(lambda _: self._control("pause"))
-        self.stop.on_click(lambda _: self._control("stop"))
-        self.record.on_click(lambda _: mode.toggle_recording())
-        self.replay.on_click(lambda _: mode.replay())
-        self.analyse.on_click(lambda _: mode.analyse())
+        def on(action: Callable[[], object]) -> Callable[[object], None]:
+            def cb(_: object) -> None:
+                if not self._quiet:
+                    action()
+
+            return cb
+
+        def change_scenario() -> None:
+            if mode.running:
+                mode.start(self.scenario.value)
+
+        self.start.on_click(on(lambda: mode.start(self.scenario.value)))
+        self.scenario.on_update(on(change_scenario))
+        self.push.on_click(on(mode.push_from_panel))
+        for box in (self.hip, self.height, self.step):
+            box.on_update(on(lambda: mode.set_strategies(self.strategies())))
+        self.mu.on_update(on(lambda: mode.set_mu(float(self.mu.value))))
+        self.reset.on_click(on(lambda: self._control("reset")))
+        self.pause.on_click(on(lambda: self._control("pause")))
+        self.stop.on_click(on(lambda: self._control("stop")))
+        self.record.on_click(on(mode.toggle_recording))
+        self.replay.on_click(on(mode.replay))
+        self.analyse.on_click(on(mode.analyse))
 
     def strategies(self) -> Strategies:
         """The strategy switches of the panel."""
@@ -427,7 +436,7 @@ class LiveMode:
             return None
         record = self.call("stop_recording")
         sh.recording = False
-        if record is None:
+        if not isinstance(record, dict):
             sh.notify_state()
             return None
         from loaders.sim_log import write_log  # only when a recording is saved

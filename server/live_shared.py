@@ -236,7 +236,9 @@ class SharedLive:
             h = self._hist
             if h and snap.t_s < h[-1][0]:
                 h.clear()  # reset: time went back
-            h.append((float(snap.t_s), dxi, float(snap.e_cmd[2]), *map(float, tau[:3])))
+            h.append(
+                (float(snap.t_s), dxi, float(snap.e_cmd[2]), float(tau[0]), float(tau[1]), float(tau[2]))
+            )
             while h and h[0][0] < snap.t_s - HISTORY_S:
                 h.popleft()
         for v in self._each():
