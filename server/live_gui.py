@@ -340,7 +340,6 @@ class LiveMode:
         if not self.watching:
             self._enter()
             self.watching = True
-        sh.message = ""
         self.panel.status.content = f"Starting {md_text(name)} …"
         snap = sh.start(name, strategies)
         return snap
@@ -430,8 +429,7 @@ class LiveMode:
             return None
         if not sh.recording:
             self.call("start_recording")
-            sh.recording = True
-            sh.message = ""
+            sh.recording = True  # the last recording's message and path stay shown
             sh.notify_state()
             return None
         record = self.call("stop_recording")

@@ -72,6 +72,7 @@ class ExplorerPanel:
     ) -> None:
         self._quiet = False
         self._names = tuple(scenario_names)
+        self._source: str | None = "?"  # nothing said yet
         self._touched: set[str] = set()
         self._on_overrides = on_overrides
         self.folder = gui.add_folder(SCENARIO_FOLDER, order=1)
@@ -149,6 +150,9 @@ class ExplorerPanel:
     def show_source(self, source: str | None) -> None:
         """Say what the scene shows: None, the explorer scenario; else e.g. "playback: NAME"
         (the folder then names that, not the last explorer scenario)."""
+        if source == self._source:
+            return
+        self._source = source
         with self.quiet():
             if source is None:
                 self.folder.label = SCENARIO_FOLDER

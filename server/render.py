@@ -45,6 +45,8 @@ if TYPE_CHECKING:
     from server.robot import RobotView
 
 _CACHE_SIZE = 256
+#: What the explorer's folder says while the live session is shown.
+LIVE_SOURCE = "live session (MuJoCo)"
 #: Rate of the set computations of the live session [Hz] (the robot moves at 30 Hz).
 LIVE_SETS_HZ = 10.0
 
@@ -100,6 +102,7 @@ class RenderMixin:
             self._render_live(snap, overrides)
             return
         if session is None:
+            self.panel.show_source(None)  # e.g. the live session ended in another tab
             scenario = self.scenarios[name]
             frame, sets, compute_s = self.sets_for(name, scenario, overrides)
             self.draw(name, scenario, frame, sets, overrides, compute_s, key=(name, overrides))
@@ -146,6 +149,7 @@ class RenderMixin:
             cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
             self._live_sets = cached
         self.live.show_status(snap)
+        self.panel.show_source(LIVE_SOURCE)
         if compute_s > 0.0:  # the sliders follow the commanded e_z / τ_c (at the sets' rate)
             self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
         self.draw(

@@ -40,7 +40,7 @@ from server.playback_gui import (
     frame_label,
 )
 from server.records import Rendered, describe
-from server.render import RenderMixin
+from server.render import LIVE_SOURCE, RenderMixin
 from server.robot import TORO_URDF, RobotView
 from server.robot_models import ModelChoice, choose_model
 from server.scene import FrameView
@@ -336,7 +336,7 @@ class TabSession(RenderMixin):
             self._overrides = Overrides()
             self._live_sets = None
         self.panel.show_frame_values(self.scenario.frame)  # forget moved sliders
-        self.panel.show_source("live session (MuJoCo)")
+        self.panel.show_source(LIVE_SOURCE)
 
     def show_lesson(self, i: int) -> int:
         """Teaching mode: show lesson ``i``'s scene with its slider values and layers."""

@@ -515,6 +515,7 @@ def test_analyse_recording_links_its_report_from_our_origin(app):
         app.live.start("stand")
         app.live.toggle_recording()
         _until(lambda: sh.snapshot.t_s > 0.3, 60, "some recording")
+        _until(lambda: app.panel.folder.label == "Showing live session (MuJoCo)", 10, "folder")
         rec = app.live.toggle_recording()
         assert rec is not None
         app.live.analyse()
