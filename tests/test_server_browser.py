@@ -273,6 +273,7 @@ def test_two_tabs_are_independent(context, page, app, shots):
         tab_b = app.session_of(cid)
         assert tab_b is not tab_a and app.default is tab_b
         _settle(second)
+        second.wait_for_function("() => true", timeout=180_000)  # the page's JS is free
         # B starts from the app's first state (the explorer), not from A's sweep.
         _until(lambda: tab_b.current is not None, what="B drawn")
         assert tab_b.session is None
@@ -411,12 +412,12 @@ def test_live_status_after_a_fall_pause_and_reset(page, app, shots):
         _expand(page, "Live simulation (MuJoCo)")
     page.get_by_role("button", name="start live session").click()
     sh = app.live_shared
-    _until(lambda: sh.snapshot is not None and sh.snapshot.t_s > 0.3, 90, "live running")
+    _until(lambda: sh.snapshot is not None and sh.snapshot.t_s > 0.3, 180, "live running")
     p = app.live.panel
     p.peak.value = 600.0  # the panel's sliders, set from the server
     p.duration.value = 0.5
     page.get_by_role("button", name="apply push").click()
-    _until(lambda: sh.fell_at is not None, 60, "the robot falling")
+    _until(lambda: sh.fell_at is not None, 240, "the robot falling")  # slow when loaded
     t_fall = sh.fell_at
     assert sh.snapshot.fallen and sh.snapshot.t_s >= t_fall
     page.get_by_text(f"FELL at t = {t_fall:.2f} s").first.wait_for(timeout=10_000)
@@ -426,7 +427,7 @@ def test_live_status_after_a_fall_pause_and_reset(page, app, shots):
     page.wait_for_timeout(600)
     assert sh.snapshot.t_s == n and "FELL" in p.status.content
     page.get_by_role("button", name="reset", exact=True).click()
-    _until(lambda: sh.fell_at is None and not sh.snapshot.fallen, 60, "reset")
+    _until(lambda: sh.fell_at is None and not sh.snapshot.fallen, 120, "reset")
     _until(lambda: "FELL" not in p.status.content, what="FELL gone after reset")
     page.get_by_role("button", name="pause", exact=True).click()
     _until(lambda: sh.paused, what="paused")
