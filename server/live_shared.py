@@ -15,7 +15,6 @@ import logging
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
@@ -94,7 +93,7 @@ class SharedLive:
         self._restarts: list[float] = []
         self._lock = threading.RLock()
         self._hist: deque[tuple[float, float, float, float, float, float]] = deque()
-        self.on_restart_failed: Callable[[str], None] | None = None
+        self._strategies = Strategies()
 
     # -------------------------------------------------------------- viewers
     def attach(self, viewer: Viewer) -> None:
@@ -139,6 +138,7 @@ class SharedLive:
         """Start scenario ``name``, or reset the running session to it."""
         with self._lock:
             runner = self.runner
+            self._strategies = strategies  # a restarted process gets them again
         if runner is None:
             if self.process:
                 from server.live_process import ProcessLiveRunner
@@ -201,7 +201,7 @@ class SharedLive:
             dead, self.runner = self.runner, None
             self.snapshot = None
         name = str(getattr(dead, "name", "stand"))
-        strategies = getattr(dead, "strategies", None) or Strategies()
+        strategies = self._strategies
         with contextlib.suppress(OSError, ValueError, RuntimeError):
             dead.stop()  # close its pipes (the process is gone)
         now = time.monotonic()
