@@ -25,6 +25,7 @@ from server import colors
 from server.autopsy_view import CauseView
 from server.cones_view import ConesView
 from server.live_gui import LiveMode, snapshot_frame
+from server.md import md_text
 from server.playback import PlaybackFrame
 from server.records import Rendered
 from server.scene import FrameView
@@ -132,6 +133,7 @@ class RenderMixin:
         now = time.monotonic()
         cached = self._live_sets
         compute_s = 0.0
+        failed: str | None = None
         if (
             cached is None
             or cached[1] != overrides
@@ -141,10 +143,11 @@ class RenderMixin:
             t0 = time.perf_counter()
             try:
                 sets = compute_sets(frame, constraints=pf.scenario.constraints)
-            except Exception:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
+            except Exception as exc:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
                 if cached is None:
                     raise
                 sets = cached[2]
+                failed = f"{type(exc).__name__}: {exc}"
             compute_s = time.perf_counter() - t0
             cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
             self._live_sets = cached
@@ -161,8 +164,15 @@ class RenderMixin:
             compute_s,
             pf,
             key=("live", cached[3], overrides),
-            numbers=compute_s > 0.0,
+            numbers=compute_s > 0.0 and failed is None,
         )
+        if failed is not None:  # say so: the numbers of the last sets would not be this frame's
+            fell = "the robot fell; " if snap.fallen else ""
+            self.panel.numbers.content = (
+                f"**live: {md_text(snap.scenario)}** at t = {snap.t_s:.2f} s  \n"
+                f"⚠ {fell}no eCMP sets for this frame ({md_text(failed)}); "
+                "the scene shows the last sets computed"
+            )
 
     def draw(
         self,
