@@ -532,3 +532,25 @@ def test_analyse_recording_links_its_report_from_our_origin(app):
         app.live.stop()
         sh.process = True
         app.close_playback()
+
+
+def test_live_frame_without_sets_says_so(app, monkeypatch):
+    import server.render
+
+    sh = app.live_shared
+    sh.process = False
+    try:
+        app.live.start("stand")
+        _until(lambda: app.current is not None and app.current.name == "live: stand", 60, "live")
+
+        def boom(*a, **k):  # noqa: ANN002, ANN003, ANN202
+            raise RuntimeError("no sets on purpose")
+
+        monkeypatch.setattr(server.render, "compute_sets", boom)
+        _until(lambda: "no eCMP sets" in app.panel.numbers.content, 30, "the numbers say so")
+        assert "on purpose" in app.panel.numbers.content
+        assert "the scene shows the last sets computed" in app.panel.numbers.content
+    finally:
+        monkeypatch.undo()
+        app.live.stop()
+        sh.process = True
