@@ -85,7 +85,8 @@ def test_a_dcm_without_a_desired_dcm_is_a_frame():
 def test_imported_talos_log_plays_every_frame_with_a_capture_margin(talos):
     loaded = frames_from_log(talos)
     assert loaded.unusable == () and len(loaded.frames) == loaded.picked > 10
-    f = loaded.frames[5]  # quiet double stance before the push (push from 0.12 s)
+    # quiet double stance before the push (push from 0.12 s): the frame at 0.1 s
+    f = loaded.frames[int(np.searchsorted([x.t_s for x in loaded.frames], 0.1 - 1e-9))]
     assert 0.05 < f.t_s < 0.12 and f.scenario.frame.dcm_desired is None
     assert len(f.scenario.frame.contacts) == 2
     # Independent truth: with both flat soles on the floor, e_z = 0 and τ_c = 0, the
