@@ -24,7 +24,6 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from concurrent.futures import Future
 from pathlib import Path
-
 from typing import Any
 
 import viser

@@ -101,7 +101,12 @@ class LivePanel:
             self.start = gui.add_button("start live session", icon=viser.Icon.PLAYER_PLAY)
             with gui.add_folder("Push"):
                 self.direction = gui.add_slider(
-                    "direction [deg]", -180.0, 180.0, 5.0, PUSH_DEFAULTS[0], hint="0° = +x (forward)"
+                    "direction [deg]",
+                    -180.0,
+                    180.0,
+                    5.0,
+                    PUSH_DEFAULTS[0],
+                    hint="0° = +x (forward)",
                 )
                 self.peak = gui.add_slider("peak [N]", *PEAK_RANGE, 5.0, PUSH_DEFAULTS[1])
                 self.duration = gui.add_slider(
@@ -130,6 +135,7 @@ class LivePanel:
             self.analyse = gui.add_button("analyse recording", disabled=True)
             with gui.add_folder("Live plots (last seconds)", expand_by_default=True):
                 self.plots = _add_live_plots(gui)
+
         def on(action: Callable[[], object]) -> Callable[[object], None]:
             def cb(_: object) -> None:
                 if not self._quiet:
@@ -211,7 +217,10 @@ def _add_live_plots(gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
     specs = [
         ("|Δξ| [m] (live)", [("|Δξ|", colors.DCM)]),
         ("e_z commanded [m] (live)", [("e_z", colors.ECMP)]),
-        ("τ_c commanded [N·m] (live)", [("x", colors.RED), ("y", colors.GREEN), ("z", colors.BLUE)]),
+        (
+            "τ_c commanded [N·m] (live)",
+            [("x", colors.RED), ("y", colors.GREEN), ("z", colors.BLUE)],
+        ),
     ]
     out = []
     for title, lines in specs:

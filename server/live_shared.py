@@ -237,7 +237,14 @@ class SharedLive:
             if h and snap.t_s < h[-1][0]:
                 h.clear()  # reset: time went back
             h.append(
-                (float(snap.t_s), dxi, float(snap.e_cmd[2]), float(tau[0]), float(tau[1]), float(tau[2]))
+                (
+                    float(snap.t_s),
+                    dxi,
+                    float(snap.e_cmd[2]),
+                    float(tau[0]),
+                    float(tau[1]),
+                    float(tau[2]),
+                )
             )
             while h and h[0][0] < snap.t_s - HISTORY_S:
                 h.popleft()

@@ -4,8 +4,9 @@
 ``client.scene``), so two tabs never change each other: each has its own
 panels, playback clock, overrides, render worker and playback driver. The
 app (:class:`server.app.App`) creates one per connected tab, and a headless
-one for API use before any tab connects (the first tab takes its state over). What is shared lives in the app: the scenarios,
-the explorer's LRU sets cache, the screenshot queue and the live simulation
+one for API use before any tab connects (the first tab takes its state
+over). What is shared lives in the app: the scenarios, the explorer's LRU
+sets cache, the screenshot queue and the live simulation
 (:class:`~server.live_shared.SharedLive`).
 """
 
@@ -171,9 +172,7 @@ class TabSession(RenderMixin):
         self._live_sets: tuple[float, Overrides, FrameSets, int] | None = None
         self.teaching = TeachingPanel(self.gui, self.lessons, on_show=self.show_lesson)
         with self.gui.add_folder("Export", expand_by_default=False, order=90):
-            self.shot_button = self.gui.add_button(
-                "save screenshot (PNG)", icon=viser.Icon.CAMERA
-            )
+            self.shot_button = self.gui.add_button("save screenshot (PNG)", icon=viser.Icon.CAMERA)
             self.shot_status = self.gui.add_markdown("")
         self.shot_button.on_click(lambda ev: ev.client and app.request_screenshot(ev.client))
 

@@ -299,7 +299,6 @@ def test_shared_live_session_says_how_many_tabs_watch(gui_server, tmp_path):
 
 def test_a_new_live_scenario_starts_with_its_own_push_and_strategies(gui_server, tmp_path):
     from ecmp_viz.sim.runner import scenario
-
     from server.live_gui import PUSH_DEFAULTS
 
     shared, a, b, _ = _two_tabs(gui_server, tmp_path)
