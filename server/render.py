@@ -2,10 +2,10 @@
 
 :class:`RenderMixin` is the half of :class:`server.session.TabSession` (one
 browser tab) that runs in the render worker thread: it reads the mode
-(explorer, playback, live) and the what-if overrides, gets the sets (the LRU cache, the playback's per-frame
-cache or the analysis, or a fresh computation at most
-:data:`LIVE_SETS_HZ` times a second for the live session) and updates every
-scene layer inside one ``server.atomic()`` block.
+(explorer, playback, live) and the what-if overrides, gets the sets (the
+LRU cache, the playback's per-frame cache or the analysis, or a fresh
+computation at most :data:`LIVE_SETS_HZ` times a second for the live
+session) and updates every scene layer inside one ``server.atomic()`` block.
 """
 
 from __future__ import annotations
