@@ -1,11 +1,11 @@
 """From the app's state to the scene: the render worker's job and the scene/panel update.
 
-:class:`RenderMixin` is the half of :class:`server.app.App` that runs in the
-render worker thread: it reads the mode (explorer, playback, live) and the
-what-if overrides, gets the sets (the LRU cache, the playback's per-frame
-cache or the analysis, or a fresh computation at most
-:data:`LIVE_SETS_HZ` times a second for the live session) and updates every
-scene layer inside one ``server.atomic()`` block.
+:class:`RenderMixin` is the half of :class:`server.session.TabSession` (one
+browser tab) that runs in the render worker thread: it reads the mode
+(explorer, playback, live) and the what-if overrides, gets the sets (the
+LRU cache, the playback's per-frame cache or the analysis, or a fresh
+computation at most :data:`LIVE_SETS_HZ` times a second for the live
+session) and updates every scene layer inside one ``server.atomic()`` block.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from server import colors
 from server.autopsy_view import CauseView
 from server.cones_view import ConesView
 from server.live_gui import LiveMode, snapshot_frame
+from server.md import md_text
 from server.playback import PlaybackFrame
 from server.records import Rendered
 from server.scene import FrameView
@@ -45,6 +46,8 @@ if TYPE_CHECKING:
     from server.robot import RobotView
 
 _CACHE_SIZE = 256
+#: What the explorer's folder says while the live session is shown.
+LIVE_SOURCE = "live session (MuJoCo)"
 #: Rate of the set computations of the live session [Hz] (the robot moves at 30 Hz).
 LIVE_SETS_HZ = 10.0
 
@@ -52,7 +55,7 @@ LIVE_SETS_HZ = 10.0
 class RenderMixin:
     """Render half of the app (see the module docstring); the app sets these attributes."""
 
-    server: viser.ViserServer
+    server: viser.ViserServer | viser.ClientHandle
     scenarios: dict[str, Scenario]
     view: FrameView
     volume: VolumeView
@@ -64,6 +67,7 @@ class RenderMixin:
     live: LiveMode
     current: Rendered | None
     _lock: threading.Lock
+    _state_lock: threading.Lock
     _name: str
     _overrides: Overrides
     _session: PlaybackSession | None
@@ -92,13 +96,14 @@ class RenderMixin:
         return frame, sets, dt
 
     def _render(self) -> None:
-        with self._lock:
+        with self._state_lock:
             name, overrides, session = self._name, self._overrides, self._session
         snap = self.live.snapshot
         if snap is not None and self.live.running:
             self._render_live(snap, overrides)
             return
         if session is None:
+            self.panel.show_source(None)  # e.g. the live session ended in another tab
             scenario = self.scenarios[name]
             frame, sets, compute_s = self.sets_for(name, scenario, overrides)
             self.draw(name, scenario, frame, sets, overrides, compute_s, key=(name, overrides))
@@ -117,6 +122,7 @@ class RenderMixin:
         if panel is not None and panel.session is session:
             try:
                 panel.show(i)
+                panel.show_overrides(overrides.describe())
             except RuntimeError:  # the panel was removed meanwhile (playback closed)
                 pass
 
@@ -127,6 +133,7 @@ class RenderMixin:
         now = time.monotonic()
         cached = self._live_sets
         compute_s = 0.0
+        failed: str | None = None
         if (
             cached is None
             or cached[1] != overrides
@@ -136,14 +143,16 @@ class RenderMixin:
             t0 = time.perf_counter()
             try:
                 sets = compute_sets(frame, constraints=pf.scenario.constraints)
-            except Exception:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
+            except Exception as exc:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
                 if cached is None:
                     raise
                 sets = cached[2]
+                failed = f"{type(exc).__name__}: {exc}"
             compute_s = time.perf_counter() - t0
             cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
             self._live_sets = cached
         self.live.show_status(snap)
+        self.panel.show_source(LIVE_SOURCE)
         if compute_s > 0.0:  # the sliders follow the commanded e_z / τ_c (at the sets' rate)
             self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
         self.draw(
@@ -155,8 +164,15 @@ class RenderMixin:
             compute_s,
             pf,
             key=("live", cached[3], overrides),
-            numbers=compute_s > 0.0,
+            numbers=compute_s > 0.0 and failed is None,
         )
+        if failed is not None:  # say so: the numbers of the last sets would not be this frame's
+            fell = "the robot fell; " if snap.fallen else ""
+            self.panel.numbers.content = (
+                f"**live: {md_text(snap.scenario)}** at t = {snap.t_s:.2f} s  \n"
+                f"⚠ {fell}no eCMP sets for this frame ({md_text(failed)}); "
+                "the scene shows the last sets computed"
+            )
 
     def draw(
         self,

@@ -27,8 +27,10 @@ from loaders.errors import LoaderError
 from server.autopsy_data import Tracks, capture_margin_ankle, frame_autopsy_info, playback_autopsy
 from server.playback import NearestFirst, PlaybackFrame
 
-#: Default playback rate of a log [Hz].
-DEFAULT_RATE_HZ = 50.0
+#: Default playback rate of a log [Hz]: the analysis's
+#: (``ecmp_viz.pipeline.analyze.DEFAULT_RATE_HZ``),
+#: so a log and its analysis play the same frames (a 100 Hz log: every frame).
+DEFAULT_RATE_HZ = 100.0
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,7 @@ def playback_picks(
 def playback_frame(
     f: Any, meta: Any, source: str, t0: int, autopsy: bool
 ) -> PlaybackFrame | Unusable:
-    """One log frame (``loaders.frames.Frame``) as a playback frame, or why it is unusable.
+    """One log frame (``loaders.frames.LogFrame``) as a playback frame, or why it is unusable.
 
     ``autopsy``: compute its capture margin now (else only the wrenches are kept).
     """

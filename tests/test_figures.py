@@ -268,8 +268,8 @@ def test_report_like_snapshot_draws_dcm_and_convergence_line(balance_push):
 
 def test_step_keys_reach_the_log():
     """The step strategy's Δe_1 (eq. 76), Δe_1 used and Δe_ankle go into the step object."""
-    from loaders.schema import JSON_SCHEMAS, TOPIC_CONTROLLER, validation_schema
     from ecmp_viz.pipeline.sim_log import _step
+    from loaders.schema import JSON_SCHEMAS, TOPIC_CONTROLLER, validation_schema
 
     jsonschema = pytest.importorskip("jsonschema")
     a = {

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import synthetic_meta, synthetic_tick
 
 from loaders.errors import LogFormatError
 from loaders.reader import LogReader
-from synthetic import synthetic_meta, synthetic_tick
 from loaders.writer import LogWriter
 from server.playback import NearestFirst, PlaybackFrame, SetsCache
 from server.sources import LazyFrames, frames_from_log
