@@ -13,6 +13,7 @@ computations and the scene always ends at the newest value.
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import logging
 import os
@@ -40,6 +41,7 @@ from server.playback import SetsCache
 from server.records import Rendered, bundled_scenarios
 from server.session import TabSession, TabState
 from server.teaching import LESSONS, lesson_scenarios
+from server.video import compose_snapshot
 
 _log = logging.getLogger(__name__)
 
@@ -242,10 +244,13 @@ class App:
     def request_screenshot(self, client: viser.ClientHandle) -> Future[Path] | None:
         """Start saving ``client``'s view as a PNG (the button); None while one is pending.
 
+        The PNG has the tab's legend (and, in playback, its plots) beside the view.
+
         Returns at once (the render is awaited in a thread of :class:`ScreenshotQueue`).
         """
-        fut = self.screenshots.request(client)
         tab = self.sessions.get(client.client_id)
+        compose = None if tab is None else functools.partial(compose_snapshot, tab)
+        fut = self.screenshots.request(client, compose=compose)
         if tab is not None:
             tab.shot_status.content = (
                 "Rendering …" if fut is not None else "A screenshot is still being rendered."

@@ -58,6 +58,7 @@ def save_screenshot(
     height: int = RENDER_HEIGHT,
     download: bool = True,
     timeout: float = 30.0,
+    compose: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Path:
     """Render the client's view, save it as ``out_dir/ecmp-viz-<time>.png``, offer a download.
 
@@ -67,11 +68,13 @@ def save_screenshot(
         height: image height [px]; the width keeps the camera's aspect ratio.
         download: also send the file to the browser.
         timeout: how long to wait for the browser's render [s].
+        compose: turns the render into the saved picture (e.g. the legend and the
+            plots beside it, :func:`server.video.compose_snapshot`); None: as rendered.
     """
     aspect = float(getattr(client.camera, "aspect", 16 / 9) or 16 / 9)
     width = max(16, int(round(height * aspect)))
     img = client.get_render(height=height, width=width, transport_format="png", timeout=timeout)
-    data = png_bytes(img)
+    data = png_bytes(img if compose is None else compose(img))
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"ecmp-viz-{time.strftime('%Y%m%d-%H%M%S')}-{client.client_id}.png"
     path.write_bytes(data)
@@ -111,10 +114,15 @@ class ScreenshotQueue:
         with self._lock:
             return frozenset(self._pending)
 
-    def request(self, client: viser.ClientHandle) -> Future[Path] | None:
+    def request(
+        self,
+        client: viser.ClientHandle,
+        compose: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> Future[Path] | None:
         """Start a screenshot of ``client``'s view; None (refused) while one is pending.
 
         Returns at once; the future holds the file, or the render's error.
+        ``compose``: see :func:`save_screenshot`.
         """
         cid = int(client.client_id)
         with self._lock:
@@ -123,15 +131,20 @@ class ScreenshotQueue:
             self._pending.add(cid)
         fut: Future[Path] = Future()
         threading.Thread(
-            target=self._run, args=(client, fut), name=f"ecmp-shot-{cid}", daemon=True
+            target=self._run, args=(client, fut, compose), name=f"ecmp-shot-{cid}", daemon=True
         ).start()
         return fut
 
-    def _run(self, client: viser.ClientHandle, fut: Future[Path]) -> None:
+    def _run(
+        self,
+        client: viser.ClientHandle,
+        fut: Future[Path],
+        compose: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         path: Path | None = None
         error = ""
         try:
-            path = save_screenshot(client, self.out_dir, timeout=self.timeout)
+            path = save_screenshot(client, self.out_dir, timeout=self.timeout, compose=compose)
         except (TimeoutError, RuntimeError, ValueError, OSError) as exc:
             error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         finally:

@@ -248,6 +248,35 @@ def _series_of(frames: Sequence[PlaybackFrame]) -> dict[str, np.ndarray]:
     }
 
 
+PlotLines = list[tuple[str, list[tuple[str, str, colors.RGB]]]]
+
+
+def plot_specs(s: dict[str, np.ndarray]) -> PlotLines:
+    """The playback's plots as (title, [(series key, label, colour)]) (uPlot and video)."""
+    specs = [
+        ("|Δξ| [m]", [("dxi", "|Δξ|", colors.DCM)]),
+        ("e_z [m]", [("e_z", "e_z", colors.ECMP)]),
+        (
+            "τ_c [N·m]",
+            [
+                ("tau_x", "x", colors.RED),
+                ("tau_y", "y", colors.GREEN),
+                ("tau_z", "z", colors.BLUE),
+            ],
+        ),
+    ]
+    if not np.isfinite(s["dxi"]).any():
+        # No desired DCM (imported logs): the capture margin takes the DCM error's place.
+        if np.isfinite(s["capture"]).any():
+            specs[0] = (
+                "capture margin [m] (> 0: ξ inside the ankle set)",
+                [("capture", "margin", colors.DCM), ("zero", "0", colors.GREY)],
+            )
+        else:
+            specs = specs[1:]  # no DCM in this sequence
+    return specs
+
+
 class PlaybackPanel:
     """The playback GUI of one session (removed with :meth:`remove`).
 
@@ -413,27 +442,7 @@ class PlaybackPanel:
         # sample on its own fixed [0, 1] scale, which reads as a vertical line.
         now = uplot.Series(label="now", stroke="#000", width=1.0, scale="now")
         scales = {"x": uplot.Scale(time=False), "now": uplot.Scale(range=(0.0, 1.0))}
-        specs = [
-            ("|Δξ| [m]", [("dxi", "|Δξ|", colors.DCM)]),
-            ("e_z [m]", [("e_z", "e_z", colors.ECMP)]),
-            (
-                "τ_c [N·m]",
-                [
-                    ("tau_x", "x", colors.RED),
-                    ("tau_y", "y", colors.GREEN),
-                    ("tau_z", "z", colors.BLUE),
-                ],
-            ),
-        ]
-        if not np.isfinite(s["dxi"]).any():
-            # No desired DCM (imported logs): the capture margin takes the DCM error's place.
-            if np.isfinite(s["capture"]).any():
-                specs[0] = (
-                    "capture margin [m] (> 0: ξ inside the ankle set)",
-                    [("capture", "margin", colors.DCM), ("zero", "0", colors.GREY)],
-                )
-            else:
-                specs = specs[1:]  # no DCM in this sequence
+        specs = plot_specs(s)
         out = []
         for title, lines in specs:
             data = (

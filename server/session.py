@@ -46,6 +46,7 @@ from server.robot_models import ModelChoice, choose_model
 from server.scene import FrameView
 from server.sources import LoadedLog
 from server.teaching import TeachingPanel
+from server.video_gui import LessonVideoControls, VideoControls
 from server.volume_view import VolumeView
 from server.whatif import Overrides
 from server.worker import LatestWorker
@@ -175,6 +176,8 @@ class TabSession(RenderMixin):
                 "save screenshot (PNG)", icon=viser.Icon.CAMERA
             )
             self.shot_status = self.gui.add_markdown("")
+            self.lesson_video = LessonVideoControls(self.gui, self)
+        self.video: VideoControls | None = None
         self.shot_button.on_click(lambda ev: ev.client and app.request_screenshot(ev.client))
 
     # ------------------------------------------------------------- state
@@ -304,6 +307,8 @@ class TabSession(RenderMixin):
             robot=self.log_robot,
             on_clear_overrides=self.reset_overrides,
         )
+        with self.playback_panel.folder:
+            self.video = VideoControls(self.gui, self, session)
         self.traces.draw(session.frames)
         self.panel.show_frame_values(session.frames[0].scenario.frame)
         self.panel.show_source(f"playback: {name}")
