@@ -45,6 +45,8 @@ MAX_FPS = 60.0
 MAX_FRAMES = 3600
 #: How long one browser render may take [s] (software WebGL on a loaded machine: ~10 s).
 RENDER_TIMEOUT_S = 120.0
+#: Time tolerance when picking the frame at a video frame's time [s].
+_EPS_S = 1e-6
 #: Redraws of one frame before giving up (another request moved the clock meanwhile).
 _ATTEMPTS = 3
 
@@ -323,7 +325,8 @@ def export_video(
             if tab.session is not session:
                 raise VideoExportError("the playback was closed during the export")
             clock.playing = False
-            i = clock.seek_time(float(t))
+            # frame times are sums of floats (0.1 s steps): a frame at t - 1e-16 is at t
+            i = clock.seek_time(float(t) + _EPS_S)
             view = _grab(tab, client, size, lambda i=i: _shows(tab, session, i))
             panel = overlay.render(session.frames[i].t_s, playback_header(session, i))
             frame = compose(view, panel)
