@@ -257,3 +257,34 @@ def test_headless_app_raises_no_browser(tmp_path):
     finally:
         app.stop()
     assert not (tmp_path / "videos").exists()
+
+
+class _Md:
+    content = ""
+
+
+class _Button:
+    disabled = False
+
+
+def test_gui_runner_says_no_browser_and_fails_cleanly():
+    from server.video_gui import _Runner
+
+    md, b = _Md(), _Button()
+    r = _Runner(md, b)  # type: ignore[arg-type]
+
+    def job(progress):
+        progress(1, 3)
+        raise NoBrowserError("no browser connected: <b>x</b>")
+
+    assert r.start(None, job)  # type: ignore[arg-type]
+    r.thread.join(5)
+    assert "No browser" in md.content and "<b>" not in md.content and "&lt;b&gt;" in md.content
+    assert r.result is None and not b.disabled
+
+    def bad(progress):
+        raise VideoExportError("frame 3 failed")
+
+    assert r.start(None, bad)  # type: ignore[arg-type]
+    r.thread.join(5)
+    assert "Export failed" in md.content and "no file written" in md.content
