@@ -101,24 +101,42 @@ class Overlay:
         header_px = 2 * (fs + 1) * 1.3 * _DPI / 72.0 + 14
         y = 1.0 - (header_px + 0.5 * fs * _DPI / 72.0) * px  # first row's centre
         self.header: Text = self.fig.text(
-            8 / self.width, 1.0 - 8 * px, "", va="top", ha="left", fontsize=fs + 1,
-            fontweight="bold", parse_math=False, animated=True,
-        )  # fmt: skip
+            8 / self.width,
+            1.0 - 8 * px,
+            "",
+            va="top",
+            ha="left",
+            fontsize=fs + 1,
+            fontweight="bold",
+            parse_math=False,
+            animated=True,
+        )
         self._chars = max(8, int(self.width / (0.62 * (fs + 1) * _DPI / 72.0)))
         self.swatch_boxes: dict[str, tuple[int, int, int, int]] = {}
         sw_w, sw_h = 22, max(8, int(fs * 1.1))
         for row in rows:
             self._swatch(row, 8, y, sw_w, sw_h)
             self.fig.text(
-                (8 + sw_w + 8) / self.width, y, row.label, va="center", ha="left",
-                fontsize=fs, parse_math=False,
-            )  # fmt: skip
+                (8 + sw_w + 8) / self.width,
+                y,
+                row.label,
+                va="center",
+                ha="left",
+                fontsize=fs,
+                parse_math=False,
+            )
             y -= row_h
         if text:
             self.fig.text(
-                8 / self.width, y - row_h * 0.3, text, va="top", ha="left", fontsize=fs,
-                wrap=True, parse_math=False,
-            )  # fmt: skip
+                8 / self.width,
+                y - row_h * 0.3,
+                text,
+                va="top",
+                ha="left",
+                fontsize=fs,
+                wrap=True,
+                parse_math=False,
+            )
         self.axes = []
         self.cursors: list[Line2D] = []
         if specs and series is not None:
@@ -128,17 +146,29 @@ class Overlay:
             slot = (top - 26 * px) / n
             for k, spec in enumerate(specs):
                 bottom = top - (k + 1) * slot + 22 * px
-                ax = self.fig.add_axes((52 / self.width, bottom, 1.0 - 64 / self.width, slot - 40 * px))
+                ax = self.fig.add_axes(
+                    (52 / self.width, bottom, 1.0 - 64 / self.width, slot - 40 * px)
+                )
                 for key, label, c in spec.lines:
-                    ax.plot(t, np.asarray(series[key], dtype=float), color=_rgb01(c), lw=1.2,
-                            label=label)  # fmt: skip
+                    ax.plot(
+                        t,
+                        np.asarray(series[key], dtype=float),
+                        color=_rgb01(c),
+                        lw=1.2,
+                        label=label,
+                    )
                 ax.set_title(spec.title, fontsize=fs, loc="left", pad=2, parse_math=False)
                 ax.tick_params(labelsize=fs - 1, length=2, pad=1)
                 ax.set_xlim(float(t[0]), float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1e-3)
                 ax.margins(y=0.08)
                 if len(spec.lines) > 1:
-                    ax.legend(fontsize=fs - 1.5, loc="upper right", frameon=False,
-                              ncol=len(spec.lines), handlelength=1.2)  # fmt: skip
+                    ax.legend(
+                        fontsize=fs - 1.5,
+                        loc="upper right",
+                        frameon=False,
+                        ncol=len(spec.lines),
+                        handlelength=1.2,
+                    )
                 if k == n - 1:
                     ax.set_xlabel("t [s]", fontsize=fs - 1, labelpad=1)
                 ax.grid(alpha=0.25, lw=0.5)
@@ -154,13 +184,18 @@ class Overlay:
         x0, y0 = x / fw, y - 0.5 * h / fh
         if row.style == "dot":
             n = len(row.colors)
-            for j, c in enumerate(row.colors):
+            for j, dot in enumerate(row.colors):
                 cx = x + (j + 0.5) * w / n
                 r = min(h, w / n) * 0.5
                 self.fig.patches.append(
-                    Rectangle(((cx - r) / fw, y - r / fh), 2 * r / fw, 2 * r / fh,
-                              facecolor=_rgb01(c), edgecolor="none",
-                              transform=self.fig.transFigure)  # fmt: skip
+                    Rectangle(
+                        ((cx - r) / fw, y - r / fh),
+                        2 * r / fw,
+                        2 * r / fh,
+                        facecolor=_rgb01(dot),
+                        edgecolor="none",
+                        transform=self.fig.transFigure,
+                    )
                 )
             box_c = x + 0.5 * w / n
             r = int(min(h, w / n) * 0.5)
@@ -171,16 +206,30 @@ class Overlay:
         if row.style == "dash":
             for j in range(3):
                 self.fig.patches.append(
-                    Rectangle((x0 + j * (w / 3) / fw, y0), (w / 3 - 3) / fw, h / fh,
-                              facecolor=c, edgecolor="none", transform=self.fig.transFigure)
-                )  # fmt: skip
+                    Rectangle(
+                        (x0 + j * (w / 3) / fw, y0),
+                        (w / 3 - 3) / fw,
+                        h / fh,
+                        facecolor=c,
+                        edgecolor="none",
+                        transform=self.fig.transFigure,
+                    )
+                )
             x1 = x + int(w / 3 - 3)
         else:  # line, fill: a solid block (the viewer's lines are drawn thick)
             alpha = 0.55 if row.style == "fill" else 1.0
             self.fig.patches.append(
-                Rectangle((x0, y0), w / fw, h / fh, facecolor=c, alpha=alpha,
-                          edgecolor=c, lw=1.0, transform=self.fig.transFigure)
-            )  # fmt: skip
+                Rectangle(
+                    (x0, y0),
+                    w / fw,
+                    h / fh,
+                    facecolor=c,
+                    alpha=alpha,
+                    edgecolor=c,
+                    lw=1.0,
+                    transform=self.fig.transFigure,
+                )
+            )
             x1 = x + w
         top = int(round((1.0 - y) * fh - 0.5 * h))
         self.swatch_boxes[row.label] = (x, top, x1, top + h)

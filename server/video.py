@@ -15,6 +15,7 @@ The same compositor serves the screenshot button (:func:`compose_snapshot`).
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import time
@@ -265,7 +266,9 @@ def frame_times(t_start: float, t_end: float, fps: float) -> np.ndarray:
         raise ValueError(f"empty range: t_end {t_end:g} s <= t_start {t_start:g} s")
     n = int(np.floor((t_end - t_start) * fps + 1e-6))
     if n < 1:
-        raise ValueError(f"the range {t_start:g}-{t_end:g} s is shorter than one frame at {fps:g} fps")
+        raise ValueError(
+            f"the range {t_start:g}-{t_end:g} s is shorter than one frame at {fps:g} fps"
+        )
     if n > MAX_FRAMES:
         raise ValueError(f"{n} frames is more than the {MAX_FRAMES} one export may have")
     return t_start + np.arange(n) / fps
@@ -327,7 +330,7 @@ def export_video(
             clock.playing = False
             # frame times are sums of floats (0.1 s steps): a frame at t - 1e-16 is at t
             i = clock.seek_time(float(t) + _EPS_S)
-            view = _grab(tab, client, size, lambda i=i: _shows(tab, session, i))
+            view = _grab(tab, client, size, functools.partial(_shows, tab, session, i))
             panel = overlay.render(session.frames[i].t_s, playback_header(session, i))
             frame = compose(view, panel)
             if mp4 is None:
@@ -352,14 +355,25 @@ def export_video(
             clock.playing = was_playing
             tab.request_redraw()
     return VideoResult(
-        out, len(times), w, h, fps, time.perf_counter() - started, size[1],
+        out,
+        len(times),
+        w,
+        h,
+        fps,
+        time.perf_counter() - started,
+        size[1],
         _offset(overlay.swatch_boxes, size[1]),
-    )  # fmt: skip
+    )
 
 
 def _shows(tab: TabSession, session: PlaybackSession, i: int) -> bool:
     cur = tab.current
     return tab.session is session and cur is not None and cur.index == i
+
+
+def _shows_name(tab: TabSession, name: str) -> bool:
+    cur = tab.current
+    return cur is not None and cur.name == name
 
 
 def _offset(
@@ -408,13 +422,13 @@ def export_lessons(
             lesson = tab.lessons[i]
             tab.show_lesson(i)
             name = tab._lesson_names[i]
-            view = _grab(
-                tab, client, size, lambda: (c := tab.current) is not None and c.name == name
-            )
+            view = _grab(tab, client, size, functools.partial(_shows_name, tab, name))
             ov = Overlay(
-                panel_width(size[0]), size[0], legend_rows(_visible_layers(tab)),
+                panel_width(size[0]),
+                size[0],
+                legend_rows(_visible_layers(tab)),
                 text=_plain(lesson.caption),
-            )  # fmt: skip
+            )
             boxes = ov.swatch_boxes
             frame = compose(view, ov.render(None, f"Lesson {i + 1}\n{lesson.title}"))
             if mp4 is None:

@@ -39,7 +39,9 @@ class _Runner:
     def busy(self) -> bool:
         return self.thread is not None and self.thread.is_alive()
 
-    def start(self, tab: TabSession, job: Callable[[Callable[[int, int], None]], VideoResult]) -> bool:
+    def start(
+        self, tab: TabSession, job: Callable[[Callable[[int, int], None]], VideoResult]
+    ) -> bool:
         """Run ``job(progress)``; False (and a note) while an export of this tab runs."""
         if self.busy:
             self.status.content = "An export of this tab is still running."
@@ -47,15 +49,18 @@ class _Runner:
         self.result, self.error = None, ""
         self.button.disabled = True
         self.status.content = "Exporting …"
-        self.thread = threading.Thread(target=self._run, args=(tab, job), daemon=True,
-                                       name="ecmp-video")  # fmt: skip
+        self.thread = threading.Thread(
+            target=self._run, args=(tab, job), daemon=True, name="ecmp-video"
+        )
         self.thread.start()
         return True
 
     def _progress(self, k: int, n: int) -> None:
         self.status.content = f"Exporting … {k}/{n}"
 
-    def _run(self, tab: TabSession, job: Callable[[Callable[[int, int], None]], VideoResult]) -> None:
+    def _run(
+        self, tab: TabSession, job: Callable[[Callable[[int, int], None]], VideoResult]
+    ) -> None:
         try:
             r = job(self._progress)
         except NoBrowserError as exc:
@@ -98,7 +103,7 @@ class VideoControls:
             self.button = gui.add_button("export video (MP4)", icon=viser.Icon.MOVIE)
             self.status = gui.add_markdown("")
         self.runner = _Runner(self.status, self.button)
-        self.button.on_click(lambda _: self.run())
+        self.button.on_click(lambda _: None if self.run() else None)
 
     def run(self) -> bool:
         """Export the chosen range (in a thread); False while one is running."""
@@ -118,10 +123,9 @@ class LessonVideoControls:
         self.button = gui.add_button("export lessons as video (MP4)", icon=viser.Icon.MOVIE)
         self.status = gui.add_markdown("")
         self.runner = _Runner(self.status, self.button)
-        self.button.on_click(lambda _: self.run())
+        self.button.on_click(lambda _: None if self.run() else None)
 
     def run(self) -> bool:
+        """Export every lesson (in a thread); False while an export of this tab runs."""
         s = float(self.seconds.value)
-        return self.runner.start(
-            self.tab, lambda p: export_lessons(self.tab, s, 10.0, progress=p)
-        )
+        return self.runner.start(self.tab, lambda p: export_lessons(self.tab, s, 10.0, progress=p))

@@ -27,8 +27,8 @@ else:
 import av  # noqa: E402
 
 from ecmp_viz import colors  # noqa: E402
-from server.headless import CHROMIUM, launch_context  # noqa: E402
 from server.compose import panel_width  # noqa: E402
+from server.headless import CHROMIUM, launch_context  # noqa: E402
 from server.video import VIDEO_HEIGHT, export_lessons, export_video  # noqa: E402
 
 if not os.path.exists(CHROMIUM):
@@ -101,8 +101,10 @@ def test_export_half_a_second_at_10_fps(served, shots):
     # the push of balance-push starts at 1.0 s: the robot and the sets move
     r = export_video(tab, 1.0, 1.5, 10.0, out_path=app.out_dir / "videos" / "range.mp4", height=360)
     wall = time.perf_counter() - t0
-    print(f"video export: {r.frames} frames {r.width}x{r.height} in {wall:.1f} s, "
-          f"{r.seconds_per_frame:.2f} s per frame")  # fmt: skip
+    print(
+        f"video export: {r.frames} frames {r.width}x{r.height} in {wall:.1f} s, "
+        f"{r.seconds_per_frame:.2f} s per frame"
+    )
     assert r.path == app.out_dir / "videos" / "range.mp4" and r.path.exists()
     assert not list(r.path.parent.glob("*.part.mp4"))
     assert clock.index == before
@@ -168,8 +170,14 @@ def test_screenshot_has_the_legend_and_plots(served, shots):
 def test_lessons_video(served, shots):
     app, _page, tab = served
     name = tab.session.name
-    r = export_lessons(tab, seconds_per_lesson=0.5, fps=4.0, lessons=[0, 1], height=300,
-                       out_path=app.out_dir / "videos" / "lessons.mp4")  # fmt: skip
+    r = export_lessons(
+        tab,
+        seconds_per_lesson=0.5,
+        fps=4.0,
+        lessons=[0, 1],
+        height=300,
+        out_path=app.out_dir / "videos" / "lessons.mp4",
+    )
     frames, codec, _ = _decode(r.path)
     assert len(frames) == 4 == r.frames and codec == "h264"
     PIL_Image.fromarray(frames[2]).save(shots / "video_lesson2.png")

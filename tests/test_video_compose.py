@@ -71,7 +71,10 @@ def test_hidden_layers_have_no_row():
 
 
 def test_cursor_is_a_vertical_line_at_the_frame_time():
-    specs = [PlotSpec("sin", (("a", "a", (200, 0, 0)),)), PlotSpec("cos", (("b", "b", (0, 0, 200)),))]
+    specs = [
+        PlotSpec("sin", (("a", "a", (200, 0, 0)),)),
+        PlotSpec("cos", (("b", "b", (0, 0, 200)),)),
+    ]
     ov = Overlay(400, 500, legend_rows({"cop": True}), _series(), specs)
     for t in (0.25, 1.5):
         img = ov.render(t, "h")
@@ -171,7 +174,9 @@ class _Tab:
 
     def __init__(self, tmp_path: Path, n_frames: int = 41) -> None:
         sc = bundled_scenarios()["double_support"]
-        self._session = PlaybackSession.create("sweep", sweep_frames(sc, np.linspace(0.3, -0.5, n_frames)))
+        self._session = PlaybackSession.create(
+            "sweep", sweep_frames(sc, np.linspace(0.3, -0.5, n_frames))
+        )
         self.closed = False
         self.error: str | None = None
         self.version = 0
@@ -189,9 +194,16 @@ class _Tab:
     def request_redraw(self) -> int:
         self.version += 1
         self.current = Rendered(
-            name="sweep", frame=None, sets=None, summary=None, overrides=None,  # type: ignore[arg-type]
-            version=self.version, compute_s=0.0, draw_s=0.0, index=self._session.clock.index,
-        )  # fmt: skip
+            name="sweep",
+            frame=None,
+            sets=None,
+            summary=None,
+            overrides=None,  # type: ignore[arg-type]
+            version=self.version,
+            compute_s=0.0,
+            draw_s=0.0,
+            index=self._session.clock.index,
+        )
         return self.version
 
     def wait_idle(self, ticket=None, timeout=10.0) -> bool:
@@ -209,8 +221,15 @@ def test_export_video_frames_in_order_and_clock_restored(tmp_path):
     clock.seek_index(3)
     clock.playing = True
     seen: list[tuple[int, int]] = []
-    r = export_video(tab, 1.0, 1.5, 10.0, out_path=tmp_path / "v.mp4", height=300,  # type: ignore[arg-type]
-                     progress=lambda k, n: seen.append((k, n)))  # fmt: skip
+    r = export_video(
+        tab,
+        1.0,
+        1.5,
+        10.0,
+        out_path=tmp_path / "v.mp4",
+        height=300,  # type: ignore[arg-type]
+        progress=lambda k, n: seen.append((k, n)),
+    )
     assert seen == [(k, 5) for k in range(1, 6)]
     assert (clock.index, clock.playing) == (3, True)
     frames, codec, fmt = _decode(r.path)
@@ -238,8 +257,16 @@ def test_cancel_leaves_no_file(tmp_path):
     tab = _Tab(tmp_path)
     stop = threading.Event()
     with pytest.raises(VideoExportError, match="cancelled"):
-        export_video(tab, 0.0, 1.0, 10.0, out_path=tmp_path / "v.mp4", height=300,  # type: ignore[arg-type]
-                     progress=lambda k, n: k == 2 and stop.set(), cancel=stop)  # fmt: skip
+        export_video(
+            tab,
+            0.0,
+            1.0,
+            10.0,
+            out_path=tmp_path / "v.mp4",
+            height=300,  # type: ignore[arg-type]
+            progress=lambda k, n: k == 2 and stop.set(),
+            cancel=stop,
+        )
     assert list(tmp_path.iterdir()) == []
 
 
