@@ -97,6 +97,11 @@ class Overlay:
         px = 1.0 / self.height  # one pixel in figure fractions (vertical)
         fs = max(6.0, min(9.0, self.height / 70.0))  # font size [pt]
         row_h = fs * 1.9 * px  # figure fraction per legend row
+        # many rows in a short panel: the legend keeps at most ~45 % of it for the plots
+        room = (0.45 if specs else 0.8) / max(len(rows), 1)
+        row_fs = fs
+        if row_h > room:
+            row_h, row_fs = room, max(4.0, room / (1.9 * px))
         # the header: two lines (the name; time, frame, phase)
         header_px = 2 * (fs + 1) * 1.3 * _DPI / 72.0 + 14
         y = 1.0 - (header_px + 0.5 * fs * _DPI / 72.0) * px  # first row's centre
@@ -113,7 +118,7 @@ class Overlay:
         )
         self._chars = max(8, int(self.width / (0.62 * (fs + 1) * _DPI / 72.0)))
         self.swatch_boxes: dict[str, tuple[int, int, int, int]] = {}
-        sw_w, sw_h = 22, max(8, int(fs * 1.1))
+        sw_w, sw_h = 22, max(4, int(row_fs * 1.1))
         for row in rows:
             self._swatch(row, 8, y, sw_w, sw_h)
             self.fig.text(
@@ -122,7 +127,7 @@ class Overlay:
                 row.label,
                 va="center",
                 ha="left",
-                fontsize=fs,
+                fontsize=row_fs,
                 parse_math=False,
             )
             y -= row_h
@@ -144,6 +149,8 @@ class Overlay:
             top = y - row_h * 0.5
             n = len(specs)
             slot = (top - 26 * px) / n
+            if slot - 40 * px < 20 * px:  # under 20 px per plot: no plots
+                specs = ()
             for k, spec in enumerate(specs):
                 bottom = top - (k + 1) * slot + 22 * px
                 ax = self.fig.add_axes(
