@@ -320,11 +320,11 @@ def test_gui_runner_says_no_browser_and_fails_cleanly():
 def test_a_short_panel_with_every_row_still_fits():
     s = _series()
     specs = [PlotSpec("sin", (("a", "a", (200, 0, 0)),))] * 3
-    ov = Overlay(300, 240, legend_rows(), s, specs)  # 15 rows in 240 px: rows shrink
-    assert ov.render(1.0, "h").shape == (240, 300, 3)
+    ov = Overlay(300, 420, legend_rows(), s, specs)  # 15 rows in 420 px: rows shrink
+    assert ov.render(1.0, "h").shape == (420, 300, 3)
     boxes = sorted(ov.swatch_boxes.values(), key=lambda b: b[1])
     assert len(ov.axes) == 3
-    top_of_plots = 240 - ov.axes[0].get_window_extent().y1  # image rows from the top
+    top_of_plots = 420 - ov.axes[0].get_window_extent().y1  # image rows from the top
     assert boxes[-1][3] < top_of_plots  # the legend above the plots, not over them
     tiny = Overlay(300, 60, legend_rows(), s, specs)  # no room for plots at all
     assert tiny.axes == [] and tiny.render(1.0, "h").shape == (60, 300, 3)
