@@ -97,14 +97,16 @@ class Overlay:
         px = 1.0 / self.height  # one pixel in figure fractions (vertical)
         fs = max(6.0, min(9.0, self.height / 70.0))  # font size [pt]
         row_h = fs * 1.9 * px  # figure fraction per legend row
-        # many rows in a short panel: the legend keeps at most ~45 % of it for the plots
-        room = (0.45 if specs else 0.8) / max(len(rows), 1)
-        row_fs = fs
-        if row_h > room:
-            row_h, row_fs = room, max(4.0, room / (1.9 * px))
         # the header: two lines (the name; time, frame, phase)
         header_px = 2 * (fs + 1) * 1.3 * _DPI / 72.0 + 14
         y = 1.0 - (header_px + 0.5 * fs * _DPI / 72.0) * px  # first row's centre
+        # many rows in a short panel: each plot keeps at least 70 px (30 px of axes)
+        avail = y - 26 * px
+        legend_max = max(0.3 * avail, avail - len(specs) * 70 * px) if specs else avail
+        room = legend_max / max(len(rows), 1)
+        row_fs = fs
+        if row_h > room:
+            row_h, row_fs = room, max(4.0, room / (1.9 * px))
         self.header: Text = self.fig.text(
             8 / self.width,
             1.0 - 8 * px,
@@ -149,7 +151,7 @@ class Overlay:
             top = y - row_h * 0.5
             n = len(specs)
             slot = (top - 26 * px) / n
-            if slot - 40 * px < 20 * px:  # under 20 px per plot: no plots
+            if slot - 40 * px < 16 * px:  # axes under 16 px: no plots
                 specs = ()
             for k, spec in enumerate(specs):
                 bottom = top - (k + 1) * slot + 22 * px
