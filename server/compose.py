@@ -16,6 +16,7 @@ name is text, never mathtext.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -137,11 +138,10 @@ class Overlay:
             self.fig.text(
                 8 / self.width,
                 y - row_h * 0.3,
-                text,
+                textwrap.fill(text, max(10, int((self.width - 16) / (0.6 * fs * _DPI / 72.0)))),
                 va="top",
                 ha="left",
                 fontsize=fs,
-                wrap=True,
                 parse_math=False,
             )
         self.axes = []
