@@ -35,6 +35,7 @@ from server.playback_gui import _series_of, frame_label, plot_specs
 from server.scene import LAYERS
 
 if TYPE_CHECKING:
+    from server.playback import Clock
     from server.playback_gui import PlaybackSession
     from server.session import TabSession
 
@@ -178,11 +179,21 @@ def render_size(client: viser.ClientHandle, height: int) -> tuple[int, int]:
 
 
 def _grab(
-    tab: TabSession, client: viser.ClientHandle, size: tuple[int, int], check: Callable[[], bool]
+    tab: TabSession,
+    client: viser.ClientHandle,
+    size: tuple[int, int],
+    check: Callable[[], bool],
+    prepare: Callable[[], object] | None = None,
 ) -> np.ndarray:
-    """Redraw the tab, wait for it, then render it in the browser (``check``: drawn right)."""
+    """Redraw the tab, wait for it, then render it in the browser (``check``: drawn right).
+
+    ``prepare`` (e.g. seek the clock) runs before each attempt: a click in the tab
+    that moved the clock meanwhile is undone.
+    """
     why = ""
     for _ in range(_ATTEMPTS):
+        if prepare is not None:
+            prepare()
         ticket = tab.request_redraw()
         if not tab.wait_idle(ticket, timeout=60.0):
             raise VideoExportError("the scene did not finish drawing within 60 s")
@@ -327,10 +338,10 @@ def export_video(
                 raise VideoExportError("cancelled")
             if tab.session is not session:
                 raise VideoExportError("the playback was closed during the export")
-            clock.playing = False
             # frame times are sums of floats (0.1 s steps): a frame at t - 1e-16 is at t
             i = clock.seek_time(float(t) + _EPS_S)
-            view = _grab(tab, client, size, functools.partial(_shows, tab, session, i))
+            seek = functools.partial(_seek, clock, float(t) + _EPS_S)
+            view = _grab(tab, client, size, functools.partial(_shows, tab, session, i), seek)
             panel = overlay.render(session.frames[i].t_s, playback_header(session, i))
             frame = compose(view, panel)
             if mp4 is None:
@@ -364,6 +375,11 @@ def export_video(
         size[1],
         _offset(overlay.swatch_boxes, size[1]),
     )
+
+
+def _seek(clock: Clock, t: float) -> None:
+    clock.playing = False
+    clock.seek_time(t)
 
 
 def _shows(tab: TabSession, session: PlaybackSession, i: int) -> bool:

@@ -328,3 +328,23 @@ def test_a_short_panel_with_every_row_still_fits():
     assert boxes[-1][3] < top_of_plots  # the legend above the plots, not over them
     tiny = Overlay(300, 60, legend_rows(), s, specs)  # no room for plots at all
     assert tiny.axes == [] and tiny.render(1.0, "h").shape == (60, 300, 3)
+
+
+def test_a_click_that_moves_the_clock_mid_export_is_undone(tmp_path):
+    tab = _Tab(tmp_path)
+    real = tab.request_redraw
+    moved = []
+
+    def redraw_then_click() -> int:
+        v = real()
+        if len(moved) < 2 and tab.session.clock.index == 12:
+            moved.append(1)
+            tab.session.clock.seek_index(30)  # the user steps away meanwhile
+            return real()
+        return v
+
+    tab.request_redraw = redraw_then_click  # type: ignore[method-assign]
+    r = export_video(tab, 1.0, 1.5, 10.0, out_path=tmp_path / "v.mp4", height=300)  # type: ignore[arg-type]
+    frames, _, _ = _decode(r.path)
+    greys = [float(np.median(f[:, : r.view_width])) for f in frames]
+    assert moved and np.allclose(greys, [10 * (10 + k) for k in range(5)], atol=3), greys
