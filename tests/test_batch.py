@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 from synthetic import synthetic_meta, synthetic_tick
+from test_coherent import _close as close_json  # JSON equal to the engine tolerance
 
 from ecmp_viz.pipeline.analyze import read_analysis_mcap
 from ecmp_viz.pipeline.batch import (
@@ -280,7 +281,15 @@ def test_a_long_log_split_into_ray_segments_matches_one_local_task(logs, local_r
     assert row["status"] == "ok", row["error"]
     recs = read_analysis_mcap(tmp_path / stem / "analysis.mcap")
     assert len(recs) == 6  # 300 ticks at 20 Hz: three segments of two frames
-    assert recs == read_analysis_mcap(out_l / stem / "analysis.mcap")
+    # each segment starts its coherent replay afresh (geometry/coherent.py): the same sets
+    # to the engine's tolerance, the limiting contact free only at a double-stance tie
+    ref = read_analysis_mcap(out_l / stem / "analysis.mcap")
+    assert len(ref) == len(recs)
+    for i, (r, s) in enumerate(zip(ref, recs, strict=True)):
+        if r["limiting"]["contact"] != s["limiting"]["contact"]:
+            assert r["limiting"]["constraint"] == s["limiting"]["constraint"], i
+            s = {**s, "limiting": {**s["limiting"], "contact": r["limiting"]["contact"]}}
+        close_json(r, s, f"record {i}")
     a = json.loads((out_l / stem / "summary.json").read_text())
     b = json.loads((tmp_path / stem / "summary.json").read_text())
-    assert a == b
+    close_json(a, b, "summary")
