@@ -31,6 +31,7 @@ from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.autopsy_view import CauseView
+from server.bridge import ClientBridge
 from server.cones_view import CONE_LAYERS, ConesView
 from server.export import ScreenshotQueue
 from server.guard import AccessPolicy, exposure_warning, guarded_viser_server
@@ -48,6 +49,7 @@ from server.robot_models import ModelChoice, choose_model
 from server.scene import FrameView
 from server.sources import LoadedLog
 from server.teaching import LESSONS, TeachingPanel, lesson_scenarios
+from server.timeline import install_timeline_commands
 from server.volume_view import VolumeView
 from server.whatif import (
     Overrides,
@@ -121,11 +123,17 @@ class App(RenderMixin):
         self.lessons = [ls for i, ls in enumerate(LESSONS) if ls.scene_name(i) in lessons]
         self._lesson_names = list(lessons)
         self.scenarios.update(lessons)
+        self.bridge = ClientBridge()  # keys, plot clicks, zoom from the page (server/bridge.py)
         if verbose:
-            self.server = guarded_viser_server(host, port, self.access, verbose=True)
+            self.server = guarded_viser_server(
+                host, port, self.access, bridge=self.bridge, verbose=True
+            )
         else:  # viser prints its banner whatever `verbose` says; serve() prints one line
             with contextlib.redirect_stdout(io.StringIO()):
-                self.server = guarded_viser_server(host, port, self.access, verbose=False)
+                self.server = guarded_viser_server(
+                    host, port, self.access, bridge=self.bridge, verbose=False
+                )
+        self.bridge.attach(self.server)
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         scene = self.server.scene
         scene.set_up_direction("+z")
@@ -199,6 +207,7 @@ class App(RenderMixin):
         self.screenshots = ScreenshotQueue(self.out_dir / "screenshots", on_done=self._shot_done)
         self.shot_button.on_click(lambda ev: ev.client and self.request_screenshot(ev.client))
         self.last_screenshot: Path | None = None
+        install_timeline_commands(self.bridge, lambda _cid: self.playback_panel)
         self.select_scenario(self._name)
 
     # ------------------------------------------------------------- control
@@ -464,6 +473,7 @@ class App(RenderMixin):
         self.close_playback(redraw=False)
         self._driver.stop()
         self._worker.stop()
+        self.bridge.stop()
         self.server.stop()
 
     # -------------------------------------------------------------- render

@@ -212,9 +212,13 @@ def _single(headers: Any, name: str) -> str | None:
 
 
 def guard_process_request(
-    policy: AccessPolicy, inner: Callable[[Any, Any], Any] | None
+    policy: AccessPolicy, inner: Callable[[Any, Any], Any] | None, bridge: Any = None
 ) -> Callable[[Any, Any], Any]:
-    """A ``websockets`` ``process_request`` running ``policy.check`` before ``inner``."""
+    """A ``websockets`` ``process_request`` running ``policy.check`` before ``inner``.
+
+    ``bridge`` (a :class:`server.bridge.ClientBridge`) answers its own paths after the
+    check and adds its script tag to viser's index.html.
+    """
 
     def add_cookie(request: Any, response: Any) -> Any:
         if response is not None and policy.token and policy.token_of(request.path, {})[1]:
@@ -227,20 +231,27 @@ def guard_process_request(
         refusal = policy.check(request.path, request.headers)
         if refusal is not None:
             return connection.respond(refusal[0], refusal[1] + "\n")
+        if bridge is not None:
+            own = bridge.handle(request.path)
+            if own is not None:
+                return add_cookie(request, own)
         response = None if inner is None else inner(connection, request)
         if inspect.isawaitable(response):
 
             async def later() -> Any:
-                return add_cookie(request, await response)
+                r = await response
+                return add_cookie(request, r if bridge is None else bridge.rewrite(request.path, r))
 
             return later()
+        if bridge is not None:
+            response = bridge.rewrite(request.path, response)
         return add_cookie(request, response)
 
     return process_request
 
 
 @contextmanager
-def _serve_wrapped(policy: AccessPolicy) -> Iterator[list[int]]:
+def _serve_wrapped(policy: AccessPolicy, bridge: Any = None) -> Iterator[list[int]]:
     """Route every ``websockets.asyncio.server.serve`` call in this block through the guard."""
     import websockets.asyncio.server as ws_server
 
@@ -248,7 +259,9 @@ def _serve_wrapped(policy: AccessPolicy) -> Iterator[list[int]]:
     calls: list[int] = []
 
     def serve(*args: Any, **kwargs: Any) -> Any:
-        kwargs["process_request"] = guard_process_request(policy, kwargs.get("process_request"))
+        kwargs["process_request"] = guard_process_request(
+            policy, kwargs.get("process_request"), bridge
+        )
         calls.append(1)
         return original(*args, **kwargs)
 
@@ -261,14 +274,16 @@ def _serve_wrapped(policy: AccessPolicy) -> Iterator[list[int]]:
 
 
 def guarded_viser_server(
-    host: str, port: int, policy: AccessPolicy, **kw: Any
+    host: str, port: int, policy: AccessPolicy, bridge: Any = None, **kw: Any
 ) -> viser.ViserServer:
     """A ``viser.ViserServer`` whose HTTP and websocket handshakes pass ``policy`` first.
+
+    ``bridge``: a :class:`server.bridge.ClientBridge` serving our script and commands.
 
     Raises:
         RuntimeError: viser started its server some other way (the guard would be missing).
     """
-    with _serve_wrapped(policy) as calls:
+    with _serve_wrapped(policy, bridge) as calls:
         server = viser.ViserServer(host=host, port=port, **kw)
     if not calls:
         server.stop()

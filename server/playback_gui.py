@@ -27,6 +27,14 @@ from server.autopsy_view import events_html, unusable_markdown, verdict_markdown
 from server.html import esc
 from server.md import md_text
 from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
+from server.timeline import (
+    TimeWindow,
+    ZOOM_STEP,
+    cursor_state_html,
+    key_command,
+    parse_fraction,
+    parse_zoom,
+)
 from server.whatif import nominal_ecmp
 
 if TYPE_CHECKING:
@@ -45,6 +53,8 @@ PHASE_COLORS: dict[str, colors.RGB] = {
 }
 _TICK_HZ = 60.0
 _PLOT_HZ = 4.0
+#: Rate of the plots' "now" line while playing (a few bytes per update).
+_CURSOR_HZ = 30.0
 
 
 @dataclass
@@ -83,34 +93,52 @@ class PlaybackSession:
         )
 
 
-def _timeline_html(frames: Sequence[PlaybackFrame], t: float) -> str:
-    """A horizontal bar of the phases with a cursor at time ``t``."""
+def _timeline_html(
+    frames: Sequence[PlaybackFrame], t: float, window: TimeWindow | None = None
+) -> str:
+    """A horizontal bar of the phases in ``window`` (default: all) with a cursor at time ``t``.
+
+    The bar carries ``data-ecmp-bar``: the page script seeks on a click or drag on
+    it and zooms on the wheel (:mod:`server.timeline`).
+    """
     t0, t1 = frames[0].t_s, frames[-1].t_s
-    span = max(t1 - t0, 1e-9)
+    w = window if window is not None else TimeWindow.full(t0, t1)
+    span = max(w.b - w.a, 1e-9)
     parts = []
     for phase, a, b in phase_segments(frames):
-        w = 100.0 * max(b - a, 0.0) / span
+        a, b = max(a, w.a), min(b, w.b)
+        if b < a:
+            continue
+        width = 100.0 * (b - a) / span
         c = colors.hex_color(PHASE_COLORS.get(phase, colors.GREY))
         parts.append(
             f'<div title="{esc(phase)} {a:.2f}-{b:.2f} s" '
-            f'style="position:absolute;left:{100.0 * (a - t0) / span:.3f}%;width:{w:.3f}%;'
-            f'min-width:1px;top:0;bottom:0;background:{c}"></div>'
+            f'style="position:absolute;left:{100.0 * (a - w.a) / span:.3f}%;width:{width:.3f}%;'
+            f'min-width:1px;top:0;bottom:0;background:{c};pointer-events:none"></div>'
         )
-    x = 100.0 * (t - t0) / span
-    parts.append(
-        f'<div style="position:absolute;left:{x:.3f}%;top:-3px;bottom:-3px;width:2px;'
-        'background:#000"></div>'
-    )
+    x = 100.0 * w.fraction_of(t)
+    if 0.0 <= x <= 100.0:
+        parts.append(
+            f'<div style="position:absolute;left:{x:.3f}%;top:-3px;bottom:-3px;width:2px;'
+            'background:#000;pointer-events:none"></div>'
+        )
     names = sorted({f.phase for f in frames})
     legend = " ".join(
         f'<span style="color:{colors.hex_color(PHASE_COLORS.get(p, colors.GREY))}">■</span>'
         f"{esc(p) if p else 'unknown'}"
         for p in names
     )
+    shown = (
+        f" · showing {w.a:.2f}–{w.b:.2f} s (double-click: all)"
+        if w.zoomed
+        else " · wheel: zoom, click/drag: seek"
+    )
     return (
-        '<div style="position:relative;height:12px;margin:4px 0 2px 0;background:#eee">'
+        '<div data-ecmp-bar="1" title="click or drag to seek, wheel to zoom" '
+        'style="position:relative;height:14px;margin:4px 0 2px 0;background:#eee;'
+        'cursor:col-resize;overflow:hidden">'
         + "".join(parts)
-        + f'</div><div style="font-size:11px">{legend}</div>'
+        + f'</div><div style="font-size:11px">{legend}{esc(shown)}</div>'
     )
 
 
@@ -228,11 +256,14 @@ class PlaybackPanel:
         self._quiet = False
         clock = session.clock
         n = len(clock)
+        self.window = TimeWindow.full(float(clock.times[0]), float(clock.times[-1]))
+        self._last_now = 0.0
         self.folder = gui.add_folder(f"Playback: {session.name}", order=0)
         with self.folder:
             self.notes = gui.add_markdown(self._notes_markdown(robot))
             self.status = gui.add_markdown("")
-            self.timeline = gui.add_html(_timeline_html(session.frames, clock.t))
+            self.timeline = gui.add_html(_timeline_html(session.frames, clock.t, self.window))
+            self.now_state = gui.add_html(cursor_state_html(clock.t, self.window))
             self.events = gui.add_html(self._events_html(clock.t))
             self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
             self.play = gui.add_button("play", icon=viser.Icon.PLAYER_PLAY)
@@ -267,8 +298,9 @@ class PlaybackPanel:
         return "\n\n".join(lines)
 
     def _events_html(self, t: float) -> str:
-        fs = self.session.frames
-        return events_html(self.session.events, fs[0].t_s, fs[-1].t_s, t, self.session.cause)
+        w = self.window
+        body = events_html(self.session.events, w.a, w.b, t, self.session.cause)
+        return f'<div style="overflow:hidden">{body}</div>'
 
     # --------------------------------------------------------------- control
     def _set_speed(self) -> None:
@@ -307,6 +339,54 @@ class PlaybackPanel:
         self._show_play_state()
         self._on_seek()
 
+    # ------------------------------------------------- keyboard, seek, zoom
+    def key(self, name: str) -> None:
+        """A key of :data:`server.timeline.KEYS` (Space, ←/→, Shift+←/→, Home/End)."""
+        cmd, n = key_command(name)
+        if cmd == "toggle":
+            self.toggle()
+            self._on_seek()
+        elif cmd == "step":
+            c = self.session.clock
+            c.playing = False
+            c.seek_index(min(max(c.index + n, 0), len(c) - 1))  # keys clamp, never wrap
+            self._show_play_state()
+            self._on_seek()
+        else:
+            self._step("|◀" if cmd == "first" else "▶|")
+
+    def seek_fraction(self, arg: str) -> None:
+        """Seek to the time at a fraction of the window (a click on a plot or the bar)."""
+        c = self.session.clock
+        c.playing = False
+        c.seek_time(self.window.time_at(parse_fraction(arg)))
+        c.seek_index(c.index)  # land on the frame, so the status shows its time
+        self._show_play_state()
+        self._on_seek()
+
+    def zoom(self, arg: str) -> None:
+        """``"<fraction>:in|out"`` (the wheel) or ``"reset"`` (a double click)."""
+        kind, f = parse_zoom(arg)
+        if kind == "reset":
+            self.window = self.window.reset()
+        else:
+            self.window = self.window.zoom(f, ZOOM_STEP if kind == "in" else 1.0 / ZOOM_STEP)
+        self._apply_window()
+
+    def _apply_window(self) -> None:
+        """Pin every plot's x scale to the window and redraw the bars."""
+        for h in self.plots:
+            h.scales = self._scales()
+        t = self.session.clock.t
+        self.timeline.content = _timeline_html(self.session.frames, t, self.window)
+        self.events.content = self._events_html(t)
+        self.now_state.content = cursor_state_html(t, self.window)
+
+    def _scales(self) -> dict[str, uplot.Scale]:
+        w = self.window
+        b = w.b if w.b > w.a else w.a + 1e-3
+        return {"x": uplot.Scale(time=False, auto=False, range=(w.a, b))}
+
     # ---------------------------------------------------------------- redraw
     def show(self, i: int, force_plots: bool = False) -> None:
         """Reflect frame ``i`` in the widgets (no callbacks fire)."""
@@ -324,21 +404,29 @@ class PlaybackPanel:
         )
         self._show_play_state()
         now = time.monotonic()
+        moved = c.playing and not self.window.a <= f.t_s <= self.window.b
+        if moved:  # playing past the zoomed window: the window follows
+            self.window = self.window.centred_on(f.t_s)
+            self._apply_window()
         if force_plots or now - self._last_plot >= 1.0 / _PLOT_HZ or not c.playing:
             self._last_plot = now
-            self.timeline.content = _timeline_html(self.session.frames, f.t_s)
+            self.timeline.content = _timeline_html(self.session.frames, f.t_s, self.window)
             self.events.content = self._events_html(f.t_s)
-            self._move_plot_cursor(i)
+        if force_plots or now - self._last_now >= 1.0 / _CURSOR_HZ or not c.playing:
+            self._last_now = now
+            self.now_state.content = cursor_state_html(f.t_s, self.window)
 
     def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
         s = _series_of(self.session.frames)
         self._series = s
-        sync = uplot.Cursor(sync=uplot.Cursor_Sync(key="ecmp-playback"))
-        # uPlot cannot take NaN (it breaks the scale) and the server cannot move a
-        # client's cursor: the playback time is a spike 0 -> 1 -> 0 at the current
-        # sample on its own fixed [0, 1] scale, which reads as a vertical line.
-        now = uplot.Series(label="now", stroke="#000", width=1.0, scale="now")
-        scales = {"x": uplot.Scale(time=False), "now": uplot.Scale(range=(0.0, 1.0))}
+        # The "now" line is drawn by the page script over each plot (server/timeline.py),
+        # not as a series: it must not change the y scale. uPlot's drag-to-zoom is off:
+        # a drag seeks, the wheel zooms (the x scale is pinned to self.window).
+        sync = uplot.Cursor(
+            sync=uplot.Cursor_Sync(key="ecmp-playback"),
+            drag=uplot.Cursor_Drag(x=False, y=False, setScale=False),
+        )
+        scales = self._scales()
         specs = [
             ("|Δξ| [m]", [("dxi", "|Δξ|", colors.DCM)]),
             ("e_z [m]", [("e_z", "e_z", colors.ECMP)]),
@@ -362,34 +450,18 @@ class PlaybackPanel:
                 specs = specs[1:]  # no DCM in this sequence
         out = []
         for title, lines in specs:
-            data = (
-                s["t"],
-                *(np.nan_to_num(s[k], nan=0.0) for k, _, _ in lines),
-                self._now_column(0),
-            )
+            data = (s["t"], *(np.nan_to_num(s[k], nan=0.0) for k, _, _ in lines))
             series = (
                 uplot.Series(label="t [s]"),
                 *(
                     uplot.Series(label=lab, stroke=colors.hex_color(c), width=1.5)
                     for _, lab, c in lines
                 ),
-                now,
             )
             out.append(
                 gui.add_uplot(data, series, title=title, cursor=sync, scales=scales, aspect=2.4)
             )
         return out
-
-    def _now_column(self, i: int) -> np.ndarray:
-        col = np.zeros(len(self._series["t"]))
-        col[i] = 1.0
-        return col
-
-    def _move_plot_cursor(self, i: int) -> None:
-        for h in self.plots:
-            d = list(h.data)
-            d[-1] = self._now_column(i)
-            h.data = tuple(d)
 
     def remove(self) -> None:
         """Remove the panel from the GUI."""

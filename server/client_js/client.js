@@ -1,0 +1,167 @@
+/* ecmp-viz page script, served by server/bridge.py from our own origin.
+ *
+ * - keys: Space play/pause, ←/→ one frame, Shift+←/→ ten, Home/End;
+ * - a click or drag on a plot (uPlot's .u-over) or on the phase bar
+ *   ([data-ecmp-bar]) seeks; the wheel zooms there; a double click resets;
+ * - the plots' "now" line: a 2-px element over each plot, placed from the
+ *   hidden [data-ecmp-now] element the server updates (never a data series);
+ * - legend swatches: [data-ecmp-swatches] (JSON, label -> colour) puts a
+ *   colour swatch in front of the label of the layer checkbox of that name.
+ *
+ * Commands go to GET /ecmp/cmd with this tab's id and secret (sent by the
+ * server when the tab connected). Nothing read from the page is evaluated;
+ * labels are compared as text and colours must be #rrggbb.
+ */
+(function () {
+  "use strict";
+  var inflight = false;
+  var pending = null;
+  window.__ecmpLog = [];
+
+  function url(kind, arg) {
+    var s = window.__ecmpSession;
+    return "/ecmp/cmd?c=" + encodeURIComponent(s.c) + "&s=" + encodeURIComponent(s.s) +
+      "&k=" + encodeURIComponent(kind) + "&a=" + encodeURIComponent(arg == null ? "" : String(arg));
+  }
+
+  function fire(kind, arg) {
+    inflight = true;
+    window.__ecmpLog.push([performance.now(), kind, String(arg)]);
+    fetch(url(kind, arg), { cache: "no-store", credentials: "same-origin" })
+      .catch(function () {})
+      .then(function () {
+        inflight = false;
+        if (pending) { var p = pending; pending = null; fire(p[0], p[1]); }
+      });
+  }
+
+  /* Discrete commands (keys, clicks) are sent at once; a drag's seeks are
+     coalesced: at most one request in flight, the latest position wins. */
+  function send(kind, arg, coalesce) {
+    if (!window.__ecmpSession) return;
+    if (coalesce && inflight) { pending = [kind, arg]; return; }
+    fire(kind, arg);
+  }
+  window.__ecmpSend = send;
+
+  /* ----------------------------------------------------------- keys */
+  var KEYS = { " ": "space", "ArrowLeft": "left", "ArrowRight": "right", "Home": "home", "End": "end" };
+  function typing(el) {
+    if (!el) return false;
+    var tag = el.tagName;
+    if (tag === "INPUT" || tag === "TEXTAREA" || tag === "SELECT" || el.isContentEditable) {
+      return !(tag === "INPUT" && (el.type === "checkbox" || el.type === "radio"));
+    }
+    var role = el.getAttribute && el.getAttribute("role");
+    return role === "slider" || role === "combobox" || role === "listbox" || role === "option";
+  }
+  document.addEventListener("keydown", function (ev) {
+    var k = KEYS[ev.key];
+    if (!k || ev.ctrlKey || ev.metaKey || ev.altKey || typing(ev.target)) return;
+    if ((k === "left" || k === "right") && ev.shiftKey) k = "shift+" + k;
+    ev.preventDefault();
+    /* A focused button would also "click" on Space's keyup: take the focus away. */
+    if (ev.target && ev.target.tagName === "BUTTON") ev.target.blur();
+    send("key", k, false);
+  }, true);
+
+  /* ------------------------------------------------- seek and zoom */
+  function target(el) {
+    if (!el || !el.closest) return null;
+    return el.closest("[data-ecmp-bar]") || el.closest(".uplot .u-over");
+  }
+  function fraction(el, ev) {
+    var r = el.getBoundingClientRect();
+    var f = r.width > 0 ? (ev.clientX - r.left) / r.width : 0.5;
+    return Math.min(Math.max(f, 0), 1).toFixed(5);
+  }
+  var dragging = null;
+  document.addEventListener("mousedown", function (ev) {
+    var el = target(ev.target);
+    if (!el || ev.button !== 0) return;
+    dragging = el;
+    ev.preventDefault();
+    send("seek", fraction(el, ev), false);
+  }, true);
+  document.addEventListener("mousemove", function (ev) {
+    if (!dragging) return;
+    if (!(ev.buttons & 1)) { dragging = null; return; }
+    send("seek", fraction(dragging, ev), true);
+  }, true);
+  document.addEventListener("mouseup", function () { dragging = null; }, true);
+  window.addEventListener("wheel", function (ev) {
+    var el = target(ev.target);
+    if (!el || ev.deltaY === 0) return;
+    ev.preventDefault();
+    send("zoom", fraction(el, ev) + (ev.deltaY < 0 ? ":in" : ":out"), true);
+  }, { capture: true, passive: false });
+  document.addEventListener("dblclick", function (ev) {
+    if (!target(ev.target)) return;
+    ev.preventDefault();
+    send("zoom", "reset", false);
+  }, true);
+
+  /* ------------------------------------------------ the "now" line */
+  function drawNow() {
+    var st = document.querySelector("[data-ecmp-now]");
+    var overs = document.querySelectorAll(".uplot .u-over");
+    var t = st ? parseFloat(st.getAttribute("data-ecmp-now")) : NaN;
+    var win = st ? (st.getAttribute("data-ecmp-win") || "").split(" ").map(parseFloat) : [];
+    for (var i = 0; i < overs.length; i++) {
+      var o = overs[i];
+      var line = o.querySelector(".ecmp-now");
+      if (!line) {
+        line = document.createElement("div");
+        line.className = "ecmp-now";
+        line.style.cssText = "position:absolute;top:0;bottom:0;width:0;border-left:2px solid #000;" +
+          "pointer-events:none;z-index:5";
+        o.appendChild(line);
+      }
+      var f = (t - win[0]) / (win[1] - win[0]);
+      var ok = isFinite(f) && f >= 0 && f <= 1;
+      line.style.display = ok ? "block" : "none";
+      if (ok) line.style.left = "calc(" + (100 * f).toFixed(3) + "% - 1px)";
+    }
+  }
+
+  /* ----------------------------------------------- legend swatches */
+  function drawSwatches() {
+    var src = document.querySelectorAll("[data-ecmp-swatches]");
+    if (!src.length) return;
+    var map = {};
+    for (var j = 0; j < src.length; j++) {
+      try { Object.assign(map, JSON.parse(src[j].getAttribute("data-ecmp-swatches"))); } catch (e) {}
+    }
+    var labels = document.querySelectorAll("label");
+    for (var i = 0; i < labels.length; i++) {
+      var lab = labels[i];
+      if (lab.querySelector(".ecmp-swatch")) continue;
+      var text = lab.textContent;
+      var spec = Object.prototype.hasOwnProperty.call(map, text) ? map[text] : null;
+      if (!spec || !/^#[0-9a-f]{6}$/i.test(spec.c)) continue;
+      var sw = document.createElement("span");
+      sw.className = "ecmp-swatch";
+      sw.setAttribute("data-layer", text);
+      var h = spec.s === "dot" ? "9px" : (spec.s === "fill" ? "10px" : "4px");
+      sw.style.cssText = "display:inline-block;vertical-align:middle;margin-right:5px;width:14px;" +
+        "height:" + h + ";background:" + spec.c + ";" + (spec.s === "dot" ? "border-radius:50%;width:9px;" : "") +
+        (spec.s === "dash" ? "background:repeating-linear-gradient(90deg," + spec.c + " 0 4px,transparent 4px 6px);" : "");
+      lab.insertBefore(sw, lab.firstChild);
+    }
+  }
+
+  var queued = false;
+  function refresh() {
+    if (queued) return;
+    queued = true;
+    requestAnimationFrame(function () { queued = false; drawNow(); drawSwatches(); });
+  }
+  function start() {
+    new MutationObserver(refresh).observe(document.body, {
+      subtree: true, childList: true, attributes: true, attributeFilter: ["data-ecmp-now", "data-ecmp-win"]
+    });
+    window.addEventListener("resize", refresh);
+    refresh();
+  }
+  if (document.body) start(); else document.addEventListener("DOMContentLoaded", start);
+})();
