@@ -42,22 +42,35 @@ SET_LABELS: dict[str, str] = {
     "recovering": "recovering (filled)",
 }
 
-#: Point colours: CoM blue, DCM red, eCMP purple, DCM-convergence boundary green.
-COM: RGB = BLUE
-DCM: RGB = RED
-ECMP: RGB = PURPLE
+#: Point colours. The paper draws the CoM blue, the DCM red and the eCMP purple, the
+#: colours of its CoP, friction and recovering sets; drawn together that reads as
+#: "this point belongs to that set". Here no point shares a set's colour (checked in
+#: tests/test_colors.py): CoM cyan, DCM pink, eCMP brown. The sets keep the paper's.
+COM: RGB = (0, 185, 215)
+DCM: RGB = (255, 80, 160)
+ECMP: RGB = (140, 90, 40)
 CONVERGENCE: RGB = GREEN
 #: Ring drawn around desired values ("desired values circled in black").
 DESIRED_RING: RGB = BLACK
 
-#: Realised eCMP (from the measured wrenches): a darker purple than the commanded one.
-ECMP_REAL: RGB = (70, 0, 110)
+#: Realised eCMP (from the measured wrenches): a darker brown than the commanded one.
+ECMP_REAL: RGB = (85, 45, 10)
 #: Touchdown markers: planned (nominal) and adjusted by the step strategy.
 TOUCHDOWN_PLANNED: RGB = (40, 40, 40)
-TOUCHDOWN_ADJUSTED: RGB = (0, 120, 200)
+TOUCHDOWN_ADJUSTED: RGB = (30, 40, 110)
 
-#: External push arrow.
-PUSH: RGB = (230, 90, 0)
+#: External push arrow (not a set's orange).
+PUSH: RGB = (165, 165, 0)
+
+#: Every marker colour of the viewer by name (tests check none is a set's colour).
+POINT_COLORS: dict[str, RGB] = {
+    "com": COM,
+    "dcm": DCM,
+    "ecmp": ECMP,
+    "ecmp_real": ECMP_REAL,
+    "touchdown_adjusted": TOUCHDOWN_ADJUSTED,
+    "push": PUSH,
+}
 
 CONTACT_FILL: RGB = (175, 175, 170)
 CONTACT_EDGE: RGB = (70, 70, 70)

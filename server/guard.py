@@ -235,7 +235,7 @@ def guard_process_request(
             own = bridge.handle(request.path)
             if own is not None:
                 return add_cookie(request, own)
-        response = None if inner is None else inner(connection, request)
+        response: Any = None if inner is None else inner(connection, request)
         if inspect.isawaitable(response):
 
             async def later() -> Any:

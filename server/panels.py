@@ -12,30 +12,11 @@ from contextlib import contextmanager
 import viser
 
 from ecmp_viz.geometry.frame import Frame
-from server import colors
-from server.cones_view import CONE_LAYERS
-from server.scene import LAYERS
+from server.legend import LegendPanel
 from server.whatif import E_Z_RANGE, MU_RANGE, TAU_RANGE, Overrides, frame_mu
 
 #: The "log" dropdown's entry for "no log loaded".
 NO_LOG = "(none)"
-
-
-def _legend_html() -> str:
-    rows = []
-    items = [(colors.SET_COLORS[k], v) for k, v in colors.SET_LABELS.items()] + [
-        (colors.CONVERGENCE, "DCM-convergence boundary"),
-        (colors.COM, "CoM"),
-        (colors.DCM, "DCM (ringed: desired)"),
-        (colors.ECMP, "eCMP: ringed desired, small nominal e_nom"),
-    ]
-    for rgb, label in items:
-        rows.append(
-            f'<div style="display:flex;align-items:center;gap:6px;font-size:12px">'
-            f'<span style="display:inline-block;width:14px;height:4px;'
-            f'background:{colors.hex_color(rgb)}"></span>{label}</div>'
-        )
-    return '<div style="padding:2px 0 6px 0">' + "".join(rows) + "</div>"
 
 
 class ExplorerPanel:
@@ -103,13 +84,9 @@ class ExplorerPanel:
             )
         with gui.add_folder("Numbers"):
             self.numbers = gui.add_markdown("")
-        off = {"volume", *CONE_LAYERS}
-        with gui.add_folder("Layers", expand_by_default=False):
-            gui.add_html(_legend_html())
-            extra = {"robot": "robot", "volume": "3D feasible volume (slower)", **CONE_LAYERS}
-            self.layers = {
-                k: gui.add_checkbox(label, k not in off) for k, label in {**LAYERS, **extra}.items()
-            }
+        # The legend: a floating panel with one row (swatch + checkbox) per layer.
+        self.legend = LegendPanel(gui, on_layer)
+        self.layers = self.legend.layers
 
         self.scenario.on_update(lambda _: self._quiet or on_scenario(self.scenario.value))
         self.e_z.on_update(lambda _: self._emit("e_z"))
@@ -122,8 +99,6 @@ class ExplorerPanel:
         if self.log is not None and on_log is not None:
             log = self.log
             log.on_update(lambda _: self._quiet or log.value == NO_LOG or on_log(log.value))
-        for k, cb in self.layers.items():
-            cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))
 
     @contextmanager
     def quiet(self) -> Iterator[None]:

@@ -28,8 +28,8 @@ from server.html import esc
 from server.md import md_text
 from server.playback import SPEED_RANGE, Clock, PlaybackFrame, SetsCache, phase_segments
 from server.timeline import (
-    TimeWindow,
     ZOOM_STEP,
+    TimeWindow,
     cursor_state_html,
     key_command,
     parse_fraction,
@@ -469,7 +469,7 @@ class PlaybackPanel:
 
 
 class TraceView:
-    """CoM (blue), DCM (red) and eCMP (purple) trajectories of a sequence, drawn once."""
+    """CoM, DCM and eCMP trajectories of a sequence (their marker colours), drawn once."""
 
     def __init__(self, scene: viser.SceneApi, root: str = "/traces") -> None:
         self._scene = scene

@@ -28,7 +28,7 @@ LAYERS: dict[str, str] = {
     "contacts": "contacts",
     "section": "section plane at e_z",
     "push": "push (arrow ∝ force)",
-    "touchdown": "touchdown (planned black, adjusted blue)",
+    "touchdown": "touchdown (planned dark grey, adjusted navy)",
 }
 #: Logged eCMP markers drawn on the section plane: name -> (colour, radius [m]).
 MARKERS: dict[str, tuple[colors.RGB, float]] = {

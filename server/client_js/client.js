@@ -138,15 +138,24 @@
       if (lab.querySelector(".ecmp-swatch")) continue;
       var text = lab.textContent;
       var spec = Object.prototype.hasOwnProperty.call(map, text) ? map[text] : null;
-      if (!spec || !/^#[0-9a-f]{6}$/i.test(spec.c)) continue;
-      var sw = document.createElement("span");
-      sw.className = "ecmp-swatch";
-      sw.setAttribute("data-layer", text);
-      var h = spec.s === "dot" ? "9px" : (spec.s === "fill" ? "10px" : "4px");
-      sw.style.cssText = "display:inline-block;vertical-align:middle;margin-right:5px;width:14px;" +
-        "height:" + h + ";background:" + spec.c + ";" + (spec.s === "dot" ? "border-radius:50%;width:9px;" : "") +
-        (spec.s === "dash" ? "background:repeating-linear-gradient(90deg," + spec.c + " 0 4px,transparent 4px 6px);" : "");
-      lab.insertBefore(sw, lab.firstChild);
+      if (!spec || !Array.isArray(spec.c)) continue;
+      var box = document.createElement("span");
+      box.className = "ecmp-swatch";
+      box.setAttribute("data-layer", text);
+      box.style.cssText = "display:inline-flex;align-items:center;gap:2px;margin-right:5px;vertical-align:middle";
+      for (var k = 0; k < spec.c.length; k++) {
+        var c = spec.c[k];
+        if (!/^#[0-9a-f]{6}$/i.test(c)) continue;
+        var sw = document.createElement("span");
+        var css = "display:inline-block;";
+        if (spec.s === "dot") css += "width:9px;height:9px;border-radius:50%;background:" + c;
+        else if (spec.s === "fill") css += "width:14px;height:10px;opacity:0.75;background:" + c;
+        else if (spec.s === "dash") css += "width:14px;height:4px;background:repeating-linear-gradient(90deg," + c + " 0 4px,transparent 4px 6px)";
+        else css += "width:14px;height:4px;background:" + c;
+        sw.style.cssText = css;
+        box.appendChild(sw);
+      }
+      lab.insertBefore(box, lab.firstChild);
     }
   }
 
