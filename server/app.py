@@ -42,12 +42,15 @@ from server.mjcf_robot import MjcfRobotView
 from server.panels import NO_LOG, ExplorerPanel
 from server.playback import PlaybackFrame, sweep_frames
 from server.playback_gui import PlaybackDriver, PlaybackPanel, PlaybackSession, TraceView
+from server.props import PropsView
+from server.readout import HoverReadout
 from server.records import Rendered, bundled_scenarios, describe
 from server.render import RenderMixin
 from server.robot import TORO_URDF, RobotView
 from server.robot_models import ModelChoice, choose_model
 from server.scene import FrameView
 from server.sources import LoadedLog
+from server.stance import Stance, scenario_stance
 from server.teaching import LESSONS, TeachingPanel, lesson_scenarios
 from server.timeline import install_timeline_commands
 from server.volume_view import VolumeView
@@ -122,6 +125,8 @@ class App(RenderMixin):
         lessons = lesson_scenarios(self.scenarios)
         self.lessons = [ls for i, ls in enumerate(LESSONS) if ls.scene_name(i) in lessons]
         self._lesson_names = list(lessons)
+        self._lesson_base = {ls.scene_name(i): ls.base for i, ls in enumerate(LESSONS)}
+        self._stances: dict[str, Stance | None] = {}
         self.scenarios.update(lessons)
         self.bridge = ClientBridge()  # keys, plot clicks, zoom from the page (server/bridge.py)
         if verbose:
@@ -156,6 +161,7 @@ class App(RenderMixin):
         self.volume = VolumeView(scene)
         self.cones = ConesView(scene)
         self.autopsy_view = CauseView(scene)
+        self.props = PropsView(scene)
         self.robot: RobotView | MjcfRobotView | None = None
         self._toro: RobotView | None = None
         self._robots = robot
@@ -208,6 +214,8 @@ class App(RenderMixin):
         self.shot_button.on_click(lambda ev: ev.client and self.request_screenshot(ev.client))
         self.last_screenshot: Path | None = None
         install_timeline_commands(self.bridge, lambda _cid: self.playback_panel)
+        self.hover = HoverReadout(scene, self.panel.legend.show_readout)
+        self.bridge.on("hover", self._hover)
         self.select_scenario(self._name)
 
     # ------------------------------------------------------------- control
@@ -240,15 +248,35 @@ class App(RenderMixin):
             self.panel.scenario.value = name
         self.panel.show_frame_values(s.frame)
         self.panel.description.content = describe(s)
-        if self.robot is not None:
-            feet = [c for c in s.frame.contacts if c.kind == "surface"]
-            if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
-                side = "left" if feet[0].name.startswith("left") else "right"
-                self.robot.stand_between(feet[0].position[:2], soles=(f"{side}_sole",))
-            else:
-                mid = np.mean([c.position[:2] for c in feet], axis=0) if feet else s.frame.com[:2]
-                self.robot.stand_between(mid)
+        self._pose_for_scenario(name, s)
         return self._worker.request()
+
+    def _pose_for_scenario(self, name: str, s: Scenario) -> None:
+        """Robot on the scenario's contacts (server/stance.py); the bar and the board."""
+        self.props.show(s.frame, self._lesson_base.get(name, name))
+        if self.robot is None:
+            return
+        if name not in self._stances:
+            self._stances[name] = scenario_stance(s.frame)
+        st = self._stances[name]
+        if st is not None and isinstance(self.robot, RobotView):
+            self.robot.pose(st.base_position, st.base_wxyz, st.joints)
+            return
+        feet = [c for c in s.frame.contacts if c.kind == "surface"]
+        if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
+            side = "left" if feet[0].name.startswith("left") else "right"
+            self.robot.stand_between(feet[0].position[:2], soles=(f"{side}_sole",))
+        else:
+            mid = np.mean([c.position[:2] for c in feet], axis=0) if feet else s.frame.com[:2]
+            self.robot.stand_between(mid)
+
+    def _hover(self, client_id: int, arg: str) -> None:
+        """The page's pointer over the canvas → the read-out of the sets under it."""
+        client = self.server.get_clients().get(client_id)
+        cur = self.current
+        self.hover.hover(
+            None if client is None else client.camera, arg, None if cur is None else cur.sets
+        )
 
     def _show_robot(self, robot: RobotView | MjcfRobotView | None) -> None:
         """Make ``robot`` the drawn one (the others hidden)."""
@@ -297,6 +325,7 @@ class App(RenderMixin):
         with self._lock:
             self._overrides = Overrides()
         self.log_robot = self._robot_for(log)
+        self.props.clear()
         self.playback_panel = PlaybackPanel(
             self.server.gui,
             session,
@@ -336,6 +365,7 @@ class App(RenderMixin):
     def _enter_live(self) -> None:
         """Leave playback for the live session (overrides reset)."""
         self.close_playback(redraw=False)
+        self.props.clear()
         with self._lock:
             self._overrides = Overrides()
             self._live_sets = None

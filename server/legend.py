@@ -122,8 +122,20 @@ class LegendPanel:
                         self.layers[k] = gui.add_checkbox(label, k not in OFF_BY_DEFAULT)
         self.panel.float(x=10, y=-10, width=250)
         for k, cb in self.layers.items():
-            cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))
+            _bind(cb, k, on_layer)
+
+    def show_readout(self, text: str) -> None:
+        """Show the hover read-out (markdown, escaped by its maker; '' clears it)."""
+        if self.readout.content != text:
+            self.readout.content = text
 
     def remove(self) -> None:
         """Remove the panel."""
         self.panel.remove()
+
+
+def _bind(cb: viser.GuiCheckboxHandle, layer: str, on_layer: Callable[[str, bool], None]) -> None:
+    def changed(_: object) -> None:
+        on_layer(layer, bool(cb.value))
+
+    cb.on_update(changed)

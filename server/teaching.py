@@ -37,6 +37,10 @@ class Lesson:
         overrides: the what-if slider values.
         layers: layers to switch (name -> visible) when the lesson is shown.
         recovering: whether the caption says the recovering set is non-empty.
+        limiting: the limiting constraint family the caption names (None: it names
+            none); checked against :mod:`ecmp_viz.analysis.limiting` by the tests, as
+            the Numbers panel shows it.
+        camera: the lesson's view: (position, look_at) [m] (None: the default view).
     """
 
     title: str
@@ -48,6 +52,8 @@ class Lesson:
     overrides: Overrides = field(default_factory=Overrides)
     layers: Mapping[str, bool] = field(default_factory=dict)
     recovering: bool | None = None
+    limiting: str | None = None
+    camera: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     def scene_name(self, index: int) -> str:
         """The lesson scene's name in the explorer."""
@@ -125,12 +131,14 @@ LESSONS: tuple[Lesson, ...] = (
         "roller board at e_z = 0",
         "roller_board",
         "On the roller board (exp. #2) the feet may only use μ = 0.09 and the CoP is limited "
-        "to ±5 cm. With the DCM 6 cm ahead the red **translational friction** set is the "
-        "smallest one and the recovering set is empty at e_z = 0: hip torque cannot help "
-        "against friction.",
+        "to ±5 cm. With the DCM 6 cm ahead the recovering set is empty at e_z = 0. What "
+        "binds is the **CoP** limit (blue, the soles' ±5 cm), and the red translational "
+        "friction square is barely wider: ±μ̃ (x_z − e_z) ≈ ±5.7 cm (eq. 53). A hip torque "
+        "moves the CoP set (eq. 30) but not the friction square, which then binds.",
         dcm_x=0.06,
         layers=_NO_CONES,
         recovering=False,
+        limiting="cop",
     ),
     Lesson(
         "roller board needs height variation",

@@ -101,6 +101,24 @@
     send("zoom", "reset", false);
   }, true);
 
+  /* --------------------------------------------- hover read-out */
+  var hovering = false;
+  window.addEventListener("mousemove", function (ev) {
+    var t = ev.target;
+    var onCanvas = t && t.tagName === "CANVAS" && t.hasAttribute("data-engine");
+    if (onCanvas && ev.buttons === 0) {
+      var r = t.getBoundingClientRect();
+      if (r.width > 0 && r.height > 0) {
+        hovering = true;
+        send("hover", ((ev.clientX - r.left) / r.width).toFixed(4) + "," +
+          ((ev.clientY - r.top) / r.height).toFixed(4) + "," + (r.width / r.height).toFixed(4), true);
+      }
+    } else if (hovering) {
+      hovering = false;
+      send("hover", "off", true);
+    }
+  }, true);
+
   /* ------------------------------------------------ the "now" line */
   function drawNow() {
     var st = document.querySelector("[data-ecmp-now]");
