@@ -27,10 +27,12 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.autopsy_view import CauseView
+from server.camera import CameraPresets, View, oblique
 from server.bridge import ClientBridge
 from server.cones_view import CONE_LAYERS, ConesView
 from server.export import ScreenshotQueue
@@ -205,6 +207,7 @@ class App(RenderMixin):
         )
         self._live_sets: tuple[float, Overrides, FrameSets, int] | None = None
         self.teaching = TeachingPanel(self.server.gui, self.lessons, on_show=self.show_lesson)
+        self.cameras = CameraPresets(self.server.gui, self._shown, self._lesson_view)
         with self.server.gui.add_folder("Export", expand_by_default=False, order=90):
             self.shot_button = self.server.gui.add_button(
                 "save screenshot (PNG)", icon=viser.Icon.CAMERA
@@ -269,6 +272,19 @@ class App(RenderMixin):
         else:
             mid = np.mean([c.position[:2] for c in feet], axis=0) if feet else s.frame.com[:2]
             self.robot.stand_between(mid)
+
+    def _shown(self) -> tuple[Frame, FrameSets | None] | None:
+        cur = self.current
+        return None if cur is None else (cur.frame, cur.sets)
+
+    def _lesson_view(self) -> View | None:
+        """The view of the lesson on screen (None when the explorer shows no lesson)."""
+        i = self.teaching.index
+        cur = self.current
+        if i is None or cur is None or cur.name != self._lesson_names[i]:
+            return None
+        cam = self.lessons[i].camera
+        return View(*cam) if cam is not None else oblique(cur.frame, cur.sets)
 
     def _hover(self, client_id: int, arg: str) -> None:
         """The page's pointer over the canvas → the read-out of the sets under it."""
@@ -377,9 +393,15 @@ class App(RenderMixin):
         self.select_scenario(self._lesson_names[i])
         for layer, on in lesson.layers.items():
             self.set_layer(layer, on)
-        if lesson.overrides.active:
-            return self.set_overrides(lesson.overrides)
-        return self.request_redraw()
+        ticket = (
+            self.set_overrides(lesson.overrides)
+            if lesson.overrides.active
+            else self.request_redraw()
+        )
+        self.wait_idle(ticket, timeout=5.0)
+        for client in self.server.get_clients().values():  # the lesson's view
+            self.cameras.show(client, "lesson")
+        return ticket
 
     def request_screenshot(self, client: viser.ClientHandle) -> Future[Path] | None:
         """Start saving ``client``'s view as a PNG (the button); None while one is pending.

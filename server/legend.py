@@ -120,7 +120,7 @@ class LegendPanel:
                 for k, label in labels.items():
                     if k not in self.layers:
                         self.layers[k] = gui.add_checkbox(label, k not in OFF_BY_DEFAULT)
-        self.panel.float(x=10, y=-10, width=250)
+        self.panel.float(x=10, y=-10, width=230)
         for k, cb in self.layers.items():
             _bind(cb, k, on_layer)
 

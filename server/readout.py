@@ -103,16 +103,21 @@ def readout_markdown(p_xy: np.ndarray, rows: list[SetReadout]) -> str:
     """The read-out as markdown: the point, then one line per set (inside first)."""
     head = f"**under the pointer** ({p_xy[0]:+.3f}, {p_xy[1]:+.3f}) m"
     lines = []
-    for r in sorted(rows, key=lambda r: (not r.inside, r.area_m2)):
+    for r in sorted(rows, key=lambda r: (r.unbounded, not r.inside, r.area_m2)):
         label = md_text(SHORT_LABELS.get(r.name, r.name))
-        area = "unbounded" if r.unbounded else f"{r.area_m2 * 1e4:.0f} cm²"
+        if r.unbounded:  # clipped to the display box: its margin would be the box's
+            lines.append(f"{label}: unbounded")
+            continue
         where = "inside" if r.inside else "outside"
-        lines.append(f"{label}: {where}, margin {r.margin_m * 100:+.1f} cm, area {area}")
+        lines.append(
+            f"{label}: {where}, margin {r.margin_m * 100:+.1f} cm, area {r.area_m2 * 1e4:.0f} cm²"
+        )
     return head + "  \n" + ("  \n".join(lines) if lines else "no set here")
 
 
 def label_text(rows: list[SetReadout]) -> str:
     """A short 3D label: the smallest set containing the point (or the nearest one)."""
+    rows = [r for r in rows if not r.unbounded]
     inside = [r for r in rows if r.inside]
     if inside:
         r = inside[0]

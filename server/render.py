@@ -218,4 +218,7 @@ class RenderMixin:
             index=index,
         )
         self.current = r
+        cams = getattr(self, "cameras", None)  # "follow robot" (server/camera.py)
+        if cams is not None:
+            cams.on_frame(self.server, frame.com)
         return r

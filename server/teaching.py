@@ -40,7 +40,8 @@ class Lesson:
         limiting: the limiting constraint family the caption names (None: it names
             none); checked against :mod:`ecmp_viz.analysis.limiting` by the tests, as
             the Numbers panel shows it.
-        camera: the lesson's view: (position, look_at) [m] (None: the default view).
+        camera: the lesson's view: (position, look_at) [m] (None: from the front right
+            and above onto the support area, :func:`server.camera.oblique`).
     """
 
     title: str
@@ -72,6 +73,7 @@ LESSONS: tuple[Lesson, ...] = (
         "translational friction (red) to a cone around the CoM (paper figs. 2, 3). The "
         "polygons on the floor are their sections at the eCMP height e_z = 0.",
         layers={**_NO_CONES, **_CONES},
+        camera=((1.7, -1.9, 1.15), (0.0, 0.08, 0.4)),
     ),
     Lesson(
         "ankle strategy",
@@ -161,6 +163,7 @@ LESSONS: tuple[Lesson, ...] = (
         dcm_x=0.12,
         layers=_NO_CONES,
         recovering=True,
+        camera=((1.5, -2.1, 1.75), (0.12, -0.25, 0.45)),
     ),
 )
 
