@@ -32,8 +32,8 @@ from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.autopsy_view import CauseView
-from server.camera import CameraPresets, View, oblique
 from server.bridge import ClientBridge
+from server.camera import CameraPresets, View, oblique
 from server.cones_view import CONE_LAYERS, ConesView
 from server.export import ScreenshotQueue
 from server.guard import AccessPolicy, exposure_warning, guarded_viser_server
