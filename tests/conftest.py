@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
+import os
+from types import ModuleType
+
 import numpy as np
 import pytest
 
@@ -76,3 +80,28 @@ def random_single_frame(rng: np.random.Generator, mu_range=(0.6, 1.0), tilt=0.3)
     return frame(
         [c], com=com, e_z=c.position[2] + rng.uniform(-0.4, 0.1), tau_c=rng.uniform(-20, 20, 3)
     )
+
+
+def require_browser() -> tuple[ModuleType, ModuleType]:
+    """(PIL.Image, playwright.sync_api) for a browser test module, or skip the module.
+
+    Under CI (``CI`` set, e.g. ``CI=true``) a missing Playwright, Pillow or Debian
+    chromium FAILS (a RuntimeError at collection) instead of skipping: CI must run
+    the browser tests. Call at module level.
+    """
+    from server.headless import CHROMIUM
+
+    ci = bool(os.environ.get("CI"))
+    mods = []
+    for name in ("PIL.Image", "playwright.sync_api"):
+        try:
+            mods.append(importlib.import_module(name))
+        except ImportError as exc:
+            if ci:
+                raise RuntimeError(f"{name} is missing: CI must run the browser tests") from exc
+            pytest.skip(f"{name} not installed", allow_module_level=True)
+    if not os.path.exists(CHROMIUM):
+        if ci:
+            raise RuntimeError(f"{CHROMIUM} is missing: CI must run the browser tests")
+        pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
+    return mods[0], mods[1]

@@ -19,23 +19,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require_browser
 
-if os.environ.get("CI"):  # CI must run the browser tests: a missing package fails them
-    import PIL.Image as PIL_Image
-    from playwright import sync_api
-else:
-    PIL_Image = pytest.importorskip("PIL.Image")
-    sync_api = pytest.importorskip("playwright.sync_api")
+PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/conftest.py)
 
-from server.headless import CHROMIUM, launch_context  # noqa: E402
+from server.headless import launch_context  # noqa: E402
 
 VIEWPORT = {"width": 1000, "height": 620}
 FRICTION_RED = (220, 30, 30)
-
-if not os.path.exists(CHROMIUM):
-    if os.environ.get("CI"):  # CI must run the browser tests, not skip them
-        raise RuntimeError(f"{CHROMIUM} is missing: .ci/run installs Debian's chromium")
-    pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
 
 
 def _free_port() -> int:

@@ -17,17 +17,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require_browser
 
-PIL_Image = pytest.importorskip("PIL.Image")
-sync_api = pytest.importorskip("playwright.sync_api")
+PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/conftest.py)
 pytest.importorskip("mujoco")
 
 from talos_sim import TALOS, talos_log  # noqa: E402
 
-from server.headless import CHROMIUM, launch_context  # noqa: E402
+from server.headless import launch_context  # noqa: E402
 
-if not os.path.exists(CHROMIUM):
-    pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
 if not TALOS.is_file():
     pytest.skip("example-robot-data not installed", allow_module_level=True)
 
