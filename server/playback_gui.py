@@ -261,10 +261,11 @@ class PlaybackPanel:
         self.folder = gui.add_folder(f"Playback: {session.name}", order=0)
         with self.folder:
             self.notes = gui.add_markdown(self._notes_markdown(robot))
-            self.status = gui.add_markdown("")
+            # the bar above the status line, whose height changes: a drag stays on the bar
             self.timeline = gui.add_html(_timeline_html(session.frames, clock.t, self.window))
             self.now_state = gui.add_html(cursor_state_html(clock.t, self.window))
             self.events = gui.add_html(self._events_html(clock.t))
+            self.status = gui.add_markdown("")
             self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
             self.play = gui.add_button("play", icon=viser.Icon.PLAYER_PLAY)
             self.steps = gui.add_button_group("step", ("|◀", "◀ 1", "1 ▶", "▶|"))

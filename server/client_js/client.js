@@ -75,18 +75,29 @@
     var f = r.width > 0 ? (ev.clientX - r.left) / r.width : 0.5;
     return Math.min(Math.max(f, 0), 1).toFixed(5);
   }
+  /* The server replaces the bar's HTML while it moves: a drag remembers which
+     element it is on (the bar, or the n-th plot) and finds it again. */
   var dragging = null;
+  function dragTarget() {
+    if (!dragging) return null;
+    if (dragging.el.isConnected) return dragging.el;
+    var all = document.querySelectorAll(dragging.bar ? "[data-ecmp-bar]" : ".uplot .u-over");
+    return all[dragging.n] || null;
+  }
   document.addEventListener("mousedown", function (ev) {
     var el = target(ev.target);
     if (!el || ev.button !== 0) return;
-    dragging = el;
+    var bar = el.hasAttribute("data-ecmp-bar");
+    var all = document.querySelectorAll(bar ? "[data-ecmp-bar]" : ".uplot .u-over");
+    dragging = { el: el, bar: bar, n: Array.prototype.indexOf.call(all, el) };
     ev.preventDefault();
     send("seek", fraction(el, ev), false);
   }, true);
   document.addEventListener("mousemove", function (ev) {
     if (!dragging) return;
     if (!(ev.buttons & 1)) { dragging = null; return; }
-    send("seek", fraction(dragging, ev), true);
+    var el = dragTarget();
+    if (el) send("seek", fraction(el, ev), true);
   }, true);
   document.addEventListener("mouseup", function () { dragging = null; }, true);
   window.addEventListener("wheel", function (ev) {

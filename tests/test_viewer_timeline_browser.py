@@ -1,0 +1,249 @@
+"""The legend, keyboard, click-to-seek, zoom, hover and camera presets in headless Chromium.
+
+The real page (viser's client plus our script, server/client_js/client.js)
+is driven with the keyboard and the mouse; the server's state decides
+(frame index, playing, window), the DOM and the pixels confirm. Screenshots
+go to ECMP_VIZ_SHOTS (default: pytest's tmp dir).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import require_browser
+
+PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/conftest.py)
+
+from ecmp_viz import colors  # noqa: E402
+from server.app import DEMO_DIR  # noqa: E402
+from server.headless import launch_context  # noqa: E402
+from server.legend import MAIN_LAYERS, layer_labels  # noqa: E402
+
+VIEWPORT = {"width": 1200, "height": 760}
+LOG = "balance-push.mcap"
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _until(cond: Callable[[], object], timeout: float = 20.0, what: str = "condition") -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    from server.app import start
+
+    if not (DEMO_DIR / LOG).exists():
+        pytest.skip(f"no {LOG} in assets/demo")
+    a = start(port=_port(), out_dir=tmp_path_factory.mktemp("out"))
+    assert a.wait_idle(timeout=30)
+    yield a
+    a.stop()
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory) -> Path:
+    d = os.environ.get("ECMP_VIZ_SHOTS")
+    out = Path(d) if d else tmp_path_factory.mktemp("shots")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def page(app):
+    with sync_api.sync_playwright() as p:
+        ctx = launch_context(p, VIEWPORT)
+        pg = ctx.new_page()
+        pg.goto(app.url)
+        pg.wait_for_selector("canvas", timeout=60_000)
+        pg.get_by_text("Connected").first.wait_for(timeout=60_000)
+        pg.add_style_tag(content=".mantine-Notifications-root{display:none !important}")
+        _until(lambda: pg.evaluate("!!window.__ecmpSession"), what="the tab's session")
+        pg.wait_for_timeout(1000)
+        yield pg
+        ctx.close()
+
+
+def _rgb(css: str) -> tuple[int, int, int]:
+    vals = css[css.index("(") + 1 : css.index(")")].split(",")
+    return int(vals[0]), int(vals[1]), int(vals[2])
+
+
+def test_legend_rows_are_visible_without_opening_a_folder(page, app, shots):
+    page.get_by_text("Legend", exact=True).first.wait_for(timeout=20_000)
+    labels = layer_labels()
+    for k in MAIN_LAYERS:
+        sw = page.locator(f'.ecmp-swatch[data-layer="{labels[k]}"]')
+        sw.first.wait_for(state="visible", timeout=20_000)
+        box = sw.first.bounding_box()
+        assert box is not None and box["width"] > 5
+    # a set's swatch has the set's colour; the checkbox sits on the same row
+    cop = page.locator('.ecmp-swatch[data-layer="CoP"] span').first
+    assert _rgb(cop.evaluate("e => getComputedStyle(e).backgroundColor")) == colors.SET_COLORS["cop"]
+    row_y = page.locator('.ecmp-swatch[data-layer="CoP"]').first.bounding_box()["y"]
+    cb = page.get_by_label("CoP", exact=True)
+    cb_box = cb.bounding_box()
+    assert cb_box is not None and abs(cb_box["y"] - row_y) < 20
+    assert cb.is_checked()
+    cb.click()
+    _until(lambda: not app.view.visible["cop"], what="the CoP layer hidden")
+    cb.click()
+    _until(lambda: app.view.visible["cop"], what="the CoP layer shown")
+    page.screenshot(path=str(shots / "legend_explorer.png"))
+
+
+def _load_log(page, app):
+    """The demo log's playback (loaded once; later calls reuse it)."""
+    if app.session is None or app.session.name != LOG:
+        app.open_log(LOG)
+        assert app.wait_idle(timeout=30)
+    _until(lambda: page.locator("[data-ecmp-bar]").count() > 0, 60, "the phase bar")
+    page.wait_for_timeout(500)
+    return app.session
+
+
+def _box(page, selector: str) -> dict[str, float]:
+    """The on-screen box of the first match, scrolled into view (retried: the server
+    replaces the phase bar's HTML while it moves)."""
+    for _ in range(20):
+        loc = page.locator(selector).first
+        try:
+            loc.scroll_into_view_if_needed(timeout=5000)
+            b = loc.bounding_box(timeout=5000)
+        except sync_api.Error:
+            b = None
+        if b is not None:
+            return b
+        page.wait_for_timeout(100)
+    raise AssertionError(f"no box for {selector}")
+
+
+def _focus_scene(page) -> None:
+    """Put the keyboard focus on the page body (not on a GUI input)."""
+    page.evaluate("document.activeElement && document.activeElement.blur()")
+
+
+def test_keyboard_play_pause_and_stepping(page, app):
+    s = _load_log(page, app)
+    c = s.clock
+    c.seek_index(0)
+    _focus_scene(page)
+    page.keyboard.press("ArrowRight")
+    _until(lambda: c.index == 1, what="→: frame 1")
+    page.keyboard.press("Shift+ArrowRight")
+    _until(lambda: c.index == 11, what="Shift+→: frame 11")
+    page.keyboard.press("ArrowLeft")
+    _until(lambda: c.index == 10, what="←: frame 10")
+    page.keyboard.press("Shift+ArrowLeft")
+    _until(lambda: c.index == 0, what="Shift+←: frame 0")
+    page.keyboard.press("End")
+    _until(lambda: c.index == len(c) - 1, what="End: last frame")
+    page.keyboard.press("Home")
+    _until(lambda: c.index == 0, what="Home: first frame")
+    page.keyboard.press("Space")
+    _until(lambda: c.playing, what="Space: playing")
+    _until(lambda: c.index > 3, what="the clock advances")
+    page.keyboard.press("Space")
+    _until(lambda: not c.playing, what="Space: paused")
+    i = c.index
+    page.wait_for_timeout(400)
+    assert c.index == i
+    # the status line in the page follows the frame
+    page.get_by_text(f"frame {i + 1}/{len(c)}", exact=False).first.wait_for(timeout=10_000)
+    # typing into a number box does not step the playback
+    box = page.locator("input[type=text]").first
+    box.click()
+    page.keyboard.press("ArrowRight")
+    page.wait_for_timeout(400)
+    assert c.index == i
+
+
+def _frac_index(c, f: float, window) -> int:
+    t = window.a + f * (window.b - window.a)
+    return int(np.searchsorted(c.times, t, side="right")) - 1
+
+
+def test_click_and_drag_on_a_plot_and_the_phase_bar_seek(page, app, shots):
+    s = _load_log(page, app)
+    c, panel = s.clock, app.playback_panel
+    b = _box(page, ".uplot .u-over")
+    page.mouse.click(b["x"] + 0.5 * b["width"], b["y"] + 0.5 * b["height"])
+    _until(lambda: abs(c.index - _frac_index(c, 0.5, panel.window)) <= 1, what="plot click")
+    # the plots' "now" line is drawn there, as an element, not a series
+    page.wait_for_timeout(500)
+    left = page.locator(".uplot .u-over .ecmp-now").first.evaluate("e => e.style.left")
+    frac = (c.t - panel.window.a) / (panel.window.b - panel.window.a)
+    assert f"{100 * frac:.1f}" in left or abs(float(left.split("(")[1].split("%")[0]) - 100 * frac) < 0.6
+    assert "now" not in page.locator(".uplot .u-legend").first.inner_text()
+    bb = _box(page, "[data-ecmp-bar]")
+    y = bb["y"] + bb["height"] / 2
+    page.mouse.move(bb["x"] + 0.2 * bb["width"], y)
+    page.mouse.down()
+    page.mouse.move(bb["x"] + 0.8 * bb["width"], y, steps=10)
+    page.mouse.up()
+    _until(lambda: abs(c.index - _frac_index(c, 0.8, panel.window)) <= 1, what="bar drag")
+    assert not c.playing
+    page.screenshot(path=str(shots / "playback_seek.png"))
+
+
+def test_wheel_zooms_the_phase_bar_and_the_plots(page, app, shots):
+    s = _load_log(page, app)
+    panel = app.playback_panel
+    bb = _box(page, "[data-ecmp-bar]")
+    page.mouse.move(bb["x"] + 0.25 * bb["width"], bb["y"] + bb["height"] / 2)
+    for _ in range(4):
+        page.mouse.wheel(0, -120)
+        page.wait_for_timeout(150)
+    _until(lambda: panel.window.zoomed, what="the window zoomed")
+    w = panel.window
+    assert w.b - w.a < 0.8 * (w.t1 - w.t0)
+    assert all(h.scales["x"]["range"] == (w.a, w.b) for h in panel.plots)
+    page.get_by_text("showing", exact=False).first.wait_for(timeout=10_000)
+    # a click now seeks inside the zoomed window
+    bb = _box(page, "[data-ecmp-bar]")
+    page.mouse.click(bb["x"] + 0.5 * bb["width"], bb["y"] + bb["height"] / 2)
+    _until(lambda: w.a <= s.clock.t <= w.b, what="seek inside the window")
+    page.screenshot(path=str(shots / "playback_zoomed.png"))
+    page.mouse.dblclick(bb["x"] + 0.5 * bb["width"], bb["y"] + bb["height"] / 2)
+    _until(lambda: not panel.window.zoomed, what="double click: the whole log")
+    app.close_playback()
+    assert app.wait_idle()
+
+
+def test_top_down_preset_and_hover_read_out(page, app, shots):
+    app.select_scenario("double_support")
+    assert app.wait_idle()
+    page.get_by_role("button", name="top-down").click()
+    cl = next(iter(app.server.get_clients().values()))
+    _until(lambda: cl.camera.position[2] > 2.5, what="the camera above the robot")
+    page.wait_for_timeout(1500)
+    canvas = page.locator("canvas[data-engine]").first
+    cb = canvas.bounding_box()
+    # the canvas centre looks at the support centre: inside the feasible set
+    page.mouse.move(cb["x"] + cb["width"] / 2 + 3, cb["y"] + cb["height"] / 2 + 3)
+    _until(lambda: "feasible" in app.panel.legend.readout.content, what="the read-out")
+    text = app.panel.legend.readout.content
+    assert "feasible (all): inside" in text.replace("\\", "")
+    page.get_by_text("under the pointer", exact=False).first.wait_for(timeout=10_000)
+    img = np.asarray(PIL_Image.open(__import__("io").BytesIO(canvas.screenshot())).convert("RGB"))
+    # from above the black feasible outline and the blue CoP edges are in view
+    near = lambda rgb: (np.abs(img.astype(int) - np.array(rgb)).max(axis=-1) < 45).sum()  # noqa: E731
+    assert near(colors.SET_COLORS["cop"]) > 200
+    page.screenshot(path=str(shots / "explorer_top_down.png"))
+    page.get_by_role("button", name="default").click()
+    _until(lambda: cl.camera.position[2] < 2.0, what="back to the default view")
