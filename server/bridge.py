@@ -146,6 +146,12 @@ class ClientBridge:
         finally:
             self.handled += 1
 
+    def rewrite_body(self, path: str, body: bytes) -> bytes:
+        """The body of an app-served page with the script tag (only ``/`` and index.html)."""
+        if urlsplit(path).path not in ("/", "/index.html"):
+            return body
+        return inject_script(body)
+
     def rewrite(self, path: str, response: Any) -> Any:
         """Put the script tag into viser's index.html responses (others unchanged)."""
         p = urlsplit(path).path

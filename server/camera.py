@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,10 +127,10 @@ def apply(client: viser.ClientHandle, view: View) -> None:
 
 
 class CameraPresets:
-    """The "View" buttons and the follow flag of every tab.
+    """The "View" buttons and the "follow robot" flag of one tab.
 
     Args:
-        gui: where the controls go.
+        gui: where the controls go (the tab's GUI).
         current: the shown frame and sets (None before the first draw).
         lesson_view: the view of the lesson being shown (None: not in a lesson).
     """
@@ -144,7 +144,8 @@ class CameraPresets:
         self._current = current
         self._lesson_view = lesson_view
         self._lock = threading.Lock()
-        self._follow: dict[int, np.ndarray | None] = {}
+        #: The client that follows the robot and the CoM (x, y) its camera was last moved to.
+        self._follow: tuple[viser.ClientHandle, np.ndarray | None] | None = None
         with gui.add_folder("View", order=1):
             self.buttons = gui.add_button_group("camera", PRESETS)
             self.follow = gui.add_checkbox(
@@ -163,6 +164,8 @@ class CameraPresets:
 
     def view_of(self, preset: str, aspect: float = 16 / 9) -> View:
         """The view of a preset name for the current frame."""
+        if preset not in PRESETS:
+            raise KeyError(f"unknown camera preset {preset!r}; valid: {', '.join(PRESETS)}")
         if preset == "top-down":
             cur = self._current()
             if cur is not None:
@@ -171,60 +174,49 @@ class CameraPresets:
             v = self._lesson_view()
             if v is not None:
                 return v
-        if preset not in PRESETS:
-            raise KeyError(f"unknown camera preset {preset!r}; valid: {', '.join(PRESETS)}")
         return DEFAULT_VIEW
 
     def show(self, client: viser.ClientHandle, preset: str) -> View:
-        """Apply a preset to one tab."""
+        """Apply a preset to the tab's camera."""
         cam = client.camera
         aspect = float(getattr(cam, "aspect", 16 / 9)) or 16 / 9
         view = self.view_of(preset, aspect=aspect)
         apply(client, view)
         with self._lock:
-            if client.client_id in self._follow:
-                self._follow[client.client_id] = None  # re-anchor on the next frame
+            if self._follow is not None:
+                self._follow = (self._follow[0], None)  # re-anchor on the next frame
         return view
 
     def set_follow(self, client: viser.ClientHandle, on: bool) -> None:
         """Follow the robot in this tab (or stop)."""
         with self._lock:
-            if on:
-                self._follow[client.client_id] = None
-            else:
-                self._follow.pop(client.client_id, None)
+            self._follow = (client, None) if on else None
 
-    def following(self) -> Sequence[int]:
-        """Client ids of the tabs that follow the robot."""
-        with self._lock:
-            return tuple(self._follow)
+    @property
+    def following(self) -> bool:
+        """Whether this tab's camera follows the robot."""
+        return self._follow is not None
 
-    def on_frame(self, server: viser.ViserServer, com: np.ndarray) -> None:
-        """After a frame was drawn: move every following tab's camera with the CoM (x, y)."""
+    def on_frame(self, com: np.ndarray) -> None:
+        """After a frame was drawn: move the following camera with the CoM (x, y)."""
         with self._lock:
-            ids = list(self._follow.items())
-        if not ids:
+            f = self._follow
+        if f is None:
             return
-        clients = server.get_clients()
+        client, last = f
         xy = np.asarray(com[:2], float)
-        for cid, last in ids:
-            client = clients.get(cid)
-            if client is None:
-                with self._lock:
-                    self._follow.pop(cid, None)
-                continue
-            if last is not None and np.linalg.norm(xy - last) > 1e-6:
-                d = np.r_[xy - last, 0.0]
-                cam = client.camera
-                apply(
-                    client,
-                    View(
-                        tuple(np.asarray(cam.position) + d),  # type: ignore[arg-type]
-                        tuple(np.asarray(cam.look_at) + d),  # type: ignore[arg-type]
-                        float(cam.fov),
-                        float(cam.near),
-                    ),
-                )
-            with self._lock:
-                if cid in self._follow:
-                    self._follow[cid] = xy
+        if last is not None and np.linalg.norm(xy - last) > 1e-6:
+            d = np.r_[xy - last, 0.0]
+            cam = client.camera
+            apply(
+                client,
+                View(
+                    tuple(np.asarray(cam.position) + d),  # type: ignore[arg-type]
+                    tuple(np.asarray(cam.look_at) + d),  # type: ignore[arg-type]
+                    float(cam.fov),
+                    float(cam.near),
+                ),
+            )
+        with self._lock:
+            if self._follow is not None and self._follow[0] is client:
+                self._follow = (client, xy)

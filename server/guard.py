@@ -211,13 +211,21 @@ def _single(headers: Any, name: str) -> str | None:
     return headers.get(name)
 
 
+#: ``routes(path)`` of :func:`guarded_viser_server`: (body, content type) or None (viser's).
+Routes = Callable[[str], "tuple[bytes, str] | None"]
+
+
 def guard_process_request(
-    policy: AccessPolicy, inner: Callable[[Any, Any], Any] | None, bridge: Any = None
+    policy: AccessPolicy,
+    inner: Callable[[Any, Any], Any] | None,
+    routes: Routes | None = None,
+    bridge: Any = None,
 ) -> Callable[[Any, Any], Any]:
-    """A ``websockets`` ``process_request`` running ``policy.check`` before ``inner``.
+    """A ``websockets`` ``process_request`` running ``policy.check`` before ``routes``
+    (the app's own files, see :mod:`server.files`) and ``inner`` (viser's).
 
     ``bridge`` (a :class:`server.bridge.ClientBridge`) answers its own paths after the
-    check and adds its script tag to viser's index.html.
+    check and adds its script tag to the page (index.html).
     """
 
     def add_cookie(request: Any, response: Any) -> Any:
@@ -231,10 +239,24 @@ def guard_process_request(
         refusal = policy.check(request.path, request.headers)
         if refusal is not None:
             return connection.respond(refusal[0], refusal[1] + "\n")
-        if bridge is not None:
-            own = bridge.handle(request.path)
-            if own is not None:
-                return add_cookie(request, own)
+        plain = request.headers.get("Upgrade") != "websocket"
+        if bridge is not None and plain:
+            mine = bridge.handle(request.path)
+            if mine is not None:
+                return add_cookie(request, mine)
+        own = None
+        if routes is not None and plain:
+            own = routes(request.path)
+            if own is not None and bridge is not None:
+                own = (bridge.rewrite_body(request.path, own[0]), own[1])
+        if own is not None:
+            from websockets.datastructures import Headers
+            from websockets.http11 import Response
+
+            body, ctype = own
+            headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body)))])
+            headers["Cache-Control"] = "no-store"
+            return add_cookie(request, Response(200, "OK", headers, body))
         response: Any = None if inner is None else inner(connection, request)
         if inspect.isawaitable(response):
 
@@ -251,7 +273,9 @@ def guard_process_request(
 
 
 @contextmanager
-def _serve_wrapped(policy: AccessPolicy, bridge: Any = None) -> Iterator[list[int]]:
+def _serve_wrapped(
+    policy: AccessPolicy, routes: Routes | None = None, bridge: Any = None
+) -> Iterator[list[int]]:
     """Route every ``websockets.asyncio.server.serve`` call in this block through the guard."""
     import websockets.asyncio.server as ws_server
 
@@ -260,7 +284,7 @@ def _serve_wrapped(policy: AccessPolicy, bridge: Any = None) -> Iterator[list[in
 
     def serve(*args: Any, **kwargs: Any) -> Any:
         kwargs["process_request"] = guard_process_request(
-            policy, kwargs.get("process_request"), bridge
+            policy, kwargs.get("process_request"), routes, bridge
         )
         calls.append(1)
         return original(*args, **kwargs)
@@ -274,16 +298,22 @@ def _serve_wrapped(policy: AccessPolicy, bridge: Any = None) -> Iterator[list[in
 
 
 def guarded_viser_server(
-    host: str, port: int, policy: AccessPolicy, bridge: Any = None, **kw: Any
+    host: str,
+    port: int,
+    policy: AccessPolicy,
+    routes: Routes | None = None,
+    bridge: Any = None,
+    **kw: Any,
 ) -> viser.ViserServer:
     """A ``viser.ViserServer`` whose HTTP and websocket handshakes pass ``policy`` first.
 
-    ``bridge``: a :class:`server.bridge.ClientBridge` serving our script and commands.
+    ``routes`` answers the app's own paths (after the check; see :mod:`server.files`);
+    ``bridge`` (:class:`server.bridge.ClientBridge`) our page script and its commands.
 
     Raises:
         RuntimeError: viser started its server some other way (the guard would be missing).
     """
-    with _serve_wrapped(policy, bridge) as calls:
+    with _serve_wrapped(policy, routes, bridge) as calls:
         server = viser.ViserServer(host=host, port=port, **kw)
     if not calls:
         server.stop()

@@ -78,15 +78,21 @@ class PlaybackSession:
 
     @classmethod
     def create(
-        cls, name: str, frames: Sequence[PlaybackFrame], log: LoadedLog | None = None
+        cls,
+        name: str,
+        frames: Sequence[PlaybackFrame],
+        log: LoadedLog | None = None,
+        cache: SetsCache | None = None,
     ) -> PlaybackSession:
-        fs = list(frames)
+        """A session on ``frames``; ``cache``: the sets cache of the same frames (another
+        tab's), else a new one."""
+        fs = frames if isinstance(frames, list) and cache is not None else list(frames)
         events = list(log.events) if log is not None and log.events is not None else []
         return cls(
             name=name,
             frames=fs,
             clock=Clock([f.t_s for f in fs]),
-            cache=SetsCache(fs),
+            cache=cache if cache is not None else SetsCache(fs),
             log=log,
             events=events,
             cause=cause_of(None if log is None else log.autopsy),
@@ -168,6 +174,40 @@ def _autopsy_text(info: dict[str, object]) -> str:
     return ("  \n" + " · ".join(parts)) if parts else ""
 
 
+def frame_label(i: int, n: int) -> str:
+    """The one frame numbering of the viewer: "frame 1/n" … "frame n/n" (the scrubber too)."""
+    return f"frame {i + 1}/{n}"
+
+
+def frames_note(session: PlaybackSession) -> str:
+    """How many frames play, and of how many in the log (one numbering: 1 … n)."""
+    n = len(session.frames)
+    fs = session.frames
+    rate = (n - 1) / (fs[-1].t_s - fs[0].t_s) if n > 1 and fs[-1].t_s > fs[0].t_s else None
+    at = "" if rate is None else f" at {rate:.4g} Hz"
+    log = session.log
+    total = 0 if log is None else len(log.times_ns)
+    if total == 0 or total == n:
+        return f"{n} frames{at}" + (" (every log frame)" if total == n else "")
+    t = log.times_ns  # type: ignore[union-attr]
+    log_rate = (total - 1) / ((int(t[-1]) - int(t[0])) * 1e-9) if total > 1 else None
+    of = f"{total} frames" + ("" if log_rate is None else f" at {log_rate:.4g} Hz")
+    return f"{n} frames{at} of the log's {of}"
+
+
+def _fall_text(session: PlaybackSession, t: float) -> str:
+    """" · FELL at t = … s" from the log's autopsy (DESIGN.md contract 3) once it happened."""
+    ap = session.log.autopsy if session.log is not None else None
+    if not ap or not ap.get("fell"):
+        return ""
+    ft = ap.get("fall_time_s")
+    if not isinstance(ft, (int, float)):
+        return " · **FELL**"
+    if t + 1e-9 >= ft:
+        return f" · **FELL at t = {ft:.2f} s**"
+    return f" · falls at t = {ft:.2f} s"
+
+
 def _info_text(info: dict[str, object]) -> str:
     """The analysis and autopsy facts of a frame for the status line ('' when none)."""
     return _limiting_text(info) + _autopsy_text(info)
@@ -189,7 +229,11 @@ def _limiting_text(info: dict[str, object]) -> str:
     d = info.get("limiting_distance")
     where = ""
     if isinstance(d, (int, float)):
-        where = f" ({'excludes e_nom by' if d > 0 else 'e_nom inside by'} {abs(d) * 100:.1f} cm)"
+        where = (
+            " (the feasible set is empty)"
+            if not np.isfinite(d)
+            else f" ({'excludes e_nom by' if d > 0 else 'e_nom inside by'} {abs(d) * 100:.1f} cm)"
+        )
     inside = info.get("in_feasible")
     real = (
         ""
@@ -250,10 +294,13 @@ class PlaybackPanel:
         on_seek: Callable[[], None],
         on_close: Callable[[], None] | None = None,
         robot: LogRobot | None = None,
+        on_clear_overrides: Callable[[], object] | None = None,
     ) -> None:
         self.session = session
         self._on_seek = on_seek
         self._quiet = False
+        #: The frame whose drawing failed and why (shown until a frame draws).
+        self.error: tuple[int, str] | None = None
         clock = session.clock
         n = len(clock)
         self.window = TimeWindow.full(float(clock.times[0]), float(clock.times[-1]))
@@ -266,14 +313,19 @@ class PlaybackPanel:
             self.now_state = gui.add_html(cursor_state_html(clock.t, self.window))
             self.events = gui.add_html(self._events_html(clock.t))
             self.status = gui.add_markdown("")
-            self.scrubber = gui.add_slider("frame", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
+            self.override = gui.add_markdown("", visible=False)
+            self.clear_override = gui.add_button(
+                "clear override", icon=viser.Icon.X, color="orange", visible=False
+            )
+            # 1-based like the status line ("frame 1/n" … "frame n/n")
+            self.scrubber = gui.add_slider("frame", 1, max(n, 2), 1, 1, disabled=n < 2)
             self.play = gui.add_button("play", icon=viser.Icon.PLAYER_PLAY)
             self.steps = gui.add_button_group("step", ("|◀", "◀ 1", "1 ▶", "▶|"))
             self.speed = gui.add_slider("speed ×", SPEED_RANGE[0], SPEED_RANGE[1], 0.1, 1.0)
             self.loop = gui.add_checkbox("loop", True)
             self.plots = self._add_plots(gui)
             self.close = gui.add_button("close playback", icon=viser.Icon.X, color="gray")
-        self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value)))
+        self.scrubber.on_update(lambda _: self._quiet or self._seek(int(self.scrubber.value) - 1))
         self.play.on_click(lambda _: self.toggle())
         self.steps.on_click(lambda _: self._step(self.steps.value))
         self.speed.on_update(lambda _: self._set_speed())
@@ -281,10 +333,30 @@ class PlaybackPanel:
         self._last_plot = 0.0
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
+        if on_clear_overrides is not None:
+            self.clear_override.on_click(lambda _: on_clear_overrides())
+
+    def show_overrides(self, text: str) -> None:
+        """Say that what-if values replace the logged ones (``text``: which; "" none)."""
+        on = bool(text)
+        if self.override.visible != on or self.override.content != text:
+            self.override.content = f"⚠ **override active**: {text}" if on else ""
+            self.override.visible = on
+            self.clear_override.visible = on
+
+    def show_error(self, i: int, message: str) -> None:
+        """Frame ``i`` failed to draw: the status says so (markdown ``message``)."""
+        self.error = (i, message)
+        self._quiet = True
+        try:
+            self.scrubber.value = i + 1
+        finally:
+            self._quiet = False
+        self.status.content = message
 
     def _notes_markdown(self, robot: LogRobot | None) -> str:
-        """The robot line, its note and the unusable frames (escaped)."""
-        lines = []
+        """The frame count, the robot line, its note and the unusable frames (escaped)."""
+        lines = [frames_note(self.session)]
         if robot is not None:
             lines.append(robot.summary)
             if robot.note:
@@ -395,12 +467,14 @@ class PlaybackPanel:
         c = self.session.clock
         self._quiet = True
         try:
-            self.scrubber.value = i
+            self.scrubber.value = i + 1
         finally:
             self._quiet = False
+        self.error = None
         self.status.content = (
             f"t = **{f.t_s:.3f} s** / {self.session.frames[-1].t_s:.3f} s · "
-            f"frame {i + 1}/{len(c)} · phase: **{md_text(f.phase) if f.phase else '—'}**"
+            f"{frame_label(i, len(c))} · phase: **{md_text(f.phase) if f.phase else '—'}**"
+            + _fall_text(self.session, f.t_s)
             + _info_text(f.info)
         )
         self._show_play_state()

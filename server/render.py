@@ -1,6 +1,6 @@
 """From the app's state to the scene: the render worker's job and the scene/panel update.
 
-:class:`RenderMixin` is the half of :class:`server.app.App` that runs in the
+:class:`RenderMixin` is the half of :class:`server.session.TabSession` (one browser tab) that runs in the
 render worker thread: it reads the mode (explorer, playback, live) and the
 what-if overrides, gets the sets (the LRU cache, the playback's per-frame
 cache or the analysis, or a fresh computation at most
@@ -45,6 +45,8 @@ if TYPE_CHECKING:
     from server.robot import RobotView
 
 _CACHE_SIZE = 256
+#: What the explorer's folder says while the live session is shown.
+LIVE_SOURCE = "live session (MuJoCo)"
 #: Rate of the set computations of the live session [Hz] (the robot moves at 30 Hz).
 LIVE_SETS_HZ = 10.0
 
@@ -52,7 +54,7 @@ LIVE_SETS_HZ = 10.0
 class RenderMixin:
     """Render half of the app (see the module docstring); the app sets these attributes."""
 
-    server: viser.ViserServer
+    server: viser.ViserServer | viser.ClientHandle
     scenarios: dict[str, Scenario]
     view: FrameView
     volume: VolumeView
@@ -64,6 +66,7 @@ class RenderMixin:
     live: LiveMode
     current: Rendered | None
     _lock: threading.Lock
+    _state_lock: threading.Lock
     _name: str
     _overrides: Overrides
     _session: PlaybackSession | None
@@ -92,13 +95,14 @@ class RenderMixin:
         return frame, sets, dt
 
     def _render(self) -> None:
-        with self._lock:
+        with self._state_lock:
             name, overrides, session = self._name, self._overrides, self._session
         snap = self.live.snapshot
         if snap is not None and self.live.running:
             self._render_live(snap, overrides)
             return
         if session is None:
+            self.panel.show_source(None)  # e.g. the live session ended in another tab
             scenario = self.scenarios[name]
             frame, sets, compute_s = self.sets_for(name, scenario, overrides)
             self.draw(name, scenario, frame, sets, overrides, compute_s, key=(name, overrides))
@@ -117,6 +121,7 @@ class RenderMixin:
         if panel is not None and panel.session is session:
             try:
                 panel.show(i)
+                panel.show_overrides(overrides.describe())
             except RuntimeError:  # the panel was removed meanwhile (playback closed)
                 pass
 
@@ -144,6 +149,7 @@ class RenderMixin:
             cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
             self._live_sets = cached
         self.live.show_status(snap)
+        self.panel.show_source(LIVE_SOURCE)
         if compute_s > 0.0:  # the sliders follow the commanded e_z / τ_c (at the sets' rate)
             self.panel.show_frame_values(pf.scenario.frame, keep_overrides=True)
         self.draw(
@@ -220,5 +226,5 @@ class RenderMixin:
         self.current = r
         cams = getattr(self, "cameras", None)  # "follow robot" (server/camera.py)
         if cams is not None:
-            cams.on_frame(self.server, frame.com)
+            cams.on_frame(frame.com)
         return r

@@ -117,6 +117,7 @@ def test_keys_seek_and_zoom_drive_the_playback(app):
     b = app.bridge
     secret = "s3cret"
     b._secrets[99] = secret  # a registered tab (the browser tests use real ones)  # noqa: SLF001
+    app._tab = lambda _cid: app.default  # tab 99 is the headless session (no browser here)
 
     def cmd(kind: str, arg: str) -> None:
         n = b.handled
