@@ -24,6 +24,20 @@ messages are also serialised and sent to a client while measuring.
 ``--log PATH`` plays a log instead (e.g. ``assets/demo/balance-push.mcap``:
 robot posed per frame, logged markers, push arrow, at 50 Hz).
 
+``--browser-latency N`` measures in Chromium what a user sees: the time from
+the input event in the page (a keydown on the e_z slider's thumb; the →
+key of the timeline) to the first animation frame after the redraw it
+caused reached the page, i.e. after the text that redraw writes (the
+Numbers panel's "e_z = …", the status line's "frame k/n") appeared; viser
+sends a redraw's scene update before that text over the one websocket, so
+that frame draws the new scene. N trials each (≥ 30): slider = an unseen
+e_z value every trial (sets recomputed), frame step = the next frame of a
+prefetched e_z sweep (sets cached). Baseline: the page's idle animation
+frame interval (nothing can show sooner than the next frame). A canvas
+pixel comparison was tried and dropped: with software WebGL the sampled
+canvas changes by itself between frames (a no-op key "changed" 5/5).
+Goal: ≤ 100 ms p95.
+
 ``--live SECONDS`` measures the live MuJoCo session instead: the
 ``balance-push`` scenario (one 103 N push in the middle) shown in the scene
 for SECONDS with the runner in a child process and then in a thread of the
@@ -32,8 +46,9 @@ dropped to stay real-time, the snapshots and redraws per second, and the
 CPU real-time factor (simulated / CPU seconds of the simulation thread: what
 one idle core would give, independent of other processes' load).
 
-Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``
-or ``python benchmarks/viewer.py --live 10 --browser``.
+Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``,
+``python benchmarks/viewer.py --browser-latency 40`` or
+``python benchmarks/viewer.py --live 10 --browser``.
 """
 
 from __future__ import annotations
@@ -52,6 +67,7 @@ import numpy as np
 from ecmp_viz.geometry.sets import compute_sets
 from server.app import App
 from server.playback import SetsCache, sweep_frames
+from server.playback_gui import frame_label
 from server.whatif import Overrides, apply_overrides
 
 
@@ -142,6 +158,142 @@ def _live(app: App, seconds: float, process: bool) -> dict[str, object]:
     }
 
 
+#: Page instrumentation for --browser-latency (added before the page's own scripts).
+#: ``__latArm(text)``: resolves with the times [ms, page clock] from the next keydown to
+#: ``text`` appearing in the page and to the first animation frame after that: the text the redraw
+#: caused by that key writes (the Numbers panel, the playback status). viser sends the
+#: scene update of a redraw before that text (one websocket, in order), so the scene
+#: is updated in that frame.
+_LATENCY_JS = """
+(() => {
+  window.__latArm = (text, timeoutMs) => new Promise((resolve) => {
+    let tKey = null, done = false;
+    const finish = (v) => { if (!done) { done = true; obs.disconnect(); resolve(v); } };
+    let tDom = -1;
+    const onKey = () => { if (tKey === null) tKey = performance.now(); };
+    window.addEventListener("keydown", onKey, { capture: true, once: true });
+    const check = () => {
+      if (tKey !== null && document.body.textContent.includes(text)) {
+        obs.disconnect();
+        tDom = performance.now() - tKey;
+        requestAnimationFrame(() => finish([tDom, performance.now() - tKey]));
+      }
+    };
+    const obs = new MutationObserver(check);
+    obs.observe(document.body, { subtree: true, childList: true, characterData: true });
+    setTimeout(() => finish([-1, -1]), timeoutMs);
+  });
+  window.__frames = [];
+  const frame = () => {
+    window.__frames.push(performance.now());
+    if (window.__frames.length > 600) window.__frames.splice(0, 300);
+    requestAnimationFrame(frame);
+  };
+  requestAnimationFrame(frame);
+})();
+"""
+
+
+def _latency_trials(page, press, expected, trials: int) -> dict[str, object]:
+    """``trials`` times: arm on ``expected(k)`` (the text trial k's redraw writes),
+    ``press()`` the key, read the keydown-to-frame latency."""
+    lat, dom, missed = [], [], 0
+    for k in range(trials):
+        page.wait_for_timeout(300)  # the previous update has settled
+        page.evaluate(
+            "([t, ms]) => { window.__latP = window.__latArm(t, ms); }", [expected(k), 10_000]
+        )
+        press()
+        t_dom, t_frame = (float(x) for x in page.evaluate("window.__latP"))
+        if t_frame < 0:
+            missed += 1
+        else:
+            lat.append(t_frame / 1e3)
+            dom.append(t_dom / 1e3)
+    out: dict[str, object] = dict(_stats(lat)) if lat else {"n": 0}
+    out["missed"] = missed
+    out["keydown_to_text_in_page"] = _stats(dom) if dom else {"n": 0}
+    return out
+
+
+def browser_latency(trials: int) -> dict[str, object]:
+    """Input-to-canvas latency in Chromium for a slider change and a frame step (see above)."""
+    from playwright.sync_api import sync_playwright
+
+    from server.headless import launch_context
+
+    with ExitStack() as stack:
+        app = App(port=_free_port(), robot=True)
+        stack.callback(app.stop)
+        p = stack.enter_context(sync_playwright())
+        ctx = launch_context(p, {"width": 1000, "height": 620})
+        stack.callback(ctx.close)
+        ctx.add_init_script(_LATENCY_JS)
+        page = ctx.new_page()
+        page.goto(app.url)
+        page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+        page.get_by_text("Connected").first.wait_for(timeout=60_000)
+        page.add_style_tag(content=".mantine-Notifications-root{display:none !important}")
+        t_end = time.monotonic() + 60
+        while not app.sessions and time.monotonic() < t_end:
+            time.sleep(0.05)
+        page.mouse.move(990, 610)  # off the canvas: no hover read-out
+        app.select_scenario("double_support")
+        app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
+        page.wait_for_timeout(1500)
+        page.wait_for_timeout(2000)
+        rec = page.evaluate("window.__frames.slice(-120)")
+        gaps = list(np.diff(rec) / 1e3)  # the page's frame intervals while idle
+        e0 = 0.3
+        thumb = page.locator('[role=slider][aria-valuemin="-0.5"][aria-valuemax="0.3"]').first
+        thumb.focus()
+        slider = _latency_trials(
+            page,
+            lambda: page.keyboard.press("ArrowLeft"),
+            lambda k: f"e_z = {e0 - 0.01 * (k + 1):+.3f} m",  # the Numbers panel's line
+            trials,
+        )
+        e_z_end = app.current.frame.e_z if app.current is not None else float("nan")
+        session = app.play_sweep()
+        session.clock.playing = False
+        for i in range(len(session.frames)):
+            session.cache.get(i)  # prefetched: playback of cached sets
+        session.clock.seek_index(0)
+        app.wait_idle(app.request_redraw(), timeout=30)
+        page.evaluate("document.activeElement && document.activeElement.blur()")
+        n = min(trials, len(session.frames) - 1)
+        total = len(session.frames)
+        step = _latency_trials(
+            page,
+            lambda: page.keyboard.press("ArrowRight"),
+            lambda k: frame_label(k + 1, total) + " ·",  # the status line after the step
+            n,
+        )
+        steps_done = session.clock.index
+    f = _stats(gaps)
+    out: dict[str, object] = {
+        "what": "keydown in the page -> first animation frame after the redraw it caused"
+        " reached the page (Chromium, headless, software WebGL)",
+        "slider_e_z_keydown_to_frame": slider,
+        "slider_final_e_z": round(e_z_end, 3),
+        "frame_step_key_to_frame": step,
+        "frame_steps_reached": steps_done,
+        "baseline_idle_frame_interval": f,
+        "goal_p95_ms": 100.0,
+    }
+    for k in ("slider_e_z_keydown_to_frame", "frame_step_key_to_frame"):
+        r = out[k]
+        if isinstance(r, dict) and "p95_ms" in r:
+            out[k.replace("_to_frame", "_p95_over_frame_interval_p95")] = round(
+                float(r["p95_ms"]) / max(f["p95_ms"], 1e-9), 2
+            )
+    out["meets_goal"] = all(
+        isinstance(out[k], dict) and float(out[k].get("p95_ms", 1e9)) <= 100.0  # type: ignore[union-attr]
+        for k in ("slider_e_z_keydown_to_frame", "frame_step_key_to_frame")
+    )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=2, help="passes over the frames")
@@ -149,7 +301,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--browser", action="store_true", help="connect a headless Chromium")
     ap.add_argument("--log", default=None, help="play this MCAP log instead of the e_z sweeps")
     ap.add_argument("--live", type=float, default=0.0, help="measure the live session [s]")
+    ap.add_argument(
+        "--browser-latency",
+        type=int,
+        default=0,
+        metavar="N",
+        help="measure input-to-canvas latency in Chromium, N trials each (>= 30)",
+    )
     args = ap.parse_args(argv)
+    if args.browser_latency > 0:
+        json.dump(browser_latency(args.browser_latency), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
     if args.live > 0:
         with ExitStack() as stack:
             app = App(port=_free_port(), robot=True)
