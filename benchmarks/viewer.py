@@ -288,8 +288,8 @@ def browser_latency(trials: int) -> dict[str, object]:
                 float(r["p95_ms"]) / max(f["p95_ms"], 1e-9), 2
             )
     out["meets_goal"] = all(
-        isinstance(out[k], dict) and float(out[k].get("p95_ms", 1e9)) <= 100.0  # type: ignore[union-attr]
-        for k in ("slider_e_z_keydown_to_frame", "frame_step_key_to_frame")
+        float(r.get("p95_ms", 1e9)) <= 100.0 if isinstance(r, dict) else False
+        for r in (slider, step)
     )
     return out
 
