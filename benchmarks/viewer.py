@@ -288,7 +288,7 @@ def browser_latency(trials: int) -> dict[str, object]:
                 float(r["p95_ms"]) / max(f["p95_ms"], 1e-9), 2
             )
     out["meets_goal"] = all(
-        float(r.get("p95_ms", 1e9)) <= 100.0 if isinstance(r, dict) else False
+        float(r.get("p95_ms", 1e9)) <= 100.0  # type: ignore[arg-type]
         for r in (slider, step)
     )
     return out
