@@ -111,7 +111,7 @@ def oblique(frame: Frame, sets: FrameSets | None) -> View:
     z0 = float(p[:, 2].max())
     half = float(max(np.max(0.5 * (hi - lo)), MIN_HALF_EXTENT_M))
     d = np.array([0.5, -0.6, 0.75])
-    d = d / np.linalg.norm(d) * max(1.5, 4.0 * half)
+    d = d / np.linalg.norm(d) * max(2.2, 5.0 * half)
     look = np.array([c[0], c[1], z0])
     return View(tuple(float(x) for x in look + d), tuple(float(x) for x in look))  # type: ignore[arg-type]
 

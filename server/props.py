@@ -26,6 +26,8 @@ ROLLER_RADIUS_M = 0.025
 BAR_RGB = (150, 150, 160)
 BOARD_RGB = (128, 77, 51)
 ROLLER_RGB = (60, 60, 60)
+#: The board is see-through: sets at e_z < 0 are drawn below it.
+BOARD_OPACITY = 0.45
 #: Scenario names (explorer or a lesson's base) that stand on the roller board.
 BOARD_SCENARIOS = frozenset({"roller_board"})
 
@@ -73,6 +75,7 @@ class PropsView:
                     color=BOARD_RGB,
                     dimensions=(lx, ly, h),
                     position=(x, y, -0.5 * h - 0.002),
+                    opacity=BOARD_OPACITY,
                     cast_shadow=False,
                 )
             )
