@@ -94,7 +94,9 @@ def test_legend_rows_are_visible_without_opening_a_folder(page, app, shots):
         assert box is not None and box["width"] > 5
     # a set's swatch has the set's colour; the checkbox sits on the same row
     cop = page.locator('.ecmp-swatch[data-layer="CoP"] span').first
-    assert _rgb(cop.evaluate("e => getComputedStyle(e).backgroundColor")) == colors.SET_COLORS["cop"]
+    assert (
+        _rgb(cop.evaluate("e => getComputedStyle(e).backgroundColor")) == colors.SET_COLORS["cop"]
+    )
     row_y = page.locator('.ecmp-swatch[data-layer="CoP"]').first.bounding_box()["y"]
     cb = page.get_by_label("CoP", exact=True)
     cb_box = cb.bounding_box()
@@ -188,7 +190,10 @@ def test_click_and_drag_on_a_plot_and_the_phase_bar_seek(page, app, shots):
     page.wait_for_timeout(500)
     left = page.locator(".uplot .u-over .ecmp-now").first.evaluate("e => e.style.left")
     frac = (c.t - panel.window.a) / (panel.window.b - panel.window.a)
-    assert f"{100 * frac:.1f}" in left or abs(float(left.split("(")[1].split("%")[0]) - 100 * frac) < 0.6
+    assert (
+        f"{100 * frac:.1f}" in left
+        or abs(float(left.split("(")[1].split("%")[0]) - 100 * frac) < 0.6
+    )
     assert "now" not in page.locator(".uplot .u-legend").first.inner_text()
     bb = _box(page, "[data-ecmp-bar]")
     y = bb["y"] + bb["height"] / 2
