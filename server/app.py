@@ -32,14 +32,18 @@ import viser
 from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
+from server.bridge import ClientBridge
 from server.export import ScreenshotQueue
 from server.files import PublishedFiles
 from server.guard import AccessPolicy, exposure_warning, guarded_viser_server
 from server.live_shared import SharedLive
 from server.playback import SetsCache
+from server.playback_gui import PlaybackPanel
 from server.records import Rendered, bundled_scenarios
 from server.session import TabSession, TabState
+from server.stance import Stance
 from server.teaching import LESSONS, lesson_scenarios
+from server.timeline import install_timeline_commands
 from server.video import compose_snapshot
 
 _log = logging.getLogger(__name__)
@@ -117,15 +121,24 @@ class App:
         self.scenarios.update(lessons)
         self.robots = robot
         self.files = PublishedFiles()
+        self.bridge = ClientBridge()  # keys, plot clicks, zoom, hover (server/bridge.py)
         if verbose:
             self.server = guarded_viser_server(
-                host, port, self.access, routes=self.files.route, verbose=True
+                host, port, self.access, routes=self.files.route, bridge=self.bridge, verbose=True
             )
         else:  # viser prints its banner whatever `verbose` says; serve() prints one line
             with contextlib.redirect_stdout(io.StringIO()):
                 self.server = guarded_viser_server(
-                    host, port, self.access, routes=self.files.route, verbose=False
+                    host,
+                    port,
+                    self.access,
+                    routes=self.files.route,
+                    bridge=self.bridge,
+                    verbose=False,
                 )
+        self.bridge.attach(self.server)
+        #: Robot poses per explorer scenario (server/stance.py), shared by the tabs.
+        self.stances: dict[str, Stance | None] = {}
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         self.server.initial_camera.position = CAMERA_POSITION
         self.server.initial_camera.look_at = CAMERA_LOOK_AT
@@ -151,6 +164,21 @@ class App:
         self._headless.select_scenario(next(iter(self.scenarios)))
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
+        install_timeline_commands(self.bridge, self._playback_panel_of)
+        self.bridge.on("hover", self._hover)
+
+    def _tab(self, client_id: int) -> TabSession | None:
+        with self._sessions_lock:
+            return self.sessions.get(client_id)
+
+    def _playback_panel_of(self, client_id: int) -> PlaybackPanel | None:
+        tab = self._tab(client_id)
+        return None if tab is None else tab.playback_panel
+
+    def _hover(self, client_id: int, arg: str) -> None:
+        tab = self._tab(client_id)
+        if tab is not None:
+            tab.hover_at(arg)
 
     # ------------------------------------------------------------- sessions
     @property
@@ -288,6 +316,7 @@ class App:
             self.sessions.clear()
             head, self._headless = self._headless, None
         self.live_shared.stop()
+        self.bridge.stop()
         for t in (*tabs, *([head] if head is not None else [])):
             t.close()
         with self.cache_lock:
@@ -312,6 +341,8 @@ _OWN = frozenset(
         "files",
         "_connecting",
         "_backstage",
+        "bridge",
+        "stances",
     }
 )
 

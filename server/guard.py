@@ -216,10 +216,17 @@ Routes = Callable[[str], "tuple[bytes, str] | None"]
 
 
 def guard_process_request(
-    policy: AccessPolicy, inner: Callable[[Any, Any], Any] | None, routes: Routes | None = None
+    policy: AccessPolicy,
+    inner: Callable[[Any, Any], Any] | None,
+    routes: Routes | None = None,
+    bridge: Any = None,
 ) -> Callable[[Any, Any], Any]:
     """A ``websockets`` ``process_request`` running ``policy.check`` before ``routes``
-    (the app's own files, see :mod:`server.files`) and ``inner`` (viser's)."""
+    (the app's own files, see :mod:`server.files`) and ``inner`` (viser's).
+
+    ``bridge`` (a :class:`server.bridge.ClientBridge`) answers its own paths after the
+    check and adds its script tag to the page (index.html).
+    """
 
     def add_cookie(request: Any, response: Any) -> Any:
         if response is not None and policy.token and policy.token_of(request.path, {})[1]:
@@ -232,9 +239,16 @@ def guard_process_request(
         refusal = policy.check(request.path, request.headers)
         if refusal is not None:
             return connection.respond(refusal[0], refusal[1] + "\n")
+        plain = request.headers.get("Upgrade") != "websocket"
+        if bridge is not None and plain:
+            mine = bridge.handle(request.path)
+            if mine is not None:
+                return add_cookie(request, mine)
         own = None
-        if routes is not None and request.headers.get("Upgrade") != "websocket":
+        if routes is not None and plain:
             own = routes(request.path)
+            if own is not None and bridge is not None:
+                own = (bridge.rewrite_body(request.path, own[0]), own[1])
         if own is not None:
             from websockets.datastructures import Headers
             from websockets.http11 import Response
@@ -243,20 +257,25 @@ def guard_process_request(
             headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body)))])
             headers["Cache-Control"] = "no-store"
             return add_cookie(request, Response(200, "OK", headers, body))
-        response = None if inner is None else inner(connection, request)
+        response: Any = None if inner is None else inner(connection, request)
         if inspect.isawaitable(response):
 
             async def later() -> Any:
-                return add_cookie(request, await response)
+                r = await response
+                return add_cookie(request, r if bridge is None else bridge.rewrite(request.path, r))
 
             return later()
+        if bridge is not None:
+            response = bridge.rewrite(request.path, response)
         return add_cookie(request, response)
 
     return process_request
 
 
 @contextmanager
-def _serve_wrapped(policy: AccessPolicy, routes: Routes | None = None) -> Iterator[list[int]]:
+def _serve_wrapped(
+    policy: AccessPolicy, routes: Routes | None = None, bridge: Any = None
+) -> Iterator[list[int]]:
     """Route every ``websockets.asyncio.server.serve`` call in this block through the guard."""
     import websockets.asyncio.server as ws_server
 
@@ -265,7 +284,7 @@ def _serve_wrapped(policy: AccessPolicy, routes: Routes | None = None) -> Iterat
 
     def serve(*args: Any, **kwargs: Any) -> Any:
         kwargs["process_request"] = guard_process_request(
-            policy, kwargs.get("process_request"), routes
+            policy, kwargs.get("process_request"), routes, bridge
         )
         calls.append(1)
         return original(*args, **kwargs)
@@ -279,16 +298,22 @@ def _serve_wrapped(policy: AccessPolicy, routes: Routes | None = None) -> Iterat
 
 
 def guarded_viser_server(
-    host: str, port: int, policy: AccessPolicy, routes: Routes | None = None, **kw: Any
+    host: str,
+    port: int,
+    policy: AccessPolicy,
+    routes: Routes | None = None,
+    bridge: Any = None,
+    **kw: Any,
 ) -> viser.ViserServer:
     """A ``viser.ViserServer`` whose HTTP and websocket handshakes pass ``policy`` first.
 
-    ``routes`` answers the app's own paths (after the check; see :mod:`server.files`).
+    ``routes`` answers the app's own paths (after the check; see :mod:`server.files`);
+    ``bridge`` (:class:`server.bridge.ClientBridge`) our page script and its commands.
 
     Raises:
         RuntimeError: viser started its server some other way (the guard would be missing).
     """
-    with _serve_wrapped(policy, routes) as calls:
+    with _serve_wrapped(policy, routes, bridge) as calls:
         server = viser.ViserServer(host=host, port=port, **kw)
     if not calls:
         server.stop()

@@ -12,10 +12,8 @@ from contextlib import contextmanager
 import viser
 
 from ecmp_viz.geometry.frame import Frame
-from server import colors
-from server.cones_view import CONE_LAYERS
+from server.legend import LegendPanel
 from server.md import md_text
-from server.scene import LAYERS
 from server.whatif import E_Z_RANGE, MU_RANGE, TAU_RANGE, Overrides, frame_mu
 
 #: The "log" dropdown's entry for "no log loaded".
@@ -24,23 +22,6 @@ NO_LOG = "(none)"
 SCENARIO_FOLDER = "Scenario"
 #: The scenario dropdown's entry while a log, a sweep or the live session is shown.
 NOT_SHOWN = "— (explorer not shown)"
-
-
-def _legend_html() -> str:
-    rows = []
-    items = [(colors.SET_COLORS[k], v) for k, v in colors.SET_LABELS.items()] + [
-        (colors.CONVERGENCE, "DCM-convergence boundary"),
-        (colors.COM, "CoM"),
-        (colors.DCM, "DCM (ringed: desired)"),
-        (colors.ECMP, "eCMP: ringed desired, small nominal e_nom"),
-    ]
-    for rgb, label in items:
-        rows.append(
-            f'<div style="display:flex;align-items:center;gap:6px;font-size:12px">'
-            f'<span style="display:inline-block;width:14px;height:4px;'
-            f'background:{colors.hex_color(rgb)}"></span>{label}</div>'
-        )
-    return '<div style="padding:2px 0 6px 0">' + "".join(rows) + "</div>"
 
 
 class ExplorerPanel:
@@ -112,13 +93,9 @@ class ExplorerPanel:
             )
         with gui.add_folder("Numbers", order=6):
             self.numbers = gui.add_markdown("")
-        off = {"volume", *CONE_LAYERS}
-        with gui.add_folder("Layers", expand_by_default=False, order=7):
-            gui.add_html(_legend_html())
-            extra = {"robot": "robot", "volume": "3D feasible volume (slower)", **CONE_LAYERS}
-            self.layers = {
-                k: gui.add_checkbox(label, k not in off) for k, label in {**LAYERS, **extra}.items()
-            }
+        # The legend: a floating panel with one row (swatch + checkbox) per layer.
+        self.legend = LegendPanel(gui, on_layer)
+        self.layers = self.legend.layers
 
         self.scenario.on_update(  # type: ignore[type-var]
             lambda _: self._quiet
@@ -135,8 +112,6 @@ class ExplorerPanel:
         if self.log is not None and on_log is not None:
             log = self.log
             log.on_update(lambda _: self._quiet or log.value == NO_LOG or on_log(log.value))  # type: ignore[type-var]
-        for k, cb in self.layers.items():
-            cb.on_update(lambda _, k=k, cb=cb: on_layer(k, cb.value))  # type: ignore[misc]
 
     @contextmanager
     def quiet(self) -> Iterator[None]:

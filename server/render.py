@@ -234,4 +234,7 @@ class RenderMixin:
             index=index,
         )
         self.current = r
+        cams = getattr(self, "cameras", None)  # "follow robot" (server/camera.py)
+        if cams is not None:
+            cams.on_frame(frame.com)
         return r

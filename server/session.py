@@ -22,10 +22,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
+from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets
 from ecmp_viz.scenario import Scenario
 from server.analysis_source import load_any
 from server.autopsy_view import CauseView
+from server.camera import CameraPresets, View, oblique
 from server.cones_view import CONE_LAYERS, ConesView
 from server.live_gui import LiveMode
 from server.log_robot import LogRobot, build_log_robot
@@ -40,12 +42,15 @@ from server.playback_gui import (
     TraceView,
     frame_label,
 )
+from server.props import PropsView
+from server.readout import HoverReadout
 from server.records import Rendered, describe
 from server.render import LIVE_SOURCE, RenderMixin
 from server.robot import TORO_URDF, RobotView
 from server.robot_models import ModelChoice, choose_model
 from server.scene import FrameView
 from server.sources import LoadedLog
+from server.stance import scenario_stance
 from server.teaching import TeachingPanel
 from server.video_gui import LessonVideoControls, VideoControls
 from server.volume_view import VolumeView
@@ -125,6 +130,10 @@ class TabSession(RenderMixin):
         self.volume = VolumeView(scene)
         self.cones = ConesView(scene)
         self.autopsy_view = CauseView(scene)
+        self.props = PropsView(scene)  # the bar, the roller board (server/props.py)
+        self._lesson_base = {ls.scene_name(i): ls.base for i, ls in enumerate(self.lessons)}
+        #: The tab's client (None: headless): its camera takes the presets.
+        self.client = target if isinstance(target, viser.ClientHandle) else None
         self.robot: RobotView | MjcfRobotView | None = None
         self._toro: RobotView | None = None
         self._robots = app.robots
@@ -172,6 +181,8 @@ class TabSession(RenderMixin):
         )
         self._live_sets: tuple[float, Overrides, FrameSets, int] | None = None
         self.teaching = TeachingPanel(self.gui, self.lessons, on_show=self.show_lesson)
+        self.cameras = CameraPresets(self.gui, self._shown, self._lesson_view)
+        self.hover = HoverReadout(scene, self.panel.legend.show_readout)
         with self.gui.add_folder("Export", expand_by_default=False, order=90):
             self.shot_button = self.gui.add_button("save screenshot (PNG)", icon=viser.Icon.CAMERA)
             self.shot_status = self.gui.add_markdown("")
@@ -237,15 +248,52 @@ class TabSession(RenderMixin):
         self.panel.show_frame_values(s.frame)
         self.panel.show_source(None)
         self.panel.description.content = describe(s)
-        if isinstance(self.robot, RobotView):  # the explorer poses our TORO-like robot
-            feet = [c for c in s.frame.contacts if c.kind == "surface"]
-            if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
-                side = "left" if feet[0].name.startswith("left") else "right"
-                self.robot.stand_between(feet[0].position[:2], soles=(f"{side}_sole",))
-            else:
-                mid = np.mean([c.position[:2] for c in feet], axis=0) if feet else s.frame.com[:2]
-                self.robot.stand_between(mid)
+        self._pose_for_scenario(name, s)
         return self._worker.request()
+
+    def _pose_for_scenario(self, name: str, s: Scenario) -> None:
+        """Robot on the scenario's contacts (server/stance.py); the bar and the board."""
+        self.props.show(s.frame, self._lesson_base.get(name, name))
+        if self.robot is None:
+            return
+        stances = self.app.stances
+        if name not in stances:
+            stances[name] = scenario_stance(s.frame)
+        st = stances[name]
+        if st is not None and isinstance(self.robot, RobotView):
+            self.robot.pose(st.base_position, st.base_wxyz, st.joints)
+            return
+        if not isinstance(self.robot, RobotView):  # only our TORO-like robot is posed here
+            return
+        feet = [c for c in s.frame.contacts if c.kind == "surface"]
+        if len(feet) == 1 and feet[0].name.startswith(("left", "right")):
+            side = "left" if feet[0].name.startswith("left") else "right"
+            self.robot.stand_between(feet[0].position[:2], soles=(f"{side}_sole",))
+        else:
+            mid = np.mean([c.position[:2] for c in feet], axis=0) if feet else s.frame.com[:2]
+            self.robot.stand_between(mid)
+
+    def _shown(self) -> tuple[Frame, FrameSets | None] | None:
+        cur = self.current
+        return None if cur is None else (cur.frame, cur.sets)
+
+    def _lesson_view(self) -> View | None:
+        """The view of the lesson on screen (None when this tab shows no lesson)."""
+        i = self.teaching.index
+        cur = self.current
+        if i is None or cur is None or cur.name != self._lesson_names[i]:
+            return None
+        cam = self.lessons[i].camera
+        return View(*cam) if cam is not None else oblique(cur.frame, cur.sets)
+
+    def hover_at(self, arg: str) -> None:
+        """The page's pointer over the canvas → the read-out of the sets under it."""
+        cur = self.current
+        self.hover.hover(
+            None if self.client is None else self.client.camera,
+            arg,
+            None if cur is None else cur.sets,
+        )
 
     def _show_robot(self, robot: RobotView | MjcfRobotView | None) -> None:
         """Make ``robot`` the drawn one (the others hidden)."""
@@ -298,6 +346,7 @@ class TabSession(RenderMixin):
         with self._state_lock:
             self._overrides = Overrides()
         self.log_robot = self._robot_for(log)
+        self.props.clear()
         self.playback_panel = PlaybackPanel(
             self.gui,
             session,
@@ -336,6 +385,7 @@ class TabSession(RenderMixin):
     def _enter_live(self) -> None:
         """Leave playback for the live session (overrides reset)."""
         self.close_playback(redraw=False)
+        self.props.clear()
         with self._state_lock:
             self._overrides = Overrides()
             self._live_sets = None
@@ -349,8 +399,13 @@ class TabSession(RenderMixin):
         for layer, on in lesson.layers.items():
             self.set_layer(layer, on)
         if lesson.overrides.active:
-            return self.set_overrides(lesson.overrides)
-        return self.request_redraw()
+            ticket = self.set_overrides(lesson.overrides)
+        else:
+            ticket = self.request_redraw()
+        if self.client is not None:  # the lesson's view, once its scene is drawn
+            self.wait_idle(ticket, timeout=5.0)
+            self.cameras.show(self.client, "lesson")
+        return ticket
 
     def play_sweep(self) -> PlaybackSession:
         """Play the explorer scenario with e_z swept from 0.3 m to -0.5 m (fig. 10)."""
