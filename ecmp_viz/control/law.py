@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from ecmp_viz.control.balance_law import RecoveryBalance, RecoveryBalanceGains
+from ecmp_viz.control.dcm import lyapunov_rate, lyapunov_rate_of_gain
 from ecmp_viz.control.state import BalanceOutput, Estimate, Reference
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import Contact
@@ -87,13 +88,9 @@ class StandinBalance:
         )
         dxi = (c.dcm - ref.dcm_desired)[:2]
         de = (out.e_cmd - ref.ecmp_desired)[:2]
-        k = self.law.k_dcm
-        vd = (
-            -k * dxi @ dxi,
-            (dxi @ dxi - dxi @ de) / ref.b,
-            np.nan,
-            (dxi @ dxi - dxi @ de) / ref.b,
-        )
+        v_nom = lyapunov_rate_of_gain(dxi, self.law.k_dcm)  # eq. (51)
+        v_cmd = lyapunov_rate(dxi, de, ref.b)  # eq. (49)
+        vd = (v_nom, v_cmd, np.nan, v_cmd)
         return replace(out, vdot=vd, e_ankle_xy=out.e_cmd[:2])
 
 
