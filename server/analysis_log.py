@@ -11,23 +11,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ecmp_viz.pipeline.analyze import recorded_log_source
+
 #: Name of the analysis metadata record (``ecmp_viz.pipeline.analyze.write_analysis_mcap``).
 METADATA_NAME = "ecmp_viz_analysis"
 
 
 def recorded_source(analysis: str | Path) -> str | None:
     """The log path recorded in an analysis file (None: none, or the file is unreadable)."""
-    from mcap.reader import make_reader  # only when an analysis is opened
-
-    try:
-        with open(analysis, "rb") as f:
-            for rec in make_reader(f).iter_metadata():
-                if rec.name == METADATA_NAME:
-                    src = rec.metadata.get("source")
-                    return src if isinstance(src, str) and src else None
-    except Exception:  # noqa: BLE001 - a file without the record: None
-        return None
-    return None
+    return recorded_log_source(analysis)
 
 
 def recorded_log_candidates(analysis: str | Path) -> list[Path]:

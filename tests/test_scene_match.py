@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 import pytest
+import viser.transforms as vtf  # noqa: E402 - required dependencies: missing, the suite fails
+import yourdfpy  # noqa: E402
 
 from ecmp_viz.geometry.sets import compute_sets
 from server.camera import TOP_CLEAR_M, oblique, support_points, top_down
@@ -21,9 +23,6 @@ from server.records import bundled_scenarios
 from server.stance import SWING_LIFT_M, scenario_stance
 from server.teaching import LESSONS, lesson_scenarios
 from server.whatif import Overrides, apply_overrides, summarize
-
-yourdfpy = pytest.importorskip("yourdfpy")
-vtf = pytest.importorskip("viser.transforms")
 
 
 @pytest.fixture(scope="module")

@@ -26,7 +26,7 @@ def frame_sets(s: LogSeries, i: int) -> FrameAnalysis:
 
 
 def cop_points(s: LogSeries, i: int) -> list[np.ndarray]:
-    """Each loaded surface contact's CoP [m] from its measured wrench (eq. 24)."""
+    """Each loaded surface contact's CoP [m] from its measured wrench. Implements eq. (24)."""
     inp = s.inputs[i]
     out = []
     for c, w in zip(inp.frame.contacts, inp.wrenches):

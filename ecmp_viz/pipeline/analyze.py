@@ -413,6 +413,20 @@ def write_analysis_mcap(
         w.finish()
 
 
+def recorded_log_source(analysis: str | Path) -> str | None:
+    """The log path an analysis.mcap records in its ``ecmp_viz_analysis`` metadata
+    (``source``, as given to ``analyze``); None: no such record, or the file is unreadable."""
+    try:
+        with open(analysis, "rb") as f:
+            for rec in make_reader(f).iter_metadata():
+                if rec.name == "ecmp_viz_analysis":
+                    src = rec.metadata.get("source")
+                    return src if isinstance(src, str) and src else None
+    except Exception:  # noqa: BLE001 - a file without the record: None
+        return None
+    return None
+
+
 def read_analysis_mcap(path: str | Path) -> list[dict[str, Any]]:
     """The per-frame records of an analysis.mcap (for the viewer)."""
     p = Path(path)
