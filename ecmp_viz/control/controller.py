@@ -25,6 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ecmp_viz.control.dcm import dcm
 from ecmp_viz.control.law import BalanceLaw, law_for
 from ecmp_viz.control.scheduler import GaitScheduler
 from ecmp_viz.control.setup import ControllerConfig, StandingSetup
@@ -172,7 +173,7 @@ class Controller:
         R_base = wbc.data.oMi[1].rotation.copy()
         hand = wbc.frame_pose("right_hand")[0] if self.config.hand_contact else None
         return Estimate(
-            CentroidalState(com, vcom, com + self.b * vcom, wbc.momentum[3:]),
+            CentroidalState(com, vcom, dcm(com, vcom, self.b), wbc.momentum[3:]),  # eq. (12)
             frozen_map(soles),
             R_base,
             R_base @ m.v[3:6],
