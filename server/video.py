@@ -31,6 +31,7 @@ import viser
 from server import colors
 from server.compose import LegendRow, Overlay, PlotSpec, compose, even, panel_width
 from server.cones_view import CONE_LAYERS
+from server.legend import swatches
 from server.playback_gui import _series_of, frame_label, plot_specs
 from server.scene import LAYERS
 
@@ -89,19 +90,8 @@ class VideoResult:
 
 # ----------------------------------------------------------------- legend, panel
 def _legend_styles() -> dict[str, tuple[tuple[colors.RGB, ...], str]]:
-    """Colours and swatch style of each layer that has a colour (the viewer's)."""
-    out: dict[str, tuple[tuple[colors.RGB, ...], str]] = {
-        k: ((rgb,), "line") for k, rgb in colors.SET_COLORS.items()
-    }
-    out["ankle"] = ((colors.SET_COLORS["ankle"],), "dash")
-    out["recovering"] = ((colors.SET_COLORS["recovering"],), "fill")
-    out["convergence"] = ((colors.CONVERGENCE,), "line")
-    out["points"] = ((colors.COM, colors.DCM, colors.ECMP), "dot")
-    out["push"] = ((colors.PUSH,), "line")
-    out["touchdown"] = ((colors.TOUCHDOWN_PLANNED, colors.TOUCHDOWN_ADJUSTED), "dot")
-    for k in CONE_LAYERS:
-        out[k] = ((colors.SET_COLORS[k.removeprefix("cone_")],), "fill")
-    return out
+    """Colours and swatch style of each layer that has a colour: the viewer's legend's."""
+    return swatches()
 
 
 def legend_rows(visible: dict[str, bool] | None = None) -> list[LegendRow]:
