@@ -51,6 +51,7 @@ from ecmp_viz.geometry.shadow import (
     _Reduced,
     _walk,
     fallback_polygon,
+    shadow_polygon,
 )
 
 #: Angle [rad] by which an edge normal may miss a basis' dual cone (rounding of the
@@ -183,8 +184,7 @@ class CoherentProjector:
         center = np.asarray(center, dtype=float)
         try:
             verts, pivots, replayed = self._shadow(slot, A, b, C, d, E, e0, center, box, tol)
-            if not np.all(np.isfinite(verts)):
-                raise ShadowVertexError("non-finite vertex")
+            result = shadow_polygon(verts, pivots, center, box)
         except NUMERIC_FAILURES as exc:
             self._memo.pop(slot, None)
             self.stats.fell_back += 1
@@ -194,10 +194,7 @@ class CoherentProjector:
             self.stats.replayed += 1
         else:
             self.stats.walked += 1
-        unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
-        return FastProjectedPolygon(
-            vertices=verts, unbounded=unbounded, lp_count=0, method="shadow", pivots=pivots
-        )
+        return result
 
     def _shadow(
         self,

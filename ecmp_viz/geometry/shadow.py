@@ -593,6 +593,14 @@ def project_fast(
         float(box),
         float(tol),
     )
+    return shadow_polygon(verts, pivots, center, box)
+
+
+def shadow_polygon(
+    verts: np.ndarray, pivots: int, center: np.ndarray, box: float
+) -> FastProjectedPolygon:
+    """The polygon of a finished shadow-vertex walk, flagged unbounded where it reaches the
+    clip box. Raises ShadowVertexError on a non-finite vertex."""
     if not np.all(np.isfinite(verts)):
         raise ShadowVertexError("non-finite vertex")
     unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
