@@ -2,6 +2,7 @@
 
     python benchmarks/push_sweep.py [--directions 24] [--variants ankle,ankle+step,ankle+hhv,all]
                                     [--workers N] [--resolution 0.5] [--out DIR]
+                                    [--only 0,15,150]   (a subset of directions [deg])
 
 Walking in place (T_SS 0.7 s, T_DS 0.2 s, scenario ``walk-in-place``), a 0.1 s
 half-sine push at the pelvis 0.25 s into the swing of the second right-stance
@@ -184,13 +185,19 @@ def _cores() -> int:
 
 
 def sweep(
-    directions: int, variants: list[str], workers: int, resolution: float, guess: float = 18.0
+    directions: int,
+    variants: list[str],
+    workers: int,
+    resolution: float,
+    guess: float = 18.0,
+    only: list[float] | None = None,
 ) -> dict:
-    """Run the sweep; returns the JSON document."""
+    """Run the sweep; returns the JSON document. ``only``: just these directions [deg]
+    (a subset of the sweep, e.g. to check a change without the full 24 × 4 cells)."""
     bad = [v for v in variants if v not in VARIANTS]
     if bad:
         raise SystemExit(f"--variants: unknown {bad}; valid: {', '.join(VARIANTS)}")
-    dirs = [360.0 * i / directions for i in range(directions)]
+    dirs = [360.0 * i / directions for i in range(directions)] if only is None else list(only)
     cells = [(v, d, resolution, guess) for v in variants for d in dirs]
     t0 = time.perf_counter()
     if workers <= 1:
@@ -211,6 +218,7 @@ def sweep(
     doc["cells"] = sorted(results, key=lambda r: (r["variant"], r["direction_deg"]))
     doc["settings"] = {
         "scenario": "walk-in-place",
+        "directions_subset": only is not None,
         "pushed_step": PUSHED_STEP,
         **timing(),
         "push_duration_s": PUSH_DURATION_S,
@@ -306,12 +314,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", type=float, default=0.5, help="bisection resolution [N·s]")
     ap.add_argument("--guess", type=float, default=18.0, help="first impulse tried [N·s]")
     ap.add_argument("--out", type=Path, default=Path("push_sweep_out"))
+    ap.add_argument(
+        "--only",
+        default=None,
+        help="comma list of directions [deg] to run instead of the full sweep (a subset; "
+        "the means then cover only these)",
+    )
     args = ap.parse_args(argv)
     if args.directions < 1 or args.resolution <= 0 or args.workers < 1:
         raise SystemExit("--directions, --resolution and --workers must be positive")
+    only = None
+    if args.only is not None:
+        try:
+            only = [float(x) for x in args.only.split(",") if x.strip()]
+        except ValueError:
+            raise SystemExit(f"--only: not a comma list of numbers: {args.only!r}") from None
+        if not only or not all(math.isfinite(x) for x in only):
+            raise SystemExit(f"--only: not a comma list of finite numbers: {args.only!r}")
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     args.out.mkdir(parents=True, exist_ok=True)
-    doc = sweep(args.directions, variants, args.workers, args.resolution, args.guess)
+    doc = sweep(args.directions, variants, args.workers, args.resolution, args.guess, only)
     (args.out / "push_sweep.json").write_text(json.dumps(doc, indent=1))
     write_plot(doc, args.out / "push_sweep.png", args.out / "push_sweep.svg")
     for name, v in doc["variants"].items():

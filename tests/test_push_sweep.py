@@ -59,3 +59,23 @@ def test_two_direction_two_variant_sweep(tmp_path):
     assert (np.abs(px.astype(int) - (148, 103, 189)).sum(axis=2) < 10).sum() > 100  # "all" drawn
     assert (out / "push_sweep.svg").read_text().startswith("<svg")
     assert "mean" in r.stdout
+
+
+def test_only_option_rejects_bad_lists(tmp_path):
+    for bad in ("abc", ",", "nan"):
+        r = subprocess.run(
+            [
+                sys.executable,
+                str(ROOT / "benchmarks" / "push_sweep.py"),
+                "--only",
+                bad,
+                "--out",
+                str(tmp_path / "o"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=ROOT,
+        )
+        assert r.returncode != 0 and "--only" in r.stderr, (bad, r.stderr[-300:])
+        assert not (tmp_path / "o" / "push_sweep.json").exists()

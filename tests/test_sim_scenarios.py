@@ -26,7 +26,10 @@ from loaders.reader import LogReader
 #: (scenario, seconds for the recovered run, seconds for the failing run(s), failing strategies)
 CASES = {
     "balance-push": (2.6, 1.8, ("ankle",)),
-    "multi-contact": (2.0, 1.6, ("ankle",)),
+    # ankle only: the WBC no longer trades the commanded horizontal force for a strict
+    # torque (the old reordering), so the feet and hand hold the DCM error at ~11 cm for
+    # ~1 s before it diverges (> 15 cm from ~2.0 s)
+    "multi-contact": (2.0, 2.5, ("ankle",)),
     "roller-board": (2.7, 2.2, ("ankle", "ankle,hip")),
 }
 
@@ -89,12 +92,20 @@ def test_roller_board_needs_height_variation(tmp_path):
     assert v_board[-1] == pytest.approx(-push["impulse_Ns"] / rec["meta"]["mass_kg"], rel=0.02)
     recovery = (t > t0) & (t < t1 + 1.0)
     assert np.any(rec["phase"][recovery] == 2)  # hip_height (eq. 74)
-    # the realised vertical eCMP is lowered below the ground and below the commanded one
+    # the realised vertical eCMP is lowered below the ground and below eq. (22)'s e_z_nom;
+    # the law commands the lowered e_z it needs (the realisable CoM wrench,
+    # control/balance_law.py), so the commanded one follows the realised one
     ground = 0.5 * (rec["left_sole_pos"][:, 2] + rec["right_sole_pos"][:, 2])
     ez_real = rec["e_realized"][:, 2] - ground
     ez_cmd = rec["e_cmd"][:, 2] - ground
+    ez_nom = rec["e_nom"][:, 2] - ground
     k = int(np.argmin(np.where(recovery, ez_real, np.inf)))
-    assert ez_real[k] < -0.1 and ez_cmd[k] - ez_real[k] > 0.1, (t[k], ez_real[k], ez_cmd[k])
+    assert ez_real[k] < -0.1 and ez_nom[k] - ez_real[k] > 0.1, (t[k], ez_real[k], ez_nom[k])
+    assert ez_cmd[k] < -0.1 and abs(ez_cmd[k] - ez_real[k]) < 0.5 * abs(ez_real[k]), (
+        t[k],
+        ez_real[k],
+        ez_cmd[k],
+    )
     # ... and the analysis of the log names what limits. With the one definition
     # (the family active at the feasible point nearest the probe) that is the CoP bound
     # of the board (x ±0.05 m): along the push it ends the set before the friction

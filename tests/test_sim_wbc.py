@@ -91,12 +91,19 @@ def test_strategies_decide_what_gives_way(robot):
     # hip: horizontal force realised, paid for with a torque about the CoM
     assert hip.f_realized[0] == pytest.approx(f_x, rel=5e-3)  # weighted, not strict
     assert abs(hip.tau_c_realized[1]) > 50.0
-    # ankle only: torque kept ~0, the horizontal force is what gives way
-    assert abs(none.tau_c_realized[1]) < 1.0
-    assert none.f_realized[0] < 0.6 * f_x
+    # ankle only (hip and height off): the paper's ankle variant only sets Δe_hhv of
+    # eq. (70) to zero (sec. 6.1) and keeps the whole-body weights; the recovery law
+    # never commands an eCMP outside the ankle set. So an infeasible command is traded
+    # off exactly as with both strategies on (no reordering of the tasks)
+    _, _, _, both = _solve(robot, f_cmd, Strategies(hip=True, height=True))
+    np.testing.assert_allclose(none.f_realized, both.f_realized, atol=1e-6)
+    np.testing.assert_allclose(none.tau_c_realized, both.tau_c_realized, atol=1e-6)
+    # hip only keeps the vertical force (strict), height only keeps the torque (strict)
+    assert abs(hip.f_realized[2] - mg) < 1.0
+    assert abs(height.tau_c_realized[1]) < 1.0
     # height only: more vertical force buys more horizontal force (CoP ratio)
     assert height.f_realized[2] > mg + 20.0
-    assert height.f_realized[0] > none.f_realized[0] + 10.0
+    assert height.f_realized[0] > 0.9 * f_x  # 197 of 207 N (ankle alone, strict: 82 N)
 
 
 def test_joint_limits_brake_a_joint_before_its_limit(robot):

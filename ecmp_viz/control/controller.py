@@ -98,9 +98,19 @@ class Controller:
             )
 
     def default_law(self) -> BalanceLaw:
-        """The law ``config.balance_law`` names, with the configured gains."""
+        """The law ``config.balance_law`` names, with the configured gains (and the
+        whole-body QP's strategy switches and gains, for the recovery law's realisation
+        QP)."""
         c = self.config
-        return law_for(c.balance_law, c.k_nom, c.k_hhv, c.k_dcm, hhv=c.strategies.hhv)
+        return law_for(
+            c.balance_law,
+            c.k_nom,
+            c.k_hhv,
+            c.k_dcm,
+            hhv=c.strategies.hhv,
+            strategies=c.strategies,
+            wbc_gains=self.wbc.gains,
+        )
 
     # ------------------------------------------------------------ contacts
     def make_contacts(self) -> None:

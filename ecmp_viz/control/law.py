@@ -26,6 +26,8 @@ from ecmp_viz.control.state import BalanceOutput, Estimate, Reference
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.wbc.balance import DcmBalance
+from ecmp_viz.wbc.strategies import Strategies
+from ecmp_viz.wbc.tasks import WbcGains
 
 #: Names of the laws :func:`law_for` builds.
 BALANCE_LAWS = ("recovery", "standin")
@@ -98,7 +100,15 @@ class BalanceLawError(EcmpVizError, ValueError):
     """Unknown balance-law name."""
 
 
-def law_for(name: str, k_nom: float, k_hhv: float, k_dcm: float, hhv: bool = True) -> BalanceLaw:
+def law_for(
+    name: str,
+    k_nom: float,
+    k_hhv: float,
+    k_dcm: float,
+    hhv: bool = True,
+    strategies: Strategies | None = None,
+    wbc_gains: WbcGains | None = None,
+) -> BalanceLaw:
     """The law called ``name`` (one of :data:`BALANCE_LAWS`).
 
     Args:
@@ -106,13 +116,15 @@ def law_for(name: str, k_nom: float, k_hhv: float, k_dcm: float, hhv: bool = Tru
         k_nom, k_hhv: k_ξ,nom and k_ξ,hhv of the recovery law [1/s].
         k_dcm: the stand-in law's DCM gain [1/s].
         hhv: the recovery law's hip/height branch (False: the ankle-only variant).
+        strategies, wbc_gains: the whole-body QP's strategy switches and gains, for the
+            recovery law's realisation QP (None: defaults).
 
     Raises:
         BalanceLawError: unknown name.
     """
     if name == "recovery":
         gains = RecoveryBalanceGains(k_nom_per_s=k_nom, k_hhv_per_s=k_hhv)
-        return RecoveryBalance(gains, hhv_enabled=hhv)
+        return RecoveryBalance(gains, hhv_enabled=hhv, strategies=strategies, wbc_gains=wbc_gains)
     if name == "standin":
         return StandinBalance(DcmBalance(k_dcm=k_dcm))
     raise BalanceLawError(f"balance law {name!r} not in {BALANCE_LAWS}")

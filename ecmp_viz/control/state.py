@@ -139,6 +139,12 @@ class BalanceOutput:
         fallback: the ankle QP failed and the safe command was used.
         e_ankle_boundary_xy: boundary point of the feasible ankle set along the step
             strategy's direction (2,) [m] (sec. 5.2.1), None when not asked for.
+        tau_c_law: the τ_c the ankle QP (64) saw (3,) [N·m] (the recovery law's
+            ``ankle_torque`` choice; None: the law has no ankle QP).
+        tau_c_imp: τ_imp of eq. (97) (3,) [N·m] before the realisation QP (None: not
+            computed separately).
+        e_z_law: the vertical eCMP of the law (eq. 22's z row) before the realisation
+            QP [m] (NaN: not computed separately).
     """
 
     e_cmd: np.ndarray
@@ -150,6 +156,9 @@ class BalanceOutput:
     phase: str = "nominal"
     fallback: bool = False
     e_ankle_boundary_xy: np.ndarray | None = None
+    tau_c_law: np.ndarray | None = None
+    tau_c_imp: np.ndarray | None = None
+    e_z_law: float = float("nan")
 
 
 @dataclass(frozen=True)

@@ -118,8 +118,8 @@ class CachedProblem:
         self.H_acc = np.diag(diag)
         self.H[:nv, :nv] = self.H_acc
         self._frame_tasks_written = False
-        self._force: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
-        self._w_tau: dict[bool, float] = {}
+        self._force: dict[tuple[bool, bool], tuple[np.ndarray, np.ndarray]] = {}
+        self._w_tau: dict[tuple[bool, bool], float] = {}
         self.slots: list[_ContactSlot] = []
         offs = 0
         for c, d, (rows, _cols, _A) in zip(contacts, self.dims, blocks, strict=True):
@@ -161,15 +161,14 @@ class CachedProblem:
 
     def _weights(self, g: WbcGains, strategies: Strategies) -> tuple[np.ndarray, np.ndarray, float]:
         """(S_fᵀ W_f S_f, W_f, w_τ) for the switches (:func:`task_weights`, cached)."""
-        hit = self._force.get(strategies.height)
+        key = (strategies.hip, strategies.height)  # both: the ankle-only case differs
+        hit = self._force.get(key)
         if hit is None:
-            W_f, _ = task_weights(g, Strategies(hip=True, height=strategies.height))
+            W_f, w_tau = task_weights(g, strategies)
             hit = ((self.S_f.T * W_f) @ self.S_f, W_f)
-            self._force[strategies.height] = hit
-        w_tau = self._w_tau.get(strategies.hip)
-        if w_tau is None:
-            w_tau = task_weights(g, Strategies(hip=strategies.hip, height=True))[1]
-            self._w_tau[strategies.hip] = w_tau
+            self._force[key] = hit
+            self._w_tau[key] = w_tau
+        w_tau = self._w_tau[key]
         return hit[0], hit[1], w_tau
 
     def fill(

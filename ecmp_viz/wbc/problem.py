@@ -105,11 +105,16 @@ class QpProblem:
 def task_weights(g: WbcGains, strategies: Strategies) -> tuple[np.ndarray, float]:
     """(W_f (3,), w_τ): the CoM-force and torque task weights for the strategy switches.
 
-    A strategy that is off makes its task ``strict_factor`` times heavier, so the
-    QP gives up the horizontal force instead (module docstring of :mod:`ecmp_viz.wbc.qp`).
+    A strategy that is off while the other one is on makes its task ``strict_factor``
+    times heavier, so the QP gives up the horizontal force instead (module docstring of
+    :mod:`ecmp_viz.wbc.qp`). The ankle-only variants (both off) keep the weights: the
+    paper's ankle variant only sets Δe_hhv of eq. (70) to zero (sec. 6.1), and the
+    recovery law commands a CoM wrench the contacts can realise
+    (control/balance_law.py).
     """
-    w_tau = g.w_torque * (1.0 if strategies.hip else g.strict_factor)
-    w_fz = g.w_force_z * (1.0 if strategies.height else g.strict_factor)
+    hhv = strategies.hhv
+    w_tau = g.w_torque * (1.0 if strategies.hip or not hhv else g.strict_factor)
+    w_fz = g.w_force_z * (1.0 if strategies.height or not hhv else g.strict_factor)
     return np.array([g.w_force_xy, g.w_force_xy, w_fz]), w_tau
 
 

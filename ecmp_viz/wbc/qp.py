@@ -21,9 +21,13 @@ Frame tasks (:class:`FrameTask`, e.g. the swing foot while walking) add
 ``½ ‖W (J_f a + J̇_f v − a_des)‖²`` to the cost; a foot is a contact (wrench
 variables, "keeps still" rows) or a frame task, never both: contact switching
 (double ↔ single support) is the caller choosing the contact list per tick.
-Switching the hip (height) strategy off raises the torque (vertical force) task
-above the horizontal one, so the QP then sacrifices the commanded horizontal
-force instead of generating angular momentum (height change).
+With hip/height on but one of them off (``ankle,hip`` / ``ankle,height``), the
+switched-off task is raised above the horizontal one, so the QP sacrifices the
+commanded horizontal force instead of generating angular momentum (height
+change). The ankle-only variants (both off) keep the weights as they are: the
+paper's ankle variant only sets Δe_hhv of eq. (70) to zero (sec. 6.1), and the
+recovery law commands a CoM wrench the contacts can realise (control/balance_law.py;
+weights: :func:`ecmp_viz.wbc.problem.task_weights`).
 
 Modules: :mod:`~ecmp_viz.wbc.tasks` (contacts, frame tasks, command, gains),
 :mod:`~ecmp_viz.wbc.strategies` (the switches), :mod:`~ecmp_viz.wbc.problem`

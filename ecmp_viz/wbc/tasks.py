@@ -75,7 +75,8 @@ class WbcGains:
         w_base: base angular reference accelerations [s⁴/rad²].
         w_wrench: contact wrench regularisation.
         w_acc: acceleration regularisation.
-        strict_factor: multiplies w_torque / w_force_z when hip / height is off.
+        strict_factor: multiplies w_torque / w_force_z when hip / height is off and
+            the other one is on (not in the ankle-only variants).
         kp_joint, kd_joint: posture PD [1/s², 1/s].
         kp_base, kd_base: base orientation PD [1/s², 1/s].
         kd_contact: contact velocity damping [1/s].
