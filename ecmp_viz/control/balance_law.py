@@ -253,9 +253,7 @@ class RecoveryBalance:
             tau_law = tau_ff + assisting_torque(tau_imp, c.dcm - ref.dcm_desired)
         else:  # "feedforward": the ankle set at τ_ff (constant angular momentum, sec. 4.2.1)
             tau_law = tau_ff
-        cmd = law.step(
-            c.com, ref.b, ref.mass, c.dcm, ref.dcm_desired, ref.ecmp_desired, tau_law
-        )
+        cmd = law.step(c.com, ref.b, ref.mass, c.dcm, ref.dcm_desired, ref.ecmp_desired, tau_law)
         if cmd.fallback:
             self.fallbacks += 1
         e_cmd = cmd.e_cmd
