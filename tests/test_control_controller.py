@@ -87,3 +87,23 @@ def test_the_controller_rejects_a_config_its_contacts_refuse(standing):
     with pytest.raises(EcmpVizError):
         ctl.set_config(replace(cfg, mu=-1.0), contacts=True, new_law=False)
     assert ctl.config is cfg and ctl.contact_tasks is tasks
+
+
+def test_the_recovery_law_gets_the_wbc_switches_and_gains(standing):
+    # the realisation QP (balance_law.RecoveryBalance._realisable) weighs τ_c and e_z
+    # like the whole-body QP: the law must see the controller's switches and gains,
+    # also after a live change of the strategies (a new law)
+    from ecmp_viz.control.balance_law import RecoveryBalance
+    from ecmp_viz.wbc.qp import Strategies, WbcGains
+
+    robot, setup = standing
+    gains = WbcGains(w_torque=3.0)
+    ctl = Controller(robot, ControllerConfig(wbc_gains=gains), setup)
+    law = ctl.law
+    assert isinstance(law, RecoveryBalance)
+    assert law.wbc_gains is ctl.wbc.gains and law.wbc_gains.w_torque == 3.0
+    assert law.strategies == ctl.config.strategies
+    off = Strategies(hip=False, height=True)
+    ctl.set_config(replace(ctl.config, strategies=off), contacts=False, new_law=True)
+    assert isinstance(ctl.law, RecoveryBalance) and ctl.law is not law
+    assert ctl.law.strategies == off and ctl.law.wbc_gains is ctl.wbc.gains
