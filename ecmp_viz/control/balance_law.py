@@ -178,7 +178,7 @@ class RecoveryBalance:
         self.wbc_gains = wbc_gains or WbcGains()
         self._law: RecoveryLaw | None = None
         self._built: tuple[tuple[str, ...], list, list] | None = None
-        self._realiser: tuple[tuple[int, bool, bool], AnkleQp] | None = None
+        self._realiser: tuple[RecoveryLaw, tuple[bool, bool], AnkleQp] | None = None
         self.rebuilds = 0
         self.fallbacks = 0
         self.realisations = 0
@@ -205,8 +205,8 @@ class RecoveryBalance:
         scaled weights carry the same ratios), all as weighted residuals. A strategy that
         is off makes its residual ``STRICT`` times dearer.
         """
-        key = (id(law), hip, height)
-        if self._realiser is None or self._realiser[0] != key:
+        r = self._realiser  # holds the law itself: an id() of a freed law can be reused
+        if r is None or r[0] is not law or r[1] != (hip, height):
             w = self.wbc_gains
             q_fz = w.w_force_z * (1.0 if height else STRICT)
             q_tau = w.w_torque * (1.0 if hip else STRICT)
@@ -224,8 +224,8 @@ class RecoveryBalance:
                 equalities="residual",
                 snap_m=0.0,
             )
-            self._realiser = (key, qp)
-        return self._realiser[1]
+            r = self._realiser = (law, (hip, height), qp)
+        return r[2]
 
     def __call__(
         self,
