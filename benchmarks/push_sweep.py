@@ -3,6 +3,7 @@
     python benchmarks/push_sweep.py [--directions 24] [--variants ankle,ankle+step,ankle+hhv,all]
                                     [--workers N] [--resolution 0.5] [--out DIR]
                                     [--only 0,15,150]   (a subset of directions [deg])
+                                    [--criterion ours|paper]
 
 Walking in place (T_SS 0.7 s, T_DS 0.2 s, scenario ``walk-in-place``), a 0.1 s
 half-sine push at the pelvis 0.25 s into the swing of the second right-stance
@@ -14,10 +15,15 @@ impulse found by bisection to ``--resolution`` N·s, for the variants
     ankle+hhv    + hip and height variation (eq. 74)
     all          everything (the paper's proposed method)
 
-Recovered (:func:`ecmp_viz.sim.metrics.walk_outcome`): no fall, no foot slip
-(< 5 mm within a contact), walking resumed with the DCM error w.r.t. the
-replanned reference under 2 cm from the end of the second single support
-after the pushed one to the end of the run.
+Recovered, ``--criterion ours`` (default; :func:`ecmp_viz.sim.metrics.walk_outcome`):
+no fall, no foot slip (< 5 mm within a contact), walking resumed with the DCM
+error w.r.t. the replanned reference under 2 cm from the end of the second
+single support after the pushed one to the end of the run. ``--criterion paper``
+(:func:`ecmp_viz.sim.metrics.paper_outcome`): the push does not make the robot
+fall (the paper's "maximum recoverable push", sec. 6.1): no body but the feet
+touches the ground until ``PAPER_EXTRA_S`` after the end of our run and the DCM
+error stays under ``PAPER_FALL_DCM_M``; each such trial also reports our verdict
+on the same run (``recovered_ours``, from the record up to the end of our run).
 
 Speed: every run resumes from a snapshot taken 50 ms before the push (the
 unpushed prefix is computed once per variant and worker process) and stops
@@ -63,6 +69,11 @@ SNAPSHOT_LEAD_S = 0.05
 DCM_TOL_M = 0.02
 FAIL_DCM_M = 0.3
 MAX_IMPULSE_NS = 80.0
+#: --criterion paper: the run goes on this long after our end time [s] ...
+PAPER_EXTRA_S = 1.0
+#: ... and stops (a fall) only when a body touches the ground or |Δξ| exceeds this [m].
+PAPER_FALL_DCM_M = 0.5
+CRITERIA = ("ours", "paper")
 
 _CACHE: dict = {}  # per worker process: variant -> (simulation, snapshot)
 
@@ -98,9 +109,19 @@ def _sim_for(variant: str):  # noqa: ANN202
     return hit
 
 
-def trial(variant: str, direction_deg: float, impulse_Ns: float) -> dict:
+def _until(rec: dict, t_end_s: float) -> dict:
+    """The record's ticks up to ``t_end_s`` (per-tick arrays sliced, the rest kept)."""
+    n = len(rec["time_ns"])
+    k = int(np.searchsorted(rec["time_ns"] * 1e-9, t_end_s + 1e-9))
+    return {
+        key: (v[:k] if isinstance(v, np.ndarray) and v.ndim and len(v) == n else v)
+        for key, v in rec.items()
+    }
+
+
+def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str = "ours") -> dict:
     """One pushed run from the variant's snapshot; its outcome as a dict."""
-    from ecmp_viz.sim.metrics import walk_outcome
+    from ecmp_viz.sim.metrics import fall_time, paper_outcome, walk_outcome
     from ecmp_viz.sim.world import Push
 
     sim, snap = _sim_for(variant)
@@ -111,18 +132,36 @@ def trial(variant: str, direction_deg: float, impulse_Ns: float) -> dict:
     )
     sim.restore(snap)
 
+    paper = criterion == "paper"
+    fail_dcm = PAPER_FALL_DCM_M if paper else FAIL_DCM_M
+    t_end = tm["end_s"] + (PAPER_EXTRA_S if paper else 0.0)
+
     def stop(rec, k):  # noqa: ANN001, ANN202
         a = rec.a
         return bool(a["other_contacts"][k] > 0) or (
-            float(np.linalg.norm((a["dcm"][k] - a["dcm_desired"][k])[:2])) > FAIL_DCM_M
+            float(np.linalg.norm((a["dcm"][k] - a["dcm_desired"][k])[:2])) > fail_dcm
         )
 
-    rec = sim.run(tm["end_s"] - snap["time"], stop=stop)
+    full = sim.run(t_end - snap["time"], stop=stop)
+    rec = _until(full, tm["end_s"]) if paper else full
     out = walk_outcome(rec, tm["check_from_s"], dcm_tol_m=DCM_TOL_M)
     ran_to_end = rec["time_ns"][-1] * 1e-9 >= tm["end_s"] - 2e-3
+    ours = bool(out.recovered and ran_to_end and out.max_dcm_error_m <= FAIL_DCM_M)
+    extra: dict = {}
+    if paper:
+        t_fall = fall_time(full)
+        extra = {
+            "recovered_ours": ours,
+            "fell_at_s": None if t_fall is None else round(t_fall, 3),
+            "max_dcm_error_run_m": round(
+                float(np.max(np.linalg.norm((full["dcm"] - full["dcm_desired"])[:, :2], axis=1))),
+                4,
+            ),
+        }
     return {
         "impulse_Ns": round(float(impulse_Ns), 4),
-        "recovered": bool(out.recovered and ran_to_end),
+        "recovered": paper_outcome(full, t_end, PAPER_FALL_DCM_M) if paper else ours,
+        **extra,
         "fell": out.fell,
         "max_slip_m": round(out.max_slip_m, 5),
         "max_dcm_error_m": round(out.max_dcm_error_m, 4),
@@ -133,12 +172,12 @@ def trial(variant: str, direction_deg: float, impulse_Ns: float) -> dict:
 
 def bisect_cell(args: tuple) -> dict:
     """Max recovered impulse of one (variant, direction) by bracketing + bisection."""
-    variant, direction, resolution, guess = args
+    variant, direction, resolution, guess, criterion = args
     t0 = time.perf_counter()
     trials = []
 
     def ok(imp: float) -> bool:
-        r = trial(variant, direction, imp)
+        r = trial(variant, direction, imp, criterion)
         trials.append(r)
         return r["recovered"]
 
@@ -191,14 +230,18 @@ def sweep(
     resolution: float,
     guess: float = 18.0,
     only: list[float] | None = None,
+    criterion: str = "ours",
 ) -> dict:
     """Run the sweep; returns the JSON document. ``only``: just these directions [deg]
-    (a subset of the sweep, e.g. to check a change without the full 24 × 4 cells)."""
+    (a subset of the sweep, e.g. to check a change without the full 24 × 4 cells);
+    ``criterion``: "ours" or "paper" (module docstring)."""
     bad = [v for v in variants if v not in VARIANTS]
     if bad:
         raise SystemExit(f"--variants: unknown {bad}; valid: {', '.join(VARIANTS)}")
+    if criterion not in CRITERIA:
+        raise SystemExit(f"--criterion: {criterion!r} not in {', '.join(CRITERIA)}")
     dirs = [360.0 * i / directions for i in range(directions)] if only is None else list(only)
-    cells = [(v, d, resolution, guess) for v in variants for d in dirs]
+    cells = [(v, d, resolution, guess, criterion) for v in variants for d in dirs]
     t0 = time.perf_counter()
     if workers <= 1:
         results = [bisect_cell(c) for c in cells]
@@ -225,6 +268,12 @@ def sweep(
         "push_profile": "half_sine",
         "resolution_Ns": resolution,
         "dcm_tol_m": DCM_TOL_M,
+        "criterion": criterion,
+        **(
+            {"paper_extra_s": PAPER_EXTRA_S, "paper_fall_dcm_m": PAPER_FALL_DCM_M}
+            if criterion == "paper"
+            else {}
+        ),
         "workers": workers,
         "trials": sum(len(r["trials"]) for r in results),
         "wall_s": round(wall, 1),
@@ -320,6 +369,12 @@ def main(argv: list[str] | None = None) -> int:
         help="comma list of directions [deg] to run instead of the full sweep (a subset; "
         "the means then cover only these)",
     )
+    ap.add_argument(
+        "--criterion",
+        default="ours",
+        choices=CRITERIA,
+        help="ours: no fall, no slip > 5 mm, DCM error < 2 cm at the end; paper: no fall",
+    )
     args = ap.parse_args(argv)
     if args.directions < 1 or args.resolution <= 0 or args.workers < 1:
         raise SystemExit("--directions, --resolution and --workers must be positive")
@@ -333,7 +388,9 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"--only: not a comma list of finite numbers: {args.only!r}")
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     args.out.mkdir(parents=True, exist_ok=True)
-    doc = sweep(args.directions, variants, args.workers, args.resolution, args.guess, only)
+    doc = sweep(
+        args.directions, variants, args.workers, args.resolution, args.guess, only, args.criterion
+    )
     (args.out / "push_sweep.json").write_text(json.dumps(doc, indent=1))
     write_plot(doc, args.out / "push_sweep.png", args.out / "push_sweep.svg")
     for name, v in doc["variants"].items():

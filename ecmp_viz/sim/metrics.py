@@ -4,6 +4,8 @@ Recovered means: no robot body but the feet (and the grasping hand) touches
 anything, the soles slip < 5 mm (relative to their support: the floor, the
 wedge or the roller board) and tilt < 2°, and the horizontal DCM error is
 back under 1 cm within 3 s after the push ends (or by the end of the run).
+Simulation #1 has two criteria: ours (:func:`walk_outcome`, stricter) and the
+paper's (:func:`paper_outcome`: the push does not make the robot fall).
 """
 
 from __future__ import annotations
@@ -158,4 +160,30 @@ def walk_outcome(
         float(err[-1]),
         settle,
         int(np.sum(record["qp_status"] != 1)),
+    )
+
+
+def fall_time(record: dict) -> float | None:
+    """Time of the first tick where a robot body but the feet / hand touches the world
+    (None: never) [s]."""
+    hit = np.nonzero(record["other_contacts"] > 0)[0]
+    return None if hit.size == 0 else float(record["time_ns"][hit[0]] * 1e-9)
+
+
+def paper_outcome(record: dict, until_s: float, fall_dcm_m: float = 0.5) -> bool:
+    """The paper's Simulation #1 criterion (sec. 6.1: "the maximum recoverable push",
+    i.e. the largest push that does not make the robot fall): True when no robot body
+    but the feet touched anything up to ``until_s`` and the run got there.
+
+    A run whose horizontal DCM error exceeded ``fall_dcm_m`` (half the leg length:
+    no step or hip motion brings that back) counts as a fall even if it was stopped
+    before a body touched the ground. Foot slip and the DCM error at the end do not
+    matter here (they do in :func:`walk_outcome`).
+    """
+    t = record["time_ns"] * 1e-9
+    err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
+    return (
+        fall_time(record) is None
+        and float(t[-1]) >= until_s - 2e-3
+        and float(err.max()) <= fall_dcm_m
     )
