@@ -53,6 +53,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 VARIANTS = {"ankle": "ankle", "ankle+step": "ankle,step", "ankle+hhv": "hhv", "all": "all"}
+#: k_ξ,hhv per variant [1/s] (default: the scenario's walking value, 0.1, sec. 6). ankle+hhv
+#: has no step strategy, so no step corrects the DCM error: the paper's case "without the
+#: option of taking a step", where the hip/height strategies must return the DCM to the
+#: ankle set and k_hhv > 0 is required (sec. 7.2.1); it gets the paper's balancing value.
+K_HHV = {"ankle+hhv": 1.0}
 #: Colours of the variants in the plot (paper fig. 18 order).
 COLOURS = {
     "ankle": (31, 119, 180),
@@ -102,6 +107,8 @@ def _sim_for(variant: str):  # noqa: ANN202
     hit = _CACHE.get(variant)
     if hit is None:
         cfg = replace(scenario("walk-in-place"), strategies=Strategies.parse(VARIANTS[variant]))
+        if variant in K_HHV:
+            cfg = replace(cfg, k_hhv=K_HHV[variant])
         sim = WalkingSimulation(cfg)
         sim.run(timing(cfg)["snapshot_s"])
         hit = (sim, sim.snapshot())
@@ -249,6 +256,8 @@ def sweep(
         with mp.get_context("fork").Pool(workers, maxtasksperchild=None) as pool:
             results = list(pool.imap_unordered(bisect_cell, cells))
     wall = time.perf_counter() - t0
+    from ecmp_viz.sim.runner import scenario
+
     doc: dict = {"variants": {}, "settings": {}, "cells": []}
     for v in variants:
         rows = sorted((r for r in results if r["variant"] == v), key=lambda r: r["direction_deg"])
@@ -266,6 +275,7 @@ def sweep(
         **timing(),
         "push_duration_s": PUSH_DURATION_S,
         "push_profile": "half_sine",
+        "k_hhv": {v: K_HHV.get(v, scenario("walk-in-place").k_hhv) for v in variants},
         "resolution_Ns": resolution,
         "dcm_tol_m": DCM_TOL_M,
         "criterion": criterion,

@@ -152,13 +152,18 @@ SCENARIOS: dict[str, ScenarioConfig] = {
         3.0,
         hand_contact=True,
     ),
-    # Simulation #1's gait: walking in place, T_SS 0.7 s, T_DS 0.2 s, k_hhv 0.1 (walking)
+    # Simulation #1's gait: walking in place, T_SS 0.7 s, T_DS 0.2 s, k_hhv 0.1 (walking).
+    # Joint-limit rows in the QP (the paper's WBC respects kinematic constraints, app. C.4):
+    # the hip strategy leans the pelvis and, with the CoM height held, straightens the
+    # stance knee; without the rows it hits MuJoCo's 0° limit at ~0.6 rad of lean and the
+    # physics' torque about the CoM leaves the WBC's (README, Simulation #1)
     "walk-in-place": ScenarioConfig(
         "walk-in-place",
         duration_s=6.0,
         strategies=Strategies(step=True),
         k_hhv=0.1,
         walk=WalkConfig("in_place", n_steps=6),
+        wbc_gains=WbcGains(joint_limit_horizon_s=0.1),
     ),
     # exp. #3: walking forward (step 0.15 m, T_SS 0.9 s, T_DS 0.3 s), pushed from the front
     # with the paper's 100 N peak / 32.3 N·s during the swing of the right foot (footstep 3,
