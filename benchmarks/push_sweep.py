@@ -12,7 +12,7 @@ impulse found by bisection to ``--resolution`` N·s, for the variants
 
     ankle        the ankle strategy only (Δe_hhv = 0, no step adjustment)
     ankle+step   + the step strategy (eqs. 75–78)
-    ankle+hhv    + hip and height variation (eq. 74)
+    ankle+hhv    + hip and height variation (eq. 74), k_hhv = 1 (``K_HHV``: no step)
     all          everything (the paper's proposed method)
 
 Recovered, ``--criterion ours`` (default; :func:`ecmp_viz.sim.metrics.walk_outcome`):
