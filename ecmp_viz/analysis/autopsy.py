@@ -78,7 +78,7 @@ RESCUE_HORIZON_S = 0.2
 FrameAt = Callable[[float], "tuple[Frame, np.ndarray] | None"]
 
 
-def _tilt_deg(q_wxyz: np.ndarray, q0_wxyz: np.ndarray) -> np.ndarray:
+def base_tilt_deg(q_wxyz: np.ndarray, q0_wxyz: np.ndarray) -> np.ndarray:
     """Angle between each base z axis and the initial one [deg]."""
 
     def z_axis(q: np.ndarray) -> np.ndarray:
@@ -93,6 +93,24 @@ def _tilt_deg(q_wxyz: np.ndarray, q0_wxyz: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(c))
 
 
+def fall_rule_mask(
+    com_z: np.ndarray, com_z0: float, tilt_deg: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The module's fall rule per sample: (CoM low, trunk tipped over) masks.
+
+    The one definition of "fell" from the body's pose (the autopsy, the simulation's
+    outcome and the live session use it): the CoM below ``FALL_COM_FRAC`` of its
+    initial height, or the base tilted more than ``FALL_TILT_DEG`` from its initial
+    orientation with the CoM below ``FALL_TILT_COM_FRAC`` of its initial height.
+    """
+    z = np.asarray(com_z, float)
+    low = z < FALL_COM_FRAC * com_z0
+    if tilt_deg is None:
+        return low, np.zeros_like(low)
+    over = (np.asarray(tilt_deg, float) > FALL_TILT_DEG) & (z < FALL_TILT_COM_FRAC * com_z0)
+    return low, over
+
+
 def fall_time(
     t_s: np.ndarray, com_z: np.ndarray, base_quat_wxyz: np.ndarray | None = None
 ) -> tuple[float | None, str | None]:
@@ -103,14 +121,16 @@ def fall_time(
         return None, None
     first = t <= t[0] + INITIAL_S
     z0 = float(np.nanmedian(z[first]))
-    low = z < FALL_COM_FRAC * z0
-    hits = [(int(np.argmax(low)), "com_height")] if low.any() else []
+    tilt = None
     if base_quat_wxyz is not None and len(base_quat_wxyz) == len(t):
         q = np.asarray(base_quat_wxyz, float)
-        tilt = _tilt_deg(q, np.median(q[first], axis=0))
-        over = (tilt > FALL_TILT_DEG) & (z < FALL_TILT_COM_FRAC * z0)
-        if over.any():
-            hits.append((int(np.argmax(over)), "trunk_tilt"))
+        tilt = base_tilt_deg(q, np.median(q[first], axis=0))
+    low, over = fall_rule_mask(z, z0, tilt)
+    hits = [
+        (int(np.argmax(m)), why)
+        for m, why in ((low, "com_height"), (over, "trunk_tilt"))
+        if m.any()
+    ]
     if not hits:
         return None, None
     i, why = min(hits)

@@ -7,6 +7,7 @@ is valid up to its last complete chunk, 1000 ticks at most are lost) and prints
 one JSON line with the outcome::
 
     {"scenario": ..., "strategies": [...], "recovered": bool, "fell": bool,
+     "fall_time_s": x | null, "fall_rule": "body_contact" | "com_height" | "trunk_tilt" | null,
      "max_dcm_error_m": x, "final_dcm_error_m": x, "settle_time_s": x | null,
      "max_slip_m": x, "max_tilt_deg": x, "qp_failures": n, "qp_held": n,
      "push": {...} | null,
@@ -179,6 +180,8 @@ def summary(rec: dict, out, log: str, frames: int, wall_s: float, diverged=None)
         "strategies": ["ankle", *(k for k in ("hip", "height", "step") if s[k])],
         "recovered": bool(out is not None and out.recovered and diverged is None),
         "fell": None if out is None else out.fell,
+        "fall_time_s": None if out is None else out.fall_time_s,
+        "fall_rule": None if out is None else out.fall_rule,
         "max_dcm_error_m": None if out is None else round(out.max_dcm_error_m, 6),
         "final_dcm_error_m": None if out is None else round(out.final_dcm_error_m, 6),
         "settle_time_s": None if out is None else out.settle_time_s,

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.analysis.autopsy import base_tilt_deg, fall_rule_mask
 from ecmp_viz.control.balance_law import RecoveryBalance
 from ecmp_viz.control.state import Pose
 from ecmp_viz.errors import InvalidContactError
@@ -63,8 +64,6 @@ MAX_RECORD_S = 120.0
 #: After a push ends, its arrow stays in the snapshots this long [s of simulated time],
 #: so that a 0.1 s push is seen at any frame rate of the viewer.
 PUSH_SHOWN_AFTER_S = 0.5
-#: A CoM below this fraction of its initial height means the robot fell.
-FALL_COM_FRACTION = 0.6
 _PHASE_NAMES = {v: k for k, v in PHASE_CODES.items()}
 _SKIP = ("meta", "touched_bodies")
 
@@ -206,6 +205,8 @@ class LiveSession:
         )
         self.sim = Simulation(cfg)
         self._com0_z = float(self.sim.setup.com_desired[2])
+        q0 = self.sim.smap.to_pinocchio(self.sim.d)[0]
+        self._base0_wxyz = np.array([q0[6], q0[3], q0[4], q0[5]])  # pinocchio: x, y, z, w
         self._recording: list[dict] | None = None
         self._last: dict | None = None
         self._push_point: np.ndarray | None = None
@@ -357,7 +358,12 @@ class LiveSession:
         f_push = np.asarray(row["push_force"], float)
         push = self._shown_push(rec)
         com = np.asarray(row["com"], float)
-        fallen = bool(row["other_contacts"]) or com[2] < FALL_COM_FRACTION * self._com0_z
+        # the fall rule of the autopsy and the simulation's outcome (one definition)
+        base = np.array([q[6], q[3], q[4], q[5]])
+        low, over = fall_rule_mask(
+            com[2:3], self._com0_z, base_tilt_deg(base[None], self._base0_wxyz)
+        )
+        fallen = bool(row["other_contacts"]) or bool(low[0] or over[0])
         self.fallen = self.fallen or fallen
         touchdown = {}
         if rec is not None and "touchdown_xy" in row and np.any(row.get("step_phase", 0)):

@@ -1,7 +1,8 @@
 """Outcome of a simulated run: the issue's definition of "recovered".
 
-Recovered means: no robot body but the feet (and the grasping hand) touches
-anything, the soles slip < 5 mm (relative to their support: the floor, the
+Recovered means: the robot did not fall (:func:`fall`: no robot body but the feet
+and the grasping hand touches anything, and the CoM and trunk pass the log
+autopsy's fall rule), the soles slip < 5 mm (relative to their support: the floor, the
 wedge or the roller board) and tilt < 2°, and the horizontal DCM error is
 back under 1 cm within 3 s after the push ends (or by the end of the run).
 """
@@ -12,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ecmp_viz.analysis.autopsy import fall_time
+
 
 @dataclass(frozen=True)
 class Outcome:
@@ -19,7 +22,7 @@ class Outcome:
 
     Attributes:
         recovered: all criteria below hold.
-        fell: a body other than the end effectors touched the world.
+        fell: the robot fell (:func:`fall`).
         max_slip_m: largest horizontal sole displacement from its start, relative to
             what the sole stands on (the roller board's frame, else the world) [m].
         max_tilt_rad: largest sole tilt from its start [rad].
@@ -28,6 +31,11 @@ class Outcome:
         settle_time_s: time after the push end when the DCM error stayed < 1 cm
             (None if never) [s].
         qp_failures: ticks where the whole-body QP did not solve.
+        fall_time_s: when the robot fell (None: it did not) [s].
+        fall_rule: what made it a fall: ``body_contact`` (a body other than the end
+            effectors touched the world) or the autopsy's pose rule
+            (:func:`ecmp_viz.analysis.autopsy.fall_rule_mask`: ``com_height``,
+            ``trunk_tilt``); the earliest of them.
     """
 
     recovered: bool
@@ -38,6 +46,25 @@ class Outcome:
     final_dcm_error_m: float
     settle_time_s: float | None
     qp_failures: int
+    fall_time_s: float | None = None
+    fall_rule: str | None = None
+
+
+def fall(record: dict) -> tuple[float | None, str | None]:
+    """(fall time [s], rule) of a run: the first body contact or the pose rule's fall.
+
+    One definition with the log autopsy (:func:`ecmp_viz.analysis.autopsy.fall_time`),
+    plus the contact test only a simulation can make.
+    """
+    t = record["time_ns"] * 1e-9
+    hits: list[tuple[float, str]] = []
+    touched = np.nonzero(np.asarray(record["other_contacts"]) > 0)[0]
+    if touched.size:
+        hits.append((float(t[touched[0]]), "body_contact"))
+    t_pose, rule = fall_time(t, record["com"][:, 2], record.get("base_quat_wxyz"))
+    if t_pose is not None and rule is not None:
+        hits.append((t_pose, rule))
+    return min(hits) if hits else (None, None)
 
 
 def _settle_time(t: np.ndarray, err: np.ndarray, tol_m: float, t_end_push: float) -> float | None:
@@ -65,7 +92,8 @@ def outcome(
         p = record.get(f"{s}_rel", record[f"{s}_pos"])  # relative to what the foot stands on
         slip = max(slip, float(np.max(np.linalg.norm(p[:, :2] - p[0, :2], axis=1))))
     tilt = max(float(np.max(record[f"{s}_tilt"])) for s in ("left_sole", "right_sole"))
-    fell = bool(np.any(record["other_contacts"] > 0))
+    t_fall, fall_rule = fall(record)
+    fell = t_fall is not None
     push = record["meta"].get("push")
     t_end_push = (push["start_s"] + push["duration_s"]) if push else 0.0
     settle = _settle_time(t, err, dcm_tol_m, t_end_push)
@@ -85,6 +113,8 @@ def outcome(
         float(err[-1]),
         settle,
         int(np.sum(record["qp_status"] != 1)),
+        t_fall,
+        fall_rule,
     )
 
 
@@ -136,7 +166,8 @@ def walk_outcome(
     """
     t = record["time_ns"] * 1e-9
     err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
-    fell = bool(np.any(record["other_contacts"] > 0))
+    t_fall, fall_rule = fall(record)
+    fell = t_fall is not None
     slip = _contact_slip(record, settle_after_touchdown_s)
     tilt = 0.0
     for col, s in enumerate(("left_sole", "right_sole")):
@@ -158,4 +189,6 @@ def walk_outcome(
         float(err[-1]),
         settle,
         int(np.sum(record["qp_status"] != 1)),
+        t_fall,
+        fall_rule,
     )
