@@ -176,6 +176,11 @@ class _Tables:
     b: FloatArray  # (n,)
     dz: FloatArray  # (n,)
     duration: FloatArray  # (n,)
+    s0: NDArray[np.intp]  # (n,) start waypoint of each segment
+    s1: NDArray[np.intp]  # (n,) end waypoint of each segment
+    #: the last scalar time's coefficient row (t, row): a tick asks for the same t on
+    #: the nominal and the adjusted plan (which share these tables) several times
+    last_row: list = field(default_factory=lambda: [None, None])
 
 
 def _build_tables(plan: DcmPlan) -> _Tables:
@@ -201,9 +206,11 @@ def _build_tables(plan: DcmPlan) -> _Tables:
         T, bj = durations[j], b[j]
         slope = (v1[j] - v0[j]) / T
         nxt = v0[j] + bj * slope + (nxt - v1[j] - bj * slope) * math.exp(-T / bj)
-    for a in (t_bounds, c_end, v0, v1, b, dz, durations):
+    s0 = np.array([s.start_waypoint for s in plan.segments], dtype=np.intp)
+    s1 = np.array([s.end_waypoint for s in plan.segments], dtype=np.intp)
+    for a in (t_bounds, c_end, v0, v1, b, dz, durations, s0, s1):
         a.setflags(write=False)
-    return _Tables(t_bounds, c_end, v0, v1, b, dz, durations)
+    return _Tables(t_bounds, c_end, v0, v1, b, dz, durations, s0, s1)
 
 
 @dataclass(frozen=True)
@@ -225,6 +232,16 @@ class DcmReference:
         object.__setattr__(self, "_w_aug", w)
 
     @classmethod
+    def _trusted(cls, plan: DcmPlan, tables: _Tables, w_aug: FloatArray) -> DcmReference:
+        """A reference from validated parts (``w_aug`` = [waypoints; ξ_k; ẑ] of ``plan``)."""
+        ref = object.__new__(cls)
+        w_aug.setflags(write=False)
+        object.__setattr__(ref, "plan", plan)
+        object.__setattr__(ref, "_tables", tables)
+        object.__setattr__(ref, "_w_aug", w_aug)
+        return ref
+
+    @classmethod
     def from_plan(cls, plan: DcmPlan) -> DcmReference:
         """Compute the coefficient tables of ``plan`` (O(segments · k))."""
         return cls(plan, _build_tables(plan))
@@ -242,7 +259,15 @@ class DcmReference:
         p = _frozen(position_m, (3,), "position_m")
         wp = np.array(self.plan.waypoints_m)
         wp[index] = p
-        return DcmReference(replace(self.plan, waypoints_m=wp), self._tables)
+        wp.setflags(write=False)
+        # the plan with one finite waypoint moved: the other fields were validated when
+        # this plan was made (``replace`` would check every segment again, every tick)
+        plan = object.__new__(DcmPlan)
+        plan.__dict__.update(self.plan.__dict__)
+        object.__setattr__(plan, "waypoints_m", wp)
+        w = np.array(self._w_aug)
+        w[index] = p
+        return DcmReference._trusted(plan, self._tables, w)
 
     def with_waypoints(
         self, waypoints_m: ArrayLike, final_dcm_m: ArrayLike | None = None
@@ -285,7 +310,23 @@ class DcmReference:
 
     # -- coefficient rows (eq. 19) -----------------------------------------
     def coefficients_augmented(self, t_s: ArrayLike) -> FloatArray:
-        """Rows (…, k+2) over [e_1..e_k, ξ_k, ẑ]; ξ^d = row @ [W; ξ_k; ẑ]."""
+        """Rows (…, k+2) over [e_1..e_k, ξ_k, ẑ]; ξ^d = row @ [W; ξ_k; ẑ].
+
+        A scalar float time's row is cached on the (shared, timing-only) tables and
+        returned read-only: the same numbers as computing it again.
+        """
+        tb = self._tables
+        if type(t_s) is float:
+            last = tb.last_row
+            if last[0] == t_s:
+                return last[1]  # type: ignore[no-any-return]
+            row = self._coefficients_augmented(t_s)
+            row.setflags(write=False)
+            last[0], last[1] = t_s, row
+            return row
+        return self._coefficients_augmented(t_s)
+
+    def _coefficients_augmented(self, t_s: ArrayLike) -> FloatArray:
         tb = self._tables
         j, tau = self._local(t_s)
         b = tb.b[j][..., None]
@@ -314,8 +355,7 @@ class DcmReference:
         j, tau = self._local(t_s)
         frac = (tau / tb.duration[j])[..., None]
         wp = self.plan.waypoints_m
-        s0 = np.array([s.start_waypoint for s in self.plan.segments])[j]
-        s1 = np.array([s.end_waypoint for s in self.plan.segments])[j]
+        s0, s1 = tb.s0[j], tb.s1[j]
         return wp[s0] + frac * (wp[s1] - wp[s0])
 
     def b_s(self, t_s: ArrayLike) -> FloatArray:

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from ecmp_viz.errors import EcmpVizError
 
 FloatArray = NDArray[np.float64]
+_max, _min = np.maximum.reduce, np.minimum.reduce
 
 
 class SwingError(EcmpVizError, ValueError):
@@ -182,20 +183,26 @@ class SwingTrajectory:
         zero, one = np.zeros_like(tau), np.ones_like(tau)
         pw1 = np.stack([zero, one, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])  # d/dτ
         pw2 = np.stack([zero, zero, 2 * one, 6 * tau, 12 * tau**2, 20 * tau**3])  # d²/dτ²
+        # d(rate)/d(target) at each sample, the same for both axes
+        rates = []
+        for pw, lim in ((pw1, max_speed_mps), (pw2, max_acc_mps2)):
+            g = c_unit @ pw
+            ok = np.abs(g) > 1e-12
+            rates.append((pw, lim, g[ok], ok))
         box = np.empty((2, 2))
         for ax in range(2):
             lo, hi = -np.inf, np.inf
-            for pw, lim in ((pw1, max_speed_mps), (pw2, max_acc_mps2)):
-                g = c_unit @ pw  # d(rate)/d(target) at each sample
-                f = c_free[:, ax] @ pw  # the rate with target 0
-                ok = np.abs(g) > 1e-12
-                b1 = (-lim - f[ok]) / g[ok]
-                b2 = (lim - f[ok]) / g[ok]
-                lo = max(lo, float(np.max(np.minimum(b1, b2))))
-                hi = min(hi, float(np.min(np.maximum(b1, b2))))
+            c_ax = c_free[:, ax]
+            for pw, lim, g_ok, ok in rates:
+                f_ok = (c_ax @ pw)[ok]  # the rate with target 0
+                b1 = (-lim - f_ok) / g_ok
+                b2 = (lim - f_ok) / g_ok
+                # np.max / np.min without their Python wrappers (the same reductions)
+                lo = max(lo, float(_max(np.minimum(b1, b2))))
+                hi = min(hi, float(_min(np.maximum(b1, b2))))
             if lo > hi:
                 g = c_unit @ pw2
-                f = c_free[:, ax] @ pw2
+                f = c_ax @ pw2
                 lo = hi = float(-(g @ f) / (g @ g))
             box[ax] = (lo, hi)
         return box
