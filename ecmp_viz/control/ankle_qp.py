@@ -46,6 +46,7 @@ from ecmp_viz.geometry.contacts import Contact, SurfaceContact
 
 #: ``np.add.reduce`` without the ``ndarray.sum`` wrapper (finite tests of the hot path).
 _add = np.add.reduce
+_max = np.maximum.reduce
 
 FloatArray = NDArray[np.float64]
 Status = Literal["solved", "inaccurate", "failed"]
@@ -381,6 +382,12 @@ class AnkleQp:
             cols_c += (fy, fz, fx, fz, fx, fy)
         self._tau_rows_c = np.array(rows_c, dtype=np.intp)
         self._tau_cols_c = np.array(cols_c, dtype=np.intp)
+        self._rhs = self._hard.bu[m:]
+        # what the last fill wrote (blocks that did not change are not rewritten)
+        self._filled = False
+        self._last_m: tuple[float, float, float, float] | None = None
+        self._last_rows: tuple[float, ...] | None = None
+        self._h_version = 0  # bumped when the Hessian block changes
         self.solves = 0
         self.failures = 0
         self.residual_solves = 0
@@ -389,13 +396,19 @@ class AnkleQp:
     # -- build: this tick's data, in place ----------------------------------
     def _fill_common(self, p: _Inputs) -> tuple[FloatArray, FloatArray]:
         """Write the tick's cost and τ_c rows into the hard layout (which holds the shared
-        data: ``H = Hu``, ``f = fu``, ``A[m:] = [Z; G_τ]``, bounds ``[m:] = rhs``)."""
+        data: ``H = Hu``, ``f = fu``, ``A[m:] = [Z; G_τ]``, bounds ``[m:] = rhs``).
+
+        Scalar arithmetic for the 2-vectors (the same IEEE operations as the numpy
+        expressions in the comments); blocks equal to the last fill's are not rewritten
+        (the boundary solve of a tick repeats the CoM, e_z and τ_c of the ankle solve).
+        """
         w = self.weights
         com = p.com
+        c0, c1, c2 = com.tolist()
         # cost(u) = Q1 ‖e_nom − x + S u‖² + Q4 (d·(e_d − x + S u))² + Q_r ‖u‖²
         e = w.ecmp
-        c_xy = com[:2]
-        g = e * (p.e_nom - c_xy)
+        n0, n1 = p.e_nom.tolist()
+        g0, g1 = e * (n0 - c0), e * (n1 - c1)  # g = Q1 (e_nom − x_xy)
         d = p.d
         if d is not None:
             o = w.orthogonal
@@ -403,33 +416,41 @@ class AnkleQp:
             # M = Q1 I + Q4 d dᵀ, entry by entry as ``M += Q4 np.outer(d, d)``
             m00, m01 = e + o * (d0 * d0), 0.0 + o * (d0 * d1)
             m10, m11 = 0.0 + o * (d1 * d0), e + o * (d1 * d1)
-            g = g + (o * float(d @ (p.e_des - c_xy))) * d
+            s_ = o * float(d @ (p.e_des - com[:2]))  # g += (Q4 d·(e^d − x_xy)) d
+            g0, g1 = g0 + s_ * d0, g1 + s_ * d1
+            key = (m00, m01, m10, m11)
         else:
             m00, m01, m10, m11 = e, 0.0, 0.0, e
+            key = None
         # S is a column selection: Sᵀ M S only touches the (f_x, f_y) entries (2 M, + 2 Q_r
         # on the diagonal)
-        r2 = self._reg2
-        h00, h01, h10, h11 = 2.0 * m00, 2.0 * m01, 2.0 * m10, 2.0 * m11
-        self._Hu_flat[self._blk_flat] = np.array((h00 + r2, h00, h01, h10, h11 + r2, h11))[
-            self._blk_sel
-        ]
-        g0, g1 = g.tolist()
+        if key != self._last_m or not self._filled:
+            r2 = self._reg2
+            h00, h01, h10, h11 = 2.0 * m00, 2.0 * m01, 2.0 * m10, 2.0 * m11
+            self._Hu_flat[self._blk_flat] = np.array((h00 + r2, h00, h01, h10, h11 + r2, h11))[
+                self._blk_sel
+            ]
+            self._last_m = key
+            self._h_version += 1
         pc = self._pc
         self._fu[self._fxy] = [2.0 * g0] * pc + [2.0 * g1] * pc
         # τ_c rows: Σ −[x − x_i]× u_f + u_τ = k τ_c_cmd; entries ±(x − x_i)
-        c0, c1, c2 = com.tolist()
-        vals: list[float] = []
-        for x0, x1, x2 in self._positions_list:
-            r0, r1, r2_ = c0 - x0, c1 - x1, c2 - x2
-            vals += (r2_, -r1, -r2_, r0, r1, -r0)
-        self._Ceq[self._tau_rows_c, self._tau_cols_c] = vals
         k = p.k
         t0, t1, t2 = p.tau_c_cmd.tolist()
-        rhs = [c2 - p.e_z_cmd, k * t0, k * t1, k * t2]
-        m = self.m
-        self._hard.bu[m:] = rhs
-        self._hard.bl[m:] = rhs
-        return self._fu, self._hard.bu[m:]
+        rows_key = (c0, c1, c2, p.e_z_cmd, k, t0, t1, t2)
+        if rows_key != self._last_rows or not self._filled:
+            vals: list[float] = []
+            for x0, x1, x2 in self._positions_list:
+                r0, r1, r2_ = c0 - x0, c1 - x1, c2 - x2
+                vals += (r2_, -r1, -r2_, r0, r1, -r0)
+            self._Ceq[self._tau_rows_c, self._tau_cols_c] = vals
+            rhs = [c2 - p.e_z_cmd, k * t0, k * t1, k * t2]
+            m = self.m
+            self._hard.bu[m:] = rhs
+            self._hard.bl[m:] = rhs
+            self._last_rows = rows_key
+            self._filled = True
+        return self._fu, self._rhs
 
     def _solve_layout(
         self, lay: _Layout, soft: bool, fu: FloatArray, rhs: FloatArray, p: _Inputs
@@ -447,7 +468,8 @@ class AnkleQp:
             lay.bu[m + 4 :] = p.com[:2] - p.e_nom
             lay.bl[m + 4 :] = lay.bu[m + 4 :]
         elif soft:
-            lay.H[:n, :n] = self._Hu
+            if lay.h_version != self._h_version:
+                lay.H[:n, :n] = self._Hu
             lay.f[:n] = fu
             lay.A[m:, :n] = self._Ceq
             lay.bu[m:] = rhs
@@ -463,8 +485,11 @@ class AnkleQp:
                     return None, flag, 0
             elif lay is self._check:  # its H and f are constant: only A and the bounds move
                 lay.model.update(A=lay.A, bupper=lay.bu, blower=lay.bl)
+            elif lay.h_version == self._h_version:  # H as at this layout's last update
+                lay.model.update(f=lay.f, A=lay.A, bupper=lay.bu, blower=lay.bl)
             else:
                 lay.model.update(H=lay.H, f=lay.f, A=lay.A, bupper=lay.bu, blower=lay.bl)
+            lay.h_version = self._h_version
             y, _fval, exitflag, info = lay.model.solve()
         except Exception:  # noqa: BLE001 - a numerical failure must not crash the loop
             lay.model = None
@@ -548,8 +573,10 @@ class AnkleQp:
             u, _flag, it2 = self._solve_layout(self._soft, True, fu, rhs, p)
             iters += it2
         snapped = False
+        e_xy = None
         if u is not None and mode == "hard" and self.snap_m > 0.0:
-            gap = p.e_nom - (p.com[:2] - self.S.dot(u))
+            e_xy = p.com[:2] - self.S.dot(u)  # e_ankle (eq. 65), also the result's
+            gap = p.e_nom - e_xy
             if 0.0 < float(np.hypot(gap[0], gap[1])) <= self.snap_m:
                 self.nominal_checks += 1
                 u_nom, _flag, it3 = self._solve_layout(self._check, False, fu, rhs, p)
@@ -561,7 +588,7 @@ class AnkleQp:
         if u is None:
             self.failures += 1
             return _failed(self.n, dt, iters)
-        return self._result(u, p, dt, iters, "daqp", mode, snapped)
+        return self._result(u, p, dt, iters, "daqp", mode, snapped, e_xy)
 
     def _result(
         self,
@@ -572,15 +599,21 @@ class AnkleQp:
         solver: str,
         mode: str,
         nominal: bool = False,
+        e_xy: FloatArray | None = None,
     ) -> AnkleQpResult:
         """Residuals of a scaled solution u = k w (uses the current τ_c rows); ``nominal``:
-        u is the nominal check's, e_ankle is e_nom itself (``nominal_feasible``)."""
+        u is the nominal check's, e_ankle is e_nom itself (``nominal_feasible``);
+        ``e_xy``: x_xy − S u when the caller has it already."""
         wrench = u / p.k
-        e = p.e_nom.copy() if nominal else p.com[:2] - self.S.dot(u)  # .dot: gemv of @
+        if nominal:
+            e = p.e_nom.copy()
+        else:
+            e = p.com[:2] - self.S.dot(u) if e_xy is None else e_xy  # .dot: gemv of @
         ceq = self._Ceq.dot(u)
         e_z = p.com[2] - ceq[0]
         tau = ceq[1:] / p.k
-        viol = max(0.0, float((self.A_ineq.dot(wrench) - self.b_ineq).max()))
+        # ndarray.max without its Python wrapper (the same reduction)
+        viol = max(0.0, float(_max(self.A_ineq.dot(wrench) - self.b_ineq)))
         status: Status = "solved" if viol <= self.violation_tol else "inaccurate"
         return AnkleQpResult(
             e_ankle_xy=e,
@@ -609,6 +642,7 @@ class _Layout:
     sense: NDArray[np.int32]
     model: daqp.Model | None = None
     k: float = math.nan  # the k of the contact rows' bounds in ``bu``
+    h_version: int = -1  # the AnkleQp Hessian version the model was last given
 
 
 def _failed(n: int, dt: float, iters: int) -> AnkleQpResult:

@@ -79,6 +79,7 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
+_max, _min = np.maximum.reduce, np.minimum.reduce
 
 
 @dataclass(frozen=True)
@@ -307,11 +308,12 @@ class WholeBodyController:
             offs += d
         # residuals: rows (equalities: |Ax − b|; inequalities: the violation), stationarity
         Ax = used.A.dot(x)
-        primal = max(0.0, float((Ax - used.bu).max()), float((used.bl - Ax).max()))
+        # np.maximum.reduce: ndarray.max without its Python wrapper (the same reduction)
+        primal = max(0.0, float(_max(Ax - used.bu)), float(_max(used.bl - Ax)))
         g = used.H.dot(x)
         g += used.f
         g += used.A.T.dot(info["lam"])
-        dual = max(float(g.max()), -float(g.min()))
+        dual = max(float(_max(g)), -float(_min(g)))
         res = WbcResult(
             tau=np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max),  # = np.clip
             a=a,
