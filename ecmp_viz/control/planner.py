@@ -353,7 +353,8 @@ class DcmReference:
         """Desired eCMP e^d(t) (…, 3) [m], linear on each segment."""
         tb = self._tables
         j, tau = self._local(t_s)
-        frac = (tau / tb.duration[j])[..., None]
+        # a scalar time: a numpy scalar fraction (the same division; no 1-element array)
+        frac = tau / tb.duration[j] if j.ndim == 0 else (tau / tb.duration[j])[..., None]
         wp = self.plan.waypoints_m
         s0, s1 = tb.s0[j], tb.s1[j]
         return wp[s0] + frac * (wp[s1] - wp[s0])

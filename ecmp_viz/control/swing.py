@@ -47,11 +47,32 @@ def quintic_coefficients(
 
     Closed form of the 3×3 end-condition system (standard minimum-jerk boundary
     solution); ``tests/test_sim_walk_swing.py`` checks it against a linear solve.
+    Evaluated per coordinate in Python floats (:func:`_quintic_1d`: the same IEEE
+    operations, in the same order, as the vectorised expression; ~10x cheaper for d ≤ 3).
     """
     if not (math.isfinite(T) and T > 0.0):
         raise SwingError(f"quintic: duration must be > 0, got {T!r}")
-    p0, v0, a0 = (np.atleast_1d(np.asarray(x, float)) for x in (p0, v0, a0))
-    p1, v1, a1 = (np.atleast_1d(np.asarray(x, float)) for x in (p1, v1, a1))
+    cols = [_floats(x) for x in (p0, v0, a0, p1, v1, a1)]
+    n = max(len(c) for c in cols)
+    cols = [c * n if len(c) == 1 else c for c in cols]  # broadcast a scalar
+    T = float(T)
+    per = [_quintic_1d(*vals, T) for vals in zip(*cols, strict=True)]
+    return np.array(per, dtype=float).T.copy()
+
+
+def _floats(x: ArrayLike) -> list[float]:
+    """``x`` as a flat list of floats (a scalar: one)."""
+    if type(x) is float:
+        return [x]
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64:
+        return x.tolist()  # type: ignore[no-any-return]
+    return np.atleast_1d(np.asarray(x, float)).tolist()  # type: ignore[no-any-return]
+
+
+def _quintic_1d(
+    p0: float, v0: float, a0: float, p1: float, v1: float, a1: float, T: float
+) -> tuple[float, float, float, float, float, float]:
+    """One coordinate of :func:`quintic_coefficients`."""
     c0, c1, c2 = p0, v0, 0.5 * a0
     h = p1 - (c0 + c1 * T + c2 * T * T)
     dv = v1 - (c1 + 2.0 * c2 * T)
@@ -59,7 +80,7 @@ def quintic_coefficients(
     c3 = (10.0 * h - 4.0 * dv * T + 0.5 * da * T * T) / T**3
     c4 = (-15.0 * h + 7.0 * dv * T - da * T * T) / T**4
     c5 = (6.0 * h - 3.0 * dv * T + 0.5 * da * T * T) / T**5
-    return np.array([c0, c1, c2, c3, c4, c5])
+    return c0, c1, c2, c3, c4, c5
 
 
 def _poly(c: FloatArray, tau: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -131,7 +152,22 @@ class SwingTrajectory:
         )
 
     def sample(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(p, ṗ, p̈) of the sole reference at ``t_s`` (held at the ends) [m, m/s, m/s²]."""
+        """(p, ṗ, p̈) of the sole reference at ``t_s`` (held at the ends) [m, m/s, m/s²].
+
+        The arrays are read-only; the last float time's sample is kept (a tick asks
+        for it up to three times: step adjustment, gait output, swing task).
+        """
+        last = self.__dict__.get("_last_sample")
+        if last is not None and last[0] == t_s and type(t_s) is float:
+            return last[1]  # type: ignore[no-any-return]
+        out = self._sample(t_s)
+        for a in out:
+            a.setflags(write=False)
+        if type(t_s) is float:
+            object.__setattr__(self, "_last_sample", (t_s, out))
+        return out
+
+    def _sample(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         t = min(max(float(t_s), self.t0_s), self.t1_s)
         pxy, vxy, axy = _poly(self.coef_xy, min(t, self.t_xy_end_s) - self.ta_s)
         if t >= self.t_xy_end_s:
