@@ -25,6 +25,15 @@ def gravity_vector() -> np.ndarray:
     return np.array([0.0, 0.0, -GRAVITY_MPS2])
 
 
+def norm(x: ArrayLike) -> float:
+    """‖x‖ of a vector: ``float(np.linalg.norm(x))`` bit for bit (its arithmetic, √(x·x)),
+    without its Python overhead (a few µs per call on the control tick)."""
+    a = x if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, float)
+    if a.ndim != 1:
+        a = a.ravel()
+    return math.sqrt(float(a.dot(a)))
+
+
 def skew(r: np.ndarray) -> np.ndarray:
     """[r]×, shape (3, 3), with [r]× v = r × v."""
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])

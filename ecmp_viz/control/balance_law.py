@@ -43,6 +43,7 @@ from ecmp_viz.control.ankle_qp import AnkleQp, AnkleQpWeights, orthogonal_direct
 from ecmp_viz.control.recovery import RecoveryError, RecoveryGains, RecoveryLaw
 from ecmp_viz.control.state import BalanceOutput, Estimate, Reference
 from ecmp_viz.geometry.contacts import Contact
+from ecmp_viz.spatial import norm
 from ecmp_viz.wbc.balance import base_torque_command, com_force_command
 from ecmp_viz.wbc.strategies import Strategies
 from ecmp_viz.wbc.tasks import WbcGains
@@ -259,8 +260,8 @@ class RecoveryBalance:
         e_cmd = cmd.e_cmd
         f = cmd.force_cmd_n  # = com_force_command(x, e_cmd, m, b), eq. (94), computed by the law
         if g.realise and (
-            cmd.phase == "hip_height" or cmd.fallback or not np.array_equal(tau_law, tau_c)
-        ):
+            cmd.phase == "hip_height" or cmd.fallback or tau_law.tolist() != tau_c.tolist()
+        ):  # list comparison: np.array_equal (NaN ≠ NaN), without its overhead
             hip, height = self.strategies.hip, self.strategies.height
             target = tau_c
             if not hip and cmd.phase == "hip_height":
@@ -275,8 +276,8 @@ class RecoveryBalance:
                     f = com_force_command(c.com, e_cmd, ref.mass, ref.b)
         boundary = None
         a = boundary_direction_xy
-        if a is not None and float(np.linalg.norm(a)) > 1e-9:
-            a = np.asarray(a, float) / float(np.linalg.norm(a))
+        if a is not None and norm(a) > 1e-9:
+            a = np.asarray(a, float) / norm(a)
             e_d = np.asarray(ref.ecmp_desired, float)[:2]
             res_b = law.ankle_qp.solve(
                 c.com,

@@ -216,8 +216,11 @@ def commanded_ecmp_xy(
     e_ankle_xy: ArrayLike,
     b_s: float,
     gains: RecoveryGains,
+    e_nom_xy: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, Phase, dict[str, float]]:
     """The case distinction of eq. (74) given e_ankle. Implements eqs. (69), (73), (74).
+
+    ``e_nom_xy``: eq. (63) of these arguments when the caller has it (else computed).
 
     Returns:
         (e_cmd_xy, Δe_hhv applied, phase, {"nom", "ankle", "hhv", "cmd"} V̇).
@@ -225,7 +228,7 @@ def commanded_ecmp_xy(
     e_d = np.asarray(e_desired_xy, float)
     d = np.asarray(delta_dcm_xy, float)
     e_ankle = np.asarray(e_ankle_xy, float)
-    e_nom = nominal_ecmp_xy(e_d, d, b_s, gains.k_nom_per_s)
+    e_nom = nominal_ecmp_xy(e_d, d, b_s, gains.k_nom_per_s) if e_nom_xy is None else e_nom_xy
     de_ankle = e_ankle - e_d
     v_nom = lyapunov_rate_of_gain(d, gains.k_nom_per_s)
     v_ankle = lyapunov_rate(d, de_ankle, b_s)
@@ -346,7 +349,9 @@ class RecoveryLaw:
             e_ankle = clip_into_polygon(e_nom_xy, pg, e_d[:2])
         else:
             e_ankle = res.e_ankle_xy
-        e_cmd_xy, de_hhv, phase, rates = commanded_ecmp_xy(e_d[:2], dxi[:2], e_ankle, b_s, g)
+        e_cmd_xy, de_hhv, phase, rates = commanded_ecmp_xy(
+            e_d[:2], dxi[:2], e_ankle, b_s, g, e_nom_xy
+        )
         e_cmd = np.array([e_cmd_xy[0], e_cmd_xy[1], e_z_cmd])
         return RecoveryCommand(
             e_nom=np.array([e_nom_xy[0], e_nom_xy[1], e_z_nom]),

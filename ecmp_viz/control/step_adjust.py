@@ -13,6 +13,7 @@ down sliding (issue 5); optionally within the leg's reach (:meth:`reach_disc`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -21,8 +22,9 @@ import numpy as np
 from ecmp_viz.control.gait import GaitPhase, WalkConfig, other
 from ecmp_viz.control.planner import DcmReference
 from ecmp_viz.control.state import BalanceOutput, Estimate
-from ecmp_viz.control.step import StepAdjustment, adjust_step, with_touchdown
+from ecmp_viz.control.step import StepAdjustment, StepLimits, adjust_step, with_touchdown
 from ecmp_viz.model.toro import ANKLE_HEIGHT, SHANK, SOLE_OFFSET_X, THIGH
+from ecmp_viz.spatial import norm
 from ecmp_viz.wbc.qp import WholeBodyController
 
 if TYPE_CHECKING:
@@ -37,6 +39,17 @@ STEP_DEADBAND_M = 1e-3
 REACH_MAX_TRAVEL_M = 0.3
 #: Smallest reach radius (the hip already too high for the leg) [m].
 REACH_MIN_RADIUS_M = 0.05
+
+
+def _with_speed(lim: StepLimits, v: float) -> StepLimits:
+    """``replace(lim, max_swing_speed_mps=v)`` for a finite v ≥ 0 (every single-support
+    tick: without re-running the validation of the other, validated, fields)."""
+    if not (math.isfinite(v) and v >= 0.0):
+        return replace(lim, max_swing_speed_mps=v)  # raises StepError
+    out = object.__new__(StepLimits)
+    out.__dict__.update(lim.__dict__)
+    object.__setattr__(out, "max_swing_speed_mps", float(v))
+    return out
 
 
 class StepAdjuster:
@@ -65,12 +78,12 @@ class StepAdjuster:
             return np.zeros(2)
         e_b = last.e_ankle_boundary_xy
         a = direction
-        if e_b is None or a is None or dxi is None or float(np.linalg.norm(a)) < 1e-9:
+        if e_b is None or a is None or dxi is None or norm(a) < 1e-9:
             e = last.e_ankle_xy
             return np.asarray(e, float) - ecmp_desired[:2]
-        a = np.asarray(a, float) / float(np.linalg.norm(a))
+        a = np.asarray(a, float) / norm(a)
         reach = max(float((np.asarray(e_b, float) - ecmp_desired[:2]) @ a), 0.0)
-        n = float(np.linalg.norm(dxi))
+        n = norm(dxi)
         return np.zeros(2) if n < 1e-12 else reach * np.asarray(dxi, float) / n
 
     def adjust(
@@ -113,7 +126,7 @@ class StepAdjuster:
         t_left = sw.t1_s - t
         if t_left > 1e-9:
             v = lim.max_swing_speed_mps * max(0.0, sw.t_xy_end_s - t) / t_left
-            lim = replace(lim, max_swing_speed_mps=v)
+            lim = _with_speed(lim, v)
         disc = self.reach_disc(st, est, t)
         box = None
         w = self.walk
@@ -138,7 +151,7 @@ class StepAdjuster:
             adj = replace(adj, phase="none")  # a sub-millimetre retarget is not a step adjustment
         st.adjustment = st.frozen = adj
         st.delta_e_ankle = de_ankle
-        if float(np.linalg.norm(adj.touchdown_xy - sw.target_m[:2])) > 1e-5:
+        if norm(adj.touchdown_xy - sw.target_m[:2]) > 1e-5:
             st.swing = replace(st.swing, trajectory=sw.retarget(t, adj.touchdown_xy))
         return adj.reference, adj
 

@@ -214,33 +214,42 @@ class SwingTrajectory:
         p, v, a = _poly(self.coef_xy, t - self.ta_s)
         z = np.zeros(2)
         c_free = quintic_coefficients(p, v, a, z, z, z, T)  # target 0
-        c_unit = quintic_coefficients(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, T)[:, 0]  # per metre
+        c_unit = np.array(_quintic_1d(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, float(T)))  # per metre
         tau = np.linspace(T / samples, T, samples)
-        zero, one = np.zeros_like(tau), np.ones_like(tau)
-        pw1 = np.stack([zero, one, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])  # d/dτ
-        pw2 = np.stack([zero, zero, 2 * one, 6 * tau, 12 * tau**2, 20 * tau**3])  # d²/dτ²
-        # d(rate)/d(target) at each sample, the same for both axes
-        rates = []
+        t2, t3 = tau**2, tau**3
+        # d/dτ and d²/dτ² of the powers τ^0..τ^5 at the samples, row by row
+        pw1 = np.empty((6, samples))
+        pw1[0], pw1[1], pw1[2], pw1[3] = 0.0, 1.0, 2 * tau, 3 * t2
+        pw1[4], pw1[5] = 4 * t3, 5 * tau**4
+        pw2 = np.empty((6, samples))
+        pw2[0], pw2[1], pw2[2] = 0.0, 0.0, 2.0
+        pw2[3], pw2[4], pw2[5] = 6 * tau, 12 * t2, 20 * t3
+        # d(rate)/d(target) at each sample (the same for both axes) and the rate with
+        # target 0 per axis; the bounds element-wise for both axes at once (the same
+        # IEEE operations per element; max/min are exact)
+        cx, cy = c_free[:, 0], c_free[:, 1]
+        lo = np.full(2, -np.inf)
+        hi = np.full(2, np.inf)
         for pw, lim in ((pw1, max_speed_mps), (pw2, max_acc_mps2)):
             g = c_unit @ pw
             ok = np.abs(g) > 1e-12
-            rates.append((pw, lim, g[ok], ok))
+            if not ok.any():
+                continue
+            f = np.stack([cx @ pw, cy @ pw])[:, ok]
+            g_ok = g[ok]
+            b1 = (-lim - f) / g_ok
+            b2 = (lim - f) / g_ok
+            # fmax/fmin: a NaN bound is ignored, as the builtin max/min(lo, nan) did
+            lo = np.fmax(lo, _max(np.minimum(b1, b2), axis=1))
+            hi = np.fmin(hi, _min(np.maximum(b1, b2), axis=1))
         box = np.empty((2, 2))
-        for ax in range(2):
-            lo, hi = -np.inf, np.inf
-            c_ax = c_free[:, ax]
-            for pw, lim, g_ok, ok in rates:
-                f_ok = (c_ax @ pw)[ok]  # the rate with target 0
-                b1 = (-lim - f_ok) / g_ok
-                b2 = (lim - f_ok) / g_ok
-                # np.max / np.min without their Python wrappers (the same reductions)
-                lo = max(lo, float(_max(np.minimum(b1, b2))))
-                hi = min(hi, float(_min(np.maximum(b1, b2))))
-            if lo > hi:
+        for ax, c_ax in ((0, cx), (1, cy)):
+            lo_a, hi_a = float(lo[ax]), float(hi[ax])
+            if lo_a > hi_a:
                 g = c_unit @ pw2
-                f = c_ax @ pw2
-                lo = hi = float(-(g @ f) / (g @ g))
-            box[ax] = (lo, hi)
+                f_a = c_ax @ pw2
+                lo_a = hi_a = float(-(g @ f_a) / (g @ g))
+            box[ax] = (lo_a, hi_a)
         return box
 
     def retarget(self, t_s: float, target_xy: ArrayLike, min_time_s: float = 0.03):

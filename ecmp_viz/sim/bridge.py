@@ -52,16 +52,17 @@ class StateMap:
     def to_pinocchio(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """(q, v) in pinocchio conventions from MuJoCo qpos/qvel."""
         r, rd = self.root_qpos, self.root_dof
+        qpos, qvel = d.qpos, d.qvel  # each attribute access makes a new view
         q = np.empty(self.nq)
-        q[:3] = d.qpos[r : r + 3]
-        w, x, y, z = d.qpos[r + 3 : r + 7]
+        q[:3] = qpos[r : r + 3]
+        w, x, y, z = qpos[r + 3 : r + 7].tolist()
         q[3:7] = (x, y, z, w)
-        q[7:] = d.qpos[self.qpos_joint]
+        q[7:] = qpos[self.qpos_joint]
         R = matrix_from_quat_wxyz((w, x, y, z), normalize=False)
         v = np.empty(self.nv)
-        v[:3] = R.T @ d.qvel[rd : rd + 3]
-        v[3:6] = d.qvel[rd + 3 : rd + 6]
-        v[6:] = d.qvel[self.dof_joint]
+        v[:3] = R.T @ qvel[rd : rd + 3]
+        v[3:6] = qvel[rd + 3 : rd + 6]
+        v[6:] = qvel[self.dof_joint]
         return q, v
 
     def to_mujoco(self, q: np.ndarray, v: np.ndarray, d: mujoco.MjData) -> None:
@@ -159,6 +160,17 @@ def _is_descendant(m: mujoco.MjModel, body: int, root: int) -> bool:
     return False
 
 
+def _world_support() -> SupportState:
+    """The world as the support (read-only arrays: one instance serves every tick)."""
+    w = SupportState()
+    for a in (w.position, w.rotation, w.twist, w.acc_ff):
+        a.setflags(write=False)
+    return w
+
+
+_WORLD = _world_support()
+
+
 def support_state(
     m: mujoco.MjModel,
     d: mujoco.MjData,
@@ -169,7 +181,7 @@ def support_state(
     """What the feet stand on, for the controller: the world, or the roller board
     (body id ``board``: its pose, its velocity, a driven board's reference acceleration)."""
     if board is None:
-        return SupportState()
+        return _WORLD
     return SupportState(
         d.xpos[board].copy(),
         d.xmat[board].reshape(3, 3).copy(),

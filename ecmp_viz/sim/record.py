@@ -112,6 +112,13 @@ STEP_PHASE_CODES = {name: i for i, name in enumerate(STEP_PHASES)}
 LOG_PHASES = ("nominal", "ankle_saturated", "hip_height", "step_adjusting", "step_saturated")
 
 
+#: Per-tick record keys, looked up once (not formatted every tick).
+_WRENCH_KEY = {e: f"wrench_{e}" for e in END_EFFECTORS}
+_SOLE_KEYS = {s: (f"qp_wrench_{s}", f"{s}_pos", f"{s}_R", f"{s}_tilt") for s in SOLES}
+_ZERO6 = np.zeros(6)
+_ZERO6.setflags(write=False)
+
+
 def log_phase_codes(record: dict) -> np.ndarray:
     """Per tick, an index into :data:`LOG_PHASES`: ``hip_height`` (eq. 74) wins, then
     the step strategy's phase (eqs. 75–78) when it adjusts, then the law's phase."""
@@ -133,6 +140,7 @@ class Recorder:
         self.touched: set[str] = set()
         self.mass = robot.mass
         self.sole_init = sole_init
+        self._sole_n0 = {s: sole_init[s][1][:, 2] for s in SOLES}
 
     def put(
         self,
@@ -165,14 +173,16 @@ class Recorder:
         a["qp_status"][k], a["qp_time_s"][k] = res.status, res.solve_time_s
         a["qp_held"][k] = res.held_ticks
         for s, w in reading.wrenches.items():
-            a[f"wrench_{s}"][k] = w
-        for s in SOLES:
-            a[f"qp_wrench_{s}"][k] = res.wrenches.get(s, np.zeros(6))
+            a[_WRENCH_KEY[s]][k] = w
+        wr = res.wrenches
+        for s, (k_qp, k_pos, k_R, k_tilt) in _SOLE_KEYS.items():
+            w_qp = wr.get(s)
+            a[k_qp][k] = _ZERO6 if w_qp is None else w_qp
             p, R = est.soles[s]
-            R0 = self.sole_init[s][1]
-            a[f"{s}_pos"][k], a[f"{s}_R"][k] = p, R
+            a[k_pos][k], a[k_R][k] = p, R
             # min/max: np.clip of a scalar, without its overhead
-            a[f"{s}_tilt"][k] = np.arccos(min(max(float(R[:, 2] @ R0[:, 2]), -1.0), 1.0))
+            n0 = self._sole_n0[s]
+            a[k_tilt][k] = np.arccos(min(max(float(R[:, 2] @ n0), -1.0), 1.0))
         if est.right_hand is not None:
             a["right_hand_pos"][k] = est.right_hand
         a["support_pos"][k], a["support_R"][k] = est.support

@@ -24,6 +24,7 @@ The record is a dict of numpy arrays with a leading axis of ticks (see
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -47,6 +48,8 @@ from ecmp_viz.wbc.qp import WbcGains
 
 if TYPE_CHECKING:
     from ecmp_viz.sim.runner import ScenarioConfig
+
+_add, _max = np.add.reduce, np.maximum.reduce
 
 #: Static foot penetration with the SIM-NOTES contact settings (~0.02 mm) [m].
 INITIAL_PENETRATION_M = 2e-5
@@ -75,9 +78,11 @@ def divergence_reason(d: mujoco.MjData, bad_acc_before: int) -> str | None:
     if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != bad_acc_before:
         return "MuJoCo found NaN/inf/huge accelerations and reset the state"
     qpos, qvel = d.qpos, d.qvel
-    if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+    # a finite sum means finite entries; only a non-finite sum needs the element-wise test
+    finite = math.isfinite(_add(qpos)) and math.isfinite(_add(qvel))
+    if not finite and not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
         return "the state is NaN or infinite"
-    vmax = float(np.abs(qvel).max())
+    vmax = float(_max(np.abs(qvel)))  # = np.abs(qvel).max(), without its Python wrapper
     if vmax > DIVERGED_SPEED:
         return f"a velocity reached {vmax:.3g} (> {DIVERGED_SPEED:g})"
     return None

@@ -241,8 +241,14 @@ class CachedProblem:
                 fid = wbc.robot.frame_id(ft.frame)
                 J = _get_jacobian(model, data, fid, _LWA)
                 jdv = _get_drift(model, data, fid, _LWA)
-                W = np.broadcast_to(np.asarray(ft.weight, float), (6,))
-                H[:nv, :nv] += J.T @ (W[:, None] * J)
+                w_ft = ft.weight
+                if type(w_ft) is float:  # a scalar weight: the same products, unbroadcast
+                    W_col: float | np.ndarray = w_ft
+                    W: float | np.ndarray = w_ft
+                else:
+                    W = np.broadcast_to(np.asarray(w_ft, float), (6,))
+                    W_col = W[:, None]
+                H[:nv, :nv] += J.T @ (W_col * J)
                 f[:nv] += J.T @ (W * (jdv.vector - np.asarray(ft.a_des, float).reshape(6)))
             self._frame_tasks_written = True
 
