@@ -181,6 +181,8 @@ class _Tables:
     #: the last scalar time's coefficient row (t, row): a tick asks for the same t on
     #: the nominal and the adjusted plan (which share these tables) several times
     last_row: list = field(default_factory=lambda: [None, None])
+    #: segment index → (e_1, e_2) waypoint indices (:meth:`DcmReference.current_and_next_waypoint`)
+    next_waypoint: dict = field(default_factory=dict)
 
 
 def _build_tables(plan: DcmPlan) -> _Tables:
@@ -436,11 +438,17 @@ class DcmReference:
         touchdown), or None when there is none.
         """
         j = int(self.segment_index(t_s))
+        hit = self._tables.next_waypoint.get(j)  # depends on the segments only
+        if hit is not None:
+            return hit
         cur = self.plan.segments[j].end_waypoint
+        out: tuple[int, int | None] = (cur, None)
         for s in self.plan.segments[j + 1 :]:
             if s.end_waypoint != cur:
-                return cur, s.end_waypoint
-        return cur, None
+                out = (cur, s.end_waypoint)
+                break
+        self._tables.next_waypoint[j] = out
+        return out
 
     def step_coefficients(self, t_s: float) -> tuple[float, float, int, int | None]:
         """(C_ξ,1, C_ξ,2, index of e_1, index of e_2) at ``t_s``. Implements eq. (75).

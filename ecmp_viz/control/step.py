@@ -169,23 +169,23 @@ def touchdown_bounds(
     if swing_side not in (1, -1):
         raise StepError("swing_side", f"must be +1 or -1, got {swing_side!r}")
     p_nom = np.asarray(touchdown_nominal_xy, float)[:2]
-    st = np.asarray(stance_xy, float)[:2]
-    y_a = st[1] + swing_side * limits.min_lateral_m
-    y_b = st[1] + swing_side * limits.reach_y_m
-    box = np.array(
-        [[st[0] - limits.reach_x_m, st[0] + limits.reach_x_m], [min(y_a, y_b), max(y_a, y_b)]]
-    )
+    # Python floats for the per-axis scalars (the same IEEE operations as numpy scalars)
+    st0, st1 = np.asarray(stance_xy, float)[:2].tolist()
+    y_a = st1 + swing_side * limits.min_lateral_m
+    y_b = st1 + swing_side * limits.reach_y_m
+    rows = [[st0 - limits.reach_x_m, st0 + limits.reach_x_m], [min(y_a, y_b), max(y_a, y_b)]]
     if swing_foot_xy is not None and time_remaining_s is not None:
-        sw = np.asarray(swing_foot_xy, float)[:2]
+        sw = np.asarray(swing_foot_xy, float)[:2].tolist()
         r = limits.max_swing_speed_mps * max(float(time_remaining_s), 0.0)
         for a in range(2):
-            lo, hi = max(box[a, 0], sw[a] - r), min(box[a, 1], sw[a] + r)
+            b0, b1 = rows[a]
+            lo, hi = max(b0, sw[a] - r), min(b1, sw[a] + r)
             if lo <= hi:
-                box[a] = (lo, hi)
+                rows[a] = [lo, hi]
             else:
-                v = float(np.clip(sw[a], box[a, 0], box[a, 1]))
-                box[a] = (v, v)
-    return box - p_nom[:, None]
+                v = float(np.clip(sw[a], b0, b1))
+                rows[a] = [v, v]
+    return np.array(rows) - p_nom[:, None]
 
 
 def adjust_step(

@@ -60,7 +60,20 @@ class ContactTask:
         """The contact in the world for a frame pose (for the ankle QP / logging)."""
         if not self.in_frame:
             return self.contact
-        return self.contact.transformed(R_world_frame, p_world_frame)
+        c = self.contact
+        if type(c) is SurfaceContact and type(R_world_frame) is np.ndarray:
+            # SurfaceContact.transformed without its rigid-motion check (once per contact
+            # per tick): a frame pose of the model is a rigid motion; the same arithmetic
+            new = object.__new__(SurfaceContact)
+            new.__dict__.update(c.__dict__)
+            pos = R_world_frame @ c.position + p_world_frame
+            rot = R_world_frame @ c.R_world_contact
+            pos.setflags(write=False)
+            rot.setflags(write=False)
+            object.__setattr__(new, "position", pos)
+            object.__setattr__(new, "R_world_contact", rot)
+            return new
+        return c.transformed(R_world_frame, p_world_frame)
 
 
 @dataclass(frozen=True)
