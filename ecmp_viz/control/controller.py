@@ -54,6 +54,16 @@ from ecmp_viz.wbc.qp import ContactTask, WbcCommand, WholeBodyController
 HAND_NORMAL = np.array([-1.0, 0.0, 0.0])
 
 
+_ZERO3 = np.zeros(3)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors (the same products and differences, in Python floats)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 class Controller:
     """Estimator → gait scheduler → balance law → whole-body QP (module docstring).
 
@@ -208,11 +218,12 @@ class Controller:
         # acceleration feed-forward only for a velocity-driven board (its reference
         # acceleration); a free board's acceleration depends on the feet's own forces,
         # feeding it back makes an algebraic loop: friction carries the feet instead
-        a_ff = np.r_[sup.acc_ff, 0.0, 0.0, 0.0] if sup.driven else np.zeros(6)
+        # np.concatenate / scalar r × w: the values of np.r_ / np.cross, without their overhead
+        a_ff = np.concatenate((np.asarray(sup.acc_ff, float), _ZERO3)) if sup.driven else np.zeros(6)
         out = {}
         for s in SOLES:
             r = est.soles[s][0] - p_b
-            out[s] = (np.r_[v_b + np.cross(w_b, r), w_b], a_ff)
+            out[s] = (np.concatenate((v_b + _cross(w_b, r), w_b)), a_ff)
         shift = p_b - self.support_init[0]
         rest = self.setup.com_desired + np.array([shift[0], shift[1], 0.0])
         self.dcm_desired = rest + self.b * np.array([v_b[0], v_b[1], 0.0])

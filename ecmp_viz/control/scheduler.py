@@ -271,7 +271,8 @@ class GaitScheduler:
         vel = self.wbc.frame_velocity(frame)
         a_lin = a_ref + w.swing_kp * (p_ref - p) + w.swing_kd * (v_ref - vel[:3])
         a_ang = -w.swing_kp * pin.log3(R) - w.swing_kd * vel[3:]
-        return FrameTask(frame, np.r_[a_lin, a_ang], w.swing_weight)
+        # np.concatenate: np.r_'s result without its index-trick overhead (~5 µs a tick)
+        return FrameTask(frame, np.concatenate((a_lin, a_ang)), w.swing_weight)
 
     def info(self, t: float) -> GaitTick:
         """The gait output of time ``t`` from the current state."""

@@ -198,7 +198,7 @@ def board_velocity(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     """The roller board's [linear, angular] velocity (6,), world axes, at its frame origin."""
     res = np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, m.body("roller_board").id, res, 0)
-    return np.r_[res[3:], res[:3]]
+    return np.concatenate((res[3:], res[:3]))  # = np.r_[...], without its overhead
 
 
 def drive_board(

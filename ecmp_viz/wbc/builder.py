@@ -282,9 +282,9 @@ class CachedProblem:
             self.H,
             self.f,
             A_j,
-            np.r_[bu, jl_hi],
-            np.r_[bl, jl_lo],
-            np.r_[self.sense, np.zeros(k, dtype=np.int32)],
+            np.concatenate((bu, np.asarray(jl_hi, float))),  # = np.r_[bu, jl_hi]
+            np.concatenate((bl, np.asarray(jl_lo, float))),
+            np.concatenate((self.sense, np.zeros(k, dtype=np.int32))),
             nv,
             n_eq,
             k,
