@@ -36,6 +36,7 @@ DCM and eCMP constant, the CoM converging to ξ_k with time constant b).
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -176,6 +177,7 @@ class _Tables:
     b: FloatArray  # (n,)
     dz: FloatArray  # (n,)
     duration: FloatArray  # (n,)
+    t_list: list  # t_bounds as Python floats (bisect)
     s0: NDArray[np.intp]  # (n,) start waypoint of each segment
     s1: NDArray[np.intp]  # (n,) end waypoint of each segment
     #: the last scalar time's coefficient row (t, row): a tick asks for the same t on
@@ -212,7 +214,7 @@ def _build_tables(plan: DcmPlan) -> _Tables:
     s1 = np.array([s.end_waypoint for s in plan.segments], dtype=np.intp)
     for a in (t_bounds, c_end, v0, v1, b, dz, durations, s0, s1):
         a.setflags(write=False)
-    return _Tables(t_bounds, c_end, v0, v1, b, dz, durations, s0, s1)
+    return _Tables(t_bounds, c_end, v0, v1, b, dz, durations, t_bounds.tolist(), s0, s1)
 
 
 @dataclass(frozen=True)
@@ -299,12 +301,21 @@ class DcmReference:
 
     def segment_index(self, t_s: ArrayLike) -> NDArray[np.intp]:
         """Index of the segment active at ``t_s`` (clamped to the plan)."""
+        if type(t_s) is float:  # bisect on the boundary list: searchsorted's index
+            n = len(self.plan.segments)
+            k = bisect.bisect_right(self._tables.t_list, t_s) - 1
+            return np.intp(min(max(k, 0), n - 1))  # type: ignore[return-value]
         t = np.asarray(t_s, float)
         j = np.searchsorted(self._tables.t_bounds, t, side="right") - 1
         # = np.clip(j, 0, n - 1); np.clip of integers looks up np.iinfo on every call
         return np.minimum(np.maximum(j, 0), len(self.plan.segments) - 1)
 
     def _local(self, t_s: ArrayLike) -> tuple[NDArray[np.intp], FloatArray]:
+        if type(t_s) is float:  # numpy scalars: the same values as the 0-d arrays below
+            tl = self._tables.t_list
+            t = min(max(t_s, tl[0]), tl[-1])  # NaN stays NaN, as with np.maximum/minimum
+            j = self.segment_index(t)
+            return j, np.float64(t - tl[int(j)])  # type: ignore[return-value]
         # = np.clip (same values, NaN included), without its per-call overhead
         t = np.minimum(np.maximum(np.asarray(t_s, float), self.t_start_s), self.t_end_s)
         j = self.segment_index(t)
