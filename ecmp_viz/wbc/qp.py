@@ -51,6 +51,7 @@ import daqp
 import numpy as np
 import pinocchio as pin
 
+from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.errors import SolverError
 from ecmp_viz.model.robot import RobotModel
 from ecmp_viz.wbc.builder import ProblemCache
@@ -79,8 +80,10 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
+_max, _min = np.maximum.reduce, np.minimum.reduce
 
 
+@fast_init
 @dataclass(frozen=True)
 class WbcResult:
     """One tick's solution, with what it realises and how well it solved.
@@ -307,11 +310,12 @@ class WholeBodyController:
             offs += d
         # residuals: rows (equalities: |Ax − b|; inequalities: the violation), stationarity
         Ax = used.A.dot(x)
-        primal = max(0.0, float((Ax - used.bu).max()), float((used.bl - Ax).max()))
+        # np.maximum.reduce: ndarray.max without its Python wrapper (the same reduction)
+        primal = max(0.0, float(_max(Ax - used.bu)), float(_max(used.bl - Ax)))
         g = used.H.dot(x)
         g += used.f
         g += used.A.T.dot(info["lam"])
-        dual = max(float(g.max()), -float(g.min()))
+        dual = max(float(_max(g)), -float(_min(g)))
         res = WbcResult(
             tau=np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max),  # = np.clip
             a=a,

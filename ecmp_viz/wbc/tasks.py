@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 
@@ -60,7 +61,20 @@ class ContactTask:
         """The contact in the world for a frame pose (for the ankle QP / logging)."""
         if not self.in_frame:
             return self.contact
-        return self.contact.transformed(R_world_frame, p_world_frame)
+        c = self.contact
+        if type(c) is SurfaceContact and type(R_world_frame) is np.ndarray:
+            # SurfaceContact.transformed without its rigid-motion check (once per contact
+            # per tick): a frame pose of the model is a rigid motion; the same arithmetic
+            new = object.__new__(SurfaceContact)
+            new.__dict__.update(c.__dict__)
+            pos = R_world_frame @ c.position + p_world_frame
+            rot = R_world_frame @ c.R_world_contact
+            pos.setflags(write=False)
+            rot.setflags(write=False)
+            object.__setattr__(new, "position", pos)
+            object.__setattr__(new, "R_world_contact", rot)
+            return new
+        return c.transformed(R_world_frame, p_world_frame)
 
 
 @dataclass(frozen=True)
@@ -119,6 +133,7 @@ class WbcGains:
     hold_max_ticks: int = 200
 
 
+@fast_init
 @dataclass(frozen=True)
 class FrameTask:
     """Track a frame's spatial acceleration: ``J a + J̇ v = a_des`` (weighted, soft).
@@ -135,6 +150,7 @@ class FrameTask:
     weight: float | np.ndarray = 1.0
 
 
+@fast_init
 @dataclass(frozen=True)
 class WbcCommand:
     """What the balance/recovery layer asks of the whole-body controller.
