@@ -40,7 +40,6 @@ import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.constraints import contact_inequalities
 from ecmp_viz.geometry.contacts import Contact, SurfaceContact
@@ -90,7 +89,6 @@ class AnkleQpWeights:
             object.__setattr__(self, name, v)
 
 
-@fast_init
 @dataclass(frozen=True)
 class AnkleQpResult:
     """Outcome of one ankle QP solve.

@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.control.planner import DcmPlan, DcmReference, Segment
 from ecmp_viz.control.step import StepLimits
 from ecmp_viz.errors import EcmpVizError
@@ -174,7 +173,6 @@ def reference_for(
     return DcmReference.from_plan(DcmPlan(np.array(wps), tuple(segs), None, t_start_s, names))
 
 
-@fast_init
 @dataclass(frozen=True)
 class GaitPhase:
     """What the feet do at one time.

@@ -42,7 +42,6 @@ from ecmp_viz.control.dcm import (
     lyapunov_rate,
     lyapunov_rate_of_gain,
 )
-from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.errors import EcmpVizError, ScenarioError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.contacts import Contact, SurfaceContact
@@ -93,7 +92,6 @@ class RecoveryGains:
             raise RecoveryError("k_nom_per_s", "must be > 0")
 
 
-@fast_init
 @dataclass(frozen=True)
 class RecoveryCommand:
     """Result of one tick of the law.

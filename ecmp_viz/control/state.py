@@ -22,8 +22,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ecmp_viz.control.fastinit import fast_init
-
 if TYPE_CHECKING:
     from ecmp_viz.wbc.qp import WbcResult
 
@@ -43,7 +41,6 @@ def frozen_map(d: Mapping[str, Pose]) -> Mapping[str, Pose]:
     return MappingProxyType(dict(d))
 
 
-@fast_init
 @dataclass(frozen=True)
 class SupportState:
     """What the feet stand on: the world, or the roller board.
@@ -65,7 +62,6 @@ class SupportState:
     driven: bool = False
 
 
-@fast_init
 @dataclass(frozen=True)
 class RobotMeasurement:
     """The controller's input at one tick (what a robot's sensors would give).
@@ -84,7 +80,6 @@ class RobotMeasurement:
     wrenches: Mapping[str, np.ndarray] | None = None
 
 
-@fast_init
 @dataclass(frozen=True)
 class CentroidalState:
     """CoM x [m], its velocity ẋ [m/s], the DCM ξ = x + b ẋ (eq. 12) [m] and the
@@ -96,7 +91,6 @@ class CentroidalState:
     l_c: np.ndarray
 
 
-@fast_init
 @dataclass(frozen=True)
 class Estimate:
     """The model-based state estimate of one tick.
@@ -117,7 +111,6 @@ class Estimate:
     right_hand: np.ndarray | None = None
 
 
-@fast_init
 @dataclass(frozen=True)
 class Reference:
     """The balance reference of one tick: ξ^d and e^d (3,) [m] (eq. 19 or the rest
@@ -131,7 +124,6 @@ class Reference:
     mass: float
 
 
-@fast_init
 @dataclass(frozen=True)
 class BalanceOutput:
     """What a balance law commands this tick (the recovery output of eqs. 63–74).
@@ -169,7 +161,6 @@ class BalanceOutput:
     e_z_law: float = float("nan")
 
 
-@fast_init
 @dataclass(frozen=True)
 class GaitTick:
     """The gait scheduler's output of one tick (standing: both feet in, the rest zero).
@@ -198,7 +189,6 @@ class GaitTick:
     delta_e1_required_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
-@fast_init
 @dataclass(frozen=True)
 class TickRecord:
     """Everything the controller knew and decided at one tick.
@@ -237,7 +227,6 @@ class TickRecord:
         return self.balance.e_ankle_xy - self.reference.ecmp_desired[:2]
 
 
-@fast_init
 @dataclass(frozen=True)
 class JointCommand:
     """The controller's command: joint torques (nv − 6,) [N·m], pinocchio joint order."""

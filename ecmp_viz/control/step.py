@@ -32,7 +32,6 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.control.planner import DcmReference
 from ecmp_viz.errors import EcmpVizError
 
@@ -75,7 +74,6 @@ class StepLimits:
             raise StepError("min_lateral_m", "must not exceed reach_y_m")
 
 
-@fast_init
 @dataclass(frozen=True)
 class StepAdjustment:
     """Result of the step strategy at one tick.

@@ -56,7 +56,7 @@ def quintic_coefficients(
     n = max(len(c) for c in cols)
     cols = [c * n if len(c) == 1 else c for c in cols]  # broadcast a scalar
     T = float(T)
-    per = [_quintic_1d(a, b, c, d, e, f, T) for a, b, c, d, e, f in zip(*cols, strict=True)]
+    per = [_quintic_1d(*vals, T) for vals in zip(*cols, strict=True)]
     return np.array(per, dtype=float).T.copy()
 
 

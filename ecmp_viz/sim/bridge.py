@@ -18,7 +18,6 @@ from types import MappingProxyType
 import mujoco
 import numpy as np
 
-from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.control.state import RobotMeasurement, SupportState
 from ecmp_viz.model.robot import RobotModel
 from ecmp_viz.sim.world import board_velocity
@@ -82,7 +81,6 @@ class StateMap:
         d.ctrl[:] = tau[self.ctrl_of_joint]
 
 
-@fast_init
 @dataclass(frozen=True)
 class ContactReading:
     """Contact wrenches measured from MuJoCo in one step.

@@ -51,7 +51,6 @@ import daqp
 import numpy as np
 import pinocchio as pin
 
-from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.errors import SolverError
 from ecmp_viz.model.robot import RobotModel
 from ecmp_viz.wbc.builder import ProblemCache
@@ -83,7 +82,6 @@ _log = logging.getLogger(__name__)
 _max, _min = np.maximum.reduce, np.minimum.reduce
 
 
-@fast_init
 @dataclass(frozen=True)
 class WbcResult:
     """One tick's solution, with what it realises and how well it solved.

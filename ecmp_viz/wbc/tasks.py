@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ecmp_viz.control.fastinit import fast_init
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 
@@ -133,7 +132,6 @@ class WbcGains:
     hold_max_ticks: int = 200
 
 
-@fast_init
 @dataclass(frozen=True)
 class FrameTask:
     """Track a frame's spatial acceleration: ``J a + J̇ v = a_des`` (weighted, soft).
@@ -150,7 +148,6 @@ class FrameTask:
     weight: float | np.ndarray = 1.0
 
 
-@fast_init
 @dataclass(frozen=True)
 class WbcCommand:
     """What the balance/recovery layer asks of the whole-body controller.
