@@ -251,8 +251,13 @@ def analyze_frame(
         # snapped contacts as compute_sets and project_kinds would build it.
         ref_s, snapped = snap_coplanar(ref_frame, DEFAULT_COPLANAR)
         full = build_wrench_polyhedron(ref_s)
-        ref = compute_sets(
-            ref_frame, constraints=constraints, projector=projector, slot="ref", polyhedron=full
+        ref = compute_sets(  # the recovering set clips the modulated set (below)
+            ref_frame,
+            constraints=constraints,
+            projector=projector,
+            slot="ref",
+            polyhedron=full,
+            recovering=False,
         )
         ankle = _poly(ref.polygons["feasible"])
         mod_s = mod_frame.replace(contacts=ref_s.contacts) if snapped else mod_frame
@@ -295,6 +300,7 @@ def analyze_frame(
             constraints=constraints,
             polygon=ankle if ankle is not None else feasible,
             polyhedron=P_ref,
+            highs=None if projector is None else projector.limiting_highs(),
         )
     cap_ankle = cap_mod = None
     xi = None if inp.xi is None else np.asarray(inp.xi, float)

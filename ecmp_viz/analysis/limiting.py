@@ -39,7 +39,7 @@ import numpy as np
 from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.geometry.projection import new_highs
+from ecmp_viz.geometry.projection import new_ipm_highs
 from ecmp_viz.geometry.sets import project_polyhedron
 from ecmp_viz.geometry.wrench import WrenchPolyhedron, build_wrench_polyhedron
 from ecmp_viz.spatial import GRAVITY_MPS2
@@ -91,18 +91,6 @@ def _nearest_and_normal(polygon: np.ndarray, p: np.ndarray) -> tuple[np.ndarray,
     if not inside and d > 1e-12 and not (interior and edge_n is not None):
         return q, (p - q) / d  # at a vertex: a direction of its normal cone
     return q, edge_n  # on an edge: its outward normal (the whole edge is the support)
-
-
-def new_ipm_highs() -> Any:
-    """A silent HiGHS instance set up for :class:`SupportLP` (interior point, no crossover).
-
-    Do not reuse one for another model: HiGHS then starts from the old solution and
-    the interior point's answer differs (measured: a 50/50 double-stance share moved).
-    """
-    h = new_highs()
-    h.setOptionValue("solver", "ipm")
-    h.setOptionValue("run_crossover", "off")
-    return h
 
 
 class SupportLP:

@@ -32,11 +32,12 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ecmp_viz.geometry import polygon as poly
-from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL
+from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, new_ipm_highs
 from ecmp_viz.geometry.shadow import (
     _THETA0,
     _TOL_FEAS,
@@ -155,6 +156,18 @@ class CoherentProjector:
     stats: ReplayStats = field(default_factory=ReplayStats)
     _memo: dict[Hashable, _Memo] = field(default_factory=dict)
     _elim: tuple[np.ndarray, np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None = None
+    _highs: Any = None
+
+    def limiting_highs(self) -> Any:
+        """The sequence's HiGHS instance for the limiting-constraint LP, its solver state
+        cleared (``clearSolver``: the interior point then starts afresh, as on a new
+        instance — measured bit-identical shares on 300 frames of a 1 kHz log — without
+        the cost of creating one per frame)."""
+        if self._highs is None:
+            self._highs = new_ipm_highs()
+        else:
+            self._highs.clearSolver()
+        return self._highs
 
     def _eliminate(
         self, C: np.ndarray, d: np.ndarray, scale: float

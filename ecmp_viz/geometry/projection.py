@@ -63,6 +63,21 @@ def new_highs() -> highspy.Highs:
     return h
 
 
+def new_ipm_highs() -> highspy.Highs:
+    """A silent HiGHS instance set up for the limiting constraint's support LP
+    (:class:`ecmp_viz.analysis.limiting.SupportLP`: interior point, no crossover).
+
+    Do not reuse one for another model without ``clearSolver()``: HiGHS then starts
+    from the old solution and the interior point's answer differs (measured: a 50/50
+    double-stance share moved). After ``clearSolver()`` the answers are those of a new
+    instance (``tests/test_coherent.py``).
+    """
+    h = new_highs()
+    h.setOptionValue("solver", "ipm")
+    h.setOptionValue("run_crossover", "off")
+    return h
+
+
 @dataclass(frozen=True)
 class ProjectedPolygon:
     """A projected set: CCW vertices (K, 2) [m] and whether the box clipped it.

@@ -195,6 +195,7 @@ def compute_sets(
     projector: CoherentProjector | None = None,
     slot: Hashable = None,
     polyhedron: WrenchPolyhedron | None = None,
+    recovering: bool = True,
 ) -> FrameSets:
     """Every horizontal eCMP set of a frame at its (e_z, τ_c).
 
@@ -214,6 +215,8 @@ def compute_sets(
             backend; see :func:`project_polyhedron`); each set is slot ``(slot, name)``.
         polyhedron: ``build_wrench_polyhedron`` of the frame after snapping (all
             kinds), when the caller has it already (exact method).
+        recovering: compute the recovering set (False: its entry is None, e.g. when
+            the caller clips another feasible set; ``dcm_halfplane`` is still given).
 
     Returns:
         A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
@@ -261,7 +264,7 @@ def compute_sets(
         polygons["recovering"] = None
         unbounded["recovering"] = False
         unknown.add("recovering")
-    elif frame.has_dcm:
+    elif frame.has_dcm and recovering:
         polygons["recovering"] = recovering_set(polygons["feasible"], hp)  # type: ignore[arg-type]
         unbounded["recovering"] = unbounded["feasible"]
     else:
