@@ -124,6 +124,59 @@ def test_1khz_log_coherent_equals_frame_by_frame(khz_log):
     assert s.replayed >= 0.8 * s.total, s
 
 
+def test_box_clipped_sets_replay_and_equal_the_walk(khz_log):
+    """A set reaching the ±10 m clip box (the CoP set of double stance alone) replays:
+    its box edges are certified by the box, not by duals (degenerate at its corners),
+    and every polygon and unbounded flag is the walk's."""
+    from ecmp_viz.geometry.sets import project_kinds
+
+    inputs = _inputs(khz_log, 100, 120)
+    proj = CoherentProjector()
+    clipped = 0
+    for inp in inputs:
+        for kind in ("cop", "friction"):
+            new = project_kinds(inp.frame, (kind,), projector=proj, slot=kind)
+            old = project_kinds(inp.frame, (kind,))
+            _same_polygon(old.vertices, new.vertices, f"t={inp.t_ns} {kind}")
+            assert new.unbounded == old.unbounded
+            clipped += old.unbounded
+    s = proj.stats
+    assert clipped >= len(inputs)  # the test is about clipped sets
+    assert s.replayed >= 0.9 * s.total, s
+
+
+def test_a_box_edge_of_a_larger_box_is_refused(khz_log):
+    """The memo of a box-clipped polygon replayed with a smaller box: its corners are
+    outside the new box (primal check), so the walk answers, and gives the new box."""
+    from ecmp_viz.geometry.sets import project_kinds
+
+    a = _inputs(khz_log, 100, 1)[0].frame
+    proj = CoherentProjector()
+    first = project_kinds(a, ("cop",), projector=proj, slot="c")
+    assert first.unbounded
+    walked = proj.stats.walked
+    new = project_kinds(a, ("cop",), box=2.0, projector=proj, slot="c")
+    assert proj.stats.walked == walked + 1
+    _same_polygon(project_kinds(a, ("cop",), box=2.0).vertices, new.vertices, "box 2 m")
+    assert np.abs(new.vertices - a.com[:2]).max() <= 2.0 + 1e-9
+
+
+def test_reused_highs_gives_the_limiting_of_a_new_instance(khz_log):
+    """The limiting LP on the sequence's HiGHS (``clearSolver`` between frames) gives the
+    same shares, bit for bit, as a new instance per frame."""
+    from ecmp_viz.analysis.limiting import limiting_constraint
+
+    proj = CoherentProjector()
+    n = 0
+    for inp in _inputs(khz_log, 100, 60):
+        probe = inp.frame.com[:2] + np.array([0.3, -0.05])  # outside: rows active
+        a = limiting_constraint(inp.frame, probe)
+        b = limiting_constraint(inp.frame, probe, highs=proj.limiting_highs())
+        assert (a.constraint, a.contact, a.active) == (b.constraint, b.contact, b.active)
+        n += a.constraint is not None
+    assert n >= 50
+
+
 def _double(com, e_z, tau, yaw, tilt):
     return frame(
         [

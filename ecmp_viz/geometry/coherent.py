@@ -60,6 +60,11 @@ from ecmp_viz.geometry.shadow import (
 REPLAY_ANGLE_TOL = 1e-10
 #: Edges shorter than this [m] have no reliable normal: the certificate is refused.
 REPLAY_MIN_EDGE_M = 1e-7
+#: An edge whose two vertices lie this close [m] to one side of the clip box (and whose
+#: normal is that side's, to ``REPLAY_ANGLE_TOL``) is certified by the box itself.
+REPLAY_BOX_TOL_M = 1e-9
+#: Outward normals of the box sides (+x, +y, -x, -y).
+_BOX_AXES = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 _A0 = np.array([np.cos(_THETA0), np.sin(_THETA0)])
 #: Largest entry of a basis inverse accepted (as the walk's refactorisation).
 _MAX_BINV = 1e10
@@ -108,8 +113,26 @@ def _memo_from_walk(
     return _Memo(shape=shape, bases=np.array([bases[i] for i in keep], dtype=np.intp))
 
 
-def _replay(R: _Reduced, memo: _Memo) -> np.ndarray | None:
-    """The certified vertex images ``M x_j`` (without m0) of the memo's bases, or None."""
+def _on_box_side(
+    pts: np.ndarray, normal: np.ndarray, nxt: np.ndarray, R: _Reduced, center: np.ndarray, box: float
+) -> np.ndarray:
+    """Per edge ``v_j → v_{j+1}``: both vertices on one side of the clip box (to
+    ``REPLAY_BOX_TOL_M``) with that side's outward normal (to ``REPLAY_ANGLE_TOL``)."""
+    e = pts + R.m0 - center  # vertices relative to the box centre
+    side = np.concatenate([e, -e], axis=1) >= box - REPLAY_BOX_TOL_M  # (K, 4): on side s
+    both = side & side[nxt]
+    aligned = np.abs(normal @ _BOX_AXES.T - 1.0) <= 0.5 * REPLAY_ANGLE_TOL**2  # cos ≈ 1 - a²/2
+    return np.any(both & aligned, axis=1)
+
+
+def _replay(
+    R: _Reduced, memo: _Memo, center: np.ndarray | None = None, box: float = DEFAULT_BOX
+) -> np.ndarray | None:
+    """The certified vertex images ``M x_j`` (without m0) of the memo's bases, or None.
+
+    With ``center``, an edge on a side of the clip box (``center`` ± ``box``) needs no
+    dual certificate: the box's half-plane is the edge's, and the set lies in the box.
+    """
     G, h, M = R.G, R.h, R.M
     Bs = memo.bases
     GB = G[Bs]  # (K, k, k)
@@ -138,7 +161,8 @@ def _replay(R: _Reduced, memo: _Memo) -> np.ndarray | None:
     lam = (Lam @ normal[:, :, None])[:, :, 0]
     rho = np.hypot(Lam[..., 0], Lam[..., 1])
     live = rho > _TOL_RHO
-    if np.any(live & (lam < -REPLAY_ANGLE_TOL * rho)):
+    bad = np.any(live & (lam < -REPLAY_ANGLE_TOL * rho), axis=1)
+    if bad.any() and (center is None or np.any(bad & ~_on_box_side(pts, normal, nxt, R, center, box))):
         return None
     # Start where the walk starts: the vertex optimal at θ0 (same output order).
     return np.roll(pts, -int(np.argmax(pts @ _A0)), axis=0)
@@ -239,7 +263,7 @@ class CoherentProjector:
             return poly.empty(), 0, False
         memo = self._memo.get(slot)
         if memo is not None and memo.shape == R.G.shape and R.G.shape[1] > 0:
-            pts = _replay(R, memo)
+            pts = _replay(R, memo, center, box)
             if pts is not None:
                 try:
                     return _ccw_clean(R.m0 + pts, float(tol)), 0, True
