@@ -46,16 +46,16 @@ dropped to stay real-time, the snapshots and redraws per second, and the
 CPU real-time factor (simulated / CPU seconds of the simulation thread: what
 one idle core would give, independent of other processes' load).
 
-``--long-log PATH`` (issue 17.2) opens a long log the lazy way instead
-(:class:`server.sources.LazyFrames`: the reader's index from the summary, chunks
-decoded on demand, the capture margins and sets filled in nearest the cursor
-first) and reports: time to the first frame ready to draw (open + its frame +
-its sets), seek time to random frames (frame + sets, p95), the derived-quantity
-fill rate, the peak RSS of this process, and the eager reader's open of the same
-file (today's path: every chunk decompressed and CRC-checked) as the ratio's
-baseline. ``--long-log 10min`` writes a synthetic 10-minute 1 kHz log first
-(``tests/synthetic.py``; several minutes). Server side only: the app's traces and
-plots still iterate every frame at load (not measured, see the README).
+``--long-log PATH`` (issue 17.2) opens a long log through the app's playback
+path (``App.play_file``: :class:`server.sources.LazyFrames`, the reader's index
+from the summary, chunks decoded on demand; the overview, capture margins and
+sets filled in by background workers, nearest the cursor first) and reports: the
+time to the first frame drawn by the render worker, the seek-to-redrawn time of
+random frames (p50/p95), what the workers filled meanwhile, the peak RSS of this
+process (the server), and the eager reader's open of the same file (every chunk
+decompressed and CRC-checked) as the ratio's baseline. ``--long-log 10min``
+writes a synthetic 10-minute 1 kHz log first (``tests/synthetic.py``; several
+minutes). Server side (no browser connected).
 
 Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``,
 ``python benchmarks/viewer.py --browser-latency 40`` or
@@ -73,6 +73,7 @@ import socket
 import sys
 import time
 from contextlib import ExitStack
+from pathlib import Path
 
 import numpy as np
 
@@ -190,55 +191,79 @@ def _write_long_log(minutes: float) -> str:
 
 
 def long_log(spec: str, seeks: int) -> dict[str, object]:
-    """Open / seek / memory of a long log through :class:`server.sources.LazyFrames`."""
+    """Open / seek / memory of a long log through the app's real playback path.
+
+    ``App.play_file`` (what the viewer's log menu calls: ``load_any`` → the lazy
+    :class:`server.sources.LazyFrames` for a long log → ``load_playback``: panel,
+    timeline, plots, traces), then the render worker's first redraw: the time to the
+    first frame drawn. Seeks: random frames through ``_time_frames`` (clock seek →
+    render worker → frame + sets + scene update, as the scrubber does) while the
+    background workers fill the overview, margins and sets nearest the cursor. The
+    baseline, same process and file: the eager reader's open (every chunk decoded),
+    the first step of the eager playback load this replaces.
+    """
     import os
     import resource
     import warnings
 
     from loaders.reader import LogReader
-    from server.sources import LazyFrames
 
     path = _write_long_log(float(spec[:-3])) if spec.endswith("min") else spec
     rng = random.Random(0)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), ExitStack() as stack:
         warnings.simplefilter("ignore")
+        app = App(port=_free_port(), robot=True)
+        stack.callback(app.stop)
+        app.wait_idle(timeout=30)
+        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         t0 = time.perf_counter()
-        frames = LazyFrames(path)
-        t_open = time.perf_counter() - t0
-        cache = SetsCache(frames)
-        cache.get(0)
+        session = app.play_file(Path(path))
+        t_loaded = time.perf_counter() - t0
+        if not app.wait_idle(app.request_redraw(), timeout=60):
+            raise RuntimeError("first frame not drawn")
         t_first = time.perf_counter() - t0
-        frames.start_derived()
-        cache.prefetch()
-        seek = []
-        for _ in range(seeks):
-            i = rng.randrange(len(frames))
-            t = time.perf_counter()
-            cache.get(i)
-            seek.append(time.perf_counter() - t)
+        if app.current is None or app.current.index != 0:
+            raise RuntimeError("frame 0 was not drawn")
+        frames = session.frames
+        lazy = type(frames).__name__
+        order = [rng.randrange(len(frames)) for _ in range(seeks)]
+        seek = _time_frames(app, order)
         time.sleep(2.0)
-        derived, computed = frames.derived_done, cache.computed
-        cache.stop()
-        frames.close()
+        done = getattr(frames, "derived_done", None)
+        overview = len(session.overview)
+        computed = session.cache.computed
+        errors = len(session.cache.errors) + len(getattr(frames, "errors", {}))
         rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        app.close_playback()
         t0 = time.perf_counter()
         with LogReader(path) as eager:
             n_eager = len(eager)
         t_eager = time.perf_counter() - t0
+    sk = _stats(seek)
     return {
         "log": path,
         "file_MB": round(os.path.getsize(path) / 1e6, 1),
         "log_frames": n_eager,
         "playback_frames": len(frames),
-        "open_lazy_s": round(t_open, 3),
-        "first_frame_ready_s": round(t_first, 3),
-        "open_eager_reader_s (today)": round(t_eager, 3),
-        "open_speedup": round(t_eager / t_open, 1),
-        "seek_frame_and_sets": _stats(seek),
-        "derived_and_sets_filled_during_seeks": {"margins": derived, "sets": computed},
-        "peak_rss_MB (lazy part)": round(rss_mb, 1),
-        "targets": {"first_frame_s": 2.0, "seek_ms": 100.0, "rss_MB": 1024},
+        "frames_type": lazy,
+        "play_file_s": round(t_loaded, 3),
+        "first_frame_drawn_s": round(t_first, 3),
+        "open_eager_reader_s (baseline)": round(t_eager, 3),
+        "first_frame_vs_eager_open": round(t_eager / t_first, 1),
+        "seek_redraw": sk,
+        "filled_during_seeks": {
+            "overview_frames": overview,
+            "margins": done,
+            "sets": computed,
+            "errors": errors,
+        },
+        "peak_rss_MB": round(rss_mb, 1),
+        "rss_before_open_MB": round(rss0, 1),
+        "targets": {"first_frame_s": 2.0, "seek_p95_ms": 100.0, "rss_MB": 1024},
+        "meets_targets": t_first <= 2.0 and sk["p95_ms"] <= 100.0 and rss_mb <= 1024,
     }
+
+
 #: Page instrumentation for --browser-latency (added before the page's own scripts).
 #: ``__latArm(text)``: resolves with the times [ms, page clock] from the next keydown to
 #: ``text`` appearing in the page and to the first animation frame after that: the text the redraw

@@ -33,7 +33,7 @@ from ecmp_viz.geometry.sets import FrameSets, dcm_halfplane
 from server.analysis_log import missing_log_message, recorded_log_candidates
 from server.autopsy_data import capture_margin_ankle, read_summary_autopsy
 from server.playback import PlaybackFrame
-from server.sources import LoadedLog, frames_from_log
+from server.sources import LazyFrames, LoadedLog, frames_from_log, open_log
 
 ANALYSIS_NAME = "analysis.mcap"
 #: Per-frame autopsy fields of an analysis record (docs/INTERFACE-11, SCHEMA.md).
@@ -99,10 +99,13 @@ def find_source_log(analysis: str | Path) -> Path | None:
     return None
 
 
-def find_analysis(log: str | Path) -> Path | None:
-    """The analysis file of a log, or None (see the module docstring)."""
+def find_analysis(log: str | Path, times: np.ndarray | None = None) -> Path | None:
+    """The analysis file of a log, or None (see the module docstring).
+
+    ``times``: the log's frame times [ns] if already read (else the log is opened).
+    """
     p = Path(log).resolve()
-    times = _log_times(p)
+    times = _log_times(p) if times is None else times
     if times is None:
         return None
     for c in (p.with_suffix("") / ANALYSIS_NAME, p.parent / ANALYSIS_NAME):
@@ -232,7 +235,14 @@ def load_any(path: str | Path, analysis: str | Path | None = None) -> LoadedLog:
     p = Path(path)
     if analysis is not None:
         return frames_with_analysis(p, analysis)
-    if p.name == ANALYSIS_NAME or (_log_times(p) is None and is_analysis(p)):
+    lazy = None if p.name == ANALYSIS_NAME else _lazy_frames(p)
+    if lazy is not None:  # a log, its index read once (the lazy open)
+        a = find_analysis(p, times=lazy.times_ns)
+        if a is None:
+            return open_log(p, frames=lazy)  # a long log lazily
+        lazy.close()
+        return frames_with_analysis(p, a)
+    if p.name == ANALYSIS_NAME or is_analysis(p):
         src = find_source_log(p)
         if src is None:
             raise ValueError(
@@ -241,10 +251,17 @@ def load_any(path: str | Path, analysis: str | Path | None = None) -> LoadedLog:
                 )
             )
         return frames_with_analysis(src, p)
-    a = find_analysis(p)
-    if a is not None:
-        return frames_with_analysis(p, a)
-    return frames_from_log(p)
+    return frames_from_log(p)  # not a log: the reader's error
+
+
+def _lazy_frames(path: Path) -> LazyFrames | None:
+    """The log opened lazily (index only), or None when it is not a readable log."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the eager open of a short log reports them
+            return LazyFrames(path)
+    except Exception:  # noqa: BLE001 - not a log (an analysis file, garbage): see the caller
+        return None
 
 
 def _with_sets(pf: PlaybackFrame, sets: FrameSets) -> PlaybackFrame:

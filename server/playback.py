@@ -297,10 +297,13 @@ class SetsCache:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop prefetching."""
+        """Stop prefetching (and a lazy sequence's own worker and log: ``close``)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
+        close = getattr(self._frames, "close", None)
+        if close is not None:
+            close()
 
 
 def sweep_frames(

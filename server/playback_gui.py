@@ -61,7 +61,7 @@ class PlaybackSession:
     """
 
     name: str
-    frames: list[PlaybackFrame]
+    frames: Sequence[PlaybackFrame]
     clock: Clock
     cache: SetsCache
     log: LoadedLog | None = None
@@ -77,18 +77,32 @@ class PlaybackSession:
         cache: SetsCache | None = None,
     ) -> PlaybackSession:
         """A session on ``frames``; ``cache``: the sets cache of the same frames (another
-        tab's), else a new one."""
-        fs = frames if isinstance(frames, list) and cache is not None else list(frames)
+        tab's), else a new one. A lazy sequence (one with ``times_s``, e.g.
+        :class:`server.sources.LazyFrames`) is kept as it is: no frame is built here."""
+        times = getattr(frames, "times_s", None)
+        fs: Sequence[PlaybackFrame]
+        if times is not None:
+            fs = frames
+        else:
+            fs = frames if isinstance(frames, list) and cache is not None else list(frames)
+            times = [f.t_s for f in fs]
         events = list(log.events) if log is not None and log.events is not None else []
         return cls(
             name=name,
             frames=fs,
-            clock=Clock([f.t_s for f in fs]),
+            clock=Clock(times),
             cache=cache if cache is not None else SetsCache(fs),
             log=log,
             events=events,
             cause=cause_of(None if log is None else log.autopsy),
         )
+
+    @property
+    def overview(self) -> Sequence[PlaybackFrame]:
+        """The frames the timeline, plots and traces draw: all of them, or for a lazy
+        sequence its overview built so far (``LazyFrames.overview``)."""
+        ov = getattr(self.frames, "overview", None)
+        return self.frames if ov is None else ov()
 
 
 def _timeline_html(
@@ -330,7 +344,7 @@ class PlaybackPanel:
         with self.folder:
             self.notes = gui.add_markdown(self._notes_markdown(robot))
             # the bar above the status line, whose height changes: a drag stays on the bar
-            self.timeline = gui.add_html(_timeline_html(session.frames, clock.t, self.window))
+            self.timeline = gui.add_html(_timeline_html(session.overview, clock.t, self.window))
             self.now_state = gui.add_html(cursor_state_html(clock.t, self.window))
             self.events = gui.add_html(self._events_html(clock.t))
             self.status = gui.add_markdown("")
@@ -472,7 +486,7 @@ class PlaybackPanel:
         for h in self.plots:
             h.scales = self._scales()
         t = self.session.clock.t
-        self.timeline.content = _timeline_html(self.session.frames, t, self.window)
+        self.timeline.content = _timeline_html(self.session.overview, t, self.window)
         self.events.content = self._events_html(t)
         self.now_state.content = cursor_state_html(t, self.window)
 
@@ -506,14 +520,14 @@ class PlaybackPanel:
             self._apply_window()
         if force_plots or now - self._last_plot >= 1.0 / _PLOT_HZ or not c.playing:
             self._last_plot = now
-            self.timeline.content = _timeline_html(self.session.frames, f.t_s, self.window)
+            self.timeline.content = _timeline_html(self.session.overview, f.t_s, self.window)
             self.events.content = self._events_html(f.t_s)
         if force_plots or now - self._last_now >= 1.0 / _CURSOR_HZ or not c.playing:
             self._last_now = now
             self.now_state.content = cursor_state_html(f.t_s, self.window)
 
     def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
-        s = _series_of(self.session.frames)
+        s = _series_of(self.session.overview)
         self._series = s
         # The "now" line is drawn by the page script over each plot (server/timeline.py),
         # not as a series: it must not change the y scale. uPlot's drag-to-zoom is off:

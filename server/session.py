@@ -357,11 +357,14 @@ class TabSession(RenderMixin):
         )
         with self.playback_panel.folder:
             self.video = VideoControls(self.gui, self, session)
-        self.traces.draw(session.frames)
+        self.traces.draw(session.overview)
         self.panel.show_frame_values(session.frames[0].scenario.frame)
         self.panel.show_source(f"playback: {name}")
         if prefetch:
             session.cache.prefetch()
+            derived = getattr(session.frames, "start_derived", None)
+            if derived is not None:  # a long log: its overview and margins fill in
+                derived()
         with self._state_lock:
             self._session = session
         self._worker.request()

@@ -31,6 +31,13 @@ from server.playback import NearestFirst, PlaybackFrame
 #: (``ecmp_viz.pipeline.analyze.DEFAULT_RATE_HZ``),
 #: so a log and its analysis play the same frames (a 100 Hz log: every frame).
 DEFAULT_RATE_HZ = 100.0
+#: A log with at least this many playback frames opens lazily (:func:`open_log`): at
+#: 100 Hz, 200 s; the eager read of every frame then takes longer than the 2 s to the
+#: first frame drawn of issue 17.2.
+LAZY_MIN_FRAMES = 20_000
+#: Frames of a lazy log's overview (timeline phases, plots, traces): about one per
+#: second of a 10-minute log, built by the background worker before anything else.
+OVERVIEW_FRAMES = 600
 
 
 @dataclass(frozen=True)
@@ -75,7 +82,8 @@ class LoadedLog:
 
     Attributes:
         name: file name.
-        frames: the subsampled frames.
+        frames: the subsampled frames (a :class:`LazyFrames` for a long log, see
+            :func:`open_log`).
         log_indices: index of each playback frame in the log.
         skipped: log indices of the unusable frames (see ``unusable`` for why).
         warnings: the reader's warnings (truncation, ...).
@@ -90,8 +98,8 @@ class LoadedLog:
     """
 
     name: str
-    frames: list[PlaybackFrame]
-    log_indices: list[int]
+    frames: Sequence[PlaybackFrame]
+    log_indices: Sequence[int]
     skipped: list[int]
     warnings: list[str]
     model_path: str | None
@@ -287,6 +295,7 @@ class LazyFrames(Sequence[PlaybackFrame]):
         self.meta = self._log.meta
         self.warnings = self._log.warnings
         times = self._log.times_ns
+        self.times_ns = np.asarray(times)
         self._t0 = int(times[0]) if len(times) else 0
         self.log_indices = playback_picks(times, rate_hz)
         self.times_s = (times[self.log_indices] - self._t0) * 1e-9
@@ -302,6 +311,13 @@ class LazyFrames(Sequence[PlaybackFrame]):
         self._worker_ident: int | None = None
         self._idle = threading.Event()
         self._idle.set()
+        #: frame index -> why its derived quantities failed ("Type: message").
+        self.errors: dict[int, str] = {}
+        n = len(self.log_indices)
+        grid = np.linspace(0, max(n - 1, 0), min(n, OVERVIEW_FRAMES))
+        self._overview_idx = np.unique(grid.astype(int))
+        self._overview: dict[int, PlaybackFrame] = {}
+        self.lazy = self._log.lazy
 
     def __len__(self) -> int:
         return len(self.log_indices)
@@ -370,25 +386,56 @@ class LazyFrames(Sequence[PlaybackFrame]):
         return int(self._has_margin.sum())
 
     def start_derived(self) -> None:
-        """Fill in the capture margins in a background thread, nearest the cursor first."""
+        """Fill in the overview, then the capture margins nearest the cursor first, in a
+        background thread that waits while the viewer asks for a frame.
+
+        A frame whose margin cannot be computed keeps the error in :attr:`errors` (and
+        in its ``info["derived_error"]``); the thread goes on with the next one.
+        """
         if self._thread is not None:
             return
 
         def run() -> None:
             self._worker_ident = threading.get_ident()
+            for i in self._overview_idx:
+                if self._stop.is_set():
+                    return
+                self._idle.wait(timeout=1.0)
+                try:
+                    self._overview[int(i)] = self._frame(int(i))
+                except Exception as exc:  # noqa: BLE001 - one bad frame must not stop it
+                    self.errors[int(i)] = f"{type(exc).__name__}: {exc}"
             while not self._stop.is_set():
                 self._idle.wait(timeout=1.0)
                 i = self._order.next()
                 if i is None:
                     return
-                pf = self._frame(i)
-                m = capture_margin_ankle(pf.scenario)
+                try:
+                    pf = self._frame(i)
+                    m = capture_margin_ankle(pf.scenario)
+                except Exception as exc:  # noqa: BLE001 - one bad frame must not stop it
+                    msg = f"{type(exc).__name__}: {exc}"
+                    self.errors[i] = msg
+                    self._has_margin[i] = True  # done (its margin stays None)
+                    with self._lock:
+                        cached = self._cache.get(i)
+                    if cached is not None:
+                        cached.info["derived_error"] = msg
+                    continue
                 self._margin[i] = np.nan if m is None else m
                 self._has_margin[i] = True
                 pf.info["capture_margin_ankle_m"] = m
 
         self._thread = threading.Thread(target=run, name="ecmp-derived", daemon=True)
         self._thread.start()
+
+    def overview(self) -> list[PlaybackFrame]:
+        """The frames of the overview grid built so far (always the first), in order:
+        what the timeline, the plots and the traces of a long log draw."""
+        with self._lock:
+            if 0 not in self._overview:
+                self._overview[0] = self._frame(0)
+            return [self._overview[k] for k in sorted(self._overview)]
 
     def close(self) -> None:
         """Stop the background thread and close the log."""
@@ -397,6 +444,47 @@ class LazyFrames(Sequence[PlaybackFrame]):
             self._thread.join(timeout=5.0)
         with self._lock:
             self._log.close()
+
+
+def open_log(
+    path: str | Path,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    lazy_min: int = LAZY_MIN_FRAMES,
+    frames: LazyFrames | None = None,
+) -> LoadedLog:
+    """A log as a playback: :func:`frames_from_log`, or for a long log (``lazy_min``
+    playback frames or more, and a summary to index it by) a :class:`LazyFrames`.
+
+    ``frames``: the log already opened lazily at ``rate_hz`` (closed if not used).
+
+    The lazy log has no load-time autopsy and lists its unusable frames as they are
+    met (``frames.unusable``); its derived quantities fill in from
+    :meth:`LazyFrames.start_derived` (started by the playback).
+    """
+    lazy = LazyFrames(path, rate_hz) if frames is None else frames
+    if len(lazy) < lazy_min or not lazy.lazy:
+        lazy.close()
+        return frames_from_log(path, rate_hz)
+    meta = lazy.meta
+    return LoadedLog(
+        name=Path(path).name,
+        frames=lazy,
+        log_indices=lazy.log_indices,
+        skipped=[],
+        warnings=list(lazy.warnings),
+        model_path=meta.model_path,
+        times_ns=lazy.times_ns,
+        unusable=(),
+        model=LogModel(
+            format=meta.model_format,
+            path=meta.model_path,
+            xml=meta.model_xml,
+            robot_name=meta.robot_name,
+            source=meta.source,
+            log_path=Path(path).resolve(),
+        ),
+        picked=len(lazy),
+    )
 
 
 def _margin_value(x: float) -> float | None:
