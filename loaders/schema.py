@@ -349,9 +349,20 @@ ANALYSIS_JSON_SCHEMA = _obj(
         "t_ns": {"type": "integer", "minimum": 0, "description": "log time of the frame [ns]"},
         "per_kind": {
             "type": "object",
-            "description": "per-constraint sets (the ankle set's when commands are logged)",
+            "nullable": True,
+            "description": "per-constraint sets (the ankle set's when commands are logged); "
+            "null: not computed at this frame (above 100 Hz, see per_kind_section)",
             "properties": {},
             "allOf": [{"properties": {k: _polygon(f"{k} set") for k in KINDS}}],
+        },
+        "per_kind_section": {
+            "type": "object",
+            "nullable": True,
+            "description": "section (e_z [m], tau_c [N·m]) of the per-constraint sets",
+            "properties": {
+                "e_z": _num("section height of the per-constraint sets [m]"),
+                "tau_c": _vec(3, "torque about the CoM of the per-constraint sets [N·m]"),
+            },
         },
         "e_real": _vec(3, "realised eCMP (eqs. 58, 17) [m]", True),
         "tau_real": _vec(3, "realised τ_c (eq. 59) [N·m]", True),

@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ecmp_viz.geometry.constraints import KINDS
-from ecmp_viz.geometry.sets import FrameSets, dcm_halfplane
+from ecmp_viz.geometry.sets import FrameSets, compute_sets, dcm_halfplane
 from server.analysis_log import missing_log_message, recorded_log_candidates
 from server.autopsy_data import capture_margin_ankle, read_summary_autopsy
 from server.playback import PlaybackFrame
@@ -131,11 +132,15 @@ def analysis_sets(pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
     ``feasible`` is the modulated set (realised e_z, τ_c), ``ankle`` the ankle set
     (commanded e_z, τ_c); the per-constraint sets are the ankle set's when the
     log has controller data. Polygons are drawn at the frame's (commanded) e_z.
+    A record without per-constraint sets (``per_kind: null``: an analysis above
+    ``PER_KIND_MAX_HZ``) gives sets whose ``extra["complete"]`` computes them at the
+    record's ``per_kind_section`` (:class:`~server.playback.SetsCache` calls it once).
     """
     frame = pf.scenario.frame
-    polys: dict[str, np.ndarray | None] = {
-        k: _poly(record.get("per_kind", {}).get(k)) for k in KINDS
-    }
+    kinds = record.get("per_kind")
+    polys: dict[str, np.ndarray | None] = (
+        {k: _poly(kinds.get(k)) for k in KINDS} if isinstance(kinds, dict) else {}
+    )
     polys["feasible"] = _poly(record.get("feasible"))
     if record.get("ankle") is not None:
         polys["ankle"] = _poly(record["ankle"])
@@ -146,7 +151,7 @@ def analysis_sets(pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
         k: bool(v is not None and len(v) and np.abs(v - c).max() > _UNBOUNDED_M)
         for k, v in polys.items()
     }
-    return FrameSets(
+    sets = FrameSets(
         polygons=polys,
         unbounded=unbounded,
         dcm_halfplane=dcm_halfplane(frame),
@@ -156,6 +161,31 @@ def analysis_sets(pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
         method="analysis",
         extra={"analysis": record},
     )
+    if not isinstance(kinds, dict):
+        sets.extra["complete"] = lambda: _with_kinds(sets, pf, record)
+    return sets
+
+
+def _with_kinds(sets: FrameSets, pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
+    """``sets`` with the per-constraint sets computed at the record's section (what the
+    analysis computes at its PER_KIND_MAX_HZ frames: ``analyze_frame``'s ``per_kind``)."""
+    frame = pf.scenario.frame
+    sec = record.get("per_kind_section") or {}
+    try:
+        e_z = float(sec.get("e_z", frame.e_z))
+        tau = np.asarray(sec.get("tau_c", frame.tau_c), dtype=float).reshape(3)
+    except (TypeError, ValueError):
+        e_z, tau = frame.e_z, frame.tau_c
+    got = compute_sets(
+        frame.replace(e_z=e_z, tau_c=tau),
+        constraints=pf.scenario.constraints,
+        recovering=False,
+    )
+    polys = {**{k: got.polygons[k] for k in KINDS}, **sets.polygons}
+    unbounded = {**{k: got.unbounded[k] for k in KINDS}, **sets.unbounded}
+    unknown = frozenset(k for k in KINDS if k in got.unknown)
+    extra = {k: v for k, v in sets.extra.items() if k != "complete"}
+    return replace(sets, polygons=polys, unbounded=unbounded, unknown=unknown, extra=extra)
 
 
 def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:

@@ -3,9 +3,10 @@
 Pure Python/numpy (no viser): :mod:`server.playback_gui` puts controls on it.
 A sequence comes from a log (:func:`server.sources.frames_from_log`), from the
 analysis results, or from a sweep of one scenario (:func:`sweep_frames`).
-Logged sets (``PlaybackFrame.sets``) are used as they are; missing ones are
-computed once per frame index and cached, so scrubbing back and forth never
-recomputes.
+Logged sets (``PlaybackFrame.sets``) are used as they are (completed once when
+they carry ``extra["complete"]``: an analysis' per-constraint sets left out above
+100 Hz); missing ones are computed once per frame index and cached, so scrubbing
+back and forth never recomputes.
 """
 
 from __future__ import annotations
@@ -240,14 +241,16 @@ class SetsCache:
 
     def _get(self, i: int) -> tuple[FrameSets, float]:
         f = self._frames[i]
-        if f.sets is not None:
+        complete = None if f.sets is None else f.sets.extra.get("complete")
+        if f.sets is not None and not callable(complete):
             return f.sets, 0.0
         with self._lock:
             s = self._sets.get(i)
         if s is not None:
             return s, 0.0
         t0 = time.perf_counter()
-        s = self._compute(f.scenario)
+        # logged sets with a part left to compute (an analysis' per-constraint sets)
+        s = complete() if callable(complete) else self._compute(f.scenario)
         dt = time.perf_counter() - t0
         with self._lock:
             if i not in self._sets:
@@ -261,7 +264,9 @@ class SetsCache:
         f = self._frames[i]
         with self._lock:
             err = self.errors.get(i)
-            s = f.sets if f.sets is not None else self._sets.get(i)
+            s = self._sets.get(i)
+            if s is None and f.sets is not None and not callable(f.sets.extra.get("complete")):
+                s = f.sets
         if err is not None:
             return f"error: {err}"
         if s is None:

@@ -449,11 +449,13 @@ class LazyFrames(Sequence[PlaybackFrame]):
 def open_log(
     path: str | Path,
     rate_hz: float = DEFAULT_RATE_HZ,
-    lazy_min: int = LAZY_MIN_FRAMES,
+    lazy_min: int | None = None,
     frames: LazyFrames | None = None,
 ) -> LoadedLog:
     """A log as a playback: :func:`frames_from_log`, or for a long log (``lazy_min``
-    playback frames or more, and a summary to index it by) a :class:`LazyFrames`.
+    playback frames or more, default :data:`LAZY_MIN_FRAMES`) a :class:`LazyFrames`
+    (frames built when shown; a log without a summary is indexed by the eager reader
+    first, still without building its frames).
 
     ``frames``: the log already opened lazily at ``rate_hz`` (closed if not used).
 
@@ -462,14 +464,14 @@ def open_log(
     :meth:`LazyFrames.start_derived` (started by the playback).
     """
     lazy = LazyFrames(path, rate_hz) if frames is None else frames
-    if len(lazy) < lazy_min or not lazy.lazy:
+    if len(lazy) < (LAZY_MIN_FRAMES if lazy_min is None else lazy_min):
         lazy.close()
         return frames_from_log(path, rate_hz)
     meta = lazy.meta
     return LoadedLog(
         name=Path(path).name,
         frames=lazy,
-        log_indices=lazy.log_indices,
+        log_indices=lazy.log_indices.tolist(),
         skipped=[],
         warnings=list(lazy.warnings),
         model_path=meta.model_path,

@@ -293,3 +293,46 @@ def test_analyze_log_coherent_equals_frame_by_frame(tmp_path):
             b = {**b, "limiting": {**b["limiting"], "contact": a["limiting"]["contact"]}}
         _close(a, b, f"record {i}")
     assert flips <= 0.02 * len(r0), flips
+
+
+def test_per_kind_sets_above_100hz_are_those_of_the_viewer_on_demand(khz_log, tmp_path):
+    """At every frame of a 1 kHz log the per-constraint sets are computed once per 10 ms
+    of log time; the other records say where (``per_kind_section``) and the viewer
+    computes them there: the polygons of ``analyze_frame`` with every set."""
+    from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap
+    from server.analysis_source import frames_with_analysis
+
+    out = tmp_path / "a"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        analyze_log(khz_log, out, rate_hz=None, workers=1)
+        recs = read_analysis_mcap(out / "analysis.mcap")
+        with LogReader(khz_log) as log:
+            t = np.asarray(log.times_ns)
+        loaded = frames_with_analysis(khz_log, out / "analysis.mcap")
+    assert len(recs) == len(t)
+    bins = (np.array([r["t_ns"] for r in recs]) - t[0]) // 10_000_000
+    first = np.concatenate([[True], bins[1:] != bins[:-1]])
+    assert [r["per_kind"] is not None for r in recs] == first.tolist()
+    assert first.sum() == len(np.unique(bins)) and (~first).sum() >= 0.85 * len(recs)
+    inputs = {inp.t_ns: inp for inp in _inputs(khz_log, 0, len(t))}
+    checked = 0
+    for k in range(3, len(recs), 37):
+        pf = loaded.frames[k]
+        full = analyze_frame(inputs[recs[k]["t_ns"]])
+        s = pf.sets
+        assert s is not None
+        if recs[k]["per_kind"] is None:
+            s = s.extra["complete"]()
+            checked += 1
+        for kind, poly in full.per_kind.items():
+            _same_polygon(poly, s.polygons[kind], f"k={k} {kind}")
+        _same_polygon(full.feasible, s.polygons["feasible"], f"k={k} feasible")
+    assert checked >= 8
+    from server.playback import SetsCache
+
+    cache = SetsCache(loaded.frames)  # the viewer's path: completed once, then cached
+    k = next(i for i, r in enumerate(recs) if r["per_kind"] is None)
+    got, _dt = cache.get(k)
+    assert set(got.polygons) >= {"cop", "friction", "torsion_upper", "torsion_lower"}
+    assert cache.get(k) == (got, 0.0) and cache.status(k) == "ok"

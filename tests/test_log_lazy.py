@@ -181,3 +181,110 @@ def test_lazy_frames_equal_the_eager_playback_frames():
             assert (a is None and b is None) or abs(a - b) <= 1e-12, i
     finally:
         lazy.close()
+
+
+# --------------------------------------------------------------- the viewer's lazy path
+def _port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory) -> Path:
+    """3 s at 1 kHz: 300 playback frames at 100 Hz (a long log once LAZY_MIN_FRAMES is low)."""
+    p = tmp_path_factory.mktemp("long") / "long.mcap"
+    ticks = [synthetic_tick(i) for i in range(200)]
+    with LogWriter(p, synthetic_meta(rate_hz=1000.0), max_ticks_per_chunk=100) as w:
+        for i in range(3000):
+            w.write_tick(i * 1_000_000, **ticks[i % 200])
+    return p
+
+
+@pytest.fixture
+def lazy_app(monkeypatch):
+    import server.sources as src
+    from server.app import start
+
+    monkeypatch.setattr(src, "LAZY_MIN_FRAMES", 100)
+    app = start(port=_port(), log_dir=None)
+    yield app
+    app.stop()
+
+
+def test_opening_a_long_log_builds_only_the_frames_it_shows(lazy_app, long_log, monkeypatch):
+    """``play_file`` of a long log keeps the frames lazy: the clock has every time, but
+    only the first frame is built (the panel, the overview) until the workers start."""
+    built: list[int] = []
+    real = LazyFrames._build
+    monkeypatch.setattr(LazyFrames, "_build", lambda self, i: built.append(i) or real(self, i))
+    monkeypatch.setattr(LazyFrames, "start_derived", lambda self: None)
+    monkeypatch.setattr(SetsCache, "prefetch", lambda self, order=None: None)
+    session = lazy_app.play_file(long_log)
+    assert isinstance(session.frames, LazyFrames)
+    eager = frames_from_log(long_log)
+    assert len(session.clock) == len(eager.frames) == 300
+    assert np.allclose(session.clock.times, [f.t_s for f in eager.frames], atol=1e-12)
+    assert set(built) <= {0, 299}, built  # frame 0 (panel, overview), the last (status line)
+    assert lazy_app.wait_idle(lazy_app.request_redraw(), timeout=30)
+    assert lazy_app.current.index == 0
+    assert len(set(built)) <= 2
+
+
+def test_a_long_log_seeks_and_fills_its_sets_nearest_the_cursor(lazy_app, long_log):
+    """Through the app: any frame is drawn on a seek (the eager frames' data), and the
+    sets and margins of every frame fill in in the background."""
+    session = lazy_app.play_file(long_log)
+    frames = session.frames
+    assert isinstance(frames, LazyFrames)
+    eager = frames_from_log(long_log)
+    for i in (len(frames) - 1, 137, 0):
+        session.clock.seek_index(i)
+        assert lazy_app.wait_idle(lazy_app.request_redraw(), timeout=30)
+        assert lazy_app.current is not None and lazy_app.current.index == i
+        assert np.array_equal(frames[i].scenario.frame.com, eager.frames[i].scenario.frame.com)
+    deadline = time.time() + 180
+    while time.time() < deadline and (
+        session.cache.computed < len(frames) or frames.derived_done < len(frames)
+    ):
+        time.sleep(0.1)
+    assert session.cache.computed == len(frames) and frames.derived_done == len(frames)
+    assert not session.cache.errors and not frames.errors
+    for i in (0, 150, 299):
+        a, b = eager.frames[i].info.get("capture_margin_ankle_m"), frames.margin(i)
+        assert (a is None and b is None) or abs(a - b) <= 1e-12, i
+        assert session.cache.status(i) == "ok"
+    assert len(session.overview) == len(frames)  # 300 < OVERVIEW_FRAMES: every frame
+
+
+def test_one_bad_frame_does_not_stop_the_background_worker(long_log, monkeypatch):
+    """A frame whose margin raises is marked (``errors``, its ``info``); the rest fill in."""
+    import server.sources as src
+
+    real = src.capture_margin_ankle
+    bad_t = 0.5
+
+    def flaky(sc):  # noqa: ANN001, ANN202
+        if abs(float(sc.frame.com[0]) - bad_com) < 1e-15:
+            raise RuntimeError("boom")
+        return real(sc)
+
+    lazy = LazyFrames(long_log)
+    try:
+        k = int(np.argmin(np.abs(lazy.times_s - bad_t)))
+        bad_com = float(lazy[k].scenario.frame.com[0])
+        same = [i for i in range(len(lazy)) if float(lazy[i].scenario.frame.com[0]) == bad_com]
+        monkeypatch.setattr(src, "capture_margin_ankle", flaky)
+        lazy.start_derived()
+        deadline = time.time() + 60
+        while lazy.derived_done < len(lazy) and time.time() < deadline:
+            time.sleep(0.05)
+        assert lazy.derived_done == len(lazy)
+        assert sorted(lazy.errors) == same and k in same
+        assert "boom" in lazy.errors[k] and "boom" in str(lazy[k].info.get("derived_error"))
+        good = next(i for i in range(len(lazy)) if i not in same)
+        assert lazy.margin(good) is not None
+    finally:
+        lazy.close()

@@ -105,7 +105,8 @@ class FrameAnalysis:
     Attributes:
         e_real, tau_real: realised eCMP [m] and τ_c [N·m] (None when unknown).
         per_kind: the four per-constraint polygons (ankle set's when commanded values
-            are logged, else the modulated set's).
+            are logged, else the modulated set's); empty when not computed
+            (``analyze_frame(per_kind=False)``).
         feasible: the modulated feasible set (realised e_z, τ_c).
         ankle: the ankle set (commanded e_z, τ_c), or None.
         recovering: modulated feasible ∩ DCM half-plane, or None without a DCM state.
@@ -123,6 +124,8 @@ class FrameAnalysis:
         xi: the measured DCM ξ [m] or None.
         dcm_line: the DCM-convergence half-plane (eq. 57; its boundary is the line
             V̇ = 0), or None without a desired DCM or when Δξ = 0.
+        per_kind_section: (e_z [m], τ_c [N·m]) of the per-constraint sets: the frame
+            at this section gives them (``compute_sets``), also when not computed here.
     """
 
     t_ns: int
@@ -145,6 +148,7 @@ class FrameAnalysis:
     capture_margin_modulated: float | None = None
     xi: np.ndarray | None = None
     dcm_line: HalfPlane | None = None
+    per_kind_section: tuple[float, np.ndarray] | None = None
 
 
 def realised_ecmp(inp: FrameInput) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -220,6 +224,7 @@ def analyze_frame(
     constraints: tuple[str, ...] | None = None,
     autopsy: bool = True,
     projector: CoherentProjector | None = None,
+    per_kind: bool = True,
 ) -> FrameAnalysis:
     """Analyse one frame (see the module docstring).
 
@@ -232,6 +237,8 @@ def analyze_frame(
     The per-constraint polygons are those of the ankle set (commanded e_z, τ_c)
     when the controller is logged, else of the modulated set (realised e_z, τ_c);
     both combined sets are always computed. Six exact projections per frame.
+    ``per_kind=False`` leaves the four per-constraint ones out (``per_kind`` is then
+    empty; ``per_kind_section`` still says at which (e_z, τ_c) they would be).
     """
     fr = inp.frame
     e_real, tau_real = realised_ecmp(inp)
@@ -258,6 +265,7 @@ def analyze_frame(
             slot="ref",
             polyhedron=full,
             recovering=False,
+            per_kind=per_kind,
         )
         ankle = _poly(ref.polygons["feasible"])
         mod_s = mod_frame.replace(contacts=ref_s.contacts) if snapped else mod_frame
@@ -272,14 +280,19 @@ def analyze_frame(
         mod_s, snapped = snap_coplanar(mod_frame, DEFAULT_COPLANAR)
         full = build_wrench_polyhedron(mod_s)
         ref = compute_sets(
-            mod_frame, constraints=constraints, projector=projector, slot="mod", polyhedron=full
+            mod_frame,
+            constraints=constraints,
+            projector=projector,
+            slot="mod",
+            polyhedron=full,
+            per_kind=per_kind,
         )
         if not snapped:
             P_ref_full = full
         ankle = None
         feasible = _poly(ref.polygons["feasible"])
         recovering = ref.polygons.get("recovering")
-    per_kind = {k: _poly(ref.polygons[k]) for k in KINDS}
+    kind_sets = {k: _poly(ref.polygons[k]) for k in KINDS} if per_kind else {}
     in_feasible = dist = None
     if e_real is not None and fr.contacts:
         dist = _signed_distance(e_real[:2], feasible) if len(feasible) else float("inf")
@@ -326,7 +339,7 @@ def analyze_frame(
         t_ns=int(inp.t_ns),
         e_real=e_real,
         tau_real=tau_real,
-        per_kind=per_kind,
+        per_kind=kind_sets,
         feasible=feasible,
         ankle=ankle,
         recovering=recovering,
@@ -342,4 +355,5 @@ def analyze_frame(
         capture_margin_modulated=cap_mod,
         xi=xi,
         dcm_line=ref.dcm_halfplane,
+        per_kind_section=(float(ref_frame.e_z), np.asarray(ref_frame.tau_c, float).copy()),
     )

@@ -117,7 +117,7 @@ class SupportLP:
         C, d = C / en[:, None], P.d / en
         M = np.vstack([A / nu[:, None], C])
         inf = highspy.kHighsInf
-        h = highs if highs is not None else new_ipm_highs()
+        h: Any = highs if highs is not None else new_ipm_highs()
         lp = highspy.HighsLp()
         N = E.shape[1]
         m = len(P.b)

@@ -114,7 +114,12 @@ def _memo_from_walk(
 
 
 def _on_box_side(
-    pts: np.ndarray, normal: np.ndarray, nxt: np.ndarray, R: _Reduced, center: np.ndarray, box: float
+    pts: np.ndarray,
+    normal: np.ndarray,
+    nxt: np.ndarray,
+    R: _Reduced,
+    center: np.ndarray,
+    box: float,
 ) -> np.ndarray:
     """Per edge ``v_j → v_{j+1}``: both vertices on one side of the clip box (to
     ``REPLAY_BOX_TOL_M``) with that side's outward normal (to ``REPLAY_ANGLE_TOL``)."""
@@ -162,7 +167,9 @@ def _replay(
     rho = np.hypot(Lam[..., 0], Lam[..., 1])
     live = rho > _TOL_RHO
     bad = np.any(live & (lam < -REPLAY_ANGLE_TOL * rho), axis=1)
-    if bad.any() and (center is None or np.any(bad & ~_on_box_side(pts, normal, nxt, R, center, box))):
+    if bad.any() and (
+        center is None or np.any(bad & ~_on_box_side(pts, normal, nxt, R, center, box))
+    ):
         return None
     # Start where the walk starts: the vertex optimal at θ0 (same output order).
     return np.roll(pts, -int(np.argmax(pts @ _A0)), axis=0)

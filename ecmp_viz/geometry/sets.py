@@ -196,6 +196,7 @@ def compute_sets(
     slot: Hashable = None,
     polyhedron: WrenchPolyhedron | None = None,
     recovering: bool = True,
+    per_kind: bool = True,
 ) -> FrameSets:
     """Every horizontal eCMP set of a frame at its (e_z, τ_c).
 
@@ -217,6 +218,9 @@ def compute_sets(
             kinds), when the caller has it already (exact method).
         recovering: compute the recovering set (False: its entry is None, e.g. when
             the caller clips another feasible set; ``dcm_halfplane`` is still given).
+        per_kind: compute the four per-constraint sets (False: ``polygons`` has no
+            entry for them; the analysis at every frame of a 1 kHz log keeps them at
+            ``PER_KIND_MAX_HZ``, :mod:`ecmp_viz.pipeline.analyze`).
 
     Returns:
         A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
@@ -249,7 +253,7 @@ def compute_sets(
     unknown: set[str] = set()
     fallbacks: dict[str, str] = {}
     count = 0
-    for name, ks in [(k, (k,)) for k in KINDS] + [("feasible", kinds)]:
+    for name, ks in [(k, (k,)) for k in KINDS if per_kind] + [("feasible", kinds)]:
         r = solve(ks)
         polygons[name], unbounded[name] = r.vertices, r.unbounded
         count += r.lp_count

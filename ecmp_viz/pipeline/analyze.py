@@ -9,6 +9,7 @@ process boundary as a pickle of untrusted data; results are our own objects).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings as _warnings
@@ -51,6 +52,12 @@ MAX_SERIES = 200_000
 DEFAULT_RATE_HZ = 100.0
 #: Highest rate of the Foxglove channels of analysis.mcap [Hz] (/ecmp/analysis: every frame).
 FOXGLOVE_MAX_HZ = 100.0
+#: Highest rate of the per-constraint sets [Hz]: above it (an analysis at every frame of
+#: a 1 kHz log) they are computed at the first analysed frame of each 1/PER_KIND_MAX_HZ
+#: bin of log time (the frames Foxglove's scene shows), and the other records carry
+#: ``per_kind: null`` with their ``per_kind_section`` (the viewer computes them there on
+#: demand). Every other set, the limiting constraint and the margins: every frame.
+PER_KIND_MAX_HZ = FOXGLOVE_MAX_HZ
 
 
 class AnalysisError(LoaderError, ValueError):
@@ -105,6 +112,8 @@ class _Task:
     autopsy: bool = True
     coherent: bool = True
     n_frames: int = -1  # frames of the log as the parent indexed it (-1: unknown)
+    per_kind_bin_ns: int = 0  # per-constraint sets once per bin of log time (0: every frame)
+    prev_index: int = -1  # the analysed frame before indices[0] (-1: none)
 
 
 def _open_for_task(task: _Task) -> LogReader:
@@ -130,6 +139,7 @@ def _run_task(task: _Task) -> tuple[list[FrameAnalysis], list[str]]:
         _warnings.simplefilter("ignore", LogWarning)
         with _open_for_task(task) as log:
             last: tuple[int, set[str]] | None = None  # (index, active contacts) read last
+            kinds_at = _per_kind_frames(log.times_ns, task)
             for i in task.indices:
                 try:
                     lf = log.frame(i)
@@ -144,10 +154,28 @@ def _run_task(task: _Task) -> tuple[list[FrameAnalysis], list[str]]:
                     if not lf.is_finite:
                         continue
                     inp = frame_input(lf, log.meta, task.path, prev)
-                    out.append(analyze_frame(inp, autopsy=task.autopsy, projector=projector))
+                    out.append(
+                        analyze_frame(
+                            inp, autopsy=task.autopsy, projector=projector, per_kind=i in kinds_at
+                        )
+                    )
                 except EcmpVizError as exc:
                     errors.append(" ".join(str(exc).split()))
     return out, errors
+
+
+def _per_kind_frames(times: np.ndarray, task: _Task) -> set[int]:
+    """The task's frames whose per-constraint sets are computed: every one, or (with
+    ``per_kind_bin_ns``) those in another bin of log time than the analysed frame
+    before them (the same frames however the log is cut into tasks)."""
+    if task.per_kind_bin_ns <= 0:
+        return set(task.indices)
+    t = np.asarray(times, np.int64)
+    idx = np.asarray(task.indices, np.int64)
+    prev = np.concatenate([[task.prev_index], idx[:-1]])
+    b = (t[idx] - t[0]) // task.per_kind_bin_ns
+    pb = np.where(prev >= 0, (t[np.maximum(prev, 0)] - t[0]) // task.per_kind_bin_ns, -1)
+    return {int(i) for i, new in zip(idx, b != pb) if new}
 
 
 class _Tracks:
@@ -358,7 +386,10 @@ def analysis_record(r: FrameAnalysis, states: Sequence[ContactState] = ()) -> di
         "limiting_constraint": r.limiting,
         "dcm": vec(r.xi),
         "t_ns": r.t_ns,
-        "per_kind": {k: _poly(v) for k, v in r.per_kind.items()},
+        "per_kind": {k: _poly(v) for k, v in r.per_kind.items()} if r.per_kind else None,
+        "per_kind_section": None
+        if r.per_kind_section is None
+        else {"e_z": r.per_kind_section[0], "tau_c": vec(r.per_kind_section[1])},
         "feasible": _poly(r.feasible),
         "ankle": _poly(r.ankle),
         "recovering": _poly(r.recovering),
@@ -405,7 +436,11 @@ def write_analysis_mcap(
             w.add_message(
                 cid, log_time=r.t_ns, publish_time=r.t_ns, sequence=i, data=json.dumps(rec).encode()
             )
-            if fox is not None and (last_fox is None or r.t_ns - last_fox >= min_dt):
+            if (
+                fox is not None
+                and rec["per_kind"] is not None  # every one unless PER_KIND_MAX_HZ is exceeded
+                and (last_fox is None or r.t_ns - last_fox >= min_dt)
+            ):
                 fox.write(rec)
                 last_fox = r.t_ns
         if fox is not None:
@@ -497,6 +532,30 @@ def _autopsy(
     return ap, per_frame
 
 
+def _with_per_kind(
+    src: str, picks: list[tuple[str, FrameAnalysis]]
+) -> list[tuple[str, FrameAnalysis]]:
+    """The report's key instants, each with its per-constraint sets (recomputed for the
+    few whose frame did not compute them, see PER_KIND_MAX_HZ)."""
+    if all(r.per_kind for _, r in picks):
+        return picks
+    out = []
+    with _warnings.catch_warnings():
+        _warnings.simplefilter("ignore", LogWarning)
+        with LogReader(src, lazy=True) as log:
+            times = np.asarray(log.times_ns)
+            for title, r in picks:
+                if not r.per_kind:
+                    i = int(np.clip(np.searchsorted(times, r.t_ns), 0, len(times) - 1))
+                    try:
+                        full = analyze_frame(frame_input(log.frame(i), log.meta, src, None))
+                        r = dataclasses.replace(r, per_kind=full.per_kind)
+                    except EcmpVizError:
+                        pass  # the snapshot shows the combined sets only
+                out.append((title, r))
+    return out
+
+
 SegmentMap = Callable[[Callable[[Any], Any], list[Any]], Iterable[Any]]
 #: Frames per segment task (a segment is analysed by one process or Ray task).
 SEGMENT_FRAMES = 50
@@ -557,7 +616,11 @@ def analyze_log(
         seg = max(seg, math.ceil(len(picked) / (4 * workers)))
     chunks = [picked[i : i + seg] for i in range(0, len(picked), seg)]
     lazy_n = n if not warn else -1  # workers may open lazily: the same frames as here
-    tasks = [_Task(src, c, autopsy, coherent, lazy_n) for c in chunks]
+    bin_ns = 0 if 1.0 / frame_dt <= 1.01 * PER_KIND_MAX_HZ else round(1e9 / PER_KIND_MAX_HZ)
+    tasks = [
+        _Task(src, c, autopsy, coherent, lazy_n, bin_ns, picked[k * seg - 1] if k else -1)
+        for k, c in enumerate(chunks)
+    ]
     results: list[FrameAnalysis] = []
     errors: list[str] = []
     if map_segments is not None:
@@ -593,7 +656,7 @@ def analyze_log(
     write_analysis_mcap(out / "analysis.mcap", results, summary, src, per_frame_states)
     snaps = [
         (title, r, series.com[min(int(np.searchsorted(series.t_ns, r.t_ns)), len(series.t_ns) - 1)])
-        for title, r in _key_instants(results, summary, int(t[0]))
+        for title, r in _with_per_kind(src, _key_instants(results, summary, int(t[0])))
     ]
     capture = None
     if autopsy and results:
