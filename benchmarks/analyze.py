@@ -5,11 +5,15 @@
    every set and the autopsy (``analyze_frame``) by three paths, interleaved frame
    by frame so the machine's load hits all alike:
 
-   - *new*: this checkout, one :class:`~ecmp_viz.geometry.coherent.CoherentProjector`
-     for the run (the previous frame's walks replayed under their certificate);
+   - *new*: this checkout as ``analyze_log`` runs it, one
+     :class:`~ecmp_viz.geometry.coherent.CoherentProjector` for the run (the previous
+     frame's walks replayed under their certificate), the per-constraint sets at
+     ``PER_KIND_MAX_HZ`` (the first frame of each 10 ms);
+   - *coherent, per-kind every frame*: the same with every set at every frame;
    - *frame by frame, this checkout*: ``projector=None``;
-   - *today's path*: ``analyze_frame`` with its geometry of ``--baseline-rev``
-     (default: the merge-base with ``main``) loaded from git into this process.
+   - *previous coherent* and *today's path*: ``analyze_frame`` with its geometry of
+     ``--baseline-rev`` (default: the merge-base with ``main``) loaded from git into
+     this process, with its own coherent projector and frame by frame.
 
    Printed: median and mean CPU per frame, the ratios, and how the sets were
    answered (replayed / walked / fell back). Reading the frames is timed apart:
@@ -17,7 +21,8 @@
    re-read of the previous frame of today's workers.
 2. **Wall time vs log duration** on ``--workers`` processes: ``analyze_log`` at
    every frame (``rate_hz=None``) of simulated logs of ``--durations`` seconds, new
-   (coherent) vs this checkout's frame-by-frame path (``coherent=False``), and
+   (coherent, per-kind at 100 Hz) vs this checkout's frame-by-frame path with every
+   set at every frame (``coherent=False``), and
    the ratio of each to the log's own duration (< 1: faster than real time).
 
     python benchmarks/analyze.py [--log LOG.mcap] [--frames 300] [--start 500]
@@ -42,7 +47,13 @@ sys.path.insert(0, str(ROOT))
 
 from ecmp_viz.analysis.frame_analysis import analyze_frame  # noqa: E402
 from ecmp_viz.geometry.coherent import CoherentProjector  # noqa: E402
-from ecmp_viz.pipeline.analyze import _open_for_task, _Task, analyze_log, frame_input  # noqa: E402
+from ecmp_viz.pipeline.analyze import (  # noqa: E402
+    PER_KIND_MAX_HZ,
+    _open_for_task,
+    _Task,
+    analyze_log,
+    frame_input,
+)
 from loaders.reader import LogReader  # noqa: E402
 
 #: The modules of today's per-frame path, loaded from the baseline commit in this order.
@@ -50,6 +61,7 @@ BASELINE = (
     "geometry.projection",
     "geometry.fallback",
     "geometry.shadow",
+    "geometry.coherent",
     "geometry.sets",
     "analysis.capture",
     "analysis.limiting",
@@ -58,7 +70,7 @@ BASELINE = (
 
 
 def load_baseline(rev: str):
-    """``analyze_frame`` of commit ``rev`` with its geometry (None without git)."""
+    """The modules of commit ``rev`` (``BASELINE``, by name), or None without git."""
     tmp = Path(tempfile.mkdtemp(prefix="ecmp-analyze-baseline-"))
     sources = {}
     try:
@@ -90,7 +102,7 @@ def load_baseline(rev: str):
         for n in BASELINE:
             if n in current:
                 sys.modules[f"ecmp_viz.{n}"] = current[n]
-    return mods["analysis.frame_analysis"].analyze_frame
+    return mods
 
 
 def simulate(seconds: float, out: Path) -> Path:
@@ -108,17 +120,30 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
             inputs = [
                 frame_input(log.frame(i), log.meta, str(path), None) for i in range(start, stop)
             ]
-    old = load_baseline(rev)
-    proj = CoherentProjector()
+    mods = load_baseline(rev)
+    old = None if mods is None else mods["analysis.frame_analysis"].analyze_frame
+    old_proj = None if mods is None else mods["geometry.coherent"].CoherentProjector()
+    proj, proj_all = CoherentProjector(), CoherentProjector()
+    # the pipeline's rule (analyze_log above PER_KIND_MAX_HZ): per-constraint sets at the
+    # first frame of each bin of log time
+    bins = [(inp.t_ns - inputs[0].t_ns) // round(1e9 / PER_KIND_MAX_HZ) for inp in inputs]
+    kinds_at = {inp.t_ns for k, inp in enumerate(inputs) if k == 0 or bins[k] != bins[k - 1]}
     fns = {
-        "new (coherent)": lambda inp: analyze_frame(inp, projector=proj),
+        f"new (per-kind at {PER_KIND_MAX_HZ:g} Hz)": lambda inp: analyze_frame(
+            inp, projector=proj, per_kind=inp.t_ns in kinds_at
+        ),
+        "coherent, per-kind every frame": lambda inp: analyze_frame(inp, projector=proj_all),
         "frame by frame, this checkout": lambda inp: analyze_frame(inp),
     }
     if old is not None:
+        fns[f"previous coherent ({rev[:10]})"] = lambda inp: old(inp, projector=old_proj)
         fns[f"today's path ({rev[:10]})"] = old
     for f in fns.values():  # warm up (imports, HiGHS); the projector starts afresh below
         f(inputs[0])
     proj.__init__()  # type: ignore[misc]
+    proj_all.__init__()  # type: ignore[misc]
+    if old_proj is not None:
+        old_proj.__init__()
     names = list(fns)
     cpu = {k: [] for k in names}
     for i, inp in enumerate(inputs):

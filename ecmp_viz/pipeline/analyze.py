@@ -585,8 +585,9 @@ def analyze_log(
         autopsy: compute the fall autopsy (contact states and events, capture margins,
             limiting constraint, summary "autopsy"); False is the benchmark baseline.
         coherent: consecutive frames of a task replay each other's set computations
-            (:mod:`ecmp_viz.geometry.coherent`; same results to rounding); False: every
-            frame from scratch (the baseline of ``benchmarks/analyze.py``).
+            (:mod:`ecmp_viz.geometry.coherent`; same results to rounding), and above
+            PER_KIND_MAX_HZ the per-constraint sets are kept at that rate; False: every
+            set of every frame from scratch (the baseline of ``benchmarks/analyze.py``).
 
     Returns:
         The summary dict.
@@ -616,7 +617,8 @@ def analyze_log(
         seg = max(seg, math.ceil(len(picked) / (4 * workers)))
     chunks = [picked[i : i + seg] for i in range(0, len(picked), seg)]
     lazy_n = n if not warn else -1  # workers may open lazily: the same frames as here
-    bin_ns = 0 if 1.0 / frame_dt <= 1.01 * PER_KIND_MAX_HZ else round(1e9 / PER_KIND_MAX_HZ)
+    fast = coherent and 1.0 / frame_dt > 1.01 * PER_KIND_MAX_HZ
+    bin_ns = round(1e9 / PER_KIND_MAX_HZ) if fast else 0  # baseline: every set every frame
     tasks = [
         _Task(src, c, autopsy, coherent, lazy_n, bin_ns, picked[k * seg - 1] if k else -1)
         for k, c in enumerate(chunks)
