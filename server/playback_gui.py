@@ -366,6 +366,8 @@ class PlaybackPanel:
         self.speed.on_update(lambda _: self._set_speed())
         self.loop.on_update(lambda _: setattr(clock, "loop", bool(self.loop.value)))
         self._last_plot = 0.0
+        self._refreshed = 0.0  # a lazy sequence's plots follow its overview (_refresh_plots)
+        self._plotted = len(self._series["t"])
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
         if on_clear_overrides is not None:
@@ -520,11 +522,29 @@ class PlaybackPanel:
             self._apply_window()
         if force_plots or now - self._last_plot >= 1.0 / _PLOT_HZ or not c.playing:
             self._last_plot = now
+            self._refresh_plots(now)
             self.timeline.content = _timeline_html(self.session.overview, f.t_s, self.window)
             self.events.content = self._events_html(f.t_s)
         if force_plots or now - self._last_now >= 1.0 / _CURSOR_HZ or not c.playing:
             self._last_now = now
             self.now_state.content = cursor_state_html(f.t_s, self.window)
+
+    def _refresh_plots(self, now: float) -> None:
+        """A lazy sequence (a long log): redraw the plots from its overview as the
+        background worker fills it (at most every 2 s; the same plots, new data)."""
+        if getattr(self.session.frames, "overview", None) is None or now - self._refreshed < 2.0:
+            return
+        self._refreshed = now
+        ov = self.session.overview
+        if len(ov) == self._plotted:
+            return
+        s = _series_of(ov)
+        specs = plot_specs(s)
+        if len(specs) != len(self.plots):
+            return  # another set of plots (e.g. no DCM after all): kept as drawn
+        for h, (_title, lines) in zip(self.plots, specs):
+            h.data = (s["t"], *(np.nan_to_num(s[k], nan=0.0) for k, _, _ in lines))
+        self._series, self._plotted = s, len(ov)
 
     def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
         s = _series_of(self.session.overview)

@@ -257,6 +257,10 @@ def test_a_long_log_seeks_and_fills_its_sets_nearest_the_cursor(lazy_app, long_l
         assert (a is None and b is None) or abs(a - b) <= 1e-12, i
         assert session.cache.status(i) == "ok"
     assert len(session.overview) == len(frames)  # 300 < OVERVIEW_FRAMES: every frame
+    panel = lazy_app.playback_panel  # its plots follow the overview (at most every 2 s)
+    panel._refreshed = 0.0
+    assert lazy_app.wait_idle(lazy_app.request_redraw(), timeout=30)
+    assert len(panel.plots[0].data[0]) == len(frames)
 
 
 def test_one_bad_frame_does_not_stop_the_background_worker(long_log, monkeypatch):
