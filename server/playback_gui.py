@@ -216,7 +216,9 @@ def _fall_text(session: PlaybackSession, t: float) -> str:
 
 def _info_text(info: dict[str, object]) -> str:
     """The analysis and autopsy facts of a frame for the status line ('' when none)."""
-    return _limiting_text(info) + _autopsy_text(info)
+    err = info.get("derived_error")  # a long log's background worker failed on this frame
+    failed = f"  \ncapture margin failed: {md_text(str(err))}" if err else ""
+    return _limiting_text(info) + _autopsy_text(info) + failed
 
 
 def _limiting_text(info: dict[str, object]) -> str:

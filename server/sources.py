@@ -362,6 +362,8 @@ class LazyFrames(Sequence[PlaybackFrame]):
             if isinstance(got, PlaybackFrame):
                 if self._has_margin[i]:
                     got.info["capture_margin_ankle_m"] = _margin_value(self._margin[i])
+                if i in self.errors:  # rebuilt after the LRU dropped it: still marked
+                    got.info["derived_error"] = self.errors[i]
                 return got if j == i else replace(got, t_s=float(self.times_s[i]))
             self.unusable[j] = got
         raise ValueError(f"{self.path}: no playable frame at or before frame {i}")

@@ -288,6 +288,9 @@ def test_one_bad_frame_does_not_stop_the_background_worker(long_log, monkeypatch
         assert lazy.derived_done == len(lazy)
         assert sorted(lazy.errors) == same and k in same
         assert "boom" in lazy.errors[k] and "boom" in str(lazy[k].info.get("derived_error"))
+        from server.playback_gui import _info_text
+
+        assert "capture margin failed: RuntimeError: boom" in _info_text(lazy[k].info)
         good = next(i for i in range(len(lazy)) if i not in same)
         assert lazy.margin(good) is not None
     finally:
