@@ -369,7 +369,7 @@ class PlaybackPanel:
         self.loop.on_update(lambda _: setattr(clock, "loop", bool(self.loop.value)))
         self._last_plot = 0.0
         self._refreshed = 0.0  # a lazy sequence's plots follow its overview (_refresh_plots)
-        self._plotted = len(self._series["t"])
+        self._plotted = len(self.plots[0].data[0]) if self.plots else 0
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
         if on_clear_overrides is not None:
@@ -546,7 +546,8 @@ class PlaybackPanel:
             return  # another set of plots (e.g. no DCM after all): kept as drawn
         for h, (_title, lines) in zip(self.plots, specs):
             h.data = (s["t"], *(np.nan_to_num(s[k], nan=0.0) for k, _, _ in lines))
-        self._series, self._plotted = s, len(ov)
+        self._series: dict[str, np.ndarray] = s
+        self._plotted = len(ov)
 
     def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
         s = _series_of(self.session.overview)
