@@ -53,7 +53,9 @@ sets filled in by background workers, nearest the cursor first) and reports: the
 time to the first frame drawn by the render worker, the seek-to-redrawn time of
 random frames (p50/p95), what the workers filled meanwhile, the peak RSS of this
 process (the server), and the eager reader's open of the same file (every chunk
-decompressed and CRC-checked) as the ratio's baseline. ``--long-log 10min``
+decompressed and CRC-checked) as the ratio's baseline; ``--old-path`` also times the
+eager load it replaces (``frames_from_log`` + ``load_playback``, every frame built
+at open; minutes, GBs). ``--long-log 10min``
 writes a synthetic 10-minute 1 kHz log first (``tests/synthetic.py``; several
 minutes). Server side (no browser connected).
 
@@ -190,7 +192,7 @@ def _write_long_log(minutes: float) -> str:
     return str(path)
 
 
-def long_log(spec: str, seeks: int) -> dict[str, object]:
+def long_log(spec: str, seeks: int, old_path: bool = False) -> dict[str, object]:
     """Open / seek / memory of a long log through the app's real playback path.
 
     ``App.play_file`` (what the viewer's log menu calls: ``load_any`` → the lazy
@@ -239,6 +241,25 @@ def long_log(spec: str, seeks: int) -> dict[str, object]:
         with LogReader(path) as eager:
             n_eager = len(eager)
         t_eager = time.perf_counter() - t0
+        old: dict[str, object] = {}
+        if old_path:  # the eager playback load this replaces: every frame built at open
+            from server.sources import frames_from_log
+
+            t0 = time.perf_counter()
+            loaded = frames_from_log(path)
+            app.load_playback(loaded.frames, name=loaded.name, log=loaded, prefetch=False)
+            ok = app.wait_idle(app.request_redraw(), timeout=600)
+            old = {
+                "old_path_first_frame_drawn_s": round(time.perf_counter() - t0, 3),
+                "old_path_drawn": ok,
+                "old_path_peak_rss_MB": round(
+                    resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1
+                ),
+            }
+            old["old_vs_new_first_frame"] = round(
+                float(old["old_path_first_frame_drawn_s"]) / t_first,
+                1,  # type: ignore[arg-type]
+            )
     sk = _stats(seek)
     return {
         "log": path,
@@ -261,6 +282,7 @@ def long_log(spec: str, seeks: int) -> dict[str, object]:
         "rss_before_open_MB": round(rss0, 1),
         "targets": {"first_frame_s": 2.0, "seek_p95_ms": 100.0, "rss_MB": 1024},
         "meets_targets": t_first <= 2.0 and sk["p95_ms"] <= 100.0 and rss_mb <= 1024,
+        **old,
     }
 
 
@@ -410,6 +432,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--long-log", default=None, help="a long log, or e.g. 10min to write one")
     ap.add_argument("--seeks", type=int, default=100, help="random seeks in --long-log")
     ap.add_argument(
+        "--old-path", action="store_true", help="--long-log: also time the eager load it replaces"
+    )
+    ap.add_argument(
         "--browser-latency",
         type=int,
         default=0,
@@ -419,7 +444,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.long_log or args.browser_latency > 0:
         if args.long_log:
-            out = long_log(args.long_log, args.seeks)
+            out = long_log(args.long_log, args.seeks, args.old_path)
         else:
             out = browser_latency(args.browser_latency)
         json.dump(out, sys.stdout, indent=2)

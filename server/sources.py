@@ -11,6 +11,7 @@ DCM; what the log says about its robot model is kept in :class:`LogModel`.
 
 from __future__ import annotations
 
+import itertools
 import threading
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -275,9 +276,10 @@ class LazyFrames(Sequence[PlaybackFrame]):
     Opening reads only the log's index (``LogReader(path, lazy=True)``: the summary's
     message indexes, no chunk decoded); frame ``i`` decodes its chunk (CRC checked
     then) and is kept in a bounded LRU of ``cache`` frames. A frame that cannot be
-    played is replaced by the nearest earlier playable one and listed in
-    :attr:`unusable`. The derived per-frame quantity (the capture margin of the ankle
-    set, ``info["capture_margin_ankle_m"]``) is filled in by a background thread,
+    played is replaced by the nearest earlier playable one (before the first
+    playable frame: the next one) and listed in :attr:`unusable`. The derived
+    per-frame quantity (the capture margin of the ankle set,
+    ``info["capture_margin_ankle_m"]``) is filled in by a background thread,
     nearest the last frame asked for first (:meth:`start_derived`); until then the
     frame's ``info`` lacks it.
 
@@ -357,7 +359,8 @@ class LazyFrames(Sequence[PlaybackFrame]):
             return pf
 
     def _build(self, i: int) -> PlaybackFrame:
-        for j in range(i, -1, -1):  # the nearest playable frame at or before i
+        # the nearest playable frame at or before i; before the first one, the next one
+        for j in itertools.chain(range(i, -1, -1), range(i + 1, len(self))):
             got = self._try(j)
             if isinstance(got, PlaybackFrame):
                 if self._has_margin[i]:
@@ -366,7 +369,7 @@ class LazyFrames(Sequence[PlaybackFrame]):
                     got.info["derived_error"] = self.errors[i]
                 return got if j == i else replace(got, t_s=float(self.times_s[i]))
             self.unusable[j] = got
-        raise ValueError(f"{self.path}: no playable frame at or before frame {i}")
+        raise ValueError(f"{self.path}: no playable frame")
 
     def _try(self, j: int) -> PlaybackFrame | Unusable:
         if j in self.unusable:

@@ -295,3 +295,31 @@ def test_one_bad_frame_does_not_stop_the_background_worker(long_log, monkeypatch
         assert lazy.margin(good) is not None
     finally:
         lazy.close()
+
+
+def test_a_long_log_whose_first_chunk_is_damaged_opens_at_its_first_good_frame(synthetic, tmp_path):
+    """The lazy path finds the damage when frame 0 is shown: it plays the next playable
+    frame there and lists the damaged ones (the eager path drops them at open)."""
+    from server.sources import open_log
+
+    data = synthetic.read_bytes()
+    s = _chunks(data)[1]  # [0] holds the metadata; [1] the first ticks
+    bad = bytearray(data)
+    bad[s.end - 7] ^= 0x5A
+    p = tmp_path / "first_damaged.mcap"
+    p.write_bytes(bytes(bad))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        loaded = open_log(p, lazy_min=10)
+        frames = loaded.frames
+        assert isinstance(frames, LazyFrames)
+        try:
+            first = frames[0]
+            with LogReader(synthetic) as ref:
+                good = ref.frame(len(s.frames))  # the first tick after the damaged chunk
+            assert np.array_equal(first.scenario.frame.com, np.asarray(good.centroidal.com_m))
+            assert first.t_s == 0.0  # shown at frame 0's time
+            lost = {j for j, li in enumerate(frames.log_indices) if li < len(s.frames)}
+            assert lost and set(frames.unusable) == lost  # playback indices (100 Hz)
+        finally:
+            frames.close()
