@@ -61,7 +61,7 @@ class PlaybackSession:
     """
 
     name: str
-    frames: list[PlaybackFrame]
+    frames: Sequence[PlaybackFrame]
     clock: Clock
     cache: SetsCache
     log: LoadedLog | None = None
@@ -77,18 +77,32 @@ class PlaybackSession:
         cache: SetsCache | None = None,
     ) -> PlaybackSession:
         """A session on ``frames``; ``cache``: the sets cache of the same frames (another
-        tab's), else a new one."""
-        fs = frames if isinstance(frames, list) and cache is not None else list(frames)
+        tab's), else a new one. A lazy sequence (one with ``times_s``, e.g.
+        :class:`server.sources.LazyFrames`) is kept as it is: no frame is built here."""
+        times = getattr(frames, "times_s", None)
+        fs: Sequence[PlaybackFrame]
+        if times is not None:
+            fs = frames
+        else:
+            fs = frames if isinstance(frames, list) and cache is not None else list(frames)
+            times = [f.t_s for f in fs]
         events = list(log.events) if log is not None and log.events is not None else []
         return cls(
             name=name,
             frames=fs,
-            clock=Clock([f.t_s for f in fs]),
+            clock=Clock(times),
             cache=cache if cache is not None else SetsCache(fs),
             log=log,
             events=events,
             cause=cause_of(None if log is None else log.autopsy),
         )
+
+    @property
+    def overview(self) -> Sequence[PlaybackFrame]:
+        """The frames the timeline, plots and traces draw: all of them, or for a lazy
+        sequence its overview built so far (``LazyFrames.overview``)."""
+        ov = getattr(self.frames, "overview", None)
+        return self.frames if ov is None else ov()
 
 
 def _timeline_html(
@@ -202,7 +216,9 @@ def _fall_text(session: PlaybackSession, t: float) -> str:
 
 def _info_text(info: dict[str, object]) -> str:
     """The analysis and autopsy facts of a frame for the status line ('' when none)."""
-    return _limiting_text(info) + _autopsy_text(info)
+    err = info.get("derived_error")  # a long log's background worker failed on this frame
+    failed = f"  \ncapture margin failed: {md_text(str(err))}" if err else ""
+    return _limiting_text(info) + _autopsy_text(info) + failed
 
 
 def _limiting_text(info: dict[str, object]) -> str:
@@ -330,7 +346,7 @@ class PlaybackPanel:
         with self.folder:
             self.notes = gui.add_markdown(self._notes_markdown(robot))
             # the bar above the status line, whose height changes: a drag stays on the bar
-            self.timeline = gui.add_html(_timeline_html(session.frames, clock.t, self.window))
+            self.timeline = gui.add_html(_timeline_html(session.overview, clock.t, self.window))
             self.now_state = gui.add_html(cursor_state_html(clock.t, self.window))
             self.events = gui.add_html(self._events_html(clock.t))
             self.status = gui.add_markdown("")
@@ -352,6 +368,8 @@ class PlaybackPanel:
         self.speed.on_update(lambda _: self._set_speed())
         self.loop.on_update(lambda _: setattr(clock, "loop", bool(self.loop.value)))
         self._last_plot = 0.0
+        self._refreshed = 0.0  # a lazy sequence's plots follow its overview (_refresh_plots)
+        self._plotted = len(self.plots[0].data[0]) if self.plots else 0
         if on_close is not None:
             self.close.on_click(lambda _: on_close())
         if on_clear_overrides is not None:
@@ -472,7 +490,7 @@ class PlaybackPanel:
         for h in self.plots:
             h.scales = self._scales()
         t = self.session.clock.t
-        self.timeline.content = _timeline_html(self.session.frames, t, self.window)
+        self.timeline.content = _timeline_html(self.session.overview, t, self.window)
         self.events.content = self._events_html(t)
         self.now_state.content = cursor_state_html(t, self.window)
 
@@ -506,14 +524,33 @@ class PlaybackPanel:
             self._apply_window()
         if force_plots or now - self._last_plot >= 1.0 / _PLOT_HZ or not c.playing:
             self._last_plot = now
-            self.timeline.content = _timeline_html(self.session.frames, f.t_s, self.window)
+            self._refresh_plots(now)
+            self.timeline.content = _timeline_html(self.session.overview, f.t_s, self.window)
             self.events.content = self._events_html(f.t_s)
         if force_plots or now - self._last_now >= 1.0 / _CURSOR_HZ or not c.playing:
             self._last_now = now
             self.now_state.content = cursor_state_html(f.t_s, self.window)
 
+    def _refresh_plots(self, now: float) -> None:
+        """A lazy sequence (a long log): redraw the plots from its overview as the
+        background worker fills it (at most every 2 s; the same plots, new data)."""
+        if getattr(self.session.frames, "overview", None) is None or now - self._refreshed < 2.0:
+            return
+        self._refreshed = now
+        ov = self.session.overview
+        if len(ov) == self._plotted:
+            return
+        s = _series_of(ov)
+        specs = plot_specs(s)
+        if len(specs) != len(self.plots):
+            return  # another set of plots (e.g. no DCM after all): kept as drawn
+        for h, (_title, lines) in zip(self.plots, specs):
+            h.data = (s["t"], *(np.nan_to_num(s[k], nan=0.0) for k, _, _ in lines))
+        self._series: dict[str, np.ndarray] = s
+        self._plotted = len(ov)
+
     def _add_plots(self, gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
-        s = _series_of(self.session.frames)
+        s = _series_of(self.session.overview)
         self._series = s
         # The "now" line is drawn by the page script over each plot (server/timeline.py),
         # not as a series: it must not change the y scale. uPlot's drag-to-zoom is off:

@@ -124,6 +124,59 @@ def test_1khz_log_coherent_equals_frame_by_frame(khz_log):
     assert s.replayed >= 0.8 * s.total, s
 
 
+def test_box_clipped_sets_replay_and_equal_the_walk(khz_log):
+    """A set reaching the ±10 m clip box (the CoP set of double stance alone) replays:
+    its box edges are certified by the box, not by duals (degenerate at its corners),
+    and every polygon and unbounded flag is the walk's."""
+    from ecmp_viz.geometry.sets import project_kinds
+
+    inputs = _inputs(khz_log, 100, 120)
+    proj = CoherentProjector()
+    clipped = 0
+    for inp in inputs:
+        for kind in ("cop", "friction"):
+            new = project_kinds(inp.frame, (kind,), projector=proj, slot=kind)
+            old = project_kinds(inp.frame, (kind,))
+            _same_polygon(old.vertices, new.vertices, f"t={inp.t_ns} {kind}")
+            assert new.unbounded == old.unbounded
+            clipped += old.unbounded
+    s = proj.stats
+    assert clipped >= len(inputs)  # the test is about clipped sets
+    assert s.replayed >= 0.9 * s.total, s
+
+
+def test_a_box_edge_of_a_larger_box_is_refused(khz_log):
+    """The memo of a box-clipped polygon replayed with a smaller box: its corners are
+    outside the new box (primal check), so the walk answers, and gives the new box."""
+    from ecmp_viz.geometry.sets import project_kinds
+
+    a = _inputs(khz_log, 100, 1)[0].frame
+    proj = CoherentProjector()
+    first = project_kinds(a, ("cop",), projector=proj, slot="c")
+    assert first.unbounded
+    walked = proj.stats.walked
+    new = project_kinds(a, ("cop",), box=2.0, projector=proj, slot="c")
+    assert proj.stats.walked == walked + 1
+    _same_polygon(project_kinds(a, ("cop",), box=2.0).vertices, new.vertices, "box 2 m")
+    assert np.abs(new.vertices - a.com[:2]).max() <= 2.0 + 1e-9
+
+
+def test_reused_highs_gives_the_limiting_of_a_new_instance(khz_log):
+    """The limiting LP on the sequence's HiGHS (``clearSolver`` between frames) gives the
+    same shares, bit for bit, as a new instance per frame."""
+    from ecmp_viz.analysis.limiting import limiting_constraint
+
+    proj = CoherentProjector()
+    n = 0
+    for inp in _inputs(khz_log, 100, 60):
+        probe = inp.frame.com[:2] + np.array([0.3, -0.05])  # outside: rows active
+        a = limiting_constraint(inp.frame, probe)
+        b = limiting_constraint(inp.frame, probe, highs=proj.limiting_highs())
+        assert (a.constraint, a.contact, a.active) == (b.constraint, b.contact, b.active)
+        n += a.constraint is not None
+    assert n >= 50
+
+
 def _double(com, e_z, tau, yaw, tilt):
     return frame(
         [
@@ -240,3 +293,46 @@ def test_analyze_log_coherent_equals_frame_by_frame(tmp_path):
             b = {**b, "limiting": {**b["limiting"], "contact": a["limiting"]["contact"]}}
         _close(a, b, f"record {i}")
     assert flips <= 0.02 * len(r0), flips
+
+
+def test_per_kind_sets_above_100hz_are_those_of_the_viewer_on_demand(khz_log, tmp_path):
+    """At every frame of a 1 kHz log the per-constraint sets are computed once per 10 ms
+    of log time; the other records say where (``per_kind_section``) and the viewer
+    computes them there: the polygons of ``analyze_frame`` with every set."""
+    from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap
+    from server.analysis_source import frames_with_analysis
+
+    out = tmp_path / "a"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        analyze_log(khz_log, out, rate_hz=None, workers=1)
+        recs = read_analysis_mcap(out / "analysis.mcap")
+        with LogReader(khz_log) as log:
+            t = np.asarray(log.times_ns)
+        loaded = frames_with_analysis(khz_log, out / "analysis.mcap")
+    assert len(recs) == len(t)
+    bins = (np.array([r["t_ns"] for r in recs]) - t[0]) // 10_000_000
+    first = np.concatenate([[True], bins[1:] != bins[:-1]])
+    assert [r["per_kind"] is not None for r in recs] == first.tolist()
+    assert first.sum() == len(np.unique(bins)) and (~first).sum() >= 0.85 * len(recs)
+    inputs = {inp.t_ns: inp for inp in _inputs(khz_log, 0, len(t))}
+    checked = 0
+    for k in range(3, len(recs), 37):
+        pf = loaded.frames[k]
+        full = analyze_frame(inputs[recs[k]["t_ns"]])
+        s = pf.sets
+        assert s is not None
+        if recs[k]["per_kind"] is None:
+            s = s.extra["complete"]()
+            checked += 1
+        for kind, poly in full.per_kind.items():
+            _same_polygon(poly, s.polygons[kind], f"k={k} {kind}")
+        _same_polygon(full.feasible, s.polygons["feasible"], f"k={k} feasible")
+    assert checked >= 8
+    from server.playback import SetsCache
+
+    cache = SetsCache(loaded.frames)  # the viewer's path: completed once, then cached
+    k = next(i for i, r in enumerate(recs) if r["per_kind"] is None)
+    got, _dt = cache.get(k)
+    assert set(got.polygons) >= {"cop", "friction", "torsion_upper", "torsion_lower"}
+    assert cache.get(k) == (got, 0.0) and cache.status(k) == "ok"

@@ -195,6 +195,8 @@ def compute_sets(
     projector: CoherentProjector | None = None,
     slot: Hashable = None,
     polyhedron: WrenchPolyhedron | None = None,
+    recovering: bool = True,
+    per_kind: bool = True,
 ) -> FrameSets:
     """Every horizontal eCMP set of a frame at its (e_z, τ_c).
 
@@ -214,6 +216,11 @@ def compute_sets(
             backend; see :func:`project_polyhedron`); each set is slot ``(slot, name)``.
         polyhedron: ``build_wrench_polyhedron`` of the frame after snapping (all
             kinds), when the caller has it already (exact method).
+        recovering: compute the recovering set (False: its entry is None, e.g. when
+            the caller clips another feasible set; ``dcm_halfplane`` is still given).
+        per_kind: compute the four per-constraint sets (False: ``polygons`` has no
+            entry for them; the analysis at every frame of a 1 kHz log keeps them at
+            ``PER_KIND_MAX_HZ``, :mod:`ecmp_viz.pipeline.analyze`).
 
     Returns:
         A :class:`FrameSets`; an infeasible set is an empty polygon, never an error.
@@ -246,7 +253,7 @@ def compute_sets(
     unknown: set[str] = set()
     fallbacks: dict[str, str] = {}
     count = 0
-    for name, ks in [(k, (k,)) for k in KINDS] + [("feasible", kinds)]:
+    for name, ks in [(k, (k,)) for k in KINDS if per_kind] + [("feasible", kinds)]:
         r = solve(ks)
         polygons[name], unbounded[name] = r.vertices, r.unbounded
         count += r.lp_count
@@ -261,7 +268,7 @@ def compute_sets(
         polygons["recovering"] = None
         unbounded["recovering"] = False
         unknown.add("recovering")
-    elif frame.has_dcm:
+    elif frame.has_dcm and recovering:
         polygons["recovering"] = recovering_set(polygons["feasible"], hp)  # type: ignore[arg-type]
         unbounded["recovering"] = unbounded["feasible"]
     else:
