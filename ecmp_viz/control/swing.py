@@ -56,7 +56,11 @@ def quintic_coefficients(
     n = max(len(c) for c in cols)
     cols = [c * n if len(c) == 1 else c for c in cols]  # broadcast a scalar
     T = float(T)
-    per = [_quintic_1d(*vals, T) for vals in zip(*cols, strict=True)]
+    c0, c1, c2, c3, c4, c5 = cols
+    per = [
+        _quintic_1d(p0_, v0_, a0_, p1_, v1_, a1_, T)
+        for p0_, v0_, a0_, p1_, v1_, a1_ in zip(c0, c1, c2, c3, c4, c5, strict=True)
+    ]
     return np.array(per, dtype=float).T.copy()
 
 
