@@ -23,17 +23,18 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ecmp_viz.geometry.constraints import KINDS
-from ecmp_viz.geometry.sets import FrameSets, dcm_halfplane
+from ecmp_viz.geometry.sets import FrameSets, compute_sets, dcm_halfplane
 from server.analysis_log import missing_log_message, recorded_log_candidates
 from server.autopsy_data import capture_margin_ankle, read_summary_autopsy
 from server.playback import PlaybackFrame
-from server.sources import LoadedLog, frames_from_log
+from server.sources import LazyFrames, LoadedLog, frames_from_log, open_log
 
 ANALYSIS_NAME = "analysis.mcap"
 #: Per-frame autopsy fields of an analysis record (docs/INTERFACE-11, SCHEMA.md).
@@ -99,10 +100,13 @@ def find_source_log(analysis: str | Path) -> Path | None:
     return None
 
 
-def find_analysis(log: str | Path) -> Path | None:
-    """The analysis file of a log, or None (see the module docstring)."""
+def find_analysis(log: str | Path, times: np.ndarray | None = None) -> Path | None:
+    """The analysis file of a log, or None (see the module docstring).
+
+    ``times``: the log's frame times [ns] if already read (else the log is opened).
+    """
     p = Path(log).resolve()
-    times = _log_times(p)
+    times = _log_times(p) if times is None else times
     if times is None:
         return None
     for c in (p.with_suffix("") / ANALYSIS_NAME, p.parent / ANALYSIS_NAME):
@@ -128,11 +132,15 @@ def analysis_sets(pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
     ``feasible`` is the modulated set (realised e_z, τ_c), ``ankle`` the ankle set
     (commanded e_z, τ_c); the per-constraint sets are the ankle set's when the
     log has controller data. Polygons are drawn at the frame's (commanded) e_z.
+    A record without per-constraint sets (``per_kind: null``: an analysis above
+    ``PER_KIND_MAX_HZ``) gives sets whose ``extra["complete"]`` computes them at the
+    record's ``per_kind_section`` (:class:`~server.playback.SetsCache` calls it once).
     """
     frame = pf.scenario.frame
-    polys: dict[str, np.ndarray | None] = {
-        k: _poly(record.get("per_kind", {}).get(k)) for k in KINDS
-    }
+    kinds = record.get("per_kind")
+    polys: dict[str, np.ndarray | None] = (
+        {k: _poly(kinds.get(k)) for k in KINDS} if isinstance(kinds, dict) else {}
+    )
     polys["feasible"] = _poly(record.get("feasible"))
     if record.get("ankle") is not None:
         polys["ankle"] = _poly(record["ankle"])
@@ -143,7 +151,7 @@ def analysis_sets(pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
         k: bool(v is not None and len(v) and np.abs(v - c).max() > _UNBOUNDED_M)
         for k, v in polys.items()
     }
-    return FrameSets(
+    sets = FrameSets(
         polygons=polys,
         unbounded=unbounded,
         dcm_halfplane=dcm_halfplane(frame),
@@ -153,6 +161,31 @@ def analysis_sets(pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
         method="analysis",
         extra={"analysis": record},
     )
+    if not isinstance(kinds, dict):
+        sets.extra["complete"] = lambda: _with_kinds(sets, pf, record)
+    return sets
+
+
+def _with_kinds(sets: FrameSets, pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
+    """``sets`` with the per-constraint sets computed at the record's section (what the
+    analysis computes at its PER_KIND_MAX_HZ frames: ``analyze_frame``'s ``per_kind``)."""
+    frame = pf.scenario.frame
+    sec = record.get("per_kind_section") or {}
+    try:
+        e_z = float(sec.get("e_z", frame.e_z))
+        tau = np.asarray(sec.get("tau_c", frame.tau_c), dtype=float).reshape(3)
+    except (TypeError, ValueError):
+        e_z, tau = frame.e_z, frame.tau_c
+    got = compute_sets(
+        frame.replace(e_z=e_z, tau_c=tau),
+        constraints=pf.scenario.constraints,
+        recovering=False,
+    )
+    polys = {**{k: got.polygons[k] for k in KINDS}, **sets.polygons}
+    unbounded = {**{k: got.unbounded[k] for k in KINDS}, **sets.unbounded}
+    unknown = frozenset(k for k in KINDS if k in got.unknown)
+    extra = {k: v for k, v in sets.extra.items() if k != "complete"}
+    return replace(sets, polygons=polys, unbounded=unbounded, unknown=unknown, extra=extra)
 
 
 def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:
@@ -232,7 +265,14 @@ def load_any(path: str | Path, analysis: str | Path | None = None) -> LoadedLog:
     p = Path(path)
     if analysis is not None:
         return frames_with_analysis(p, analysis)
-    if p.name == ANALYSIS_NAME or (_log_times(p) is None and is_analysis(p)):
+    lazy = None if p.name == ANALYSIS_NAME else _lazy_frames(p)
+    if lazy is not None:  # a log, its index read once (the lazy open)
+        a = find_analysis(p, times=lazy.times_ns)
+        if a is None:
+            return open_log(p, frames=lazy)  # a long log lazily
+        lazy.close()
+        return frames_with_analysis(p, a)
+    if p.name == ANALYSIS_NAME or is_analysis(p):
         src = find_source_log(p)
         if src is None:
             raise ValueError(
@@ -241,10 +281,17 @@ def load_any(path: str | Path, analysis: str | Path | None = None) -> LoadedLog:
                 )
             )
         return frames_with_analysis(src, p)
-    a = find_analysis(p)
-    if a is not None:
-        return frames_with_analysis(p, a)
-    return frames_from_log(p)
+    return frames_from_log(p)  # not a log: the reader's error
+
+
+def _lazy_frames(path: Path) -> LazyFrames | None:
+    """The log opened lazily (index only), or None when it is not a readable log."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the eager open of a short log reports them
+            return LazyFrames(path)
+    except Exception:  # noqa: BLE001 - not a log (an analysis file, garbage): see the caller
+        return None
 
 
 def _with_sets(pf: PlaybackFrame, sets: FrameSets) -> PlaybackFrame:

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from ecmp_viz.errors import EcmpVizError
 
 FloatArray = NDArray[np.float64]
+_max, _min = np.maximum.reduce, np.minimum.reduce
 
 
 class SwingError(EcmpVizError, ValueError):
@@ -46,11 +47,36 @@ def quintic_coefficients(
 
     Closed form of the 3×3 end-condition system (standard minimum-jerk boundary
     solution); ``tests/test_sim_walk_swing.py`` checks it against a linear solve.
+    Evaluated per coordinate in Python floats (:func:`_quintic_1d`: the same IEEE
+    operations, in the same order, as the vectorised expression; ~10x cheaper for d ≤ 3).
     """
     if not (math.isfinite(T) and T > 0.0):
         raise SwingError(f"quintic: duration must be > 0, got {T!r}")
-    p0, v0, a0 = (np.atleast_1d(np.asarray(x, float)) for x in (p0, v0, a0))
-    p1, v1, a1 = (np.atleast_1d(np.asarray(x, float)) for x in (p1, v1, a1))
+    cols = [_floats(x) for x in (p0, v0, a0, p1, v1, a1)]
+    n = max(len(c) for c in cols)
+    cols = [c * n if len(c) == 1 else c for c in cols]  # broadcast a scalar
+    T = float(T)
+    c0, c1, c2, c3, c4, c5 = cols
+    per = [
+        _quintic_1d(p0_, v0_, a0_, p1_, v1_, a1_, T)
+        for p0_, v0_, a0_, p1_, v1_, a1_ in zip(c0, c1, c2, c3, c4, c5, strict=True)
+    ]
+    return np.array(per, dtype=float).T.copy()
+
+
+def _floats(x: ArrayLike) -> list[float]:
+    """``x`` as a flat list of floats (a scalar: one)."""
+    if type(x) is float:
+        return [x]
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64:
+        return x.tolist()  # type: ignore[no-any-return]
+    return np.atleast_1d(np.asarray(x, float)).tolist()  # type: ignore[no-any-return]
+
+
+def _quintic_1d(
+    p0: float, v0: float, a0: float, p1: float, v1: float, a1: float, T: float
+) -> tuple[float, float, float, float, float, float]:
+    """One coordinate of :func:`quintic_coefficients`."""
     c0, c1, c2 = p0, v0, 0.5 * a0
     h = p1 - (c0 + c1 * T + c2 * T * T)
     dv = v1 - (c1 + 2.0 * c2 * T)
@@ -58,7 +84,7 @@ def quintic_coefficients(
     c3 = (10.0 * h - 4.0 * dv * T + 0.5 * da * T * T) / T**3
     c4 = (-15.0 * h + 7.0 * dv * T - da * T * T) / T**4
     c5 = (6.0 * h - 3.0 * dv * T + 0.5 * da * T * T) / T**5
-    return np.array([c0, c1, c2, c3, c4, c5])
+    return c0, c1, c2, c3, c4, c5
 
 
 def _poly(c: FloatArray, tau: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -130,7 +156,22 @@ class SwingTrajectory:
         )
 
     def sample(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(p, ṗ, p̈) of the sole reference at ``t_s`` (held at the ends) [m, m/s, m/s²]."""
+        """(p, ṗ, p̈) of the sole reference at ``t_s`` (held at the ends) [m, m/s, m/s²].
+
+        The arrays are read-only; the last float time's sample is kept (a tick asks
+        for it up to three times: step adjustment, gait output, swing task).
+        """
+        last = self.__dict__.get("_last_sample")
+        if last is not None and last[0] == t_s and type(t_s) is float:
+            return last[1]  # type: ignore[no-any-return]
+        out = self._sample(t_s)
+        for a in out:
+            a.setflags(write=False)
+        if type(t_s) is float:
+            object.__setattr__(self, "_last_sample", (t_s, out))
+        return out
+
+    def _sample(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         t = min(max(float(t_s), self.t0_s), self.t1_s)
         pxy, vxy, axy = _poly(self.coef_xy, min(t, self.t_xy_end_s) - self.ta_s)
         if t >= self.t_xy_end_s:
@@ -177,27 +218,42 @@ class SwingTrajectory:
         p, v, a = _poly(self.coef_xy, t - self.ta_s)
         z = np.zeros(2)
         c_free = quintic_coefficients(p, v, a, z, z, z, T)  # target 0
-        c_unit = quintic_coefficients(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, T)[:, 0]  # per metre
+        c_unit = np.array(_quintic_1d(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, float(T)))  # per metre
         tau = np.linspace(T / samples, T, samples)
-        zero, one = np.zeros_like(tau), np.ones_like(tau)
-        pw1 = np.stack([zero, one, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])  # d/dτ
-        pw2 = np.stack([zero, zero, 2 * one, 6 * tau, 12 * tau**2, 20 * tau**3])  # d²/dτ²
+        t2, t3 = tau**2, tau**3
+        # d/dτ and d²/dτ² of the powers τ^0..τ^5 at the samples, row by row
+        pw1 = np.empty((6, samples))
+        pw1[0], pw1[1], pw1[2], pw1[3] = 0.0, 1.0, 2 * tau, 3 * t2
+        pw1[4], pw1[5] = 4 * t3, 5 * tau**4
+        pw2 = np.empty((6, samples))
+        pw2[0], pw2[1], pw2[2] = 0.0, 0.0, 2.0
+        pw2[3], pw2[4], pw2[5] = 6 * tau, 12 * t2, 20 * t3
+        # d(rate)/d(target) at each sample (the same for both axes) and the rate with
+        # target 0 per axis; the bounds element-wise for both axes at once (the same
+        # IEEE operations per element; max/min are exact)
+        cx, cy = c_free[:, 0], c_free[:, 1]
+        lo = np.full(2, -np.inf)
+        hi = np.full(2, np.inf)
+        for pw, lim in ((pw1, max_speed_mps), (pw2, max_acc_mps2)):
+            g = c_unit @ pw
+            ok = np.abs(g) > 1e-12
+            if not ok.any():
+                continue
+            f = np.stack([cx @ pw, cy @ pw])[:, ok]
+            g_ok = g[ok]
+            b1 = (-lim - f) / g_ok
+            b2 = (lim - f) / g_ok
+            # fmax/fmin: a NaN bound is ignored, as the builtin max/min(lo, nan) did
+            lo = np.fmax(lo, _max(np.minimum(b1, b2), axis=1))
+            hi = np.fmin(hi, _min(np.maximum(b1, b2), axis=1))
         box = np.empty((2, 2))
-        for ax in range(2):
-            lo, hi = -np.inf, np.inf
-            for pw, lim in ((pw1, max_speed_mps), (pw2, max_acc_mps2)):
-                g = c_unit @ pw  # d(rate)/d(target) at each sample
-                f = c_free[:, ax] @ pw  # the rate with target 0
-                ok = np.abs(g) > 1e-12
-                b1 = (-lim - f[ok]) / g[ok]
-                b2 = (lim - f[ok]) / g[ok]
-                lo = max(lo, float(np.max(np.minimum(b1, b2))))
-                hi = min(hi, float(np.min(np.maximum(b1, b2))))
-            if lo > hi:
+        for ax, c_ax in ((0, cx), (1, cy)):
+            lo_a, hi_a = float(lo[ax]), float(hi[ax])
+            if lo_a > hi_a:
                 g = c_unit @ pw2
-                f = c_free[:, ax] @ pw2
-                lo = hi = float(-(g @ f) / (g @ g))
-            box[ax] = (lo, hi)
+                f_a = c_ax @ pw2
+                lo_a = hi_a = float(-(g @ f_a) / (g @ g))
+            box[ax] = (lo_a, hi_a)
         return box
 
     def retarget(self, t_s: float, target_xy: ArrayLike, min_time_s: float = 0.03):
