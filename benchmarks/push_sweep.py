@@ -20,8 +20,9 @@ no fall, no foot slip (< 5 mm within a contact), walking resumed with the DCM
 error w.r.t. the replanned reference under 2 cm from the end of the second
 single support after the pushed one to the end of the run. ``--criterion paper``
 (:func:`ecmp_viz.sim.metrics.paper_outcome`): the push does not make the robot
-fall (the paper's "maximum recoverable push", sec. 6.1): no body but the feet
-touches the ground until ``PAPER_EXTRA_S`` after the end of our run and the DCM
+fall (the paper's "maximum recoverable push", sec. 6.1): no fall (no body but the feet
+touches the ground, the pose rule of :func:`ecmp_viz.sim.metrics.fall`) until
+``PAPER_EXTRA_S`` after the end of our run and the DCM
 error stays under ``PAPER_FALL_DCM_M``; each such trial also reports our verdict
 on the same run (``recovered_ours``, from the record up to the end of our run).
 
@@ -128,7 +129,7 @@ def _until(rec: dict, t_end_s: float) -> dict:
 
 def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str = "ours") -> dict:
     """One pushed run from the variant's snapshot; its outcome as a dict."""
-    from ecmp_viz.sim.metrics import fall_time, paper_outcome, walk_outcome
+    from ecmp_viz.sim.metrics import fall, paper_outcome, walk_outcome
     from ecmp_viz.sim.world import Push
 
     sim, snap = _sim_for(variant)
@@ -156,7 +157,7 @@ def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str 
     ours = bool(out.recovered and ran_to_end and out.max_dcm_error_m <= FAIL_DCM_M)
     extra: dict = {}
     if paper:
-        t_fall = fall_time(full)
+        t_fall = fall(full)[0]
         extra = {
             "recovered_ours": ours,
             "fell_at_s": None if t_fall is None else round(t_fall, 3),

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ecmp_viz.sim.metrics import fall_time, paper_outcome, walk_outcome
+from ecmp_viz.sim.metrics import fall, paper_outcome, walk_outcome
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,6 +22,7 @@ def _record(n: int = 1001, dt: float = 1e-3) -> dict:
         "time_ns": (np.arange(n) * dt * 1e9).astype(np.int64),
         "dcm": z3.copy(),
         "dcm_desired": z3.copy(),
+        "com": np.tile([0.0, 0.0, 0.94], (n, 1)),
         "other_contacts": np.zeros(n, dtype=np.int64),
         "in_contact": np.ones((n, 2), dtype=np.int64),
         "left_sole_pos": z3.copy(),
@@ -39,7 +40,7 @@ def test_a_slipping_robot_that_stands_passes_only_the_papers_criterion():
     rec["dcm"][900:, 0] = 0.05  # and the DCM error is 5 cm at the end
     assert not walk_outcome(rec, 0.8).recovered
     assert paper_outcome(rec, until_s=1.0)
-    assert fall_time(rec) is None
+    assert fall(rec) == (None, None)
 
 
 def test_a_fall_fails_both_criteria_and_is_timed():
@@ -47,7 +48,15 @@ def test_a_fall_fails_both_criteria_and_is_timed():
     rec["other_contacts"][700:] = 1  # a knee touches the floor at 0.7 s
     assert not walk_outcome(rec, 0.8).recovered
     assert not paper_outcome(rec, until_s=1.0)
-    assert abs(fall_time(rec) - 0.7) < 1e-9
+    t_fall, rule = fall(rec)
+    assert rule == "body_contact" and abs(t_fall - 0.7) < 1e-9
+
+
+def test_a_low_com_is_a_fall_for_the_papers_criterion_too():
+    rec = _record()
+    rec["com"][800:, 2] = 0.5  # the CoM at 0.53 of its initial 0.94 m: the pose rule
+    assert not paper_outcome(rec, until_s=1.0)
+    assert fall(rec)[1] == "com_height"
 
 
 def test_a_run_stopped_early_or_diverged_is_a_fall():

@@ -196,17 +196,11 @@ def walk_outcome(
     )
 
 
-def fall_time(record: dict) -> float | None:
-    """Time of the first tick where a robot body but the feet / hand touches the world
-    (None: never) [s]."""
-    hit = np.nonzero(record["other_contacts"] > 0)[0]
-    return None if hit.size == 0 else float(record["time_ns"][hit[0]] * 1e-9)
-
-
 def paper_outcome(record: dict, until_s: float, fall_dcm_m: float = 0.5) -> bool:
     """The paper's Simulation #1 criterion (sec. 6.1: "the maximum recoverable push",
-    i.e. the largest push that does not make the robot fall): True when no robot body
-    but the feet touched anything up to ``until_s`` and the run got there.
+    i.e. the largest push that does not make the robot fall): True when the robot did
+    not fall (:func:`fall`: no body contact, no pose-rule fall) up to ``until_s`` and the
+    run got there.
 
     A run whose horizontal DCM error exceeded ``fall_dcm_m`` (half the leg length:
     no step or hip motion brings that back) counts as a fall even if it was stopped
@@ -216,7 +210,7 @@ def paper_outcome(record: dict, until_s: float, fall_dcm_m: float = 0.5) -> bool
     t = record["time_ns"] * 1e-9
     err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
     return (
-        fall_time(record) is None
+        fall(record)[0] is None
         and float(t[-1]) >= until_s - 2e-3
         and float(err.max()) <= fall_dcm_m
     )
