@@ -98,7 +98,9 @@ class WbcGains:
             acceleration (the paper's whole-body controller respects joint limits;
             without them a straightening knee hits MuJoCo's limit and the impact
             kicks the feet). None (default): no joint-limit rows; the roller-board
-            scenario turns them on (``ScenarioConfig.wbc_gains``; enabled everywhere
+            and walk-in-place scenarios turn them on (``ScenarioConfig.wbc_gains``;
+            in walk-in-place they hold the stance knee off 0° under hip/height
+            variation, Simulation #1); enabled everywhere
             they make ``stand-step`` fall, not yet understood).
         joint_limit_margin_rad: [rad].
         joint_limit_active_acc: a joint's row is added only when its bound is
