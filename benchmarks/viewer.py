@@ -257,12 +257,12 @@ _LATENCY_JS = """
       if (tKey !== null && document.body.textContent.includes(text)) {
         obs.disconnect();
         tDom = performance.now() - tKey;
-        requestAnimationFrame(() => finish([tDom, performance.now() - tKey]));
+        requestAnimationFrame(() => finish([tDom, performance.now() - tKey, performance.timeOrigin + tKey]));
       }
     };
     const obs = new MutationObserver(check);
     obs.observe(document.body, { subtree: true, childList: true, characterData: true });
-    setTimeout(() => finish([-1, -1]), timeoutMs);
+    setTimeout(() => finish([-1, -1, -1]), timeoutMs);
   });
   window.__frames = [];
   const frame = () => {
@@ -275,25 +275,83 @@ _LATENCY_JS = """
 """
 
 
-def _latency_trials(page, press, expected, trials: int) -> dict[str, object]:
+class _Stamps:
+    """Server-side wall-clock stamps (``time.time()``, the page's clock too) of one tab's redraws.
+
+    Wraps the tab's render worker: ``request`` (the GUI callback or the key
+    command reached the server) and the job (start = sets looked up or
+    computed, ``draw`` entered = sets ready, job end = every scene and panel
+    message queued).
+    """
+
+    def __init__(self, tab: object) -> None:
+        self.req: list[float] = []
+        self.start: list[float] = []
+        self.drawn: list[float] = []
+        self.end: list[float] = []
+        worker = tab._worker  # type: ignore[attr-defined]  # noqa: SLF001 - benchmark probe
+        req, job, draw = worker.request, worker._job, tab.draw  # type: ignore[attr-defined]  # noqa: SLF001
+
+        def request() -> int:
+            self.req.append(time.time())
+            return int(req())
+
+        def run() -> None:
+            self.start.append(time.time())
+            job()
+            self.end.append(time.time())
+
+        def drawn(*a: object, **kw: object) -> object:
+            self.drawn.append(time.time())
+            return draw(*a, **kw)
+
+        worker.request, worker._job, tab.draw = request, run, drawn  # type: ignore[attr-defined]  # noqa: SLF001
+
+    def after(self, xs: list[float], t0: float) -> float:
+        """The first stamp of ``xs`` at or after ``t0`` (nan: none)."""
+        later = [x for x in xs if x >= t0]
+        return min(later) if later else float("nan")
+
+
+def _latency_trials(page, press, expected, trials: int, stamps: _Stamps) -> dict[str, object]:
     """``trials`` times: arm on ``expected(k)`` (the text trial k's redraw writes),
-    ``press()`` the key, read the keydown-to-frame latency."""
+    ``press()`` the key, read the keydown-to-frame latency and where it went."""
     lat, dom, missed = [], [], 0
+    parts: dict[str, list[float]] = {
+        "key_to_server": [],
+        "server_sets": [],
+        "server_draw_send": [],
+        "server_to_text_in_page": [],
+        "text_to_frame": [],
+    }
     for k in range(trials):
         page.wait_for_timeout(300)  # the previous update has settled
         page.evaluate(
             "([t, ms]) => { window.__latP = window.__latArm(t, ms); }", [expected(k), 10_000]
         )
         press()
-        t_dom, t_frame = (float(x) for x in page.evaluate("window.__latP"))
+        t_dom, t_frame, epoch_key = (float(x) for x in page.evaluate("window.__latP"))
         if t_frame < 0:
             missed += 1
-        else:
-            lat.append(t_frame / 1e3)
-            dom.append(t_dom / 1e3)
+            continue
+        lat.append(t_frame / 1e3)
+        dom.append(t_dom / 1e3)
+        t_key = epoch_key / 1e3
+        t_req = stamps.after(stamps.req, t_key - 0.005)
+        t_start = stamps.after(stamps.start, t_req)
+        t_drawn = stamps.after(stamps.drawn, t_start)
+        t_end = stamps.after(stamps.end, t_drawn)
+        parts["key_to_server"].append(t_req - t_key)
+        parts["server_sets"].append(t_drawn - t_req)
+        parts["server_draw_send"].append(t_end - t_drawn)
+        parts["server_to_text_in_page"].append(t_key + t_dom / 1e3 - t_end)
+        parts["text_to_frame"].append((t_frame - t_dom) / 1e3)
     out: dict[str, object] = dict(_stats(lat)) if lat else {"n": 0}
     out["missed"] = missed
     out["keydown_to_text_in_page"] = _stats(dom) if dom else {"n": 0}
+    out["where_p50_ms"] = {
+        k: round(float(np.nanpercentile(np.asarray(v) * 1e3, 50)), 1) for k, v in parts.items() if v
+    }
     return out
 
 
@@ -319,6 +377,7 @@ def browser_latency(trials: int) -> dict[str, object]:
         while not app.sessions and time.monotonic() < t_end:
             time.sleep(0.05)
         page.mouse.move(990, 610)  # off the canvas: no hover read-out
+        stamps = _Stamps(app.default)
         app.select_scenario("double_support")
         app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
         page.wait_for_timeout(1500)
@@ -333,6 +392,7 @@ def browser_latency(trials: int) -> dict[str, object]:
             lambda: page.keyboard.press("ArrowLeft"),
             lambda k: f"e_z = {e0 - 0.01 * (k + 1):+.3f} m",  # the Numbers panel's line
             trials,
+            stamps,
         )
         e_z_end = app.current.frame.e_z if app.current is not None else float("nan")
         session = app.play_sweep()
@@ -349,6 +409,7 @@ def browser_latency(trials: int) -> dict[str, object]:
             lambda: page.keyboard.press("ArrowRight"),
             lambda k: frame_label(k + 1, total) + " ·",  # the status line after the step
             n,
+            stamps,
         )
         steps_done = session.clock.index
     f = _stats(gaps)

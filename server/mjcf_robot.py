@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from server.robot import GHOST_RGBA
+from server.robot import GHOST_RGBA, ROBOT_MATERIAL
 
 
 def _node(i: int, name: str) -> str:
@@ -66,6 +66,7 @@ class MjcfRobotView:
                     color=(int(255 * c[0]), int(255 * c[1]), int(255 * c[2])),
                     opacity=float(c[3]) if c[3] < 1.0 else None,
                     cast_shadow=False,
+                    material=ROBOT_MATERIAL,
                 )
             )
         self.joint_names = self.visual.joint_names

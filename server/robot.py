@@ -26,6 +26,11 @@ from server.shapes import rotation_to_wxyz
 TORO_URDF = Path(__file__).resolve().parent.parent / "assets" / "toro" / "toro.urdf"
 #: Semi-transparent so the sets at the feet stay visible (RGBA 0-1).
 GHOST_RGBA = (0.72, 0.74, 0.80, 0.45)
+#: viser material of the robot's meshes. Toon shading ignores the environment
+#: map: with software WebGL (headless Chromium, no GPU) the image-based lighting
+#: of the ghost robot's "standard" material cost ~40 ms of a ~90 ms frame
+#: (benchmarks/viewer.py --browser-latency), the toon one ~5 ms.
+ROBOT_MATERIAL = "toon3"
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -106,6 +111,9 @@ class RobotView:
         self.viser_urdf = ViserUrdf(
             scene_target, self.urdf, root_node_name=root, mesh_color_override=rgba
         )
+        for mesh in getattr(self.viser_urdf, "_meshes", ()):  # ViserUrdf takes no material
+            if isinstance(mesh, viser.MeshHandle):
+                mesh.material = ROBOT_MATERIAL
         self.joint_names: tuple[str, ...] = tuple(self.viser_urdf.get_actuated_joint_names())
         self._index = {n: i for i, n in enumerate(self.joint_names)}
         if posture is None and urdf is None:

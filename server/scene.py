@@ -63,6 +63,52 @@ _LIFT = {
 }
 
 
+#: The floor grid: sections every 0.5 m within ±2 m, 0.1-m cells within ±1 m
+#: (around the feet) [m]; colours (light: 1-px lines without a fade).
+FLOOR_HALF_M = 2.0
+FLOOR_CELL_HALF_M = 1.0
+FLOOR_CELL_M = 0.1
+FLOOR_SECTION_M = 0.5
+FLOOR_CELL_RGB = (228, 228, 228)
+FLOOR_SECTION_RGB = (180, 180, 180)
+
+
+def floor_segments(half: float, step: float, skip: float | None = None) -> np.ndarray:
+    """(N, 2, 3) grid lines on z = 0 every ``step`` within ±``half`` [m] (omitting multiples of ``skip``)."""
+    k = int(round(half / step))
+    ticks = np.arange(-k, k + 1) * step
+    if skip is not None:
+        on_skip = np.abs(ticks / skip - np.round(ticks / skip)) < 1e-6
+        ticks = ticks[~on_skip]
+    segs = []
+    for t in ticks:
+        segs.append(((t, -half, 0.0), (t, half, 0.0)))
+        segs.append(((-half, t, 0.0), (half, t, 0.0)))
+    return np.asarray(segs, np.float32).reshape(-1, 2, 3)
+
+
+def add_floor(scene: viser.SceneApi, root: str = "/floor") -> None:
+    """The floor grid as line segments (cells, then the darker sections).
+
+    viser's ``add_grid`` shades every pixel of its plane: with software WebGL
+    that plane cost ~20 ms of a ~45 ms frame (benchmarks/viewer.py
+    --browser-latency); thin lines cost only the pixels they cover.
+    """
+    h = FLOOR_HALF_M
+    scene.add_line_segments(
+        f"{root}/cells",
+        floor_segments(FLOOR_CELL_HALF_M, FLOOR_CELL_M, skip=FLOOR_SECTION_M),
+        colors=FLOOR_CELL_RGB,
+        line_width=1.0,
+    )
+    scene.add_line_segments(
+        f"{root}/sections",
+        floor_segments(h, FLOOR_SECTION_M),
+        colors=FLOOR_SECTION_RGB,
+        line_width=1.0,
+    )
+
+
 @dataclass
 class DrawnState:
     """What the scene currently shows (for tests and the text panel).

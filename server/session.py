@@ -48,7 +48,7 @@ from server.records import Rendered, describe
 from server.render import LIVE_SOURCE, RenderMixin
 from server.robot import TORO_URDF, RobotView
 from server.robot_models import ModelChoice, choose_model
-from server.scene import FrameView
+from server.scene import FrameView, add_floor
 from server.sources import LoadedLog
 from server.stance import scenario_stance
 from server.teaching import TeachingPanel
@@ -116,15 +116,7 @@ class TabSession(RenderMixin):
         scene.set_up_direction("+z")
         # Shadows of the robot and the markers would darken the sets on the floor.
         scene.configure_default_lights(cast_shadow=False)
-        scene.add_grid(
-            "/floor",
-            width=4.0,
-            height=4.0,
-            cell_size=0.1,
-            section_size=0.5,
-            cell_color=(215, 215, 215),
-            section_color=(160, 160, 160),
-        )
+        add_floor(scene)
         self.view = FrameView(scene)
         self.traces = TraceView(scene)
         self.volume = VolumeView(scene)

@@ -1,6 +1,7 @@
 /* ecmp-viz page script, served by server/bridge.py from our own origin.
  *
- * - keys: Space play/pause, ←/→ one frame, Shift+←/→ ten, Home/End;
+ * - keys: Space play/pause, ←/→ one frame, Shift+←/→ ten, Home/End (←/→ no
+ *   longer also orbit viser's camera, nor do they on a focused slider);
  * - a click or drag on a plot (uPlot's .u-over) or on the phase bar
  *   ([data-ecmp-bar]) seeks; the wheel zooms there; a double click resets;
  * - the plots' "now" line: a 2-px element over each plot, placed from the
@@ -8,12 +9,37 @@
  * - legend swatches: [data-ecmp-swatches] (JSON, label -> colour) puts a
  *   colour swatch in front of the label of the layer checkbox of that name.
  *
+ * - software WebGL (SwiftShader, llvmpipe: e.g. headless Chromium without a
+ *   GPU): the page's WebGL contexts are created without multisampling, which
+ *   there costs ~40 % of a frame (benchmarks/viewer.py --browser-latency);
+ *   window.__ecmpSoftwareGL holds the renderer's name (null: a GPU, nothing changed).
+ *
  * Commands go to GET /ecmp/cmd with this tab's id and secret (sent by the
  * server when the tab connected). Nothing read from the page is evaluated;
  * labels are compared as text and colours must be #rrggbb.
  */
 (function () {
   "use strict";
+  /* ------------------------------------------------ software WebGL */
+  window.__ecmpSoftwareGL = null;
+  try {
+    var probe = document.createElement("canvas").getContext("webgl2");
+    var info = probe && probe.getExtension("WEBGL_debug_renderer_info");
+    var renderer = info ? String(probe.getParameter(info.UNMASKED_RENDERER_WEBGL)) : "";
+    var lose = probe && probe.getExtension("WEBGL_lose_context");
+    if (lose) lose.loseContext();
+    if (/swiftshader|llvmpipe|softpipe|software/i.test(renderer)) {
+      window.__ecmpSoftwareGL = renderer;
+      var getContext = HTMLCanvasElement.prototype.getContext;
+      HTMLCanvasElement.prototype.getContext = function (kind, opts) {
+        if (kind === "webgl2" || kind === "webgl") {
+          opts = Object.assign({}, opts || {}, { antialias: false });
+        }
+        return getContext.call(this, kind, opts);
+      };
+    }
+  } catch (e) { /* no WebGL: nothing to change */ }
+
   var inflight = false;
   var pending = null;
   window.__ecmpLog = [];
@@ -64,6 +90,20 @@
     if (ev.target && ev.target.tagName === "BUTTON") ev.target.blur();
     send("key", k, false);
   }, true);
+  /* viser orbits the camera while an arrow key is held unless an input has the
+     focus: ←/→ on a slider thumb (role=slider) or used by the timeline must not
+     also turn the view (and re-render the scene while the redraw is on its
+     way). Stopped on <html>, after the page's own handlers (React's root, ours
+     above), before viser's listener on the document. */
+  function stopCameraKey(ev) {
+    if (ev.key !== "ArrowLeft" && ev.key !== "ArrowRight") return;
+    if (ev.ctrlKey || ev.metaKey || ev.altKey) return;
+    var t = ev.target;
+    var onSlider = !!(t && t.getAttribute && t.getAttribute("role") === "slider");
+    if (onSlider || !typing(t)) ev.stopPropagation();
+  }
+  document.documentElement.addEventListener("keydown", stopCameraKey, false);
+  document.documentElement.addEventListener("keyup", stopCameraKey, false);
 
   /* ------------------------------------------------- seek and zoom */
   function target(el) {
