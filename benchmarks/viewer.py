@@ -36,7 +36,15 @@ prefetched e_z sweep (sets cached). Baseline: the page's idle animation
 frame interval (nothing can show sooner than the next frame). A canvas
 pixel comparison was tried and dropped: with software WebGL the sampled
 canvas changes by itself between frames (a no-op key "changed" 5/5).
-Goal: ≤ 100 ms p95.
+Goal: ≤ 100 ms p95. ``where_p50_ms`` splits each latency with wall-clock
+stamps of the server (the tab's render worker: request, sets ready, every
+message queued) against the page's keydown: key to server, sets, draw and
+send, server to the text in the page, text to the frame. Where a frame's time
+goes: ``frame_interval_rendering_*`` re-render the scene continuously (viser
+renders on demand) and time the page's frames, for our scene and for an
+empty viser scene in the same page setup (the floor of any latency here: with
+software WebGL the page's compositor reads every WebGL frame back, and the
+main thread waits for it).
 
 ``--live SECONDS`` measures the live MuJoCo session instead: the
 ``balance-push`` scenario (one 103 N push in the middle) shown in the scene
@@ -66,8 +74,11 @@ or ``python benchmarks/viewer.py --long-log PATH|10min [--seeks 100]``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import io
 import json
+import os
 import random
 import socket
 import sys
@@ -191,7 +202,6 @@ def _write_long_log(minutes: float) -> str:
 
 def long_log(spec: str, seeks: int) -> dict[str, object]:
     """Open / seek / memory of a long log through :class:`server.sources.LazyFrames`."""
-    import os
     import resource
     import warnings
 
@@ -355,6 +365,58 @@ def _latency_trials(page, press, expected, trials: int, stamps: _Stamps) -> dict
     return out
 
 
+#: Re-render the scene continuously for ``secs`` (viser renders on demand) and
+#: record the page's animation frames: the time one frame of this scene takes.
+_FRAME_COST_JS = """
+(secs) => new Promise((resolve) => {
+  const t0 = performance.now(), ts = [];
+  const tick = () => {
+    window.__viserMutable.requestRender();
+    if (performance.now() - t0 < secs * 1000) setTimeout(tick, 40); else resolve(ts);
+  };
+  const frame = () => {
+    ts.push(performance.now());
+    if (performance.now() - t0 < secs * 1000) requestAnimationFrame(frame);
+  };
+  requestAnimationFrame(frame);
+  tick();
+})
+"""
+
+
+def _frame_cost(page, secs: float = 3.0) -> dict[str, float]:
+    """Frame interval [ms] while the page re-renders its scene continuously."""
+    ts = page.evaluate(_FRAME_COST_JS, secs)
+    return _stats(list(np.diff(ts) / 1e3))
+
+
+def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
+    """The same page setup (our page script: no MSAA on software WebGL) on an empty viser scene."""
+    import viser
+
+    from server.bridge import _JS_FILE
+    from server.headless import launch_context
+
+    with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: not into our JSON
+        server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        server.scene.set_up_direction("+z")
+        ctx = launch_context(p, viewport)
+        try:
+            ctx.add_init_script(path=str(_JS_FILE))
+            page = ctx.new_page()
+            page.goto(f"http://127.0.0.1:{server.get_port()}/")
+            page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+            page.get_by_text("Connected").first.wait_for(timeout=60_000)
+            page.wait_for_timeout(1500)
+            return {"frame_interval_rendering": _frame_cost(page)}
+        finally:
+            ctx.close()
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+
+
 def browser_latency(trials: int) -> dict[str, object]:
     """Input-to-canvas latency in Chromium for a slider change and a frame step (see above)."""
     from playwright.sync_api import sync_playwright
@@ -384,6 +446,11 @@ def browser_latency(trials: int) -> dict[str, object]:
         page.wait_for_timeout(2000)
         rec = page.evaluate("window.__frames.slice(-120)")
         gaps = list(np.diff(rec) / 1e3)  # the page's frame intervals while idle
+        canvas_js = (
+            "(() => { const c = document.querySelector('canvas[data-engine]');"
+            " return [c.width, c.height]; })()"
+        )
+        canvas = {"slider": page.evaluate(canvas_js)}
         e0 = 0.3
         thumb = page.locator('[role=slider][aria-valuemin="-0.5"][aria-valuemax="0.3"]').first
         thumb.focus()
@@ -412,6 +479,10 @@ def browser_latency(trials: int) -> dict[str, object]:
             stamps,
         )
         steps_done = session.clock.index
+        scene_frame = _frame_cost(page)
+        renderer = page.evaluate("window.__ecmpSoftwareGL")
+        canvas["frame_step"] = page.evaluate(canvas_js)
+        empty = _empty_scene_frame(p, {"width": 1000, "height": 620})
     f = _stats(gaps)
     out: dict[str, object] = {
         "what": "keydown in the page -> first animation frame after the redraw it caused"
@@ -421,6 +492,11 @@ def browser_latency(trials: int) -> dict[str, object]:
         "frame_step_key_to_frame": step,
         "frame_steps_reached": steps_done,
         "baseline_idle_frame_interval": f,
+        "software_webgl": renderer,
+        "canvas_px": canvas,
+        "frame_interval_rendering_our_scene": scene_frame,
+        "frame_interval_rendering_empty_viser_scene": empty["frame_interval_rendering"],
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "goal_p95_ms": 100.0,
     }
     for k in ("slider_e_z_keydown_to_frame", "frame_step_key_to_frame"):

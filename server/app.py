@@ -324,8 +324,8 @@ class App:
             self._cache_refs.clear()
         for c in caches:
             c.stop()
-        self.server.stop()
-        with contextlib.redirect_stdout(io.StringIO()):
+        with contextlib.redirect_stdout(io.StringIO()):  # viser prints "Server stopped"
+            self.server.stop()
             self._backstage.stop()
 
 
