@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import viser
@@ -30,7 +31,7 @@ GHOST_RGBA = (0.72, 0.74, 0.80, 0.45)
 #: map: with software WebGL (headless Chromium, no GPU) the image-based lighting
 #: of the ghost robot's "standard" material cost ~40 ms of a ~90 ms frame
 #: (benchmarks/viewer.py --browser-latency), the toon one ~5 ms.
-ROBOT_MATERIAL = "toon3"
+ROBOT_MATERIAL: Literal["standard", "toon3", "toon5"] = "toon3"
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

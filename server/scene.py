@@ -99,13 +99,15 @@ def add_floor(scene: viser.SceneApi, root: str = "/floor") -> None:
         f"{root}/cells",
         floor_segments(FLOOR_CELL_HALF_M, FLOOR_CELL_M, skip=FLOOR_SECTION_M),
         colors=FLOOR_CELL_RGB,
-        line_width=1.0,
+        thickness=1.0,
+        thickness_units="screen",
     )
     scene.add_line_segments(
         f"{root}/sections",
         floor_segments(h, FLOOR_SECTION_M),
         colors=FLOOR_SECTION_RGB,
-        line_width=1.0,
+        thickness=1.0,
+        thickness_units="screen",
     )
 
 
