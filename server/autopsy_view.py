@@ -57,7 +57,13 @@ def events_html(
     t: float,
     cause: tuple[str, str, float] | None = None,
 ) -> str:
-    """Rows of contact events over [t0, t1] [s] with a cursor at ``t`` (HTML, escaped)."""
+    """Rows of contact events over [t0, t1] [s] with a cursor at ``t`` (HTML, escaped).
+
+    Seek targets in the page (server/client_js/client.js): a click on an event's
+    bar (``data-ecmp-seek-t``: its start [s]) goes to the event's first frame; a
+    click or drag elsewhere on a row (``data-ecmp-bar``, the same time window as
+    the phase bar) to the time under the pointer.
+    """
     span = max(t1 - t0, 1e-9)
     contacts = sorted({e.contact for e in events} | ({cause[1]} if cause and cause[1] else set()))
     x = 100.0 * (t - t0) / span
@@ -72,25 +78,28 @@ def events_html(
             w = 100.0 * max(e.t_end_s - e.t_start_s, 0.0) / span
             col = colors.hex_color(EVENT_COLORS.get(e.event, colors.GREY))
             bars.append(
-                f'<div title="{esc(c)} {esc(e.event)} {e.t_start_s:.3f}-{e.t_end_s:.3f} s" '
-                f'style="position:absolute;left:{left:.3f}%;width:{w:.3f}%;min-width:2px;'
-                f'top:{1 + 2 * k}px;height:3px;background:{col}"></div>'
+                f'<div data-ecmp-seek-t="{e.t_start_s:.6f}" '
+                f'title="{esc(c)} {esc(e.event)} {e.t_start_s:.3f}-{e.t_end_s:.3f} s (click: go to its start)" '
+                f'style="position:absolute;left:{left:.3f}%;width:{w:.3f}%;min-width:3px;'
+                f'top:{1 + 2 * k}px;height:2px;background:{col};cursor:pointer"></div>'
             )
         if cause and cause[1] == c:
             cx = 100.0 * (cause[2] - t0) / span
             bars.append(
-                f'<div title="cause: {esc(cause[0])} of {esc(c)} at {cause[2]:.3f} s" '
-                f'style="position:absolute;left:{cx:.3f}%;top:-2px;bottom:-2px;width:3px;'
+                f'<div data-ecmp-seek-t="{cause[2]:.6f}" '
+                f'title="cause: {esc(cause[0])} of {esc(c)} at {cause[2]:.3f} s (click: go there)" '
+                f'style="position:absolute;left:{cx:.3f}%;top:-2px;bottom:-2px;width:3px;cursor:pointer;'
                 f'background:{colors.hex_color(CAUSE_RGB)}"></div>'
             )
         bars.append(
             f'<div style="position:absolute;left:{x:.3f}%;top:-2px;bottom:-2px;width:1px;'
-            'background:#000"></div>'
+            'background:#000;pointer-events:none"></div>'
         )
         rows.append(
             '<div style="display:flex;align-items:center;font-size:10px;margin:1px 0">'
             f'<span style="width:72px;overflow:hidden;white-space:nowrap">{esc(c)}</span>'
-            '<div style="position:relative;flex:1;height:10px;background:#f2f2f2">'
+            '<div data-ecmp-bar="events" title="click: seek" '
+            'style="position:relative;flex:1;height:10px;background:#f2f2f2;cursor:pointer">'
             + "".join(bars)
             + "</div></div>"
         )

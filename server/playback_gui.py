@@ -33,6 +33,7 @@ from server.timeline import (
     cursor_state_html,
     key_command,
     parse_fraction,
+    parse_time,
     parse_zoom,
 )
 from server.whatif import nominal_ecmp
@@ -455,6 +456,14 @@ class PlaybackPanel:
         c.playing = False
         c.seek_time(self.window.time_at(parse_fraction(arg)))
         c.seek_index(c.index)  # land on the frame, so the status shows its time
+        self._show_play_state()
+        self._on_seek()
+
+    def seek_time(self, arg: str) -> None:
+        """Seek to the frame nearest a time [s] (a click on an event in the events rows)."""
+        c = self.session.clock
+        c.playing = False
+        c.seek_index(int(np.argmin(np.abs(np.asarray(c.times) - parse_time(arg)))))
         self._show_play_state()
         self._on_seek()
 

@@ -67,6 +67,18 @@ def parse_fraction(arg: str) -> float:
     return min(max(f, 0.0), 1.0)
 
 
+def parse_time(arg: str) -> float:
+    """A time [s] sent by the page (an event's start in the events rows).
+
+    Raises:
+        ValueError: not a finite number.
+    """
+    t = float(arg)
+    if not math.isfinite(t):
+        raise ValueError(f"seek time {arg!r} is not finite")
+    return t
+
+
 @dataclass(frozen=True)
 class TimeWindow:
     """The shown part [a, b] of a sequence's time span [t0, t1] [s].
@@ -153,13 +165,14 @@ def cursor_state_html(t: float, window: TimeWindow) -> str:
 class _Timeline(Protocol):
     def key(self, name: str) -> None: ...
     def seek_fraction(self, arg: str) -> None: ...
+    def seek_time(self, arg: str) -> None: ...
     def zoom(self, arg: str) -> None: ...
 
 
 def install_timeline_commands(
     bridge: ClientBridge, panel_of: Callable[[int], _Timeline | None]
 ) -> None:
-    """Route the page's ``key`` / ``seek`` / ``zoom`` commands to the tab's playback panel.
+    """Route the page's ``key`` / ``seek`` / ``seekt`` / ``zoom`` commands to the tab's playback panel.
 
     Args:
         bridge: the server's :class:`~server.bridge.ClientBridge`.
@@ -177,4 +190,5 @@ def install_timeline_commands(
 
     bridge.on("key", route("key"))
     bridge.on("seek", route("seek_fraction"))
+    bridge.on("seekt", route("seek_time"))
     bridge.on("zoom", route("zoom"))

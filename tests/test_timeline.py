@@ -18,6 +18,7 @@ from server.timeline import (
     cursor_state_html,
     key_command,
     parse_fraction,
+    parse_time,
     parse_zoom,
 )
 
@@ -160,4 +161,41 @@ def test_keys_seek_and_zoom_drive_the_playback(app):
     for h in panel.plots:
         assert all(s.get("label") != "now" for s in h.series)
         assert len(h.data) == len(h.series)
+    # an event's start (the events rows): the nearest frame, paused
+    c.playing = True
+    t_ev = float(c.times[7]) + 0.3 * float(c.times[8] - c.times[7])
+    cmd("seekt", f"{t_ev:.6f}")
+    assert c.index == 7 and not c.playing
+    cmd("seekt", f"{float(c.times[7]) + 0.7 * float(c.times[8] - c.times[7]):.6f}")
+    assert c.index == 8
+    cmd("seekt", "nan")  # refused (logged), the clock stays
+    assert c.index == 8
     app.close_playback()
+
+
+def test_parse_time_refuses_non_numbers():
+    assert parse_time(" 1.25 ") == 1.25
+    for bad in ("nan", "inf", "-inf", "x", ""):
+        with pytest.raises(ValueError):
+            parse_time(bad)
+
+
+def test_events_rows_are_seek_targets():
+    """Each event's bar carries its start time; each row is a time axis of the window."""
+    import html
+    import re
+
+    from ecmp_viz.analysis.events import Event
+    from server.autopsy_view import events_html
+
+    evs = [
+        Event("left<sole>", "tilting", 0.84, 2.26, "cop", "wrench"),
+        Event("right_sole", "sliding", 1.5, 1.75, "friction", "wrench"),
+    ]
+    out = events_html(evs, 0.0, 4.0, 1.0, cause=("sliding", "right_sole", 1.6))
+    assert re.findall(r'data-ecmp-seek-t="([^"]+)"', out) == ["0.840000", "1.500000", "1.600000"]
+    assert out.count('data-ecmp-bar="events"') == 2  # one row per contact
+    assert "left<sole>" not in out and html.escape("left<sole>") in out
+    # the bar of an event starts at its start's fraction of the window
+    m = re.search(r'data-ecmp-seek-t="1.500000"[^>]*left:([0-9.]+)%', out)
+    assert m is not None and float(m.group(1)) == pytest.approx(100 * 1.5 / 4.0, abs=1e-3)

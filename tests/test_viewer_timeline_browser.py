@@ -206,6 +206,27 @@ def test_click_and_drag_on_a_plot_and_the_phase_bar_seek(page, app, shots):
     page.screenshot(path=str(shots / "playback_seek.png"))
 
 
+def test_a_click_on_an_event_seeks_to_its_first_frame(page, app, shots):
+    s = _load_log(page, app)
+    c = s.clock
+    assert s.events, "the demo log's analysis lists contact events"
+    c.seek_index(len(c) - 1)
+    ev = page.locator("[data-ecmp-seek-t]").first
+    ev.scroll_into_view_if_needed(timeout=10_000)
+    t_ev = float(ev.get_attribute("data-ecmp-seek-t"))
+    assert min(abs(e.t_start_s - t_ev) for e in s.events) < 1e-5  # it is an event's start
+    ev.click()
+    want = int(np.argmin(np.abs(np.asarray(c.times) - t_ev)))
+    _until(lambda: c.index == want, what=f"the event's frame {want}")
+    assert not c.playing
+    # elsewhere on the row: the time under the pointer (the window as on the phase bar)
+    row = _box(page, '[data-ecmp-bar="events"]')
+    page.mouse.click(row["x"] + 0.9 * row["width"], row["y"] + row["height"] - 1)
+    panel = app.playback_panel
+    _until(lambda: abs(c.index - _frac_index(c, 0.9, panel.window)) <= 1, what="row click")
+    page.screenshot(path=str(shots / "playback_event_seek.png"))
+
+
 def test_wheel_zooms_the_phase_bar_and_the_plots(page, app, shots):
     s = _load_log(page, app)
     panel = app.playback_panel

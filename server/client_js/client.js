@@ -2,8 +2,10 @@
  *
  * - keys: Space play/pause, ←/→ one frame, Shift+←/→ ten, Home/End (←/→ no
  *   longer also orbit viser's camera, nor do they on a focused slider);
- * - a click or drag on a plot (uPlot's .u-over) or on the phase bar
- *   ([data-ecmp-bar]) seeks; the wheel zooms there; a double click resets;
+ * - a click or drag on a plot (uPlot's .u-over), on the phase bar or on a
+ *   row of the events panel ([data-ecmp-bar]) seeks; a click on an event
+ *   ([data-ecmp-seek-t]) goes to its start; the wheel zooms there; a double
+ *   click resets;
  * - the plots' "now" line: a 2-px element over each plot, placed from the
  *   hidden [data-ecmp-now] element the server updates (never a data series);
  * - legend swatches: [data-ecmp-swatches] (JSON, label -> colour) puts a
@@ -131,7 +133,11 @@
     var all = document.querySelectorAll(bar ? "[data-ecmp-bar]" : ".uplot .u-over");
     dragging = { el: el, bar: bar, n: Array.prototype.indexOf.call(all, el) };
     ev.preventDefault();
-    send("seek", fraction(el, ev), false);
+    /* An event of the events rows: its start time (a number, sent as text). */
+    var at = ev.target.closest && ev.target.closest("[data-ecmp-seek-t]");
+    var t = at ? parseFloat(at.getAttribute("data-ecmp-seek-t")) : NaN;
+    if (isFinite(t)) send("seekt", t.toFixed(6), false);
+    else send("seek", fraction(el, ev), false);
   }, true);
   document.addEventListener("mousemove", function (ev) {
     if (!dragging) return;
