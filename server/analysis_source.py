@@ -219,6 +219,7 @@ def frames_with_analysis(log: str | Path, analysis: str | Path) -> LoadedLog:
         picked=loaded.picked,
         autopsy=autopsy,
         events=None if events is None else tuple(events),
+        scenario=loaded.scenario,
     )
 
 

@@ -6,6 +6,15 @@ the contact normal, as :mod:`ecmp_viz.sim.world` builds it), and under the feet
 of the roller-board scenario (and its lessons) the board with two rollers.
 The board's top is just below the floor plane z = 0 on which the scenario's
 soles stand, so the sets drawn at z ≥ 0 stay on top.
+
+A log played back draws the props of its simulated world when its metadata's
+``scenario`` tag names an :data:`ecmp_viz.sim.runner.SCENARIOS` entry
+(:meth:`PropsView.show_log`): the bar where the simulation puts it (a 2-m
+cylinder on the hand's contact point, as ``ecmp_viz/sim/world.py``), and the
+board under the feet, its top at the soles and centred between them at every
+frame (:meth:`PropsView.follow`): the log does not record the board's pose,
+and the guided board carries the feet. The simulated board slides on guides
+(no rollers), so none are drawn under it.
 """
 
 from __future__ import annotations
@@ -15,6 +24,7 @@ import viser
 
 from ecmp_viz.geometry.contacts import PointContact
 from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.sim.scene import BAR_CONTACT_POINT, WorldConfig
 
 #: Bar radius [m] (the simulation's BAR_RADIUS_M) and how far it rises above the hand [m].
 BAR_RADIUS_M = 0.02
@@ -30,6 +40,18 @@ ROLLER_RGB = (60, 60, 60)
 BOARD_OPACITY = 0.45
 #: Scenario names (explorer or a lesson's base) that stand on the roller board.
 BOARD_SCENARIOS = frozenset({"roller_board"})
+#: The simulation's bar: a vertical cylinder from the floor to this height [m].
+SIM_BAR_HEIGHT_M = 2.0
+
+
+def sim_world(scenario: str | None) -> WorldConfig | None:
+    """The world of the ``ecmp_viz.sim`` scenario a log's ``scenario`` tag names (None: none)."""
+    if not scenario:
+        return None
+    from ecmp_viz.sim.runner import SCENARIOS  # no MuJoCo import (ecmp_viz/sim/scene.py)
+
+    cfg = SCENARIOS.get(scenario)
+    return None if cfg is None else cfg.world
 
 
 def bar_axis(c: PointContact) -> np.ndarray:
@@ -45,8 +67,9 @@ class PropsView:
         self._scene = scene
         self._root = root
         self._handles: list[viser.SceneNodeHandle] = []
-        #: What is drawn: "bar:<contact>" and "board" (for tests).
+        #: What is drawn: "bar:<contact>", "bar:sim" and "board" (for tests).
         self.drawn: list[str] = []
+        self._board: viser.BoxHandle | None = None  # a log's board, moved by follow()
 
     def show(self, frame: Frame, scenario: str) -> None:
         """Draw the props of ``frame`` (``scenario``: its name, or its lesson's base)."""
@@ -95,9 +118,59 @@ class PropsView:
                 )
             self.drawn.append("board")
 
+    def show_log(self, world: WorldConfig | None, frame: Frame) -> None:
+        """Draw the props of a simulated log's world (None: none), placed for ``frame``."""
+        self.clear()
+        if world is None:
+            return
+        if world.bar:
+            axis = BAR_CONTACT_POINT + np.array([BAR_RADIUS_M, 0.0, 0.0])  # as sim/world.py
+            self._handles.append(
+                self._scene.add_cylinder(
+                    f"{self._root}/bar_sim",
+                    radius=BAR_RADIUS_M,
+                    height=SIM_BAR_HEIGHT_M,
+                    color=BAR_RGB,
+                    position=(float(axis[0]), float(axis[1]), 0.5 * SIM_BAR_HEIGHT_M),
+                    cast_shadow=False,
+                )
+            )
+            self.drawn.append("bar:sim")
+        if world.roller_board:
+            lx, ly, _ = BOARD_SIZE_M
+            self._board = self._scene.add_box(
+                f"{self._root}/board",
+                color=BOARD_RGB,
+                dimensions=(lx, ly, float(world.board_height_m)),
+                opacity=BOARD_OPACITY,
+                cast_shadow=False,
+            )
+            self._handles.append(self._board)
+            self.drawn.append("board")
+            self.follow(frame)
+
+    def board_pose(self, frame: Frame) -> tuple[float, float, float] | None:
+        """Centre of a log's board for ``frame`` [m]: between the soles, its top at theirs."""
+        if self._board is None:
+            return None
+        soles = [np.asarray(c.position, float) for c in frame.contacts if c.kind == "surface"]
+        if not soles:
+            return None
+        mid = np.mean(soles, axis=0)
+        h = float(self._board.dimensions[2])
+        top = min(float(p[2]) for p in soles) - 0.002
+        return float(mid[0]), float(mid[1]), top - 0.5 * h
+
+    def follow(self, frame: Frame) -> None:
+        """Move a log's board under the feet of ``frame`` (nothing without one)."""
+        pos = self.board_pose(frame)
+        if pos is not None and self._board is not None:
+            self._board.position = pos
+
     def clear(self) -> None:
         """Remove every prop."""
         for h in self._handles:
             h.remove()
         self._handles = []
         self.drawn = []
+        self._board = None

@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from server.mjcf_robot import MjcfRobotView
     from server.panels import ExplorerPanel
     from server.playback_gui import PlaybackPanel, PlaybackSession
+    from server.props import PropsView
     from server.robot import RobotView
 
 _CACHE_SIZE = 256
@@ -62,6 +63,7 @@ class RenderMixin:
     cones: ConesView
     autopsy_view: CauseView
     robot: RobotView | MjcfRobotView | None
+    props: PropsView
     panel: ExplorerPanel
     playback_panel: PlaybackPanel | None
     live: LiveMode
@@ -204,6 +206,8 @@ class RenderMixin:
                 markers=None if pf is None else pf.markers,
                 push=None if pf is None else pf.push,
             )
+            if pf is not None:
+                self.props.follow(frame)  # a log's board under the feet
             if self.robot is not None and pf is not None and pf.base_position is not None:
                 wxyz = pf.base_wxyz if pf.base_wxyz is not None else np.array([1.0, 0, 0, 0])
                 self.robot.pose(pf.base_position, wxyz, pf.joints)

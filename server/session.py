@@ -42,7 +42,7 @@ from server.playback_gui import (
     TraceView,
     frame_label,
 )
-from server.props import PropsView
+from server.props import PropsView, sim_world
 from server.readout import HoverReadout
 from server.records import Rendered, describe
 from server.render import LIVE_SOURCE, RenderMixin
@@ -338,7 +338,8 @@ class TabSession(RenderMixin):
         with self._state_lock:
             self._overrides = Overrides()
         self.log_robot = self._robot_for(log)
-        self.props.clear()
+        # a simulated log's bar / board (its scenario tag); a sweep: none
+        self.props.show_log(sim_world(log.scenario if log else None), frames[0].scenario.frame)
         self.playback_panel = PlaybackPanel(
             self.gui,
             session,

@@ -87,6 +87,8 @@ class LoadedLog:
         autopsy: the ``autopsy`` (DESIGN.md contract 3) of the analysis summary, or
             of the library run on the played frames (None: not computed).
         events: the contact events that go with it (None: not computed).
+        scenario: the ``scenario`` tag of the log's metadata (e.g. an ``ecmp_viz.sim``
+            scenario such as ``roller-board``), or None.
     """
 
     name: str
@@ -101,6 +103,7 @@ class LoadedLog:
     picked: int = 0
     autopsy: dict[str, Any] | None = None
     events: tuple[Event, ...] | None = None
+    scenario: str | None = None
 
 
 def touchdown_markers(step: object) -> dict[str, np.ndarray]:
@@ -258,7 +261,14 @@ def frames_from_log(
         picked=len(picks),
         autopsy=verdict,
         events=events,
+        scenario=_scenario_tag(meta.tags),
     )
+
+
+def _scenario_tag(tags: object) -> str | None:
+    """The metadata's ``scenario`` tag when it is a string (SCHEMA.md ``tags``)."""
+    v = tags.get("scenario") if isinstance(tags, dict) else None
+    return v if isinstance(v, str) else None
 
 
 class LazyFrames(Sequence[PlaybackFrame]):
