@@ -8,7 +8,9 @@ frame by frame: seek, redraw, wait for the redraw, check that the scene shows
 that frame, then ask the browser for its render (viser sends the render
 request on the tab's connection after the scene updates, so the picture shows
 them). The file is written as ``NAME.part.mp4`` and renamed when the last
-frame is encoded: a failure never leaves a file that looks finished.
+frame is encoded: a failure or a cancel (the "cancel export" button,
+:class:`ExportCancelled`) removes it and never leaves a file that looks
+finished. The plots of a range export show that range only.
 
 The same compositor serves the screenshot button (:func:`compose_snapshot`).
 """
@@ -56,6 +58,10 @@ _ATTEMPTS = 3
 
 class VideoExportError(RuntimeError):
     """The export failed (a frame did not draw or render, the encoder failed)."""
+
+
+class ExportCancelled(VideoExportError):
+    """The export was cancelled (its ``.part.mp4`` file is removed)."""
 
 
 class NoBrowserError(VideoExportError):
@@ -113,10 +119,22 @@ def _visible_layers(tab: TabSession) -> dict[str, bool]:
 
 
 def playback_overlay(
-    session: PlaybackSession, width: int, height: int, visible: dict[str, bool] | None
+    session: PlaybackSession,
+    width: int,
+    height: int,
+    visible: dict[str, bool] | None,
+    frames: tuple[int, int] | None = None,
 ) -> Overlay:
-    """The panel of a playback: the legend and its plots (the viewer's series and colours)."""
+    """The panel of a playback: the legend and its plots (the viewer's series and colours).
+
+    ``frames`` = (first, last) playback frame indices: the plots show only those
+    frames (their time axis and y-scales those of the exported range); None: all.
+    """
     s = _series_of(session.frames)
+    if frames is not None:
+        a, b = frames
+        n = len(s["t"])
+        s = {k: (v[a : b + 1] if len(v) == n else v) for k, v in s.items()}
     specs = [PlotSpec(title, tuple(lines)) for title, lines in plot_specs(s)]
     return Overlay(width, height, legend_rows(visible), s, specs)
 
@@ -301,7 +319,7 @@ def export_video(
         out_path: the MP4 (default: :func:`default_path`).
         height: height of the 3D view [px] (at most the tab's canvas).
         progress: called with (frames done, frames) after each frame.
-        cancel: set to stop; the partial file is removed (VideoExportError).
+        cancel: set to stop; the partial file is removed (:class:`ExportCancelled`).
 
     Raises:
         NoBrowserError: no browser tab renders ``tab``.
@@ -318,14 +336,22 @@ def export_video(
     times = frame_times(max(t_start, t0), min(t_end, t1 + 1.0 / fps), fps)
     path = Path(out_path) if out_path is not None else default_path(tab)
     size = render_size(client, height)
-    overlay = playback_overlay(session, panel_width(size[0]), size[0], _visible_layers(tab))
+    # the plots show the exported frames only: the first and last frame the video shows
+    ts = np.asarray(clock.times, float)
+    first, last = (
+        max(int(np.searchsorted(ts, float(x) + _EPS_S, side="right")) - 1, 0)
+        for x in (times[0], times[-1])
+    )
+    overlay = playback_overlay(
+        session, panel_width(size[0]), size[0], _visible_layers(tab), frames=(first, last)
+    )
     was_playing, was_index = clock.playing, clock.index
     started = time.perf_counter()
     mp4: _Mp4 | None = None
     try:
         for k, t in enumerate(times):
             if cancel is not None and cancel.is_set():
-                raise VideoExportError("cancelled")
+                raise ExportCancelled(f"cancelled after {k} of {len(times)} frames")
             if tab.session is not session:
                 raise VideoExportError("the playback was closed during the export")
             # frame times are sums of floats (0.1 s steps): a frame at t - 1e-16 is at t
@@ -424,7 +450,7 @@ def export_lessons(
     try:
         for k, i in enumerate(idx):
             if cancel is not None and cancel.is_set():
-                raise VideoExportError("cancelled")
+                raise ExportCancelled(f"cancelled after {k} of {len(idx)} lessons")
             lesson = tab.lessons[i]
             tab.show_lesson(i)
             name = tab._lesson_names[i]

@@ -149,6 +149,29 @@ def test_gui_button_exports_and_shows_the_path(served):
     assert len(_decode(r.path)[0]) == 2
 
 
+def test_cancel_button_in_the_page_stops_the_export(served):
+    app, page, tab = served
+    vc = tab.video
+    assert vc is not None
+    vc.start.value = 0.0
+    vc.end.value = 3.0  # 31 frames: the cancel comes long before the end
+    if not page.get_by_role("button", name="export video (MP4)").is_visible():
+        page.get_by_text("Export video", exact=True).first.click()
+    before = set((app.out_dir / "videos").glob("*")) if (app.out_dir / "videos").exists() else set()
+    page.get_by_role("button", name="export video (MP4)").click()
+    cancel = page.get_by_role("button", name="cancel export")
+    cancel.wait_for(state="visible", timeout=60_000)
+    _until(lambda: "Exporting … 1/" in vc.status.content, 120, "the first frame")
+    cancel.click()
+    _until(lambda: not vc.runner.busy, 120, "the export to stop")
+    assert vc.runner.cancelled and vc.runner.result is None
+    assert "cancelled after" in vc.status.content and "removed" in vc.status.content
+    after = set((app.out_dir / "videos").glob("*")) if (app.out_dir / "videos").exists() else set()
+    assert after == before  # no new file, no .part.mp4 left
+    page.get_by_text("the partial file was removed", exact=False).first.wait_for(timeout=10_000)
+    cancel.wait_for(state="hidden", timeout=10_000)
+
+
 def test_screenshot_has_the_legend_and_plots(served, shots):
     app, _page, tab = served
     path = app.screenshot(tab.server)

@@ -292,29 +292,103 @@ class _Md:
 
 class _Button:
     disabled = False
+    visible = False
+
+    def __init__(self) -> None:
+        self.clicked = None
+
+    def on_click(self, fn):
+        self.clicked = fn
+        return fn
 
 
 def test_gui_runner_says_no_browser_and_fails_cleanly():
     from server.video_gui import _Runner
 
-    md, b = _Md(), _Button()
-    r = _Runner(md, b)  # type: ignore[arg-type]
+    md, b, cancel = _Md(), _Button(), _Button()
+    r = _Runner(md, b, cancel)  # type: ignore[arg-type]
 
-    def job(progress):
+    def job(progress, stop):
         progress(1, 3)
         raise NoBrowserError("no browser connected: <b>x</b>")
 
     assert r.start(None, job)  # type: ignore[arg-type]
     r.thread.join(5)
     assert "No browser" in md.content and "<b>" not in md.content and "&lt;b&gt;" in md.content
-    assert r.result is None and not b.disabled
+    assert r.result is None and not b.disabled and not cancel.visible
 
-    def bad(progress):
+    def bad(progress, stop):
         raise VideoExportError("frame 3 failed")
 
     assert r.start(None, bad)  # type: ignore[arg-type]
     r.thread.join(5)
     assert "Export failed" in md.content and "no file written" in md.content
+    assert not r.cancel()  # nothing runs: nothing to cancel
+
+
+def test_gui_cancel_button_stops_the_export_and_removes_the_partial_file(tmp_path):
+    """The real export loop (faked browser), stopped by the cancel button's callback."""
+    from server.video_gui import _Runner
+
+    tab = _Tab(tmp_path)
+    md, b, cancel = _Md(), _Button(), _Button()
+    r = _Runner(md, b, cancel)  # type: ignore[arg-type]
+    seen = []
+
+    def progress(k, n):
+        seen.append(k)
+        if k == 3:
+            assert cancel.visible  # shown while the export runs
+            cancel.clicked(None)  # the browser's click on "cancel export"
+
+    def job(p, stop):
+        def both(k, n):
+            p(k, n)
+            progress(k, n)
+
+        return export_video(
+            tab, 0.0, 3.0, 10.0, out_path=tmp_path / "v.mp4", height=300, progress=both, cancel=stop
+        )  # type: ignore[arg-type]
+
+    assert r.start(tab, job)  # type: ignore[arg-type]
+    r.thread.join(30)
+    assert r.cancelled and r.result is None
+    assert seen == [1, 2, 3]  # stopped at the next frame, of 30
+    assert "cancelled after 3 of 30 frames" in md.content and "removed" in md.content
+    assert list(tmp_path.iterdir()) == []  # neither v.mp4 nor v.part.mp4
+    assert not b.disabled and not cancel.visible
+    assert tab.session.clock.index == 0  # the tab's clock is put back
+
+
+def test_range_export_plots_only_the_range(tmp_path, monkeypatch):
+    import server.video as video
+
+    built = []
+    real = video.playback_overlay
+
+    def spy(*a, **kw):
+        ov = real(*a, **kw)
+        built.append((kw.get("frames"), ov))
+        return ov
+
+    monkeypatch.setattr(video, "playback_overlay", spy)
+    tab = _Tab(tmp_path)  # 41 frames, one per 0.1 s
+    export_video(tab, 1.0, 1.5, 10.0, out_path=tmp_path / "v.mp4", height=300)  # type: ignore[arg-type]
+    ((frames, ov),) = built
+    t = np.asarray(tab.session.clock.times)
+    assert frames == (10, 14)  # the frames the video shows (t = 1.0 ... 1.4 s)
+    for ax in ov.axes:
+        assert ax.get_xlim() == pytest.approx((t[10], t[14]))
+        for line in ax.lines:
+            x = np.asarray(line.get_xdata(), float)
+            if x.size > 1:  # a data line (the cursor is one x twice)
+                assert x.min() >= t[10] - 1e-9 and x.max() <= t[14] + 1e-9
+    # the e_z plot's y-range is that of the range's e_z values, not of the whole sweep
+    ez = np.array([f.scenario.frame.e_z for f in tab.session.frames])
+    ax = next(a for a in ov.axes if a.get_title(loc="left").startswith("e_z"))
+    lo, hi = ax.get_ylim()
+    assert lo > ez.min() and hi < ez.max()
+    assert lo <= ez[10:15].min() and hi >= ez[10:15].max()
 
 
 def test_a_short_panel_with_every_row_still_fits():
