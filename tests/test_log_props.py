@@ -36,7 +36,8 @@ def app(tmp_path_factory):
 
 
 def _model(scenario: str):
-    mujoco = pytest.importorskip("mujoco")
+    import mujoco  # a required dependency: missing, the test fails
+
     from ecmp_viz.sim.runner import SCENARIOS
     from ecmp_viz.sim.world import build_world
 
