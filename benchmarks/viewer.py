@@ -202,6 +202,7 @@ def _write_long_log(minutes: float) -> str:
 
 def long_log(spec: str, seeks: int) -> dict[str, object]:
     """Open / seek / memory of a long log through :class:`server.sources.LazyFrames`."""
+    import os
     import resource
     import warnings
 
