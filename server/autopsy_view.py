@@ -75,7 +75,10 @@ def events_html(
                 continue
             k = EVENTS.index(e.event) if e.event in EVENTS else 0
             left = 100.0 * (e.t_start_s - t0) / span
-            w = 100.0 * max(e.t_end_s - e.t_start_s, 0.0) / span
+            right = left + 100.0 * max(e.t_end_s - e.t_start_s, 0.0) / span
+            if right < 0.0 or left > 100.0:  # outside the (zoomed) window
+                continue
+            left, w = max(left, 0.0), min(right, 100.0) - max(left, 0.0)
             col = colors.hex_color(EVENT_COLORS.get(e.event, colors.GREY))
             bars.append(
                 f'<div data-ecmp-seek-t="{e.t_start_s:.6f}" '
