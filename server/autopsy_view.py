@@ -82,7 +82,8 @@ def events_html(
             col = colors.hex_color(EVENT_COLORS.get(e.event, colors.GREY))
             bars.append(
                 f'<div data-ecmp-seek-t="{e.t_start_s:.6f}" '
-                f'title="{esc(c)} {esc(e.event)} {e.t_start_s:.3f}-{e.t_end_s:.3f} s (click: go to its start)" '
+                f'title="{esc(c)} {esc(e.event)} {e.t_start_s:.3f}-{e.t_end_s:.3f} s '
+                '(click: go to its start)" '
                 f'style="position:absolute;left:{left:.3f}%;width:{w:.3f}%;min-width:3px;'
                 f'top:{1 + 2 * k}px;height:2px;background:{col};cursor:pointer"></div>'
             )

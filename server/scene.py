@@ -74,7 +74,10 @@ FLOOR_SECTION_RGB = (180, 180, 180)
 
 
 def floor_segments(half: float, step: float, skip: float | None = None) -> np.ndarray:
-    """(N, 2, 3) grid lines on z = 0 every ``step`` within ±``half`` [m] (omitting multiples of ``skip``)."""
+    """(N, 2, 3) grid lines on z = 0 every ``step`` within ±``half`` [m].
+
+    Lines at multiples of ``skip`` are left out (drawn by the coarser grid).
+    """
     k = int(round(half / step))
     ticks = np.arange(-k, k + 1) * step
     if skip is not None:

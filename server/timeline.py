@@ -172,7 +172,7 @@ class _Timeline(Protocol):
 def install_timeline_commands(
     bridge: ClientBridge, panel_of: Callable[[int], _Timeline | None]
 ) -> None:
-    """Route the page's ``key`` / ``seek`` / ``seekt`` / ``zoom`` commands to the tab's playback panel.
+    """Route the page's ``key`` / ``seek`` / ``seekt`` / ``zoom`` commands to the tab's playback.
 
     Args:
         bridge: the server's :class:`~server.bridge.ClientBridge`.

@@ -134,7 +134,9 @@ class VideoControls:
             self.end = gui.add_number("to t [s]", t1, min=t0, max=t1, step=0.01)
             self.fps = gui.add_dropdown("fps", FPS_CHOICES, initial_value="10")
             self.button = gui.add_button("export video (MP4)", icon=viser.Icon.MOVIE)
-            self.cancel = gui.add_button("cancel export", icon=viser.Icon.X, color="red", visible=False)
+            self.cancel = gui.add_button(
+                "cancel export", icon=viser.Icon.X, color="red", visible=False
+            )
             self.status = gui.add_markdown("")
         self.runner = _Runner(self.status, self.button, self.cancel)
         self.button.on_click(lambda _: None if self.run() else None)

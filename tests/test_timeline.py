@@ -201,6 +201,8 @@ def test_events_rows_are_seek_targets():
     assert m is not None and float(m.group(1)) == pytest.approx(100 * 1.5 / 4.0, abs=1e-3)
     # zoomed to [1.0, 2.0] s: the bars stay inside the row (clipped), the one outside goes
     z = events_html(evs + [Event("right_sole", "lifting", 3.0, 3.5, None, "wrench")], 1.0, 2.0, 1.5)
-    spans = [(float(a), float(b)) for a, b in re.findall(r"left:([0-9.]+)%;width:([0-9.]+)%;min", z)]
+    spans = [
+        (float(a), float(b)) for a, b in re.findall(r"left:([0-9.]+)%;width:([0-9.]+)%;min", z)
+    ]
     assert spans and all(a >= 0 and a + b <= 100 + 1e-6 for a, b in spans)
     assert 'data-ecmp-seek-t="3.000000"' not in z
