@@ -36,7 +36,15 @@ prefetched e_z sweep (sets cached). Baseline: the page's idle animation
 frame interval (nothing can show sooner than the next frame). A canvas
 pixel comparison was tried and dropped: with software WebGL the sampled
 canvas changes by itself between frames (a no-op key "changed" 5/5).
-Goal: ≤ 100 ms p95.
+Goal: ≤ 100 ms p95. ``where_p50_ms`` splits each latency with wall-clock
+stamps of the server (the tab's render worker: request, sets ready, every
+message queued) against the page's keydown: key to server, sets, draw and
+send, server to the text in the page, text to the frame. Where a frame's time
+goes: ``frame_interval_rendering_*`` re-render the scene continuously (viser
+renders on demand) and time the page's frames, for our scene and for an
+empty viser scene in the same page setup (the floor of any latency here: with
+software WebGL the page's compositor reads every WebGL frame back, and the
+main thread waits for it).
 
 ``--live SECONDS`` measures the live MuJoCo session instead: the
 ``balance-push`` scenario (one 103 N push in the middle) shown in the scene
@@ -68,8 +76,11 @@ or ``python benchmarks/viewer.py --long-log PATH|10min [--seeks 100]``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import io
 import json
+import os
 import random
 import socket
 import sys
@@ -304,12 +315,12 @@ _LATENCY_JS = """
       if (tKey !== null && document.body.textContent.includes(text)) {
         obs.disconnect();
         tDom = performance.now() - tKey;
-        requestAnimationFrame(() => finish([tDom, performance.now() - tKey]));
+        requestAnimationFrame(() => finish([tDom, performance.now() - tKey, performance.timeOrigin + tKey]));
       }
     };
     const obs = new MutationObserver(check);
     obs.observe(document.body, { subtree: true, childList: true, characterData: true });
-    setTimeout(() => finish([-1, -1]), timeoutMs);
+    setTimeout(() => finish([-1, -1, -1]), timeoutMs);
   });
   window.__frames = [];
   const frame = () => {
@@ -322,26 +333,136 @@ _LATENCY_JS = """
 """
 
 
-def _latency_trials(page, press, expected, trials: int) -> dict[str, object]:
+class _Stamps:
+    """Server-side wall-clock stamps (``time.time()``, the page's clock too) of one tab's redraws.
+
+    Wraps the tab's render worker: ``request`` (the GUI callback or the key
+    command reached the server) and the job (start = sets looked up or
+    computed, ``draw`` entered = sets ready, job end = every scene and panel
+    message queued).
+    """
+
+    def __init__(self, tab: object) -> None:
+        self.req: list[float] = []
+        self.start: list[float] = []
+        self.drawn: list[float] = []
+        self.end: list[float] = []
+        worker = tab._worker  # type: ignore[attr-defined]  # noqa: SLF001 - benchmark probe
+        req, job, draw = worker.request, worker._job, tab.draw  # type: ignore[attr-defined]  # noqa: SLF001
+
+        def request() -> int:
+            self.req.append(time.time())
+            return int(req())
+
+        def run() -> None:
+            self.start.append(time.time())
+            job()
+            self.end.append(time.time())
+
+        def drawn(*a: object, **kw: object) -> object:
+            self.drawn.append(time.time())
+            return draw(*a, **kw)
+
+        worker.request, worker._job, tab.draw = request, run, drawn  # type: ignore[attr-defined]  # noqa: SLF001
+
+    def after(self, xs: list[float], t0: float) -> float:
+        """The first stamp of ``xs`` at or after ``t0`` (nan: none)."""
+        later = [x for x in xs if x >= t0]
+        return min(later) if later else float("nan")
+
+
+def _latency_trials(page, press, expected, trials: int, stamps: _Stamps) -> dict[str, object]:
     """``trials`` times: arm on ``expected(k)`` (the text trial k's redraw writes),
-    ``press()`` the key, read the keydown-to-frame latency."""
+    ``press()`` the key, read the keydown-to-frame latency and where it went."""
     lat, dom, missed = [], [], 0
+    parts: dict[str, list[float]] = {
+        "key_to_server": [],
+        "server_sets": [],
+        "server_draw_send": [],
+        "server_to_text_in_page": [],
+        "text_to_frame": [],
+    }
     for k in range(trials):
         page.wait_for_timeout(300)  # the previous update has settled
         page.evaluate(
             "([t, ms]) => { window.__latP = window.__latArm(t, ms); }", [expected(k), 10_000]
         )
         press()
-        t_dom, t_frame = (float(x) for x in page.evaluate("window.__latP"))
+        t_dom, t_frame, epoch_key = (float(x) for x in page.evaluate("window.__latP"))
         if t_frame < 0:
             missed += 1
-        else:
-            lat.append(t_frame / 1e3)
-            dom.append(t_dom / 1e3)
+            continue
+        lat.append(t_frame / 1e3)
+        dom.append(t_dom / 1e3)
+        t_key = epoch_key / 1e3
+        t_req = stamps.after(stamps.req, t_key - 0.005)
+        t_start = stamps.after(stamps.start, t_req)
+        t_drawn = stamps.after(stamps.drawn, t_start)
+        t_end = stamps.after(stamps.end, t_drawn)
+        parts["key_to_server"].append(t_req - t_key)
+        parts["server_sets"].append(t_drawn - t_req)
+        parts["server_draw_send"].append(t_end - t_drawn)
+        parts["server_to_text_in_page"].append(t_key + t_dom / 1e3 - t_end)
+        parts["text_to_frame"].append((t_frame - t_dom) / 1e3)
     out: dict[str, object] = dict(_stats(lat)) if lat else {"n": 0}
     out["missed"] = missed
     out["keydown_to_text_in_page"] = _stats(dom) if dom else {"n": 0}
+    out["where_p50_ms"] = {
+        k: round(float(np.nanpercentile(np.asarray(v) * 1e3, 50)), 1) for k, v in parts.items() if v
+    }
     return out
+
+
+#: Re-render the scene continuously for ``secs`` (viser renders on demand) and
+#: record the page's animation frames: the time one frame of this scene takes.
+_FRAME_COST_JS = """
+(secs) => new Promise((resolve) => {
+  const t0 = performance.now(), ts = [];
+  const tick = () => {
+    window.__viserMutable.requestRender();
+    if (performance.now() - t0 < secs * 1000) setTimeout(tick, 40); else resolve(ts);
+  };
+  const frame = () => {
+    ts.push(performance.now());
+    if (performance.now() - t0 < secs * 1000) requestAnimationFrame(frame);
+  };
+  requestAnimationFrame(frame);
+  tick();
+})
+"""
+
+
+def _frame_cost(page, secs: float = 3.0) -> dict[str, float]:
+    """Frame interval [ms] while the page re-renders its scene continuously."""
+    ts = page.evaluate(_FRAME_COST_JS, secs)
+    return _stats(list(np.diff(ts) / 1e3))
+
+
+def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
+    """The same page setup (our page script: no MSAA on software WebGL) on an empty viser scene."""
+    import viser
+
+    from server.bridge import _JS_FILE
+    from server.headless import launch_context
+
+    with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: not into our JSON
+        server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        server.scene.set_up_direction("+z")
+        ctx = launch_context(p, viewport)
+        try:
+            ctx.add_init_script(path=str(_JS_FILE))
+            page = ctx.new_page()
+            page.goto(f"http://127.0.0.1:{server.get_port()}/")
+            page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+            page.get_by_text("Connected").first.wait_for(timeout=60_000)
+            page.wait_for_timeout(1500)
+            return {"frame_interval_rendering": _frame_cost(page)}
+        finally:
+            ctx.close()
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
 
 
 def browser_latency(trials: int) -> dict[str, object]:
@@ -366,12 +487,18 @@ def browser_latency(trials: int) -> dict[str, object]:
         while not app.sessions and time.monotonic() < t_end:
             time.sleep(0.05)
         page.mouse.move(990, 610)  # off the canvas: no hover read-out
+        stamps = _Stamps(app.default)
         app.select_scenario("double_support")
         app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
         page.wait_for_timeout(1500)
         page.wait_for_timeout(2000)
         rec = page.evaluate("window.__frames.slice(-120)")
         gaps = list(np.diff(rec) / 1e3)  # the page's frame intervals while idle
+        canvas_js = (
+            "(() => { const c = document.querySelector('canvas[data-engine]');"
+            " return [c.width, c.height]; })()"
+        )
+        canvas = {"slider": page.evaluate(canvas_js)}
         e0 = 0.3
         thumb = page.locator('[role=slider][aria-valuemin="-0.5"][aria-valuemax="0.3"]').first
         thumb.focus()
@@ -380,6 +507,7 @@ def browser_latency(trials: int) -> dict[str, object]:
             lambda: page.keyboard.press("ArrowLeft"),
             lambda k: f"e_z = {e0 - 0.01 * (k + 1):+.3f} m",  # the Numbers panel's line
             trials,
+            stamps,
         )
         e_z_end = app.current.frame.e_z if app.current is not None else float("nan")
         session = app.play_sweep()
@@ -396,8 +524,13 @@ def browser_latency(trials: int) -> dict[str, object]:
             lambda: page.keyboard.press("ArrowRight"),
             lambda k: frame_label(k + 1, total) + " ·",  # the status line after the step
             n,
+            stamps,
         )
         steps_done = session.clock.index
+        scene_frame = _frame_cost(page)
+        renderer = page.evaluate("window.__ecmpSoftwareGL")
+        canvas["frame_step"] = page.evaluate(canvas_js)
+        empty = _empty_scene_frame(p, {"width": 1000, "height": 620})
     f = _stats(gaps)
     out: dict[str, object] = {
         "what": "keydown in the page -> first animation frame after the redraw it caused"
@@ -407,6 +540,11 @@ def browser_latency(trials: int) -> dict[str, object]:
         "frame_step_key_to_frame": step,
         "frame_steps_reached": steps_done,
         "baseline_idle_frame_interval": f,
+        "software_webgl": renderer,
+        "canvas_px": canvas,
+        "frame_interval_rendering_our_scene": scene_frame,
+        "frame_interval_rendering_empty_viser_scene": empty["frame_interval_rendering"],
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "goal_p95_ms": 100.0,
     }
     for k in ("slider_e_z_keydown_to_frame", "frame_step_key_to_frame"):
