@@ -501,6 +501,7 @@ def open_log(
             log_path=Path(path).resolve(),
         ),
         picked=len(lazy),
+        scenario=_scenario_tag(meta.tags),
     )
 
 

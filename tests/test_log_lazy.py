@@ -24,7 +24,7 @@ from loaders.errors import LogFormatError
 from loaders.reader import LogReader
 from loaders.writer import LogWriter
 from server.playback import NearestFirst, PlaybackFrame, SetsCache
-from server.sources import LazyFrames, frames_from_log
+from server.sources import LazyFrames, frames_from_log, open_log
 from tests.test_fuzz_mcap import _chunks
 
 DEMO = Path(__file__).resolve().parents[1] / "assets" / "demo"
@@ -323,3 +323,16 @@ def test_a_long_log_whose_first_chunk_is_damaged_opens_at_its_first_good_frame(s
             assert lost and set(frames.unusable) == lost  # playback indices (100 Hz)
         finally:
             frames.close()
+
+
+def test_a_long_log_keeps_its_scenario_tag_for_the_props():
+    # the props (bar, board) of a simulated log follow tags.scenario: the lazy path
+    # must carry it like the eager one
+    p = DEMO / "multi-contact.mcap"
+    eager = frames_from_log(p)
+    loaded = open_log(p, lazy_min=10)
+    try:
+        assert isinstance(loaded.frames, LazyFrames)
+        assert eager.scenario == loaded.scenario == "multi-contact"
+    finally:
+        loaded.frames.close()
