@@ -23,10 +23,13 @@
    every frame (``rate_hz=None``) of simulated logs of ``--durations`` seconds, new
    (coherent, per-kind at 100 Hz) vs this checkout's frame-by-frame path with every
    set at every frame (``coherent=False``), and
-   the ratio of each to the log's own duration (< 1: faster than real time).
+   the ratio of each to the log's own duration (< 1: faster than real time); and
+   ``analyze_log`` of ``--parent-rev`` (same workers; its parent reads the series
+   before starting them and writes analysis.mcap after all of them).
 
     python benchmarks/analyze.py [--log LOG.mcap] [--frames 300] [--start 500]
                                  [--durations 0.5,1,2] [--workers 2] [--no-wall]
+                                 [--parent-rev REV]
 """
 
 from __future__ import annotations
@@ -195,22 +198,50 @@ def read_cost(path: Path, start: int, frames: int) -> None:
     )
 
 
-def wall(durations: list[float], workers: int, tmp: Path) -> None:
+def load_parent(rev: str):
+    """``ecmp_viz.pipeline.analyze`` of commit ``rev`` (its ``analyze_log``: the parent's
+    order of work there), or None without git. The workers are forked: the module is
+    found in their ``sys.modules`` under its alias."""
+    try:
+        src = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{rev}:ecmp_viz/pipeline/analyze.py"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"no parent baseline ({rev}): {exc}")
+        return None
+    tmp = Path(tempfile.mkdtemp(prefix="ecmp-analyze-parent-")) / "baseline_pipeline_analyze.py"
+    tmp.write_text(src)
+    spec = importlib.util.spec_from_file_location("baseline_pipeline_analyze", tmp)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["baseline_pipeline_analyze"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def wall(durations: list[float], workers: int, tmp: Path, parent_rev: str | None) -> None:
     print(f"wall time of analyze_log at every frame on {workers} workers:")
+    old = None if parent_rev is None else load_parent(parent_rev)
     for d in durations:
         log = simulate(d, tmp / f"bp_{d:g}.mcap")
+        runs = [("frame by frame", analyze_log, False), ("new", analyze_log, True)]
+        if old is not None:  # the same workers, the parent's serial order of that commit
+            runs.insert(1, (f"parent of {parent_rev}", old.analyze_log, True))
         row = {}
-        for name, coherent in (("frame by frame", False), ("new", True)):
+        for name, fn, coherent in runs:
             t = time.perf_counter()
-            analyze_log(
-                log, tmp / f"out_{d:g}_{name[:3]}", rate_hz=None, workers=workers, coherent=coherent
-            )
+            fn(log, tmp / f"out_{d:g}_{len(row)}", rate_hz=None, workers=workers, coherent=coherent)
             row[name] = time.perf_counter() - t
-        print(
-            f"  {d:5.2f} s log: frame by frame {row['frame by frame']:7.1f} s "
-            f"({row['frame by frame'] / d:5.2f}x its duration), new {row['new']:7.1f} s "
-            f"({row['new'] / d:5.2f}x), ratio x{row['frame by frame'] / row['new']:.2f}"
-        )
+        line = f"  {d:5.2f} s log:"
+        for name in row:
+            line += f" {name} {row[name]:6.1f} s ({row[name] / d:4.2f}x its duration);"
+        line += f" ratio x{row['frame by frame'] / row['new']:.2f} vs frame by frame"
+        if old is not None:
+            line += f", x{row[f'parent of {parent_rev}'] / row['new']:.2f} vs {parent_rev}"
+        print(line)
 
 
 def main() -> None:
@@ -223,6 +254,12 @@ def main() -> None:
     ap.add_argument("--durations", default="0.5,1,2")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-wall", action="store_true")
+    ap.add_argument(
+        "--parent-rev",
+        default="f0b4998",
+        help="commit whose analyze_log (parent: series, then workers, then writing) is the "
+        "wall-time baseline (default: integ before analysis-speed-2); 'none': skip",
+    )
     args = ap.parse_args()
     rev = args.baseline_rev or (
         subprocess.run(
@@ -235,7 +272,8 @@ def main() -> None:
         log = Path(args.log) if args.log else simulate(args.sim_s, tmp / "bp.mcap")
         per_frame(log, args.start, args.frames, rev)
         if not args.no_wall:
-            wall([float(x) for x in args.durations.split(",")], args.workers, tmp)
+            prev = None if args.parent_rev == "none" else args.parent_rev
+            wall([float(x) for x in args.durations.split(",")], args.workers, tmp, prev)
 
 
 if __name__ == "__main__":

@@ -235,3 +235,30 @@ def test_nan_frames_are_skipped_and_counted(tmp_path):
     assert s["skipped_frames"] == len(bad)
     assert s["analysed_frames"] == 400 - len(bad)
     assert any("3 frame(s) with NaN" in w for w in s["warnings"])
+
+
+def test_nan_frames_on_two_workers_equal_one_process(tmp_path):
+    """The workers start before the series finds the NaN frames: their tasks are then
+    replaced by those of the finite frames, and the records are those of one process."""
+    ticks = [synthetic_tick(i) for i in range(400)]
+    for i in (50, 51, 300):
+        ticks[i]["centroidal"] = dict(ticks[i]["centroidal"], com_m=[float("nan"), 0.0, 0.9])
+    with LogWriter(tmp_path / "nan.mcap", synthetic_meta()) as w:
+        for i, tk in enumerate(ticks):
+            w.write_tick(i * 1_000_000, **tk)
+    recs = {}
+    for workers in (1, 2):
+        s = analyze_log(
+            tmp_path / "nan.mcap", tmp_path / f"o{workers}", rate_hz=None, workers=workers
+        )
+        assert s["skipped_frames"] == 3 and s["analysed_frames"] == 397
+        recs[workers] = read_analysis_mcap(tmp_path / f"o{workers}" / "analysis.mcap")
+    ts = [r["t_ns"] for r in recs[2]]
+    assert ts == [r["t_ns"] for r in recs[1]] and 50_000_000 not in ts
+    assert [r["per_kind"] is None for r in recs[2]] == [r["per_kind"] is None for r in recs[1]]
+    for a, b in zip(recs[1], recs[2]):
+        assert a["limiting"] == b["limiting"] and a["phase"] == b["phase"]
+        for k in ("feasible", "recovering"):
+            assert (a[k] is None) == (b[k] is None)
+            if a[k]:
+                assert np.abs(np.array(a[k]) - np.array(b[k])).max() <= 1e-7

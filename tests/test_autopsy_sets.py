@@ -233,3 +233,34 @@ def test_analysis_capture_margins_without_a_desired_dcm(double_support):
     )
     np.testing.assert_allclose(res.probe, xi[:2])  # no controller: the probe is ξ
     assert res.limiting == "cop"
+
+
+def test_nearest_on_boundary_against_per_edge_distances():
+    """The vectorised nearest-boundary point vs a loop over the edges with
+    ``point_segment_distance`` and an orientation test, on random polygons (points,
+    segments, repeated vertices)."""
+    import numpy as np
+
+    from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
+    from ecmp_viz.geometry.polygon import point_segment_distance
+
+    rng = np.random.default_rng(7)
+    for k in range(400):
+        m = int(rng.integers(1, 10))
+        a = np.sort(rng.uniform(0.0, 2.0 * np.pi, m))
+        P = np.c_[np.cos(a), np.sin(a)] * rng.choice([1e-3, 0.1, 2.0])
+        if k % 5 == 0:
+            P[-1] = P[0]
+        p = rng.normal(size=2) * 0.1
+        d, i, t, inside = nearest_on_boundary(P, p)
+        ds = [point_segment_distance(p, P[j], P[(j + 1) % m]) for j in range(m)]
+        assert abs(d - min(ds)) <= 1e-12 * (1.0 + d) and abs(ds[i] - d) <= 1e-12 * (1.0 + d)
+        e = P[(i + 1) % m] - P[i]
+        assert np.linalg.norm(P[i] + t * e - p) == pytest.approx(d, abs=1e-12)
+        left = [
+            (P[(j + 1) % m] - P[j])[0] * (p - P[j])[1] - (P[(j + 1) % m] - P[j])[1] * (p - P[j])[0]
+            >= 0.0
+            for j in range(m)
+        ]
+        assert inside == (m >= 3 and all(left))
+        assert margin_in_polygon(P, p) == (d if inside else -d)

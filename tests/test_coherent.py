@@ -336,3 +336,43 @@ def test_per_kind_sets_above_100hz_are_those_of_the_viewer_on_demand(khz_log, tm
     got, _dt = cache.get(k)
     assert set(got.polygons) >= {"cop", "friction", "torsion_upper", "torsion_lower"}
     assert cache.get(k) == (got, 0.0) and cache.status(k) == "ok"
+
+
+def test_pipelined_analyze_log_equals_frame_by_frame(khz_log, tmp_path):
+    """``analyze_log`` on 2 workers at every frame of a 1 kHz log — the workers started
+    before the series is read, records streamed to analysis.mcap as the tasks return —
+    against the frame-by-frame path in one process (every set of every frame)."""
+    import json
+
+    from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap
+
+    outs = {}
+    for coherent, workers in ((False, 1), (True, 2)):
+        out = tmp_path / f"{coherent}{workers}"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            analyze_log(khz_log, out, rate_hz=None, workers=workers, coherent=coherent)
+        assert sorted(p.name for p in out.iterdir()) == [
+            "analysis.mcap",
+            "report.html",
+            "summary.json",
+        ]
+        outs[coherent] = (
+            json.loads((out / "summary.json").read_text()),
+            read_analysis_mcap(out / "analysis.mcap"),
+        )
+    (s0, r0), (s1, r1) = outs[False], outs[True]
+    _close({**s0, "set_rate_hz": 0}, {**s1, "set_rate_hz": 0}, "summary")
+    assert len(r0) == len(r1) == s0["analysed_frames"] > 350
+    assert [r["t_ns"] for r in r0] == sorted(r["t_ns"] for r in r1)
+    with_kinds = 0
+    for i, (a, b) in enumerate(zip(r0, r1)):
+        if b["per_kind"] is None:  # above 100 Hz: the viewer computes them on demand
+            a = {**a, "per_kind": None}
+        else:
+            with_kinds += 1
+        if a["limiting"]["contact"] != b["limiting"]["contact"]:
+            assert a["limiting"]["constraint"] == b["limiting"]["constraint"]
+            b = {**b, "limiting": {**b["limiting"], "contact": a["limiting"]["contact"]}}
+        _close(a, b, f"record {i}")
+    assert 30 <= with_kinds <= 50

@@ -31,18 +31,22 @@ from ecmp_viz.geometry.wrench import WrenchPolyhedron
 def nearest_on_boundary(polygon: np.ndarray, p: np.ndarray) -> tuple[float, int, float, bool]:
     """(distance, edge index i, parameter t on edge i→i+1, p inside) for a CCW polygon.
 
-    Vectorised over the edges; a polygon of one vertex is a point, of two a segment.
+    Vectorised over the edges, by columns (the same floating-point operations as the
+    row-wise ``einsum``/``norm`` form it replaces, without their per-call overhead); a
+    polygon of one vertex is a point, of two a segment.
     """
     V = np.asarray(polygon, float)
-    W = np.roll(V, -1, axis=0)
-    ab = W - V
-    den = np.einsum("ij,ij->i", ab, ab)
-    ap = p - V
-    t = np.clip(np.einsum("ij,ij->i", ap, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    t = np.where(den > 0, t, 0.0)
-    d = np.linalg.norm(ap - t[:, None] * ab, axis=1)
+    ab = np.concatenate((V[1:], V[:1])) - V  # edge i -> i + 1
+    ax, ay = ab[:, 0], ab[:, 1]
+    px, py = p[0] - V[:, 0], p[1] - V[:, 1]
+    den = ax * ax + ay * ay
+    pos = den > 0
+    t = np.clip((px * ax + py * ay) / np.where(pos, den, 1.0), 0.0, 1.0)
+    t = np.where(pos, t, 0.0)
+    dx, dy = px - t * ax, py - t * ay
+    d = np.sqrt(dx * dx + dy * dy)
     i = int(np.argmin(d))
-    inside = len(V) >= 3 and bool(np.all(ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0] >= 0.0))
+    inside = len(V) >= 3 and bool(np.all(ax * py - ay * px >= 0.0))
     return float(d[i]), i, float(t[i]), inside
 
 

@@ -14,7 +14,7 @@ import json
 import math
 import warnings as _warnings
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -406,6 +406,67 @@ def analysis_record(r: FrameAnalysis, states: Sequence[ContactState] = ()) -> di
     }
 
 
+class AnalysisWriter:
+    """analysis.mcap written as the records come: one JSON message per analysed frame on
+    /ecmp/analysis (and Foxglove's scene), the summary metadata last (:meth:`finish`).
+
+    The file is written as ``<path>.tmp`` and renamed by :meth:`finish`, so a run that
+    stops early leaves no partial analysis.mcap.
+    """
+
+    def __init__(self, path: Path, source: str) -> None:
+        self.path = Path(path)
+        self._tmp = self.path.with_name(self.path.name + ".tmp")
+        self._f = open(self._tmp, "wb")
+        w = self._w = Writer(self._f, compression=CompressionType.ZSTD)
+        w.start(profile="", library="ecmp_viz")
+        sid = w.register_schema(ANALYSIS_SCHEMA, "jsonschema", schema_bytes(ANALYSIS_TOPIC))
+        self._cid = w.register_channel(ANALYSIS_TOPIC, "json", sid, {"version": ANALYSIS_VERSION})
+        self._source = source
+        self._fox = foxglove_for_analysis(w, source)  # Foxglove's 3D scene and links (or None)
+        # Foxglove's scene at most at FOXGLOVE_MAX_HZ: at 1 kHz its forward kinematics and
+        # JSON cost more than the analysis itself (/ecmp/analysis keeps every frame)
+        self._min_dt = int(0.99e9 / FOXGLOVE_MAX_HZ)
+        self._last_fox: int | None = None
+        self._seq = 0
+
+    def add(self, r: FrameAnalysis, states: Sequence[ContactState] = ()) -> None:
+        """One frame's record (``states``: the contact states at its time)."""
+        rec = analysis_record(r, states)
+        self._w.add_message(
+            self._cid,
+            log_time=r.t_ns,
+            publish_time=r.t_ns,
+            sequence=self._seq,
+            data=json.dumps(rec).encode(),
+        )
+        self._seq += 1
+        if (
+            self._fox is not None
+            and rec["per_kind"] is not None  # every one unless PER_KIND_MAX_HZ is exceeded
+            and (self._last_fox is None or r.t_ns - self._last_fox >= self._min_dt)
+        ):
+            self._fox.write(rec)
+            self._last_fox = r.t_ns
+
+    def finish(self, summary: dict[str, Any]) -> None:
+        """The summary metadata, the index, and the file renamed into place."""
+        self._w.add_metadata(
+            "ecmp_viz_analysis",
+            {"version": ANALYSIS_VERSION, "source": self._source, "summary": json.dumps(summary)},
+        )
+        if self._fox is not None:
+            self._fox.close()
+        self._w.finish()
+        self._f.close()
+        self._tmp.replace(self.path)
+
+    def abort(self) -> None:
+        """Close and remove the partial file."""
+        self._f.close()
+        self._tmp.unlink(missing_ok=True)
+
+
 def write_analysis_mcap(
     path: Path,
     results: Sequence[FrameAnalysis],
@@ -413,39 +474,18 @@ def write_analysis_mcap(
     source: str,
     states: Sequence[Sequence[ContactState]] | None = None,
 ) -> None:
-    """analysis.mcap: one JSON message per analysed frame on /ecmp/analysis.
+    """analysis.mcap of all ``results`` at once (:class:`AnalysisWriter`).
 
     ``states[i]``: the contact states at results[i] (all contacts of the log).
     """
-    with open(path, "wb") as f:
-        w = Writer(f, compression=CompressionType.ZSTD)
-        w.start(profile="", library="ecmp_viz")
-        sid = w.register_schema(ANALYSIS_SCHEMA, "jsonschema", schema_bytes(ANALYSIS_TOPIC))
-        cid = w.register_channel(ANALYSIS_TOPIC, "json", sid, {"version": ANALYSIS_VERSION})
-        w.add_metadata(
-            "ecmp_viz_analysis",
-            {"version": ANALYSIS_VERSION, "source": source, "summary": json.dumps(summary)},
-        )
-        fox = foxglove_for_analysis(w, source)  # Foxglove's 3D scene and links (or None)
-        # Foxglove's scene at most at FOXGLOVE_MAX_HZ: at 1 kHz its forward kinematics and
-        # JSON cost more than the analysis itself (/ecmp/analysis keeps every frame)
-        min_dt = int(0.99e9 / FOXGLOVE_MAX_HZ)
-        last_fox: int | None = None
+    w = AnalysisWriter(path, source)
+    try:
         for i, r in enumerate(results):
-            rec = analysis_record(r, states[i] if states else ())
-            w.add_message(
-                cid, log_time=r.t_ns, publish_time=r.t_ns, sequence=i, data=json.dumps(rec).encode()
-            )
-            if (
-                fox is not None
-                and rec["per_kind"] is not None  # every one unless PER_KIND_MAX_HZ is exceeded
-                and (last_fox is None or r.t_ns - last_fox >= min_dt)
-            ):
-                fox.write(rec)
-                last_fox = r.t_ns
-        if fox is not None:
-            fox.close()
-        w.finish()
+            w.add(r, states[i] if states else ())
+    except BaseException:
+        w.abort()
+        raise
+    w.finish(summary)
 
 
 def recorded_log_source(analysis: str | Path) -> str | None:
@@ -500,13 +540,32 @@ def _key_instants(results: Sequence[FrameAnalysis], summary: dict[str, Any], t0_
     return out
 
 
+def _contact_states(series: Series, tracks: _Tracks) -> dict[str, Sequence[ContactState]]:
+    """Per contact of the log, its state at every series sample."""
+    n = len(series.t_s)
+    return {tr.contact.name: track_states(series.t_s, tr, series.mass) for tr in tracks.tracks(n)}
+
+
+def _states_at(
+    series: Series, states: dict[str, Sequence[ContactState]], results: Sequence[FrameAnalysis]
+) -> list[list[ContactState]]:
+    """Per analysed frame, the contact states at its time (the series sample at or after)."""
+    n = len(series.t_ns)
+    if not n:
+        return [[] for _ in results]
+    idx = np.clip(np.searchsorted(series.t_ns, [r.t_ns for r in results]), 0, n - 1)
+    return [[st[k] for st in states.values()] for k in idx]
+
+
 def _autopsy(
-    src: str, series: Series, tracks: _Tracks, results: Sequence[FrameAnalysis]
-) -> tuple[Autopsy, list[list[ContactState]]]:
-    """The autopsy of the log and, per analysed frame, the contact states at its time."""
+    src: str,
+    series: Series,
+    states: dict[str, Sequence[ContactState]],
+    results: Sequence[FrameAnalysis],
+) -> Autopsy:
+    """The autopsy of the log (``states``: :func:`_contact_states`)."""
     t = series.t_s
     n = len(t)
-    states = {tr.contact.name: track_states(t, tr, series.mass) for tr in tracks.tracks(n)}
     t0 = int(series.t_ns[0]) if n else 0
     ft = np.array([(r.t_ns - t0) * 1e-9 for r in results])
     cm = [r.capture_margin_ankle for r in results]
@@ -524,12 +583,9 @@ def _autopsy(
                     return None
                 return inp.frame, np.asarray(lf.centroidal.dcm_m, float)[:2]
 
-            ap = autopsy_from(
+            return autopsy_from(
                 t, series.com[:, 2], series.base_quat, states, ft, cm, frame_at=frame_at
             )
-    idx = np.clip(np.searchsorted(series.t_ns, [r.t_ns for r in results]), 0, max(n - 1, 0))
-    per_frame = [[st[k] for st in states.values()] for k in idx] if n else []
-    return ap, per_frame
 
 
 def _with_per_kind(
@@ -554,6 +610,47 @@ def _with_per_kind(
                         pass  # the snapshot shows the combined sets only
                 out.append((title, r))
     return out
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """How :func:`analyze_log` cuts the picked frames into worker tasks."""
+
+    src: str
+    n: int
+    step: int
+    dt: float
+    workers: int
+    segment_frames: int
+    autopsy: bool
+    coherent: bool
+    warn: list[str]
+
+    def tasks(self, picked: tuple[int, ...], parallel: bool = False) -> list[_Task]:
+        seg = max(1, int(self.segment_frames))
+        if self.coherent and parallel:
+            # longer runs of consecutive frames per task (each task walks its first frame),
+            # still 4 tasks per worker to balance the load
+            seg = max(seg, math.ceil(len(picked) / (4 * self.workers)))
+        chunks = [picked[i : i + seg] for i in range(0, len(picked), seg)]
+        lazy_n = self.n if not self.warn else -1  # workers may open lazily: the same frames
+        fast = self.coherent and 1.0 / (self.step * self.dt) > 1.01 * PER_KIND_MAX_HZ
+        bin_ns = round(1e9 / PER_KIND_MAX_HZ) if fast else 0  # baseline: every set every frame
+        return [
+            _Task(
+                self.src,
+                c,
+                self.autopsy,
+                self.coherent,
+                lazy_n,
+                bin_ns,
+                picked[k * seg - 1] if k else -1,
+            )
+            for k, c in enumerate(chunks)
+        ]
+
+    def submit(self, pool: ProcessPoolExecutor, picked: tuple[int, ...]) -> list[Future[Any]]:
+        return [pool.submit(_run_task, task) for task in self.tasks(picked, parallel=True)]
 
 
 SegmentMap = Callable[[Callable[[Any], Any], list[Any]], Iterable[Any]]
@@ -597,55 +694,69 @@ def analyze_log(
         _warnings.simplefilter("always", LogWarning)
         log = LogReader(path)
     warn = [str(w.message) for w in caught if issubclass(w.category, LogWarning)]
-    with log:
-        n = len(log)
-        if n == 0:
-            raise AnalysisError(path, "the log has no complete frame")
-        stride = max(1, math.ceil(n / MAX_SERIES))
-        series, finite, skipped, tracks = _series(log, stride)
-        t = log.times_ns
-        dt = float(np.median(np.diff(t))) * 1e-9 if n > 1 else 1e-3
-    if skipped:
-        warn.append(f"{skipped} frame(s) with NaN values skipped")
-    step = 1 if rate_hz is None else max(1, round(1.0 / (rate_hz * dt)))
-    picked = tuple(finite[::step])
-    frame_dt = step * dt
-    seg = max(1, int(segment_frames))
-    if coherent and map_segments is None and workers > 1:
-        # longer runs of consecutive frames per task (each task walks its first frame),
-        # still 4 tasks per worker to balance the load
-        seg = max(seg, math.ceil(len(picked) / (4 * workers)))
-    chunks = [picked[i : i + seg] for i in range(0, len(picked), seg)]
-    lazy_n = n if not warn else -1  # workers may open lazily: the same frames as here
-    fast = coherent and 1.0 / frame_dt > 1.01 * PER_KIND_MAX_HZ
-    bin_ns = round(1e9 / PER_KIND_MAX_HZ) if fast else 0  # baseline: every set every frame
-    tasks = [
-        _Task(src, c, autopsy, coherent, lazy_n, bin_ns, picked[k * seg - 1] if k else -1)
-        for k, c in enumerate(chunks)
-    ]
-    results: list[FrameAnalysis] = []
-    errors: list[str] = []
-    if map_segments is not None:
-        for res, errs in map_segments(_run_task, tasks):
-            results.extend(res)
-            errors.extend(errs)
-    elif workers > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            for res, errs in ex.map(_run_task, tasks):
+    out = Path(out_dir)
+    pool: ProcessPoolExecutor | None = None
+    try:
+        with log:
+            n = len(log)
+            if n == 0:
+                raise AnalysisError(path, "the log has no complete frame")
+            t = log.times_ns
+            dt = float(np.median(np.diff(t))) * 1e-9 if n > 1 else 1e-3
+            step = 1 if rate_hz is None else max(1, round(1.0 / (rate_hz * dt)))
+            plan = _Plan(src, n, step, dt, workers, segment_frames, autopsy, coherent, warn)
+            # The workers start on the frames as if all were finite (the tasks are then
+            # the same as after the series) while this process reads the series.
+            guess = tuple(range(0, n, step))
+            pending = None
+            if map_segments is None and workers > 1 and len(plan.tasks(guess, True)) > 1:
+                pool = ProcessPoolExecutor(max_workers=workers)
+                pending = plan.submit(pool, guess)
+            stride = max(1, math.ceil(n / MAX_SERIES))
+            series, finite, skipped, tracks = _series(log, stride)
+        if skipped:
+            warn.append(f"{skipped} frame(s) with NaN values skipped")
+        picked = tuple(finite[::step])
+        if pending is not None and picked != guess:  # NaN frames: the tasks differ
+            for f in pending:
+                f.cancel()
+            pending = None
+        if pool is not None and pending is None and len(plan.tasks(picked, True)) > 1:
+            pending = plan.submit(pool, picked)
+        states = _contact_states(series, tracks) if autopsy else None
+        out.mkdir(parents=True, exist_ok=True)
+        writer = AnalysisWriter(out / "analysis.mcap", src)
+        results: list[FrameAnalysis] = []
+        errors: list[str] = []
+        try:
+            if pending is not None:
+                chunks: Iterable[tuple[list[FrameAnalysis], list[str]]] = (
+                    f.result() for f in pending
+                )
+            elif map_segments is not None:
+                chunks = map_segments(_run_task, plan.tasks(picked))
+            else:
+                par = map_segments is None and workers > 1  # one task: run here
+                chunks = (_run_task(task) for task in plan.tasks(picked, par))
+            for res, errs in chunks:  # written as they come: overlaps the workers
+                at = _states_at(series, states, res) if states else [()] * len(res)
+                for r, st in zip(res, at):
+                    writer.add(r, st)
                 results.extend(res)
                 errors.extend(errs)
-    else:
-        for task in tasks:
-            res, errs = _run_task(task)
-            results.extend(res)
-            errors.extend(errs)
+        except BaseException:
+            writer.abort()
+            raise
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    frame_dt = step * dt
     if errors:
         warn.append(f"{len(errors)} frame(s) could not be analysed, first: {errors[0]}")
     summary = summarize(series, results, frame_dt, warnings=warn, skipped_frames=skipped)
     summary["set_rate_hz"] = 1.0 / frame_dt
-    per_frame_states = None
-    if autopsy:
-        ap, per_frame_states = _autopsy(src, series, tracks, results)
+    if autopsy and states is not None:
+        ap = _autopsy(src, series, states, results)
         summary["autopsy"] = ap.to_json()
         summary["contact_events"] = [
             {k: e.to_json()[k] for k in ("contact", "event", "t_start_s", "t_end_s")}
@@ -653,9 +764,7 @@ def analyze_log(
             for e in ap.events
         ]
         summary["fell"] = ap.fell
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    write_analysis_mcap(out / "analysis.mcap", results, summary, src, per_frame_states)
+    writer.finish(summary)
     snaps = [
         (title, r, series.com[min(int(np.searchsorted(series.t_ns, r.t_ns)), len(series.t_ns) - 1)])
         for title, r in _with_per_kind(src, _key_instants(results, summary, int(t[0])))
