@@ -28,7 +28,7 @@
    before starting them and writes analysis.mcap after all of them).
 
     python benchmarks/analyze.py [--log LOG.mcap] [--frames 300] [--start 500]
-                                 [--durations 0.5,1,2] [--workers 2] [--no-wall]
+                                 [--durations 0.5,1,2] [--workers 2] [--no-wall] [--no-per-frame]
                                  [--parent-rev REV]
 """
 
@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import resource
 import subprocess
 import sys
 import tempfile
@@ -61,6 +62,7 @@ from loaders.reader import LogReader  # noqa: E402
 
 #: The modules of today's per-frame path, loaded from the baseline commit in this order.
 BASELINE = (
+    "geometry.wrench",
     "geometry.projection",
     "geometry.fallback",
     "geometry.shadow",
@@ -222,6 +224,12 @@ def load_parent(rev: str):
     return mod
 
 
+def _cpu() -> float:
+    """CPU time of this process and its reaped children (the pool's workers) [s]."""
+    me, ch = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
+
+
 def wall(durations: list[float], workers: int, tmp: Path, parent_rev: str | None) -> None:
     print(f"wall time of analyze_log at every frame on {workers} workers:")
     old = None if parent_rev is None else load_parent(parent_rev)
@@ -230,14 +238,20 @@ def wall(durations: list[float], workers: int, tmp: Path, parent_rev: str | None
         runs = [("frame by frame", analyze_log, False), ("new", analyze_log, True)]
         if old is not None:  # the same workers, the parent's serial order of that commit
             runs.insert(1, (f"parent of {parent_rev}", old.analyze_log, True))
-        row = {}
+        row, cpu = {}, {}
         for name, fn, coherent in runs:
             t = time.perf_counter()
+            c0 = _cpu()
             fn(log, tmp / f"out_{d:g}_{len(row)}", rate_hz=None, workers=workers, coherent=coherent)
             row[name] = time.perf_counter() - t
+            cpu[name] = _cpu() - c0
+        frames = round(d * 1000)
         line = f"  {d:5.2f} s log:"
         for name in row:
-            line += f" {name} {row[name]:6.1f} s ({row[name] / d:4.2f}x its duration);"
+            line += (
+                f" {name} {row[name]:6.1f} s wall ({row[name] / d:4.2f}x its duration),"
+                f" {cpu[name] / frames * 1e3:5.2f} ms CPU/frame (parent + workers);"
+            )
         line += f" ratio x{row['frame by frame'] / row['new']:.2f} vs frame by frame"
         if old is not None:
             line += f", x{row[f'parent of {parent_rev}'] / row['new']:.2f} vs {parent_rev}"
@@ -254,6 +268,7 @@ def main() -> None:
     ap.add_argument("--durations", default="0.5,1,2")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-wall", action="store_true")
+    ap.add_argument("--no-per-frame", action="store_true")
     ap.add_argument(
         "--parent-rev",
         default="f0b4998",
@@ -270,7 +285,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         log = Path(args.log) if args.log else simulate(args.sim_s, tmp / "bp.mcap")
-        per_frame(log, args.start, args.frames, rev)
+        if not args.no_per_frame:
+            per_frame(log, args.start, args.frames, rev)
         if not args.no_wall:
             prev = None if args.parent_rev == "none" else args.parent_rev
             wall([float(x) for x in args.durations.split(",")], args.workers, tmp, prev)

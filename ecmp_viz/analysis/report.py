@@ -108,17 +108,9 @@ def summary_table(summary: Mapping[str, Any]) -> str:
     )
 
 
-def render_report(
-    summary: Mapping[str, Any],
-    series: Series,
-    snapshots: Sequence[tuple[str, FrameAnalysis, np.ndarray | None]],
-    source: str,
-    capture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-) -> str:
-    """The whole report as one self-contained HTML page.
-
-    ``capture``: (t [s], ankle, modulated capture margins [m]) of the analysed frames.
-    """
+def series_sections(series: Series) -> list[str]:
+    """The report's plots of the per-tick series (eCMP, V̇, CoM force, τ_c, e_z, |Δξ|):
+    they need no analysed frame (``analyze_log`` renders them while its workers run)."""
     t = series.t_s
     k = series.mass / series.b**2
     ecmp = {f"{n} x": v[:, 0] for n, v in series.ecmp.items()}
@@ -147,12 +139,7 @@ def render_report(
         "e_z commanded (controller)": {"color": COLORS["ecmp"], "lw": 1.5},
         "e_z realised (measured wrenches, eq. 58)": {"color": COLORS["ecmp_real"], "ls": ":"},
     }
-    body = [
-        f"<h1>ecmp-viz analysis</h1><p>{html.escape(source)}</p>",
-        "<h2>Summary</h2>" + summary_table(summary),
-        autopsy_section(summary, capture) if "autopsy" in summary else "",
-        "<h2>Strategy phases</h2>"
-        + phase_timeline(summary.get("phases", []), float(summary.get("duration_s", 0.0))),  # type: ignore[arg-type]
+    return [
         "<h2>eCMP</h2>" + line_plot("eCMP components", t, ecmp, "m"),
         "<h2>Lyapunov rates V̇</h2>" + line_plot("V̇ (eqs. 67-68)", t, series.vdot, "m²/s"),
         "<h2>CoM force</h2>" + line_plot("horizontal CoM force", t, force, "N"),
@@ -160,6 +147,29 @@ def render_report(
         + line_plot("τ_c: commanded (solid), realised (dotted)", t, tau, "N·m", tau_style),
         "<h2>Vertical eCMP</h2>" + line_plot("e_z", t, e_z, "m", e_z_style),
         "<h2>DCM error</h2>" + line_plot("|Δξ|", t, {"|Δξ|": series.dcm_error}, "m"),
+    ]
+
+
+def render_report(
+    summary: Mapping[str, Any],
+    series: Series,
+    snapshots: Sequence[tuple[str, FrameAnalysis, np.ndarray | None]],
+    source: str,
+    capture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    series_html: Sequence[str] | None = None,
+) -> str:
+    """The whole report as one self-contained HTML page.
+
+    ``capture``: (t [s], ankle, modulated capture margins [m]) of the analysed frames.
+    ``series_html``: :func:`series_sections` of ``series`` if already rendered.
+    """
+    body = [
+        f"<h1>ecmp-viz analysis</h1><p>{html.escape(source)}</p>",
+        "<h2>Summary</h2>" + summary_table(summary),
+        autopsy_section(summary, capture) if "autopsy" in summary else "",
+        "<h2>Strategy phases</h2>"
+        + phase_timeline(summary.get("phases", []), float(summary.get("duration_s", 0.0))),  # type: ignore[arg-type]
+        *(series_sections(series) if series_html is None else series_html),
         "<h2>Sets at key instants</h2><div style='display:flex;flex-wrap:wrap;gap:8px'>"
         + "".join(sets_snapshot(r, title, com) for title, r, com in snapshots)
         + "</div>",

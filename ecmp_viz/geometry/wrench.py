@@ -50,8 +50,11 @@ class WrenchPolyhedron:
         return self.E.shape[1]
 
     def restricted(self, kinds: Iterable[str] | None) -> WrenchPolyhedron:
-        """The same polyhedron with only the rows of ``kinds`` (and the "always" rows)."""
+        """The same polyhedron with only the rows of ``kinds`` (and the "always" rows);
+        ``self`` when that is every row (its arrays are never written to)."""
         keep_kinds = set(normalize_kinds(kinds)) | {"always"}
+        if keep_kinds.issuperset(self.labels):
+            return self
         keep = np.array([lab in keep_kinds for lab in self.labels], dtype=bool)
         return WrenchPolyhedron(
             A=self.A[keep],

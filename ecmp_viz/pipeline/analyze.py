@@ -32,7 +32,7 @@ from ecmp_viz.analysis.frame_analysis import (
     FrameInput,
     analyze_frame,
 )
-from ecmp_viz.analysis.report import render_report
+from ecmp_viz.analysis.report import render_report, series_sections
 from ecmp_viz.analysis.summary import Series, SupportSeries, summarize
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.coherent import CoherentProjector
@@ -724,6 +724,8 @@ def analyze_log(
         if pool is not None and pending is None and len(plan.tasks(picked, True)) > 1:
             pending = plan.submit(pool, picked)
         states = _contact_states(series, tracks) if autopsy else None
+        # the report's series plots need no analysed frame: rendered while the workers run
+        series_html = series_sections(series) if pending is not None else None
         out.mkdir(parents=True, exist_ok=True)
         writer = AnalysisWriter(out / "analysis.mcap", src)
         results: list[FrameAnalysis] = []
@@ -784,7 +786,7 @@ def analyze_log(
                 ]
             ),
         )
-    report = render_report(summary, series, snaps, src, capture)
+    report = render_report(summary, series, snaps, src, capture, series_html)
     (out / "report.html").write_text(report, encoding="utf-8")
     tmp = out / "summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=1))
