@@ -344,7 +344,7 @@ def test_pipelined_analyze_log_equals_frame_by_frame(khz_log, tmp_path):
     against the frame-by-frame path in one process (every set of every frame)."""
     import json
 
-    from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap
+    from ecmp_viz.pipeline.analyze import analyze_log, read_analysis_mcap, recorded_log_source
 
     outs = {}
     for coherent, workers in ((False, 1), (True, 2)):
@@ -357,6 +357,7 @@ def test_pipelined_analyze_log_equals_frame_by_frame(khz_log, tmp_path):
             "report.html",
             "summary.json",
         ]
+        assert recorded_log_source(out / "analysis.mcap") == str(khz_log)  # metadata last
         outs[coherent] = (
             json.loads((out / "summary.json").read_text()),
             read_analysis_mcap(out / "analysis.mcap"),
