@@ -80,6 +80,7 @@ def hex_color(rgb: RGB) -> str:
     """``#rrggbb`` of an RGB tuple (for the HTML legend)."""
     return "#{:02x}{:02x}{:02x}".format(*rgb)
 
+
 #: Colours of the strategy phases (the viewer's phase timeline and the report; unknown
 #: phases are grey).
 PHASE_COLORS: dict[str, RGB] = {

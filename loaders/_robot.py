@@ -235,5 +235,3 @@ def match_joints(
             'log_name = "model_name"',
         )
     return np.array([pos[n] for n in model_joints], dtype=int)
-
-

@@ -103,9 +103,7 @@ class LiveRunner:
         self.paused = False
         self.stats = LiveStats()
         self.last_error: BaseException | None = None
-        self._commands: queue.Queue[tuple[str, tuple[object, ...], queue.Queue]] = (
-            queue.Queue()
-        )
+        self._commands: queue.Queue[tuple[str, tuple[object, ...], queue.Queue]] = queue.Queue()
         self._stop = threading.Event()
         self._wake = threading.Event()  # set by a command or stop: end the wait for the clock
         self._reset_clock = True

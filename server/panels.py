@@ -98,9 +98,9 @@ class ExplorerPanel:
         self.layers = self.legend.layers
 
         self.scenario.on_update(  # type: ignore[type-var]
-            lambda _: self._quiet
-            or self.scenario.value == NOT_SHOWN
-            or on_scenario(self.scenario.value)
+            lambda _: (
+                self._quiet or self.scenario.value == NOT_SHOWN or on_scenario(self.scenario.value)
+            )
         )
         self.e_z.on_update(lambda _: self._emit("e_z"))
         for s in self.tau:

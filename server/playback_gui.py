@@ -203,7 +203,7 @@ def frames_note(session: PlaybackSession) -> str:
 
 
 def _fall_text(session: PlaybackSession, t: float) -> str:
-    """" · FELL at t = … s" from the log's autopsy (DESIGN.md contract 3) once it happened."""
+    """ " · FELL at t = … s" from the log's autopsy (DESIGN.md contract 3) once it happened."""
     ap = session.log.autopsy if session.log is not None else None
     if not ap or not ap.get("fell"):
         return ""

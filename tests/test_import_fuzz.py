@@ -23,7 +23,10 @@ from ecmp_viz import cli
 
 pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
 SETTINGS = settings(
-    max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 MAX_RUN_S = 20.0
 OUTCOMES: dict[str, list[int]] = {}

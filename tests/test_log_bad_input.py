@@ -145,7 +145,9 @@ os.kill(os.getpid(), signal.SIGKILL)   # no finish(), Python buffers lost
 
 def test_writer_killed_without_finish(tmp_path):
     p = tmp_path / "crash.mcap"
-    r = subprocess.run([sys.executable, "-c", CRASH, str(p), TESTS], capture_output=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", CRASH, str(p), TESTS], capture_output=True, timeout=120
+    )
     assert r.returncode == -signal.SIGKILL, r.stderr
     with pytest.warns(LogTruncatedWarning, match="recovered 1000 complete frames"):
         log = LogReader(p)
@@ -158,7 +160,9 @@ def test_writer_killed_without_finish(tmp_path):
 def test_crash_before_first_tick_still_has_metadata(tmp_path):
     p = tmp_path / "crash0.mcap"
     code = CRASH.replace("range(1050)", "range(0)")
-    r = subprocess.run([sys.executable, "-c", code, str(p), TESTS], capture_output=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(p), TESTS], capture_output=True, timeout=120
+    )
     assert r.returncode == -signal.SIGKILL, r.stderr
     with pytest.warns(LogTruncatedWarning, match="recovered 0 complete frames"):
         log = LogReader(p)

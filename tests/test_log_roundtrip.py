@@ -269,7 +269,9 @@ def test_background_writer_finishes_the_file_when_the_caller_forgets(tmp_path):
 
     p = tmp_path / "bg.mcap"
     tests = str(Path(__file__).resolve().parent)
-    r = subprocess.run([sys.executable, "-c", FORGETFUL, str(p), tests], capture_output=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", FORGETFUL, str(p), tests], capture_output=True, timeout=120
+    )
     assert r.returncode == 0, r.stderr
     with LogReader(p) as log:
         assert len(log) == 250 and not log.truncated and log.warnings == []

@@ -389,9 +389,11 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
     PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "live_push.png")
     page.get_by_role("button", name="stop", exact=True).click()
     _until(
-        lambda: not app.live.running
-        and not app.current.name.startswith("live")
-        and app.live.panel.status.content == "Not running.",  # the stop callback is done
+        lambda: (
+            not app.live.running
+            and not app.current.name.startswith("live")
+            and app.live.panel.status.content == "Not running."
+        ),  # the stop callback is done
         what="back to the explorer",
     )
     del app.live_shared._on_snapshot  # the class's method again

@@ -105,7 +105,9 @@ def test_app_playback_uses_cached_sets_and_overrides():
         assert app.panel.e_z.value == -0.3  # the slider follows an override set from code
         app.wait_idle(app.reset_overrides())
         assert app.current.frame.e_z == 0.0
-        assert app.playback_panel is not None and app.playback_panel.scrubber.value == 2  # 1-based: frame 2/n
+        assert (
+            app.playback_panel is not None and app.playback_panel.scrubber.value == 2
+        )  # 1-based: frame 2/n
         app.wait_idle(app.select_scenario("double_support"))
         assert app.session is None and app.playback_panel is None
         assert app._worker.last_error is None

@@ -115,7 +115,9 @@ def test_velocity_driven_board_carries_the_push_impulse():
     shift = rec["support_pos"][-1] - rec["support_pos"][0]
     v_last = (rec["support_pos"][-1] - rec["support_pos"][-2]) / m.opt.timestep
     np.testing.assert_allclose(
-        rec["dcm_desired"][-1, :2], sim.setup.com_desired[:2] + shift[:2] + sim.b * v_last[:2], atol=1e-5
+        rec["dcm_desired"][-1, :2],
+        sim.setup.com_desired[:2] + shift[:2] + sim.b * v_last[:2],
+        atol=1e-5,
     )
     # the logged push is f(t) at the board (the force that would carry the robot along)
     k = int(np.argmax(np.linalg.norm(rec["push_force"], axis=1)))

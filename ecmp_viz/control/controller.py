@@ -219,7 +219,9 @@ class Controller:
         # acceleration); a free board's acceleration depends on the feet's own forces,
         # feeding it back makes an algebraic loop: friction carries the feet instead
         # np.concatenate / scalar r × w: the values of np.r_ / np.cross, without their overhead
-        a_ff = np.concatenate((np.asarray(sup.acc_ff, float), _ZERO3)) if sup.driven else np.zeros(6)
+        a_ff = (
+            np.concatenate((np.asarray(sup.acc_ff, float), _ZERO3)) if sup.driven else np.zeros(6)
+        )
         out = {}
         for s in SOLES:
             r = est.soles[s][0] - p_b
