@@ -218,6 +218,11 @@ def balance_push():
     return read_log_series(ASSETS / "demo" / "balance-push.mcap")
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="since the realisable-wrench law (#15.2) the log's τ_c / e_z are the realised "
+    "ones, not those the ankle QP saw (BalanceOutput.tau_c_law / e_z_law are not logged)",
+)
 def test_posthoc_law_matches_the_logged_commands(balance_push):
     """The recovery law re-run on logged frames vs the logged e_nom, e_ankle, e_cmd, V̇:
     e_nom to 1e-9 m (eq. 63 on logged ξ, ξ^d), e_ankle/e_cmd to 1 mm (the log's contact

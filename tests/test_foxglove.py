@@ -329,6 +329,10 @@ def test_sets_lie_at_their_heights_in_the_paper_colours(walk_analysis):
         rec = records[t]
         ents = {e["id"]: e for e in su["entities"]}
         assert su["deletions"][0]["type"] == 1  # clear, then draw this frame
+        if len(rec["feasible"]) < 2:  # an empty feasible set is not drawn
+            assert "set/feasible" not in ents
+            checked += 1
+            continue
         feas = ents["set/feasible"]["lines"][0]
         pts = np.array([[p[k] for k in "xyz"] for p in feas["points"]])
         np.testing.assert_allclose(pts[:-1, :2], rec["feasible"], atol=1e-6)

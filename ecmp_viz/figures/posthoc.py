@@ -4,6 +4,12 @@ Logs carry the law's outputs (e_nom, e_ankle, e_cmd, V̇) per tick; re-running
 :class:`~ecmp_viz.control.recovery.RecoveryLaw` on the logged state (contacts,
 CoM, ξ, ξ^d, e^d and the commanded e_z, τ_c) gives the same quantities and
 those the log lacks — Δe_ankle = e_ankle − e^d (eq. 66) and Δe_hhv (eq. 72).
+
+Known gap: since the recovery law commands the realisable CoM wrench (issue #15.2,
+:mod:`ecmp_viz.control.balance_law`), the logged τ_c and e_z are the realised ones,
+while the ankle QP saw ``BalanceOutput.tau_c_law`` / ``e_z_law``, which the log does
+not carry yet; where they differ (the hip phase, the assisting-torque cut) the re-run
+differs from the logged e_ankle by millimetres (``tests/test_figures.py`` marks it).
 ``tests/test_figures.py`` holds the re-run against the logged values.
 """
 
