@@ -25,6 +25,7 @@ from ecmp_viz.analysis.events import Event
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.scenario import scenario_from_dict
 from loaders.errors import LoaderError
+from loaders.schema import LogMeta
 from server.autopsy_data import Tracks, capture_margin_ankle, frame_autopsy_info, playback_autopsy
 from server.playback import NearestFirst, PlaybackFrame
 
@@ -259,18 +260,23 @@ def frames_from_log(
         model_path=meta.model_path,
         times_ns=np.asarray(times),
         unusable=tuple(unusable),
-        model=LogModel(
-            format=meta.model_format,
-            path=meta.model_path,
-            xml=meta.model_xml,
-            robot_name=meta.robot_name,
-            source=meta.source,
-            log_path=Path(path).resolve(),
-        ),
+        model=_log_model(meta, path),
         picked=len(picks),
         autopsy=verdict,
         events=events,
         scenario=_scenario_tag(meta.tags),
+    )
+
+
+def _log_model(meta: LogMeta, path: str | Path) -> LogModel:
+    """The robot model a log names (its metadata), for the eager and the lazy path alike."""
+    return LogModel(
+        format=meta.model_format,
+        path=meta.model_path,
+        xml=meta.model_xml,
+        robot_name=meta.robot_name,
+        source=meta.source,
+        log_path=Path(path).resolve(),
     )
 
 
@@ -492,14 +498,7 @@ def open_log(
         model_path=meta.model_path,
         times_ns=lazy.times_ns,
         unusable=(),
-        model=LogModel(
-            format=meta.model_format,
-            path=meta.model_path,
-            xml=meta.model_xml,
-            robot_name=meta.robot_name,
-            source=meta.source,
-            log_path=Path(path).resolve(),
-        ),
+        model=_log_model(meta, path),
         picked=len(lazy),
         scenario=_scenario_tag(meta.tags),
     )
