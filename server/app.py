@@ -21,7 +21,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Sequence
 from concurrent.futures import Future
 from pathlib import Path
@@ -152,6 +152,10 @@ class App:
         self.sessions: dict[int, TabSession] = {}
         self._sessions_lock = threading.Condition(threading.RLock())
         self._connecting = 0
+        #: Tabs that closed while (or before) their session was being built: it is
+        #: closed when done instead of joining ``sessions`` (viser may run a tab's
+        #: connect and disconnect callbacks concurrently, in either order).
+        self._gone: deque[int] = deque(maxlen=256)
         self._home: TabState | None = None
         self._stopped = False
         # The headless session draws into a server no browser can open (loopback, a
@@ -228,10 +232,12 @@ class App:
                 _log.exception("cannot restore the state in tab %s", client.client_id)
                 tab.select_scenario(next(iter(self.scenarios)))
             with self._sessions_lock:
-                if self._stopped:
-                    tab.close()
-                    return
-                self.sessions[client.client_id] = tab
+                gone = self._stopped or client.client_id in self._gone
+                if not gone:
+                    self.sessions[client.client_id] = tab
+            if gone:  # the tab closed meanwhile: its session would outlive it
+                tab.close()
+                return
         finally:
             with self._sessions_lock:
                 self._connecting -= 1
@@ -240,6 +246,8 @@ class App:
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._sessions_lock:
             tab = self.sessions.pop(client.client_id, None)
+            if tab is None:  # its session is still being built (or not yet begun)
+                self._gone.append(client.client_id)
         if tab is not None:
             tab.close()
 
@@ -340,6 +348,7 @@ _OWN = frozenset(
         "_cache_refs",
         "files",
         "_connecting",
+        "_gone",
         "_backstage",
         "bridge",
         "stances",

@@ -11,6 +11,7 @@ a tab: :meth:`_on_snapshot` only stores and notifies.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import threading
 import time
@@ -92,6 +93,12 @@ class SharedLive:
         self.viewers: list[Viewer] = []
         self._restarts: list[float] = []
         self._lock = threading.RLock()
+        # One start at a time (a "start" click and an "apply push" that starts the
+        # session may race): two would each spawn a simulation, one of them orphaned.
+        self._start_lock = threading.Lock()
+        #: Which runner's snapshots count: bumped by each new runner and by stop, so a
+        #: stopped runner's last snapshots (its reader thread) are dropped.
+        self._generation = 0
         self._hist: deque[tuple[float, float, float, float, float, float]] = deque()
         self._strategies = Strategies()
 
@@ -136,30 +143,34 @@ class SharedLive:
     # -------------------------------------------------------------- session
     def start(self, name: str, strategies: Strategies) -> LiveSnapshot:
         """Start scenario ``name``, or reset the running session to it."""
-        with self._lock:
-            runner = self.runner
-            self._strategies = strategies  # a restarted process gets them again
-        if runner is None:
-            if self.process:
-                from server.live_process import ProcessLiveRunner
-
-                runner = ProcessLiveRunner(
-                    name, strategies, on_snapshot=self._on_snapshot, on_exit=self._child_exited
-                )
-                snap = runner.first_snapshot
-            else:
-                session = LiveSession(name, strategies)
-                runner = LiveRunner(session, on_snapshot=self._on_snapshot)
-                snap = session.snapshot
+        with self._start_lock:
             with self._lock:
-                self.runner = runner
-        else:
-            snap = runner.call("reset", name, strategies)
-        self.recording = False
-        self.fell_at = None
-        with self._lock:
-            self._hist.clear()
-        self._on_snapshot(snap)
+                runner = self.runner
+                self._strategies = strategies  # a restarted process gets them again
+            if runner is None:
+                with self._lock:
+                    self._generation += 1
+                    deliver = functools.partial(self._deliver, self._generation)
+                if self.process:
+                    from server.live_process import ProcessLiveRunner
+
+                    runner = ProcessLiveRunner(
+                        name, strategies, on_snapshot=deliver, on_exit=self._child_exited
+                    )
+                    snap = runner.first_snapshot
+                else:
+                    session = LiveSession(name, strategies)
+                    runner = LiveRunner(session, on_snapshot=deliver)
+                    snap = session.snapshot
+                with self._lock:
+                    self.runner = runner
+            else:
+                snap = runner.call("reset", name, strategies)
+            self.recording = False
+            self.fell_at = None
+            with self._lock:
+                self._hist.clear()
+            self._on_snapshot(snap)
         self.notify_state()
         return snap
 
@@ -167,6 +178,7 @@ class SharedLive:
         """Stop the simulation (a recording in progress is discarded); every tab leaves it."""
         with self._lock:
             runner, self.runner = self.runner, None
+            self._generation += 1
             self.snapshot = None
         if runner is None:
             return
@@ -199,6 +211,7 @@ class SharedLive:
             if self.runner is None or getattr(self.runner, "alive", True):
                 return  # stopped meanwhile, or already replaced by a running one
             dead, self.runner = self.runner, None
+            self._generation += 1
             self.snapshot = None
         name = str(getattr(dead, "name", "stand"))
         strategies = self._strategies
@@ -224,9 +237,17 @@ class SharedLive:
         for v in self._each():
             v.on_live_stopped(why)
 
-    def _on_snapshot(self, snap: LiveSnapshot) -> None:
+    def _deliver(self, generation: int, snap: LiveSnapshot) -> None:
+        """A runner's snapshot (its thread): see :meth:`_on_snapshot`."""
+        self._on_snapshot(snap, generation)
+
+    def _on_snapshot(self, snap: LiveSnapshot, generation: int | None = None) -> None:
+        """Keep ``snap`` and tell the watching tabs; dropped when ``generation`` (the
+        runner that made it) is no longer the current one."""
         fell_now = False
         with self._lock:
+            if generation is not None and generation != self._generation:
+                return
             self.snapshot = snap
             if snap.fallen and self.fell_at is None:
                 self.fell_at = float(snap.t_s)

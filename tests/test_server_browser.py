@@ -333,9 +333,9 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
     snaps: list = []
     on_snapshot = app.live_shared._on_snapshot
 
-    def keep(snap) -> None:  # noqa: ANN001
+    def keep(snap, *generation) -> None:  # noqa: ANN001
         snaps.append(snap)
-        on_snapshot(snap)
+        on_snapshot(snap, *generation)
 
     app.live_shared._on_snapshot = keep  # the runner is handed it when the session starts
     page.get_by_role("button", name="start live session").click()
@@ -403,9 +403,14 @@ def test_live_status_after_a_fall_pause_and_reset(page, app, shots):
     """A fall, a pause and a reset show in the status line at once, without a new frame."""
     if not page.get_by_role("button", name="start live session").is_visible():
         _expand(page, "Live simulation (MuJoCo)")
-    page.get_by_role("button", name="start live session").click()
     sh = app.live_shared
-    _until(lambda: sh.snapshot is not None and sh.snapshot.t_s > 0.3, 180, "live running")
+    assert sh.running or sh.snapshot is None  # a stopped session leaves no stale snapshot
+    page.get_by_role("button", name="start live session").click()
+    _until(
+        lambda: sh.running and sh.snapshot is not None and sh.snapshot.t_s > 0.3,
+        180,
+        "live running",
+    )
     p = app.live.panel
     p.peak.value = 600.0  # the panel's sliders, set from the server
     p.duration.value = 0.5

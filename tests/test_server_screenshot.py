@@ -130,8 +130,9 @@ def _register(ws, app) -> None:
             look_at=(0.0, 0.0, 0.7), up_direction=(0.0, 0.0, 1.0),
         )
     )  # fmt: skip
-    t_end = time.monotonic() + 10
-    while not app.server.get_clients() and time.monotonic() < t_end:
+    t_end = time.monotonic() + 30
+    # a client of viser's first, then one of ours (its session built)
+    while not (app.server.get_clients() and app.sessions) and time.monotonic() < t_end:
         time.sleep(0.05)
 
 
@@ -207,3 +208,27 @@ def _drain(ws, stop: threading.Event) -> None:
             continue
         except Exception:  # noqa: BLE001 - the connection closed
             return
+
+
+def test_tabs_that_close_at_once_leave_no_session(app):
+    """A tab closing while its session is still being built leaves no session behind.
+
+    Before: the disconnect found no session to remove, then the connect callback added
+    one; that zombie became the newest tab's session, the one the API calls reach.
+    """
+    for delay in (0.0, 0.01, 0.03, 0.05, 0.1, 0.2, 0.4):
+        with _tab(app) as ws:
+            ws.send(
+                _msg(
+                    "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(2.0, -2.0, 1.5),
+                    fov=0.75, near=0.01, far=100.0, image_height=600, image_width=900,
+                    look_at=(0.0, 0.0, 0.7), up_direction=(0.0, 0.0, 1.0),
+                )
+            )  # fmt: skip
+            time.sleep(delay)  # the connect callback is under way when the tab goes
+    t_end = time.monotonic() + 60
+    while (app.sessions or app.server.get_clients()) and time.monotonic() < t_end:
+        time.sleep(0.05)
+    time.sleep(1.0)  # a connect callback still running would add its session now
+    assert app.sessions == {} and not app.server.get_clients()
+    assert app.default is app._headless  # the API's calls go to the headless session again

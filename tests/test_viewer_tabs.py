@@ -13,6 +13,7 @@ import io
 import os
 import shutil
 import socket
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 import pytest
 import viser
 
+from ecmp_viz.wbc.qp import Strategies
 from server.records import bundled_scenarios
 
 DEMO = Path(__file__).resolve().parent.parent / "assets" / "demo"
@@ -272,6 +274,52 @@ def test_live_status_follows_fall_pause_reset_without_a_frame(gui_server, tmp_pa
         a.stop()
         b.stop()
         shared.stop()
+
+
+def test_two_starts_at_once_run_one_simulation(tmp_path, monkeypatch):
+    """A "start" click and an "apply push" that starts the session, at the same time.
+
+    Before: both saw no runner and each built one; the orphan kept publishing its
+    snapshots (two interleaved clocks) and a stale one outlived "stop".
+    """
+    import server.live_shared as ls
+
+    built: list[object] = []
+
+    class Counting(ls.LiveRunner):
+        def __init__(self, *a, **k) -> None:  # noqa: ANN002, ANN003
+            super().__init__(*a, **k)
+            built.append(self)
+
+    monkeypatch.setattr(ls, "LiveRunner", Counting)
+    shared = ls.SharedLive(tmp_path, process=False)
+    go = threading.Barrier(2)
+
+    def start() -> None:
+        go.wait()
+        shared.start("stand", Strategies())
+
+    threads = [threading.Thread(target=start) for _ in range(2)]
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=120)
+        assert len(built) == 1 and shared.runner is built[0]
+        _until(lambda: shared.snapshot is not None and shared.snapshot.t_s > 0.1, 60, "running")
+        # every snapshot from here on is the one simulation's: its clock never goes back
+        seen = [shared.snapshot.t_s]
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            seen.append(shared.snapshot.t_s)
+            time.sleep(0.01)
+        assert all(b >= a for a, b in zip(seen, seen[1:]))
+        late = shared.snapshot
+    finally:
+        shared.stop()
+    assert shared.snapshot is None
+    shared._deliver(shared._generation - 1, late)  # the stopped runner's reader, late
+    assert shared.snapshot is None and shared.fell_at is None
 
 
 def test_shared_live_session_says_how_many_tabs_watch(gui_server, tmp_path):
