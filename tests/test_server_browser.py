@@ -118,7 +118,14 @@ def _pick(page, label: str, value: str) -> None:
         combo.select_option(value)
     else:  # a Mantine combobox
         combo.click()
-        page.get_by_role("option", name=value, exact=True).click()
+        option = page.get_by_role("option", name=value, exact=True)
+        try:
+            option.click(timeout=10_000)
+        except sync_api.TimeoutError:
+            # seen twice on a loaded machine: the open list placed (by floating-ui) partly
+            # outside the 620 px viewport, so Playwright never finds the option on screen;
+            # the option's own click handler is what a user's click reaches
+            option.dispatch_event("click")
 
 
 def _select_scenario(page, app, name: str) -> None:
