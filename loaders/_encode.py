@@ -61,6 +61,10 @@ CONTROLLER_VECTORS = (
     ("tau_c_cmd_Nm", 3),
 )
 VDOT_KEYS = ("nom", "ankle", "hhv", "cmd")
+#: The optional ``controller.law`` object (schema 1.2): what the ankle QP (64) saw.
+LAW_VECTORS = (("tau_c_Nm", 3),)
+LAW_SCALARS = ("e_z_m",)
+LAW_SIZE = sum(n for _, n in LAW_VECTORS) + len(LAW_SCALARS)
 SURFACE_SCALARS = ("half_length_x_m", "half_length_y_m", "f_min_N")
 POINT_SCALARS = ("f_n_min_N", "f_n_max_N", "f_t_max_N")
 
@@ -235,7 +239,7 @@ class TickPacker:
         parts.append(scalars)
         return (name, ctype, bool(c.get("active", True)), wrench is not None, mu is None)
 
-    def _controller(self, controller: Any, parts: list[Any]) -> tuple[str, str]:
+    def _controller(self, controller: Any, parts: list[Any]) -> tuple[tuple[str, bool], str]:
         err = self.on_error
         ctl = self._mapping(TOPIC_CONTROLLER, controller)
         try:
@@ -250,12 +254,21 @@ class TickPacker:
         parts.append([e_z, *(vd[k] for k in VDOT_KEYS)])
         if not isinstance(phase, str):
             err(TOPIC_CONTROLLER, "phase", "expected a string")
+        law = ctl.get("law")
+        if law is not None:
+            if not isinstance(law, Mapping):
+                err(TOPIC_CONTROLLER, "law", "expected a mapping or None")
+            try:
+                parts += [law[k] for k, _ in LAW_VECTORS]
+                parts.append([law[k] for k in LAW_SCALARS])
+            except KeyError as e:
+                err(TOPIC_CONTROLLER, f"law.{e.args[0]}", "missing")
         step = ctl.get("step")
         try:
             step_s = "null" if step is None else dumps_small(step)
         except (TypeError, ValueError) as e:
             err(TOPIC_CONTROLLER, "step", str(e))
-        return phase, step_s
+        return (phase, law is not None), step_s
 
     def _diagnose(
         self,
@@ -286,6 +299,10 @@ class TickPacker:
             checks += [(TOPIC_CONTROLLER, k, controller[k], n) for k, n in CONTROLLER_VECTORS]
             checks.append((TOPIC_CONTROLLER, "e_z_cmd_m", controller["e_z_cmd_m"], 0))
             checks += [(TOPIC_CONTROLLER, f"vdot.{k}", controller["vdot"][k], 0) for k in VDOT_KEYS]
+            law = controller.get("law")
+            if law is not None:
+                checks += [(TOPIC_CONTROLLER, f"law.{k}", law[k], n) for k, n in LAW_VECTORS]
+                checks += [(TOPIC_CONTROLLER, f"law.{k}", law[k], 0) for k in LAW_SCALARS]
         if disturbance is not None:
             checks += [(TOPIC_DISTURBANCE, k, disturbance[k], 3) for k in ("force_N", "point_m")]
         for topic, field, v, n in checks:
@@ -308,7 +325,7 @@ def layout_size(key: tuple[Any, ...], n_joints: int) -> int:
     for _name, _ctype, _active, has_wrench, mu_none in ckeys:
         n += 10 + (6 if has_wrench else 0) + (0 if mu_none else 1) + 3
     if ctl is not None:
-        n += 15 + 5
+        n += 15 + 5 + (LAW_SIZE if ctl[1] else 0)
     if dist:
         n += 6
     return n
@@ -373,12 +390,17 @@ class TickRenderer:
             n_c += sum(n for _, n in vecs) + len(scal)
         add(TOPIC_CONTACTS, n_c, '{"contacts":[' + ",".join(items) + "]}")
         if ctl is not None:
+            phase, has_law = ctl
             body = ",".join(_vec_parts(CONTROLLER_VECTORS, ph) + _scalar_parts(["e_z_cmd_m"], ph))
             vd = ",".join(f'"{k}":{ph}' for k in VDOT_KEYS)
+            law = ""
+            if has_law:  # after vdot in the vector, as TickPacker._controller packs it
+                lp = _vec_parts(LAW_VECTORS, ph) + _scalar_parts(LAW_SCALARS, ph)
+                law = ',"law":{' + ",".join(lp) + "}"
             add(
                 TOPIC_CONTROLLER,
-                20,
-                "{" + body + ',"vdot":{' + vd + '},"phase":' + _lit(ctl) + ',"step":',
+                20 + (LAW_SIZE if has_law else 0),
+                "{" + body + ',"vdot":{' + vd + "}" + law + ',"phase":' + _lit(phase) + ',"step":',
             )
         if dist:
             body = ",".join(_vec_parts([("force_N", 3), ("point_m", 3)], ph))

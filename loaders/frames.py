@@ -215,7 +215,13 @@ class ContactState:
 
 @dataclass(frozen=True)
 class ControllerState:
-    """Controller internals of the paper's push-recovery law (eqs. 63–74)."""
+    """Controller internals of the paper's push-recovery law (eqs. 63–74).
+
+    ``tau_c_law_Nm`` / ``e_z_law_m``: the τ_c and e_z the ankle QP (64) and the law
+    saw, before the realisation QP made ``tau_c_cmd_Nm`` / ``e_z_cmd_m`` realisable
+    (``controller.law``, schema 1.2); None when the log does not carry them (older
+    logs, other writers).
+    """
 
     dcm_desired_m: np.ndarray
     ecmp_desired_m: np.ndarray
@@ -227,6 +233,8 @@ class ControllerState:
     vdot: dict[str, float]
     phase: str
     step: dict[str, Any] | None
+    tau_c_law_Nm: np.ndarray | None = None
+    e_z_law_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -378,6 +386,13 @@ def parse_frame(
         if not isinstance(phase, str):
             raise p.err("phase", "expected a string")
         step = p.d.get("step")
+        law = p.d.get("law")
+        tau_law, e_z_law = None, None
+        if law is not None:
+            if not isinstance(law, dict):
+                raise p.err("law", "expected an object or null")
+            tau_law = p.vec("tau_c_Nm", 3, law, "law.tau_c_Nm")
+            e_z_law = p.num("e_z_m", law, "law.e_z_m")
         ctl = ControllerState(
             p.vec("dcm_desired_m", 3),
             p.vec("ecmp_desired_m", 3),
@@ -389,6 +404,8 @@ def parse_frame(
             {k: p.num(k, vd, f"vdot.{k}") for k in ("nom", "ankle", "hhv", "cmd")},
             phase,
             step if isinstance(step, dict) else None,
+            tau_law,
+            e_z_law,
         )
     dist = None
     if TOPIC_DISTURBANCE in msgs:

@@ -24,7 +24,7 @@ from ecmp_viz.spatial import GRAVITY_MPS2
 from loaders.errors import LogFormatError, SchemaVersionError
 
 SCHEMA_MAJOR = 1
-SCHEMA_MINOR = 1
+SCHEMA_MINOR = 2
 SCHEMA_VERSION = f"ecmp_viz/{SCHEMA_MAJOR}.{SCHEMA_MINOR}"
 #: Key of the channel metadata entry that carries the schema version.
 CHANNEL_VERSION_KEY = "ecmp_viz_schema"
@@ -280,6 +280,17 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
             "phase": {
                 "type": "string",
                 "description": "nominal | ankle_saturated | hip_height | step | ...",
+            },
+            "law": {
+                "type": "object",
+                "nullable": True,
+                "description": "what the ankle QP (eq. 64) and the law saw, before the "
+                "realisation QP (schema 1.2; absent/null: not reported)",
+                "properties": {
+                    "tau_c_Nm": _vec(3, "τ_c the ankle QP saw [N·m]"),
+                    "e_z_m": _num("e_z of the law (eq. 22's z row) [m]"),
+                },
+                "required": ["tau_c_Nm", "e_z_m"],
             },
             "step": {
                 "type": "object",

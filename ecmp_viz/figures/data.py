@@ -28,6 +28,9 @@ class LogSeries:
         e_nom_xy, e_ankle_xy, e_cmd_xy: (N, 2) nominal (eq. 63), ankle (eq. 64) and
             commanded (eq. 74) eCMP [m].
         e_z_cmd: (N,) commanded vertical eCMP [m]; tau_c_cmd (N, 3) [N·m].
+        e_z_law, tau_c_law: (N,), (N, 3) the e_z and τ_c the ankle QP (64) and the
+            law saw, before the realisation QP made the command realisable
+            (``controller.law``, schema 1.2); NaN where the log does not carry them.
         e_real: (N, 3) realised eCMP from the measured wrenches (eq. 58) [m].
         f_real: (N, 3) Σ measured contact forces [N].
         tau_c_real: (N, 3) logged τ_c = dL/dt (eq. 59) [N·m].
@@ -58,6 +61,8 @@ class LogSeries:
     e_cmd_xy: np.ndarray
     e_z_cmd: np.ndarray
     tau_c_cmd: np.ndarray
+    e_z_law: np.ndarray
+    tau_c_law: np.ndarray
     e_real: np.ndarray
     f_real: np.ndarray
     tau_c_real: np.ndarray

@@ -76,6 +76,8 @@ def read_log_series(path: Path) -> LogSeries:
                 put("e_cmd", ctl.ecmp_cmd_xy_m)
                 put("e_z_cmd", ctl.e_z_cmd_m)
                 put("tau_cmd", ctl.tau_c_cmd_Nm)
+                put("e_z_law", np.nan if ctl.e_z_law_m is None else ctl.e_z_law_m)
+                put("tau_law", nan3 if ctl.tau_c_law_Nm is None else ctl.tau_c_law_Nm)
                 for k in ("nom", "ankle", "hhv", "cmd"):
                     put(f"v_{k}", ctl.vdot.get(k, np.nan))
                 put("phase", ctl.phase)
@@ -109,6 +111,8 @@ def read_log_series(path: Path) -> LogSeries:
         e_cmd_xy=arr("e_cmd"),
         e_z_cmd=arr("e_z_cmd"),
         tau_c_cmd=arr("tau_cmd"),
+        e_z_law=arr("e_z_law"),
+        tau_c_law=arr("tau_law"),
         e_real=arr("e_real"),
         f_real=arr("f_real"),
         tau_c_real=arr("tau_real"),

@@ -12,7 +12,9 @@ One log frame per tick (or every ``stride``-th tick):
   geometry and limits from the meta record: the controller's μ, the foot
   rectangle, the hand's push ≤ 35 N / pull ≤ 5 N;
 - ``controller``: ξ^d, e^d, e_nom (63), e_ankle (64), e_cmd (74), e_z_cmd,
-  τ_c_cmd, the four V̇, the phase;
+  τ_c_cmd, the four V̇, the phase, and ``law``: the τ_c and e_z the ankle QP (64)
+  and the law saw before the realisation QP (``BalanceOutput.tau_c_law`` /
+  ``e_z_law``; schema 1.2; absent when the balance law does not report them);
 - ``disturbance``: the push force and point at ticks where it acts.
 
 A foot's reduced CoP area (``SurfaceContact.cop_bounds``, the roller board's
@@ -183,6 +185,9 @@ def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -
         },
         "disturbance": None,
     }
+    law = _law(a, k)
+    if law is not None:
+        rec["controller"]["law"] = law
     if pushing:
         body = "pelvis" if push_on_robot else "roller_board"
         rec["disturbance"] = {"force_N": f_push, "point_m": p_push, "body": body}
@@ -194,6 +199,17 @@ def _phase(a: dict, k: int) -> str:
     law = int(a["phase"][k])
     stp = int(a["step_phase"][k]) if "step_phase" in a else 0
     return LOG_PHASES[2 if law == 2 else (stp + 2 if stp else law)]
+
+
+def _law(a: dict, k: int) -> dict | None:
+    """The (τ_c, e_z) the ankle QP (64) and the recovery law saw (before the realisation
+    QP of :mod:`ecmp_viz.control.balance_law`), or None when the law did not report them."""
+    if "tau_c_law" not in a:
+        return None
+    tau, e_z = a["tau_c_law"][k], float(a["e_z_law"][k])
+    if not (np.isfinite(tau).all() and np.isfinite(e_z)):
+        return None
+    return {"tau_c_Nm": tau, "e_z_m": e_z}
 
 
 def _step(a: dict, k: int) -> dict | None:

@@ -59,6 +59,10 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "f_realized": (3,),
     "tau_c_cmd": (3,),
     "tau_c_realized": (3,),
+    # what the ankle QP (64) and eq. 22 saw, before the realisation QP (NaN: the law
+    # does not report them): BalanceOutput.tau_c_law / e_z_law
+    "tau_c_law": (3,),
+    "e_z_law": (),
     "l_c": (3,),
     "push_force": (3,),
     "push_point": (3,),
@@ -94,6 +98,8 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "step_delta_e1_required_xy": (2,),  # Δξ / C_ξ,1 (eq. 76) before the ankle clamp (fig. 34)
 }
 RECORD_FIELDS = tuple(_SHAPES)
+#: Fields that start as NaN ("not reported"), not 0.
+_NAN_FIELDS = ("tau_c_law", "e_z_law")
 #: Derived in :meth:`Recorder.finish`.
 DERIVED_FIELDS = ("tau_c_measured", "com_acc", "left_sole_rel", "right_sole_rel")
 _INT_FIELDS = (
@@ -137,6 +143,8 @@ class Recorder:
             shp = tuple(sizes.get(s, s) for s in shape)
             dtype = np.int64 if name in _INT_FIELDS else float
             self.a[name] = np.zeros((n, *shp), dtype=dtype)
+        for name in _NAN_FIELDS:
+            self.a[name].fill(np.nan)
         self.touched: set[str] = set()
         self.mass = robot.mass
         self.sole_init = sole_init
@@ -162,6 +170,9 @@ class Recorder:
         a["dcm_desired"][k], a["ecmp_desired"][k] = ref.dcm_desired, ref.ecmp_desired
         a["e_cmd"][k], a["f_cmd"][k], a["tau_c_cmd"][k] = bal.e_cmd, bal.f_cmd, bal.tau_c_cmd
         a["e_nom"][k] = bal.e_nom
+        if bal.tau_c_law is not None:
+            a["tau_c_law"][k] = bal.tau_c_law
+        a["e_z_law"][k] = bal.e_z_law
         a["e_ankle_xy"][k] = bal.e_ankle_xy
         a["vdot"][k] = bal.vdot
         a["phase"][k] = PHASE_CODES.get(bal.phase, 0)
