@@ -218,30 +218,96 @@ def balance_push():
     return read_log_series(ASSETS / "demo" / "balance-push.mcap")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="since the realisable-wrench law (#15.2) the log's τ_c / e_z are the realised "
-    "ones, not those the ankle QP saw (BalanceOutput.tau_c_law / e_z_law are not logged)",
-)
-def test_posthoc_law_matches_the_logged_commands(balance_push):
-    """The recovery law re-run on logged frames vs the logged e_nom, e_ankle, e_cmd, V̇:
-    e_nom to 1e-9 m (eq. 63 on logged ξ, ξ^d), e_ankle/e_cmd to 1 mm (the log's contact
-    poses are the estimator's, rounded to 17 digits; the QP's tolerance), phases equal."""
-    from ecmp_viz.figures.posthoc import rerun_law
+#: e_ankle / e_cmd agreement of the re-run with the logged law [m]. The re-run repeats the
+#: law's float64 arithmetic on the logged inputs: every logged float round-trips exactly
+#: (%.17g), the law's own τ_c / e_z are logged (``controller.law``), and
+#: ``law_contact_frames`` gives the contact set the law's ankle QP was built on. Only the
+#: contact rotations are not bit-exact (R -> unit quaternion -> R: ≤ ~1e-15 per entry),
+#: which moves the CoP corners (≤ 0.13 m from the sole origin) by ≤ ~2e-16 m; 1e-9 m
+#: allows a factor 5e6 of amplification by the ankle QP's KKT system. It is a bound on
+#: rounding: each thing the re-run could get wrong is orders above it (the commanded
+#: instead of the law's τ_c / e_z: centimetres; the logged instead of the law's contacts:
+#: ~0.7 mm — ``test_posthoc_law_needs_the_law_inputs_and_contacts``). e_cmd inherits the
+#: bound: nominal, e_cmd = e_nom; ankle_saturated, e_cmd = e_ankle; hip_height, e_cmd =
+#: e_ankle + Δe_hhv (eq. 72) whose λ Δξ removes the change's component along Δξ.
+TOL_E = 1e-9
+#: eq. 63 on the same logged ξ, ξ^d, e^d: a few roundings of metre-sized numbers [m].
+TOL_NOM = 1e-12
+
+
+@pytest.fixture(scope="module")
+def multi_contact():
+    from ecmp_viz.pipeline.figure_logs import read_log_series
+
+    return read_log_series(ASSETS / "demo" / "multi-contact.mcap")
+
+
+@pytest.mark.parametrize("log", ["balance_push", "multi_contact"])
+def test_posthoc_law_matches_the_logged_commands(log, request):
+    """The recovery law re-run on every logged frame (the law's own τ_c / e_z from
+    ``controller.law``, the contact set it was built on) against the logged e_nom,
+    e_ankle, e_cmd, V̇_ankle and phase, within the rounding bounds TOL_E / TOL_NOM;
+    V̇_ankle = (Δξ·Δξ − Δξ·Δe_ankle)/b (eq. 67) inherits |Δξ|/b · TOL_E."""
+    from ecmp_viz.control.recovery import RecoveryGains
+    from ecmp_viz.figures.posthoc import law_contact_frames, rerun_law
+
+    s = request.getfixturevalue(log)
+    assert np.isfinite(s.e_z_law).all() and np.isfinite(s.tau_c_law).all()
+    nominal_tol = RecoveryGains().nominal_tol_m
+    built = law_contact_frames(s)
+    checked = {"nominal": 0, "ankle_saturated": 0, "hip_height": 0}
+    for i in range(len(s)):
+        r = rerun_law(s, i, contacts_from=int(built[i]))
+        c = r.command
+        assert np.allclose(c.e_nom[:2], s.e_nom_xy[i], rtol=0, atol=TOL_NOM), i
+        assert np.abs(c.e_ankle_xy - s.e_ankle_xy[i]).max() <= TOL_E, i
+        assert np.abs(c.e_cmd[:2] - s.e_cmd_xy[i]).max() <= TOL_E, i
+        dxi = float(np.linalg.norm(s.dcm_error_xy[i]))
+        tol_v = dxi / s.b * TOL_E + 1e-15
+        assert abs(c.vdot_ankle - s.vdot["ankle"][i]) <= tol_v, i
+        assert np.allclose(r.delta_e_ankle_xy, c.e_ankle_xy - s.ecmp_desired[i, :2])
+        # the phase (eq. 74) compares |e_ankle − e_nom| with nominal_tol and V̇_ankle with
+        # V̇_hhv: the re-run's comparisons move by at most this frame's differences, so the
+        # phases agree unless a logged margin is within them
+        d_gap = np.linalg.norm(c.e_ankle_xy - s.e_ankle_xy[i]) + np.linalg.norm(
+            c.e_nom[:2] - s.e_nom_xy[i]
+        )
+        d_v = abs(c.vdot_ankle - s.vdot["ankle"][i]) + abs(c.vdot_hhv - s.vdot["hhv"][i])
+        gap = float(np.linalg.norm(s.e_ankle_xy[i] - s.e_nom_xy[i]))
+        margin_v = abs(s.vdot["ankle"][i] - s.vdot["hhv"][i])
+        borderline = abs(gap - nominal_tol) <= d_gap or margin_v <= d_v
+        if not borderline:
+            assert c.phase == s.phase[i], i
+            checked[c.phase] += 1
+    assert min(checked.values()) >= 2, checked
+    assert sum(checked.values()) >= len(s) - 2, checked
+
+
+def test_posthoc_law_needs_the_law_inputs_and_contacts(balance_push):
+    """What TOL_E guards against, in experiment #1: the commanded (realisable) τ_c / e_z
+    differ from the law's on the hip/height frames, and re-running with them, or with the
+    logged contacts instead of those the law's ankle QP was built on, misses the logged
+    e_ankle by far more than the rounding bound."""
+    from dataclasses import replace
+
+    from ecmp_viz.figures.posthoc import law_contact_frames, rerun_law
 
     s = balance_push
-    checked = {"nominal": 0, "ankle_saturated": 0, "hip_height": 0}
-    for i in range(0, len(s), 7):
-        r = rerun_law(s, i)
-        c = r.command
-        assert np.allclose(c.e_nom[:2], s.e_nom_xy[i], atol=1e-9)
-        assert np.allclose(c.e_ankle_xy, s.e_ankle_xy[i], atol=1e-3), i
-        assert np.allclose(c.e_cmd[:2], s.e_cmd_xy[i], atol=1e-3), i
-        assert abs(c.vdot_ankle - s.vdot["ankle"][i]) < 2e-4
-        assert np.allclose(r.delta_e_ankle_xy, c.e_ankle_xy - s.ecmp_desired[i, :2])
-        assert c.phase == s.phase[i]
-        checked[c.phase] += 1
-    assert min(checked.values()) >= 2, checked
+    built = law_contact_frames(s)
+    hip = np.array([p == "hip_height" for p in s.phase])
+    assert hip.sum() >= 10
+    assert np.abs(s.tau_c_law - s.tau_c_cmd)[hip].max() > 1.0  # N·m
+    old = replace(s, e_z_law=np.full(len(s), np.nan), tau_c_law=np.full((len(s), 3), np.nan))
+    miss_cmd = max(
+        np.abs(
+            rerun_law(old, i, contacts_from=int(built[i])).command.e_ankle_xy - s.e_ankle_xy[i]
+        ).max()
+        for i in range(len(s))
+    )
+    miss_contacts = max(
+        np.abs(rerun_law(s, i).command.e_ankle_xy - s.e_ankle_xy[i]).max() for i in range(len(s))
+    )
+    assert miss_cmd > 1e3 * TOL_E and miss_contacts > 1e3 * TOL_E, (miss_cmd, miss_contacts)
 
 
 def test_report_like_snapshot_draws_dcm_and_convergence_line(balance_push):

@@ -97,7 +97,7 @@ class RecoveryBalanceGains:
             raise RecoveryError("realise_regularization", "must be finite and > 0")
 
 
-def _moved(pos: list, nrm: list, built: tuple, g: RecoveryBalanceGains) -> bool:
+def contacts_moved(pos: list, nrm: list, built: tuple, g: RecoveryBalanceGains) -> bool:
     """A contact moved by more than ``rebuild_m`` (any coordinate) or its normal turned by
     more than ``rebuild_rad`` (chord length) since the ankle QP was built (scalar math:
     this runs every tick)."""
@@ -189,7 +189,12 @@ class RecoveryBalance:
         pos = [c.position.tolist() for c in contacts]
         nrm = [c.R_world_contact[:, 2].tolist() for c in contacts]
         b = self._built
-        if self._law is None or b is None or b[0] != names or _moved(pos, nrm, b, self.gains):
+        if (
+            self._law is None
+            or b is None
+            or b[0] != names
+            or contacts_moved(pos, nrm, b, self.gains)
+        ):
             if self._law is None:
                 self._law = RecoveryLaw.for_contacts(contacts, self.law_gains)
             else:

@@ -45,6 +45,8 @@ class LogSeries:
             strategy (eqs. 76, 75, 66/77); NaN when the log does not carry them.
         foot_pos: contact name → (N, 3) position [m], also while not in contact.
         gains: the log's controller gains (``k_nom``, ``k_hhv`` [1/s]).
+        hhv_enabled: the law's hip/height branch (eq. 74) was on (the ``strategies`` tag
+            names hip or height; True when the log does not say).
         inputs: per frame, the analysis input (contacts, DCM state, wrenches).
     """
 
@@ -78,6 +80,7 @@ class LogSeries:
     delta_e_ankle_step_xy: np.ndarray
     foot_pos: dict[str, np.ndarray] = field(default_factory=dict)
     gains: dict[str, float] = field(default_factory=dict)
+    hhv_enabled: bool = True
     inputs: tuple[FrameInput, ...] = field(repr=False, default=())
 
     def __len__(self) -> int:
@@ -86,6 +89,15 @@ class LogSeries:
     def index_at(self, t_s: float) -> int:
         """The frame nearest to time t_s [s]."""
         return int(np.argmin(np.abs(self.t_s - t_s)))
+
+    def law_section(self, i: int) -> tuple[float, np.ndarray, bool]:
+        """(e_z, τ_c, from_law) of the ankle set the law used at frame i (sec. 5.1.1):
+        the law's own (``e_z_law``, ``tau_c_law``, from_law True) when logged, else the
+        commanded ones (older logs; they are the realisation QP's since issue #15.2)."""
+        tau, e_z = self.tau_c_law[i], float(self.e_z_law[i])
+        if np.isfinite(tau).all() and np.isfinite(e_z):
+            return e_z, np.asarray(tau, float), True
+        return float(self.e_z_cmd[i]), np.asarray(self.tau_c_cmd[i], float), False
 
     @property
     def dcm_error_xy(self) -> np.ndarray:

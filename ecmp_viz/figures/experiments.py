@@ -41,27 +41,31 @@ def _snapshots(s: LogSeries, idx: list[int], cols: int | None = None) -> Figure:
 
 
 def fig14(s: LogSeries) -> tuple[Figure, str]:
-    """Fig. 14: the ankle set shifted and scaled by the commanded τ_c (and e_z)."""
-    i = int(np.argmax(np.linalg.norm(s.tau_c_cmd, axis=1)))
+    """Fig. 14: the ankle set shifted and scaled by the law's τ_c (and e_z)."""
+    sections = [s.law_section(k) for k in range(len(s))]
+    i = int(np.argmax([np.linalg.norm(tau) for _, tau, _ in sections]))
+    e_z, tau, from_law = sections[i]
+    what = "the law's" if from_law else "commanded"
     fr = s.inputs[i].frame
-    cmd = compute_sets(fr.replace(e_z=float(s.e_z_cmd[i]), tau_c=s.tau_c_cmd[i])).polygons
+    cmd = compute_sets(fr.replace(e_z=e_z, tau_c=tau)).polygons
     rest = compute_sets(fr.replace(e_z=0.0, tau_c=np.zeros(3))).polygons
     fig = cm.new_figure(6.5, 4.6)
     ax = fig.add_subplot(1, 1, 1)
     feet = draw_feet(ax, s, i)
     cm.draw_set(ax, rest["feasible"], "ankle", dashed=True, label="ankle set, τ_c = 0, e_z = 0")
-    cm.draw_set(ax, cmd["feasible"], "feasible", lw=2.0, label="ankle set, commanded τ_c, e_z")
+    cm.draw_set(ax, cmd["feasible"], "feasible", lw=2.0, label=f"ankle set, {what} τ_c, e_z")
     cm.frame_view(ax, [cmd["feasible"], rest["feasible"], *feet])
-    tau = s.tau_c_cmd[i]
+    sub = "law" if from_law else "cmd"
     ax.set_title(
-        f"t = {s.t_s[i]:.2f} s: τ_c,cmd = ({tau[0]:.0f}, {tau[1]:.0f}, {tau[2]:.0f}) N·m, "
-        f"e_z,cmd = {s.e_z_cmd[i]:.3f} m",
+        f"t = {s.t_s[i]:.2f} s: τ_c,{sub} = ({tau[0]:.0f}, {tau[1]:.0f}, {tau[2]:.0f}) N·m, "
+        f"e_z,{sub} = {e_z:.3f} m",
         fontsize=8,
     )
     cm.legend(ax, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return fig, (
-        "Reproduces fig. 14 with experiment #1's frame of largest commanded τ_c: the ankle "
-        "set under the commanded τ_c and e_z (black) against the one at τ_c = 0, e_z = 0 "
+        f"Reproduces fig. 14 with experiment #1's frame of largest τ_c the law used: the ankle "
+        f"set under {what} τ_c and e_z (black; the law's: what its ankle QP saw, before the "
+        "realisation QP) against the one at τ_c = 0, e_z = 0 "
         f"(dashed grey). {EXP1}."
     )
 
@@ -90,7 +94,8 @@ def fig15(s: LogSeries) -> tuple[Figure, str]:
 def fig20(s: LogSeries) -> tuple[Figure, str]:
     """Fig. 20: top-down sets of experiment #1 at key instants."""
     return _snapshots(s, key_instants(s, 5)), (
-        "Reproduces fig. 20: experiment #1's ankle set (dashed grey, commanded e_z, τ_c), "
+        "Reproduces fig. 20: experiment #1's ankle set (dashed grey, at the e_z, τ_c the "
+        "law's ankle QP saw), "
         "modulated set (black, realised), recovering set (purple), V̇ = 0 line (green), "
         "CoP per foot (black), CoM (blue), DCM (red), commanded eCMP (purple), desired "
         f"values circled. {EXP1}."
@@ -137,13 +142,14 @@ def fig27(s: LogSeries) -> tuple[Figure, str]:
         r = frame_sets(s, i)
         e_real = r.e_real if r.e_real is not None else np.r_[s.com[i, :2], 0.0]
         tau = r.tau_real if r.tau_real is not None else s.tau_c_real[i]
-        ankle_sets = compute_sets(fr.replace(e_z=float(s.e_z_cmd[i]), tau_c=s.tau_c_cmd[i]))
+        e_z_law, tau_law, _ = s.law_section(i)
+        ankle_sets = compute_sets(fr.replace(e_z=e_z_law, tau_c=tau_law))
         mod_sets = compute_sets(fr.replace(e_z=float(e_real[2]), tau_c=tau))
         ankle, mod = ankle_sets.polygons, mod_sets.polygons
         for j, k in enumerate(KINDS):
             ax = fig.add_subplot(2, 4, 4 * row + j + 1)
             feet = draw_feet(ax, s, i)
-            cm.draw_set(ax, ankle[k], k, alpha=0.35, label="ankle set (commanded)")
+            cm.draw_set(ax, ankle[k], k, alpha=0.35, label="ankle set (the law's e_z, τ_c)")
             cm.draw_set(ax, mod[k], k, lw=2.0, label="modulated (realised)")
             cm.draw_point(ax, s.dcm[i], cm.DCM, "DCM ξ")
             unb = mod_sets.unbounded.get(k, False)
@@ -155,7 +161,8 @@ def fig27(s: LogSeries) -> tuple[Figure, str]:
                 cm.legend(ax, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return fig, (
         "Reproduces fig. 27: experiment #2 (roller board, μ = 0.09, CoP x ±0.05 m), each "
-        "constraint's set at the commanded (light) and realised (dark) e_z, τ_c, undisturbed "
+        "constraint's set at the law's (light: what its ankle QP saw) and realised (dark) "
+        "e_z, τ_c, undisturbed "
         "(top) and at the largest DCM error (bottom). Each rotational-friction limit alone "
         "leaves our double-support set unbounded (marked, nothing drawn in the view), where "
         f"the paper draws bounded sets. {EXP2}."

@@ -11,8 +11,15 @@ the realisation QP's, not what the ankle QP (64) saw; logs written since schema 
 carry those too (``controller.law``: ``BalanceOutput.tau_c_law`` / ``e_z_law``), and
 the re-run uses them. Older logs (and other writers) lack them: the re-run then falls
 back on the commanded values, which differ from the law's in the hip phase and where
-the assisting-torque cut acts (millimetres of e_ankle). ``tests/test_figures.py`` holds
-the re-run against the logged values.
+the assisting-torque cut acts (centimetres of e_ankle in exp. #1).
+
+The law's contacts: the simulation's law keeps the ankle QP built on one contact set
+until a contact moves by more than ``rebuild_m`` or turns by more than ``rebuild_rad``
+(:func:`~ecmp_viz.control.balance_law.contacts_moved`), so it may see contact poses a
+few millimetres older than the logged ones. :func:`law_contact_frames` replays that
+rule on the logged frames; exact when the log holds every tick or no rebuild falls
+between two logged frames (otherwise the law's contacts are those of an unlogged tick).
+``tests/test_figures.py`` holds the re-run against the logged values.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ecmp_viz.control.balance_law import RecoveryBalanceGains, contacts_moved
 from ecmp_viz.control.recovery import RecoveryCommand, RecoveryGains, RecoveryLaw
 from ecmp_viz.figures.data import LogSeries
 
@@ -40,25 +48,44 @@ class LawRerun:
     delta_e_hhv_xy: np.ndarray
 
 
-def law_inputs(s: LogSeries, i: int) -> tuple[np.ndarray, float, bool]:
-    """(τ_c, e_z, from_law) the law saw at frame i: ``controller.law``'s when logged
-    (from_law True), else the commanded ones (older logs)."""
-    tau, e_z = s.tau_c_law[i], float(s.e_z_law[i])
-    if np.isfinite(tau).all() and np.isfinite(e_z):
-        return np.asarray(tau, float), e_z, True
-    return np.asarray(s.tau_c_cmd[i], float), float(s.e_z_cmd[i]), False
+def law_contact_frames(s: LogSeries, rebuild: RecoveryBalanceGains | None = None) -> np.ndarray:
+    """Per frame, the frame whose contacts the law's ankle QP was built on (N,) ints.
+
+    Replays :meth:`ecmp_viz.control.balance_law.RecoveryBalance._law_for` on the logged
+    frames: a new build when the set of contact names changes or a contact moved by
+    more than ``rebuild.rebuild_m`` / turned by more than ``rebuild.rebuild_rad`` since
+    the last build (default: the simulation's :class:`RecoveryBalanceGains`).
+    """
+    g = rebuild or RecoveryBalanceGains()
+    out = np.zeros(len(s), dtype=np.int64)
+    built: tuple[tuple[str, ...], list, list] | None = None
+    j = 0
+    for i, inp in enumerate(s.inputs):
+        cs = inp.frame.contacts
+        names = tuple(c.name for c in cs)
+        pos = [c.position.tolist() for c in cs]
+        nrm = [c.R_world_contact[:, 2].tolist() for c in cs]
+        if built is None or built[0] != names or contacts_moved(pos, nrm, built, g):
+            built, j = (names, pos, nrm), i
+        out[i] = j
+    return out
 
 
-def rerun_law(s: LogSeries, i: int, gains: RecoveryGains | None = None) -> LawRerun:
+def rerun_law(
+    s: LogSeries, i: int, gains: RecoveryGains | None = None, contacts_from: int | None = None
+) -> LawRerun:
     """Run the recovery law on frame i's logged state with the e_z, τ_c the law saw
-    (:func:`law_inputs`)."""
-    fr = s.inputs[i].frame
+    (:meth:`LogSeries.law_section`) and the contacts of frame ``contacts_from`` (default i; the
+    law's own: :func:`law_contact_frames`)."""
+    fr = s.inputs[i if contacts_from is None else contacts_from].frame
     if gains is None:
         gains = RecoveryGains(
-            k_nom_per_s=s.gains.get("k_nom", 4.0), k_hhv_per_s=s.gains.get("k_hhv", 1.0)
+            k_nom_per_s=s.gains.get("k_nom", 4.0),
+            k_hhv_per_s=s.gains.get("k_hhv", 1.0),
+            hhv_enabled=s.hhv_enabled,
         )
     law = RecoveryLaw.for_contacts(fr.contacts, gains)
-    tau, e_z, _ = law_inputs(s, i)
+    e_z, tau, _ = s.law_section(i)
     cmd = law.step(
         s.com[i],
         s.b,

@@ -1,14 +1,15 @@
 """Top-down snapshots of a logged frame's sets (figs. 14, 15, 17, 20, 27, 32, 38).
 
 The sets come from :func:`ecmp_viz.analysis.frame_analysis.analyze_frame` (the
-ankle set at the commanded e_z, τ_c; the modulated feasible set at the realised
-ones; the recovering set), the convergence line from
+ankle set at the e_z, τ_c the law used, :meth:`LogSeries.law_section`; the modulated
+feasible set at the realised ones; the recovering set), the convergence line from
 :func:`ecmp_viz.geometry.sets.dcm_halfplane` (eq. 57).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -21,8 +22,13 @@ from ecmp_viz.geometry.sets import dcm_halfplane
 
 
 def frame_sets(s: LogSeries, i: int) -> FrameAnalysis:
-    """The analysis of frame i (sets, realised eCMP) without the autopsy parts."""
-    return analyze_frame(s.inputs[i], autopsy=False)
+    """The analysis of frame i (sets, realised eCMP) without the autopsy parts; the
+    ankle set at the law's (e_z, τ_c) when the log has them (:meth:`LogSeries.law_section`)."""
+    inp = s.inputs[i]
+    e_z, tau, from_law = s.law_section(i)
+    if from_law and inp.controller is not None:
+        inp = replace(inp, controller=replace(inp.controller, e_z_cmd=e_z, tau_c_cmd=tau))
+    return analyze_frame(inp, autopsy=False)
 
 
 def cop_points(s: LogSeries, i: int) -> list[np.ndarray]:

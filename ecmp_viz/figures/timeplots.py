@@ -108,7 +108,11 @@ def vertical(s: LogSeries) -> Figure:
     top.plot(s.t_s, s.dcm[:, 2], color=cm.DCM, lw=1.3, label="ξ_z measured DCM")
     top.plot(s.t_s, s.dcm_desired[:, 2], "--", color="#000000", lw=1.0, label="ξ^d_z desired DCM")
     top.plot(s.t_s, s.com[:, 2], color=cm.COM, lw=1.0, label="x_z CoM")
-    bot.plot(s.t_s, s.e_z_cmd, color=cm.ECMP, lw=1.4, label="e_z commanded (eq. 22)")
+    if np.isfinite(s.e_z_law).any():  # logs since schema 1.2: eq. 22's e_z, then the realisable
+        bot.plot(s.t_s, s.e_z_law, "-.", color=cm.ECMP, lw=1.0, label="e_z of the law (eq. 22)")
+        bot.plot(s.t_s, s.e_z_cmd, color=cm.ECMP, lw=1.4, label="e_z commanded (realisable)")
+    else:
+        bot.plot(s.t_s, s.e_z_cmd, color=cm.ECMP, lw=1.4, label="e_z commanded")
     bot.plot(
         s.t_s,
         s.e_real[:, 2],

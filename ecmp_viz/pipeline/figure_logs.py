@@ -128,8 +128,18 @@ def read_log_series(path: Path) -> LogSeries:
         delta_e_ankle_step_xy=arr("de_ankle"),
         foot_pos={k: np.asarray(v) for k, v in feet.items() if len(v) == len(inputs)},
         gains={k: float(v) for k, v in meta.gains.items()},
+        hhv_enabled=_hhv_enabled(meta.tags.get("strategies")),
         inputs=tuple(inputs),
     )
+
+
+def _hhv_enabled(strategies: Any) -> bool:
+    """The ``strategies`` tag (``"ankle,hip,height,step"``) names hip or height; True
+    when the log has no such tag."""
+    if not isinstance(strategies, str):
+        return True
+    names = {x.strip() for x in strategies.split(",")}
+    return bool(names & {"hip", "height"})
 
 
 def simulate_to_log(name: str, duration_s: float, path: Path) -> Path:
