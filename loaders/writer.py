@@ -223,7 +223,8 @@ class LogWriter(_TickWriter):
                 ``dcm_desired_m``, ``ecmp_desired_m`` (3), ``ecmp_nominal_xy_m``,
                 ``ecmp_ankle_xy_m``, ``ecmp_cmd_xy_m`` (2), ``e_z_cmd_m``,
                 ``tau_c_cmd_Nm`` (3), ``vdot`` {nom, ankle, hhv, cmd}, ``phase`` (str),
-                optional ``step`` (small mapping).
+                optional ``step`` (small mapping), optional ``law`` {``tau_c_Nm`` (3),
+                ``e_z_m``} (what the ankle QP saw; schema 1.2; omitted when None).
             disturbance: the push at this tick, if any: ``force_N``, ``point_m``
                 (3 each), optional ``body``. None when there is no push.
 

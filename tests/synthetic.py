@@ -48,6 +48,7 @@ def synthetic_tick(
     hand: bool = False,
     push: bool | None = None,
     rng: np.random.Generator | None = None,
+    law: bool = False,
 ) -> dict[str, Any]:
     """Records of tick ``i`` as the keyword arguments of ``LogWriter.write_tick``.
 
@@ -56,6 +57,7 @@ def synthetic_tick(
         push: whether a disturbance is written; default during ticks 200–299.
         hand: add the right-hand point contact (active).
         rng: noise source (default seeded by ``i``).
+        law: add the controller's optional ``law`` object (schema 1.2).
     """
     rng = np.random.default_rng(i) if rng is None else rng
     t = i * 1e-3
@@ -117,6 +119,11 @@ def synthetic_tick(
             "phase": "nominal" if i < 200 else "ankle_saturated",
             "step": None,
         }
+        if law:
+            rec["controller"]["law"] = {
+                "tau_c_Nm": rng.normal(0, 20.0, 3),
+                "e_z_m": float(rng.normal(0, 0.01)),
+            }
     if push if push is not None else 200 <= i < 300:
         rec["disturbance"] = {
             "force_N": np.array([-330.0, 0.0, 0.0]),
