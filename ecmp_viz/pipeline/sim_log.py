@@ -26,6 +26,7 @@ analysis sees the same constraint the controller used; the meta tags
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -152,6 +153,21 @@ def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -
     acc = f_sum / mass + np.array([0.0, 0.0, -GRAVITY_MPS2])
     vd = a["vdot"][k]
     e_cmd = a["e_cmd"][k]
+    controller: dict[str, Any] = {
+        "dcm_desired_m": a["dcm_desired"][k],
+        "ecmp_desired_m": a["ecmp_desired"][k],
+        "ecmp_nominal_xy_m": a["e_nom"][k][:2],
+        "ecmp_ankle_xy_m": a["e_ankle_xy"][k],
+        "ecmp_cmd_xy_m": e_cmd[:2],
+        "e_z_cmd_m": float(e_cmd[2]),
+        "tau_c_cmd_Nm": a["tau_c_cmd"][k],
+        "vdot": {"nom": vd[0], "ankle": vd[1], "hhv": vd[2], "cmd": vd[3]},
+        "phase": _phase(a, k),
+        "step": _step(a, k),
+    }
+    law = _law(a, k)
+    if law is not None:
+        controller["law"] = law
     rec = {
         "log_time_ns": int(a["time_ns"][k]),
         "state": {
@@ -171,23 +187,9 @@ def tick_record(a: dict, k: int, mass: float, push_on_robot: bool, hand: bool) -
             "com_acceleration_mps2": acc,
         },
         "contacts": contacts,
-        "controller": {
-            "dcm_desired_m": a["dcm_desired"][k],
-            "ecmp_desired_m": a["ecmp_desired"][k],
-            "ecmp_nominal_xy_m": a["e_nom"][k][:2],
-            "ecmp_ankle_xy_m": a["e_ankle_xy"][k],
-            "ecmp_cmd_xy_m": e_cmd[:2],
-            "e_z_cmd_m": float(e_cmd[2]),
-            "tau_c_cmd_Nm": a["tau_c_cmd"][k],
-            "vdot": {"nom": vd[0], "ankle": vd[1], "hhv": vd[2], "cmd": vd[3]},
-            "phase": _phase(a, k),
-            "step": _step(a, k),
-        },
+        "controller": controller,
         "disturbance": None,
     }
-    law = _law(a, k)
-    if law is not None:
-        rec["controller"]["law"] = law
     if pushing:
         body = "pelvis" if push_on_robot else "roller_board"
         rec["disturbance"] = {"force_N": f_push, "point_m": p_push, "body": body}
