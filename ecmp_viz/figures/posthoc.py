@@ -17,9 +17,13 @@ The law's contacts: the simulation's law keeps the ankle QP built on one contact
 until a contact moves by more than ``rebuild_m`` or turns by more than ``rebuild_rad``
 (:func:`~ecmp_viz.control.balance_law.contacts_moved`), so it may see contact poses a
 few millimetres older than the logged ones. :func:`law_contact_frames` replays that
-rule on the logged frames; exact when the log holds every tick or no rebuild falls
-between two logged frames (otherwise the law's contacts are those of an unlogged tick).
-``tests/test_figures.py`` holds the re-run against the logged values.
+rule on the logged frames. It is exact when no rebuild falls between two logged frames
+(else the law's contacts are those of an unlogged tick) and the logged active contacts
+(measured normal force > 1 N) are the law's (scheduled) ones, which they are not while
+a foot lifts or lands or the robot falls. Bundled demo logs (100 Hz): experiments #1 and
+#4 reproduce the logged e_ankle to ≤ 1e-16 m (one build); on the roller board (feet
+riding the board, ~300 rebuilds) to ~2 mm. ``tests/test_figures.py`` holds the re-run
+against the logged values.
 """
 
 from __future__ import annotations
