@@ -28,6 +28,9 @@ class LogSeries:
         e_nom_xy, e_ankle_xy, e_cmd_xy: (N, 2) nominal (eq. 63), ankle (eq. 64) and
             commanded (eq. 74) eCMP [m].
         e_z_cmd: (N,) commanded vertical eCMP [m]; tau_c_cmd (N, 3) [N·m].
+        e_z_law, tau_c_law: (N,), (N, 3) the e_z and τ_c the ankle QP (64) and the
+            law saw, before the realisation QP made the command realisable
+            (``controller.law``, schema 1.2); NaN where the log does not carry them.
         e_real: (N, 3) realised eCMP from the measured wrenches (eq. 58) [m].
         f_real: (N, 3) Σ measured contact forces [N].
         tau_c_real: (N, 3) logged τ_c = dL/dt (eq. 59) [N·m].
@@ -42,6 +45,8 @@ class LogSeries:
             strategy (eqs. 76, 75, 66/77); NaN when the log does not carry them.
         foot_pos: contact name → (N, 3) position [m], also while not in contact.
         gains: the log's controller gains (``k_nom``, ``k_hhv`` [1/s]).
+        hhv_enabled: the law's hip/height branch (eq. 74) was on (the ``strategies`` tag
+            names hip or height; True when the log does not say).
         inputs: per frame, the analysis input (contacts, DCM state, wrenches).
     """
 
@@ -58,6 +63,8 @@ class LogSeries:
     e_cmd_xy: np.ndarray
     e_z_cmd: np.ndarray
     tau_c_cmd: np.ndarray
+    e_z_law: np.ndarray
+    tau_c_law: np.ndarray
     e_real: np.ndarray
     f_real: np.ndarray
     tau_c_real: np.ndarray
@@ -73,6 +80,7 @@ class LogSeries:
     delta_e_ankle_step_xy: np.ndarray
     foot_pos: dict[str, np.ndarray] = field(default_factory=dict)
     gains: dict[str, float] = field(default_factory=dict)
+    hhv_enabled: bool = True
     inputs: tuple[FrameInput, ...] = field(repr=False, default=())
 
     def __len__(self) -> int:
@@ -81,6 +89,15 @@ class LogSeries:
     def index_at(self, t_s: float) -> int:
         """The frame nearest to time t_s [s]."""
         return int(np.argmin(np.abs(self.t_s - t_s)))
+
+    def law_section(self, i: int) -> tuple[float, np.ndarray, bool]:
+        """(e_z, τ_c, from_law) of the ankle set the law used at frame i (sec. 5.1.1):
+        the law's own (``e_z_law``, ``tau_c_law``, from_law True) when logged, else the
+        commanded ones (older logs; they are the realisation QP's since issue #15.2)."""
+        tau, e_z = self.tau_c_law[i], float(self.e_z_law[i])
+        if np.isfinite(tau).all() and np.isfinite(e_z):
+            return e_z, np.asarray(tau, float), True
+        return float(self.e_z_cmd[i]), np.asarray(self.tau_c_cmd[i], float), False
 
     @property
     def dcm_error_xy(self) -> np.ndarray:
