@@ -9,7 +9,7 @@ Per tick, before the balance law (:meth:`GaitScheduler.tick`):
    Lift-off at the start of single support; touchdown when the measured normal
    force on the swing sole exceeds :data:`TOUCHDOWN_FORCE_N` (from 0.15 s
    before the planned time), at the latest 0.15 s after it;
-2. with the step strategy on, in single support: eqs. (75)–(78)
+2. with the step strategy on, in single support (and until a late touchdown): eqs. (75)–(78)
    (:mod:`ecmp_viz.control.step_adjust`) retarget the touchdown and move e_2 of
    the DCM reference (what the law tracks);
 3. at touchdown the landed sole becomes the footstep and every later footstep
@@ -188,7 +188,12 @@ class GaitScheduler:
             if self._touched_down(st.swing, t, wrenches):
                 self._touchdown(st.swing, est, t)
                 ref = st.nominal
-            elif step_on and ph.kind == "single":
+            elif step_on and (ph.kind == "single" or st.frozen is not None):
+                # past the planned touchdown the foot may still be in the air (touchdown
+                # is detected by force, up to TOUCHDOWN_LATE_S late): the law keeps the
+                # adjusted reference (the frozen one) until it lands; falling back to the
+                # nominal plan here made ξ^d jump back to the unadjusted footstep's plan
+                # (0.3–0.5 m after a large step) for those ticks.
                 a = self.direction if law_boundary else None
                 ref, adj = self.adjuster.adjust(st, est, t, ph, last, a, self._ecmp_d)
                 direction = adj.delta_dcm_xy
