@@ -15,10 +15,13 @@ impulse found by bisection to ``--resolution`` N·s, for the variants
     ankle+hhv    + hip and height variation (eq. 74), k_hhv = 1 (``K_HHV``: no step)
     all          everything (the paper's proposed method)
 
-Recovered, ``--criterion ours`` (default; :func:`ecmp_viz.sim.metrics.walk_outcome`):
-no fall, no foot slip (< 5 mm within a contact), walking resumed with the DCM
-error w.r.t. the replanned reference under 2 cm from the end of the second
-single support after the pushed one to the end of the run. ``--criterion paper``
+Recovered, ``--criterion ours`` (default; :func:`ecmp_viz.sim.metrics.push_outcome`):
+no fall, no foot slip (< 5 mm within a contact), |Δξ| never over
+``metrics.DIVERGED_DCM_M`` (0.3 m) and walking resumed with the DCM error under
+2 cm from the end of the second single support after the pushed one to the end
+of the run; Δξ is against the current support's reference (the step-adjusted
+plan during a swing, the plan re-anchored at the landed foot after it), so a
+robot that stepped and walks on in place is recovered. ``--criterion paper``
 (:func:`ecmp_viz.sim.metrics.paper_outcome`): the push does not make the robot
 fall (the paper's "maximum recoverable push", sec. 6.1): no fall (no body but the feet
 touches the ground, the pose rule of :func:`ecmp_viz.sim.metrics.fall`) until
@@ -28,7 +31,15 @@ on the same run (``recovered_ours``, from the record up to the end of our run).
 
 Speed: every run resumes from a snapshot taken 50 ms before the push (the
 unpushed prefix is computed once per variant and worker process) and stops
-as soon as the robot fell or the DCM error exceeds 0.3 m. Cells (variant ×
+as soon as a body but the feet touches the ground or |Δξ| exceeds 0.3 m
+(``metrics.diverged``; such runs fall, tests/test_sim_push_criterion.py).
+
+Resolution: bracketing by ×1.4 from ``--guess`` (18, 25.2, 35.3, 49.4, 69.1 N·s, the
+same trials for every variant), then bisection until the largest recovered and the
+smallest failed impulse are ≤ ``--resolution`` apart (0.5 N·s: final gaps 0.3–0.5);
+the reported value is the largest recovered one, so it is 0–0.5 N·s below the
+boundary, assuming the outcome is monotonic in the impulse (only tried impulses are
+known). Cells (variant ×
 direction) are spread over worker processes (default: every core).
 
 Writes ``DIR/push_sweep.json`` ({"variants": {name: {"directions_deg": [...],
@@ -73,7 +84,6 @@ PUSH_INTO_SWING_S = 0.25
 PUSHED_STEP = 2
 SNAPSHOT_LEAD_S = 0.05
 DCM_TOL_M = 0.02
-FAIL_DCM_M = 0.3
 MAX_IMPULSE_NS = 80.0
 #: --criterion paper: the run goes on this long after our end time [s] ...
 PAPER_EXTRA_S = 1.0
@@ -129,7 +139,14 @@ def _until(rec: dict, t_end_s: float) -> dict:
 
 def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str = "ours") -> dict:
     """One pushed run from the variant's snapshot; its outcome as a dict."""
-    from ecmp_viz.sim.metrics import fall, paper_outcome, walk_outcome
+    from ecmp_viz.sim.metrics import (
+        DIVERGED_DCM_M,
+        dcm_error_xy,
+        diverged,
+        fall,
+        paper_outcome,
+        push_outcome,
+    )
     from ecmp_viz.sim.world import Push
 
     sim, snap = _sim_for(variant)
@@ -141,30 +158,26 @@ def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str 
     sim.restore(snap)
 
     paper = criterion == "paper"
-    fail_dcm = PAPER_FALL_DCM_M if paper else FAIL_DCM_M
+    fail_dcm = PAPER_FALL_DCM_M if paper else DIVERGED_DCM_M
     t_end = tm["end_s"] + (PAPER_EXTRA_S if paper else 0.0)
 
     def stop(rec, k):  # noqa: ANN001, ANN202
         a = rec.a
-        return bool(a["other_contacts"][k] > 0) or (
-            float(np.linalg.norm((a["dcm"][k] - a["dcm_desired"][k])[:2])) > fail_dcm
+        return bool(a["other_contacts"][k] > 0) or diverged(
+            a["dcm"][k], a["dcm_desired"][k], fail_dcm
         )
 
     full = sim.run(t_end - snap["time"], stop=stop)
     rec = _until(full, tm["end_s"]) if paper else full
-    out = walk_outcome(rec, tm["check_from_s"], dcm_tol_m=DCM_TOL_M)
-    ran_to_end = rec["time_ns"][-1] * 1e-9 >= tm["end_s"] - 2e-3
-    ours = bool(out.recovered and ran_to_end and out.max_dcm_error_m <= FAIL_DCM_M)
+    out = push_outcome(rec, tm["check_from_s"], tm["end_s"], dcm_tol_m=DCM_TOL_M)
+    ours = out.recovered
     extra: dict = {}
     if paper:
         t_fall = fall(full)[0]
         extra = {
             "recovered_ours": ours,
             "fell_at_s": None if t_fall is None else round(t_fall, 3),
-            "max_dcm_error_run_m": round(
-                float(np.max(np.linalg.norm((full["dcm"] - full["dcm_desired"])[:, :2], axis=1))),
-                4,
-            ),
+            "max_dcm_error_run_m": round(float(np.max(dcm_error_xy(full))), 4),
         }
     return {
         "impulse_Ns": round(float(impulse_Ns), 4),
@@ -175,6 +188,15 @@ def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str 
         "max_dcm_error_m": round(out.max_dcm_error_m, 4),
         "final_dcm_error_m": round(out.final_dcm_error_m, 4),
         "touchdowns": len(rec["meta"]["walk"]["touchdowns"]),
+        "t_end_s": round(float(full["time_ns"][-1]) * 1e-9, 3),
+        # largest one-tick move of ξ^d: a reference glitch shows here (it was 0.3-0.4 m
+        # before the late-touchdown fix of the gait scheduler)
+        "max_ref_step_m": round(
+            float(np.max(np.linalg.norm(np.diff(full["dcm_desired"][:, :2], axis=0), axis=1)))
+            if len(full["time_ns"]) > 1
+            else 0.0,
+            4,
+        ),
     }
 
 
@@ -384,7 +406,8 @@ def main(argv: list[str] | None = None) -> int:
         "--criterion",
         default="ours",
         choices=CRITERIA,
-        help="ours: no fall, no slip > 5 mm, DCM error < 2 cm at the end; paper: no fall",
+        help="ours: no fall, no slip > 5 mm, |DCM error| <= 0.3 m, < 2 cm at the end; "
+        "paper: no fall",
     )
     args = ap.parse_args(argv)
     if args.directions < 1 or args.resolution <= 0 or args.workers < 1:

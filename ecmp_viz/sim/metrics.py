@@ -5,17 +5,44 @@ and the grasping hand touches anything, and the CoM and trunk pass the log
 autopsy's fall rule), the soles slip < 5 mm (relative to their support: the floor, the
 wedge or the roller board) and tilt < 2°, and the horizontal DCM error is
 back under 1 cm within 3 s after the push ends (or by the end of the run).
-Simulation #1 has two criteria: ours (:func:`walk_outcome`, stricter) and the
-paper's (:func:`paper_outcome`: the push does not make the robot fall).
+Simulation #1 has two criteria: ours (:func:`push_outcome`: :func:`walk_outcome`
+over the whole horizon and no divergence, stricter) and the paper's
+(:func:`paper_outcome`: the push does not make the robot fall).
+
+The DCM error Δξ = ξ − ξ^d (:func:`dcm_error_xy`) is always the one against the
+reference the law tracked that tick, i.e. the *current* support's: while a swing's
+touchdown is adjusted (eqs. 75–78) ξ^d has e_2 at the adjusted touchdown, and at
+touchdown the plan is re-anchored at the landed sole
+(:class:`ecmp_viz.control.scheduler.GaitScheduler`), so a robot that stepped and
+walks on (or stands) at the new place has Δξ → 0 there.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ecmp_viz.analysis.autopsy import fall_time
+
+#: |Δξ| (horizontal, against the current support's ξ^d) past which a pushed walking run
+#: has diverged [m]: with ξ̇ = (ξ − v)/b (eq. 13) the error grows once it exceeds how
+#: far the eCMP can still be moved (the sole is 0.19 m × 0.095 m; the hip adds τ_c/f_z)
+#: and a step did not absorb it. Checked in MuJoCo (tests/test_sim_push_criterion.py:
+#: a run past it falls 0.75 s later); recovered runs near the sweep's boundary peak
+#: at 0.09–0.15 m.
+DIVERGED_DCM_M = 0.3
+
+
+def dcm_error_xy(record: dict) -> np.ndarray:
+    """Horizontal |ξ − ξ^d| per tick [m] (ξ^d: the reference the law tracked)."""
+    return np.asarray(np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1))
+
+
+def diverged(dcm: np.ndarray, dcm_desired: np.ndarray, bound_m: float = DIVERGED_DCM_M) -> bool:
+    """One tick's test of :data:`DIVERGED_DCM_M` (a run's early stop)."""
+    d = dcm[:2] - dcm_desired[:2]
+    return bool(float(np.hypot(d[0], d[1])) > bound_m)
 
 
 @dataclass(frozen=True)
@@ -88,7 +115,7 @@ def outcome(
 ) -> Outcome:
     """Evaluate a record of :meth:`ecmp_viz.sim.runner.Simulation.run`."""
     t = record["time_ns"] * 1e-9
-    err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
+    err = dcm_error_xy(record)
     slip = 0.0
     for s in ("left_sole", "right_sole"):
         p = record.get(f"{s}_rel", record[f"{s}_pos"])  # relative to what the foot stands on
@@ -167,7 +194,7 @@ def walk_outcome(
     ``max_tilt_rad`` is the largest sole tilt while in contact (reported only).
     """
     t = record["time_ns"] * 1e-9
-    err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
+    err = dcm_error_xy(record)
     t_fall, fall_rule = fall(record)
     fell = t_fall is not None
     slip = _contact_slip(record, settle_after_touchdown_s)
@@ -208,9 +235,30 @@ def paper_outcome(record: dict, until_s: float, fall_dcm_m: float = 0.5) -> bool
     matter here (they do in :func:`walk_outcome`).
     """
     t = record["time_ns"] * 1e-9
-    err = np.linalg.norm((record["dcm"] - record["dcm_desired"])[:, :2], axis=1)
+    err = dcm_error_xy(record)
     return (
         fall(record)[0] is None
         and float(t[-1]) >= until_s - 2e-3
         and float(err.max()) <= fall_dcm_m
     )
+
+
+def push_outcome(
+    record: dict,
+    check_from_s: float,
+    until_s: float,
+    dcm_tol_m: float = 0.02,
+    diverged_m: float = DIVERGED_DCM_M,
+) -> Outcome:
+    """Simulation #1's criterion ("ours"): :func:`walk_outcome` from ``check_from_s``,
+    the run reached ``until_s`` (a run stopped early, by a fall or by :func:`diverged`,
+    is not recovered) and |Δξ| never exceeded ``diverged_m``.
+
+    Δξ is against the current support's reference (module docstring), so a robot that
+    took a large step and walks on in place is recovered, one whose DCM runs away from
+    its feet is not.
+    """
+    out = walk_outcome(record, check_from_s, dcm_tol_m=dcm_tol_m)
+    t_last = float(record["time_ns"][-1]) * 1e-9
+    ok = out.recovered and t_last >= until_s - 2e-3 and out.max_dcm_error_m <= diverged_m
+    return replace(out, recovered=bool(ok))
