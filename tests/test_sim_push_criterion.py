@@ -65,7 +65,7 @@ def _tilt_deg(q_wxyz: np.ndarray) -> np.ndarray:
 
 
 def test_a_robot_that_steps_and_stands_is_recovered():
-    """`all`, 15°, 49.4 N·s: one step of 0.44 m, then walking in place resumes at the new
+    """`all`, 15°, 49.4 N·s: one step of 0.46 m, then walking in place resumes at the new
     place and the robot stands (until 1.4 s after the sweep's end). Before the gait
     scheduler kept the adjusted reference until a late touchdown, ξ^d jumped back to the
     unadjusted plan for the tick before touchdown (|Δξ| 0.40 m) and the sweep called it
