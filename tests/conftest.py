@@ -1,13 +1,18 @@
-"""Shared standard cases (STYLE.md item 9): built once, used across test files."""
+"""Shared standard cases (STYLE.md item 9): built once, used across test files.
+
+Also the fixtures every server/browser test module shares (``shots``, ``gui_server``);
+the helpers behind them, and the browser ones, live in tests/helpers.py.
+"""
 
 from __future__ import annotations
 
-import importlib
-import os
-from types import ModuleType
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from helpers import quiet_viser_server, shots_dir
 
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
@@ -83,26 +88,15 @@ def random_single_frame(rng: np.random.Generator, mu_range=(0.6, 1.0), tilt=0.3)
     )
 
 
-def require_browser() -> tuple[ModuleType, ModuleType]:
-    """(PIL.Image, playwright.sync_api) for a browser test module, or skip the module.
+# ------------------------------------------------------- server and browser tests
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The module's screenshot folder: ``ECMP_VIZ_SHOTS`` when set, else a tmp dir."""
+    return shots_dir(tmp_path_factory)
 
-    Under CI (``CI`` set, e.g. ``CI=true``) a missing Playwright, Pillow or Debian
-    chromium FAILS (a RuntimeError at collection) instead of skipping: CI must run
-    the browser tests. Call at module level.
-    """
-    from server.headless import CHROMIUM
 
-    ci = bool(os.environ.get("CI"))
-    mods = []
-    for name in ("PIL.Image", "playwright.sync_api"):
-        try:
-            mods.append(importlib.import_module(name))
-        except ImportError as exc:
-            if ci:
-                raise RuntimeError(f"{name} is missing: CI must run the browser tests") from exc
-            pytest.skip(f"{name} not installed", allow_module_level=True)
-    if not os.path.exists(CHROMIUM):
-        if ci:
-            raise RuntimeError(f"{CHROMIUM} is missing: CI must run the browser tests")
-        pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
-    return mods[0], mods[1]
+@pytest.fixture(scope="module")
+def gui_server() -> Iterator[Any]:
+    """A bare viser server for the module (no app): for GUI panels built on it directly."""
+    with quiet_viser_server() as s:
+        yield s

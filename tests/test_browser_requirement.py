@@ -1,11 +1,11 @@
-"""Under CI a missing Chromium or Playwright fails the browser tests (tests/conftest.py)."""
+"""Under CI a missing Chromium or Playwright fails the browser tests (tests/helpers.py)."""
 
 from __future__ import annotations
 
 import importlib
 
 import pytest
-from conftest import require_browser
+from helpers import require_browser
 
 import server.headless
 

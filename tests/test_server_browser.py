@@ -8,130 +8,59 @@ state. Screenshots land in pytest's tmp dir; set ECMP_VIZ_SHOTS=DIR to keep them
 
 from __future__ import annotations
 
-import io
 import math
-import os
-import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
-from pathlib import Path
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from conftest import require_browser
+from helpers import (
+    browser_context,
+    canvas_shot,
+    expand,
+    near,
+    open_page,
+    pick,
+    require_browser,
+    running_app,
+    settle,
+    until,
+)
 
-PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/conftest.py)
-
-from server.headless import launch_context  # noqa: E402
+PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 VIEWPORT = {"width": 1000, "height": 620}
 FRICTION_RED = (220, 30, 30)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _until(cond: Callable[[], object], timeout: float = 15.0, what: str = "condition") -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def _pixels(png: bytes) -> np.ndarray:
-    return np.asarray(PIL_Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
-
-
-def _near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> np.ndarray:
-    return np.all(np.abs(img - np.array(rgb)) <= tol, axis=-1)
-
-
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from server.app import start
-
-    a = start(host="127.0.0.1", port=_free_port(), out_dir=tmp_path_factory.mktemp("out"))
-    assert a.wait_idle(timeout=30)
-    yield a
-    a.stop()
+    with running_app(30, host="127.0.0.1", out_dir=tmp_path_factory.mktemp("out")) as a:
+        yield a
 
 
 @pytest.fixture(scope="module")
 def context():
-    with sync_api.sync_playwright() as p:
-        ctx = launch_context(p, VIEWPORT, accept_downloads=True)
+    with browser_context(VIEWPORT, accept_downloads=True) as ctx:
         requests: list[str] = []
         ctx.on("request", lambda r: requests.append(r.url))
         ctx.requests = requests  # type: ignore[attr-defined]
         yield ctx
-        ctx.close()
-
-
-@pytest.fixture(scope="module")
-def shots(tmp_path_factory) -> Path:
-    d = os.environ.get("ECMP_VIZ_SHOTS")
-    out = Path(d) if d else tmp_path_factory.mktemp("shots")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
-def _open(ctx, app) -> object:
-    page = ctx.new_page()
-    page.goto(app.url)
-    page.wait_for_selector("canvas", timeout=30_000)
-    page.get_by_text("Connected").first.wait_for(timeout=30_000)
-    return page
-
-
-def _settle(page) -> None:
-    """Close viser's 'software WebGL' toast and give the renderer a few frames."""
-    for b in page.locator(".mantine-Notification-closeButton").all():
-        try:
-            b.click(timeout=2000)
-        except Exception:  # noqa: BLE001 - the toast may close by itself
-            pass
-    page.wait_for_timeout(1500)
 
 
 @pytest.fixture(scope="module")
 def page(context, app) -> Iterator[object]:
-    pg = _open(context, app)
-    _settle(pg)
+    pg = open_page(context, app.url)
+    settle(pg)
     yield pg
     pg.close()
 
 
-def _canvas_shot(page) -> np.ndarray:
-    return _pixels(page.locator("canvas").first.screenshot())
-
-
-def _pick(page, label: str, value: str) -> None:
-    """Choose ``value`` in the dropdown labelled ``label`` (native select or combobox)."""
-    combo = page.get_by_label(label, exact=True)
-    if combo.evaluate("e => e.tagName") == "SELECT":
-        combo.select_option(value)
-    else:  # a Mantine combobox
-        combo.click()
-        option = page.get_by_role("option", name=value, exact=True)
-        try:
-            option.click(timeout=10_000)
-        except sync_api.TimeoutError:
-            # seen twice on a loaded machine: the open list placed (by floating-ui) partly
-            # outside the 620 px viewport, so Playwright never finds the option on screen;
-            # the option's own click handler is what a user's click reaches
-            option.dispatch_event("click")
-
-
 def _select_scenario(page, app, name: str) -> None:
     """Pick a scenario in the page's dropdown (the real widget) and wait for the server."""
-    _pick(page, "scenario", name)
-    _until(lambda: app.current is not None and app.current.name == name, what=f"scenario {name}")
+    pick(page, "scenario", name)
+    until(lambda: app.current is not None and app.current.name == name, what=f"scenario {name}")
     assert app.wait_idle()
 
 
@@ -152,11 +81,11 @@ def _drag_slider(page, index: int, fraction: float) -> None:
 
 
 def test_page_renders_the_scene(page, app, shots):
-    img = _canvas_shot(page)
+    img = canvas_shot(page)
     PIL_Image.fromarray(img.astype(np.uint8)).save(shots / "explorer_default.png")
     assert img.std() > 10.0, "the WebGL canvas looks blank"
     # The paper's colours are on screen: friction red and the recovering purple fill.
-    assert _near(img, FRICTION_RED).sum() > 200
+    assert near(img, FRICTION_RED).sum() > 200
     assert app.current.name == "double_support"
 
 
@@ -173,14 +102,14 @@ def test_only_local_requests(page, context, app):
 def test_dragging_e_z_moves_the_friction_polygon(page, app, shots):
     _select_scenario(page, app, "single_support")
     page.wait_for_timeout(800)
-    before_img = _canvas_shot(page)
+    before_img = canvas_shot(page)
     before = app.view.state.segments["sets/friction"].copy()
     x_z = app.current.frame.com[2]
     mu_t = 0.4 / math.sqrt(2.0)
     assert np.ptp(before[..., 0]) == pytest.approx(2 * mu_t * x_z, abs=1e-5)
 
     _drag_slider(page, 0, fraction=(-0.30 + 0.5) / 0.8)  # e_z slider: -0.5 ... 0.3
-    _until(lambda: abs(app.current.frame.e_z + 0.30) < 0.015, what="e_z near -0.30")
+    until(lambda: abs(app.current.frame.e_z + 0.30) < 0.015, what="e_z near -0.30")
     assert app.wait_idle()
     e_z = app.current.frame.e_z
     assert app.current.overrides.e_z == pytest.approx(e_z)
@@ -190,29 +119,29 @@ def test_dragging_e_z_moves_the_friction_polygon(page, app, shots):
     assert np.ptp(after[..., 1]) == pytest.approx(2 * mu_t * (x_z - e_z), abs=1e-5)
     assert np.allclose(after[..., 2], e_z, atol=3e-3)
     page.wait_for_timeout(800)
-    after_img = _canvas_shot(page)
+    after_img = canvas_shot(page)
     PIL_Image.fromarray(after_img.astype(np.uint8)).save(shots / "explorer_ez.png")
     assert np.abs(after_img - before_img).mean() > 0.5, "the picture did not change"
     # The slider in the page and the numbers panel show the new value.
     assert page.get_by_text(f"e_z = {e_z:+.3f} m").count() >= 1
 
     page.get_by_role("button", name="reset to scenario").click()
-    _until(lambda: app.current.frame.e_z == 0.0 and not app.current.overrides.active, what="reset")
+    until(lambda: app.current.frame.e_z == 0.0 and not app.current.overrides.active, what="reset")
 
 
 def test_play_advances_frames(page, app, shots):
     _select_scenario(page, app, "double_support")
     page.get_by_role("button", name="play an e_z sweep").click()
-    _until(lambda: app.session is not None, what="sweep loaded")
+    until(lambda: app.session is not None, what="sweep loaded")
     session = app.session
-    _until(lambda: session.clock.index >= 3, timeout=20, what="playback advancing")
-    _until(lambda: (app.current.index or 0) >= 3, what="scene follows the clock")
+    until(lambda: session.clock.index >= 3, timeout=20, what="playback advancing")
+    until(lambda: (app.current.index or 0) >= 3, what="scene follows the clock")
     page.get_by_role("button", name="pause").click()
-    _until(lambda: not session.clock.playing, what="paused")
+    until(lambda: not session.clock.playing, what="paused")
     assert app.wait_idle()
     i = session.clock.index
     page.get_by_role("button", name="1 ▶").click()
-    _until(lambda: app.current.index == (i + 1) % len(session.frames), what="stepped")
+    until(lambda: app.current.index == (i + 1) % len(session.frames), what="stepped")
     # e_z of the shown frame follows the sweep; the panel shows its time.
     assert app.current.frame.e_z == pytest.approx(
         session.frames[app.current.index].scenario.frame.e_z
@@ -221,29 +150,29 @@ def test_play_advances_frames(page, app, shots):
         timeout=10_000
     )
     page.wait_for_timeout(500)
-    PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "playback_sweep.png")
+    PIL_Image.fromarray(canvas_shot(page).astype(np.uint8)).save(shots / "playback_sweep.png")
     page.get_by_role("button", name="close playback").click()
-    _until(lambda: app.session is None and app.current.name == "double_support", what="closed")
+    until(lambda: app.session is None and app.current.name == "double_support", what="closed")
     assert app.current.index is None
 
 
 def test_demo_log_plays_with_the_robot(page, app, shots):
     if "balance-push.mcap" not in app.log_names:
         pytest.skip("no demo log in assets/demo")
-    _pick(page, "log", "balance-push.mcap")
-    _until(lambda: app.session is not None and app.session.name == "balance-push.mcap", 30)
+    pick(page, "log", "balance-push.mcap")
+    until(lambda: app.session is not None and app.session.name == "balance-push.mcap", 30)
     session = app.session
     page.get_by_role("button", name="▶|").click()
-    _until(lambda: app.current.index == len(session.frames) - 1, what="last frame")
+    until(lambda: app.current.index == len(session.frames) - 1, what="last frame")
     assert app.robot is not None
     q_end = app.robot.q.copy()
     page.get_by_role("button", name="|◀").click()
-    _until(lambda: app.current.index == 0, what="first frame")
+    until(lambda: app.current.index == 0, what="first frame")
     assert not np.array_equal(app.robot.q, q_end)  # the robot is posed from the log
     page.wait_for_timeout(500)
-    PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "playback_log.png")
+    PIL_Image.fromarray(canvas_shot(page).astype(np.uint8)).save(shots / "playback_log.png")
     page.get_by_role("button", name="close playback").click()
-    _until(lambda: app.session is None, what="closed")
+    until(lambda: app.session is None, what="closed")
 
 
 def _new_client(app, before: set[int]) -> int:
@@ -253,7 +182,7 @@ def _new_client(app, before: set[int]) -> int:
         ids[:] = sorted(set(app.server.get_clients()) - before)
         return bool(ids)
 
-    _until(check, what="a new client")
+    until(check, what="a new client")
     return ids[0]
 
 
@@ -263,32 +192,32 @@ def test_two_tabs_are_independent(context, page, app, shots):
     tab_a = app.session_of(a_id)
     _select_scenario(page, app, "double_support")
     page.get_by_role("button", name="play an e_z sweep").click()
-    _until(lambda: tab_a.session is not None and tab_a.session.clock.playing, what="A plays")
+    until(lambda: tab_a.session is not None and tab_a.session.clock.playing, what="A plays")
     before = set(app.server.get_clients())
-    second = _open(context, app)
+    second = open_page(context, app.url)
     try:
         cid = _new_client(app, before)
         tab_b = app.session_of(cid)
         assert tab_b is not tab_a and app.default is tab_b
-        _settle(second)
+        settle(second)
         second.wait_for_function("() => true", timeout=180_000)  # the page's JS is free
         # B starts from the app's first state (the explorer), not from A's sweep.
-        _until(lambda: tab_b.current is not None, what="B drawn")
+        until(lambda: tab_b.current is not None, what="B drawn")
         assert tab_b.session is None
-        _pick(second, "scenario", "roller_board")
-        _until(lambda: tab_b.current.name == "roller_board", what="B shows roller_board")
+        pick(second, "scenario", "roller_board")
+        until(lambda: tab_b.current.name == "roller_board", what="B shows roller_board")
         if "balance-push.mcap" in app.log_names:
-            _pick(second, "log", "balance-push.mcap")
-            _until(lambda: tab_b.session is not None, 30, what="B plays the log")
+            pick(second, "log", "balance-push.mcap")
+            until(lambda: tab_b.session is not None, 30, what="B plays the log")
             second.get_by_role("button", name="play", exact=True).click()
-            _until(lambda: tab_b.session.clock.playing, what="B playing")
+            until(lambda: tab_b.session.clock.playing, what="B playing")
             second.get_by_role("button", name="pause", exact=True).click()
-            _until(lambda: not tab_b.session.clock.playing, what="B paused")
+            until(lambda: not tab_b.session.clock.playing, what="B paused")
         # A is untouched: its sweep still plays, its dropdown and panel title are its own.
         assert tab_a.session is not None and tab_a.session.name == "double_support e_z sweep"
         assert tab_a.session.clock.playing
         i = tab_a.session.clock.index
-        _until(lambda: tab_a.session.clock.index != i, what="A's sweep advancing")
+        until(lambda: tab_a.session.clock.index != i, what="A's sweep advancing")
         page.get_by_text("Playback: double_support e_z sweep").first.wait_for(timeout=10_000)
         assert page.get_by_text("Playback: balance-push.mcap").count() == 0
         assert second.get_by_text("Playback: double_support e_z sweep").count() == 0
@@ -296,21 +225,21 @@ def test_two_tabs_are_independent(context, page, app, shots):
         page.screenshot(path=str(shots / "tab_a.png"))
     finally:
         second.close()
-    _until(lambda: cid not in app.server.get_clients(), what="second tab gone")
-    _until(lambda: cid not in app.sessions, what="B's session closed")
+    until(lambda: cid not in app.server.get_clients(), what="second tab gone")
+    until(lambda: cid not in app.sessions, what="B's session closed")
     assert app.default is tab_a
     page.get_by_role("button", name="close playback").click()
-    _until(lambda: tab_a.session is None, what="A closed its playback")
+    until(lambda: tab_a.session is None, what="A closed its playback")
 
 
 def test_client_disconnect_leaves_server_healthy(context, page, app):
     from server.whatif import Overrides
 
     before = set(app.server.get_clients())
-    extra = _open(context, app)
+    extra = open_page(context, app.url)
     cid = _new_client(app, before)
     extra.close()
-    _until(lambda: cid not in app.server.get_clients(), what="client gone")
+    until(lambda: cid not in app.server.get_clients(), what="client gone")
     v = app.current.version
     assert app.wait_idle(app.set_overrides(Overrides(mu=0.2)))
     assert app.current.version > v and app._worker.last_error is None
@@ -318,7 +247,7 @@ def test_client_disconnect_leaves_server_healthy(context, page, app):
     # The remaining tab still gets updates: its numbers panel shows the new μ.
     page.get_by_text("μ = 0.20").first.wait_for(timeout=10_000)
     before = set(app.server.get_clients())
-    again = _open(context, app)
+    again = open_page(context, app.url)
     try:
         _new_client(app, before)
     finally:
@@ -326,14 +255,8 @@ def test_client_disconnect_leaves_server_healthy(context, page, app):
     app.wait_idle(app.reset_overrides())
 
 
-def _expand(page, folder: str) -> None:
-    """Open a collapsed GUI folder by its title."""
-    page.get_by_text(folder, exact=True).first.click()
-    page.wait_for_timeout(300)
-
-
 def test_live_push_button_pushes_the_robot(page, app, shots):
-    _expand(page, "Live simulation (MuJoCo)")
+    expand(page, "Live simulation (MuJoCo)")
     # Keep every snapshot, not only the latest: the DCM is off by > 3 cm for only ~0.3 s
     # of simulated time (the law brings it back), and on a loaded machine the push
     # button's click can return later than that (seen: 2.4 s).
@@ -346,12 +269,12 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
 
     app.live_shared._on_snapshot = keep  # the runner is handed it when the session starts
     page.get_by_role("button", name="start live session").click()
-    _until(
+    until(
         lambda: app.live.snapshot is not None and app.live.snapshot.t_s > 0.5,
         timeout=90,
         what="the live session running",
     )
-    _until(lambda: app.current.name == "live: stand", what="the scene shows the live session")
+    until(lambda: app.current.name == "live: stand", what="the scene shows the live session")
     assert app.robot is not None
     before = app.live.snapshot
     q0 = app.robot.q.copy()
@@ -381,10 +304,10 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
         return next((s for s in late if s.dcm[0] - before.dcm[0] < -0.03), None)
 
     try:
-        _until(arrow.is_set, timeout=10, what="the push arrow")
+        until(arrow.is_set, timeout=10, what="the push arrow")
     finally:
         done.set()
-    _until(moved, timeout=30, what="the DCM moving in the push direction")
+    until(moved, timeout=30, what="the DCM moving in the push direction")
     page.wait_for_timeout(300)
     m, after = moved(), app.live.snapshot
     d = m.dcm - before.dcm
@@ -393,9 +316,9 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
     assert not after.fallen
     assert not np.array_equal(app.robot.q, q0)  # the robot in the scene follows the simulation
     assert app.current.sets.polygons["feasible"].shape[0] >= 3
-    PIL_Image.fromarray(_canvas_shot(page).astype(np.uint8)).save(shots / "live_push.png")
+    PIL_Image.fromarray(canvas_shot(page).astype(np.uint8)).save(shots / "live_push.png")
     page.get_by_role("button", name="stop", exact=True).click()
-    _until(
+    until(
         lambda: (
             not app.live.running
             and not app.current.name.startswith("live")
@@ -409,11 +332,11 @@ def test_live_push_button_pushes_the_robot(page, app, shots):
 def test_live_status_after_a_fall_pause_and_reset(page, app, shots):
     """A fall, a pause and a reset show in the status line at once, without a new frame."""
     if not page.get_by_role("button", name="start live session").is_visible():
-        _expand(page, "Live simulation (MuJoCo)")
+        expand(page, "Live simulation (MuJoCo)")
     sh = app.live_shared
     assert sh.running or sh.snapshot is None  # a stopped session leaves no stale snapshot
     page.get_by_role("button", name="start live session").click()
-    _until(
+    until(
         lambda: sh.running and sh.snapshot is not None and sh.snapshot.t_s > 0.3,
         180,
         "live running",
@@ -422,7 +345,7 @@ def test_live_status_after_a_fall_pause_and_reset(page, app, shots):
     p.peak.value = 600.0  # the panel's sliders, set from the server
     p.duration.value = 0.5
     page.get_by_role("button", name="apply push").click()
-    _until(lambda: sh.fell_at is not None, 240, "the robot falling")  # slow when loaded
+    until(lambda: sh.fell_at is not None, 240, "the robot falling")  # slow when loaded
     t_fall = sh.fell_at
     assert sh.snapshot.fallen and sh.snapshot.t_s >= t_fall
     page.get_by_text(f"FELL at t = {t_fall:.2f} s").first.wait_for(timeout=10_000)
@@ -432,40 +355,40 @@ def test_live_status_after_a_fall_pause_and_reset(page, app, shots):
     page.wait_for_timeout(600)
     assert sh.snapshot.t_s == n and "FELL" in p.status.content
     page.get_by_role("button", name="reset", exact=True).click()
-    _until(lambda: sh.fell_at is None and not sh.snapshot.fallen, 120, "reset")
-    _until(lambda: "FELL" not in p.status.content, what="FELL gone after reset")
+    until(lambda: sh.fell_at is None and not sh.snapshot.fallen, 120, "reset")
+    until(lambda: "FELL" not in p.status.content, what="FELL gone after reset")
     page.get_by_role("button", name="pause", exact=True).click()
-    _until(lambda: sh.paused, what="paused")
+    until(lambda: sh.paused, what="paused")
     page.get_by_role("button", name="resume", exact=True).wait_for(timeout=10_000)
     assert "**paused**" in p.status.content
     page.get_by_text("paused", exact=True).first.wait_for(timeout=10_000)
     page.screenshot(path=str(shots / "live_paused.png"))
     page.get_by_role("button", name="resume", exact=True).click()
-    _until(lambda: not sh.paused, what="resumed")
+    until(lambda: not sh.paused, what="resumed")
     page.get_by_role("button", name="pause", exact=True).wait_for(timeout=10_000)
     page.get_by_role("button", name="stop", exact=True).click()
-    _until(lambda: not sh.running and p.status.content == "Not running.", what="stopped")
+    until(lambda: not sh.running and p.status.content == "Not running.", what="stopped")
 
 
 def test_teaching_next_and_previous(page, app):
-    _expand(page, "Teaching (guided lessons)")
+    expand(page, "Teaching (guided lessons)")
     page.get_by_role("button", name="next ▶").click()
     first = app.lessons[0].scene_name(0)
-    _until(lambda: app.current.name == first, what="lesson 1")
+    until(lambda: app.current.name == first, what="lesson 1")
     page.get_by_role("button", name="next ▶").click()
-    _until(lambda: app.current.name == app.lessons[1].scene_name(1), what="lesson 2")
+    until(lambda: app.current.name == app.lessons[1].scene_name(1), what="lesson 2")
     page.get_by_text(app.lessons[1].title, exact=False).first.wait_for(timeout=10_000)
     page.get_by_role("button", name="◀ previous").click()
-    _until(lambda: app.current.name == first, what="back to lesson 1")
+    until(lambda: app.current.name == first, what="back to lesson 1")
     # lesson 1 turns the analytic cones on
     assert app.cones.visible["cop"] and app.cones.status.get("cop") == "analytic"
 
 
 def test_screenshot_button_saves_a_png(page, app):
-    _expand(page, "Export")
+    expand(page, "Export")
     with page.expect_download(timeout=60_000) as dl:
         page.get_by_role("button", name="save screenshot (PNG)").click()
-    _until(lambda: app.last_screenshot is not None, timeout=30, what="the screenshot file")
+    until(lambda: app.last_screenshot is not None, timeout=30, what="the screenshot file")
     img = np.asarray(PIL_Image.open(app.last_screenshot).convert("RGB"), dtype=np.int16)
     assert img.shape[0] >= 100 and img.std() > 10.0
     assert dl.value.suggested_filename == app.last_screenshot.name

@@ -4,23 +4,17 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 import urllib.request
 
 import pytest
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+from helpers import free_port
 
 
 def _serve(*args: str) -> tuple[subprocess.Popen, int]:
-    port = _free_port()
+    port = free_port()
     # faulthandler: a SIGABRT after a timeout prints every thread's stack to stderr
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
     p = subprocess.Popen(

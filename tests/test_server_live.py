@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import free_port
 
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.analytic import cone_of
@@ -216,7 +217,7 @@ def test_app_plays_an_analysis_without_recomputing(recorded):
     from server.app import start
 
     _s, _rec, _log, analysis = recorded
-    app = start(port=_port(), robot=False, log_dir=None)
+    app = start(port=free_port(), robot=False, log_dir=None)
     try:
         session = app.play_file(analysis)
         session.cache.stop()
@@ -233,14 +234,6 @@ def test_app_plays_an_analysis_without_recomputing(recorded):
         assert "limiting" in app.playback_panel.status.content
     finally:
         app.stop()
-
-
-def _port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_analytic_cone_mesh_cuts_to_the_numeric_section():

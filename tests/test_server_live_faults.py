@@ -7,33 +7,21 @@ thread died and the stream stopped for good.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import os
 import queue
 import signal
 import threading
-import time
 from multiprocessing import Pipe
 
 import pytest
-import viser
+from helpers import until
 
 from ecmp_viz.errors import InvalidContactError
 from ecmp_viz.sim.live import LiveSession
 from ecmp_viz.sim.runner import ScenarioConfigError
 from server import ipc
 from server.live_process import ProcessLiveRunner
-
-
-def _until(cond, timeout: float, what: str) -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 @pytest.fixture(scope="module")
@@ -113,13 +101,7 @@ def test_reader_survives_bad_messages():
 
 
 # ---------------------------------------------------------- the child process
-@pytest.fixture(scope="module")
-def gui_server():
-    with contextlib.redirect_stdout(io.StringIO()):
-        s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    yield s
-    with contextlib.redirect_stdout(io.StringIO()):
-        s.stop()
+# gui_server: a bare viser server for the module (tests/conftest.py)
 
 
 def test_bad_mu_in_the_child_comes_back_typed_and_the_stream_goes_on(gui_server, tmp_path):
@@ -139,7 +121,7 @@ def test_bad_mu_in_the_child_comes_back_typed_and_the_stream_goes_on(gui_server,
         assert mode.set_mu(-1.0) is False  # the GUI's path: refused, said so
         assert mode._notice is not None and "refused" in mode._notice[0]
         n = len(snaps)
-        _until(lambda: len(snaps) > n + 5, 30, "snapshots after the refused μ")
+        until(lambda: len(snaps) > n + 5, 30, "snapshots after the refused μ")
         assert runner._reader.is_alive()
         assert mode.set_mu(0.6) is True
     finally:
@@ -155,12 +137,12 @@ def test_a_killed_child_is_restarted_and_the_status_says_so(gui_server, tmp_path
         first = mode.runner
         assert isinstance(first, ProcessLiveRunner) and first.alive
         os.kill(first._proc.pid, signal.SIGKILL)
-        _until(
+        until(
             lambda: mode.runner is not None and mode.runner is not first and mode.runner.alive,
             120,
             "the restarted simulation process",
         )
-        _until(lambda: mode.snapshot is not None, 30, "a snapshot of the new process")
+        until(lambda: mode.snapshot is not None, 30, "a snapshot of the new process")
         assert mode._notice is not None and "restarted" in mode._notice[0]
         assert "-9" in mode._notice[0]  # killed by SIGKILL
         mode._status_t = 0.0

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import socket
-
 import numpy as np
 import pytest
+from helpers import free_port
 
 from server.app import bundled_scenarios
 from server.playback import Clock, PlaybackFrame, SetsCache, phase_segments, sweep_frames
@@ -73,17 +72,11 @@ def test_phase_segments():
     assert phase_segments(fs) == [("a", 0, 2), ("b", 2, 3), ("a", 3, 3)]
 
 
-def _free_port() -> int:
-    with socket.socket() as sk:
-        sk.bind(("127.0.0.1", 0))
-        return int(sk.getsockname()[1])
-
-
 def test_app_playback_uses_cached_sets_and_overrides():
     from server.app import start
     from server.whatif import Overrides
 
-    app = start(port=_free_port(), robot=False)
+    app = start(port=free_port(), robot=False)
     try:
         sc = app.scenarios["single_support"]
         session = app.load_playback(sweep_frames(sc, e_z=[0.1, 0.0, -0.1, -0.2]), "sweep")
@@ -142,7 +135,7 @@ def test_frames_from_a_log_subsampled(tmp_path):
 def test_volume_layer_is_computed_once_and_only_when_on():
     from server.app import start
 
-    app = start(port=_free_port(), robot=False)
+    app = start(port=free_port(), robot=False)
     try:
         app.wait_idle()
         assert app.volume.shown_key is None  # off by default
@@ -172,7 +165,7 @@ def test_log_dropdown_offers_only_the_served_directory(tmp_path):
         for i in range(60):
             w.write_tick(i * 1_000_000, **synthetic_tick(i))
     (tmp_path / "notes.txt").write_text("not a log")
-    app = start(port=_free_port(), robot=False, log_dir=tmp_path)
+    app = start(port=free_port(), robot=False, log_dir=tmp_path)
     try:
         assert app.log_names == ["a.mcap"]
         assert app.panel.log is not None and "a.mcap" in app.panel.log.options
@@ -200,7 +193,7 @@ def test_robot_fast_joint_update_matches_viser_urdf():
     if not TORO_URDF.exists():
         pytest.skip("no TORO URDF")
     with contextlib.redirect_stdout(io.StringIO()):
-        srv = viser.ViserServer(host="127.0.0.1", port=_free_port())
+        srv = viser.ViserServer(host="127.0.0.1", port=free_port())
     try:
         fast = RobotView(srv, root="/fast")
         ref = RobotView(srv, root="/ref")

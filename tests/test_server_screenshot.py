@@ -12,16 +12,13 @@ from __future__ import annotations
 
 import contextlib
 import math
-import socket
 import threading
 import time
 from pathlib import Path
 
-import msgspec
 import numpy as np
 import pytest
-import viser
-from websockets.sync.client import connect
+from helpers import first_scenario, msg, register, running_app, send_camera, ws_tab
 
 from server.export import ScreenshotQueue
 
@@ -85,62 +82,18 @@ def test_pending_renders_are_capped_over_all_tabs(tmp_path):
 
 
 # --------------------------------------------------- a real, silent browser tab
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _msg(type_: str, **fields) -> bytes:
-    return msgspec.msgpack.encode({"type": type_, **fields})
-
-
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from server.app import start
-    from server.records import bundled_scenarios
-
-    first = dict([next(iter(bundled_scenarios().items()))])
-    a = start(
-        port=_free_port(), scenarios=first, robot=False, log_dir=None,
-        out_dir=tmp_path_factory.mktemp("out"),
-    )  # fmt: skip
-    assert a.wait_idle(timeout=60)
-    yield a
-    a.stop()
-
-
-def _tab(app):
-    port = app.server.get_port()
-    return connect(
-        f"ws://127.0.0.1:{port}",
-        origin=f"http://127.0.0.1:{port}",  # type: ignore[arg-type]
-        subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-        max_size=None,
-        open_timeout=10,
-    )
-
-
-def _register(ws, app) -> None:
-    """Send a camera, which makes the connection one of the server's clients."""
-    ws.send(
-        _msg(
-            "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(2.0, -2.0, 1.5),
-            fov=0.75, near=0.01, far=100.0, image_height=600, image_width=900,
-            look_at=(0.0, 0.0, 0.7), up_direction=(0.0, 0.0, 1.0),
-        )
-    )  # fmt: skip
-    t_end = time.monotonic() + 30
-    # a client of viser's first, then one of ours (its session built)
-    while not (app.server.get_clients() and app.sessions) and time.monotonic() < t_end:
-        time.sleep(0.05)
+    out = tmp_path_factory.mktemp("out")
+    with running_app(60, scenarios=first_scenario(), robot=False, log_dir=None, out_dir=out) as a:
+        yield a
 
 
 def test_nan_speed_from_a_websocket_never_freezes_playback(app):
     app.play_sweep()
     try:
-        with _tab(app) as ws:
-            _register(ws, app)
+        with ws_tab(app) as ws:
+            register(ws, app)
             # the tab took the sweep over (its own panel and clock)
             t_end = time.monotonic() + 30
             while not app.sessions and time.monotonic() < t_end:
@@ -149,14 +102,14 @@ def test_nan_speed_from_a_websocket_never_freezes_playback(app):
             assert session is not None and session.clock.playing
             speed = app.playback_panel.speed
             # one at a time: viser may run two callbacks of one slider concurrently
-            ws.send(_msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": 0.5}))
+            ws.send(msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": 0.5}))
             t_end = time.monotonic() + 10
             while session.clock.speed != 0.5 and time.monotonic() < t_end:
                 time.sleep(0.02)
-            ws.send(_msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": math.nan}))
+            ws.send(msg("GuiUpdateMessage", uuid=speed._impl.uuid, updates={"value": math.nan}))
             # a later message of the same tab: once it is applied, the NaN was too
             marker = app.panel.layers["robot"]
-            ws.send(_msg("GuiUpdateMessage", uuid=marker._impl.uuid, updates={"value": False}))
+            ws.send(msg("GuiUpdateMessage", uuid=marker._impl.uuid, updates={"value": False}))
             t_end = time.monotonic() + 10
             while marker.value is not False and time.monotonic() < t_end:
                 time.sleep(0.02)
@@ -173,18 +126,18 @@ def test_nan_speed_from_a_websocket_never_freezes_playback(app):
 
 
 def test_a_tab_that_never_renders_does_not_block_the_server(app):
-    with _tab(app) as ws:
+    with ws_tab(app) as ws:
         stop = threading.Event()
         # drain the server's messages (never answering the render requests)
         drain = threading.Thread(
             target=lambda: _drain(ws, stop), name="drain", daemon=True
         )  # fmt: skip
         drain.start()
-        _register(ws, app)
+        register(ws, app)
         (cid,) = app.server.get_clients()
         uuid = app.shot_button._impl.uuid
         for _ in range(40):
-            ws.send(_msg("GuiUpdateMessage", uuid=uuid, updates={"value": True}))
+            ws.send(msg("GuiUpdateMessage", uuid=uuid, updates={"value": True}))
         t_end = time.monotonic() + 10
         while app.screenshots.pending != {cid} and time.monotonic() < t_end:
             time.sleep(0.02)
@@ -217,14 +170,8 @@ def test_tabs_that_close_at_once_leave_no_session(app):
     one; that zombie became the newest tab's session, the one the API calls reach.
     """
     for delay in (0.0, 0.01, 0.03, 0.05, 0.1, 0.2, 0.4):
-        with _tab(app) as ws:
-            ws.send(
-                _msg(
-                    "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(2.0, -2.0, 1.5),
-                    fov=0.75, near=0.01, far=100.0, image_height=600, image_width=900,
-                    look_at=(0.0, 0.0, 0.7), up_direction=(0.0, 0.0, 1.0),
-                )
-            )  # fmt: skip
+        with ws_tab(app) as ws:
+            send_camera(ws)
             time.sleep(delay)  # the connect callback is under way when the tab goes
     t_end = time.monotonic() + 60
     while (app.sessions or app.server.get_clients()) and time.monotonic() < t_end:

@@ -16,26 +16,13 @@ from __future__ import annotations
 import functools
 import http.server
 import json
-import os
-import socket
 import threading
-import time
 from pathlib import Path
 
 import pytest
+from helpers import browser_context, first_scenario, require_browser, running_app, until
 
-from server.headless import CHROMIUM, launch_context
-
-try:
-    from playwright import sync_api
-except ImportError:  # pragma: no cover - depends on the machine
-    if os.environ.get("CI"):
-        raise RuntimeError("playwright is missing: CI must run the browser tests") from None
-    pytest.skip("playwright not installed", allow_module_level=True)
-if not os.path.exists(CHROMIUM):  # pragma: no cover - depends on the machine
-    if os.environ.get("CI"):
-        raise RuntimeError(f"{CHROMIUM} is missing: CI must run the browser tests")
-    pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
+require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 DEMO = Path(__file__).resolve().parent.parent / "assets" / "demo" / "balance-push.mcap"
 PHASE = "<img src=x onerror=window.__pwned=1>"
@@ -49,12 +36,6 @@ WS_OPEN_JS = """async ([url, proto]) => await new Promise((done) => {
     ws.onerror = () => done("error");
     setTimeout(() => done("timeout"), 10000);
 })"""
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _hostile_log(out: Path, seconds: float = 0.6) -> Path:
@@ -97,14 +78,10 @@ def _hostile_log(out: Path, seconds: float = 0.6) -> Path:
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from server.app import start
-
     logs = tmp_path_factory.mktemp("logs")
     _hostile_log(logs / LOG_NAME)
-    a = start(port=_free_port(), robot=False, log_dir=logs, out_dir=tmp_path_factory.mktemp("out"))
-    assert a.wait_idle(timeout=60)
-    yield a
-    a.stop()
+    with running_app(60, robot=False, log_dir=logs, out_dir=tmp_path_factory.mktemp("out")) as a:
+        yield a
 
 
 @pytest.fixture(scope="module")
@@ -121,21 +98,9 @@ def evil_site():
 
 @pytest.fixture(scope="module")
 def context():
-    with sync_api.sync_playwright() as p:
-        ctx = launch_context(
-            p, VIEWPORT, extra_args=(f"--host-resolver-rules=MAP {EVIL} 127.0.0.1",)
-        )
+    rules = f"--host-resolver-rules=MAP {EVIL} 127.0.0.1"
+    with browser_context(VIEWPORT, extra_args=(rules,)) as ctx:
         yield ctx
-        ctx.close()
-
-
-def _until(cond, timeout: float, what: str) -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def test_html_in_a_log_phase_renders_as_text(context, app):
@@ -183,25 +148,20 @@ def test_a_foreign_page_cannot_open_the_websocket(context, app, evil_site):
 
 
 def test_a_token_server_opens_with_its_url_only(context, tmp_path):
-    from server.app import start
-    from server.records import bundled_scenarios
-
-    first = dict([next(iter(bundled_scenarios().items()))])
-    a = start(
-        port=_free_port(), scenarios=first, robot=False, log_dir=None, out_dir=tmp_path,
+    with running_app(
+        None, scenarios=first_scenario(), robot=False, log_dir=None, out_dir=tmp_path,
         token="tok-3f9a",
-    )  # fmt: skip
-    page = context.new_page()
-    try:
-        port = a.server.get_port()
-        assert a.url == f"http://127.0.0.1:{port}/?token=tok-3f9a"
-        resp = page.goto(f"http://127.0.0.1:{port}/")
-        assert resp is not None and resp.status == 403
-        # the printed URL works: its cookie carries the token to the client's websocket
-        resp = page.goto(a.url)
-        assert resp is not None and resp.status == 200
-        page.get_by_text("Connected").first.wait_for(timeout=30_000)
-        _until(lambda: len(a.server.get_clients()) == 1, 30, "the browser tab as a client")
-    finally:
-        page.close()
-        a.stop()
+    ) as a:  # fmt: skip
+        page = context.new_page()
+        try:
+            port = a.server.get_port()
+            assert a.url == f"http://127.0.0.1:{port}/?token=tok-3f9a"
+            resp = page.goto(f"http://127.0.0.1:{port}/")
+            assert resp is not None and resp.status == 403
+            # the printed URL works: its cookie carries the token to the client's websocket
+            resp = page.goto(a.url)
+            assert resp is not None and resp.status == 200
+            page.get_by_text("Connected").first.wait_for(timeout=30_000)
+            until(lambda: len(a.server.get_clients()) == 1, 30, "the browser tab as a client")
+        finally:
+            page.close()

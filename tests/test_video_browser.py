@@ -8,89 +8,35 @@ pytest's tmp dir; set ECMP_VIZ_SHOTS=DIR to keep them (PNG).
 
 from __future__ import annotations
 
-import os
-import socket
 import time
-from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import browser_context, decode_video, open_page, require_browser, running_app, until
 
-if os.environ.get("CI"):  # CI must run the browser tests: a missing package fails them
-    import PIL.Image as PIL_Image
-    from playwright import sync_api
-else:
-    PIL_Image = pytest.importorskip("PIL.Image")
-    sync_api = pytest.importorskip("playwright.sync_api")
-
-import av  # noqa: E402
+PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 from ecmp_viz import colors  # noqa: E402
 from server.compose import panel_width  # noqa: E402
-from server.headless import CHROMIUM, launch_context  # noqa: E402
 from server.video import VIDEO_HEIGHT, export_lessons, export_video  # noqa: E402
 
-if not os.path.exists(CHROMIUM):
-    if os.environ.get("CI"):
-        raise RuntimeError(f"{CHROMIUM} is missing: .ci/run installs Debian's chromium")
-    pytest.skip(f"{CHROMIUM} not installed", allow_module_level=True)
-
 DEMO = "balance-push.mcap"
-
-
-def _until(cond: Callable[[], object], timeout: float = 30.0, what: str = "condition") -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-@pytest.fixture(scope="module")
-def shots(tmp_path_factory) -> Path:
-    d = os.environ.get("ECMP_VIZ_SHOTS")
-    out = Path(d) if d else tmp_path_factory.mktemp("shots")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
 
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     """(app, page, tab session) with the demo log playing in the tab."""
-    from server.app import start
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = int(s.getsockname()[1])
-    app = start(port=port, out_dir=tmp_path_factory.mktemp("out"))
-    if DEMO not in app.log_names:
-        app.stop()
-        pytest.skip("no demo log in assets/demo")
-    try:
-        with sync_api.sync_playwright() as p:
-            ctx = launch_context(p, {"width": 1000, "height": 620}, accept_downloads=True)
-            page = ctx.new_page()
-            page.goto(app.url)
-            page.wait_for_selector("canvas", timeout=60_000)
-            page.get_by_text("Connected").first.wait_for(timeout=60_000)
-            _until(lambda: app.sessions, what="the tab's session")
+    with running_app(None, out_dir=tmp_path_factory.mktemp("out")) as app:
+        if DEMO not in app.log_names:
+            pytest.skip("no demo log in assets/demo")
+        with browser_context({"width": 1000, "height": 620}, accept_downloads=True) as ctx:
+            page = open_page(ctx, app.url, timeout_ms=60_000)
+            until(lambda: app.sessions, what="the tab's session")
             tab = app.session_of(max(app.sessions))
             tab.open_log(DEMO)
             assert tab.wait_idle(timeout=60)
             page.wait_for_timeout(1000)
             yield app, page, tab
-            ctx.close()
-    finally:
-        app.stop()
-
-
-def _decode(path: Path) -> tuple[list[np.ndarray], str, str]:
-    with av.open(str(path)) as c:
-        cc = c.streams.video[0].codec_context
-        frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
-        return frames, cc.name, cc.pix_fmt
 
 
 def test_export_half_a_second_at_10_fps(served, shots):
@@ -108,7 +54,7 @@ def test_export_half_a_second_at_10_fps(served, shots):
     assert r.path == app.out_dir / "videos" / "range.mp4" and r.path.exists()
     assert not list(r.path.parent.glob("*.part.mp4"))
     assert clock.index == before
-    frames, codec, fmt = _decode(r.path)
+    frames, codec, fmt = decode_video(r.path)
     assert (codec, fmt) == ("h264", "yuv420p")
     assert len(frames) == 5 == r.frames
     h, w = frames[0].shape[:2]
@@ -139,14 +85,14 @@ def test_gui_button_exports_and_shows_the_path(served):
     page.get_by_text("Export video", exact=True).first.click()
     with page.expect_download(timeout=300_000) as dl:
         page.get_by_role("button", name="export video (MP4)").click()
-        _until(lambda: vc.runner.result is not None or vc.runner.error, 300, "the export")
+        until(lambda: vc.runner.result is not None or vc.runner.error, 300, "the export")
     assert not vc.runner.error, vc.runner.error
     r = vc.runner.result
     assert r is not None and r.frames == 2 and r.path.parent == app.out_dir / "videos"
     assert dl.value.suggested_filename == r.path.name
     assert r.path.name in vc.status.content.replace("\\", "")
     page.get_by_text("Saved", exact=False).first.wait_for(timeout=10_000)
-    assert len(_decode(r.path)[0]) == 2
+    assert len(decode_video(r.path)[0]) == 2
 
 
 def test_cancel_button_in_the_page_stops_the_export(served):
@@ -161,9 +107,9 @@ def test_cancel_button_in_the_page_stops_the_export(served):
     page.get_by_role("button", name="export video (MP4)").click()
     cancel = page.get_by_role("button", name="cancel export")
     cancel.wait_for(state="visible", timeout=60_000)
-    _until(lambda: "Exporting … 1/" in vc.status.content, 120, "the first frame")
+    until(lambda: "Exporting … 1/" in vc.status.content, 120, "the first frame")
     cancel.click()
-    _until(lambda: not vc.runner.busy, 120, "the export to stop")
+    until(lambda: not vc.runner.busy, 120, "the export to stop")
     assert vc.runner.cancelled and vc.runner.result is None
     assert "cancelled after" in vc.status.content and "removed" in vc.status.content
     after = set((app.out_dir / "videos").glob("*")) if (app.out_dir / "videos").exists() else set()
@@ -201,7 +147,7 @@ def test_lessons_video(served, shots):
         height=300,
         out_path=app.out_dir / "videos" / "lessons.mp4",
     )
-    frames, codec, _ = _decode(r.path)
+    frames, codec, _ = decode_video(r.path)
     assert len(frames) == 4 == r.frames and codec == "h264"
     PIL_Image.fromarray(frames[2]).save(shots / "video_lesson2.png")
     v = [f[:, : r.view_width].astype(np.int16) for f in frames]

@@ -7,14 +7,13 @@ frame was drawn before it was grabbed, in order, and once.
 
 from __future__ import annotations
 
-import socket
 import threading
 from pathlib import Path
 
-import av
 import numpy as np
 import pytest
 import viser
+from helpers import decode_video, free_port
 
 from ecmp_viz import colors
 from server.compose import LegendRow, Overlay, PlotSpec, compose, flatten
@@ -29,14 +28,6 @@ from server.video import (
     frame_times,
     legend_rows,
 )
-
-
-def _decode(path: Path) -> tuple[list[np.ndarray], str, str]:
-    with av.open(str(path)) as c:
-        s = c.streams.video[0]
-        codec, fmt = s.codec_context.name, s.codec_context.pix_fmt
-        frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
-    return frames, codec, fmt
 
 
 def _series(n: int = 50) -> dict[str, np.ndarray]:
@@ -139,7 +130,7 @@ def test_mp4_roundtrip_and_abort(tmp_path):
     mp4.write(np.full((48, 64, 3), 250, np.uint8), repeat=3)
     assert not (tmp_path / "a.mp4").exists()  # only the .part file until closed
     mp4.close()
-    frames, codec, fmt = _decode(tmp_path / "a.mp4")
+    frames, codec, fmt = decode_video(tmp_path / "a.mp4")
     assert (codec, fmt) == ("h264", "yuv420p")
     assert len(frames) == 7 and frames[0].shape == (48, 64, 3)
     means = [f.mean() for f in frames]
@@ -232,7 +223,7 @@ def test_export_video_frames_in_order_and_clock_restored(tmp_path):
     )
     assert seen == [(k, 5) for k in range(1, 6)]
     assert (clock.index, clock.playing) == (3, True)
-    frames, codec, fmt = _decode(r.path)
+    frames, codec, fmt = decode_video(r.path)
     assert (codec, fmt, len(frames)) == ("h264", "yuv420p", 5)
     assert frames[0].shape == (r.height, r.width, 3) == (300, 700, 3)
     assert r.width % 2 == 0 and r.height % 2 == 0 and r.view_width == 400
@@ -273,10 +264,7 @@ def test_cancel_leaves_no_file(tmp_path):
 def test_headless_app_raises_no_browser(tmp_path):
     from server.app import start
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = int(s.getsockname()[1])
-    app = start(port=port, robot=False, log_dir=None, out_dir=tmp_path)
+    app = start(port=free_port(), robot=False, log_dir=None, out_dir=tmp_path)
     try:
         app.play_sweep()
         with pytest.raises(NoBrowserError, match="no browser"):
@@ -419,6 +407,6 @@ def test_a_click_that_moves_the_clock_mid_export_is_undone(tmp_path):
 
     tab.request_redraw = redraw_then_click  # type: ignore[method-assign]
     r = export_video(tab, 1.0, 1.5, 10.0, out_path=tmp_path / "v.mp4", height=300)  # type: ignore[arg-type]
-    frames, _, _ = _decode(r.path)
+    frames, _, _ = decode_video(r.path)
     greys = [float(np.median(f[:, : r.view_width])) for f in frames]
     assert moved and np.allclose(greys, [10 * (10 + k) for k in range(5)], atol=3), greys

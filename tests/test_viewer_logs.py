@@ -9,13 +9,13 @@ hinge's rotation by hand, the support polygon's geometry for the capture margin.
 
 from __future__ import annotations
 
-import socket
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import free_port
 from synthetic import synthetic_meta, synthetic_tick
 from talos_sim import TALOS, talos_log  # noqa: E402
 
@@ -24,12 +24,6 @@ from loaders.writer import LogWriter
 from server.sources import frames_from_log
 
 pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +35,7 @@ def talos(tmp_path_factory) -> Path:
 def app():
     from server.app import start
 
-    a = start(port=_port(), log_dir=None)
+    a = start(port=free_port(), log_dir=None)
     yield a
     a.stop()
 

@@ -12,7 +12,6 @@ import http.client
 import io
 import os
 import shutil
-import socket
 import threading
 import time
 from collections.abc import Callable
@@ -20,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import viser
+from helpers import free_port, running_app, until
 
 from ecmp_viz.wbc.qp import Strategies
 from server.records import bundled_scenarios
@@ -28,29 +27,10 @@ from server.records import bundled_scenarios
 DEMO = Path(__file__).resolve().parent.parent / "assets" / "demo"
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _until(cond: Callable[[], object], timeout: float = 30.0, what: str = "condition") -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if cond():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from server.app import start
-
-    a = start(port=_port(), robot=False, log_dir=DEMO, out_dir=tmp_path_factory.mktemp("o"))
-    assert a.wait_idle(timeout=60)
-    yield a
-    a.stop()
+    with running_app(60, robot=False, log_dir=DEMO, out_dir=tmp_path_factory.mktemp("o")) as a:
+        yield a
 
 
 # ------------------------------------------------------------------ headless app
@@ -94,7 +74,7 @@ def test_scrubber_and_status_share_one_numbering(app):
     n = len(s.frames)
     assert panel.scrubber.value == 1 and f"frame 1/{n}" in panel.status.content
     panel.scrubber.value = n  # the user drags to the end: the last frame, not one past it
-    _until(lambda: s.clock.index == n - 1, what="seek by the scrubber")
+    until(lambda: s.clock.index == n - 1, what="seek by the scrubber")
     assert app.wait_idle(app.request_redraw())
     assert f"frame {n}/{n}" in panel.status.content and panel.scrubber.value == n
     assert f"{n} frames" in panel.notes.content
@@ -220,13 +200,7 @@ def test_demo_log_plays_as_many_frames_as_its_analysis_analyses():
 
 
 # ------------------------------------------------------------------- live session
-@pytest.fixture(scope="module")
-def gui_server():
-    with contextlib.redirect_stdout(io.StringIO()):
-        s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    yield s
-    with contextlib.redirect_stdout(io.StringIO()):
-        s.stop()
+# gui_server: a bare viser server for the module (tests/conftest.py)
 
 
 def _two_tabs(gui_server, tmp_path):
@@ -251,7 +225,7 @@ def test_live_status_follows_fall_pause_reset_without_a_frame(gui_server, tmp_pa
     shared, a, b, _ = _two_tabs(gui_server, tmp_path)
     try:
         a.start("stand")
-        _until(lambda: shared.snapshot.t_s > 0.2, 60, "running")
+        until(lambda: shared.snapshot.t_s > 0.2, 60, "running")
         assert "running" in a.panel.status.content and a.panel.pause.label == "pause"
         a.toggle_pause()
         assert shared.paused
@@ -260,9 +234,9 @@ def test_live_status_follows_fall_pause_reset_without_a_frame(gui_server, tmp_pa
         a.toggle_pause()
         assert not shared.paused and a.panel.pause.label == "pause"
         a.push(600.0, 180.0, 0.5)
-        _until(lambda: shared.fell_at is not None, 60, "the fall")
+        until(lambda: shared.fell_at is not None, 60, "the fall")
         t_fall = shared.fell_at
-        _until(lambda: "FELL at t = " in a.panel.status.content, 5, "FELL in the status")
+        until(lambda: "FELL at t = " in a.panel.status.content, 5, "FELL in the status")
         assert f"FELL at t = {t_fall:.2f} s" in a.panel.status.content
         # the physics stops after a fall: the status stays right without new frames
         t_last = shared.snapshot.t_s
@@ -306,7 +280,7 @@ def test_two_starts_at_once_run_one_simulation(tmp_path, monkeypatch):
         for t in threads:
             t.join(timeout=120)
         assert len(built) == 1 and shared.runner is built[0]
-        _until(lambda: shared.snapshot is not None and shared.snapshot.t_s > 0.1, 60, "running")
+        until(lambda: shared.snapshot is not None and shared.snapshot.t_s > 0.1, 60, "running")
         # every snapshot from here on is the one simulation's: its clock never goes back
         seen = [shared.snapshot.t_s]
         t_end = time.monotonic() + 1.0
@@ -333,7 +307,7 @@ def test_shared_live_session_says_how_many_tabs_watch(gui_server, tmp_path):
         t_before = shared.snapshot.t_s
         assert b.watching and shared.watchers == 2
         assert "shared live session: 2 tabs" in a.panel.status.content
-        _until(lambda: redraws["b"] > 3, 30, "frames in tab b")
+        until(lambda: redraws["b"] > 3, 30, "frames in tab b")
         assert shared.snapshot.t_s >= t_before  # the join did not restart the simulation
         b.stop()  # b leaves; a still watches, the simulation runs on
         assert shared.running and a.running and not b.running
@@ -381,7 +355,7 @@ def test_recorded_message_stays_with_its_path(gui_server, tmp_path):
     try:
         a.start("stand")
         a.toggle_recording()
-        _until(lambda: shared.snapshot.t_s > 0.4, 60, "some recording")
+        until(lambda: shared.snapshot.t_s > 0.4, 60, "some recording")
         path = a.toggle_recording()
         assert path is not None and path.is_file()
         for _ in range(5):  # frames keep arriving: the status refreshes, the message stays
@@ -406,7 +380,7 @@ def test_live_plots_show_the_last_seconds(gui_server, tmp_path):
     shared, a, b, _ = _two_tabs(gui_server, tmp_path)
     try:
         a.start("stand")
-        _until(lambda: shared.snapshot.t_s > 0.6, 60, "running")
+        until(lambda: shared.snapshot.t_s > 0.6, 60, "running")
         a.update_plots(force=True)
         h = shared.history()
         assert len(h.t) > 5 and h.t[-1] - h.t[0] <= HISTORY_S + 1e-9
@@ -550,7 +524,7 @@ def test_serve_of_an_analysis_without_its_log_exits_2(moved_analysis, tmp_path):
     shutil.copy(moved_analysis / "out" / "deep" / "analysis.mcap", lonely)
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
-        assert serve(lonely, port=_port()) == 2
+        assert serve(lonely, port=free_port()) == 2
     line = err.getvalue().strip()
     assert line.count("\n") == 0 and "records 'logs/run.mcap'" in line
 
@@ -561,8 +535,8 @@ def test_analyse_recording_links_its_report_from_our_origin(app):
     try:
         app.live.start("stand")
         app.live.toggle_recording()
-        _until(lambda: sh.snapshot.t_s > 0.3, 60, "some recording")
-        _until(lambda: app.panel.folder.label == "Showing live session (MuJoCo)", 10, "folder")
+        until(lambda: sh.snapshot.t_s > 0.3, 60, "some recording")
+        until(lambda: app.panel.folder.label == "Showing live session (MuJoCo)", 10, "folder")
         rec = app.live.toggle_recording()
         assert rec is not None
         app.live.analyse()
@@ -588,13 +562,13 @@ def test_live_frame_without_sets_says_so(app, monkeypatch):
     sh.process = False
     try:
         app.live.start("stand")
-        _until(lambda: app.current is not None and app.current.name == "live: stand", 60, "live")
+        until(lambda: app.current is not None and app.current.name == "live: stand", 60, "live")
 
         def boom(*a, **k):  # noqa: ANN002, ANN003, ANN202
             raise RuntimeError("no sets on purpose")
 
         monkeypatch.setattr(server.render, "compute_sets", boom)
-        _until(lambda: "no eCMP sets" in app.panel.numbers.content, 30, "the numbers say so")
+        until(lambda: "no eCMP sets" in app.panel.numbers.content, 30, "the numbers say so")
         assert "on purpose" in app.panel.numbers.content
         assert "the scene shows the last sets computed" in app.panel.numbers.content
     finally:

@@ -8,75 +8,45 @@ go to ECMP_VIZ_SHOTS (default: pytest's tmp dir).
 
 from __future__ import annotations
 
-import os
-import socket
-import time
-from collections.abc import Callable
-from pathlib import Path
-
 import numpy as np
 import pytest
-from conftest import require_browser
+from helpers import (
+    browser_context,
+    canvas_shot,
+    hide_notifications,
+    near,
+    open_page,
+    require_browser,
+    running_app,
+    until,
+)
 
-PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/conftest.py)
+_, sync_api = require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 from ecmp_viz import colors  # noqa: E402
 from server.app import DEMO_DIR  # noqa: E402
-from server.headless import launch_context  # noqa: E402
 from server.legend import MAIN_LAYERS, layer_labels  # noqa: E402
 
 VIEWPORT = {"width": 1200, "height": 760}
 LOG = "balance-push.mcap"
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _until(cond: Callable[[], object], timeout: float = 20.0, what: str = "condition") -> None:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from server.app import start
-
     if not (DEMO_DIR / LOG).exists():
         pytest.skip(f"no {LOG} in assets/demo")
-    a = start(port=_port(), out_dir=tmp_path_factory.mktemp("out"))
-    assert a.wait_idle(timeout=30)
-    yield a
-    a.stop()
-
-
-@pytest.fixture(scope="module")
-def shots(tmp_path_factory) -> Path:
-    d = os.environ.get("ECMP_VIZ_SHOTS")
-    out = Path(d) if d else tmp_path_factory.mktemp("shots")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+    with running_app(30, out_dir=tmp_path_factory.mktemp("out")) as a:
+        yield a
 
 
 @pytest.fixture(scope="module")
 def page(app):
-    with sync_api.sync_playwright() as p:
-        ctx = launch_context(p, VIEWPORT)
-        pg = ctx.new_page()
-        pg.goto(app.url)
-        pg.wait_for_selector("canvas", timeout=60_000)
-        pg.get_by_text("Connected").first.wait_for(timeout=60_000)
-        pg.add_style_tag(content=".mantine-Notifications-root{display:none !important}")
-        _until(lambda: pg.evaluate("!!window.__ecmpSession"), what="the tab's session")
+    with browser_context(VIEWPORT) as ctx:
+        pg = open_page(ctx, app.url, timeout_ms=60_000)
+        hide_notifications(pg)
+        until(lambda: pg.evaluate("!!window.__ecmpSession"), what="the tab's session")
         pg.wait_for_timeout(1000)
         yield pg
-        ctx.close()
 
 
 def _rgb(css: str) -> tuple[int, int, int]:
@@ -103,9 +73,9 @@ def test_legend_rows_are_visible_without_opening_a_folder(page, app, shots):
     assert cb_box is not None and abs(cb_box["y"] - row_y) < 20
     assert cb.is_checked()
     cb.click()
-    _until(lambda: not app.view.visible["cop"], what="the CoP layer hidden")
+    until(lambda: not app.view.visible["cop"], what="the CoP layer hidden")
     cb.click()
-    _until(lambda: app.view.visible["cop"], what="the CoP layer shown")
+    until(lambda: app.view.visible["cop"], what="the CoP layer shown")
     page.screenshot(path=str(shots / "legend_explorer.png"))
 
 
@@ -114,7 +84,7 @@ def _load_log(page, app):
     if app.session is None or app.session.name != LOG:
         app.open_log(LOG)
         assert app.wait_idle(timeout=30)
-    _until(lambda: page.locator("[data-ecmp-bar]").count() > 0, 60, "the phase bar")
+    until(lambda: page.locator("[data-ecmp-bar]").count() > 0, 60, "the phase bar")
     page.wait_for_timeout(500)
     return app.session
 
@@ -146,22 +116,22 @@ def test_keyboard_play_pause_and_stepping(page, app):
     c.seek_index(0)
     _focus_scene(page)
     page.keyboard.press("ArrowRight")
-    _until(lambda: c.index == 1, what="→: frame 1")
+    until(lambda: c.index == 1, what="→: frame 1")
     page.keyboard.press("Shift+ArrowRight")
-    _until(lambda: c.index == 11, what="Shift+→: frame 11")
+    until(lambda: c.index == 11, what="Shift+→: frame 11")
     page.keyboard.press("ArrowLeft")
-    _until(lambda: c.index == 10, what="←: frame 10")
+    until(lambda: c.index == 10, what="←: frame 10")
     page.keyboard.press("Shift+ArrowLeft")
-    _until(lambda: c.index == 0, what="Shift+←: frame 0")
+    until(lambda: c.index == 0, what="Shift+←: frame 0")
     page.keyboard.press("End")
-    _until(lambda: c.index == len(c) - 1, what="End: last frame")
+    until(lambda: c.index == len(c) - 1, what="End: last frame")
     page.keyboard.press("Home")
-    _until(lambda: c.index == 0, what="Home: first frame")
+    until(lambda: c.index == 0, what="Home: first frame")
     page.keyboard.press("Space")
-    _until(lambda: c.playing, what="Space: playing")
-    _until(lambda: c.index > 3, what="the clock advances")
+    until(lambda: c.playing, what="Space: playing")
+    until(lambda: c.index > 3, what="the clock advances")
     page.keyboard.press("Space")
-    _until(lambda: not c.playing, what="Space: paused")
+    until(lambda: not c.playing, what="Space: paused")
     i = c.index
     page.wait_for_timeout(400)
     assert c.index == i
@@ -185,7 +155,7 @@ def test_click_and_drag_on_a_plot_and_the_phase_bar_seek(page, app, shots):
     c, panel = s.clock, app.playback_panel
     b = _box(page, ".uplot .u-over")
     page.mouse.click(b["x"] + 0.5 * b["width"], b["y"] + 0.5 * b["height"])
-    _until(lambda: abs(c.index - _frac_index(c, 0.5, panel.window)) <= 1, what="plot click")
+    until(lambda: abs(c.index - _frac_index(c, 0.5, panel.window)) <= 1, what="plot click")
     # the plots' "now" line is drawn there, as an element, not a series
     page.wait_for_timeout(500)
     left = page.locator(".uplot .u-over .ecmp-now").first.evaluate("e => e.style.left")
@@ -201,7 +171,7 @@ def test_click_and_drag_on_a_plot_and_the_phase_bar_seek(page, app, shots):
     page.mouse.down()
     page.mouse.move(bb["x"] + 0.8 * bb["width"], y, steps=10)
     page.mouse.up()
-    _until(lambda: abs(c.index - _frac_index(c, 0.8, panel.window)) <= 1, what="bar drag")
+    until(lambda: abs(c.index - _frac_index(c, 0.8, panel.window)) <= 1, what="bar drag")
     assert not c.playing
     page.screenshot(path=str(shots / "playback_seek.png"))
 
@@ -217,13 +187,13 @@ def test_a_click_on_an_event_seeks_to_its_first_frame(page, app, shots):
     assert min(abs(e.t_start_s - t_ev) for e in s.events) < 1e-5  # it is an event's start
     ev.click()
     want = int(np.argmin(np.abs(np.asarray(c.times) - t_ev)))
-    _until(lambda: c.index == want, what=f"the event's frame {want}")
+    until(lambda: c.index == want, what=f"the event's frame {want}")
     assert not c.playing
     # elsewhere on the row: the time under the pointer (the window as on the phase bar)
     row = _box(page, '[data-ecmp-bar="events"]')
     page.mouse.click(row["x"] + 0.9 * row["width"], row["y"] + row["height"] - 1)
     panel = app.playback_panel
-    _until(lambda: abs(c.index - _frac_index(c, 0.9, panel.window)) <= 1, what="row click")
+    until(lambda: abs(c.index - _frac_index(c, 0.9, panel.window)) <= 1, what="row click")
     page.screenshot(path=str(shots / "playback_event_seek.png"))
 
 
@@ -235,7 +205,7 @@ def test_wheel_zooms_the_phase_bar_and_the_plots(page, app, shots):
     for _ in range(4):
         page.mouse.wheel(0, -120)
         page.wait_for_timeout(150)
-    _until(lambda: panel.window.zoomed, what="the window zoomed")
+    until(lambda: panel.window.zoomed, what="the window zoomed")
     w = panel.window
     assert w.b - w.a < 0.8 * (w.t1 - w.t0)
     assert all(h.scales["x"]["range"] == (w.a, w.b) for h in panel.plots)
@@ -243,10 +213,10 @@ def test_wheel_zooms_the_phase_bar_and_the_plots(page, app, shots):
     # a click now seeks inside the zoomed window
     bb = _box(page, "[data-ecmp-bar]")
     page.mouse.click(bb["x"] + 0.5 * bb["width"], bb["y"] + bb["height"] / 2)
-    _until(lambda: w.a <= s.clock.t <= w.b, what="seek inside the window")
+    until(lambda: w.a <= s.clock.t <= w.b, what="seek inside the window")
     page.screenshot(path=str(shots / "playback_zoomed.png"))
     page.mouse.dblclick(bb["x"] + 0.5 * bb["width"], bb["y"] + bb["height"] / 2)
-    _until(lambda: not panel.window.zoomed, what="double click: the whole log")
+    until(lambda: not panel.window.zoomed, what="double click: the whole log")
     app.close_playback()
     assert app.wait_idle()
 
@@ -256,20 +226,19 @@ def test_top_down_preset_and_hover_read_out(page, app, shots):
     assert app.wait_idle()
     page.get_by_role("button", name="top-down").click()
     cl = next(iter(app.server.get_clients().values()))
-    _until(lambda: cl.camera.position[2] > 2.5, what="the camera above the robot")
+    until(lambda: cl.camera.position[2] > 2.5, what="the camera above the robot")
     page.wait_for_timeout(1500)
     canvas = page.locator("canvas[data-engine]").first
     cb = canvas.bounding_box()
     # the canvas centre looks at the support centre: inside the feasible set
     page.mouse.move(cb["x"] + cb["width"] / 2 + 3, cb["y"] + cb["height"] / 2 + 3)
-    _until(lambda: "feasible" in app.panel.legend.readout.content, what="the read-out")
+    until(lambda: "feasible" in app.panel.legend.readout.content, what="the read-out")
     text = app.panel.legend.readout.content
     assert "feasible (all): inside" in text.replace("\\", "")
     page.get_by_text("under the pointer", exact=False).first.wait_for(timeout=10_000)
-    img = np.asarray(PIL_Image.open(__import__("io").BytesIO(canvas.screenshot())).convert("RGB"))
+    img = canvas_shot(page, "canvas[data-engine]")
     # from above the black feasible outline and the blue CoP edges are in view
-    near = lambda rgb: (np.abs(img.astype(int) - np.array(rgb)).max(axis=-1) < 45).sum()  # noqa: E731
-    assert near(colors.SET_COLORS["cop"]) > 200
+    assert near(img, colors.SET_COLORS["cop"], tol=44).sum() > 200
     page.screenshot(path=str(shots / "explorer_top_down.png"))
     page.get_by_role("button", name="default").click()
-    _until(lambda: cl.camera.position[2] < 2.0, what="back to the default view")
+    until(lambda: cl.camera.position[2] < 2.0, what="back to the default view")
