@@ -14,8 +14,9 @@ import os
 import shutil
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -203,7 +204,9 @@ def test_demo_log_plays_as_many_frames_as_its_analysis_analyses():
 # gui_server: a bare viser server for the module (tests/conftest.py)
 
 
-def _two_tabs(gui_server, tmp_path):
+@contextlib.contextmanager
+def _two_tabs(gui_server, tmp_path) -> Iterator[tuple[Any, Any, Any, dict[str, int]]]:
+    """(shared live session, tab a, tab b, redraw counts); all three stopped on exit."""
     from server.live_gui import LiveMode
     from server.live_shared import SharedLive
 
@@ -218,12 +221,16 @@ def _two_tabs(gui_server, tmp_path):
 
     a = LiveMode(gui_server.gui, bump("a"), lambda: None, print, print, tmp_path, shared=shared)
     b = LiveMode(gui_server.gui, bump("b"), lambda: None, print, print, tmp_path, shared=shared)
-    return shared, a, b, redraws
+    try:
+        yield shared, a, b, redraws
+    finally:
+        a.stop()
+        b.stop()
+        shared.stop()
 
 
 def test_live_status_follows_fall_pause_reset_without_a_frame(gui_server, tmp_path):
-    shared, a, b, _ = _two_tabs(gui_server, tmp_path)
-    try:
+    with _two_tabs(gui_server, tmp_path) as (shared, a, b, _):
         a.start("stand")
         until(lambda: shared.snapshot.t_s > 0.2, 60, "running")
         assert "running" in a.panel.status.content and a.panel.pause.label == "pause"
@@ -244,10 +251,6 @@ def test_live_status_follows_fall_pause_reset_without_a_frame(gui_server, tmp_pa
         assert shared.snapshot.t_s == t_last and "FELL" in a.panel.status.content
         a.start("stand")  # reset
         assert shared.fell_at is None and "FELL" not in a.panel.status.content
-    finally:
-        a.stop()
-        b.stop()
-        shared.stop()
 
 
 def test_two_starts_at_once_run_one_simulation(tmp_path, monkeypatch):
@@ -297,8 +300,7 @@ def test_two_starts_at_once_run_one_simulation(tmp_path, monkeypatch):
 
 
 def test_shared_live_session_says_how_many_tabs_watch(gui_server, tmp_path):
-    shared, a, b, redraws = _two_tabs(gui_server, tmp_path)
-    try:
+    with _two_tabs(gui_server, tmp_path) as (shared, a, b, redraws):
         a.start("stand")
         assert not b.watching and b.snapshot is None and not b.running
         assert "other tab" in b.panel.status.content
@@ -312,10 +314,6 @@ def test_shared_live_session_says_how_many_tabs_watch(gui_server, tmp_path):
         b.stop()  # b leaves; a still watches, the simulation runs on
         assert shared.running and a.running and not b.running
         assert "shared live session" not in a.panel.status.content
-    finally:
-        a.stop()
-        b.stop()
-        shared.stop()
     assert not shared.running
 
 
@@ -323,8 +321,7 @@ def test_a_new_live_scenario_starts_with_its_own_push_and_strategies(gui_server,
     from ecmp_viz.sim.runner import scenario
     from server.live_gui import PUSH_DEFAULTS
 
-    shared, a, b, _ = _two_tabs(gui_server, tmp_path)
-    try:
+    with _two_tabs(gui_server, tmp_path) as (shared, a, b, _):
         a.start("balance-push")
         p = a.panel
         bp = scenario("balance-push").push
@@ -344,15 +341,10 @@ def test_a_new_live_scenario_starts_with_its_own_push_and_strategies(gui_server,
         assert (p.hip.value, p.height.value, p.step.value) == (s.hip, s.height, s.step)
         assert set(shared.snapshot.strategies) >= {"ankle"}
         assert ("step" in shared.snapshot.strategies) == s.step
-    finally:
-        a.stop()
-        b.stop()
-        shared.stop()
 
 
 def test_recorded_message_stays_with_its_path(gui_server, tmp_path):
-    shared, a, b, _ = _two_tabs(gui_server, tmp_path)
-    try:
+    with _two_tabs(gui_server, tmp_path) as (shared, a, b, _):
         a.start("stand")
         a.toggle_recording()
         until(lambda: shared.snapshot.t_s > 0.4, 60, "some recording")
@@ -368,17 +360,12 @@ def test_recorded_message_stays_with_its_path(gui_server, tmp_path):
         assert "`" not in a.panel.message.content  # no code span: its escapes would show
         assert not a.panel.replay.disabled and not b.panel.replay.disabled
         assert "Recorded" in b.panel.message.content  # every tab sees it
-    finally:
-        a.stop()
-        b.stop()
-        shared.stop()
 
 
 def test_live_plots_show_the_last_seconds(gui_server, tmp_path):
     from server.live_shared import HISTORY_S
 
-    shared, a, b, _ = _two_tabs(gui_server, tmp_path)
-    try:
+    with _two_tabs(gui_server, tmp_path) as (shared, a, b, _):
         a.start("stand")
         until(lambda: shared.snapshot.t_s > 0.6, 60, "running")
         a.update_plots(force=True)
@@ -393,10 +380,6 @@ def test_live_plots_show_the_last_seconds(gui_server, tmp_path):
             assert np.allclose(h.tau[i], snap.tau_c_cmd)
         dxi_plot = a.panel.plots[0].data
         assert len(dxi_plot[0]) >= 5 and np.all(np.diff(dxi_plot[0]) >= 0)
-    finally:
-        a.stop()
-        b.stop()
-        shared.stop()
 
 
 # ------------------------------------------------------------ page, files, CLI
