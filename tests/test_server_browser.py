@@ -28,7 +28,7 @@ from helpers import (
     until,
 )
 
-PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/helpers.py)
+PIL_Image, _ = require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 VIEWPORT = {"width": 1000, "height": 620}
 FRICTION_RED = (220, 30, 30)
@@ -176,14 +176,29 @@ def test_demo_log_plays_with_the_robot(page, app, shots):
 
 
 def _new_client(app, before: set[int]) -> int:
+    """The id of a tab opened after ``before``: once viser lists it AND its app session exists.
+
+    viser lists the client before the app's connect callback has built its session
+    (seen on a loaded machine: ``session_of`` of a listed client raised KeyError).
+    """
     ids: list[int] = []
 
     def check() -> bool:
-        ids[:] = sorted(set(app.server.get_clients()) - before)
+        ids[:] = [c for c in sorted(set(app.server.get_clients()) - before) if c in app.sessions]
         return bool(ids)
 
-    until(check, what="a new client")
+    until(check, what="a new client with its session")
     return ids[0]
+
+
+def _gone(app, cid: int) -> None:
+    """Wait until the closed tab ``cid`` is neither viser's client nor has an app session.
+
+    viser drops the client before the app's disconnect callback removes the session;
+    until then the API's calls still go to the closing tab (the newest session).
+    """
+    until(lambda: cid not in app.server.get_clients(), what="the closed tab's client gone")
+    until(lambda: cid not in app.sessions, what="the closed tab's session gone")
 
 
 def test_two_tabs_are_independent(context, page, app, shots):
@@ -225,8 +240,7 @@ def test_two_tabs_are_independent(context, page, app, shots):
         page.screenshot(path=str(shots / "tab_a.png"))
     finally:
         second.close()
-    until(lambda: cid not in app.server.get_clients(), what="second tab gone")
-    until(lambda: cid not in app.sessions, what="B's session closed")
+    _gone(app, cid)
     assert app.default is tab_a
     page.get_by_role("button", name="close playback").click()
     until(lambda: tab_a.session is None, what="A closed its playback")
@@ -239,7 +253,7 @@ def test_client_disconnect_leaves_server_healthy(context, page, app):
     extra = open_page(context, app.url)
     cid = _new_client(app, before)
     extra.close()
-    until(lambda: cid not in app.server.get_clients(), what="client gone")
+    _gone(app, cid)
     v = app.current.version
     assert app.wait_idle(app.set_overrides(Overrides(mu=0.2)))
     assert app.current.version > v and app._worker.last_error is None
@@ -249,9 +263,10 @@ def test_client_disconnect_leaves_server_healthy(context, page, app):
     before = set(app.server.get_clients())
     again = open_page(context, app.url)
     try:
-        _new_client(app, before)
+        cid = _new_client(app, before)
     finally:
         again.close()
+    _gone(app, cid)
     app.wait_idle(app.reset_overrides())
 
 

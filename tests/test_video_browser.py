@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from helpers import browser_context, decode_video, open_page, require_browser, running_app, until
 
-PIL_Image, sync_api = require_browser()  # under CI: fails when missing (tests/helpers.py)
+PIL_Image, _ = require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 from ecmp_viz import colors  # noqa: E402
 from server.compose import panel_width  # noqa: E402
