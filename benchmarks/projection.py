@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> None:
         row_r, row_f, row_a = [], [], []
         for kinds in KIND_SETS:
             P = build_wrench_polyhedron(frame, kinds)
-            args = (P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
+            args = (P.section(frame.com[:2]),)
             tr, ref = _time(project, args, opts.repeat)
             tf, fast = _time(project_fast, args, opts.repeat)
             ta, auto = _time(project_auto, args, opts.repeat)

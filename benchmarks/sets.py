@@ -8,7 +8,7 @@ recovering set. Prints median and p95 per frame and the ratio to the reference
 
 The baseline of the default path (issue 12: within 10 %) is the same
 ``compute_sets`` of an older commit (``--baseline-rev``, default the merge-base
-with ``main``), its ``shadow.py`` and ``sets.py`` loaded from git into this
+with ``main``), its ``projection.py``, ``fallback.py``, ``shadow.py`` and ``sets.py`` loaded from git into this
 process next to the current ones; the two are timed interleaved, frame by
 frame. A second block times both on every frame of a real log (``--log``, at
 ``--log-rate`` Hz) and counts the polygons whose fast path fell back, and why.
@@ -72,11 +72,11 @@ def frames(n: int, seed: int = 0) -> list[Frame]:
 
 
 #: The modules of the default path loaded from the baseline commit, in import order.
-NAMES = ("projection", "shadow", "sets")
+NAMES = ("projection", "fallback", "shadow", "sets")
 
 
 def load_baseline(rev: str):
-    """``compute_sets`` of commit ``rev`` (its projection, shadow and sets modules).
+    """``compute_sets`` of commit ``rev`` (its projection, fallback, shadow and sets modules).
 
     None without git. The old modules import each other (not the current ones).
     """

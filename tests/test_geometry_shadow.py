@@ -18,6 +18,7 @@ from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import project
+from ecmp_viz.geometry.section import Section
 from ecmp_viz.geometry.shadow import FastProjectedPolygon, project_auto, project_fast
 from ecmp_viz.geometry.wrench import build_wrench_polyhedron
 from ecmp_viz.spatial import rotation_from_rpy
@@ -100,8 +101,8 @@ def stress_frames(seed: int, n: int):
 
 def both(frame: Frame, kinds: tuple[str, ...]):
     P = build_wrench_polyhedron(frame, kinds)
-    args = (P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
-    return project_fast(*args), project(*args)
+    S = P.section(frame.com[:2])
+    return project_fast(S), project(S)
 
 
 def assert_agree(frame: Frame, kinds: tuple[str, ...]) -> FastProjectedPolygon:
@@ -209,14 +210,16 @@ def test_no_equalities_and_box_only() -> None:
     # Without equalities or rows the set is the whole box.
     E = np.eye(2)
     r = project_fast(
-        np.zeros((0, 2)),
-        np.zeros(0),
-        np.zeros((0, 2)),
-        np.zeros(0),
-        E,
-        np.zeros(2),
-        np.zeros(2),
-        box=1.0,
+        Section(
+            np.zeros((0, 2)),
+            np.zeros(0),
+            np.zeros((0, 2)),
+            np.zeros(0),
+            E,
+            np.zeros(2),
+            np.zeros(2),
+            box=1.0,
+        )
     )
     assert r.unbounded
     assert poly.hausdorff(r.vertices, np.array([[1, 1], [-1, 1], [-1, -1], [1, -1.0]])) < 1e-12
@@ -225,7 +228,9 @@ def test_no_equalities_and_box_only() -> None:
 def test_inconsistent_equalities_are_empty() -> None:
     C = np.array([[1.0, 0.0], [1.0, 0.0]])
     d = np.array([1.0, 2.0])
-    r = project_fast(np.zeros((0, 2)), np.zeros(0), C, d, np.eye(2), np.zeros(2), np.zeros(2))
+    r = project_fast(
+        Section(np.zeros((0, 2)), np.zeros(0), C, d, np.eye(2), np.zeros(2), np.zeros(2))
+    )
     assert r.is_empty
 
 
@@ -233,7 +238,7 @@ def test_project_auto_uses_fast_path() -> None:
     rng = np.random.default_rng(3)
     frame = random_frame(rng, "double_tilted", True)
     P = build_wrench_polyhedron(frame, KINDS)
-    r = project_auto(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
+    r = project_auto(P.section(frame.com[:2]))
     assert r.method == "shadow" and not r.fell_back
 
 
@@ -253,9 +258,11 @@ def test_regressions_from_stress_runs(seed: int, index: int, kinds: tuple[str, .
 def test_no_variables() -> None:
     z = np.zeros
     e0 = np.array([0.1, 0.2])
-    r = project_fast(z((0, 0)), z(0), z((4, 0)), z(4), z((2, 0)), e0, z(2))
+    r = project_fast(Section(z((0, 0)), z(0), z((4, 0)), z(4), z((2, 0)), e0, z(2)))
     np.testing.assert_array_equal(r.vertices, [e0])
-    assert project_fast(z((0, 0)), z(0), z((4, 0)), np.ones(4), z((2, 0)), e0, z(2)).is_empty
+    assert project_fast(
+        Section(z((0, 0)), z(0), z((4, 0)), np.ones(4), z((2, 0)), e0, z(2))
+    ).is_empty
 
 
 def test_project_auto_falls_back_on_internal_failure(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -273,18 +280,18 @@ def test_project_auto_falls_back_on_internal_failure(monkeypatch: pytest.MonkeyP
         contacts=(flat_foot("l", 0.1), flat_foot("r", -0.1)),
     )
     P = build_wrench_polyhedron(frame, KINDS)
-    args = (P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
-    assert len(project_auto(*args).vertices) >= 3
+    S = P.section(frame.com[:2])
+    assert len(project_auto(S).vertices) >= 3
     monkeypatch.setattr(shadow, "_rotate", broken)
-    r = project_auto(*args)
+    r = project_auto(S)
     assert r.fell_back and r.method == "reference" and "injected" in r.fallback_reason
     assert r.lp_count > 0
-    assert poly.hausdorff(r.vertices, project(*args).vertices) == 0.0
+    assert poly.hausdorff(r.vertices, project(S).vertices) == 0.0
 
 
 def _agree_generic(A, b, C, d, E, e0) -> bool:
-    args = (A, b, C, d, E, e0, np.zeros(2))
-    fast, ref = project_fast(*args), project(*args)
+    S = Section(A, b, C, d, E, e0, np.zeros(2))
+    fast, ref = project_fast(S), project(S)
     assert fast.is_empty == ref.is_empty
     if not ref.is_empty:
         assert poly.hausdorff(fast.vertices, ref.vertices) < HAUSDORFF_TOL

@@ -243,10 +243,10 @@ def test_clarabel_step_agrees_with_the_reference() -> None:
     frame = snap_coplanar(_talos())[0]
     for kinds in (("cop",), KINDS):
         P = build_wrench_polyhedron(frame, kinds)
-        args = (P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
-        o = fallback.ClarabelSupport(*args)
+        S = P.section(frame.com[:2])
+        o = fallback.ClarabelSupport(S)
         v = fallback.expand_polygon(o, tol=fallback.CLARABEL_TOL)
-        assert poly.hausdorff(v, project(*args).vertices) < 1e-6
+        assert poly.hausdorff(v, project(S).vertices) < 1e-6
 
 
 def test_prefetch_survives_a_failing_frame() -> None:
@@ -285,7 +285,7 @@ def test_balance_push_3s_cop_set_is_not_the_broken_reference_one() -> None:
     check_polygon(lp, sets.polygons["cop"], 1e-6)
     P = build_wrench_polyhedron(frame, ("cop",))
     try:
-        ref = project(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2])
+        ref = project(P.section(frame.com[:2]))
     except SolverError:
         return  # refused, not wrong
     check_polygon(lp, ref.vertices, 1e-6)

@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 
 from ecmp_viz.geometry import polygon as poly
-from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, new_ipm_highs
+from ecmp_viz.geometry.projection import new_ipm_highs
+from ecmp_viz.geometry.section import DEFAULT_BOX, DEFAULT_TOL, Section
 from ecmp_viz.geometry.shadow import (
     _THETA0,
     _TOL_FEAS,
@@ -213,71 +214,38 @@ class CoherentProjector:
         return out
 
     def project(
-        self,
-        slot: Hashable,
-        A: np.ndarray,
-        b: np.ndarray,
-        C: np.ndarray,
-        d: np.ndarray,
-        E: np.ndarray,
-        e0: np.ndarray,
-        center: np.ndarray,
-        box: float = DEFAULT_BOX,
-        tol: float = DEFAULT_TOL,
+        self, slot: Hashable, sec: Section, tol: float = DEFAULT_TOL
     ) -> FastProjectedPolygon:
-        center = np.asarray(center, dtype=float)
         try:
-            verts, pivots, replayed = self._shadow(slot, A, b, C, d, E, e0, center, box, tol)
-            result = shadow_polygon(verts, pivots, center, box)
+            verts, pivots, replayed = self._shadow(slot, sec, float(tol))
+            result = shadow_polygon(verts, pivots, sec)
         except NUMERIC_FAILURES as exc:
             self._memo.pop(slot, None)
             self.stats.fell_back += 1
             reason = f"{type(exc).__name__}: {exc}"
-            return fallback_polygon(A, b, C, d, E, e0, center, box, tol, reason)
+            return fallback_polygon(sec, tol, reason)
         if replayed:
             self.stats.replayed += 1
         else:
             self.stats.walked += 1
         return result
 
-    def _shadow(
-        self,
-        slot: Hashable,
-        A: np.ndarray,
-        b: np.ndarray,
-        C: np.ndarray,
-        d: np.ndarray,
-        E: np.ndarray,
-        e0: np.ndarray,
-        center: np.ndarray,
-        box: float,
-        tol: float,
-    ) -> tuple[np.ndarray, int, bool]:
+    def _shadow(self, slot: Hashable, sec: Section, tol: float) -> tuple[np.ndarray, int, bool]:
         try:
-            R = _reduce(
-                np.asarray(A, float),
-                np.asarray(b, float),
-                np.asarray(C, float),
-                np.asarray(d, float),
-                np.asarray(E, float),
-                np.asarray(e0, float),
-                center,
-                float(box),
-                self._eliminate,
-            )
+            R = _reduce(sec, self._eliminate)
         except _Empty:
             self._memo.pop(slot, None)
             return poly.empty(), 0, False
         memo = self._memo.get(slot)
         if memo is not None and memo.shape == R.G.shape and R.G.shape[1] > 0:
-            pts = _replay(R, memo, center, box)
+            pts = _replay(R, memo, sec.center, sec.box)
             if pts is not None:
                 try:
-                    return _ccw_clean(R.m0 + pts, float(tol)), 0, True
+                    return _ccw_clean(R.m0 + pts, tol), 0, True
                 except ShadowVertexError:
                     pass  # the walk decides
         bases: list[np.ndarray] = []
-        verts, pivots, raw = _walk(R, float(tol), bases)
+        verts, pivots, raw = _walk(R, tol, bases)
         new = None if raw is None else _memo_from_walk(raw, bases, R.G.shape)
         if new is None:
             self._memo.pop(slot, None)

@@ -28,13 +28,8 @@ from scipy import sparse
 
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
-from ecmp_viz.geometry.projection import (
-    DEFAULT_BOX,
-    DEFAULT_TOL,
-    ProjectedPolygon,
-    SupportOracle,
-    expand_polygon,
-)
+from ecmp_viz.geometry.projection import ProjectedPolygon, SupportOracle, expand_polygon
+from ecmp_viz.geometry.section import DEFAULT_TOL, Section
 
 _log = logging.getLogger("ecmp_viz.geometry")
 
@@ -52,30 +47,18 @@ class ClarabelSupport:
     is all :func:`expand_polygon` needs.
     """
 
-    def __init__(
-        self,
-        A: np.ndarray,
-        b: np.ndarray,
-        C: np.ndarray,
-        d: np.ndarray,
-        E: np.ndarray,
-        e0: np.ndarray,
-        center: np.ndarray,
-        box: float = DEFAULT_BOX,
-    ) -> None:
-        n = E.shape[1]
-        nE = float(np.abs(E).max()) if E.size else 1.0
-        self.scale = 1.0 / nE if nE > 0 else 1.0
-        Es = E * self.scale
-        G = np.vstack([C * self.scale, A * self.scale, Es, -Es])
-        h = np.concatenate([d, b, center + box - e0, -(center - box - e0)])
+    def __init__(self, sec: Section) -> None:
+        n = sec.E.shape[1]
+        self.scale, G_ub, h_ub = sec.scaled_inequalities()
+        G = np.vstack([sec.C * self.scale, G_ub])
+        h = np.concatenate([sec.d, h_ub])
         nrm = np.linalg.norm(G, axis=1)
         nrm[nrm == 0] = 1.0
         self.G = sparse.csc_matrix(G / nrm[:, None])
         self.h = h / nrm
-        self.cones = [clarabel.ZeroConeT(C.shape[0]), clarabel.NonnegativeConeT(len(b) + 4)]
+        self.cones = [clarabel.ZeroConeT(sec.C.shape[0]), clarabel.NonnegativeConeT(len(h_ub))]
         self.P = sparse.csc_matrix((n, n))
-        self.E, self.e0, self.n = E, e0, n
+        self.sec, self.E, self.n = sec, sec.E, n
         s = clarabel.DefaultSettings()
         s.verbose = False
         s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-10
@@ -91,26 +74,20 @@ class ClarabelSupport:
             return None
         if st not in ("Solved", "AlmostSolved"):
             raise SolverError(f"clarabel support LP failed: {st}")
-        return self.e0 + self.E @ (np.asarray(sol.x) * self.scale)
+        return self.sec.image(np.asarray(sol.x) * self.scale)
 
 
-def _equilibrated(A: np.ndarray, C: np.ndarray, E: np.ndarray) -> np.ndarray:
-    """D (n,): inverse column norms of [A; C; E] (1 for empty columns)."""
+def _equilibrated(sec: Section) -> Section:
+    """The same set in v = w / D, D (n,) the inverse column norms of [A; C; E] (1 for
+    empty columns): the image is unchanged."""
+    A, C, E = sec.A, sec.C, sec.E
     cols = np.sqrt(np.sum(A * A, axis=0) + np.sum(C * C, axis=0) + np.sum(E * E, axis=0))
     cols[cols == 0] = 1.0
-    return 1.0 / cols
+    return sec.columns_scaled(1.0 / cols)
 
 
 def project_fallback(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    d: np.ndarray,
-    E: np.ndarray,
-    e0: np.ndarray,
-    center: np.ndarray,
-    box: float = DEFAULT_BOX,
-    tol: float = DEFAULT_TOL,
+    sec: Section, tol: float = DEFAULT_TOL
 ) -> tuple[ProjectedPolygon | None, str, list[str]]:
     """Run the chain of the module docstring.
 
@@ -120,22 +97,19 @@ def project_fallback(
         ``failures`` has one "step: reason" entry per failed step.
     """
     failures: list[str] = []
-    D = _equilibrated(A, C, E)
     steps = (
-        ("reference", lambda: SupportOracle(A, b, C, d, E, e0, center, box), tol),
+        ("reference", lambda: SupportOracle(sec), tol),
         (
             "reference-rescaled",
-            lambda: SupportOracle(
-                A * D, b, C * D, d, E * D, e0, center, box, options=_RESCALED_OPTIONS
-            ),
+            lambda: SupportOracle(_equilibrated(sec), options=_RESCALED_OPTIONS),
             tol,
         ),
-        ("clarabel", lambda: ClarabelSupport(A * D, b, C * D, d, E * D, e0, center, box), None),
+        ("clarabel", lambda: ClarabelSupport(_equilibrated(sec)), max(tol, CLARABEL_TOL)),
     )
     for name, make, step_tol in steps:
         try:
             oracle = make()
-            verts = expand_polygon(oracle, tol=max(tol, CLARABEL_TOL) if step_tol is None else tol)
+            verts = expand_polygon(oracle, tol=step_tol)
         except (SolverError, np.linalg.LinAlgError) as exc:
             failures.append(f"{name}: {type(exc).__name__}: {exc}")
             _log.debug("exact projection: %s failed (%s)", name, exc)
@@ -143,8 +117,7 @@ def project_fallback(
         if len(verts) and not np.all(np.isfinite(verts)):
             failures.append(f"{name}: non-finite vertices")
             continue
-        unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
-        return ProjectedPolygon(verts, unbounded, oracle.count), name, failures
+        return ProjectedPolygon(verts, sec.unbounded(verts), oracle.count), name, failures
     _log.warning("exact projection failed in every method: %s", "; ".join(failures))
     return None, "unknown", failures
 

@@ -31,11 +31,8 @@ from scipy.sparse import csc_matrix
 
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
+from ecmp_viz.geometry.section import DEFAULT_TOL, Section
 
-#: Half-width of the clipping square for unbounded sets [m] (DESIGN.md contract 1).
-DEFAULT_BOX = 10.0
-#: Distance within which the inner and outer approximations must meet [m].
-DEFAULT_TOL = 1e-9
 #: Largest row violation of a support LP's answer on the unit rows [≈ m]
 #: (HiGHS' primal tolerance is 1e-7; larger means a broken "optimal" answer).
 _TOL_CHECK = 1e-6
@@ -97,7 +94,7 @@ class ProjectedPolygon:
 
 
 class SupportOracle:
-    """Support points of ``e0 + E·{w : A w <= b, C w = d, |E w + e0 - center| <= box}``.
+    """Support points of a :class:`~ecmp_viz.geometry.section.Section` (clipped to its box).
 
     Keeps one HiGHS model; each query only changes the objective, so the simplex
     warm-starts from the previous basis.
@@ -108,35 +105,20 @@ class SupportOracle:
     """
 
     def __init__(
-        self,
-        A: np.ndarray,
-        b: np.ndarray,
-        C: np.ndarray,
-        d: np.ndarray,
-        E: np.ndarray,
-        e0: np.ndarray,
-        center: np.ndarray,
-        box: float = DEFAULT_BOX,
-        options: dict[str, bool | float | str | int] | None = None,
+        self, sec: Section, options: dict[str, bool | float | str | int] | None = None
     ) -> None:
-        n = E.shape[1]
+        n = sec.E.shape[1]
         self.n = n
-        self.E, self.e0 = E, e0
-        nE = float(np.abs(E).max()) if E.size else 1.0
-        self.scale = 1.0 / nE if nE > 0 else 1.0  # u = w / scale is in metres of eCMP
-        Es = E * self.scale
-        rows_ub = [A * self.scale, Es, -Es]
-        rhs_ub = [b, center + box - e0, -(center - box - e0)]
-        A_ub = np.vstack(rows_ub)
-        b_ub = np.concatenate(rhs_ub)
+        self.sec, self.E = sec, sec.E
+        self.scale, A_ub, b_ub = sec.scaled_inequalities()  # u = w / scale: metres of eCMP
         # Normalise inequality rows (solver tolerances are absolute).
         norms = np.linalg.norm(A_ub, axis=1)
         norms[norms == 0] = 1.0
         A_ub, b_ub = A_ub / norms[:, None], b_ub / norms
-        A_eq = C * self.scale
+        A_eq = sec.C * self.scale
         en = np.linalg.norm(A_eq, axis=1)
         en[en == 0] = 1.0
-        A_eq, d_eq = A_eq / en[:, None], d / en
+        A_eq, d_eq = A_eq / en[:, None], sec.d / en
         self._check = (A_ub, b_ub, A_eq, d_eq)
         self._violation = 0.0
         M = np.vstack([A_ub, A_eq])
@@ -194,7 +176,7 @@ class SupportOracle:
                 raise SolverError(
                     f"support LP returned a point that violates its rows by {self._violation:.1e}"
                 )
-        return self.e0 + self.E @ (u * self.scale)
+        return self.sec.image(u * self.scale)
 
     def _solution(self) -> np.ndarray | None:
         """HiGHS' primal solution, or None when it violates the (unit) rows by > 1e-6."""
@@ -302,19 +284,8 @@ def _clean(hull: np.ndarray, tol: float) -> np.ndarray:
     return h
 
 
-def project(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    d: np.ndarray,
-    E: np.ndarray,
-    e0: np.ndarray,
-    center: np.ndarray,
-    box: float = DEFAULT_BOX,
-    tol: float = DEFAULT_TOL,
-) -> ProjectedPolygon:
+def project(sec: Section, tol: float = DEFAULT_TOL) -> ProjectedPolygon:
     """Exact horizontal section: the image of the polyhedron under e = e0 + E w."""
-    oracle = SupportOracle(A, b, C, d, E, e0, center, box)
+    oracle = SupportOracle(sec)
     verts = expand_polygon(oracle, tol=tol)
-    unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
-    return ProjectedPolygon(vertices=verts, unbounded=unbounded, lp_count=oracle.count)
+    return ProjectedPolygon(vertices=verts, unbounded=sec.unbounded(verts), lp_count=oracle.count)

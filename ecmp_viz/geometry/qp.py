@@ -26,7 +26,8 @@ import numpy as np
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.geometry.projection import DEFAULT_BOX, ProjectedPolygon
+from ecmp_viz.geometry.projection import ProjectedPolygon
+from ecmp_viz.geometry.section import DEFAULT_BOX
 from ecmp_viz.geometry.wrench import build_wrench_polyhedron
 
 #: Task weights (Q2, Q3 ≫ Q1 ≫ Qr as in the paper).

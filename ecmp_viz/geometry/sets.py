@@ -20,7 +20,8 @@ from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.constraints import KINDS, normalize_kinds
 from ecmp_viz.geometry.coplanar import DEFAULT_COPLANAR, CoplanarTolerance, snap_coplanar
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon, project
+from ecmp_viz.geometry.projection import ProjectedPolygon, project
+from ecmp_viz.geometry.section import DEFAULT_BOX, DEFAULT_TOL
 from ecmp_viz.geometry.shadow import project_auto
 from ecmp_viz.geometry.wrench import WrenchPolyhedron, build_wrench_polyhedron
 
@@ -174,14 +175,15 @@ def project_polyhedron(
     """
     if not frame.contacts:
         return ProjectedPolygon(vertices=poly.empty(), unbounded=False)
+    sec = P.section(frame.com[:2], box)
     if backend == "reference":
-        return project(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
+        return project(sec, tol=tol)
     if backend != "auto":
         raise ValueError(f"unknown backend {backend!r}; valid: auto, reference")
     if projector is not None:
         key = (slot, tuple(c.name for c in frame.contacts))
-        return projector.project(key, P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box, tol)
-    return project_auto(P.A, P.b, P.C, P.d, P.E, P.e0, frame.com[:2], box=box, tol=tol)
+        return projector.project(key, sec, tol)
+    return project_auto(sec, tol=tol)
 
 
 def compute_sets(

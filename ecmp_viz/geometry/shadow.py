@@ -1,9 +1,10 @@
 """Fast exact projection by the shadow-vertex (parametric) simplex (paper sec. 4.3).
 
-Same problem as :func:`ecmp_viz.geometry.projection.project`: the image of
-``{w : A w <= b, C w = d}`` under ``e = e0 + E w`` (eq. 58), clipped to the square
-``|e - center|_inf <= box``. Instead of one LP per support query, one dense
-simplex tableau is rotated once around the polygon:
+Same problem as :func:`ecmp_viz.geometry.projection.project`, a
+:class:`~ecmp_viz.geometry.section.Section`: the image of ``{w : A w <= b, C w = d}``
+under ``e = e0 + E w`` (eq. 58), clipped to the square ``|e - center|_inf <= box``.
+Instead of one LP per support query, one dense simplex tableau is rotated once
+around the polygon:
 
 1. *Reduction.* The equalities are eliminated (``w = w_p + N y``, N an orthonormal
    null-space basis of C; an inconsistent ``C w = d`` gives the empty set), the box
@@ -48,7 +49,8 @@ from scipy.linalg.lapack import dgetrf as _getrf
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.fallback import project_fallback, unknown_polygon
-from ecmp_viz.geometry.projection import DEFAULT_BOX, DEFAULT_TOL, ProjectedPolygon
+from ecmp_viz.geometry.projection import ProjectedPolygon
+from ecmp_viz.geometry.section import DEFAULT_TOL, Section
 
 #: Pivots between refactorisations of the basis inverse.
 _REFACTOR = 24
@@ -147,20 +149,11 @@ def _eliminate(C: np.ndarray, d: np.ndarray, scale: float) -> tuple[np.ndarray, 
 Eliminate = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
 
 
-def _reduce(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    d: np.ndarray,
-    E: np.ndarray,
-    e0: np.ndarray,
-    center: np.ndarray,
-    box: float,
-    eliminate: Eliminate = _eliminate,
-) -> _Reduced:
+def _reduce(sec: Section, eliminate: Eliminate = _eliminate) -> _Reduced:
+    A, b, C, d, E, e0 = sec.A, sec.b, sec.C, sec.d, sec.E, sec.e0
+    center, box = sec.center, sec.box
     n = E.shape[1]
-    nE = float(np.abs(E).max()) if E.size else 0.0
-    scale = 1.0 / nE if nE > 0.0 else 1.0  # w = scale · u, u in metres of eCMP
+    scale = sec.scale  # w = scale · u, u in metres of eCMP
     Es = E * scale
     if n == 0:  # no variable: the set is {e0} if 0 satisfies every row
         if np.any(np.abs(d) > 1e-9) or np.any(b < -_TOL_FEAS):
@@ -520,20 +513,10 @@ def _ccw_clean(pts: np.ndarray, tol: float) -> np.ndarray:
     return h
 
 
-def _shadow(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    d: np.ndarray,
-    E: np.ndarray,
-    e0: np.ndarray,
-    center: np.ndarray,
-    box: float,
-    tol: float,
-) -> tuple[np.ndarray, int]:
+def _shadow(sec: Section, tol: float) -> tuple[np.ndarray, int]:
     """Polygon vertices (CCW) and the pivot count; raises ShadowVertexError."""
     try:
-        R = _reduce(A, b, C, d, E, e0, center, box)
+        R = _reduce(sec)
     except _Empty:
         return poly.empty(), 0
     verts, pivots, _ = _walk(R, tol)
@@ -564,62 +547,28 @@ def _walk(
     return _ccw_clean(R.m0 + raw, tol), tab.pivots, raw
 
 
-def project_fast(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    d: np.ndarray,
-    E: np.ndarray,
-    e0: np.ndarray,
-    center: np.ndarray,
-    box: float = DEFAULT_BOX,
-    tol: float = DEFAULT_TOL,
-) -> FastProjectedPolygon:
+def project_fast(sec: Section, tol: float = DEFAULT_TOL) -> FastProjectedPolygon:
     """Exact horizontal section by the shadow-vertex simplex (same contract as ``project``).
 
     Raises:
         ShadowVertexError: on an internal numerical inconsistency (rare; see
             :func:`project_auto`).
     """
-    center = np.asarray(center, dtype=float)
-    verts, pivots = _shadow(
-        np.asarray(A, float),
-        np.asarray(b, float),
-        np.asarray(C, float),
-        np.asarray(d, float),
-        np.asarray(E, float),
-        np.asarray(e0, float),
-        center,
-        float(box),
-        float(tol),
-    )
-    return shadow_polygon(verts, pivots, center, box)
+    verts, pivots = _shadow(sec, float(tol))
+    return shadow_polygon(verts, pivots, sec)
 
 
-def shadow_polygon(
-    verts: np.ndarray, pivots: int, center: np.ndarray, box: float
-) -> FastProjectedPolygon:
+def shadow_polygon(verts: np.ndarray, pivots: int, sec: Section) -> FastProjectedPolygon:
     """The polygon of a finished shadow-vertex walk, flagged unbounded where it reaches the
     clip box. Raises ShadowVertexError on a non-finite vertex."""
     if not np.all(np.isfinite(verts)):
         raise ShadowVertexError("non-finite vertex")
-    unbounded = bool(len(verts) and np.abs(verts - center).max() >= box - 1e-6)
     return FastProjectedPolygon(
-        vertices=verts, unbounded=unbounded, lp_count=0, method="shadow", pivots=pivots
+        vertices=verts, unbounded=sec.unbounded(verts), lp_count=0, method="shadow", pivots=pivots
     )
 
 
-def project_auto(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    d: np.ndarray,
-    E: np.ndarray,
-    e0: np.ndarray,
-    center: np.ndarray,
-    box: float = DEFAULT_BOX,
-    tol: float = DEFAULT_TOL,
-) -> FastProjectedPolygon:
+def project_auto(sec: Section, tol: float = DEFAULT_TOL) -> FastProjectedPolygon:
     """:func:`project_fast`, or the fallback chain when it fails numerically.
 
     Only the named numeric failures (:data:`NUMERIC_FAILURES`) fall back; any other
@@ -631,27 +580,16 @@ def project_auto(
     each fallback is logged at DEBUG level on ``ecmp_viz.geometry``.
     """
     try:
-        return project_fast(A, b, C, d, E, e0, center, box=box, tol=tol)
+        return project_fast(sec, tol=tol)
     except NUMERIC_FAILURES as exc:
         reason = f"{type(exc).__name__}: {exc}"
-    return fallback_polygon(A, b, C, d, E, e0, center, box, tol, reason)
+    return fallback_polygon(sec, tol, reason)
 
 
-def fallback_polygon(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    d: np.ndarray,
-    E: np.ndarray,
-    e0: np.ndarray,
-    center: np.ndarray,
-    box: float,
-    tol: float,
-    reason: str,
-) -> FastProjectedPolygon:
+def fallback_polygon(sec: Section, tol: float, reason: str) -> FastProjectedPolygon:
     """The fallback chain's answer after the walk failed for ``reason`` (logged at DEBUG)."""
     _log.debug("shadow-vertex walk failed (%s); falling back", reason)
-    r, method, failures = project_fallback(A, b, C, d, E, e0, center, box=box, tol=tol)
+    r, method, failures = project_fallback(sec, tol=tol)
     why = "; ".join([reason, *failures])
     if r is None:
         r = unknown_polygon()

@@ -21,6 +21,7 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import labelled_inequalities, normalize_kinds
 from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.geometry.section import DEFAULT_BOX, Section
 from ecmp_viz.spatial import skew
 
 
@@ -48,6 +49,10 @@ class WrenchPolyhedron:
     @property
     def n(self) -> int:
         return self.E.shape[1]
+
+    def section(self, center: np.ndarray, box: float = DEFAULT_BOX) -> Section:
+        """The set to project: this polyhedron's eCMP image clipped to ``center`` ± ``box``."""
+        return Section(self.A, self.b, self.C, self.d, self.E, self.e0, center, box)
 
     def restricted(self, kinds: Iterable[str] | None) -> WrenchPolyhedron:
         """The same polyhedron with only the rows of ``kinds`` (and the "always" rows);
