@@ -24,18 +24,13 @@ _UNBOUNDED_TOL = 1e-6
 
 
 @dataclass(frozen=True)
-class Section:
-    """``e0 + E·{w : A w <= b, C w = d}`` clipped to ``|e - center|_inf <= box`` (eq. 58).
+class PolyhedronImage:
+    """The polyhedron ``{w : A w <= b, C w = d}`` and the eCMP map ``e = e0 + E w`` (eq. 58).
 
     Attributes:
         A, b: inequality rows (m × n, m).
-        C, d: equality rows (the e_z and τ_c rows of eq. 58-59), (q × n, q).
-        E, e0: the horizontal eCMP map e = e0 + E w, (2 × n), (2,).
-        center, box: centre (2,) and half-width [m] of the clipping square.
-
-    The arrays are float arrays (converted on construction; a float array is kept as
-    the same object, which :class:`~ecmp_viz.geometry.coherent.CoherentProjector`
-    relies on to reuse its elimination of ``C w = d``). Never written to.
+        C, d: equality rows (the e_z and τ_c rows of eqs. 58-59), (q × n, q).
+        E, e0: the horizontal eCMP map, (2 × n), (2,).
     """
 
     A: np.ndarray
@@ -44,6 +39,20 @@ class Section:
     d: np.ndarray
     E: np.ndarray
     e0: np.ndarray
+
+
+@dataclass(frozen=True)
+class Section(PolyhedronImage):
+    """``e0 + E·{w : A w <= b, C w = d}`` clipped to ``|e - center|_inf <= box`` (eq. 58).
+
+    Attributes (besides those of :class:`PolyhedronImage`):
+        center, box: centre (2,) and half-width [m] of the clipping square.
+
+    The arrays are float arrays (converted on construction; a float array is kept as
+    the same object, which :class:`~ecmp_viz.geometry.coherent.CoherentProjector`
+    relies on to reuse its elimination of ``C w = d``). Never written to.
+    """
+
     center: np.ndarray
     box: float = DEFAULT_BOX
 

@@ -21,12 +21,12 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import labelled_inequalities, normalize_kinds
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.geometry.section import DEFAULT_BOX, Section
+from ecmp_viz.geometry.section import DEFAULT_BOX, PolyhedronImage, Section
 from ecmp_viz.spatial import skew
 
 
 @dataclass(frozen=True)
-class WrenchPolyhedron:
+class WrenchPolyhedron(PolyhedronImage):
     """{w : A w <= b, C w = d} and the affine map e_xy = e0 + E w.
 
     Attributes:
@@ -37,12 +37,6 @@ class WrenchPolyhedron:
         labels: per row of A, its constraint kind (or "always").
     """
 
-    A: np.ndarray
-    b: np.ndarray
-    C: np.ndarray
-    d: np.ndarray
-    E: np.ndarray
-    e0: np.ndarray
     slices: tuple[slice, ...]
     labels: tuple[str, ...] = ()
 
