@@ -19,6 +19,7 @@ import numpy as np
 DEFAULT_BOX = 10.0
 #: Distance within which the inner and outer approximations must meet [m].
 DEFAULT_TOL = 1e-9
+_ARRAYS = ("A", "b", "C", "d", "E", "e0", "center")
 #: A polygon with a vertex this close [m] to a side of the clip box is flagged unbounded.
 _UNBOUNDED_TOL = 1e-6
 
@@ -57,9 +58,13 @@ class Section(PolyhedronImage):
     box: float = DEFAULT_BOX
 
     def __post_init__(self) -> None:
-        for name in ("A", "b", "C", "d", "E", "e0", "center"):
-            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
-        object.__setattr__(self, "box", float(self.box))
+        for name in _ARRAYS:
+            v = getattr(self, name)
+            a = np.asarray(v, dtype=float)
+            if a is not v:  # (built per projection: a float array costs no attribute write)
+                object.__setattr__(self, name, a)
+        if type(self.box) is not float:
+            object.__setattr__(self, "box", float(self.box))
 
     @property
     def scale(self) -> float:
