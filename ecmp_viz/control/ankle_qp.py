@@ -452,15 +452,20 @@ class AnkleQp:
             self._filled = True
         return self._fu, self._rhs
 
+    def _contact_bounds(self, lay: _Layout, k: float) -> None:
+        """The contact rows' upper bounds ``k b`` of a layout (k = b²/m: constant in a run,
+        so rewritten only when it changes)."""
+        if lay.k != k:
+            lay.bu[: self.m] = k * self.b_ineq
+            lay.k = k
+
     def _solve_layout(
         self, lay: _Layout, soft: bool, fu: FloatArray, rhs: FloatArray, p: _Inputs
     ) -> tuple[FloatArray | None, int, int]:
         """The one solve path of every layout: daqp (warm-started), finite check; on a
         failure the layout's workspace is dropped (rebuilt and cold next time)."""
         n, m = self.n, self.m
-        if lay.k != p.k:  # the contact rows' bounds k b (k = b²/m is constant in a run)
-            lay.bu[:m] = p.k * self.b_ineq
-            lay.k = p.k
+        self._contact_bounds(lay, p.k)
         if lay is self._check:
             lay.A[m : m + 4] = self._Ceq
             lay.bu[m : m + 4] = rhs
@@ -523,9 +528,7 @@ class AnkleQp:
         )
         self._fill_common(p)
         lay = self._hard
-        if lay.k != p.k:
-            lay.bu[: self.m] = p.k * self.b_ineq
-            lay.k = p.k
+        self._contact_bounds(lay, p.k)
         return lay.H, lay.f, lay.A, lay.bu, lay.bl, lay.sense
 
     def solve(
