@@ -21,11 +21,12 @@ import numpy as np
 
 from ecmp_viz.geometry.constraints import labelled_inequalities, normalize_kinds
 from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.geometry.section import DEFAULT_BOX, PolyhedronImage, Section
 from ecmp_viz.spatial import skew
 
 
 @dataclass(frozen=True)
-class WrenchPolyhedron:
+class WrenchPolyhedron(PolyhedronImage):
     """{w : A w <= b, C w = d} and the affine map e_xy = e0 + E w.
 
     Attributes:
@@ -36,18 +37,16 @@ class WrenchPolyhedron:
         labels: per row of A, its constraint kind (or "always").
     """
 
-    A: np.ndarray
-    b: np.ndarray
-    C: np.ndarray
-    d: np.ndarray
-    E: np.ndarray
-    e0: np.ndarray
     slices: tuple[slice, ...]
     labels: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
         return self.E.shape[1]
+
+    def section(self, center: np.ndarray, box: float = DEFAULT_BOX) -> Section:
+        """The set to project: this polyhedron's eCMP image clipped to ``center`` ± ``box``."""
+        return Section(self.A, self.b, self.C, self.d, self.E, self.e0, center, box)
 
     def restricted(self, kinds: Iterable[str] | None) -> WrenchPolyhedron:
         """The same polyhedron with only the rows of ``kinds`` (and the "always" rows);
