@@ -4,6 +4,7 @@ and against the exact feasible polygon of the set engine."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from ecmp_viz.control.ankle_qp import (
     AnkleQpWeights,
     orthogonal_direction,
 )
-from ecmp_viz.control.ankle_qp_reference import solve_reference
+from ecmp_viz.control.ankle_qp_reference import solve_reference, wrench_residuals
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
@@ -66,27 +67,121 @@ def _cases(name, n, seed):
         yield contacts, com, e_d, dxi, e_nom, tau, e_z
 
 
-@pytest.mark.parametrize("name", list(CONFIGS))
-def test_hot_path_matches_cvxpy_reference(name):
+def _compare_with_reference(name, n=25):
+    """The hot path against the independent reference (cvxpy + Clarabel for u; eqs. 58,
+    59, 65 in plain numpy for e_ankle and the residuals, see ankle_qp_reference).
+
+    Tolerances: e_ankle 1e-6 m between the two solvers (Clarabel runs at tol 1e-12 on u,
+    DAQP to its default optimality; the Q_r = 1e-6 regularisation makes the optimum
+    unique); the hot path's reported e_ankle / e_z / τ_c residuals against the paper's
+    equations evaluated at its own wrench: 1e-9 m, 1e-9 m, 1e-6 N·m (the same wrench, so
+    only round-off of ~1e3 N × 1 m sums and of the snap's equality rows remains)."""
     qp = AnkleQp(CONFIGS[name])
     compared = 0
     for contacts, com, e_d, dxi, e_nom, tau, e_z in _cases(
-        name, 25, seed=list(CONFIGS).index(name) + 100
+        name, n, seed=list(CONFIGS).index(name) + 100
     ):
         d = orthogonal_direction(dxi)
         hot = qp.solve(com, B, MASS, e_nom, e_d, d, e_z, tau)
         ref = solve_reference(contacts, com, B, MASS, e_nom, e_d, d, e_z, tau)
         assert hot.ok
+        own = wrench_residuals(contacts, com, B, MASS, e_z, tau, hot.wrench)
+        e_own = e_nom if hot.nominal_feasible else own.e_ankle_xy
+        assert np.abs(hot.e_ankle_xy - e_own).max() < 1e-9
+        assert np.abs(own.e_ankle_xy - hot.e_ankle_xy).max() < 1e-6  # snap: e(w) = e_nom
+        assert abs(hot.e_z_residual_m - own.e_z_residual_m) < 1e-9
+        assert np.abs(hot.tau_c_residual_nm - own.tau_c_residual_nm).max() < 1e-6
+        assert abs(hot.max_violation - own.max_violation) < 1e-9
         if not ref.ok:  # hard e_z/τ_c infeasible: the hot path must have used residuals
             assert hot.mode == "residual"
             continue
         assert hot.mode == "hard"
         assert np.abs(hot.e_ankle_xy - ref.e_ankle_xy).max() < 1e-6
-        assert abs(hot.e_z_residual_m) < 1e-9
-        assert np.abs(hot.tau_c_residual_nm).max() < 1e-6
-        assert hot.max_violation < 1e-6
+        assert abs(own.e_z_residual_m) < 1e-9
+        assert np.abs(own.tau_c_residual_nm).max() < 1e-6
+        assert own.max_violation < 1e-6
+        assert abs(ref.e_z_residual_m) < 1e-9 and np.abs(ref.tau_c_residual_nm).max() < 1e-6
         compared += 1
-    assert compared >= 15
+    return compared
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_hot_path_matches_cvxpy_reference(name):
+    assert _compare_with_reference(name) >= 15
+
+
+def test_wrench_residuals_by_hand():
+    """The reference's eqs. (58), (59), (65) on a wrench worked out by hand: one foot at
+    x_i = (0.1, −0.1, 0) under x = (0.1, −0.1, 0.9) with f = (20, −10, m g) N and
+    τ = (1, 2, 3) N·m: e = x − (b²/m) f, τ_c = f × (x − x_i) + τ = (−9 + 1, −18 + 2, 3)."""
+    foot = CONFIGS["single"][0]
+    x = foot.position + np.array([0.0, 0.0, 0.9])
+    f = np.array([20.0, -10.0, MASS * 9.81])
+    w = np.r_[f, 1.0, 2.0, 3.0]
+    r = wrench_residuals((foot,), x, B, MASS, 0.0, [0.0, 0.0, 0.0], w)
+    k = B**2 / MASS
+    np.testing.assert_allclose(r.e_ankle_xy, x[:2] - k * f[:2], rtol=0, atol=1e-15)
+    assert abs(r.e_z_residual_m - (0.9 - B**2 * 9.81)) < 1e-12  # = 0: Δz = 0.9 m
+    np.testing.assert_allclose(r.tau_c_residual_nm, [-8.0, -16.0, 3.0], rtol=0, atol=1e-12)
+    assert r.max_violation == 0.0  # f_xy within μ̃ f_z, CoP and torsion inside the foot
+
+
+def _sign_error_in_result_e(monkeypatch):
+    """_result's eq. (65) with the wrong sign, e = x_xy + S u (a snapped result still
+    reports e_nom itself)."""
+    orig = AnkleQp._result
+
+    def bad(self, u, p, *args, **kwargs):
+        res = orig(self, u, p, *args, **kwargs)
+        if res.nominal_feasible:
+            return res
+        return replace(res, e_ankle_xy=p.com[:2] + self.S.dot(u))
+
+    monkeypatch.setattr(AnkleQp, "_result", bad)
+
+
+def _sign_error_in_fill_common_tau_rows(monkeypatch):
+    """_fill_common writes the τ_c rows with x_i − x for x − x_i (eq. 59's x_ic)."""
+    orig = AnkleQp._fill_common
+
+    def bad(self, p):
+        out = orig(self, p)
+        self._Ceq[self._tau_rows_c, self._tau_cols_c] *= -1.0
+        self._last_rows = None  # rewritten (unflipped) next tick, flipped again here
+        return out
+
+    monkeypatch.setattr(AnkleQp, "_fill_common", bad)
+
+
+def _sign_error_in_fill_common_ez_rhs(monkeypatch):
+    """_fill_common's e_z row right-hand side as e_z_cmd − x_z (eq. 58 turned round)."""
+    orig = AnkleQp._fill_common
+
+    def bad(self, p):
+        fu, rhs = orig(self, p)
+        v = p.e_z_cmd - p.com[2]
+        self._hard.bu[self.m] = self._hard.bl[self.m] = v
+        self._last_rows = None
+        return fu, rhs
+
+    monkeypatch.setattr(AnkleQp, "_fill_common", bad)
+
+
+@pytest.mark.parametrize(
+    "perturb",
+    [
+        _sign_error_in_result_e,
+        _sign_error_in_fill_common_tau_rows,
+        _sign_error_in_fill_common_ez_rhs,
+    ],
+)
+def test_reference_comparison_catches_a_bug_in_the_shared_helpers(monkeypatch, perturb):
+    """The reference shares none of the hot path's helpers: a sign error in one of them
+    makes the comparison above fail (before the reference was made independent, the
+    first of these passed it: the reference's e_ankle came from the same _result)."""
+    perturb(monkeypatch)
+    with pytest.raises(AssertionError):
+        _compare_with_reference("double", n=8)
 
 
 @pytest.mark.parametrize("name", ["double", "hand"])
@@ -138,6 +233,10 @@ def test_infeasible_torque_falls_back_to_residual_layout():
 
 def test_bad_input_raises_typed_error():
     qp = AnkleQp(CONFIGS["single"])
+    with pytest.raises(AnkleQpError):  # the reference validates its inputs itself
+        solve_reference(CONFIGS["single"], [0, 0], B, MASS, [0, 0], [0, 0], None, 0.0, [0, 0, 0])
+    with pytest.raises(AnkleQpError):
+        solve_reference(CONFIGS["single"], [0, 0, 0.9], B, -1.0, [0, 0], [0, 0], None, 0.0, [0] * 3)
     with pytest.raises(AnkleQpError):
         qp.solve([0, 0], B, MASS, [0, 0], [0, 0], None, 0.0, [0, 0, 0])
     with pytest.raises(AnkleQpError):

@@ -1,35 +1,158 @@
-"""Readable references of the ankle QP (eqs. 64–65): its matrices, and a cvxpy + Clarabel solve.
+"""Readable, independent references of the ankle QP (eqs. 64–65): its matrices, a cvxpy +
+Clarabel solve, and the residuals of a wrench.
 
 The references the hot path of :mod:`ecmp_viz.control.ankle_qp` is tested and
-benchmarked against; slow (milliseconds per solve), never used per tick:
+benchmarked against; slow (milliseconds per solve), never used per tick. Nothing here
+calls the hot path's code: the inputs, e_ankle (eq. 65), the e_z residual (eq. 58) and
+the τ_c residual (eq. 59) are written again from the paper in plain numpy, so a bug in
+the hot path's shared helpers (``_inputs``, ``AnkleQp._fill_common``, ``AnkleQp._result``)
+shows up as a disagreement. Shared with the hot path are only the result/weight data
+classes, the input error type and the contact constraints (2)–(7) of
+:func:`ecmp_viz.geometry.constraints.contact_inequalities` (checked on their own in the
+geometry tests).
 
 - :func:`build_reference` writes the hard layout's QP (on u = k w) term by term
   from the paper's cost, for a matrix-by-matrix comparison with
   :meth:`AnkleQp.build`;
 - :func:`solve_reference` solves eq. (64) with cvxpy + Clarabel, independently
-  of the hot path's matrices and solver.
+  of the hot path's matrices and solver;
+- :func:`wrench_residuals` evaluates eqs. (58), (59), (65) and the contact
+  constraints of one stacked wrench (the hot path's reported residuals are
+  checked against it).
 """
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import replace
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ecmp_viz.control.ankle_qp import (
-    AnkleQp,
-    AnkleQpResult,
-    AnkleQpWeights,
-    _failed,
-    _inputs,
-)
+from ecmp_viz.control.ankle_qp import AnkleQpError, AnkleQpResult, AnkleQpWeights
 from ecmp_viz.geometry.constraints import contact_inequalities
 from ecmp_viz.geometry.contacts import Contact
 
 _EQ = 5  # daqp's sense flag of an equality row
+
+
+@dataclass(frozen=True)
+class _Tick:
+    """The reference's own validated inputs of one tick (k = b²/m, eq. 65)."""
+
+    com: np.ndarray
+    k: float
+    e_nom: np.ndarray
+    e_des: np.ndarray
+    d: np.ndarray | None
+    e_z_cmd: float
+    tau_c_cmd: np.ndarray
+
+
+def _vec(name: str, v: ArrayLike, size: int) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (size,) or not np.all(np.isfinite(a)):
+        raise AnkleQpError(name, f"must be {size} finite numbers, got {np.asarray(v)!r}")
+    return a
+
+
+def _tick(
+    com_m: ArrayLike,
+    b_s: float,
+    mass_kg: float,
+    e_nom_xy: ArrayLike,
+    e_desired_xy: ArrayLike,
+    direction_xy: ArrayLike | None,
+    e_z_cmd_m: float,
+    tau_c_cmd_nm: ArrayLike,
+) -> _Tick:
+    b, m = float(b_s), float(mass_kg)
+    if not (math.isfinite(b) and b > 0.0 and math.isfinite(m) and m > 0.0):
+        raise AnkleQpError("b_s", f"b and mass must be > 0, got b={b}, m={m}")
+    e_z = float(e_z_cmd_m)
+    if not math.isfinite(e_z):
+        raise AnkleQpError("e_z_cmd_m", "must be finite")
+    return _Tick(
+        com=_vec("com_m", com_m, 3),
+        k=b**2 / m,
+        e_nom=_vec("e_nom_xy", e_nom_xy, 2),
+        e_des=_vec("e_desired_xy", e_desired_xy, 2),
+        d=None if direction_xy is None else _vec("direction_xy", direction_xy, 2),
+        e_z_cmd=e_z,
+        tau_c_cmd=_vec("tau_c_cmd_nm", tau_c_cmd_nm, 3),
+    )
+
+
+def _split(
+    contacts: tuple[Contact, ...], wrench: np.ndarray
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The stacked wrench as (f_i, τ_i) per contact (τ_i = 0 for a point contact)."""
+    out, offs = [], 0
+    for c in contacts:
+        f = wrench[offs : offs + 3]
+        tq = wrench[offs + 3 : offs + 6] if c.wrench_dim == 6 else np.zeros(3)
+        out.append((f, tq))
+        offs += c.wrench_dim
+    return out
+
+
+@dataclass(frozen=True)
+class WrenchResiduals:
+    """Eqs. (58), (59), (65) and the contact constraints evaluated at one wrench.
+
+    Attributes:
+        e_ankle_xy: x_xy − (b²/m) Σ f_i,xy (eq. 65) [m].
+        e_z_residual_m: realised x_z − (b²/m) Σ f_i,z (eq. 58) minus e_z_cmd [m].
+        tau_c_residual_nm: Σ (f_i × x_ic + τ_i) (eq. 59, x_ic = x − x_i) minus
+            τ_c_cmd [N·m].
+        max_violation: max(0, largest A_i w_i − b_i) over the contacts [N or N·m].
+    """
+
+    e_ankle_xy: np.ndarray
+    e_z_residual_m: float
+    tau_c_residual_nm: np.ndarray
+    max_violation: float
+
+
+def wrench_residuals(
+    contacts: tuple[Contact, ...],
+    com_m: ArrayLike,
+    b_s: float,
+    mass_kg: float,
+    e_z_cmd_m: float,
+    tau_c_cmd_nm: ArrayLike,
+    wrench: ArrayLike,
+    kinds: tuple[str, ...] | None = None,
+) -> WrenchResiduals:
+    """What the stacked contact wrench ``wrench`` [N, N·m] realises, from the paper.
+
+    e = x − (b²/m) Σ f_i (eqs. 58, 65) and τ_c = Σ (f_i × (x − x_i) + τ_i) (eq. 59),
+    plus the largest violation of the contact constraints (2)–(7).
+    """
+    x = _vec("com_m", com_m, 3)
+    b, m = float(b_s), float(mass_kg)
+    k = b**2 / m
+    w = np.asarray(wrench, dtype=float).reshape(-1)
+    parts = _split(contacts, w)
+    f_sum = np.sum([f for f, _ in parts], axis=0)
+    e = x - k * f_sum  # eq. (58); its xy part is eq. (65)
+    tau_c = np.sum(
+        [np.cross(f, x - c.position) + tq for c, (f, tq) in zip(contacts, parts, strict=True)],
+        axis=0,
+    )
+    viol, offs = 0.0, 0
+    for c in contacts:
+        A_i, b_i = contact_inequalities(c, kinds)
+        viol = max(viol, float(np.max(A_i @ w[offs : offs + c.wrench_dim] - b_i)))
+        offs += c.wrench_dim
+    return WrenchResiduals(
+        e_ankle_xy=e[:2],
+        e_z_residual_m=float(e[2] - float(e_z_cmd_m)),
+        tau_c_residual_nm=tau_c - _vec("tau_c_cmd_nm", tau_c_cmd_nm, 3),
+        max_violation=viol,
+    )
 
 
 def build_reference(
@@ -59,7 +182,7 @@ def build_reference(
     Σ ((x_i − x) × u_f,i + u_τ,i) = k τ_c_cmd (eq. 59).
     """
     w = weights or AnkleQpWeights()
-    p = _inputs(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm)
+    p = _tick(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm)
     x, k = p.com, p.k
     n = sum(c.wrench_dim for c in contacts)
     S = np.zeros((2, n))
@@ -111,6 +234,7 @@ def solve_reference(
     weights: AnkleQpWeights | None = None,
     equalities: Literal["hard", "residual"] = "hard",
     snap_m: float = 1e-3,
+    violation_tol: float = 1e-3,
 ) -> AnkleQpResult:
     """Readable cvxpy + Clarabel formulation of eq. (64); tests and benchmarks only.
 
@@ -124,12 +248,15 @@ def solve_reference(
     ``equalities="hard"`` makes the e_z and τ_c tasks constraints (Q2, Q3 →
     ∞), ``"residual"`` keeps them as the paper's weighted terms. ``snap_m``
     as in :class:`AnkleQp` (the feasibility of e_nom itself is tested with
-    the constraint ``e = e_nom``).
+    the constraint ``e = e_nom``), ``violation_tol`` as in :class:`AnkleQp` (above it,
+    or when Clarabel reports "optimal_inaccurate", the status is "inaccurate").
+    e_ankle (eq. 65) and the e_z / τ_c residuals (eqs. 58, 59) are those of
+    :func:`wrench_residuals` at the solution.
     """
     import cvxpy as cp
 
     w = weights or AnkleQpWeights()
-    p = _inputs(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm)
+    p = _tick(com_m, b_s, mass_kg, e_nom_xy, e_desired_xy, direction_xy, e_z_cmd_m, tau_c_cmd_nm)
     k = p.k
     x = p.com
     forces: list[Any] = []
@@ -194,7 +321,7 @@ def solve_reference(
 
     sol = _solve(cost, cons)
     if sol is None:
-        return _failed(n, time.perf_counter() - t0, 0)
+        return _failed(n, time.perf_counter() - t0)
     u, status = sol
     snapped = False
     gap = float(np.linalg.norm(p.e_nom - (x[:2] - np.sum([f.value for f in forces], axis=0)[:2])))
@@ -203,11 +330,34 @@ def solve_reference(
         if sol2 is not None:
             (u, status), snapped = sol2, True
     dt = time.perf_counter() - t0
-    helper = AnkleQp(contacts, kinds, w)
-    helper._fill_common(p)
-    res = helper._result(u, p, dt, 0, "clarabel", equalities)
-    if snapped:
-        res = replace(res, e_ankle_xy=p.e_nom.copy(), nominal_feasible=True)
-    if status == "optimal_inaccurate" and res.status == "solved":
-        res = replace(res, status="inaccurate")
-    return res
+    wrench = u / k
+    r = wrench_residuals(contacts, x, b_s, mass_kg, p.e_z_cmd, p.tau_c_cmd, wrench, kinds)
+    ok = r.max_violation <= violation_tol and status == "optimal"
+    return AnkleQpResult(
+        e_ankle_xy=p.e_nom.copy() if snapped else r.e_ankle_xy,
+        wrench=wrench,
+        status="solved" if ok else "inaccurate",
+        e_z_residual_m=r.e_z_residual_m,
+        tau_c_residual_nm=r.tau_c_residual_nm,
+        max_violation=r.max_violation,
+        iterations=0,
+        solve_time_s=dt,
+        solver="clarabel",
+        mode=equalities,
+        nominal_feasible=snapped,
+    )
+
+
+def _failed(n: int, dt: float) -> AnkleQpResult:
+    """A failed solve: NaN eCMP, wrench and residuals (as the hot path reports one)."""
+    return AnkleQpResult(
+        np.full(2, np.nan),
+        np.full(n, np.nan),
+        "failed",
+        math.nan,
+        np.full(3, np.nan),
+        math.inf,
+        0,
+        dt,
+        solver="clarabel",
+    )
