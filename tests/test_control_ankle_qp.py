@@ -71,11 +71,12 @@ def _compare_with_reference(name, n=25):
     """The hot path against the independent reference (cvxpy + Clarabel for u; eqs. 58,
     59, 65 in plain numpy for e_ankle and the residuals, see ankle_qp_reference).
 
-    Tolerances: e_ankle 1e-6 m between the two solvers (Clarabel runs at tol 1e-12 on u,
-    DAQP to its default optimality; the Q_r = 1e-6 regularisation makes the optimum
-    unique); the hot path's reported e_ankle / e_z / τ_c residuals against the paper's
-    equations evaluated at its own wrench: 1e-9 m, 1e-9 m, 1e-6 N·m (the same wrench, so
-    only round-off of ~1e3 N × 1 m sums and of the snap's equality rows remains)."""
+    Tolerances: e_ankle 1e-6 m between the two solvers (Clarabel runs at tol 1e-12 on
+    u, DAQP to its default optimality; Q_r = 1e-6 makes the optimum unique; measured
+    ≤ 2e-11 m over these cases); the hot path's reported e_ankle, e_z and τ_c residuals
+    and violation against the paper's equations at its own wrench: 1e-9 (m, m, N·m, N):
+    the same wrench, only round-off remains (measured ≤ 3e-14); a snapped e_nom against
+    e(w) of the nominal check's wrench, whose e = e_nom rows DAQP meets to ~1e-15 m."""
     qp = AnkleQp(CONFIGS[name])
     compared = 0
     for contacts, com, e_d, dxi, e_nom, tau, e_z in _cases(
@@ -88,9 +89,9 @@ def _compare_with_reference(name, n=25):
         own = wrench_residuals(contacts, com, B, MASS, e_z, tau, hot.wrench)
         e_own = e_nom if hot.nominal_feasible else own.e_ankle_xy
         assert np.abs(hot.e_ankle_xy - e_own).max() < 1e-9
-        assert np.abs(own.e_ankle_xy - hot.e_ankle_xy).max() < 1e-6  # snap: e(w) = e_nom
+        assert np.abs(own.e_ankle_xy - hot.e_ankle_xy).max() < 1e-9  # snap: e(w) = e_nom
         assert abs(hot.e_z_residual_m - own.e_z_residual_m) < 1e-9
-        assert np.abs(hot.tau_c_residual_nm - own.tau_c_residual_nm).max() < 1e-6
+        assert np.abs(hot.tau_c_residual_nm - own.tau_c_residual_nm).max() < 1e-9
         assert abs(hot.max_violation - own.max_violation) < 1e-9
         if not ref.ok:  # hard e_z/τ_c infeasible: the hot path must have used residuals
             assert hot.mode == "residual"
