@@ -18,6 +18,7 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
+from ecmp_viz.analysis.ankle_section import AnkleSection, ankle_section
 from ecmp_viz.control.state import CentroidalState, RobotMeasurement
 from ecmp_viz.spatial import matrix_from_quat_wxyz
 from loaders.errors import FrameRecordError
@@ -236,6 +237,11 @@ class ControllerState:
     tau_c_law_Nm: np.ndarray | None = None
     e_z_law_m: float | None = None
 
+    def ankle_section(self) -> AnkleSection:
+        """The ankle set's (e_z, τ_c) (sec. 5.1.1): the law's when logged, else the
+        commanded ones (:func:`ecmp_viz.analysis.ankle_section.ankle_section`)."""
+        return ankle_section(self.e_z_cmd_m, self.tau_c_cmd_Nm, self.e_z_law_m, self.tau_c_law_Nm)
+
 
 @dataclass(frozen=True)
 class Disturbance:
@@ -277,18 +283,22 @@ class LogFrame:
 
         Args:
             meta: the log's metadata (mass, Δz, gains).
-            e_z: height of the horizontal section [m]; default the commanded
-                ``e_z_cmd_m`` when the log has a controller, else 0 (ankle strategy).
-            tau_c: torque about the CoM [N·m]; default the commanded ``tau_c_cmd_Nm``,
-                else the logged (realised) ``tau_c_Nm``.
+            e_z: height of the horizontal section [m]; default the ankle set's
+                (:meth:`ControllerState.ankle_section`: the law's ``e_z_law_m`` when
+                logged, else the commanded ``e_z_cmd_m``) when the log has a
+                controller, else 0 (ankle strategy).
+            tau_c: torque about the CoM [N·m]; default the ankle set's (the law's
+                ``tau_c_law_Nm``, else the commanded ``tau_c_cmd_Nm``), else (no
+                controller) the logged (realised) ``tau_c_Nm``.
 
         Only active contacts are listed; a flight frame has ``"contacts": []``.
         """
         ctl = self.controller
+        sec = None if ctl is None else ctl.ankle_section()
         if e_z is None:
-            e_z = ctl.e_z_cmd_m if ctl is not None else 0.0
+            e_z = sec.e_z if sec is not None else 0.0
         if tau_c is None:
-            tau_c = ctl.tau_c_cmd_Nm if ctl is not None else self.centroidal.tau_c_Nm
+            tau_c = sec.tau_c if sec is not None else self.centroidal.tau_c_Nm
         d: dict[str, Any] = {
             "mass": meta.mass_kg,
             "com": self.centroidal.com_m.tolist(),

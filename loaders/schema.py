@@ -345,7 +345,7 @@ def _polygon(description: str) -> dict[str, Any]:
 
 _POLYGONS = {
     "feasible": "modulated feasible set (realised e_z, τ_c)",
-    "ankle": "ankle set (commanded e_z, τ_c), null without a controller",
+    "ankle": "ankle set (the law's e_z, τ_c, else the commanded ones), null without a controller",
     "recovering": "feasible ∩ DCM half-plane (eq. 57), null without a DCM state",
 }
 
@@ -383,6 +383,12 @@ ANALYSIS_JSON_SCHEMA = _obj(
         "limiting_distance": _num("signed distance of the probe to its set, + outside [m]"),
         "phase": _str("strategy phase"),
         "dcm_error": _num("|ξ_xy − ξ^d_xy| [m]"),
+        "ankle_section_source": _str(
+            "section of the ankle set: the law's e_z, τ_c (controller.law) or the logged "
+            "command's; null without an ankle set",
+            nullable=True,
+            enum=("law", "commanded"),
+        ),
         "limiting": {
             "type": "object",
             "nullable": True,

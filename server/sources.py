@@ -176,7 +176,7 @@ def playback_frame(
     ctl = f.controller
     if ctl is not None:
         phase = ctl.phase
-        z = float(ctl.e_z_cmd_m)
+        z = ctl.ankle_section().e_z  # the markers sit on the ankle set's section
         for key, xy in (
             ("ecmp_nominal", ctl.ecmp_nominal_xy_m),
             ("ecmp_ankle", ctl.ecmp_ankle_xy_m),

@@ -4,7 +4,10 @@ A pure function of one frame (DESIGN.md: batches parallelise trivially):
 
 - the realised eCMP, e_z and τ_c, from the measured contact wrenches (eqs. 58-59)
   or, without wrenches, from the CoM acceleration (eq. 17);
-- the **ankle set**: the feasible set at the commanded (e_z, τ_c) (sec. 5.1.1);
+- the **ankle set**: the feasible set at the (e_z, τ_c) the law commanded (sec. 5.1.1):
+  the law's own values when logged (``controller.law``), else the logged command
+  (:func:`ecmp_viz.analysis.ankle_section.ankle_section`, the one definition;
+  ``FrameAnalysis.ankle_section_source`` says which);
 - the **modulated set**: every per-constraint set and their intersection at the
   realised (e_z, τ_c) — what the robot actually had available;
 - the recovering set (feasible ∩ DCM half-plane, eq. 57);
@@ -25,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ecmp_viz.analysis.ankle_section import AnkleSection, SectionSource, ankle_section
 from ecmp_viz.analysis.capture import ankle_height, at_section, margin_in_polygon
 from ecmp_viz.analysis.limiting import Limiting, limiting_constraint
 from ecmp_viz.geometry.coherent import CoherentProjector
@@ -58,7 +62,12 @@ PHASES = ("nominal", "ankle_saturated", "hip_height", "step_adjusting", "step_sa
 
 @dataclass(frozen=True)
 class ControllerInfo:
-    """What the analysis reads of the controller channel (all optional)."""
+    """What the analysis reads of the controller channel (all optional).
+
+    ``e_z_law`` / ``tau_c_law``: the law's own e_z, τ_c (``controller.law``, schema 1.2);
+    ``e_z_cmd`` / ``tau_c_cmd`` the logged (realised) command. The ankle set is at
+    :attr:`ankle_section`.
+    """
 
     e_nom_xy: np.ndarray | None = None
     e_cmd_xy: np.ndarray | None = None
@@ -66,6 +75,16 @@ class ControllerInfo:
     tau_c_cmd: np.ndarray | None = None
     phase: str | None = None
     k_nom: float | None = None
+    e_z_law: float | None = None
+    tau_c_law: np.ndarray | None = None
+
+    @property
+    def ankle_section(self) -> AnkleSection | None:
+        """The ankle set's (e_z, τ_c): the law's when logged, else the commanded ones;
+        None without a commanded e_z and τ_c."""
+        if self.e_z_cmd is None or self.tau_c_cmd is None:
+            return None
+        return ankle_section(self.e_z_cmd, self.tau_c_cmd, self.e_z_law, self.tau_c_law)
 
 
 @dataclass(frozen=True)
@@ -108,7 +127,10 @@ class FrameAnalysis:
             are logged, else the modulated set's); empty when not computed
             (``analyze_frame(per_kind=False)``).
         feasible: the modulated feasible set (realised e_z, τ_c).
-        ankle: the ankle set (commanded e_z, τ_c), or None.
+        ankle: the ankle set (the law's e_z, τ_c, else the commanded ones), or None.
+        ankle_section_source: where the ankle set's section came from: ``"law"``
+            (``controller.law``), ``"commanded"`` (the logged command), or None (no
+            ankle set).
         recovering: modulated feasible ∩ DCM half-plane, or None without a DCM state.
         in_feasible: whether e_real lies in ``feasible`` (within INSIDE_TOL_M).
         feasible_distance: signed distance of e_real to ``feasible`` [m].
@@ -149,6 +171,7 @@ class FrameAnalysis:
     xi: np.ndarray | None = None
     dcm_line: HalfPlane | None = None
     per_kind_section: tuple[float, np.ndarray] | None = None
+    ankle_section_source: SectionSource | None = None
 
 
 def realised_ecmp(inp: FrameInput) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -234,11 +257,12 @@ def analyze_frame(
     frame's walk when its certificate holds (:mod:`~ecmp_viz.geometry.coherent`:
     the same polygons to rounding, without the pivots).
 
-    The per-constraint polygons are those of the ankle set (commanded e_z, τ_c)
-    when the controller is logged, else of the modulated set (realised e_z, τ_c);
-    both combined sets are always computed. Six exact projections per frame.
-    ``per_kind=False`` leaves the four per-constraint ones out (``per_kind`` is then
-    empty; ``per_kind_section`` still says at which (e_z, τ_c) they would be).
+    The per-constraint polygons are those of the ankle set (``ControllerInfo.ankle_section``:
+    the law's e_z, τ_c, else the commanded ones) when the controller is logged, else of
+    the modulated set (realised e_z, τ_c); both combined sets are always computed.
+    Six exact projections per frame. ``per_kind=False`` leaves the four per-constraint
+    ones out (``per_kind`` is then empty; ``per_kind_section`` still says at which
+    (e_z, τ_c) they would be).
     """
     fr = inp.frame
     e_real, tau_real = realised_ecmp(inp)
@@ -246,14 +270,13 @@ def analyze_frame(
     tau_mod = tau_real if tau_real is not None else fr.tau_c
     mod_frame = fr.replace(e_z=e_z_mod, tau_c=tau_mod)
     ctl = inp.controller
-    e_z_cmd = None if ctl is None else ctl.e_z_cmd
-    tau_cmd = None if ctl is None else ctl.tau_c_cmd
+    sec = None if ctl is None else ctl.ankle_section
     ankle: np.ndarray | None
     recovering: np.ndarray | None
     ref_frame = mod_frame
     P_ref_full: WrenchPolyhedron | None = None
-    if e_z_cmd is not None and tau_cmd is not None:
-        ref_frame = fr.replace(e_z=float(e_z_cmd), tau_c=np.asarray(tau_cmd, float))
+    if sec is not None:
+        ref_frame = fr.replace(e_z=sec.e_z, tau_c=sec.tau_c)
         # One polyhedron for both sections (only d of eqs. 58-59 differs), built on the
         # snapped contacts as compute_sets and project_kinds would build it.
         ref_s, snapped = snap_coplanar(ref_frame, DEFAULT_COPLANAR)
@@ -356,4 +379,5 @@ def analyze_frame(
         xi=xi,
         dcm_line=ref.dcm_halfplane,
         per_kind_section=(float(ref_frame.e_z), np.asarray(ref_frame.tau_c, float).copy()),
+        ankle_section_source=None if sec is None else sec.source,
     )

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.analysis.ankle_section import describe
 from ecmp_viz.analysis.frame_analysis import FrameAnalysis
 from ecmp_viz.analysis.report_autopsy import autopsy_section
 from ecmp_viz.analysis.report_plots import (  # noqa: F401 - COLORS, PHASE_COLORS re-exported
@@ -73,6 +74,7 @@ def summary_table(summary: Mapping[str, Any]) -> str:
             f"{fmt(summary.get('min_e_z_m'))} · {fmt(summary.get('max_tau_c_Nm'))}",
         ),
         ("time outside the feasible set [s]", fmt(summary.get("time_outside_feasible_s"))),
+        ("ankle set's section (e_z, τ_c)", html.escape(describe(summary.get("ankle_section")))),
     ]
     lim = summary.get("limiting_constraint") or {}
     rows.append(

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.analysis.ankle_section import section_summary
 from ecmp_viz.analysis.autopsy import fall_time
 from ecmp_viz.analysis.frame_analysis import FrameAnalysis
 from ecmp_viz.analysis.robust import EXTREME_WINDOW_S, infer_phases, windowed_extreme
@@ -431,4 +432,5 @@ def summarize(
         "pushes": [p.to_json() for p in pushes],
         "recovery_time_s": recovery_time(s, last_push_end) if pushes else None,
         "warnings": list(warnings),
+        "ankle_section": section_summary([r.ankle_section_source for r in results]),
     }

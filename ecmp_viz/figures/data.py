@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ecmp_viz.analysis.ankle_section import ankle_section
 from ecmp_viz.analysis.frame_analysis import FrameInput
 
 
@@ -93,11 +94,10 @@ class LogSeries:
     def law_section(self, i: int) -> tuple[float, np.ndarray, bool]:
         """(e_z, τ_c, from_law) of the ankle set the law used at frame i (sec. 5.1.1):
         the law's own (``e_z_law``, ``tau_c_law``, from_law True) when logged, else the
-        commanded ones (older logs; they are the realisation QP's since issue #15.2)."""
-        tau, e_z = self.tau_c_law[i], float(self.e_z_law[i])
-        if np.isfinite(tau).all() and np.isfinite(e_z):
-            return e_z, np.asarray(tau, float), True
-        return float(self.e_z_cmd[i]), np.asarray(self.tau_c_cmd[i], float), False
+        commanded ones (older logs; they are the realisation QP's since issue #15.2):
+        :func:`ecmp_viz.analysis.ankle_section.ankle_section`, the one definition."""
+        sec = ankle_section(self.e_z_cmd[i], self.tau_c_cmd[i], self.e_z_law[i], self.tau_c_law[i])
+        return sec.e_z, sec.tau_c, sec.from_law
 
     @property
     def dcm_error_xy(self) -> np.ndarray:

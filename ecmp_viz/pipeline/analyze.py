@@ -91,6 +91,8 @@ def frame_input(
             tau_c_cmd=c.tau_c_cmd_Nm,
             phase=c.phase,
             k_nom=meta.gains.get("k_nom"),
+            e_z_law=c.e_z_law_m,
+            tau_c_law=c.tau_c_law_Nm,
         )
     names = {c.name for c in active}
     new_contact = prev_active is not None and bool(names - prev_active)
@@ -403,6 +405,7 @@ def analysis_record(r: FrameAnalysis, states: Sequence[ContactState] = ()) -> di
         "limiting_distance": r.limiting_distance,
         "phase": r.phase,
         "dcm_error": r.dcm_error,
+        "ankle_section_source": r.ankle_section_source,
     }
 
 
