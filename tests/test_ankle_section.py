@@ -127,6 +127,8 @@ def law_log(request):
     for i, inp in enumerate(s.inputs):
         if not (np.isfinite(s.e_z_law[i]) and np.isfinite(s.tau_c_law[i]).all()):
             continue  # the law did not run at this frame
+        if not inp.frame.contacts:
+            continue  # no contact loaded (the ankle-only push, falling): no set to test
         law_in = s.inputs[int(built[i])]
         law_fr = law_in.frame
         assert inp.controller is not None
