@@ -57,10 +57,12 @@ PLOT_HZ = 2.0
 def snapshot_frame(snap: LiveSnapshot) -> PlaybackFrame:
     """A live snapshot as a playback frame (the scene draws both the same way).
 
-    The frame is at the commanded e_z and τ_c; the markers are the commanded,
-    ankle and nominal eCMPs; touchdown targets become ``touchdown_*`` markers.
+    The frame is at the ankle set's e_z and τ_c (the law's, else the commanded,
+    :meth:`LiveSnapshot.ankle_section`); the markers are the commanded eCMP (at its
+    own height) and the ankle and nominal eCMPs on that section; touchdown targets
+    become ``touchdown_*`` markers.
     """
-    z = float(snap.e_cmd[2])
+    z = snap.ankle_section().e_z
     markers = {
         "ecmp_cmd": snap.e_cmd,
         "ecmp_ankle": np.array([snap.e_ankle_xy[0], snap.e_ankle_xy[1], z]),

@@ -198,3 +198,26 @@ def test_the_realised_section_is_not_the_qps(law_log):
         m = margin_in_polygon(r.ankle, e)
         misses.append(np.inf if m is None else -m)
     assert sum(x > 1e-5 for x in misses) >= 10 and max(misses) > 1e-4, sorted(misses)[-5:]
+
+
+def test_live_view_uses_the_law_section():
+    """The live session's frame (the viewer's sets) and its ankle/nominal markers are at
+    the law's (e_z, τ_c) the balance law reports, which differ from the realised command
+    once the push makes the law cut the posture torque or lower e_z."""
+    from ecmp_viz.sim.live import LiveSession
+    from server.live_gui import snapshot_frame
+
+    s = LiveSession("balance-push")
+    s.advance(0.02)
+    s.push(150.0, 180.0, 0.1)
+    differ = 0
+    for _ in range(10):
+        snap = s.advance(0.03)
+        assert snap.tau_c_law is not None and snap.e_z_law is not None
+        fr = snap.frame()
+        assert fr.e_z == snap.e_z_law and np.array_equal(fr.tau_c, snap.tau_c_law)
+        pf = snapshot_frame(snap)
+        assert pf.markers["ecmp_ankle"][2] == snap.e_z_law
+        assert pf.markers["ecmp_cmd"][2] == snap.e_cmd[2]
+        differ += bool(np.abs(snap.tau_c_law - snap.tau_c_cmd).max() > 1e-6)
+    assert differ >= 1

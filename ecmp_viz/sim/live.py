@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ecmp_viz.analysis.ankle_section import AnkleSection, ankle_section
 from ecmp_viz.analysis.autopsy import base_tilt_deg, fall_rule_mask
 from ecmp_viz.control.balance_law import RecoveryBalance
 from ecmp_viz.control.state import Pose
@@ -68,6 +69,14 @@ _PHASE_NAMES = {v: k for k, v in PHASE_CODES.items()}
 _SKIP = ("meta", "touched_bodies")
 
 
+def _finite_or_none(v: object) -> float | None:
+    """A logged scalar that may be absent or NaN (not reported), as a float or None."""
+    if v is None:
+        return None
+    x = float(v)  # type: ignore[arg-type]
+    return x if math.isfinite(x) else None
+
+
 def _finite_arg(name: str, v: object) -> float:
     """``v`` as a finite float, else :class:`ScenarioConfigError` naming the push field."""
     try:
@@ -95,6 +104,9 @@ class LiveSnapshot:
         e_nom: nominal eCMP (eq. 63) (3,) [m]; e_ankle_xy: ankle eCMP (eq. 64) (2,) [m].
         e_realized: realised eCMP (3,) [m].
         tau_c_cmd: commanded torque about the CoM [N·m].
+        tau_c_law, e_z_law: the law's own τ_c [N·m] and e_z [m] (before the
+            realisation QP; ``BalanceOutput.tau_c_law`` / ``e_z_law``), None / NaN
+            when the balance law does not report them.
         phase: "nominal", "ankle_saturated" or "hip_height".
         push: (point [m], peak force [N]) of the last push, from its start until
             :data:`PUSH_SHOWN_AFTER_S` after its end, else None.
@@ -132,15 +144,24 @@ class LiveSnapshot:
     touchdown: dict[str, np.ndarray] = field(default_factory=dict)
     k_nom: float = 4.0
     push_force_now: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tau_c_law: np.ndarray | None = None
+    e_z_law: float | None = None
+
+    def ankle_section(self) -> AnkleSection:
+        """The ankle set's (e_z, τ_c): the law's when reported, else the commanded ones
+        (:func:`ecmp_viz.analysis.ankle_section.ankle_section`, as for a log)."""
+        return ankle_section(float(self.e_cmd[2]), self.tau_c_cmd, self.e_z_law, self.tau_c_law)
 
     def frame(self) -> Frame:
-        """The geometric frame at the commanded e_z and τ_c (the sets the controller had)."""
+        """The geometric frame at the ankle set's e_z and τ_c (the sets the law had,
+        :meth:`ankle_section`)."""
+        sec = self.ankle_section()
         return Frame(
             mass=self.mass,
             com=self.com,
             b=self.b,
-            e_z=float(self.e_cmd[2]),
-            tau_c=self.tau_c_cmd,
+            e_z=sec.e_z,
+            tau_c=sec.tau_c,
             contacts=self.contacts,
             dcm=self.dcm,
             dcm_desired=self.dcm_desired,
@@ -396,6 +417,8 @@ class LiveSession:
             touchdown=touchdown,
             k_nom=float(cfg.k_nom),
             push_force_now=f_push,
+            tau_c_law=None if "tau_c_law" not in row else np.asarray(row["tau_c_law"], float),
+            e_z_law=_finite_or_none(row.get("e_z_law")),
         )
 
     def _shown_push(self, rec: dict | None) -> tuple[np.ndarray, np.ndarray] | None:
