@@ -182,13 +182,13 @@ def test_e_ankle_at_the_logged_contacts_within_their_drift(law_log):
     assert worst < 2.5e-3
 
 
+@pytest.mark.parametrize("law_log", ["balance-push"], indirect=True)
 def test_the_realised_section_is_not_the_qps(law_log):
     """The control that makes the test above discriminate: with the logged realised
     (e_z, τ_c) instead of the law's, at the same law contacts, e_ankle falls outside the
-    ankle set at the hip/height frames of experiment #1 (it need not lie inside it)."""
-    name, _, rows = law_log
-    if name != "balance-push":
-        pytest.skip("the control is run on experiment #1 only (the hip/height log)")
+    ankle set at the hip/height frames of experiment #1 (it need not lie inside it; run on
+    that log only)."""
+    _, _, rows = law_log
     misses = []
     for _i, e, _, _m, _, at_law in rows:
         assert at_law.controller is not None

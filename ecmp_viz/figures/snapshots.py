@@ -9,7 +9,6 @@ feasible set at the realised ones; the recovering set), the convergence line fro
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -23,12 +22,9 @@ from ecmp_viz.geometry.sets import dcm_halfplane
 
 def frame_sets(s: LogSeries, i: int) -> FrameAnalysis:
     """The analysis of frame i (sets, realised eCMP) without the autopsy parts; the
-    ankle set at the law's (e_z, τ_c) when the log has them (:meth:`LogSeries.law_section`)."""
-    inp = s.inputs[i]
-    e_z, tau, from_law = s.law_section(i)
-    if from_law and inp.controller is not None:
-        inp = replace(inp, controller=replace(inp.controller, e_z_cmd=e_z, tau_c_cmd=tau))
-    return analyze_frame(inp, autopsy=False)
+    ankle set at the law's (e_z, τ_c) when the log has them (the inputs carry them:
+    ``ControllerInfo.ankle_section``, as :meth:`LogSeries.law_section`)."""
+    return analyze_frame(s.inputs[i], autopsy=False)
 
 
 def cop_points(s: LogSeries, i: int) -> list[np.ndarray]:
