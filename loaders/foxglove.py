@@ -222,7 +222,8 @@ class FoxgloveChannels:
             self._add(TOPIC_TF, t, {"transforms": self.links.transforms(t, lf)})
         self._add(TOPIC_MARKERS, t, markers(t, lf, record))
         if record is not None and TOPIC_SETS in self._ch:
-            z_cmd = lf.controller.e_z_cmd_m if lf.controller is not None else None
+            # the ankle set's e_z (the law's, else the commanded): where the analysis cut it
+            z_cmd = lf.controller.ankle_section().e_z if lf.controller is not None else None
             self._add(TOPIC_SETS, t, sets_scene(t, record, z_cmd))
             self._add(TOPIC_CONES, t, cones_scene(t, frame))
 

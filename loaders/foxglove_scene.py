@@ -240,7 +240,8 @@ def sets_scene(t_ns: int, record: Mapping[str, Any], z_cmd: float | None) -> dic
     """The analysis' sets at their section heights (``record``: an /ecmp/analysis message).
 
     The modulated feasible and recovering sets lie at the realised e_z (``e_real[2]``);
-    the ankle set at the commanded e_z; the per-constraint sets at the commanded e_z
+    the ankle set at ``z_cmd``, the ankle set's e_z (the law's when logged, else the
+    commanded: ``ControllerState.ankle_section``); the per-constraint sets there too
     when the controller is logged (they are the ankle set's), else at the realised one.
     """
     e_real = record.get("e_real")

@@ -297,12 +297,14 @@ def _hausdorff(a: np.ndarray, b: np.ndarray) -> float:
 def test_cones_cut_at_e_z_are_the_exact_per_constraint_sets(walk_analysis):
     """Analytic cones (eqs. 30, 35, 43, 44) vs the numeric exact sets: < 1e-4 m.
 
-    The cone meshes hold vertices rounded to 1 µm; their section at the commanded
-    e_z is compared with /ecmp/analysis ``per_kind`` (exact projection).
+    The cone meshes hold vertices rounded to 1 µm; their section at the ankle set's
+    e_z (the law's, ``controller.law``: where ``per_kind`` is, ``per_kind_section``) is
+    compared with /ecmp/analysis ``per_kind`` (exact projection).
     """
     msgs = _messages(walk_analysis)
     records = dict(msgs["/ecmp/analysis"])
-    e_z_cmd = {t: m["e_z_cmd_m"] for t, m in _messages(DEMO / "walk-push.mcap")["/ecmp/controller"]}
+    ctl = dict(_messages(DEMO / "walk-push.mcap")["/ecmp/controller"])
+    e_z_law = {t: m["law"]["e_z_m"] for t, m in ctl.items()}
     compared = 0
     for t, su in msgs["/foxglove/cones"]:
         for e in su["entities"]:
@@ -310,7 +312,8 @@ def test_cones_cut_at_e_z_are_the_exact_per_constraint_sets(walk_analysis):
             tri = e["triangles"][0]
             pts = np.array([[p[k] for k in "xyz"] for p in tri["points"]])
             apex, base = pts[0], pts[1:]
-            z = e_z_cmd[t]
+            z = e_z_law[t]
+            assert records[t]["per_kind_section"]["e_z"] == z
             s = (z - apex[2]) / (base[:, 2] - apex[2])
             section = apex[:2] + s[:, None] * (base[:, :2] - apex[:2])
             exact = np.asarray(records[t]["per_kind"][kind])

@@ -50,8 +50,9 @@ def test_live_session_push_moves_the_dcm_along_it(recorded):
     assert np.any(rec["push_force"][:, 1] > 100.0)
     snap = s.snapshot
     assert not snap.fallen and len(snap.contacts) == 2
-    f = snap.frame()
-    assert f.e_z == pytest.approx(snap.e_cmd[2]) and np.allclose(f.tau_c, snap.tau_c_cmd)
+    f = snap.frame()  # the ankle set's section: the law's e_z, τ_c (the balance law reports them)
+    assert snap.e_z_law is not None and snap.tau_c_law is not None
+    assert f.e_z == pytest.approx(snap.e_z_law) and np.allclose(f.tau_c, snap.tau_c_law)
 
 
 def test_live_push_arrow_is_shown_at_peak_force_and_held_after_the_push():
