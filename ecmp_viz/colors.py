@@ -38,7 +38,7 @@ SET_LABELS: dict[str, str] = {
     "torsion_upper": "rotational friction (upper)",
     "torsion_lower": "rotational friction (lower)",
     "feasible": "feasible (all constraints)",
-    "ankle": "ankle set (commanded e_z, τ_c; dashed)",
+    "ankle": "ankle set (the law's e_z, τ_c; dashed)",
     "recovering": "recovering (filled)",
 }
 

@@ -1,7 +1,7 @@
 """Playback of precomputed analysis results (``ecmp-viz analyze`` → ``DIR/analysis.mcap``).
 
 An analysis file holds, per analysed instant, the sets (ankle set at the
-commanded e_z/τ_c, modulated feasible set at the realised ones, the four
+law's e_z/τ_c, else the commanded ones, modulated feasible set at the realised ones, the four
 per-constraint sets, the recovering set), the limiting constraint and the
 phase, but not the robot or its contacts: those come from the log it was
 computed from. :func:`frames_with_analysis` reads the log at exactly the
@@ -130,8 +130,9 @@ def analysis_sets(pf: PlaybackFrame, record: dict[str, Any]) -> FrameSets:
     """The frame's sets from one analysis record (no projection is computed).
 
     ``feasible`` is the modulated set (realised e_z, τ_c), ``ankle`` the ankle set
-    (commanded e_z, τ_c); the per-constraint sets are the ankle set's when the
-    log has controller data. Polygons are drawn at the frame's (commanded) e_z.
+    (the law's e_z, τ_c when logged, else the commanded: ``ankle_section_source``);
+    the per-constraint sets are the ankle set's when the log has controller data.
+    Polygons are drawn at the frame's e_z (``LogFrame.scenario_dict``: the ankle set's).
     A record without per-constraint sets (``per_kind: null``: an analysis above
     ``PER_KIND_MAX_HZ``) gives sets whose ``extra["complete"]`` computes them at the
     record's ``per_kind_section`` (:class:`~server.playback.SetsCache` calls it once).

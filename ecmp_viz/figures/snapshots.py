@@ -71,7 +71,7 @@ def snapshot(
     feet = draw_feet(ax, s, i)
     if r.recovering is not None and len(r.recovering) >= 3:
         cm.draw_set(ax, r.recovering, "recovering", fill=True, label="recovering set")
-    cm.draw_set(ax, r.ankle, "ankle", dashed=True, label="ankle set (commanded e_z, τ_c)")
+    cm.draw_set(ax, r.ankle, "ankle", dashed=True, label="ankle set (the law's e_z, τ_c)")
     cm.draw_set(ax, r.feasible, "feasible", lw=2.0, label="modulated set (realised e_z, τ_c)")
     hp = dcm_halfplane(s.inputs[i].frame)
     if hp is not None:
