@@ -94,6 +94,7 @@ from ecmp_viz.geometry.sets import compute_sets
 from server.app import App
 from server.playback import SetsCache, sweep_frames
 from server.playback_gui import frame_label
+from server.scene import SET_NAMES
 from server.whatif import Overrides, apply_overrides
 
 
@@ -465,6 +466,212 @@ def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
             server.stop()
 
 
+#: Per-layer render cost in the page (--render-breakdown). The renderer is caught with
+#: ``scene.onBeforeRender`` (three.js passes it); then, synchronously, for each variant
+#: (everything, each layer hidden in turn, all of ours hidden) ``reps`` times
+#: ``renderer.render(scene, camera)`` followed by a 1-pixel ``readPixels`` (which waits
+#: until the GPU process, software WebGL here, has drawn the frame): the wall time of
+#: one full draw of the scene. Layers are hidden in three.js only (``visible`` of the
+#: node's object), nothing is sent to the server. Per layer it also counts what the
+#: scene holds: draw calls (renderer.info), meshes / lines, triangles (line segments:
+#: 2 triangles each), transparent and double-sided objects, material types.
+_RENDER_BREAKDOWN_JS = """
+async ([layers, reps, rounds]) => {
+  const m = window.__viserMutable, scene = m.scene, camera = m.camera;
+  let renderer = null;
+  const prev = scene.onBeforeRender;
+  scene.onBeforeRender = (r) => { renderer = r; };
+  for (let i = 0; i < 100 && renderer === null; i++) {
+    m.requestRender();
+    await new Promise((ok) => setTimeout(ok, 20));
+  }
+  scene.onBeforeRender = prev;
+  if (renderer === null) return null;
+  const gl = renderer.getContext(), px = new Uint8Array(4);
+  const objs = (prefixes) => {
+    const out = [];
+    for (const [name, o] of Object.entries(m.nodeRefFromName)) {
+      if (o && prefixes.some(([p, exact]) => exact ? name === p : name === p || name.startsWith(p + "/"))) out.push(o);
+    }
+    return out;
+  };
+  const shown = (o) => { for (let q = o; q; q = q.parent) if (!q.visible) return false; return true; };
+  const count = (roots) => {
+    const c = { objects: 0, triangles: 0, transparent: 0, double_sided: 0, materials: {} };
+    const seen = new Set();
+    for (const r of roots) r.traverse((o) => {
+      if (seen.has(o) || !(o.isMesh || o.isLine || o.isPoints) || !shown(o)) return;
+      seen.add(o);
+      const g = o.geometry, mats = Array.isArray(o.material) ? o.material : [o.material];
+      c.objects += 1;
+      if (g && g.attributes.instanceStart) c.triangles += 2 * g.attributes.instanceStart.count;
+      else if (g && g.index) c.triangles += g.index.count / 3;
+      else if (g && g.attributes.position) c.triangles += g.attributes.position.count / 3;
+      if (mats.some((x) => x && x.transparent)) c.transparent += 1;
+      if (mats.some((x) => x && x.side === 2)) c.double_sided += 1;
+      for (const x of mats) if (x) c.materials[x.type] = (c.materials[x.type] || 0) + 1;
+    });
+    c.triangles = Math.round(c.triangles);
+    return c;
+  };
+  const time = (n) => {
+    const ts = [];
+    for (let i = 0; i < n; i++) {
+      const t0 = performance.now();
+      renderer.render(scene, camera);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      ts.push(performance.now() - t0);
+    }
+    return med(ts);
+  };
+  const med = (xs) => { const a = [...xs].sort((p, q) => p - q); return a[Math.floor(a.length / 2)]; };
+  time(5);
+  // Pairs (everything, the layer hidden) of `reps` draws each, `rounds` times, interleaved:
+  // drift from other processes' load hits both halves of a pair alike.
+  const out = { canvas_px: [gl.drawingBufferWidth, gl.drawingBufferHeight], pixel_ratio: renderer.getPixelRatio(), layers: {} };
+  const all = [];
+  out.all_counts = count([scene]);
+  time(1);
+  out.calls = renderer.info.render.calls;
+  for (const [name, prefixes] of layers) {
+    const os = objs(prefixes).filter((o) => o.visible);
+    const counts = count(os);
+    const withAll = [], without = [], saves = [];
+    for (let k = 0; k < rounds; k++) {
+      const a = time(reps);
+      for (const o of os) o.visible = false;
+      time(1);
+      const w = time(reps);
+      for (const o of os) o.visible = true;
+      time(1);
+      withAll.push(a); without.push(w); saves.push(a - w); all.push(a);
+    }
+    out.layers[name] = { nodes: os.length, ...counts, with_ms: med(withAll), without_ms: med(without), saves_ms: med(saves) };
+  }
+  out.all_ms = med(all);
+  m.requestRender();
+  return out;
+}
+"""
+
+#: The layers of --render-breakdown: label -> [(scene node name, exact?)] (prefix: the
+#: node and its subtree). "sets (loops)" is every /ecmp/sets line node (not the fill).
+_BREAKDOWN_LAYERS: list[tuple[str, list[tuple[str, bool]]]] = [
+    ("floor grid", [("/floor", False)]),
+    ("robot", [("/robot", False)]),
+    ("contacts", [("/ecmp/contacts", False)]),
+    (
+        "sets (loops)",
+        [(f"/ecmp/sets/{k}", True) for k in (*SET_NAMES, "convergence")],
+    ),
+    ("recovering fill", [("/ecmp/sets/recovering_fill", True)]),
+    ("section plane", [("/ecmp/section", True)]),
+    ("points", [("/ecmp/points", False)]),
+    ("everything of ours", [("/floor", False), ("/robot", False), ("/ecmp", False)]),
+]
+
+
+def _breakdown_page(page, reps: int, rounds: int, layers=None) -> dict[str, object]:
+    r = page.evaluate(
+        _RENDER_BREAKDOWN_JS, [_BREAKDOWN_LAYERS if layers is None else layers, reps, rounds]
+    )
+    if r is None:
+        raise RuntimeError("the page's three.js renderer was not reachable")
+    return dict(r)
+
+
+def render_breakdown(reps: int = 8, rounds: int = 9) -> dict[str, object]:
+    """Per-layer render cost of the explorer's default scene in Chromium (see above).
+
+    The app as --browser-latency sets it up (double_support at e_z = 0.3 m, the
+    robot shown, the same viewport and page script). Per layer: ``rounds`` pairs of
+    (everything drawn, the layer hidden), each the p50 of ``reps`` synchronous draws;
+    the layer's cost is the median over the pairs of the difference. Baseline in the
+    same process: an empty viser scene (same page setup, same lights) timed the same
+    way; every ms is also given as a ratio over that empty scene's draw.
+    """
+    from playwright.sync_api import sync_playwright
+
+    from server.headless import launch_context
+
+    viewport = {"width": 1000, "height": 620}
+    load0 = os.getloadavg()[0]
+    with ExitStack() as stack:
+        app = App(port=_free_port(), robot=True)
+        stack.callback(app.stop)
+        p = stack.enter_context(sync_playwright())
+        ctx = launch_context(p, viewport)
+        stack.callback(ctx.close)
+        page = ctx.new_page()
+        page.goto(app.url)
+        page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+        page.get_by_text("Connected").first.wait_for(timeout=60_000)
+        t_end = time.monotonic() + 60
+        while not app.sessions and time.monotonic() < t_end:
+            time.sleep(0.05)
+        page.mouse.move(990, 610)
+        app.select_scenario("double_support")
+        app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
+        page.wait_for_timeout(2000)
+        ours = _breakdown_page(page, reps, rounds)
+        empty = _empty_scene_draw(p, viewport, reps, rounds)
+    e = float(empty)
+    full = float(ours["all_ms"])  # type: ignore[arg-type]
+    layers = {}
+    for name, lay in ours["layers"].items():  # type: ignore[attr-defined]
+        layers[name] = {
+            "saves_ms": round(float(lay["saves_ms"]), 2),
+            "saves_over_empty_scene": round(float(lay["saves_ms"]) / e, 2),
+            **{k: v for k, v in lay.items() if k not in ("saves_ms", "with_ms", "without_ms")},
+            "with_ms": round(float(lay["with_ms"]), 2),
+            "without_ms": round(float(lay["without_ms"]), 2),
+        }
+    return {
+        "what": "one synchronous draw of the scene (renderer.render + 1-px readPixels) in"
+        " Chromium headless, software WebGL; per layer the median over"
+        f" {rounds} interleaved pairs (all drawn, layer hidden) of p50s of {reps} draws",
+        "scene": "explorer, double_support, e_z = 0.3 m, robot shown, default camera",
+        "canvas_px": ours["canvas_px"],
+        "pixel_ratio": ours["pixel_ratio"],
+        "draw_ms_our_scene": round(full, 2),
+        "draw_ms_empty_viser_scene (baseline)": round(e, 2),
+        "our_scene_over_empty": round(full / e, 2),
+        "draw_calls_our_scene": ours["calls"],
+        "counts_our_scene": ours["all_counts"],
+        "layers": layers,
+        "load_average_1min": [round(load0, 2), round(os.getloadavg()[0], 2)],
+    }
+
+
+def _empty_scene_draw(p, viewport: dict[str, int], reps: int, rounds: int) -> float:
+    """The draw time [ms] of an empty viser scene (same page setup and lights)."""
+    import viser
+
+    from server.bridge import _JS_FILE
+    from server.headless import launch_context
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        server.scene.set_up_direction("+z")
+        server.scene.configure_default_lights(cast_shadow=False)
+        ctx = launch_context(p, viewport)
+        try:
+            ctx.add_init_script(path=str(_JS_FILE))
+            page = ctx.new_page()
+            page.goto(f"http://127.0.0.1:{server.get_port()}/")
+            page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+            page.get_by_text("Connected").first.wait_for(timeout=60_000)
+            page.wait_for_timeout(1500)
+            r = _breakdown_page(page, reps, rounds, [("nothing", [("/none", True)])])
+            return float(r["all_ms"])  # type: ignore[arg-type]
+        finally:
+            ctx.close()
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+
+
 def browser_latency(trials: int) -> dict[str, object]:
     """Input-to-canvas latency in Chromium for a slider change and a frame step (see above)."""
     from playwright.sync_api import sync_playwright
@@ -579,9 +786,16 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help="measure input-to-canvas latency in Chromium, N trials each (>= 30)",
     )
+    ap.add_argument(
+        "--render-breakdown",
+        action="store_true",
+        help="per-layer draw time of the scene in Chromium against an empty viser scene",
+    )
     args = ap.parse_args(argv)
-    if args.long_log or args.browser_latency > 0:
-        if args.long_log:
+    if args.long_log or args.browser_latency > 0 or args.render_breakdown:
+        if args.render_breakdown:
+            out = render_breakdown()
+        elif args.long_log:
             out = long_log(args.long_log, args.seeks, args.old_path)
         else:
             out = browser_latency(args.browser_latency)

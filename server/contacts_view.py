@@ -14,6 +14,7 @@ import viser
 
 from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
 from server import colors, shapes
+from server.flat_material import FLAT_MATERIAL, flat_ok, toon_rgb
 
 _NORMAL_LEN = 0.2
 
@@ -25,7 +26,8 @@ def _loop(corners: np.ndarray) -> np.ndarray:
 
 def _shape_key(c: Contact) -> tuple[object, ...]:
     if isinstance(c, SurfaceContact):
-        return ("surface", c.half_length_x, c.half_length_y, c.cop_bounds)
+        # flat_ok: the sole's material changes when its tilt crosses the limit
+        return ("surface", c.half_length_x, c.half_length_y, c.cop_bounds, flat_ok(c.normal))
     return ("point",)
 
 
@@ -86,10 +88,12 @@ class ContactsView:
         sc = self._scene
         if isinstance(c, SurfaceContact):
             n = c.normal
+            flat = flat_ok(n)  # the cheap material where it shades like the standard one
             nodes: dict[str, viser.SceneNodeHandle] = {
                 "sole": sc.add_box(
                     f"{base}/sole",
-                    color=colors.CONTACT_FILL,
+                    color=toon_rgb(colors.CONTACT_FILL) if flat else colors.CONTACT_FILL,
+                    material=FLAT_MATERIAL if flat else "standard",
                     dimensions=(2 * c.half_length_x, 2 * c.half_length_y, 0.006),
                     wxyz=shapes.rotation_to_wxyz(c.R_world_contact),
                     position=c.position - 0.0035 * n,

@@ -19,6 +19,7 @@ from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.sets import FrameSets
 from server import colors, shapes
 from server.contacts_view import ContactsView
+from server.flat_material import FLAT_MATERIAL, SECTION_RGB, toon_rgb
 
 #: Layers that can be toggled, in GUI order, with their labels.
 LAYERS: dict[str, str] = {
@@ -319,7 +320,8 @@ class FrameView:
                 f"{self._root}/sets/recovering_fill",
                 pv,
                 pf,
-                color=colors.SET_COLORS["recovering"],
+                color=toon_rgb(colors.SET_COLORS["recovering"]),
+                material=FLAT_MATERIAL,
                 opacity=0.35,
                 side="double",
                 cast_shadow=False,
@@ -381,7 +383,8 @@ class FrameView:
                 f"{self._root}/section",
                 sq,
                 np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
-                color=(120, 150, 200),
+                color=toon_rgb(SECTION_RGB),
+                material=FLAT_MATERIAL,
                 opacity=0.08,
                 side="double",
                 cast_shadow=False,
