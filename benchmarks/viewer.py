@@ -46,6 +46,18 @@ empty viser scene in the same page setup (the floor of any latency here: with
 software WebGL the page's compositor reads every WebGL frame back, and the
 main thread waits for it).
 
+``--render-breakdown`` (issue 14): what each layer of our scene costs the page to
+draw. The app as for --browser-latency (double_support, e_z = 0.3 m, robot, same
+viewport); in the page, the three.js renderer (caught through
+``scene.onBeforeRender``) draws the scene synchronously (``render`` + a 1-pixel
+``readPixels``, which waits for the software rasteriser) with everything shown and
+with one layer hidden (three.js ``visible`` only, nothing sent to the server), in
+interleaved pairs so other processes' load hits both alike; per layer the ms it
+costs (median of the pairs' differences), that over an empty viser scene's draw
+timed the same way in the same process, and what it holds (objects, triangles,
+transparent and double-sided objects, material types; draw calls of the scene).
+``--toon-colors`` measures the colours of server/flat_material.py.
+
 ``--live SECONDS`` measures the live MuJoCo session instead: the
 ``balance-push`` scenario (one 103 N push in the middle) shown in the scene
 for SECONDS with the runner in a child process and then in a thread of the
@@ -68,7 +80,8 @@ writes a synthetic 10-minute 1 kHz log first (``tests/synthetic.py``; several
 minutes). Server side (no browser connected).
 
 Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``,
-``python benchmarks/viewer.py --browser-latency 40`` or
+``python benchmarks/viewer.py --browser-latency 40``,
+``python benchmarks/viewer.py --render-breakdown`` or
 ``python benchmarks/viewer.py --live 10 --browser``,
 or ``python benchmarks/viewer.py --long-log PATH|10min [--seeks 100]``.
 """
@@ -672,6 +685,41 @@ def _empty_scene_draw(p, viewport: dict[str, int], reps: int, rounds: int) -> fl
             server.stop()
 
 
+def toon_colors() -> dict[str, object]:
+    """The toon3 colours that render like the standard material (server/flat_material.py).
+
+    The explorer's double_support scene at e_z = 0.3 m, default camera and top-down;
+    per node of :data:`server.flat_material.PROBE_NODES`: the standard pixel, the
+    pixel of the colour in the code and the fitted colour (``PROBE_JS``).
+    """
+    from playwright.sync_api import sync_playwright
+
+    from server.flat_material import PROBE_JS, PROBE_NODES
+    from server.headless import launch_context
+
+    out: dict[str, object] = {}
+    with ExitStack() as stack:
+        app = App(port=_free_port(), robot=True)
+        stack.callback(app.stop)
+        p = stack.enter_context(sync_playwright())
+        ctx = launch_context(p, {"width": 1000, "height": 620})
+        stack.callback(ctx.close)
+        page = ctx.new_page()
+        page.goto(app.url)
+        page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+        page.get_by_text("Connected").first.wait_for(timeout=60_000)
+        t_end = time.monotonic() + 60
+        while not app.sessions and time.monotonic() < t_end:
+            time.sleep(0.05)
+        app.select_scenario("double_support")
+        app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
+        for cam in ("default", "top-down"):
+            page.get_by_role("button", name=cam, exact=True).click()
+            page.wait_for_timeout(2000)
+            out[cam] = page.evaluate(PROBE_JS, [[n, list(c)] for n, c in PROBE_NODES])
+    return out
+
+
 def browser_latency(trials: int) -> dict[str, object]:
     """Input-to-canvas latency in Chromium for a slider change and a frame step (see above)."""
     from playwright.sync_api import sync_playwright
@@ -791,9 +839,16 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="per-layer draw time of the scene in Chromium against an empty viser scene",
     )
+    ap.add_argument(
+        "--toon-colors",
+        action="store_true",
+        help="measure server/flat_material.py's toon colours in Chromium",
+    )
     args = ap.parse_args(argv)
-    if args.long_log or args.browser_latency > 0 or args.render_breakdown:
-        if args.render_breakdown:
+    if args.long_log or args.browser_latency > 0 or args.render_breakdown or args.toon_colors:
+        if args.toon_colors:
+            out = toon_colors()
+        elif args.render_breakdown:
             out = render_breakdown()
         elif args.long_log:
             out = long_log(args.long_log, args.seeks, args.old_path)

@@ -64,3 +64,88 @@ def toon_rgb(rgb: colors.RGB) -> colors.RGB:
         KeyError: a colour that was not measured (add it to :data:`TOON_EQUIVALENT`).
     """
     return TOON_EQUIVALENT[tuple(rgb)]  # type: ignore[index]
+
+
+#: Page script (Playwright ``page.evaluate(PROBE_JS, [[node, [r, g, b]], ...])``) behind
+#: :data:`TOON_EQUIVALENT` and its test: for each scene node (a mesh drawn with
+#: :data:`FLAT_MATERIAL`) and the colour it had with the standard material, the mesh
+#: is drawn alone and opaque, the pixel at its top face's centroid read back: with a
+#: standard material of that colour (``standard_px``), with the mesh's own toon
+#: material (``current_px``, ``current_rgb``), and with the toon colour iterated
+#: (25 steps, the pixel error fed back) until its pixel equals the standard one
+#: (``toon_rgb``, ``toon_px``). Nothing is sent to the server; the scene is restored.
+PROBE_JS = """
+async (items) => {
+  const m = window.__viserMutable, scene = m.scene, camera = m.camera;
+  let renderer = null;
+  const prev = scene.onBeforeRender;
+  scene.onBeforeRender = (r) => { renderer = r; };
+  for (let i = 0; i < 100 && renderer === null; i++) {
+    m.requestRender();
+    await new Promise((ok) => setTimeout(ok, 20));
+  }
+  scene.onBeforeRender = prev;
+  if (renderer === null) return null;
+  const gl = renderer.getContext(), px = new Uint8Array(4);
+  let Std = null;
+  scene.traverse((o) => { if (o.isMesh && o.material.type === "MeshStandardMaterial") Std = o.material.constructor; });
+  if (Std === null) return null;
+  const hex = (c) => (c[0] << 16) | (c[1] << 8) | c[2];
+  const rgb = (h) => [(h >> 16) & 255, (h >> 8) & 255, h & 255];
+  const out = {};
+  for (const [name, stdRgb] of items) {
+    let mesh = null;
+    const node = m.nodeRefFromName[name];
+    if (!node) { out[name] = null; continue; }
+    node.traverse((o) => { if (o.isMesh && !mesh) mesh = o; });
+    const own = mesh.material, pos = mesh.geometry.attributes.position;
+    let top = -1e9, n = 0;
+    for (let i = 0; i < pos.count; i++) top = Math.max(top, pos.getZ(i));
+    const c = mesh.position.clone().set(0, 0, 0), v = c.clone();
+    for (let i = 0; i < pos.count; i++) {
+      if (pos.getZ(i) < top - 1e-6) continue;
+      v.fromBufferAttribute(pos, i); c.add(v); n++;
+    }
+    c.multiplyScalar(1 / n); mesh.localToWorld(c); c.project(camera);
+    const x = Math.round((c.x + 1) / 2 * gl.drawingBufferWidth);
+    const y = Math.round((c.y + 1) / 2 * gl.drawingBufferHeight);
+    const hidden = [], shown = [];
+    scene.traverse((o) => { if ((o.isMesh || o.isLine) && o !== mesh && o.visible) { o.visible = false; hidden.push(o); } });
+    for (let q = mesh; q; q = q.parent) if (!q.visible) { q.visible = true; shown.push(q); }
+    const read = (mat) => {
+      mesh.material = mat;
+      renderer.render(scene, camera);
+      gl.readPixels(x, y, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      return [px[0], px[1], px[2]];
+    };
+    const std = new Std({ color: hex(stdRgb), side: own.side });
+    const toon = own.clone(); toon.transparent = false; toon.opacity = 1;
+    const standard = read(std), current = read(toon);
+    let best = [...standard];
+    for (let it = 0; it < 25; it++) {
+      toon.color.setHex(hex(best));
+      const g = read(toon);
+      best = best.map((b, ch) => Math.max(0, Math.min(255, Math.round(b + standard[ch] - g[ch]))));
+    }
+    toon.color.setHex(hex(best));
+    const fitted = read(toon);
+    mesh.material = own;
+    std.dispose(); toon.dispose();
+    for (const o of hidden) o.visible = true;
+    for (const q of shown) q.visible = false;
+    out[name] = {
+      material: own.type, px: [x, y], standard_rgb: stdRgb, standard_px: standard,
+      current_rgb: rgb(own.color.getHex()), current_px: current, toon_rgb: best, toon_px: fitted,
+    };
+  }
+  m.requestRender();
+  return out;
+}
+"""
+#: The scene nodes of the default explorer scene (double_support) drawn with
+#: :data:`FLAT_MATERIAL`, and the colour each had with the standard material.
+PROBE_NODES: tuple[tuple[str, colors.RGB], ...] = (
+    ("/ecmp/section", SECTION_RGB),
+    ("/ecmp/sets/recovering_fill", colors.SET_COLORS["recovering"]),
+    ("/ecmp/contacts/left_foot/sole", colors.CONTACT_FILL),
+)
