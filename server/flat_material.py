@@ -88,7 +88,9 @@ async (items) => {
   if (renderer === null) return null;
   const gl = renderer.getContext(), px = new Uint8Array(4);
   let Std = null;
-  scene.traverse((o) => { if (o.isMesh && o.material.type === "MeshStandardMaterial") Std = o.material.constructor; });
+  scene.traverse((o) => {
+    if (o.isMesh && o.material.type === "MeshStandardMaterial") Std = o.material.constructor;
+  });
   if (Std === null) return null;
   const hex = (c) => (c[0] << 16) | (c[1] << 8) | c[2];
   const rgb = (h) => [(h >> 16) & 255, (h >> 8) & 255, h & 255];
@@ -110,7 +112,9 @@ async (items) => {
     const x = Math.round((c.x + 1) / 2 * gl.drawingBufferWidth);
     const y = Math.round((c.y + 1) / 2 * gl.drawingBufferHeight);
     const hidden = [], shown = [];
-    scene.traverse((o) => { if ((o.isMesh || o.isLine) && o !== mesh && o.visible) { o.visible = false; hidden.push(o); } });
+    scene.traverse((o) => {
+      if ((o.isMesh || o.isLine) && o !== mesh && o.visible) { o.visible = false; hidden.push(o); }
+    });
     for (let q = mesh; q; q = q.parent) if (!q.visible) { q.visible = true; shown.push(q); }
     const read = (mat) => {
       mesh.material = mat;
