@@ -489,7 +489,7 @@ def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
 #: scene holds: draw calls (renderer.info), meshes / lines, triangles (line segments:
 #: 2 triangles each), transparent and double-sided objects, material types.
 _RENDER_BREAKDOWN_JS = """
-async ([layers, reps, rounds]) => {
+async ([layers, reps, rounds, swaps]) => {
   const m = window.__viserMutable, scene = m.scene, camera = m.camera;
   let renderer = null;
   const prev = scene.onBeforeRender;
@@ -562,6 +562,38 @@ async ([layers, reps, rounds]) => {
     out.layers[name] = { nodes: os.length, ...counts, with_ms: med(withAll), without_ms: med(without), saves_ms: med(saves) };
   }
   out.all_ms = med(all);
+  // The flat surfaces with the standard material of their former colour instead of toon3
+  // (server/flat_material.py): pairs (as drawn, standard), interleaved the same way.
+  let Std = null;
+  scene.traverse((o) => {
+    if (o.isMesh && o.material.type === "MeshStandardMaterial") Std = o.material.constructor;
+  });
+  const meshes = [];
+  for (const [name, rgb] of swaps || []) {
+    const node = m.nodeRefFromName[name];
+    if (!node || Std === null) continue;
+    node.traverse((o) => {
+      if (!o.isMesh) return;
+      const own = o.material;
+      const std = new Std({ color: (rgb[0] << 16) | (rgb[1] << 8) | rgb[2], side: own.side,
+        transparent: own.transparent, opacity: own.opacity, flatShading: own.flatShading });
+      meshes.push([o, own, std]);
+    });
+  }
+  if (meshes.length) {
+    const asIs = [], asStd = [], diff = [];
+    for (let k = 0; k < rounds; k++) {
+      const a = time(reps);
+      for (const [o, , std] of meshes) o.material = std;
+      time(1);
+      const w = time(reps);
+      for (const [o, own] of meshes) o.material = own;
+      time(1);
+      asIs.push(a); asStd.push(w); diff.push(w - a);
+    }
+    for (const [, , std] of meshes) std.dispose();
+    out.standard_swap = { meshes: meshes.length, as_drawn_ms: med(asIs), standard_ms: med(asStd), standard_costs_ms: med(diff) };
+  }
   m.requestRender();
   return out;
 }
@@ -584,9 +616,10 @@ _BREAKDOWN_LAYERS: list[tuple[str, list[tuple[str, bool]]]] = [
 ]
 
 
-def _breakdown_page(page, reps: int, rounds: int, layers=None) -> dict[str, object]:
+def _breakdown_page(page, reps: int, rounds: int, layers=None, swaps=()) -> dict[str, object]:
     r = page.evaluate(
-        _RENDER_BREAKDOWN_JS, [_BREAKDOWN_LAYERS if layers is None else layers, reps, rounds]
+        _RENDER_BREAKDOWN_JS,
+        [_BREAKDOWN_LAYERS if layers is None else layers, reps, rounds, [list(x) for x in swaps]],
     )
     if r is None:
         raise RuntimeError("the page's three.js renderer was not reachable")
@@ -626,7 +659,7 @@ def render_breakdown(reps: int = 8, rounds: int = 9) -> dict[str, object]:
         app.select_scenario("double_support")
         app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
         page.wait_for_timeout(2000)
-        ours = _breakdown_page(page, reps, rounds)
+        ours = _breakdown_page(page, reps, rounds, swaps=_swaps())
         empty = _empty_scene_draw(p, viewport, reps, rounds)
     e = float(empty)
     full = float(ours["all_ms"])  # type: ignore[arg-type]
@@ -652,7 +685,33 @@ def render_breakdown(reps: int = 8, rounds: int = 9) -> dict[str, object]:
         "draw_calls_our_scene": ours["calls"],
         "counts_our_scene": ours["all_counts"],
         "layers": layers,
+        **_swap_report(ours.get("standard_swap"), e),
         "load_average_1min": [round(load0, 2), round(os.getloadavg()[0], 2)],
+    }
+
+
+def _swaps() -> list[tuple[str, list[int]]]:
+    """The flat-material nodes and their former standard colours (none before that change)."""
+    try:
+        from server.flat_material import PROBE_NODES
+    except ImportError:
+        return []
+    return [(n, list(c)) for n, c in PROBE_NODES] + [
+        ("/ecmp/contacts/right_foot/sole", [175, 175, 170])
+    ]
+
+
+def _swap_report(sw: object, empty_ms: float) -> dict[str, object]:
+    if not isinstance(sw, dict):
+        return {}
+    return {
+        "flat_surfaces_standard_instead_of_toon3": {
+            "meshes": sw["meshes"],
+            "draw_ms_as_drawn": round(float(sw["as_drawn_ms"]), 2),
+            "draw_ms_with_standard": round(float(sw["standard_ms"]), 2),
+            "standard_costs_ms": round(float(sw["standard_costs_ms"]), 2),
+            "standard_costs_over_empty_scene": round(float(sw["standard_costs_ms"]) / empty_ms, 2),
+        }
     }
 
 
