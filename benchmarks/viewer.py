@@ -452,8 +452,10 @@ def _frame_cost(page, secs: float = 3.0) -> dict[str, float]:
     return _stats(list(np.diff(ts) / 1e3))
 
 
-def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
-    """The same page setup (our page script: no MSAA on software WebGL) on an empty viser scene."""
+@contextlib.contextmanager
+def _empty_viser_page(p, viewport: dict[str, int], app_lights: bool = False):
+    """A page of an empty viser scene in our page setup (our page script: no MSAA on
+    software WebGL; z up; ``app_lights``: default lights without shadows, as our app)."""
     import viser
 
     from server.bridge import _JS_FILE
@@ -463,6 +465,8 @@ def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
         server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         server.scene.set_up_direction("+z")
+        if app_lights:
+            server.scene.configure_default_lights(cast_shadow=False)
         ctx = launch_context(p, viewport)
         try:
             ctx.add_init_script(path=str(_JS_FILE))
@@ -471,12 +475,45 @@ def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
             page.wait_for_selector("canvas[data-engine]", timeout=60_000)
             page.get_by_text("Connected").first.wait_for(timeout=60_000)
             page.wait_for_timeout(1500)
-            return {"frame_interval_rendering": _frame_cost(page)}
+            yield page
         finally:
             ctx.close()
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
+
+
+def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
+    """The frame interval of an empty viser scene (same page setup)."""
+    with _empty_viser_page(p, viewport) as page:
+        return {"frame_interval_rendering": _frame_cost(page)}
+
+
+def _app_page(stack: ExitStack, viewport: dict[str, int], init_js: str | None = None):
+    """(app, playwright, page): the app with the robot, a Chromium page on it, connected,
+    the explorer on double_support at e_z = 0.3 m, the pointer off the canvas."""
+    from playwright.sync_api import sync_playwright
+
+    from server.headless import launch_context
+
+    app = App(port=_free_port(), robot=True)
+    stack.callback(app.stop)
+    p = stack.enter_context(sync_playwright())
+    ctx = launch_context(p, viewport)
+    stack.callback(ctx.close)
+    if init_js is not None:
+        ctx.add_init_script(init_js)
+    page = ctx.new_page()
+    page.goto(app.url)
+    page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+    page.get_by_text("Connected").first.wait_for(timeout=60_000)
+    t_end = time.monotonic() + 60
+    while not app.sessions and time.monotonic() < t_end:
+        time.sleep(0.05)
+    page.mouse.move(990, 610)  # off the canvas: no hover read-out
+    app.select_scenario("double_support")
+    app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
+    return app, p, page
 
 
 #: Per-layer render cost in the page (--render-breakdown). The renderer is caught with
@@ -636,28 +673,10 @@ def render_breakdown(reps: int = 8, rounds: int = 9) -> dict[str, object]:
     same process: an empty viser scene (same page setup, same lights) timed the same
     way; every ms is also given as a ratio over that empty scene's draw.
     """
-    from playwright.sync_api import sync_playwright
-
-    from server.headless import launch_context
-
     viewport = {"width": 1000, "height": 620}
     load0 = os.getloadavg()[0]
     with ExitStack() as stack:
-        app = App(port=_free_port(), robot=True)
-        stack.callback(app.stop)
-        p = stack.enter_context(sync_playwright())
-        ctx = launch_context(p, viewport)
-        stack.callback(ctx.close)
-        page = ctx.new_page()
-        page.goto(app.url)
-        page.wait_for_selector("canvas[data-engine]", timeout=60_000)
-        page.get_by_text("Connected").first.wait_for(timeout=60_000)
-        t_end = time.monotonic() + 60
-        while not app.sessions and time.monotonic() < t_end:
-            time.sleep(0.05)
-        page.mouse.move(990, 610)
-        app.select_scenario("double_support")
-        app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
+        app, p, page = _app_page(stack, viewport)
         page.wait_for_timeout(2000)
         ours = _breakdown_page(page, reps, rounds, swaps=_swaps())
         empty = _empty_scene_draw(p, viewport, reps, rounds)
@@ -717,31 +736,9 @@ def _swap_report(sw: object, empty_ms: float) -> dict[str, object]:
 
 def _empty_scene_draw(p, viewport: dict[str, int], reps: int, rounds: int) -> float:
     """The draw time [ms] of an empty viser scene (same page setup and lights)."""
-    import viser
-
-    from server.bridge import _JS_FILE
-    from server.headless import launch_context
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
-    try:
-        server.scene.set_up_direction("+z")
-        server.scene.configure_default_lights(cast_shadow=False)
-        ctx = launch_context(p, viewport)
-        try:
-            ctx.add_init_script(path=str(_JS_FILE))
-            page = ctx.new_page()
-            page.goto(f"http://127.0.0.1:{server.get_port()}/")
-            page.wait_for_selector("canvas[data-engine]", timeout=60_000)
-            page.get_by_text("Connected").first.wait_for(timeout=60_000)
-            page.wait_for_timeout(1500)
-            r = _breakdown_page(page, reps, rounds, [("nothing", [("/none", True)])])
-            return float(r["all_ms"])  # type: ignore[arg-type]
-        finally:
-            ctx.close()
-    finally:
-        with contextlib.redirect_stdout(io.StringIO()):
-            server.stop()
+    with _empty_viser_page(p, viewport, app_lights=True) as page:
+        r = _breakdown_page(page, reps, rounds, [("nothing", [("/none", True)])])
+        return float(r["all_ms"])  # type: ignore[arg-type]
 
 
 def toon_colors() -> dict[str, object]:
@@ -751,27 +748,11 @@ def toon_colors() -> dict[str, object]:
     per node of :data:`server.flat_material.PROBE_NODES`: the standard pixel, the
     pixel of the colour in the code and the fitted colour (``PROBE_JS``).
     """
-    from playwright.sync_api import sync_playwright
-
     from server.flat_material import PROBE_JS, PROBE_NODES
-    from server.headless import launch_context
 
     out: dict[str, object] = {}
     with ExitStack() as stack:
-        app = App(port=_free_port(), robot=True)
-        stack.callback(app.stop)
-        p = stack.enter_context(sync_playwright())
-        ctx = launch_context(p, {"width": 1000, "height": 620})
-        stack.callback(ctx.close)
-        page = ctx.new_page()
-        page.goto(app.url)
-        page.wait_for_selector("canvas[data-engine]", timeout=60_000)
-        page.get_by_text("Connected").first.wait_for(timeout=60_000)
-        t_end = time.monotonic() + 60
-        while not app.sessions and time.monotonic() < t_end:
-            time.sleep(0.05)
-        app.select_scenario("double_support")
-        app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
+        app, p, page = _app_page(stack, {"width": 1000, "height": 620})
         for cam in ("default", "top-down"):
             page.get_by_role("button", name=cam, exact=True).click()
             page.wait_for_timeout(2000)
