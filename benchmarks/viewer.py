@@ -46,6 +46,18 @@ empty viser scene in the same page setup (the floor of any latency here: with
 software WebGL the page's compositor reads every WebGL frame back, and the
 main thread waits for it).
 
+``--render-breakdown`` (issue 14): what each layer of our scene costs the page to
+draw. The app as for --browser-latency (double_support, e_z = 0.3 m, robot, same
+viewport); in the page, the three.js renderer (caught through
+``scene.onBeforeRender``) draws the scene synchronously (``render`` + a 1-pixel
+``readPixels``, which waits for the software rasteriser) with everything shown and
+with one layer hidden (three.js ``visible`` only, nothing sent to the server), in
+interleaved pairs so other processes' load hits both alike; per layer the ms it
+costs (median of the pairs' differences), that over an empty viser scene's draw
+timed the same way in the same process, and what it holds (objects, triangles,
+transparent and double-sided objects, material types; draw calls of the scene).
+``--toon-colors`` measures the colours of server/flat_material.py.
+
 ``--live SECONDS`` measures the live MuJoCo session instead: the
 ``balance-push`` scenario (one 103 N push in the middle) shown in the scene
 for SECONDS with the runner in a child process and then in a thread of the
@@ -68,7 +80,8 @@ writes a synthetic 10-minute 1 kHz log first (``tests/synthetic.py``; several
 minutes). Server side (no browser connected).
 
 Run: ``python benchmarks/viewer.py [--repeat 2] [--slider 80] [--browser] [--log PATH]``,
-``python benchmarks/viewer.py --browser-latency 40`` or
+``python benchmarks/viewer.py --browser-latency 40``,
+``python benchmarks/viewer.py --render-breakdown`` or
 ``python benchmarks/viewer.py --live 10 --browser``,
 or ``python benchmarks/viewer.py --long-log PATH|10min [--seeks 100]``.
 """
@@ -94,6 +107,7 @@ from ecmp_viz.geometry.sets import compute_sets
 from server.app import App
 from server.playback import SetsCache, sweep_frames
 from server.playback_gui import frame_label
+from server.scene import SET_NAMES
 from server.whatif import Overrides, apply_overrides
 
 
@@ -438,8 +452,10 @@ def _frame_cost(page, secs: float = 3.0) -> dict[str, float]:
     return _stats(list(np.diff(ts) / 1e3))
 
 
-def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
-    """The same page setup (our page script: no MSAA on software WebGL) on an empty viser scene."""
+@contextlib.contextmanager
+def _empty_viser_page(p, viewport: dict[str, int], app_lights: bool = False):
+    """A page of an empty viser scene in our page setup (our page script: no MSAA on
+    software WebGL; z up; ``app_lights``: default lights without shadows, as our app)."""
     import viser
 
     from server.bridge import _JS_FILE
@@ -449,6 +465,8 @@ def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
         server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         server.scene.set_up_direction("+z")
+        if app_lights:
+            server.scene.configure_default_lights(cast_shadow=False)
         ctx = launch_context(p, viewport)
         try:
             ctx.add_init_script(path=str(_JS_FILE))
@@ -457,12 +475,289 @@ def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
             page.wait_for_selector("canvas[data-engine]", timeout=60_000)
             page.get_by_text("Connected").first.wait_for(timeout=60_000)
             page.wait_for_timeout(1500)
-            return {"frame_interval_rendering": _frame_cost(page)}
+            yield page
         finally:
             ctx.close()
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
+
+
+def _empty_scene_frame(p, viewport: dict[str, int]) -> dict[str, object]:
+    """The frame interval of an empty viser scene (same page setup)."""
+    with _empty_viser_page(p, viewport) as page:
+        return {"frame_interval_rendering": _frame_cost(page)}
+
+
+def _app_page(stack: ExitStack, viewport: dict[str, int], init_js: str | None = None):
+    """(app, playwright, page): the app with the robot, a Chromium page on it, connected,
+    the explorer on double_support at e_z = 0.3 m, the pointer off the canvas."""
+    from playwright.sync_api import sync_playwright
+
+    from server.headless import launch_context
+
+    app = App(port=_free_port(), robot=True)
+    stack.callback(app.stop)
+    p = stack.enter_context(sync_playwright())
+    ctx = launch_context(p, viewport)
+    stack.callback(ctx.close)
+    if init_js is not None:
+        ctx.add_init_script(init_js)
+    page = ctx.new_page()
+    page.goto(app.url)
+    page.wait_for_selector("canvas[data-engine]", timeout=60_000)
+    page.get_by_text("Connected").first.wait_for(timeout=60_000)
+    t_end = time.monotonic() + 60
+    while not app.sessions and time.monotonic() < t_end:
+        time.sleep(0.05)
+    page.mouse.move(990, 610)  # off the canvas: no hover read-out
+    app.select_scenario("double_support")
+    app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
+    return app, p, page
+
+
+#: Per-layer render cost in the page (--render-breakdown). The renderer is caught with
+#: ``scene.onBeforeRender`` (three.js passes it); then, synchronously, for each variant
+#: (everything, each layer hidden in turn, all of ours hidden) ``reps`` times
+#: ``renderer.render(scene, camera)`` followed by a 1-pixel ``readPixels`` (which waits
+#: until the GPU process, software WebGL here, has drawn the frame): the wall time of
+#: one full draw of the scene. Layers are hidden in three.js only (``visible`` of the
+#: node's object), nothing is sent to the server. Per layer it also counts what the
+#: scene holds: draw calls (renderer.info), meshes / lines, triangles (line segments:
+#: 2 triangles each), transparent and double-sided objects, material types.
+_RENDER_BREAKDOWN_JS = """
+async ([layers, reps, rounds, swaps]) => {
+  const m = window.__viserMutable, scene = m.scene, camera = m.camera;
+  let renderer = null;
+  const prev = scene.onBeforeRender;
+  scene.onBeforeRender = (r) => { renderer = r; };
+  for (let i = 0; i < 100 && renderer === null; i++) {
+    m.requestRender();
+    await new Promise((ok) => setTimeout(ok, 20));
+  }
+  scene.onBeforeRender = prev;
+  if (renderer === null) return null;
+  const gl = renderer.getContext(), px = new Uint8Array(4);
+  const objs = (prefixes) => {
+    const out = [];
+    for (const [name, o] of Object.entries(m.nodeRefFromName)) {
+      if (o && prefixes.some(([p, exact]) => exact ? name === p : name === p || name.startsWith(p + "/"))) out.push(o);
+    }
+    return out;
+  };
+  const shown = (o) => { for (let q = o; q; q = q.parent) if (!q.visible) return false; return true; };
+  const count = (roots) => {
+    const c = { objects: 0, triangles: 0, transparent: 0, double_sided: 0, materials: {} };
+    const seen = new Set();
+    for (const r of roots) r.traverse((o) => {
+      if (seen.has(o) || !(o.isMesh || o.isLine || o.isPoints) || !shown(o)) return;
+      seen.add(o);
+      const g = o.geometry, mats = Array.isArray(o.material) ? o.material : [o.material];
+      c.objects += 1;
+      if (g && g.attributes.instanceStart) c.triangles += 2 * g.attributes.instanceStart.count;
+      else if (g && g.index) c.triangles += g.index.count / 3;
+      else if (g && g.attributes.position) c.triangles += g.attributes.position.count / 3;
+      if (mats.some((x) => x && x.transparent)) c.transparent += 1;
+      if (mats.some((x) => x && x.side === 2)) c.double_sided += 1;
+      for (const x of mats) if (x) c.materials[x.type] = (c.materials[x.type] || 0) + 1;
+    });
+    c.triangles = Math.round(c.triangles);
+    return c;
+  };
+  const time = (n) => {
+    const ts = [];
+    for (let i = 0; i < n; i++) {
+      const t0 = performance.now();
+      renderer.render(scene, camera);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      ts.push(performance.now() - t0);
+    }
+    return med(ts);
+  };
+  const med = (xs) => { const a = [...xs].sort((p, q) => p - q); return a[Math.floor(a.length / 2)]; };
+  time(5);
+  // Pairs (everything, the layer hidden) of `reps` draws each, `rounds` times, interleaved:
+  // drift from other processes' load hits both halves of a pair alike.
+  const out = { canvas_px: [gl.drawingBufferWidth, gl.drawingBufferHeight], pixel_ratio: renderer.getPixelRatio(), layers: {} };
+  const all = [];
+  out.all_counts = count([scene]);
+  time(1);
+  out.calls = renderer.info.render.calls;
+  for (const [name, prefixes] of layers) {
+    const os = objs(prefixes).filter((o) => o.visible);
+    const counts = count(os);
+    const withAll = [], without = [], saves = [];
+    for (let k = 0; k < rounds; k++) {
+      const a = time(reps);
+      for (const o of os) o.visible = false;
+      time(1);
+      const w = time(reps);
+      for (const o of os) o.visible = true;
+      time(1);
+      withAll.push(a); without.push(w); saves.push(a - w); all.push(a);
+    }
+    out.layers[name] = { nodes: os.length, ...counts, with_ms: med(withAll), without_ms: med(without), saves_ms: med(saves) };
+  }
+  out.all_ms = med(all);
+  // The flat surfaces with the standard material of their former colour instead of toon3
+  // (server/flat_material.py): pairs (as drawn, standard), interleaved the same way.
+  let Std = null;
+  scene.traverse((o) => {
+    if (o.isMesh && o.material.type === "MeshStandardMaterial") Std = o.material.constructor;
+  });
+  const meshes = [];
+  for (const [name, rgb] of swaps || []) {
+    const node = m.nodeRefFromName[name];
+    if (!node || Std === null) continue;
+    node.traverse((o) => {
+      if (!o.isMesh) return;
+      const own = o.material;
+      const std = new Std({ color: (rgb[0] << 16) | (rgb[1] << 8) | rgb[2], side: own.side,
+        transparent: own.transparent, opacity: own.opacity, flatShading: own.flatShading });
+      meshes.push([o, own, std]);
+    });
+  }
+  if (meshes.length) {
+    const asIs = [], asStd = [], diff = [];
+    for (let k = 0; k < rounds; k++) {
+      const a = time(reps);
+      for (const [o, , std] of meshes) o.material = std;
+      time(1);
+      const w = time(reps);
+      for (const [o, own] of meshes) o.material = own;
+      time(1);
+      asIs.push(a); asStd.push(w); diff.push(w - a);
+    }
+    for (const [, , std] of meshes) std.dispose();
+    out.standard_swap = { meshes: meshes.length, as_drawn_ms: med(asIs), standard_ms: med(asStd), standard_costs_ms: med(diff) };
+  }
+  m.requestRender();
+  return out;
+}
+"""
+
+#: The layers of --render-breakdown: label -> [(scene node name, exact?)] (prefix: the
+#: node and its subtree). "sets (loops)" is every /ecmp/sets line node (not the fill).
+_BREAKDOWN_LAYERS: list[tuple[str, list[tuple[str, bool]]]] = [
+    ("floor grid", [("/floor", False)]),
+    ("robot", [("/robot", False)]),
+    ("contacts", [("/ecmp/contacts", False)]),
+    (
+        "sets (loops)",
+        [(f"/ecmp/sets/{k}", True) for k in (*SET_NAMES, "convergence")],
+    ),
+    ("recovering fill", [("/ecmp/sets/recovering_fill", True)]),
+    ("section plane", [("/ecmp/section", True)]),
+    ("points", [("/ecmp/points", False)]),
+    ("everything of ours", [("/floor", False), ("/robot", False), ("/ecmp", False)]),
+]
+
+
+def _breakdown_page(page, reps: int, rounds: int, layers=None, swaps=()) -> dict[str, object]:
+    r = page.evaluate(
+        _RENDER_BREAKDOWN_JS,
+        [_BREAKDOWN_LAYERS if layers is None else layers, reps, rounds, [list(x) for x in swaps]],
+    )
+    if r is None:
+        raise RuntimeError("the page's three.js renderer was not reachable")
+    return dict(r)
+
+
+def render_breakdown(reps: int = 8, rounds: int = 9) -> dict[str, object]:
+    """Per-layer render cost of the explorer's default scene in Chromium (see above).
+
+    The app as --browser-latency sets it up (double_support at e_z = 0.3 m, the
+    robot shown, the same viewport and page script). Per layer: ``rounds`` pairs of
+    (everything drawn, the layer hidden), each the p50 of ``reps`` synchronous draws;
+    the layer's cost is the median over the pairs of the difference. Baseline in the
+    same process: an empty viser scene (same page setup, same lights) timed the same
+    way; every ms is also given as a ratio over that empty scene's draw.
+    """
+    viewport = {"width": 1000, "height": 620}
+    load0 = os.getloadavg()[0]
+    with ExitStack() as stack:
+        app, p, page = _app_page(stack, viewport)
+        page.wait_for_timeout(2000)
+        ours = _breakdown_page(page, reps, rounds, swaps=_swaps())
+        empty = _empty_scene_draw(p, viewport, reps, rounds)
+    e = float(empty)
+    full = float(ours["all_ms"])  # type: ignore[arg-type]
+    layers = {}
+    for name, lay in ours["layers"].items():  # type: ignore[attr-defined]
+        layers[name] = {
+            "saves_ms": round(float(lay["saves_ms"]), 2),
+            "saves_over_empty_scene": round(float(lay["saves_ms"]) / e, 2),
+            **{k: v for k, v in lay.items() if k not in ("saves_ms", "with_ms", "without_ms")},
+            "with_ms": round(float(lay["with_ms"]), 2),
+            "without_ms": round(float(lay["without_ms"]), 2),
+        }
+    return {
+        "what": "one synchronous draw of the scene (renderer.render + 1-px readPixels) in"
+        " Chromium headless, software WebGL; per layer the median over"
+        f" {rounds} interleaved pairs (all drawn, layer hidden) of p50s of {reps} draws",
+        "scene": "explorer, double_support, e_z = 0.3 m, robot shown, default camera",
+        "canvas_px": ours["canvas_px"],
+        "pixel_ratio": ours["pixel_ratio"],
+        "draw_ms_our_scene": round(full, 2),
+        "draw_ms_empty_viser_scene (baseline)": round(e, 2),
+        "our_scene_over_empty": round(full / e, 2),
+        "draw_calls_our_scene": ours["calls"],
+        "counts_our_scene": ours["all_counts"],
+        "layers": layers,
+        **_swap_report(ours.get("standard_swap"), e),
+        "load_average_1min": [round(load0, 2), round(os.getloadavg()[0], 2)],
+    }
+
+
+def _swaps() -> list[tuple[str, list[int]]]:
+    """The flat-material nodes and their former standard colours (none before that change)."""
+    try:
+        from server.flat_material import PROBE_NODES
+    except ImportError:
+        return []
+    return [(n, list(c)) for n, c in PROBE_NODES] + [
+        ("/ecmp/contacts/right_foot/sole", [175, 175, 170])
+    ]
+
+
+def _swap_report(sw: object, empty_ms: float) -> dict[str, object]:
+    if not isinstance(sw, dict):
+        return {}
+    return {
+        "flat_surfaces_standard_instead_of_toon3": {
+            "meshes": sw["meshes"],
+            "draw_ms_as_drawn": round(float(sw["as_drawn_ms"]), 2),
+            "draw_ms_with_standard": round(float(sw["standard_ms"]), 2),
+            "standard_costs_ms": round(float(sw["standard_costs_ms"]), 2),
+            "standard_costs_over_empty_scene": round(float(sw["standard_costs_ms"]) / empty_ms, 2),
+        }
+    }
+
+
+def _empty_scene_draw(p, viewport: dict[str, int], reps: int, rounds: int) -> float:
+    """The draw time [ms] of an empty viser scene (same page setup and lights)."""
+    with _empty_viser_page(p, viewport, app_lights=True) as page:
+        r = _breakdown_page(page, reps, rounds, [("nothing", [("/none", True)])])
+        return float(r["all_ms"])  # type: ignore[arg-type]
+
+
+def toon_colors() -> dict[str, object]:
+    """The toon3 colours that render like the standard material (server/flat_material.py).
+
+    The explorer's double_support scene at e_z = 0.3 m, default camera and top-down;
+    per node of :data:`server.flat_material.PROBE_NODES`: the standard pixel, the
+    pixel of the colour in the code and the fitted colour (``PROBE_JS``).
+    """
+    from server.flat_material import PROBE_JS, PROBE_NODES
+
+    out: dict[str, object] = {}
+    with ExitStack() as stack:
+        app, p, page = _app_page(stack, {"width": 1000, "height": 620})
+        for cam in ("default", "top-down"):
+            page.get_by_role("button", name=cam, exact=True).click()
+            page.wait_for_timeout(2000)
+            out[cam] = page.evaluate(PROBE_JS, [[n, list(c)] for n, c in PROBE_NODES])
+    return out
 
 
 def browser_latency(trials: int) -> dict[str, object]:
@@ -579,9 +874,23 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help="measure input-to-canvas latency in Chromium, N trials each (>= 30)",
     )
+    ap.add_argument(
+        "--render-breakdown",
+        action="store_true",
+        help="per-layer draw time of the scene in Chromium against an empty viser scene",
+    )
+    ap.add_argument(
+        "--toon-colors",
+        action="store_true",
+        help="measure server/flat_material.py's toon colours in Chromium",
+    )
     args = ap.parse_args(argv)
-    if args.long_log or args.browser_latency > 0:
-        if args.long_log:
+    if args.long_log or args.browser_latency > 0 or args.render_breakdown or args.toon_colors:
+        if args.toon_colors:
+            out = toon_colors()
+        elif args.render_breakdown:
+            out = render_breakdown()
+        elif args.long_log:
             out = long_log(args.long_log, args.seeks, args.old_path)
         else:
             out = browser_latency(args.browser_latency)
