@@ -12,14 +12,11 @@ Both cameras (default, top-down).
 
 from __future__ import annotations
 
-import socket
-import time
-
 import numpy as np
 import pytest
-from conftest import require_browser
+from helpers import free_port, require_browser, until
 
-require_browser()  # under CI: fails when missing (tests/conftest.py)
+require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 from server.flat_material import (  # noqa: E402
     FLAT_MATERIAL,
@@ -33,12 +30,6 @@ from server.headless import launch_context  # noqa: E402
 #: The opacity each probed node is drawn with (server/scene.py, server/contacts_view.py).
 OPACITY = {"/ecmp/section": 0.08, "/ecmp/sets/recovering_fill": 0.35}
 SOLE_OPACITY = 0.9
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_flat_ok_by_tilt():
@@ -56,7 +47,7 @@ def test_flat_surfaces_render_like_the_standard_material():
     from server.app import App
     from server.whatif import Overrides
 
-    app = App(port=_port(), robot=True)
+    app = App(port=free_port(), robot=True)
     try:
         with sync_playwright() as p:
             ctx = launch_context(p, {"width": 1000, "height": 620})
@@ -65,9 +56,7 @@ def test_flat_surfaces_render_like_the_standard_material():
                 page.goto(app.url)
                 page.wait_for_selector("canvas[data-engine]", timeout=60_000)
                 page.get_by_text("Connected").first.wait_for(timeout=60_000)
-                t_end = time.monotonic() + 60
-                while not app.sessions and time.monotonic() < t_end:
-                    time.sleep(0.05)
+                until(lambda: app.sessions, 60, "the tab's session")
                 app.select_scenario("double_support")
                 assert app.wait_idle(app.set_overrides(Overrides(e_z=0.3)), timeout=30)
                 for cam in ("default", "top-down"):
