@@ -36,6 +36,7 @@ from server import colors
 from server.live_shared import NOTICE_S, SharedLive
 from server.md import md_text
 from server.playback import PlaybackFrame
+from server.playback_gui import PLOT_AXES
 
 if TYPE_CHECKING:
     from server.live_process import ProcessLiveRunner
@@ -234,7 +235,12 @@ def _add_live_plots(gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
         )
         out.append(
             gui.add_uplot(
-                data, series, title=title, scales={"x": uplot.Scale(time=False)}, aspect=2.6
+                data,
+                series,
+                title=title,
+                scales={"x": uplot.Scale(time=False)},
+                axes=PLOT_AXES,
+                aspect=2.6,
             )
         )
     return out

@@ -343,7 +343,7 @@ class PlaybackPanel:
         n = len(clock)
         self.window = TimeWindow.full(float(clock.times[0]), float(clock.times[-1]))
         self._last_now = 0.0
-        self.folder = gui.add_folder(f"Playback: {session.name}", order=0)
+        self.folder = gui.add_folder(folder_title(session.name), order=0)
         with self.folder:
             self.notes = gui.add_markdown(self._notes_markdown(robot))
             # the bar above the status line, whose height changes: a drag stays on the bar
@@ -397,6 +397,8 @@ class PlaybackPanel:
     def _notes_markdown(self, robot: LogRobot | None) -> str:
         """The frame count, the robot line, its note and the unusable frames (escaped)."""
         lines = [frames_note(self.session)]
+        if folder_title(self.session.name) != f"Playback: {self.session.name}":
+            lines.insert(0, f"**{md_text(self.session.name)}**")  # in full (the title is cut)
         if robot is not None:
             lines.append(robot.summary)
             if robot.note:
@@ -581,13 +583,43 @@ class PlaybackPanel:
                 ),
             )
             out.append(
-                gui.add_uplot(data, series, title=title, cursor=sync, scales=scales, aspect=2.4)
+                gui.add_uplot(
+                    data,
+                    series,
+                    title=title,
+                    cursor=sync,
+                    scales=scales,
+                    axes=PLOT_AXES,
+                    aspect=2.4,
+                )
             )
         return out
 
     def remove(self) -> None:
         """Remove the panel from the GUI."""
         self.folder.remove()
+
+
+#: The plots' axes: x as uPlot's default; y wide enough for "-0.025" (the default 50 px
+#: cut the minus sign off, so a negative tick read as a positive one).
+PLOT_AXES = (uplot.Axis(), uplot.Axis(size=64))
+
+#: The longest playback folder title [characters]: a longer one wraps in the panel
+#: and its second line lies over the status line (viser's folder legend).
+TITLE_CHARS = 44
+
+
+def folder_title(name: str, limit: int = TITLE_CHARS) -> str:
+    """``Playback: <name>``, the name cut in the middle (…) to fit ``limit`` characters.
+
+    The notes under the title then give the name in full.
+    """
+    head = "Playback: "
+    room = max(limit - len(head), 8)
+    if len(name) <= room:
+        return head + name
+    keep = room - 1
+    return head + name[: keep - keep // 2] + "…" + name[len(name) - keep // 2 :]
 
 
 class TraceView:

@@ -206,3 +206,17 @@ def test_robot_fast_joint_update_matches_viser_urdf():
             assert min(np.abs(a.wxyz - b.wxyz).max(), np.abs(a.wxyz + b.wxyz).max()) < 1e-9
     finally:
         srv.stop()
+
+
+def test_a_long_playback_title_is_cut_and_given_in_full_below():
+    """A title that wraps lies over the status line; the notes give the full name."""
+    from server.playback_gui import TITLE_CHARS, folder_title
+
+    long = "balance-push.mcap + balance-push/analysis.mcap"
+    t = folder_title(long)
+    assert len(t) == TITLE_CHARS and "…" in t
+    assert t.startswith("Playback: balance-push") and t.endswith("analysis.mcap")
+    assert folder_title("walk-push.mcap") == "Playback: walk-push.mcap"  # short: whole
+    for n in range(60):
+        name = "x" * n
+        assert len(folder_title(name)) <= TITLE_CHARS

@@ -22,6 +22,8 @@ from pathlib import Path
 import pytest
 from helpers import browser_context, first_scenario, require_browser, running_app, until
 
+from server.playback_gui import folder_title
+
 require_browser()  # under CI: fails when missing (tests/helpers.py)
 
 DEMO = Path(__file__).resolve().parent.parent / "assets" / "demo" / "balance-push.mcap"
@@ -119,7 +121,10 @@ def test_html_in_a_log_phase_renders_as_text(context, app):
         assert page.evaluate("() => typeof window.__pwned") == "undefined"
         assert page.locator('img[src="x"], img[src="y"]').count() == 0
         assert page.get_by_text(PHASE, exact=False).count() >= 2  # status and legend
-        page.get_by_text(f"Playback: {LOG_NAME[:-5]}", exact=False).first.wait_for(timeout=10_000)
+        # the folder title cuts the long name (server.playback_gui.folder_title); the
+        # notes under it give it in full, as text
+        page.get_by_text(folder_title(LOG_NAME), exact=True).first.wait_for(timeout=10_000)
+        page.get_by_text(LOG_NAME, exact=True).first.wait_for(timeout=10_000)
         # the tooltip of the timeline keeps the phase as an attribute value
         assert page.locator(f'div[title^="{PHASE}"]').count() >= 1
     finally:
