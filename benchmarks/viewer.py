@@ -105,6 +105,7 @@ import numpy as np
 
 from ecmp_viz.geometry.sets import compute_sets
 from server.app import App
+from server.flat_material import RENDERER_JS
 from server.playback import SetsCache, sweep_frames
 from server.playback_gui import frame_label
 from server.scene import SET_NAMES
@@ -525,20 +526,12 @@ def _app_page(stack: ExitStack, viewport: dict[str, int], init_js: str | None = 
 #: node's object), nothing is sent to the server. Per layer it also counts what the
 #: scene holds: draw calls (renderer.info), meshes / lines, triangles (line segments:
 #: 2 triangles each), transparent and double-sided objects, material types.
-_RENDER_BREAKDOWN_JS = """
+_RENDER_BREAKDOWN_JS = (
+    """
 async ([layers, reps, rounds, swaps]) => {
-  const m = window.__viserMutable, scene = m.scene, camera = m.camera;
-  let renderer = null;
-  const prev = scene.onBeforeRender;
-  scene.onBeforeRender = (r) => { renderer = r; };
-  for (let i = 0; i < 100 && renderer === null; i++) {
-    m.requestRender();
-    await new Promise((ok) => setTimeout(ok, 20));
-  }
-  scene.onBeforeRender = prev;
-  if (renderer === null) return null;
-  const gl = renderer.getContext(), px = new Uint8Array(4);
-  const objs = (prefixes) => {
+"""
+    + RENDERER_JS
+    + """  const objs = (prefixes) => {
     const out = [];
     for (const [name, o] of Object.entries(m.nodeRefFromName)) {
       if (o && prefixes.some(([p, exact]) => exact ? name === p : name === p || name.startsWith(p + "/"))) out.push(o);
@@ -635,6 +628,7 @@ async ([layers, reps, rounds, swaps]) => {
   return out;
 }
 """
+)
 
 #: The layers of --render-breakdown: label -> [(scene node name, exact?)] (prefix: the
 #: node and its subtree). "sets (loops)" is every /ecmp/sets line node (not the fill).

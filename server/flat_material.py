@@ -66,17 +66,10 @@ def toon_rgb(rgb: colors.RGB) -> colors.RGB:
     return TOON_EQUIVALENT[tuple(rgb)]  # type: ignore[index]
 
 
-#: Page script (Playwright ``page.evaluate(PROBE_JS, [[node, [r, g, b]], ...])``) behind
-#: :data:`TOON_EQUIVALENT` and its test: for each scene node (a mesh drawn with
-#: :data:`FLAT_MATERIAL`) and the colour it had with the standard material, the mesh
-#: is drawn alone and opaque, the pixel at its top face's centroid read back: with a
-#: standard material of that colour (``standard_px``), with the mesh's own toon
-#: material (``current_px``, ``current_rgb``), and with the toon colour iterated
-#: (25 steps, the pixel error fed back) until its pixel equals the standard one
-#: (``toon_rgb``, ``toon_px``). Nothing is sent to the server; the scene is restored.
-PROBE_JS = """
-async (items) => {
-  const m = window.__viserMutable, scene = m.scene, camera = m.camera;
+#: The start of an in-page script body: the page's three.js renderer, handed over by the
+#: next render (viser keeps it private), bound as ``renderer`` (with ``m``, ``scene``,
+#: ``camera``, ``gl`` and a 1-pixel buffer ``px``); the script returns null without one.
+RENDERER_JS = """  const m = window.__viserMutable, scene = m.scene, camera = m.camera;
   let renderer = null;
   const prev = scene.onBeforeRender;
   scene.onBeforeRender = (r) => { renderer = r; };
@@ -87,7 +80,22 @@ async (items) => {
   scene.onBeforeRender = prev;
   if (renderer === null) return null;
   const gl = renderer.getContext(), px = new Uint8Array(4);
-  let Std = null;
+"""
+
+#: Page script (Playwright ``page.evaluate(PROBE_JS, [[node, [r, g, b]], ...])``) behind
+#: :data:`TOON_EQUIVALENT` and its test: for each scene node (a mesh drawn with
+#: :data:`FLAT_MATERIAL`) and the colour it had with the standard material, the mesh
+#: is drawn alone and opaque, the pixel at its top face's centroid read back: with a
+#: standard material of that colour (``standard_px``), with the mesh's own toon
+#: material (``current_px``, ``current_rgb``), and with the toon colour iterated
+#: (25 steps, the pixel error fed back) until its pixel equals the standard one
+#: (``toon_rgb``, ``toon_px``). Nothing is sent to the server; the scene is restored.
+PROBE_JS = (
+    """
+async (items) => {
+"""
+    + RENDERER_JS
+    + """  let Std = null;
   scene.traverse((o) => {
     if (o.isMesh && o.material.type === "MeshStandardMaterial") Std = o.material.constructor;
   });
@@ -146,6 +154,7 @@ async (items) => {
   return out;
 }
 """
+)
 #: The scene nodes of the default explorer scene (double_support) drawn with
 #: :data:`FLAT_MATERIAL`, and the colour each had with the standard material.
 PROBE_NODES: tuple[tuple[str, colors.RGB], ...] = (

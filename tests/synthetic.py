@@ -131,3 +131,23 @@ def synthetic_tick(
             "body": "pelvis",
         }
     return rec
+
+
+def standing_record(n: int = 1001, dt: float = 1e-3) -> dict:
+    """A simulation record (``ecmp_viz.sim.record`` arrays) standing still for n ticks:
+    both feet in contact, no DCM error; for the outcome criteria of ``sim.metrics``."""
+    z3 = np.zeros((n, 3))
+    return {
+        "time_ns": (np.arange(n) * dt * 1e9).astype(np.int64),
+        "dcm": z3.copy(),
+        "dcm_desired": z3.copy(),
+        "com": np.tile([0.0, 0.0, 0.94], (n, 1)),
+        "other_contacts": np.zeros(n, dtype=np.int64),
+        "in_contact": np.ones((n, 2), dtype=np.int64),
+        "left_sole_pos": z3.copy(),
+        "right_sole_pos": z3.copy(),
+        "left_sole_tilt": np.zeros(n),
+        "right_sole_tilt": np.zeros(n),
+        "qp_status": np.ones(n, dtype=np.int64),
+        "meta": {},
+    }

@@ -8,34 +8,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
+from synthetic import standing_record
 
 from ecmp_viz.sim.metrics import fall, paper_outcome, walk_outcome
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _record(n: int = 1001, dt: float = 1e-3) -> dict:
-    """Standing still for n ticks: both feet in contact, no DCM error."""
-    z3 = np.zeros((n, 3))
-    return {
-        "time_ns": (np.arange(n) * dt * 1e9).astype(np.int64),
-        "dcm": z3.copy(),
-        "dcm_desired": z3.copy(),
-        "com": np.tile([0.0, 0.0, 0.94], (n, 1)),
-        "other_contacts": np.zeros(n, dtype=np.int64),
-        "in_contact": np.ones((n, 2), dtype=np.int64),
-        "left_sole_pos": z3.copy(),
-        "right_sole_pos": z3.copy(),
-        "left_sole_tilt": np.zeros(n),
-        "right_sole_tilt": np.zeros(n),
-        "qp_status": np.ones(n, dtype=np.int64),
-        "meta": {},
-    }
-
-
 def test_a_slipping_robot_that_stands_passes_only_the_papers_criterion():
-    rec = _record()
+    rec = standing_record()
     rec["right_sole_pos"][500:, 0] = 0.02  # the stance foot slid 2 cm, the robot stands
     rec["dcm"][900:, 0] = 0.05  # and the DCM error is 5 cm at the end
     assert not walk_outcome(rec, 0.8).recovered
@@ -44,7 +25,7 @@ def test_a_slipping_robot_that_stands_passes_only_the_papers_criterion():
 
 
 def test_a_fall_fails_both_criteria_and_is_timed():
-    rec = _record()
+    rec = standing_record()
     rec["other_contacts"][700:] = 1  # a knee touches the floor at 0.7 s
     assert not walk_outcome(rec, 0.8).recovered
     assert not paper_outcome(rec, until_s=1.0)
@@ -53,14 +34,14 @@ def test_a_fall_fails_both_criteria_and_is_timed():
 
 
 def test_a_low_com_is_a_fall_for_the_papers_criterion_too():
-    rec = _record()
+    rec = standing_record()
     rec["com"][800:, 2] = 0.5  # the CoM at 0.53 of its initial 0.94 m: the pose rule
     assert not paper_outcome(rec, until_s=1.0)
     assert fall(rec)[1] == "com_height"
 
 
 def test_a_run_stopped_early_or_diverged_is_a_fall():
-    rec = _record()
+    rec = standing_record()
     assert not paper_outcome(rec, until_s=1.5)  # the run ended at 1.0 s
     rec["dcm"][600:, 1] = 0.6  # |Δξ| 0.6 m > 0.5 m: counted as a fall
     assert not paper_outcome(rec, until_s=1.0)

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+from synthetic import standing_record
 
 from ecmp_viz.sim.metrics import (
     DIVERGED_DCM_M,
@@ -137,27 +138,8 @@ def test_a_run_past_the_divergence_bound_falls_later():
     assert not push_outcome(_until(rec, float(t[k])), t_check, t_end).recovered
 
 
-def _record(n: int = 1001, dt: float = 1e-3) -> dict:
-    """Standing still for n ticks: both feet in contact, no DCM error."""
-    z3 = np.zeros((n, 3))
-    return {
-        "time_ns": (np.arange(n) * dt * 1e9).astype(np.int64),
-        "dcm": z3.copy(),
-        "dcm_desired": z3.copy(),
-        "com": np.tile([0.0, 0.0, 0.94], (n, 1)),
-        "other_contacts": np.zeros(n, dtype=np.int64),
-        "in_contact": np.ones((n, 2), dtype=np.int64),
-        "left_sole_pos": z3.copy(),
-        "right_sole_pos": z3.copy(),
-        "left_sole_tilt": np.zeros(n),
-        "right_sole_tilt": np.zeros(n),
-        "qp_status": np.ones(n, dtype=np.int64),
-        "meta": {},
-    }
-
-
 def test_push_outcome_needs_the_whole_horizon_and_no_divergence():
-    rec = _record()
+    rec = standing_record()
     assert push_outcome(rec, 0.8, 1.0).recovered
     assert not push_outcome(rec, 0.8, 1.2).recovered  # stopped before the end
     rec["dcm"][300:400, 0] = DIVERGED_DCM_M + 0.01  # diverged, then back on the reference
