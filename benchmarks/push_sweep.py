@@ -127,16 +127,6 @@ def _sim_for(variant: str):  # noqa: ANN202
     return hit
 
 
-def _until(rec: dict, t_end_s: float) -> dict:
-    """The record's ticks up to ``t_end_s`` (per-tick arrays sliced, the rest kept)."""
-    n = len(rec["time_ns"])
-    k = int(np.searchsorted(rec["time_ns"] * 1e-9, t_end_s + 1e-9))
-    return {
-        key: (v[:k] if isinstance(v, np.ndarray) and v.ndim and len(v) == n else v)
-        for key, v in rec.items()
-    }
-
-
 def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str = "ours") -> dict:
     """One pushed run from the variant's snapshot; its outcome as a dict."""
     from ecmp_viz.sim.metrics import (
@@ -147,6 +137,7 @@ def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str 
         paper_outcome,
         push_outcome,
     )
+    from ecmp_viz.sim.record import record_until
     from ecmp_viz.sim.world import Push
 
     sim, snap = _sim_for(variant)
@@ -168,7 +159,7 @@ def trial(variant: str, direction_deg: float, impulse_Ns: float, criterion: str 
         )
 
     full = sim.run(t_end - snap["time"], stop=stop)
-    rec = _until(full, tm["end_s"]) if paper else full
+    rec = record_until(full, tm["end_s"]) if paper else full
     out = push_outcome(rec, tm["check_from_s"], tm["end_s"], dcm_tol_m=DCM_TOL_M)
     ours = out.recovered
     extra: dict = {}

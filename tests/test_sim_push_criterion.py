@@ -22,6 +22,7 @@ from ecmp_viz.sim.metrics import (
     fall,
     push_outcome,
 )
+from ecmp_viz.sim.record import record_until
 from ecmp_viz.sim.runner import scenario
 from ecmp_viz.sim.simulation import Simulation
 from ecmp_viz.sim.world import Push
@@ -47,15 +48,6 @@ def _pushed(strategies: str, impulse_ns: float, direction_deg: float, seconds: f
     rec = sim.run(seconds, stop=lambda r, k: bool(r.a["other_contacts"][k] > 0))
     rec["mass_kg"] = sim.robot.mass
     return rec, t_push, t_check, t_check + 0.3
-
-
-def _until(rec: dict, t_s: float) -> dict:
-    n = len(rec["time_ns"])
-    k = int(np.searchsorted(rec["time_ns"] * 1e-9, t_s + 1e-9))
-    return {
-        key: (v[:k] if isinstance(v, np.ndarray) and v.ndim and len(v) == n else v)
-        for key, v in rec.items()
-    }
 
 
 def _tilt_deg(q_wxyz: np.ndarray) -> np.ndarray:
@@ -98,7 +90,7 @@ def test_a_robot_that_steps_and_stands_is_recovered():
     assert np.all(com > lo - 0.05) and np.all(com < hi + 0.05), (com, lo, hi)
     assert _tilt_deg(rec["base_quat_wxyz"][last]).max() < 5.0
     # the criterion agrees, on the sweep's horizon and on the longer one
-    assert push_outcome(_until(rec, t_end), t_check, t_end).recovered
+    assert push_outcome(record_until(rec, t_end), t_check, t_end).recovered
     out = push_outcome(rec, t_check, t[-1])
     assert out.recovered and not out.fell, out
     # Δξ is against the current support: it stays far below the bound (0.12 m here) and
@@ -135,7 +127,7 @@ def test_a_run_past_the_divergence_bound_falls_later():
     assert t_fall is not None and t_fall > t[k]
     assert not push_outcome(rec, t_check, t_end).recovered
     # the sweep's early stop at the crossing gives the same verdict
-    assert not push_outcome(_until(rec, float(t[k])), t_check, t_end).recovered
+    assert not push_outcome(record_until(rec, float(t[k])), t_check, t_end).recovered
 
 
 def test_push_outcome_needs_the_whole_horizon_and_no_divergence():

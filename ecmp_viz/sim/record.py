@@ -125,6 +125,16 @@ _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 
 
+def record_until(record: dict, t_end_s: float) -> dict:
+    """The record's ticks up to ``t_end_s`` [s] (per-tick arrays sliced, the rest kept)."""
+    n = len(record["time_ns"])
+    k = int(np.searchsorted(record["time_ns"] * 1e-9, t_end_s + 1e-9))
+    return {
+        key: (v[:k] if isinstance(v, np.ndarray) and v.ndim and len(v) == n else v)
+        for key, v in record.items()
+    }
+
+
 def log_phase_codes(record: dict) -> np.ndarray:
     """Per tick, an index into :data:`LOG_PHASES`: ``hip_height`` (eq. 74) wins, then
     the step strategy's phase (eqs. 75–78) when it adjusts, then the law's phase."""
