@@ -144,11 +144,13 @@ SCENARIOS: dict[str, ScenarioConfig] = {
         wbc_gains=WbcGains(joint_limit_horizon_s=0.1),
     ),
     # exp. #4: the paper's 34.7 N·s (82.6 N over 0.66 s) is recovered by the feet and the
-    # hand alone here; a shorter, harder push of 35.9 N·s needs the hip strategy
+    # hand alone here; a shorter, harder push of 36.7 N·s needs the hip strategy (with
+    # the bar at BAR_CONTACT_POINT: ankle recovers 190 N, fails from 192 N; all strategies
+    # recover 192 N, a foot slides > 5 mm from 196 N — benchmarks/exp4_reach.py)
     "multi-contact": ScenarioConfig(
         "multi-contact",
         WorldConfig(bar=True),
-        Push(188.0, 180.0, 0.3, 0.3),
+        Push(192.0, 180.0, 0.3, 0.3),
         3.0,
         hand_contact=True,
     ),

@@ -14,8 +14,12 @@ import numpy as np
 
 from ecmp_viz.errors import EcmpVizError
 
-#: Hand contact point on the bar (paper, experiment #4) [m].
-BAR_CONTACT_POINT = np.array([0.3, -0.6, 1.1])
+#: Hand contact point on the bar (paper, experiment #4: a hand on a handle in front) [m].
+#: 0.47 m from the right shoulder (the arm reaches 0.59 m): the elbow starts at −0.86 rad
+#: and stays ≥ 0.08 rad from its 0 rad limit under the default push. At y = −0.6 the arm
+#: started stretched (−0.21 rad) and was on its limit for 71 % of the hip phase, where
+#: the WBC could not realise the law's τ_c (benchmarks/exp4_reach.py, README).
+BAR_CONTACT_POINT = np.array([0.3, -0.4, 1.1])
 BAR_RADIUS_M = 0.02
 BOARD_DRIVES = ("force", "velocity")
 
