@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this tree's ecmp_viz
 
 from ecmp_viz.sim import scene
 from ecmp_viz.sim.metrics import outcome
