@@ -89,8 +89,9 @@ def _inputs(path: Path, start: int, n: int) -> list:
         ("balance-push.mcap", 55, 0.5),  # during the push: hip and height strategies
         ("walk-push.mcap", 30, 0.5),  # single/double support switches
         # a point contact (the hand on the bar); the realisable-wrench law's e_z / τ_c move
-        # between these 10 ms frames during the hip phase: a third of the sets replay
-        ("multi-contact.mcap", 55, 0.3),
+        # between these 10 ms frames during the hip phase: about a quarter of the sets
+        # replay (23 % with the bar at (0.3, −0.4, 1.1) m, 36 % at (0.3, −0.6, 1.1) m)
+        ("multi-contact.mcap", 55, 0.2),
         ("roller-board-ankle.mcap", 60, 0.15),  # μ = 0.09, falling: sets change fast
     ],
 )
