@@ -124,7 +124,7 @@ def test_velocity_driven_board_carries_the_push_impulse():
     assert np.linalg.norm(rec["push_force"][k]) == pytest.approx(push.peak_N, rel=1e-3)
 
 
-def test_bar_grasp_holds_the_hand_at_the_paper_point():
+def test_bar_grasp_holds_the_hand_at_the_bar_point():
     sim = Simulation(scenario("multi-contact", push=None))
     m, d = sim.m, sim.d
     np.testing.assert_allclose(d.site_xpos[m.site("right_hand").id], BAR_CONTACT_POINT, atol=5e-5)

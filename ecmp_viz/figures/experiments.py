@@ -22,7 +22,10 @@ EXP2 = (
     f"Differs: {SIM}; the board is driven 290 N for 0.1 s (18.5 N·s, the paper: 221.5 N, "
     "29.5 N·s); axes not reversed"
 )
-EXP4 = f"Differs: {SIM}; push 188 N for 0.3 s (35.9 N·s, the paper: 34.7 N·s); axes not reversed"
+EXP4 = (
+    f"Differs: {SIM}; hand at (0.3, −0.4, 1.1) m (the paper: (0.3, −0.6, 1.1) m, beyond "
+    "the model's reach); push 192 N for 0.3 s (36.7 N·s, the paper: 34.7 N·s); axes not reversed"
+)
 
 
 def _snapshots(s: LogSeries, idx: list[int], cols: int | None = None) -> Figure:
