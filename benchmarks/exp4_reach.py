@@ -22,6 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this tree's ecmp_viz
 
+from ecmp_viz.model.ik import IkError
 from ecmp_viz.sim import scene
 from ecmp_viz.sim.metrics import outcome
 from ecmp_viz.sim.runner import Simulation, scenario
@@ -38,7 +39,7 @@ def measure(
     """One multi-contact run with the hand point ``point`` (the module constant is
     shared by reference by the world, the setup and the controller: set in place)."""
     scene.BAR_CONTACT_POINT[:] = point
-    over = {"strategies": Strategies.parse(strategies)}
+    over: dict[str, object] = {"strategies": Strategies.parse(strategies)}
     if push is not None:
         over["push"] = push
     sim = Simulation(scenario("multi-contact", **over))
@@ -101,9 +102,16 @@ def main() -> None:
     ap.add_argument("--strategies", default="all")
     args = ap.parse_args()
     points = [np.array([float(v) for v in p.split(",")]) for p in args.point or []]
-    push = Push(*(float(v) for v in args.push.split(","))) if args.push else None
+    push = None
+    if args.push:
+        peak, direction, duration, start = (float(v) for v in args.push.split(","))
+        push = Push(peak, direction, duration, start)
     for p in points or [scene.BAR_CONTACT_POINT.copy()]:
-        print(json.dumps(measure(p, args.seconds, push, args.strategies)), flush=True)
+        try:
+            row = measure(p, args.seconds, push, args.strategies)
+        except IkError as e:  # the hand cannot reach the point standing
+            row = {"point_m": [float(x) for x in p], "error": str(e)}
+        print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":
