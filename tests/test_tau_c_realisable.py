@@ -61,6 +61,41 @@ def test_commanded_torque_matches_the_wbc_and_the_physics():
     assert float(np.median(err_phys)) <= 0.1 * peak, (np.median(err_phys), peak)
 
 
+@functools.lru_cache(maxsize=1)
+def _run_bar():
+    """Experiment #4 to past its hip phase (0.55–0.90 s), with MuJoCo's right elbow angle
+    read after every physics step (not the controller's state)."""
+    sim = Simulation(scenario("multi-contact"))
+    adr = sim.m.jnt_qposadr[sim.m.joint("right_elbow").id]
+    elbow: list[float] = []
+    rec = sim.run(1.2, tick_hook=lambda _r, _k: elbow.append(float(sim.d.qpos[adr])))
+    return sim, rec, np.asarray(elbow)
+
+
+def test_hand_on_the_bar_realises_the_commanded_torque():
+    """Exp. #4: with the bar within the arm's reach (the elbow off its 0 rad limit) the
+    whole-body QP and the physics realise the law's τ_c (issue #15.2's ≤ 25 %). With
+    the paper's point (0.3, −0.6, 1.1) m the elbow was on its limit for 71 % of the hip
+    ticks and the gap 43 % (benchmarks/exp4_reach.py)."""
+    sim, rec, elbow = _run_bar()
+    hip = _hip(rec)
+    lo, hi = sim.m.jnt_range[sim.m.joint("right_elbow").id]
+    assert np.min(np.minimum(hi - elbow[hip], elbow[hip] - lo)) > 0.05
+    cmd = rec["tau_c_cmd"][:, :2]
+    peak = float(np.max(np.linalg.norm(cmd[hip], axis=1)))
+    assert peak > 15.0
+    qp = rec["tau_c_realized"][:, :2]
+    rms_qp = float(np.sqrt(np.mean(np.sum((cmd[hip] - qp[hip]) ** 2, axis=1))))
+    # the physics: MuJoCo's foot and hand wrenches about the CoM less the push's moment
+    push_moment = np.cross(rec["push_point"] - rec["com"], rec["push_force"])
+    phys = (rec["tau_c_measured"] - push_moment)[:, :2]
+    box = np.ones(21) / 21.0
+    smooth = np.stack([np.convolve(phys[:, i], box, mode="same") for i in range(2)], axis=1)
+    rms_phys = float(np.sqrt(np.mean(np.sum((cmd[hip] - smooth[hip]) ** 2, axis=1))))
+    assert rms_qp <= 0.25 * peak, (rms_qp, peak)
+    assert rms_phys <= 0.25 * peak, (rms_phys, peak)
+
+
 def test_commanded_wrench_is_contact_feasible():
     sim, rec = _run()
     hip = np.flatnonzero(_hip(rec))
