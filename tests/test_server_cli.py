@@ -23,8 +23,16 @@ def _serve(*args: str) -> tuple[subprocess.Popen, int]:
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        # Ctrl-C as in a terminal: a job started in the background by a non-interactive
+        # shell (as CI may run the suite) inherits SIGINT ignored, and Python then
+        # installs no KeyboardInterrupt handler (seen: the server never stopped)
+        preexec_fn=_sigint_default,
     )
     return p, port
+
+
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_http(port: int, p: subprocess.Popen, timeout: float = 60.0) -> str:
