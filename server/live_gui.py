@@ -36,7 +36,7 @@ from server import colors
 from server.live_shared import NOTICE_S, SharedLive
 from server.md import md_text
 from server.playback import PlaybackFrame
-from server.playback_gui import PLOT_AXES
+from server.playback_gui import PLOT_AXES, PLOT_PADDING
 
 if TYPE_CHECKING:
     from server.live_process import ProcessLiveRunner
@@ -240,6 +240,7 @@ def _add_live_plots(gui: viser.GuiApi) -> list[viser.GuiUplotHandle]:
                 title=title,
                 scales={"x": uplot.Scale(time=False)},
                 axes=PLOT_AXES,
+                padding=PLOT_PADDING,
                 aspect=2.6,
             )
         )

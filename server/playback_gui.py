@@ -590,6 +590,7 @@ class PlaybackPanel:
                     cursor=sync,
                     scales=scales,
                     axes=PLOT_AXES,
+                    padding=PLOT_PADDING,
                     aspect=2.4,
                 )
             )
@@ -603,6 +604,11 @@ class PlaybackPanel:
 #: The plots' axes: x as uPlot's default; y wide enough for "-0.025" (the default 50 px
 #: cut the minus sign off, so a negative tick read as a positive one).
 PLOT_AXES = (uplot.Axis(), uplot.Axis(size=64))
+
+#: The plots' padding (top, right, bottom, left) [px]. viser's default (0, 24, 0, 0) has
+#: no room above the plot area, so the label of a tick at the top of the y range (e.g.
+#: "0.1" on the |Δξ| plot) was cut in half; 10 px holds the upper half of a label.
+PLOT_PADDING = (10, 24, 0, 0)
 
 #: The longest playback folder title [characters]: a longer one wraps in the panel
 #: and its second line lies over the status line (viser's folder legend).

@@ -16,6 +16,7 @@ from helpers import (
     hide_notifications,
     near,
     open_page,
+    pixels,
     require_browser,
     running_app,
     until,
@@ -26,6 +27,7 @@ _, sync_api = require_browser()  # under CI: fails when missing (tests/helpers.p
 from ecmp_viz import colors  # noqa: E402
 from server.app import DEMO_DIR  # noqa: E402
 from server.legend import MAIN_LAYERS, layer_labels  # noqa: E402
+from server.playback_gui import PLOT_AXES  # noqa: E402
 
 VIEWPORT = {"width": 1200, "height": 760}
 LOG = "balance-push.mcap"
@@ -174,6 +176,30 @@ def test_click_and_drag_on_a_plot_and_the_phase_bar_seek(page, app, shots):
     until(lambda: abs(c.index - _frac_index(c, 0.8, panel.window)) <= 1, what="bar drag")
     assert not c.playing
     page.screenshot(path=str(shots / "playback_seek.png"))
+
+
+def test_no_plot_tick_label_is_cut_at_the_plot_edges(page, app, shots):
+    """Every y tick label of the playback plots lies whole inside its canvas.
+
+    uPlot draws the axes into the canvas: ink in the canvas's top three rows or two
+    leftmost columns, left of the y axis, is a glyph cut by the edge (anti-aliasing
+    lightens the very first row). With viser's default padding, 0 px at the top, the
+    top label of |Δξ|, "0.1", lost its upper half and this test failed. Ink: darker
+    than 160 on every channel (dark grey labels on the white panel).
+    """
+    _load_log(page, app)
+    canvases = page.locator(".uplot canvas:visible")
+    assert canvases.count() >= 3, canvases.count()
+    for k in range(canvases.count()):
+        cv = canvases.nth(k)
+        cv.scroll_into_view_if_needed(timeout=5000)
+        img = pixels(cv.screenshot())
+        ink = np.all(img < 160, axis=-1)
+        labels = ink[:, : round(0.8 * PLOT_AXES[1].get("size", 50))]  # left of the y axis
+        assert labels.any(), f"plot {k}: no y tick labels found"
+        assert not labels[:3].any(), f"plot {k}: a y tick label is cut at the top edge"
+        assert not labels[:, :2].any(), f"plot {k}: a y tick label is cut at the left edge"
+    page.screenshot(path=str(shots / "playback_plots.png"))
 
 
 def test_a_click_on_an_event_seeks_to_its_first_frame(page, app, shots):
