@@ -158,13 +158,18 @@ SCENARIOS: dict[str, ScenarioConfig] = {
     # Joint-limit rows in the QP (the paper's WBC respects kinematic constraints, app. C.4):
     # the hip strategy leans the pelvis and, with the CoM height held, straightens the
     # stance knee; without the rows it hits MuJoCo's 0° limit at ~0.6 rad of lean and the
-    # physics' torque about the CoM leaves the WBC's (README, Simulation #1)
+    # physics' torque about the CoM leaves the WBC's (README, Simulation #1).
+    # The swing foot is tracked, not traded off (app. C.6: end effectors that are to
+    # establish contact are excluded from the QP's optimised variables): with the default
+    # weight 3 the hip strategy swung the swing leg for angular momentum, the foot ended
+    # up to 0.1 m off its trajectory and slid on landing; 300 is in the plateau where the
+    # tracking no longer changes (0.1-0.5 mm; 3000 gives the same outcomes)
     "walk-in-place": ScenarioConfig(
         "walk-in-place",
         duration_s=6.0,
         strategies=Strategies(step=True),
         k_hhv=0.1,
-        walk=WalkConfig("in_place", n_steps=6),
+        walk=WalkConfig("in_place", n_steps=6, swing_weight=300.0),
         wbc_gains=WbcGains(joint_limit_horizon_s=0.1),
     ),
     # exp. #3: walking forward (step 0.15 m, T_SS 0.9 s, T_DS 0.3 s), pushed from the front
