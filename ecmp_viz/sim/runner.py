@@ -121,8 +121,20 @@ class ScenarioConfig:
 
 SCENARIOS: dict[str, ScenarioConfig] = {
     "stand": ScenarioConfig("stand", duration_s=5.0),
+    # exp. #1: the paper's 102.7 N peak and 33.4 N·s (a half-sine of 0.511 s), the peak at
+    # its "t = 0.58 s": with the push starting there the DCM is 1.5 cm off at the 0.7 s
+    # snapshot that "shows the DCM approaching the edge" and ② falls at 0.9 s, after the
+    # 0.8 s snapshot the paper shows modulated. Joint-limit rows in the QP (the paper's
+    # WBC respects kinematic constraints, app. C.4): without them, between ③ and ④ (the
+    # angular momentum held) both hip pitches run into MuJoCo's 0.6 rad limit, the
+    # realised τ_c leaves the commanded one by up to 38 N·m and ④ comes 0.5 s late
+    # (benchmarks/phase_timeline.py --study)
     "balance-push": ScenarioConfig(
-        "balance-push", WorldConfig(wedge_deg=12.0), Push(102.7, 180.0, 0.5, 0.6), 4.0
+        "balance-push",
+        WorldConfig(wedge_deg=12.0),
+        Push(102.7, 180.0, 0.511, 0.325),
+        4.0,
+        wbc_gains=WbcGains(joint_limit_horizon_s=0.1),
     ),
     # exp. #2: the board is accelerated in −x under the robot (a guided, velocity-driven
     # board: v_board = ∫ f dt / m_robot, i.e. a push of 290 N, 0.1 s, 18.5 N·s on the robot
