@@ -139,6 +139,8 @@ EXP4_NARRATIVE: tuple[PaperMark, ...] = (
     ),
 )
 
+#: Exp. #1's instant of the posture task's opposite shift [s] (sec. 6.2, quoted at ④ above).
+EXP1_OPPOSITE_TAU_S = 1.7
 #: Exp. #4's "opposite τ_c" instant [s]: "This requires applying torque about the CoM in
 #: the opposite sign to the previous one, causing the feasible eCMP set to shift in the
 #: opposite direction, as seen at t = 1.7 s." (sec. 6.5)
@@ -211,6 +213,53 @@ def reentries(t_s: np.ndarray, phases: Sequence[str], after_s: float) -> list[di
     return [r for r in runs if r["phase"] != "nominal" and float(r["t_start"]) > after_s]  # type: ignore[arg-type]
 
 
+def opposite_torque_window(
+    t_s: np.ndarray,
+    tau_c: np.ndarray,
+    hip: np.ndarray,
+    after_s: float,
+    min_Nm: float = 5.0,
+    smooth_s: float = 0.05,
+    min_duration_s: float = 0.1,
+) -> tuple[float, float] | None:
+    """(start, end) [s] of the first run after ``after_s``, at least ``min_duration_s``
+    long, where the realised τ_c opposes the hip phase's: along the axis of the hip
+    frames' largest mean |τ_c|, the ``smooth_s`` running mean below −``min_Nm`` times
+    the hip mean's sign (the posture task taking the angular momentum back, sec. 6.2
+    after ④ and sec. 6.5). None: no hip frame, or no such run.
+    """
+    t = np.asarray(t_s, float)
+    tau = np.asarray(tau_c, float).reshape(len(t), -1)
+    h = np.asarray(hip, bool)
+    if len(h) != len(t):
+        raise TimelineError(f"series lengths differ: t {len(t)}, hip {len(h)}, τ_c {len(tau)}")
+    if not h.any():
+        return None
+    mean = tau[h].mean(axis=0)
+    ax = int(np.argmax(np.abs(mean)))
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    n = max(1, int(round(smooth_s / dt)))
+    sm = np.convolve(tau[:, ax], np.ones(n) / n, mode="same")
+    opp = (sm * math.copysign(1.0, mean[ax]) < -min_Nm) & (t >= after_s)
+    idx = np.flatnonzero(opp)
+    if not len(idx):
+        return None
+    cuts = np.flatnonzero(np.diff(idx) > 1)
+    for run in np.split(idx, cuts + 1):
+        if t[run[-1]] - t[run[0]] >= min_duration_s:
+            return float(t[run[0]]), float(t[run[-1]])
+    return None
+
+
+def window_deviation(window: tuple[float, float] | None, t_s: float) -> float | None:
+    """Signed distance [s] of ``t_s`` to ``window`` (0 inside): window start − t_s if
+    t_s is before it, window end − t_s if after it; None without a window."""
+    if window is None:
+        return None
+    a, b = window
+    return a - t_s if t_s < a else b - t_s if t_s > b else 0.0
+
+
 def lip_marks(
     push_N: Callable[[float], float],
     *,
@@ -281,6 +330,7 @@ class Timeline:
         edge_m: the ankle set's extent from e^d along the push at rest (τ_c = 0,
             e_z = 0) [m], the reduced model's interval.
         later: phase runs other than nominal after ④ (or after ③ without ④).
+        opposite: :func:`opposite_torque_window` of the realised τ_c after ③.
     """
 
     log: dict[str, float | None]
@@ -288,6 +338,7 @@ class Timeline:
     lip: dict[str, float | None]
     edge_m: float
     later: list[dict[str, object]]
+    opposite: tuple[float, float] | None
 
 
 def ankle_edge(s: LogSeries, i: int = 0) -> float:
@@ -321,4 +372,8 @@ def timeline(s: LogSeries) -> Timeline:
     )
     end = ph["④"] if ph["④"] is not None else ph["③"]
     later = reentries(s.t_s, s.phase, end) if end is not None else []
-    return Timeline(log, ph, lip, edge, later)
+    hip = np.array([p == "hip_height" for p in s.phase])
+    opp = None
+    if ph["③"] is not None:
+        opp = opposite_torque_window(s.t_s, s.tau_c_real, hip, ph["③"])
+    return Timeline(log, ph, lip, edge, later, opp)

@@ -1,0 +1,189 @@
+"""Experiments #1 and #4: the phase timeline ①–④ against the paper's narrative (issue #15.2).
+
+For each log (default: the bundled demo logs of exp. #1 and #4) it prints ①–④ read
+three ways — from the logged eCMPs and V̇ by the paper's definitions, from the logged
+strategy phases, and predicted by the reduced DCM model driven by the logged push
+(``ecmp_viz/figures/timeline.py``) — next to the paper's times, each with the sentence
+it comes from, and the difference (0 where the paper gives a bound that holds).
+
+``--study`` runs exp. #1 (2.6 s each, all strategies) under the two readings of the
+paper's "a maximum force of 102.7 N and an impulse of 33.4 Ns at t = 0.58 s" (the
+push starting at 0.58 s / peaking there; before: 0.5 s from 0.6 s), with and without
+the whole-body QP's joint-limit rows, and prints the same marks, the hip pitches'
+time on MuJoCo's limit (``m.jnt_range``, ``d.qpos`` of the record) and the realised
+RMS of (τ_c,y measured, 20 ms mean) − τ_c,y,cmd between ③ and ④.
+
+    python benchmarks/phase_timeline.py [--exp1 LOG] [--exp4 LOG] [--json OUT]
+    python benchmarks/phase_timeline.py --study
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this tree's ecmp_viz
+
+from ecmp_viz.figures.timeline import (  # noqa: E402
+    EXP1_NARRATIVE,
+    EXP1_OPPOSITE_TAU_S,
+    EXP4_NARRATIVE,
+    EXP4_OPPOSITE_TAU_S,
+    MARKS,
+    PaperMark,
+    lip_marks,
+    log_marks,
+    timeline,
+    window_deviation,
+)
+from ecmp_viz.pipeline.figure_logs import read_log_series  # noqa: E402
+
+DEMO = Path(__file__).resolve().parents[1] / "assets" / "demo"
+TOL_S = 0.3  # issue #15.2: within 0.3 s of the paper's narrative
+
+
+def _f(t: float | None) -> str:
+    return "—" if t is None else f"{t:.2f}"
+
+
+def compare(marks: dict[str, float | None], narrative: tuple[PaperMark, ...]) -> list[dict]:
+    """Per paper time: ours, the difference [s] and whether it is within TOL_S."""
+    rows = []
+    for p in narrative:
+        ours = marks.get(p.label)
+        dev = p.deviation(ours)
+        rows.append(
+            {
+                "mark": p.label,
+                "ours_s": ours,
+                "paper": f"{p.relation} {p.t_s:.1f} s",
+                "diff_s": dev,
+                "within_tol": dev is not None and abs(dev) <= TOL_S,
+                "quote": p.quote,
+                "where": p.where,
+            }
+        )
+    return rows
+
+
+def report(name: str, path: Path, narrative: tuple[PaperMark, ...]) -> dict:
+    """Read one log, print its timeline against the paper's; returns it as JSON."""
+    s = read_log_series(path)
+    tl = timeline(s)
+    print(f"\n{name}: {path.name} (edge of the ankle set along the push {tl.edge_m * 100:.1f} cm)")
+    print("  mark  log(V̇/eCMP)  phases  reduced model")
+    for m in MARKS:
+        print(f"  {m}     {_f(tl.log[m]):>6}     {_f(tl.phases[m]):>6}   {_f(tl.lip[m]):>6}")
+    rows = compare(tl.log, narrative)
+    print("  mark  ours   paper     diff   within 0.3 s   (the paper's sentence)")
+    for r in rows:
+        d = "—" if r["diff_s"] is None else f"{r['diff_s']:+.2f}"
+        print(
+            f"  {r['mark']}     {_f(r['ours_s']):>5}  {r['paper']:<8}  {d:>5}  {r['within_tol']!s:<5}"
+        )
+        print(f"        “{r['quote']}” ({r['where']})")
+    if tl.later:
+        runs = ", ".join(f"{r['phase']} {r['t_start']:.2f}–{r['t_end']:.2f} s" for r in tl.later)
+        print(f"  after ④: {runs}")
+    out = {"log": str(path), "edge_m": tl.edge_m, "log_marks": tl.log, "phase_marks": tl.phases}
+    out |= {"lip_marks": tl.lip, "paper": rows, "later": tl.later}
+    t_opp = EXP4_OPPOSITE_TAU_S if narrative is EXP4_NARRATIVE else EXP1_OPPOSITE_TAU_S
+    dev = window_deviation(tl.opposite, t_opp)
+    w = "none" if tl.opposite is None else f"{tl.opposite[0]:.2f}–{tl.opposite[1]:.2f} s"
+    d = "—" if dev is None else f"{dev:+.2f}"
+    print(
+        f"  realised τ_c opposite to the hip phase's (the posture task): {w}; the paper: "
+        f"at {t_opp} s (diff {d} s)"
+    )
+    out["opposite_tau_window_s"], out["opposite_tau_diff_s"] = tl.opposite, dev
+    return out
+
+
+def _record_marks(rec: dict) -> dict[str, float | None]:
+    t = rec["time_ns"] * 1e-9
+    return log_marks(
+        t, rec["e_nom"][:, :2], rec["e_ankle_xy"], rec["vdot"][:, 1], rec["vdot"][:, 2]
+    )
+
+
+def study(seconds: float = 2.6) -> list[dict]:
+    """Exp. #1 under both push readings, with and without joint-limit rows."""
+    from ecmp_viz.sim.runner import Simulation, scenario
+    from ecmp_viz.sim.scene import Push
+    from ecmp_viz.wbc.qp import WbcGains
+
+    pushes = {
+        "0.5 s from 0.6 s (before)": Push(102.7, 180.0, 0.5, 0.6),
+        "starts at 0.58 s": Push(102.7, 180.0, 0.511, 0.58),
+        "peaks at 0.58 s": Push(102.7, 180.0, 0.511, 0.58 - 0.511 / 2),
+    }
+    out = []
+    print(f"\nexp. #1 study ({seconds} s runs): ① ② ③ ④ [s]; reduced model; hip pitch on limit")
+    for label, push in pushes.items():
+        for rows in (False, True):
+            cfg = scenario(
+                "balance-push",
+                push=push,
+                duration_s=seconds,
+                wbc_gains=WbcGains(joint_limit_horizon_s=0.1 if rows else None),
+            )
+            sim = Simulation(cfg)
+            rec = sim.run()
+            marks = _record_marks(rec)
+            t = rec["time_ns"] * 1e-9
+            # the reduced model: TORO's foot, the controller's 90 % CoP box (FOOT_LENGTH/2)
+            lip, _ = lip_marks(
+                push.magnitude,
+                b_s=sim.setup.b,
+                mass_kg=sim.robot.mass,
+                edge_m=cfg.cop_half_x,
+                t_end_s=seconds,
+            )
+            on_limit = 0.0
+            for n in ("left_hip_pitch", "right_hip_pitch"):
+                j = sim.robot.joint_names.index(n)
+                hi = float(sim.m.jnt_range[sim.m.joint(n).id][1])
+                on_limit = max(on_limit, float(np.sum(rec["q"][:, 7 + j] > hi - 0.005)) * 1e-3)
+            gap = None
+            if marks["③"] is not None and marks["④"] is not None:
+                w = (t >= marks["③"]) & (t < marks["④"])
+                # MuJoCo's dL/dt (record's tau_c_measured, 20 ms mean) against τ_c,cmd
+                meas = np.convolve(rec["tau_c_measured"][:, 1], np.ones(20) / 20, mode="same")
+                gap = float(np.sqrt(np.mean((meas[w] - rec["tau_c_cmd"][w, 1]) ** 2)))
+            row = {"push": label, "joint_limit_rows": rows, "marks": marks, "lip": lip}
+            row |= {"hip_pitch_on_limit_s": on_limit, "rms_tau_y_gap_3_4_Nm": gap}
+            out.append(row)
+            ms = " ".join(_f(marks[m]) for m in MARKS)
+            ls = " ".join(_f(lip[m]) for m in MARKS)
+            g = "—" if gap is None else f"{gap:.0f}"
+            print(
+                f"  {label:<26} rows {'on ' if rows else 'off'}: {ms} | model {ls} | "
+                f"on limit {on_limit:.2f} s | RMS τ_y meas − cmd ③–④ {g} N·m"
+            )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--exp1", type=Path, default=DEMO / "balance-push.mcap")
+    ap.add_argument("--exp4", type=Path, default=DEMO / "multi-contact.mcap")
+    ap.add_argument("--study", action="store_true", help="simulate exp. #1's variants (~1 min)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    res: dict[str, object] = {
+        "exp1": report("exp. #1", args.exp1, EXP1_NARRATIVE),
+        "exp4": report("exp. #4", args.exp4, EXP4_NARRATIVE),
+    }
+    if args.study:
+        res["study"] = study()
+    if args.json is not None:
+        args.json.write_text(json.dumps(res, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
