@@ -123,12 +123,15 @@ def law_log(request):
 
     s = read_log_series(DEMO / f"{request.param}.mcap")
     built = law_contact_frames(s)
-    rows = []
+    rows, unknown = [], []
     for i, inp in enumerate(s.inputs):
         if not (np.isfinite(s.e_z_law[i]) and np.isfinite(s.tau_c_law[i]).all()):
             continue  # the law did not run at this frame
         if not inp.frame.contacts:
             continue  # no contact loaded (the ankle-only push, falling): no set to test
+        if built[i] < 0:
+            unknown.append(i)
+            continue  # the law rebuilt on a contact pose the log does not give
         law_in = s.inputs[int(built[i])]
         law_fr = law_in.frame
         assert inp.controller is not None
@@ -139,13 +142,21 @@ def law_log(request):
         assert r.ankle_section_source == "law"
         at_law = replace(inp, frame=inp.frame.replace(contacts=law_fr.contacts))
         rl = analyze_frame(at_law, autopsy=False, per_kind=False)
-        assert [c.name for c in inp.frame.contacts] == [c.name for c in law_fr.contacts]
-        drift = max(
-            float(np.linalg.norm(a - b, axis=1).max())
-            for a, b in zip(_support_points(inp), _support_points(law_in))
-        )
+        names = [c.name for c in inp.frame.contacts]
+        law_names = [c.name for c in law_fr.contacts]
+        assert set(names) <= set(law_names), (i, names, law_names)
+        # a contact the law had reads unloaded in the log (law_contact_frames): the
+        # logged set is not the law's, its "drift" is unbounded
+        drift = np.inf
+        if names == law_names:
+            drift = max(
+                float(np.linalg.norm(a - b, axis=1).max())
+                for a, b in zip(_support_points(inp), _support_points(law_in))
+            )
         rows.append((i, e, margin_in_polygon(r.ankle, e), margin_in_polygon(rl.ankle, e), drift,
                      at_law))  # fmt: skip
+    # only while the ankle-only push rocks on one foot before its fall
+    assert unknown == [] or (request.param == "balance-push-ankle" and s.t_s[unknown[0]] >= 1.7)
     return request.param, s, rows
 
 
@@ -154,14 +165,15 @@ def test_e_ankle_lies_in_the_ankle_set_at_the_laws_section(law_log):
     the analysis computes at the law's (e_z, τ_c), with the law's contacts, within
     TOL_INSIDE_M. An empty set means the QP had no feasible point there (the law then
     falls back on the support polygon, recovery.py): that happens only in the
-    ankle-only push, after it has started to fall (the fall rule fires at 2.60 s)."""
+    ankle-only push, after it has started to fall (the fall rule fires at 2.19 s)."""
     name, s, rows = law_log
-    assert len(rows) >= 240
+    assert len(rows) >= 200  # of 300-400 frames; the ankle-only push falls from 2.19 s
     empty = [i for i, _, _, m, _, _ in rows if m is None]
     margins = np.array([m for _, _, _, m, _, _ in rows if m is not None])
     assert margins.min() >= -TOL_INSIDE_M, (name, margins.min())
     if name == "balance-push-ankle":
-        assert 0 < len(empty) <= 40 and min(s.t_s[i] for i in empty) >= 2.0, empty
+        # within 0.6 s of the fall rule (2.19 s), while it rocks on one foot
+        assert 0 < len(empty) <= 40 and min(s.t_s[i] for i in empty) >= 2.19 - 0.6, empty
     else:
         assert empty == []
 
@@ -171,9 +183,22 @@ def test_e_ankle_at_the_logged_contacts_within_their_drift(law_log):
     ankle set up to how far the contacts' CoP corners moved since the law built its QP
     (measured drift ≤ 1.8 mm; misses ≤ drift − 1.7e-5 m). A looser, geometric bound: the
     set's edges are set by the contact corners, which moved by at most that much."""
-    name, _, rows = law_log
+    name, s, rows = law_log
     worst = -np.inf
+    unloaded = [i for i, _, _, _, drift, _ in rows if not np.isfinite(drift)]
+    # frames where a sole the law had reads unloaded: exp. #1 has 2 % of them (1.09 s:
+    # MuJoCo's normal force on the wedge foot is 0 N for one tick, 196 N before and 298 N
+    # after; 1.46-1.48 s: 0 N for 25 ms as the posture task starts taking the lean back),
+    # the ankle-only push has them while it rocks on one foot before falling
+    if name == "balance-push":
+        assert len(unloaded) <= 0.02 * len(rows), unloaded
+    elif name == "balance-push-ankle":
+        assert unloaded and min(s.t_s[i] for i in unloaded) >= 1.7, unloaded
+    else:
+        assert unloaded == []
     for i, _, m, m_law, drift, _ in rows:
+        if not np.isfinite(drift):
+            continue
         if m_law is None:
             assert m is None, (name, i)
             continue

@@ -34,7 +34,12 @@ import numpy as np
 
 from ecmp_viz.control.balance_law import RecoveryBalanceGains, contacts_moved
 from ecmp_viz.control.recovery import RecoveryCommand, RecoveryGains, RecoveryLaw
+from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.figures.data import LogSeries
+
+
+class PosthocError(EcmpVizError, ValueError):
+    """A re-run asked for contacts the log does not have (names the log and frame)."""
 
 
 @dataclass(frozen=True)
@@ -53,24 +58,39 @@ class LawRerun:
 
 
 def law_contact_frames(s: LogSeries, rebuild: RecoveryBalanceGains | None = None) -> np.ndarray:
-    """Per frame, the frame whose contacts the law's ankle QP was built on (N,) ints.
+    """Per frame, the frame whose contacts the law's ankle QP was built on (N,) ints;
+    −1 where the law's contacts are not among the logged ones.
 
     Replays :meth:`ecmp_viz.control.balance_law.RecoveryBalance._law_for` on the logged
     frames: a new build when the set of contact names changes or a contact moved by
     more than ``rebuild.rebuild_m`` / turned by more than ``rebuild.rebuild_rad`` since
     the last build (default: the simulation's :class:`RecoveryBalanceGains`).
+
+    The law is given the scheduled contacts (``Controller.world_contacts``), the log the
+    measured ones (active above 1 N): a frame where a contact of the last build reads
+    unloaded while the schedule keeps it (it is not ``swing_foot``), e.g. MuJoCo's
+    one-tick zero normal force on a loaded sole, keeps the last build — unless that
+    contact moved by more than ``rebuild_m`` (``LogSeries.foot_pos``): the law then
+    rebuilt on a pose the log does not give (−1, until the logged set is whole again).
     """
     g = rebuild or RecoveryBalanceGains()
     out = np.zeros(len(s), dtype=np.int64)
     built: tuple[tuple[str, ...], list, list] | None = None
-    j = 0
+    j, lost = 0, False
     for i, inp in enumerate(s.inputs):
         cs = inp.frame.contacts
         names = tuple(c.name for c in cs)
+        if built is not None and set(names) < set(built[0]):
+            if s.swing_foot[i] not in set(built[0]) - set(names):  # scheduled, unloaded
+                for n, p0 in zip(built[0], built[1]):
+                    p = s.foot_pos[n][i] if n in s.foot_pos else p0
+                    lost = lost or float(np.max(np.abs(np.subtract(p, p0)))) > g.rebuild_m
+                out[i] = -1 if lost else j
+                continue
         pos = [c.position.tolist() for c in cs]
         nrm = [c.R_world_contact[:, 2].tolist() for c in cs]
-        if built is None or built[0] != names or contacts_moved(pos, nrm, built, g):
-            built, j = (names, pos, nrm), i
+        if lost or built is None or built[0] != names or contacts_moved(pos, nrm, built, g):
+            built, j, lost = (names, pos, nrm), i, False
         out[i] = j
     return out
 
@@ -81,6 +101,8 @@ def rerun_law(
     """Run the recovery law on frame i's logged state with the e_z, τ_c the law saw
     (:meth:`LogSeries.law_section`) and the contacts of frame ``contacts_from`` (default i; the
     law's own: :func:`law_contact_frames`)."""
+    if contacts_from is not None and contacts_from < 0:
+        raise PosthocError(f"{s.name}: frame {i}: the law's contacts are not in the log")
     fr = s.inputs[i if contacts_from is None else contacts_from].frame
     if gains is None:
         gains = RecoveryGains(
