@@ -318,9 +318,11 @@ def test_report_like_snapshot_draws_dcm_and_convergence_line(balance_push):
 
     s = balance_push
     fig, _ = experiments.fig20(s)
-    from ecmp_viz.figures.snapshots import key_instants
+    from ecmp_viz.figures.snapshots import PAPER_SNAPSHOTS_S, instants_at
 
-    idx = key_instants(s, 5)
+    idx = instants_at(s, PAPER_SNAPSHOTS_S[20], steady=1)
+    got = np.array([s.t_s[i] for i in idx])
+    assert np.all(np.abs(got - np.array(PAPER_SNAPSHOTS_S[20])) <= 0.0101), got
     ax = fig.axes[2]
     i = idx[2]
     dcm = _line_xy(ax, "DCM ξ")[0]

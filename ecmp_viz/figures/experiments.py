@@ -12,12 +12,21 @@ from matplotlib.figure import Figure
 from ecmp_viz.figures import common as cm
 from ecmp_viz.figures import timeplots as tp
 from ecmp_viz.figures.data import LogSeries
-from ecmp_viz.figures.snapshots import draw_feet, frame_sets, key_instants, snapshot
+from ecmp_viz.figures.snapshots import (
+    PAPER_SNAPSHOTS_S,
+    draw_feet,
+    frame_sets,
+    instants_at,
+    snapshot,
+)
 from ecmp_viz.geometry.constraints import KINDS
 from ecmp_viz.geometry.sets import compute_sets
 
 SIM = "our TORO-like model simulated in MuJoCo under our whole-body controller"
-EXP1 = f"Differs: {SIM}; experiment #1's push is 102.7 N for 0.5 s (32.7 N·s)"
+EXP1 = (
+    f"Differs: {SIM}; experiment #1's push is the paper's 102.7 N peak and 33.4 N·s as a "
+    "0.511 s half-sine peaking at t = 0.58 s"
+)
 EXP2 = (
     f"Differs: {SIM}; the board is driven 290 N for 0.1 s (18.5 N·s, the paper: 221.5 N, "
     "29.5 N·s); axes not reversed"
@@ -96,9 +105,13 @@ def fig15(s: LogSeries) -> tuple[Figure, str]:
 
 def fig20(s: LogSeries) -> tuple[Figure, str]:
     """Fig. 20: top-down sets of experiment #1 at key instants."""
-    return _snapshots(s, key_instants(s, 5)), (
-        "Reproduces fig. 20: experiment #1's ankle set (dashed grey, at the e_z, τ_c the "
-        "law's ankle QP saw), "
+    times = PAPER_SNAPSHOTS_S[20]
+    return _snapshots(s, instants_at(s, times, steady=1), cols=3), (
+        "Reproduces fig. 20 at the paper's instants "
+        f"(t = {', '.join(f'{t:g}' for t in times)} s ± 10 ms, the frame whose realised τ_c "
+        "is nearest the commanded; our ①–④ are within 0.2 s of the paper's, "
+        "benchmarks/phase_timeline.py): experiment #1's ankle set (dashed grey, "
+        "at the e_z, τ_c the law's ankle QP saw), "
         "modulated set (black, realised), recovering set (purple), V̇ = 0 line (green), "
         "CoP per foot (black), CoM (blue), DCM (red), commanded eCMP (purple), desired "
         f"values circled. {EXP1}."
@@ -191,8 +204,14 @@ def fig30(s: LogSeries) -> tuple[Figure, str]:
 
 
 def fig38(s: LogSeries) -> tuple[Figure, str]:
-    return _snapshots(s, key_instants(s, 4)), (
-        "Reproduces fig. 38: experiment #4 (right hand on a bar, a point contact with a "
+    idx = instants_at(s, PAPER_SNAPSHOTS_S[38], steady=1)
+    shown = [f"{s.t_s[i]:.1f}" for i in idx]
+    left = [f"{t:g}" for t in PAPER_SNAPSHOTS_S[38][len(idx) :]]
+    past = f"; the paper's {', '.join(left)} s past our run" if left else ""
+    return _snapshots(s, idx, cols=3), (
+        f"Reproduces fig. 38 at the paper's instants (t = {', '.join(shown)} s{past}; each "
+        "± 10 ms, the frame whose realised τ_c is nearest the commanded): "
+        "experiment #4 (right hand on a bar, a point contact with a "
         "force-closure grasp, push ≤ 35 N, pull ≤ 5 N; the cross marks it): ankle (dashed "
         f"grey), modulated (black) and recovering (purple) sets. {EXP4}."
     )

@@ -104,6 +104,37 @@ def snapshot(
     return r
 
 
+#: The instants of the paper's top-down snapshots [s]: fig. 20 (exp. #1, sec. 6.2: "the
+#: first snapshot at t = 0.5 s", 0.7 s, "the corresponding snapshots (t = 0.8 s, t = 0.9 s,
+#: and t = 1.0 s)", 1.7 s) and fig. 38 (exp. #4, sec. 6.5: 0.6, 0.7, 1.0, 1.2, 1.7, 2.2,
+#: 3.5 s).
+PAPER_SNAPSHOTS_S = {
+    20: (0.5, 0.7, 0.8, 0.9, 1.0, 1.7),
+    38: (0.6, 0.7, 1.0, 1.2, 1.7, 2.2, 3.5),
+}
+
+
+def instants_at(s: LogSeries, times_s: Sequence[float], steady: int = 0) -> list[int]:
+    """The frames nearest to ``times_s`` [s] that the log spans (within half a frame).
+
+    ``steady`` > 0: of the frames within ``steady`` of each, the one whose realised τ_c
+    is nearest the commanded (MuJoCo's contact solver gives one-tick impulses of tens of
+    N·m, ~1 % of the ticks; a 100 Hz frame that samples one draws the modulated set,
+    which is at the realised τ_c, centimetres off its neighbours').
+    """
+    half = 0.5 * float(np.median(np.diff(s.t_s))) if len(s) > 1 else 0.0
+    end = float(s.t_s[-1]) + half if len(s) else -1.0
+    out = []
+    for t in times_s:
+        if not float(s.t_s[0]) - half <= t <= end:
+            continue
+        i = s.index_at(t)
+        near = range(max(i - steady, 0), min(i + steady, len(s) - 1) + 1)
+        gap = [float(np.linalg.norm(s.tau_c_real[k] - s.tau_c_cmd[k])) for k in near]
+        out.append(i if not steady or np.isnan(gap).all() else near[int(np.nanargmin(gap))])
+    return out
+
+
 def key_instants(s: LogSeries, n: int = 4) -> list[int]:
     """Frames at rest, at the push's start and end, at the largest DCM error and later."""
     err = np.linalg.norm(s.dcm_error_xy, axis=1)
