@@ -77,7 +77,7 @@ def _clarabel(p: QpProblem) -> tuple[np.ndarray, float]:
 @pytest.mark.parametrize(
     ("name", "seconds", "strategies"),
     [
-        ("balance-push", 0.7, Strategies()),  # the push starts at 0.5 s
+        ("balance-push", 0.7, Strategies()),  # the push acts from 0.325 s
         ("balance-push", 0.3, Strategies(hip=False, height=False)),
         ("multi-contact", 0.3, Strategies()),  # a world-fixed point contact (the hand)
         ("roller-board", 1.1, Strategies()),  # moving support; joint-limit rows from ~1 s

@@ -2,7 +2,7 @@
 the CoM that the whole-body QP can realise with e_cmd (balance_law.RecoveryBalance).
 
 Checked three ways on a short run of experiment #1 (balance-push, 1.3 s: the push
-from 0.6 s, the hip/height phase from ~0.97 s):
+from 0.325 s, the hip/height phase 0.69-1.17 s):
 - against the whole-body QP's own realised Σ (f_i × (x − x_i) + τ_i);
 - against the physics: MuJoCo's contact wrenches (``tau_c_measured`` less the push's
   own moment about the CoM), which no controller code computes;
