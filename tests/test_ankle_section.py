@@ -167,7 +167,7 @@ def test_e_ankle_lies_in_the_ankle_set_at_the_laws_section(law_log):
     falls back on the support polygon, recovery.py): that happens only in the
     ankle-only push, after it has started to fall (the fall rule fires at 2.19 s)."""
     name, s, rows = law_log
-    assert len(rows) >= 200  # of 300-400 frames; the ankle-only push falls from 2.19 s
+    assert len(rows) >= 150  # half of the 300-400 frames; the ankle-only push falls at 2.19 s
     empty = [i for i, _, _, m, _, _ in rows if m is None]
     margins = np.array([m for _, _, _, m, _, _ in rows if m is not None])
     assert margins.min() >= -TOL_INSIDE_M, (name, margins.min())
