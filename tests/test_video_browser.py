@@ -44,7 +44,7 @@ def test_export_half_a_second_at_10_fps(served, shots):
     clock = tab.session.clock
     before = clock.index
     t0 = time.perf_counter()
-    # the push of balance-push starts at 1.0 s: the robot and the sets move
+    # 1.0-1.5 s of balance-push: the hip phase ends, the robot and the sets move
     r = export_video(tab, 1.0, 1.5, 10.0, out_path=app.out_dir / "videos" / "range.mp4", height=360)
     wall = time.perf_counter() - t0
     print(
