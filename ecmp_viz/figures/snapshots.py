@@ -133,19 +133,3 @@ def instants_at(s: LogSeries, times_s: Sequence[float], steady: int = 0) -> list
         gap = [float(np.linalg.norm(s.tau_c_real[k] - s.tau_c_cmd[k])) for k in near]
         out.append(i if not steady or np.isnan(gap).all() else near[int(np.nanargmin(gap))])
     return out
-
-
-def key_instants(s: LogSeries, n: int = 4) -> list[int]:
-    """Frames at rest, at the push's start and end, at the largest DCM error and later."""
-    err = np.linalg.norm(s.dcm_error_xy, axis=1)
-    w = s.push_window
-    picks = [s.index_at(0.2)]
-    if w is not None:
-        picks += [s.index_at(w[0] + 0.5 * (w[1] - w[0])), s.index_at(w[1])]
-    k = int(np.nanargmax(err))
-    picks += [k, s.index_at(s.t_s[k] + 0.6)]
-    out: list[int] = []
-    for p in picks:
-        if p not in out:
-            out.append(p)
-    return sorted(out[: max(n, 1)])
