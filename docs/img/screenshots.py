@@ -71,7 +71,7 @@ def main() -> int:
             shot("playback_sweep.png")
             if "balance-push.mcap" in app.log_names:
                 s = app.open_log("balance-push.mcap")
-                s.clock.seek_time(1.3)  # during the push: hip / height strategy
+                s.clock.seek_time(1.0)  # hip / height strategy (② 0.70 s to ③ 1.18 s)
                 app.request_redraw()
                 shot("playback_balance_push.png")
                 # the same log with its analysis: ankle set dashed grey, modulated black
@@ -80,7 +80,7 @@ def main() -> int:
                     shutil.copy(DEMO_DIR / "balance-push.mcap", log)
                     analyze_log(log, Path(tmp) / "balance-push", workers=1)
                     s = app.play_file(Path(tmp) / "balance-push" / "analysis.mcap")
-                    s.clock.seek_time(1.3)
+                    s.clock.seek_time(1.0)
                     app.request_redraw()
                     shot("playback_analysis.png")
                 app.close_playback()
