@@ -31,12 +31,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import highspy
 import numpy as np
 
 from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
+from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.geometry.projection import new_ipm_highs
@@ -118,22 +120,30 @@ class SupportLP:
         M = np.vstack([A / nu[:, None], C])
         inf = highspy.kHighsInf
         h: Any = highs if highs is not None else new_ipm_highs()
-        lp = highspy.HighsLp()
         N = E.shape[1]
         m = len(P.b)
-        lp.num_col_, lp.num_row_ = N, M.shape[0]
-        lp.col_cost_ = (n @ E) * self.scale
-        lp.col_lower_, lp.col_upper_ = np.full(N, -inf), np.full(N, inf)
-        lp.row_lower_ = np.concatenate([np.full(m, -inf), d])
-        lp.row_upper_ = np.concatenate([P.b / nu, d])
         cols, rows = np.nonzero(M.T)  # column-major non-zeros (CSC without scipy.sparse)
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = np.searchsorted(cols, np.arange(N + 1)).astype(np.int32)
-        lp.a_matrix_.index_ = rows.astype(np.int32)
-        lp.a_matrix_.value_ = M[rows, cols]
-        lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = N, M.shape[0]
-        lp.sense_ = highspy.ObjSense.kMaximize
-        h.passModel(lp)
+        # The model passed as arrays (highspy's array overload of passModel): the same
+        # model as a HighsLp with these fields, without its per-field conversions.
+        status = h.passModel(
+            N,
+            M.shape[0],
+            len(rows),
+            int(highspy.MatrixFormat.kColwise),
+            int(highspy.ObjSense.kMaximize),
+            0.0,
+            (n @ E) * self.scale,
+            np.full(N, -inf),
+            np.full(N, inf),
+            np.concatenate([np.full(m, -inf), d]),
+            np.concatenate([P.b / nu, d]),
+            np.searchsorted(cols, np.arange(N + 1)).astype(np.int32),
+            rows.astype(np.int32),
+            M[rows, cols],
+            np.zeros(N, dtype=np.int32),  # continuous columns (an empty array is misread)
+        )
+        if status == highspy.HighsStatus.kError:
+            raise SolverError(f"HiGHS refused the support LP ({status})")
         self._h, self._P, self._n, self._m = h, P, n, m
         self._idx = np.arange(m, dtype=np.int32)
         self._lower = np.full(m, -inf)
@@ -156,6 +166,33 @@ class SupportLP:
         return float(self._n @ (self._P.E @ w)), w, y
 
 
+@lru_cache(maxsize=256)
+def _surface_extents(
+    cop_box: tuple[float, float, float, float],
+    mu_tilde: float,
+    tors: float,
+    labels: tuple[str, ...],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of a surface contact: its half-extent | μ~ | μ~(p_x + p_y) (0 for the
+    "always" rows), and which rows are "always". The cop rows come as x_max, x_min,
+    y_max, y_min (constraints.py). Read-only (cached: a log repeats the same soles)."""
+    x0, x1, y0, y1 = cop_box
+    ext = np.zeros(len(labels))
+    n_cop = 0
+    for j, lab in enumerate(labels):
+        if lab == "cop":
+            ext[j] = (x1 - x0) / 2.0 if n_cop < 2 else (y1 - y0) / 2.0
+            n_cop += 1
+        elif lab == "friction":
+            ext[j] = mu_tilde
+        elif lab != "always":
+            ext[j] = tors
+    always = np.array([lab == "always" for lab in labels], dtype=bool)
+    ext.flags.writeable = False
+    always.flags.writeable = False
+    return ext, always
+
+
 def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.ndarray, list[int]]:
     """Per row of P.A: the relative-relaxation scale s_i and the contact index.
 
@@ -171,22 +208,15 @@ def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.nd
     for ci, (c, sl) in enumerate(zip(frame.contacts, P.slices)):
         nrows = int(np.count_nonzero(np.any(P.A[:, sl] != 0.0, axis=1)))
         fz = max(float(c.R_world_contact[:, 2] @ w[sl][:3]), 0.0)
-        n_cop = 0
-        for j in range(nrows):
-            lab = P.labels[row + j]
-            if isinstance(c, SurfaceContact) and lab != "always":
-                if lab == "cop":  # rows x_max, x_min, y_max, y_min (constraints.py)
-                    x0, x1, y0, y1 = c.cop_box
-                    ext = (x1 - x0) / 2.0 if n_cop < 2 else (y1 - y0) / 2.0
-                    n_cop += 1
-                elif lab == "friction":
-                    ext = c.mu_tilde
-                else:
-                    ext = c.mu_tilde * (c.half_length_x + c.half_length_y)
-                scales[row + j] = ext * fz
-            else:
-                scales[row + j] = weight
-            owner.append(ci)
+        if isinstance(c, SurfaceContact):
+            tors = c.mu_tilde * (c.half_length_x + c.half_length_y)
+            ext, always = _surface_extents(c.cop_box, c.mu_tilde, tors, P.labels[row : row + nrows])
+            sc = ext * fz
+            sc[always] = weight
+            scales[row : row + nrows] = sc
+        else:
+            scales[row : row + nrows] = weight
+        owner.extend([ci] * nrows)
         row += nrows
     return scales, owner
 

@@ -10,6 +10,7 @@ for a point contact. Rows are written in contact coordinates
 from __future__ import annotations
 
 from collections.abc import Iterable
+from functools import lru_cache
 
 import numpy as np
 
@@ -138,10 +139,32 @@ def contact_inequalities(
     if isinstance(contact, PointContact):
         A_l, b = _point_rows_local(contact)
         return A_l @ R.T, b
-    blocks = [_surface_rows_local(contact, "unilateral")]
-    blocks += [_surface_rows_local(contact, k) for k in normalize_kinds(kinds)]
-    A_l = np.vstack([a for a, _ in blocks])
-    b = np.concatenate([bb for _, bb in blocks])
+    c = contact
+    A_l, b = _surface_rows_cached(
+        c.half_length_x, c.half_length_y, c.mu, c.f_min, c.cop_bounds, normalize_kinds(kinds)
+    )
     # a_local · (Rᵀ f) = (R a_local) · f, i.e. A_world = A_local @ blockdiag(Rᵀ, Rᵀ).
     A = np.hstack([A_l[:, :3] @ R.T, A_l[:, 3:] @ R.T])
-    return A, b
+    return A, b.copy()
+
+
+@lru_cache(maxsize=256)
+def _surface_rows_cached(
+    hx: float,
+    hy: float,
+    mu: float,
+    f_min: float,
+    cop_bounds: tuple[float, float, float, float] | None,
+    kinds: tuple[str, ...],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The local rows of a surface contact of these parameters (unilateral, then
+    ``kinds``), read-only: they do not depend on the contact's pose, and the frames
+    of a log repeat the same few soles."""
+    c = SurfaceContact("rows", np.zeros(3), np.eye(3), hx, hy, mu, f_min, cop_bounds)
+    blocks = [_surface_rows_local(c, "unilateral")]
+    blocks += [_surface_rows_local(c, k) for k in kinds]
+    A_l = np.vstack([a for a, _ in blocks])
+    b = np.concatenate([bb for _, bb in blocks])
+    A_l.flags.writeable = False
+    b.flags.writeable = False
+    return A_l, b
