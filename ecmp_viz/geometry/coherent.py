@@ -47,10 +47,11 @@ from ecmp_viz.geometry.shadow import (
     FastProjectedPolygon,
     ShadowVertexError,
     _ccw_clean,
-    _eliminate,
     _Empty,
     _reduce,
+    _reduce_rows,
     _Reduced,
+    _Rows,
     _walk,
     fallback_polygon,
     shadow_polygon,
@@ -69,6 +70,8 @@ _BOX_AXES = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 _A0 = np.array([np.cos(_THETA0), np.sin(_THETA0)])
 #: Largest entry of a basis inverse accepted (as the walk's refactorisation).
 _MAX_BINV = 1e10
+#: Row reductions kept (a frame's full polyhedron and its four per-kind restrictions).
+_ROWS_KEPT = 6
 
 
 @dataclass
@@ -187,7 +190,9 @@ class CoherentProjector:
 
     stats: ReplayStats = field(default_factory=ReplayStats)
     _memo: dict[Hashable, _Memo] = field(default_factory=dict)
-    _elim: tuple[np.ndarray, np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None = None
+    _rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, _Rows]] = field(
+        default_factory=list
+    )
     _highs: Any = None
 
     def limiting_highs(self) -> Any:
@@ -201,17 +206,17 @@ class CoherentProjector:
             self._highs.clearSolver()
         return self._highs
 
-    def _eliminate(
-        self, C: np.ndarray, d: np.ndarray, scale: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:func:`~ecmp_viz.geometry.shadow._eliminate`, reused while C and d are the same
-        arrays (the sets of one frame share them: ``WrenchPolyhedron.restricted``)."""
-        e = self._elim
-        if e is not None and e[0] is C and e[1] is d and e[2] == scale:
-            return e[3]
-        out = _eliminate(C, d, scale)
-        self._elim = (C, d, scale, out)
-        return out
+    def _reduce_rows(self, A: np.ndarray, C: np.ndarray, E: np.ndarray, scale: float) -> _Rows:
+        """:func:`~ecmp_viz.geometry.shadow._reduce_rows`, reused while A, C and E are the
+        same arrays: the sets of one frame at several sections (only d differs,
+        ``at_section``) share them, and so reduce once."""
+        for A0, C0, E0, s0, rows in self._rows:
+            if A0 is A and C0 is C and E0 is E and s0 == scale:
+                return rows
+        rows = _reduce_rows(A, C, E, scale)
+        self._rows.append((A, C, E, scale, rows))
+        del self._rows[:-_ROWS_KEPT]
+        return rows
 
     def project(
         self, slot: Hashable, sec: Section, tol: float = DEFAULT_TOL
@@ -232,7 +237,7 @@ class CoherentProjector:
 
     def _shadow(self, slot: Hashable, sec: Section, tol: float) -> tuple[np.ndarray, int, bool]:
         try:
-            R = _reduce(sec, self._eliminate)
+            R = _reduce(sec, self._reduce_rows)
         except _Empty:
             self._memo.pop(slot, None)
             return poly.empty(), 0, False

@@ -132,71 +132,129 @@ class _Empty(Exception):
 
 def _eliminate(C: np.ndarray, d: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
     """(u_p, N): ``C (scale u) = d`` ⇔ ``u = u_p + N y`` (SVD; N orthonormal); raises _Empty."""
+    svd = _equality_svd(C, scale)
+    return _particular(svd, C, d, scale), svd[3]
+
+
+#: The SVD of the scaled equalities: (U, S, Vt, N) with r = S's rank, N = Vt[r:].T;
+#: (None, None, None, eye) without equalities.
+_Svd = tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray]
+
+
+def _equality_svd(C: np.ndarray, scale: float) -> _Svd:
+    """The d-independent half of :func:`_eliminate`: the SVD of ``C · scale``."""
     n = C.shape[1]
     if not C.shape[0]:
-        return np.zeros(n), np.eye(n)
+        return None, None, None, np.eye(n)
     Cs = C * scale
     U, S, Vt, info = _gesdd(Cs, full_matrices=1)
     if info:
         raise ShadowVertexError("SVD of the equalities failed")
     r = int(np.count_nonzero(S > 1e-11 * S[0])) if S.size and S[0] > 0 else 0
-    u_p = Vt[:r].T @ ((U[:, :r].T @ d) / S[:r])
-    if np.linalg.norm(Cs @ u_p - d) > 1e-9 * (1.0 + np.linalg.norm(d)):
+    return U[:, :r], S[:r], Vt[:r], Vt[r:].T
+
+
+def _particular(svd: _Svd, C: np.ndarray, d: np.ndarray, scale: float) -> np.ndarray:
+    """u_p of :func:`_eliminate` for this d (the least-norm solution); raises _Empty."""
+    U, S, Vt, N = svd
+    if U is None or S is None or Vt is None:
+        return np.zeros(N.shape[0])
+    u_p = Vt.T @ ((U.T @ d) / S)
+    if np.linalg.norm((C * scale) @ u_p - d) > 1e-9 * (1.0 + np.linalg.norm(d)):
         raise _Empty
-    return u_p, Vt[r:].T
+    return u_p
 
 
 Eliminate = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
 
 
-def _reduce(sec: Section, eliminate: Eliminate = _eliminate) -> _Reduced:
-    A, b, C, d, E, e0 = sec.A, sec.b, sec.C, sec.d, sec.E, sec.e0
-    center, box = sec.center, sec.box
-    n = E.shape[1]
-    scale = sec.scale  # w = scale · u, u in metres of eCMP
+@dataclass(frozen=True)
+class _Rows:
+    """The half of the reduction that depends on neither d, b nor the box centre: the
+    null space of the equalities, the unit rows G and the map M (lineality quotiented
+    out). Sections that differ only in those (the sets of one frame at several
+    (e_z, τ_c)) share it."""
+
+    svd: _Svd
+    Es: np.ndarray
+    As: np.ndarray
+    G: np.ndarray
+    M: np.ndarray
+    norms: np.ndarray  # of the kept rows, before normalising
+    zero: np.ndarray  # rows constant on {C w = d} (dropped)
+    ref: np.ndarray
+    idx: np.ndarray
+    error: str | None = None  # the rows' SVD failed: raised once the section is non-empty
+
+
+def _reduce_rows(A: np.ndarray, C: np.ndarray, E: np.ndarray, scale: float) -> _Rows:
+    svd = _equality_svd(C, scale)
+    N = svd[3]
     Es = E * scale
-    if n == 0:  # no variable: the set is {e0} if 0 satisfies every row
-        if np.any(np.abs(d) > 1e-9) or np.any(b < -_TOL_FEAS):
-            raise _Empty
-        if np.abs(e0 - center).max() > box:
-            raise _Empty
-        z0 = np.zeros((0, 0))
-        return _Reduced(
-            G=z0, h=np.zeros(0), M=np.zeros((2, 0)), m0=e0.copy(), box_rows=-np.ones(4, int)
-        )
-    u_p, N = eliminate(C, d, scale)
     As = A * scale
     M = Es @ N
-    m0 = e0 + Es @ u_p
     G = np.vstack([M, -M, As @ N])
-    h = np.concatenate([center + box - m0, m0 - center + box, b - As @ u_p])
     norms = np.sqrt(np.einsum("ij,ij->i", G, G))
     ref = np.sqrt(np.einsum("ij,ij->i", Es, Es))
     ref = np.concatenate([ref, ref, np.sqrt(np.einsum("ij,ij->i", As, As))])
     zero = norms <= 1e-10 * ref
     idx = np.arange(len(G))
-    if zero.any():  # rows constant on {C w = d}: 0 <= h, or the set is empty
-        if np.any(h[zero] < -_TOL_FEAS * np.maximum(ref[zero], 1e-300)):
-            raise _Empty
+    if zero.any():
         keep = ~zero
         idx = np.full(len(G), -1)
         idx[keep] = np.arange(int(keep.sum()))
-        G, h, norms = G[keep], h[keep], norms[keep]
+        G, norms = G[keep], norms[keep]
     G = G / norms[:, None]
-    h = h / norms
+    error = None
     if G.shape[0] and G.shape[1]:
         if not _full_column_rank(G):
             # Quotient out the lineality space: x = Vt[:k] y spans the row space of G.
             _, S, Vt, info = _gesdd(G, full_matrices=0)
             if info:
-                raise ShadowVertexError("SVD of the rows failed")
-            k = int(np.count_nonzero(S > 1e-10 * S[0])) if S[0] > 0 else 0
-            G = G @ Vt[:k].T
-            M = M @ Vt[:k].T
+                error = "SVD of the rows failed"
+            else:
+                k = int(np.count_nonzero(S > 1e-10 * S[0])) if S[0] > 0 else 0
+                G = G @ Vt[:k].T
+                M = M @ Vt[:k].T
     else:
         G = np.zeros((G.shape[0], 0))
         M = np.zeros((2, 0))
-    return _Reduced(G=G, h=h, M=M, m0=m0, box_rows=idx[:4])
+    return _Rows(svd, Es, As, G, M, norms, zero, ref, idx, error)
+
+
+def _reduce_rhs(rows: _Rows, sec: Section) -> _Reduced:
+    """The other half of the reduction: u_p, m0 and h for this section's d, b, centre."""
+    u_p = _particular(rows.svd, sec.C, sec.d, sec.scale)
+    m0 = sec.e0 + rows.Es @ u_p
+    center, box = sec.center, sec.box
+    h = np.concatenate([center + box - m0, m0 - center + box, sec.b - rows.As @ u_p])
+    zero = rows.zero
+    if zero.any():  # rows constant on {C w = d}: 0 <= h, or the set is empty
+        if np.any(h[zero] < -_TOL_FEAS * np.maximum(rows.ref[zero], 1e-300)):
+            raise _Empty
+        h = h[~zero]
+    if rows.error is not None:
+        raise ShadowVertexError(rows.error)
+    h = h / rows.norms
+    return _Reduced(G=rows.G, h=h, M=rows.M, m0=m0, box_rows=rows.idx[:4])
+
+
+ReduceRows = Callable[[np.ndarray, np.ndarray, np.ndarray, float], _Rows]
+
+
+def _reduce(sec: Section, reduce_rows: ReduceRows = _reduce_rows) -> _Reduced:
+    E, e0 = sec.E, sec.e0
+    n = E.shape[1]
+    if n == 0:  # no variable: the set is {e0} if 0 satisfies every row
+        if np.any(np.abs(sec.d) > 1e-9) or np.any(sec.b < -_TOL_FEAS):
+            raise _Empty
+        if np.abs(e0 - sec.center).max() > sec.box:
+            raise _Empty
+        z0 = np.zeros((0, 0))
+        return _Reduced(
+            G=z0, h=np.zeros(0), M=np.zeros((2, 0)), m0=e0.copy(), box_rows=-np.ones(4, int)
+        )
+    return _reduce_rhs(reduce_rows(sec.A, sec.C, E, sec.scale), sec)
 
 
 def _full_column_rank(G: np.ndarray) -> bool:
