@@ -11,9 +11,11 @@
      ``PER_KIND_MAX_HZ`` (the first frame of each 10 ms);
    - *coherent, per-kind every frame*: the same with every set at every frame;
    - *frame by frame, this checkout*: ``projector=None``;
-   - *previous coherent* and *today's path*: ``analyze_frame`` with its geometry of
-     ``--baseline-rev`` (default: the merge-base with ``main``) loaded from git into
-     this process, with its own coherent projector and frame by frame.
+   - *previous, as analyze_log*, *previous coherent* and *today's path*:
+     ``analyze_frame`` with its geometry and analysis modules of ``--baseline-rev``
+     (default: the merge-base with ``main``) loaded from git into this process, as
+     the pipeline runs it (per-kind at ``PER_KIND_MAX_HZ``), with every set at every
+     frame, and frame by frame.
 
    Printed: median and mean CPU per frame, the ratios, and how the sets were
    answered (replayed / walked / fell back). Reading the frames is timed apart:
@@ -62,6 +64,7 @@ from loaders.reader import LogReader  # noqa: E402
 
 #: The modules of today's per-frame path, loaded from the baseline commit in this order.
 BASELINE = (
+    "geometry.constraints",
     "geometry.wrench",
     "geometry.projection",
     "geometry.fallback",
@@ -128,6 +131,7 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     mods = load_baseline(rev)
     old = None if mods is None else mods["analysis.frame_analysis"].analyze_frame
     old_proj = None if mods is None else mods["geometry.coherent"].CoherentProjector()
+    old_proj_k = None if mods is None else mods["geometry.coherent"].CoherentProjector()
     proj, proj_all = CoherentProjector(), CoherentProjector()
     # the pipeline's rule (analyze_log above PER_KIND_MAX_HZ): per-constraint sets at the
     # first frame of each bin of log time
@@ -141,6 +145,9 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
         "frame by frame, this checkout": lambda inp: analyze_frame(inp),
     }
     if old is not None:
+        fns[f"previous, as analyze_log ({rev[:10]})"] = lambda inp: old(
+            inp, projector=old_proj_k, per_kind=inp.t_ns in kinds_at
+        )
         fns[f"previous coherent ({rev[:10]})"] = lambda inp: old(inp, projector=old_proj)
         fns[f"today's path ({rev[:10]})"] = old
     for f in fns.values():  # warm up (imports, HiGHS); the projector starts afresh below
@@ -149,6 +156,7 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     proj_all.__init__()  # type: ignore[misc]
     if old_proj is not None:
         old_proj.__init__()
+        old_proj_k.__init__()
     names = list(fns)
     cpu = {k: [] for k in names}
     for i, inp in enumerate(inputs):
@@ -162,10 +170,15 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     for k in names:
         a = np.array(cpu[k]) * 1e3
         ratio = np.mean(cpu[base]) / np.mean(cpu[k])
-        print(
-            f"  {k:<34} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
+        line = (
+            f"  {k:<38} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
             f"   x{ratio:5.2f} vs {base.split(' (')[0]}"
         )
+        if len(names) > 3 and k == names[0]:  # the same path of the baseline commit
+            prev = np.array(cpu[names[3]])
+            line += f", x{prev.mean() / np.mean(cpu[k]):5.2f} vs {names[3].split(' (')[0]}"
+            line += f" (median x{np.median(prev / np.array(cpu[k])):.2f} per frame)"
+        print(line)
     s = proj.stats
     print(
         f"  sets of the new path: {s.replayed} replayed, {s.walked} walked, "

@@ -16,10 +16,6 @@ def empty() -> np.ndarray:
     return np.zeros((0, 2))
 
 
-def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-
 def convex_hull(points: np.ndarray, tol: float = 1e-12) -> np.ndarray:
     """Convex hull, CCW, without collinear points (Andrew's monotone chain).
 
@@ -36,20 +32,26 @@ def convex_hull(points: np.ndarray, tol: float = 1e-12) -> np.ndarray:
         if len(pts) == 2 and np.linalg.norm(pts[1] - pts[0]) <= np.sqrt(tol):
             return pts[:1].copy()
         return pts.copy()
-    lower: list[np.ndarray] = []
-    for p in pts:
-        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= tol:
-            lower.pop()
-        lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= tol:
-            upper.pop()
-        upper.append(p)
-    hull = np.array(lower[:-1] + upper[:-1])
+    xy = pts.tolist()  # Python floats: the same IEEE operations as on numpy scalars
+    lower = _chain(xy, tol)
+    upper = _chain(xy[::-1], tol)
+    hull = np.array(lower[:-1] + upper[:-1], dtype=float).reshape(-1, 2)
     if len(hull) == 0:
         return pts[:1].copy()
     return hull
+
+
+def _chain(xy: list[list[float]], tol: float) -> list[list[float]]:
+    """One monotone chain of Andrew's algorithm (turns <= tol popped)."""
+    out: list[list[float]] = []
+    for p in xy:
+        while len(out) >= 2:
+            o, a = out[-2], out[-1]
+            if not (a[0] - o[0]) * (p[1] - o[1]) - (a[1] - o[1]) * (p[0] - o[0]) <= tol:
+                break  # (written as "not <=": a NaN turn keeps the point, as before)
+            out.pop()
+        out.append(p)
+    return out
 
 
 def area(poly: np.ndarray) -> float:
@@ -69,15 +71,16 @@ def clip_halfplane(poly: np.ndarray, normal: np.ndarray, offset: float) -> np.nd
         return poly.copy()
     if np.all(s < 0):
         return empty()
-    out = []
+    out: list[list[float]] = []
     k = len(poly)
+    P, S = poly.tolist(), s.tolist()  # Python floats: the same IEEE operations
     for i in range(k):
         j = (i + 1) % k
-        if s[i] >= 0:
-            out.append(poly[i])
-        if (s[i] >= 0) != (s[j] >= 0) and k > 1:
-            t = s[i] / (s[i] - s[j])
-            out.append(poly[i] + t * (poly[j] - poly[i]))
+        if S[i] >= 0:
+            out.append(P[i])
+        if (S[i] >= 0) != (S[j] >= 0) and k > 1:
+            t = S[i] / (S[i] - S[j])
+            out.append([P[i][0] + t * (P[j][0] - P[i][0]), P[i][1] + t * (P[j][1] - P[i][1])])
     if not out:
         return empty()
     return convex_hull(np.array(out))
