@@ -5,6 +5,9 @@
    every set and the autopsy (``analyze_frame``) by three paths, interleaved frame
    by frame so the machine's load hits all alike:
 
+   - *new, as a worker*: the next one with OpenBLAS on one thread, as
+     ``analyze_log``'s workers run since :mod:`ecmp_viz.pipeline.blas` (set before
+     each call of this path only, the default restored after it);
    - *new*: this checkout as ``analyze_log`` runs it, one
      :class:`~ecmp_viz.geometry.coherent.CoherentProjector` for the run (the previous
      frame's walks replayed under their certificate), the per-constraint sets at
@@ -38,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import resource
 import subprocess
 import sys
@@ -60,6 +64,7 @@ from ecmp_viz.pipeline.analyze import (  # noqa: E402
     analyze_log,
     frame_input,
 )
+from ecmp_viz.pipeline.blas import blas_threads  # noqa: E402
 from loaders.reader import LogReader  # noqa: E402
 
 #: The modules of today's per-frame path, loaded from the baseline commit in this order.
@@ -137,7 +142,18 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     # first frame of each bin of log time
     bins = [(inp.t_ns - inputs[0].t_ns) // round(1e9 / PER_KIND_MAX_HZ) for inp in inputs]
     kinds_at = {inp.t_ns for k, inp in enumerate(inputs) if k == 0 or bins[k] != bins[k - 1]}
+    default_threads = max(blas_threads() or [1])
+
+    def one_thread(inp):  # noqa: ANN001, ANN202
+        blas_threads(1)  # as analyze_log's workers run (their pool's initializer)
+        try:
+            return analyze_frame(inp, projector=proj_1, per_kind=inp.t_ns in kinds_at)
+        finally:
+            blas_threads(default_threads)
+
+    proj_1 = CoherentProjector()
     fns = {
+        f"new, as a worker (per-kind {PER_KIND_MAX_HZ:g} Hz, BLAS 1 thread)": one_thread,
         f"new (per-kind at {PER_KIND_MAX_HZ:g} Hz)": lambda inp: analyze_frame(
             inp, projector=proj, per_kind=inp.t_ns in kinds_at
         ),
@@ -153,6 +169,7 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     for f in fns.values():  # warm up (imports, HiGHS); the projector starts afresh below
         f(inputs[0])
     proj.__init__()  # type: ignore[misc]
+    proj_1.__init__()  # type: ignore[misc]
     proj_all.__init__()  # type: ignore[misc]
     if old_proj is not None:
         old_proj.__init__()
@@ -171,12 +188,12 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
         a = np.array(cpu[k]) * 1e3
         ratio = np.mean(cpu[base]) / np.mean(cpu[k])
         line = (
-            f"  {k:<38} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
+            f"  {k:<52} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
             f"   x{ratio:5.2f} vs {base.split(' (')[0]}"
         )
-        if len(names) > 3 and k == names[0]:  # the same path of the baseline commit
-            prev = np.array(cpu[names[3]])
-            line += f", x{prev.mean() / np.mean(cpu[k]):5.2f} vs {names[3].split(' (')[0]}"
+        if len(names) > 4 and k in names[:2]:  # the same path of the baseline commit
+            prev = np.array(cpu[names[4]])
+            line += f", x{prev.mean() / np.mean(cpu[k]):5.2f} vs {names[4].split(' (')[0]}"
             line += f" (median x{np.median(prev / np.array(cpu[k])):.2f} per frame)"
         print(line)
     s = proj.stats
@@ -271,6 +288,63 @@ def wall(durations: list[float], workers: int, tmp: Path, parent_rev: str | None
         print(line)
 
 
+def tree_of(rev: str, tmp: Path) -> Path | None:
+    """The package trees (ecmp_viz, loaders) of commit ``rev`` in ``tmp``, or None."""
+    out = tmp / f"tree-{rev}"
+    try:
+        out.mkdir()
+        tar = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", rev, "ecmp_viz", "loaders"],
+            check=True,
+            capture_output=True,
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(out)], input=tar, check=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"no tree for {rev}: {exc}")
+        return None
+    return out
+
+
+def cli_wall(log: Path, rev: str, workers: int, rounds: int, tmp: Path) -> None:
+    """``ecmp-viz analyze --rate 0`` of this checkout vs commit ``rev`` (its whole tree,
+    in a subprocess each, alternated): wall time, CPU of the run (the CLI process and
+    its workers) per frame, and each vs the log's duration."""
+    old = tree_of(rev, tmp)
+    trees = {"this checkout": ROOT} | ({} if old is None else {rev: old})
+    with LogReader(log) as lr:
+        n = len(lr)
+        dur = (lr.times_ns[-1] - lr.times_ns[0]) * 1e-9 + 1e-3
+    print(f"ecmp-viz analyze --rate 0 --workers {workers} of {log.name} ({n} frames, {dur:.2f} s):")
+    rows: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
+    for r in range(rounds):
+        for name in trees if r % 2 == 0 else list(trees)[::-1]:
+            tree = trees[name]
+            cmd = [sys.executable, "-m", "ecmp_viz.cli", "analyze", str(log), "--rate", "0"]
+            cmd += ["--workers", str(workers), "--out", str(tmp / f"cli-{len(rows[name])}")]
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, cwd=tree, env=env)
+            wall_s = time.perf_counter() - t
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu_s = c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime
+            rows[name].append((wall_s, cpu_s))
+        print(f"  round {r + 1}: load average {os.getloadavg()[0]:.1f}")
+    for name, v in rows.items():
+        a = np.array(v)
+        w, c = np.median(a[:, 0]), np.median(a[:, 1])
+        print(
+            f"  {name:<14} wall {w:6.2f} s ({w / dur:4.2f}x the log's duration), "
+            f"CPU {c / n * 1e3:5.2f} ms/frame (median of {len(v)})"
+        )
+    if old is not None:
+        a, b = np.array(rows["this checkout"]), np.array(rows[rev])
+        print(
+            f"  ratio {rev} / this checkout: wall x{np.median(b[:, 0]) / np.median(a[:, 0]):.2f},"
+            f" CPU x{np.median(b[:, 1]) / np.median(a[:, 1]):.2f}"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--log", default=None, help="a 1 kHz log (default: simulate one)")
@@ -288,6 +362,12 @@ def main() -> None:
         help="commit whose analyze_log (parent: series, then workers, then writing) is the "
         "wall-time baseline (default: integ before analysis-speed-2); 'none': skip",
     )
+    ap.add_argument(
+        "--cli-rev",
+        default=None,
+        help="also time `ecmp-viz analyze --rate 0` of the log against this commit's tree",
+    )
+    ap.add_argument("--cli-rounds", type=int, default=4)
     args = ap.parse_args()
     rev = args.baseline_rev or (
         subprocess.run(
@@ -298,6 +378,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         log = Path(args.log) if args.log else simulate(args.sim_s, tmp / "bp.mcap")
+        if args.cli_rev:
+            cli_wall(log, args.cli_rev, args.workers, args.cli_rounds, tmp)
         if not args.no_per_frame:
             per_frame(log, args.start, args.frames, rev)
         if not args.no_wall:

@@ -149,7 +149,7 @@ def _replay(
         Binv = np.linalg.inv(GB)
     except np.linalg.LinAlgError:
         return None
-    if not np.all(np.isfinite(Binv)) or np.abs(Binv).max() > _MAX_BINV:
+    if not np.isfinite(Binv).all() or np.abs(Binv).max() > _MAX_BINV:
         return None
     x = (Binv @ h[Bs][:, :, None])[:, :, 0]  # (K, k)
     slack = h[None, :] - x @ G.T
@@ -161,7 +161,9 @@ def _replay(
     length = np.hypot(edge[:, 0], edge[:, 1])
     if length.min() <= REPLAY_MIN_EDGE_M:
         return None
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]  # outward (CCW)
+    normal = np.empty_like(edge)  # outward (CCW): (e_y, -e_x) / |e|
+    np.divide(edge[:, 1], length, out=normal[:, 0])
+    np.divide(-edge[:, 0], length, out=normal[:, 1])
     ang = np.arctan2(normal[:, 1], normal[:, 0])
     turn = np.remainder(ang[nxt] - ang, 2.0 * np.pi)
     if turn.max() >= np.pi or abs(turn.sum() - 2.0 * np.pi) > 1e-6:
@@ -170,13 +172,14 @@ def _replay(
     lam = (Lam @ normal[:, :, None])[:, :, 0]
     rho = np.hypot(Lam[..., 0], Lam[..., 1])
     live = rho > _TOL_RHO
-    bad = np.any(live & (lam < -REPLAY_ANGLE_TOL * rho), axis=1)
+    bad = (live & (lam < -REPLAY_ANGLE_TOL * rho)).any(axis=1)
     if bad.any() and (
         center is None or np.any(bad & ~_on_box_side(pts, normal, nxt, R, center, box))
     ):
         return None
     # Start where the walk starts: the vertex optimal at θ0 (same output order).
-    return np.roll(pts, -int(np.argmax(pts @ _A0)), axis=0)
+    i0 = int(np.argmax(pts @ _A0))
+    return np.concatenate((pts[i0:], pts[:i0])) if i0 else pts
 
 
 @dataclass

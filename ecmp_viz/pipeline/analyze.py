@@ -37,6 +37,7 @@ from ecmp_viz.analysis.summary import Series, SupportSeries, summarize
 from ecmp_viz.errors import EcmpVizError
 from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.contacts import Contact
+from ecmp_viz.pipeline.blas import single_threaded_blas
 from ecmp_viz.scenario import scenario_from_dict
 from loaders.errors import LoaderError, LogFormatError, LogWarning
 from loaders.foxglove import foxglove_for_analysis
@@ -713,7 +714,7 @@ def analyze_log(
             guess = tuple(range(0, n, step))
             pending = None
             if map_segments is None and workers > 1 and len(plan.tasks(guess, True)) > 1:
-                pool = ProcessPoolExecutor(max_workers=workers)
+                pool = ProcessPoolExecutor(max_workers=workers, initializer=single_threaded_blas)
                 pending = plan.submit(pool, guess)
             stride = max(1, math.ceil(n / MAX_SERIES))
             series, finite, skipped, tracks = _series(log, stride)
