@@ -5,9 +5,6 @@
    every set and the autopsy (``analyze_frame``) by three paths, interleaved frame
    by frame so the machine's load hits all alike:
 
-   - *new, as a worker*: the next one with OpenBLAS on one thread, as
-     ``analyze_log``'s workers run since :mod:`ecmp_viz.pipeline.blas` (set before
-     each call of this path only, the default restored after it);
    - *new*: this checkout as ``analyze_log`` runs it, one
      :class:`~ecmp_viz.geometry.coherent.CoherentProjector` for the run (the previous
      frame's walks replayed under their certificate), the per-constraint sets at
@@ -142,18 +139,7 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     # first frame of each bin of log time
     bins = [(inp.t_ns - inputs[0].t_ns) // round(1e9 / PER_KIND_MAX_HZ) for inp in inputs]
     kinds_at = {inp.t_ns for k, inp in enumerate(inputs) if k == 0 or bins[k] != bins[k - 1]}
-    default_threads = max(blas_threads() or [1])
-
-    def one_thread(inp):  # noqa: ANN001, ANN202
-        blas_threads(1)  # as analyze_log's workers run (their pool's initializer)
-        try:
-            return analyze_frame(inp, projector=proj_1, per_kind=inp.t_ns in kinds_at)
-        finally:
-            blas_threads(default_threads)
-
-    proj_1 = CoherentProjector()
     fns = {
-        f"new, as a worker (per-kind {PER_KIND_MAX_HZ:g} Hz, BLAS 1 thread)": one_thread,
         f"new (per-kind at {PER_KIND_MAX_HZ:g} Hz)": lambda inp: analyze_frame(
             inp, projector=proj, per_kind=inp.t_ns in kinds_at
         ),
@@ -169,7 +155,6 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     for f in fns.values():  # warm up (imports, HiGHS); the projector starts afresh below
         f(inputs[0])
     proj.__init__()  # type: ignore[misc]
-    proj_1.__init__()  # type: ignore[misc]
     proj_all.__init__()  # type: ignore[misc]
     if old_proj is not None:
         old_proj.__init__()
@@ -183,7 +168,10 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
             fns[k](inp)
             cpu[k].append(time.process_time() - t)
     base = names[-1]
-    print(f"{path.name}: frames {start}..{stop - 1} ({len(inputs)} at 1 kHz), every set + autopsy")
+    print(
+        f"{path.name}: frames {start}..{stop - 1} ({len(inputs)} at 1 kHz), every set + autopsy;"
+        f" OpenBLAS threads {blas_threads()}, load average {os.getloadavg()[0]:.1f}"
+    )
     for k in names:
         a = np.array(cpu[k]) * 1e3
         ratio = np.mean(cpu[base]) / np.mean(cpu[k])
@@ -191,9 +179,9 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
             f"  {k:<52} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
             f"   x{ratio:5.2f} vs {base.split(' (')[0]}"
         )
-        if len(names) > 4 and k in names[:2]:  # the same path of the baseline commit
-            prev = np.array(cpu[names[4]])
-            line += f", x{prev.mean() / np.mean(cpu[k]):5.2f} vs {names[4].split(' (')[0]}"
+        if len(names) > 3 and k == names[0]:  # the same path of the baseline commit
+            prev = np.array(cpu[names[3]])
+            line += f", x{prev.mean() / np.mean(cpu[k]):5.2f} vs {names[3].split(' (')[0]}"
             line += f" (median x{np.median(prev / np.array(cpu[k])):.2f} per frame)"
         print(line)
     s = proj.stats
@@ -368,6 +356,13 @@ def main() -> None:
         help="also time `ecmp-viz analyze --rate 0` of the log against this commit's tree",
     )
     ap.add_argument("--cli-rounds", type=int, default=4)
+    ap.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        help="OpenBLAS threads of this process (the per-frame part; 1: as analyze_log's "
+        "workers run since ecmp_viz/pipeline/blas.py; 0: the library's default)",
+    )
     args = ap.parse_args()
     rev = args.baseline_rev or (
         subprocess.run(
@@ -381,7 +376,12 @@ def main() -> None:
         if args.cli_rev:
             cli_wall(log, args.cli_rev, args.workers, args.cli_rounds, tmp)
         if not args.no_per_frame:
+            default = max(blas_threads() or [0])
+            if args.blas_threads > 0:  # for the whole part (set per call, it costs ms)
+                blas_threads(args.blas_threads)
             per_frame(log, args.start, args.frames, rev)
+            if default:
+                blas_threads(default)  # the wall-time part's pools inherit it
         if not args.no_wall:
             prev = None if args.parent_rev == "none" else args.parent_rev
             wall([float(x) for x in args.durations.split(",")], args.workers, tmp, prev)
