@@ -27,7 +27,7 @@ def convex_hull(points: np.ndarray, tol: float = 1e-12) -> np.ndarray:
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) == 0:
         return empty()
-    pts = np.unique(pts, axis=0)
+    pts = _unique_rows(pts)
     if len(pts) <= 2:
         if len(pts) == 2 and np.linalg.norm(pts[1] - pts[0]) <= np.sqrt(tol):
             return pts[:1].copy()
@@ -39,6 +39,15 @@ def convex_hull(points: np.ndarray, tol: float = 1e-12) -> np.ndarray:
     if len(hull) == 0:
         return pts[:1].copy()
     return hull
+
+
+def _unique_rows(pts: np.ndarray) -> np.ndarray:
+    """``np.unique(pts, axis=0)`` for (N, 2) floats: the distinct rows sorted by x, then
+    y (a lexsort, without unique's structured-array machinery)."""
+    s = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+    keep = np.ones(len(s), dtype=bool)
+    keep[1:] = (s[1:] != s[:-1]).any(axis=1)
+    return s[keep]
 
 
 def _chain(xy: list[list[float]], tol: float) -> list[list[float]]:
