@@ -29,6 +29,9 @@ def _vec(field: str, value: object, optional: bool = False) -> np.ndarray | None
     return arr
 
 
+_FIELDS = ("mass", "com", "b", "e_z", "tau_c", "contacts", "dcm", "dcm_desired", "ecmp_desired")
+
+
 @dataclass(frozen=True)
 class Frame:
     """The state that defines the feasible eCMP sets of one instant.
@@ -58,7 +61,13 @@ class Frame:
     ecmp_desired: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        self._check(_FIELDS)
+
+    def _check(self, names: tuple[str, ...] | set[str]) -> None:
+        """Validate (and convert) the named fields, then the DCM pairing rule."""
         for name in ("mass", "b", "e_z"):
+            if name not in names:
+                continue
             try:
                 v = float(getattr(self, name))
             except (TypeError, ValueError):
@@ -68,18 +77,21 @@ class Frame:
             if name != "e_z" and v <= 0.0:
                 raise InvalidFrameError(name, f"must be > 0, got {v}")
             object.__setattr__(self, name, v)
-        object.__setattr__(self, "com", _vec("com", self.com))
-        object.__setattr__(self, "tau_c", _vec("tau_c", self.tau_c))
+        for name in ("com", "tau_c"):
+            if name in names:
+                object.__setattr__(self, name, _vec(name, getattr(self, name)))
         for name in ("dcm", "dcm_desired", "ecmp_desired"):
-            object.__setattr__(self, name, _vec(name, getattr(self, name), optional=True))
-        contacts = tuple(self.contacts)
-        for i, c in enumerate(contacts):
-            if not isinstance(c, (SurfaceContact, PointContact)):
-                raise InvalidFrameError(f"contacts[{i}]", f"not a contact: {type(c).__name__}")
-        names = [c.name for c in contacts]
-        if len(set(names)) != len(names):
-            raise InvalidFrameError("contacts", f"duplicate contact names in {names}")
-        object.__setattr__(self, "contacts", contacts)
+            if name in names:
+                object.__setattr__(self, name, _vec(name, getattr(self, name), optional=True))
+        if "contacts" in names:
+            contacts = tuple(self.contacts)
+            for i, c in enumerate(contacts):
+                if not isinstance(c, (SurfaceContact, PointContact)):
+                    raise InvalidFrameError(f"contacts[{i}]", f"not a contact: {type(c).__name__}")
+            names_ = [c.name for c in contacts]
+            if len(set(names_)) != len(names_):
+                raise InvalidFrameError("contacts", f"duplicate contact names in {names_}")
+            object.__setattr__(self, "contacts", contacts)
         if self.dcm is None and self.dcm_desired is not None:
             raise InvalidFrameError("dcm", "a desired DCM needs the measured dcm")
 
@@ -113,20 +125,13 @@ class Frame:
         return self.dcm_desired - np.array([0.0, 0.0, self.delta_z])
 
     def replace(self, **changes: object) -> Frame:
-        """A copy with some fields changed (validated again)."""
-        fields = {
-            k: getattr(self, k)
-            for k in (
-                "mass",
-                "com",
-                "b",
-                "e_z",
-                "tau_c",
-                "contacts",
-                "dcm",
-                "dcm_desired",
-                "ecmp_desired",
-            )
-        }
-        fields.update(changes)
-        return Frame(**fields)  # type: ignore[arg-type]
+        """A copy with some fields changed (those validated again, as on construction;
+        the others are this frame's, already validated and read-only)."""
+        unknown = set(changes) - set(_FIELDS)
+        if unknown:
+            raise TypeError(f"Frame has no field(s) {sorted(unknown)}")
+        new = object.__new__(Frame)
+        new.__dict__.update(self.__dict__)
+        new.__dict__.update(changes)
+        new._check(set(changes))
+        return new
