@@ -274,3 +274,26 @@ def test_one_blas_thread_gives_the_same_analysis():
         )
     assert res["0"] == res["1"]
     assert sum(r[2] is not None for r in res["1"]) >= 15
+
+
+def test_a_borrowed_memo_is_certified_or_refused():
+    """A slot without a memo of its own replays the memo answered just before (another
+    section of the same rows) only under the certificate: near sections are then
+    answered without a walk, far ones walk, and every polygon is the fresh walk's."""
+    from ecmp_viz.geometry.shadow import project_auto
+
+    proj = CoherentProjector()
+    for k, inp in enumerate(_frames("balance-push.mcap", 55, 20)):
+        fr = inp.frame
+        P = build_wrench_polyhedron(fr)
+        near = (fr.e_z + 1e-4, fr.tau_c + 0.01)
+        far = (fr.e_z - 0.3, fr.tau_c + np.array([20.0, -30.0, 5.0]))
+        for name, (e_z, tau) in [("a", (fr.e_z, fr.tau_c)), ("near", near), ("far", far)]:
+            sec = at_section(P, fr, e_z, tau).section(fr.com[:2])
+            got = proj.project((name, k), sec)  # a new slot each frame: no memo of its own
+            ref = project_auto(sec)
+            assert len(got.vertices) == len(ref.vertices), (k, name)
+            assert poly.hausdorff(got.vertices, ref.vertices) <= 1e-9, (k, name)
+    s = proj.stats
+    assert s.borrowed >= 15, s  # the near sections (and some far ones: their bases hold)
+    assert s.walked >= 20, s  # each frame's first section, and the far ones that fail

@@ -81,6 +81,8 @@ class ReplayStats:
     replayed: int = 0
     walked: int = 0
     fell_back: int = 0
+    #: Of ``replayed``: answered by the memo of the slot answered just before.
+    borrowed: int = 0
 
     @property
     def total(self) -> int:
@@ -197,6 +199,7 @@ class CoherentProjector:
         default_factory=list
     )
     _highs: Any = None
+    _last: _Memo | None = None
 
     def limiting_highs(self) -> Any:
         """The sequence's HiGHS instance for the limiting-constraint LP, its solver state
@@ -244,14 +247,23 @@ class CoherentProjector:
         except _Empty:
             self._memo.pop(slot, None)
             return poly.empty(), 0, False
-        memo = self._memo.get(slot)
-        if memo is not None and memo.shape == R.G.shape and R.G.shape[1] > 0:
+        own = self._memo.get(slot)
+        # The slot's own memo, else the one answered last (another section of the same
+        # rows this frame: the realised (e_z, τ_c) are near the commanded ones, and the
+        # certificate holds whatever the bases' origin).
+        for memo in (own, self._last if self._last is not own else None):
+            if memo is None or memo.shape != R.G.shape or R.G.shape[1] == 0:
+                continue
             pts = _replay(R, memo, sec.center, sec.box)
             if pts is not None:
                 try:
-                    return _ccw_clean(R.m0 + pts, tol), 0, True
+                    verts = _ccw_clean(R.m0 + pts, tol)
                 except ShadowVertexError:
-                    pass  # the walk decides
+                    continue  # the walk decides
+                if memo is not own:
+                    self.stats.borrowed += 1
+                self._memo[slot] = self._last = memo
+                return verts, 0, True
         bases: list[np.ndarray] = []
         verts, pivots, raw = _walk(R, tol, bases)
         new = None if raw is None else _memo_from_walk(raw, bases, R.G.shape)
@@ -259,4 +271,5 @@ class CoherentProjector:
             self._memo.pop(slot, None)
         else:
             self._memo[slot] = new
+        self._last = new
         return verts, pivots, False
