@@ -6,7 +6,8 @@ the contacts' normal forces of that solution (the analytic centre of the optimal
 a load split the optimum leaves free is shared). This script solves the same LPs of
 consecutive 1 kHz frames with HiGHS' simplex warm-started from the previous frame's
 optimal basis (``setBasis``) and compares the reported (constraint, contact) and the
-active shares with the interior point's, and their CPU.
+active shares with the interior point's, and their CPU; and counts the frames whose
+optimal face is a single point (where a vertex solution is the interior point's).
 
     python benchmarks/limiting_warmstart.py --log LOG.mcap [--start 500] [--frames 300]
 """
@@ -19,13 +20,15 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import ecmp_viz.analysis.limiting as L  # noqa: E402
 from ecmp_viz.analysis.frame_analysis import analyze_frame  # noqa: E402
 from ecmp_viz.geometry.coherent import CoherentProjector  # noqa: E402
-from ecmp_viz.geometry.projection import new_highs  # noqa: E402
+from ecmp_viz.geometry.projection import new_highs, new_ipm_highs  # noqa: E402
 from ecmp_viz.pipeline.analyze import frame_input  # noqa: E402
 from loaders.reader import LogReader  # noqa: E402
 
@@ -49,6 +52,8 @@ def main() -> None:
     spx = new_highs()
     spx.setOptionValue("solver", "simplex")
     basis: list = [None]
+    vertex: list = []  # (polyhedron, simplex duals) of each frame's LP
+    path_dw: list[float] = []  # |w(presolve) - w(no presolve)| of the interior point
 
     def init(self, P, n, highs=None):  # noqa: ANN001
         init0(self, P, n, spx if mode["now"] == "simplex" else highs)
@@ -61,8 +66,19 @@ def main() -> None:
         t = time.process_time()
         out = solve0(self, b)
         cpu[mode["now"]] += time.process_time() - t
+        if mode["now"] == "ipm" and b is None and out is not None:
+            # the same LP by the same interior point without presolve: another path
+            h0 = new_ipm_highs()
+            h0.setOptionValue("presolve", "off")
+            lp0 = L.SupportLP.__new__(L.SupportLP)
+            init0(lp0, self._P, self._n, h0)
+            other = solve0(lp0)
+            if other is not None:
+                path_dw.append(float(np.abs(other[1] - out[1]).max()))
         if mode["now"] == "simplex" and b is None:
             basis[0] = spx.getBasis()
+            if out is not None:
+                vertex.append((self._P, out[2]))
         return out
 
     L.SupportLP.__init__, L.SupportLP.solve = init, solve  # type: ignore[method-assign]
@@ -96,6 +112,20 @@ def main() -> None:
     print(
         f"  CPU of the LP solves per frame: interior point {cpu['ipm'] / n * 1e3:.3f} ms, "
         f"warm simplex {cpu['simplex'] / n * 1e3:.3f} ms (x{cpu['ipm'] / cpu['simplex']:.2f})"
+    )
+    unique = 0
+    for P, y in vertex:  # the optimal face is a point iff [C; rows with a dual] has rank n
+        act = np.abs(y) > 1e-9 * max(float(np.abs(y).max()), 1e-300)
+        rows = np.vstack([P.C, P.A[act]])
+        unique += np.linalg.matrix_rank(rows, tol=1e-9 * float(np.abs(rows).max())) == P.n
+    print(
+        f"  the primal optimum is unique (rank test at the simplex vertex) in {unique}/{len(vertex)}"
+        " frames: only there may a vertex stand for the interior point's solution"
+    )
+    print(
+        f"  the interior point with presolve off: its wrench differs by up to {max(path_dw):.3g}"
+        f" (N, N·m; median {np.median(path_dw):.3g}) — its point on a degenerate optimal face"
+        " is the solver's path, not a property of the LP"
     )
     for i, (x, y) in enumerate(zip(a, b)):
         if (x.constraint, x.contact) != (y.constraint, y.contact):
