@@ -11,9 +11,11 @@
      ``PER_KIND_MAX_HZ`` (the first frame of each 10 ms);
    - *coherent, per-kind every frame*: the same with every set at every frame;
    - *frame by frame, this checkout*: ``projector=None``;
-   - *previous coherent* and *today's path*: ``analyze_frame`` with its geometry of
-     ``--baseline-rev`` (default: the merge-base with ``main``) loaded from git into
-     this process, with its own coherent projector and frame by frame.
+   - *previous, as analyze_log*, *previous coherent* and *today's path*:
+     ``analyze_frame`` with its geometry and analysis modules of ``--baseline-rev``
+     (default: the merge-base with ``main``) loaded from git into this process, as
+     the pipeline runs it (per-kind at ``PER_KIND_MAX_HZ``), with every set at every
+     frame, and frame by frame.
 
    Printed: median and mean CPU per frame, the ratios, and how the sets were
    answered (replayed / walked / fell back). Reading the frames is timed apart:
@@ -36,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import resource
 import subprocess
 import sys
@@ -58,10 +61,12 @@ from ecmp_viz.pipeline.analyze import (  # noqa: E402
     analyze_log,
     frame_input,
 )
+from ecmp_viz.pipeline.blas import blas_threads  # noqa: E402
 from loaders.reader import LogReader  # noqa: E402
 
 #: The modules of today's per-frame path, loaded from the baseline commit in this order.
 BASELINE = (
+    "geometry.constraints",
     "geometry.wrench",
     "geometry.projection",
     "geometry.fallback",
@@ -128,6 +133,7 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     mods = load_baseline(rev)
     old = None if mods is None else mods["analysis.frame_analysis"].analyze_frame
     old_proj = None if mods is None else mods["geometry.coherent"].CoherentProjector()
+    old_proj_k = None if mods is None else mods["geometry.coherent"].CoherentProjector()
     proj, proj_all = CoherentProjector(), CoherentProjector()
     # the pipeline's rule (analyze_log above PER_KIND_MAX_HZ): per-constraint sets at the
     # first frame of each bin of log time
@@ -141,6 +147,9 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
         "frame by frame, this checkout": lambda inp: analyze_frame(inp),
     }
     if old is not None:
+        fns[f"previous, as analyze_log ({rev[:10]})"] = lambda inp: old(
+            inp, projector=old_proj_k, per_kind=inp.t_ns in kinds_at
+        )
         fns[f"previous coherent ({rev[:10]})"] = lambda inp: old(inp, projector=old_proj)
         fns[f"today's path ({rev[:10]})"] = old
     for f in fns.values():  # warm up (imports, HiGHS); the projector starts afresh below
@@ -149,6 +158,7 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
     proj_all.__init__()  # type: ignore[misc]
     if old_proj is not None:
         old_proj.__init__()
+        old_proj_k.__init__()
     names = list(fns)
     cpu = {k: [] for k in names}
     for i, inp in enumerate(inputs):
@@ -158,14 +168,22 @@ def per_frame(path: Path, start: int, frames: int, rev: str) -> None:
             fns[k](inp)
             cpu[k].append(time.process_time() - t)
     base = names[-1]
-    print(f"{path.name}: frames {start}..{stop - 1} ({len(inputs)} at 1 kHz), every set + autopsy")
+    print(
+        f"{path.name}: frames {start}..{stop - 1} ({len(inputs)} at 1 kHz), every set + autopsy;"
+        f" OpenBLAS threads {blas_threads()}, load average {os.getloadavg()[0]:.1f}"
+    )
     for k in names:
         a = np.array(cpu[k]) * 1e3
         ratio = np.mean(cpu[base]) / np.mean(cpu[k])
-        print(
-            f"  {k:<34} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
+        line = (
+            f"  {k:<52} median {np.median(a):7.2f} ms  mean {a.mean():7.2f} ms CPU/frame"
             f"   x{ratio:5.2f} vs {base.split(' (')[0]}"
         )
+        if len(names) > 3 and k == names[0]:  # the same path of the baseline commit
+            prev = np.array(cpu[names[3]])
+            line += f", x{prev.mean() / np.mean(cpu[k]):5.2f} vs {names[3].split(' (')[0]}"
+            line += f" (median x{np.median(prev / np.array(cpu[k])):.2f} per frame)"
+        print(line)
     s = proj.stats
     print(
         f"  sets of the new path: {s.replayed} replayed, {s.walked} walked, "
@@ -258,6 +276,63 @@ def wall(durations: list[float], workers: int, tmp: Path, parent_rev: str | None
         print(line)
 
 
+def tree_of(rev: str, tmp: Path) -> Path | None:
+    """The package trees (ecmp_viz, loaders) of commit ``rev`` in ``tmp``, or None."""
+    out = tmp / f"tree-{rev}"
+    try:
+        out.mkdir()
+        tar = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", rev, "ecmp_viz", "loaders"],
+            check=True,
+            capture_output=True,
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(out)], input=tar, check=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"no tree for {rev}: {exc}")
+        return None
+    return out
+
+
+def cli_wall(log: Path, rev: str, workers: int, rounds: int, tmp: Path) -> None:
+    """``ecmp-viz analyze --rate 0`` of this checkout vs commit ``rev`` (its whole tree,
+    in a subprocess each, alternated): wall time, CPU of the run (the CLI process and
+    its workers) per frame, and each vs the log's duration."""
+    old = tree_of(rev, tmp)
+    trees = {"this checkout": ROOT} | ({} if old is None else {rev: old})
+    with LogReader(log) as lr:
+        n = len(lr)
+        dur = (lr.times_ns[-1] - lr.times_ns[0]) * 1e-9 + 1e-3
+    print(f"ecmp-viz analyze --rate 0 --workers {workers} of {log.name} ({n} frames, {dur:.2f} s):")
+    rows: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
+    for r in range(rounds):
+        for name in trees if r % 2 == 0 else list(trees)[::-1]:
+            tree = trees[name]
+            cmd = [sys.executable, "-m", "ecmp_viz.cli", "analyze", str(log), "--rate", "0"]
+            cmd += ["--workers", str(workers), "--out", str(tmp / f"cli-{len(rows[name])}")]
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, cwd=tree, env=env)
+            wall_s = time.perf_counter() - t
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu_s = c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime
+            rows[name].append((wall_s, cpu_s))
+        print(f"  round {r + 1}: load average {os.getloadavg()[0]:.1f}")
+    for name, v in rows.items():
+        a = np.array(v)
+        w, c = np.median(a[:, 0]), np.median(a[:, 1])
+        print(
+            f"  {name:<14} wall {w:6.2f} s ({w / dur:4.2f}x the log's duration), "
+            f"CPU {c / n * 1e3:5.2f} ms/frame (median of {len(v)})"
+        )
+    if old is not None:
+        a, b = np.array(rows["this checkout"]), np.array(rows[rev])
+        print(
+            f"  ratio {rev} / this checkout: wall x{np.median(b[:, 0]) / np.median(a[:, 0]):.2f},"
+            f" CPU x{np.median(b[:, 1]) / np.median(a[:, 1]):.2f}"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--log", default=None, help="a 1 kHz log (default: simulate one)")
@@ -275,6 +350,19 @@ def main() -> None:
         help="commit whose analyze_log (parent: series, then workers, then writing) is the "
         "wall-time baseline (default: integ before analysis-speed-2); 'none': skip",
     )
+    ap.add_argument(
+        "--cli-rev",
+        default=None,
+        help="also time `ecmp-viz analyze --rate 0` of the log against this commit's tree",
+    )
+    ap.add_argument("--cli-rounds", type=int, default=4)
+    ap.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        help="OpenBLAS threads of this process (the per-frame part; 1: as analyze_log's "
+        "workers run since ecmp_viz/pipeline/blas.py; 0: the library's default)",
+    )
     args = ap.parse_args()
     rev = args.baseline_rev or (
         subprocess.run(
@@ -285,8 +373,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         log = Path(args.log) if args.log else simulate(args.sim_s, tmp / "bp.mcap")
+        if args.cli_rev:
+            cli_wall(log, args.cli_rev, args.workers, args.cli_rounds, tmp)
         if not args.no_per_frame:
+            default = max(blas_threads() or [0])
+            if args.blas_threads > 0:  # for the whole part (set per call, it costs ms)
+                blas_threads(args.blas_threads)
             per_frame(log, args.start, args.frames, rev)
+            if default:
+                blas_threads(default)  # the wall-time part's pools inherit it
         if not args.no_wall:
             prev = None if args.parent_rev == "none" else args.parent_rev
             wall([float(x) for x in args.durations.split(",")], args.workers, tmp, prev)

@@ -47,10 +47,11 @@ from ecmp_viz.geometry.shadow import (
     FastProjectedPolygon,
     ShadowVertexError,
     _ccw_clean,
-    _eliminate,
     _Empty,
     _reduce,
+    _reduce_rows,
     _Reduced,
+    _Rows,
     _walk,
     fallback_polygon,
     shadow_polygon,
@@ -69,6 +70,8 @@ _BOX_AXES = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 _A0 = np.array([np.cos(_THETA0), np.sin(_THETA0)])
 #: Largest entry of a basis inverse accepted (as the walk's refactorisation).
 _MAX_BINV = 1e10
+#: Row reductions kept (a frame's full polyhedron and its four per-kind restrictions).
+_ROWS_KEPT = 6
 
 
 @dataclass
@@ -78,6 +81,8 @@ class ReplayStats:
     replayed: int = 0
     walked: int = 0
     fell_back: int = 0
+    #: Of ``replayed``: answered by the memo of the slot answered just before.
+    borrowed: int = 0
 
     @property
     def total(self) -> int:
@@ -146,7 +151,7 @@ def _replay(
         Binv = np.linalg.inv(GB)
     except np.linalg.LinAlgError:
         return None
-    if not np.all(np.isfinite(Binv)) or np.abs(Binv).max() > _MAX_BINV:
+    if not np.isfinite(Binv).all() or np.abs(Binv).max() > _MAX_BINV:
         return None
     x = (Binv @ h[Bs][:, :, None])[:, :, 0]  # (K, k)
     slack = h[None, :] - x @ G.T
@@ -158,7 +163,9 @@ def _replay(
     length = np.hypot(edge[:, 0], edge[:, 1])
     if length.min() <= REPLAY_MIN_EDGE_M:
         return None
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]  # outward (CCW)
+    normal = np.empty_like(edge)  # outward (CCW): (e_y, -e_x) / |e|
+    np.divide(edge[:, 1], length, out=normal[:, 0])
+    np.divide(-edge[:, 0], length, out=normal[:, 1])
     ang = np.arctan2(normal[:, 1], normal[:, 0])
     turn = np.remainder(ang[nxt] - ang, 2.0 * np.pi)
     if turn.max() >= np.pi or abs(turn.sum() - 2.0 * np.pi) > 1e-6:
@@ -167,13 +174,14 @@ def _replay(
     lam = (Lam @ normal[:, :, None])[:, :, 0]
     rho = np.hypot(Lam[..., 0], Lam[..., 1])
     live = rho > _TOL_RHO
-    bad = np.any(live & (lam < -REPLAY_ANGLE_TOL * rho), axis=1)
+    bad = (live & (lam < -REPLAY_ANGLE_TOL * rho)).any(axis=1)
     if bad.any() and (
         center is None or np.any(bad & ~_on_box_side(pts, normal, nxt, R, center, box))
     ):
         return None
     # Start where the walk starts: the vertex optimal at θ0 (same output order).
-    return np.roll(pts, -int(np.argmax(pts @ _A0)), axis=0)
+    i0 = int(np.argmax(pts @ _A0))
+    return np.concatenate((pts[i0:], pts[:i0])) if i0 else pts
 
 
 @dataclass
@@ -187,8 +195,11 @@ class CoherentProjector:
 
     stats: ReplayStats = field(default_factory=ReplayStats)
     _memo: dict[Hashable, _Memo] = field(default_factory=dict)
-    _elim: tuple[np.ndarray, np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None = None
+    _rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, _Rows]] = field(
+        default_factory=list
+    )
     _highs: Any = None
+    _last: _Memo | None = None
 
     def limiting_highs(self) -> Any:
         """The sequence's HiGHS instance for the limiting-constraint LP, its solver state
@@ -201,17 +212,17 @@ class CoherentProjector:
             self._highs.clearSolver()
         return self._highs
 
-    def _eliminate(
-        self, C: np.ndarray, d: np.ndarray, scale: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:func:`~ecmp_viz.geometry.shadow._eliminate`, reused while C and d are the same
-        arrays (the sets of one frame share them: ``WrenchPolyhedron.restricted``)."""
-        e = self._elim
-        if e is not None and e[0] is C and e[1] is d and e[2] == scale:
-            return e[3]
-        out = _eliminate(C, d, scale)
-        self._elim = (C, d, scale, out)
-        return out
+    def _reduce_rows(self, A: np.ndarray, C: np.ndarray, E: np.ndarray, scale: float) -> _Rows:
+        """:func:`~ecmp_viz.geometry.shadow._reduce_rows`, reused while A, C and E are the
+        same arrays: the sets of one frame at several sections (only d differs,
+        ``at_section``) share them, and so reduce once."""
+        for A0, C0, E0, s0, rows in self._rows:
+            if A0 is A and C0 is C and E0 is E and s0 == scale:
+                return rows
+        rows = _reduce_rows(A, C, E, scale)
+        self._rows.append((A, C, E, scale, rows))
+        del self._rows[:-_ROWS_KEPT]
+        return rows
 
     def project(
         self, slot: Hashable, sec: Section, tol: float = DEFAULT_TOL
@@ -232,18 +243,27 @@ class CoherentProjector:
 
     def _shadow(self, slot: Hashable, sec: Section, tol: float) -> tuple[np.ndarray, int, bool]:
         try:
-            R = _reduce(sec, self._eliminate)
+            R = _reduce(sec, self._reduce_rows)
         except _Empty:
             self._memo.pop(slot, None)
             return poly.empty(), 0, False
-        memo = self._memo.get(slot)
-        if memo is not None and memo.shape == R.G.shape and R.G.shape[1] > 0:
+        own = self._memo.get(slot)
+        # The slot's own memo, else the one answered last (another section of the same
+        # rows this frame: the realised (e_z, τ_c) are near the commanded ones, and the
+        # certificate holds whatever the bases' origin).
+        for memo in (own, self._last if self._last is not own else None):
+            if memo is None or memo.shape != R.G.shape or R.G.shape[1] == 0:
+                continue
             pts = _replay(R, memo, sec.center, sec.box)
             if pts is not None:
                 try:
-                    return _ccw_clean(R.m0 + pts, tol), 0, True
+                    verts = _ccw_clean(R.m0 + pts, tol)
                 except ShadowVertexError:
-                    pass  # the walk decides
+                    continue  # the walk decides
+                if memo is not own:
+                    self.stats.borrowed += 1
+                self._memo[slot] = self._last = memo
+                return verts, 0, True
         bases: list[np.ndarray] = []
         verts, pivots, raw = _walk(R, tol, bases)
         new = None if raw is None else _memo_from_walk(raw, bases, R.G.shape)
@@ -251,4 +271,5 @@ class CoherentProjector:
             self._memo.pop(slot, None)
         else:
             self._memo[slot] = new
+        self._last = new
         return verts, pivots, False
