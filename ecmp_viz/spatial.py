@@ -57,7 +57,8 @@ def matrix_from_quat_wxyz(q_wxyz: ArrayLike, normalize: bool = True) -> np.ndarr
     (the simulator's state), which keeps those callers' arithmetic unchanged.
     """
     q = np.asarray(q_wxyz, dtype=np.float64)
-    w, x, y, z = q / np.linalg.norm(q) if normalize else q
+    # Python floats: the same IEEE double operations as on numpy scalars, less overhead
+    w, x, y, z = (q / np.linalg.norm(q) if normalize else q).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],

@@ -89,7 +89,7 @@ class AnkleQpWeights:
             object.__setattr__(self, name, v)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class AnkleQpResult:
     """Outcome of one ankle QP solve.
 

@@ -92,7 +92,7 @@ class RecoveryGains:
             raise RecoveryError("k_nom_per_s", "must be > 0")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class RecoveryCommand:
     """Result of one tick of the law.
 

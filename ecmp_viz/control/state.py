@@ -41,7 +41,7 @@ def frozen_map(d: Mapping[str, Pose]) -> Mapping[str, Pose]:
     return MappingProxyType(dict(d))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class SupportState:
     """What the feet stand on: the world, or the roller board.
 
@@ -62,7 +62,7 @@ class SupportState:
     driven: bool = False
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class RobotMeasurement:
     """The controller's input at one tick (what a robot's sensors would give).
 
@@ -80,7 +80,7 @@ class RobotMeasurement:
     wrenches: Mapping[str, np.ndarray] | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class CentroidalState:
     """CoM x [m], its velocity ẋ [m/s], the DCM ξ = x + b ẋ (eq. 12) [m] and the
     centroidal angular momentum l_c [kg·m²/s], all (3,)."""
@@ -91,7 +91,7 @@ class CentroidalState:
     l_c: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Estimate:
     """The model-based state estimate of one tick.
 
@@ -111,7 +111,7 @@ class Estimate:
     right_hand: np.ndarray | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Reference:
     """The balance reference of one tick: ξ^d and e^d (3,) [m] (eq. 19 or the rest
     point), the base orientation reference (3, 3), the DCM time constant b [s] and
@@ -124,7 +124,7 @@ class Reference:
     mass: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class BalanceOutput:
     """What a balance law commands this tick (the recovery output of eqs. 63–74).
 
@@ -161,7 +161,7 @@ class BalanceOutput:
     e_z_law: float = float("nan")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class GaitTick:
     """The gait scheduler's output of one tick (standing: both feet in, the rest zero).
 
@@ -189,7 +189,7 @@ class GaitTick:
     delta_e1_required_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class TickRecord:
     """Everything the controller knew and decided at one tick.
 
@@ -227,7 +227,7 @@ class TickRecord:
         return self.balance.e_ankle_xy - self.reference.ecmp_desired[:2]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class JointCommand:
     """The controller's command: joint torques (nv − 6,) [N·m], pinocchio joint order."""
 

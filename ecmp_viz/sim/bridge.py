@@ -81,7 +81,7 @@ class StateMap:
         d.ctrl[:] = tau[self.ctrl_of_joint]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ContactReading:
     """Contact wrenches measured from MuJoCo in one step.
 

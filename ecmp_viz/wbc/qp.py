@@ -82,7 +82,7 @@ _log = logging.getLogger(__name__)
 _max, _min = np.maximum.reduce, np.minimum.reduce
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class WbcResult:
     """One tick's solution, with what it realises and how well it solved.
 

@@ -150,7 +150,7 @@ class FrameTask:
     weight: float | np.ndarray = 1.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class WbcCommand:
     """What the balance/recovery layer asks of the whole-body controller.
 
