@@ -236,6 +236,104 @@ def compare_parts_at_state(name: str, at_s: float, commit: str, blocks: int = 30
     print("    (record: Recorder.put only; the tick's record part also reads the contacts)")
 
 
+def _best_us(fn: Callable[[], object], n: int = 200, rounds: int = 7) -> float:
+    """The minimum over ``rounds`` of the mean of ``n`` calls [us] (load-robust)."""
+    best = np.inf
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return float(best) * 1e6
+
+
+def c_floor(name: str, at_s: float) -> float:
+    """The compiled calls of one tick at ``at_s`` into the scenario, each repeated alone on
+    that tick's data: the daqp solves (whole-body QP one-shot; the ankle / realisation QPs
+    as their persistent models are updated), pinocchio's dynamics and frame calls, MuJoCo's
+    step and contact forces. What no Python change of the tick can remove; prints it and
+    returns the sum [us]."""
+    import daqp
+    import pinocchio as pin
+
+    from ecmp_viz.control import ankle_qp
+    from ecmp_viz.wbc import qp as wbc_qp
+
+    sim = _ours(name)
+    sim.run(at_s)
+    wbc_probs: list[tuple[np.ndarray, ...]] = []
+    ankle: list[tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]] = []
+    solve_problem, solve_layout = (
+        wbc_qp.WholeBodyController.solve_problem,
+        ankle_qp.AnkleQp._solve_layout,
+    )
+
+    def spy_wbc(self, prob, build_time_s=0.0):  # noqa: ANN001, ANN202
+        wbc_probs.append(
+            tuple(np.array(a) for a in (prob.H, prob.f, prob.A, prob.bu, prob.bl, prob.sense))
+        )
+        return solve_problem(self, prob, build_time_s)
+
+    def spy_ankle(self, lay, soft, fu, rhs, p):  # noqa: ANN001, ANN202
+        out = solve_layout(self, lay, soft, fu, rhs, p)  # the arrays as the model was given them
+        data = {"H": lay.H, "f": lay.f, "A": lay.A, "bupper": lay.bu, "blower": lay.bl}
+        keys = ("A", "bupper", "blower") if lay is self._check else tuple(data)
+        setup = tuple(np.array(a) for a in (lay.H, lay.f, lay.A, lay.bu, lay.bl, lay.sense))
+        ankle.append(({k: np.array(data[k]) for k in keys}, setup))
+        return out
+
+    wbc_qp.WholeBodyController.solve_problem = spy_wbc  # type: ignore[method-assign]
+    ankle_qp.AnkleQp._solve_layout = spy_ankle  # type: ignore[method-assign]
+    try:
+        sim.run(0.001)
+    finally:
+        wbc_qp.WholeBodyController.solve_problem = solve_problem  # type: ignore[method-assign]
+        ankle_qp.AnkleQp._solve_layout = solve_layout  # type: ignore[method-assign]
+    parts: dict[str, float] = {}
+    parts["daqp, whole-body QP (daqp.solve)"] = sum(
+        _best_us(lambda P=P: daqp.solve(*P)) for P in wbc_probs
+    )
+
+    def model_call(upd: dict[str, np.ndarray], setup: tuple[np.ndarray, ...]):  # noqa: ANN202
+        m = daqp.Model()
+        m.setup(*setup)
+        return lambda: (m.update(**upd), m.solve())
+
+    parts[f"daqp, ankle + realisation QPs ({len(ankle)} update + solve)"] = sum(
+        _best_us(model_call(u, s)) for u, s in ankle
+    )
+    wbc = sim.controller.wbc
+    model, data = wbc.model, wbc.data
+    q, v = sim.smap.to_pinocchio(sim.d)
+    fids = [wbc.robot.frame_id(s) for s in ("left_sole", "right_sole")]
+    lwa = pin.LOCAL_WORLD_ALIGNED
+
+    def pinocchio_calls() -> None:
+        pin.computeAllTerms(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        for fid in fids:
+            pin.getFrameJacobian(model, data, fid, lwa)
+            pin.getFrameClassicalAcceleration(model, data, fid, lwa)
+        pin.difference(model, q, q)
+
+    parts["pinocchio (computeAllTerms, frames, 2 Jacobians + drifts)"] = _best_us(pinocchio_calls)
+    m, d = sim.m, sim.d
+    d2 = mujoco.MjData(m)
+    copy = _best_us(lambda: mujoco.mj_copyData(d2, m, d))
+    parts["MuJoCo mj_step"] = (
+        _best_us(lambda: (mujoco.mj_copyData(d2, m, d), mujoco.mj_step(m, d2))) - copy
+    )
+    parts["MuJoCo mj_rnePostConstraint (measured wrenches)"] = _best_us(
+        lambda: mujoco.mj_rnePostConstraint(m, d)
+    )
+    print(f"[{name} at t = {at_s:g} s: the compiled calls of one tick, each alone, min of rounds]")
+    for k, us in parts.items():
+        print(f"    {k:62s} {us:6.1f} us")
+    total = sum(parts.values())
+    print(f"    {'sum (no Python change removes it)':62s} {total:6.1f} us")
+    return total
+
+
 def main() -> None:
     """Measure and print."""
     ap = argparse.ArgumentParser(description=__doc__)
@@ -245,10 +343,14 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--at", type=float, default=0.55, help="state of the per-part comparison [s]")
     ap.add_argument("--compare-only", action="store_true", help="only the baseline comparison")
+    ap.add_argument("--floor-only", action="store_true", help="only the compiled floor")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     n = int(args.seconds * 1000)
+    c_floor(args.scenario, args.at)
+    if args.floor_only:
+        return
     compare_parts_at_state(args.scenario, args.at, args.baseline)
     compare_with_baseline(args.scenario, args.seconds, args.baseline, args.rounds)
     if args.compare_only:

@@ -132,10 +132,13 @@ def joint_limit_bounds(
         return [], [], []
     qj, vj = q[7:], v[6:]
     k = 2.0 / (T * T)
-    hi = k * (q_max - g.joint_limit_margin_rad - qj - vj * T)
-    lo = k * (q_min + g.joint_limit_margin_rad - qj - vj * T)
+    vT = vj * T  # once: both bounds subtract the same product
+    hi = k * (q_max - g.joint_limit_margin_rad - qj - vT)
+    lo = k * (q_min + g.joint_limit_margin_rad - qj - vT)
     cap = g.joint_limit_active_acc
     rows = np.nonzero((hi < cap) | (lo > -cap))[0]
+    if not rows.size:  # no joint near a limit (most ticks)
+        return [], [], []
     # a bound beyond the other one (already past a limit): keep the row feasible
     lo_r = np.minimum(lo[rows], hi[rows])
     return list(rows), list(lo_r), list(np.maximum(hi[rows], lo_r))
