@@ -255,17 +255,19 @@ class CachedProblem:
         # ---- constraints: dynamics + contact equalities, torque limits (contact rows above)
         Jc, bu, bl = self.Jc, self.bu, self.bl
         n_eq, nj = self.n_eq, nv - 6
+        # ufuncs with out=: the values of ``block[...] = -X`` etc., without the temporaries
+        neg, sub = np.negative, np.subtract
         self._A_base_a[...] = M[:6]
-        self._A_base_w[...] = -Jc[:, :6].T
-        bu[:6] = -h[:6]
+        neg(Jc[:, :6].T, out=self._A_base_w)
+        neg(h[:6], out=bu[:6])
         self._A_still_a[...] = Jc
-        bu[6:n_eq] = -self.bias
+        neg(self.bias, out=bu[6:n_eq])
         bl[:n_eq] = bu[:n_eq]
         M_q, h_q = M[6:], h[6:]
         self._A_tau_a[...] = M_q
-        self._A_tau_w[...] = -Jc[:, 6:].T
-        bu[n_eq : n_eq + nj] = wbc.tau_max - h_q
-        bl[n_eq : n_eq + nj] = -wbc.tau_max - h_q
+        neg(Jc[:, 6:].T, out=self._A_tau_w)
+        sub(wbc.tau_max, h_q, out=bu[n_eq : n_eq + nj])
+        sub(wbc._neg_tau_max, h_q, out=bl[n_eq : n_eq + nj])  # −τ_max − h_q
         prob = self.problem
         prob.M_q, prob.h_q = M_q, h_q
         if g.joint_limit_horizon_s is None:
