@@ -57,6 +57,7 @@ class StepAdjuster:
 
     def __init__(self, walk: WalkConfig, wbc: WholeBodyController, b: float, ground_z: float):
         self.walk, self.wbc, self.b, self.ground_z = walk, wbc, b, ground_z
+        self._hip_joint: dict[str, int] = {}  # side -> pinocchio joint id of its hip pitch
 
     @staticmethod
     def delta_e_ankle(
@@ -176,7 +177,11 @@ class StepAdjuster:
         w = self.walk
         if w.touchdown_knee_rad is None or st.swing is None:
             return None
-        jid = self.wbc.robot.model.getJointId(f"{st.swing.side}_hip_pitch")
+        jid = self._hip_joint.get(st.swing.side)
+        if jid is None:  # pinocchio's name lookup, once per side
+            jid = self._hip_joint[st.swing.side] = self.wbc.robot.model.getJointId(
+                f"{st.swing.side}_hip_pitch"
+            )
         hip = self.wbc.data.oMi[jid].translation
         tau = max(0.0, st.swing.trajectory.t1_s - t)
         c = est.centroidal

@@ -253,8 +253,11 @@ class SwingTrajectory:
             ok = np.abs(g) > 1e-12
             if not ok.any():
                 continue
-            f = np.stack([cx @ pw, cy @ pw])[:, ok]
-            g_ok = g[ok]
+            f = np.array([cx @ pw, cy @ pw])  # = np.stack, without its overhead
+            if ok.all():  # the usual case: no column to drop (the same arrays)
+                g_ok = g
+            else:
+                f, g_ok = f[:, ok], g[ok]
             b1 = (-lim - f) / g_ok
             b2 = (lim - f) / g_ok
             # fmax/fmin: a NaN bound is ignored, as the builtin max/min(lo, nan) did
