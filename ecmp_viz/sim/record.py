@@ -223,7 +223,8 @@ class Recorder:
     one (n, 9) array: :attr:`a` maps each field name to its (strided) view, and
     :meth:`put` writes a tick's floats with one ``np.concatenate(..., out=row)`` and
     its ints with one row assignment (the same float64/int64 values as field-by-field
-    writes; :meth:`finish` returns contiguous copies).
+    writes). :meth:`finish` returns contiguous copies of the fields (while it copies,
+    the record is twice in memory: ~2 kB a tick each).
     """
 
     def __init__(self, n: int, robot: RobotModel, sole_init: Mapping[str, Pose]) -> None:
