@@ -25,8 +25,11 @@ imported under its own module objects) and the same scenario runs alternately
 on both, ``--rounds`` times: per part of the tick, the median of each and the
 ratio baseline / this tree.
 
+First of all, :func:`c_floor`: the compiled calls of one tick at ``--at`` (daqp, pinocchio,
+MuJoCo), each repeated alone on that tick's data: what no Python change removes.
+
     python benchmarks/sim_rtf.py [--seconds 3] [--scenario balance-push]
-        [--baseline 72f1158] [--rounds 3] [--compare-only]
+        [--baseline 72f1158] [--rounds 3] [--compare-only] [--floor-only]
 """
 
 from __future__ import annotations
