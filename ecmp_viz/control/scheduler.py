@@ -274,20 +274,10 @@ class GaitScheduler:
         p_ref, v_ref, a_ref = st.swing.trajectory.sample(t)
         p, R = est.soles[frame]
         vel = self.wbc.frame_velocity(frame)
-        kp, kd = w.swing_kp, w.swing_kd
-        if type(kp) is not float or type(kd) is not float:  # array gains: the array form
-            a_lin = a_ref + kp * (p_ref - p) + kd * (v_ref - vel[:3])
-            a_ang = -kp * pin.log3(R) - kd * vel[3:]
-            return FrameTask(frame, np.concatenate((a_lin, a_ang)), w.swing_weight)
-        # a_lin = a_ref + kp (p_ref − p) + kd (v_ref − v), a_ang = −kp log(R) − kd ω, per
-        # component in Python floats (the same IEEE operations in the same order)
-        ar, pr, pp, vr = a_ref.tolist(), p_ref.tolist(), p.tolist(), v_ref.tolist()
-        ve = vel.tolist()
-        lg = pin.log3(R).tolist()
-        nkp = -kp
-        a = [(ar[i] + kp * (pr[i] - pp[i])) + kd * (vr[i] - ve[i]) for i in range(3)]
-        a += [nkp * lg[i] - kd * ve[3 + i] for i in range(3)]
-        return FrameTask(frame, np.array(a), w.swing_weight)
+        a_lin = a_ref + w.swing_kp * (p_ref - p) + w.swing_kd * (v_ref - vel[:3])
+        a_ang = -w.swing_kp * pin.log3(R) - w.swing_kd * vel[3:]
+        # np.concatenate: np.r_'s result without its index-trick overhead (~5 µs a tick)
+        return FrameTask(frame, np.concatenate((a_lin, a_ang)), w.swing_weight)
 
     def info(self, t: float) -> GaitTick:
         """The gait output of time ``t`` from the current state."""

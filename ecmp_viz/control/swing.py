@@ -87,20 +87,6 @@ def _quintic_1d(
     return c0, c1, c2, c3, c4, c5
 
 
-def _linspace_to(T: float, n: int) -> FloatArray:
-    """``np.linspace(T / n, T, n)`` for T > 0, n ≥ 2, by the same operations (numpy's
-    ``arange(n) * step + start``, the last sample set to T), without its overhead."""
-    start = T / n
-    step = (T - start) / (n - 1)
-    if not step > 0.0:  # denormal or invalid T: numpy's own special handling
-        return np.linspace(start, T, n)
-    y = np.arange(n, dtype=np.float64)
-    y *= step
-    y += start
-    y[-1] = T
-    return y
-
-
 def _poly(c: FloatArray, tau: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     pw = np.array([1.0, tau, tau**2, tau**3, tau**4, tau**5])
     dpw = np.array([0.0, 1.0, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])
@@ -233,7 +219,7 @@ class SwingTrajectory:
         z = np.zeros(2)
         c_free = quintic_coefficients(p, v, a, z, z, z, T)  # target 0
         c_unit = np.array(_quintic_1d(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, float(T)))  # per metre
-        tau = _linspace_to(T, samples)
+        tau = np.linspace(T / samples, T, samples)
         t2, t3 = tau**2, tau**3
         # d/dτ and d²/dτ² of the powers τ^0..τ^5 at the samples, row by row
         pw1 = np.empty((6, samples))

@@ -40,15 +40,8 @@ def base_torque_command(
     The first two terms are the rotational spring and damper of eq. (97); the
     last one damps the centroidal angular momentum l_c [kg·m²/s].
     """
-    e0, e1, e2 = pin.log3(R_world_base @ R_world_base_ref.T).tolist()
-    w0, w1, w2 = np.asarray(omega_base_world, float).tolist()
-    l0, l1, l2 = np.asarray(l_c, float).tolist()
-    # per component in Python floats: the IEEE operations of the array expression
-    # ``-k_rot * err - d_rot * omega - k_l * l_c``, in its order, without its temporaries
-    k, d, kl = -float(k_rot), float(d_rot), float(k_l)
-    return np.array(
-        [(k * e0 - d * w0) - kl * l0, (k * e1 - d * w1) - kl * l1, (k * e2 - d * w2) - kl * l2]
-    )
+    err = pin.log3(R_world_base @ R_world_base_ref.T)
+    return -k_rot * err - d_rot * np.asarray(omega_base_world) - k_l * np.asarray(l_c)
 
 
 @dataclass(frozen=True)
