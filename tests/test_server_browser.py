@@ -122,8 +122,9 @@ def test_dragging_e_z_moves_the_friction_polygon(page, app, shots):
     after_img = canvas_shot(page)
     PIL_Image.fromarray(after_img.astype(np.uint8)).save(shots / "explorer_ez.png")
     assert np.abs(after_img - before_img).mean() > 0.5, "the picture did not change"
-    # The slider in the page and the numbers panel show the new value.
-    assert page.get_by_text(f"e_z = {e_z:+.3f} m").count() >= 1
+    # The slider in the page and the numbers panel show the new value (waited for: the
+    # panel's text reaches the page after the scene, seen late once in a loaded suite).
+    page.get_by_text(f"e_z = {e_z:+.3f} m").first.wait_for(timeout=15_000)
 
     page.get_by_role("button", name="reset to scenario").click()
     until(lambda: app.current.frame.e_z == 0.0 and not app.current.overrides.active, what="reset")
