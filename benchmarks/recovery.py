@@ -14,16 +14,20 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
-from ecmp_viz.control.ankle_qp import AnkleQp, orthogonal_direction
-from ecmp_viz.control.ankle_qp_reference import solve_reference
-from ecmp_viz.control.recovery import RecoveryGains, RecoveryLaw, nominal_ecmp_xy
-from ecmp_viz.geometry.contacts import SurfaceContact
-from ecmp_viz.spatial import rotation_from_rpy
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this tree's code
+
+from ecmp_viz.control.ankle_qp import AnkleQp, orthogonal_direction  # noqa: E402
+from ecmp_viz.control.ankle_qp_reference import solve_reference  # noqa: E402
+from ecmp_viz.control.recovery import RecoveryGains, RecoveryLaw, nominal_ecmp_xy  # noqa: E402
+from ecmp_viz.geometry.contacts import SurfaceContact  # noqa: E402
+from ecmp_viz.spatial import rotation_from_rpy  # noqa: E402
 
 MASS = 79.2
 B = math.sqrt(0.9 / 9.81)

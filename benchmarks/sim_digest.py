@@ -37,6 +37,9 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+#: This tree's code, not an installed copy (a baseline tree runs its own copy of this script).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 #: (run name, scenario, overrides as (field, value) built lazily, duration [s]).
 RUNS: tuple[tuple[str, str, dict[str, Any], float], ...] = (
     ("balance-push", "balance-push", {}, 1.3),
