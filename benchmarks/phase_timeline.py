@@ -11,7 +11,8 @@ paper's "a maximum force of 102.7 N and an impulse of 33.4 Ns at t = 0.58 s" (th
 push starting at 0.58 s / peaking there; before: 0.5 s from 0.6 s), with and without
 the whole-body QP's joint-limit rows, and prints the same marks, the hip pitches'
 time on MuJoCo's limit (``m.jnt_range``, ``d.qpos`` of the record) and the realised
-RMS of (τ_c,y measured, 20 ms mean) − τ_c,y,cmd between ③ and ④.
+RMS of (τ_c,y measured, 20 ms mean) − τ_c,y,cmd between ③ and ④, and the CoM's
+lowest height (the sag after ④).
 
     python benchmarks/phase_timeline.py [--exp1 LOG] [--exp4 LOG] [--json OUT]
     python benchmarks/phase_timeline.py --study
@@ -155,14 +156,17 @@ def study(seconds: float = 2.6) -> list[dict]:
                 meas = np.convolve(rec["tau_c_measured"][:, 1], np.ones(20) / 20, mode="same")
                 gap = float(np.sqrt(np.mean((meas[w] - rec["tau_c_cmd"][w, 1]) ** 2)))
             row = {"push": label, "joint_limit_rows": rows, "marks": marks, "lip": lip}
+            com_min = float(rec["com"][:, 2].min())  # the sag after ④ (README, exp. #1)
             row |= {"hip_pitch_on_limit_s": on_limit, "rms_tau_y_gap_3_4_Nm": gap}
+            row |= {"com_z_min_m": com_min}
             out.append(row)
             ms = " ".join(_f(marks[m]) for m in MARKS)
             ls = " ".join(_f(lip[m]) for m in MARKS)
             g = "—" if gap is None else f"{gap:.0f}"
             print(
                 f"  {label:<26} rows {'on ' if rows else 'off'}: {ms} | model {ls} | "
-                f"on limit {on_limit:.2f} s | RMS τ_y meas − cmd ③–④ {g} N·m"
+                f"on limit {on_limit:.2f} s | RMS τ_y meas − cmd ③–④ {g} N·m | "
+                f"lowest CoM {com_min:.3f} m"
             )
     return out
 
