@@ -1,5 +1,5 @@
-"""The recorder's one-row write (``np.concatenate`` into a flat row) puts every field where
-its name says: checked field by field against the tick record it came from."""
+"""The recorder puts every field where its name says: checked field by field against the
+tick record it came from."""
 
 from __future__ import annotations
 

@@ -118,6 +118,9 @@ STEP_PHASE_CODES = {name: i for i, name in enumerate(STEP_PHASES)}
 LOG_PHASES = ("nominal", "ankle_saturated", "hip_height", "step_adjusting", "step_saturated")
 
 
+#: Per-tick record keys, looked up once (not formatted every tick).
+_WRENCH_KEY = {e: f"wrench_{e}" for e in END_EFFECTORS}
+_SOLE_KEYS = {s: (f"qp_wrench_{s}", f"{s}_pos", f"{s}_R", f"{s}_tilt") for s in SOLES}
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 
@@ -140,111 +143,16 @@ def log_phase_codes(record: dict) -> np.ndarray:
     return np.where(law == 2, 2, np.where(step > 0, step + 2, law))
 
 
-#: The float fields in the order :meth:`Recorder.put` writes them (checked against
-#: :data:`_SHAPES` at import), and the int fields likewise.
-_FLOAT_ORDER = tuple(k for k in _SHAPES if k not in _INT_FIELDS)
-_INT_ORDER = tuple(k for k in _SHAPES if k in _INT_FIELDS)
-if _FLOAT_ORDER != (
-    "base_pos",
-    "base_quat_wxyz",
-    "q",
-    "v",
-    "com",
-    "com_vel",
-    "dcm",
-    "dcm_desired",
-    "ecmp_desired",
-    "e_cmd",
-    "e_nom",
-    "e_ankle_xy",
-    "vdot",
-    "e_realized",
-    "f_cmd",
-    "f_realized",
-    "tau_c_cmd",
-    "tau_c_realized",
-    "tau_c_law",
-    "e_z_law",
-    "l_c",
-    "push_force",
-    "push_point",
-    "tau",
-    "qp_time_s",
-    "wrench_left_sole",
-    "wrench_right_sole",
-    "wrench_right_hand",
-    "qp_wrench_left_sole",
-    "qp_wrench_right_sole",
-    "left_sole_pos",
-    "right_sole_pos",
-    "right_hand_pos",
-    "left_sole_R",
-    "right_sole_R",
-    "left_sole_tilt",
-    "right_sole_tilt",
-    "support_pos",
-    "support_R",
-    "swing_ref",
-    "touchdown_xy",
-    "swing_t_remaining_s",
-    "step_delta_e1_xy",
-    "step_delta_e2_xy",
-    "step_delta_pt_xy",
-    "step_delta_e_ankle_xy",
-    "step_delta_e1_required_xy",
-):  # pragma: no cover - a new float field needs its place in Recorder.put
-    raise AssertionError(f"Recorder.put's float row is out of date: {_FLOAT_ORDER}")
-if _INT_ORDER != (
-    "time_ns",
-    "phase",
-    "fallback",
-    "qp_status",
-    "qp_held",
-    "other_contacts",
-    "in_contact",
-    "step_phase",
-):  # pragma: no cover - a new int field needs its place in Recorder.put
-    raise AssertionError(f"Recorder.put's int row is out of date: {_INT_ORDER}")
-#: base_quat_wxyz from the pinocchio quaternion x, y, z, w (q[3:7])
-_QUAT_WXYZ = np.array([6, 3, 4, 5])
-_NAN3 = np.full(3, np.nan)
-_NAN3.setflags(write=False)
-_ZERO3 = np.zeros(3)
-_ZERO3.setflags(write=False)
-#: the walking fields of a standing tick (swing_ref .. step_delta_e1_required_xy)
-_NO_WALK = np.zeros(16)
-_NO_WALK.setflags(write=False)
-
-
 class Recorder:
-    """Preallocated per-tick arrays for ``n`` ticks.
-
-    All float fields of a tick are columns of one (n, W) array and the int fields of
-    one (n, 9) array: :attr:`a` maps each field name to its (strided) view, and
-    :meth:`put` writes a tick's floats with one ``np.concatenate(..., out=row)`` and
-    its ints with one row assignment (the same float64/int64 values as field-by-field
-    writes). :meth:`finish` returns contiguous copies of the fields (while it copies,
-    the record is twice in memory: ~2 kB a tick each).
-    """
+    """Preallocated per-tick arrays for ``n`` ticks."""
 
     def __init__(self, n: int, robot: RobotModel, sole_init: Mapping[str, Pose]) -> None:
         sizes = {-1: robot.nq, -2: robot.nv, -3: robot.nv - 6}
-        shapes = {k: tuple(sizes.get(s, s) for s in shp) for k, shp in _SHAPES.items()}
-        widths = {k: int(np.prod(shp, dtype=int)) for k, shp in shapes.items()}
-        self._flt = np.zeros((n, sum(widths[k] for k in _FLOAT_ORDER)))
-        self._int = np.zeros((n, sum(widths[k] for k in _INT_ORDER)), dtype=np.int64)
         self.a: dict[str, np.ndarray] = {}
-        for flat, order in ((self._flt, _FLOAT_ORDER), (self._int, _INT_ORDER)):
-            c = 0
-            for name in order:
-                w = widths[name]
-                view = flat[:, c : c + w].reshape(n, *shapes[name])
-                if n and not np.shares_memory(view, flat):  # pragma: no cover
-                    raise AssertionError(f"field {name}: reshape copied")
-                self.a[name] = view
-                c += w
-        # re-order to the record's field order (the int fields are interleaved there)
-        self.a = {name: self.a[name] for name in _SHAPES}
+        for name, shape in _SHAPES.items():
+            shp = tuple(sizes.get(s, s) for s in shape)
+            dtype = np.int64 if name in _INT_FIELDS else float
+            self.a[name] = np.zeros((n, *shp), dtype=dtype)
         for name in _NAN_FIELDS:
             self.a[name].fill(np.nan)
         self.touched: set[str] = set()
@@ -261,106 +169,68 @@ class Recorder:
     ) -> None:
         """Fill row k from the controller's tick record, the push (force, point) and
         the contact wrenches measured after the step."""
+        a = self.a
         est, ref, bal, res = tick.estimate, tick.reference, tick.balance, tick.wbc
-        m, c = tick.measurement, est.centroidal
-        q = m.q
-        soles = est.soles
-        p_l, R_l = soles["left_sole"]
-        p_r, R_r = soles["right_sole"]
-        n0 = self._sole_n0
-        # min/max: np.clip of a scalar, without its overhead
-        tilt = (
-            np.arccos(min(max(float(R_l[:, 2] @ n0["left_sole"]), -1.0), 1.0)),
-            np.arccos(min(max(float(R_r[:, 2] @ n0["right_sole"]), -1.0), 1.0)),
-        )
-        meas, wr = reading.wrenches, res.wrenches
-        w_l, w_r = wr.get("left_sole"), wr.get("right_sole")
-        tau_law, hand = bal.tau_c_law, est.right_hand
-        p_sup, R_sup = est.support
+        q, v, c = tick.measurement.q, tick.measurement.v, est.centroidal
+        a["time_ns"][k] = int(round(tick.t_s * 1e9))
+        a["base_pos"][k] = q[:3]
+        a["base_quat_wxyz"][k] = (q[6], q[3], q[4], q[5])
+        a["q"][k], a["v"][k] = q, v
+        a["com"][k], a["com_vel"][k], a["dcm"][k] = c.com, c.com_vel, c.dcm
+        a["dcm_desired"][k], a["ecmp_desired"][k] = ref.dcm_desired, ref.ecmp_desired
+        a["e_cmd"][k], a["f_cmd"][k], a["tau_c_cmd"][k] = bal.e_cmd, bal.f_cmd, bal.tau_c_cmd
+        a["e_nom"][k] = bal.e_nom
+        if bal.tau_c_law is not None:
+            a["tau_c_law"][k] = bal.tau_c_law
+        a["e_z_law"][k] = bal.e_z_law
+        a["e_ankle_xy"][k] = bal.e_ankle_xy
+        a["vdot"][k] = bal.vdot
+        a["phase"][k] = PHASE_CODES.get(bal.phase, 0)
+        a["fallback"][k] = bool(bal.fallback)
+        a["f_realized"][k], a["tau_c_realized"][k] = res.f_realized, res.tau_c_realized
+        a["e_realized"][k] = c.com - (ref.b**2 / self.mass) * res.f_realized
+        a["l_c"][k], a["tau"][k] = c.l_c, res.tau
+        a["push_force"][k], a["push_point"][k] = push
+        a["qp_status"][k], a["qp_time_s"][k] = res.status, res.solve_time_s
+        a["qp_held"][k] = res.held_ticks
+        for s, w in reading.wrenches.items():
+            a[_WRENCH_KEY[s]][k] = w
+        wr = res.wrenches
+        for s, (k_qp, k_pos, k_R, k_tilt) in _SOLE_KEYS.items():
+            w_qp = wr.get(s)
+            a[k_qp][k] = _ZERO6 if w_qp is None else w_qp
+            p, R = est.soles[s]
+            a[k_pos][k], a[k_R][k] = p, R
+            # min/max: np.clip of a scalar, without its overhead
+            n0 = self._sole_n0[s]
+            a[k_tilt][k] = np.arccos(min(max(float(R[:, 2] @ n0), -1.0), 1.0))
+        if est.right_hand is not None:
+            a["right_hand_pos"][k] = est.right_hand
+        a["support_pos"][k], a["support_R"][k] = est.support
+        a["other_contacts"][k] = len(reading.other_contacts)
+        self.touched.update(reading.other_contacts)
         walk = tick.gait
         if walk is None:
-            walk_f: list = [_NO_WALK]
-            ic0, ic1, step = 1, 1, 0
+            a["in_contact"][k] = (1, 1)
         else:
-            walk_f = [
-                walk.swing_ref,
-                walk.touchdown_xy,
-                (walk.swing_t_remaining_s,),
-                walk.delta_e1_xy,
-                walk.delta_e2_xy,
-                walk.delta_pt_xy,
-                walk.delta_e_ankle_xy,
-                walk.delta_e1_required_xy,
-            ]
-            ic0, ic1 = walk.in_contact
-            step = STEP_PHASE_CODES[walk.step_phase]
-        # the float fields in _FLOAT_ORDER
-        np.concatenate(
-            [
-                q[:3],
-                q.take(_QUAT_WXYZ),
-                q,
-                m.v,
-                c.com,
-                c.com_vel,
-                c.dcm,
-                ref.dcm_desired,
-                ref.ecmp_desired,
-                bal.e_cmd,
-                bal.e_nom,
-                bal.e_ankle_xy,
-                bal.vdot,
-                c.com - (ref.b**2 / self.mass) * res.f_realized,  # e_realized
-                bal.f_cmd,
-                res.f_realized,
-                bal.tau_c_cmd,
-                res.tau_c_realized,
-                _NAN3 if tau_law is None else tau_law,
-                (bal.e_z_law,),
-                c.l_c,
-                push[0],
-                push[1],
-                res.tau,
-                (res.solve_time_s,),
-                meas.get("left_sole", _ZERO6),
-                meas.get("right_sole", _ZERO6),
-                meas.get("right_hand", _ZERO6),
-                _ZERO6 if w_l is None else w_l,
-                _ZERO6 if w_r is None else w_r,
-                p_l,
-                p_r,
-                _ZERO3 if hand is None else hand,
-                R_l.ravel(),
-                R_r.ravel(),
-                tilt,
-                p_sup,
-                R_sup.ravel(),
-                *walk_f,
-            ],
-            out=self._flt[k],
-        )
-        self._int[k] = (
-            int(round(tick.t_s * 1e9)),
-            PHASE_CODES.get(bal.phase, 0),
-            bool(bal.fallback),
-            res.status,
-            res.held_ticks,
-            len(reading.other_contacts),
-            ic0,
-            ic1,
-            step,
-        )
-        if reading.other_contacts:
-            self.touched.update(reading.other_contacts)
+            a["in_contact"][k] = walk.in_contact
+            a["swing_ref"][k] = walk.swing_ref
+            a["touchdown_xy"][k] = walk.touchdown_xy
+            a["swing_t_remaining_s"][k] = walk.swing_t_remaining_s
+            a["step_phase"][k] = STEP_PHASE_CODES[walk.step_phase]
+            a["step_delta_e1_xy"][k] = walk.delta_e1_xy
+            a["step_delta_e2_xy"][k] = walk.delta_e2_xy
+            a["step_delta_pt_xy"][k] = walk.delta_pt_xy
+            a["step_delta_e_ankle_xy"][k] = walk.delta_e_ankle_xy
+            a["step_delta_e1_required_xy"][k] = walk.delta_e1_required_xy
 
     def truncate(self, n: int) -> None:
         """Keep the first n ticks (a run stopped early)."""
         self.a = {name: arr[:n] for name, arr in self.a.items()}
 
     def finish(self, push_on_robot: bool) -> dict:
-        """The record: the arrays (contiguous copies), the derived fields and
-        ``touched_bodies``."""
-        out: dict[str, Any] = {name: np.ascontiguousarray(arr) for name, arr in self.a.items()}
+        """The record: the arrays, the derived fields and ``touched_bodies``."""
+        out: dict[str, Any] = dict(self.a)
         com = out["com"]
         f_sum = np.zeros_like(com)
         tau = np.zeros_like(com)
