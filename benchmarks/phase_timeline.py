@@ -9,10 +9,13 @@ it comes from, and the difference (0 where the paper gives a bound that holds).
 ``--study`` runs exp. #1 (2.6 s each, all strategies) under the two readings of the
 paper's "a maximum force of 102.7 N and an impulse of 33.4 Ns at t = 0.58 s" (the
 push starting at 0.58 s / peaking there; before: 0.5 s from 0.6 s), with and without
-the whole-body QP's joint-limit rows, and prints the same marks, the hip pitches'
-time on MuJoCo's limit (``m.jnt_range``, ``d.qpos`` of the record) and the realised
-RMS of (τ_c,y measured, 20 ms mean) − τ_c,y,cmd between ③ and ④, and the CoM's
-lowest height (the sag after ④).
+the whole-body QP's joint-limit rows, with the catalogue's 90 % CoP box, and the
+paper's push with TORO's whole foot as the CoP set (the scenario's). It prints the
+same marks, the longest time a joint spends on MuJoCo's limit (``m.jnt_range``,
+``d.qpos`` of the record), the realised RMS of (τ_c,y measured, 20 ms mean) −
+τ_c,y,cmd between ③ and ④, the CoM's lowest height (the sag after ④ with the 90 %
+box), the lowest L_y, the trunk's lowest pitch, the largest |shoulder pitch| and the
+soles' largest tilt.
 
     python benchmarks/phase_timeline.py [--exp1 LOG] [--exp4 LOG] [--json OUT]
     python benchmarks/phase_timeline.py --study
@@ -111,8 +114,31 @@ def _record_marks(rec: dict) -> dict[str, float | None]:
     )
 
 
+def _limit_run_s(rec: dict, sim, tol_rad: float = 0.005) -> tuple[float, str]:
+    """The longest time one joint spends within ``tol_rad`` of MuJoCo's range
+    (``m.jnt_range``, ``d.qpos`` of the record) [s], and that joint."""
+    best, name = 0, ""
+    for j, n in enumerate(sim.robot.joint_names):
+        lo, hi = sim.m.jnt_range[sim.m.joint(n).id]
+        qj = rec["q"][:, 7 + j]
+        on = np.concatenate(([0], ((qj > hi - tol_rad) | (qj < lo + tol_rad)).astype(int), [0]))
+        d = np.flatnonzero(np.diff(on))
+        run = int(np.max(d[1::2] - d[::2])) if len(d) else 0
+        if run > best:
+            best, name = run, n
+    return best * float(sim.m.opt.timestep), name
+
+
+def _trunk_pitch(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Pitch of the base (rotation about y of a z-y-x Euler decomposition) [rad]."""
+    w, x, y, z = quat_wxyz.T
+    return np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0))
+
+
 def study(seconds: float = 2.6) -> list[dict]:
-    """Exp. #1 under both push readings, with and without joint-limit rows."""
+    """Exp. #1 under both push readings, with and without joint-limit rows, and with the
+    catalogue's 90 % CoP box against TORO's foot (the scenario's)."""
+    from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
     from ecmp_viz.sim.runner import Simulation, scenario
     from ecmp_viz.sim.scene import Push
     from ecmp_viz.wbc.qp import WbcGains
@@ -122,52 +148,68 @@ def study(seconds: float = 2.6) -> list[dict]:
         "starts at 0.58 s": Push(102.7, 180.0, 0.511, 0.58),
         "peaks at 0.58 s": Push(102.7, 180.0, 0.511, 0.58 - 0.511 / 2),
     }
+    feet = {"90 % box": 0.9, "foot": 1.0}
+    variants = [(p, r, "90 % box") for p in pushes for r in (False, True)]
+    variants += [("peaks at 0.58 s", r, "foot") for r in (False, True)]
     out = []
-    print(f"\nexp. #1 study ({seconds} s runs): ① ② ③ ④ [s]; reduced model; hip pitch on limit")
-    for label, push in pushes.items():
-        for rows in (False, True):
-            cfg = scenario(
-                "balance-push",
-                push=push,
-                duration_s=seconds,
-                wbc_gains=WbcGains(joint_limit_horizon_s=0.1 if rows else None),
-            )
-            sim = Simulation(cfg)
-            rec = sim.run()
-            marks = _record_marks(rec)
-            t = rec["time_ns"] * 1e-9
-            # the reduced model: TORO's foot, the controller's 90 % CoP box (FOOT_LENGTH/2)
-            lip, _ = lip_marks(
-                push.magnitude,
-                b_s=sim.setup.b,
-                mass_kg=sim.robot.mass,
-                edge_m=cfg.cop_half_x,
-                t_end_s=seconds,
-            )
-            on_limit = 0.0
-            for n in ("left_hip_pitch", "right_hip_pitch"):
-                j = sim.robot.joint_names.index(n)
-                hi = float(sim.m.jnt_range[sim.m.joint(n).id][1])
-                on_limit = max(on_limit, float(np.sum(rec["q"][:, 7 + j] > hi - 0.005)) * 1e-3)
-            gap = None
-            if marks["③"] is not None and marks["④"] is not None:
-                w = (t >= marks["③"]) & (t < marks["④"])
-                # MuJoCo's dL/dt (record's tau_c_measured, 20 ms mean) against τ_c,cmd
-                meas = np.convolve(rec["tau_c_measured"][:, 1], np.ones(20) / 20, mode="same")
-                gap = float(np.sqrt(np.mean((meas[w] - rec["tau_c_cmd"][w, 1]) ** 2)))
-            row = {"push": label, "joint_limit_rows": rows, "marks": marks, "lip": lip}
-            com_min = float(rec["com"][:, 2].min())  # the sag after ④ (README, exp. #1)
-            row |= {"hip_pitch_on_limit_s": on_limit, "rms_tau_y_gap_3_4_Nm": gap}
-            row |= {"com_z_min_m": com_min}
-            out.append(row)
-            ms = " ".join(_f(marks[m]) for m in MARKS)
-            ls = " ".join(_f(lip[m]) for m in MARKS)
-            g = "—" if gap is None else f"{gap:.0f}"
-            print(
-                f"  {label:<26} rows {'on ' if rows else 'off'}: {ms} | model {ls} | "
-                f"on limit {on_limit:.2f} s | RMS τ_y meas − cmd ③–④ {g} N·m | "
-                f"lowest CoM {com_min:.3f} m"
-            )
+    print(
+        f"\nexp. #1 study ({seconds} s runs): ① ② ③ ④ [s]; reduced model; longest time a "
+        "joint is within 5 mrad of its limit; RMS τ_y meas − cmd ③–④; lowest CoM; L_y min; "
+        "trunk pitch min; max |shoulder pitch|; max sole tilt"
+    )
+    for label, rows, foot in variants:
+        push = pushes[label]
+        cfg = scenario(
+            "balance-push",
+            push=push,
+            duration_s=seconds,
+            cop_half_x=feet[foot] * FOOT_LENGTH_M / 2,
+            cop_half_y=feet[foot] * FOOT_WIDTH_M / 2,
+            wbc_gains=WbcGains(joint_limit_horizon_s=0.1 if rows else None),
+        )
+        sim = Simulation(cfg)
+        rec = sim.run()
+        marks = _record_marks(rec)
+        t = rec["time_ns"] * 1e-9
+        # the reduced model: the controller's CoP box along the push
+        lip, _ = lip_marks(
+            push.magnitude,
+            b_s=sim.setup.b,
+            mass_kg=sim.robot.mass,
+            edge_m=cfg.cop_half_x,
+            t_end_s=seconds,
+        )
+        on_limit, joint = _limit_run_s(rec, sim)
+        gap = None
+        if marks["③"] is not None and marks["④"] is not None:
+            w = (t >= marks["③"]) & (t < marks["④"])
+            # MuJoCo's dL/dt (record's tau_c_measured, 20 ms mean) against τ_c,cmd
+            meas = np.convolve(rec["tau_c_measured"][:, 1], np.ones(20) / 20, mode="same")
+            gap = float(np.sqrt(np.mean((meas[w] - rec["tau_c_cmd"][w, 1]) ** 2)))
+        names = sim.robot.joint_names
+        shoulder = max(
+            float(np.abs(rec["q"][:, 7 + names.index(f"{s}_shoulder_pitch")]).max())
+            for s in ("left", "right")
+        )
+        row = {"push": label, "joint_limit_rows": rows, "cop_box": foot, "marks": marks}
+        row |= {"lip": lip, "on_limit_s": on_limit, "on_limit_joint": joint}
+        row |= {"rms_tau_y_gap_3_4_Nm": gap, "com_z_min_m": float(rec["com"][:, 2].min())}
+        row |= {"l_y_min_Nms": float(rec["l_c"][:, 1].min())}
+        row |= {"trunk_pitch_min_rad": float(_trunk_pitch(rec["base_quat_wxyz"]).min())}
+        row |= {"shoulder_pitch_max_abs_rad": shoulder}
+        tilt = max(float(rec[f"{s}_sole_tilt"].max()) for s in ("left", "right"))
+        row |= {"sole_tilt_max_deg": float(np.degrees(tilt))}
+        out.append(row)
+        ms = " ".join(_f(marks[m]) for m in MARKS)
+        ls = " ".join(_f(lip[m]) for m in MARKS)
+        g = "—" if gap is None else f"{gap:.0f}"
+        print(
+            f"  {label:<26} rows {'on ' if rows else 'off'} {foot:<8}: {ms} | model {ls} | "
+            f"limit {on_limit:.2f} s {joint or '—'} | RMS {g} N·m | CoM "
+            f"{row['com_z_min_m']:.3f} m | L_y {row['l_y_min_Nms']:.1f} | trunk "
+            f"{row['trunk_pitch_min_rad']:+.2f} | shoulder {shoulder:.2f} | tilt "
+            f"{row['sole_tilt_max_deg']:.2f}°"
+        )
     return out
 
 
