@@ -139,9 +139,10 @@ def study(seconds: float = 2.6) -> list[dict]:
     """Exp. #1 under both push readings, with and without joint-limit rows, and with the
     catalogue's 90 % CoP box against TORO's foot (the scenario's)."""
     from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
+    from ecmp_viz.sim.metrics import outcome
     from ecmp_viz.sim.runner import Simulation, scenario
     from ecmp_viz.sim.scene import Push
-    from ecmp_viz.wbc.qp import WbcGains
+    from ecmp_viz.wbc.qp import Strategies, WbcGains
 
     pushes = {
         "0.5 s from 0.6 s (before)": Push(102.7, 180.0, 0.5, 0.6),
@@ -199,6 +200,9 @@ def study(seconds: float = 2.6) -> list[dict]:
         row |= {"shoulder_pitch_max_abs_rad": shoulder}
         tilt = max(float(rec[f"{s}_sole_tilt"].max()) for s in ("left", "right"))
         row |= {"sole_tilt_max_deg": float(np.degrees(tilt))}
+        # sec. 6.2: "V̇_ankle > 0 for a period of time between ② and ③" (the DCM outside
+        # the ankle set: the ankle strategy alone would not have sufficed)
+        row |= {"vdot_ankle_positive_s": float(np.sum(rec["vdot"][:, 1] > 0.0)) * 1e-3}
         out.append(row)
         ms = " ".join(_f(marks[m]) for m in MARKS)
         ls = " ".join(_f(lip[m]) for m in MARKS)
@@ -208,7 +212,24 @@ def study(seconds: float = 2.6) -> list[dict]:
             f"limit {on_limit:.2f} s {joint or '—'} | RMS {g} N·m | CoM "
             f"{row['com_z_min_m']:.3f} m | L_y {row['l_y_min_Nms']:.1f} | trunk "
             f"{row['trunk_pitch_min_rad']:+.2f} | shoulder {shoulder:.2f} | tilt "
-            f"{row['sole_tilt_max_deg']:.2f}°"
+            f"{row['sole_tilt_max_deg']:.2f}° | V̇_ankle > 0 {row['vdot_ankle_positive_s']:.3f} s"
+        )
+    print("  ankle strategy only (the paper's push peaking at 0.58 s, rows on):")
+    for foot, scale in feet.items():
+        cfg = scenario(
+            "balance-push",
+            push=pushes["peaks at 0.58 s"],
+            duration_s=seconds,
+            strategies=Strategies.parse("ankle"),
+            cop_half_x=scale * FOOT_LENGTH_M / 2,
+            cop_half_y=scale * FOOT_WIDTH_M / 2,
+        )
+        res = outcome(Simulation(cfg).run())
+        out.append({"ankle_only": True, "cop_box": foot, "recovered": res.recovered})
+        out[-1] |= {"fell": res.fell, "max_dcm_error_m": res.max_dcm_error_m}
+        print(
+            f"    {foot:<8}: recovered {res.recovered}, fell {res.fell}, max DCM error "
+            f"{res.max_dcm_error_m * 100:.1f} cm"
         )
     return out
 
@@ -217,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--exp1", type=Path, default=DEMO / "balance-push.mcap")
     ap.add_argument("--exp4", type=Path, default=DEMO / "multi-contact.mcap")
-    ap.add_argument("--study", action="store_true", help="simulate exp. #1's variants (~1 min)")
+    ap.add_argument("--study", action="store_true", help="simulate exp. #1's variants (~1.5 min)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     res: dict[str, object] = {

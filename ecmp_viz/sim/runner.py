@@ -128,22 +128,12 @@ SCENARIOS: dict[str, ScenarioConfig] = {
     # WBC respects kinematic constraints, app. C.4): without them, between ③ and ④ (the
     # angular momentum held) both hip pitches run into MuJoCo's 0.6 rad limit, the
     # realised τ_c leaves the commanded one by up to 38 N·m and ④ comes 0.5 s late
-    # (benchmarks/phase_timeline.py --study).
-    # The CoP set is TORO's contact area, the 0.19 m × 0.095 m foot (sec. 2.2, eqs. 2–7;
-    # the paper narrows it only in exp. #2, to ±0.05 m in x), not the catalogue's default
-    # 90 % box: with 90 % the ankle set ends 1 cm short along the push, the hip strategy
-    # builds L_y = −8.0 N·m·s instead of −3.6, and holding it from ③ to ④ (sec. 6.2) tilts
-    # the trunk back 0.8 rad: the hips reach their 0.6 rad limit, the QP swings the arms to
-    # their −3 rad limit to keep L_y, and at ④ the vertical force gives way (CoM 8.7 cm
-    # down). With the foot: trunk ≥ −0.43 rad, no joint on a limit, |shoulder| ≤ 0.32 rad,
-    # CoM within 0.5 cm; MuJoCo's soles roll ≤ 1.0° while the CoP sits on their edge
+    # (benchmarks/phase_timeline.py --study)
     "balance-push": ScenarioConfig(
         "balance-push",
         WorldConfig(wedge_deg=12.0),
         Push(102.7, 180.0, 0.511, 0.325),
         4.0,
-        cop_half_x=FOOT_LENGTH_M / 2,
-        cop_half_y=FOOT_WIDTH_M / 2,
         wbc_gains=WbcGains(joint_limit_horizon_s=0.1),
     ),
     # exp. #2: the board is accelerated in −x under the robot (a guided, velocity-driven
