@@ -10,12 +10,13 @@ it comes from, and the difference (0 where the paper gives a bound that holds).
 paper's "a maximum force of 102.7 N and an impulse of 33.4 Ns at t = 0.58 s" (the
 push starting at 0.58 s / peaking there; before: 0.5 s from 0.6 s), with and without
 the whole-body QP's joint-limit rows, with the catalogue's 90 % CoP box, and the
-paper's push with TORO's whole foot as the CoP set (the scenario's). It prints the
+paper's push with TORO's whole foot as the CoP set, and with the law's ankle set on the
+90 % box but the whole-body QP on the foot (a variant of this study only). It prints the
 same marks, the longest time a joint spends on MuJoCo's limit (``m.jnt_range``,
 ``d.qpos`` of the record), the realised RMS of (τ_c,y measured, 20 ms mean) −
 τ_c,y,cmd between ③ and ④, the CoM's lowest height (the sag after ④ with the 90 %
-box), the lowest L_y, the trunk's lowest pitch, the largest |shoulder pitch| and the
-soles' largest tilt.
+box), the lowest L_y, the trunk's lowest pitch, the largest |shoulder pitch|, the
+soles' largest tilt and how long V̇_ankle > 0; then the ankle-only outcome per CoP set.
 
     python benchmarks/phase_timeline.py [--exp1 LOG] [--exp4 LOG] [--json OUT]
     python benchmarks/phase_timeline.py --study
@@ -135,9 +136,52 @@ def _trunk_pitch(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0))
 
 
+def _split_law(cfg, law_scale: float):
+    """The recovery law whose ankle QP (64) sees the contacts' CoP boxes scaled by
+    ``law_scale`` while its realisation QP (and the whole-body QP) keep the scenario's
+    boxes: a variant for the study, not the paper's (which uses one contact model)."""
+    from dataclasses import replace
+
+    from ecmp_viz.control.ankle_qp import AnkleQp, AnkleQpWeights
+    from ecmp_viz.control.balance_law import STRICT, RecoveryBalance, RecoveryBalanceGains
+    from ecmp_viz.geometry.contacts import SurfaceContact
+
+    class SplitLaw(RecoveryBalance):
+        def __call__(self, est, ref, contacts, boundary_direction_xy=None):
+            self._full = tuple(contacts)
+            small = [
+                replace(c, cop_bounds=tuple(law_scale * v for v in c.cop_bounds))
+                if isinstance(c, SurfaceContact) and c.cop_bounds is not None
+                else c
+                for c in contacts
+            ]
+            return super().__call__(est, ref, small, boundary_direction_xy)
+
+        def _realiser_for(self, law, hip, height):
+            r = self._realiser
+            if r is None or r[0] is not law or r[1] != (hip, height):
+                w = self.wbc_gains
+                weights = AnkleQpWeights(
+                    ecmp=1.0,
+                    vertical=w.w_force_z * (1.0 if height else STRICT) / w.w_force_xy,
+                    torque=w.w_torque * (1.0 if hip else STRICT) / w.w_force_xy,
+                    orthogonal=1.0,
+                    regularization=self.gains.realise_regularization,
+                )
+                qp = AnkleQp(
+                    self._full, law.ankle_qp.kinds, weights, equalities="residual", snap_m=0.0
+                )
+                r = self._realiser = (law, (hip, height), qp)
+            return r[2]
+
+    g = RecoveryBalanceGains(k_nom_per_s=cfg.k_nom, k_hhv_per_s=cfg.k_hhv)
+    return SplitLaw(g, cfg.strategies.hhv, cfg.strategies, cfg.wbc_gains)
+
+
 def study(seconds: float = 2.6) -> list[dict]:
     """Exp. #1 under both push readings, with and without joint-limit rows, and with the
-    catalogue's 90 % CoP box against TORO's foot (the scenario's)."""
+    catalogue's 90 % CoP box against TORO's foot, and the law on the 90 % box with the
+    whole-body QP on the foot (:func:`_split_law`)."""
     from ecmp_viz.model.toro import FOOT_LENGTH_M, FOOT_WIDTH_M
     from ecmp_viz.sim.metrics import outcome
     from ecmp_viz.sim.runner import Simulation, scenario
@@ -149,9 +193,11 @@ def study(seconds: float = 2.6) -> list[dict]:
         "starts at 0.58 s": Push(102.7, 180.0, 0.511, 0.58),
         "peaks at 0.58 s": Push(102.7, 180.0, 0.511, 0.58 - 0.511 / 2),
     }
-    feet = {"90 % box": 0.9, "foot": 1.0}
+    feet = {"90 % box": 0.9, "foot": 1.0, "law 90 %": 1.0}
     variants = [(p, r, "90 % box") for p in pushes for r in (False, True)]
     variants += [("peaks at 0.58 s", r, "foot") for r in (False, True)]
+    # the law's ankle set on the 90 % box, the whole-body QP on the foot (_split_law)
+    variants += [("peaks at 0.58 s", True, "law 90 %")]
     out = []
     print(
         f"\nexp. #1 study ({seconds} s runs): ① ② ③ ④ [s]; reduced model; longest time a "
@@ -168,7 +214,7 @@ def study(seconds: float = 2.6) -> list[dict]:
             cop_half_y=feet[foot] * FOOT_WIDTH_M / 2,
             wbc_gains=WbcGains(joint_limit_horizon_s=0.1 if rows else None),
         )
-        sim = Simulation(cfg)
+        sim = Simulation(cfg, balance=_split_law(cfg, 0.9) if foot == "law 90 %" else None)
         rec = sim.run()
         marks = _record_marks(rec)
         t = rec["time_ns"] * 1e-9
@@ -177,7 +223,7 @@ def study(seconds: float = 2.6) -> list[dict]:
             push.magnitude,
             b_s=sim.setup.b,
             mass_kg=sim.robot.mass,
-            edge_m=cfg.cop_half_x,
+            edge_m=cfg.cop_half_x * (0.9 if foot == "law 90 %" else 1.0),
             t_end_s=seconds,
         )
         on_limit, joint = _limit_run_s(rec, sim)
@@ -208,7 +254,7 @@ def study(seconds: float = 2.6) -> list[dict]:
         ls = " ".join(_f(lip[m]) for m in MARKS)
         g = "—" if gap is None else f"{gap:.0f}"
         print(
-            f"  {label:<26} rows {'on ' if rows else 'off'} {foot:<8}: {ms} | model {ls} | "
+            f"  {label:<26} rows {'on ' if rows else 'off'} {foot:<9}: {ms} | model {ls} | "
             f"limit {on_limit:.2f} s {joint or '—'} | RMS {g} N·m | CoM "
             f"{row['com_z_min_m']:.3f} m | L_y {row['l_y_min_Nms']:.1f} | trunk "
             f"{row['trunk_pitch_min_rad']:+.2f} | shoulder {shoulder:.2f} | tilt "
@@ -224,11 +270,13 @@ def study(seconds: float = 2.6) -> list[dict]:
             cop_half_x=scale * FOOT_LENGTH_M / 2,
             cop_half_y=scale * FOOT_WIDTH_M / 2,
         )
-        res = outcome(Simulation(cfg).run())
+        res = outcome(
+            Simulation(cfg, balance=_split_law(cfg, 0.9) if foot == "law 90 %" else None).run()
+        )
         out.append({"ankle_only": True, "cop_box": foot, "recovered": res.recovered})
         out[-1] |= {"fell": res.fell, "max_dcm_error_m": res.max_dcm_error_m}
         print(
-            f"    {foot:<8}: recovered {res.recovered}, fell {res.fell}, max DCM error "
+            f"    {foot:<9}: recovered {res.recovered}, fell {res.fell}, max DCM error "
             f"{res.max_dcm_error_m * 100:.1f} cm"
         )
     return out
