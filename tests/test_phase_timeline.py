@@ -137,3 +137,40 @@ def test_deviation_and_bad_input():
     ph = ["nominal", "ankle_saturated", "hip_height", "hip_height", "ankle_saturated", "nominal"]
     assert phase_marks(np.arange(6.0), ph) == {"①": 1.0, "②": 2.0, "③": 4.0, "④": 5.0}
     assert phase_marks(np.arange(2.0), ["nominal", "ankle_saturated"])["②"] is None
+
+
+def test_which_bodies_can_carry_exp1_angular_momentum():
+    """README exp. #1: L_y per unit rate is ≈ 5.6 kg·m² for the trunk turning about the
+    hips (legs still) and ≈ 0.05 kg·m² for one hanging arm, so the L_y the hip phase
+    builds (−8 N·m·s) is the trunk's. Checked two ways at the rest posture: pinocchio's
+    centroidal momentum matrix (what the README quotes) against MuJoCo's angular momentum
+    about the CoM (``mj_subtreeVel``'s ``subtree_angmom`` of the robot's root body)."""
+    import mujoco
+    import pinocchio as pin
+
+    from ecmp_viz.sim.runner import Simulation, scenario
+
+    sim = Simulation(scenario("balance-push"))
+    q = sim.setup.q_ref.copy()
+    names = sim.robot.joint_names
+    root = int(sim.m.jnt_bodyid[0])  # the free joint's body
+    assert sim.m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    A = pin.computeCentroidalMap(sim.robot.model, sim.robot.model.createData(), q)
+
+    def l_y(v: np.ndarray) -> tuple[float, float]:
+        sim.smap.to_mujoco(q, v, sim.d)
+        mujoco.mj_forward(sim.m, sim.d)
+        mujoco.mj_subtreeVel(sim.m, sim.d)
+        return float((A @ v)[4]), float(sim.d.subtree_angmom[root][1])
+
+    trunk = np.zeros(sim.robot.nv)
+    trunk[4] = -1.0  # the base pitches back at 1 rad/s ...
+    for s in ("left", "right"):  # ... the hips extend with it: the thighs keep their pitch
+        trunk[6 + names.index(f"{s}_hip_pitch")] = 1.0
+    arm = np.zeros(sim.robot.nv)
+    arm[6 + names.index("left_shoulder_pitch")] = -1.0  # forward-up
+    (pin_t, mj_t), (pin_a, mj_a) = l_y(trunk), l_y(arm)
+    assert pin_t == pytest.approx(mj_t, rel=1e-6) and pin_a == pytest.approx(mj_a, rel=1e-6)
+    assert -6.5 < pin_t < -5.0, pin_t
+    assert abs(pin_a) < 0.1, pin_a
+    assert abs(pin_t) > 40 * abs(pin_a)
