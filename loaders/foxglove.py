@@ -260,10 +260,12 @@ class AnalysisFoxglove:
             lf = self._log.frame(i)
         except LoaderError:  # a damaged chunk found now (lazy reader): no scene for it
             return
-        try:
-            geom = scenario_from_dict(lf.scenario_dict(self._log.meta), "foxglove").frame
-        except EcmpVizError:
-            geom = None
+        geom = None
+        if sum(c.active for c in lf.contacts) == 1:  # only cones_scene reads it: one contact
+            try:
+                geom = scenario_from_dict(lf.scenario_dict(self._log.meta), "foxglove").frame
+            except EcmpVizError:
+                pass
         self.channels.write_frame(lf, record, geom)
 
     def close(self) -> None:

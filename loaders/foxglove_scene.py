@@ -49,6 +49,16 @@ def xyz(p: Vec) -> dict[str, float]:
     return {k: round(float(v), POS_DECIMALS) for k, v in zip("xyz", p[:3])}
 
 
+def points_xyz(points: Iterable[Vec] | np.ndarray) -> list[dict[str, float]]:
+    """``[xyz(p) for p in points]`` of many points at once (rows of an (N, ≥3) array)."""
+    a = np.asarray(points if isinstance(points, np.ndarray) else list(points), float)
+    d = POS_DECIMALS
+    return [
+        {"x": round(x, d), "y": round(y, d), "z": round(z, d)}
+        for x, y, z in a.reshape(len(a), -1)[:, :3].tolist()
+    ]
+
+
 def quat_xyzw(R: np.ndarray) -> dict[str, float]:
     """A Foxglove Quaternion (x, y, z, w order) of a rotation matrix."""
     w, x, y, z = quat_wxyz_from_matrix(R)
@@ -90,7 +100,7 @@ def _line(points: Iterable[Vec], rgb, kind: int = 0, a: float = 1.0) -> dict:
         "pose": _pose(),
         "thickness": _LINE_M,
         "scale_invariant": False,
-        "points": [xyz(p) for p in points],
+        "points": points_xyz(points),
         "color": _color(rgb, a),
         "colors": [],
         "indices": [],
@@ -100,10 +110,10 @@ def _line(points: Iterable[Vec], rgb, kind: int = 0, a: float = 1.0) -> dict:
 def _triangles(points: np.ndarray, faces: np.ndarray, rgb, a: float) -> dict:
     return {
         "pose": _pose(),
-        "points": [xyz(p) for p in points],
+        "points": points_xyz(points),
         "color": _color(rgb, a),
         "colors": [],
-        "indices": [int(i) for i in np.asarray(faces).reshape(-1)],
+        "indices": np.asarray(faces).reshape(-1).astype(int).tolist(),
     }
 
 
@@ -122,12 +132,14 @@ def polygon_outline(poly: np.ndarray, z: float, rgb, dashed: bool = False) -> di
     closed = np.vstack([p, p[:1]])
     if not dashed:
         return _line(closed, rgb)
-    segs = []
-    for a, b in zip(closed[:-1], closed[1:]):
-        n = max(1, int(np.linalg.norm(b - a) / 0.02))
-        for i in range(n):  # dash over the first 60 % of each 2 cm piece
-            segs += [a + (b - a) * i / n, a + (b - a) * (i + 0.6) / n]
-    return _line(segs, rgb, kind=2)
+    a, d = closed[:-1], np.diff(closed, axis=0)
+    n = np.array([max(1, int(np.linalg.norm(v) / 0.02)) for v in d])  # 2 cm pieces per side
+    side = np.repeat(np.arange(len(d)), n)
+    i = (np.arange(len(side)) - np.repeat(np.cumsum(n) - n, n)).astype(float)
+    # a dash over the first 60 % of each piece: a + (b - a) * i / n … a + (b - a) * (i + 0.6) / n
+    f = np.c_[i, i + 0.6].reshape(-1)
+    k = np.repeat(side, 2)
+    return _line(a[k] + d[k] * f[:, None] / n[k][:, None], rgb, kind=2)
 
 
 def polygon_fill(poly: np.ndarray, z: float, rgb, a: float) -> dict:
