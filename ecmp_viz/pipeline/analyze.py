@@ -241,6 +241,31 @@ def _support_reference_error(xi: np.ndarray, centre: np.ndarray, t_s: np.ndarray
     return np.linalg.norm(d - np.median(d[ok], axis=0), axis=1)
 
 
+def _wrench_sums(
+    com: np.ndarray, rows: list[int], wrenches: list[Any], at: list[Any]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per series row, Σ f and Σ (f × (x − p) + m) over its contacts' wrenches (f, m) at p
+    (``rows[j]``: the row of ``wrenches[j]`` applied at ``at[j]``), summed contact after
+    contact in the log's order (the same sums as one row at a time)."""
+    f, tau = np.zeros((len(com), 3)), np.zeros((len(com), 3))
+    if rows:
+        idx = np.asarray(rows, np.intp)
+        w = np.asarray(wrenches, float).reshape(-1, 6)
+        np.add.at(f, idx, w[:, :3])
+        np.add.at(tau, idx, np.cross(w[:, :3], com[idx] - np.asarray(at, float)) + w[:, 3:6])
+    return f, tau
+
+
+def _mean_positions(n: int, counts: list[int], positions: list[Any]) -> np.ndarray:
+    """Per row, the mean (x, y) of its ``counts[row]`` consecutive ``positions`` (NaN: none)."""
+    c = np.asarray(counts, np.intp)
+    s = np.zeros((n, 3))
+    if positions:
+        np.add.at(s, np.repeat(np.arange(n), c), np.asarray(positions, float).reshape(-1, 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (s / c[:, None])[:, :2]
+
+
 def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Tracks]:
     """Per-tick series (every ``stride``-th frame), the indices of finite frames, contacts."""
     meta = log.meta
@@ -252,15 +277,12 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Track
             "com",
             "vel",
             "err",
-            "ez",
             "tau",
             "push",
-            "fc",
             "phase",
             "e_cmd",
             "e_nom",
             "e_ankle",
-            "e_real",
             "vnom",
             "vankle",
             "vhhv",
@@ -268,13 +290,19 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Track
             "contacts",
             "quat",
             "xi",
-            "centre",
             "ez_cmd",
             "tau_cmd",
         )
     }
     tracks = _Tracks(meta)
     finite, skipped = [], 0
+    # per active contact of the series rows: its row, wrench (rows with all wrenches), position
+    contact_rows: list[int] = []
+    wrenches: list[Any] = []
+    wrench_at: list[Any] = []
+    positions: list[Any] = []
+    counts: list[int] = []
+    oks: list[bool] = []
     has_ctl = has_push = False
     have_wrench = True
     for lf in log.iter_frames():
@@ -285,35 +313,26 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Track
         if lf.index % stride:
             continue
         ce = lf.centroidal
-        x = ce.com_m
-        f = np.zeros(3)
-        tau = np.zeros(3)
-        ok = True
-        for c in lf.contacts:
-            if not c.active:
-                continue
-            if c.wrench_N_Nm is None:
-                ok = False
-                break
-            w = np.asarray(c.wrench_N_Nm, float)
-            f += w[:3]
-            tau += np.cross(w[:3], x - c.position_m) + w[3:6]
+        row = len(rows["t"])
+        act = [c for c in lf.contacts if c.active]
+        ok = all(c.wrench_N_Nm is not None for c in act)
         have_wrench &= ok
-        e_real = x - b2m * f if ok else np.full(3, np.nan)
+        if ok:  # the wrench sums of every row at once, after the loop (_wrench_sums)
+            contact_rows += [row] * len(act)
+            wrenches += [c.wrench_N_Nm for c in act]
+            wrench_at += [c.position_m for c in act]
+        positions += [c.position_m for c in act]
+        counts.append(len(act))
+        oks.append(ok)
         ctl = lf.controller
-        tracks.add(len(rows["t"]), lf)
-        act = [c.position_m for c in lf.contacts if c.active]
-        rows["centre"].append(np.mean(act, axis=0)[:2] if act else np.full(2, np.nan))
+        tracks.add(row, lf)
         rows["xi"].append(ce.dcm_m[:2])
         rows["quat"].append(lf.state.base_quat_wxyz)
         rows["t"].append(lf.log_time_ns)
         rows["contacts"].append(SupportSeries.row(lf.contacts))
-        rows["com"].append(x)
+        rows["com"].append(ce.com_m)
         rows["vel"].append(ce.com_velocity_mps)
-        rows["ez"].append(e_real[2])
-        rows["tau"].append(tau if ok else ce.tau_c_Nm)
-        rows["fc"].append(f if ok else np.full(3, np.nan))
-        rows["e_real"].append(e_real[:2])
+        rows["tau"].append(ce.tau_c_Nm)  # the logged τ_c where a wrench is missing
         if ctl is not None:
             has_ctl = True
             rows["err"].append(float(np.linalg.norm((ce.dcm_m - ctl.dcm_desired_m)[:2])))
@@ -333,28 +352,35 @@ def _series(log: LogReader, stride: int) -> tuple[Series, list[int], int, _Track
         rows["push"].append(np.zeros(3) if d is None else d.force_N)
     arr = lambda k, w: np.array(rows[k], float).reshape(-1, w)  # noqa: E731
     t_ns = np.array(rows["t"], np.int64)
+    com = arr("com", 3)
+    ok_rows = np.array(oks, bool)
+    f, tau = _wrench_sums(com, contact_rows, wrenches, wrench_at)
+    tau = np.where(ok_rows[:, None], tau, arr("tau", 3))
+    f[~ok_rows] = np.nan
+    e_real = com - b2m * f
+    centre = _mean_positions(len(t_ns), counts, positions)
     err = np.array(rows["err"], float)
     ref = "desired"
     if not has_ctl and len(t_ns):
-        err = _support_reference_error(arr("xi", 2), arr("centre", 2), (t_ns - t_ns[0]) * 1e-9)
+        err = _support_reference_error(arr("xi", 2), centre, (t_ns - t_ns[0]) * 1e-9)
         ref = "support_centre_t0"
     s = Series(
         t_ns=t_ns,
-        com=arr("com", 3),
+        com=com,
         com_vel=arr("vel", 3),
         dcm_error=err,
-        e_z=np.array(rows["ez"], float),
-        tau_c=arr("tau", 3),
+        e_z=e_real[:, 2].copy(),
+        tau_c=tau,
         mass=meta.mass_kg,
         push_force=arr("push", 3) if has_push else None,
-        contact_force=arr("fc", 3) if have_wrench else None,
+        contact_force=f if have_wrench else None,
         phase=rows["phase"] if has_ctl else None,
         b=math.sqrt(meta.delta_z_m / meta.gravity_mps2),
         support=SupportSeries.from_rows(rows["contacts"]),
         base_quat=arr("quat", 4),
         dcm_error_reference=ref,
     )
-    s.ecmp["e_real"] = arr("e_real", 2)
+    s.ecmp["e_real"] = e_real[:, :2].copy()
     if has_ctl:
         for k in ("e_cmd", "e_nom", "e_ankle"):
             s.ecmp[k] = arr(k, 2)
