@@ -29,15 +29,23 @@
    ``analyze_log`` of ``--parent-rev`` (same workers; its parent reads the series
    before starting them and writes analysis.mcap after all of them).
 
+3. **The parent's cost** (``--parent-tree-rev REV``): ``analyze_log`` at every frame of
+   ``--parent-logs`` (default ``--log``) by this checkout and by commit ``REV``'s whole
+   tree (``ecmp_viz`` + ``loaders``: the series, analysis.mcap with Foxglove's scene,
+   the report), in alternated subprocesses: the parent process's CPU per log frame,
+   its workers', the wall time vs the log's duration, and whether the two outputs agree
+   (analysis.mcap's decoded messages and metadata, summary.json, report.html).
+
     python benchmarks/analyze.py [--log LOG.mcap] [--frames 300] [--start 500]
                                  [--durations 0.5,1,2] [--workers 2] [--no-wall] [--no-per-frame]
-                                 [--parent-rev REV]
+                                 [--parent-rev REV] [--parent-tree-rev REV --parent-logs A,B]
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
 import resource
 import subprocess
@@ -290,7 +298,92 @@ def tree_of(rev: str, tmp: Path) -> Path | None:
     except (OSError, subprocess.CalledProcessError) as exc:
         print(f"no tree for {rev}: {exc}")
         return None
+    (out / "assets").symlink_to(ROOT / "assets")  # the robot models (Foxglove's /tf)
     return out
+
+
+#: One ``analyze_log`` at every frame in a subprocess: its own CPU (the parent), its
+#: workers' (reaped children) and the wall time, as JSON on stdout.
+_PARENT_RUN = """
+import json, resource, sys, time
+t = time.perf_counter()
+from ecmp_viz.pipeline.analyze import analyze_log
+analyze_log(sys.argv[1], sys.argv[2], rate_hz=None, workers=int(sys.argv[3]))
+me = resource.getrusage(resource.RUSAGE_SELF)
+ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(json.dumps({"wall": time.perf_counter() - t, "parent": me.ru_utime + me.ru_stime,
+                  "workers": ch.ru_utime + ch.ru_stime}))
+"""
+
+
+def same_outputs(a: Path, b: Path) -> str:
+    """Whether two analyze outputs agree: analysis.mcap's messages decoded (every topic,
+    times, sequence numbers) and its metadata, summary.json and report.html byte for byte."""
+    from mcap.reader import make_reader
+
+    def read(p: Path):
+        with open(p / "analysis.mcap", "rb") as f:
+            r = make_reader(f)
+            msgs = [
+                (ch.topic, m.log_time, m.publish_time, m.sequence, json.loads(m.data))
+                for _s, ch, m in r.iter_messages(log_time_order=True)
+            ]
+            return sorted(msgs, key=lambda x: (x[1], x[0], x[3])), list(r.iter_metadata())
+
+    (ma, da), (mb, db) = read(a), read(b)
+    same = {
+        "analysis.mcap messages": ma == mb,
+        "analysis.mcap metadata": [(x.name, x.metadata) for x in da]
+        == [(x.name, x.metadata) for x in db],
+        "summary.json": (a / "summary.json").read_bytes() == (b / "summary.json").read_bytes(),
+        "report.html": (a / "report.html").read_bytes() == (b / "report.html").read_bytes(),
+    }
+    return ", ".join(f"{k} {'identical' if v else 'DIFFER'}" for k, v in same.items())
+
+
+def parent_cost(logs: list[Path], rev: str, workers: int, rounds: int, tmp: Path) -> None:
+    """``analyze_log`` at every frame of each log by this checkout vs commit ``rev`` (its
+    whole tree: the parent's series, analysis.mcap with Foxglove's scene, report), in
+    alternated subprocesses: the parent's CPU per log frame, the workers', the wall time
+    vs the log's duration, and whether the outputs agree."""
+    old = tree_of(rev, tmp)
+    if old is None:
+        return
+    trees = {"this checkout": ROOT, rev: old}
+    for log in logs:
+        with LogReader(log) as lr:
+            n = len(lr)
+            dur = (lr.times_ns[-1] - lr.times_ns[0]) * 1e-9 + 1e-3
+        print(
+            f"analyze_log at every frame of {log.name} ({n} frames, {dur:.2f} s), {workers} workers:"
+        )
+        rows: dict[str, list[dict[str, float]]] = {k: [] for k in trees}
+        for r in range(rounds):
+            for name in trees if r % 2 == 0 else list(trees)[::-1]:
+                tree = trees[name]
+                out = tmp / f"parent-{log.stem}-{name.replace(' ', '_')}-{r}"
+                cmd = [sys.executable, "-c", _PARENT_RUN, str(log), str(out), str(workers)]
+                env = {**os.environ, "PYTHONPATH": str(tree)}
+                res = subprocess.run(cmd, check=True, capture_output=True, cwd=tree, env=env)
+                rows[name].append(json.loads(res.stdout.splitlines()[-1]))
+            print(f"  round {r + 1}: load average {os.getloadavg()[0]:.1f}")
+        for name, v in rows.items():
+            a = {k: np.array([x[k] for x in v]) for k in v[0]}
+            print(
+                f"  {name:<14} parent CPU {np.median(a['parent']) / n * 1e3:5.2f} ms/frame"
+                f" ({np.min(a['parent']):.1f}-{np.max(a['parent']):.1f} s), workers"
+                f" {np.median(a['workers']) / n * 1e3:5.2f} ms/frame, wall"
+                f" {np.median(a['wall']):6.1f} s ({np.median(a['wall']) / dur:4.2f}x the log's"
+                f" duration; {' '.join(f'{w:.1f}' for w in a['wall'])}) (median of {len(v)})"
+            )
+        a, b = rows["this checkout"], rows[rev]
+        pa = np.median([x["parent"] for x in a])
+        pb = np.median([x["parent"] for x in b])
+        wa = np.median([x["wall"] for x in a])
+        wb = np.median([x["wall"] for x in b])
+        print(f"  ratio {rev} / this checkout: parent CPU x{pb / pa:.2f}, wall x{wb / wa:.2f}")
+        new_out = tmp / f"parent-{log.stem}-this_checkout-0"
+        print(f"  outputs: {same_outputs(tmp / f'parent-{log.stem}-{rev}-0', new_out)}")
 
 
 def cli_wall(log: Path, rev: str, workers: int, rounds: int, tmp: Path) -> None:
@@ -357,6 +450,14 @@ def main() -> None:
     )
     ap.add_argument("--cli-rounds", type=int, default=4)
     ap.add_argument(
+        "--parent-tree-rev",
+        default=None,
+        help="also time analyze_log at every frame (parent CPU, workers, wall) of this "
+        "checkout vs this commit's whole tree, alternated subprocesses, and compare outputs",
+    )
+    ap.add_argument("--parent-logs", default=None, help="logs for --parent-tree-rev (a,b,...)")
+    ap.add_argument("--parent-rounds", type=int, default=2)
+    ap.add_argument(
         "--blas-threads",
         type=int,
         default=1,
@@ -375,6 +476,9 @@ def main() -> None:
         log = Path(args.log) if args.log else simulate(args.sim_s, tmp / "bp.mcap")
         if args.cli_rev:
             cli_wall(log, args.cli_rev, args.workers, args.cli_rounds, tmp)
+        if args.parent_tree_rev:
+            logs = [Path(x) for x in args.parent_logs.split(",")] if args.parent_logs else [log]
+            parent_cost(logs, args.parent_tree_rev, args.workers, args.parent_rounds, tmp)
         if not args.no_per_frame:
             default = max(blas_threads() or [0])
             if args.blas_threads > 0:  # for the whole part (set per call, it costs ms)

@@ -17,6 +17,7 @@ from typing import Any
 
 import matplotlib
 import numpy as np
+from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 
 from ecmp_viz import colors
@@ -42,9 +43,19 @@ _METADATA = re.compile(r"<metadata>.*?</metadata>\s*", re.S)
 
 
 def svg_of(fig: Figure, salt: str) -> str:
-    """The figure as one inline ``<svg>`` element (no XML header, no metadata block)."""
+    """The figure as one inline ``<svg>`` element (no XML header, no metadata block).
+
+    The constrained layout is computed once with the SVG writer's text metrics and the
+    figure then drawn once: ``savefig`` alone would add a blank draw of the whole figure
+    before the real one (for its layout engine), the same SVG for ~40 % more time.
+    """
     buf = io.StringIO()
     with matplotlib.rc_context({**_RC, "svg.hashsalt": salt}):
+        FigureCanvasSVG(fig)  # the layout measures the text as the SVG writer will
+        engine = fig.get_layout_engine()
+        if engine is not None:
+            engine.execute(fig)
+            fig.set_layout_engine(None)  # laid out: savefig draws once
         fig.savefig(buf, format="svg", metadata={"Date": None})
     text = buf.getvalue()
     text = text[text.index("<svg") :]
