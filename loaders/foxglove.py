@@ -38,7 +38,15 @@ from ecmp_viz.geometry.frame import Frame as GeometryFrame
 from ecmp_viz.scenario import scenario_from_dict
 from loaders._robot import RobotModel
 from loaders.errors import LoaderError, LogWarning
-from loaders.foxglove_scene import WORLD, cones_scene, markers, quat_xyzw, sets_scene, stamp, xyz
+from loaders.foxglove_scene import (
+    WORLD,
+    cones_scene,
+    markers,
+    points_xyz,
+    quat_xyzw,
+    sets_scene,
+    stamp,
+)
 from loaders.foxglove_schemas import FRAME_TRANSFORMS, SCENE_UPDATE, STRING, schema_bytes
 from loaders.frames import LogFrame, parse_frame
 from loaders.schema import LogMeta
@@ -139,22 +147,23 @@ class LinkTransforms:
         )
         pin.framesForwardKinematics(r.model, r.data, q)
         oMf = r.data.oMf
-        out = []
-        ts = stamp(t_ns)
+        poses = []
         for parent, child in self.edges:
             M = oMf[self._fid[child]]
-            if parent != WORLD:
-                M = oMf[self._fid[parent]].actInv(M)
-            out.append(
-                {
-                    "timestamp": ts,
-                    "parent_frame_id": parent,
-                    "child_frame_id": child,
-                    "translation": xyz(M.translation),
-                    "rotation": quat_xyzw(M.rotation),
-                }
+            poses.append(M if parent == WORLD else oMf[self._fid[parent]].actInv(M))
+        ts = stamp(t_ns)
+        return [
+            {
+                "timestamp": ts,
+                "parent_frame_id": parent,
+                "child_frame_id": child,
+                "translation": p,
+                "rotation": quat_xyzw(M.rotation),
+            }
+            for (parent, child), M, p in zip(
+                self.edges, poses, points_xyz([M.translation for M in poses])
             )
-        return out
+        ]
 
 
 # --------------------------------------------------------------------------- writing

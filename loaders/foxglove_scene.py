@@ -61,8 +61,9 @@ def points_xyz(points: Iterable[Vec] | np.ndarray) -> list[dict[str, float]]:
 
 def quat_xyzw(R: np.ndarray) -> dict[str, float]:
     """A Foxglove Quaternion (x, y, z, w order) of a rotation matrix."""
-    w, x, y, z = quat_wxyz_from_matrix(R)
-    return {k: round(float(v), QUAT_DECIMALS) for k, v in zip("xyzw", (x, y, z, w))}
+    w, x, y, z = quat_wxyz_from_matrix(R).tolist()
+    d = QUAT_DECIMALS
+    return {"x": round(x, d), "y": round(y, d), "z": round(z, d), "w": round(w, d)}
 
 
 def _color(rgb: tuple[int, int, int], a: float = 1.0) -> dict[str, float]:
@@ -123,7 +124,7 @@ def _sphere(p: Vec, d: float, rgb, a: float = 1.0) -> dict:
 
 def _lifted(poly: np.ndarray, z: float) -> np.ndarray:
     p = np.asarray(poly, float).reshape(-1, 2)
-    return np.c_[p, np.full(len(p), z)]
+    return np.column_stack([p, np.full(len(p), z)])
 
 
 def polygon_outline(poly: np.ndarray, z: float, rgb, dashed: bool = False) -> dict:
@@ -137,7 +138,7 @@ def polygon_outline(poly: np.ndarray, z: float, rgb, dashed: bool = False) -> di
     side = np.repeat(np.arange(len(d)), n)
     i = (np.arange(len(side)) - np.repeat(np.cumsum(n) - n, n)).astype(float)
     # a dash over the first 60 % of each piece: a + (b - a) * i / n … a + (b - a) * (i + 0.6) / n
-    f = np.c_[i, i + 0.6].reshape(-1)
+    f = np.column_stack([i, i + 0.6]).reshape(-1)
     k = np.repeat(side, 2)
     return _line(a[k] + d[k] * f[:, None] / n[k][:, None], rgb, kind=2)
 
@@ -154,7 +155,8 @@ def ring(center: Vec, radius: float, rgb) -> dict:
     a = np.linspace(0.0, 2 * math.pi, 25)
     c = np.asarray(center, float)
     return _line(
-        np.c_[c[0] + radius * np.cos(a), c[1] + radius * np.sin(a), np.full(25, c[2])], rgb
+        np.column_stack([c[0] + radius * np.cos(a), c[1] + radius * np.sin(a), np.full(25, c[2])]),
+        rgb,
     )
 
 
