@@ -52,6 +52,8 @@ def xyz(p: Vec) -> dict[str, float]:
 def points_xyz(points: Iterable[Vec] | np.ndarray) -> list[dict[str, float]]:
     """``[xyz(p) for p in points]`` of many points at once (rows of an (N, ≥3) array)."""
     a = np.asarray(points if isinstance(points, np.ndarray) else list(points), float)
+    if not a.size:
+        return []
     d = POS_DECIMALS
     return [
         {"x": round(x, d), "y": round(y, d), "z": round(z, d)}
