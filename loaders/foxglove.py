@@ -57,6 +57,9 @@ TOPIC_MARKERS = "/foxglove/markers"
 TOPIC_SETS = "/foxglove/sets"
 TOPIC_CONES = "/foxglove/cones"
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
+#: Foxglove's compact JSON without NaN; the messages are trees built here (no cycles to
+#: check for, which costs the encoder ~15 %)
+_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False)
 
 # --------------------------------------------------------------------------- robot links
 
@@ -204,7 +207,7 @@ class FoxgloveChannels:
 
     def _add(self, topic: str, t_ns: int, msg: Mapping[str, Any]) -> None:
         try:  # Foxglove's JSON has no NaN: a message holding one is left out and counted
-            data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+            data = _JSON.encode(msg).encode()
         except ValueError:
             self.skipped += 1
             return

@@ -59,6 +59,9 @@ FOXGLOVE_MAX_HZ = 100.0
 #: ``per_kind: null`` with their ``per_kind_section`` (the viewer computes them there on
 #: demand). Every other set, the limiting constraint and the margins: every frame.
 PER_KIND_MAX_HZ = FOXGLOVE_MAX_HZ
+#: ``json.dumps``' encoding of the records without its check for cycles (a record is a
+#: tree built by :func:`analysis_record`): the same text, ~15 % less time
+_RECORD_JSON = json.JSONEncoder(check_circular=False)
 
 
 class AnalysisError(LoaderError, ValueError):
@@ -468,7 +471,7 @@ class AnalysisWriter:
             log_time=r.t_ns,
             publish_time=r.t_ns,
             sequence=self._seq,
-            data=json.dumps(rec).encode(),
+            data=_RECORD_JSON.encode(rec).encode(),
         )
         self._seq += 1
         if (
