@@ -50,7 +50,9 @@ def svg_of(fig: Figure, salt: str) -> str:
     before the real one (for its layout engine), the same SVG for ~40 % more time.
     """
     buf = io.StringIO()
-    with matplotlib.rc_context({**_RC, "svg.hashsalt": salt}):
+    # no automatic layout from the rc either: set_layout_engine(None) then means none
+    rc: Any = {"figure.autolayout": False, "figure.constrained_layout.use": False}
+    with matplotlib.rc_context({**_RC, "svg.hashsalt": salt, **rc}):
         FigureCanvasSVG(fig)  # the layout measures the text as the SVG writer will
         engine = fig.get_layout_engine()
         if engine is not None:
