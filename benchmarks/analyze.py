@@ -35,10 +35,13 @@
    the report), in alternated subprocesses: the parent process's CPU per log frame,
    its workers', the wall time vs the log's duration, and whether the two outputs agree
    (analysis.mcap's decoded messages and metadata, summary.json, report.html).
+   ``--parent-parts``: each part of the parent timed alone in one process per tree
+   (series, contact states, records, Foxglove's scene, series plots, rest of the report).
 
     python benchmarks/analyze.py [--log LOG.mcap] [--frames 300] [--start 500]
                                  [--durations 0.5,1,2] [--workers 2] [--no-wall] [--no-per-frame]
                                  [--parent-rev REV] [--parent-tree-rev REV --parent-logs A,B]
+                                 [--parent-parts] [--parent-rounds N]
 """
 
 from __future__ import annotations
@@ -287,6 +290,8 @@ def wall(durations: list[float], workers: int, tmp: Path, parent_rev: str | None
 def tree_of(rev: str, tmp: Path) -> Path | None:
     """The package trees (ecmp_viz, loaders) of commit ``rev`` in ``tmp``, or None."""
     out = tmp / f"tree-{rev}"
+    if out.exists():
+        return out
     try:
         out.mkdir()
         tar = subprocess.run(
@@ -314,6 +319,83 @@ ch = resource.getrusage(resource.RUSAGE_CHILDREN)
 print(json.dumps({"wall": time.perf_counter() - t, "parent": me.ru_utime + me.ru_stime,
                   "workers": ch.ru_utime + ch.ru_stime}))
 """
+
+
+#: The parent's parts, each timed alone (CPU) in one process after the workers' results
+#: are in: reading the series, the contact states, analysis.mcap's records (JSON + MCAP)
+#: and Foxglove's scene, the report's series plots and the rest of the report.
+_PARTS_RUN = """
+import json, sys, time, warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+import numpy as np
+import ecmp_viz.pipeline.analyze as A
+from ecmp_viz.analysis import report as R
+from loaders.reader import LogReader
+warnings.simplefilter("ignore")
+src, out = sys.argv[1], Path(sys.argv[2])
+out.mkdir(parents=True, exist_ok=True)
+cpu = {}
+def timed(name, fn, *a):
+    c = time.process_time()
+    r = fn(*a)
+    cpu[name] = time.process_time() - c
+    return r
+with LogReader(src) as log:
+    n, t0 = len(log), int(log.times_ns[0])
+    series, finite, _, tracks = timed("series", A._series, log, 1)
+states = timed("contact states", A._contact_states, series, tracks)
+plan = A._Plan(src, n, 1, 1e-3, 2, A.SEGMENT_FRAMES, True, True, [])
+with ProcessPoolExecutor(2, initializer=A.single_threaded_blas) as pool:
+    results = [r for f in plan.submit(pool, tuple(finite)) for r in f.result()[0]]
+at = A._states_at(series, states, results)
+def write(fox):
+    w = A.AnalysisWriter(out / f"a{fox}.mcap", src)
+    if not fox:
+        w._fox.close()
+        w._fox = None
+    for r, st in zip(results, at):
+        w.add(r, st)
+    w.finish({})
+timed("records", write, False)
+timed("records + Foxglove", write, True)
+cpu["Foxglove scene"] = cpu.pop("records + Foxglove") - cpu["records"]
+summary = A.summarize(series, results, 1e-3, warnings=[], skipped_frames=0)
+summary["autopsy"] = A._autopsy(src, series, states, results).to_json()
+html = timed("series plots", R.series_sections, series)
+def rest():
+    picks = A._with_per_kind(src, A._key_instants(results, summary, t0))
+    snaps = [(title, r, series.com[0]) for title, r in picks]
+    ft = np.array([(r.t_ns - t0) * 1e-9 for r in results])
+    cm = np.array([np.nan if r.capture_margin_ankle is None else r.capture_margin_ankle
+                   for r in results])
+    return R.render_report(summary, series, snaps, src, (ft, cm, cm), html)
+timed("rest of the report", rest)
+print(json.dumps(cpu))
+"""
+
+
+def parent_parts(log: Path, rev: str, tmp: Path) -> None:
+    """The parent's parts (:data:`_PARTS_RUN`) of this checkout and of ``rev``'s tree,
+    each in its own subprocess: CPU per part, per log frame."""
+    old = tmp / f"tree-{rev}"
+    if not old.exists() and tree_of(rev, tmp) is None:
+        return
+    with LogReader(log) as lr:
+        n = len(lr)
+    rows = {}
+    for name, tree in (("this checkout", ROOT), (rev, old)):
+        cmd = [sys.executable, "-c", _PARTS_RUN, str(log), str(tmp / f"parts-{len(rows)}")]
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        res = subprocess.run(cmd, check=True, capture_output=True, cwd=tree, env=env)
+        rows[name] = json.loads(res.stdout.splitlines()[-1])
+    print(f"parent's parts on {log.name} ({n} frames), CPU, load {os.getloadavg()[0]:.1f}:")
+    for part in rows["this checkout"]:
+        a, b = rows["this checkout"][part], rows[rev][part]
+        print(
+            f"  {part:<20} {a:6.2f} s ({a / n * 1e3:5.3f} ms/frame) vs {b:6.2f} s"
+            f" ({b / n * 1e3:5.3f} ms/frame) for {rev}: x{b / a:.2f}"
+        )
 
 
 def same_outputs(a: Path, b: Path) -> str:
@@ -458,6 +540,11 @@ def main() -> None:
     ap.add_argument("--parent-logs", default=None, help="logs for --parent-tree-rev (a,b,...)")
     ap.add_argument("--parent-rounds", type=int, default=2)
     ap.add_argument(
+        "--parent-parts",
+        action="store_true",
+        help="with --parent-tree-rev: also each part of the parent timed alone, both trees",
+    )
+    ap.add_argument(
         "--blas-threads",
         type=int,
         default=1,
@@ -478,7 +565,11 @@ def main() -> None:
             cli_wall(log, args.cli_rev, args.workers, args.cli_rounds, tmp)
         if args.parent_tree_rev:
             logs = [Path(x) for x in args.parent_logs.split(",")] if args.parent_logs else [log]
-            parent_cost(logs, args.parent_tree_rev, args.workers, args.parent_rounds, tmp)
+            if args.parent_parts:
+                for lg in logs:
+                    parent_parts(lg, args.parent_tree_rev, tmp)
+            if args.parent_rounds > 0:
+                parent_cost(logs, args.parent_tree_rev, args.workers, args.parent_rounds, tmp)
         if not args.no_per_frame:
             default = max(blas_threads() or [0])
             if args.blas_threads > 0:  # for the whole part (set per call, it costs ms)
