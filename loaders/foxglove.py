@@ -198,7 +198,7 @@ class FoxgloveChannels:
             topics += [(TOPIC_SETS, SCENE_UPDATE), (TOPIC_CONES, SCENE_UPDATE)]
         sids = {
             n: writer.register_schema(n, "jsonschema", schema_bytes(n))
-            for n in {s for _, s in topics}
+            for n in dict.fromkeys(s for _, s in topics)  # ids in a fixed order
         }
         self._ch = {t: writer.register_channel(t, "json", sids[s], {}) for t, s in topics}
         self._started = False

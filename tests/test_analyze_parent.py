@@ -264,3 +264,36 @@ def test_svg_of_draws_what_savefig_draws():
     ref = report_plots.line_figure("τ_c <x> & y", t, {"a": np.sin(t), "b": None}, "N·m")
     assert fig is not None and ref is not None
     assert report_plots.svg_of(fig, "s") == ref_svg_of(ref, "s")
+
+
+_SCHEMA_ORDER = """
+import sys, warnings
+from loaders.foxglove import FoxgloveChannels
+from loaders.reader import LogReader
+class Rec:
+    def __init__(self): self.n, self.out = 0, []
+    def register_schema(self, name, *a): self.n += 1; self.out.append(name); return self.n
+    def register_channel(self, topic, *a): self.n += 1; self.out.append(topic); return self.n
+warnings.simplefilter("ignore")
+with LogReader(sys.argv[1]) as log:
+    r = Rec()
+    FoxgloveChannels(r, log.meta, sys.argv[1], analysis=True)
+print(r.out)
+"""
+
+
+def test_foxglove_schema_ids_do_not_depend_on_string_hashing():
+    """analysis.mcap is the same file from run to run: its schemas are registered in a
+    fixed order (not a set's, which changes with PYTHONHASHSEED)."""
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    outs = set()
+    for seed in ("1", "2", "3"):
+        env = {**os.environ, "PYTHONHASHSEED": seed, "PYTHONPATH": str(root)}
+        cmd = [sys.executable, "-c", _SCHEMA_ORDER, str(DEMO / "walk-push.mcap")]
+        outs.add(subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout)
+    assert len(outs) == 1, outs
+    assert "foxglove.FrameTransforms" in outs.pop()
