@@ -38,7 +38,15 @@ from ecmp_viz.geometry.frame import Frame as GeometryFrame
 from ecmp_viz.scenario import scenario_from_dict
 from loaders._robot import RobotModel
 from loaders.errors import LoaderError, LogWarning
-from loaders.foxglove_scene import WORLD, cones_scene, markers, quat_xyzw, sets_scene, stamp, xyz
+from loaders.foxglove_scene import (
+    WORLD,
+    cones_scene,
+    markers,
+    points_xyz,
+    quat_xyzw,
+    sets_scene,
+    stamp,
+)
 from loaders.foxglove_schemas import FRAME_TRANSFORMS, SCENE_UPDATE, STRING, schema_bytes
 from loaders.frames import LogFrame, parse_frame
 from loaders.schema import LogMeta
@@ -49,6 +57,9 @@ TOPIC_MARKERS = "/foxglove/markers"
 TOPIC_SETS = "/foxglove/sets"
 TOPIC_CONES = "/foxglove/cones"
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
+#: Foxglove's compact JSON without NaN; the messages are trees built here (no cycles to
+#: check for, which costs the encoder ~15 %)
+_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False)
 
 # --------------------------------------------------------------------------- robot links
 
@@ -139,22 +150,23 @@ class LinkTransforms:
         )
         pin.framesForwardKinematics(r.model, r.data, q)
         oMf = r.data.oMf
-        out = []
-        ts = stamp(t_ns)
+        poses = []
         for parent, child in self.edges:
             M = oMf[self._fid[child]]
-            if parent != WORLD:
-                M = oMf[self._fid[parent]].actInv(M)
-            out.append(
-                {
-                    "timestamp": ts,
-                    "parent_frame_id": parent,
-                    "child_frame_id": child,
-                    "translation": xyz(M.translation),
-                    "rotation": quat_xyzw(M.rotation),
-                }
+            poses.append(M if parent == WORLD else oMf[self._fid[parent]].actInv(M))
+        ts = stamp(t_ns)
+        return [
+            {
+                "timestamp": ts,
+                "parent_frame_id": parent,
+                "child_frame_id": child,
+                "translation": p,
+                "rotation": quat_xyzw(M.rotation),
+            }
+            for (parent, child), M, p in zip(
+                self.edges, poses, points_xyz([M.translation for M in poses])
             )
-        return out
+        ]
 
 
 # --------------------------------------------------------------------------- writing
@@ -186,7 +198,7 @@ class FoxgloveChannels:
             topics += [(TOPIC_SETS, SCENE_UPDATE), (TOPIC_CONES, SCENE_UPDATE)]
         sids = {
             n: writer.register_schema(n, "jsonschema", schema_bytes(n))
-            for n in {s for _, s in topics}
+            for n in dict.fromkeys(s for _, s in topics)  # ids in a fixed order
         }
         self._ch = {t: writer.register_channel(t, "json", sids[s], {}) for t, s in topics}
         self._started = False
@@ -195,7 +207,7 @@ class FoxgloveChannels:
 
     def _add(self, topic: str, t_ns: int, msg: Mapping[str, Any]) -> None:
         try:  # Foxglove's JSON has no NaN: a message holding one is left out and counted
-            data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+            data = _JSON.encode(msg).encode()
         except ValueError:
             self.skipped += 1
             return
@@ -260,10 +272,12 @@ class AnalysisFoxglove:
             lf = self._log.frame(i)
         except LoaderError:  # a damaged chunk found now (lazy reader): no scene for it
             return
-        try:
-            geom = scenario_from_dict(lf.scenario_dict(self._log.meta), "foxglove").frame
-        except EcmpVizError:
-            geom = None
+        geom = None
+        if sum(c.active for c in lf.contacts) == 1:  # only cones_scene reads it: one contact
+            try:
+                geom = scenario_from_dict(lf.scenario_dict(self._log.meta), "foxglove").frame
+            except EcmpVizError:
+                pass
         self.channels.write_frame(lf, record, geom)
 
     def close(self) -> None:
