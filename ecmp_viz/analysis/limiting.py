@@ -7,28 +7,48 @@ constraints, eqs. 2-9 with the e_z/τ_c equalities 58-59) nearest the probe p
 
 - p outside F: q is the nearest point, and the nearest-point QP
   min ½‖e0 + E w − p‖² s.t. A w <= b, C w = d has the same KKT multipliers (up
-  to the factor ‖p − q‖) as the support LP max n·(E w) with n = (p − q)/‖p − q‖.
+  to the factor ‖p − q‖) as the support LP h = max n·(E w) with n = (p − q)/‖p − q‖.
 - p inside F: the nearest point of F is p itself and nothing is active; the
   constraint that limits is the one at the nearest *boundary* point, whose
-  outward normal n is the nearest edge's.
+  outward normal n is the nearest edge's (the support LP's optimal face is then
+  the whole edge).
 
-So one LP in direction n, solved with HiGHS, gives the dual multipliers y_i
-of the rows. Rows are compared by the support's sensitivity to relaxing them
-by the same *relative* amount ε as the contact-state margins
-(:mod:`ecmp_viz.analysis.contact_state`): row i of family F of contact c is
-relaxed to a_i·w <= ε s_i with s_i = (half-extent | μ~ | μ~(p_x + p_y)) · f_z,c
-for (cop | friction | torsion), and to n·f >= f_min − ε m g for unilaterality;
-the weight is y_i s_i. The limiting (family, contact) is the one of largest
-summed weight among the constraint families (when the two heaviest families are
-within a factor CLOSE_SHARE, e.g. at a degenerate vertex, the family whose
-relaxation alone moves the support the most, by one LP each); only when no
-family row is active is it "unilateral" (a surface contact at f_min) or "point_limits" (a
-point contact's own force limits). The per-constraint sets are not used: in
-multi-contact they are unbounded and say nothing about the combination.
+Among the active rows, grouped by (family, contact), each group G is weighed by
+the support's **gain** when only G is relaxed by the same *relative* amount ε as
+the contact-state margins (:mod:`ecmp_viz.analysis.contact_state`):
+g_G = (h_G(ε) − h(0))/ε, with the relaxation written homogeneously, so that it
+does not depend on a point of the optimal face: the rows a_i·w <= 0 of the cop
+(eq. 4), friction (eq. 3) and torsion (eqs. 6-9) families of contact c become
+(a_i − ε ext_i e_c)·w <= 0, e_c·w = f_z,c the contact's normal force and ext_i
+its half-extent | μ~ | μ~(p_x + p_y) (the CoP box grows by ε half-extents, μ~
+by ε μ~, the torsion bound by ε μ~(p_x + p_y) f_z,c); unilaterality (eq. 2) and
+a point contact's own limits by ε m g on the right-hand side. The gains are LP
+*optimal values*, so they and the label are the same whatever solver or path
+finds them (the optimal point is not: in double stance the load split is
+usually free). As ε → 0, g_G → max_{w ∈ X*} f_z,c(w) · min_{y ∈ Y*} Σ_G y_i ext_i
+(the directional derivative of an LP's value under a change of its matrix, X*
+and Y* the primal and dual optimal faces), so only a group with a nonzero dual
+in *every* optimal dual solution gains: one simplex solve gives h(0) and the
+candidates (its dual's nonzero groups), each candidate one warm-started
+re-solve. ε = RELAX_EPS keeps h_G(ε) on its first linear-like piece (the
+gains at ε and ε/2 agree to 1 % on real frames: tests/test_limiting_gains.py).
+
+The limiting (family, contact) is the constraint-family group of largest gain;
+unilaterality / point limits only when no family group gains. Groups within
+TIE_REL of the largest are tied, and a tie goes to the first in PRIORITY order,
+then in the frame's contact order (symmetric double stance: the first foot).
+Where no group gains alone (rows of several groups meet, e.g. the cop and torsion
+rows at a foot corner: the torsion rows of eqs. 6-9 contain the CoP diamond),
+each candidate is weighed by its loss when it alone is left unrelaxed with all
+the others relaxed, and if that is nothing either, the PRIORITY rule decides.
+``active`` lists the gaining groups with their shares of the summed gains. The
+per-constraint sets are not used: in multi-contact they are unbounded and say
+nothing about the combination.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -41,7 +61,7 @@ from ecmp_viz.analysis.capture import margin_in_polygon, nearest_on_boundary
 from ecmp_viz.errors import SolverError
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.geometry.projection import new_ipm_highs
+from ecmp_viz.geometry.projection import new_simplex_highs
 from ecmp_viz.geometry.sets import project_polyhedron
 from ecmp_viz.geometry.wrench import WrenchPolyhedron, build_wrench_polyhedron
 from ecmp_viz.spatial import GRAVITY_MPS2
@@ -96,13 +116,14 @@ def _nearest_and_normal(polygon: np.ndarray, p: np.ndarray) -> tuple[np.ndarray,
 
 
 class SupportLP:
-    """max n·(E w) s.t. A w <= b, C w = d with HiGHS' interior point (no crossover).
+    """max n·(E w) s.t. A w <= b, C w = d, and its relaxations, on one HiGHS instance.
 
-    The interior-point solution lies in the relative interior of the optimal faces
-    (strict complementarity), so every row that limits the support along a whole
-    edge carries a dual, not just the ones of one vertex. Rows are normalised for the
-    solver and the duals mapped back to the original rows (y_i = y'_i / ‖row_i‖).
-    The model is built once; :meth:`solve` may change the right-hand side b.
+    Rows are normalised for the solver and the duals mapped back to the original
+    rows (y_i = y'_i / ‖row_i‖); w = scale · u. The model is built once; when the
+    instance last held a model of the same size, the solve starts from that basis
+    (the previous frame's: consecutive frames of a log share their optimal basis
+    almost always). :meth:`relaxed` changes some rows, solves from the current
+    basis and puts the rows back.
     """
 
     def __init__(self, P: WrenchPolyhedron, n: np.ndarray, highs: Any = None) -> None:
@@ -119,9 +140,10 @@ class SupportLP:
         C, d = C / en[:, None], P.d / en
         M = np.vstack([A / nu[:, None], C])
         inf = highspy.kHighsInf
-        h: Any = highs if highs is not None else new_ipm_highs()
+        h: Any = highs if highs is not None else new_simplex_highs()
         N = E.shape[1]
         m = len(P.b)
+        basis = h.getBasis() if highs is not None else None
         cols, rows = np.nonzero(M.T)  # column-major non-zeros (CSC without scipy.sparse)
         # The model passed as arrays (highspy's array overload of passModel): the same
         # model as a HighsLp with these fields, without its per-field conversions.
@@ -144,26 +166,81 @@ class SupportLP:
         )
         if status == highspy.HighsStatus.kError:
             raise SolverError(f"HiGHS refused the support LP ({status})")
-        self._h, self._P, self._n, self._m = h, P, n, m
-        self._idx = np.arange(m, dtype=np.int32)
-        self._lower = np.full(m, -inf)
-
-    def solve(self, b: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray] | None:
-        """(optimal value, w, duals of A's rows), or None when not solved."""
-        if b is not None:
-            self._h.changeRowsBounds(  # type: ignore[attr-defined]  # not in highspy's stubs
-                self._m, self._idx, self._lower, b / self.nu
-            )
-        self._h.run()
-        if self._h.getModelStatus() not in (
-            highspy.HighsModelStatus.kOptimal,
-            highspy.HighsModelStatus.kUnknown,  # IPM without crossover may not certify
+        if (
+            basis is not None
+            and basis.valid
+            and len(basis.col_status) == N
+            and len(basis.row_status) == M.shape[0]
         ):
+            h.setBasis(basis)
+        self._h, self._P, self._n, self._m = h, P, n, m
+        self._A = A  # scaled rows (before the row normalisation)
+        self._ub = P.b / nu
+        self._inf = inf
+
+    def _run(self) -> bool:
+        self._h.run()
+        return bool(self._h.getModelStatus() == highspy.HighsModelStatus.kOptimal)
+
+    def solve(self) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """(optimal value, w, which rows of A are tight), or None when not solved.
+
+        A row is tight when its slack is within TIGHT_TOL of the solver's units
+        (normalised rows, w / scale): a superset of the rows with no slack."""
+        if not self._run():
             return None
         sol = self._h.getSolution()
-        w = np.asarray(sol.col_value, float) * self.scale
-        y = np.asarray(sol.row_dual, float)[: self._m] / self.nu
-        return float(self._n @ (self._P.E @ w)), w, y
+        u = np.asarray(sol.col_value, float)
+        slack = self._ub - np.asarray(sol.row_value, float)[: self._m]
+        tight = slack <= TIGHT_TOL * max(1.0, float(np.abs(u).max(initial=0.0)))
+        # the solver's objective, as :meth:`relaxed` returns it (gains are differences)
+        return float(self._h.getInfo().objective_function_value), u * self.scale, tight
+
+    def relaxed(self, groups: Iterable[_Group], eps: float) -> float | None:
+        """The optimal value with every group of ``groups`` relaxed by ``eps`` (module
+        doc), or None when not solved (inf: unbounded). The rows are restored after."""
+        h = self._h
+        changed: list[tuple[int, int, float]] = []  # (row, col, original scaled value)
+        bounds: list[tuple[int, float]] = []
+        for g in groups:
+            if g.ext is None:  # right-hand side rows: b_i + ε m g
+                for i in g.rows:
+                    ub = self._P.b[i]
+                    bounds.append((int(i), ub / self.nu[i]))
+                    h.changeRowBounds(int(i), -self._inf, (ub + eps * g.rhs_scale) / self.nu[i])
+                continue
+            for i, ext in zip(g.rows, g.ext):
+                for j, e in zip(g.cols, g.e):
+                    a0 = self._A[i, j] / self.nu[i]
+                    changed.append((int(i), int(j), a0))
+                    h.changeCoeff(int(i), int(j), a0 - eps * ext * e * self.scale / self.nu[i])
+        ok = self._run()
+        status = h.getModelStatus()
+        value = h.getInfo().objective_function_value if ok else None
+        for i, j, a0 in changed:
+            h.changeCoeff(i, j, a0)
+        for i, ub in bounds:
+            h.changeRowBounds(i, -self._inf, ub)
+        if status == highspy.HighsModelStatus.kUnbounded:
+            return float("inf")
+        return None if value is None else float(value)
+
+
+@dataclass(frozen=True)
+class _Group:
+    """The rows of one (family, contact) group and how they relax (module doc).
+
+    ext: per row, ext_i (cop | friction | torsion rows), or None for the right-hand-side
+    rows (unilaterality, a point contact's limits: b_i + ε rhs_scale). cols, e: the
+    contact's force columns and e_c there (f_z,c = e_c · w).
+    """
+
+    key: tuple[str, str]
+    rows: np.ndarray
+    ext: np.ndarray | None
+    cols: np.ndarray
+    e: np.ndarray
+    rhs_scale: float
 
 
 @lru_cache(maxsize=256)
@@ -172,10 +249,10 @@ def _surface_extents(
     mu_tilde: float,
     tors: float,
     labels: tuple[str, ...],
-) -> tuple[np.ndarray, np.ndarray]:
+) -> np.ndarray:
     """Per row of a surface contact: its half-extent | μ~ | μ~(p_x + p_y) (0 for the
-    "always" rows), and which rows are "always". The cop rows come as x_max, x_min,
-    y_max, y_min (constraints.py). Read-only (cached: a log repeats the same soles)."""
+    "always" rows). The cop rows come as x_max, x_min, y_max, y_min (constraints.py).
+    Read-only (cached: a log repeats the same soles)."""
     x0, x1, y0, y1 = cop_box
     ext = np.zeros(len(labels))
     n_cop = 0
@@ -187,81 +264,74 @@ def _surface_extents(
             ext[j] = mu_tilde
         elif lab != "always":
             ext[j] = tors
-    always = np.array([lab == "always" for lab in labels], dtype=bool)
     ext.flags.writeable = False
-    always.flags.writeable = False
-    return ext, always
+    return ext
 
 
-def _row_scales(frame: Frame, P: WrenchPolyhedron, w: np.ndarray) -> tuple[np.ndarray, list[int]]:
-    """Per row of P.A: the relative-relaxation scale s_i and the contact index.
-
-    s_i = (half-extent | μ~ | μ~(p_x + p_y)) · f_z,c for the homogeneous family rows
-    (f_z,c the contact's normal force in ``w``, the interior-point solution: the
-    analytic centre of the optimal face, so a load split that the optimum leaves
-    free is shared), m g for unilaterality and point limits.
-    """
+def _groups(frame: Frame, P: WrenchPolyhedron) -> tuple[list[_Group], np.ndarray]:
+    """Every (family, contact) group of P's rows, and each row's group index."""
     weight = frame.mass * GRAVITY_MPS2
-    scales = np.zeros(len(P.b))
-    owner: list[int] = []
+    out: list[_Group] = []
+    of_row = np.full(len(P.b), -1, dtype=np.int64)
     row = 0
-    for ci, (c, sl) in enumerate(zip(frame.contacts, P.slices)):
+    for c, sl in zip(frame.contacts, P.slices):
         nrows = int(np.count_nonzero(np.any(P.A[:, sl] != 0.0, axis=1)))
-        fz = max(float(c.R_world_contact[:, 2] @ w[sl][:3]), 0.0)
+        labels = P.labels[row : row + nrows]
+        cols = np.arange(sl.start, sl.start + 3)
         if isinstance(c, SurfaceContact):
             tors = c.mu_tilde * (c.half_length_x + c.half_length_y)
-            ext, always = _surface_extents(c.cop_box, c.mu_tilde, tors, P.labels[row : row + nrows])
-            sc = ext * fz
-            sc[always] = weight
-            scales[row : row + nrows] = sc
+            ext = _surface_extents(c.cop_box, c.mu_tilde, tors, labels)
+            e = c.R_world_contact[:, 2]
+            for lab in dict.fromkeys(labels):
+                rows = row + np.flatnonzero(np.array(labels) == lab)
+                of_row[rows] = len(out)
+                kind = "unilateral" if lab == "always" else lab
+                gext = None if lab == "always" else ext[rows - row]
+                out.append(_Group((kind, c.name), rows, gext, cols, e, weight))
         else:
-            scales[row : row + nrows] = weight
-        owner.extend([ci] * nrows)
+            rows = np.arange(row, row + nrows)
+            of_row[rows] = len(out)
+            out.append(_Group(("point_limits", c.name), rows, None, cols, np.zeros(3), weight))
         row += nrows
-    return scales, owner
+    return out, of_row
 
 
-#: Groups carrying at least this share of the largest weight are compared.
-MAJOR_SHARE = 0.1
-#: The dual weights decide unless the two heaviest families are within this factor;
-#: then each one's relaxation (one LP each) does.
-CLOSE_SHARE = 0.5
-#: Where families limit only jointly (their rows meet at a foot corner: the torsion
-#: rows of eqs. 6-9 contain the CoP diamond |p_x| + |p_y| <= p_x^max + p_y^max that
-#: touches the rectangle at its corners), the first of this order is reported.
-PRIORITY = ("cop", "friction", "torsion_upper", "torsion_lower", "unilateral", "point_limits")
-#: Relative relaxation used to measure each active group's sensitivity.
+#: The relative relaxation ε of each group (module doc).
 RELAX_EPS = 1e-3
-#: A relaxed group "gains" when the support moves by more than this [m] (IPM accuracy).
-GAIN_MIN_M = 1e-7
+#: Gains below this [m] (at ε) are not gains: the simplex's accuracy on these LPs is
+#: ~1e-12 m (tests/test_limiting_gains.py), a group that limits gains ≥ ~1e-7 m.
+GAIN_MIN_M = 1e-10
+#: A row is tight (its group a candidate) when its slack in the solver's units is
+#: at most this times max(1, ‖w/scale‖∞) (HiGHS' feasibility tolerance is 1e-7).
+TIGHT_TOL = 1e-6
+#: Gains within this fraction of the largest are a tie (decided by PRIORITY, contacts).
+TIE_REL = 0.01
+#: Tie order of the families (the primary family first).
+PRIORITY = ("cop", "friction", "torsion_upper", "torsion_lower", "unilateral", "point_limits")
+_NOT_FAMILY = ("unilateral", "point_limits")
 
 
-def _group_of(frame: Frame, P: WrenchPolyhedron, owner: list[int], i: int) -> tuple[str, str]:
-    c = frame.contacts[owner[i]]
-    lab = P.labels[i]
-    if lab == "always":
-        lab = "unilateral" if isinstance(c, SurfaceContact) else "point_limits"
-    return lab, c.name
+def _rank(gains: dict[tuple[str, str], float], order: dict[str, int]) -> list[tuple[str, str]]:
+    """Groups by gain, largest first; within TIE_REL of the one before: PRIORITY, then
+    the frame's contact order."""
+    if not gains:
+        return []
+    top = max(gains.values())
+    tied = [g for g, v in gains.items() if v >= (1.0 - TIE_REL) * top]
+    first = min(tied, key=lambda g: (PRIORITY.index(g[0]), order[g[1]]))
+    rest = {g: v for g, v in gains.items() if g != first}
+    return [first, *_rank(rest, order)]
 
 
-def _sensitivities(
-    frame: Frame,
-    P: WrenchPolyhedron,
-    lp: SupportLP,
-    h0: float,
-    scales: np.ndarray,
-    owner: list[int],
-    groups: dict[tuple[str, str], float],
+def group_gains(
+    lp: SupportLP, h0: float, groups: list[_Group], eps: float = RELAX_EPS
 ) -> dict[tuple[str, str], float]:
-    """Per active group: (h(b + ε s_G) − h(b))/ε, the support's gain when only that group
-    is relaxed by the relative amount ε (one LP each). Empty when none gains."""
+    """Per group: h_G(ε) − h(0) [m], the support's gain when only G is relaxed by ε."""
     out: dict[tuple[str, str], float] = {}
-    rows = [_group_of(frame, P, owner, i) for i in range(len(P.b))]
     for g in groups:
-        mask = np.array([r == g for r in rows])
-        sol = lp.solve(P.b + RELAX_EPS * scales * mask)
-        if sol is not None and sol[0] - h0 > GAIN_MIN_M:
-            out[g] = (sol[0] - h0) / RELAX_EPS
+        v = lp.relaxed([g], eps)
+        if v is not None:
+            out[g.key] = max(v - h0, 0.0)
     return out
 
 
@@ -282,7 +352,8 @@ def limiting_constraint(
         constraints: the kinds in F (None: all four).
         polygon: F if already computed (saves a projection), CCW (K, 2).
         polyhedron: ``build_wrench_polyhedron(frame, constraints)`` if already built.
-        highs: a :func:`new_ipm_highs` instance to reuse (None: a new one).
+        highs: a :func:`new_simplex_highs` instance to reuse, warm-started from the LP
+            it solved last (None: a new one). The answer does not depend on it.
 
     Returns:
         a :class:`Limiting`; all None when the frame has no contact or F is empty.
@@ -304,49 +375,30 @@ def limiting_constraint(
     sol = lp.solve()
     if sol is None:
         return Limiting(margin_m=margin, nearest_xy=q)
-    h0, w, y = sol
-    y = np.abs(y)
-    scales, owner = _row_scales(frame, P, w)
-    weight = y * scales
-    if not np.any(weight > 0):
-        return Limiting(margin_m=margin, nearest_xy=q)
-    tol = ACTIVE_REL * float(weight.max())
-    sums: dict[tuple[str, str], float] = {}
-    for i in np.flatnonzero(weight > tol):
-        g = _group_of(frame, P, owner, int(i))
-        sums[g] = sums.get(g, 0.0) + float(weight[i])
-    big = {g: v for g, v in sums.items() if v >= MAJOR_SHARE * max(sums.values())}
-    pick = big
-    fams = {g[0] for g in big}
-    fam_w = sorted((sum(v for g, v in big.items() if g[0] == f) for f in fams), reverse=True)
-    if len(fams) > 1 and fam_w[1] >= CLOSE_SHARE * fam_w[0]:  # close: measure each family
-        # one group per family (its largest) suffices; the two heaviest families are compared
-        best: dict[str, tuple[str, str]] = {}
-        for g, _v in sorted(big.items(), key=lambda kv: -kv[1]):
-            if len(best) < 2 or g[0] in best:
-                best.setdefault(g[0], g)
-        gains = _sensitivities(frame, P, lp, h0, scales, owner, {g: big[g] for g in best.values()})
-        real = {g: v for g, v in gains.items() if g[0] not in ("unilateral", "point_limits")}
-        if real or gains:
-            fam = max(real or gains, key=lambda g: (real or gains)[g])[0]
-        else:  # jointly limiting only (a foot corner): the primary family first
-            fam = min(fams, key=PRIORITY.index)
-        pick = {g: v for g, v in big.items() if g[0] == fam} or big
+    h0, _w, tight = sol
+    groups, of_row = _groups(frame, P)
+    cand_idx = sorted({int(of_row[i]) for i in np.flatnonzero(tight)})
+    cands = [groups[k] for k in cand_idx]
+    gains = {g: v for g, v in group_gains(lp, h0, cands).items() if v > GAIN_MIN_M}
+    if not gains and len(cands) > 1:  # limiting only jointly: each one's loss when kept
+        h_all = lp.relaxed(cands, RELAX_EPS)
+        if h_all is not None and h_all - h0 > GAIN_MIN_M:
+            for g in cands:
+                v = lp.relaxed([o for o in cands if o is not g], RELAX_EPS)
+                if v is not None and h_all - v > GAIN_MIN_M:
+                    gains[g.key] = h_all - v
     order = {c.name: i for i, c in enumerate(frame.contacts)}
-
-    def ranked(d: dict[tuple[str, str], float]) -> list[tuple[tuple[str, str], float]]:
-        # largest first; within 1 % (symmetric double stance) the frame's contact order
-        vmax = max(d.values())
-        return sorted(
-            d.items(),
-            key=lambda kv: (-round(kv[1] / vmax, 2), PRIORITY.index(kv[0][0]), order[kv[0][1]]),
-        )
-
-    total = sum(sums.values())
-    active = tuple((k, c, v / total) for (k, c), v in ranked(sums))
-    cands = [g for g, _v in ranked(pick)]
-    family = [g for g in cands if g[0] not in ("unilateral", "point_limits")]
-    if not family and pick is big:
-        family = [g for g, _v in ranked(sums) if g[0] not in ("unilateral", "point_limits")]
-    top = family[0] if family else cands[0]
+    ranked = _rank(gains, order)
+    total = sum(gains.values())
+    if math.isinf(total):  # a relaxation that opens the set: those groups share it
+        gains = {g: float(math.isinf(v)) for g, v in gains.items()}
+        total = sum(gains.values())
+    active = tuple((k, c, gains[(k, c)] / total) for k, c in ranked)
+    family = [g for g in ranked if g[0] not in _NOT_FAMILY]
+    if family or ranked:
+        top = (family or ranked)[0]
+    else:  # nothing moves the support (not even jointly): the primary family first
+        keys = [g.key for g in cands]
+        fam = [g for g in keys if g[0] not in _NOT_FAMILY] or keys
+        top = min(fam, key=lambda g: (PRIORITY.index(g[0]), order[g[1]]))
     return Limiting(constraint=top[0], contact=top[1], margin_m=margin, nearest_xy=q, active=active)

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from ecmp_viz.geometry import polygon as poly
-from ecmp_viz.geometry.projection import new_ipm_highs
+from ecmp_viz.geometry.projection import new_simplex_highs
 from ecmp_viz.geometry.section import DEFAULT_BOX, DEFAULT_TOL, Section
 from ecmp_viz.geometry.shadow import (
     _THETA0,
@@ -202,14 +202,12 @@ class CoherentProjector:
     _last: _Memo | None = None
 
     def limiting_highs(self) -> Any:
-        """The sequence's HiGHS instance for the limiting-constraint LP, its solver state
-        cleared (``clearSolver``: the interior point then starts afresh, as on a new
-        instance — measured bit-identical shares on 300 frames of a 1 kHz log — without
-        the cost of creating one per frame)."""
+        """The sequence's HiGHS instance for the limiting-constraint LP (dual simplex):
+        each frame's LP starts from the basis of the one before. The limiting constraint
+        is defined by LP optimal values, so it does not depend on the start
+        (tests/test_limiting_gains.py)."""
         if self._highs is None:
-            self._highs = new_ipm_highs()
-        else:
-            self._highs.clearSolver()
+            self._highs = new_simplex_highs()
         return self._highs
 
     def _reduce_rows(self, A: np.ndarray, C: np.ndarray, E: np.ndarray, scale: float) -> _Rows:

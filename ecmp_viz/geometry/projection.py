@@ -60,6 +60,15 @@ def new_highs() -> highspy.Highs:
     return h
 
 
+def new_simplex_highs() -> highspy.Highs:
+    """A silent HiGHS instance set up for the limiting constraint's support LP
+    (:class:`ecmp_viz.analysis.limiting.SupportLP`: the simplex, warm-started from the
+    basis of the LP it solved before)."""
+    h = new_highs()
+    h.setOptionValue("solver", "simplex")
+    return h
+
+
 def new_ipm_highs() -> highspy.Highs:
     """A silent HiGHS instance set up for the limiting constraint's support LP
     (:class:`ecmp_viz.analysis.limiting.SupportLP`: interior point, no crossover).
