@@ -1,21 +1,33 @@
-"""Does a warm-started simplex give the limiting constraint of the interior point? (#17.1)
+"""The limiting constraint by support gains (warm simplex) vs the interior point (#17.1).
 
-The limiting-constraint LP (:class:`ecmp_viz.analysis.limiting.SupportLP`) is solved by
-HiGHS' interior point without crossover; its row weights y_i s_i use the duals *and*
-the contacts' normal forces of that solution (the analytic centre of the optimal face:
-a load split the optimum leaves free is shared). This script solves the same LPs of
-consecutive 1 kHz frames with HiGHS' simplex warm-started from the previous frame's
-optimal basis (``setBasis``) and compares the reported (constraint, contact) and the
-active shares with the interior point's, and their CPU; and counts the frames whose
-optimal face is a single point (where a vertex solution is the interior point's).
+``ecmp_viz.analysis.limiting`` weighs each active (family, contact) group by the
+support's gain when only that group is relaxed (LP optimal values, so the answer is
+the solver's no matter how it gets there), solved with HiGHS' simplex warm-started
+from the previous LP's basis. This script records the limiting-constraint calls of
+``analyze_frame`` on real frames and, on each:
+
+- times the new call (the sequence's simplex instance, as ``analyze_log``'s workers
+  run it) against the interior-point definition of ``--baseline-rev`` (its
+  ``limiting.py`` loaded from git, one cleared IPM instance, as that commit's workers
+  ran it), interleaved in the same process;
+- compares the labels: new vs the baseline (and how the changed frames split: the
+  family or only the contact), and the new definition under other solvers/paths
+  (a new instance, presolve off, the interior point with crossover);
+- repeats the new definition at ε/2: labels, and how far the gains are from
+  halving (the relaxed value is linear in ε only on a first piece).
 
     python benchmarks/limiting_warmstart.py --log LOG.mcap [--start 500] [--frames 300]
+        [--step 1] [--baseline-rev integ] [--talos]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import os
+import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -25,111 +37,220 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import ecmp_viz.analysis.frame_analysis as FA  # noqa: E402
 import ecmp_viz.analysis.limiting as L  # noqa: E402
-from ecmp_viz.analysis.frame_analysis import analyze_frame  # noqa: E402
 from ecmp_viz.geometry.coherent import CoherentProjector  # noqa: E402
-from ecmp_viz.geometry.projection import new_highs, new_ipm_highs  # noqa: E402
+from ecmp_viz.geometry.projection import new_ipm_highs, new_simplex_highs  # noqa: E402
 from ecmp_viz.pipeline.analyze import frame_input  # noqa: E402
 from loaders.reader import LogReader  # noqa: E402
 
 
+def load_old(rev: str):  # noqa: ANN201
+    src = subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:ecmp_viz/analysis/limiting.py"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    path = Path(tempfile.mkdtemp(prefix="ecmp-limiting-")) / "baseline_limiting.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("baseline_limiting", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["baseline_limiting"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def record_calls(path: str, start: int, frames: int, step: int) -> list:
+    """The (frame, probe, kwargs) of every limiting call of ``analyze_frame``."""
+    calls: list = []
+    orig = FA.limiting_constraint
+
+    def rec(frame, probe, **kw):  # noqa: ANN001, ANN202
+        calls.append((frame, probe, {k: v for k, v in kw.items() if k != "highs"}))
+        return orig(frame, probe, **kw)
+
+    FA.limiting_constraint = rec  # type: ignore[assignment]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with LogReader(path) as log:
+                proj = CoherentProjector()
+                stop = len(log) if frames <= 0 else min(len(log), start + frames * step)
+                for i in range(start, stop, step):
+                    inp = frame_input(log.frame(i), log.meta, path, None)
+                    FA.analyze_frame(inp, projector=proj, per_kind=False)
+    finally:
+        FA.limiting_constraint = orig  # type: ignore[assignment]
+    return calls
+
+
+def lab(x) -> tuple:  # noqa: ANN001
+    return (x.constraint, x.contact)
+
+
+def share_diff(x, y) -> float:  # noqa: ANN001
+    dx = {(k, c): v for k, c, v in x.active}
+    dy = {(k, c): v for k, c, v in y.active}
+    return max([abs(dx.get(g, 0.0) - dy.get(g, 0.0)) for g in set(dx) | set(dy)] or [0.0])
+
+
+def compare(name: str, calls: list, old) -> dict:  # noqa: ANN001
+    warm, ipm_old = new_simplex_highs(), new_ipm_highs()
+    cpu = {"new": 0.0, "old": 0.0}
+    lps = [0]
+    relaxed0 = L.SupportLP.relaxed
+
+    def counted(self, groups, eps):  # noqa: ANN001, ANN202
+        lps[0] += 1
+        return relaxed0(self, groups, eps)
+
+    new, base = [], []
+    for k, (fr, p, kw) in enumerate(calls):
+        for who in ("new", "old") if k % 2 == 0 else ("old", "new"):
+            t = time.process_time()
+            if who == "new":
+                L.SupportLP.relaxed = counted  # type: ignore[method-assign]
+                new.append(L.limiting_constraint(fr, p, highs=warm, **kw))
+                L.SupportLP.relaxed = relaxed0  # type: ignore[method-assign]
+            else:
+                ipm_old.clearSolver()
+                base.append(old.limiting_constraint(fr, p, highs=ipm_old, **kw))
+            cpu[who] += time.process_time() - t
+    out = {"frames": len(calls), "cpu": cpu, "relaxed_lps": lps[0]}
+    has = [i for i, x in enumerate(new) if x.constraint is not None]
+    out["labelled"] = len(has)
+    ch = [i for i in has if lab(new[i]) != lab(base[i])]
+    out["changed"] = ch
+    out["family_changed"] = [i for i in ch if new[i].constraint != base[i].constraint]
+    # the same definition on other paths
+    paths = {}
+    for what in ("cold", "presolve off", "ipm + crossover"):
+        diff, sd = 0, 0.0
+        for i in has:
+            fr, p, kw = calls[i]
+            if what == "ipm + crossover":
+                h = new_ipm_highs()
+                h.setOptionValue("run_crossover", "on")
+            else:
+                h = new_simplex_highs()
+                if what == "presolve off":
+                    h.setOptionValue("presolve", "off")
+            x = L.limiting_constraint(fr, p, highs=h, **kw)
+            diff += lab(x) != lab(new[i])
+            sd = max(sd, share_diff(x, new[i]))
+        paths[what] = (diff, sd)
+    out["paths"] = paths
+    # ε/2: labels and gains
+    ratios: list[float] = []
+    g0 = L.group_gains
+
+    def both(lp, h0, groups, eps=L.RELAX_EPS):  # noqa: ANN001, ANN202
+        a, b = g0(lp, h0, groups, eps), g0(lp, h0, groups, eps / 2)
+        top = max(a.values(), default=0.0)
+        for g, v in a.items():
+            if v > L.GAIN_MIN_M and v >= 1e-2 * top:
+                ratios.append(v / (2.0 * b[g]) if b.get(g, 0.0) > 0 else np.inf)
+        return a
+
+    eps0, half = L.RELAX_EPS, 0
+    L.group_gains = both  # type: ignore[assignment]
+    for i in has:
+        fr, p, kw = calls[i]
+        L.limiting_constraint(fr, p, **kw)
+    L.group_gains, L.RELAX_EPS = g0, eps0 / 2  # type: ignore[assignment]
+    for i in has:
+        fr, p, kw = calls[i]
+        half += lab(L.limiting_constraint(fr, p, **kw)) != lab(new[i])
+    L.RELAX_EPS = eps0
+    out["half_label"] = half
+    out["ratios"] = np.array(ratios)
+    flick = {
+        w: sum(lab(s[i]) != lab(s[i - 1]) for i in range(1, len(s)))
+        for w, s in (("new", new), ("old", base))
+    }
+    out["flicker"] = flick
+    n = len(calls)
+    print(f"{name}: {n} limiting calls ({len(has)} with a label)")
+    print(
+        f"  label vs the interior point's definition: {len(ch)}/{len(has)} differ, of which "
+        f"{len(out['family_changed'])} in the family (the rest: the contact only)"
+    )
+    for what, (d, sd) in paths.items():
+        print(f"  new definition, {what:<16}: labels differ {d}/{len(has)}, shares by <= {sd:.2g}")
+    r = out["ratios"]
+    if len(r):
+        dev = np.abs(r - 1.0)
+        print(
+            f"  ε/2 = {eps0 / 2:g}: labels differ {half}/{len(has)}; gains (>= 1 % of the"
+            f" largest) g(ε)/(2 g(ε/2)): median {np.median(r):.4f}, within 1 % in"
+            f" {int((dev <= 0.01).sum())}/{len(r)}, max deviation {dev.max():.3g}"
+        )
+    print(f"  label changes between consecutive calls: new {flick['new']}, old {flick['old']}")
+    print(
+        f"  CPU per call: new {cpu['new'] / n * 1e3:.3f} ms (relaxed LPs per call"
+        f" {lps[0] / n:.2f}), interior point {cpu['old'] / n * 1e3:.3f} ms,"
+        f" x{cpu['old'] / cpu['new']:.2f}; load average {os.getloadavg()[0]:.1f}"
+    )
+    for i in ch[:6]:
+        print(
+            f"    call {i}: {new[i].label} {[(k, c, round(v, 3)) for k, c, v in new[i].active[:2]]}"
+            f" vs {base[i].label} {[(k, c, round(v, 3)) for k, c, v in base[i].active[:2]]}"
+        )
+    return out
+
+
+def talos_logs(tmp: Path) -> list[str]:
+    spec = importlib.util.spec_from_file_location(
+        "talos_rollouts", ROOT / "examples" / "talos_rollouts.py"
+    )
+    assert spec is not None and spec.loader is not None
+    gen = importlib.util.module_from_spec(spec)
+    sys.modules["talos_rollouts"] = gen
+    spec.loader.exec_module(gen)
+    from loaders.rollout import import_rollout
+
+    out = []
+    for name, case in gen.CASES.items():
+        r = gen.simulate(case)
+        npz, _ = r.save(tmp)
+        out.append(
+            str(import_rollout(npz, gen.TALOS, tmp / f"{name}.mcap", feet=gen.feet_spec(r.case.mu)))
+        )
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--log", required=True)
-    ap.add_argument("--start", type=int, default=500)
-    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--log", action="append", default=[])
+    ap.add_argument("--start", type=int, default=0)
+    ap.add_argument("--frames", type=int, default=0, help="0: to the end")
+    ap.add_argument("--step", type=int, default=1)
+    ap.add_argument("--baseline-rev", default="integ")
+    ap.add_argument(
+        "--talos", action="store_true", help="also the Talos rollouts (500 Hz, every 5th)"
+    )
     args = ap.parse_args()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        with LogReader(args.log) as log:
-            stop = min(len(log), args.start + args.frames)
-            inputs = [
-                frame_input(log.frame(i), log.meta, args.log, None) for i in range(args.start, stop)
-            ]
-    cpu = {"ipm": 0.0, "simplex": 0.0}
-    mode = {"now": "ipm"}
-    solve0, init0 = L.SupportLP.solve, L.SupportLP.__init__
-    spx = new_highs()
-    spx.setOptionValue("solver", "simplex")
-    basis: list = [None]
-    vertex: list = []  # (polyhedron, simplex duals) of each frame's LP
-    path_dw: list[float] = []  # |w(presolve) - w(no presolve)| of the interior point
-
-    def init(self, P, n, highs=None):  # noqa: ANN001
-        init0(self, P, n, spx if mode["now"] == "simplex" else highs)
-        b = basis[0]
-        if mode["now"] == "simplex" and b is not None:
-            if len(b.col_status) == spx.getNumCol() and len(b.row_status) == spx.getNumRow():
-                spx.setBasis(b)
-
-    def solve(self, b=None):  # noqa: ANN001
-        t = time.process_time()
-        out = solve0(self, b)
-        cpu[mode["now"]] += time.process_time() - t
-        if mode["now"] == "ipm" and b is None and out is not None:
-            # the same LP by the same interior point without presolve: another path
-            h0 = new_ipm_highs()
-            h0.setOptionValue("presolve", "off")
-            lp0 = L.SupportLP.__new__(L.SupportLP)
-            init0(lp0, self._P, self._n, h0)
-            other = solve0(lp0)
-            if other is not None:
-                path_dw.append(float(np.abs(other[1] - out[1]).max()))
-        if mode["now"] == "simplex" and b is None:
-            basis[0] = spx.getBasis()
-            if out is not None:
-                vertex.append((self._P, out[2]))
-        return out
-
-    L.SupportLP.__init__, L.SupportLP.solve = init, solve  # type: ignore[method-assign]
-    res = {}
-    for m in ("ipm", "simplex"):
-        mode["now"] = m
-        proj = CoherentProjector()
-        res[m] = [
-            analyze_frame(inp, projector=proj, per_kind=False).limiting_info for inp in inputs
-        ]
-    a, b = res["ipm"], res["simplex"]
-    n = len(a)
-    labels = sum((x.constraint, x.contact) != (y.constraint, y.contact) for x, y in zip(a, b))
-
-    def share_diff(x, y) -> float:  # noqa: ANN001
-        dx = {(k, c): v for k, c, v in x.active}
-        dy = {(k, c): v for k, c, v in y.active}
-        return max([abs(dx.get(g, 0.0) - dy.get(g, 0.0)) for g in set(dx) | set(dy)] or [0.0])
-
-    d = [share_diff(x, y) for x, y in zip(a, b)]
-    changes = sum(
-        (a[i].constraint, a[i].contact) != (a[i - 1].constraint, a[i - 1].contact)
-        for i in range(1, n)
-    )
-    print(f"{Path(args.log).name}: frames {args.start}..{stop - 1}, limiting LPs")
-    print(f"  (constraint, contact) differs in {labels}/{n} frames")
-    print(
-        f"  active shares differ by more than 1e-3 in {sum(x > 1e-3 for x in d)}/{n} frames"
-        f" (max {max(d):.3g}); the interior point's label changes {changes} times"
-    )
-    print(
-        f"  CPU of the LP solves per frame: interior point {cpu['ipm'] / n * 1e3:.3f} ms, "
-        f"warm simplex {cpu['simplex'] / n * 1e3:.3f} ms (x{cpu['ipm'] / cpu['simplex']:.2f})"
-    )
-    unique = 0
-    for P, y in vertex:  # the optimal face is a point iff [C; rows with a dual] has rank n
-        act = np.abs(y) > 1e-9 * max(float(np.abs(y).max()), 1e-300)
-        rows = np.vstack([P.C, P.A[act]])
-        unique += np.linalg.matrix_rank(rows, tol=1e-9 * float(np.abs(rows).max())) == P.n
-    print(
-        f"  the primal optimum is unique (rank test at the simplex vertex) in {unique}/{len(vertex)}"
-        " frames: only there may a vertex stand for the interior point's solution"
-    )
-    print(
-        f"  the interior point with presolve off: its wrench differs by up to {max(path_dw):.3g}"
-        f" (N, N·m; median {np.median(path_dw):.3g}) — its point on a degenerate optimal face"
-        " is the solver's path, not a property of the LP"
-    )
-    for i, (x, y) in enumerate(zip(a, b)):
-        if (x.constraint, x.contact) != (y.constraint, y.contact):
-            print(f"  frame {args.start + i}: {x.label} {x.active[:2]} vs {y.label} {y.active[:2]}")
+    old = load_old(args.baseline_rev)
+    logs = [(p, args.start, args.frames, args.step) for p in args.log]
+    if args.talos:
+        logs += [(p, 0, 0, 5) for p in talos_logs(Path(tempfile.mkdtemp(prefix="ecmp-talos-")))]
+    tot = {"labelled": 0, "changed": 0, "family": 0, "new": 0.0, "old": 0.0, "n": 0}
+    for path, start, frames, step in logs:
+        out = compare(Path(path).name, record_calls(path, start, frames, step), old)
+        tot["labelled"] += out["labelled"]
+        tot["changed"] += len(out["changed"])
+        tot["family"] += len(out["family_changed"])
+        tot["new"] += out["cpu"]["new"]
+        tot["old"] += out["cpu"]["old"]
+        tot["n"] += out["frames"]
+    if len(logs) > 1:
+        print(
+            f"all: labels differ {tot['changed']}/{tot['labelled']} ({tot['family']} in the family);"
+            f" CPU per call new {tot['new'] / tot['n'] * 1e3:.3f} ms vs"
+            f" {tot['old'] / tot['n'] * 1e3:.3f} ms (x{tot['old'] / tot['new']:.2f})"
+        )
 
 
 if __name__ == "__main__":

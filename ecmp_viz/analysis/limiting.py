@@ -175,7 +175,8 @@ class SupportLP:
             h.setBasis(basis)
         self._h, self._P, self._n, self._m = h, P, n, m
         self._A = A  # scaled rows (before the row normalisation)
-        self._ub = P.b / nu
+        self._M, self._c = M, (n @ E) * self.scale
+        self._rhs = np.concatenate([P.b / nu, d])
         self._inf = inf
 
     def _run(self) -> bool:
@@ -183,44 +184,44 @@ class SupportLP:
         return bool(self._h.getModelStatus() == highspy.HighsModelStatus.kOptimal)
 
     def solve(self) -> tuple[float, np.ndarray, np.ndarray] | None:
-        """(optimal value, w, which rows of A are tight), or None when not solved.
-
-        A row is tight when its slack is within TIGHT_TOL of the solver's units
-        (normalised rows, w / scale): a superset of the rows with no slack."""
+        """(optimal value, w, duals of A's rows), or None when not solved."""
         if not self._run():
             return None
         sol = self._h.getSolution()
-        u = np.asarray(sol.col_value, float)
-        slack = self._ub - np.asarray(sol.row_value, float)[: self._m]
-        tight = slack <= TIGHT_TOL * max(1.0, float(np.abs(u).max(initial=0.0)))
+        w = np.asarray(sol.col_value, float) * self.scale
+        y = np.asarray(sol.row_dual, float)[: self._m] / self.nu
         # the solver's objective, as :meth:`relaxed` returns it (gains are differences)
-        return float(self._h.getInfo().objective_function_value), u * self.scale, tight
+        return float(self._h.getInfo().objective_function_value), w, y
 
     def relaxed(self, groups: Iterable[_Group], eps: float) -> float | None:
         """The optimal value with every group of ``groups`` relaxed by ``eps`` (module
-        doc), or None when not solved (inf: unbounded). The rows are restored after."""
+        doc), solved from the current basis; None when not solved (inf: unbounded).
+        The model is put back as it was."""
         h = self._h
-        changed: list[tuple[int, int, float]] = []  # (row, col, original scaled value)
-        bounds: list[tuple[int, float]] = []
+        coef: list[tuple[int, int, float, float]] = []  # row, col, relaxed, original
+        bounds: list[tuple[int, float, float]] = []
         for g in groups:
             if g.ext is None:  # right-hand side rows: b_i + ε m g
                 for i in g.rows:
-                    ub = self._P.b[i]
-                    bounds.append((int(i), ub / self.nu[i]))
-                    h.changeRowBounds(int(i), -self._inf, (ub + eps * g.rhs_scale) / self.nu[i])
+                    ub = float(self._rhs[i])
+                    bounds.append((int(i), ub + eps * g.rhs_scale / float(self.nu[i]), ub))
                 continue
-            for i, ext in zip(g.rows, g.ext):
+            for i, ext in zip(g.rows, g.ext):  # (a_i − ε ext_i e_c)·w <= 0
+                k = eps * float(ext) * self.scale / float(self.nu[i])
                 for j, e in zip(g.cols, g.e):
-                    a0 = self._A[i, j] / self.nu[i]
-                    changed.append((int(i), int(j), a0))
-                    h.changeCoeff(int(i), int(j), a0 - eps * ext * e * self.scale / self.nu[i])
+                    a0 = float(self._M[i, j])
+                    coef.append((int(i), int(j), a0 - k * float(e), a0))
+        for i, j, v, _ in coef:
+            h.changeCoeff(i, j, v)
+        for i, v, _ in bounds:
+            h.changeRowBounds(i, -self._inf, v)
         ok = self._run()
         status = h.getModelStatus()
         value = h.getInfo().objective_function_value if ok else None
-        for i, j, a0 in changed:
-            h.changeCoeff(i, j, a0)
-        for i, ub in bounds:
-            h.changeRowBounds(i, -self._inf, ub)
+        for i, j, _, v in coef:
+            h.changeCoeff(i, j, v)
+        for i, _, v in bounds:
+            h.changeRowBounds(i, -self._inf, v)
         if status == highspy.HighsModelStatus.kUnbounded:
             return float("inf")
         return None if value is None else float(value)
@@ -268,6 +269,26 @@ def _surface_extents(
     return ext
 
 
+@lru_cache(maxsize=256)
+def _surface_layout(
+    cop_box: tuple[float, float, float, float],
+    mu_tilde: float,
+    tors: float,
+    labels: tuple[str, ...],
+) -> tuple[tuple[str, np.ndarray, np.ndarray | None], ...]:
+    """Per group of a surface contact's rows: (kind, row offsets, ext_i or None)."""
+    ext = _surface_extents(cop_box, mu_tilde, tors, labels)
+    lab = np.array(labels)
+    out = []
+    for k in dict.fromkeys(labels):
+        rows = np.flatnonzero(lab == k)
+        rows.flags.writeable = False
+        out.append(
+            ("unilateral" if k == "always" else k, rows, None if k == "always" else ext[rows])
+        )
+    return tuple(out)
+
+
 def _groups(frame: Frame, P: WrenchPolyhedron) -> tuple[list[_Group], np.ndarray]:
     """Every (family, contact) group of P's rows, and each row's group index."""
     weight = frame.mass * GRAVITY_MPS2
@@ -276,18 +297,14 @@ def _groups(frame: Frame, P: WrenchPolyhedron) -> tuple[list[_Group], np.ndarray
     row = 0
     for c, sl in zip(frame.contacts, P.slices):
         nrows = int(np.count_nonzero(np.any(P.A[:, sl] != 0.0, axis=1)))
-        labels = P.labels[row : row + nrows]
         cols = np.arange(sl.start, sl.start + 3)
         if isinstance(c, SurfaceContact):
             tors = c.mu_tilde * (c.half_length_x + c.half_length_y)
-            ext = _surface_extents(c.cop_box, c.mu_tilde, tors, labels)
+            labels = P.labels[row : row + nrows]
             e = c.R_world_contact[:, 2]
-            for lab in dict.fromkeys(labels):
-                rows = row + np.flatnonzero(np.array(labels) == lab)
-                of_row[rows] = len(out)
-                kind = "unilateral" if lab == "always" else lab
-                gext = None if lab == "always" else ext[rows - row]
-                out.append(_Group((kind, c.name), rows, gext, cols, e, weight))
+            for kind, rel, ext in _surface_layout(c.cop_box, c.mu_tilde, tors, labels):
+                of_row[row + rel] = len(out)
+                out.append(_Group((kind, c.name), row + rel, ext, cols, e, weight))
         else:
             rows = np.arange(row, row + nrows)
             of_row[rows] = len(out)
@@ -301,9 +318,8 @@ RELAX_EPS = 1e-3
 #: Gains below this [m] (at ε) are not gains: the simplex's accuracy on these LPs is
 #: ~1e-12 m (tests/test_limiting_gains.py), a group that limits gains ≥ ~1e-7 m.
 GAIN_MIN_M = 1e-10
-#: A row is tight (its group a candidate) when its slack in the solver's units is
-#: at most this times max(1, ‖w/scale‖∞) (HiGHS' feasibility tolerance is 1e-7).
-TIGHT_TOL = 1e-6
+#: A row's dual is nonzero (its group a candidate) above this fraction of the largest.
+DUAL_REL = 1e-9
 #: Gains within this fraction of the largest are a tie (decided by PRIORITY, contacts).
 TIE_REL = 0.01
 #: Tie order of the families (the primary family first).
@@ -375,11 +391,18 @@ def limiting_constraint(
     sol = lp.solve()
     if sol is None:
         return Limiting(margin_m=margin, nearest_xy=q)
-    h0, _w, tight = sol
+    h0, _w, y = sol
+    y = np.abs(y)
+    if not np.any(y > 0):
+        return Limiting(margin_m=margin, nearest_xy=q)
     groups, of_row = _groups(frame, P)
-    cand_idx = sorted({int(of_row[i]) for i in np.flatnonzero(tight)})
-    cands = [groups[k] for k in cand_idx]
-    gains = {g: v for g, v in group_gains(lp, h0, cands).items() if v > GAIN_MIN_M}
+    live = sorted({int(of_row[i]) for i in np.flatnonzero(y > DUAL_REL * float(y.max()))})
+    cands = [groups[k] for k in live]
+    fams = [g for g in cands if g.key[0] not in _NOT_FAMILY]
+    gains = {g: v for g, v in group_gains(lp, h0, fams).items() if v > GAIN_MIN_M}
+    if not gains:  # unilaterality / point limits, only when no family group gains
+        rest = [g for g in cands if g.key[0] in _NOT_FAMILY]
+        gains = {g: v for g, v in group_gains(lp, h0, rest).items() if v > GAIN_MIN_M}
     if not gains and len(cands) > 1:  # limiting only jointly: each one's loss when kept
         h_all = lp.relaxed(cands, RELAX_EPS)
         if h_all is not None and h_all - h0 > GAIN_MIN_M:
