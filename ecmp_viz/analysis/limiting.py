@@ -139,11 +139,22 @@ class SupportLP:
         en[en == 0] = 1.0
         C, d = C / en[:, None], P.d / en
         M = np.vstack([A / nu[:, None], C])
-        inf = highspy.kHighsInf
-        h: Any = highs if highs is not None else new_simplex_highs()
-        N = E.shape[1]
-        m = len(P.b)
-        basis = h.getBasis() if highs is not None else None
+        self._P, self._n, self._m = P, n, len(P.b)
+        self._M, self._c = M, (n @ E) * self.scale
+        self._rhs = np.concatenate([P.b / nu, d])
+        self._inf = highspy.kHighsInf
+        self._highs = highs
+        self._h: Any = None  # the model is passed to HiGHS on the first solve
+
+    def _model(self) -> Any:
+        """The HiGHS instance holding this LP (passed on first use, warm-started from
+        the basis the instance last held when its size matches)."""
+        if self._h is not None:
+            return self._h
+        h: Any = self._highs if self._highs is not None else new_simplex_highs()
+        M, inf, m = self._M, self._inf, self._m
+        N = M.shape[1]
+        basis = h.getBasis() if self._highs is not None else None
         cols, rows = np.nonzero(M.T)  # column-major non-zeros (CSC without scipy.sparse)
         # The model passed as arrays (highspy's array overload of passModel): the same
         # model as a HighsLp with these fields, without its per-field conversions.
@@ -154,11 +165,11 @@ class SupportLP:
             int(highspy.MatrixFormat.kColwise),
             int(highspy.ObjSense.kMaximize),
             0.0,
-            (n @ E) * self.scale,
+            self._c,
             np.full(N, -inf),
             np.full(N, inf),
-            np.concatenate([np.full(m, -inf), d]),
-            np.concatenate([P.b / nu, d]),
+            np.concatenate([np.full(m, -inf), self._rhs[m:]]),
+            self._rhs,
             np.searchsorted(cols, np.arange(N + 1)).astype(np.int32),
             rows.astype(np.int32),
             M[rows, cols],
@@ -173,15 +184,13 @@ class SupportLP:
             and len(basis.row_status) == M.shape[0]
         ):
             h.setBasis(basis)
-        self._h, self._P, self._n, self._m = h, P, n, m
-        self._A = A  # scaled rows (before the row normalisation)
-        self._M, self._c = M, (n @ E) * self.scale
-        self._rhs = np.concatenate([P.b / nu, d])
-        self._inf = inf
+        self._h = h
+        return h
 
     def _run(self) -> bool:
-        self._h.run()
-        return bool(self._h.getModelStatus() == highspy.HighsModelStatus.kOptimal)
+        h = self._model()
+        h.run()
+        return bool(h.getModelStatus() == highspy.HighsModelStatus.kOptimal)
 
     def solve(self) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(optimal value, w, duals of A's rows), or None when not solved."""
@@ -197,7 +206,7 @@ class SupportLP:
         """The optimal value with every group of ``groups`` relaxed by ``eps`` (module
         doc), solved from the current basis; None when not solved (inf: unbounded).
         The model is put back as it was."""
-        h = self._h
+        h = self._model()
         coef: list[tuple[int, int, float, float]] = []  # row, col, relaxed, original
         bounds: list[tuple[int, float, float]] = []
         for g in groups:
@@ -225,6 +234,152 @@ class SupportLP:
         if status == highspy.HighsModelStatus.kUnbounded:
             return float("inf")
         return None if value is None else float(value)
+
+
+def _relax_blocks(
+    lp: SupportLP, blocks: list[list[_Group]], eps: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``lp``'s normalised rows and right-hand side once per block, (nb, R, N) and
+    (nb, R), with each block's groups relaxed by ε (module doc)."""
+    nb = len(blocks)
+    Ms = np.tile(lp._M, (nb, 1, 1))
+    rhs = np.tile(lp._rhs, (nb, 1))
+    for b, groups in enumerate(blocks):
+        for g in groups:
+            if g.ext is None:  # right-hand side rows: b_i + ε m g
+                rhs[b, g.rows] += eps * g.rhs_scale / lp.nu[g.rows]
+            else:  # (a_i − ε ext_i e_c)·w <= 0
+                k = eps * g.ext * lp.scale / lp.nu[g.rows]
+                Ms[b, g.rows[:, None], g.cols[None, :]] -= k[:, None] * g.e[None, :]
+    return Ms, rhs
+
+
+#: The last optimal basis (active rows per block) of each block-LP shape: a guess for
+#: the next frame's LP, which :func:`_on_bases` verifies (so any guess is safe).
+_LAST_BASIS: dict[tuple[int, int, int], np.ndarray] = {}
+
+
+def _on_bases(
+    lp: SupportLP, Ms: np.ndarray, rhs: np.ndarray, K: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The blocks' optimal values and the first block's duals of A's rows if the basis
+    whose active rows are ``K`` (nb, N) is optimal for every block (primal and dual
+    feasible to BASIS_TOL), computed exactly (a batched N x N solve per block: the
+    vertex and its multipliers); else None."""
+    if K is None or K.shape[0] != Ms.shape[0]:
+        return None
+    nb, _R, N = Ms.shape
+    m = lp._m
+    MK = np.take_along_axis(Ms, K[:, :, None], axis=1)
+    try:
+        u = np.linalg.solve(MK, np.take_along_axis(rhs, K, axis=1)[:, :, None])[:, :, 0]
+        lam = np.linalg.solve(MK.transpose(0, 2, 1), np.tile(lp._c, (nb, 1))[:, :, None])
+    except np.linalg.LinAlgError:
+        return None
+    lam = lam[:, :, 0]
+    ineq = K < m
+    tol = BASIS_TOL * max(1.0, float(np.abs(lam).max()))
+    if np.any(lam[ineq] < -tol):
+        return None
+    res = np.einsum("brn,bn->br", Ms, u) - rhs
+    ptol = BASIS_TOL * max(1.0, float(np.abs(u).max()))
+    if np.any(res[:, :m] > ptol) or np.any(np.abs(res[:, m:]) > ptol):
+        return None
+    y = np.zeros(m)
+    y[K[0][ineq[0]]] = lam[0][ineq[0]]
+    return u @ lp._c, y / lp.nu
+
+
+def _active_rows(basis: Any, nb: int, R: int, N: int) -> np.ndarray | None:
+    """Each block's nonbasic rows (nb, N) of a HiGHS basis of the block LP, or None
+    when it is not of that form (a nonbasic column, another count)."""
+    basic = int(highspy.HighsBasisStatus.kBasic)
+    if not basis.valid or len(basis.row_status) != nb * R or len(basis.col_status) != nb * N:
+        return None
+    if any(int(x) != basic for x in basis.col_status):
+        return None
+    rs = np.fromiter((int(x) for x in basis.row_status), np.int64, nb * R).reshape(nb, R)
+    act = rs != basic
+    if np.any(act.sum(axis=1) != N):
+        return None
+    return np.argsort(~act, axis=1, kind="stable")[:, :N]
+
+
+def block_values(
+    lp: SupportLP, blocks: list[list[_Group]], eps: float, highs: Any = None
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The optimal values of ``lp`` with each block's groups relaxed by ε, and the
+    duals of the first block's rows of A.
+
+    All blocks are ONE block-diagonal LP (max Σ_b c·u_b: the blocks are independent,
+    so each u_b is its own LP's optimum). The last optimal basis of an LP of this
+    shape is tried first (:func:`_on_bases`: consecutive frames of a log almost
+    always keep their optimal bases, and then no solver run is needed); else HiGHS'
+    simplex solves it (warm-started from the basis ``highs`` holds when its size
+    matches) and the values are those of its final basis, computed exactly when it
+    passes the same check (so both paths agree to rounding). The values are LP
+    optima, the same whichever basis gives them; the duals are one optimal dual.
+    None when not solved; a block's value is inf when unbounded.
+    """
+    R, N = lp._M.shape
+    m, nb = lp._m, len(blocks)
+    Ms, rhs = _relax_blocks(lp, blocks, eps)
+    shape = (nb, R, N)
+    got = _on_bases(lp, Ms, rhs, _LAST_BASIS.get(shape))
+    if got is not None:
+        return got
+    h: Any = highs if highs is not None else new_simplex_highs()
+    basis = h.getBasis() if highs is not None else None
+    cols, rows = np.nonzero(Ms.transpose(0, 2, 1).reshape(nb * N, R))
+    # block b's column j is column b N + j; its rows are b R + i
+    rows = rows + (cols // N) * R
+    vals = Ms[cols // N, rows % R, cols % N]
+    inf = highspy.kHighsInf
+    lower = np.concatenate([np.full(m, -inf), lp._rhs[m:]])
+    status = h.passModel(
+        nb * N,
+        nb * R,
+        len(rows),
+        int(highspy.MatrixFormat.kColwise),
+        int(highspy.ObjSense.kMaximize),
+        0.0,
+        np.tile(lp._c, nb),
+        np.full(nb * N, -inf),
+        np.full(nb * N, inf),
+        np.tile(lower, nb),
+        rhs.ravel(),
+        np.searchsorted(cols, np.arange(nb * N + 1)).astype(np.int32),
+        rows.astype(np.int32),
+        vals,
+        np.zeros(nb * N, dtype=np.int32),
+    )
+    if status == highspy.HighsStatus.kError:
+        raise SolverError(f"HiGHS refused the relaxation LP ({status})")
+    if (
+        basis is not None
+        and basis.valid
+        and len(basis.col_status) == nb * N
+        and len(basis.row_status) == nb * R
+    ):
+        h.setBasis(basis)
+    h.run()
+    ms = h.getModelStatus()
+    if ms == highspy.HighsModelStatus.kUnbounded:  # some block: each one alone then
+        out = [lp.relaxed(g, eps) for g in blocks]
+        if any(v is None for v in out):
+            return None
+        return np.array(out, float), np.zeros(m)
+    if ms != highspy.HighsModelStatus.kOptimal:
+        return None
+    K = _active_rows(h.getBasis(), nb, R, N)
+    exact = _on_bases(lp, Ms, rhs, K)
+    if exact is not None and K is not None:
+        _LAST_BASIS[shape] = K
+        return exact
+    sol = h.getSolution()
+    u = np.asarray(sol.col_value, float).reshape(nb, N)
+    y = np.asarray(sol.row_dual, float)[:m] / lp.nu
+    return u @ lp._c, y
 
 
 @dataclass(frozen=True)
@@ -320,6 +475,8 @@ RELAX_EPS = 1e-3
 GAIN_MIN_M = 1e-10
 #: A row's dual is nonzero (its group a candidate) above this fraction of the largest.
 DUAL_REL = 1e-9
+#: Primal and dual feasibility tolerance of a basis tried exactly (:func:`_on_bases`).
+BASIS_TOL = 1e-9
 #: Gains within this fraction of the largest are a tie (decided by PRIORITY, contacts).
 TIE_REL = 0.01
 #: Tie order of the families (the primary family first).
@@ -388,28 +545,31 @@ def limiting_constraint(
     if n is None:
         return Limiting(margin_m=margin, nearest_xy=q)
     lp = SupportLP(P, n, highs)
-    sol = lp.solve()
+    groups, of_row = _groups(frame, P)
+    fams = [g for g in groups if g.key[0] not in _NOT_FAMILY]
+    sol = block_values(lp, [[]] + [[g] for g in fams], RELAX_EPS, highs)
     if sol is None:
         return Limiting(margin_m=margin, nearest_xy=q)
-    h0, _w, y = sol
+    values, y = sol
+    h0 = float(values[0])
+    gains = {g.key: float(v) - h0 for g, v in zip(fams, values[1:]) if v - h0 > GAIN_MIN_M}
     y = np.abs(y)
-    if not np.any(y > 0):
-        return Limiting(margin_m=margin, nearest_xy=q)
-    groups, of_row = _groups(frame, P)
     live = sorted({int(of_row[i]) for i in np.flatnonzero(y > DUAL_REL * float(y.max()))})
-    cands = [groups[k] for k in live]
-    fams = [g for g in cands if g.key[0] not in _NOT_FAMILY]
-    gains = {g: v for g, v in group_gains(lp, h0, fams).items() if v > GAIN_MIN_M}
+    cands = [groups[k] for k in live] if np.any(y > 0) else []
     if not gains:  # unilaterality / point limits, only when no family group gains
         rest = [g for g in cands if g.key[0] in _NOT_FAMILY]
-        gains = {g: v for g, v in group_gains(lp, h0, rest).items() if v > GAIN_MIN_M}
+        got = block_values(lp, [[g] for g in rest], RELAX_EPS, highs) if rest else None
+        if got is not None:
+            gains = {g.key: float(v) - h0 for g, v in zip(rest, got[0]) if v - h0 > GAIN_MIN_M}
     if not gains and len(cands) > 1:  # limiting only jointly: each one's loss when kept
-        h_all = lp.relaxed(cands, RELAX_EPS)
-        if h_all is not None and h_all - h0 > GAIN_MIN_M:
-            for g in cands:
-                v = lp.relaxed([o for o in cands if o is not g], RELAX_EPS)
-                if v is not None and h_all - v > GAIN_MIN_M:
-                    gains[g.key] = h_all - v
+        blocks = [cands] + [[o for o in cands if o is not g] for g in cands]
+        got = block_values(lp, blocks, RELAX_EPS, highs)
+        if got is not None and got[0][0] - h0 > GAIN_MIN_M:
+            h_all = float(got[0][0])
+            gains = {g.key: h_all - float(v) for g, v in zip(cands, got[0][1:])}
+            gains = {k: v for k, v in gains.items() if v > GAIN_MIN_M}
+    if not cands and not gains:
+        return Limiting(margin_m=margin, nearest_xy=q)
     order = {c.name: i for i, c in enumerate(frame.contacts)}
     ranked = _rank(gains, order)
     total = sum(gains.values())

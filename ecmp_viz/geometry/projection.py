@@ -63,9 +63,12 @@ def new_highs() -> highspy.Highs:
 def new_simplex_highs() -> highspy.Highs:
     """A silent HiGHS instance set up for the limiting constraint's support LP
     (:class:`ecmp_viz.analysis.limiting.SupportLP`: the simplex, warm-started from the
-    basis of the LP it solved before)."""
+    basis of the LP it solved before). Feasibility tolerances 1e-10 (HiGHS: 1e-7), so
+    that its optimal bases are optimal to rounding on these small degenerate LPs."""
     h = new_highs()
     h.setOptionValue("solver", "simplex")
+    h.setOptionValue("primal_feasibility_tolerance", 1e-10)
+    h.setOptionValue("dual_feasibility_tolerance", 1e-10)
     return h
 
 
