@@ -100,25 +100,25 @@ def compare(name: str, calls: list, old) -> dict:  # noqa: ANN001
     warm, ipm_old = new_simplex_highs(), new_ipm_highs()
     cpu = {"new": 0.0, "old": 0.0}
     lps = [0]
-    relaxed0 = L.SupportLP.relaxed
+    active0 = L._active_rows
 
-    def counted(self, groups, eps):  # noqa: ANN001, ANN202
+    def counted(*a):  # noqa: ANN002, ANN202  (called after each HiGHS run of a block LP)
         lps[0] += 1
-        return relaxed0(self, groups, eps)
+        return active0(*a)
 
     new, base = [], []
     for k, (fr, p, kw) in enumerate(calls):
         for who in ("new", "old") if k % 2 == 0 else ("old", "new"):
             t = time.process_time()
             if who == "new":
-                L.SupportLP.relaxed = counted  # type: ignore[method-assign]
+                L._active_rows = counted  # type: ignore[assignment]
                 new.append(L.limiting_constraint(fr, p, highs=warm, **kw))
-                L.SupportLP.relaxed = relaxed0  # type: ignore[method-assign]
+                L._active_rows = active0  # type: ignore[assignment]
             else:
                 ipm_old.clearSolver()
                 base.append(old.limiting_constraint(fr, p, highs=ipm_old, **kw))
             cpu[who] += time.process_time() - t
-    out = {"frames": len(calls), "cpu": cpu, "relaxed_lps": lps[0]}
+    out = {"frames": len(calls), "cpu": cpu, "highs_runs": lps[0]}
     has = [i for i, x in enumerate(new) if x.constraint is not None]
     out["labelled"] = len(has)
     ch = [i for i in has if lab(new[i]) != lab(base[i])]
@@ -137,6 +137,7 @@ def compare(name: str, calls: list, old) -> dict:  # noqa: ANN001
                 h = new_simplex_highs()
                 if what == "presolve off":
                     h.setOptionValue("presolve", "off")
+            L._LAST_BASIS.clear()  # no basis guess: the solver of this path decides
             x = L.limiting_constraint(fr, p, highs=h, **kw)
             diff += lab(x) != lab(new[i])
             sd = max(sd, share_diff(x, new[i]))
@@ -144,22 +145,24 @@ def compare(name: str, calls: list, old) -> dict:  # noqa: ANN001
     out["paths"] = paths
     # ε/2: labels and gains
     ratios: list[float] = []
-    g0 = L.group_gains
+    bv = L.block_values
 
-    def both(lp, h0, groups, eps=L.RELAX_EPS):  # noqa: ANN001, ANN202
-        a, b = g0(lp, h0, groups, eps), g0(lp, h0, groups, eps / 2)
-        top = max(a.values(), default=0.0)
-        for g, v in a.items():
-            if v > L.GAIN_MIN_M and v >= 1e-2 * top:
-                ratios.append(v / (2.0 * b[g]) if b.get(g, 0.0) > 0 else np.inf)
+    def both(lp, blocks, eps, highs=None):  # noqa: ANN001, ANN202
+        a, b = bv(lp, blocks, eps, highs), bv(lp, blocks, eps / 2, highs)
+        if a is not None and b is not None and len(blocks) > 1 and not blocks[0]:
+            ga, gb = a[0][1:] - a[0][0], b[0][1:] - b[0][0]
+            top = max(float(ga.max()), 0.0)
+            for x, z in zip(ga, gb):
+                if x > L.GAIN_MIN_M and x >= 1e-2 * top:
+                    ratios.append(x / (2.0 * z) if z > 0 else np.inf)
         return a
 
     eps0, half = L.RELAX_EPS, 0
-    L.group_gains = both  # type: ignore[assignment]
+    L.block_values = both  # type: ignore[assignment]
     for i in has:
         fr, p, kw = calls[i]
         L.limiting_constraint(fr, p, **kw)
-    L.group_gains, L.RELAX_EPS = g0, eps0 / 2  # type: ignore[assignment]
+    L.block_values, L.RELAX_EPS = bv, eps0 / 2  # type: ignore[assignment]
     for i in has:
         fr, p, kw = calls[i]
         half += lab(L.limiting_constraint(fr, p, **kw)) != lab(new[i])
@@ -189,8 +192,8 @@ def compare(name: str, calls: list, old) -> dict:  # noqa: ANN001
         )
     print(f"  label changes between consecutive calls: new {flick['new']}, old {flick['old']}")
     print(
-        f"  CPU per call: new {cpu['new'] / n * 1e3:.3f} ms (relaxed LPs per call"
-        f" {lps[0] / n:.2f}), interior point {cpu['old'] / n * 1e3:.3f} ms,"
+        f"  CPU per call: new {cpu['new'] / n * 1e3:.3f} ms (HiGHS ran in"
+        f" {lps[0]}/{n} calls; else the last basis was optimal), interior point {cpu['old'] / n * 1e3:.3f} ms,"
         f" x{cpu['old'] / cpu['new']:.2f}; load average {os.getloadavg()[0]:.1f}"
     )
     for i in ch[:6]:

@@ -24,7 +24,7 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
 from ecmp_viz.analysis.capture import at_section
-from ecmp_viz.analysis.limiting import GAIN_MIN_M, SupportLP
+from ecmp_viz.analysis.limiting import SupportLP
 from ecmp_viz.errors import InvalidFrameError
 from ecmp_viz.geometry import polygon as poly
 from ecmp_viz.geometry.coherent import CoherentProjector
@@ -82,11 +82,15 @@ def _highslp_model(P, n):  # noqa: ANN001, ANN202
     return lp, scale, nu, m
 
 
+#: The interior point's accuracy without crossover on these LPs [m].
+IPM_TOL_M = 1e-7
+
+
 def test_support_lp_as_arrays_is_the_highslp_model():
     """The interior point's (w, y) bit for bit as with the HighsLp model, on double-stance
     frames during a push (directions all around), and the optimal value is scipy's
     simplex optimum of max n·(E w) s.t. A w <= b, C w = d (to the interior point's
-    accuracy without crossover, GAIN_MIN_M = 1e-7 m)."""
+    accuracy without crossover, IPM_TOL_M)."""
     solved = 0
     for inp in _frames("balance-push.mcap", 55, 12):
         P = build_wrench_polyhedron(inp.frame)
@@ -110,7 +114,7 @@ def test_support_lp_as_arrays_is_the_highslp_model():
                 method="highs-ds",
             )
             assert ref.status == 0
-            assert h0 == pytest.approx(-ref.fun, abs=GAIN_MIN_M)  # the IPM's accuracy [m]
+            assert h0 == pytest.approx(-ref.fun, abs=IPM_TOL_M)
             solved += 1
     assert solved == 60
 

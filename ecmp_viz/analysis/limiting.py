@@ -336,7 +336,7 @@ def block_values(
     vals = Ms[cols // N, rows % R, cols % N]
     inf = highspy.kHighsInf
     lower = np.concatenate([np.full(m, -inf), lp._rhs[m:]])
-    status = h.passModel(
+    model = (
         nb * N,
         nb * R,
         len(rows),
@@ -353,6 +353,7 @@ def block_values(
         vals,
         np.zeros(nb * N, dtype=np.int32),
     )
+    status = h.passModel(*model)
     if status == highspy.HighsStatus.kError:
         raise SolverError(f"HiGHS refused the relaxation LP ({status})")
     if (
@@ -373,6 +374,14 @@ def block_values(
         return None
     K = _active_rows(h.getBasis(), nb, R, N)
     exact = _on_bases(lp, Ms, rhs, K)
+    if exact is None:  # e.g. an interior point's crossover: the simplex finishes it
+        fin: Any = new_simplex_highs()
+        fin.passModel(*model)
+        fin.setBasis(h.getBasis())
+        fin.run()
+        if fin.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+            K = _active_rows(fin.getBasis(), nb, R, N)
+            exact = _on_bases(lp, Ms, rhs, K)
     if exact is not None and K is not None:
         _LAST_BASIS[shape] = K
         return exact
@@ -477,11 +486,20 @@ GAIN_MIN_M = 1e-10
 DUAL_REL = 1e-9
 #: Primal and dual feasibility tolerance of a basis tried exactly (:func:`_on_bases`).
 BASIS_TOL = 1e-9
+#: Gains below this fraction of the largest are not gains (see :func:`_gaining`).
+GAIN_REL = 1e-5
 #: Gains within this fraction of the largest are a tie (decided by PRIORITY, contacts).
 TIE_REL = 0.01
 #: Tie order of the families (the primary family first).
 PRIORITY = ("cop", "friction", "torsion_upper", "torsion_lower", "unilateral", "point_limits")
 _NOT_FAMILY = ("unilateral", "point_limits")
+
+
+def _gaining(gains: dict[tuple[str, str], float]) -> dict[tuple[str, str], float]:
+    """The gains above GAIN_MIN_M [m] and GAIN_REL of the largest (a solver that ends
+    off a vertex leaves ~1e-11 m on groups that do not gain)."""
+    top = max(gains.values(), default=0.0)
+    return {g: v for g, v in gains.items() if v > GAIN_MIN_M and v >= GAIN_REL * top}
 
 
 def _rank(gains: dict[tuple[str, str], float], order: dict[str, int]) -> list[tuple[str, str]]:
@@ -552,7 +570,7 @@ def limiting_constraint(
         return Limiting(margin_m=margin, nearest_xy=q)
     values, y = sol
     h0 = float(values[0])
-    gains = {g.key: float(v) - h0 for g, v in zip(fams, values[1:]) if v - h0 > GAIN_MIN_M}
+    gains = _gaining({g.key: float(v) - h0 for g, v in zip(fams, values[1:])})
     y = np.abs(y)
     live = sorted({int(of_row[i]) for i in np.flatnonzero(y > DUAL_REL * float(y.max()))})
     cands = [groups[k] for k in live] if np.any(y > 0) else []
@@ -560,14 +578,13 @@ def limiting_constraint(
         rest = [g for g in cands if g.key[0] in _NOT_FAMILY]
         got = block_values(lp, [[g] for g in rest], RELAX_EPS, highs) if rest else None
         if got is not None:
-            gains = {g.key: float(v) - h0 for g, v in zip(rest, got[0]) if v - h0 > GAIN_MIN_M}
+            gains = _gaining({g.key: float(v) - h0 for g, v in zip(rest, got[0])})
     if not gains and len(cands) > 1:  # limiting only jointly: each one's loss when kept
         blocks = [cands] + [[o for o in cands if o is not g] for g in cands]
         got = block_values(lp, blocks, RELAX_EPS, highs)
         if got is not None and got[0][0] - h0 > GAIN_MIN_M:
             h_all = float(got[0][0])
-            gains = {g.key: h_all - float(v) for g, v in zip(cands, got[0][1:])}
-            gains = {k: v for k, v in gains.items() if v > GAIN_MIN_M}
+            gains = _gaining({g.key: h_all - float(v) for g, v in zip(cands, got[0][1:])})
     if not cands and not gains:
         return Limiting(margin_m=margin, nearest_xy=q)
     order = {c.name: i for i, c in enumerate(frame.contacts)}
