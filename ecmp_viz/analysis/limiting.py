@@ -14,36 +14,51 @@ constraints, eqs. 2-9 with the e_z/τ_c equalities 58-59) nearest the probe p
   the whole edge).
 
 Among the active rows, grouped by (family, contact), each group G is weighed by
-the support's **gain** when only G is relaxed by the same *relative* amount ε as
-the contact-state margins (:mod:`ecmp_viz.analysis.contact_state`):
-g_G = (h_G(ε) − h(0))/ε, with the relaxation written homogeneously, so that it
-does not depend on a point of the optimal face: the rows a_i·w <= 0 of the cop
-(eq. 4), friction (eq. 3) and torsion (eqs. 6-9) families of contact c become
-(a_i − ε ext_i e_c)·w <= 0, e_c·w = f_z,c the contact's normal force and ext_i
-its half-extent | μ~ | μ~(p_x + p_y) (the CoP box grows by ε half-extents, μ~
-by ε μ~, the torsion bound by ε μ~(p_x + p_y) f_z,c); unilaterality (eq. 2) and
-a point contact's own limits by ε m g on the right-hand side. The gains are LP
-*optimal values*, so they and the label are the same whatever solver or path
-finds them (the optimal point is not: in double stance the load split is
-usually free). As ε → 0, g_G → max_{w ∈ X*} f_z,c(w) · min_{y ∈ Y*} Σ_G y_i ext_i
-(the directional derivative of an LP's value under a change of its matrix, X*
-and Y* the primal and dual optimal faces), so only a group with a nonzero dual
-in *every* optimal dual solution gains: one simplex solve gives h(0) and the
-candidates (its dual's nonzero groups), each candidate one warm-started
-re-solve. ε = RELAX_EPS keeps h_G(ε) on its first linear-like piece (the
-gains at ε and ε/2 agree to 1 % on real frames: tests/test_limiting_gains.py).
+the support's **gain** g_G = h_G(ε) − h(0) when only G is relaxed by the same
+*relative* amount ε = RELAX_EPS as the contact-state margins
+(:mod:`ecmp_viz.analysis.contact_state`), the relaxation written homogeneously so
+that it does not depend on a point of the optimal face: the rows a_i·w <= 0 of the
+cop (eq. 4), friction (eq. 3) and torsion (eqs. 6-9) families of contact c become
+(a_i − ε ext_i e_c)·w <= 0, with e_c·w = f_z,c the contact's normal force and ext_i
+its half-extent | μ~ | μ~(p_x + p_y) (the CoP box grows by ε half-extents, μ~ by
+ε μ~, the torsion bound by ε μ~(p_x + p_y) f_z,c); unilaterality (eq. 2) and a point
+contact's own limits by ε m g on the right-hand side. F only grows with ε (f_z,c >=
+f_min >= 0), so g_G >= 0 and is monotone in ε. The gains are LP *optimal values*:
+they and the label are the same whatever solver or path finds them (the optimal
+point is not: in double stance the load split is usually free, and the interior
+point's analytic centre, which the weights y_i s_i of the previous definition read
+f_z,c from, moved with presolve by up to 100 N).
 
-The limiting (family, contact) is the constraint-family group of largest gain;
-unilaterality / point limits only when no family group gains. Groups within
-TIE_REL of the largest are tied, and a tie goes to the first in PRIORITY order,
-then in the frame's contact order (symmetric double stance: the first foot).
-Where no group gains alone (rows of several groups meet, e.g. the cop and torsion
-rows at a foot corner: the torsion rows of eqs. 6-9 contain the CoP diamond),
-each candidate is weighed by its loss when it alone is left unrelaxed with all
-the others relaxed, and if that is nothing either, the PRIORITY rule decides.
-``active`` lists the gaining groups with their shares of the summed gains. The
-per-constraint sets are not used: in multi-contact they are unbounded and say
-nothing about the combination.
+ε is finite on purpose. A group with a zero dual in *some* optimal dual solution
+cannot gain for any ε (F without G's rows already has the value h(0)), and as ε → 0
+g_G/ε tends to max_{X*} f_z,c · min_{Y*} Σ_G y_i ext_i (X*, Y* the primal and dual
+optimal faces), but on the degenerate faces of real frames that limit is reached
+only for ε <= 1e-6…1e-7 (the value is not piecewise linear in ε under a change of
+the matrix; below HiGHS' tolerances) and jumps when a row's slack crosses zero; at
+ε = 1e-3 the secant gains differ from it by up to ×4, and at ε and ε/2 they halve
+within 1 % for only 2/3 of the gains. The label is robust to that: the family is
+the same at ε/2 on every frame tried, the contact except at near-ties of the two
+feet (tests/test_limiting_gains.py, benchmarks/limiting_warmstart.py).
+
+The limiting (family, contact) is the constraint-family group of largest gain
+(gains below GAIN_MIN_M or GAIN_REL of the largest do not count); unilaterality /
+point limits only when no family group gains. Gains within TIE_REL of the largest
+are tied, and a tie goes to the first in PRIORITY order, then in the frame's contact
+order (symmetric double stance: the first foot). Where no group gains alone (rows
+of several groups meet, e.g. the cop and torsion rows at a foot corner: the torsion
+rows of eqs. 6-9 contain the CoP diamond), each group with a nonzero dual is
+weighed by its loss when it alone is kept unrelaxed with the others relaxed, and if
+that is nothing either, the PRIORITY rule decides among them. ``active`` lists the
+gaining groups with their shares of the summed gains.
+
+Cost: h(0) and every family group's relaxation are one block-diagonal LP (the
+blocks are independent, so each block's optimum is its own LP's). The last optimal
+basis of an LP of that shape is tried first, exactly (a batched 12 x 12 solve per
+block for the vertex and its multipliers, then the feasibility checks): on
+consecutive frames of a log it is almost always still optimal and no solver runs.
+Otherwise HiGHS' simplex solves it (1e-10 tolerances), warm-started, and its final
+basis is evaluated the same way. The per-constraint sets are not used: in
+multi-contact they are unbounded and say nothing about the combination.
 """
 
 from __future__ import annotations
@@ -116,14 +131,12 @@ def _nearest_and_normal(polygon: np.ndarray, p: np.ndarray) -> tuple[np.ndarray,
 
 
 class SupportLP:
-    """max n·(E w) s.t. A w <= b, C w = d, and its relaxations, on one HiGHS instance.
+    """max n·(E w) s.t. A w <= b, C w = d: its rows normalised for the solver.
 
-    Rows are normalised for the solver and the duals mapped back to the original
-    rows (y_i = y'_i / ‖row_i‖); w = scale · u. The model is built once; when the
-    instance last held a model of the same size, the solve starts from that basis
-    (the previous frame's: consecutive frames of a log share their optimal basis
-    almost always). :meth:`relaxed` changes some rows, solves from the current
-    basis and puts the rows back.
+    w = scale · u, row i divided by ‖row_i‖ (duals map back as y_i = y'_i / ‖row_i‖).
+    :func:`block_values` solves it with its relaxations; :meth:`solve` and
+    :meth:`relaxed` solve it alone on HiGHS (the model is passed on first use,
+    warm-started from the basis the instance last held when the size matches).
     """
 
     def __init__(self, P: WrenchPolyhedron, n: np.ndarray, highs: Any = None) -> None:
@@ -370,22 +383,33 @@ def block_values(
         if any(v is None for v in out):
             return None
         return np.array(out, float), np.zeros(m)
-    if ms != highspy.HighsModelStatus.kOptimal:
-        return None
-    K = _active_rows(h.getBasis(), nb, R, N)
+    solved = h if ms == highspy.HighsModelStatus.kOptimal else None
+    K = None if solved is None else _active_rows(h.getBasis(), nb, R, N)
     exact = _on_bases(lp, Ms, rhs, K)
-    if exact is None:  # e.g. an interior point's crossover: the simplex finishes it
+    # Not an exactly optimal basis (an interior point's crossover), or no answer at
+    # 1e-10 tolerances (measured: 1 frame of 400): the simplex again, at 1e-10 from
+    # that basis, then at HiGHS' default tolerances.
+    for tight in (True, False):
+        if exact is not None:
+            break
         fin: Any = new_simplex_highs()
+        if not tight:
+            fin.setOptionValue("primal_feasibility_tolerance", 1e-7)
+            fin.setOptionValue("dual_feasibility_tolerance", 1e-7)
         fin.passModel(*model)
-        fin.setBasis(h.getBasis())
+        if solved is not None:
+            fin.setBasis(solved.getBasis())
         fin.run()
         if fin.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+            solved = fin
             K = _active_rows(fin.getBasis(), nb, R, N)
             exact = _on_bases(lp, Ms, rhs, K)
     if exact is not None and K is not None:
         _LAST_BASIS[shape] = K
         return exact
-    sol = h.getSolution()
+    if solved is None:
+        return None
+    sol = solved.getSolution()
     u = np.asarray(sol.col_value, float).reshape(nb, N)
     y = np.asarray(sol.row_dual, float)[:m] / lp.nu
     return u @ lp._c, y
