@@ -35,10 +35,11 @@ g_G/ε tends to max_{X*} f_z,c · min_{Y*} Σ_G y_i ext_i (X*, Y* the primal and
 optimal faces), but on the degenerate faces of real frames that limit is reached
 only for ε <= 1e-6…1e-7 (the value is not piecewise linear in ε under a change of
 the matrix; below HiGHS' tolerances) and jumps when a row's slack crosses zero; at
-ε = 1e-3 the secant gains differ from it by up to ×4, and at ε and ε/2 they halve
-within 1 % for only 2/3 of the gains. The label is robust to that: the family is
-the same at ε/2 on every frame tried, the contact except at near-ties of the two
-feet (tests/test_limiting_gains.py, benchmarks/limiting_warmstart.py).
+ε = 1e-3 the secant gains differ from it by up to ×4, and from ε to ε/2 only 65 %
+of them halve within 1 % (4681 of 7192 gains, 8 demo logs and 8 Talos rollouts at
+100 Hz). The label mostly does not care: at ε/2 it is the same in 3523 of 3561
+calls, and the changes seen are the contact at near-ties of the two feet on the
+same edge (tests/test_limiting_gains.py, benchmarks/limiting_warmstart.py).
 
 The limiting (family, contact) is the constraint-family group of largest gain
 (gains below GAIN_MIN_M or GAIN_REL of the largest do not count); unilaterality /
