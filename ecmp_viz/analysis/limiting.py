@@ -38,8 +38,9 @@ the matrix; below HiGHS' tolerances) and jumps when a row's slack crosses zero; 
 ε = 1e-3 the secant gains differ from it by up to ×4, and from ε to ε/2 only 65 %
 of them halve within 1 % (4681 of 7192 gains, 8 demo logs and 8 Talos rollouts at
 100 Hz). The label mostly does not care: at ε/2 it is the same in 3523 of 3561
-calls, and the changes seen are the contact at near-ties of the two feet on the
-same edge (tests/test_limiting_gains.py, benchmarks/limiting_warmstart.py).
+calls (on the two logs the tests hold it on, the family never changes, the contact
+only at near-ties of the two feet on the same edge: tests/test_limiting_gains.py;
+benchmarks/limiting_warmstart.py for the rest).
 
 The limiting (family, contact) is the constraint-family group of largest gain
 (gains below GAIN_MIN_M or GAIN_REL of the largest do not count); unilaterality /
