@@ -73,13 +73,12 @@ def new_simplex_highs() -> highspy.Highs:
 
 
 def new_ipm_highs() -> highspy.Highs:
-    """A silent HiGHS instance set up for the limiting constraint's support LP
-    (:class:`ecmp_viz.analysis.limiting.SupportLP`: interior point, no crossover).
+    """A silent HiGHS instance with the interior point and no crossover (what the
+    limiting-constraint LP used before :func:`new_simplex_highs`; the benchmarks and
+    tests that compare solver paths use it).
 
     Do not reuse one for another model without ``clearSolver()``: HiGHS then starts
-    from the old solution and the interior point's answer differs (measured: a 50/50
-    double-stance share moved). After ``clearSolver()`` the answers are those of a new
-    instance (``tests/test_coherent.py``).
+    from the old solution and the interior point's answer differs.
     """
     h = new_highs()
     h.setOptionValue("solver", "ipm")
