@@ -60,14 +60,25 @@ def new_highs() -> highspy.Highs:
     return h
 
 
-def new_ipm_highs() -> highspy.Highs:
+def new_simplex_highs() -> highspy.Highs:
     """A silent HiGHS instance set up for the limiting constraint's support LP
-    (:class:`ecmp_viz.analysis.limiting.SupportLP`: interior point, no crossover).
+    (:class:`ecmp_viz.analysis.limiting.SupportLP`: the simplex, warm-started from the
+    basis of the LP it solved before). Feasibility tolerances 1e-10 (HiGHS: 1e-7), so
+    that its optimal bases are optimal to rounding on these small degenerate LPs."""
+    h = new_highs()
+    h.setOptionValue("solver", "simplex")
+    h.setOptionValue("primal_feasibility_tolerance", 1e-10)
+    h.setOptionValue("dual_feasibility_tolerance", 1e-10)
+    return h
+
+
+def new_ipm_highs() -> highspy.Highs:
+    """A silent HiGHS instance with the interior point and no crossover (what the
+    limiting-constraint LP used before :func:`new_simplex_highs`; the benchmarks and
+    tests that compare solver paths use it).
 
     Do not reuse one for another model without ``clearSolver()``: HiGHS then starts
-    from the old solution and the interior point's answer differs (measured: a 50/50
-    double-stance share moved). After ``clearSolver()`` the answers are those of a new
-    instance (``tests/test_coherent.py``).
+    from the old solution and the interior point's answer differs.
     """
     h = new_highs()
     h.setOptionValue("solver", "ipm")
