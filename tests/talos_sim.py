@@ -122,3 +122,195 @@ def talos_log(out_dir: Path, steps: int = 250, push_N: float = 120.0) -> Path:
 
     src = talos_rollout_npz(out_dir / "talos.npz", steps, push_N, slice(60, 110))
     return import_rollout(src, TALOS, out_dir / "talos.mcap", feet=FEET)
+
+
+# ---------------------------------------------------------------------------
+# The examples/talos_rollouts.py falls as ROS 2 bags, the way a robot stack records them.
+
+#: Ankle F/T sensor frames: the URDF's ``leg_*_6_joint`` carries the F/T (its Gazebo
+#: ``provideFeedback``): the wrench through that joint, in the child link's frame at
+#: its origin, i.e. 0.107 m above the sole (``*_sole_link``) and 0.11 m above the box's
+#: bottom face.
+FT_FRAMES = {"left_foot": "leg_left_6_link", "right_foot": "leg_right_6_link"}
+FT_TOPICS = {"left_foot": "/left_ankle_ft", "right_foot": "/right_ankle_ft"}
+#: Bag clock at the rollout's t = 0 [ns] (a wall-clock epoch, as ``ros2 bag record``).
+BAG_T0_NS = 1_734_000_000_000_000_000
+
+
+def talos_rollouts():
+    """``examples/talos_rollouts.py`` as a module (one instance per interpreter)."""
+    import importlib.util
+    import sys
+
+    name = "talos_rollouts"
+    if name not in sys.modules:
+        path = Path(__file__).resolve().parents[1] / "examples" / "talos_rollouts.py"
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+class _AnkleFT:
+    """Stands in for the ``mujoco`` module inside talos_rollouts.simulate: after every
+    ``mj_step`` it records what a MuJoCo force + torque sensor pair on a site at each
+    ankle F/T frame reads (``cfrc_int`` of the foot body, mj_rnePostConstraint, for
+    the state the step started from), at the physics rate.
+
+    The reading is the wrench the foot (child) exerts on the ankle (parent) —
+    MuJoCo's sensor convention, f_z > 0 when standing — in the link frame, torque
+    about the link origin; it contains the foot's own weight and inertia (1.59 kg
+    below the sensor), as a real ankle sensor's does."""
+
+    def __init__(self, mj):
+        self._mj = mj
+        self.rows: list[np.ndarray] = []
+
+    def __getattr__(self, name):
+        return getattr(self._mj, name)
+
+    def mj_step(self, m, d):
+        mj = self._mj
+        v0 = d.qvel.copy()
+        mj.mj_step(m, d)  # forward on (q0, v0), then integration (xpos etc. stay at q0)
+        v1 = d.qvel.copy()
+        d.qvel[:] = v0
+        mj.mj_rnePostConstraint(m, d)
+        d.qvel[:] = v1
+        out = np.zeros((len(FT_FRAMES), 6))
+        for j, link in enumerate(FT_FRAMES.values()):
+            b = m.body(link).id
+            tau, f = d.cfrc_int[b, :3], d.cfrc_int[b, 3:]  # parent on foot, about the root CoM
+            ref = d.subtree_com[m.body_rootid[b]]
+            p, R = d.xpos[b], d.xmat[b].reshape(3, 3)
+            tau_site = tau - np.cross(p - ref, f)
+            out[j, :3] = -(R.T @ f)  # foot on ankle
+            out[j, 3:] = -(R.T @ tau_site)
+        self.rows.append(out)
+
+
+def simulate_with_ankle_ft(case):
+    """(Rollout, (K, 2, 6) ankle F/T at every physics step from t = 0): one simulation."""
+    gen = talos_rollouts()
+    rec = _AnkleFT(gen.mujoco)
+    gen.mujoco = rec
+    try:
+        r = gen.simulate(case)
+    finally:
+        gen.mujoco = rec._mj
+    k = int(round(case.duration_s / gen.DT))
+    return r, np.array(rec.rows[-k:])
+
+
+def write_fall_bag(
+    rollout,
+    ft: np.ndarray,
+    path: Path,
+    *,
+    storage: str = "mcap",
+    base: str = "odom",
+    base_every: int = 1,
+    jitter_ns: int = 200_000,
+    seed: int = 0,
+) -> Path:
+    """Write a simulated fall as a rosbag2 (the ``rosbags`` writer, CDR, Humble types).
+
+    * ``/joint_states`` (sensor_msgs/JointState) at the rollout's 500 Hz, joints in
+      alphabetical order (not the model's), header stamps jittered by ±``jitter_ns``;
+    * ``/left_ankle_ft``, ``/right_ankle_ft`` (geometry_msgs/WrenchStamped) at the
+      physics' 1 kHz, ``frame_id`` = the F/T link, jittered by ±``jitter_ns``/2;
+    * the base: ``/odom`` (nav_msgs/Odometry, twist in the base frame) or ``/tf``
+      (odom -> base_link) at 500/``base_every`` Hz, jittered;
+    * each message logged 0.2-1.5 ms after its stamp (transport delay), in log order.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    M = ts.types
+    rng = np.random.default_rng(seed)
+    a = rollout.arrays
+    t_js = np.round(a["time_s"] * 1e9).astype(np.int64)
+    names = [str(n) for n in a["joint_names"]]
+    order = sorted(range(len(names)), key=lambda i: names[i])
+    V3, Q4 = M["geometry_msgs/msg/Vector3"], M["geometry_msgs/msg/Quaternion"]
+
+    def header(t_ns: int, frame: str):
+        s = BAG_T0_NS + int(t_ns)
+        st = M["builtin_interfaces/msg/Time"](sec=s // 10**9, nanosec=s % 10**9)
+        return M["std_msgs/msg/Header"](stamp=st, frame_id=frame), s
+
+    def jit(n: int, amp: int) -> np.ndarray:
+        return rng.integers(-amp, amp + 1, n)
+
+    out: list[tuple[int, str, object]] = []
+    for k, tj in zip(range(len(t_js)), t_js + jit(len(t_js), jitter_ns)):
+        h, s = header(tj, "")
+        msg = M["sensor_msgs/msg/JointState"](
+            header=h,
+            name=[names[i] for i in order],
+            position=a["qpos"][k, 7:][order],
+            velocity=a["qvel"][k, 6:][order],
+            effort=np.zeros(0),
+        )
+        out.append((s, "/joint_states", msg))
+    dt_ft = int(round((a["time_s"][1] - a["time_s"][0]) * 1e9 / 2))
+    t_ft = dt_ft * np.arange(len(ft)) + jit(len(ft), jitter_ns // 2)
+    for j, (foot, topic) in enumerate(FT_TOPICS.items()):
+        for k, tf in enumerate(t_ft):
+            h, s = header(tf, FT_FRAMES[foot])
+            w = M["geometry_msgs/msg/Wrench"](force=V3(*ft[k, j, :3]), torque=V3(*ft[k, j, 3:]))
+            out.append((s, topic, M["geometry_msgs/msg/WrenchStamped"](header=h, wrench=w)))
+    kb = np.arange(0, len(t_js), base_every)
+    for k, tb in zip(kb, t_js[kb] + jit(len(kb), jitter_ns)):
+        p, qw = a["qpos"][k, :3], a["qpos"][k, 3:7]
+        q = Q4(x=qw[1], y=qw[2], z=qw[3], w=qw[0])
+        if base == "odom":
+            from ecmp_viz.spatial import matrix_from_quat_wxyz
+
+            R = matrix_from_quat_wxyz(qw)
+            v_base = R.T @ a["qvel"][k, :3]  # MuJoCo: world linear, body angular velocity
+            h, s = header(tb, "odom")
+            pose = M["geometry_msgs/msg/Pose"](position=M["geometry_msgs/msg/Point"](*p), orientation=q)
+            tw = M["geometry_msgs/msg/Twist"](linear=V3(*v_base), angular=V3(*a["qvel"][k, 3:6]))
+            msg = M["nav_msgs/msg/Odometry"](
+                header=h,
+                child_frame_id="base_link",
+                pose=M["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+                twist=M["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=np.zeros(36)),
+            )
+            out.append((s, "/odom", msg))
+        else:
+            h, s = header(tb, "odom")
+            tr = M["geometry_msgs/msg/TransformStamped"](
+                header=h,
+                child_frame_id="base_link",
+                transform=M["geometry_msgs/msg/Transform"](translation=V3(*p), rotation=q),
+            )
+            out.append((s, "/tf", M["tf2_msgs/msg/TFMessage"](transforms=[tr])))
+    delay = rng.integers(200_000, 1_500_000, len(out))
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        conns: dict[str, object] = {}
+        for i in np.argsort([s for s, _, _ in out] + delay, kind="stable"):
+            s, topic, msg = out[i]
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=ts)
+            w.write(conns[topic], int(s + delay[i]), ts.serialize_cdr(msg, msg.__msgtype__))
+    return path
+
+
+def fall_bag_mapping(path: Path, mu: float, base: str = "odom") -> Path:
+    """The mapping TOML a user writes for these bags (README, "import-ros2")."""
+    base_rows = (
+        'odometry = "/odom"\n' if base == "odom" else 'tf = "/tf"\n[tf]\nparent = "odom"\nchild = "base_link"\n'
+    )
+    feet = "".join(
+        f'[feet.{foot}]\nframe = "{FT_FRAMES[foot]}"\nwrench_topic = "{topic}"\nmu = {mu!r}\n'
+        for foot, topic in FT_TOPICS.items()
+    )
+    path.write_text(
+        f'[robot]\nmodel = "{TALOS}"\n[topics]\njoint_states = "/joint_states"\n{base_rows}{feet}'
+    )
+    return path

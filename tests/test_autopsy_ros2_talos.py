@@ -1,0 +1,316 @@
+"""The fall autopsy of ROS 2 bags of Talos falls, against MuJoCo's physics.
+
+The falls of ``examples/talos_rollouts.py`` (tests/test_autopsy_talos.py holds
+their rollouts against the physics) are written as rosbag2 bags the way a
+robot stack records them, by the independent ``rosbags`` writer
+(``tests/talos_sim.py``: ``write_fall_bag``): ``/joint_states`` at 500 Hz in
+alphabetical joint order, each ankle's F/T as ``WrenchStamped`` at the
+physics' 1 kHz *in the F/T link's frame* (what MuJoCo's force/torque sensor at
+the ``leg_*_6_link`` origin reads: the wrench through the ankle joint, 0.11 m
+above the sole, foot weight included), the base as ``/odom`` or ``/tf``, header
+stamps jittered by ±0.2 ms, logged 0.2-1.5 ms later; one MCAP and one sqlite3
+bag. Each goes through ``import-ros2`` (a mapping TOML as a user writes it) and
+``analyze``, and the verdict is held against the physics: MuJoCo's contacts
+and body motion (``Truth``), the tolerances of tests/test_autopsy_talos.py.
+
+The bag's verdict must also be the rollout importer's on the same run: same
+fall, cause, contact; fall time and capture loss within FRAMES_TOL analysed
+frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+
+import talos_sim as S
+
+gen = S.talos_rollouts()
+if not gen.TALOS.is_file():
+    pytest.skip("example-robot-data Talos URDF not installed", allow_module_level=True)
+
+FALL_TOL_S = 0.05  # as tests/test_autopsy_talos.py
+ONSET_TOL_S = 0.05
+EARLY_TOL_S = 0.02
+#: Analysed frames per second (the bags' joint states are at 500 Hz).
+RATE_HZ = 50.0
+#: Bag vs rollout: fall time and capture loss within this many analysed frames.
+FRAMES_TOL = 2
+#: How each case is recorded: storage, base topic, base decimation (500/n Hz).
+BAGS = {
+    "quiet": {"storage": "mcap", "base": "odom"},
+    "tip_forward": {"storage": "mcap", "base": "odom"},
+    "slide": {"storage": "sqlite3", "base": "tf", "base_every": 2},
+    "twist": {"storage": "sqlite3", "base": "odom"},
+}
+
+
+@dataclasses.dataclass
+class BagRun:
+    rollout: object
+    ft: np.ndarray
+    bag: object
+    log: object
+    summary: dict
+    warnings: list[str]
+    root: object
+
+    @property
+    def truth(self):
+        return self.rollout.truth
+
+    @property
+    def autopsy(self) -> dict:
+        assert "autopsy" in self.summary, sorted(self.summary)
+        return self.summary["autopsy"]
+
+    def events(self, kinds: set[str], contact: str | None = None) -> list[dict]:
+        return [
+            e
+            for e in self.summary["contact_events"]
+            if e["event"] in kinds and (contact is None or e["contact"] == contact)
+        ]
+
+
+@pytest.fixture(scope="module")
+def falls(tmp_path_factory):
+    """``falls(name) -> BagRun``: simulate (F/T at 1 kHz), write the bag, import, analyse."""
+    from ecmp_viz.pipeline.analyze import analyze_log
+    from loaders.ros2 import import_ros2_bag
+
+    cache: dict[str, BagRun] = {}
+    root = tmp_path_factory.mktemp("ros2falls")
+
+    def get(name: str) -> BagRun:
+        if name not in cache:
+            how = BAGS[name]
+            r, ft = S.simulate_with_ankle_ft(gen.CASES[name])
+            bag = S.write_fall_bag(r, ft, root / f"{name}_bag", seed=len(name), **how)
+            mapping = S.fall_bag_mapping(root / f"{name}.toml", r.case.mu, how["base"])
+            with warnings.catch_warnings(record=True) as w:
+                warnings.simplefilter("always")
+                log = import_ros2_bag(bag, mapping, root / f"{name}.mcap")
+            summary = analyze_log(log, root / f"{name}.res", rate_hz=RATE_HZ, workers=1)
+            cache[name] = BagRun(r, ft, bag, log, summary, [str(x.message) for x in w], root)
+        return cache[name]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def rollout_verdict(falls):
+    """``rollout_verdict(name) -> autopsy``: the same run through ``import-rollout``."""
+    from ecmp_viz.pipeline.analyze import analyze_log
+    from loaders.rollout import import_rollout
+
+    cache: dict[str, dict] = {}
+
+    def get(name: str) -> dict:
+        if name not in cache:
+            run = falls(name)
+            npz, _ = run.rollout.save(run.root)
+            log = import_rollout(
+                npz, gen.TALOS, run.root / f"{name}.rollout.mcap", feet=gen.feet_spec(run.rollout.case.mu)
+            )
+            s = analyze_log(log, run.root / f"{name}.rollout.res", rate_hz=RATE_HZ, workers=1)
+            cache[name] = s["autopsy"]
+        return cache[name]
+
+    return get
+
+
+def _first(onsets: dict) -> float | None:
+    ts = [t for t in onsets.values() if t is not None]
+    return min(ts) if ts else None
+
+
+def _assert_fall_time(a: dict, tr) -> None:
+    lo, hi = tr.falling_from_s() - FALL_TOL_S, tr.fall_time_s + FALL_TOL_S
+    assert a["fall_time_s"] is not None and lo <= a["fall_time_s"] <= hi, (
+        f"fall_time_s {a['fall_time_s']} outside the physics' fall [{lo:.3f}, {hi:.3f}] s"
+    )
+
+
+def _imported_wrenches(run: BagRun) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) log times [s] and (T, 2, 6) imported world wrenches about the sole centres."""
+    from loaders.reader import LogReader
+
+    ts, ws = [], []
+    with LogReader(run.log) as rd:
+        t0 = None
+        for fr in rd:
+            t0 = fr.log_time_ns if t0 is None else t0
+            ts.append((fr.log_time_ns - t0) * 1e-9)
+            by = {c.name: c for c in fr.contacts}
+            ws.append([np.asarray(by[f].wrench_N_Nm, dtype=float) for f in S.FT_TOPICS])
+    return np.array(ts), np.array(ws)
+
+
+# ---------------------------------------------------------------------------
+# The bags are what a robot records (physics and bag only).
+
+
+def test_the_bags_hold_ankle_ft_at_1khz_and_joints_at_500hz_jittered(falls):
+    from rosbags.highlevel import AnyReader
+
+    run = falls("slide")  # the sqlite3 bag, base on /tf at 250 Hz
+    stamps: dict[str, list[int]] = {}
+    frames: dict[str, set[str]] = {}
+    with AnyReader([run.bag]) as rd:
+        for conn, _t, raw in rd.messages():
+            msg = rd.deserialize(raw, conn.msgtype)
+            h = msg.transforms[0].header if conn.topic == "/tf" else msg.header
+            stamps.setdefault(conn.topic, []).append(h.stamp.sec * 10**9 + h.stamp.nanosec)
+            frames.setdefault(conn.topic, set()).add(h.frame_id)
+    rate = {k: 1e9 / np.median(np.diff(sorted(v))) for k, v in stamps.items()}
+    np.testing.assert_allclose(rate["/joint_states"], 500.0, rtol=0.01)
+    np.testing.assert_allclose(rate["/left_ankle_ft"], 1000.0, rtol=0.01)
+    np.testing.assert_allclose(rate["/tf"], 250.0, rtol=0.01)
+    assert frames["/left_ankle_ft"] == {"leg_left_6_link"}
+    dt = np.diff(stamps["/joint_states"])
+    assert dt.min() < 1.9e6 and dt.max() > 2.1e6  # jittered, not a perfect clock
+
+
+def test_the_ft_reading_is_the_ankle_joint_wrench_of_the_physics(falls):
+    """Independent check of the sensor stand-in: in quiet stance, Newton-Euler on the
+    (static) foot: F/T = MuJoCo's contact wrench moved to the ankle minus the foot's weight."""
+    run = falls("quiet")
+    m = gen.build_model()
+    tr = run.truth
+    cf = run.rollout.arrays["contact_forces"]  # world, about the sole centre (MuJoCo contacts)
+    for j, (foot, link) in enumerate(S.FT_FRAMES.items()):
+        b = m.body(link).id
+        mf = m.body_subtreemass[b]
+        R = tr.R_world_sole[foot]  # = the link's rotation (the sole is not rotated)
+        ft = run.ft[::2][: len(cf), j]  # the F/T samples at the logged ticks
+        f_link = np.einsum("kji,kj->ki", R, cf[:, j, :3])
+        tau_sole_link = np.einsum("kji,kj->ki", R, cf[:, j, 3:])
+        # about the ankle (0.11 m above the sole centre): τ_a = τ_s + (p_s - p_a) × f
+        tau_ankle = tau_sole_link + np.cross(gen.P_LINK_SOLE, f_link)
+        g_link = np.einsum("kji,j->ki", R, [0.0, 0.0, -9.81 * mf])
+        com = m.body_ipos[b]
+        # foot on ankle = contact + weight (static foot)
+        np.testing.assert_allclose(ft[:, :3], f_link + g_link, atol=1.0)
+        np.testing.assert_allclose(ft[:, 3:], tau_ankle + np.cross(com, g_link), atol=0.3)
+
+
+def test_the_imported_wrench_is_the_sole_wrench_of_the_physics(falls):
+    """The importer moves each F/T reading from the ankle frame to the sole centre, in
+    world coordinates, at the joint-state instants: while a foot rolls over its toes,
+    the CoP from the imported wrench is on the toe edge (MuJoCo's contacts: 0.105 m),
+    as the rollout's CoP is (tests/test_autopsy_talos.py, ±6 mm)."""
+    run = falls("tip_forward")
+    tr = run.truth
+    t, w = _imported_wrenches(run)
+    assert len(t) == len(tr.t_s)
+    cop_bag = tr.cop_sole_m(w)[..., 0]
+    cop_phys = tr.cop_sole_m(run.rollout.arrays["contact_forces"])[..., 0]
+    for j, foot in enumerate(gen.FOOT_LINKS):
+        tilting = (tr.tilt_rad[foot] > np.deg2rad(2)) & (tr.t_s < tr.fall_time_s - 0.4)
+        assert tilting.sum() > 50
+        np.testing.assert_allclose(cop_phys[tilting, j], 0.105, atol=0.006)
+        np.testing.assert_allclose(cop_bag[tilting, j], 0.105, atol=0.006)
+    # the total vertical force: MuJoCo's contacts less the two feet's weight (3.2 kg)
+    mass_feet = sum(gen.build_model().body_subtreemass[gen.build_model().body(b).id] for b in S.FT_FRAMES.values())
+    quiet = falls("quiet")
+    _, wq = _imported_wrenches(quiet)
+    fz_phys = quiet.rollout.arrays["contact_forces"][:, :, 2].sum(axis=1)
+    np.testing.assert_allclose(wq[:, :, 2].sum(axis=1), fz_phys - 9.81 * mass_feet, atol=3.0)
+    assert not [x for x in quiet.warnings if "contact forces look" in x], quiet.warnings
+
+
+# ---------------------------------------------------------------------------
+# The autopsy against the physics.
+
+
+def test_quiet_stance_bag_no_fall_no_cause(falls):
+    a = falls("quiet").autopsy
+    assert a["fell"] is False and a["fall_time_s"] is None
+    assert a["cause"]["constraint"] is None
+    assert a["first_saturation"] is None, a["first_saturation"]
+    assert falls("quiet").summary["contact_events"] == []
+
+
+def test_tip_forward_bag_is_a_cop_fall_with_capture_lost_first(falls):
+    run = falls("tip_forward")
+    tr, a = run.truth, run.autopsy
+    tilt = tr.tilt_onset()
+    t_tilt = _first(tilt)
+    assert a["fell"] is True
+    _assert_fall_time(a, tr)
+    assert a["cause"]["constraint"] == "cop", a["cause"]
+    first_feet = {f for f, t in tilt.items() if t is not None and t <= t_tilt + ONSET_TOL_S}
+    assert a["cause"]["contact"] in first_feet, (a["cause"], tilt)
+    fs = a["first_saturation"]
+    assert fs is not None and tr.push_s[0] - EARLY_TOL_S <= fs["t_s"] <= t_tilt + ONSET_TOL_S
+    # capture lost after the push began and before the physics' fall was under way
+    assert a["capture_lost_s"] is not None
+    assert tr.push_s[0] - EARLY_TOL_S <= a["capture_lost_s"] < tr.falling_from_s(), a
+    for foot, t in tilt.items():
+        ev = run.events({"tilting"}, foot)
+        assert ev and min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S, (foot, t, ev)
+
+
+def test_slide_sqlite3_tf_bag_is_a_friction_fall(falls):
+    run = falls("slide")
+    tr, a = run.truth, run.autopsy
+    slip = tr.slip_onset()
+    t_slip = _first(slip)
+    assert a["fell"] is True
+    _assert_fall_time(a, tr)
+    assert a["cause"]["constraint"] == "friction", (a["cause"], slip, tr.tilt_onset())
+    assert a["cause"]["contact"] in {f for f, t in slip.items() if t is not None}
+    fs = a["first_saturation"]
+    assert fs is not None and fs["constraint"] == "friction", fs
+    assert tr.push_s[0] - EARLY_TOL_S <= fs["t_s"] <= t_slip + ONSET_TOL_S, (fs, slip)
+    assert a["capture_lost_s"] is not None and a["capture_lost_s"] < tr.falling_from_s(), a
+    for foot, t in slip.items():
+        ev = run.events({"sliding"}, foot)
+        assert ev and min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S, (foot, t, ev)
+
+
+def test_twist_bag_twists_or_slides_and_does_not_fall(falls):
+    run = falls("twist")
+    tr, a = run.truth, run.autopsy
+    assert tr.fall_time_s is None  # physics
+    assert a["fell"] is False and a["cause"]["constraint"] is None
+    t0, t1 = tr.push_s
+    for foot in gen.FOOT_LINKS:
+        assert np.nanmax(np.abs(tr.yaw_rate_radps[foot])) > 1.0  # physics
+        ev = run.events({"twisting", "sliding"}, foot)
+        assert any(t0 - EARLY_TOL_S <= e["t_start_s"] <= t1 for e in ev), (foot, ev)
+
+
+@pytest.mark.parametrize("name", ["tip_forward", "slide"])
+def test_the_bag_verdict_is_the_rollout_verdict(falls, rollout_verdict, name):
+    a, b = falls(name).autopsy, rollout_verdict(name)
+    tol = FRAMES_TOL / RATE_HZ + 1e-9
+    assert a["fell"] is b["fell"] is True
+    assert abs(a["fall_time_s"] - b["fall_time_s"]) <= tol, (a["fall_time_s"], b["fall_time_s"])
+    assert (a["cause"]["constraint"], a["cause"]["contact"]) == (
+        b["cause"]["constraint"],
+        b["cause"]["contact"],
+    ), (a["cause"], b["cause"])
+    assert abs(a["capture_lost_s"] - b["capture_lost_s"]) <= tol, (a, b)
+
+
+def test_the_bags_rescues_save_the_robot_in_the_physics(falls):
+    """The rescue the bag's autopsy names, re-simulated: the cause foot as long as it
+    says (tip) / the floor as slippery as 1.1x its μ (slide) does not fall; 80 % of it
+    does (as tests/test_autopsy_talos.py holds the rollouts' rescues)."""
+    run = falls("tip_forward")
+    a = run.autopsy
+    contact, L = a["cause"]["contact"], a["rescue"].get("foot_length_required_m")
+    assert L is not None and L > 0.21, a["rescue"]
+    for scale, fell in ((1.0, False), (0.8, True)):
+        case = dataclasses.replace(run.rollout.case, foot_length_m=((contact, scale * L),))
+        assert (gen.simulate(case).truth.fall_time_s is not None) is fell, (scale, L)
+    run = falls("slide")
+    mu = run.autopsy["rescue"].get("mu_required")
+    assert mu is not None, run.autopsy["rescue"]
+    for scale, fell in ((1.1, False), (0.8, True)):
+        case = dataclasses.replace(run.rollout.case, mu=scale * float(mu))
+        assert (gen.simulate(case).truth.fall_time_s is not None) is fell, (scale, mu)
