@@ -126,7 +126,15 @@ def _read_bag(
             raise MappingError(
                 mapping_path, field, f"topic {topic!r} has type {types[topic]}, expected {want}"
             )
-    return {t: [(_stamp(msg, lt), msg) for lt, msg in contents.messages.get(t, [])] for t in topics}
+    # Header stamps need not follow the log (receive) order: a 1 kHz driver's stamps
+    # jitter by more than half a period. np.interp wants increasing instants: sort.
+    return {
+        t: sorted(
+            ((_stamp(msg, lt), msg) for lt, msg in contents.messages.get(t, [])),
+            key=lambda sm: sm[0],
+        )
+        for t in topics
+    }
 
 
 def _joint_rows(
@@ -159,7 +167,54 @@ def _joint_rows(
 
 
 def _interp(t_src: np.ndarray, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    t_src = np.asarray(t_src, dtype=float)
     return np.stack([np.interp(t, t_src, x[:, i]) for i in range(x.shape[1])], axis=1)
+
+
+def _covered(bag: Path, t: np.ndarray, streams: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Mask of the joint-state stamps ``t`` [ns] that every stream's stamps cover.
+
+    A stream covers its first to last stamp, widened by 1.5 of its median period (a
+    single message covers everything: it is held). Interpolation holds the end
+    values outside that span, which would be stale or, on another clock, all one
+    sample: those ticks are dropped with an :class:`ImporterWarning`.
+
+    Raises:
+        MappingError: a stream and the joint states do not overlap (another clock:
+            sim time vs wall time, a sensor's own clock), or fewer than 2 ticks remain.
+    """
+    import warnings
+
+    keep = np.ones(len(t), dtype=bool)
+    short: list[str] = []
+    for field, ts in streams.items():
+        if len(ts) < 2:
+            continue
+        tol = 1.5 * float(np.median(np.diff(ts)))
+        inside = (t >= ts[0] - tol) & (t <= ts[-1] + tol)
+        if inside.sum() < 2:
+            raise MappingError(
+                bag,
+                field,
+                f"its stamps span {ts[0] * 1e-9:.3f}-{ts[-1] * 1e-9:.3f} s and the joint "
+                f"states' {t[0] * 1e-9:.3f}-{t[-1] * 1e-9:.3f} s: they do not overlap "
+                "(stamped on another clock? sim time vs wall time, a sensor's own clock)",
+            )
+        if not inside.all():
+            short.append(f"{field} ({(ts[0] - t[0]) * 1e-9:.3f}-{(ts[-1] - t[0]) * 1e-9:.3f} s)")
+        keep &= inside
+    if keep.sum() < 2:
+        raise MappingError(bag, "topics", "the mapped topics share fewer than 2 joint-state stamps")
+    if short:
+        k = np.flatnonzero(keep)
+        warnings.warn(
+            f"{bag}: {int(k[0])} joint states at the start and {len(t) - 1 - int(k[-1])} at the "
+            f"end dropped (recorded 0-{(t[-1] - t[0]) * 1e-9:.3f} s): not covered by "
+            + ", ".join(short),
+            ImporterWarning,
+            stacklevel=3,
+        )
+    return keep
 
 
 def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Path:
@@ -219,7 +274,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         od = msgs[topics["odometry"]]
         if not od:
             raise MappingError(mapping_path, "topics.odometry", "topic has no messages")
-        tb = np.array([s for s, _ in od], dtype=float)
+        tb = np.array([s for s, _ in od], dtype=np.int64)
         P = np.array(
             [
                 [o.pose.pose.position.x, o.pose.pose.position.y, o.pose.pose.position.z]
@@ -269,8 +324,10 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
             raise MappingError(
                 mapping_path, "tf", f"no transform {parent}->{child} in the bag", sorted(seen)
             )
-        arr = np.array(sorted(rows))
-        tb, P, Q = arr[:, 0], arr[:, 1:4], arr[:, 4:8]
+        rows.sort(key=lambda r: r[0])
+        tb = np.array([r[0] for r in rows], dtype=np.int64)
+        arr = np.array([r[1:] for r in rows], dtype=float)
+        P, Q = arr[:, 0:3], arr[:, 3:7]
         V = W = None
     base_field = "topics.odometry" if "odometry" in topics else "tf"
     norms = np.linalg.norm(Q, axis=1)
@@ -284,13 +341,8 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         )
     Qs = Q / norms[:, None]
     Qs[1:][np.sum(Qs[1:] * Qs[:-1], axis=1) < 0] *= -1
-    p_base = _interp(tb, P, t.astype(float))
-    q_base = _interp(tb, Qs, t.astype(float))
-    q_base /= np.linalg.norm(q_base, axis=1, keepdims=True)
-    v_world = None if V is None else _interp(tb, V, t.astype(float))
-    w_world = None if W is None else _interp(tb, W, t.astype(float))
     feet = make_feet(robot, m["feet"], mapping_path, schema=FOOT_SCHEMA)
-    wrenches: dict[str, np.ndarray] = {}
+    raw_wrenches: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     frames: dict[str, int] = {}
     for name, spec in m["feet"].items():
         if "wrench_topic" not in spec:
@@ -300,7 +352,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
             raise MappingError(mapping_path, f"feet.{name}.wrench_topic", "topic has no messages")
         frame = spec.get("wrench_frame", wm[0][1].header.frame_id)
         frames[name] = robot.frame_id(frame, f"feet.{name}.wrench_frame (header.frame_id)")
-        tw = np.array([s for s, _ in wm], dtype=float)
+        tw = np.array([s for s, _ in wm], dtype=np.int64)
         X = np.array(
             [
                 [
@@ -317,7 +369,23 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         if not np.all(np.isfinite(X)):
             k = int(np.flatnonzero(~np.isfinite(X).all(axis=1))[0])
             raise MappingError(bag, f"feet.{name}.wrench_topic", f"message {k} is not finite")
-        wrenches[name] = _interp(tw, X, t.astype(float))
+        raw_wrenches[name] = (tw, X)
+    # Every stream is resampled at the joint-state stamps: keep the ticks they all cover.
+    streams = {
+        base_field: tb,
+        **{f"feet.{n}.wrench_topic": tw for n, (tw, _) in raw_wrenches.items()},
+    }
+    keep = _covered(bag, t, streams)
+    t, qj = t[keep], qj[keep]
+    dqj = None if dqj is None else dqj[keep]
+    t0 = int(t[0])
+    ts = (t - t0).astype(float)  # relative [ns]: float64 of epoch ns rounds to ~0.3 µs
+    p_base = _interp(tb - t0, P, ts)
+    q_base = _interp(tb - t0, Qs, ts)
+    q_base /= np.linalg.norm(q_base, axis=1, keepdims=True)
+    v_world = None if V is None else _interp(tb - t0, V, ts)
+    w_world = None if W is None else _interp(tb - t0, W, ts)
+    wrenches = {n: _interp(tw - t0, X, ts) for n, (tw, X) in raw_wrenches.items()}
     opts = m.get("options", {})
     return write_imported_log(
         out,

@@ -213,6 +213,10 @@ def write_fall_bag(
     base_every: int = 1,
     jitter_ns: int = 200_000,
     seed: int = 0,
+    ft_start_s: float = 0.0,
+    ft_clock_offset_ns: int = 0,
+    ft_jitter_ns: int | None = None,
+    ft_signal=None,
 ) -> Path:
     """Write a simulated fall as a rosbag2 (the ``rosbags`` writer, CDR, Humble types).
 
@@ -223,6 +227,12 @@ def write_fall_bag(
     * the base: ``/odom`` (nav_msgs/Odometry, twist in the base frame) or ``/tf``
       (odom -> base_link) at 500/``base_every`` Hz, jittered;
     * each message logged 0.2-1.5 ms after its stamp (transport delay), in log order.
+
+    ``ft_start_s``: the F/T driver starts that late (no F/T before); ``ft_clock_offset_ns``:
+    the F/T stamps are on another clock, that much ahead (e.g. -BAG_T0_NS: a sensor
+    clock from 0). ``ft_jitter_ns``: the F/T stamps' jitter (default ``jitter_ns``/2);
+    ``ft_signal(t_s) -> (K, 6)``: write that function of each F/T stamp (relative to
+    t = 0) instead of ``ft``, on both feet.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -256,12 +266,19 @@ def write_fall_bag(
         )
         out.append((s, "/joint_states", msg))
     dt_ft = int(round((a["time_s"][1] - a["time_s"][0]) * 1e9 / 2))
-    t_ft = dt_ft * np.arange(len(ft)) + jit(len(ft), jitter_ns // 2)
+    t_ft = dt_ft * np.arange(len(ft)) + jit(
+        len(ft), jitter_ns // 2 if ft_jitter_ns is None else ft_jitter_ns
+    )
+    if ft_signal is not None:
+        ft = np.repeat(np.asarray(ft_signal(t_ft * 1e-9))[:, None, :], len(FT_TOPICS), axis=1)
     for j, (foot, topic) in enumerate(FT_TOPICS.items()):
         for k, tf in enumerate(t_ft):
-            h, s = header(tf, FT_FRAMES[foot])
+            if tf < ft_start_s * 1e9:
+                continue
+            h, s = header(tf + ft_clock_offset_ns, FT_FRAMES[foot])
             w = M["geometry_msgs/msg/Wrench"](force=V3(*ft[k, j, :3]), torque=V3(*ft[k, j, 3:]))
-            out.append((s, topic, M["geometry_msgs/msg/WrenchStamped"](header=h, wrench=w)))
+            msg = M["geometry_msgs/msg/WrenchStamped"](header=h, wrench=w)
+            out.append((s - ft_clock_offset_ns, topic, msg))  # logged on the recorder's clock
     kb = np.arange(0, len(t_js), base_every)
     for k, tb in zip(kb, t_js[kb] + jit(len(kb), jitter_ns)):
         p, qw = a["qpos"][k, :3], a["qpos"][k, 3:7]
@@ -272,7 +289,9 @@ def write_fall_bag(
             R = matrix_from_quat_wxyz(qw)
             v_base = R.T @ a["qvel"][k, :3]  # MuJoCo: world linear, body angular velocity
             h, s = header(tb, "odom")
-            pose = M["geometry_msgs/msg/Pose"](position=M["geometry_msgs/msg/Point"](*p), orientation=q)
+            pose = M["geometry_msgs/msg/Pose"](
+                position=M["geometry_msgs/msg/Point"](*p), orientation=q
+            )
             tw = M["geometry_msgs/msg/Twist"](linear=V3(*v_base), angular=V3(*a["qvel"][k, 3:6]))
             msg = M["nav_msgs/msg/Odometry"](
                 header=h,
@@ -304,7 +323,9 @@ def write_fall_bag(
 def fall_bag_mapping(path: Path, mu: float, base: str = "odom") -> Path:
     """The mapping TOML a user writes for these bags (README, "import-ros2")."""
     base_rows = (
-        'odometry = "/odom"\n' if base == "odom" else 'tf = "/tf"\n[tf]\nparent = "odom"\nchild = "base_link"\n'
+        'odometry = "/odom"\n'
+        if base == "odom"
+        else 'tf = "/tf"\n[tf]\nparent = "odom"\nchild = "base_link"\n'
     )
     feet = "".join(
         f'[feet.{foot}]\nframe = "{FT_FRAMES[foot]}"\nwrench_topic = "{topic}"\nmu = {mu!r}\n'

@@ -25,7 +25,6 @@ import warnings
 
 import numpy as np
 import pytest
-
 import talos_sim as S
 
 gen = S.talos_rollouts()
@@ -113,7 +112,10 @@ def rollout_verdict(falls):
             run = falls(name)
             npz, _ = run.rollout.save(run.root)
             log = import_rollout(
-                npz, gen.TALOS, run.root / f"{name}.rollout.mcap", feet=gen.feet_spec(run.rollout.case.mu)
+                npz,
+                gen.TALOS,
+                run.root / f"{name}.rollout.mcap",
+                feet=gen.feet_spec(run.rollout.case.mu),
             )
             s = analyze_log(log, run.root / f"{name}.rollout.res", rate_hz=RATE_HZ, workers=1)
             cache[name] = s["autopsy"]
@@ -214,7 +216,10 @@ def test_the_imported_wrench_is_the_sole_wrench_of_the_physics(falls):
         np.testing.assert_allclose(cop_phys[tilting, j], 0.105, atol=0.006)
         np.testing.assert_allclose(cop_bag[tilting, j], 0.105, atol=0.006)
     # the total vertical force: MuJoCo's contacts less the two feet's weight (3.2 kg)
-    mass_feet = sum(gen.build_model().body_subtreemass[gen.build_model().body(b).id] for b in S.FT_FRAMES.values())
+    mass_feet = sum(
+        gen.build_model().body_subtreemass[gen.build_model().body(b).id]
+        for b in S.FT_FRAMES.values()
+    )
     quiet = falls("quiet")
     _, wq = _imported_wrenches(quiet)
     fz_phys = quiet.rollout.arrays["contact_forces"][:, :, 2].sum(axis=1)
@@ -314,3 +319,85 @@ def test_the_bags_rescues_save_the_robot_in_the_physics(falls):
     for scale, fell in ((1.1, False), (0.8, True)):
         case = dataclasses.replace(run.rollout.case, mu=scale * float(mu))
         assert (gen.simulate(case).truth.fall_time_s is not None) is fell, (scale, mu)
+
+
+# ---------------------------------------------------------------------------
+# What broke in the importer on these bags (one test per fix).
+
+
+def _sine_wrench(t_s: np.ndarray) -> np.ndarray:
+    """A 4 Hz ±300 N swing on f_z (and ±20 N·m on τ_y) about the stance load."""
+    out = np.zeros((len(t_s), 6))
+    out[:, 2] = 430.0 + 300.0 * np.sin(2 * np.pi * 4.0 * t_s)
+    out[:, 4] = 20.0 * np.cos(2 * np.pi * 4.0 * t_s)
+    return out
+
+
+def test_ft_stamps_out_of_receive_order_are_resampled_in_stamp_order(falls, tmp_path):
+    """A 1 kHz driver's stamps jitter by more than half a period (here ±0.6 ms), so
+    they do not increase in the bag's receive order; resampled in receive order, the
+    wrench was wrong at the inversions. The F/T value here is an analytic function
+    of its own stamp: at the joint stamps it must be that function (linear
+    interpolation of a 4 Hz sine at 1 kHz: < 0.1 N, 0.01 N·m)."""
+    from loaders._bag import read_bag
+    from loaders.ros2 import import_ros2_bag
+
+    run = falls("quiet")
+    bag = S.write_fall_bag(
+        run.rollout, run.ft, tmp_path / "bag", ft_jitter_ns=600_000, ft_signal=_sine_wrench
+    )
+    got = read_bag(bag, {"/left_ankle_ft"}).messages["/left_ankle_ft"]
+    st = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in got])
+    assert (np.diff(st) < 0).sum() > 50  # the bag does have inversions
+    mp = S.fall_bag_mapping(tmp_path / "m.toml", 1.0)
+    log = import_ros2_bag(bag, mp, tmp_path / "l.mcap")
+    from loaders.reader import LogReader
+
+    with LogReader(log) as rd:
+        t_js = np.array([fr.log_time_ns for fr in rd], dtype=np.int64)
+        R = [[c.quat_wxyz for c in fr.contacts] for fr in rd]
+    _, w = _imported_wrenches(type(run)(**{**run.__dict__, "log": log}))
+    want = _sine_wrench((t_js - S.BAG_T0_NS) * 1e-9)
+    # the sole is level and yaw-free in quiet stance: world z = sensor z; τ_y about the
+    # sole = τ_y at the ankle + (0.11 m lever) × f_x, f_x = 0 here
+    assert np.max(np.abs(np.asarray(R)[..., 1:])) < 0.01
+    # (the first joint state may precede the first F/T stamp: held there, not compared)
+    for j in range(2):
+        np.testing.assert_allclose(w[1:, j, 2], want[1:, 2], atol=0.1)
+        np.testing.assert_allclose(w[1:, j, 4], want[1:, 4], atol=0.01)
+
+
+def test_ft_that_starts_late_is_not_held_over_the_start(falls, tmp_path):
+    """The F/T driver came up 0.3 s after the recording began: the importer held its
+    first sample over those 0.3 s; now those joint states are dropped, with a warning."""
+    from loaders.errors import ImporterWarning
+    from loaders.reader import LogReader
+    from loaders.ros2 import import_ros2_bag
+
+    run = falls("quiet")
+    bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / "bag", ft_start_s=0.3)
+    mp = S.fall_bag_mapping(tmp_path / "m.toml", 1.0)
+    with pytest.warns(ImporterWarning, match=r"150 joint states at the start .* dropped"):
+        log = import_ros2_bag(bag, mp, tmp_path / "l.mcap")
+    with LogReader(log) as rd:
+        t0 = (int(rd.times_ns[0]) - S.BAG_T0_NS) * 1e-9
+    assert 0.299 <= t0 <= 0.3003  # the first joint state the F/T covers (stamps ±0.2 ms)
+
+
+def test_ft_on_another_clock_is_an_error_naming_the_topic(falls, tmp_path, capsys):
+    """F/T stamped on the sensor's own clock (from 0) while the joint states carry wall
+    time: no instant in common; the importer gave every tick the F/T's last sample."""
+    from ecmp_viz import cli
+    from loaders.errors import MappingError
+    from loaders.ros2 import import_ros2_bag
+
+    run = falls("quiet")
+    bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / "bag", ft_clock_offset_ns=-S.BAG_T0_NS)
+    mp = S.fall_bag_mapping(tmp_path / "m.toml", 1.0)
+    with pytest.raises(MappingError, match=r"feet.left_foot.wrench_topic.*do not overlap"):
+        import_ros2_bag(bag, mp, tmp_path / "l.mcap")
+    rc = cli.main(
+        ["import-ros2", str(bag), "--mapping", str(mp), "--out", str(tmp_path / "c.mcap")]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "wrench_topic" in err[0], err
