@@ -29,8 +29,10 @@ model and the foot frames::
 Every key and type is checked (``loaders/SCHEMA.md``, "Importer inputs"); the
 bag may be in any rosbag2 layout (``loaders/_bag.py``).
 
-The timeline is the joint-state stamps; base pose, velocity and wrenches are
-interpolated (linearly; quaternions normalised) or held at those instants.
+The timeline is the joint-state stamps (header stamps, each topic sorted by
+them); base pose, velocity and wrenches are interpolated there (linearly;
+quaternions normalised). Joint states that a base or wrench topic does not
+cover are dropped with a warning; a topic on another clock is an error.
 """
 
 from __future__ import annotations
