@@ -38,12 +38,16 @@ EARLY_TOL_S = 0.02
 RATE_HZ = 50.0
 #: Bag vs rollout: fall time and capture loss within this many analysed frames.
 FRAMES_TOL = 2
-#: How each case is recorded: storage, base topic, base decimation (500/n Hz).
+#: How each case is recorded: storage, base topic, base decimation (500/n Hz), and the
+#: simulated time [s]: cut 0.3-0.4 s after the physics' impact (or the push) to save test
+#: time; the run is an exact prefix of the examples' case (same deterministic steps).
 BAGS = {
-    "quiet": {"storage": "mcap", "base": "odom"},
-    "tip_forward": {"storage": "mcap", "base": "odom"},
-    "slide": {"storage": "sqlite3", "base": "tf", "base_every": 2},
-    "twist": {"storage": "sqlite3", "base": "odom"},
+    "quiet": {"storage": "mcap", "base": "odom", "duration_s": 1.0},
+    "push_survived": {"storage": "sqlite3", "base": "odom", "duration_s": 1.2},
+    "tip_sideways": {"storage": "mcap", "base": "tf", "duration_s": 1.75},
+    "tip_forward": {"storage": "mcap", "base": "odom", "duration_s": 2.2},
+    "slide": {"storage": "sqlite3", "base": "tf", "base_every": 2, "duration_s": 2.0},
+    "twist": {"storage": "sqlite3", "base": "odom", "duration_s": 1.2},
 }
 
 
@@ -75,7 +79,19 @@ class BagRun:
 
 
 @pytest.fixture(scope="module")
-def falls(tmp_path_factory):
+def no_report():
+    """Skip report.html's plots (half of ``analyze``'s time here; summary.json, which is
+    what these tests read, is computed before and without them)."""
+    from ecmp_viz.pipeline import analyze
+
+    with pytest.MonkeyPatch.context() as mp:
+        if hasattr(analyze, "render_report"):
+            mp.setattr(analyze, "render_report", lambda *a, **k: "<p>not rendered</p>")
+        yield
+
+
+@pytest.fixture(scope="module")
+def falls(tmp_path_factory, no_report):
     """``falls(name) -> BagRun``: simulate (F/T at 1 kHz), write the bag, import, analyse."""
     from ecmp_viz.pipeline.analyze import analyze_log
     from loaders.ros2 import import_ros2_bag
@@ -85,8 +101,9 @@ def falls(tmp_path_factory):
 
     def get(name: str) -> BagRun:
         if name not in cache:
-            how = BAGS[name]
-            r, ft = S.simulate_with_ankle_ft(gen.CASES[name])
+            how = dict(BAGS[name])
+            case = dataclasses.replace(gen.CASES[name], duration_s=how.pop("duration_s"))
+            r, ft = S.simulate_with_ankle_ft(case)
             bag = S.write_fall_bag(r, ft, root / f"{name}_bag", seed=len(name), **how)
             mapping = S.fall_bag_mapping(root / f"{name}.toml", r.case.mu, how["base"])
             with warnings.catch_warnings(record=True) as w:
@@ -259,6 +276,33 @@ def test_tip_forward_bag_is_a_cop_fall_with_capture_lost_first(falls):
         assert ev and min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S, (foot, t, ev)
 
 
+def test_survived_push_bag_no_fall_no_cause(falls):
+    run = falls("push_survived")
+    tr, a = run.truth, run.autopsy
+    assert tr.fall_time_s is None  # physics: no tilt > 0.2°, no slip > 5 mm/s
+    assert max(np.max(v) for v in tr.tilt_rad.values()) < np.deg2rad(0.2)
+    assert a["fell"] is False and a["fall_time_s"] is None
+    assert a["cause"]["constraint"] is None
+    assert run.events({"tilting", "sliding", "twisting"}) == [], run.summary["contact_events"]
+
+
+def test_tip_sideways_bag_names_the_foot_it_pivots_on(falls):
+    """Pushed to the right: the physics has the left foot lift off and the right one roll
+    over its outer edge (the F/T's lateral force times its 0.11 m lever is the roll
+    torque about the sole): the cause is the right foot's CoP."""
+    run = falls("tip_sideways")
+    tr, a = run.truth, run.autopsy
+    off = tr.liftoff()
+    assert off["left_foot"] is not None and off["right_foot"] is None  # physics
+    assert a["fell"] is True
+    _assert_fall_time(a, tr)
+    assert a["cause"]["constraint"] == "cop" and a["cause"]["contact"] == "right_foot", a
+    lifts = run.events({"lifting"}, "left_foot")
+    assert lifts and min(e["t_start_s"] for e in lifts) <= off["left_foot"] + ONSET_TOL_S
+    assert not any(e["t_start_s"] < off["left_foot"] for e in run.events({"lifting"}, "right_foot"))
+    assert a["capture_lost_s"] is not None and a["capture_lost_s"] < tr.falling_from_s(), a
+
+
 def test_slide_sqlite3_tf_bag_is_a_friction_fall(falls):
     run = falls("slide")
     tr, a = run.truth, run.autopsy
@@ -305,19 +349,20 @@ def test_the_bag_verdict_is_the_rollout_verdict(falls, rollout_verdict, name):
 def test_the_bags_rescues_save_the_robot_in_the_physics(falls):
     """The rescue the bag's autopsy names, re-simulated: the cause foot as long as it
     says (tip) / the floor as slippery as 1.1x its μ (slide) does not fall; 80 % of it
-    does (as tests/test_autopsy_talos.py holds the rollouts' rescues)."""
+    does (as tests/test_autopsy_talos.py holds the rollouts' rescues), over the
+    examples' full case duration."""
     run = falls("tip_forward")
     a = run.autopsy
     contact, L = a["cause"]["contact"], a["rescue"].get("foot_length_required_m")
     assert L is not None and L > 0.21, a["rescue"]
     for scale, fell in ((1.0, False), (0.8, True)):
-        case = dataclasses.replace(run.rollout.case, foot_length_m=((contact, scale * L),))
+        case = dataclasses.replace(gen.CASES["tip_forward"], foot_length_m=((contact, scale * L),))
         assert (gen.simulate(case).truth.fall_time_s is not None) is fell, (scale, L)
     run = falls("slide")
     mu = run.autopsy["rescue"].get("mu_required")
     assert mu is not None, run.autopsy["rescue"]
     for scale, fell in ((1.1, False), (0.8, True)):
-        case = dataclasses.replace(run.rollout.case, mu=scale * float(mu))
+        case = dataclasses.replace(gen.CASES["slide"], mu=scale * float(mu))
         assert (gen.simulate(case).truth.fall_time_s is not None) is fell, (scale, mu)
 
 
