@@ -240,7 +240,8 @@ def write_imported_log(
         p_base, q_base_wxyz: (T, 3), (T, 4) floating base pose, world.
         qj, dqj: (T, n) joints in ``robot.joint_names`` order (dqj by differences if None).
         v_base_world, w_base_world: (T, 3) base velocities, world (differences if None).
-        wrenches: foot name -> (T, 6) world wrench about the sole centre (or (T, 3) force).
+        wrenches: foot name -> (T, 6) world wrench about the sole centre (or (T, 3) force);
+            a non-finite row: not measured at that tick (contact from kinematics).
         wrench_frames: foot name -> pinocchio frame id: that foot's wrench is given in
             this frame (coordinates and reference point) instead; it is transformed.
         push_force_N, push_point_m: (T, 3) external push, if known.
@@ -328,6 +329,8 @@ def write_imported_log(
             contacts = []
             for j, f in enumerate(feet):
                 wr = world_wrenches[f.name][k] if f.name in world_wrenches else None
+                if wr is not None and not np.all(np.isfinite(wr)):
+                    wr = None  # not measured at this tick: kinematic contact detection
                 if wr is not None and len(wr) == 3:
                     wr = np.concatenate([wr, np.zeros(3)])
                 if wr is not None:

@@ -31,8 +31,9 @@ bag may be in any rosbag2 layout (``loaders/_bag.py``).
 
 The timeline is the joint-state stamps (header stamps, each topic sorted by
 them); base pose, velocity and wrenches are interpolated there (linearly;
-quaternions normalised). Joint states that a base or wrench topic does not
-cover are dropped with a warning; a topic on another clock is an error.
+quaternions normalised). Joint states the base topic does not cover are
+dropped, ticks a wrench topic does not cover have no wrench (both with a
+warning); a topic on another clock is an error.
 """
 
 from __future__ import annotations
@@ -173,50 +174,39 @@ def _interp(t_src: np.ndarray, x: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(t, t_src, x[:, i]) for i in range(x.shape[1])], axis=1)
 
 
-def _covered(bag: Path, t: np.ndarray, streams: Mapping[str, np.ndarray]) -> np.ndarray:
-    """Mask of the joint-state stamps ``t`` [ns] that every stream's stamps cover.
+def _covered(bag: Path, t: np.ndarray, ts: np.ndarray, field: str) -> np.ndarray:
+    """Mask of the joint-state stamps ``t`` [ns] within a stream's stamps ``ts`` [ns].
 
     A stream covers its first to last stamp, widened by 1.5 of its median period (a
-    single message covers everything: it is held). Interpolation holds the end
-    values outside that span, which would be stale or, on another clock, all one
-    sample: those ticks are dropped with an :class:`ImporterWarning`.
+    single message covers everything: it is held). Outside, interpolation would
+    hold an end value: stale, or, on another clock, one sample for every tick.
 
     Raises:
-        MappingError: a stream and the joint states do not overlap (another clock:
-            sim time vs wall time, a sensor's own clock), or fewer than 2 ticks remain.
+        MappingError: fewer than 2 joint states inside (the stream and the joint
+            states do not overlap: another clock, sim time vs wall time, a sensor's own).
     """
-    import warnings
-
-    keep = np.ones(len(t), dtype=bool)
-    short: list[str] = []
-    for field, ts in streams.items():
-        if len(ts) < 2:
-            continue
-        tol = 1.5 * float(np.median(np.diff(ts)))
-        inside = (t >= ts[0] - tol) & (t <= ts[-1] + tol)
-        if inside.sum() < 2:
-            raise MappingError(
-                bag,
-                field,
-                f"its stamps span {ts[0] * 1e-9:.3f}-{ts[-1] * 1e-9:.3f} s and the joint "
-                f"states' {t[0] * 1e-9:.3f}-{t[-1] * 1e-9:.3f} s: they do not overlap "
-                "(stamped on another clock? sim time vs wall time, a sensor's own clock)",
-            )
-        if not inside.all():
-            short.append(f"{field} ({(ts[0] - t[0]) * 1e-9:.3f}-{(ts[-1] - t[0]) * 1e-9:.3f} s)")
-        keep &= inside
-    if keep.sum() < 2:
-        raise MappingError(bag, "topics", "the mapped topics share fewer than 2 joint-state stamps")
-    if short:
-        k = np.flatnonzero(keep)
-        warnings.warn(
-            f"{bag}: {int(k[0])} joint states at the start and {len(t) - 1 - int(k[-1])} at the "
-            f"end dropped (recorded 0-{(t[-1] - t[0]) * 1e-9:.3f} s): not covered by "
-            + ", ".join(short),
-            ImporterWarning,
-            stacklevel=3,
+    if len(ts) < 2:
+        return np.ones(len(t), dtype=bool)
+    tol = 1.5 * float(np.median(np.diff(ts)))
+    inside = (t >= ts[0] - tol) & (t <= ts[-1] + tol)
+    if inside.sum() < 2:
+        raise MappingError(
+            bag,
+            field,
+            f"its stamps span {ts[0] * 1e-9:.3f}-{ts[-1] * 1e-9:.3f} s and the joint "
+            f"states' {t[0] * 1e-9:.3f}-{t[-1] * 1e-9:.3f} s: they do not overlap "
+            "(stamped on another clock? sim time vs wall time, a sensor's own clock)",
         )
-    return keep
+    return inside
+
+
+def _gap_note(t: np.ndarray, inside: np.ndarray) -> str:
+    k = np.flatnonzero(inside)
+    return (
+        f"{int(k[0])} joint states at the start and {len(t) - 1 - int(k[-1])} at the end "
+        f"(recorded 0-{(t[-1] - t[0]) * 1e-9:.3f} s; covered "
+        f"{(t[k[0]] - t[0]) * 1e-9:.3f}-{(t[k[-1]] - t[0]) * 1e-9:.3f} s)"
+    )
 
 
 def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Path:
@@ -372,14 +362,18 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
             k = int(np.flatnonzero(~np.isfinite(X).all(axis=1))[0])
             raise MappingError(bag, f"feet.{name}.wrench_topic", f"message {k} is not finite")
         raw_wrenches[name] = (tw, X)
-    # Every stream is resampled at the joint-state stamps: keep the ticks they all cover.
-    streams = {
-        base_field: tb,
-        **{f"feet.{n}.wrench_topic": tw for n, (tw, _) in raw_wrenches.items()},
-    }
-    keep = _covered(bag, t, streams)
-    t, qj = t[keep], qj[keep]
-    dqj = None if dqj is None else dqj[keep]
+    # Every stream is resampled at the joint-state stamps. Joint states the base does
+    # not cover are dropped; where a wrench topic has no data, that foot has no wrench
+    # (NaN: its contact is then detected from kinematics, as without F/T).
+    inside = _covered(bag, t, tb, base_field)
+    if not inside.all():
+        warnings.warn(
+            f"{bag}: {_gap_note(t, inside)} dropped: not covered by {base_field}",
+            ImporterWarning,
+            stacklevel=2,
+        )
+    t, qj = t[inside], qj[inside]
+    dqj = None if dqj is None else dqj[inside]
     t0 = int(t[0])
     ts = (t - t0).astype(float)  # relative [ns]: float64 of epoch ns rounds to ~0.3 µs
     p_base = _interp(tb - t0, P, ts)
@@ -387,7 +381,19 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
     q_base /= np.linalg.norm(q_base, axis=1, keepdims=True)
     v_world = None if V is None else _interp(tb - t0, V, ts)
     w_world = None if W is None else _interp(tb - t0, W, ts)
-    wrenches = {n: _interp(tw - t0, X, ts) for n, (tw, X) in raw_wrenches.items()}
+    wrenches: dict[str, np.ndarray] = {}
+    for n, (tw, X) in raw_wrenches.items():
+        field = f"feet.{n}.wrench_topic"
+        wrenches[n] = _interp(tw - t0, X, ts)
+        inside = _covered(bag, t, tw, field)
+        if not inside.all():
+            wrenches[n][~inside] = np.nan
+            warnings.warn(
+                f"{bag}: {field}: no wrench for {_gap_note(t, inside)}: "
+                "that contact is detected from kinematics there",
+                ImporterWarning,
+                stacklevel=2,
+            )
     opts = m.get("options", {})
     return write_imported_log(
         out,

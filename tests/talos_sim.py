@@ -214,8 +214,10 @@ def write_fall_bag(
     jitter_ns: int = 200_000,
     seed: int = 0,
     ft_start_s: float = 0.0,
+    ft_stop_s: float = np.inf,
     ft_clock_offset_ns: int = 0,
     ft_jitter_ns: int | None = None,
+    base_stop_s: float = np.inf,
     ft_signal=None,
 ) -> Path:
     """Write a simulated fall as a rosbag2 (the ``rosbags`` writer, CDR, Humble types).
@@ -228,7 +230,8 @@ def write_fall_bag(
       (odom -> base_link) at 500/``base_every`` Hz, jittered;
     * each message logged 0.2-1.5 ms after its stamp (transport delay), in log order.
 
-    ``ft_start_s``: the F/T driver starts that late (no F/T before); ``ft_clock_offset_ns``:
+    ``ft_start_s``, ``ft_stop_s``: the F/T driver runs only then (``base_stop_s``: the
+    state estimator stops then); ``ft_clock_offset_ns``:
     the F/T stamps are on another clock, that much ahead (e.g. -BAG_T0_NS: a sensor
     clock from 0). ``ft_jitter_ns``: the F/T stamps' jitter (default ``jitter_ns``/2);
     ``ft_signal(t_s) -> (K, 6)``: write that function of each F/T stamp (relative to
@@ -273,13 +276,14 @@ def write_fall_bag(
         ft = np.repeat(np.asarray(ft_signal(t_ft * 1e-9))[:, None, :], len(FT_TOPICS), axis=1)
     for j, (foot, topic) in enumerate(FT_TOPICS.items()):
         for k, tf in enumerate(t_ft):
-            if tf < ft_start_s * 1e9:
+            if not ft_start_s * 1e9 <= tf <= ft_stop_s * 1e9:
                 continue
             h, s = header(tf + ft_clock_offset_ns, FT_FRAMES[foot])
             w = M["geometry_msgs/msg/Wrench"](force=V3(*ft[k, j, :3]), torque=V3(*ft[k, j, 3:]))
             msg = M["geometry_msgs/msg/WrenchStamped"](header=h, wrench=w)
             out.append((s - ft_clock_offset_ns, topic, msg))  # logged on the recorder's clock
     kb = np.arange(0, len(t_js), base_every)
+    kb = kb[a["time_s"][kb] <= base_stop_s]
     for k, tb in zip(kb, t_js[kb] + jit(len(kb), jitter_ns)):
         p, qw = a["qpos"][k, :3], a["qpos"][k, 3:7]
         q = Q4(x=qw[1], y=qw[2], z=qw[3], w=qw[0])

@@ -164,8 +164,19 @@ def _imported_wrenches(run: BagRun) -> tuple[np.ndarray, np.ndarray]:
             t0 = fr.log_time_ns if t0 is None else t0
             ts.append((fr.log_time_ns - t0) * 1e-9)
             by = {c.name: c for c in fr.contacts}
-            ws.append([np.asarray(by[f].wrench_N_Nm, dtype=float) for f in S.FT_TOPICS])
-    return np.array(ts), np.array(ws)
+            ws.append(
+                [
+                    None if by[f].wrench_N_Nm is None else np.asarray(by[f].wrench_N_Nm, float)
+                    for f in S.FT_TOPICS
+                ]
+            )
+    if all(x is not None for row in ws for x in row):
+        return np.array(ts), np.array(ws)
+    out = np.empty((len(ws), len(S.FT_TOPICS)), dtype=object)  # some ticks without a wrench
+    for k, row in enumerate(ws):
+        for j, x in enumerate(row):
+            out[k, j] = x
+    return np.array(ts), out
 
 
 # ---------------------------------------------------------------------------
@@ -412,21 +423,41 @@ def test_ft_stamps_out_of_receive_order_are_resampled_in_stamp_order(falls, tmp_
         np.testing.assert_allclose(w[1:, j, 4], want[1:, 4], atol=0.01)
 
 
-def test_ft_that_starts_late_is_not_held_over_the_start(falls, tmp_path):
-    """The F/T driver came up 0.3 s after the recording began: the importer held its
-    first sample over those 0.3 s; now those joint states are dropped, with a warning."""
+def test_ft_that_starts_late_or_stops_early_is_not_held(falls, tmp_path):
+    """The F/T driver came up 0.3 s after the recording began, or died at 0.7 s: the
+    importer held its first / last sample over those ticks (a stale load on the feet);
+    now those ticks have no wrench (contacts from kinematics), with a warning, and
+    the ticks it covers carry the physics' wrench; a base topic that stops early
+    cuts the log there."""
     from loaders.errors import ImporterWarning
-    from loaders.reader import LogReader
     from loaders.ros2 import import_ros2_bag
 
     run = falls("quiet")
-    bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / "bag", ft_start_s=0.3)
     mp = S.fall_bag_mapping(tmp_path / "m.toml", 1.0)
-    with pytest.warns(ImporterWarning, match=r"150 joint states at the start .* dropped"):
-        log = import_ros2_bag(bag, mp, tmp_path / "l.mcap")
-    with LogReader(log) as rd:
-        t0 = (int(rd.times_ns[0]) - S.BAG_T0_NS) * 1e-9
-    assert 0.299 <= t0 <= 0.3003  # the first joint state the F/T covers (stamps ±0.2 ms)
+    for tag, kw, lo, hi in (
+        ("late", {"ft_start_s": 0.3}, 0.3, 1.0),
+        ("early", {"ft_stop_s": 0.7}, 0.0, 0.7),
+    ):
+        bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / tag, **kw)
+        with pytest.warns(ImporterWarning, match=r"left_foot.wrench_topic: no wrench for"):
+            log = import_ros2_bag(bag, mp, tmp_path / f"{tag}.mcap")
+        t, w = _imported_wrenches(type(run)(**{**run.__dict__, "log": log}))
+        assert len(t) == len(run.truth.t_s)  # no tick dropped
+        inside = np.array([x is not None for x in w[:, 0]])
+        # covered: from within 0.3 ms (stamp jitter + 1.5 F/T periods) of the F/T's span
+        assert np.all(inside[(t > lo + 0.002) & (t < hi - 0.002)])
+        assert not np.any(inside[(t < lo - 0.002) | (t > hi + 0.002)])
+        fz = np.array([x[2] for x in w[inside, 0]])
+        m = gen.build_model()
+        m_foot = m.body_subtreemass[m.body(S.FT_FRAMES["left_foot"]).id]  # below the F/T
+        phys = run.rollout.arrays["contact_forces"][inside, 0, 2] - 9.81 * m_foot
+        np.testing.assert_allclose(fz, phys, atol=3.0)
+    bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / "base", base_stop_s=0.6)
+    with pytest.warns(ImporterWarning, match=r"start and 19[89] at the end .* dropped"):
+        log = import_ros2_bag(bag, mp, tmp_path / "base.mcap")
+    t, _ = _imported_wrenches(type(run)(**{**run.__dict__, "log": log}))
+    # joint states 0-0.6 s, and up to 1.5 odometry periods (3 ms) past its last stamp
+    assert len(t) in (301, 302) and 0.6 - 0.0005 <= t[-1] <= 0.603
 
 
 def test_ft_on_another_clock_is_an_error_naming_the_topic(falls, tmp_path, capsys):
