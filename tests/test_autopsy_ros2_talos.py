@@ -153,12 +153,12 @@ def _assert_fall_time(a: dict, tr) -> None:
     )
 
 
-def _imported_wrenches(run: BagRun) -> tuple[np.ndarray, np.ndarray]:
+def _imported_wrenches(log) -> tuple[np.ndarray, np.ndarray]:
     """(T,) log times [s] and (T, 2, 6) imported world wrenches about the sole centres."""
     from loaders.reader import LogReader
 
     ts, ws = [], []
-    with LogReader(run.log) as rd:
+    with LogReader(log) as rd:
         t0 = None
         for fr in rd:
             t0 = fr.log_time_ns if t0 is None else t0
@@ -234,7 +234,7 @@ def test_the_imported_wrench_is_the_sole_wrench_of_the_physics(falls):
     as the rollout's CoP is (tests/test_autopsy_talos.py, ±6 mm)."""
     run = falls("tip_forward")
     tr = run.truth
-    t, w = _imported_wrenches(run)
+    t, w = _imported_wrenches(run.log)
     assert len(t) == len(tr.t_s)
     cop_bag = tr.cop_sole_m(w)[..., 0]
     cop_phys = tr.cop_sole_m(run.rollout.arrays["contact_forces"])[..., 0]
@@ -249,7 +249,7 @@ def test_the_imported_wrench_is_the_sole_wrench_of_the_physics(falls):
         for b in S.FT_FRAMES.values()
     )
     quiet = falls("quiet")
-    _, wq = _imported_wrenches(quiet)
+    _, wq = _imported_wrenches(quiet.log)
     fz_phys = quiet.rollout.arrays["contact_forces"][:, :, 2].sum(axis=1)
     np.testing.assert_allclose(wq[:, :, 2].sum(axis=1), fz_phys - 9.81 * mass_feet, atol=3.0)
     assert not [x for x in quiet.warnings if "contact forces look" in x], quiet.warnings
@@ -391,36 +391,37 @@ def _sine_wrench(t_s: np.ndarray) -> np.ndarray:
 
 def test_ft_stamps_out_of_receive_order_are_resampled_in_stamp_order(falls, tmp_path):
     """A 1 kHz driver's stamps jitter by more than half a period (here ±0.6 ms), so
-    they do not increase in the bag's receive order; resampled in receive order, the
-    wrench was wrong at the inversions. The F/T value here is an analytic function
-    of its own stamp: at the joint stamps it must be that function (linear
-    interpolation of a 4 Hz sine at 1 kHz: < 0.1 N, 0.01 N·m)."""
-    from loaders._bag import read_bag
+    they do not increase in the bag's receive order; np.interp was handed them in
+    receive order. The reference: the bag's F/T samples read with ``rosbags``,
+    sorted by stamp, linearly interpolated at the joint stamps. |f| is compared
+    (the importer rotates the force to the world; its norm is unchanged): to 1e-6 N.
+    (Measured before the fix: up to 0.1 N off on this ±300 N, 4 Hz swing: small,
+    as an inversion only swaps neighbours, but wrong.)"""
+    from rosbags.highlevel import AnyReader
+
+    from loaders.reader import LogReader
     from loaders.ros2 import import_ros2_bag
 
     run = falls("quiet")
     bag = S.write_fall_bag(
         run.rollout, run.ft, tmp_path / "bag", ft_jitter_ns=600_000, ft_signal=_sine_wrench
     )
-    got = read_bag(bag, {"/left_ankle_ft"}).messages["/left_ankle_ft"]
-    st = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in got])
+    st, fz = [], []
+    with AnyReader([bag]) as rd:
+        conns = [c for c in rd.connections if c.topic == "/left_ankle_ft"]
+        for conn, _t, raw in rd.messages(connections=conns):
+            msg = rd.deserialize(raw, conn.msgtype)
+            st.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+            fz.append(msg.wrench.force.z)
+    st, fz = np.array(st, dtype=np.int64), np.array(fz)
     assert (np.diff(st) < 0).sum() > 50  # the bag does have inversions
-    mp = S.fall_bag_mapping(tmp_path / "m.toml", 1.0)
-    log = import_ros2_bag(bag, mp, tmp_path / "l.mcap")
-    from loaders.reader import LogReader
-
+    log = import_ros2_bag(bag, S.fall_bag_mapping(tmp_path / "m.toml", 1.0), tmp_path / "l.mcap")
     with LogReader(log) as rd:
         t_js = np.array([fr.log_time_ns for fr in rd], dtype=np.int64)
-        R = [[c.quat_wxyz for c in fr.contacts] for fr in rd]
-    _, w = _imported_wrenches(type(run)(**{**run.__dict__, "log": log}))
-    want = _sine_wrench((t_js - S.BAG_T0_NS) * 1e-9)
-    # the sole is level and yaw-free in quiet stance: world z = sensor z; τ_y about the
-    # sole = τ_y at the ankle + (0.11 m lever) × f_x, f_x = 0 here
-    assert np.max(np.abs(np.asarray(R)[..., 1:])) < 0.01
-    # (the first joint state may precede the first F/T stamp: held there, not compared)
-    for j in range(2):
-        np.testing.assert_allclose(w[1:, j, 2], want[1:, 2], atol=0.1)
-        np.testing.assert_allclose(w[1:, j, 4], want[1:, 4], atol=0.01)
+    _, w = _imported_wrenches(log)
+    o = np.argsort(st, kind="stable")
+    want = np.interp((t_js - st[o][0]).astype(float), (st[o] - st[o][0]).astype(float), fz[o])
+    np.testing.assert_allclose(np.linalg.norm(w[:, 0, :3], axis=1), want, atol=1e-6)
 
 
 def test_ft_that_starts_late_or_stops_early_is_not_held(falls, tmp_path):
@@ -441,7 +442,7 @@ def test_ft_that_starts_late_or_stops_early_is_not_held(falls, tmp_path):
         bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / tag, **kw)
         with pytest.warns(ImporterWarning, match=r"left_foot.wrench_topic: no wrench for"):
             log = import_ros2_bag(bag, mp, tmp_path / f"{tag}.mcap")
-        t, w = _imported_wrenches(type(run)(**{**run.__dict__, "log": log}))
+        t, w = _imported_wrenches(log)
         assert len(t) == len(run.truth.t_s)  # no tick dropped
         inside = np.array([x is not None for x in w[:, 0]])
         # covered: from within 0.3 ms (stamp jitter + 1.5 F/T periods) of the F/T's span
@@ -455,7 +456,7 @@ def test_ft_that_starts_late_or_stops_early_is_not_held(falls, tmp_path):
     bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / "base", base_stop_s=0.6)
     with pytest.warns(ImporterWarning, match=r"start and 19[89] at the end .* dropped"):
         log = import_ros2_bag(bag, mp, tmp_path / "base.mcap")
-    t, _ = _imported_wrenches(type(run)(**{**run.__dict__, "log": log}))
+    t, _ = _imported_wrenches(log)
     # joint states 0-0.6 s, and up to 1.5 odometry periods (3 ms) past its last stamp
     assert len(t) in (301, 302) and 0.6 - 0.0005 <= t[-1] <= 0.603
 
