@@ -46,6 +46,7 @@ BAGS = {
     "push_survived": {"storage": "sqlite3", "base": "odom", "duration_s": 1.2},
     "tip_sideways": {"storage": "mcap", "base": "tf", "duration_s": 1.75},
     "tip_forward": {"storage": "mcap", "base": "odom", "duration_s": 2.2},
+    "tip_backward": {"storage": "sqlite3", "base": "tf", "duration_s": 2.0},
     "slide": {"storage": "sqlite3", "base": "tf", "base_every": 2, "duration_s": 2.0},
     "twist": {"storage": "sqlite3", "base": "odom", "duration_s": 1.2},
 }
@@ -267,8 +268,10 @@ def test_quiet_stance_bag_no_fall_no_cause(falls):
     assert falls("quiet").summary["contact_events"] == []
 
 
-def test_tip_forward_bag_is_a_cop_fall_with_capture_lost_first(falls):
-    run = falls("tip_forward")
+@pytest.mark.parametrize("name", ["tip_forward", "tip_backward"])
+def test_tipping_bag_is_a_cop_fall_with_capture_lost_first(falls, name):
+    """Over the toes (mcap, /odom) and over the heels (sqlite3, /tf)."""
+    run = falls(name)
     tr, a = run.truth, run.autopsy
     tilt = tr.tilt_onset()
     t_tilt = _first(tilt)
