@@ -165,29 +165,36 @@ class _AnkleFT:
 
     def __init__(self, mj):
         self._mj = mj
-        self.rows: list[np.ndarray] = []
+        self._ids: tuple[np.ndarray, np.ndarray] | None = None
+        self.raw: list[np.ndarray] = []  # per step: cfrc_int, reference, xpos, xmat rows
 
     def __getattr__(self, name):
         return getattr(self._mj, name)
 
     def mj_step(self, m, d):
         mj = self._mj
+        if self._ids is None:
+            b = np.array([m.body(link).id for link in FT_FRAMES.values()])
+            self._ids = b, m.body_rootid[b]
+        b, root = self._ids
         v0 = d.qvel.copy()
         mj.mj_step(m, d)  # forward on (q0, v0), then integration (xpos etc. stay at q0)
         v1 = d.qvel.copy()
         d.qvel[:] = v0
         mj.mj_rnePostConstraint(m, d)
         d.qvel[:] = v1
-        out = np.zeros((len(FT_FRAMES), 6))
-        for j, link in enumerate(FT_FRAMES.values()):
-            b = m.body(link).id
-            tau, f = d.cfrc_int[b, :3], d.cfrc_int[b, 3:]  # parent on foot, about the root CoM
-            ref = d.subtree_com[m.body_rootid[b]]
-            p, R = d.xpos[b], d.xmat[b].reshape(3, 3)
-            tau_site = tau - np.cross(p - ref, f)
-            out[j, :3] = -(R.T @ f)  # foot on ankle
-            out[j, 3:] = -(R.T @ tau_site)
-        self.rows.append(out)
+        self.raw.append(np.hstack([d.cfrc_int[b], d.subtree_com[root], d.xpos[b], d.xmat[b]]))
+
+    def readings(self, last: int) -> np.ndarray:
+        """(K, feet, 6) force, torque of the last ``last`` steps, in the F/T frames."""
+        x = np.array(self.raw[-last:])
+        tau, f = x[..., 0:3], x[..., 3:6]  # parent on foot, about the root's subtree CoM
+        ref, p, R = x[..., 6:9], x[..., 9:12], x[..., 12:21].reshape(x.shape[:2] + (3, 3))
+        tau_site = tau - np.cross(p - ref, f)
+        # foot on ankle, in the link frame (R^T v)
+        return -np.concatenate(
+            [np.einsum("kjab,kja->kjb", R, f), np.einsum("kjab,kja->kjb", R, tau_site)], axis=-1
+        )
 
 
 def simulate_with_ankle_ft(case):
@@ -199,8 +206,7 @@ def simulate_with_ankle_ft(case):
         r = gen.simulate(case)
     finally:
         gen.mujoco = rec._mj
-    k = int(round(case.duration_s / gen.DT))
-    return r, np.array(rec.rows[-k:])
+    return r, rec.readings(int(round(case.duration_s / gen.DT)))
 
 
 def write_fall_bag(

@@ -481,3 +481,19 @@ def test_ft_on_another_clock_is_an_error_naming_the_topic(falls, tmp_path, capsy
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "wrench_topic" in err[0], err
+
+
+def test_cli_import_ros2_of_a_fall_bag_is_the_same_log(falls, tmp_path, capsys):
+    """The user's command on the tip bag: exit 0, no warning, the same ticks and wrenches."""
+    from ecmp_viz import cli
+
+    run = falls("tip_forward")
+    out = tmp_path / "cli.mcap"
+    mapping = run.root / "tip_forward.toml"
+    rc = cli.main(["import-ros2", str(run.bag), "--mapping", str(mapping), "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    assert run.warnings == []
+    t1, w1 = _imported_wrenches(out)
+    t0, w0 = _imported_wrenches(run.log)
+    np.testing.assert_array_equal(t1, t0)
+    np.testing.assert_allclose(w1, w0, atol=1e-9)
