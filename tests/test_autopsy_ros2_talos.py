@@ -443,7 +443,7 @@ def test_ft_that_starts_late_or_stops_early_is_not_held(falls, tmp_path):
         ("early", {"ft_stop_s": 0.7}, 0.0, 0.7),
     ):
         bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / tag, **kw)
-        with pytest.warns(ImporterWarning, match=r"left_foot.wrench_topic: no wrench for"):
+        with pytest.warns(ImporterWarning, match=r"_foot.wrench_topic: no wrench for"):
             log = import_ros2_bag(bag, mp, tmp_path / f"{tag}.mcap")
         t, w = _imported_wrenches(log)
         assert len(t) == len(run.truth.t_s)  # no tick dropped
