@@ -468,6 +468,130 @@ def parent_cost(logs: list[Path], rev: str, workers: int, rounds: int, tmp: Path
         print(f"  outputs: {same_outputs(tmp / f'parent-{log.stem}-{rev}-0', new_out)}")
 
 
+#: A worker's task by parts (``--worker-split``), in one process: every task of the
+#: log as ``analyze_log`` cuts it at every frame, each run twice in alternated order:
+#: (1) by parts as ``_run_task`` does them (open, read + decode + LogFrame, frame input,
+#: sets + limiting + autopsy inputs, pickling the result), then the same frames' analysis
+#: again on the inputs already in memory (the per-frame benchmark's method); (2) the
+#: whole ``_run_task``. Then the same tasks on a pool of ``workers`` processes: their
+#: CPU (rusage), the CPU inside the tasks, the wall time and the idle tail (a worker
+#: done while another still runs its last task). CPU seconds as JSON on stdout.
+_WORKER_RUN = """
+import json, os, pickle, resource, sys, time, warnings
+from concurrent.futures import ProcessPoolExecutor
+import ecmp_viz.pipeline.analyze as A
+from ecmp_viz.analysis.frame_analysis import analyze_frame
+from ecmp_viz.geometry.coherent import CoherentProjector
+from ecmp_viz.pipeline.blas import single_threaded_blas
+from loaders.reader import LogReader
+warnings.simplefilter("ignore")
+single_threaded_blas()
+src, workers = sys.argv[1], int(sys.argv[2])
+with LogReader(src) as log:
+    n = len(log)
+plan = A._Plan(src, n, 1, 1e-3, workers, A.SEGMENT_FRAMES, True, True, [])
+tasks = plan.tasks(tuple(range(n)), True)
+pt = time.process_time
+keys = ("open", "read", "frame input", "sets", "result pickle", "whole task", "sets, in memory")
+cpu = dict.fromkeys(keys, 0.0)
+def parts(task):
+    c = pt()
+    log = A._open_for_task(task)
+    kinds = A._per_kind_frames(log.times_ns, task)
+    cpu["open"] += pt() - c
+    proj, out, inps, last = CoherentProjector(), [], [], None
+    for i in task.indices:
+        c0 = pt()
+        lf = log.frame(i)
+        c1 = pt()
+        names = {x.name for x in lf.contacts if x.active}
+        prev = None
+        if i > 0:
+            prev = last[1] if last is not None and last[0] == i - 1 else {
+                x.name for x in log.frame(i - 1).contacts if x.active}
+        last = (i, names)
+        inp = A.frame_input(lf, log.meta, src, prev)
+        c2 = pt()
+        out.append(analyze_frame(inp, projector=proj, per_kind=i in kinds))
+        c3 = pt()
+        cpu["read"] += c1 - c0
+        cpu["frame input"] += c2 - c1
+        cpu["sets"] += c3 - c2
+        inps.append((i, inp))
+    c = pt()
+    pickle.dumps((out, []))
+    cpu["result pickle"] += pt() - c
+    log.close()
+    proj = CoherentProjector()
+    c = pt()
+    for i, inp in inps:
+        analyze_frame(inp, projector=proj, per_kind=i in kinds)
+    cpu["sets, in memory"] += pt() - c
+def whole(task):
+    c = pt()
+    A._run_task(task)
+    cpu["whole task"] += pt() - c
+A._run_task(tasks[0])  # warm-up: imports, HiGHS
+for k, task in enumerate(tasks):
+    for f in (parts, whole) if k % 2 == 0 else (whole, parts):
+        f(task)
+def timed(task):
+    c, t0 = time.process_time(), time.time()
+    r = A._run_task(task)
+    return r, time.process_time() - c, t0, time.time(), os.getpid()
+ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+c0 = ch.ru_utime + ch.ru_stime
+t = time.time()
+with ProcessPoolExecutor(workers, initializer=single_threaded_blas) as pool:
+    got = [f.result() for f in [pool.submit(timed, x) for x in tasks]]
+wall = time.time() - t
+ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+last = {}
+for _r, _c, _t0, t1, pid in got:
+    last[pid] = max(last.get(pid, 0.0), t1)
+cpu["pool workers"] = ch.ru_utime + ch.ru_stime - c0
+cpu["pool, inside tasks"] = sum(g[1] for g in got)
+cpu["pool wall"] = wall
+cpu["idle tail"] = max(last.values()) - min(last.values()) if len(last) > 1 else 0.0
+cpu["frames"], cpu["tasks"] = n, len(tasks)
+print(json.dumps(cpu))
+"""
+
+
+def worker_split(logs: list[Path], rev: str, workers: int, rounds: int, tmp: Path) -> None:
+    """A worker's task by parts (:data:`_WORKER_RUN`), this checkout vs commit ``rev``'s
+    tree, in alternated subprocesses: CPU per log frame of each part, the whole task,
+    the analysis on inputs in memory, and the same tasks on a pool."""
+    old = tree_of(rev, tmp)
+    if old is None:
+        return
+    trees = {"this checkout": ROOT, rev: old}
+    for log in logs:
+        rows: dict[str, list[dict[str, float]]] = {k: [] for k in trees}
+        loads = []
+        for r in range(rounds):
+            for name in trees if r % 2 == 0 else list(trees)[::-1]:
+                cmd = [sys.executable, "-c", _WORKER_RUN, str(log), str(workers)]
+                env = {**os.environ, "PYTHONPATH": str(trees[name])}
+                res = subprocess.run(cmd, check=True, capture_output=True, cwd=trees[name], env=env)
+                rows[name].append(json.loads(res.stdout.splitlines()[-1]))
+                loads.append(os.getloadavg()[0])
+        n = int(rows["this checkout"][0]["frames"])
+        tasks = int(rows["this checkout"][0]["tasks"])
+        print(
+            f"a worker's task by parts, {log.name} ({n} frames, {tasks} tasks), CPU per log"
+            f" frame, median of {rounds}, load {min(loads):.1f}-{max(loads):.1f}:"
+        )
+        med = {k: {p: float(np.median([x[p] for x in v])) for p in v[0]} for k, v in rows.items()}
+        for part in med["this checkout"]:
+            if part in ("frames", "tasks"):
+                continue
+            a, b = med["this checkout"][part], med[rev][part]
+            unit = "s" if part in ("pool wall", "idle tail") else "ms"
+            fa, fb = (a, b) if unit == "s" else (a / n * 1e3, b / n * 1e3)
+            print(f"  {part:<20} {fa:7.3f} {unit} vs {fb:7.3f} {unit} for {rev}: x{b / a:.2f}")
+
+
 def cli_wall(log: Path, rev: str, workers: int, rounds: int, tmp: Path) -> None:
     """``ecmp-viz analyze --rate 0`` of this checkout vs commit ``rev`` (its whole tree,
     in a subprocess each, alternated): wall time, CPU of the run (the CLI process and
@@ -540,6 +664,14 @@ def main() -> None:
     ap.add_argument("--parent-logs", default=None, help="logs for --parent-tree-rev (a,b,...)")
     ap.add_argument("--parent-rounds", type=int, default=2)
     ap.add_argument(
+        "--worker-split",
+        default=None,
+        metavar="REV",
+        help="a worker's task by parts (read, frame input, sets, result) in-process and on a "
+        "pool, this checkout vs this commit's tree, alternated subprocesses (--parent-logs)",
+    )
+    ap.add_argument("--worker-rounds", type=int, default=2)
+    ap.add_argument(
         "--parent-parts",
         action="store_true",
         help="with --parent-tree-rev: also each part of the parent timed alone, both trees",
@@ -563,6 +695,9 @@ def main() -> None:
         log = Path(args.log) if args.log else simulate(args.sim_s, tmp / "bp.mcap")
         if args.cli_rev:
             cli_wall(log, args.cli_rev, args.workers, args.cli_rounds, tmp)
+        if args.worker_split:
+            logs = [Path(x) for x in args.parent_logs.split(",")] if args.parent_logs else [log]
+            worker_split(logs, args.worker_split, args.workers, args.worker_rounds, tmp)
         if args.parent_tree_rev:
             logs = [Path(x) for x in args.parent_logs.split(",")] if args.parent_logs else [log]
             if args.parent_parts:

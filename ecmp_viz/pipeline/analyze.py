@@ -34,11 +34,13 @@ from ecmp_viz.analysis.frame_analysis import (
 )
 from ecmp_viz.analysis.report import render_report, series_sections
 from ecmp_viz.analysis.summary import Series, SupportSeries, summarize
-from ecmp_viz.errors import EcmpVizError
+from ecmp_viz.errors import EcmpVizError, InvalidContactError, InvalidFrameError
 from ecmp_viz.geometry.coherent import CoherentProjector
-from ecmp_viz.geometry.contacts import Contact
+from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
+from ecmp_viz.geometry.frame import Frame
 from ecmp_viz.pipeline.blas import single_threaded_blas
-from ecmp_viz.scenario import scenario_from_dict
+from ecmp_viz.scenario import LIMITS, MAX_CONTACTS, MAX_NAME_CHARS, scenario_from_dict
+from ecmp_viz.spatial import GRAVITY_MPS2
 from loaders.errors import LoaderError, LogFormatError, LogWarning
 from loaders.foxglove import foxglove_for_analysis
 from loaders.frames import LogFrame
@@ -77,10 +79,12 @@ def frame_input(
         ScenarioError: the frame's contact/centroidal data do not form a valid frame
             (the message names the file and frame).
     """
-    d = lf.scenario_dict(meta)
-    if "dcm_desired" not in d:
-        d.pop("dcm", None)  # a DCM error needs a desired DCM
-    sc = scenario_from_dict(d, f"{source}: frame {lf.index}")
+    frame = _checked_frame(lf, meta)
+    if frame is None:  # a value out of range (or no valid frame): the validating path
+        d = lf.scenario_dict(meta)
+        if "dcm_desired" not in d:
+            d.pop("dcm", None)  # a DCM error needs a desired DCM
+        frame = scenario_from_dict(d, f"{source}: frame {lf.index}").frame
     active = [c for c in lf.contacts if c.active]
     wrenches = tuple(
         None if c.wrench_N_Nm is None else np.asarray(c.wrench_N_Nm, float) for c in active
@@ -102,13 +106,112 @@ def frame_input(
     new_contact = prev_active is not None and bool(names - prev_active)
     return FrameInput(
         t_ns=lf.log_time_ns,
-        frame=sc.frame,
+        frame=frame,
         wrenches=wrenches,
         com_acc=lf.centroidal.com_acceleration_mps2,
         controller=ctl,
         new_contact=new_contact,
         dcm=lf.centroidal.dcm_m,
     )
+
+
+def _within(kind: str, values: Iterable[Any]) -> bool:
+    """Every value a number within ``LIMITS[kind]`` (NaN and None are not)."""
+    lo, hi = LIMITS[kind]
+    return all(isinstance(v, float) and lo <= v <= hi for v in values)
+
+
+def _checked_frame(lf: LogFrame, meta: LogMeta) -> Frame | None:
+    """The :class:`Frame` that ``scenario_from_dict(lf.scenario_dict(meta))`` builds (the
+    DCM dropped without a desired one), from the frame's arrays, when every number is
+    within the scenario's ``LIMITS`` and the contacts and frame accept them; else None
+    (the validating path then raises its own error). The same values reach the same
+    constructors: the same frame, without the per-number checks of the generic parser."""
+    gains = [float(meta.gains[k]) for k in ("k_nom", "k_hhv") if k in meta.gains]
+    mass, dz = meta.mass_kg, meta.delta_z_m
+    ce, ctl = lf.centroidal, lf.controller
+    sec = None if ctl is None else ctl.ankle_section()
+    e_z = float(sec.e_z) if sec is not None else 0.0
+    tau = np.asarray(sec.tau_c if sec is not None else ce.tau_c_Nm, dtype=float)
+    opt = {} if ctl is None else {"dcm": ce.dcm_m, "dcm_desired": ctl.dcm_desired_m}
+    if ctl is not None:
+        opt["ecmp_desired"] = ctl.ecmp_desired_m
+    lengths = [e_z, *ce.com_m.tolist()]
+    for v in opt.values():
+        lengths += v.tolist()
+    if not (
+        _within("mass", [mass])
+        and _within("delta_z", [dz])
+        and _within("gain", gains)
+        and _within("torque", tau.tolist())
+        and tau.shape == (3,)
+    ):
+        return None
+    specs = {c.name: c for c in meta.contacts}
+    active = [c for c in lf.contacts if c.active]
+    if len(active) > MAX_CONTACTS:
+        return None
+    contacts: list[Contact] = []
+    try:
+        for c in active:
+            lengths += c.position_m.tolist()
+            if len(c.name) > MAX_NAME_CHARS:
+                return None
+            if c.type == "surface":
+                R = c.R_world_contact
+                spec = specs.get(c.name)
+                cb = None if spec is None else spec.cop_bounds_m
+                if not (
+                    _within("direction", R.ravel().tolist())
+                    and _within("half_length", [c.half_length_x_m, c.half_length_y_m])
+                    and _within("mu", [c.mu])
+                    and _within("force", [c.f_min_N])
+                    and (cb is None or (len(cb) == 4 and _within("half_length_signed", cb)))
+                ):
+                    return None
+                contacts.append(
+                    SurfaceContact(
+                        name=c.name,
+                        position=c.position_m,
+                        R_world_contact=R,
+                        half_length_x=c.half_length_x_m,  # type: ignore[arg-type]
+                        half_length_y=c.half_length_y_m,  # type: ignore[arg-type]
+                        mu=c.mu,  # type: ignore[arg-type]
+                        f_min=c.f_min_N,  # type: ignore[arg-type]
+                        cop_bounds=None if cb is None else tuple(cb),  # type: ignore[arg-type]
+                    )
+                )
+            else:
+                if not (
+                    _within("direction", c.normal.tolist())
+                    and _within("force", [c.f_n_min_N, c.f_n_max_N, c.f_t_max_N])
+                    and (c.mu is None or _within("mu", [c.mu]))
+                ):
+                    return None
+                contacts.append(
+                    PointContact(
+                        name=c.name,
+                        position=c.position_m,
+                        normal=c.normal,
+                        f_n_min=c.f_n_min_N,  # type: ignore[arg-type]
+                        f_n_max=c.f_n_max_N,  # type: ignore[arg-type]
+                        mu=c.mu,
+                        f_t_max=c.f_t_max_N,  # type: ignore[arg-type]
+                    )
+                )
+        if not _within("length", lengths):
+            return None
+        return Frame(
+            mass=mass,
+            com=ce.com_m,
+            b=math.sqrt(dz / GRAVITY_MPS2),
+            e_z=e_z,
+            tau_c=tau,
+            contacts=tuple(contacts),
+            **opt,
+        )
+    except (InvalidContactError, InvalidFrameError):
+        return None
 
 
 @dataclass(frozen=True)
