@@ -62,14 +62,22 @@ from loaders.schema import (
 _CACHE_CHUNKS = 4
 
 
-def _loads(b: bytes) -> Any:
-    # NaN/Infinity literals (written by other tools) become None like our nulls;
-    # numbers are floats ("-0" keeps its sign: %.17g writes integral floats bare)
-    return json.loads(b, parse_constant=_none, parse_int=float)
-
-
 def _none(_s: str) -> None:
     return None
+
+
+#: ``json.loads(b, parse_constant=_none, parse_int=float)``'s decoder, built once (``loads``
+#: builds one per call when given options: ~40 % of decoding a frame's messages)
+_DECODER = json.JSONDecoder(parse_constant=_none, parse_int=float)
+
+
+def _loads(b: bytes) -> Any:
+    """``json.loads(b, parse_constant=_none, parse_int=float)``, the same text decoding
+    (``json.detect_encoding``) and errors.
+
+    NaN/Infinity literals (written by other tools) become None like our nulls;
+    numbers are floats ("-0" keeps its sign: %.17g writes integral floats bare)."""
+    return _DECODER.decode(b.decode(json.detect_encoding(b), "surrogatepass"))
 
 
 def _unique(a: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ refuses must be refused with the parser's own error.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import warnings
 from pathlib import Path
@@ -143,3 +144,64 @@ def test_analyze_outputs_equal_those_of_the_validating_parser(tmp_path, monkeypa
     )
     for name in ("summary.json", "report.html"):
         assert (tmp_path / "fast" / name).read_bytes() == (tmp_path / "plain" / name).read_bytes()
+
+
+# ------------------------------------------------------------------ reading the frames
+
+
+def _plain_loads(b: bytes) -> Any:
+    return json.loads(b, parse_constant=lambda _s: None, parse_int=float)
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b'{"a": [1, -0, 2.5e-3, NaN, -Infinity], "b": {"c": null, "d": "\\u00e9"}}',
+        '{"a": [1.0, 2]}'.encode("utf-16"),
+        '{"a": [1.0, 2]}'.encode("utf-16-le"),
+        '{"a": [3]}'.encode("utf-32"),
+        b'\xef\xbb\xbf{"bom": 1}',
+        '{"s": "caf\u00e9"}'.encode(),
+        b'{"a": [1, 2',
+        b"\xff\xfe\x00",
+        b"",
+        b"[1e999, 12345678901234567890]",
+    ],
+)
+def test_loads_is_json_loads_with_the_readers_options(payload):
+    from loaders.reader import _loads
+
+    try:
+        want: Any = ("ok", _plain_loads(payload))
+    except Exception as exc:  # noqa: BLE001 - the same error is wanted
+        want = ("error", type(exc), str(exc))
+    try:
+        got: Any = ("ok", _loads(payload))
+    except Exception as exc:  # noqa: BLE001
+        got = ("error", type(exc), str(exc))
+    assert repr(got) == repr(want)  # repr: -0.0 and NaN compare as written
+
+
+@pytest.mark.parametrize("name", ["walk-push", "multi-contact"])
+def test_reader_frames_equal_the_stock_mcap_readers(name):
+    """Every frame, lazy and eager opening, is the frame parsed from the messages the
+    ``mcap`` library's own reader decodes (json.loads with the reader's options)."""
+    from mcap.reader import make_reader
+
+    from loaders.frames import parse_frame
+
+    path = DEMO / f"{name}.mcap"
+    by_t: dict[int, dict[str, Any]] = {}
+    with open(path, "rb") as f:
+        for _s, ch, m in make_reader(f).iter_messages():
+            by_t.setdefault(m.log_time, {})[ch.topic] = _plain_loads(m.data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with LogReader(path, lazy=True) as lazy, LogReader(path) as eager:
+            assert lazy.lazy and not eager.lazy
+            nj = len(lazy.meta.joint_names)
+            assert len(lazy) == len(eager) > 100
+            for i, t in enumerate(lazy.times_ns.tolist()):
+                ref = parse_frame(path, i, t, by_t[t], nj)
+                assert same_value(lazy.frame(i), ref), f"frame {i}"
+                assert same_value(eager.frame(i), ref), f"frame {i}"
