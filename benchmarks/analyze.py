@@ -38,10 +38,18 @@
    ``--parent-parts``: each part of the parent timed alone in one process per tree
    (series, contact states, records, Foxglove's scene, series plots, rest of the report).
 
+4. **A worker's task by parts** (``--worker-split REV``): every task of the log as
+   ``analyze_log`` cuts it at every frame, in one process: opening, reading (decode +
+   LogFrame), the frame input, the sets + limiting + autopsy inputs, pickling the result;
+   the same frames' analysis on inputs in memory (the per-frame method of part 1); the
+   whole ``_run_task``; then the tasks on a pool (its workers' CPU, the wall time, the idle
+   tail of the last task). This checkout vs ``REV``'s tree, alternated subprocesses.
+
     python benchmarks/analyze.py [--log LOG.mcap] [--frames 300] [--start 500]
                                  [--durations 0.5,1,2] [--workers 2] [--no-wall] [--no-per-frame]
                                  [--parent-rev REV] [--parent-tree-rev REV --parent-logs A,B]
                                  [--parent-parts] [--parent-rounds N]
+                                 [--worker-split REV --worker-rounds N]
 """
 
 from __future__ import annotations
