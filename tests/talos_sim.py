@@ -345,3 +345,22 @@ def fall_bag_mapping(path: Path, mu: float, base: str = "odom") -> Path:
         f'[robot]\nmodel = "{TALOS}"\n[topics]\njoint_states = "/joint_states"\n{base_rows}{feet}'
     )
     return path
+
+
+#: How far the log's fall time may lie outside the physics' fall interval [s].
+FALL_TOL_S = 0.05
+
+
+def first_onset(onsets: dict) -> float | None:
+    """The earliest of per-contact onset times (None where a contact has none)."""
+    ts = [t for t in onsets.values() if t is not None]
+    return min(ts) if ts else None
+
+
+def assert_fall_time(a: dict, tr) -> None:
+    """The autopsy's fall time lies in the physics' fall [under way, impact] ± FALL_TOL_S."""
+    lo, hi = tr.falling_from_s() - FALL_TOL_S, tr.fall_time_s + FALL_TOL_S
+    assert a["fall_time_s"] is not None and lo <= a["fall_time_s"] <= hi, (
+        f"fall_time_s {a['fall_time_s']} outside the physics' fall [{lo:.3f}, {hi:.3f}] s "
+        f"(under way from {tr.falling_from_s():.3f}, impact {tr.fall_time_s:.3f})"
+    )

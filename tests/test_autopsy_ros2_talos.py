@@ -26,12 +26,12 @@ import warnings
 import numpy as np
 import pytest
 import talos_sim as S
+from talos_sim import assert_fall_time, first_onset
 
 gen = S.talos_rollouts()
 if not gen.TALOS.is_file():
     pytest.skip("example-robot-data Talos URDF not installed", allow_module_level=True)
 
-FALL_TOL_S = 0.05  # as tests/test_autopsy_talos.py
 ONSET_TOL_S = 0.05
 EARLY_TOL_S = 0.02
 #: Analysed frames per second (the bags' joint states are at 500 Hz).
@@ -140,18 +140,6 @@ def rollout_verdict(falls):
         return cache[name]
 
     return get
-
-
-def _first(onsets: dict) -> float | None:
-    ts = [t for t in onsets.values() if t is not None]
-    return min(ts) if ts else None
-
-
-def _assert_fall_time(a: dict, tr) -> None:
-    lo, hi = tr.falling_from_s() - FALL_TOL_S, tr.fall_time_s + FALL_TOL_S
-    assert a["fall_time_s"] is not None and lo <= a["fall_time_s"] <= hi, (
-        f"fall_time_s {a['fall_time_s']} outside the physics' fall [{lo:.3f}, {hi:.3f}] s"
-    )
 
 
 def _imported_wrenches(log) -> tuple[np.ndarray, np.ndarray]:
@@ -269,14 +257,14 @@ def test_quiet_stance_bag_no_fall_no_cause(falls):
 
 
 @pytest.mark.parametrize("name", ["tip_forward", "tip_backward"])
-def test_tipping_bag_is_a_cop_fall_with_capture_lost_first(falls, name):
+def test_tipping_bag_is_a_cop_fall_with_capture_lostfirst_onset(falls, name):
     """Over the toes (mcap, /odom) and over the heels (sqlite3, /tf)."""
     run = falls(name)
     tr, a = run.truth, run.autopsy
     tilt = tr.tilt_onset()
-    t_tilt = _first(tilt)
+    t_tilt = first_onset(tilt)
     assert a["fell"] is True
-    _assert_fall_time(a, tr)
+    assert_fall_time(a, tr)
     assert a["cause"]["constraint"] == "cop", a["cause"]
     first_feet = {f for f, t in tilt.items() if t is not None and t <= t_tilt + ONSET_TOL_S}
     assert a["cause"]["contact"] in first_feet, (a["cause"], tilt)
@@ -309,7 +297,7 @@ def test_tip_sideways_bag_names_the_foot_it_pivots_on(falls):
     off = tr.liftoff()
     assert off["left_foot"] is not None and off["right_foot"] is None  # physics
     assert a["fell"] is True
-    _assert_fall_time(a, tr)
+    assert_fall_time(a, tr)
     assert a["cause"]["constraint"] == "cop" and a["cause"]["contact"] == "right_foot", a
     lifts = run.events({"lifting"}, "left_foot")
     assert lifts and min(e["t_start_s"] for e in lifts) <= off["left_foot"] + ONSET_TOL_S
@@ -321,9 +309,9 @@ def test_slide_sqlite3_tf_bag_is_a_friction_fall(falls):
     run = falls("slide")
     tr, a = run.truth, run.autopsy
     slip = tr.slip_onset()
-    t_slip = _first(slip)
+    t_slip = first_onset(slip)
     assert a["fell"] is True
-    _assert_fall_time(a, tr)
+    assert_fall_time(a, tr)
     assert a["cause"]["constraint"] == "friction", (a["cause"], slip, tr.tilt_onset())
     assert a["cause"]["contact"] in {f for f, t in slip.items() if t is not None}
     fs = a["first_saturation"]

@@ -12,7 +12,7 @@ Tolerances (stated once). The fall time: the physics gives an interval, from
 the instant the fall is under way (base tilted 30° or base at 80 % of its
 height: ``Truth.falling_from_s``) to the impact (a non-foot geom touches the
 floor: ``Truth.fall_time_s``); any documented fall rule (trunk tilt, CoM height,
-impact) must land in it, within FALL_TOL_S. A saturation counts as "not late"
+impact) must land in it, within talos_sim.FALL_TOL_S. A saturation counts as "not late"
 when it starts no later than the physics' onset + ONSET_TOL_S, and as "not
 before the push" when it starts no earlier than the push - EARLY_TOL_S.
 
@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from talos_sim import assert_fall_time, first_onset
 
 ROOT = Path(__file__).resolve().parents[1]
-FALL_TOL_S = 0.05
 ONSET_TOL_S = 0.05
 EARLY_TOL_S = 0.02
 #: Analysed frames per second (the logs are at 500 Hz).
@@ -102,19 +102,6 @@ def talos(tmp_path_factory):
     return get
 
 
-def _first(onsets: dict) -> float | None:
-    ts = [t for t in onsets.values() if t is not None]
-    return min(ts) if ts else None
-
-
-def _assert_fall_time(a: dict, tr) -> None:
-    lo, hi = tr.falling_from_s() - FALL_TOL_S, tr.fall_time_s + FALL_TOL_S
-    assert a["fall_time_s"] is not None and lo <= a["fall_time_s"] <= hi, (
-        f"fall_time_s {a['fall_time_s']} outside the physics' fall [{lo:.3f}, {hi:.3f}] s "
-        f"(under way from {tr.falling_from_s():.3f}, impact {tr.fall_time_s:.3f})"
-    )
-
-
 def _events(run: Run, kinds: set[str], contact: str | None = None) -> list[dict]:
     return [
         e
@@ -143,11 +130,12 @@ def test_the_simulated_cases_show_what_they_are_named_for(talos):
         k = np.searchsorted(tr.t_s, tr.fall_time_s) - 1
         for pitch in tr.pitch_rad.values():
             assert sign * pitch[k] > np.deg2rad(20)  # over the toes (+) / heels (-)
-        slip = _first(tr.slip_onset())
-        assert slip is None or slip > _first(tilt) + 0.3  # no slip before it tipped
+        slip = first_onset(tr.slip_onset())
+        assert slip is None or slip > first_onset(tilt) + 0.3  # no slip before it tipped
     tr = talos("slide").truth
     assert tr.fall_time_s is not None
-    assert _first(tr.slip_onset()) + 0.2 < _first(tr.tilt_onset())  # slid first, then tipped
+    # slid first, then tipped
+    assert first_onset(tr.slip_onset()) + 0.2 < first_onset(tr.tilt_onset())
     tr = talos("twist").truth
     assert tr.fall_time_s is None
     for w in tr.yaw_rate_radps.values():
@@ -204,9 +192,9 @@ def test_tipping_over_an_edge_is_a_cop_fall(talos, name):
     run = talos(name)
     tr, a = run.truth, run.autopsy
     tilt = tr.tilt_onset()
-    t_tilt = _first(tilt)
+    t_tilt = first_onset(tilt)
     assert a["fell"] is True
-    _assert_fall_time(a, tr)
+    assert_fall_time(a, tr)
     cause = a["cause"]
     assert cause["constraint"] == "cop", cause
     # the right contact: one of the feet that tilted first (both, within ONSET_TOL_S)
@@ -223,7 +211,7 @@ def test_tipping_over_an_edge_is_a_cop_fall(talos, name):
         assert min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S
     # and no sliding while the physics says the feet roll on their edges without
     # slipping (up to 0.3 s before the landing; the last instants are a tumble)
-    t_slip = _first(tr.slip_onset())
+    t_slip = first_onset(tr.slip_onset())
     for e in _events(run, {"sliding"}):
         if e["t_start_s"] < tr.fall_time_s - 0.3:
             assert t_slip is not None and e["t_start_s"] >= t_slip - ONSET_TOL_S, (e, t_slip)
@@ -239,7 +227,7 @@ def test_tipping_sideways_names_the_foot_it_pivots_on(talos):
     k = np.searchsorted(tr.t_s, off["left_foot"]) + 25  # 50 ms later: right foot alone
     assert tr.in_contact["right_foot"][k] and tr.roll_rad["right_foot"][k] > np.deg2rad(1)
     assert a["fell"] is True
-    _assert_fall_time(a, tr)
+    assert_fall_time(a, tr)
     assert a["cause"]["constraint"] == "cop" and a["cause"]["contact"] == "right_foot", a
     lifts = _events(run, {"lifting"}, "left_foot")
     assert lifts and min(e["t_start_s"] for e in lifts) <= off["left_foot"] + ONSET_TOL_S
@@ -252,9 +240,9 @@ def test_sliding_on_low_friction_is_a_friction_fall(talos):
     run = talos("slide")
     tr, a = run.truth, run.autopsy
     slip = tr.slip_onset()
-    t_slip = _first(slip)
+    t_slip = first_onset(slip)
     assert a["fell"] is True
-    _assert_fall_time(a, tr)
+    assert_fall_time(a, tr)
     cause = a["cause"]
     assert cause["constraint"] == "friction", (cause, slip, tr.tilt_onset())
     assert cause["contact"] in {f for f, t in slip.items() if t is not None}
@@ -270,13 +258,13 @@ def test_the_same_tip_without_contact_forces(talos):
     run, ref = talos("tip_forward_noforce"), talos("tip_forward")
     tr, a = run.truth, run.autopsy
     assert a["fell"] is True
-    _assert_fall_time(a, tr)
+    assert_fall_time(a, tr)
     # Without wrenches it may name a kinematic cause, but never one the physics denies
     # (the feet tilted, they did not slide or twist before the fall).
     assert a["cause"]["constraint"] in (None, "cop"), a["cause"]
     if a["first_saturation"] is not None:
         assert a["first_saturation"]["constraint"] in (None, "cop"), a["first_saturation"]
-        t_tilt = _first(tr.tilt_onset())
+        t_tilt = first_onset(tr.tilt_onset())
         assert a["first_saturation"]["t_s"] <= t_tilt + 0.15
     # ... and it says what it cannot know: no contact state claims a measured wrench
     from mcap.reader import make_reader
@@ -371,4 +359,4 @@ def test_cli_import_then_analyze_names_the_cause(talos, tmp_path, capsys):
     assert s["fell"] is True
     a = s["autopsy"]
     assert a["fell"] is True and a["cause"]["constraint"] == "cop"
-    _assert_fall_time(a, ref.truth)
+    assert_fall_time(a, ref.truth)
