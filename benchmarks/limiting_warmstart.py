@@ -29,7 +29,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -37,12 +36,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import ecmp_viz.analysis.frame_analysis as FA  # noqa: E402
 import ecmp_viz.analysis.limiting as L  # noqa: E402
-from ecmp_viz.geometry.coherent import CoherentProjector  # noqa: E402
 from ecmp_viz.geometry.projection import new_ipm_highs, new_simplex_highs  # noqa: E402
-from ecmp_viz.pipeline.analyze import frame_input  # noqa: E402
-from loaders.reader import LogReader  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "tests"))  # the recorder the tests use
+from limiting_calls import limiting_calls  # noqa: E402
 
 
 def load_old(rev: str):  # noqa: ANN201
@@ -60,30 +58,6 @@ def load_old(rev: str):  # noqa: ANN201
     sys.modules["baseline_limiting"] = mod
     spec.loader.exec_module(mod)
     return mod
-
-
-def record_calls(path: str, start: int, frames: int, step: int) -> list:
-    """The (frame, probe, kwargs) of every limiting call of ``analyze_frame``."""
-    calls: list = []
-    orig = FA.limiting_constraint
-
-    def rec(frame, probe, **kw):  # noqa: ANN001, ANN202
-        calls.append((frame, probe, {k: v for k, v in kw.items() if k != "highs"}))
-        return orig(frame, probe, **kw)
-
-    FA.limiting_constraint = rec  # type: ignore[assignment]
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            with LogReader(path) as log:
-                proj = CoherentProjector()
-                stop = len(log) if frames <= 0 else min(len(log), start + frames * step)
-                for i in range(start, stop, step):
-                    inp = frame_input(log.frame(i), log.meta, path, None)
-                    FA.analyze_frame(inp, projector=proj, per_kind=False)
-    finally:
-        FA.limiting_constraint = orig  # type: ignore[assignment]
-    return calls
 
 
 def lab(x) -> tuple:  # noqa: ANN001
@@ -241,7 +215,9 @@ def main() -> None:
         logs += [(p, 0, 0, 5) for p in talos_logs(Path(tempfile.mkdtemp(prefix="ecmp-talos-")))]
     tot = {"labelled": 0, "changed": 0, "family": 0, "new": 0.0, "old": 0.0, "n": 0}
     for path, start, frames, step in logs:
-        out = compare(Path(path).name, record_calls(path, start, frames, step), old)
+        out = compare(
+            Path(path).name, limiting_calls(path, start, step, frames if frames > 0 else None), old
+        )
         tot["labelled"] += out["labelled"]
         tot["changed"] += len(out["changed"])
         tot["family"] += len(out["family_changed"])

@@ -28,12 +28,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import foot, frame
+from limiting_calls import limiting_calls
 from scipy.optimize import linprog
 from test_autopsy_sets import CASES, _problem
 
-import ecmp_viz.analysis.frame_analysis as FA
 import ecmp_viz.analysis.limiting as L
-from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.projection import new_ipm_highs, new_simplex_highs
 from ecmp_viz.pipeline.analyze import frame_input
@@ -158,29 +157,6 @@ def test_gains_and_label_against_scipy_on_real_frames():
     assert done >= 30
 
 
-def _calls(path: Path, step: int) -> list:
-    """The limiting calls of analyze_frame on a log (frame, probe, kwargs)."""
-    calls: list = []
-    orig = FA.limiting_constraint
-
-    def rec(fr, probe, **kw):  # noqa: ANN001, ANN202
-        calls.append((fr, probe, {k: v for k, v in kw.items() if k != "highs"}))
-        return orig(fr, probe, **kw)
-
-    FA.limiting_constraint = rec  # type: ignore[assignment]
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            with LogReader(path) as log:
-                proj = CoherentProjector()
-                for i in range(0, len(log), step):
-                    inp = frame_input(log.frame(i), log.meta, str(path), None)
-                    FA.analyze_frame(inp, projector=proj, per_kind=False)
-    finally:
-        FA.limiting_constraint = orig  # type: ignore[assignment]
-    return calls
-
-
 def _shares(lim) -> dict:  # noqa: ANN001
     return {(k, c): s for k, c, s in lim.active}
 
@@ -216,7 +192,7 @@ def _same_on_every_path(calls: list) -> int:
     "name", ["balance-push.mcap", "multi-contact.mcap", "roller-board.mcap", "walk-push.mcap"]
 )
 def test_label_is_the_same_on_every_solver_path_demo_logs(name):
-    assert _same_on_every_path(_calls(DEMO / name, 8)) >= 30
+    assert _same_on_every_path(limiting_calls(DEMO / name, step=8)) >= 30
 
 
 def test_label_is_the_same_on_every_solver_path_talos(tmp_path):
@@ -235,7 +211,7 @@ def test_label_is_the_same_on_every_solver_path_talos(tmp_path):
     r = gen.simulate(gen.CASES["tip_sideways"])
     npz, _ = r.save(tmp_path)
     log = import_rollout(npz, gen.TALOS, tmp_path / "tip.mcap", feet=gen.feet_spec(r.case.mu))
-    assert _same_on_every_path(_calls(Path(log), 5)) >= 20
+    assert _same_on_every_path(limiting_calls(Path(log), step=5)) >= 20
 
 
 def test_gain_is_monotone_in_eps_and_the_label_holds_at_half_eps():
@@ -244,7 +220,9 @@ def test_gain_is_monotone_in_eps_and_the_label_holds_at_half_eps():
     frame; the contact too, except where two contacts of that family carry shares
     within NEAR_TIE of each other (both feet on their CoP edges with the load split
     free: there the finite ε decides, measured 1 such frame in 75)."""
-    calls = _calls(DEMO / "balance-push.mcap", 10) + _calls(DEMO / "roller-board.mcap", 10)
+    calls = limiting_calls(DEMO / "balance-push.mcap", step=10) + limiting_calls(
+        DEMO / "roller-board.mcap", step=10
+    )
     bv = L.block_values
     pairs: list[tuple[float, float]] = []
 
