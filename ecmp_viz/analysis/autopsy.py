@@ -4,16 +4,47 @@ Controller-agnostic: it reads only what every log carries (CoM, base pose,
 contacts with their wrenches or poses, the DCM) and the per-frame capture
 margins (:mod:`ecmp_viz.analysis.capture`).
 
-**Fall rule.** The robot fell at the first sample where either
-(a) the CoM height is below FALL_COM_FRAC (0.7) of its initial height (median
-of the first 0.1 s), or (b) the base (trunk) is tilted more than FALL_TILT_DEG
+**Fall rule.** A *pose condition* holds at a sample where either (a) the CoM
+height is below FALL_COM_FRAC (0.7) of its initial height (median of the first
+0.1 s; ``com_height``), or (b) the base (trunk) is tilted more than FALL_TILT_DEG
 (45°) from its initial orientation while the CoM is below FALL_TILT_COM_FRAC
-(0.85) of its initial height. The tilt alone is no fall: the hip strategy
-pitches a supported robot's pelvis far (TORO's reaches 74° on the roller board
-of exp. #2, and 43° in exp. #1, with the CoM above 0.92 of its height), and
-a rigid body tipping over its sole edge passes (b) near 45°. (Contacts of
-other bodies with the ground are not in the log format, so they are not a
-criterion.)
+(0.85) of its initial height (``trunk_tilt``). The tilt alone is no fall: the hip
+strategy pitches a supported robot's pelvis far (TORO's reaches 74° on the roller
+board of exp. #2, and 43° in exp. #1, with the CoM above 0.92 of its height), and
+a rigid body tipping over its sole edge passes (b) near 45°.
+
+The pose condition alone is not a fall either: a robot that squats deep or bows
+(pelvis > 45°, CoM < 0.85) on its feet and stands back up passes it (MuJoCo,
+tests/test_fall_rule_talos.py: Talos squatting to 0.6 of its CoM height, and
+bowing with the pelvis at 70°, only the soles touching the floor). A *run* of
+the pose condition (samples merged over gaps <= GAP_S) is a fall when
+
+1. it lasts to the end of the log (``fall_basis: "log_end"``): the log does
+   not show the robot coming back. RL rollouts and stopped simulations end at
+   the fall, often at its first sample (the termination test is a pose test);
+   a log that ends during a deep posture is therefore called a fall (the log
+   cannot tell it from the start of one); or
+2. the log's contacts stop carrying the robot (``"unsupported"``): by Newton,
+   the vertical force of everything the robot touches is m (g + z̈) (z̈ of the
+   CoM); where every contact of the log has a measured wrench, the sum of their
+   f_z, averaged over SUPPORT_WINDOW_S (0.05 s, the impulse balance: force
+   noise and impact spikes average out, z̈ comes from the change of ż over the
+   window), below SUPPORT_FRAC (0.5) of m (g + z̈) means another body carries
+   more than the feet: the robot lies or sits on it. Counted only where
+   m (g + z̈) >= SUPPORT_MIN_FRAC (0.5) m g: near free fall nothing carries
+   anything (the feet unload before the impact, which then shows). It must last
+   PERSIST_S (0.03 s, the saturation events' persistence) within the run. A
+   robot that fell, lay on the ground and got up again is a fall by this clause;
+   without wrenches (kinematic contacts: a sole lying on its edge still touches
+   the ground, so the sole poses cannot tell) only clause 1 applies.
+
+A run that ends before the log does, with the contacts carrying the weight
+throughout, is a deep supported posture the robot came back from: no fall. The
+fall time is the first sample of the first run that is a fall, so it is the
+old rule's time whenever the robot went down at once (the Talos falls of
+tests/test_autopsy_talos.py land in the physics' [fall under way, impact]).
+In a simulation (:func:`ecmp_viz.sim.metrics.fall`) the first contact of a body
+other than the end effectors with the world is a fall as well.
 
 **Safe state.** A sample is safe when no active contact is saturated (tilting,
 sliding or twisting, :mod:`ecmp_viz.analysis.contact_state`) and the DCM is
@@ -59,6 +90,7 @@ from ecmp_viz.analysis.events import GAP_S, PERSIST_S, Event, contact_events, ru
 from ecmp_viz.analysis.limiting import limiting_constraint
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.spatial import GRAVITY_MPS2
 
 FALL_COM_FRAC = 0.7
 FALL_TILT_DEG = 45.0
@@ -73,6 +105,13 @@ SIZE_MAX_SCALE = 4.0
 _TIE = {"friction": 0, "cop": 1, "torsion_upper": 2, "torsion_lower": 2}
 #: The rescue is computed on the worst frame this long after the capture loss [s].
 RESCUE_HORIZON_S = 0.2
+#: Clause 2 of the fall rule (module docstring): the contacts carry less than this
+#: fraction of m (g + z̈) ...
+SUPPORT_FRAC = 0.5
+#: ... where m (g + z̈) is at least this fraction of m g ...
+SUPPORT_MIN_FRAC = 0.5
+#: ... both averaged over this centred window [s].
+SUPPORT_WINDOW_S = 0.05
 
 #: ``frame_at(t_s) -> (frame, ξ_xy)``: the geometric frame and the DCM at a time.
 FrameAt = Callable[[float], "tuple[Frame, np.ndarray] | None"]
@@ -96,12 +135,14 @@ def base_tilt_deg(q_wxyz: np.ndarray, q0_wxyz: np.ndarray) -> np.ndarray:
 def fall_rule_mask(
     com_z: np.ndarray, com_z0: float, tilt_deg: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The module's fall rule per sample: (CoM low, trunk tipped over) masks.
+    """The pose condition of the module's fall rule per sample: (CoM low, trunk tipped over).
 
-    The one definition of "fell" from the body's pose (the autopsy, the simulation's
-    outcome and the live session use it): the CoM below ``FALL_COM_FRAC`` of its
-    initial height, or the base tilted more than ``FALL_TILT_DEG`` from its initial
-    orientation with the CoM below ``FALL_TILT_COM_FRAC`` of its initial height.
+    The one pose test of "fell" (the autopsy, the simulation's outcome and the live
+    session use it): the CoM below ``FALL_COM_FRAC`` of its initial height, or the base
+    tilted more than ``FALL_TILT_DEG`` from its initial orientation with the CoM below
+    ``FALL_TILT_COM_FRAC`` of its initial height. A run of it is a fall only when it
+    lasts to the end of the log or the contacts stop carrying the robot
+    (:func:`fall_verdict`).
     """
     z = np.asarray(com_z, float)
     low = z < FALL_COM_FRAC * com_z0
@@ -111,14 +152,88 @@ def fall_rule_mask(
     return low, over
 
 
-def fall_time(
-    t_s: np.ndarray, com_z: np.ndarray, base_quat_wxyz: np.ndarray | None = None
-) -> tuple[float | None, str | None]:
-    """(fall time [s], the criterion that fired) by the module's fall rule, or (None, None)."""
+def unsupported_mask(
+    t_s: np.ndarray,
+    com_z: np.ndarray,
+    support_fz_N: np.ndarray,
+    mass_kg: float,
+    com_vz: np.ndarray | None = None,
+    window_s: float = SUPPORT_WINDOW_S,
+) -> np.ndarray:
+    """Per sample: the log's contacts carry < SUPPORT_FRAC of m (g + z̈) (module docstring).
+
+    Impulse balance over a centred window W: mean Σ f_z against
+    m (g + (ż(t + W/2) − ż(t − W/2)) / W); False where Σ f_z is not measured (NaN) or
+    m (g + z̈) < SUPPORT_MIN_FRAC m g.
+
+    Args:
+        t_s, com_z: (N,) [s], [m]; support_fz_N: (N,) Σ f_z of the log's contacts [N]
+            (world z; NaN where a wrench is missing); mass_kg: the robot's mass;
+            com_vz: (N,) CoM vertical velocity [m/s] (default: the gradient of com_z).
+    """
+    t = np.asarray(t_s, float)
+    n = len(t)
+    fz = np.asarray(support_fz_N, float)
+    if n < 2 or not (mass_kg > 0.0) or fz.shape != t.shape:
+        return np.zeros(n, bool)
+    vz = None if com_vz is None else np.asarray(com_vz, float)
+    if vz is None or vz.shape != t.shape or not np.isfinite(vz).all():
+        vz = np.gradient(np.asarray(com_z, float), t)
+    lo = np.clip(np.searchsorted(t, t - 0.5 * window_s, side="left"), 0, n - 1)
+    hi = np.clip(np.searchsorted(t, t + 0.5 * window_s, side="right") - 1, 0, n - 1)
+    span = t[hi] - t[lo]
+    ok = span > 0
+    zdd = np.where(ok, (vz[hi] - vz[lo]) / np.where(ok, span, 1.0), 0.0)
+    measured = np.isfinite(fz)
+    csum = np.concatenate([[0.0], np.cumsum(np.where(measured, fz, 0.0))])
+    cnt = np.concatenate([[0], np.cumsum(measured)])
+    k = cnt[hi + 1] - cnt[lo]
+    all_measured = k == hi - lo + 1
+    mean_fz = (csum[hi + 1] - csum[lo]) / np.maximum(k, 1)
+    need = mass_kg * (GRAVITY_MPS2 + zdd)
+    return (
+        ok
+        & all_measured
+        & (need >= SUPPORT_MIN_FRAC * mass_kg * GRAVITY_MPS2)
+        & (mean_fz < SUPPORT_FRAC * need)
+    )
+
+
+@dataclass(frozen=True)
+class FallVerdict:
+    """What :func:`fall_verdict` found: the fall time [s], the pose criterion that
+    fired first in the fall's run (``com_height`` / ``trunk_tilt``) and why that run is
+    a fall (``log_end`` / ``unsupported``); all None when the robot did not fall.
+    ``excused_s``: the starts of pose-condition runs it came back from [s]."""
+
+    t_s: float | None = None
+    rule: str | None = None
+    basis: str | None = None
+    excused_s: tuple[float, ...] = ()
+
+
+def fall_verdict(
+    t_s: np.ndarray,
+    com_z: np.ndarray,
+    base_quat_wxyz: np.ndarray | None = None,
+    *,
+    support_fz_N: np.ndarray | None = None,
+    mass_kg: float | None = None,
+    com_vz: np.ndarray | None = None,
+    log_end_is_fall: bool = True,
+) -> FallVerdict:
+    """The module's fall rule (module docstring) on one log.
+
+    Args:
+        t_s, com_z: (N,) [s], [m]; base_quat_wxyz: (N, 4) or None (no tilt test).
+        support_fz_N: (N,) Σ f_z of the log's contacts [N] (NaN where not measured),
+            with ``mass_kg``; None: clause 2 is not tested. com_vz: (N,) [m/s] or None.
+        log_end_is_fall: clause 1 (False: a log that goes on, e.g. a live session).
+    """
     t = np.asarray(t_s, float)
     z = np.asarray(com_z, float)
     if not len(t):
-        return None, None
+        return FallVerdict()
     first = t <= t[0] + INITIAL_S
     z0 = float(np.nanmedian(z[first]))
     tilt = None
@@ -126,15 +241,40 @@ def fall_time(
         q = np.asarray(base_quat_wxyz, float)
         tilt = base_tilt_deg(q, np.median(q[first], axis=0))
     low, over = fall_rule_mask(z, z0, tilt)
-    hits = [
-        (int(np.argmax(m)), why)
-        for m, why in ((low, "com_height"), (over, "trunk_tilt"))
-        if m.any()
-    ]
-    if not hits:
-        return None, None
-    i, why = min(hits)
-    return float(t[i]), why
+    unsup = np.zeros(len(t), bool)
+    if support_fz_N is not None and mass_kg is not None:
+        unsup = unsupported_mask(t, z, support_fz_N, mass_kg, com_vz)
+    excused: list[float] = []
+    for i0, i1 in runs(t, low | over, min_s=0.0, gap_s=GAP_S):
+        sel = slice(i0, i1 + 1)
+        unloaded = runs(t[sel], unsup[sel], min_s=PERSIST_S, gap_s=0.0)
+        to_end = log_end_is_fall and i1 == len(t) - 1
+        basis = "unsupported" if unloaded else "log_end" if to_end else None
+        if basis is None:
+            excused.append(float(t[i0]))
+            continue
+        # the criterion that fired first in this run (ties: the CoM height)
+        j_low = np.flatnonzero(low[sel])
+        j_over = np.flatnonzero(over[sel])
+        j = min(
+            (int(x[0]), why) for x, why in ((j_low, "com_height"), (j_over, "trunk_tilt")) if len(x)
+        )
+        return FallVerdict(float(t[i0 + j[0]]), j[1], basis, tuple(excused))
+    return FallVerdict(excused_s=tuple(excused))
+
+
+def fall_time(
+    t_s: np.ndarray,
+    com_z: np.ndarray,
+    base_quat_wxyz: np.ndarray | None = None,
+    **support: object,
+) -> tuple[float | None, str | None]:
+    """(fall time [s], the pose criterion) by the module's fall rule, or (None, None).
+
+    ``support``: the keyword arguments of :func:`fall_verdict`.
+    """
+    v = fall_verdict(t_s, com_z, base_quat_wxyz, **support)  # type: ignore[arg-type]
+    return v.t_s, v.rule
 
 
 @dataclass(frozen=True)
@@ -292,6 +432,10 @@ def autopsy_from(
     frame_t_s: np.ndarray,
     capture_ankle_m: Sequence[float | None],
     frame_at: FrameAt | None = None,
+    *,
+    support_fz_N: np.ndarray | None = None,
+    mass_kg: float | None = None,
+    com_vz: np.ndarray | None = None,
 ) -> Autopsy:
     """The autopsy of one log (module docstring).
 
@@ -302,10 +446,16 @@ def autopsy_from(
             capture margins [m] (None: no contact / empty set).
         frame_at: gives the frame and ξ_xy at a time, for the cause by capture loss and
             the rescue (None: those stay null).
+        support_fz_N, mass_kg, com_vz: Σ f_z of the log's contacts [N] (NaN where not
+            measured), the mass [kg] and the CoM's ż [m/s], for the fall rule's clause 2
+            (:func:`fall_verdict`; None: not tested).
     """
     t = np.asarray(t_s, float)
     ft = np.asarray(frame_t_s, float)
-    t_fall, rule = fall_time(t, com_z, base_quat_wxyz)
+    verdict = fall_verdict(
+        t, com_z, base_quat_wxyz, support_fz_N=support_fz_N, mass_kg=mass_kg, com_vz=com_vz
+    )
+    t_fall, rule = verdict.t_s, verdict.rule
     fell = t_fall is not None
     t_end = math.inf if t_fall is None else t_fall
     events = contact_events(t, states)
@@ -316,7 +466,7 @@ def autopsy_from(
     cm_min = float(min(valid)) if valid else None
     lost = _capture_lost(ft, np.array(cm, dtype=object), t_fall)
     cause: dict[str, object] = {"constraint": None, "contact": None, "t_s": None}
-    extra: dict[str, object] = {}
+    extra: dict[str, object] = {"fall_basis": verdict.basis, "came_back_s": list(verdict.excused_s)}
     rescue: dict[str, object] = {}
     if fell:
         # the last safe sample before the fall (capture margin held from the frames)

@@ -40,7 +40,8 @@ PUSH_COHERENCE = 0.7
 PLANTED_SPEED_MPS = 0.1
 #: Without contact forces: contacts coplanar within this height are one flat support [m].
 FLAT_SUPPORT_M = 0.02
-#: (The fall rule is :func:`ecmp_viz.analysis.autopsy.fall_time`.)
+#: (The fall rule is :func:`ecmp_viz.analysis.autopsy.fall_verdict`, given
+#: :func:`fall_support`.)
 
 
 @dataclass
@@ -87,6 +88,14 @@ class Series:
     @property
     def t_s(self) -> np.ndarray:
         return (self.t_ns - self.t_ns[0]) * 1e-9 if len(self.t_ns) else np.zeros(0)
+
+
+def fall_support(s: Series) -> dict[str, Any]:
+    """The fall rule's support inputs of a series (keywords of
+    :func:`ecmp_viz.analysis.autopsy.fall_verdict`; empty without measured wrenches)."""
+    if s.contact_force is None or not len(s.t_ns):
+        return {}
+    return {"support_fz_N": s.contact_force[:, 2], "mass_kg": s.mass, "com_vz": s.com_vel[:, 2]}
 
 
 @dataclass(frozen=True)
@@ -383,7 +392,7 @@ def summarize(
         skipped_frames: frames left out (NaN).
     """
     t = s.t_s
-    t_fall = fall_time(t, s.com[:, 2], s.base_quat)[0] if len(s.com) else None
+    t_fall = fall_time(t, s.com[:, 2], s.base_quat, **fall_support(s))[0] if len(s.com) else None
     fell = t_fall is not None
     before = t <= t_fall if t_fall is not None else np.ones(len(t), bool)  # extremes before a fall
     pushes = push_events(s)

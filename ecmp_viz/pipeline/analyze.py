@@ -33,7 +33,7 @@ from ecmp_viz.analysis.frame_analysis import (
     analyze_frame,
 )
 from ecmp_viz.analysis.report import render_report, series_sections
-from ecmp_viz.analysis.summary import Series, SupportSeries, summarize
+from ecmp_viz.analysis.summary import Series, SupportSeries, fall_support, summarize
 from ecmp_viz.errors import EcmpVizError, InvalidContactError, InvalidFrameError
 from ecmp_viz.geometry.coherent import CoherentProjector
 from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
@@ -720,7 +720,14 @@ def _autopsy(
                 return inp.frame, np.asarray(lf.centroidal.dcm_m, float)[:2]
 
             return autopsy_from(
-                t, series.com[:, 2], series.base_quat, states, ft, cm, frame_at=frame_at
+                t,
+                series.com[:, 2],
+                series.base_quat,
+                states,
+                ft,
+                cm,
+                frame_at=frame_at,
+                **fall_support(series),
             )
 
 

@@ -32,16 +32,23 @@ from typing import Any
 import numpy as np
 
 from ecmp_viz.analysis.ankle_section import AnkleSection, ankle_section
-from ecmp_viz.analysis.autopsy import base_tilt_deg, fall_rule_mask
+from ecmp_viz.analysis.autopsy import (
+    SUPPORT_FRAC,
+    SUPPORT_MIN_FRAC,
+    base_tilt_deg,
+    fall_rule_mask,
+)
+from ecmp_viz.analysis.events import PERSIST_S
 from ecmp_viz.control.balance_law import RecoveryBalance
 from ecmp_viz.control.state import Pose
 from ecmp_viz.errors import InvalidContactError
 from ecmp_viz.geometry.contacts import Contact
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.sim.record import PHASE_CODES, SOLES
+from ecmp_viz.sim.record import END_EFFECTORS, PHASE_CODES, SOLES
 from ecmp_viz.sim.runner import ScenarioConfig, ScenarioConfigError, scenario
 from ecmp_viz.sim.simulation import Simulation
 from ecmp_viz.sim.world import Push
+from ecmp_viz.spatial import GRAVITY_MPS2
 from ecmp_viz.wbc.qp import Strategies
 
 #: Scenarios offered by the live session (quiet standing, exp. #1, #2, #4, walking in place).
@@ -113,7 +120,11 @@ class LiveSnapshot:
         push_force_now: the push force acting at the end of the chunk (3,) [N].
         contacts: the active contacts in the world (measured normal force > 1 N).
         mass: [kg]; b: DCM time constant [s].
-        fallen: the robot fell (another body touched the world or the CoM dropped).
+        fallen: the robot fell: another body touched the world, or the autopsy's pose
+            condition (:func:`ecmp_viz.analysis.autopsy.fall_rule_mask`) held while the
+            end effectors carried less than SUPPORT_FRAC of m (g + z̈) for PERSIST_S
+            (the fall rule's clause 2; clause 1, "to the end of the log", has no
+            place in a run that goes on: a deep posture it comes back from is no fall).
         touchdown: {"planned": (2,), "adjusted": (2,)} [m] when the run steps, else {}.
         k_nom: nominal DCM gain [1/s].
     """
@@ -232,6 +243,8 @@ class LiveSession:
         self._last: dict | None = None
         self._push_point: np.ndarray | None = None
         self.fallen = False
+        self._unheld_since: float | None = None  # pose condition, end effectors unloaded
+        self._prev_vz: tuple[float, float] | None = None  # (t, ż) of the last snapshot
         self.snapshot = self._snapshot(None)
 
     # ------------------------------------------------------------- settings
@@ -384,7 +397,15 @@ class LiveSession:
         low, over = fall_rule_mask(
             com[2:3], self._com0_z, base_tilt_deg(base[None], self._base0_wxyz)
         )
-        fallen = bool(row["other_contacts"]) or bool(low[0] or over[0])
+        unsupported = self._unsupported(rec, row)  # every snapshot: it keeps the last ż
+        unheld = bool(low[0] or over[0]) and unsupported
+        if not unheld:
+            self._unheld_since = None
+        elif self._unheld_since is None:
+            self._unheld_since = self.t
+        fallen = bool(row["other_contacts"]) or (
+            self._unheld_since is not None and self.t - self._unheld_since >= PERSIST_S - 1e-9
+        )
         self.fallen = self.fallen or fallen
         touchdown = {}
         if rec is not None and "touchdown_xy" in row and np.any(row.get("step_phase", 0)):
@@ -420,6 +441,19 @@ class LiveSession:
             tau_c_law=None if "tau_c_law" not in row else np.asarray(row["tau_c_law"], float),
             e_z_law=_finite_or_none(row.get("e_z_law")),
         )
+
+    def _unsupported(self, rec: dict | None, row: Mapping[str, Any]) -> bool:
+        """The end effectors' Σ f_z (last tick) < SUPPORT_FRAC m (g + z̈), z̈ from the
+        CoM's ż since the last snapshot (the fall rule's clause 2; False before a tick)."""
+        t, vz = self.t, float(np.asarray(row["com_vel"], float)[2])
+        prev, self._prev_vz = self._prev_vz, (t, vz)
+        if rec is None:
+            return False
+        zdd = 0.0 if prev is None or t <= prev[0] else (vz - prev[1]) / (t - prev[0])
+        fz = sum(float(row[f"wrench_{e}"][2]) for e in END_EFFECTORS if f"wrench_{e}" in row)
+        m = float(self.sim.robot.mass)
+        need = m * (GRAVITY_MPS2 + zdd)
+        return need >= SUPPORT_MIN_FRAC * m * GRAVITY_MPS2 and fz < SUPPORT_FRAC * need
 
     def _shown_push(self, rec: dict | None) -> tuple[np.ndarray, np.ndarray] | None:
         """(point, peak force) of the push to draw: while it acts and shortly after."""

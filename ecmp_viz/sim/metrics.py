@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ecmp_viz.analysis.autopsy import fall_time
+from ecmp_viz.sim.record import END_EFFECTORS
 
 #: |Δξ| (horizontal, against the current support's ξ^d) past which a pushed walking run
 #: has diverged [m]: with ξ̇ = (ξ − v)/b (eq. 13) the error grows once it exceeds how
@@ -62,9 +63,9 @@ class Outcome:
         qp_failures: ticks where the whole-body QP did not solve.
         fall_time_s: when the robot fell (None: it did not) [s].
         fall_rule: what made it a fall: ``body_contact`` (a body other than the end
-            effectors touched the world) or the autopsy's pose rule
-            (:func:`ecmp_viz.analysis.autopsy.fall_rule_mask`: ``com_height``,
-            ``trunk_tilt``); the earliest of them.
+            effectors touched the world) or the autopsy's fall rule
+            (:func:`ecmp_viz.analysis.autopsy.fall_verdict`: its pose criterion
+            ``com_height`` or ``trunk_tilt``); the earliest of them.
     """
 
     recovered: bool
@@ -79,18 +80,35 @@ class Outcome:
     fall_rule: str | None = None
 
 
+def support_inputs(record: dict) -> dict:
+    """The fall rule's support inputs of a run (keywords of
+    :func:`ecmp_viz.analysis.autopsy.fall_verdict`): Σ f_z of MuJoCo's end-effector
+    contact wrenches, the mass, the CoM's ż; empty when the record lacks them."""
+    keys = [f"wrench_{e}" for e in END_EFFECTORS if f"wrench_{e}" in record]
+    mass = record.get("meta", {}).get("mass_kg")
+    if not keys or mass is None or "com_vel" not in record:
+        return {}
+    fz = np.sum([np.asarray(record[k], float)[:, 2] for k in keys], axis=0)
+    return {"support_fz_N": fz, "mass_kg": float(mass), "com_vz": record["com_vel"][:, 2]}
+
+
 def fall(record: dict) -> tuple[float | None, str | None]:
     """(fall time [s], rule) of a run: the first body contact or the pose rule's fall.
 
-    One definition with the log autopsy (:func:`ecmp_viz.analysis.autopsy.fall_time`),
-    plus the contact test only a simulation can make.
+    One definition with the log autopsy (:func:`ecmp_viz.analysis.autopsy.fall_verdict`:
+    a run of the pose condition that lasts to the end of the record, or during which
+    MuJoCo's end-effector contacts carry less than half of m (g + z̈)), plus the
+    contact test only a simulation can make. A deep posture the robot comes back
+    from, with no other body touching the world, is no fall.
     """
     t = record["time_ns"] * 1e-9
     hits: list[tuple[float, str]] = []
     touched = np.nonzero(np.asarray(record["other_contacts"]) > 0)[0]
     if touched.size:
         hits.append((float(t[touched[0]]), "body_contact"))
-    t_pose, rule = fall_time(t, record["com"][:, 2], record.get("base_quat_wxyz"))
+    t_pose, rule = fall_time(
+        t, record["com"][:, 2], record.get("base_quat_wxyz"), **support_inputs(record)
+    )
     if t_pose is not None and rule is not None:
         hits.append((t_pose, rule))
     return min(hits) if hits else (None, None)
