@@ -95,6 +95,9 @@ class Case:
         with_forces: write the feet's contact wrenches into the rollout.
         foot_length_m: ((contact name, sole length [m]), ...): feet made longer or
             shorter than the URDF's 0.21 m, about the sole centre (what-if runs).
+        posture: ((joint, offset [rad]), ...) added to the PD targets with the weight
+            :func:`posture_weight` over ``posture_s`` = (start, reached, leave, back) [s]:
+            a squat or a bow the robot comes back from.
         expect_fall: what the case is meant to show (checked against the truth by tests).
     """
 
@@ -109,6 +112,29 @@ class Case:
     with_forces: bool = True
     expect_fall: bool = False
     foot_length_m: tuple[tuple[str, float], ...] = ()
+    posture: tuple[tuple[str, float], ...] = ()
+    posture_s: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+
+def _legs(hip: float, knee: float, ankle: float) -> tuple[tuple[str, float], ...]:
+    """Both legs' pitch offsets (hip, knee, ankle) from half_sitting [rad]."""
+    return tuple(
+        (f"leg_{side}_{k}_joint", v)
+        for side in ("left", "right")
+        for k, v in ((3, hip), (4, knee), (5, ankle))
+    )
+
+
+def posture_weight(t: float, window: tuple[float, float, float, float]) -> float:
+    """0 → 1 (cosine) over [t0, t1], 1 until t2, 1 → 0 over [t2, t3] (``Case.posture_s``)."""
+    t0, t1, t2, t3 = window
+    if t <= t0 or t >= t3:
+        return 0.0
+    if t < t1:
+        return 0.5 - 0.5 * float(np.cos(np.pi * (t - t0) / (t1 - t0)))
+    if t <= t2:
+        return 1.0
+    return 0.5 + 0.5 * float(np.cos(np.pi * (t - t2) / (t3 - t2)))
 
 
 CASES = {
@@ -141,6 +167,12 @@ CASES = {
             expect_fall=True,
         ),
         Case("twist", 1.5, torque_Nm=(0.0, 0.0, 70.0), push_s=(0.3, 0.6), mu=0.3),
+        # deep postures on the feet that the robot comes back from (no fall): the offsets
+        # keep the CoM over the feet (kinematics, both soles flat): a squat with the pelvis
+        # level and the CoM at ~0.67 of its height; a bow with the pelvis pitched ~60°
+        # and the CoM at ~0.81 of its height
+        Case("squat", 2.2, posture=_legs(-0.75, 1.5, -0.75), posture_s=(0.1, 0.9, 1.2, 2.0)),
+        Case("bow", 2.2, posture=_legs(-1.5, 0.1, 0.35), posture_s=(0.1, 0.9, 1.2, 2.0)),
     )
 }
 
@@ -418,7 +450,12 @@ def simulate(case: Case) -> Rollout:
     names = [m.joint(i).name for i in range(1, m.njnt)]
     q_ref = np.array([hs.get(n, 0.0) for n in names])
     act_dof = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] - 7 for a in range(m.nu)])
-    ctrl = q_ref[act_dof]
+    ctrl0 = q_ref[act_dof]
+    dq = np.zeros(len(names))
+    for joint, v in case.posture:
+        dq[names.index(joint)] = v
+    dctrl = dq[act_dof]
+    ctrl = ctrl0
     d = _standing(m, q_ref, ctrl)
     base = m.body("base_link").id
     push_ids = [m.body(b).id for b in case.push_bodies]
@@ -442,6 +479,7 @@ def simulate(case: Case) -> Rollout:
         for b in push_ids:
             d.xfrc_applied[b, :3] = f_push / len(push_ids)
         d.xfrc_applied[base, 3:] = gain * np.array(case.torque_Nm)
+        ctrl = ctrl0 + posture_weight(t, case.posture_s) * dctrl
         d.ctrl[:] = ctrl
         q0, v0 = d.qpos.copy(), d.qvel.copy()
         # mj_step runs the forward pass on (q0, v0) and then integrates: after it,

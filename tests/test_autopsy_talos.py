@@ -360,3 +360,110 @@ def test_cli_import_then_analyze_names_the_cause(talos, tmp_path, capsys):
     a = s["autopsy"]
     assert a["fell"] is True and a["cause"]["constraint"] == "cop"
     assert_fall_time(a, ref.truth)
+
+
+# ---------------------------------------------------------------------------
+# The fall rule: deep postures on the feet that the robot comes back from are no fall;
+# a log cut at the fall (an RL rollout's termination) is one.
+
+
+def _analyse(arrays: dict, mu: float, out: Path, name: str) -> dict:
+    """summary.json of a rollout's arrays (import-rollout + analyze)."""
+    from ecmp_viz.pipeline.analyze import analyze_log
+    from loaders.rollout import import_rollout
+
+    npz = out / f"{name}.npz"
+    np.savez(npz, **arrays)
+    log = import_rollout(npz, gen.TALOS, out / f"{name}.mcap", feet=gen.feet_spec(mu))
+    return analyze_log(log, out / f"{name}.res", rate_hz=RATE_HZ, workers=1)
+
+
+def _pose_condition(tr) -> np.ndarray:
+    """The documented pose condition (autopsy module docstring) on MuJoCo's own CoM
+    height and base tilt: CoM < 0.7 z0, or base > 45° with the CoM < 0.85 z0."""
+    z = tr.com_height_m / tr.com_height_m[0]
+    return (z < 0.7) | ((tr.base_tilt_rad > np.deg2rad(45.0)) & (z < 0.85))
+
+
+@pytest.mark.parametrize("name", ["squat", "bow"])
+def test_a_deep_posture_on_the_feet_that_it_comes_back_from_is_no_fall(talos, name):
+    run = talos(name)
+    tr, a = run.truth, run.autopsy
+    z = tr.com_height_m / tr.com_height_m[0]
+    # physics: only the soles touched the floor (MuJoCo's contact list, every step),
+    # both feet throughout, and it stood back up
+    assert tr.fall_time_s is None, tr.fall_geom
+    assert all(v.all() for v in tr.in_contact.values())
+    assert z[-1] > 0.97 and tr.base_tilt_rad[-1] < np.deg2rad(5.0)
+    # ... after a posture the old rule (the pose condition alone) called a fall
+    pose = _pose_condition(tr)
+    assert pose.any() and not pose[-1]
+    if name == "squat":  # the CoM criterion
+        assert z.min() < 0.65, z.min()
+    else:  # the tilt criterion, the CoM above 0.7 throughout
+        assert tr.base_tilt_rad.max() > np.deg2rad(60.0) and z.min() > 0.75, z.min()
+    assert run.summary["fell"] is False
+    assert a["fell"] is False and a["fall_time_s"] is None and a["fall_rule"] is None, a
+    assert a["fall_basis"] is None and a["cause"]["constraint"] is None
+    # it saw the posture: one pose-condition run, starting where the physics' does
+    t_pose = float(tr.t_s[np.flatnonzero(pose)[0]])
+    assert len(a["came_back_s"]) == 1 and abs(a["came_back_s"][0] - t_pose) <= 0.02, (
+        a["came_back_s"],
+        t_pose,
+    )
+
+
+def test_a_deep_squat_without_contact_wrenches_is_no_fall(talos, tmp_path):
+    """Kinematic contacts only: the pose condition ended before the log did."""
+    run = talos("squat")
+    arrays = {
+        k: v for k, v in run.rollout.arrays.items() if k not in ("contact_forces", "contact_names")
+    }
+    s = _analyse(arrays, run.case.mu, tmp_path, "squat_noforce")
+    assert s["fell"] is False and s["autopsy"]["fell"] is False, s["autopsy"]
+
+
+def _cut(arrays: dict, k: int) -> dict:
+    """The rollout's first k + 1 ticks (per-tick arrays sliced)."""
+    n = len(arrays["time_s"])
+    return {
+        key: (v[: k + 1] if isinstance(v, np.ndarray) and v.ndim and len(v) == n else v)
+        for key, v in arrays.items()
+    }
+
+
+@pytest.mark.parametrize("forces", [True, False])
+def test_a_log_cut_at_the_fall_is_a_fall(talos, tmp_path, forces):
+    """RL rollouts end at the fall (their termination is a pose test): cut 4 ms after
+    the physics' first pose-condition tick (still in the air: the impact is 0.19 s
+    later) and at the impact, the log shows no recovery: a fall, in the physics' fall."""
+    ref = talos("tip_forward")
+    tr = ref.truth
+    k_pose = int(np.flatnonzero(_pose_condition(tr))[0])
+    k_hit = int(np.searchsorted(tr.t_s, tr.fall_time_s))
+    assert tr.t_s[k_pose] < tr.fall_time_s - 0.1  # physics: in the air at the first cut
+    arrays = ref.rollout.arrays
+    if not forces:
+        arrays = {k: v for k, v in arrays.items() if k not in ("contact_forces", "contact_names")}
+    for k in (k_pose + 2, k_hit):
+        s = _analyse(_cut(arrays, k), ref.case.mu, tmp_path, f"cut{k}_{forces}")
+        a = s["autopsy"]
+        assert s["fell"] is True and a["fell"] is True, (k, a)
+        assert_fall_time(a, tr)
+        assert a["fall_time_s"] <= tr.t_s[k] + 1e-9
+        assert a["fall_basis"] in ("log_end", "unsupported"), a
+
+
+def test_a_fall_that_lies_on_the_ground_is_unsupported_by_the_feet(talos):
+    """With wrenches the falls are seen on the ground: from 0.1 s after the impact the
+    physics has the feet carry 0.25-0.30 m g on average (MuJoCo's contact forces; 0 on
+    the front, the heels under the legs on the back), the ground under the body the rest."""
+    mass = float(np.sum(gen.build_model().body_mass))
+    for name in ("tip_forward", "tip_backward", "slide"):
+        run = talos(name)
+        tr = run.truth
+        after = tr.t_s > tr.fall_time_s + 0.1
+        fz = run.rollout.arrays["contact_forces"][:, :, 2].sum(axis=1)
+        assert after.sum() > 25 and np.mean(fz[after]) < 0.35 * mass * 9.81  # physics
+        assert run.autopsy["fall_basis"] == "unsupported", (name, run.autopsy)
+    assert talos("tip_forward_noforce").autopsy["fall_basis"] == "log_end"
