@@ -81,3 +81,93 @@ def test_trunk_tipping_over_is_a_fall_before_the_com_is_low():
 def test_body_contact_counts_when_it_comes_first():
     rec = _record(com_z=lambda t: Z0 - 0.3 * np.clip(t - 0.5, 0, None), touched_from=300)
     assert fall(rec) == (pytest.approx(0.3), "body_contact")
+
+
+MASS = 90.0
+G = 9.81
+
+
+def _bow(n: int = 3000, feet_frac: float = 1.0) -> dict:
+    """A bow the robot comes back from: the pitch rises as a cosine bump to 70° (over
+    0.5-2.5 s) and the CoM sinks as a cosine bump to 0.78 z0, both soles on the
+    floor carrying ``feet_frac`` of m (g + z̈) (z̈ of the bump, analytic)."""
+    T0, T1, H = 0.5, 2.5, 0.22 * Z0
+
+    def bump(t):
+        x = np.clip((t - T0) / (T1 - T0), 0.0, 1.0)
+        return 0.5 - 0.5 * np.cos(2 * np.pi * x)
+
+    rec = _record(n, com_z=lambda t: Z0 - H * bump(t), pitch_rad=lambda t: np.radians(70) * bump(t))
+    t = rec["time_ns"] * 1e-9
+    w = 2 * np.pi / (T1 - T0)
+    inside = (t > T0) & (t < T1)
+    vz = np.where(inside, -H * 0.5 * w * np.sin(w * (t - T0)), 0.0)
+    zdd = np.where(inside, -H * 0.5 * w * w * np.cos(w * (t - T0)), 0.0)
+    rec["com_vel"] = np.stack([0 * t, 0 * t, vz], 1)
+    fz = feet_frac * MASS * (G + zdd)
+    for s in ("left_sole", "right_sole"):
+        rec[f"wrench_{s}"] = np.zeros((n, 6))
+        rec[f"wrench_{s}"][:, 2] = 0.5 * fz
+    rec["wrench_right_hand"] = np.zeros((n, 6))
+    rec["meta"] = {"push": None, "mass_kg": MASS}
+    return rec
+
+
+def _old_rule_fires(rec: dict) -> bool:
+    """The pose condition alone (the old rule) on the record's geometry."""
+    z = rec["com"][:, 2]
+    w, y = rec["base_quat_wxyz"][:, 0], rec["base_quat_wxyz"][:, 2]
+    tilt = np.degrees(2 * np.arctan2(np.abs(y), w))
+    low = z < FALL_COM_FRAC * Z0
+    return bool(np.any(low | ((tilt > FALL_TILT_DEG) & (z < FALL_TILT_COM_FRAC * Z0))))
+
+
+def test_a_bow_on_the_feet_that_it_comes_back_from_is_no_fall():
+    rec = _bow()
+    assert _old_rule_fires(rec)
+    assert fall(rec) == (None, None)
+    out = outcome(rec)
+    assert not out.fell and out.recovered, out
+    # without wrenches: the pose condition ended before the run did
+    for k in ("wrench_left_sole", "wrench_right_sole", "wrench_right_hand"):
+        del rec[k]
+    assert fall(rec) == (None, None)
+
+
+def test_a_bow_whose_feet_stop_carrying_it_is_a_fall_from_its_start():
+    # the soles carry 0.3 of m (g + z̈): something else carries the rest. Fall time: the
+    # first sample of the pose run, where the tilt first exceeds 45° with z < 0.85 z0
+    rec = _bow(feet_frac=0.3)
+    t = rec["time_ns"] * 1e-9
+    x = (t - 0.5) / 2.0
+    b = 0.5 - 0.5 * np.cos(2 * np.pi * np.clip(x, 0, 1))
+    pose = (np.radians(70) * b > np.radians(FALL_TILT_DEG)) & (
+        Z0 - 0.22 * Z0 * b < FALL_TILT_COM_FRAC * Z0
+    )
+    t_fall, rule = fall(rec)
+    assert rule == "trunk_tilt" and t_fall == pytest.approx(t[np.argmax(pose)], abs=2 * DT)
+    assert outcome(rec).fell
+
+
+def test_unsupported_mask_is_newtons_vertical_balance():
+    """CoM z = z0 + A sin(ω t): m (g + z̈) is analytic; feet carrying 0.4 of it are
+    unsupported exactly where m (g + z̈) >= 0.5 m g; carrying all of it, never."""
+    from ecmp_viz.analysis.autopsy import unsupported_mask
+
+    t = np.arange(0, 2.0, DT)
+    A, w = 0.05, 2 * np.pi * 2.0
+    z = Z0 + A * np.sin(w * t)
+    vz = A * w * np.cos(w * t)
+    need = MASS * (G - A * w * w * np.sin(w * t))
+    assert not unsupported_mask(t, z, need, MASS, vz).any()
+    got = unsupported_mask(t, z, 0.4 * need, MASS, vz)
+    expect = need >= 0.5 * MASS * G
+    # the 50 ms window averages z̈ (a factor sinc = 0.97 at 2 Hz): compare away from
+    # the switching instants and the ends
+    margin = np.abs(need - 0.5 * MASS * G) > 0.05 * MASS * G
+    inner = (t > 0.03) & (t < t[-1] - 0.03) & margin
+    assert np.array_equal(got[inner], expect[inner])
+    # Σ f_z unknown (NaN) at a sample: no verdict there
+    fz = 0.4 * need
+    fz[1000] = np.nan
+    assert not unsupported_mask(t, z, fz, MASS, vz)[975:1026].any()
