@@ -24,6 +24,7 @@ contact origin; for drawing the sole edge the CoP is at).
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,6 +112,17 @@ class Tracks:
                 r.contact = geo[c.name]
         self.n += 1
 
+    def support_fz(self) -> np.ndarray:
+        """Per played frame, Σ f_z of the log contacts' measured (world) wrenches [N],
+        NaN where one lacks a wrench: the fall rule's support
+        (:func:`~ecmp_viz.analysis.autopsy.fall_verdict`)."""
+        fz = np.zeros(self.n)
+        for r in self._by.values():
+            for k, c in r.rows.items():
+                w = c.wrench_N_Nm
+                fz[k] += math.nan if w is None or len(w) < 3 else float(w[2])
+        return fz
+
     def states(self, t_s: np.ndarray, mass_kg: float) -> dict[str, tuple[Any, ...]]:
         """contact → its states at ``t_s`` (contacts never active in the sequence: none)."""
         n = self.n
@@ -157,7 +169,17 @@ def playback_autopsy(
         fr = frames[int(np.argmin(np.abs(t - t_s)))].scenario.frame
         return None if fr.dcm is None else (fr, fr.dcm[:2])
 
-    ap = autopsy_from(t, com_z, quat, states, t, cm, frame_at=frame_at)
+    ap = autopsy_from(
+        t,
+        com_z,
+        quat,
+        states,
+        t,
+        cm,
+        frame_at=frame_at,
+        support_fz_N=tracks.support_fz(),
+        mass_kg=mass_kg,
+    )
     return ap.to_json(), ap.events
 
 

@@ -14,6 +14,12 @@ one JSON line with the outcome::
      "duration_s": x, "frames": n, "log": "path", "wall_s": x, "rtf": x,
      "diverged": {"t_s": x, "reason": "..."} | null}
 
+``fall_rule``: ``body_contact`` (a body but the end effectors touched the world, MuJoCo's
+contacts) or the pose criterion (``com_height`` / ``trunk_tilt``) of the autopsy's fall
+rule (:func:`ecmp_viz.analysis.autopsy.fall_verdict`: a run of the pose condition that
+lasts to the end of the run or during which the end effectors carry less than half of
+m (g + z̈); a deep posture the robot comes back from is no fall).
+
 ``qp_failures`` counts the ticks whose whole-body QP failed, ``qp_held`` those of
 them that held the last solution (:mod:`ecmp_viz.wbc.hold`) instead of falling
 back to gravity compensation.
