@@ -15,8 +15,9 @@ a rigid body tipping over its sole edge passes (b) near 45°.
 
 The pose condition alone is not a fall either: a robot that squats deep or bows
 (pelvis > 45°, CoM < 0.85) on its feet and stands back up passes it (MuJoCo,
-tests/test_fall_rule_talos.py: Talos squatting to 0.6 of its CoM height, and
-bowing with the pelvis at 70°, only the soles touching the floor). A *run* of
+tests/test_autopsy_talos.py: Talos squatting to 0.62 of its CoM height, and
+bowing with the pelvis at 67° and the CoM at 0.80, only the soles touching the
+floor; Simulation #1 at 0°, ankle+hhv, 30.9 N·s: the pelvis at 101°). A *run* of
 the pose condition (samples merged over gaps <= GAP_S) is a fall when
 
 1. it lasts to the end of the log (``fall_basis: "log_end"``): the log does
@@ -33,8 +34,12 @@ the pose condition (samples merged over gaps <= GAP_S) is a fall when
    more than the feet: the robot lies or sits on it. Counted only where
    m (g + z̈) >= SUPPORT_MIN_FRAC (0.5) m g: near free fall nothing carries
    anything (the feet unload before the impact, which then shows). It must last
-   PERSIST_S (0.03 s, the saturation events' persistence) within the run. A
-   robot that fell, lay on the ground and got up again is a fall by this clause;
+   PERSIST_S (0.03 s, the saturation events' persistence) within the run.
+   Measured (MuJoCo, Talos, tests/test_autopsy_talos.py): lying after a fall the
+   feet carry 0.25-0.30 m g on average (0 face down; the heels under the legs on
+   its back); squatting or bowing the window mean of Σ f_z is m (g + z̈) within
+   0.2 % (z̈ of MuJoCo's CoM; Σ f_z itself 0.78-1.36 m g), so 0.5 sits between
+   with margin both ways. A robot that fell, lay on the ground and got up again is a fall by this clause;
    without wrenches (kinematic contacts: a sole lying on its edge still touches
    the ground, so the sole poses cannot tell) only clause 1 applies.
 
@@ -42,7 +47,10 @@ A run that ends before the log does, with the contacts carrying the weight
 throughout, is a deep supported posture the robot came back from: no fall. The
 fall time is the first sample of the first run that is a fall, so it is the
 old rule's time whenever the robot went down at once (the Talos falls of
-tests/test_autopsy_talos.py land in the physics' [fall under way, impact]).
+tests/test_autopsy_talos.py land in the physics' [fall under way, impact]); a
+robot that squats and then sits down on the floor in one run is dated from the
+squat's start. The live session (:mod:`ecmp_viz.sim.live`) applies clause 2 only:
+its run goes on.
 In a simulation (:func:`ecmp_viz.sim.metrics.fall`) the first contact of a body
 other than the end effectors with the world is a fall as well.
 
