@@ -39,9 +39,10 @@ the pose condition (samples merged over gaps <= GAP_S) is a fall when
    feet carry 0.25-0.30 m g on average (0 face down; the heels under the legs on
    its back); squatting or bowing the window mean of Σ f_z is m (g + z̈) within
    0.2 % (z̈ of MuJoCo's CoM; Σ f_z itself 0.78-1.36 m g), so 0.5 sits between
-   with margin both ways. A robot that fell, lay on the ground and got up again is a fall by this clause;
-   without wrenches (kinematic contacts: a sole lying on its edge still touches
-   the ground, so the sole poses cannot tell) only clause 1 applies.
+   with margin both ways. A robot that fell, lay on the ground and got up again
+   is a fall by this clause; without wrenches (kinematic contacts: a sole lying
+   on its edge still touches the ground, so the sole poses cannot tell) only
+   clause 1 applies.
 
 A run that ends before the log does, with the contacts carrying the weight
 throughout, is a deep supported posture the robot came back from: no fall. The
