@@ -170,6 +170,20 @@ def test_fall_rule_trunk_tilt_and_com_height():
     assert fall_time(T, np.full(len(T), Z0), None) == (None, None)
 
 
+def test_fall_rule_a_posture_it_comes_back_from_and_trailing_nan_frames():
+    # the rigid body's tip, but it comes back up from 1.0 s on (pitch back to 0 by 1.3 s):
+    # the pose condition ends before the log does and no wrench says otherwise
+    ang = np.clip((T - 0.5) * 2.0, 0.0, 1.0) - np.clip((T - 1.0) * 4.0, 0.0, 1.0)
+    q = np.stack([np.cos(ang / 2), 0 * ang, np.sin(ang / 2), 0 * ang], 1)
+    assert np.any((np.degrees(ang) > 45) & (Z0 * np.cos(ang) < 0.85 * Z0))  # old rule fired
+    assert fall_time(T, Z0 * np.cos(ang), q) == (None, None)
+    # a fall to the end of the log whose last frames have no CoM (NaN) is still a fall
+    z = _com_z(1.0)
+    z[-20:] = np.nan
+    t, why = fall_time(T, z, None)
+    assert why == "com_height" and t is not None and t < T[-20]
+
+
 def test_runs_merge_gaps_and_drop_short_blips():
     m = np.zeros(len(T), bool)
     m[100:140] = True  # 40 ms

@@ -90,6 +90,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -254,10 +255,12 @@ def fall_verdict(
     if support_fz_N is not None and mass_kg is not None:
         unsup = unsupported_mask(t, z, support_fz_N, mass_kg, com_vz)
     excused: list[float] = []
+    finite = np.flatnonzero(np.isfinite(z))
+    last = int(finite[-1]) if len(finite) else len(t) - 1  # trailing NaN frames: no news
     for i0, i1 in runs(t, low | over, min_s=0.0, gap_s=GAP_S):
         sel = slice(i0, i1 + 1)
         unloaded = runs(t[sel], unsup[sel], min_s=PERSIST_S, gap_s=0.0)
-        to_end = log_end_is_fall and i1 == len(t) - 1
+        to_end = log_end_is_fall and i1 >= last
         basis = "unsupported" if unloaded else "log_end" if to_end else None
         if basis is None:
             excused.append(float(t[i0]))
@@ -276,13 +279,13 @@ def fall_time(
     t_s: np.ndarray,
     com_z: np.ndarray,
     base_quat_wxyz: np.ndarray | None = None,
-    **support: object,
+    **support: Any,
 ) -> tuple[float | None, str | None]:
     """(fall time [s], the pose criterion) by the module's fall rule, or (None, None).
 
     ``support``: the keyword arguments of :func:`fall_verdict`.
     """
-    v = fall_verdict(t_s, com_z, base_quat_wxyz, **support)  # type: ignore[arg-type]
+    v = fall_verdict(t_s, com_z, base_quat_wxyz, **support)
     return v.t_s, v.rule
 
 
