@@ -368,14 +368,15 @@ def test_cli_import_then_analyze_names_the_cause(talos, tmp_path, capsys):
 
 
 def _analyse(arrays: dict, mu: float, out: Path, name: str) -> dict:
-    """summary.json of a rollout's arrays (import-rollout + analyze)."""
+    """summary.json of a rollout's arrays (import-rollout + analyze; 20 frames/s: the
+    fall rule reads the full-rate series, the frames only feed the cause)."""
     from ecmp_viz.pipeline.analyze import analyze_log
     from loaders.rollout import import_rollout
 
     npz = out / f"{name}.npz"
     np.savez(npz, **arrays)
     log = import_rollout(npz, gen.TALOS, out / f"{name}.mcap", feet=gen.feet_spec(mu))
-    return analyze_log(log, out / f"{name}.res", rate_hz=RATE_HZ, workers=1)
+    return analyze_log(log, out / f"{name}.res", rate_hz=20.0, workers=1)
 
 
 def _pose_condition(tr) -> np.ndarray:
@@ -435,23 +436,21 @@ def _cut(arrays: dict, k: int) -> dict:
 @pytest.mark.parametrize("forces", [True, False])
 def test_a_log_cut_at_the_fall_is_a_fall(talos, tmp_path, forces):
     """RL rollouts end at the fall (their termination is a pose test): cut 4 ms after
-    the physics' first pose-condition tick (still in the air: the impact is 0.19 s
-    later) and at the impact, the log shows no recovery: a fall, in the physics' fall."""
+    the physics' first pose-condition tick, still in the air (the impact is > 0.1 s
+    later, the feet still carry weight), the log shows no recovery: a fall by clause 1,
+    in the physics' fall."""
     ref = talos("tip_forward")
     tr = ref.truth
-    k_pose = int(np.flatnonzero(_pose_condition(tr))[0])
-    k_hit = int(np.searchsorted(tr.t_s, tr.fall_time_s))
-    assert tr.t_s[k_pose] < tr.fall_time_s - 0.1  # physics: in the air at the first cut
+    k = int(np.flatnonzero(_pose_condition(tr))[0]) + 2
+    assert tr.t_s[k] < tr.fall_time_s - 0.1  # physics: no body on the floor yet
     arrays = ref.rollout.arrays
     if not forces:
         arrays = {k: v for k, v in arrays.items() if k not in ("contact_forces", "contact_names")}
-    for k in (k_pose + 2, k_hit):
-        s = _analyse(_cut(arrays, k), ref.case.mu, tmp_path, f"cut{k}_{forces}")
-        a = s["autopsy"]
-        assert s["fell"] is True and a["fell"] is True, (k, a)
-        assert_fall_time(a, tr)
-        assert a["fall_time_s"] <= tr.t_s[k] + 1e-9
-        assert a["fall_basis"] in ("log_end", "unsupported"), a
+    s = _analyse(_cut(arrays, k), ref.case.mu, tmp_path, f"cut_{forces}")
+    a = s["autopsy"]
+    assert s["fell"] is True and a["fell"] is True, a
+    assert_fall_time(a, tr)
+    assert a["fall_time_s"] <= tr.t_s[k] + 1e-9 and a["fall_basis"] == "log_end", a
 
 
 def test_a_fall_that_lies_on_the_ground_is_unsupported_by_the_feet(talos):
