@@ -35,6 +35,9 @@ ONSET_TOL_S = 0.05
 EARLY_TOL_S = 0.02
 #: Analysed frames per second (the logs are at 500 Hz).
 RATE_HZ = 100.0
+#: ... for the squat and the bow (no fall, no cause: only the fall rule, which reads
+#: the full-rate series, is checked on them).
+POSTURE_RATE_HZ = 20.0
 
 
 def _generator():
@@ -95,7 +98,8 @@ def talos(tmp_path_factory):
                 npz, gen.TALOS, root / f"{name}.mcap", feet=gen.feet_spec(r.case.mu)
             )
             out = root / f"{name}.res"
-            summary = analyze_log(log, out, rate_hz=RATE_HZ, workers=1)
+            rate = RATE_HZ if r.case.expect_fall or not r.case.posture else POSTURE_RATE_HZ
+            summary = analyze_log(log, out, rate_hz=rate, workers=1)
             cache[name] = Run(r, log, out, summary)
         return cache[name]
 
