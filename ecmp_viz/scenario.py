@@ -30,6 +30,7 @@ from ecmp_viz.errors import InvalidContactError, InvalidFrameError, ScenarioErro
 from ecmp_viz.geometry.constraints import UnknownConstraintError, normalize_kinds
 from ecmp_viz.geometry.contacts import Contact, PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
+from ecmp_viz.nesting import MAX_NESTING, too_deep
 from ecmp_viz.spatial import GRAVITY_MPS2, rotation_from_rpy
 
 _FRAME_KEYS = {
@@ -352,6 +353,10 @@ def parse_json(src: str, text: str) -> Any:
     Raises:
         ScenarioError: naming ``src`` for malformed, non-strict or too deeply nested JSON.
     """
+    if too_deep(text):
+        raise ScenarioError(
+            src, None, f"invalid JSON: nested too deeply (over {MAX_NESTING} levels)"
+        )
     try:
         return json.loads(text, parse_constant=_refuse_constant, parse_int=_int_or_inf)
     except json.JSONDecodeError as exc:

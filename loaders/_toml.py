@@ -20,6 +20,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from ecmp_viz.nesting import MAX_NESTING, too_deep
 from loaders.errors import MappingError
 
 if sys.version_info >= (3, 11):
@@ -55,6 +56,10 @@ def read_toml(path: str | Path, field: str = "*") -> dict[str, Any]:
         raise MappingError(
             path, field, f"not UTF-8 text (byte {e.start}); save it as UTF-8"
         ) from None
+    if too_deep(text, toml=True):
+        raise MappingError(
+            path, field, f"nested too deeply to be a mapping file (over {MAX_NESTING} levels)"
+        )
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
