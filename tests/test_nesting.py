@@ -69,7 +69,7 @@ _toml = st.recursive(
 @given(_toml, _text)
 def test_toml_depth_equals_the_parsed_objects(v, comment):
     comment = comment.replace("\n", " ")
-    text = f"# {comment}\nx = {_toml_value(v)} # {comment}\ny = '''\n[[{comment}\n'''\n"
+    text = f"# {comment}\nx = {_toml_value(v)} # {comment}\ny = '''\n[[{{ #\n'''\n"
     parsed = tomllib.loads(text)
     assert nesting_depth(text, toml=True) == depth(parsed["x"])
 
