@@ -1,0 +1,341 @@
+"""Unitree G1 (example-robot-data) in MuJoCo for the tests: the model, pushed rollouts, truth.
+
+Like tests/talos_sim.py and examples/talos_rollouts.py, for a robot that stands
+on point contacts: ``g1_29dof_rev_1_0.urdf`` collides with the floor through 4
+spheres (r = 5 mm) per ``*_ankle_roll_link`` (heel pair at x = -0.05 m,
+y = ±0.025 m; toe pair at x = 0.12 m, y = ±0.03 m; z = -0.03 m), kept as they
+are; every other link collides through its STL mesh (MuJoCo's convex hull),
+with the floor only. A joint-PD stand holds slightly bent knees; a push on the
+pelvis (or the shins) is applied and logged, and each run is written in the
+rollout format of ``loaders/rollout.py``.
+
+The truth comes from MuJoCo's state (never from ecmp_viz), in the
+:class:`Truth` of examples/talos_rollouts.py plus, per foot and tick, which of
+its 4 spheres touch the floor (``spheres_on``): a foot tips over its toes when
+its heel spheres lift while the toe spheres stay down. The fall is the first
+tick a non-foot geom touches the floor.
+"""
+
+from __future__ import annotations
+
+import re
+import sysconfig
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from talos_sim import talos_rollouts
+
+G1_DIR = (
+    Path(sysconfig.get_paths()["purelib"])
+    / "cmeel.prefix/share/example-robot-data/robots/g1_description"
+)
+G1 = G1_DIR / "urdf" / "g1_29dof_rev_1_0.urdf"
+FOOT_LINKS = {"left_foot": "left_ankle_roll_link", "right_foot": "right_ankle_roll_link"}
+#: Physics step [s]; the rollout logs every LOG_EVERY-th step (500 Hz).
+DT = 0.001
+LOG_EVERY = 2
+SETTLE_S = 0.5
+#: The stance: slightly bent knees (the usual G1 default pose) [rad]; other joints 0.
+STANCE = {"hip_pitch": -0.15, "knee": 0.3, "ankle_pitch": -0.15}
+KP_LEG, KD_LEG = 400.0, 10.0
+KP, KD = 100.0, 4.0
+
+Case = talos_rollouts().Case
+Truth = talos_rollouts().Truth
+
+CASES = {
+    c.name: c
+    for c in (
+        Case("quiet", 0.6),
+        Case("push_survived", 1.0, push_N=(40.0, 0.0, 0.0), push_s=(0.2, 0.3)),
+        Case("tip_forward", 2.0, push_N=(150.0, 0.0, 0.0), push_s=(0.2, 0.3), expect_fall=True),
+        Case(
+            "slide",
+            1.6,
+            push_N=(150.0, 0.0, 0.0),
+            push_s=(0.2, 1.0),
+            ramp=True,
+            mu=0.1,
+            push_bodies=("left_knee_link", "right_knee_link"),
+            expect_fall=True,
+        ),
+    )
+}
+
+
+def urdf_for_mujoco(path: Path = G1) -> str:
+    """The URDF text MuJoCo compiles: no comments or visuals, meshes from ``meshes/``."""
+    txt = Path(path).read_text()
+    txt = re.sub(r"<!--.*?-->", "", txt, flags=re.S)
+    txt = re.sub(r"<visual>.*?</visual>", "", txt, flags=re.S)
+    compiler = (
+        f'<compiler meshdir="{G1_DIR / "meshes"}" strippath="true" '
+        'discardvisual="true" fusestatic="false"/>'
+    )
+    return txt.replace("</robot>", f"<mujoco>{compiler}</mujoco></robot>")
+
+
+def build_model(mu: float = 1.0):
+    """MuJoCo model of G1: free base, sphere feet, mesh hulls elsewhere, PD actuators, floor.
+
+    Contact settings as examples/talos_rollouts.build_model (elliptic cone,
+    impratio 10, over-damped solref 0.005 2, implicitfast). Foot spheres collide
+    with the floor; all other geoms with the floor only (no self-collision).
+    """
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(urdf_for_mujoco())
+    spec.worldbody.first_body().add_freejoint()
+    spec.option.timestep = DT
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    floor = spec.worldbody.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1], name="floor"
+    )
+    floor.contype, floor.conaffinity = 1, 3
+    feet = set(FOOT_LINKS.values())
+    for g in spec.geoms:
+        if g.name == "floor":
+            continue
+        g.contype, g.conaffinity = (1, 1) if g.parent.name in feet else (2, 0)
+        g.condim = 3
+    for g in spec.geoms:
+        g.friction = [mu, 0.005, 0.0001]
+        g.solref = [0.005, 2.0]
+        g.solimp = [0.9, 0.95, 0.001, 0.5, 2.0]
+    for j in spec.joints:
+        if j.type == mujoco.mjtJoint.mjJNT_FREE:
+            continue
+        leg = any(s in j.name for s in ("hip", "knee", "ankle", "waist"))
+        kp, kd = (KP_LEG, KD_LEG) if leg else (KP, KD)
+        spec.add_actuator(
+            name=j.name,
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            target=j.name,
+            gainprm=[kp] + [0] * 9,
+            biasprm=[0, -kp, -kd] + [0] * 7,
+            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+        )
+    return spec.compile()
+
+
+def foot_spheres(m) -> dict[str, np.ndarray]:
+    """Per foot: the (4,) geom ids of its collision spheres (MuJoCo's model)."""
+    import mujoco
+
+    out = {}
+    for name, link in FOOT_LINKS.items():
+        b = m.body(link).id
+        out[name] = np.array(
+            [
+                g
+                for g in range(m.ngeom)
+                if m.geom_bodyid[g] == b and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+            ]
+        )
+    return out
+
+
+def sphere_bottoms_link(m) -> dict[str, np.ndarray]:
+    """Per foot: (4, 3) lowest points of its spheres in the link frame (MuJoCo's geom_pos)."""
+    return {
+        n: np.array([m.geom_pos[g] - [0, 0, m.geom_size[g][0]] for g in gs])
+        for n, gs in foot_spheres(m).items()
+    }
+
+
+def p_link_sole(m) -> dict[str, np.ndarray]:
+    """The point the rollout's wrenches are taken about: the mean of the sphere bottoms."""
+    return {n: p.mean(axis=0) for n, p in sphere_bottoms_link(m).items()}
+
+
+@dataclass
+class G1Rollout:
+    """A simulated case: rollout arrays, Talos-style :class:`Truth`, per-sphere contact."""
+
+    case: object
+    arrays: dict
+    truth: object
+    #: per foot: (T, 4) which spheres touch the floor, in :func:`foot_spheres` order.
+    spheres_on: dict[str, np.ndarray]
+    #: per foot: (4, 3) sphere bottoms in the link frame (same order).
+    sphere_xyz: dict[str, np.ndarray]
+
+    def save(self, directory: Path) -> Path:
+        npz = Path(directory) / f"{self.case.name}.npz"
+        np.savez(npz, **self.arrays)
+        return npz
+
+    def heel_toe_lift(self, foot: str, until_s: float | None = None) -> tuple[float, float]:
+        """Fraction of the ticks with the foot loaded where only its toe (heel) spheres touch."""
+        on, x = self.spheres_on[foot], self.sphere_xyz[foot][:, 0]
+        toe, heel = x > x.mean(), x < x.mean()
+        sel = on.any(axis=1)
+        if until_s is not None:
+            sel &= self.truth.t_s < until_s
+        only_toe = on[:, toe].any(axis=1) & ~on[:, heel].any(axis=1)
+        only_heel = on[:, heel].any(axis=1) & ~on[:, toe].any(axis=1)
+        n = max(1, int(sel.sum()))
+        return float((only_toe & sel).sum() / n), float((only_heel & sel).sum() / n)
+
+
+def stance(m) -> np.ndarray:
+    """Joint targets (MuJoCo joint order, root excluded) of :data:`STANCE`."""
+    names = [m.joint(i).name for i in range(1, m.njnt)]
+    return np.array(
+        [next((v for k, v in STANCE.items() if n.endswith(f"_{k}_joint")), 0.0) for n in names]
+    )
+
+
+def standing(m, q_ref: np.ndarray):
+    """MjData of G1 settled (SETTLE_S, unlogged) on its spheres under the PD stand."""
+    import mujoco
+
+    d = mujoco.MjData(m)
+    d.qpos[3] = 1.0
+    d.qpos[7:] = q_ref
+    d.qpos[2] = 1.0
+    mujoco.mj_forward(m, d)
+    gs = np.concatenate(list(foot_spheres(m).values()))
+    d.qpos[2] -= min(d.geom_xpos[g][2] - m.geom_size[g][0] for g in gs) - 0.0002
+    d.ctrl[:] = q_ref[_actuated(m)]
+    for _ in range(int(round(SETTLE_S / DT))):
+        mujoco.mj_step(m, d)
+    return d
+
+
+def _actuated(m) -> np.ndarray:
+    return np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] - 7 for a in range(m.nu)])
+
+
+def simulate(case, with_truth: bool = True) -> G1Rollout:
+    """Simulate ``case`` (a talos_rollouts ``Case``) and return its rollout and truth."""
+    import mujoco
+
+    m = build_model(case.mu)
+    q_ref = stance(m)
+    d = standing(m, q_ref)
+    pelvis = m.body("pelvis").id
+    push_ids = [m.body(b if b != "base_link" else "pelvis").id for b in case.push_bodies]
+    foot_ids = {n: m.body(b).id for n, b in FOOT_LINKS.items()}
+    spheres = foot_spheres(m)
+    p_sole = p_link_sole(m)
+    floor = m.geom("floor").id
+    names = [m.joint(i).name for i in range(1, m.njnt)]
+    rec: dict[str, list] = {k: [] for k in ("qpos", "qvel", "t", "wrench", "push", "point")}
+    keys = ("tilt", "rate", "pitch", "roll", "slip", "yaw", "on", "R", "sph")
+    tr: dict[str, dict[str, list]] = {k: {n: [] for n in foot_ids} for k in keys}
+    zb, tilt_b, zc = [], [], []
+    z0_base = d.xmat[pelvis].reshape(3, 3)[:, 2].copy()
+    fall_t, fall_geom = None, None
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for k in range(int(round(case.duration_s / DT))):
+        t = k * DT
+        t0, t1 = case.push_s
+        gain = 0.0 if not t0 <= t < t1 else (t - t0) / (t1 - t0) if case.ramp else 1.0
+        f_push = gain * np.array(case.push_N)
+        for b in push_ids:
+            d.xfrc_applied[b, :3] = f_push / len(push_ids)
+        d.xfrc_applied[pelvis, 3:] = gain * np.array(case.torque_Nm)
+        q0, v0 = d.qpos.copy(), d.qvel.copy()
+        mujoco.mj_step(m, d)  # forward on (q0, v0) then integrate: contacts are q0's
+        touching: dict[int, list[int]] = {}
+        for c in d.contact[: d.ncon]:
+            if floor not in (c.geom1, c.geom2):
+                continue
+            g = c.geom2 if c.geom1 == floor else c.geom1
+            touching.setdefault(int(m.geom_bodyid[g]), []).append(int(g))
+        if fall_t is None:
+            for b, gs in touching.items():
+                if b not in foot_ids.values():
+                    fall_t, fall_geom = t, m.body(b).name
+                    break
+        if k % LOG_EVERY:
+            continue
+        wr = np.zeros((len(foot_ids), 6))
+        cpts: dict[int, list] = {b: [] for b in foot_ids.values()}
+        for i, c in enumerate(d.contact[: d.ncon]):
+            if floor not in (c.geom1, c.geom2):
+                continue
+            fg = c.geom2 if c.geom1 == floor else c.geom1
+            b = int(m.geom_bodyid[fg])
+            if b not in cpts:
+                continue
+            fl = np.zeros(6)
+            mujoco.mj_contactForce(m, d, i, fl)
+            f_w = c.frame.reshape(3, 3).T @ fl[:3] * (1.0 if c.geom2 == fg else -1.0)
+            j = list(foot_ids.values()).index(b)
+            name = list(foot_ids)[j]
+            ps = d.xpos[b] + d.xmat[b].reshape(3, 3) @ p_sole[name]
+            wr[j, :3] += f_w
+            wr[j, 3:] += np.cross(c.pos - ps, f_w)
+            cpts[b].append(c.pos.copy())
+        for n, b in foot_ids.items():
+            R = d.xmat[b].reshape(3, 3)
+            mujoco.mj_jacBody(m, d, None, jacr, b)
+            w = jacr @ v0
+            tr["R"][n].append(R.copy())
+            tr["tilt"][n].append(float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
+            tr["rate"][n].append(float(np.linalg.norm(w[:2])))
+            tr["pitch"][n].append(float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))))
+            tr["roll"][n].append(float(np.arctan2(R[2, 1], R[2, 2])))
+            tr["sph"][n].append([int(g) in touching.get(b, []) for g in spheres[n]])
+            tr["on"][n].append(bool(cpts[b]))
+            if cpts[b]:
+                mujoco.mj_jac(m, d, jacp, None, np.mean(cpts[b], axis=0), b)
+                tr["slip"][n].append(float(np.linalg.norm((jacp @ v0)[:2])))
+                tr["yaw"][n].append(float(w[2]))
+            else:
+                tr["slip"][n].append(np.nan)
+                tr["yaw"][n].append(np.nan)
+        rec["qpos"].append(q0)
+        rec["qvel"].append(v0)
+        rec["t"].append(t)
+        rec["wrench"].append(wr)
+        rec["push"].append(f_push)
+        rec["point"].append(d.xipos[push_ids].mean(axis=0))
+        zb.append(float(q0[2]))
+        zc.append(float(d.subtree_com[0][2]))
+        zbase = d.xmat[pelvis].reshape(3, 3)[:, 2]
+        tilt_b.append(float(np.arccos(np.clip(zbase @ z0_base, -1.0, 1.0))))
+    arrays = {
+        "qpos": np.array(rec["qpos"]),
+        "qvel": np.array(rec["qvel"]),
+        "time_s": np.array(rec["t"]),
+        "joint_names": np.array(names),
+        "push_force_N": np.array(rec["push"]),
+        "push_point_m": np.array(rec["point"]),
+        "policy": np.array("pd-stand"),
+        "task": np.array(case.name),
+    }
+    if case.with_forces:
+        arrays["contact_forces"] = np.array(rec["wrench"])
+        arrays["contact_names"] = np.array(list(foot_ids))
+    a = lambda key: {n: np.array(v, dtype=float) for n, v in tr[key].items()}  # noqa: E731
+    truth = Truth(
+        t_s=arrays["time_s"],
+        tilt_rad=a("tilt"),
+        tilt_rate_radps=a("rate"),
+        pitch_rad=a("pitch"),
+        roll_rad=a("roll"),
+        slip_mps=a("slip"),
+        yaw_rate_radps=a("yaw"),
+        in_contact={n: np.array(v, dtype=bool) for n, v in tr["on"].items()},
+        R_world_sole=a("R"),
+        base_height_m=np.array(zb),
+        base_tilt_rad=np.array(tilt_b),
+        com_height_m=np.array(zc),
+        fall_time_s=fall_t,
+        fall_geom=fall_geom,
+        push_s=case.push_s,
+    )
+    sph = {n: np.array(v, dtype=bool) for n, v in tr["sph"].items()}
+    return G1Rollout(case, arrays, truth, sph, sphere_bottoms_link(m))
+
+
+def feet_toml(mu: float) -> str:
+    """The ``import-rollout --feet`` file a G1 user writes: frames and μ, sizes from the model."""
+    rows = [f'{n} = {{frame = "{link}", mu = {float(mu)!r}}}' for n, link in FOOT_LINKS.items()]
+    return "[feet]\n" + "\n".join(rows) + "\n"
