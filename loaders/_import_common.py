@@ -108,7 +108,8 @@ def make_feet(
 
     Every key and type is checked (:data:`FOOT_KEYS`). Without sizes, the
     model gives the sole (``robot.foot_sole``): the largest collision box of a
-    URDF link; the lowest collision geom of an MJCF body (box, sphere, capsule).
+    URDF link, else the rectangle inscribed in its collision spheres' lowest
+    points (G1); the lowest collision geom of an MJCF body (box, sphere, capsule).
 
     Raises:
         MappingError: unknown key or frame, a non-numeric size, or no size and
@@ -131,7 +132,8 @@ def make_feet(
                     source,
                     f"{field}.{name}",
                     f"no half_length_x_m/half_length_y_m and link {frame!r} has no collision "
-                    "geometry to take them from",
+                    "box or sphere to take them from (meshes are not used): give the sizes "
+                    "(and offset_m)",
                 )
             hx, hy, p, R = (
                 box.half_length_x_m,

@@ -40,8 +40,53 @@ class FootBox:
     half_length_y_m: float
 
 
+#: Half size of a point-like sole (one sphere, or a row of spheres) [m].
+POINT_SOLE_HALF_M = 0.005
+#: Contact points within this height of the lowest one form the sole [m].
+SOLE_PLANE_TOL_M = 1e-3
+
+
+def sole_from_points(link: str, points: np.ndarray) -> FootBox:
+    """The sole rectangle of a foot that touches the floor at ``points`` (link frame, z up).
+
+    The points within :data:`SOLE_PLANE_TOL_M` of the lowest one are the
+    support polygon's vertices (e.g. the bottoms of G1's 4 collision spheres:
+    heel pair y = ±0.025 m, toe pair y = ±0.03 m). The rectangle spans their
+    x range; its y range is the part common to the polygon's heel and toe
+    slices (the points at the smallest and largest x), so it lies inside the
+    polygon (a trapezoid becomes its inscribed rectangle) and a CoP or wrench
+    it allows is one the point contacts allow too. A row of points, or one
+    point, is :data:`POINT_SOLE_HALF_M` wide (and long).
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    z0 = float(pts[:, 2].min())
+    p = pts[pts[:, 2] <= z0 + SOLE_PLANE_TOL_M]
+    x0, x1 = float(p[:, 0].min()), float(p[:, 0].max())
+    heel = p[p[:, 0] <= x0 + SOLE_PLANE_TOL_M, 1]
+    toe = p[p[:, 0] >= x1 - SOLE_PLANE_TOL_M, 1]
+    y0, y1 = max(heel.min(), toe.min()), min(heel.max(), toe.max())
+    if y1 - y0 < 2 * POINT_SOLE_HALF_M:
+        y0 = y1 = 0.5 * (max(y0, y1) + min(y0, y1))
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    hx = max(0.5 * (x1 - x0), POINT_SOLE_HALF_M)
+    hy = max(0.5 * (y1 - y0), POINT_SOLE_HALF_M)
+    return FootBox(link, np.array([cx, cy, z0]), np.eye(3), hx, hy)
+
+
+def _origin(col: ET.Element) -> tuple[np.ndarray, np.ndarray]:
+    org = col.find("origin")
+    xyz = [float(v) for v in (org.get("xyz", "0 0 0") if org is not None else "0 0 0").split()]
+    rpy = [float(v) for v in (org.get("rpy", "0 0 0") if org is not None else "0 0 0").split()]
+    return np.array(xyz), rotation_from_rpy(*rpy)
+
+
 def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
-    """Largest-footprint collision box of each link of a URDF, as a sole rectangle."""
+    """The sole of each link of a URDF that has one.
+
+    Its largest-footprint collision box (the bottom face); a link without a
+    box but with collision spheres stands on the spheres' lowest points
+    (:func:`sole_from_points`, the link's z axis as the normal).
+    """
     root = ET.parse(urdf_path).getroot()
     out: dict[str, FootBox] = {}
     for link in root.iter("link"):
@@ -49,24 +94,24 @@ def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
         if name is None:
             continue
         best = None
+        bottoms = []
         for col in link.findall("collision"):
             box = col.find("geometry/box")
+            sphere = col.find("geometry/sphere")
+            if box is None and sphere is None:
+                continue
+            xyz, R = _origin(col)
             if box is None:
+                bottoms.append(xyz - [0.0, 0.0, float(sphere.get("radius", "0"))])
                 continue
             sx, sy, sz = (float(v) for v in box.get("size", "0 0 0").split())
-            org = col.find("origin")
-            xyz = [
-                float(v) for v in (org.get("xyz", "0 0 0") if org is not None else "0 0 0").split()
-            ]
-            rpy = [
-                float(v) for v in (org.get("rpy", "0 0 0") if org is not None else "0 0 0").split()
-            ]
-            R = rotation_from_rpy(*rpy)
-            p = np.array(xyz) + R @ np.array([0.0, 0.0, -sz / 2])
+            p = xyz + R @ np.array([0.0, 0.0, -sz / 2])
             if best is None or sx * sy > best[0]:
                 best = (sx * sy, FootBox(name, p, R, sx / 2, sy / 2))
         if best is not None:
             out[name] = best[1]
+        elif bottoms:
+            out[name] = sole_from_points(name, np.array(bottoms))
     return out
 
 
@@ -106,7 +151,7 @@ class RobotModel:
         self._boxes: dict[str, FootBox] | None = None
 
     def foot_sole(self, frame: str) -> FootBox | None:
-        """The sole of a link from the model: its largest collision box (URDF), or None."""
+        """The sole of a link from the model (URDF: :func:`urdf_foot_boxes`), or None."""
         if self.format != "urdf":
             return None
         if self._boxes is None:

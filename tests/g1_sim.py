@@ -47,12 +47,12 @@ Truth = talos_rollouts().Truth
 CASES = {
     c.name: c
     for c in (
-        Case("quiet", 0.6),
-        Case("push_survived", 1.0, push_N=(40.0, 0.0, 0.0), push_s=(0.2, 0.3)),
-        Case("tip_forward", 2.0, push_N=(150.0, 0.0, 0.0), push_s=(0.2, 0.3), expect_fall=True),
+        Case("quiet", 0.4),
+        Case("push_survived", 0.8, push_N=(40.0, 0.0, 0.0), push_s=(0.2, 0.3)),
+        Case("tip_forward", 1.2, push_N=(250.0, 0.0, 0.0), push_s=(0.2, 0.3), expect_fall=True),
         Case(
             "slide",
-            1.6,
+            1.3,
             push_N=(150.0, 0.0, 0.0),
             push_s=(0.2, 1.0),
             ramp=True,

@@ -1,0 +1,263 @@
+"""A Unitree G1 rollout end to end: MuJoCo -> ``import-rollout`` -> ``analyze``, against the physics.
+
+G1 (example-robot-data ``g1_29dof_rev_1_0.urdf``) stands on 4 collision spheres
+per foot, not on a box (tests/g1_sim.py). Each case is simulated once per
+module, written as a rollout ``.npz`` with a feet TOML that names only the
+frames and μ (sizes from the model, as a user writes it), imported and
+analysed with the CLI (``--rate 50``). The truth is MuJoCo's: which spheres
+touch the floor, the feet's tilt and slip, the first non-foot contact (the
+fall); see examples/talos_rollouts.Truth.
+
+Tolerances: the fall time within the physics' fall interval ± talos_sim.FALL_TOL_S
+(0.05 s); a saturation no later than the physics' onset + ONSET_TOL_S (0.05 s)
+and no earlier than the push − EARLY_TOL_S (0.02 s); geometry to 1e-6 m
+(the sole from the URDF) and 1e-5 m (sets; MuJoCo's soft contact sinks the
+soles 0.3 mm into the floor).
+"""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from g1_sim import CASES, FOOT_LINKS, G1, build_model, feet_toml, foot_spheres, simulate
+from talos_sim import assert_fall_time, first_onset
+
+pytestmark = pytest.mark.skipif(not G1.is_file(), reason="example-robot-data G1 not installed")
+
+ONSET_TOL_S = 0.05
+EARLY_TOL_S = 0.02
+RATE_HZ = 50
+
+
+class Run:
+    def __init__(self, rollout, log, summary):
+        self.rollout, self.log, self.summary = rollout, log, summary
+        self.truth, self.case = rollout.truth, rollout.case
+        self.autopsy = summary["autopsy"]
+        self.events = summary["contact_events"]
+
+    def ev(self, kinds, contact=None):
+        return [
+            e
+            for e in self.events
+            if e["event"] in kinds and (contact is None or e["contact"] == contact)
+        ]
+
+
+@pytest.fixture(scope="module")
+def g1(tmp_path_factory):
+    """``g1(name) -> Run``: simulate, import and analyse a case once (the user's CLI)."""
+    from ecmp_viz import cli
+
+    root = tmp_path_factory.mktemp("g1")
+    cache: dict[str, Run] = {}
+
+    def get(name: str) -> Run:
+        if name not in cache:
+            r = simulate(CASES[name])
+            npz = r.save(root)
+            feet = root / f"feet_{name}.toml"
+            feet.write_text(feet_toml(r.case.mu))
+            log, out = root / f"{name}.mcap", root / f"{name}.res"
+            argv = ["import-rollout", str(npz), "--model", str(G1), "--feet", str(feet)]
+            assert cli.main([*argv, "--out", str(log)]) == 0
+            assert cli.main(["analyze", str(log), "--out", str(out), "--rate", str(RATE_HZ),
+                             "--workers", "1"]) == 0  # fmt: skip
+            cache[name] = Run(r, log, json.loads((out / "summary.json").read_text()))
+        return cache[name]
+
+    return get
+
+
+def _sphere_bottoms_from_urdf() -> dict[str, np.ndarray]:
+    """Per foot link: (4, 3) lowest points of its collision spheres, read with ElementTree."""
+    out = {}
+    for link in ET.parse(G1).getroot().iter("link"):
+        if link.get("name") in FOOT_LINKS.values():
+            pts = []
+            for col in link.findall("collision"):
+                s = col.find("geometry/sphere")
+                xyz = np.array([float(v) for v in col.find("origin").get("xyz").split()])
+                pts.append(xyz - [0.0, 0.0, float(s.get("radius"))])
+            out[link.get("name")] = np.array(pts)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# The cases are what they are named for (physics only).
+
+
+def test_the_simulated_cases_show_what_they_are_named_for(g1):
+    for name in ("quiet", "push_survived"):
+        r = g1(name).rollout
+        assert r.truth.fall_time_s is None
+        for foot, on in r.spheres_on.items():
+            assert on.all(), (name, foot)  # all 4 spheres on the floor at every tick
+            assert np.nanmax(r.truth.slip_mps[foot]) < 0.005
+    tip = g1("tip_forward").rollout
+    tr = tip.truth
+    assert tr.fall_time_s is not None and tr.falling_from_s() < tr.fall_time_s
+    for foot in FOOT_LINKS:
+        only_toe, only_heel = tip.heel_toe_lift(foot, tr.fall_time_s)
+        assert only_toe > 0.5 and only_heel == 0.0  # heels up, toes down: over the toes
+        assert tr.pitch_rad[foot][np.searchsorted(tr.t_s, tr.fall_time_s) - 1] > np.deg2rad(20)
+    assert first_onset(tr.slip_onset()) is None or (
+        first_onset(tr.slip_onset()) > first_onset(tr.tilt_onset()) + 0.3
+    )
+    slide = g1("slide").rollout.truth
+    assert slide.fall_time_s is not None
+    assert first_onset(slide.slip_onset()) + 0.2 < first_onset(slide.tilt_onset())
+
+
+# ---------------------------------------------------------------------------
+# The sole the importer infers from the spheres, and the sets on it.
+
+
+def test_the_sole_is_the_rectangle_inscribed_in_the_spheres(g1):
+    """x from the heel to the toe spheres, y the heel pair's ±0.025 m (inside the toe
+    pair's ±0.03 m): the trapezoid's inscribed rectangle, at the spheres' lowest points."""
+    from loaders.reader import LogReader
+
+    run = g1("quiet")
+    bottoms = _sphere_bottoms_from_urdf()
+    with LogReader(run.log) as r:
+        spec = {c.name: c for c in r.meta.contacts}
+        fr = r.frame(100)
+    for name, link in FOOT_LINKS.items():
+        p = bottoms[link]
+        assert spec[name].type == "surface"
+        assert spec[name].half_length_x_m == pytest.approx(np.ptp(p[:, 0]) / 2, abs=1e-9)
+        heel, toe = p[p[:, 0] < p[:, 0].mean()], p[p[:, 0] > p[:, 0].mean()]
+        hy = min(np.abs(heel[:, 1]).max(), np.abs(toe[:, 1]).max())
+        assert spec[name].half_length_y_m == pytest.approx(hy, abs=1e-9)
+    # the sole centre in the log is where MuJoCo has the mean of the sphere bottoms
+    import mujoco
+
+    m = build_model()
+    d = mujoco.MjData(m)
+    d.qpos[:] = run.rollout.arrays["qpos"][100]
+    mujoco.mj_kinematics(m, d)
+    for c in fr.contacts:
+        gs = foot_spheres(m)[c.name]
+        truth = np.mean([d.geom_xpos[g] - [0, 0, m.geom_size[g][0]] for g in gs], axis=0)
+        np.testing.assert_allclose(c.position_m, truth, atol=1e-5)  # pinocchio vs MuJoCo
+
+
+def test_the_sets_are_inside_the_spheres_set_and_exact_for_the_rectangles(g1):
+    """A quiet frame: the feasible set equals an independent LP on the log's rectangles
+    (1e-6 m); it lies inside the direct LP of the 8 sphere point contacts (MuJoCo's
+    positions, floor normal, same μ; 1e-5 m), equal to it forward and back (the toe and
+    heel lines are exact) and at most the toe-width cut (5 mm) smaller sideways."""
+    import mujoco
+    from independent_lp import IndependentSetLP, check_polygon
+
+    from ecmp_viz.geometry.constraints import KINDS
+    from ecmp_viz.geometry.contacts import PointContact
+    from ecmp_viz.geometry.sets import compute_sets
+    from ecmp_viz.scenario import scenario_from_dict
+    from loaders.reader import LogReader
+
+    run = g1("quiet")
+    k = 100
+    with LogReader(run.log) as r:
+        frame = scenario_from_dict(r.frame(k).scenario_dict(r.meta), source="g1").frame
+    V = compute_sets(frame, coplanar=None).polygons["feasible"]
+    check_polygon(IndependentSetLP(frame, KINDS), V, 1e-6)
+    m = build_model()
+    d = mujoco.MjData(m)
+    d.qpos[:] = run.rollout.arrays["qpos"][k]
+    mujoco.mj_kinematics(m, d)
+    pts = [
+        PointContact(f"{n}_{g}", d.geom_xpos[g] - [0, 0, m.geom_size[g][0]], [0, 0, 1.0],
+                     0.0, 1e5, 1.0, 1e5)
+        for n, gs in foot_spheres(m).items()
+        for g in gs
+    ]  # fmt: skip
+    spheres = IndependentSetLP(frame.replace(contacts=tuple(pts)), KINDS)
+    assert max(spheres.distance_inf(v) for v in V) <= 1e-5
+    for a, gap in (((1, 0), 0.0), ((-1, 0), 0.0), ((0, 1), 0.005), ((0, -1), 0.005)):
+        a = np.array(a, float)
+        h = spheres.support(a) - float(np.max(V @ a))
+        assert -1e-5 <= h <= gap + 1e-4, (a, h)
+
+
+# ---------------------------------------------------------------------------
+# The autopsy against the truth.
+
+
+def test_quiet_stance_no_fall_no_saturation(g1):
+    a = g1("quiet").autopsy
+    assert a["fell"] is False and a["fall_time_s"] is None
+    assert a["cause"]["constraint"] is None and a["first_saturation"] is None
+    assert g1("quiet").events == []
+
+
+def test_survived_push_no_fall_no_cause(g1):
+    run = g1("push_survived")
+    a = run.autopsy
+    assert a["fell"] is False and a["cause"]["constraint"] is None
+    # physics: every sphere stayed on the floor and nothing slid
+    assert run.ev({"tilting", "sliding", "twisting", "lifting"}) == [], run.events
+
+
+def test_tipping_over_the_toes_is_a_cop_fall(g1):
+    run = g1("tip_forward")
+    tr, a = run.truth, run.autopsy
+    tilt = tr.tilt_onset()
+    assert a["fell"] is True
+    assert_fall_time(a, tr)
+    assert a["cause"]["constraint"] == "cop", a["cause"]
+    assert a["cause"]["contact"] in FOOT_LINKS
+    fs = a["first_saturation"]
+    assert fs is not None and fs["constraint"] == "cop"
+    assert tr.push_s[0] - EARLY_TOL_S <= fs["t_s"] <= first_onset(tilt) + ONSET_TOL_S
+    for foot, t in tilt.items():
+        ev = run.ev({"tilting"}, foot)
+        assert ev and min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S, (foot, t, run.events)
+    # no sliding while the physics has the toes pivoting without slip
+    assert not [e for e in run.ev({"sliding"}) if e["t_start_s"] < tr.fall_time_s - 0.3]
+
+
+def test_sliding_on_low_friction_starts_as_friction(g1):
+    run = g1("slide")
+    tr, a = run.truth, run.autopsy
+    slip = tr.slip_onset()
+    assert a["fell"] is True
+    assert_fall_time(a, tr)
+    fs = a["first_saturation"]
+    assert fs is not None and fs["constraint"] == "friction", fs
+    assert tr.push_s[0] - EARLY_TOL_S <= fs["t_s"] <= first_onset(slip) + ONSET_TOL_S
+    for foot, t in slip.items():
+        ev = run.ev({"sliding"}, foot)
+        assert ev and min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S, (foot, t, run.events)
+
+
+def test_the_slide_is_a_slide_until_the_feet_lift(g1):
+    """Physics: |f_t|/f_z = μ in the floor frame from the slip onset to the lift-off,
+    while the feet rock onto their heels (the autopsy's cause should be friction)."""
+    run = g1("slide")
+    tr = run.truth
+    f = run.rollout.arrays["contact_forces"]
+    t0 = first_onset(tr.slip_onset())
+    t1 = min(v for v in tr.liftoff().values() if v is not None)
+    for j, foot in enumerate(FOOT_LINKS):
+        sel = (tr.t_s > t0 + 0.05) & (tr.t_s < t1 - 0.01) & (f[:, j, 2] > 20)
+        assert sel.sum() > 100
+        ratio = np.hypot(f[sel, j, 0], f[sel, j, 1]) / f[sel, j, 2]
+        np.testing.assert_allclose(ratio, run.case.mu, rtol=0.01)
+        assert np.nanmin(tr.slip_mps[foot][sel]) > 0.02  # it never stops sliding
+        assert tr.pitch_rad[foot][sel].min() < -np.deg2rad(5)  # ... and rocks onto the heels
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="contact_state evaluates Coulomb in the tilted sole's frame: a heel-rocking "
+    "foot sliding at |f_t| = μ f_z (floor frame) reads as inside the cone once it pitches "
+    "~1° at μ = 0.1, so the sliding event ends early and the cause becomes 'cop'",
+)
+def test_sliding_on_low_friction_is_a_friction_fall(g1):
+    a = g1("slide").autopsy
+    assert a["cause"]["constraint"] == "friction", a["cause"]
