@@ -248,7 +248,7 @@ def simulate(case, with_truth: bool = True) -> G1Rollout:
             g = c.geom2 if c.geom1 == floor else c.geom1
             touching.setdefault(int(m.geom_bodyid[g]), []).append(int(g))
         if fall_t is None:
-            for b, gs in touching.items():
+            for b in touching:
                 if b not in foot_ids.values():
                     fall_t, fall_geom = t, m.body(b).name
                     break

@@ -261,3 +261,47 @@ def test_the_slide_is_a_slide_until_the_feet_lift(g1):
 def test_sliding_on_low_friction_is_a_friction_fall(g1):
     a = g1("slide").autopsy
     assert a["cause"]["constraint"] == "friction", a["cause"]
+
+
+# ---------------------------------------------------------------------------
+# The viewer draws the log's own robot: G1 with its STL meshes.
+
+
+def test_the_viewer_draws_g1_with_its_meshes(g1):
+    from helpers import free_port
+
+    from server.app import start
+    from server.robot import RobotView
+
+    run = g1("quiet")
+    root = ET.parse(G1).getroot()
+    mesh_links = {
+        link.get("name")
+        for link in root.iter("link")
+        if link.find("visual/geometry/mesh") is not None
+    }
+    assert len(mesh_links) > 25
+    app = start(port=free_port(), log_dir=None)
+    try:
+        session = app.play_file(run.log)
+        assert app.wait_idle(timeout=60)
+        robot = app.robot
+        assert isinstance(robot, RobotView) and robot is not app._toro
+        # every mesh link of the URDF is drawn (its package:// STL resolved), no note
+        assert mesh_links <= set(robot.link_names)
+        assert app.log_robot is not None and app.log_robot.note == ""
+        assert app.log_robot.choice.path == G1.resolve()
+        # each drawn mesh has the triangles of its STL file (binary STL: count at byte 80)
+        scene = robot.urdf.scene
+        parents = scene.graph.transforms.parents
+        for g, mesh in scene.geometry.items():
+            link = parents[g]
+            uri = root.find(f"link[@name='{link}']/visual/geometry/mesh").get("filename")
+            stl = G1.parents[1] / "meshes" / uri.rsplit("/", 1)[-1]
+            n_tri = int(np.frombuffer(stl.read_bytes()[80:84], "<u4")[0])
+            assert len(mesh.faces) == n_tri, (link, len(mesh.faces), n_tri)
+        app.playback_panel._seek(len(session.frames) - 1)
+        assert app.wait_idle()
+        np.testing.assert_allclose(robot.base.position, session.frames[-1].base_position)
+    finally:
+        app.stop()
