@@ -55,8 +55,11 @@ def sole_from_points(link: str, points: np.ndarray) -> FootBox:
     x range; its y range is the part common to the polygon's heel and toe
     slices (the points at the smallest and largest x), so it lies inside the
     polygon (a trapezoid becomes its inscribed rectangle) and a CoP or wrench
-    it allows is one the point contacts allow too. A row of points, or one
-    point, is :data:`POINT_SOLE_HALF_M` wide (and long).
+    it allows is one the point contacts allow too (the contact wrench cone of a
+    rectangle is that of point contacts at its corners: paper sec. 7.1.2, App. B,
+    eqs. 6-9). A row
+    of points, or slices with no width in common (a triangle), is a strip
+    :data:`POINT_SOLE_HALF_M` wide along their middle; one point, a square of it.
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     z0 = float(pts[:, 2].min())
@@ -65,8 +68,8 @@ def sole_from_points(link: str, points: np.ndarray) -> FootBox:
     heel = p[p[:, 0] <= x0 + SOLE_PLANE_TOL_M, 1]
     toe = p[p[:, 0] >= x1 - SOLE_PLANE_TOL_M, 1]
     y0, y1 = max(heel.min(), toe.min()), min(heel.max(), toe.max())
-    if y1 - y0 < 2 * POINT_SOLE_HALF_M:
-        y0 = y1 = 0.5 * (max(y0, y1) + min(y0, y1))
+    if y1 < y0:  # no width in common: a strip along the middle
+        y0 = y1 = 0.5 * (y0 + y1)
     cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
     hx = max(0.5 * (x1 - x0), POINT_SOLE_HALF_M)
     hy = max(0.5 * (y1 - y0), POINT_SOLE_HALF_M)
@@ -98,11 +101,10 @@ def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
         for col in link.findall("collision"):
             box = col.find("geometry/box")
             sphere = col.find("geometry/sphere")
-            if box is None and sphere is None:
-                continue
             xyz, R = _origin(col)
+            if sphere is not None:
+                bottoms.append(xyz - np.array([0.0, 0.0, float(sphere.get("radius", "0"))]))
             if box is None:
-                bottoms.append(xyz - [0.0, 0.0, float(sphere.get("radius", "0"))])
                 continue
             sx, sy, sz = (float(v) for v in box.get("size", "0 0 0").split())
             p = xyz + R @ np.array([0.0, 0.0, -sz / 2])

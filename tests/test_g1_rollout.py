@@ -305,3 +305,60 @@ def test_the_viewer_draws_g1_with_its_meshes(g1):
         np.testing.assert_allclose(robot.base.position, session.frames[-1].base_position)
     finally:
         app.stop()
+
+
+# ---------------------------------------------------------------------------
+# sole_from_points on other layouts (no simulation).
+
+
+@pytest.mark.parametrize(
+    "pts, centre, half",
+    [
+        # a rectangle of 4 points: itself
+        ([(-0.1, -0.05, 0), (-0.1, 0.05, 0), (0.1, -0.05, 0), (0.1, 0.05, 0)], (0, 0, 0),
+         (0.1, 0.05)),
+        # toe wider than heel, and an off-centre row: the common y range, centred on it
+        ([(0, 0.01, 0), (0, 0.05, 0), (0.2, 0.0, 0), (0.2, 0.07, 0)], (0.1, 0.03, 0),
+         (0.1, 0.02)),
+        # a higher point (an instep sphere 2 cm up) is not part of the sole
+        ([(-0.1, -0.05, 0), (-0.1, 0.05, 0), (0.1, -0.05, 0), (0.1, 0.05, 0), (0, 0, 0.02)],
+         (0, 0, 0), (0.1, 0.05)),
+        # one point: a point-like square; a row along x: a strip POINT_SOLE_HALF_M wide
+        ([(0.02, 0.01, -0.03)], (0.02, 0.01, -0.03), (0.005, 0.005)),
+        ([(-0.05, 0.0, 0), (0.12, 0.0, 0)], (0.035, 0, 0), (0.085, 0.005)),
+        # a triangle (one heel point): no width common to heel and toe -> a strip
+        ([(0, 0, 0), (0.2, -0.04, 0), (0.2, 0.04, 0)], (0.1, 0, 0), (0.1, 0.005)),
+    ],
+)  # fmt: skip
+def test_sole_from_points_is_inside_the_support_polygon(pts, centre, half):
+    from scipy.spatial import ConvexHull, QhullError
+
+    from loaders._robot import POINT_SOLE_HALF_M, sole_from_points
+
+    s = sole_from_points("foot", np.array(pts, float))
+    np.testing.assert_allclose(s.p_link_sole, centre, atol=1e-12)
+    assert (s.half_length_x_m, s.half_length_y_m) == pytest.approx(half, abs=1e-12)
+    p = np.array(pts, float)
+    low = p[p[:, 2] <= p[:, 2].min() + 1e-3, :2]
+    try:
+        hull = ConvexHull(low)
+    except (QhullError, ValueError):
+        return  # a point or a row: nothing to be inside of
+    corners = s.p_link_sole[:2] + np.array(
+        [(sx * s.half_length_x_m, sy * s.half_length_y_m) for sx in (-1, 1) for sy in (-1, 1)]
+    )
+    if min(half) > POINT_SOLE_HALF_M:  # a true rectangle: its corners inside the hull
+        eq = hull.equations
+        assert np.all(corners @ eq[:, :2].T + eq[:, 2] <= 1e-12)
+
+
+def test_a_foot_with_only_mesh_collisions_is_named(tmp_path):
+    """G1's pelvis collides through a mesh only: no sole to infer, a one-line error."""
+    from loaders.errors import MappingError
+    from loaders.rollout import import_rollout
+
+    src = tmp_path / "r.npz"
+    n = 29
+    np.savez(src, qpos=np.tile(np.r_[0, 0, 0.8, 1, 0, 0, 0, np.zeros(n)], (3, 1)), dt_s=0.01)
+    with pytest.raises(MappingError, match=r"'pelvis' has no collision box or sphere"):
+        import_rollout(src, G1, tmp_path / "o.mcap", feet={"left_foot": {"frame": "pelvis"}})
