@@ -72,6 +72,8 @@ def load_robot(path: str | Path, source: str | Path | None = None) -> Any:
         and all(n == 1 for n in pin_model._nq)
         and abs(pin_model.mass_kg - mj.mass_kg) <= 1e-6 * mj.mass_kg
     )
+    if faithful:
+        pin_model.mjcf_soles = mj  # the geoms (soles) as MuJoCo compiles them
     return pin_model if faithful else mj
 
 
@@ -109,7 +111,8 @@ def make_feet(
     Every key and type is checked (:data:`FOOT_KEYS`). Without sizes, the
     model gives the sole (``robot.foot_sole``): the largest collision box of a
     URDF link, else the rectangle inscribed in its collision spheres' lowest
-    points (G1); the lowest collision geom of an MJCF body (box, sphere, capsule).
+    points (G1); the lowest collision geom of an MJCF body (box, sphere, capsule;
+    several spheres at that level: their inscribed rectangle).
 
     Raises:
         MappingError: unknown key or frame, a non-numeric size, or no size and

@@ -14,6 +14,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -151,11 +152,17 @@ class RobotModel:
         self.frame_names = tuple(f.name for f in m.frames)
         self._src = src
         self._boxes: dict[str, FootBox] | None = None
+        #: An MJCF's soles come from MuJoCo's geoms (set by ``load_robot``).
+        self.mjcf_soles: Any = None
 
     def foot_sole(self, frame: str) -> FootBox | None:
-        """The sole of a link from the model (URDF: :func:`urdf_foot_boxes`), or None."""
+        """The sole of a link from the model, or None.
+
+        URDF: :func:`urdf_foot_boxes`; MJCF: MuJoCo's geoms (``mjcf_soles``,
+        :meth:`loaders.mjcf_kinematics.MujocoKinematics.foot_sole`).
+        """
         if self.format != "urdf":
-            return None
+            return None if self.mjcf_soles is None else self.mjcf_soles.foot_sole(frame)
         if self._boxes is None:
             self._boxes = urdf_foot_boxes(self.path)
         return self._boxes.get(frame)

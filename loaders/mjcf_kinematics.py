@@ -26,13 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from loaders._robot import FootBox, match_joints
+from loaders._robot import (
+    POINT_SOLE_HALF_M,  # the square of a point-like sole: the sets need a positive area
+    SOLE_PLANE_TOL_M,
+    FootBox,
+    match_joints,
+    sole_from_points,
+)
 from loaders.errors import MappingError
-
-#: Half size of the square that stands for a point-like sole (sphere foot,
-#: capsule end) [m]: the sets need a positive area; 5 mm is below any CoP
-#: resolution of interest.
-POINT_SOLE_HALF_M = 0.005
 
 
 class MujocoKinematics:
@@ -178,7 +179,9 @@ class MujocoKinematics:
         """The sole of a body from its lowest collision geom, in the model's rest pose.
 
         Box: its bottom face. Sphere: the lowest point (a square of
-        :data:`POINT_SOLE_HALF_M`). Capsule lying flat: the line under its axis
+        :data:`POINT_SOLE_HALF_M`); several spheres at that level (G1's 4 per
+        foot): the rectangle inscribed in their lowest points, in world axes
+        (:func:`loaders._robot.sole_from_points`). Capsule lying flat: the line under its axis
         (half length = half the axis, width :data:`POINT_SOLE_HALF_M`);
         standing: its lowest point. Cylinder standing: the square inscribed in
         its disc. Other shapes: the bottom of their bounding box. The sole
@@ -209,6 +212,18 @@ class MujocoKinematics:
             return None
         _z, p_world, R_world_sole, hx, hy = best
         Rb, pb = d.xmat[b].reshape(3, 3), d.xpos[b]
+        bottoms = [
+            d.geom_xpos[g] - [0.0, 0.0, m.geom_size[g][0]]
+            for g in range(m.ngeom)
+            if m.geom_bodyid[g] == b
+            and (m.geom_contype[g] or m.geom_conaffinity[g])
+            and m.geom_type[g] == mj.mjtGeom.mjGEOM_SPHERE
+            and d.geom_xpos[g][2] - m.geom_size[g][0] <= _z + SOLE_PLANE_TOL_M
+        ]
+        if len(bottoms) > 1:  # several spheres at the lowest level (G1): stands on them
+            s = sole_from_points(frame, np.array(bottoms))
+            p_world, R_world_sole = s.p_link_sole, s.R_link_sole
+            hx, hy = s.half_length_x_m, s.half_length_y_m
         return FootBox(frame, Rb.T @ (p_world - pb), Rb.T @ R_world_sole, hx, hy)
 
 

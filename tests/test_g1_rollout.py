@@ -22,7 +22,16 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from g1_sim import CASES, FOOT_LINKS, G1, build_model, feet_toml, foot_spheres, simulate
+from g1_sim import (
+    CASES,
+    FOOT_LINKS,
+    G1,
+    build_model,
+    feet_toml,
+    foot_spheres,
+    simulate,
+    urdf_for_mujoco,
+)
 from talos_sim import assert_fall_time, first_onset
 
 pytestmark = pytest.mark.skipif(not G1.is_file(), reason="example-robot-data G1 not installed")
@@ -362,3 +371,29 @@ def test_a_foot_with_only_mesh_collisions_is_named(tmp_path):
     np.savez(src, qpos=np.tile(np.r_[0, 0, 0.8, 1, 0, 0, 0, np.zeros(n)], (3, 1)), dt_s=0.01)
     with pytest.raises(MappingError, match=r"'pelvis' has no collision box or sphere"):
         import_rollout(src, G1, tmp_path / "o.mcap", feet={"left_foot": {"frame": "pelvis"}})
+
+
+def test_g1_as_mjcf_gets_the_same_soles(g1, tmp_path):
+    """G1 as an MJCF (MuJoCo's own export of the URDF, as RL stacks ship it): pinocchio
+    reads the kinematics, MuJoCo's geoms give the same sphere soles as the URDF."""
+    import mujoco
+
+    from loaders._import_common import load_robot
+    from loaders.reader import LogReader
+    from loaders.rollout import import_rollout
+
+    spec = mujoco.MjSpec.from_string(urdf_for_mujoco())
+    spec.worldbody.first_body().add_freejoint()
+    xml = tmp_path / "g1.xml"
+    xml.write_text(spec.to_xml())
+    assert type(load_robot(xml)).__name__ == "RobotModel"  # the pinocchio path
+    run = g1("quiet")
+    feet = {n: {"frame": link} for n, link in FOOT_LINKS.items()}
+    src = run.rollout.save(tmp_path)
+    with LogReader(import_rollout(src, xml, tmp_path / "mjcf.mcap", feet=feet)) as a:
+        with LogReader(run.log) as b:
+            size = lambda r: [(c.half_length_x_m, c.half_length_y_m) for c in r.meta.contacts]  # noqa: E731
+            np.testing.assert_allclose(size(a), size(b), atol=1e-12)
+            fa, fb = a.frame(100), b.frame(100)
+            for ca, cb in zip(fa.contacts, fb.contacts):
+                np.testing.assert_allclose(ca.position_m, cb.position_m, atol=1e-9)
