@@ -17,6 +17,7 @@ soles 0.3 mm into the floor).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import xml.etree.ElementTree as ET
 
@@ -66,7 +67,13 @@ def g1(tmp_path_factory):
 
     def get(name: str) -> Run:
         if name not in cache:
-            r = simulate(CASES[name])
+            if name.endswith("_noforce"):  # the same physics, logged without contact forces
+                r = get(name[: -len("_noforce")]).rollout
+                drop = ("contact_forces", "contact_names")
+                arrays = {k: v for k, v in r.arrays.items() if k not in drop}
+                r = dataclasses.replace(r, arrays=arrays, case=_renamed(r.case, name))
+            else:
+                r = simulate(CASES[name])
             npz = r.save(root)
             feet = root / f"feet_{name}.toml"
             feet.write_text(feet_toml(r.case.mu))
@@ -79,6 +86,10 @@ def g1(tmp_path_factory):
         return cache[name]
 
     return get
+
+
+def _renamed(case, name):
+    return dataclasses.replace(case, name=name, with_forces=False)
 
 
 def _sphere_bottoms_from_urdf() -> dict[str, np.ndarray]:
@@ -228,6 +239,21 @@ def test_tipping_over_the_toes_is_a_cop_fall(g1):
         assert ev and min(e["t_start_s"] for e in ev) <= t + ONSET_TOL_S, (foot, t, run.events)
     # no sliding while the physics has the toes pivoting without slip
     assert not [e for e in run.ev({"sliding"}) if e["t_start_s"] < tr.fall_time_s - 0.3]
+
+
+def test_the_same_tip_without_contact_forces(g1):
+    """From the sole motion only: the fall in the physics' interval, and never a cause
+    the physics denies (the feet pivoted on their toes, they did not slide before)."""
+    run = g1("tip_forward_noforce")
+    tr, a = run.truth, run.autopsy
+    assert a["fell"] is True
+    assert_fall_time(a, tr)
+    assert a["cause"]["constraint"] in (None, "cop"), a["cause"]
+    fs = a["first_saturation"]
+    if fs is not None:
+        assert fs["constraint"] == "cop"
+        assert tr.push_s[0] - EARLY_TOL_S <= fs["t_s"] <= first_onset(tr.tilt_onset()) + 0.15
+    assert {e["source"] for e in run.events} <= {"kinematics"}
 
 
 def test_sliding_on_low_friction_starts_as_friction(g1):
