@@ -9,7 +9,8 @@ robot model (URDF or MJCF) the rollout was made with. Arrays, T steps:
 * ``time_s`` (T,) or scalar ``dt_s``;
 * ``joint_names`` (n,), optional: MuJoCo joint order (default: model order);
 * ``contact_forces`` (T, k, 3 or 6), optional, world frame, about the sole
-  centre, with ``contact_names`` (k,) naming the feet;
+  centre, with ``contact_names`` (k,) naming the feet (forces only: the CoP
+  is the sole centre, with a warning);
 * ``push_force_N``, ``push_point_m`` (T, 3), optional;
 * 0-d string/number arrays ``policy``, ``seed``, ... become tags.
 
@@ -347,6 +348,17 @@ def import_rollout(
         if unknown:
             raise MappingError(src, "contact_names", f"unknown contact(s) {unknown}", list(feet))
         wrenches = {c: cf[:, j] for j, c in enumerate(cn)}
+        if cf.shape[2] == 3:
+            import warnings
+
+            warnings.warn(
+                f"{src}: contact_forces are forces only (T, k, 3): each foot's CoP is "
+                "taken at its sole centre, so a foot tipping over an edge cannot be seen "
+                "in them; give (T, k, 6) wrenches about the sole centre, or leave the "
+                "forces out to detect tilting from the sole motion",
+                ImporterWarning,
+                stacklevel=2,
+            )
     push = {}
     for k in ("push_force_N", "push_point_m"):
         if k in a:

@@ -423,3 +423,19 @@ def test_g1_as_mjcf_gets_the_same_soles(g1, tmp_path):
             fa, fb = a.frame(100), b.frame(100)
             for ca, cb in zip(fa.contacts, fb.contacts):
                 np.testing.assert_allclose(ca.position_m, cb.position_m, atol=1e-9)
+
+
+def test_forces_without_torques_are_said_to_hide_the_tilt(g1, tmp_path):
+    """Isaac-style net foot forces (T, k, 3): the CoP is read at the sole centre, so the
+    physics' toe pivot (heels up for most of the run) is invisible in them: a warning."""
+    from loaders.errors import ImporterWarning
+    from loaders.rollout import import_rollout
+
+    run = g1("tip_forward")
+    a = dict(run.rollout.arrays)
+    a["contact_forces"] = a["contact_forces"][..., :3]
+    src = tmp_path / "f3.npz"
+    np.savez(src, **a)
+    feet = {n: {"frame": link} for n, link in FOOT_LINKS.items()}
+    with pytest.warns(ImporterWarning, match=r"forces only \(T, k, 3\).*cannot be seen"):
+        import_rollout(src, G1, tmp_path / "f3.mcap", feet=feet)

@@ -239,7 +239,7 @@ def test_negated_force_sensors_are_reported_and_fixable(rollout, tmp_path):
     with pytest.warns(ImporterWarning, match=r"forces look negated: Σf_z ≈ -1\.0"):
         import_rollout(p, TALOS, tmp_path / "o.mcap", feet=FEET)
     with warnings.catch_warnings():
-        warnings.simplefilter("error", ImporterWarning)
+        warnings.filterwarnings("error", "forces look", ImporterWarning)  # (T, 2, 3): forces only
         out = import_rollout(p, TALOS, tmp_path / "o2.mcap", feet=FEET, force_scale=-1.0)
     with LogReader(out) as r:
         f = r.frame(50)
