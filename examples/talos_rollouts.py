@@ -420,28 +420,59 @@ def simulate(case: Case) -> Rollout:
     act_dof = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] - 7 for a in range(m.nu)])
     ctrl = q_ref[act_dof]
     d = _standing(m, q_ref, ctrl)
-    base = m.body("base_link").id
+    feet = {n: m.body(b).id for n, b in FOOT_LINKS.items()}
+    arrays, truth, _ = run_case(
+        m,
+        d,
+        case,
+        ctrl,
+        feet,
+        {n: P_LINK_SOLE for n in feet},
+        base="base_link",
+        tags={"policy": "pd-half-sitting", "seed": 0},
+    )
+    return Rollout(case, arrays, truth)
+
+
+def run_case(
+    m, d, case: Case, ctrl, feet: dict, p_link_sole: dict, base: str, tags: dict
+) -> tuple[dict, Truth, dict[str, list[tuple[int, ...]]]]:
+    """Run ``case`` on any robot from its settled state ``d``: the rollout and the truth.
+
+    Args:
+        ctrl: PD targets held every step; feet: contact name -> foot body id;
+        p_link_sole: contact name -> the point (foot body frame) the wrenches are
+            taken about; base: the base body's name (tilt, height, torque);
+        tags: 0-d arrays for the rollout (``policy``, ``seed``; ``task`` is the case).
+
+    Returns:
+        (arrays, truth, per foot and logged tick: the ids of its geoms on the floor).
+    """
+    names = [m.joint(i).name for i in range(1, m.njnt)]
+    base_id = m.body(base).id
     push_ids = [m.body(b).id for b in case.push_bodies]
-    foot_ids = {n: m.body(b).id for n, b in FOOT_LINKS.items()}
+    foot_ids = dict(feet)
     floor = m.geom("floor").id
-    nsteps = int(round(case.duration_s / DT))
+    dt = m.opt.timestep
+    nsteps = int(round(case.duration_s / dt))
     rec = {k: [] for k in ("qpos", "qvel", "t", "wrench", "push", "point")}
     keys = ("tilt", "rate", "pitch", "roll", "slip", "yaw", "on", "R")
     tr: dict[str, dict[str, list]] = {k: {n: [] for n in foot_ids} for k in keys}
+    geoms_on: dict[str, list[tuple[int, ...]]] = {n: [] for n in foot_ids}
     zb: list[float] = []
     tilt_b: list[float] = []
     zc: list[float] = []
-    z0_base = d.xmat[base].reshape(3, 3)[:, 2].copy()
+    z0_base = d.xmat[base_id].reshape(3, 3)[:, 2].copy()
     fall_t, fall_geom = None, None
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     for k in range(nsteps):
-        t = k * DT
+        t = k * dt
         t0, t1 = case.push_s
         gain = 0.0 if not t0 <= t < t1 else (t - t0) / (t1 - t0) if case.ramp else 1.0
         f_push = gain * np.array(case.push_N)
         for b in push_ids:
             d.xfrc_applied[b, :3] = f_push / len(push_ids)
-        d.xfrc_applied[base, 3:] = gain * np.array(case.torque_Nm)
+        d.xfrc_applied[base_id, 3:] = gain * np.array(case.torque_Nm)
         d.ctrl[:] = ctrl
         q0, v0 = d.qpos.copy(), d.qvel.copy()
         # mj_step runs the forward pass on (q0, v0) and then integrates: after it,
@@ -457,6 +488,7 @@ def simulate(case: Case) -> Rollout:
             continue
         wr = np.zeros((len(foot_ids), 6))
         cpts: dict[int, list] = {b: [] for b in foot_ids.values()}
+        cgeoms: dict[int, list[int]] = {b: [] for b in foot_ids.values()}
         for i, c in enumerate(d.contact[: d.ncon]):
             if floor not in (c.geom1, c.geom2):
                 continue
@@ -468,10 +500,11 @@ def simulate(case: Case) -> Rollout:
             mujoco.mj_contactForce(m, d, i, fl)
             f_w = c.frame.reshape(3, 3).T @ fl[:3] * (1.0 if c.geom2 == fg else -1.0)
             j = list(foot_ids.values()).index(b)
-            p_sole = d.xpos[b] + d.xmat[b].reshape(3, 3) @ P_LINK_SOLE
+            p_sole = d.xpos[b] + d.xmat[b].reshape(3, 3) @ p_link_sole[list(foot_ids)[j]]
             wr[j, :3] += f_w
             wr[j, 3:] += np.cross(c.pos - p_sole, f_w)
             cpts[b].append(c.pos.copy())
+            cgeoms[b].append(int(fg))
         for n, b in foot_ids.items():
             R = d.xmat[b].reshape(3, 3)
             nz = R[:, 2]
@@ -484,6 +517,7 @@ def simulate(case: Case) -> Rollout:
             tr["roll"][n].append(float(np.arctan2(R[2, 1], R[2, 2])))
             on = bool(cpts[b])
             tr["on"][n].append(on)
+            geoms_on[n].append(tuple(sorted(set(cgeoms[b]))))
             if on:
                 pc = np.mean(cpts[b], axis=0)
                 mujoco.mj_jac(m, d, jacp, None, pc, b)
@@ -501,7 +535,7 @@ def simulate(case: Case) -> Rollout:
         rec["point"].append(d.xipos[push_ids].mean(axis=0))
         zb.append(float(q0[2]))
         zc.append(float(d.subtree_com[0][2]))
-        zbase = d.xmat[base].reshape(3, 3)[:, 2]
+        zbase = d.xmat[base_id].reshape(3, 3)[:, 2]
         tilt_b.append(float(np.arccos(np.clip(zbase @ z0_base, -1.0, 1.0))))
     arrays = {
         "qpos": np.array(rec["qpos"]),
@@ -510,9 +544,8 @@ def simulate(case: Case) -> Rollout:
         "joint_names": np.array(names),
         "push_force_N": np.array(rec["push"]),
         "push_point_m": np.array(rec["point"]),
-        "policy": np.array("pd-half-sitting"),
         "task": np.array(case.name),
-        "seed": np.array(0),
+        **{k: np.array(v) for k, v in tags.items()},
     }
     if case.with_forces:
         arrays["contact_forces"] = np.array(rec["wrench"])
@@ -535,7 +568,7 @@ def simulate(case: Case) -> Rollout:
         fall_geom=fall_geom,
         push_s=case.push_s,
     )
-    return Rollout(case, arrays, truth)
+    return arrays, truth, geoms_on
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -42,14 +42,21 @@ KP_LEG, KD_LEG = 400.0, 10.0
 KP, KD = 100.0, 4.0
 
 Case = talos_rollouts().Case
-Truth = talos_rollouts().Truth
+PELVIS = ("pelvis",)
 
 CASES = {
     c.name: c
     for c in (
         Case("quiet", 0.4),
-        Case("push_survived", 0.8, push_N=(40.0, 0.0, 0.0), push_s=(0.2, 0.3)),
-        Case("tip_forward", 1.2, push_N=(250.0, 0.0, 0.0), push_s=(0.2, 0.3), expect_fall=True),
+        Case("push_survived", 0.8, push_N=(40.0, 0.0, 0.0), push_s=(0.2, 0.3), push_bodies=PELVIS),
+        Case(
+            "tip_forward",
+            1.2,
+            push_N=(250.0, 0.0, 0.0),
+            push_s=(0.2, 0.3),
+            push_bodies=PELVIS,
+            expect_fall=True,
+        ),
         Case(
             "slide",
             1.3,
@@ -210,128 +217,18 @@ def _actuated(m) -> np.ndarray:
     return np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] - 7 for a in range(m.nu)])
 
 
-def simulate(case, with_truth: bool = True) -> G1Rollout:
-    """Simulate ``case`` (a talos_rollouts ``Case``) and return its rollout and truth."""
-    import mujoco
-
+def simulate(case) -> G1Rollout:
+    """Simulate ``case`` (a talos_rollouts ``Case``; its loop, :func:`run_case`)."""
     m = build_model(case.mu)
     q_ref = stance(m)
     d = standing(m, q_ref)
-    pelvis = m.body("pelvis").id
-    push_ids = [m.body(b if b != "base_link" else "pelvis").id for b in case.push_bodies]
-    foot_ids = {n: m.body(b).id for n, b in FOOT_LINKS.items()}
-    spheres = foot_spheres(m)
-    p_sole = p_link_sole(m)
-    floor = m.geom("floor").id
-    names = [m.joint(i).name for i in range(1, m.njnt)]
-    rec: dict[str, list] = {k: [] for k in ("qpos", "qvel", "t", "wrench", "push", "point")}
-    keys = ("tilt", "rate", "pitch", "roll", "slip", "yaw", "on", "R", "sph")
-    tr: dict[str, dict[str, list]] = {k: {n: [] for n in foot_ids} for k in keys}
-    zb, tilt_b, zc = [], [], []
-    z0_base = d.xmat[pelvis].reshape(3, 3)[:, 2].copy()
-    fall_t, fall_geom = None, None
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    for k in range(int(round(case.duration_s / DT))):
-        t = k * DT
-        t0, t1 = case.push_s
-        gain = 0.0 if not t0 <= t < t1 else (t - t0) / (t1 - t0) if case.ramp else 1.0
-        f_push = gain * np.array(case.push_N)
-        for b in push_ids:
-            d.xfrc_applied[b, :3] = f_push / len(push_ids)
-        d.xfrc_applied[pelvis, 3:] = gain * np.array(case.torque_Nm)
-        q0, v0 = d.qpos.copy(), d.qvel.copy()
-        mujoco.mj_step(m, d)  # forward on (q0, v0) then integrate: contacts are q0's
-        touching: dict[int, list[int]] = {}
-        for c in d.contact[: d.ncon]:
-            if floor not in (c.geom1, c.geom2):
-                continue
-            g = c.geom2 if c.geom1 == floor else c.geom1
-            touching.setdefault(int(m.geom_bodyid[g]), []).append(int(g))
-        if fall_t is None:
-            for b in touching:
-                if b not in foot_ids.values():
-                    fall_t, fall_geom = t, m.body(b).name
-                    break
-        if k % LOG_EVERY:
-            continue
-        wr = np.zeros((len(foot_ids), 6))
-        cpts: dict[int, list] = {b: [] for b in foot_ids.values()}
-        for i, c in enumerate(d.contact[: d.ncon]):
-            if floor not in (c.geom1, c.geom2):
-                continue
-            fg = c.geom2 if c.geom1 == floor else c.geom1
-            b = int(m.geom_bodyid[fg])
-            if b not in cpts:
-                continue
-            fl = np.zeros(6)
-            mujoco.mj_contactForce(m, d, i, fl)
-            f_w = c.frame.reshape(3, 3).T @ fl[:3] * (1.0 if c.geom2 == fg else -1.0)
-            j = list(foot_ids.values()).index(b)
-            name = list(foot_ids)[j]
-            ps = d.xpos[b] + d.xmat[b].reshape(3, 3) @ p_sole[name]
-            wr[j, :3] += f_w
-            wr[j, 3:] += np.cross(c.pos - ps, f_w)
-            cpts[b].append(c.pos.copy())
-        for n, b in foot_ids.items():
-            R = d.xmat[b].reshape(3, 3)
-            mujoco.mj_jacBody(m, d, None, jacr, b)
-            w = jacr @ v0
-            tr["R"][n].append(R.copy())
-            tr["tilt"][n].append(float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
-            tr["rate"][n].append(float(np.linalg.norm(w[:2])))
-            tr["pitch"][n].append(float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))))
-            tr["roll"][n].append(float(np.arctan2(R[2, 1], R[2, 2])))
-            tr["sph"][n].append([int(g) in touching.get(b, []) for g in spheres[n]])
-            tr["on"][n].append(bool(cpts[b]))
-            if cpts[b]:
-                mujoco.mj_jac(m, d, jacp, None, np.mean(cpts[b], axis=0), b)
-                tr["slip"][n].append(float(np.linalg.norm((jacp @ v0)[:2])))
-                tr["yaw"][n].append(float(w[2]))
-            else:
-                tr["slip"][n].append(np.nan)
-                tr["yaw"][n].append(np.nan)
-        rec["qpos"].append(q0)
-        rec["qvel"].append(v0)
-        rec["t"].append(t)
-        rec["wrench"].append(wr)
-        rec["push"].append(f_push)
-        rec["point"].append(d.xipos[push_ids].mean(axis=0))
-        zb.append(float(q0[2]))
-        zc.append(float(d.subtree_com[0][2]))
-        zbase = d.xmat[pelvis].reshape(3, 3)[:, 2]
-        tilt_b.append(float(np.arccos(np.clip(zbase @ z0_base, -1.0, 1.0))))
-    arrays = {
-        "qpos": np.array(rec["qpos"]),
-        "qvel": np.array(rec["qvel"]),
-        "time_s": np.array(rec["t"]),
-        "joint_names": np.array(names),
-        "push_force_N": np.array(rec["push"]),
-        "push_point_m": np.array(rec["point"]),
-        "policy": np.array("pd-stand"),
-        "task": np.array(case.name),
-    }
-    if case.with_forces:
-        arrays["contact_forces"] = np.array(rec["wrench"])
-        arrays["contact_names"] = np.array(list(foot_ids))
-    a = lambda key: {n: np.array(v, dtype=float) for n, v in tr[key].items()}  # noqa: E731
-    truth = Truth(
-        t_s=arrays["time_s"],
-        tilt_rad=a("tilt"),
-        tilt_rate_radps=a("rate"),
-        pitch_rad=a("pitch"),
-        roll_rad=a("roll"),
-        slip_mps=a("slip"),
-        yaw_rate_radps=a("yaw"),
-        in_contact={n: np.array(v, dtype=bool) for n, v in tr["on"].items()},
-        R_world_sole=a("R"),
-        base_height_m=np.array(zb),
-        base_tilt_rad=np.array(tilt_b),
-        com_height_m=np.array(zc),
-        fall_time_s=fall_t,
-        fall_geom=fall_geom,
-        push_s=case.push_s,
+    feet = {n: m.body(b).id for n, b in FOOT_LINKS.items()}
+    tags = {"policy": "pd-stand"}
+    arrays, truth, on = talos_rollouts().run_case(
+        m, d, case, q_ref[_actuated(m)], feet, p_link_sole(m), base="pelvis", tags=tags
     )
-    sph = {n: np.array(v, dtype=bool) for n, v in tr["sph"].items()}
+    spheres = foot_spheres(m)
+    sph = {n: np.array([[g in o for g in spheres[n]] for o in on[n]]) for n in feet}
     return G1Rollout(case, arrays, truth, sph, sphere_bottoms_link(m))
 
 
