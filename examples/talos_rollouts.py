@@ -184,6 +184,26 @@ def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = 
     Non-foot geoms (and the added ``BUMPERS``) collide with the floor only.
     """
     spec = mujoco.MjSpec.from_string(urdf_for_mujoco(TALOS))
+    gains = lambda name: (KP_LEG, KD_LEG) if name.startswith("leg_") else (KP, KD)  # noqa: E731
+    stance_spec(spec, mu, set(FOOT_LINKS.values()), gains, BUMPERS)
+    m = spec.compile()
+    for name, length in foot_length_m:
+        bid = m.body(FOOT_LINKS[name]).id
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] == bid and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+                m.geom_size[g][0] = 0.5 * float(length)
+    return m
+
+
+def stance_spec(spec, mu: float, feet: set[str], gains, bumpers=()) -> None:
+    """Make a robot's MjSpec (from its URDF) a PD stand on a floor, as :func:`build_model`.
+
+    A free base; step ``DT``, elliptic cone, impratio 10, implicitfast; a floor
+    ``"floor"``; the geoms of the ``feet`` bodies collide with it, all others
+    (and the ``bumpers``: (body, radius, offset) massless spheres) with the floor
+    only; every geom condim 3, friction ``mu``, solref 0.005 2, solimp 0.9 0.95
+    0.001; one position actuator per joint, ``gains(joint name) -> (kp, kd)``.
+    """
     spec.worldbody.first_body().add_freejoint()
     spec.option.timestep = DT
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
@@ -193,7 +213,6 @@ def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = 
         type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1], name="floor"
     )
     floor.contype, floor.conaffinity = 1, 3
-    feet = set(FOOT_LINKS.values())
     for g in spec.geoms:
         if g.name == "floor":
             continue
@@ -201,7 +220,7 @@ def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = 
             g.contype, g.conaffinity = 1, 1
         else:
             g.contype, g.conaffinity = 2, 0
-    for body, r, off in BUMPERS:
+    for body, r, off in bumpers:
         g = spec.body(body).add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0], pos=off)
         g.contype, g.conaffinity = 2, 0
         g.mass = 0.0
@@ -213,7 +232,7 @@ def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = 
     for j in spec.joints:
         if j.type == mujoco.mjtJoint.mjJNT_FREE:
             continue
-        kp, kd = (KP_LEG, KD_LEG) if j.name.startswith("leg_") else (KP, KD)
+        kp, kd = gains(j.name)
         spec.add_actuator(
             name=j.name,
             trntype=mujoco.mjtTrn.mjTRN_JOINT,
@@ -222,13 +241,6 @@ def build_model(mu: float = 1.0, foot_length_m: tuple[tuple[str, float], ...] = 
             biasprm=[0, -kp, -kd] + [0] * 7,
             biastype=mujoco.mjtBias.mjBIAS_AFFINE,
         )
-    m = spec.compile()
-    for name, length in foot_length_m:
-        bid = m.body(FOOT_LINKS[name]).id
-        for g in range(m.ngeom):
-            if m.geom_bodyid[g] == bid and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
-                m.geom_size[g][0] = 0.5 * float(length)
-    return m
 
 
 @dataclass

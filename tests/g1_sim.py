@@ -86,45 +86,15 @@ def urdf_for_mujoco(path: Path = G1) -> str:
 def build_model(mu: float = 1.0):
     """MuJoCo model of G1: free base, sphere feet, mesh hulls elsewhere, PD actuators, floor.
 
-    Contact settings as examples/talos_rollouts.build_model (elliptic cone,
-    impratio 10, over-damped solref 0.005 2, implicitfast). Foot spheres collide
-    with the floor; all other geoms with the floor only (no self-collision).
+    The settings of examples/talos_rollouts.build_model (``stance_spec``): foot
+    spheres collide with the floor, all other geoms with the floor only.
     """
     import mujoco
 
     spec = mujoco.MjSpec.from_string(urdf_for_mujoco())
-    spec.worldbody.first_body().add_freejoint()
-    spec.option.timestep = DT
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10.0
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    floor = spec.worldbody.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1], name="floor"
-    )
-    floor.contype, floor.conaffinity = 1, 3
-    feet = set(FOOT_LINKS.values())
-    for g in spec.geoms:
-        if g.name == "floor":
-            continue
-        g.contype, g.conaffinity = (1, 1) if g.parent.name in feet else (2, 0)
-        g.condim = 3
-    for g in spec.geoms:
-        g.friction = [mu, 0.005, 0.0001]
-        g.solref = [0.005, 2.0]
-        g.solimp = [0.9, 0.95, 0.001, 0.5, 2.0]
-    for j in spec.joints:
-        if j.type == mujoco.mjtJoint.mjJNT_FREE:
-            continue
-        leg = any(s in j.name for s in ("hip", "knee", "ankle", "waist"))
-        kp, kd = (KP_LEG, KD_LEG) if leg else (KP, KD)
-        spec.add_actuator(
-            name=j.name,
-            trntype=mujoco.mjtTrn.mjTRN_JOINT,
-            target=j.name,
-            gainprm=[kp] + [0] * 9,
-            biasprm=[0, -kp, -kd] + [0] * 7,
-            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-        )
+    legs = ("hip", "knee", "ankle", "waist")
+    gains = lambda n: (KP_LEG, KD_LEG) if any(s in n for s in legs) else (KP, KD)  # noqa: E731
+    talos_rollouts().stance_spec(spec, mu, set(FOOT_LINKS.values()), gains)
     return spec.compile()
 
 
