@@ -47,7 +47,7 @@ PELVIS = ("pelvis",)
 CASES = {
     c.name: c
     for c in (
-        Case("quiet", 0.4),
+        Case("quiet", 0.4, push_bodies=PELVIS),
         Case("push_survived", 0.8, push_N=(40.0, 0.0, 0.0), push_s=(0.2, 0.3), push_bodies=PELVIS),
         Case(
             "tip_forward",
