@@ -32,11 +32,11 @@ G1_DIR = (
 )
 G1 = G1_DIR / "urdf" / "g1_29dof_rev_1_0.urdf"
 FOOT_LINKS = {"left_foot": "left_ankle_roll_link", "right_foot": "right_ankle_roll_link"}
-#: Physics step [s]; the rollout logs every LOG_EVERY-th step (500 Hz).
-DT = 0.001
-LOG_EVERY = 2
+#: Physics step [s] (talos_rollouts.stance_spec's); rollouts log every 2nd step (500 Hz).
+DT = talos_rollouts().DT
 SETTLE_S = 0.5
-#: The stance: slightly bent knees (the usual G1 default pose) [rad]; other joints 0.
+#: The stance [rad], other joints 0: slightly bent knees, the CoM over the sole centre
+#: after the PD sag (the RL default -0.1/0.3/-0.2 leaves this PD stand on its toes).
 STANCE = {"hip_pitch": -0.15, "knee": 0.3, "ankle_pitch": -0.15}
 KP_LEG, KD_LEG = 400.0, 10.0
 KP, KD = 100.0, 4.0
