@@ -57,6 +57,15 @@ CASES = {
             push_bodies=PELVIS,
             expect_fall=True,
         ),
+        # to the right (-y): the left foot lifts, the right one rolls on its outer spheres
+        Case(
+            "tip_sideways",
+            1.4,
+            push_N=(0.0, -250.0, 0.0),
+            push_s=(0.2, 0.3),
+            push_bodies=PELVIS,
+            expect_fall=True,
+        ),
         Case(
             "slide",
             1.3,

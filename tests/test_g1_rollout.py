@@ -241,6 +241,34 @@ def test_tipping_over_the_toes_is_a_cop_fall(g1):
     assert not [e for e in run.ev({"sliding"}) if e["t_start_s"] < tr.fall_time_s - 0.3]
 
 
+def test_tipping_sideways_rolls_on_the_outer_spheres(g1):
+    """Pushed to the right: the left foot lifts, the right one rolls on its outer heel
+    and toe spheres (y = -0.025, -0.03 m): its CoP lies between them, beyond the
+    inscribed sole's edge, so the tilt is seen; the bounding rectangle (±0.03 m) would
+    put it inside, by more than contact_state.REL_TOL, in the roll's first 0.1 s."""
+    from ecmp_viz.analysis.contact_state import REL_TOL
+
+    run = g1("tip_sideways")
+    tr, a, r = run.truth, run.autopsy, run.rollout
+    off = tr.liftoff()
+    assert off["left_foot"] is not None and off["right_foot"] is None
+    y = r.sphere_xyz["right_foot"][:, 1]
+    on = r.spheres_on["right_foot"]
+    outer_only = on[:, y < 0].all(axis=1) & ~on[:, y > 0].any(axis=1)
+    rolling = outer_only & (tr.t_s > off["left_foot"]) & (tr.t_s < tr.falling_from_s())
+    assert rolling.sum() > 100
+    py = tr.cop_sole_m(r.arrays["contact_forces"])[rolling, 1, 1]
+    assert np.all((py > -0.03 - 1e-3) & (py < -0.025)), (py.min(), py.max())
+    # a bounding sole (±0.03 m) would not see the roll's first 0.1 s (CoP ≈ -0.028 m)
+    assert np.all((py[:50] + 0.03) / 0.03 > REL_TOL), py[:50]
+    assert a["fell"] is True
+    assert_fall_time(a, tr)
+    assert a["cause"]["constraint"] == "cop" and a["cause"]["contact"] == "right_foot", a
+    lifts = run.ev({"lifting"}, "left_foot")
+    assert lifts and min(e["t_start_s"] for e in lifts) <= off["left_foot"] + ONSET_TOL_S
+    assert not [e for e in run.ev({"lifting"}, "right_foot") if e["t_start_s"] < off["left_foot"]]
+
+
 def test_the_same_tip_without_contact_forces(g1):
     """From the sole motion only: the fall in the physics' interval, and never a cause
     the physics denies (the feet pivoted on their toes, they did not slide before)."""
