@@ -11,7 +11,7 @@ or from sole height and speed when there is no force.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,6 +188,30 @@ def check_force_convention(
     return k
 
 
+def remove_gravity_below(
+    robot: Any, fid: int, p_sensor: np.ndarray, f_world: np.ndarray, tau_world: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The contact wrench from a sensor wrench that also carries the links below it.
+
+    A sensor at frame ``fid`` (e.g. an ankle F/T) reads the wrench of the links below
+    it (the foot) on the rest of the robot; for a static foot that is the contact
+    wrench plus the foot's weight m·g at its CoM c (Newton-Euler of the foot, the
+    momentum balance of eq. 10 applied to one body): f_c = f − m g,
+    τ_c = τ − (c − p) × m g, torques about the sensor origin p. m and c come from
+    the model (``robot.mass_below`` / ``com_below``, after the tick's kinematics);
+    a frame with no mass below it is returned unchanged. The foot's inertia
+    (m·a, its angular momentum rate) is not removed.
+
+    Args:
+        f_world, tau_world: the sensor wrench in world coordinates, torque about p [m].
+    """
+    mass = robot.mass_below(fid)
+    if mass <= 0:
+        return f_world, tau_world
+    fg = np.array([0.0, 0.0, -GRAVITY_MPS2 * mass])
+    return f_world - fg, tau_world - np.cross(robot.com_below(fid) - p_sensor, fg)
+
+
 def _as6(w: np.ndarray) -> np.ndarray:
     return w if w.shape[1] == 6 else np.concatenate([w, np.zeros((len(w), 3))], axis=1)
 
@@ -221,6 +245,7 @@ def write_imported_log(
     dqj: np.ndarray | None = None,
     wrenches: Mapping[str, np.ndarray] | None = None,
     wrench_frames: Mapping[str, int] | None = None,
+    remove_weight_below: Collection[str] = (),
     push_force_N: np.ndarray | None = None,
     push_point_m: np.ndarray | None = None,
     delta_z_m: float | None = None,
@@ -244,6 +269,10 @@ def write_imported_log(
             a non-finite row: not measured at that tick (contact from kinematics).
         wrench_frames: foot name -> pinocchio frame id: that foot's wrench is given in
             this frame (coordinates and reference point) instead; it is transformed.
+        remove_weight_below: feet (of ``wrench_frames``) whose sensor also carries the
+            links below its frame (an ankle F/T carries the foot): their gravity wrench,
+            from the model and the kinematics of each tick, is removed to give the
+            contact wrench (:func:`remove_gravity_below`).
         push_force_N, push_point_m: (T, 3) external push, if known.
         delta_z_m: DCM Δz [m]; default the mean CoM height above the soles at t0.
         force_threshold_N: a foot is active above this normal force (default 5 % of mg).
@@ -283,10 +312,14 @@ def write_imported_log(
             sole_p[k, j] = p + Rf @ f.p_frame_sole
             sole_R[k, j] = Rf @ f.R_frame_sole
             if f.name in wrench_frames and f.name in world_wrenches:
-                ps, Rs = robot.frame_pose(wrench_frames[f.name])
+                fid = wrench_frames[f.name]
+                ps, Rs = robot.frame_pose(fid)
                 wr = world_wrenches[f.name][k]
                 fw = Rs @ wr[:3]
-                tw = Rs @ wr[3:6] + np.cross(ps - sole_p[k, j], fw)
+                tw = Rs @ wr[3:6]
+                if f.name in remove_weight_below:
+                    fw, tw = remove_gravity_below(robot, fid, ps, fw, tw)
+                tw = tw + np.cross(ps - sole_p[k, j], fw)
                 world_wrenches[f.name][k] = np.concatenate([fw, tw])
     tau_c = _diff(L, t_s)
     acc = _diff(vcom, t_s)

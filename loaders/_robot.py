@@ -104,6 +104,7 @@ class RobotModel:
         self.frame_names = tuple(f.name for f in m.frames)
         self._src = src
         self._boxes: dict[str, FootBox] | None = None
+        self._below: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def foot_sole(self, frame: str) -> FootBox | None:
         """The sole of a link from the model: its largest collision box (URDF), or None."""
@@ -123,6 +124,79 @@ class RobotModel:
                 sorted(set(self.frame_names) - {"universe"}),
             )
         return self.model.getFrameId(name)
+
+    def _link_masses(self) -> list[tuple[int, int, float, np.ndarray]]:
+        """(BODY frame, joint, mass [kg], CoM in the joint frame [m]) of every link.
+
+        Pinocchio merges links fixed to a joint into ``inertias[joint]`` and keeps each
+        fixed link's own inertia on its ``FIXED_JOINT`` frame; a joint's own (first)
+        link is what remains of ``inertias[joint]``.
+        """
+        m = self.model
+        F = pin.FrameType
+        fixed_mass = np.zeros(m.njoints)
+        fixed_moment = np.zeros((m.njoints, 3))
+        out = []
+        for fid, f in enumerate(m.frames):
+            if f.type != F.BODY or fid == 0:
+                continue
+            parent = m.frames[f.parentFrame]
+            if parent.type == F.FIXED_JOINT:
+                c = parent.placement.act(parent.inertia.lever)
+                mass = float(parent.inertia.mass)
+                fixed_mass[f.parentJoint] += mass
+                fixed_moment[f.parentJoint] += mass * c
+                out.append((fid, int(f.parentJoint), mass, c))
+        own = set()
+        for fid, f in enumerate(m.frames):
+            parent = m.frames[f.parentFrame]
+            j = int(f.parentJoint)
+            if f.type != F.BODY or fid == 0 or parent.type != F.JOINT or j in own:
+                continue
+            own.add(j)
+            I = m.inertias[j]
+            mass = float(I.mass) - fixed_mass[j]
+            moment = float(I.mass) * I.lever - fixed_moment[j]
+            out.append((fid, j, mass, moment / mass if mass > 1e-12 else np.zeros(3)))
+        return out
+
+    def mass_below(self, fid: int) -> float:
+        """Mass [kg] of the links below frame ``fid`` (the frame's own link included).
+
+        "Below" is the kinematic tree seen from the frame: a link frame carries its
+        link and every link after it; a joint frame the same from its child link; a
+        fixed-joint frame its child link on; a massless leaf (a sole frame) nothing.
+        """
+        return float(self._below_of(fid)[1].sum())
+
+    def com_below(self, fid: int) -> np.ndarray:
+        """World CoM [m] of the links below frame ``fid`` after :meth:`centroidal`."""
+        joints, masses, levers = self._below_of(fid)
+        total = masses.sum()
+        if total <= 0:
+            return self.data.oMf[fid].translation.copy()
+        pts = [self.data.oMi[int(j)].act(c) for j, c in zip(joints, levers)]
+        return np.asarray(masses @ np.array(pts) / total)
+
+    def _below_of(self, fid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if fid not in self._below:
+            m = self.model
+
+            def under(g: int) -> bool:  # is frame g at or below frame fid?
+                while True:
+                    if g == fid:
+                        return True
+                    if g == 0:
+                        return False
+                    g = m.frames[g].parentFrame
+
+            rows = [(j, mass, c) for b, j, mass, c in self._link_masses() if under(b)]
+            self._below[fid] = (
+                np.array([r[0] for r in rows], dtype=int),
+                np.array([r[1] for r in rows], dtype=float),
+                np.array([r[2] for r in rows], dtype=float).reshape(-1, 3),
+            )
+        return self._below[fid]
 
     def joint_order(
         self,

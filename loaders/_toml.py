@@ -95,6 +95,12 @@ def nonnegative(v: Any) -> float:
     return x
 
 
+def boolean(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise TypeError(f"must be true or false, got {_show(v)}")
+    return v
+
+
 def vector3(v: Any) -> tuple[float, float, float]:
     if not isinstance(v, list) or len(v) != 3:
         raise TypeError(f"must be a list of 3 numbers, got {_show(v)}")

@@ -94,6 +94,7 @@ class MujocoKinematics:
         self._frames.update({m.site(s).name: ("site", s) for s in range(m.nsite) if m.site(s).name})
         self.frame_names = tuple(self._frames)
         self._ids: list[tuple[str, int]] = []
+        self._subtrees: dict[int, np.ndarray] = {}
         self._jacp = np.zeros((3, m.nv))
         self._jacr = np.zeros((3, m.nv))
 
@@ -173,6 +174,35 @@ class MujocoKinematics:
         if kind == "body":
             return d.xpos[i].copy(), d.xmat[i].reshape(3, 3).copy()
         return d.site_xpos[i].copy(), d.site_xmat[i].reshape(3, 3).copy()
+
+    def _subtree(self, fid: int) -> np.ndarray:
+        """Bodies at or below frame ``fid`` (a site: its body's), MuJoCo's force-sensor subtree."""
+        if fid in self._subtrees:
+            return self._subtrees[fid]
+        kind, i = self._ids[fid]
+        b = i if kind == "body" else int(self.m.site_bodyid[i])
+        par = self.m.body_parentid
+        out = []
+        for c in range(1, self.m.nbody):
+            g = c
+            while g != b and g != 0:
+                g = int(par[g])
+            if g == b:
+                out.append(c)
+        self._subtrees[fid] = np.array(out, dtype=int)
+        return self._subtrees[fid]
+
+    def mass_below(self, fid: int) -> float:
+        """Mass [kg] of the bodies below frame ``fid`` (its own body included)."""
+        return float(self.m.body_mass[self._subtree(fid)].sum())
+
+    def com_below(self, fid: int) -> np.ndarray:
+        """World CoM [m] of the bodies below frame ``fid`` after :meth:`centroidal`."""
+        sub = self._subtree(fid)
+        mass = self.m.body_mass[sub]
+        if mass.sum() <= 0:
+            return self.frame_pose(fid)[0]
+        return np.asarray(mass @ self.data.xipos[sub] / mass.sum())
 
     def foot_sole(self, frame: str) -> FootBox | None:
         """The sole of a body from its lowest collision geom, in the model's rest pose.

@@ -63,14 +63,18 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 TF = "tf2_msgs/msg/TFMessage"
 
 
-FOOT_SCHEMA = {**FOOT_KEYS, "wrench_topic": T.string, "wrench_frame": T.string}
+FOOT_SCHEMA = {
+    **FOOT_KEYS,
+    "wrench_topic": T.string,
+    "wrench_frame": T.string,
+}
 MAPPING_SCHEMA = {
     "robot": {"model": T.string},
     "topics": {"joint_states": T.string, "odometry": T.string, "tf": T.string},
     "tf": {"parent": T.string, "child": T.string},
     "feet": {"*": FOOT_SCHEMA},
     "joints": JOINTS_SCHEMA,
-    "options": OPTIONS_SCHEMA,
+    "options": {**OPTIONS_SCHEMA, "remove_weight_below": T.boolean},
     "tags": {"*": T.scalar},
 }
 
@@ -174,20 +178,59 @@ def _interp(t_src: np.ndarray, x: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(t, t_src, x[:, i]) for i in range(x.shape[1])], axis=1)
 
 
-def _covered(bag: Path, t: np.ndarray, ts: np.ndarray, field: str) -> np.ndarray:
-    """Mask of the joint-state stamps ``t`` [ns] within a stream's stamps ``ts`` [ns].
+#: A gap: consecutive stamps of a topic more than this many median periods apart. Ticks
+#: inside it get no interpolated value. 5: jittered stamps (±1 period at most, sorted:
+#: ≤ 3 periods apart) and one or two lost messages (2-3 periods) stay under it; a
+#: stalled driver (a 50 ms stall is 50 periods at 1 kHz) does not.
+GAP_PERIODS = 5.0
+#: Gap intervals a warning lists (then "…").
+GAPS_SHOWN = 3
+
+
+def _unique_stamps(
+    bag: Path, field: str, ts: np.ndarray, *rows: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Drop messages whose stamp repeats the previous one (sorted stamps), with a warning.
+
+    Interpolation needs increasing instants; of two messages with one stamp the first
+    (in receive order) is kept, as for joint states.
+    """
+    import warnings
+
+    keep = np.concatenate([[True], np.diff(ts) > 0])
+    if keep.all():
+        return (ts, *rows)
+    warnings.warn(
+        f"{bag}: {field}: {int((~keep).sum())} messages with repeated stamps dropped",
+        ImporterWarning,
+        stacklevel=3,
+    )
+    return (ts[keep], *(r[keep] for r in rows))
+
+
+def _covered(
+    bag: Path, t: np.ndarray, ts: np.ndarray, field: str
+) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    """Which joint-state stamps ``t`` [ns] a stream with (increasing) stamps ``ts`` covers.
 
     A stream covers its first to last stamp, widened by 1.5 of its median period (a
     single message covers everything: it is held). Outside, interpolation would
     hold an end value: stale, or, on another clock, one sample for every tick.
+    Inside, a gap (consecutive stamps more than :data:`GAP_PERIODS` median periods
+    apart: a stalled driver) covers nothing strictly between its two stamps:
+    interpolating across it would make data up.
+
+    Returns:
+        (inside the span, strictly inside a gap, the gaps as (start, end) stamps [ns]).
 
     Raises:
         MappingError: fewer than 2 joint states inside (the stream and the joint
             states do not overlap: another clock, sim time vs wall time, a sensor's own).
     """
     if len(ts) < 2:
-        return np.ones(len(t), dtype=bool)
-    tol = 1.5 * float(np.median(np.diff(ts)))
+        return np.ones(len(t), dtype=bool), np.zeros(len(t), dtype=bool), []
+    period = float(np.median(np.diff(ts)))
+    tol = 1.5 * period
     inside = (t >= ts[0] - tol) & (t <= ts[-1] + tol)
     if inside.sum() < 2:
         raise MappingError(
@@ -197,7 +240,17 @@ def _covered(bag: Path, t: np.ndarray, ts: np.ndarray, field: str) -> np.ndarray
             f"states' {t[0] * 1e-9:.3f}-{t[-1] * 1e-9:.3f} s: they do not overlap "
             "(stamped on another clock? sim time vs wall time, a sensor's own clock)",
         )
-    return inside
+    k = np.flatnonzero(np.diff(ts) > GAP_PERIODS * period)
+    gaps = [(int(ts[i]), int(ts[i + 1])) for i in k]
+    # the stamp at or before each tick: a tick strictly inside gap i has ts[i] < t < ts[i+1]
+    j = np.searchsorted(ts, t, side="right") - 1
+    in_gap = np.zeros(len(t), dtype=bool)
+    if len(k):
+        ok = (j >= 0) & (j < len(ts) - 1)
+        is_gap = np.zeros(len(ts), dtype=bool)
+        is_gap[k] = True
+        in_gap[ok] = is_gap[j[ok]] & (t[ok] > ts[j[ok]])
+    return inside, in_gap, gaps
 
 
 def _gap_note(t: np.ndarray, inside: np.ndarray) -> str:
@@ -206,6 +259,21 @@ def _gap_note(t: np.ndarray, inside: np.ndarray) -> str:
         f"{int(k[0])} joint states at the start and {len(t) - 1 - int(k[-1])} at the end "
         f"(recorded 0-{(t[-1] - t[0]) * 1e-9:.3f} s; covered "
         f"{(t[k[0]] - t[0]) * 1e-9:.3f}-{(t[k[-1]] - t[0]) * 1e-9:.3f} s)"
+    )
+
+
+def _mid_gap_note(
+    field: str, ts: np.ndarray, gaps: list[tuple[int, int]], n_ticks: int, t_ref: int
+) -> str:
+    """``field: N gap(s) longer than ...: a-b s, ...`` (times from the first joint state)."""
+    period_ms = float(np.median(np.diff(ts))) * 1e-6
+    shown = ", ".join(
+        f"{(a - t_ref) * 1e-9:.3f}-{(b - t_ref) * 1e-9:.3f} s" for a, b in gaps[:GAPS_SHOWN]
+    ) + (", …" if len(gaps) > GAPS_SHOWN else "")
+    return (
+        f"{field}: {len(gaps)} gap(s) longer than {GAP_PERIODS:g} median periods "
+        f"({GAP_PERIODS * period_ms:.3g} ms) at {shown} (from the first joint state), "
+        f"{n_ticks} joint states inside"
     )
 
 
@@ -322,6 +390,10 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         P, Q = arr[:, 0:3], arr[:, 3:7]
         V = W = None
     base_field = "topics.odometry" if "odometry" in topics else "tf"
+    if V is None or W is None:
+        tb, P, Q = _unique_stamps(bag, base_field, tb, P, Q)
+    else:
+        tb, P, Q, V, W = _unique_stamps(bag, base_field, tb, P, Q, V, W)
     norms = np.linalg.norm(Q, axis=1)
     bad = np.flatnonzero(~np.isfinite(P).all(axis=1) | ~(np.abs(norms - 1.0) < 1e-2))
     if len(bad):
@@ -336,6 +408,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
     feet = make_feet(robot, m["feet"], mapping_path, schema=FOOT_SCHEMA)
     raw_wrenches: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     frames: dict[str, int] = {}
+    remove_weight: set[str] = set()
     for name, spec in m["feet"].items():
         if "wrench_topic" not in spec:
             continue
@@ -361,19 +434,36 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         if not np.all(np.isfinite(X)):
             k = int(np.flatnonzero(~np.isfinite(X).all(axis=1))[0])
             raise MappingError(bag, f"feet.{name}.wrench_topic", f"message {k} is not finite")
+        tw, X = _unique_stamps(bag, f"feet.{name}.wrench_topic", tw, X)
         raw_wrenches[name] = (tw, X)
+        if m.get("options", {}).get("remove_weight_below", True):
+            remove_weight.add(name)
     # Every stream is resampled at the joint-state stamps. Joint states the base does
-    # not cover are dropped; where a wrench topic has no data, that foot has no wrench
-    # (NaN: its contact is then detected from kinematics, as without F/T).
-    inside = _covered(bag, t, tb, base_field)
+    # not cover (or that fall in one of its gaps) are dropped; where a wrench topic has
+    # no data, that foot has no wrench (NaN: its contact is then detected from
+    # kinematics, as without F/T).
+    t_ref = int(t[0])
+    inside, in_gap, gaps = _covered(bag, t, tb, base_field)
     if not inside.all():
         warnings.warn(
             f"{bag}: {_gap_note(t, inside)} dropped: not covered by {base_field}",
             ImporterWarning,
             stacklevel=2,
         )
-    t, qj = t[inside], qj[inside]
-    dqj = None if dqj is None else dqj[inside]
+    if gaps:
+        warnings.warn(
+            f"{bag}: {_mid_gap_note(base_field, tb, gaps, int((in_gap & inside).sum()), t_ref)}"
+            ": those are dropped",
+            ImporterWarning,
+            stacklevel=2,
+        )
+    keep = inside & ~in_gap
+    if keep.sum() < 2:
+        raise MappingError(
+            bag, base_field, "fewer than 2 joint states outside its gaps: nothing to import"
+        )
+    t, qj = t[keep], qj[keep]
+    dqj = None if dqj is None else dqj[keep]
     t0 = int(t[0])
     ts = (t - t0).astype(float)  # relative [ns]: float64 of epoch ns rounds to ~0.3 µs
     p_base = _interp(tb - t0, P, ts)
@@ -385,12 +475,19 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
     for n, (tw, X) in raw_wrenches.items():
         field = f"feet.{n}.wrench_topic"
         wrenches[n] = _interp(tw - t0, X, ts)
-        inside = _covered(bag, t, tw, field)
+        inside, in_gap, gaps = _covered(bag, t, tw, field)
+        wrenches[n][~inside | in_gap] = np.nan
         if not inside.all():
-            wrenches[n][~inside] = np.nan
             warnings.warn(
                 f"{bag}: {field}: no wrench for {_gap_note(t, inside)}: "
                 "that contact is detected from kinematics there",
+                ImporterWarning,
+                stacklevel=2,
+            )
+        if gaps:
+            warnings.warn(
+                f"{bag}: {_mid_gap_note(field, tw, gaps, int((in_gap & inside).sum()), t_ref)}"
+                ": no wrench there (that contact is detected from kinematics)",
                 ImporterWarning,
                 stacklevel=2,
             )
@@ -408,6 +505,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         dqj=dqj,
         wrenches=wrenches,
         wrench_frames=frames,
+        remove_weight_below=remove_weight,
         delta_z_m=opts.get("delta_z_m"),
         force_threshold_N=opts.get("force_threshold_N"),
         force_scale=opts.get("force_scale", 1.0),

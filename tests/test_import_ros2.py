@@ -13,6 +13,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from loaders.errors import MappingError
 from loaders.reader import LogReader
 from loaders.ros2 import import_ros2_bag
+from urdf_inertia import subtree_mass_com
 
 TALOS = (
     Path(sysconfig.get_paths()["purelib"])
@@ -224,11 +225,16 @@ def test_standing_talos_bag_imports(tmp_path, base):
         assert r.meta.mass_kg == pytest.approx(mass)
         f = r.frame(20)
     assert [c.active for c in f.contacts] == [True, True]
-    for c in f.contacts:
+    for c, link in zip(f.contacts, ("leg_left_6_link", "leg_right_6_link")):
         assert c.position_m[2] == pytest.approx(0.0, abs=1e-9)
-        np.testing.assert_allclose(c.wrench_N_Nm[:3], [0, 0, mass * 9.81 / 2], atol=1e-9)
-        # the sensor sits 0.11 m above the sole centre, on the sole normal: no extra torque
-        np.testing.assert_allclose(c.wrench_N_Nm[3:], 0.0, atol=1e-9)
+        # the F/T reads the contact less the foot below it (URDF XML: 1.60 kg at c):
+        # the importer adds the foot's weight back
+        m_foot, com = subtree_mass_com(TALOS, link)
+        w = 9.81 * m_foot
+        np.testing.assert_allclose(c.wrench_N_Nm[:3], [0, 0, mass * 9.81 / 2 + w], atol=1e-9)
+        # the sensor sits 0.11 m above the sole centre, on the sole normal: the only
+        # torque about the sole is the foot's weight's, -(c x (0, 0, -w))
+        np.testing.assert_allclose(c.wrench_N_Nm[3:], [com[1] * w, -com[0] * w, 0], atol=1e-9)
     left, right = f.contacts
     assert left.position_m[1] > 0 > right.position_m[1]
     assert abs(f.centroidal.com_m[1]) < 0.02

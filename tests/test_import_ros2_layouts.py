@@ -24,6 +24,7 @@ from ruamel.yaml import YAML  # noqa: E402
 from loaders.errors import ImporterWarning, LogFormatError, MappingError  # noqa: E402
 from loaders.reader import LogReader  # noqa: E402
 from loaders.ros2 import import_ros2_bag  # noqa: E402
+from urdf_inertia import subtree_mass_com  # noqa: E402
 
 TALOS = (
     Path(sysconfig.get_paths()["purelib"])
@@ -48,6 +49,9 @@ def _talos():
 
 
 Z0, NAMES, MASS = _talos()
+#: The weight of the foot below each ankle F/T (URDF XML): the F/T reads each foot's
+#: contact force (half the weight) less it; the importer adds it back.
+FOOT_N = 9.81 * subtree_mass_com(TALOS, "leg_left_6_link")[0]
 
 
 def _msgs(k, force_sign=1.0, quat_w=1.0):
@@ -78,7 +82,8 @@ def _msgs(k, force_sign=1.0, quat_w=1.0):
     out = [("/joint_states", js), ("/odom", od)]
     for side in ("left", "right"):
         w = M["geometry_msgs/msg/Wrench"](
-            force=V3(x=0.0, y=0.0, z=force_sign * MASS * 9.81 / 2), torque=V3(x=0, y=0, z=0)
+            force=V3(x=0.0, y=0.0, z=force_sign * (MASS * 9.81 / 2 - FOOT_N)),
+            torque=V3(x=0, y=0, z=0),
         )
         out.append(
             (
@@ -290,7 +295,13 @@ def test_negated_force_sensors_are_reported(tmp_path):
 def test_scaled_force_sensors_are_reported(tmp_path):
     bag = write_bag(tmp_path / "bag", force_sign=9.81)  # e.g. kgf read as N the other way
     _out, warns = _import(bag, tmp_path)
-    assert any("scaled by 9.81" in w for w in warns), warns
+    # the feet's weight (in N) is added to readings 9.81x too large: Σf_z / mg is
+    w = MASS * 9.81
+    k = (9.81 * (w - 2 * FOOT_N) + 2 * FOOT_N) / w
+    assert 9.4 < k < 9.6 and any(f"scaled by {k:.3g}" in x for x in warns), (k, warns)
+    _out, warns = _import(bag, tmp_path, remove_weight_below="false")  # the reading itself
+    k = 9.81 * (w - 2 * FOOT_N) / w
+    assert any(f"scaled by {k:.3g}" in x for x in warns), (k, warns)
 
 
 @pytest.mark.parametrize("w", [0.0, float("nan")])
