@@ -225,6 +225,8 @@ def write_fall_bag(
     ft_jitter_ns: int | None = None,
     base_stop_s: float = np.inf,
     ft_signal=None,
+    ft_gaps_s: tuple[tuple[float, float], ...] = (),
+    base_gaps_s: tuple[tuple[float, float], ...] = (),
 ) -> Path:
     """Write a simulated fall as a rosbag2 (the ``rosbags`` writer, CDR, Humble types).
 
@@ -241,8 +243,14 @@ def write_fall_bag(
     the F/T stamps are on another clock, that much ahead (e.g. -BAG_T0_NS: a sensor
     clock from 0). ``ft_jitter_ns``: the F/T stamps' jitter (default ``jitter_ns``/2);
     ``ft_signal(t_s) -> (K, 6)``: write that function of each F/T stamp (relative to
-    t = 0) instead of ``ft``, on both feet.
+    t = 0) instead of ``ft``, on both feet. ``ft_gaps_s``, ``base_gaps_s``: (start, stop)
+    intervals [s] in which the F/T driver (both feet) / the base topic stalls: no
+    message stamped strictly inside.
     """
+
+    def stalled(t_ns: int, gaps) -> bool:
+        return any(a * 1e9 < t_ns < b * 1e9 for a, b in gaps)
+
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -282,7 +290,7 @@ def write_fall_bag(
         ft = np.repeat(np.asarray(ft_signal(t_ft * 1e-9))[:, None, :], len(FT_TOPICS), axis=1)
     for j, (foot, topic) in enumerate(FT_TOPICS.items()):
         for k, tf in enumerate(t_ft):
-            if not ft_start_s * 1e9 <= tf <= ft_stop_s * 1e9:
+            if not ft_start_s * 1e9 <= tf <= ft_stop_s * 1e9 or stalled(tf, ft_gaps_s):
                 continue
             h, s = header(tf + ft_clock_offset_ns, FT_FRAMES[foot])
             w = M["geometry_msgs/msg/Wrench"](force=V3(*ft[k, j, :3]), torque=V3(*ft[k, j, 3:]))
@@ -291,6 +299,8 @@ def write_fall_bag(
     kb = np.arange(0, len(t_js), base_every)
     kb = kb[a["time_s"][kb] <= base_stop_s]
     for k, tb in zip(kb, t_js[kb] + jit(len(kb), jitter_ns)):
+        if stalled(tb, base_gaps_s):
+            continue
         p, qw = a["qpos"][k, :3], a["qpos"][k, 3:7]
         q = Q4(x=qw[1], y=qw[2], z=qw[3], w=qw[0])
         if base == "odom":

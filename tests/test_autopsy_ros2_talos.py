@@ -232,16 +232,64 @@ def test_the_imported_wrench_is_the_sole_wrench_of_the_physics(falls):
         assert tilting.sum() > 50
         np.testing.assert_allclose(cop_phys[tilting, j], 0.105, atol=0.006)
         np.testing.assert_allclose(cop_bag[tilting, j], 0.105, atol=0.006)
-    # the total vertical force: MuJoCo's contacts less the two feet's weight (3.2 kg)
-    mass_feet = sum(
-        gen.build_model().body_subtreemass[gen.build_model().body(b).id]
-        for b in S.FT_FRAMES.values()
-    )
-    quiet = falls("quiet")
-    _, wq = _imported_wrenches(quiet.log)
-    fz_phys = quiet.rollout.arrays["contact_forces"][:, :, 2].sum(axis=1)
-    np.testing.assert_allclose(wq[:, :, 2].sum(axis=1), fz_phys - 9.81 * mass_feet, atol=3.0)
-    assert not [x for x in quiet.warnings if "contact forces look" in x], quiet.warnings
+
+
+#: Imported vs MuJoCo's contact force per foot [N]. Quiet stance: every tick (measured
+#: 0.05 N max: interpolation of the jittered F/T stamps). Tipping (feet rolling, up to
+#: the impact): the median, and the 95th percentile, which holds the foot's inertia
+#: the importer leaves in (its m·a at the toe-off and impact: measured 3.7 N; the max,
+#: 81 N at the impact, is not held). benchmarks/ros2_ft_weight.py prints these.
+QUIET_TOL_N = 0.3
+TIP_MEDIAN_TOL_N = 0.5
+TIP_P95_TOL_N = 6.0
+
+
+def _no_weight_removal(name, run, tmp_path):
+    """The same bag imported with ``options.remove_weight_below = false`` (the old
+    behaviour): the F/T wrench moved to the sole as given."""
+    from loaders.ros2 import import_ros2_bag
+
+    mp = S.fall_bag_mapping(tmp_path / "old.toml", run.rollout.case.mu, BAGS[name]["base"])
+    mp.write_text(mp.read_text() + "[options]\nremove_weight_below = false\n")
+    return import_ros2_bag(run.bag, mp, tmp_path / "old.mcap")
+
+
+@pytest.mark.parametrize("name", ["quiet", "tip_forward"])
+def test_the_imported_wrench_is_mujocos_contact_force_per_foot(falls, tmp_path, name):
+    """The ankle F/T reads the contact wrench less the foot below it (MuJoCo: 1.60 kg,
+    15.7 N; its CoM 2 cm behind the ankle: 0.33 N·m). The importer removes that
+    weight (mass and CoM from the URDF, the sensor's orientation from each tick's
+    kinematics): each foot's imported force is MuJoCo's sole-floor contact force
+    (truth), where that foot carries > 20 N; with the removal turned off, the old
+    bias of m_foot·g is back on f_z."""
+    run = falls(name)
+    truth = run.rollout.arrays["contact_forces"]
+    m = gen.build_model()
+    _, new = _imported_wrenches(run.log)
+    _, old = _imported_wrenches(_no_weight_removal(name, run, tmp_path))
+    assert len(new) == len(old) == len(truth)
+    for j, (foot, link) in enumerate(S.FT_FRAMES.items()):
+        w_foot = 9.81 * m.body_subtreemass[m.body(link).id]
+        assert 15.5 < w_foot < 16.0  # the physics' foot: 1.59 kg + the 10 g sole link
+        on = truth[:, j, 2] > 20.0
+        if name == "tip_forward":
+            on &= run.truth.t_s < run.truth.fall_time_s
+        assert on.sum() > 200
+        err_new = np.linalg.norm(new[on, j, :3] - truth[on, j, :3], axis=1)
+        dfz_old = old[on, j, 2] - truth[on, j, 2]
+        if name == "quiet":
+            assert err_new.max() < QUIET_TOL_N, (foot, err_new.max())
+            np.testing.assert_allclose(dfz_old, -w_foot, atol=QUIET_TOL_N)
+            # torque about the sole: the foot's weight 2 cm behind the ankle was 0.33 N·m
+            dtau = np.linalg.norm(new[on, j, 3:] - truth[on, j, 3:], axis=1)
+            dtau_old = np.linalg.norm(old[on, j, 3:] - truth[on, j, 3:], axis=1)
+            assert dtau.max() < 0.05 and dtau_old.min() > 0.3, (dtau.max(), dtau_old.min())
+        else:
+            assert np.median(err_new) < TIP_MEDIAN_TOL_N, (foot, np.median(err_new))
+            assert np.percentile(err_new, 95) < TIP_P95_TOL_N, (foot, np.percentile(err_new, 95))
+            assert abs(np.median(dfz_old) + w_foot) < 1.0, (foot, np.median(dfz_old))
+    # Σf_z: the momentum balance check sees the robot's whole weight, no warning
+    assert not [x for x in run.warnings if "contact forces look" in x], run.warnings
 
 
 # ---------------------------------------------------------------------------
@@ -440,10 +488,8 @@ def test_ft_that_starts_late_or_stops_early_is_not_held(falls, tmp_path):
         assert np.all(inside[(t > lo + 0.002) & (t < hi - 0.002)])
         assert not np.any(inside[(t < lo - 0.002) | (t > hi + 0.002)])
         fz = np.array([x[2] for x in w[inside, 0]])
-        m = gen.build_model()
-        m_foot = m.body_subtreemass[m.body(S.FT_FRAMES["left_foot"]).id]  # below the F/T
-        phys = run.rollout.arrays["contact_forces"][inside, 0, 2] - 9.81 * m_foot
-        np.testing.assert_allclose(fz, phys, atol=3.0)
+        phys = run.rollout.arrays["contact_forces"][inside, 0, 2]  # (the foot's weight removed)
+        np.testing.assert_allclose(fz, phys, atol=QUIET_TOL_N)
     bag = S.write_fall_bag(run.rollout, run.ft, tmp_path / "base", base_stop_s=0.6)
     with pytest.warns(ImporterWarning, match=r"start and 19[89] at the end .* dropped"):
         log = import_ros2_bag(bag, mp, tmp_path / "base.mcap")
