@@ -531,3 +531,78 @@ def test_cli_import_ros2_of_a_fall_bag_is_the_same_log(falls, tmp_path, capsys):
     t0, w0 = _imported_wrenches(run.log)
     np.testing.assert_array_equal(t1, t0)
     np.testing.assert_allclose(w1, w0, atol=1e-9)
+
+
+#: F/T stalls in the tip bag [s]: three short ones, and 50 ms as the feet roll over
+#: their toes just before the impact (1.89 s); the base topic stalls 50 ms earlier.
+FT_STALLS_S = ((0.5, 0.53), (0.9, 0.93), (1.2, 1.23), (1.8, 1.85))
+BASE_STALL_S = ((1.6, 1.65),)
+
+
+def _gap_intervals(msg: str) -> list[tuple[float, float]]:
+    import re
+
+    return [(float(a), float(b)) for a, b in re.findall(r"(\d+\.\d+)-(\d+\.\d+) s", msg)]
+
+
+def test_topic_gaps_at_a_fall_are_not_interpolated_across(falls, tmp_path):
+    """A wrench driver that stalls 30-50 ms mid-log (4 times, the last while the robot
+    tips over) and an odometry that stalls 50 ms: the importer interpolated across
+    (made-up data). Now ticks inside an F/T gap have no wrench for that foot (its
+    contact from kinematics), ticks inside a base gap are dropped; one warning per
+    topic names it, the gap count and the first three intervals; every other tick
+    still carries MuJoCo's contact force, and the autopsy still sees the fall."""
+    from ecmp_viz.pipeline.analyze import analyze_log
+    from loaders.errors import ImporterWarning
+    from loaders.ros2 import GAP_PERIODS, import_ros2_bag
+
+    run = falls("tip_forward")
+    bag = S.write_fall_bag(
+        run.rollout,
+        run.ft,
+        tmp_path / "bag",
+        seed=3,
+        ft_gaps_s=FT_STALLS_S,
+        base_gaps_s=BASE_STALL_S,
+    )
+    mp = S.fall_bag_mapping(tmp_path / "m.toml", run.rollout.case.mu)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        log = import_ros2_bag(bag, mp, tmp_path / "gaps.mcap")
+    msgs = [str(w.message) for w in caught if issubclass(w.category, ImporterWarning)]
+    assert len(msgs) == 3, msgs  # two F/T topics, the base
+    for field in ("feet.left_foot.wrench_topic", "feet.right_foot.wrench_topic"):
+        (msg,) = [x for x in msgs if field in x]
+        assert f"4 gap(s) longer than {GAP_PERIODS:g} median periods" in msg and "…" in msg
+        got = _gap_intervals(msg)
+        assert len(got) == 3  # the first three
+        np.testing.assert_allclose(got, FT_STALLS_S[:3], atol=0.0015)  # ± one F/T period
+    (msg,) = [x for x in msgs if "topics.odometry" in x]
+    assert "1 gap(s)" in msg and "dropped" in msg
+    np.testing.assert_allclose(_gap_intervals(msg), BASE_STALL_S, atol=0.0025)
+    t, w = _imported_wrenches(log)
+    t_phys = run.truth.t_s
+    # base stall: its joint states dropped (stamps jitter by 0.2 ms, odometry by 0.2 ms)
+    (a, b) = BASE_STALL_S[0]
+    assert not np.any((t > a + 0.0025) & (t < b - 0.0025))
+    assert np.sum((t_phys > a + 0.003) & (t_phys < b - 0.003)) >= 20
+    keep = ~((t_phys > a - 0.0025) & (t_phys < b + 0.0025))
+    assert len(t) - np.sum(keep) in range(0, 5)  # only ticks near the stall's edges differ
+    has = np.array([[x is not None for x in row] for row in w])
+    for a, b in FT_STALLS_S:
+        inside = (t > a + 0.0015) & (t < b - 0.0015)
+        assert inside.sum() >= 12 and not has[inside].any(), (a, b)
+    near = np.zeros(len(t), dtype=bool)
+    for a, b in FT_STALLS_S:
+        near |= (t > a - 0.0015) & (t < b + 0.0015)
+    assert has[~near].all()
+    # every tick with a wrench: MuJoCo's contact force there (the tick's physics instant)
+    k_phys = np.searchsorted(t_phys, t - 0.001)  # the log's ticks are the physics' 500 Hz
+    truth = run.rollout.arrays["contact_forces"][k_phys]
+    for j in range(2):
+        sel = has[:, j] & (truth[:, j, 2] > 20.0) & (t < run.truth.fall_time_s)
+        err = np.linalg.norm(np.array([x[:3] for x in w[sel, j]]) - truth[sel, j, :3], axis=1)
+        assert np.median(err) < TIP_MEDIAN_TOL_N and np.percentile(err, 95) < TIP_P95_TOL_N
+    a = analyze_log(log, tmp_path / "res", rate_hz=RATE_HZ, workers=1)["autopsy"]
+    assert a["fell"] is True and a["cause"]["constraint"] == "cop", a
+    assert_fall_time(a, run.truth)
