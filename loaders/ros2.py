@@ -23,6 +23,7 @@ model and the foot frames::
     [options]                       # optional
     delta_z_m = 0.95
     force_scale = -1.0              # e.g. FT sensors of the opposite sign convention
+    remove_weight_below = false     # the F/T driver already removes the foot's weight
     [tags]
     robot_serial = "sim-0"
 
@@ -33,7 +34,11 @@ The timeline is the joint-state stamps (header stamps, each topic sorted by
 them); base pose, velocity and wrenches are interpolated there (linearly;
 quaternions normalised). Joint states the base topic does not cover are
 dropped, ticks a wrench topic does not cover have no wrench (both with a
-warning); a topic on another clock is an error.
+warning); a topic covers its first to last stamp, less its gaps (stamps more
+than :data:`GAP_PERIODS` median periods apart: never interpolated across); a
+topic on another clock is an error. A wrench in a sensor frame has the weight
+of the links below that frame removed (``remove_weight_below``, default on):
+the contact wrench, not the ankle's (``loaders/SCHEMA.md``, "Wrench frames").
 """
 
 from __future__ import annotations

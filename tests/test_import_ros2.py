@@ -9,11 +9,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from mcap_ros2.writer import Writer as Ros2Writer
+from urdf_inertia import subtree_mass_com
 
 from loaders.errors import MappingError
 from loaders.reader import LogReader
 from loaders.ros2 import import_ros2_bag
-from urdf_inertia import subtree_mass_com
 
 TALOS = (
     Path(sysconfig.get_paths()["purelib"])

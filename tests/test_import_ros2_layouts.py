@@ -20,11 +20,11 @@ import pytest
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from ruamel.yaml import YAML  # noqa: E402
+from urdf_inertia import subtree_mass_com  # noqa: E402
 
 from loaders.errors import ImporterWarning, LogFormatError, MappingError  # noqa: E402
 from loaders.reader import LogReader  # noqa: E402
 from loaders.ros2 import import_ros2_bag  # noqa: E402
-from urdf_inertia import subtree_mass_com  # noqa: E402
 
 TALOS = (
     Path(sysconfig.get_paths()["purelib"])
