@@ -454,7 +454,11 @@ def test_ft_stamps_out_of_receive_order_are_resampled_in_stamp_order(falls, tmp_
             fz.append(msg.wrench.force.z)
     st, fz = np.array(st, dtype=np.int64), np.array(fz)
     assert (np.diff(st) < 0).sum() > 50  # the bag does have inversions
-    log = import_ros2_bag(bag, S.fall_bag_mapping(tmp_path / "m.toml", 1.0), tmp_path / "l.mcap")
+    mp = S.fall_bag_mapping(tmp_path / "m.toml", 1.0)
+    # the samples as given: the foot's weight removal (in the world, at each tick's
+    # sensor orientation) would change |f|
+    mp.write_text(mp.read_text() + "[options]\nremove_weight_below = false\n")
+    log = import_ros2_bag(bag, mp, tmp_path / "l.mcap")
     with LogReader(log) as rd:
         t_js = np.array([fr.log_time_ns for fr in rd], dtype=np.int64)
     _, w = _imported_wrenches(log)
