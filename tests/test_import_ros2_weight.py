@@ -55,7 +55,8 @@ def test_com_below_moves_with_the_joints_as_pinocchio_and_mujoco_say():
     """Random joint angles and base pose: the CoM below a link frame is pinocchio's
     subtree CoM of its joint (``data.com[j]``, another algorithm) and MuJoCo's
     ``subtree_com`` of the body (the URDF compiled by MuJoCo, fixed links fused)."""
-    mujoco = pytest.importorskip("mujoco")
+    import mujoco
+
     gen = S.talos_rollouts()
     m = gen.build_model()
     d = mujoco.MjData(m)
@@ -169,7 +170,8 @@ def test_mjcf_bodies_and_sites_carry_their_subtree(tmp_path):
     """MuJoCo kinematics (MJCF): a site's sensor carries its body's subtree, as
     MuJoCo's force sensor does; mass and CoM are MuJoCo's ``body_subtreemass`` and
     ``subtree_com`` (computed by MuJoCo itself) at a bent configuration."""
-    mujoco = pytest.importorskip("mujoco")
+    import mujoco
+
     from loaders.mjcf_kinematics import MujocoKinematics
 
     path = tmp_path / "leg.xml"
