@@ -13,47 +13,30 @@ or are dropped (base).
 
 from __future__ import annotations
 
-import sysconfig
 import warnings
 from pathlib import Path
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from test_import_ros2_layouts import (  # the standing Talos, its mapping
+    NAMES,
+    TS,
+    Z0,
+    pytestmark,  # noqa: F401 - skipped without example-robot-data
+    write_mapping,
+)
 
 from loaders.errors import ImporterWarning, MappingError
 from loaders.reader import LogReader
 from loaders.ros2 import GAP_PERIODS, _covered, import_ros2_bag
 
-TALOS = (
-    Path(sysconfig.get_paths()["purelib"])
-    / "cmeel.prefix/share/example-robot-data/robots/talos_data/robots"
-    / "talos_reduced_box.urdf"
-)
-pytestmark = pytest.mark.skipif(not TALOS.is_file(), reason="example-robot-data not installed")
-TS = get_typestore(Stores.ROS2_HUMBLE)
 M = TS.types
 N = 40  # joint states
 T0 = 1_000_000_000
 DT = 10_000_000  # joint states / regular topics: 100 Hz
 P = 5_000_000  # the fuzzed topic's nominal period: 200 Hz
-
-
-def _names_z0():
-    import pinocchio as pin
-
-    model = pin.buildModelFromUrdf(str(TALOS), pin.JointModelFreeFlyer())
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    pin.updateFramePlacements(model, data)
-    z = data.oMf[model.getFrameId("leg_left_6_link")].translation[2] - 0.11
-    return [model.names[j] for j in range(2, model.njoints)], -z
-
-
-NAMES, Z0 = _names_z0()
 
 
 def _signal(t_ns: int, dup: int) -> float:
@@ -128,27 +111,6 @@ def write_bag(path: Path, fuzzed: str, stamps: list[int]) -> list[float]:
     return values
 
 
-def write_mapping(path: Path) -> Path:
-    path.write_text(
-        f"""
-[robot]
-model = "{TALOS}"
-[topics]
-joint_states = "/joint_states"
-odometry = "/odom"
-[feet.left_foot]
-frame = "leg_left_6_link"
-wrench_topic = "/left_ft"
-[feet.right_foot]
-frame = "leg_right_6_link"
-wrench_topic = "/right_ft"
-[options]
-remove_weight_below = false
-"""
-    )
-    return path
-
-
 def reference(stamps: list[int], values: list[float], t: np.ndarray):
     """The SCHEMA rule from the written stamps: (covered mask, interpolated values, the
     kept stamps, the number of gaps)."""
@@ -196,7 +158,9 @@ def _import(tmp_path: Path, fuzzed: str, stamps: list[int]):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            out = import_ros2_bag(d / "bag", write_mapping(d / "m.toml"), d / "log.mcap")
+            # the wrench as given (values: the samples'): no foot weight removed
+            mp = write_mapping(d / "m.toml", remove_weight_below="false")
+            out = import_ros2_bag(d / "bag", mp, d / "log.mcap")
         except MappingError as e:  # a typed refusal, for stamps that cannot be used
             assert "do not overlap" in str(e) or "outside its gaps" in str(e), e
             return values, None, []

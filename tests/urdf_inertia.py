@@ -13,20 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
-
-def _rpy(r: float, p: float, y: float) -> np.ndarray:
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
+from ecmp_viz.spatial import rotation_from_rpy
 
 
 def _origin(el) -> tuple[np.ndarray, np.ndarray]:
     o = el.find("origin")
     xyz = [float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
     rpy = [float(v) for v in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()]
-    return np.array(xyz), _rpy(*rpy)
+    return np.array(xyz), rotation_from_rpy(*rpy)
 
 
 def subtree_mass_com(urdf: str | Path, link: str) -> tuple[float, np.ndarray]:
