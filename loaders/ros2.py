@@ -68,11 +68,7 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 TF = "tf2_msgs/msg/TFMessage"
 
 
-FOOT_SCHEMA = {
-    **FOOT_KEYS,
-    "wrench_topic": T.string,
-    "wrench_frame": T.string,
-}
+FOOT_SCHEMA = {**FOOT_KEYS, "wrench_topic": T.string, "wrench_frame": T.string}
 MAPPING_SCHEMA = {
     "robot": {"model": T.string},
     "topics": {"joint_states": T.string, "odometry": T.string, "tf": T.string},
@@ -442,7 +438,7 @@ def import_ros2_bag(bag: str | Path, mapping: str | Path, out: str | Path) -> Pa
         tw, X = _unique_stamps(bag, f"feet.{name}.wrench_topic", tw, X)
         raw_wrenches[name] = (tw, X)
         if m.get("options", {}).get("remove_weight_below", True):
-            remove_weight.add(name)
+            remove_weight.add(name)  # the sensor carries the links below its frame
     # Every stream is resampled at the joint-state stamps. Joint states the base does
     # not cover (or that fall in one of its gaps) are dropped; where a wrench topic has
     # no data, that foot has no wrench (NaN: its contact is then detected from
