@@ -14,6 +14,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -40,8 +41,56 @@ class FootBox:
     half_length_y_m: float
 
 
+#: Half size of a point-like sole (one sphere, or a row of spheres) [m].
+POINT_SOLE_HALF_M = 0.005
+#: Contact points within this height of the lowest one form the sole [m].
+SOLE_PLANE_TOL_M = 1e-3
+
+
+def sole_from_points(link: str, points: np.ndarray) -> FootBox:
+    """The sole rectangle of a foot that touches the floor at ``points`` (link frame, z up).
+
+    The points within :data:`SOLE_PLANE_TOL_M` of the lowest one are the
+    support polygon's vertices (e.g. the bottoms of G1's 4 collision spheres:
+    heel pair y = ±0.025 m, toe pair y = ±0.03 m). The rectangle spans their
+    x range; its y range is the part common to the polygon's heel and toe
+    slices (the points at the smallest and largest x), so it lies inside the
+    polygon (a trapezoid becomes its inscribed rectangle) and a CoP or wrench
+    it allows is one the point contacts allow too (the contact wrench cone of a
+    rectangle is that of point contacts at its corners: paper sec. 7.1.2, App. B,
+    eqs. 6-9). A row
+    of points, or slices with no width in common (a triangle), is a strip
+    :data:`POINT_SOLE_HALF_M` wide along their middle; one point, a square of it.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    z0 = float(pts[:, 2].min())
+    p = pts[pts[:, 2] <= z0 + SOLE_PLANE_TOL_M]
+    x0, x1 = float(p[:, 0].min()), float(p[:, 0].max())
+    heel = p[p[:, 0] <= x0 + SOLE_PLANE_TOL_M, 1]
+    toe = p[p[:, 0] >= x1 - SOLE_PLANE_TOL_M, 1]
+    y0, y1 = max(heel.min(), toe.min()), min(heel.max(), toe.max())
+    if y1 < y0:  # no width in common: a strip along the middle
+        y0 = y1 = 0.5 * (y0 + y1)
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    hx = max(0.5 * (x1 - x0), POINT_SOLE_HALF_M)
+    hy = max(0.5 * (y1 - y0), POINT_SOLE_HALF_M)
+    return FootBox(link, np.array([cx, cy, z0]), np.eye(3), hx, hy)
+
+
+def _origin(col: ET.Element) -> tuple[np.ndarray, np.ndarray]:
+    org = col.find("origin")
+    xyz = [float(v) for v in (org.get("xyz", "0 0 0") if org is not None else "0 0 0").split()]
+    rpy = [float(v) for v in (org.get("rpy", "0 0 0") if org is not None else "0 0 0").split()]
+    return np.array(xyz), rotation_from_rpy(*rpy)
+
+
 def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
-    """Largest-footprint collision box of each link of a URDF, as a sole rectangle."""
+    """The sole of each link of a URDF that has one.
+
+    Its largest-footprint collision box (the bottom face); a link without a
+    box but with collision spheres stands on the spheres' lowest points
+    (:func:`sole_from_points`, the link's z axis as the normal).
+    """
     root = ET.parse(urdf_path).getroot()
     out: dict[str, FootBox] = {}
     for link in root.iter("link"):
@@ -49,24 +98,23 @@ def urdf_foot_boxes(urdf_path: str | Path) -> dict[str, FootBox]:
         if name is None:
             continue
         best = None
+        bottoms = []
         for col in link.findall("collision"):
             box = col.find("geometry/box")
+            sphere = col.find("geometry/sphere")
+            xyz, R = _origin(col)
+            if sphere is not None:
+                bottoms.append(xyz - np.array([0.0, 0.0, float(sphere.get("radius", "0"))]))
             if box is None:
                 continue
             sx, sy, sz = (float(v) for v in box.get("size", "0 0 0").split())
-            org = col.find("origin")
-            xyz = [
-                float(v) for v in (org.get("xyz", "0 0 0") if org is not None else "0 0 0").split()
-            ]
-            rpy = [
-                float(v) for v in (org.get("rpy", "0 0 0") if org is not None else "0 0 0").split()
-            ]
-            R = rotation_from_rpy(*rpy)
-            p = np.array(xyz) + R @ np.array([0.0, 0.0, -sz / 2])
+            p = xyz + R @ np.array([0.0, 0.0, -sz / 2])
             if best is None or sx * sy > best[0]:
                 best = (sx * sy, FootBox(name, p, R, sx / 2, sy / 2))
         if best is not None:
             out[name] = best[1]
+        elif bottoms:
+            out[name] = sole_from_points(name, np.array(bottoms))
     return out
 
 
@@ -104,11 +152,18 @@ class RobotModel:
         self.frame_names = tuple(f.name for f in m.frames)
         self._src = src
         self._boxes: dict[str, FootBox] | None = None
+        self._below: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        #: An MJCF's soles come from MuJoCo's geoms (set by ``load_robot``).
+        self.mjcf_soles: Any = None
 
     def foot_sole(self, frame: str) -> FootBox | None:
-        """The sole of a link from the model: its largest collision box (URDF), or None."""
+        """The sole of a link from the model, or None.
+
+        URDF: :func:`urdf_foot_boxes`; MJCF: MuJoCo's geoms (``mjcf_soles``,
+        :meth:`loaders.mjcf_kinematics.MujocoKinematics.foot_sole`).
+        """
         if self.format != "urdf":
-            return None
+            return None if self.mjcf_soles is None else self.mjcf_soles.foot_sole(frame)
         if self._boxes is None:
             self._boxes = urdf_foot_boxes(self.path)
         return self._boxes.get(frame)
@@ -123,6 +178,79 @@ class RobotModel:
                 sorted(set(self.frame_names) - {"universe"}),
             )
         return self.model.getFrameId(name)
+
+    def _link_masses(self) -> list[tuple[int, int, float, np.ndarray]]:
+        """(BODY frame, joint, mass [kg], CoM in the joint frame [m]) of every link.
+
+        Pinocchio merges links fixed to a joint into ``inertias[joint]`` and keeps each
+        fixed link's own inertia on its ``FIXED_JOINT`` frame; a joint's own (first)
+        link is what remains of ``inertias[joint]``.
+        """
+        m = self.model
+        F = pin.FrameType
+        fixed_mass = np.zeros(m.njoints)
+        fixed_moment = np.zeros((m.njoints, 3))
+        out = []
+        for fid, f in enumerate(m.frames):
+            if f.type != F.BODY or fid == 0:
+                continue
+            parent = m.frames[f.parentFrame]
+            if parent.type == F.FIXED_JOINT:
+                c = parent.placement.act(parent.inertia.lever)
+                mass = float(parent.inertia.mass)
+                fixed_mass[f.parentJoint] += mass
+                fixed_moment[f.parentJoint] += mass * c
+                out.append((fid, int(f.parentJoint), mass, c))
+        own = set()
+        for fid, f in enumerate(m.frames):
+            parent = m.frames[f.parentFrame]
+            j = int(f.parentJoint)
+            if f.type != F.BODY or fid == 0 or parent.type != F.JOINT or j in own:
+                continue
+            own.add(j)
+            I = m.inertias[j]
+            mass = float(I.mass) - fixed_mass[j]
+            moment = float(I.mass) * I.lever - fixed_moment[j]
+            out.append((fid, j, mass, moment / mass if mass > 1e-12 else np.zeros(3)))
+        return out
+
+    def mass_below(self, fid: int) -> float:
+        """Mass [kg] of the links below frame ``fid`` (the frame's own link included).
+
+        "Below" is the kinematic tree seen from the frame: a link frame carries its
+        link and every link after it; a joint frame the same from its child link; a
+        fixed-joint frame its child link on; a massless leaf (a sole frame) nothing.
+        """
+        return float(self._below_of(fid)[1].sum())
+
+    def com_below(self, fid: int) -> np.ndarray:
+        """World CoM [m] of the links below frame ``fid`` after :meth:`centroidal`."""
+        joints, masses, levers = self._below_of(fid)
+        total = masses.sum()
+        if total <= 0:
+            return self.data.oMf[fid].translation.copy()
+        pts = [self.data.oMi[int(j)].act(c) for j, c in zip(joints, levers)]
+        return np.asarray(masses @ np.array(pts) / total)
+
+    def _below_of(self, fid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if fid not in self._below:
+            m = self.model
+
+            def under(g: int) -> bool:  # is frame g at or below frame fid?
+                while True:
+                    if g == fid:
+                        return True
+                    if g == 0:
+                        return False
+                    g = m.frames[g].parentFrame
+
+            rows = [(j, mass, c) for b, j, mass, c in self._link_masses() if under(b)]
+            self._below[fid] = (
+                np.array([r[0] for r in rows], dtype=int),
+                np.array([r[1] for r in rows], dtype=float),
+                np.array([r[2] for r in rows], dtype=float).reshape(-1, 3),
+            )
+        return self._below[fid]
 
     def joint_order(
         self,
