@@ -315,15 +315,21 @@ def test_the_slide_is_a_slide_until_the_feet_lift(g1):
         assert tr.pitch_rad[foot][sel].min() < -np.deg2rad(5)  # ... and rocks onto the heels
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="contact_state evaluates Coulomb in the tilted sole's frame: a heel-rocking "
-    "foot sliding at |f_t| = μ f_z (floor frame) reads as inside the cone once it pitches "
-    "~1° at μ = 0.1, so the sliding event ends early and the cause becomes 'cop'",
-)
 def test_sliding_on_low_friction_is_a_friction_fall(g1):
-    a = g1("slide").autopsy
+    """The feet slide at |f_t| = μ f_z (floor frame) from the slip onset to the lift-off
+    while rocking onto the heels (test above): friction read in the floor's frame, the
+    sliding event lasts to the lift-off and the cause is friction (DESIGN.md contract 3)."""
+    run = g1("slide")
+    tr, a = run.truth, run.autopsy
     assert a["cause"]["constraint"] == "friction", a["cause"]
+    off = tr.liftoff()
+    for foot, t in tr.slip_onset().items():
+        assert off[foot] is not None
+        ev = run.ev({"sliding"}, foot)
+        assert any(
+            e["t_start_s"] <= t + ONSET_TOL_S and e["t_end_s"] >= off[foot] - ONSET_TOL_S
+            for e in ev
+        ), (foot, t, off[foot], run.events)
 
 
 # ---------------------------------------------------------------------------

@@ -19,8 +19,8 @@ from ecmp_viz.analysis.contact_state import (
     ContactState,
     kinematic_contact_states,
     point_margins,
+    series_surface_margins,
     state_from_margins,
-    surface_margins,
 )
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.spatial import GRAVITY_MPS2
@@ -58,7 +58,7 @@ def track_states(
     idx = np.flatnonzero(has_w)
     if len(idx):
         if isinstance(c, SurfaceContact):
-            m = surface_margins(c, tr.R[idx], tr.wrench[idx], weight)
+            m = series_surface_margins(c, tr.R[idx], tr.wrench[idx], weight, rel_tol)
             for j, k in enumerate(idx):
                 mk = {f: float(v[j]) for f, v in m.items()}
                 out[k] = state_from_margins(name, mk, rel_tol, LIFT_REL)

@@ -107,15 +107,22 @@ class ContactState:
 
 
 def surface_margins(
-    c: SurfaceContact, R_world_contact: np.ndarray, wrench: np.ndarray, weight_N: float
+    c: SurfaceContact,
+    R_world_contact: np.ndarray,
+    wrench: np.ndarray,
+    weight_N: float,
+    R_world_support: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Relative margins of N wrenches of one surface contact (module docstring).
 
     Args:
         c: the contact (sizes, μ, f_min, cop_bounds).
-        R_world_contact: (N, 3, 3) or (3, 3) contact orientations.
+        R_world_contact: (N, 3, 3) or (3, 3) sole orientations (lifting, tilting).
         wrench: (N, 6) or (6,) world-aligned wrenches about the contact position.
         weight_N: m g [N], the scale of the lifting margin.
+        R_world_support: (N, 3, 3) or (3, 3) frames of the surface the sole stands
+            on, for sliding and twisting (:func:`support_rotations`); default the
+            sole's own (exact while the sole lies flat).
 
     Returns:
         family -> (N,) margins (NaN where f_z is too small for a ratio).
@@ -132,6 +139,12 @@ def surface_margins(
     px, py = -t[:, 1] / fzs, t[:, 0] / fzs
     hx, hy = (x1 - x0) / 2.0, (y1 - y0) / 2.0
     cop = np.minimum.reduce([(x1 - px) / hx, (px - x0) / hx, (y1 - py) / hy, (py - y0) / hy])
+    if R_world_support is not None:  # friction and torsion in the support's frame
+        S = np.broadcast_to(np.asarray(R_world_support, float).reshape(-1, 3, 3), R.shape)
+        f = np.einsum("nji,nj->ni", S, w[:, :3])
+        t = np.einsum("nji,nj->ni", S, w[:, 3:6])
+        fzs = np.where(f[:, 2] > 1e-9, f[:, 2], np.nan)
+        fz = f[:, 2]
     ft = np.hypot(f[:, 0], f[:, 1])
     if c.mu > 0:
         fric = 1.0 - ft / (c.mu * fzs)
@@ -148,6 +161,77 @@ def surface_margins(
         "twisting_lower": lo,
         "lifting": lift,
     }
+
+
+def _tilted_onto(R: np.ndarray, n_to: np.ndarray) -> np.ndarray:
+    """Each frame of R (N, 3, 3) turned by the least rotation taking its z axis onto ``n_to``.
+
+    Rodrigues with v = n × n_to, c = n·n_to: Q = I + [v]× + [v]×² / (1 + c); the
+    in-plane axes follow the sole's yaw. A frame turned more than 90° away is kept.
+    """
+    n = R[:, :, 2]
+    v = np.cross(n, n_to)
+    c = n @ n_to
+    K = np.zeros_like(R)
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    cc = np.where(c > 0.0, c, 1.0)
+    Q = np.eye(3) + K + (K @ K) / (1.0 + cc)[:, None, None]
+    return np.where((c > 0.0)[:, None, None], Q @ R, R)
+
+
+def support_rotations(R_sole: np.ndarray, loaded: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """Frames of the surface each sole sample stands on (module docstring, "support").
+
+    Per run of consecutive ``loaded`` samples, the support normal is the median of
+    the sole normals over the run's ``flat`` samples (loaded, CoP strictly inside:
+    the sole lies on the surface), held over the whole run; a run without one takes
+    the nearest earlier run's normal, else the nearest later one's, else the world
+    vertical. The frame is the sole's, tilted onto that normal (its yaw kept).
+    Unloaded samples keep the sole's frame.
+
+    Args:
+        R_sole: (N, 3, 3) R_world_contact; loaded, flat: (N,) bool.
+    """
+    R = np.asarray(R_sole, float).reshape(-1, 3, 3)
+    load = np.asarray(loaded, bool)
+    flt = np.asarray(flat, bool) & load
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], load.astype(int), [0]])))
+    runs = list(zip(edges[::2], edges[1::2], strict=True))
+    normals: list[np.ndarray | None] = []
+    for a, b in runs:
+        sel = flt[a:b]
+        nm = np.median(R[a:b, :, 2][sel], axis=0) if sel.any() else None
+        ok = nm is not None and float(np.linalg.norm(nm)) > 1e-6
+        normals.append(nm / np.linalg.norm(nm) if ok and nm is not None else None)
+    known = [i for i, nm in enumerate(normals) if nm is not None]
+    out = R.copy()
+    for i, (a, b) in enumerate(runs):
+        before = [j for j in known if j <= i]
+        j = before[-1] if before else (known[0] if known else None)
+        n_to = normals[j] if j is not None else None
+        out[a:b] = _tilted_onto(R[a:b], np.array([0.0, 0.0, 1.0]) if n_to is None else n_to)
+    return out
+
+
+def series_surface_margins(
+    c: SurfaceContact,
+    R_world_contact: np.ndarray,
+    wrench: np.ndarray,
+    weight_N: float,
+    rel_tol: float = REL_TOL,
+    lift_rel: float = LIFT_REL,
+) -> dict[str, np.ndarray]:
+    """:func:`surface_margins` of a time series, friction and torsion in the held support.
+
+    Lifting and the CoP come from the sole; their flags give the loaded and flat
+    samples of :func:`support_rotations`, whose frames carry sliding and twisting.
+    """
+    R = np.asarray(R_world_contact, float).reshape(-1, 3, 3)
+    sole = surface_margins(c, R, wrench, weight_N)
+    loaded = ~(sole["lifting"] <= lift_rel)
+    flat = loaded & (sole["tilting"] > rel_tol)
+    return surface_margins(c, R, wrench, weight_N, support_rotations(R, loaded, flat))
 
 
 def point_margins(c: PointContact, wrench: np.ndarray, weight_N: float) -> dict[str, float]:
