@@ -106,6 +106,50 @@ class ContactState:
         }
 
 
+def _on_support(
+    R: np.ndarray, w: np.ndarray, S: np.ndarray, X: float, Y: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The wrench on the sole's footprint in the support plane (module docstring).
+
+    The support plane (normal n = S e_z) passes through the sole's lowest corner,
+    a depth h below the sole centre p along n; the wrench is taken about
+    p' = p − h n (τ' = τ + h n × f), in S's axes, and the sole's half-lengths are
+    foreshortened by the projection of its axes onto the plane. A flat sole
+    (S = R) gives h = 0 and the sole's own coordinates.
+
+    Returns:
+        (f, τ) (N, 3) each in support coordinates, and the (N,) half-lengths X', Y'.
+    """
+    S = np.broadcast_to(S.reshape(-1, 3, 3), R.shape)
+    n = S[:, :, 2]
+    loc = np.array([[X, Y, 0.0], [-X, Y, 0.0], [-X, -Y, 0.0], [X, -Y, 0.0]])
+    h = -np.min(np.einsum("nij,kj,ni->nk", R, loc, n), axis=1)
+    tau = w[:, 3:6] + h[:, None] * np.cross(n, w[:, :3])
+    f = np.einsum("nji,nj->ni", S, w[:, :3])
+    t = np.einsum("nji,nj->ni", S, tau)
+    ex = np.einsum("nji,nj->ni", S, R[:, :, 0])  # sole axes in support coordinates
+    ey = np.einsum("nji,nj->ni", S, R[:, :, 1])
+    return f, t, X * np.hypot(ex[:, 0], ex[:, 1]), Y * np.hypot(ey[:, 0], ey[:, 1])
+
+
+def _torsion_margins(
+    c: SurfaceContact, f: np.ndarray, t: np.ndarray, X: np.ndarray, Y: np.ndarray, fzs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Upper and lower torsion margins (eqs. 6-9) on a rectangle of half-lengths X, Y (N,).
+
+    κ₁ = (σ₁ Y, σ₂ X, −μ~ (X + Y)) of :func:`torsion_kappas` is scaled column-wise
+    from the contact's half-lengths to X, Y; κ₂ does not depend on them.
+    Margin = min_j (−row_j)/(μ~ (X + Y) f_z).
+    """
+    K1, K2 = torsion_kappas(c)
+    X0, Y0 = c.half_length_x, c.half_length_y
+    fk = f * np.column_stack([Y / Y0, X / X0, (X + Y) / (X0 + Y0)])
+    scale = max(c.mu_tilde, 1e-12) * (X + Y) * fzs
+    up = np.min(-(fk @ K1.T + t @ K2.T), axis=1) / scale
+    lo = np.min(-(fk @ K1.T - t @ K2.T), axis=1) / scale
+    return up, lo
+
+
 def surface_margins(
     c: SurfaceContact,
     R_world_contact: np.ndarray,
@@ -139,21 +183,18 @@ def surface_margins(
     px, py = -t[:, 1] / fzs, t[:, 0] / fzs
     hx, hy = (x1 - x0) / 2.0, (y1 - y0) / 2.0
     cop = np.minimum.reduce([(x1 - px) / hx, (px - x0) / hx, (y1 - py) / hy, (py - y0) / hy])
-    if R_world_support is not None:  # friction and torsion in the support's frame
-        S = np.broadcast_to(np.asarray(R_world_support, float).reshape(-1, 3, 3), R.shape)
-        f = np.einsum("nji,nj->ni", S, w[:, :3])
-        t = np.einsum("nji,nj->ni", S, w[:, 3:6])
-        fzs = np.where(f[:, 2] > 1e-9, f[:, 2], np.nan)
+    X = np.full(len(R), c.half_length_x)
+    Y = np.full(len(R), c.half_length_y)
+    if R_world_support is not None:
+        f, t, X, Y = _on_support(R, w, np.asarray(R_world_support, float), X[0], Y[0])
         fz = f[:, 2]
+        fzs = np.where(fz > 1e-9, fz, np.nan)
     ft = np.hypot(f[:, 0], f[:, 1])
     if c.mu > 0:
         fric = 1.0 - ft / (c.mu * fzs)
     else:
         fric = np.where(ft <= 1e-9 * np.abs(fz), 0.0, -np.inf)
-    K1, K2 = torsion_kappas(c)
-    scale = max(c.mu_tilde, 1e-12) * (c.half_length_x + c.half_length_y) * fzs
-    up = np.min(-(f @ K1.T + t @ K2.T), axis=1) / scale
-    lo = np.min(-(f @ K1.T - t @ K2.T), axis=1) / scale
+    up, lo = _torsion_margins(c, f, t, X, Y, fzs)
     return {
         "tilting": cop,
         "sliding": fric,
