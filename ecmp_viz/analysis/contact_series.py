@@ -1,7 +1,9 @@
 """Contact states over a whole log, from wrenches where measured, else from sole poses.
 
 Per contact, the frames with a measured wrench get the wrench states of
-:mod:`ecmp_viz.analysis.contact_state` (eqs. 2-9, vectorised over frames); the
+:mod:`ecmp_viz.analysis.contact_state` (eqs. 2-9, vectorised over frames; friction
+and torsion in the held frame of the surface the sole stands on,
+:func:`~ecmp_viz.analysis.contact_state.series_surface_margins`); the
 frames without one get :func:`~ecmp_viz.analysis.contact_state.kinematic_contact_states`
 from the sole pose series (``source`` says which). Frames where the contact is not
 in the log at all are "unknown" and never saturated.

@@ -25,6 +25,30 @@ centred wrench, 0 on the boundary and negative beyond it:
 A family is *active* (the flag is set) when its margin is <= ``rel_tol``
 (default 0.05): on the boundary within 5 % of its range, or beyond it.
 
+**Which frame.** Lifting and the CoP (tilting) are read in the *sole's* frame:
+the CoP lies on the sole. Friction and torsion act where the sole meets the
+*surface it stands on*, so once the sole tilts about an edge they are read in
+the surface's frame, not the sole's (a foot sliding forward at ‖f_t‖ = μ f_n on
+the floor, pitched θ onto its heel, has (μ cos θ − sin θ)/(cos θ + μ sin θ) in
+the sole's frame: 0.087 at 0.73°, 0.012 at 5° for μ = 0.1). A log carries no
+surface normal, so over a series (:func:`series_surface_margins`, used for whole
+logs) it is taken from the sole while it lay flat on the surface: per run of
+loaded samples (not lifting), the median sole normal over the run's *flat*
+samples (loaded, CoP inside by more than ``rel_tol``), held over the run; a run
+without one (a bounce that lands tilted) takes the nearest earlier run's normal,
+else a later one's, else the world vertical (:func:`support_rotations`). The
+support frame is the sole's, turned by the least rotation onto that normal (its
+yaw kept, so a twisting foot keeps its axes). Friction is eq. (3) on the
+support-frame force, exact for any set of contact points on the surface. Torsion
+(eqs. 6-9) is taken on the sole's footprint in the support plane: the wrench
+about the point a depth h below the sole centre along the normal (h: the lowest
+sole corner's depth, so the edge the sole pivots on lies in the plane), in the
+support's axes, with the sole's half-lengths foreshortened by the projection of
+its axes (p_x' = p_x^max cos θ for a pitch θ): on its heel edge the limit is
+that edge's μ~ p_y^max f_n. A flat sole has h = 0 and its own frame, so its
+margins are the sole-frame ones. A single frame (:func:`contact_states`) has no
+history and reads everything in the sole's frame.
+
 Without a measured wrench the limits cannot be seen before they are reached:
 :func:`kinematic_contact_states` reads the sole's motion instead (a foot that
 slides, tips or twists *moves*), see its docstring for what that can and
@@ -207,8 +231,9 @@ def surface_margins(
 def _tilted_onto(R: np.ndarray, n_to: np.ndarray) -> np.ndarray:
     """Each frame of R (N, 3, 3) turned by the least rotation taking its z axis onto ``n_to``.
 
-    Rodrigues with v = n × n_to, c = n·n_to: Q = I + [v]× + [v]×² / (1 + c); the
-    in-plane axes follow the sole's yaw. A frame turned more than 90° away is kept.
+    Rodrigues with v = n × n_to, c = n·n_to: Q = I + [v]× + [v]×² / (1 + c) (the
+    vectorised ``geometry.coplanar._turn``); the in-plane axes follow the sole's
+    yaw. A frame turned more than 90° away is kept.
     """
     n = R[:, :, 2]
     v = np.cross(n, n_to)
@@ -245,13 +270,11 @@ def support_rotations(R_sole: np.ndarray, loaded: np.ndarray, flat: np.ndarray) 
         nm = np.median(R[a:b, :, 2][sel], axis=0) if sel.any() else None
         ok = nm is not None and float(np.linalg.norm(nm)) > 1e-6
         normals.append(nm / np.linalg.norm(nm) if ok and nm is not None else None)
-    known = [i for i, nm in enumerate(normals) if nm is not None]
+    held = next((nm for nm in normals if nm is not None), np.array([0.0, 0.0, 1.0]))
     out = R.copy()
-    for i, (a, b) in enumerate(runs):
-        before = [j for j in known if j <= i]
-        j = before[-1] if before else (known[0] if known else None)
-        n_to = normals[j] if j is not None else None
-        out[a:b] = _tilted_onto(R[a:b], np.array([0.0, 0.0, 1.0]) if n_to is None else n_to)
+    for (a, b), nm in zip(runs, normals, strict=True):
+        held = held if nm is None else nm  # the nearest earlier run's, else the first one's
+        out[a:b] = _tilted_onto(R[a:b], held)
     return out
 
 
