@@ -1,7 +1,9 @@
 """Contact states over a whole log, from wrenches where measured, else from sole poses.
 
 Per contact, the frames with a measured wrench get the wrench states of
-:mod:`ecmp_viz.analysis.contact_state` (eqs. 2-9, vectorised over frames); the
+:mod:`ecmp_viz.analysis.contact_state` (eqs. 2-9, vectorised over frames; friction
+and torsion in the held frame of the surface the sole stands on,
+:func:`~ecmp_viz.analysis.contact_state.series_surface_margins`); the
 frames without one get :func:`~ecmp_viz.analysis.contact_state.kinematic_contact_states`
 from the sole pose series (``source`` says which). Frames where the contact is not
 in the log at all are "unknown" and never saturated.
@@ -19,8 +21,8 @@ from ecmp_viz.analysis.contact_state import (
     ContactState,
     kinematic_contact_states,
     point_margins,
+    series_surface_margins,
     state_from_margins,
-    surface_margins,
 )
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.spatial import GRAVITY_MPS2
@@ -58,7 +60,7 @@ def track_states(
     idx = np.flatnonzero(has_w)
     if len(idx):
         if isinstance(c, SurfaceContact):
-            m = surface_margins(c, tr.R[idx], tr.wrench[idx], weight)
+            m = series_surface_margins(c, tr.R[idx], tr.wrench[idx], weight, rel_tol)
             for j, k in enumerate(idx):
                 mk = {f: float(v[j]) for f, v in m.items()}
                 out[k] = state_from_margins(name, mk, rel_tol, LIFT_REL)

@@ -25,6 +25,30 @@ centred wrench, 0 on the boundary and negative beyond it:
 A family is *active* (the flag is set) when its margin is <= ``rel_tol``
 (default 0.05): on the boundary within 5 % of its range, or beyond it.
 
+**Which frame.** Lifting and the CoP (tilting) are read in the *sole's* frame:
+the CoP lies on the sole. Friction and torsion act where the sole meets the
+*surface it stands on*, so once the sole tilts about an edge they are read in
+the surface's frame, not the sole's (a foot sliding forward at ‖f_t‖ = μ f_n on
+the floor, pitched θ onto its heel, has (μ cos θ − sin θ)/(cos θ + μ sin θ) in
+the sole's frame: 0.087 at 0.73°, 0.012 at 5° for μ = 0.1). A log carries no
+surface normal, so over a series (:func:`series_surface_margins`, used for whole
+logs) it is taken from the sole while it lay flat on the surface: per run of
+loaded samples (not lifting), the median sole normal over the run's *flat*
+samples (loaded, CoP inside by more than ``rel_tol``), held over the run; a run
+without one (a bounce that lands tilted) takes the nearest earlier run's normal,
+else a later one's, else the world vertical (:func:`support_rotations`). The
+support frame is the sole's, turned by the least rotation onto that normal (its
+yaw kept, so a twisting foot keeps its axes). Friction is eq. (3) on the
+support-frame force, exact for any set of contact points on the surface. Torsion
+(eqs. 6-9) is taken on the sole's footprint in the support plane: the wrench
+about the point a depth h below the sole centre along the normal (h: the lowest
+sole corner's depth, so the edge the sole pivots on lies in the plane), in the
+support's axes, with the sole's half-lengths foreshortened by the projection of
+its axes (p_x' = p_x^max cos θ for a pitch θ): on its heel edge the limit is
+that edge's μ~ p_y^max f_n. A flat sole has h = 0 and its own frame, so its
+margins are the sole-frame ones. A single frame (:func:`contact_states`) has no
+history and reads everything in the sole's frame.
+
 Without a measured wrench the limits cannot be seen before they are reached:
 :func:`kinematic_contact_states` reads the sole's motion instead (a foot that
 slides, tips or twists *moves*), see its docstring for what that can and
@@ -106,16 +130,67 @@ class ContactState:
         }
 
 
+def _on_support(
+    R: np.ndarray, w: np.ndarray, S: np.ndarray, X: float, Y: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The wrench on the sole's footprint in the support plane (module docstring).
+
+    The support plane (normal n = S e_z) passes through the sole's lowest corner,
+    a depth h below the sole centre p along n; the wrench is taken about
+    p' = p − h n (τ' = τ + h n × f), in S's axes, and the sole's half-lengths are
+    foreshortened by the projection of its axes onto the plane. A flat sole
+    (S = R) gives h = 0 and the sole's own coordinates.
+
+    Returns:
+        (f, τ) (N, 3) each in support coordinates, and the (N,) half-lengths X', Y'.
+    """
+    S = np.broadcast_to(S.reshape(-1, 3, 3), R.shape)
+    n = S[:, :, 2]
+    loc = np.array([[X, Y, 0.0], [-X, Y, 0.0], [-X, -Y, 0.0], [X, -Y, 0.0]])
+    h = -np.min(np.einsum("nij,kj,ni->nk", R, loc, n), axis=1)
+    tau = w[:, 3:6] + h[:, None] * np.cross(n, w[:, :3])
+    f = np.einsum("nji,nj->ni", S, w[:, :3])
+    t = np.einsum("nji,nj->ni", S, tau)
+    ex = np.einsum("nji,nj->ni", S, R[:, :, 0])  # sole axes in support coordinates
+    ey = np.einsum("nji,nj->ni", S, R[:, :, 1])
+    return f, t, X * np.hypot(ex[:, 0], ex[:, 1]), Y * np.hypot(ey[:, 0], ey[:, 1])
+
+
+def _torsion_margins(
+    c: SurfaceContact, f: np.ndarray, t: np.ndarray, X: np.ndarray, Y: np.ndarray, fzs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Upper and lower torsion margins (eqs. 6-9) on a rectangle of half-lengths X, Y (N,).
+
+    κ₁ = (σ₁ Y, σ₂ X, −μ~ (X + Y)) of :func:`torsion_kappas` is scaled column-wise
+    from the contact's half-lengths to X, Y; κ₂ does not depend on them.
+    Margin = min_j (−row_j)/(μ~ (X + Y) f_z).
+    """
+    K1, K2 = torsion_kappas(c)
+    X0, Y0 = c.half_length_x, c.half_length_y
+    fk = f * np.column_stack([Y / Y0, X / X0, (X + Y) / (X0 + Y0)])
+    scale = max(c.mu_tilde, 1e-12) * (X + Y) * fzs
+    up = np.min(-(fk @ K1.T + t @ K2.T), axis=1) / scale
+    lo = np.min(-(fk @ K1.T - t @ K2.T), axis=1) / scale
+    return up, lo
+
+
 def surface_margins(
-    c: SurfaceContact, R_world_contact: np.ndarray, wrench: np.ndarray, weight_N: float
+    c: SurfaceContact,
+    R_world_contact: np.ndarray,
+    wrench: np.ndarray,
+    weight_N: float,
+    R_world_support: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Relative margins of N wrenches of one surface contact (module docstring).
 
     Args:
         c: the contact (sizes, μ, f_min, cop_bounds).
-        R_world_contact: (N, 3, 3) or (3, 3) contact orientations.
+        R_world_contact: (N, 3, 3) or (3, 3) sole orientations (lifting, tilting).
         wrench: (N, 6) or (6,) world-aligned wrenches about the contact position.
         weight_N: m g [N], the scale of the lifting margin.
+        R_world_support: (N, 3, 3) or (3, 3) frames of the surface the sole stands
+            on, for sliding and twisting (:func:`support_rotations`); default the
+            sole's own (exact while the sole lies flat).
 
     Returns:
         family -> (N,) margins (NaN where f_z is too small for a ratio).
@@ -132,15 +207,18 @@ def surface_margins(
     px, py = -t[:, 1] / fzs, t[:, 0] / fzs
     hx, hy = (x1 - x0) / 2.0, (y1 - y0) / 2.0
     cop = np.minimum.reduce([(x1 - px) / hx, (px - x0) / hx, (y1 - py) / hy, (py - y0) / hy])
+    X = np.full(len(R), c.half_length_x)
+    Y = np.full(len(R), c.half_length_y)
+    if R_world_support is not None:
+        f, t, X, Y = _on_support(R, w, np.asarray(R_world_support, float), X[0], Y[0])
+        fz = f[:, 2]
+        fzs = np.where(fz > 1e-9, fz, np.nan)
     ft = np.hypot(f[:, 0], f[:, 1])
     if c.mu > 0:
         fric = 1.0 - ft / (c.mu * fzs)
     else:
         fric = np.where(ft <= 1e-9 * np.abs(fz), 0.0, -np.inf)
-    K1, K2 = torsion_kappas(c)
-    scale = max(c.mu_tilde, 1e-12) * (c.half_length_x + c.half_length_y) * fzs
-    up = np.min(-(f @ K1.T + t @ K2.T), axis=1) / scale
-    lo = np.min(-(f @ K1.T - t @ K2.T), axis=1) / scale
+    up, lo = _torsion_margins(c, f, t, X, Y, fzs)
     return {
         "tilting": cop,
         "sliding": fric,
@@ -148,6 +226,76 @@ def surface_margins(
         "twisting_lower": lo,
         "lifting": lift,
     }
+
+
+def _tilted_onto(R: np.ndarray, n_to: np.ndarray) -> np.ndarray:
+    """Each frame of R (N, 3, 3) turned by the least rotation taking its z axis onto ``n_to``.
+
+    Rodrigues with v = n × n_to, c = n·n_to: Q = I + [v]× + [v]×² / (1 + c) (the
+    vectorised ``geometry.coplanar._turn``); the in-plane axes follow the sole's
+    yaw. A frame turned more than 90° away is kept.
+    """
+    n = R[:, :, 2]
+    v = np.cross(n, n_to)
+    c = n @ n_to
+    K = np.zeros_like(R)
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    cc = np.where(c > 0.0, c, 1.0)
+    Q = np.eye(3) + K + (K @ K) / (1.0 + cc)[:, None, None]
+    return np.where((c > 0.0)[:, None, None], Q @ R, R)
+
+
+def support_rotations(R_sole: np.ndarray, loaded: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """Frames of the surface each sole sample stands on (module docstring, "support").
+
+    Per run of consecutive ``loaded`` samples, the support normal is the median of
+    the sole normals over the run's ``flat`` samples (loaded, CoP strictly inside:
+    the sole lies on the surface), held over the whole run; a run without one takes
+    the nearest earlier run's normal, else the nearest later one's, else the world
+    vertical. The frame is the sole's, tilted onto that normal (its yaw kept).
+    Unloaded samples keep the sole's frame.
+
+    Args:
+        R_sole: (N, 3, 3) R_world_contact; loaded, flat: (N,) bool.
+    """
+    R = np.asarray(R_sole, float).reshape(-1, 3, 3)
+    load = np.asarray(loaded, bool)
+    flt = np.asarray(flat, bool) & load
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], load.astype(int), [0]])))
+    runs = list(zip(edges[::2], edges[1::2], strict=True))
+    normals: list[np.ndarray | None] = []
+    for a, b in runs:
+        sel = flt[a:b]
+        nm = np.median(R[a:b, :, 2][sel], axis=0) if sel.any() else None
+        ok = nm is not None and float(np.linalg.norm(nm)) > 1e-6
+        normals.append(nm / np.linalg.norm(nm) if ok and nm is not None else None)
+    held = next((nm for nm in normals if nm is not None), np.array([0.0, 0.0, 1.0]))
+    out = R.copy()
+    for (a, b), nm in zip(runs, normals, strict=True):
+        held = held if nm is None else nm  # the nearest earlier run's, else the first one's
+        out[a:b] = _tilted_onto(R[a:b], held)
+    return out
+
+
+def series_surface_margins(
+    c: SurfaceContact,
+    R_world_contact: np.ndarray,
+    wrench: np.ndarray,
+    weight_N: float,
+    rel_tol: float = REL_TOL,
+    lift_rel: float = LIFT_REL,
+) -> dict[str, np.ndarray]:
+    """:func:`surface_margins` of a time series, friction and torsion in the held support.
+
+    Lifting and the CoP come from the sole; their flags give the loaded and flat
+    samples of :func:`support_rotations`, whose frames carry sliding and twisting.
+    """
+    R = np.asarray(R_world_contact, float).reshape(-1, 3, 3)
+    sole = surface_margins(c, R, wrench, weight_N)
+    loaded = ~(sole["lifting"] <= lift_rel)
+    flat = loaded & (sole["tilting"] > rel_tol)
+    return surface_margins(c, R, wrench, weight_N, support_rotations(R, loaded, flat))
 
 
 def point_margins(c: PointContact, wrench: np.ndarray, weight_N: float) -> dict[str, float]:
