@@ -39,6 +39,22 @@ def skew(r: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
 
+def rotation_between(a: ArrayLike, b: ArrayLike) -> np.ndarray:
+    """The least rotation(s) taking unit vector(s) ``a`` onto ``b``: (..., 3) -> (..., 3, 3).
+
+    Rodrigues with v = a × b, c = a · b: Q = I + [v]× + [v]×² / (1 + c); for c > −1
+    (antiparallel vectors have no least rotation; callers keep such frames).
+    """
+    a_ = np.asarray(a, float)
+    b_ = np.asarray(b, float)
+    v = np.cross(a_, b_)
+    c = np.sum(a_ * b_, axis=-1)
+    K = np.zeros((*v.shape[:-1], 3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return np.eye(3) + K + (K @ K) / (1.0 + np.asarray(c))[..., None, None]
+
+
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) [rad] (URDF's rpy; DESIGN.md contract 2)."""
     cr, sr = math.cos(roll), math.sin(roll)

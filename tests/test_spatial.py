@@ -11,6 +11,7 @@ from ecmp_viz.spatial import (
     matrix_from_quat_wxyz,
     quat_wxyz_from_matrix,
     quat_wxyz_multiply,
+    rotation_between,
     rotation_from_rpy,
     skew,
 )
@@ -77,3 +78,24 @@ def test_gravity_has_one_value_and_points_down():
     np.testing.assert_array_equal(g, [0.0, 0.0, -9.81])
     g[2] = 0.0  # a fresh array each call: no shared mutable state
     assert gravity_vector()[2] == -9.81
+
+
+def test_rotation_between_is_the_least_rotation_of_scipy():
+    """Q a = b, Q a proper rotation, its angle arccos(a·b) about a × b: the axis-angle
+    rotation built by scipy, for a batch and for one pair (tolerance 1e-12)."""
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(200, 3))
+    b = rng.normal(size=(200, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    keep = np.sum(a * b, axis=1) > -0.99  # away from the antiparallel singularity
+    a, b = a[keep], b[keep]
+    Q = rotation_between(a, b)
+    axis = np.cross(a, b)
+    angle = np.arctan2(np.linalg.norm(axis, axis=1), np.sum(a * b, axis=1))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    ref = Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+    np.testing.assert_allclose(Q, ref, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", Q, a), b, atol=1e-12)
+    np.testing.assert_allclose(rotation_between(a[0], b[0]), ref[0], atol=1e-12)
+    np.testing.assert_allclose(rotation_between(a[0], a[0]), np.eye(3), atol=1e-15)

@@ -66,7 +66,7 @@ import numpy as np
 from ecmp_viz.geometry.constraints import torsion_kappas
 from ecmp_viz.geometry.contacts import PointContact, SurfaceContact
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.spatial import GRAVITY_MPS2
+from ecmp_viz.spatial import GRAVITY_MPS2, rotation_between
 
 #: A family is active when its relative margin is at most this (see module docstring).
 REL_TOL = 0.05
@@ -229,21 +229,15 @@ def surface_margins(
 
 
 def _tilted_onto(R: np.ndarray, n_to: np.ndarray) -> np.ndarray:
-    """Each frame of R (N, 3, 3) turned by the least rotation taking its z axis onto ``n_to``.
-
-    Rodrigues with v = n × n_to, c = n·n_to: Q = I + [v]× + [v]×² / (1 + c) (the
-    vectorised ``geometry.coplanar._turn``); the in-plane axes follow the sole's
-    yaw. A frame turned more than 90° away is kept.
+    """Each frame of R (N, 3, 3) turned by the least rotation taking its z axis onto ``n_to``
+    (:func:`ecmp_viz.spatial.rotation_between`); the in-plane axes follow the sole's yaw.
+    A frame turned more than 90° away is kept.
     """
     n = R[:, :, 2]
-    v = np.cross(n, n_to)
     c = n @ n_to
-    K = np.zeros_like(R)
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    cc = np.where(c > 0.0, c, 1.0)
-    Q = np.eye(3) + K + (K @ K) / (1.0 + cc)[:, None, None]
-    return np.where((c > 0.0)[:, None, None], Q @ R, R)
+    away = c <= 0.0
+    Q = rotation_between(np.where(away[:, None], n_to, n), np.broadcast_to(n_to, n.shape))
+    return np.where(away[:, None, None], R, Q @ R)
 
 
 def support_rotations(R_sole: np.ndarray, loaded: np.ndarray, flat: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 from ecmp_viz.errors import InvalidFrameError
 from ecmp_viz.geometry.contacts import SurfaceContact
 from ecmp_viz.geometry.frame import Frame
-from ecmp_viz.spatial import skew
+from ecmp_viz.spatial import rotation_between
 
 
 @dataclass(frozen=True)
@@ -55,14 +55,6 @@ class CoplanarTolerance:
 
 #: The default of every set computation (DESIGN.md contract 2: 1°, 1 mm).
 DEFAULT_COPLANAR = CoplanarTolerance()
-
-
-def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector a onto unit vector b (Rodrigues)."""
-    v = np.cross(a, b)
-    c = float(a @ b)
-    vx = skew(v)
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)  # c > 0: the angle is below 90°
 
 
 def _groups(surf: list[SurfaceContact], cos_tol: float, dist: float) -> list[list[int]]:
@@ -124,7 +116,7 @@ def snap_coplanar(
             c = surf[i]
             if o == 0.0 and np.array_equal(c.normal, n_bar):
                 continue
-            R = _turn(c.normal, n_bar) @ c.R_world_contact
+            R = rotation_between(c.normal, n_bar) @ c.R_world_contact  # c·n > 0
             R[:, 2] = n_bar  # exactly the common normal
             contacts[idx[i]] = SurfaceContact(
                 c.name,
