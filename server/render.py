@@ -146,10 +146,13 @@ class RenderMixin:
             try:
                 sets = compute_sets(frame, constraints=pf.scenario.constraints)
             except Exception as exc:  # noqa: BLE001 - e.g. no contact after a fall: keep the last
-                if cached is None:
-                    raise
-                sets = cached[2]
                 failed = f"{type(exc).__name__}: {exc}"
+                if cached is None:  # none yet in this live session: say so, draw nothing
+                    self.live.show_status(snap)
+                    self.panel.show_source(LIVE_SOURCE)
+                    self._say_no_live_sets(snap, failed, "none computed yet in this session")
+                    return
+                sets = cached[2]
             compute_s = time.perf_counter() - t0
             cached = (now, overrides, sets, (cached[3] + 1) if cached else 0)
             self._live_sets = cached
@@ -169,12 +172,14 @@ class RenderMixin:
             numbers=compute_s > 0.0 and failed is None,
         )
         if failed is not None:  # say so: the numbers of the last sets would not be this frame's
-            fell = "the robot fell; " if snap.fallen else ""
-            self.panel.numbers.content = (
-                f"**live: {md_text(snap.scenario)}** at t = {snap.t_s:.2f} s  \n"
-                f"⚠ {fell}no eCMP sets for this frame ({md_text(failed)}); "
-                "the scene shows the last sets computed"
-            )
+            self._say_no_live_sets(snap, failed, "the scene shows the last sets computed")
+
+    def _say_no_live_sets(self, snap: LiveSnapshot, failed: str, shown: str) -> None:
+        fell = "the robot fell; " if snap.fallen else ""
+        self.panel.numbers.content = (
+            f"**live: {md_text(snap.scenario)}** at t = {snap.t_s:.2f} s  \n"
+            f"⚠ {fell}no eCMP sets for this frame ({md_text(failed)}); {shown}"
+        )
 
     def draw(
         self,

@@ -538,6 +538,28 @@ def test_analyse_recording_links_its_report_from_our_origin(app):
         app.close_playback()
 
 
+def test_live_session_whose_first_sets_fail_says_so(app, monkeypatch):
+    """No sets yet in a new live session (e.g. it starts without contact): the numbers
+    say so instead of the render job failing at every frame."""
+    import server.render
+
+    def boom(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        raise RuntimeError("no sets at the start")
+
+    sh = app.live_shared
+    sh.process = False
+    monkeypatch.setattr(server.render, "compute_sets", boom)
+    try:
+        app.live.start("stand")
+        until(lambda: "none computed yet" in app.panel.numbers.content, 60, "the numbers say so")
+        assert "no sets at the start" in app.panel.numbers.content
+        assert app.default._live_sets is None
+    finally:
+        monkeypatch.undo()
+        app.live.stop()
+        sh.process = True
+
+
 def test_live_frame_without_sets_says_so(app, monkeypatch):
     import server.render
 
@@ -545,7 +567,8 @@ def test_live_frame_without_sets_says_so(app, monkeypatch):
     sh.process = False
     try:
         app.live.start("stand")
-        until(lambda: app.current is not None and app.current.name == "live: stand", 60, "live")
+        # this session's first sets (app.current may still name an earlier live run)
+        until(lambda: app.default._live_sets is not None, 60, "the live session's sets")
 
         def boom(*a, **k):  # noqa: ANN002, ANN003, ANN202
             raise RuntimeError("no sets on purpose")

@@ -189,7 +189,7 @@ def test_no_plot_tick_label_is_cut_at_the_plot_edges(page, app, shots):
     """
     _load_log(page, app)
     canvases = page.locator(".uplot canvas:visible")
-    assert canvases.count() >= 3, canvases.count()
+    until(lambda: canvases.count() >= 3, 30, "three plots drawn")  # they follow the panel
     for k in range(canvases.count()):
         cv = canvases.nth(k)
         cv.scroll_into_view_if_needed(timeout=5000)
