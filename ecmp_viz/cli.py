@@ -282,6 +282,7 @@ def _cmd_import_rollout(args: argparse.Namespace) -> int:
         delta_z_m=args.delta_z if args.delta_z is not None else opts.get("delta_z_m"),
         force_threshold_N=opts.get("force_threshold_N"),
         force_scale=opts.get("force_scale", 1.0),
+        remove_weight_below=opts.get("remove_weight_below", True),
         rename=doc.get("joints", {}).get("rename"),
         quaternion_order=args.quat_order or opts.get("quaternion_order"),
         tags=doc.get("tags"),

@@ -10,7 +10,11 @@ robot model (URDF or MJCF) the rollout was made with. Arrays, T steps:
 * ``joint_names`` (n,), optional: MuJoCo joint order (default: model order);
 * ``contact_forces`` (T, k, 3 or 6), optional, world frame, about the sole
   centre, with ``contact_names`` (k,) naming the feet (forces only: the CoP
-  is the sole centre, with a warning);
+  is the sole centre, with a warning); a foot with ``wrench_frame`` in the
+  feet file has its wrench in that model frame instead (coordinates and
+  reference point, e.g. a MuJoCo force/torque sensor pair at an ankle site),
+  read as an F/T sensor (the links below it included, their weight removed
+  unless ``options.remove_weight_below = false``), as ``import-ros2`` does;
 * ``push_force_N``, ``push_point_m`` (T, 3), optional;
 * 0-d string/number arrays ``policy``, ``seed``, ... become tags.
 
@@ -230,10 +234,13 @@ def _load_mcap(path: Path) -> dict[str, Any]:
     return out
 
 
+#: ``[feet.<name>]`` of a rollout: :data:`FOOT_KEYS` and ``import-ros2``'s ``wrench_frame``.
+ROLLOUT_FOOT_KEYS = {**FOOT_KEYS, "wrench_frame": T.string}
+
 FEET_FILE_SCHEMA = {
-    "feet": {"*": FOOT_KEYS},
+    "feet": {"*": ROLLOUT_FOOT_KEYS},
     "joints": JOINTS_SCHEMA,
-    "options": OPTIONS_SCHEMA,
+    "options": {**OPTIONS_SCHEMA, "remove_weight_below": T.boolean},
     "tags": {"*": T.scalar},
 }
 
@@ -272,6 +279,7 @@ def import_rollout(
     rename: Mapping[str, str] | None = None,
     quaternion_order: str | None = None,
     force_scale: float = 1.0,
+    remove_weight_below: bool = True,
 ) -> Path:
     """Convert a rollout into an ecmp_viz log.
 
@@ -282,7 +290,12 @@ def import_rollout(
         out: output ``.mcap``.
         feet: ``{contact name: {"frame": link, optional "half_length_x_m",
             "half_length_y_m", "offset_m", "mu"}}``; sizes default to the model's
-            sole geometry.
+            sole geometry. ``"wrench_frame"``: that foot's ``contact_forces`` are
+            in this model frame (link/body, joint or site): coordinates and
+            reference point, as an F/T sensor there reads them; they are moved
+            to the sole centre (:func:`loaders._import_common.write_imported_log`).
+        remove_weight_below: remove the weight of the links below each
+            ``wrench_frame`` (:func:`loaders._import_common.remove_gravity_below`).
         delta_z_m, force_threshold_N, height_threshold_m, speed_threshold_mps, force_scale:
             see :func:`loaders._import_common.write_imported_log`.
         tags: extra tags for the log metadata.
@@ -331,7 +344,12 @@ def import_rollout(
         v_world = qvel[:, 0:3]
         w_world = np.stack([matrix_from_quat_wxyz(q_base[k]) @ qvel[k, 3:6] for k in range(T_)])
         dqj = qvel[:, 6:][:, order]
-    feet_list = make_feet(robot, feet, src)
+    feet_list = make_feet(robot, feet, src, schema=ROLLOUT_FOOT_KEYS)
+    frames = {
+        name: robot.frame_id(spec["wrench_frame"], f"feet.{name}.wrench_frame")
+        for name, spec in feet.items()
+        if "wrench_frame" in spec
+    }
     wrenches = None
     if "contact_forces" in a:
         cf = _numeric(src, a, "contact_forces")
@@ -385,6 +403,8 @@ def import_rollout(
         w_base_world=w_world,
         dqj=dqj,
         wrenches=wrenches,
+        wrench_frames=frames,
+        remove_weight_below=set(frames) if remove_weight_below else set(),
         push_force_N=push.get("push_force_N"),
         push_point_m=push.get("push_point_m"),
         delta_z_m=delta_z_m,
