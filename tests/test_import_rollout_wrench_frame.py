@@ -21,7 +21,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from g1_sim import CASES, FOOT_LINKS, G1, KD, KD_LEG, KP, KP_LEG, p_link_sole, stance, standing
+from g1_sim import (
+    CASES,
+    FOOT_LINKS,
+    G1,
+    KD,
+    KD_LEG,
+    KP,
+    KP_LEG,
+    p_link_sole,
+    stance,
+    standing,
+    urdf_for_mujoco,
+)
 from talos_sim import talos_rollouts
 
 from ecmp_viz import cli
@@ -32,11 +44,12 @@ pytestmark = pytest.mark.skipif(not G1.is_file(), reason="example-robot-data G1 
 #: Ticks compared: the foot carries more than this normal force [N] (a CoP is defined),
 #: before the physics' fall.
 MIN_FZ_N = 50.0
-#: Quiet stance: median / max per-foot CoP error [m], force error [N], torque error [N·m].
-QUIET_COP_M, QUIET_F_N, QUIET_TAU_NM = 1e-3, 0.5, 0.05
+#: Quiet stance: max per-foot CoP error [m], force error [N], torque error [N·m]
+#: (measured: 2.4 µm, 0.008 N, 0.0005 N·m).
+QUIET_COP_M, QUIET_F_N, QUIET_TAU_NM = 1e-4, 0.05, 5e-3
 #: Tip (the foot accelerates: m·a of the 0.61 kg foot is left in): median and 95th
-#: percentile CoP error [m].
-TIP_COP_MED_M, TIP_COP_P95_M = 2e-3, 10e-3
+#: percentile CoP error [m] (measured: 0.21 mm, 1.0 mm; max 3.9 mm).
+TIP_COP_MED_M, TIP_COP_P95_M = 1e-3, 3e-3
 #: Without ``wrench_frame`` the median CoP error is at least this [m] (the lever is 35 mm).
 WRONG_COP_M = 20e-3
 
@@ -44,8 +57,6 @@ WRONG_COP_M = 20e-3
 def _build_model(mu: float):
     """g1_sim.build_model's G1, plus a site and force/torque sensors at each ankle roll link."""
     import mujoco
-
-    from g1_sim import urdf_for_mujoco
 
     spec = mujoco.MjSpec.from_string(urdf_for_mujoco())
     legs = ("hip", "knee", "ankle", "waist")
@@ -114,10 +125,10 @@ def _feet(mu: float, with_frame: bool) -> str:
     return "[feet]\n" + "\n".join(rows) + "\n[options]\nforce_scale = -1.0\n"
 
 
-def _import(root, name, npz, mu, with_frame):
-    feet = root / f"feet_{name}_{with_frame}.toml"
-    feet.write_text(_feet(mu, with_frame))
-    log = root / f"{name}_{with_frame}.mcap"
+def _import(root, name, npz, mu, with_frame, options=""):
+    feet = root / f"feet_{name}_{with_frame}_{len(options)}.toml"
+    feet.write_text(_feet(mu, with_frame) + options)
+    log = root / f"{name}_{with_frame}_{len(options)}.mcap"
     argv = ["import-rollout", str(npz), "--model", str(G1), "--feet", str(feet)]
     assert cli.main([*argv, "--out", str(log)]) == 0
     with LogReader(log) as r:
@@ -130,7 +141,8 @@ def _import(root, name, npz, mu, with_frame):
 
 def _cop(w: np.ndarray, n: np.ndarray) -> np.ndarray:
     """CoP offset from the sole centre: r with τ = r × f, r ⟂ n, i.e. r = n × τ / (f·n)."""
-    return np.cross(n, w[..., 3:]) / np.sum(w[..., :3] * n, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):  # unloaded feet: not compared
+        return np.cross(n, w[..., 3:]) / np.sum(w[..., :3] * n, axis=-1, keepdims=True)
 
 
 def _normals(q: np.ndarray) -> np.ndarray:
@@ -139,10 +151,10 @@ def _normals(q: np.ndarray) -> np.ndarray:
     return np.array([[matrix_from_quat_wxyz(x)[:, 2] for x in row] for row in q])
 
 
-def _errors(runs, name, with_frame):
+def _errors(runs, name, with_frame, options=""):
     root, out = runs
     npz, truth_w, truth, case = out[name]
-    W, _P, Q = _import(root, name, npz, case.mu, with_frame)
+    W, _P, Q = _import(root, name, npz, case.mu, with_frame, options)
     n = _normals(Q)
     sel = truth_w[..., 2] > MIN_FZ_N
     if truth.fall_time_s is not None:
@@ -150,20 +162,20 @@ def _errors(runs, name, with_frame):
     cop_err = np.linalg.norm(_cop(W, n) - _cop(truth_w, n), axis=-1)[sel]
     f_err = np.linalg.norm(W[..., :3] - truth_w[..., :3], axis=-1)[sel]
     t_err = np.linalg.norm(W[..., 3:] - truth_w[..., 3:], axis=-1)[sel]
-    return cop_err, f_err, t_err, _cop(truth_w, n)[sel]
+    return cop_err, f_err, t_err, _cop(truth_w, n)[sel], (W - truth_w)[sel]
 
 
 def test_quiet_stance_matches_the_contact_forces(runs):
-    cop, f, tau, _ = _errors(runs, "quiet", True)
+    cop, f, tau, _, _ = _errors(runs, "quiet", True)
     print(f"quiet: CoP err median {np.median(cop):.2e} max {cop.max():.2e} m; "
           f"force max {f.max():.3g} N; torque max {tau.max():.3g} N·m")  # fmt: skip
     assert len(cop) > 300  # both feet loaded at every one of the 200 ticks
-    assert np.median(cop) < QUIET_COP_M and cop.max() < 2 * QUIET_COP_M
+    assert cop.max() < QUIET_COP_M
     assert f.max() < QUIET_F_N and tau.max() < QUIET_TAU_NM
 
 
 def test_a_tip_over_the_toes_matches_the_contact_forces(runs):
-    cop, f, tau, cop_truth = _errors(runs, "tip_forward", True)
+    cop, f, tau, cop_truth, _ = _errors(runs, "tip_forward", True)
     print(f"tip: CoP err median {np.median(cop):.2e} p95 {np.percentile(cop, 95):.2e} "
           f"max {cop.max():.2e} m; force median {np.median(f):.3g} N; "
           f"torque median {np.median(tau):.3g} N·m")  # fmt: skip
@@ -175,19 +187,33 @@ def test_a_tip_over_the_toes_matches_the_contact_forces(runs):
 
 @pytest.mark.parametrize("name", ["quiet", "tip_forward"])
 def test_without_wrench_frame_the_cop_is_wrong(runs, name):
-    cop, _f, _t, _ = _errors(runs, name, False)
+    cop, _f, _t, _, _ = _errors(runs, name, False)
     print(f"{name} without wrench_frame: CoP err median {np.median(cop):.2e} m")
     assert np.median(cop) > WRONG_COP_M
+
+
+def test_remove_weight_below_false_leaves_the_foot_weight_in(runs):
+    """Off, the force is off by the ankle roll link's weight, as MuJoCo's model has it."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_string(urdf_for_mujoco())
+    weight = m.body_mass[m.body(FOOT_LINKS["left_foot"]).id] * 9.81
+    *_, dw = _errors(runs, "quiet", True, "remove_weight_below = false\n")
+    np.testing.assert_allclose(dw[:, 2], -weight, atol=QUIET_F_N)
 
 
 @pytest.mark.parametrize(
     "foot,options,needle",
     [
-        ('wrench_frame = 3', "", "feet.left_foot.wrench_frame"),
+        ("wrench_frame = 3", "", "feet.left_foot.wrench_frame"),
         ('wrench_frame = "no_such_site"', "", "feet.left_foot.wrench_frame"),
         ('wrench_frme = "left_ankle_roll_link"', "", "did you mean 'wrench_frame'"),
         ('wrench_frame = "left_ankle_roll_link"', "remove_weight_below = 1", "remove_weight_below"),
-        ('wrench_frame = "left_ankle_roll_link"', "remove_weight_blow = true", "remove_weight_blow"),
+        (
+            'wrench_frame = "left_ankle_roll_link"',
+            "remove_weight_blow = true",
+            "remove_weight_blow",
+        ),
     ],
 )
 def test_bad_wrench_frame_keys_are_exit_2(runs, tmp_path, capsys, foot, options, needle):
