@@ -366,6 +366,13 @@ def import_rollout(
         if unknown:
             raise MappingError(src, "contact_names", f"unknown contact(s) {unknown}", list(feet))
         wrenches = {c: cf[:, j] for j, c in enumerate(cn)}
+        if cf.shape[2] == 3 and any(c in frames for c in cn):
+            raise MappingError(
+                src,
+                f"feet.{next(c for c in cn if c in frames)}.wrench_frame",
+                "contact_forces are forces only (T, k, 3): a force in a sensor frame "
+                "without its torque does not give the CoP; give (T, k, 6) or drop wrench_frame",
+            )
         if cf.shape[2] == 3:
             import warnings
 

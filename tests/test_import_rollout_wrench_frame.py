@@ -230,3 +230,17 @@ def test_bad_wrench_frame_keys_are_exit_2(runs, tmp_path, capsys, foot, options,
     assert rc == 2, err
     assert err.startswith("ecmp-viz: error: ") and err.count("\n") == 1, err
     assert needle in err and "Traceback" not in err, err
+
+
+def test_forces_only_in_a_wrench_frame_is_exit_2(runs, tmp_path, capsys):
+    root, out = runs
+    a = dict(np.load(out["quiet"][0]))
+    a["contact_forces"] = a["contact_forces"][..., :3]
+    npz = tmp_path / "f3.npz"
+    np.savez(npz, **a)
+    feet = tmp_path / "feet.toml"
+    feet.write_text(_feet(1.0, True))
+    argv = ["import-rollout", str(npz), "--model", str(G1), "--feet", str(feet)]
+    rc = cli.main([*argv, "--out", str(tmp_path / "o.mcap")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "feet.left_foot.wrench_frame" in err and "(T, k, 6)" in err, err
