@@ -40,9 +40,20 @@ _TOL_CHECK = 1e-6
 
 @functools.cache
 def _silence_highs_banner() -> None:
-    """HiGHS prints a banner to fd 1 on its first construction; keep stdout clean."""
-    sys.stdout.flush()
-    saved = os.dup(1)
+    """HiGHS prints a banner to fd 1 on its first construction; keep stdout clean.
+
+    The banner is silenced by pointing fd 1 at /dev/null for that construction, which
+    silences every thread of the process meanwhile: it runs once, at this module's
+    import (below), before any thread of ours exists. Run from a worker thread it lost
+    ``ecmp-viz serve``'s "serving on" line printed by the main thread at that moment
+    (seen under a loaded test run). Without an fd 1 (closed stdout) nothing is silenced.
+    """
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):
+        highspy.Highs()
+        return
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 1)
@@ -50,6 +61,9 @@ def _silence_highs_banner() -> None:
     finally:
         os.dup2(saved, 1)
         os.close(saved)
+
+
+_silence_highs_banner()  # at import, in the importing (main) thread: see above
 
 
 def new_highs() -> highspy.Highs:
