@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -48,6 +49,14 @@ def _wait_http(port: int, p: subprocess.Popen, timeout: float = 60.0) -> str:
     raise AssertionError("server did not answer")
 
 
+def _first_line(p: subprocess.Popen, timeout: float = 60.0) -> str:
+    """The server's first stdout line, or an AssertionError after ``timeout`` (no hang)."""
+    ready, _, _ = select.select([p.stdout], [], [], timeout)
+    if not ready:
+        raise AssertionError(f"no stdout line within {timeout} s")
+    return p.stdout.readline()
+
+
 def _interrupt(p: subprocess.Popen) -> tuple[str, str]:
     """Ctrl-C; on a hang after 30 s, SIGABRT makes faulthandler print every stack."""
     p.send_signal(signal.SIGINT)
@@ -76,7 +85,7 @@ def test_serve_blocks_until_ctrl_c_and_exits_0(tmp_path, with_log):
     try:
         html = _wait_http(port, p)
         assert "<html" in html.lower()
-        first = p.stdout.readline()  # printed once the app is fully up
+        first = _first_line(p)  # printed once the app is fully up
         assert first.startswith(f"ecmp-viz: serving on http://127.0.0.1:{port}"), first
         assert p.poll() is None  # still serving
         out, err = _interrupt(p)
@@ -115,7 +124,7 @@ def test_serve_analysis_mcap_finds_its_log_and_serves(tmp_path):
     p, port = _serve(str(tmp_path / "run" / "analysis.mcap"))
     try:
         _wait_http(port, p)
-        first = p.stdout.readline()
+        first = _first_line(p)
         assert first.startswith("ecmp-viz: serving on"), first
         out, err = _interrupt(p)
     finally:
