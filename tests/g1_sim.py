@@ -92,8 +92,9 @@ def urdf_for_mujoco(path: Path = G1) -> str:
     return txt.replace("</robot>", f"<mujoco>{compiler}</mujoco></robot>")
 
 
-def build_model(mu: float = 1.0):
-    """MuJoCo model of G1: free base, sphere feet, mesh hulls elsewhere, PD actuators, floor.
+def build_spec(mu: float = 1.0):
+    """MuJoCo spec of G1 (not compiled, so tests can add sites and sensors): free base,
+    sphere feet, mesh hulls elsewhere, PD actuators, floor.
 
     The settings of examples/talos_rollouts.build_model (``stance_spec``): foot
     spheres collide with the floor, all other geoms with the floor only.
@@ -104,7 +105,12 @@ def build_model(mu: float = 1.0):
     legs = ("hip", "knee", "ankle", "waist")
     gains = lambda n: (KP_LEG, KD_LEG) if any(s in n for s in legs) else (KP, KD)  # noqa: E731
     talos_rollouts().stance_spec(spec, mu, set(FOOT_LINKS.values()), gains)
-    return spec.compile()
+    return spec
+
+
+def build_model(mu: float = 1.0):
+    """:func:`build_spec`, compiled."""
+    return build_spec(mu).compile()
 
 
 def foot_spheres(m) -> dict[str, np.ndarray]:

@@ -25,10 +25,7 @@ from g1_sim import (
     CASES,
     FOOT_LINKS,
     G1,
-    KD,
-    KD_LEG,
-    KP,
-    KP_LEG,
+    build_spec,
     p_link_sole,
     stance,
     standing,
@@ -58,10 +55,7 @@ def _build_model(mu: float):
     """g1_sim.build_model's G1, plus a site and force/torque sensors at each ankle roll link."""
     import mujoco
 
-    spec = mujoco.MjSpec.from_string(urdf_for_mujoco())
-    legs = ("hip", "knee", "ankle", "waist")
-    gains = lambda n: (KP_LEG, KD_LEG) if any(s in n for s in legs) else (KP, KD)  # noqa: E731
-    talos_rollouts().stance_spec(spec, mu, set(FOOT_LINKS.values()), gains)
+    spec = build_spec(mu)
     for foot, link in FOOT_LINKS.items():
         spec.body(link).add_site(name=f"{foot}_ft", pos=[0.0, 0.0, 0.0])
         for kind in (mujoco.mjtSensor.mjSENS_FORCE, mujoco.mjtSensor.mjSENS_TORQUE):
